@@ -1,0 +1,1 @@
+"""identboard's browser application (viser)."""

@@ -1,0 +1,32 @@
+"""Command line: ``identboard [--host H] [--port P] [--session FILE]``."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def build_parser():
+    p = argparse.ArgumentParser(
+        prog="identboard",
+        description="identboard: a browser workbench for identification for control "
+                    "(CLOSID, FREQID, ORTTOOL, robust RST design). Open the printed address in a browser.",
+    )
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to bind (default 127.0.0.1, loopback only; 0.0.0.0 for a LAN classroom)")
+    p.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 picks a free one)")
+    p.add_argument("--session", default=None, metavar="FILE",
+                   help="session file (.idb) to preload for every new browser instead of the demo session")
+    p.add_argument("--sessions-dir", default=None, metavar="DIR",
+                   help="where per-browser sessions are autosaved (default ~/.identboard/sessions)")
+    return p
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    from .server import serve
+
+    return serve(host=args.host, port=args.port, session_file=args.session, sessions_dir=args.sessions_dir)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

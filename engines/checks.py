@@ -1,0 +1,119 @@
+"""Argument checks shared by all engines.
+
+Every public engine function checks its arguments up front with these helpers, so that bad input
+raises :class:`engines.data.DataError` with a message that names the argument, says what is wrong
+and what would be accepted.
+"""
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+from .data import DataError
+
+#: largest number of samples / frequencies any engine accepts (memory bound, see RELIABILITY)
+MAX_SAMPLES = 50_000_000
+#: largest polynomial order / number of parameters per polynomial any engine accepts
+MAX_ORDER = 500
+
+
+def as_int(name, value, minimum=0, maximum=MAX_ORDER):
+    """Return ``value`` as an int in ``[minimum, maximum]`` or raise DataError."""
+    if isinstance(value, bool) or not isinstance(value, (numbers.Integral, np.integer)):
+        if isinstance(value, (float, np.floating)) and float(value).is_integer():
+            value = int(value)
+        else:
+            raise DataError(f"{name} must be an integer from {minimum} to {maximum}, got {value!r}")
+    value = int(value)
+    if not minimum <= value <= maximum:
+        raise DataError(f"{name} must be an integer from {minimum} to {maximum}, got {value}")
+    return value
+
+
+def as_float(name, value, minimum=None, maximum=None, strict_min=False):
+    """Return ``value`` as a finite float within the given bounds or raise DataError."""
+    try:
+        if isinstance(value, bool):
+            raise TypeError
+        out = float(value)
+    except (TypeError, ValueError):
+        raise DataError(f"{name} must be a real number, got {value!r}") from None
+    if not np.isfinite(out):
+        raise DataError(f"{name} must be finite, got {out}")
+    if minimum is not None:
+        if strict_min and out <= minimum:
+            raise DataError(f"{name} must be greater than {minimum}, got {out}")
+        if not strict_min and out < minimum:
+            raise DataError(f"{name} must be at least {minimum}, got {out}")
+    if maximum is not None and out > maximum:
+        raise DataError(f"{name} must be at most {maximum}, got {out}")
+    return out
+
+
+def as_real_array(name, value, ndim=None, min_len=0, allow_none=False):
+    """Return ``value`` as a finite float64 array or raise DataError.
+
+    ``ndim`` may be an int or a tuple of accepted dimensions.
+    """
+    if value is None:
+        if allow_none:
+            return None
+        raise DataError(f"{name} is required (an array of real numbers), got None")
+    try:
+        arr = np.asarray(value)
+    except Exception as exc:  # ragged lists and the like
+        raise DataError(f"{name} must be an array of real numbers ({exc})") from None
+    if arr.dtype == object or arr.dtype.kind not in "biuf":
+        if arr.dtype.kind == "c":
+            raise DataError(f"{name} must be real, got complex values")
+        raise DataError(f"{name} must be an array of real numbers, got dtype {arr.dtype}")
+    if arr.size > MAX_SAMPLES * 4:
+        raise DataError(f"{name} has {arr.size} elements; at most {MAX_SAMPLES * 4} are accepted")
+    arr = arr.astype(float, copy=True)
+    if ndim is not None:
+        dims = (ndim,) if isinstance(ndim, int) else tuple(ndim)
+        if arr.ndim not in dims:
+            raise DataError(f"{name} must have {' or '.join(map(str, dims))} dimension(s), got shape {arr.shape}")
+    if arr.ndim and arr.shape[0] < min_len:
+        raise DataError(f"{name} must have at least {min_len} rows/samples, got {arr.shape[0]}")
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.flatnonzero(~np.isfinite(arr.ravel()))[0])
+        raise DataError(f"{name} contains NaN or inf (first at flat index {bad}); only finite values are accepted")
+    return arr
+
+
+def as_complex_array(name, value):
+    """Return ``value`` as a finite complex128 array or raise DataError."""
+    try:
+        arr = np.asarray(value)
+    except Exception as exc:
+        raise DataError(f"{name} must be an array of complex numbers ({exc})") from None
+    if arr.dtype == object or arr.dtype.kind not in "biufc":
+        raise DataError(f"{name} must be an array of numbers, got dtype {arr.dtype}")
+    if arr.size > MAX_SAMPLES:
+        raise DataError(f"{name} has {arr.size} elements; at most {MAX_SAMPLES} are accepted")
+    arr = arr.astype(complex, copy=True)
+    if not np.all(np.isfinite(arr)):
+        raise DataError(f"{name} contains NaN or inf; only finite values are accepted")
+    return arr
+
+
+def as_choice(name, value, choices):
+    """Return ``value`` if it is one of ``choices`` (strings compared case-insensitively)."""
+    if isinstance(value, str):
+        low = value.lower()
+        for c in choices:
+            if isinstance(c, str) and c.lower() == low:
+                return c
+    elif value in choices:
+        return value
+    raise DataError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
+
+
+def as_callable(name, value, allow_none=True):
+    if value is None and allow_none:
+        return None
+    if not callable(value):
+        raise DataError(f"{name} must be callable or None, got {type(value).__name__}")
+    return value

@@ -1,0 +1,304 @@
+"""Helpers for python-control LTI objects used by every engine.
+
+Conventions (ALGORITHMS §1.2): a polynomial in q^-1 is an array in ascending powers
+(``[x0, x1, ..., xn]``, the ``lfilter`` order). Discrete-time models are python-control objects
+with ``dt = Ts``; a SISO transfer function made here always has numerator and denominator padded
+to equal length, so the same arrays read as descending powers of z and ascending powers of q^-1.
+"""
+from __future__ import annotations
+
+import control
+import numpy as np
+from scipy import signal
+
+from .checks import as_float, as_real_array
+from .data import DataError
+
+__all__ = [
+    "tf_q", "q_coeffs", "as_ss", "check_lti", "dt_of", "is_stable", "poles", "loop_ss",
+    "lsim", "minreal", "freqresp", "is_discrete",
+]
+
+#: default relative tolerance for cancelling pole-zero pairs in reconstructed models
+MINREAL_TOL = 1e-6
+
+
+def _trim(p):
+    p = np.atleast_1d(np.asarray(p, dtype=float))
+    nz = np.flatnonzero(np.abs(p) > 0)
+    return p[: nz[-1] + 1] if nz.size else np.zeros(1)
+
+
+def tf_q(b, a, Ts=1.0):
+    """Transfer function b(q^-1)/a(q^-1) from ascending q^-1 coefficient arrays.
+
+    Parameters
+    ----------
+    b, a : array_like
+        Numerator and denominator in ascending powers of q^-1; ``a[0]`` must be nonzero.
+    Ts : float
+        Sampling period.
+
+    Returns
+    -------
+    control.TransferFunction
+        With numerator and denominator padded to equal length (descending powers of z).
+
+    Examples
+    --------
+    >>> G = tf_q([0, 0.5], [1, -0.9], Ts=1.0)   # 0.5 q^-1 / (1 - 0.9 q^-1) = 0.5 / (z - 0.9)
+    >>> float(G(1.0).real)
+    5.0
+    """
+    b = as_real_array("b", np.atleast_1d(b), ndim=1)
+    a = as_real_array("a", np.atleast_1d(a), ndim=1)
+    if a.size == 0 or a[0] == 0:
+        raise DataError("a (the denominator in q^-1) must have a nonzero constant term a[0]")
+    n = max(b.size, a.size)
+    b = np.pad(b, (0, n - b.size))
+    a = np.pad(a, (0, n - a.size))
+    return control.tf(b / a[0], a / a[0], as_float("Ts", Ts, 0, strict_min=True))
+
+
+def q_coeffs(sys):
+    """(b, a) of a SISO discrete-time model in ascending powers of q^-1, equal length, a[0] = 1.
+
+    Inverse of :func:`tf_q` for proper models.
+    """
+    if not isinstance(sys, control.TransferFunction):
+        sys = control.ss2tf(as_ss(sys))
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise DataError(f"a SISO model is needed here, got {sys.noutputs}x{sys.ninputs}")
+    den = np.atleast_1d(np.asarray(sys.den[0][0], dtype=float))
+    num = np.atleast_1d(np.asarray(sys.num[0][0], dtype=float))
+    # strip leading zeros (descending z) to get true degrees
+    num = np.trim_zeros(num, "f") if np.any(num) else np.zeros(1)
+    den = np.trim_zeros(den, "f")
+    if num.size > den.size:
+        raise DataError("the model is improper (numerator degree above denominator degree)")
+    num = np.concatenate([np.zeros(den.size - num.size), num])
+    return num / den[0], den / den[0]
+
+
+def is_discrete(sys):
+    dt = sys.dt
+    return dt is True or (dt is not None and dt > 0)
+
+
+def dt_of(sys):
+    """Sampling period of a model: 0.0 for continuous time, float for discrete (True -> 1.0)."""
+    dt = sys.dt
+    if dt is None or dt == 0:
+        return 0.0
+    if dt is True:
+        return 1.0
+    return float(dt)
+
+
+def check_lti(name, sys, Ts=None, discrete=None, siso=False):
+    """Validate a python-control LTI argument.
+
+    Parameters
+    ----------
+    name : str
+        Argument name for the message.
+    sys : control.LTI
+    Ts : float, optional
+        Required sampling period (compared with a relative tolerance of 1e-9).
+    discrete : bool, optional
+        Require discrete (True) or continuous (False) time.
+    siso : bool
+        Require one input and one output.
+    """
+    if not isinstance(sys, control.LTI) or isinstance(sys, control.FrequencyResponseData):
+        raise DataError(f"{name} must be a python-control TransferFunction or StateSpace, got {type(sys).__name__}")
+    if siso and (sys.ninputs != 1 or sys.noutputs != 1):
+        raise DataError(f"{name} must be SISO, got {sys.noutputs} outputs x {sys.ninputs} inputs")
+    dt = dt_of(sys)
+    if discrete is True and dt == 0:
+        raise DataError(f"{name} must be a discrete-time model (dt > 0), got a continuous-time one")
+    if discrete is False and dt != 0:
+        raise DataError(f"{name} must be a continuous-time model, got dt = {dt}")
+    if Ts is not None:
+        if dt == 0:
+            raise DataError(f"{name} is continuous-time but the data are sampled with Ts = {Ts}; "
+                            "discretise it first (control.sample_system)")
+        if sys.dt is not True and abs(dt - Ts) > 1e-9 * max(Ts, dt):
+            raise DataError(f"{name} has sampling time {dt} but the data have Ts = {Ts}; they must be equal")
+    mats = as_ss(sys)
+    for m in (mats.A, mats.B, mats.C, mats.D):
+        if not np.all(np.isfinite(m)):
+            raise DataError(f"{name} has NaN or inf coefficients")
+    return sys
+
+
+def as_ss(sys):
+    """State-space form of an LTI object (TransferFunction converted with a minimal realisation)."""
+    if isinstance(sys, control.StateSpace):
+        return sys
+    if isinstance(sys, control.TransferFunction) and sys.ninputs == 1 and sys.noutputs == 1:
+        # scipy's tf2ss is reliable for SISO and needs no slycot
+        num = np.atleast_1d(np.asarray(sys.num[0][0], dtype=float))
+        den = np.atleast_1d(np.asarray(sys.den[0][0], dtype=float))
+        den = np.trim_zeros(den, "f")
+        num = np.trim_zeros(num, "f") if np.any(num) else np.zeros(1)
+        if num.size > den.size:
+            raise DataError("the model is improper (numerator degree above denominator degree)")
+        A, B, C, D = signal.tf2ss(num, den)
+        return control.ss(A, B, C, D, sys.dt)
+    return control.ss(sys)
+
+
+def poles(sys):
+    """Poles as eigenvalues of the state matrix (hidden modes kept)."""
+    A = as_ss(sys).A
+    return np.linalg.eigvals(A) if A.size else np.zeros(0, complex)
+
+
+def is_stable(sys, margin=0.0):
+    """True if every pole lies strictly inside the stability region (shrunk by ``margin``)."""
+    p = poles(sys)
+    if p.size == 0:
+        return True
+    if is_discrete(sys):
+        return bool(np.all(np.abs(p) < 1.0 - margin))
+    return bool(np.all(p.real < -margin))
+
+
+def loop_ss(plant, controller, with_noise=False):
+    """State-space model of the closed loop y = P u + v, u = r1 + C (r2 - y).
+
+    Inputs are ``[r2, r1]`` (and ``v`` when ``with_noise``), outputs ``[y, u]``: the map
+    T(P, C) of ALGORITHMS §1.1 (its blocks are T0, G0 / Q0, S0). Built as one interconnection,
+    so unstable plants and unstable controllers are handled and hidden modes are kept.
+    """
+    P = as_ss(plant)
+    C = as_ss(controller)
+    if dt_of(P) != dt_of(C):
+        raise DataError(f"plant (dt = {dt_of(P)}) and controller (dt = {dt_of(C)}) must have the same sampling time")
+    p, m = P.noutputs, P.ninputs
+    if C.ninputs != p or C.noutputs != m:
+        raise DataError(f"controller must be {m}x{p} for a {p}x{m} plant, got {C.noutputs}x{C.ninputs}")
+    Ag, Bg, Cg, Dg = (np.asarray(x, float) for x in (P.A, P.B, P.C, P.D))
+    Ak, Bk, Ck, Dk = (np.asarray(x, float) for x in (C.A, C.B, C.C, C.D))
+    ng, nk = Ag.shape[0], Ak.shape[0]
+    Im, Ip = np.eye(m), np.eye(p)
+    W = Im + Dk @ Dg
+    if np.linalg.cond(W) > 1e12:
+        raise DataError("the loop is not well posed: I + D_controller D_plant is singular")
+    M = np.linalg.inv(W)
+    # u = Ux x + Uw w,   w = [r2; r1; v]
+    Ux = M @ np.hstack([-Dk @ Cg, Ck])
+    Uw = M @ np.hstack([Dk, Im, -Dk])
+    # y = Yx x + Yw w
+    Yx = np.hstack([Cg, np.zeros((p, nk))]) + Dg @ Ux
+    Yw = np.hstack([np.zeros((p, p)), np.zeros((p, m)), Ip]) + Dg @ Uw
+    # e = r2 - y
+    Ew = np.hstack([Ip, np.zeros((p, m)), np.zeros((p, p))]) - Yw
+    A = np.block([[Ag + Bg @ Ux[:, :ng], Bg @ Ux[:, ng:]],
+                  [-Bk @ Yx[:, :ng], Ak - Bk @ Yx[:, ng:]]])
+    B = np.vstack([Bg @ Uw, Bk @ Ew])
+    Cm = np.vstack([Yx, Ux])
+    D = np.vstack([Yw, Uw])
+    if not with_noise:
+        B, D = B[:, : p + m], D[:, : p + m]
+    A = A.reshape(ng + nk, ng + nk)
+    B = B.reshape(ng + nk, -1)
+    Cm = Cm.reshape(p + m, ng + nk)
+    return control.ss(A, B, Cm, D, P.dt)
+
+
+def lsim(sys, U, x0=None):
+    """Simulate a discrete-time LTI system on input samples U (N,) or (N, m); returns (N, p).
+
+    SISO paths of low order are filtered with ``scipy.signal.lfilter`` (compiled); higher orders
+    with a modal decomposition when the eigenvectors are well conditioned, and otherwise with a
+    block recursion. Zero initial state unless ``x0`` is given.
+    """
+    S = as_ss(sys)
+    if not is_discrete(S):
+        raise DataError("lsim here simulates discrete-time models; discretise continuous ones first")
+    U = np.asarray(U, dtype=float)
+    U2 = U.reshape(U.shape[0], -1)
+    if U2.shape[1] != S.ninputs:
+        raise DataError(f"input has {U2.shape[1]} channels but the model has {S.ninputs} inputs")
+    A, B, C, D = (np.asarray(x, float) for x in (S.A, S.B, S.C, S.D))
+    N, n = U2.shape[0], A.shape[0]
+    Y = U2 @ D.T
+    if n == 0:
+        return Y
+    X0 = np.zeros(n) if x0 is None else np.asarray(x0, float).reshape(n)
+    if n <= 12 and x0 is None:
+        # exact transfer-function filtering per input-output pair
+        for j in range(S.ninputs):
+            for i in range(S.noutputs):
+                num, den = signal.ss2tf(A, B[:, j:j + 1], C[i:i + 1], np.zeros((1, 1)))
+                Y[:, i] += signal.lfilter(np.atleast_1d(num[0]), den, U2[:, j])
+        return Y
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) < 1e8:
+        Vi = np.linalg.inv(V)
+        Bm = Vi @ B  # modal inputs
+        Cm = C @ V
+        drive = U2 @ Bm.T  # (N, n) complex
+        # x_k(t+1) = lam_k x_k(t) + drive_k(t): first-order filters, one per mode
+        z0 = Vi @ X0
+        Xm = np.empty((N, n), complex)
+        for k in range(n):  # loop over modes, not samples
+            Xm[:, k] = _first_order(lam[k], drive[:, k], z0[k])
+        return Y + (Xm @ Cm.T).real
+    # ill-conditioned modal basis: plain recursion in blocks of the state (rare)
+    X = np.empty((N, n))
+    x = X0.copy()
+    BU = U2 @ B.T
+    for t in range(N):
+        X[t] = x
+        x = A @ x + BU[t]
+    return Y + X @ C.T
+
+
+def _first_order(lam, drive, x0):
+    """x(t+1) = lam x(t) + drive(t), x(0) = x0; returns x(0..N-1)."""
+    N = drive.shape[0]
+    out = np.empty(N, complex)
+    out[0] = x0
+    if N > 1:
+        out[1:] = signal.lfilter([1.0], [1.0, -lam], drive[:-1], zi=np.array([lam * x0]))[0]
+    return out
+
+
+def minreal(sys, tol=MINREAL_TOL):
+    """Minimal realisation with an explicit relative tolerance; returns (model, order_before, order_after)."""
+    S = as_ss(sys)
+    before = S.nstates
+    if before == 0:
+        return S, 0, 0
+    scale = max(1.0, np.abs(S.A).max())
+    try:
+        R = control.minreal(S, tol=tol * scale, verbose=False)
+    except Exception:  # slycot missing or failure: keep the model as it is
+        R = S
+    return R, before, R.nstates
+
+
+def freqresp(sys, omega):
+    """Complex frequency response of an LTI model, shape (p, m, K), at ``omega`` (rad/s)."""
+    omega = np.atleast_1d(np.asarray(omega, dtype=float))
+    S = as_ss(sys)
+    A, B, C, D = (np.asarray(x, complex) for x in (S.A, S.B, S.C, S.D))
+    s = np.exp(1j * omega * dt_of(S)) if is_discrete(S) else 1j * omega
+    n = A.shape[0]
+    if n == 0:
+        return np.repeat(D[:, :, None], omega.size, axis=2)
+    # eigendecomposition makes this O(K n^2) instead of K solves of n x n
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) < 1e8:
+        Bm = np.linalg.solve(V, B)
+        Cm = C @ V
+        G = np.einsum("pk,kf,km->pmf", Cm, 1.0 / (s[None, :] - lam[:, None]), Bm)
+        return G + D[:, :, None]
+    out = np.empty((C.shape[0], B.shape[1], omega.size), complex)
+    I = np.eye(n)
+    for k, sk in enumerate(s):
+        out[:, :, k] = C @ np.linalg.solve(sk * I - A, B) + D
+    return out
