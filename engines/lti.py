@@ -144,6 +144,9 @@ def as_ss(sys):
         num = np.trim_zeros(num, "f") if np.any(num) else np.zeros(1)
         if num.size > den.size:
             raise DataError("the model is improper (numerator degree above denominator degree)")
+        if den.size == 1:  # static gain: no state (tf2ss would add a dummy one at 0)
+            return control.ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)),
+                              [[num[-1] / den[0]]], sys.dt)
         A, B, C, D = signal.tf2ss(num, den)
         return control.ss(A, B, C, D, sys.dt)
     return control.ss(sys)

@@ -1,0 +1,765 @@
+"""Model evaluation as data: the seven CLOSID views (ALGORITHMS §2.9) and the FREQID / ORTTOOL views.
+
+Nothing here plots. Every function returns arrays, python-control objects or a small dataclass with
+clearly named fields, for the app's plotly views, notebooks and tests.
+
+Closed-loop views (plant model G, controller C, loop ``y = G u + v``, ``u = r1 + C (r2 - y)``):
+
+1. :func:`four_transfers` -- ``T`` (r2->y), ``GS`` (r1->y), ``CS`` (r2->u), ``S`` (r1->u),
+2. :func:`closed_loop_poles`,
+3. :func:`simulate_loop` -- noise-free simulation from the recorded r1, r2,
+4. :func:`correlation_test` -- reference vs. simulation errors with a confidence band,
+5. :func:`step_responses` of the four transfers,
+6. :func:`bode` / :func:`frequency_response` of plant models,
+7. :func:`poles_zeros`.
+
+Generic views: :func:`impulse_response`, :func:`prediction_error`.
+
+All closed-loop quantities come from one state-space interconnection (:func:`engines.lti.loop_ss`),
+never from transfer-function algebra (pitfalls 7, 47, 48): hidden modes are kept and unstable plants
+or controllers are handled.
+
+Models may be given as python-control objects or as :class:`engines.estimate.Estimate` (its
+``model`` is used).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+from scipy import linalg, signal, stats
+
+from .checks import MAX_SAMPLES, as_choice, as_float, as_int, as_real_array
+from .data import DataError, TimeData
+from .lti import as_ss, check_lti, dt_of, freqresp, is_discrete, loop_ss, lsim, minreal, q_coeffs
+from .simulate import _ss
+
+__all__ = [
+    "four_transfers", "closed_loop_poles", "simulate_loop", "correlation_test", "step_responses",
+    "bode", "frequency_response", "poles_zeros", "impulse_response", "prediction_error",
+    "default_omega", "LoopSimulation", "CorrelationTest", "StepResponses", "Bode",
+    "FrequencyResponse", "PoleZero", "ImpulseResponse", "PredictionError",
+]
+
+#: |z| at or above this is "unstable" (marginal poles included)
+STABILITY_LIMIT = 1.0 - 1e-10
+#: number of points and decades of the default frequency grid (ALGORITHMS §2.9 view 1 proposal)
+N_OMEGA = 200
+DECADES = 3.0
+
+
+# --------------------------------------------------------------------------------------------
+# result types
+# --------------------------------------------------------------------------------------------
+@dataclass
+class LoopSimulation:
+    """Noise-free loop simulation (CLOSID view 3); unpacks as ``y_hat, u_hat = sim``."""
+
+    t: np.ndarray
+    y_hat: np.ndarray
+    u_hat: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+
+    def __iter__(self):
+        return iter((self.y_hat, self.u_hat))
+
+
+@dataclass
+class CorrelationTest:
+    """Cross-covariances of the reference with the simulation errors (CLOSID view 4).
+
+    Attributes
+    ----------
+    lags : ndarray of int, shape (2M+1,)
+        ``-M .. M``.
+    R_yr, R_ur : ndarray, shape (2M+1,)
+        ``R(tau) = 1/N sum_t eps(t + tau) r(t)`` for ``eps = y - y_hat`` and ``eps = u - u_hat``.
+    bound_yr, bound_ur : float
+        Half-width of the confidence band ``z sqrt(P / N)``, ``P = sum_k R_eps(k) R_r(k)``.
+    rho_yr, rho_ur : ndarray
+        Normalised versions ``R / sqrt(R_eps(0) R_r(0))``.
+    confidence : float
+    reference : str
+        Which reference signal was used: ``"r"`` (``r1 + C r2``), ``"Du r"`` (``D_u(q^-1) r``, see
+        :func:`correlation_test`) or ``"u_hat"``.
+    N : int
+    """
+
+    lags: np.ndarray
+    R_yr: np.ndarray
+    R_ur: np.ndarray
+    bound_yr: float
+    bound_ur: float
+    rho_yr: np.ndarray
+    rho_ur: np.ndarray
+    confidence: float
+    reference: str
+    N: int
+    r: np.ndarray = field(repr=False, default=None)
+
+    @property
+    def bound(self):
+        """(bound_yr, bound_ur)."""
+        return self.bound_yr, self.bound_ur
+
+    @property
+    def outside_yr(self):
+        """Fraction of lags where ``|R_yr|`` exceeds its bound."""
+        return float(np.mean(np.abs(self.R_yr) > self.bound_yr))
+
+    @property
+    def outside_ur(self):
+        """Fraction of lags where ``|R_ur|`` exceeds its bound."""
+        return float(np.mean(np.abs(self.R_ur) > self.bound_ur))
+
+
+@dataclass
+class StepResponses:
+    """Step responses of the four closed-loop transfers (CLOSID view 5).
+
+    Each of ``T``, ``GS``, ``CS``, ``S`` has shape (n,) for a SISO loop, else (n, outputs, inputs).
+    """
+
+    t: np.ndarray
+    T: np.ndarray
+    GS: np.ndarray
+    CS: np.ndarray
+    S: np.ndarray
+
+    def as_dict(self):
+        return {"T": self.T, "GS": self.GS, "CS": self.CS, "S": self.S}
+
+
+@dataclass
+class FrequencyResponse:
+    """Complex frequency response of one model: ``H`` shape (K,) SISO or (p, m, K)."""
+
+    name: str
+    omega: np.ndarray
+    H: np.ndarray
+    Ts: float
+
+
+@dataclass
+class Bode:
+    """Bode data of one model: ``magnitude`` (absolute) and ``phase`` (degrees, unwrapped along
+    frequency), shape (K,) SISO or (p, m, K)."""
+
+    name: str
+    omega: np.ndarray
+    magnitude: np.ndarray
+    phase: np.ndarray
+    Ts: float
+
+    @property
+    def magnitude_db(self):
+        with np.errstate(divide="ignore"):
+            return 20 * np.log10(self.magnitude)
+
+
+@dataclass
+class PoleZero:
+    """Poles (eigenvalues of the state matrix, hidden modes kept) and zeros of a model."""
+
+    poles: np.ndarray
+    zeros: np.ndarray
+    Ts: float
+
+    @property
+    def is_stable(self):
+        if self.poles.size == 0:
+            return True
+        if self.Ts > 0:
+            return bool(np.all(np.abs(self.poles) < STABILITY_LIMIT))
+        return bool(np.all(self.poles.real < 0))
+
+
+@dataclass
+class ImpulseResponse:
+    """Impulse response ``h`` (shape (n,) SISO or (n, p, m)) at times ``t``."""
+
+    t: np.ndarray
+    h: np.ndarray
+
+
+@dataclass
+class PredictionError:
+    """One-step-ahead prediction (or simulation, without noise model) of the output.
+
+    ``e = y - y_hat``; ``loss`` = mean of ``e**2`` (per output for MIMO); ``fit`` = NRMSE (%).
+    """
+
+    e: np.ndarray
+    y_hat: np.ndarray
+    loss: float | np.ndarray
+    fit: float | np.ndarray
+    kind: str
+
+
+# --------------------------------------------------------------------------------------------
+# argument helpers
+# --------------------------------------------------------------------------------------------
+def _model(name, model, Ts=None, discrete=None, siso=False):
+    """Unwrap an Estimate and validate an LTI model."""
+    if hasattr(model, "model") and hasattr(model, "method"):  # engines.estimate.Estimate
+        model = model.model
+    return check_lti(name, model, Ts=Ts, discrete=discrete, siso=siso)
+
+
+def _loop_args(plant, controller, Ts=None, discrete=True):
+    """Validate a plant/controller pair (``discrete=None``: continuous time accepted as well, both
+    in the same domain)."""
+    plant = _model("plant", plant, Ts=Ts, discrete=discrete)
+    cont = dt_of(plant) == 0
+    controller = _model("controller", controller, Ts=None if (cont or plant.dt is True) else dt_of(plant),
+                        discrete=not cont)
+    p, m = plant.noutputs, plant.ninputs
+    if controller.ninputs != p or controller.noutputs != m:
+        raise DataError(f"controller must be {m}x{p} for a {p}x{m} plant, got {controller.noutputs}x{controller.ninputs}")
+    return _ss(plant), _ss(controller)
+
+
+def _eig(A):
+    A = np.asarray(A, float)
+    return np.linalg.eigvals(A) if A.size else np.zeros(0, complex)
+
+
+def _require_stable(L, what="closed loop"):
+    lam = _eig(L.A)
+    bad = lam[np.abs(lam) >= STABILITY_LIMIT]
+    if bad.size:
+        raise DataError(f"the {what} is unstable: poles {', '.join(f'{z:.4g}' for z in bad)} have |z| >= 1; "
+                        "its responses diverge (pass allow_unstable=True to compute them anyway)")
+
+
+def _sub(L, rows, cols):
+    return control.ss(L.A, np.asarray(L.B)[:, cols], np.asarray(L.C)[rows, :], np.asarray(L.D)[np.ix_(rows, cols)], L.dt)
+
+
+def _name(model, i):
+    if hasattr(model, "model") and hasattr(model, "method"):
+        nm = model.method + (f" ({model.data_name})" if getattr(model, "data_name", "") else "")
+        return nm
+    nm = getattr(model, "name", None)
+    return nm if isinstance(nm, str) and nm else f"model {i + 1}"
+
+
+# --------------------------------------------------------------------------------------------
+# 1. four closed-loop transfers, 2. closed-loop poles
+# --------------------------------------------------------------------------------------------
+def four_transfers(plant, controller, minimal=False, tol=None):
+    """The four closed-loop transfers ``T(G, C)`` of ALGORITHMS §1.1, as state-space models.
+
+    Parameters
+    ----------
+    plant : control.LTI or Estimate
+        Plant model G (p x m), discrete time (or continuous time, e.g. a FREQID fit).
+    controller : control.LTI
+        Controller C (m x p), in the same time domain with the same sampling time.
+    minimal : bool
+        Return minimal realisations (:func:`engines.lti.minreal`); by default every block keeps
+        the full interconnection state (order(G) + order(C)), hidden modes included.
+    tol : float, optional
+        Relative tolerance of the minimal realisation.
+
+    Returns
+    -------
+    dict
+        ``"T"``: r2 -> y, ``G C (1 + C G)^-1``; ``"GS"``: r1 -> y, ``G (1 + C G)^-1``;
+        ``"CS"``: r2 -> u, ``(1 + C G)^-1 C``; ``"S"``: r1 -> u, ``(1 + C G)^-1``.
+
+    Examples
+    --------
+    >>> G = control.tf([0, 0.5], [1, -0.9], 1.0)
+    >>> C = control.tf([0.4], [1], 1.0)
+    >>> tr = four_transfers(G, C)
+    >>> round(float(tr["S"](1.0).real), 6)                  # 1 / (1 + 0.4 * 5)
+    0.333333
+    """
+    plant, controller = _loop_args(plant, controller, discrete=None)
+    L = loop_ss(plant, controller)
+    p, m = plant.noutputs, plant.ninputs
+    y, u = list(range(p)), list(range(p, p + m))
+    r2, r1 = list(range(p)), list(range(p, p + m))
+    out = {"T": _sub(L, y, r2), "GS": _sub(L, y, r1), "CS": _sub(L, u, r2), "S": _sub(L, u, r1)}
+    if minimal:
+        kw = {} if tol is None else {"tol": as_float("tol", tol, 0.0, strict_min=True)}
+        out = {k: minreal(v, **kw)[0] for k, v in out.items()}
+    return out
+
+
+def closed_loop_poles(plant, controller):
+    """Poles of the closed loop: eigenvalues of the interconnection's state matrix.
+
+    Hidden (cancelled) modes are kept, so an unstable pole-zero cancellation between plant and
+    controller shows up as an unstable closed-loop pole (ALGORITHMS §2.9 view 2). For SISO
+    ``G = B/A``, ``C = n_c/d_c`` they are the roots of ``A d_c + B n_c``. Discrete or continuous
+    time (plant and controller in the same domain).
+
+    Returns
+    -------
+    ndarray of complex, sorted by decreasing modulus.
+
+    Examples
+    --------
+    >>> G = control.tf([0, 0.5], [1, -0.9], 1.0)
+    >>> np.round(closed_loop_poles(G, control.tf([0.4], [1], 1.0)).real, 6).tolist()
+    [0.7]
+    """
+    plant, controller = _loop_args(plant, controller, discrete=None)
+    lam = _eig(loop_ss(plant, controller).A)
+    return lam[np.argsort(-np.abs(lam), kind="stable")]
+
+
+# --------------------------------------------------------------------------------------------
+# 3. simulation, 4. correlation test
+# --------------------------------------------------------------------------------------------
+def _data_arg(data, plant):
+    if not isinstance(data, TimeData):
+        raise DataError(f"data must be an engines.data.TimeData, got {type(data).__name__}")
+    if data.r1 is None and data.r2 is None:
+        raise DataError(f"data {data.name!r} has neither r1 nor r2; the loop views need the recorded references")
+    if data.nu != plant.ninputs or data.ny != plant.noutputs:
+        raise DataError(f"data {data.name!r} has {data.nu} input(s) and {data.ny} output(s) but the plant is "
+                        f"{plant.noutputs}x{plant.ninputs}")
+    return data
+
+
+def simulate_loop(plant, controller, data, allow_unstable=False):
+    """Noise-free simulation of the loop driven by the recorded references (CLOSID view 3).
+
+    ``y_hat = G S r``, ``u_hat = S r`` with ``S = (1 + C G)^-1``, ``r = r1 + C r2``, computed by
+    simulating the interconnection with inputs ``r2``, ``r1`` (never forming ``C r2``).
+
+    Parameters
+    ----------
+    plant : control.LTI or Estimate
+        Plant model, discrete time with the data's Ts.
+    controller : control.LTI
+    data : TimeData
+        With r1 and/or r2.
+    allow_unstable : bool
+        Simulate an unstable closed loop anyway (otherwise DataError).
+
+    Returns
+    -------
+    LoopSimulation
+        ``t, y_hat, u_hat`` plus the measured ``y, u``; unpacks as ``y_hat, u_hat``.
+    """
+    if not isinstance(data, TimeData):
+        raise DataError(f"data must be an engines.data.TimeData, got {type(data).__name__}")
+    plant, controller = _loop_args(plant, controller, Ts=data.Ts)
+    _data_arg(data, plant)
+    L = loop_ss(plant, controller)
+    if not allow_unstable:
+        _require_stable(L)
+    N, p, m = data.N, plant.noutputs, plant.ninputs
+    r2 = np.zeros((N, p)) if data.r2 is None else data.r2.reshape(N, p)
+    r1 = np.zeros((N, m)) if data.r1 is None else data.r1.reshape(N, m)
+    Y = lsim(L, np.hstack([r2, r1]))
+    if not np.all(np.isfinite(Y)):
+        raise DataError("the loop simulation diverged to inf/NaN")
+    return LoopSimulation(data.t, Y[:, :p].reshape(data.y.shape), Y[:, p:].reshape(data.u.shape), data.y, data.u)
+
+
+def _split_unstable(a):
+    """a(q^-1) = d_u(q^-1) d_s(q^-1), monic factors with the roots |z| >= 1 in d_u."""
+    at = np.trim_zeros(np.asarray(a, float), "b")
+    lam = np.roots(at) if at.size > 1 else np.zeros(0)
+    unst = np.abs(lam) >= STABILITY_LIMIT
+    du = np.real(np.poly(lam[unst])) if unst.any() else np.ones(1)
+    ds = np.real(np.poly(lam[~unst])) * at[0] if (~unst).any() else at[:1].copy()
+    return du, ds
+
+
+def _xcov(a, b, M):
+    """1/N sum_t a(t + tau) b(t), tau = -M..M (means already removed)."""
+    N = a.shape[0]
+    full = signal.correlate(a, b, mode="full", method="fft" if N > 2000 else "direct")
+    return full[N - 1 - M: N + M] / N
+
+
+def correlation_test(plant, controller, data, maxlag=25, confidence=0.99, reference="auto"):
+    """Correlation between the reference and the simulation errors (CLOSID view 4).
+
+    With ``y_hat, u_hat`` from :func:`simulate_loop`, computes the cross-covariances
+    ``R_yr(tau)``, ``R_ur(tau)`` of ``eps_y = y - y_hat`` and ``eps_u = u - u_hat`` with the
+    reference, ``tau = -M..M``, after mean removal, and the band ``+- z sqrt(P/N)`` with
+    ``P = sum_{k=-M}^{M} R_eps(k) R_r(k)`` (ALGORITHMS §2.9, pitfall 15: the errors are coloured,
+    ``S v``, so the white-noise band would be wrong). For a correct model the errors are ``S0 v``
+    and ``-C S0 v``, uncorrelated with the reference; a wrong model leaves reference information in
+    them.
+
+    Reference signal (``reference="auto"``): ``r = r1 + C r2`` requires filtering ``r2`` through
+    ``C``, which diverges (or, for an integrator, drifts) when ``C`` is unstable (pitfall 7). Write
+    ``C = n_c / (D_u D_s)`` with ``D_u`` the monic polynomial of the controller poles with
+    ``|z| >= 1`` and ``D_s`` the stable rest. The test then uses
+
+        ``r_f = D_u(q^-1) r = D_u r1 + (n_c / D_s) r2``,
+
+    exact (no approximation, no unstable filter: an FIR filter on r1 and a stable filter on r2).
+    For a stable controller ``D_u = 1`` and ``r_f = r``; for an integrating controller ``D_u`` is
+    the difference ``1 - q^-1``. Since ``D_u`` depends on the controller only, an error that is
+    independent of ``r`` is independent of ``r_f``: the test keeps its meaning. The used choice is
+    reported in ``CorrelationTest.reference``. ``reference="r"`` forces ``r1 + C r2`` (filtered
+    through ``C`` as it is), ``"u_hat"`` uses the model's noise-free input ``S r`` instead.
+
+    Parameters
+    ----------
+    plant : control.LTI or Estimate
+        SISO discrete-time plant model.
+    controller : control.LTI
+        SISO discrete-time controller.
+    data : TimeData
+        Measured u, y with r1 and/or r2.
+    maxlag : int
+        M, the largest lag (1 .. N/2).
+    confidence : float
+        Two-sided confidence level of the band, in (0, 1).
+    reference : {"auto", "r", "u_hat"}
+
+    Returns
+    -------
+    CorrelationTest
+    """
+    if not isinstance(data, TimeData):
+        raise DataError(f"data must be an engines.data.TimeData, got {type(data).__name__}")
+    plant, controller = _loop_args(plant, controller, Ts=data.Ts)
+    if not (plant.ninputs == plant.noutputs == 1):
+        raise DataError(f"correlation_test handles SISO loops (as CLOSID's view), got a {plant.noutputs}x{plant.ninputs} plant")
+    _data_arg(data, plant)
+    N = data.N
+    M = as_int("maxlag", maxlag, 1, max(1, N // 2))
+    conf = as_float("confidence", confidence, 0.0, 1.0)
+    if not 0 < conf < 1:
+        raise DataError(f"confidence must lie strictly between 0 and 1, got {conf}")
+    reference = as_choice("reference", reference, ("auto", "r", "u_hat"))
+    sim = simulate_loop(plant, controller, data)
+    ey = data.y - sim.y_hat
+    eu = data.u - sim.u_hat
+    r1 = np.zeros(N) if data.r1 is None else data.r1
+    used = "r"
+    if reference == "u_hat":
+        rr, used = sim.u_hat.copy(), "u_hat"
+    elif data.r2 is None or not np.any(data.r2):
+        rr = r1.copy()
+    else:
+        nc, dc = q_coeffs(controller)
+        du, ds = _split_unstable(dc)
+        if reference == "r" or du.size == 1:
+            rr = r1 + signal.lfilter(nc, dc, data.r2)
+        else:
+            # r_f = D_u r1 + (n_c / D_s) r2: FIR on r1, stable filter on r2
+            rr = signal.lfilter(du, [1.0], r1) + signal.lfilter(nc, ds, data.r2)
+            used = "Du r"
+    if not np.all(np.isfinite(rr)):
+        raise DataError("the reference r1 + C r2 overflowed (unstable controller); use reference='auto'")
+    rr = rr - rr.mean()
+    ey = ey - ey.mean()
+    eu = eu - eu.mean()
+    lags = np.arange(-M, M + 1)
+    Ryr = _xcov(ey, rr, M)
+    Rur = _xcov(eu, rr, M)
+    Rrr = _xcov(rr, rr, M)
+    Ryy = _xcov(ey, ey, M)
+    Ruu = _xcov(eu, eu, M)
+    z = float(stats.norm.ppf(0.5 + conf / 2))
+    Py = max(float(np.sum(Ryy * Rrr)), 0.0)
+    Pu = max(float(np.sum(Ruu * Rrr)), 0.0)
+    by, bu = z * np.sqrt(Py / N), z * np.sqrt(Pu / N)
+
+    def _rho(R, Ree):
+        d = np.sqrt(Ree[M] * Rrr[M])
+        return R / d if d > 0 else np.zeros_like(R)
+
+    return CorrelationTest(lags, Ryr, Rur, by, bu, _rho(Ryr, Ryy), _rho(Rur, Ruu), conf, used, N, rr)
+
+
+# --------------------------------------------------------------------------------------------
+# 5. step responses
+# --------------------------------------------------------------------------------------------
+def step_responses(plant, controller, n=100, allow_unstable=False):
+    """Step responses of the four closed-loop transfers over ``n`` samples (CLOSID view 5).
+
+    Computed by simulating the interconnection with a unit step on r2 (for T, CS) or r1 (for GS, S)
+    from zero state.
+
+    Returns
+    -------
+    StepResponses
+        ``t`` (seconds) and ``T, GS, CS, S``: shape (n,) SISO, else (n, outputs, inputs).
+
+    Examples
+    --------
+    >>> G = control.tf([0, 0.5], [1, -0.9], 1.0)
+    >>> s = step_responses(G, control.tf([0.4], [1], 1.0), 3)
+    >>> np.round(s.T, 3).tolist()
+    [0.0, 0.2, 0.34]
+    """
+    plant, controller = _loop_args(plant, controller)
+    n = as_int("n", n, 1, MAX_SAMPLES)
+    L = loop_ss(plant, controller)
+    if not allow_unstable:
+        _require_stable(L)
+    p, m = plant.noutputs, plant.ninputs
+    nin = p + m
+    Y = np.empty((n, p + m, nin))
+    for j in range(nin):  # one simulation per input channel
+        U = np.zeros((n, nin))
+        U[:, j] = 1.0
+        Y[:, :, j] = lsim(L, U)
+    if not np.all(np.isfinite(Y)):
+        raise DataError("the step responses diverged to inf/NaN (unstable closed loop); reduce n")
+    blocks = {"T": Y[:, :p, :p], "GS": Y[:, :p, p:], "CS": Y[:, p:, :p], "S": Y[:, p:, p:]}
+    if p == 1 and m == 1:
+        blocks = {k: v[:, 0, 0] for k, v in blocks.items()}
+    return StepResponses(np.arange(n) * dt_of(plant), **blocks)
+
+
+# --------------------------------------------------------------------------------------------
+# 6. frequency responses, 7. poles and zeros
+# --------------------------------------------------------------------------------------------
+def _model_list(models):
+    single = not isinstance(models, (list, tuple))
+    lst = [models] if single else list(models)
+    if not lst:
+        raise DataError("models must contain at least one model")
+    out = []
+    for i, mdl in enumerate(lst):
+        nm = _name(mdl, i)
+        if hasattr(mdl, "model") and hasattr(mdl, "method"):
+            mdl = mdl.model
+        if isinstance(mdl, control.FrequencyResponseData):
+            out.append((nm, mdl))
+        else:
+            out.append((nm, _model(f"models[{i}]", mdl)))
+    return out, single
+
+
+def default_omega(models, n=N_OMEGA):
+    """Default frequency grid (rad/s): ``n`` log-spaced points over 3 decades up to the Nyquist
+    frequency of the discrete-time models (the smallest one); for continuous-time models from a
+    decade below the slowest to a decade above the fastest pole/zero."""
+    lst, _ = _model_list(models)
+    n = as_int("n", n, 2, 100_000)
+    nyq = [np.pi / dt_of(m) for _, m in lst if not isinstance(m, control.FrequencyResponseData) and is_discrete(m)]
+    hi = min(nyq) if nyq else None
+    lo = hi * 10 ** (-DECADES) if hi else None
+    cont = [m for _, m in lst if not isinstance(m, control.FrequencyResponseData) and not is_discrete(m)]
+    if cont:
+        mags = []
+        for m in cont:
+            pz = poles_zeros(m)
+            mags.extend(np.abs(np.concatenate([pz.poles, pz.zeros])).tolist())
+        mags = [x for x in mags if x > 1e-12 and np.isfinite(x)]
+        clo, chi = (min(mags) / 10, max(mags) * 10) if mags else (1e-2, 1e2)
+        if hi is None:
+            lo, hi = clo, chi
+        else:
+            lo = min(lo, clo)
+    if hi is None:  # only FRD models: their own grids are used
+        frd = [m for _, m in lst if isinstance(m, control.FrequencyResponseData)]
+        lo, hi = min(float(m.omega.min()) for m in frd), max(float(m.omega.max()) for m in frd)
+    return np.logspace(np.log10(lo), np.log10(hi), n)
+
+
+def _omega_arg(omega, lst):
+    if omega is None:
+        return default_omega([m for _, m in lst])
+    w = as_real_array("omega", np.atleast_1d(omega), ndim=1, min_len=1)
+    if np.any(w < 0):
+        raise DataError("omega must contain non-negative frequencies (rad/s)")
+    return w
+
+
+def frequency_response(models, omega=None):
+    """Complex frequency responses of one model or a list of models.
+
+    Parameters
+    ----------
+    models : LTI, Estimate, control.FrequencyResponseData, or a list of them
+        FRD models are returned on their own frequency grid.
+    omega : array_like, optional
+        Frequencies in rad/s (default :func:`default_omega`). Discrete-time models are evaluated at
+        ``exp(i omega Ts)``.
+
+    Returns
+    -------
+    FrequencyResponse or list of FrequencyResponse (as given)
+    """
+    lst, single = _model_list(models)
+    w = _omega_arg(omega, lst)
+    out = []
+    for nm, mdl in lst:
+        if isinstance(mdl, control.FrequencyResponseData):
+            wm, H = np.asarray(mdl.omega, float), np.asarray(mdl.frdata, complex)
+        else:
+            wm, H = w, freqresp(mdl, w)
+        if H.shape[0] == 1 and H.shape[1] == 1:
+            H = H[0, 0]
+        out.append(FrequencyResponse(nm, wm.copy(), H, dt_of(mdl) if not isinstance(mdl, control.FrequencyResponseData)
+                                     else (float(mdl.dt) if mdl.dt not in (None, True) else 0.0)))
+    return out[0] if single else out
+
+
+def bode(models, omega=None):
+    """Bode data (magnitude, phase in degrees) of one model or a list of models (CLOSID view 6).
+
+    Phases are unwrapped along frequency (continuity from the lowest frequency).
+
+    Returns
+    -------
+    Bode or list of Bode (as given)
+
+    Examples
+    --------
+    >>> G = control.tf([0, 1.0], [1, -0.5], 1.0)          # q^-1 / (1 - 0.5 q^-1) = 1 / (z - 0.5)
+    >>> b = bode(G, [np.pi / 2])                           # z = i: 1 / (i - 0.5)
+    >>> round(float(b.magnitude[0]), 6), round(float(b.phase[0]), 4)
+    (0.894427, -116.5651)
+    """
+    fr = frequency_response(models, omega)
+    lst = [fr] if isinstance(fr, FrequencyResponse) else fr
+    out = [Bode(f.name, f.omega, np.abs(f.H), np.degrees(np.unwrap(np.angle(f.H), axis=-1)), f.Ts) for f in lst]
+    return out[0] if isinstance(fr, FrequencyResponse) else out
+
+
+def poles_zeros(model):
+    """Poles and (invariant) zeros of a model (CLOSID view 7).
+
+    Poles are eigenvalues of the state matrix (hidden modes kept); zeros are the finite generalized
+    eigenvalues of the Rosenbrock pencil for square systems (for a SISO transfer function: the
+    roots of the numerator), and python-control's ``zeros`` otherwise.
+
+    Examples
+    --------
+    >>> G = control.tf([1.0, -0.5], [1.0, -0.2, -0.15], 1.0)    # (z - 0.5)/((z - 0.5)(z + 0.3))
+    >>> pz = poles_zeros(G)
+    >>> sorted(np.round(pz.poles.real, 6).tolist()), np.round(pz.zeros.real, 6).tolist()
+    ([-0.3, 0.5], [0.5])
+    """
+    model = _model("model", model)
+    S = _ss(model)
+    A, B, C, D = (np.asarray(x, float) for x in (S.A, S.B, S.C, S.D))
+    n = A.shape[0]
+    pol = np.linalg.eigvals(A) if n else np.zeros(0, complex)
+    if isinstance(model, control.TransferFunction) and model.ninputs == 1 and model.noutputs == 1:
+        num = np.trim_zeros(np.atleast_1d(np.asarray(model.num[0][0], float)), "f")
+        zer = np.roots(num) if num.size > 1 else np.zeros(0, complex)
+    elif B.shape[1] == C.shape[0]:
+        if n == 0:
+            zer = np.zeros(0, complex)
+        else:
+            k = B.shape[1]
+            Mp = np.block([[A, B], [C, D]])
+            Np = np.block([[np.eye(n), np.zeros((n, k))], [np.zeros((k, n)), np.zeros((k, k))]])
+            ev = linalg.eigvals(Mp, Np)
+            zer = ev[np.isfinite(ev) & (np.abs(ev) < 1e10)]
+    else:
+        zer = np.asarray(control.zeros(S), complex)
+    return PoleZero(np.asarray(pol, complex), np.asarray(zer, complex), dt_of(model))
+
+
+# --------------------------------------------------------------------------------------------
+# generic views for FREQID / ORTTOOL
+# --------------------------------------------------------------------------------------------
+def impulse_response(model, n=100, Ts=None):
+    """Impulse response over ``n`` samples (discrete time: Markov parameters ``h(0..n-1)``).
+
+    For a continuous-time model give ``Ts``: the impulse response is then sampled at ``k Ts``.
+
+    Examples
+    --------
+    >>> G = control.tf([0, 1.0], [1, -0.5], 1.0)
+    >>> impulse_response(G, 4).h.tolist()
+    [0.0, 1.0, 0.5, 0.25]
+    """
+    model = _model("model", model)
+    n = as_int("n", n, 1, MAX_SAMPLES)
+    p, m = model.noutputs, model.ninputs
+    if is_discrete(model):
+        h = np.empty((n, p, m))
+        for j in range(m):
+            U = np.zeros((n, m))
+            U[0, j] = 1.0
+            h[:, :, j] = lsim(model, U)
+        t = np.arange(n) * dt_of(model)
+    else:
+        if Ts is None:
+            raise DataError("model is continuous-time: give Ts (the sampling of the impulse response)")
+        Ts = as_float("Ts", Ts, 0.0, strict_min=True)
+        t = np.arange(n) * Ts
+        res = control.impulse_response(as_ss(model), T=t)
+        h = np.asarray(res.outputs, float).reshape(p, m, -1) if m > 1 or p > 1 else np.asarray(res.outputs, float).reshape(1, 1, -1)
+        h = np.moveaxis(h, -1, 0)
+    if not np.all(np.isfinite(h)):
+        raise DataError("the impulse response overflowed (unstable model); reduce n")
+    return ImpulseResponse(t, h[:, 0, 0] if p == m == 1 else h)
+
+
+def prediction_error(model, data, noise_model=None):
+    """Prediction errors of a model on a data set.
+
+    Without ``noise_model``: simulation, ``y_hat = G u`` (output-error view). With a noise model
+    ``H`` (SISO, biproper, minimum phase): the one-step-ahead predictor
+    ``y_hat = H^-1 G u + (1 - H^-1) y``, so ``e = H^-1 (y - G u)``. The two filters ``H^-1`` and
+    ``H^-1 G`` are formed as transfer functions with common factors cancelled (so an ARX model
+    ``G = B/A``, ``H = 1/A`` gives ``e = A y - B u`` even for an unstable ``A``); both must be stable.
+
+    Parameters
+    ----------
+    model : control.LTI or Estimate
+        Discrete-time model G with the data's Ts.
+    data : TimeData
+    noise_model : control.LTI, optional
+
+    Returns
+    -------
+    PredictionError
+    """
+    from .estimate import nrmse_fit
+
+    if not isinstance(data, TimeData):
+        raise DataError(f"data must be an engines.data.TimeData, got {type(data).__name__}")
+    G = _model("model", model, Ts=data.Ts, discrete=True)
+    if G.ninputs != data.nu or G.noutputs != data.ny:
+        raise DataError(f"model is {G.noutputs}x{G.ninputs} but data {data.name!r} has {data.ny} output(s) and "
+                        f"{data.nu} input(s)")
+    N = data.N
+    if noise_model is None:
+        lam = _eig(as_ss(G).A)
+        if lam.size and np.max(np.abs(lam)) >= STABILITY_LIMIT:
+            raise DataError("model is unstable: its simulation diverges; give a noise_model (predictor) or use "
+                            "simulate_loop with the controller")
+        yhat = lsim(G, data.u.reshape(N, -1)).reshape(data.y.shape)
+        kind = "simulation"
+    else:
+        if G.ninputs != 1 or G.noutputs != 1:
+            raise DataError("prediction with a noise model handles SISO models")
+        H = _model("noise_model", noise_model, Ts=data.Ts, discrete=True, siso=True)
+        b, a = q_coeffs(H)
+        if b[0] == 0:
+            raise DataError("noise_model must be biproper (nonzero direct term, ideally monic) to be inverted")
+        tol = 1e-7
+        Hinv = control.tf(a, b, dt_of(H) or True)
+        Wu = control.minreal(control.tf(*q_coeffs(G), dt_of(G)) * Hinv, tol=tol, verbose=False)
+        Hinv = control.minreal(Hinv, tol=tol, verbose=False)
+        for nm, W in (("H^-1 (noise_model inverse)", Hinv), ("H^-1 G", Wu)):
+            lam = np.roots(np.trim_zeros(np.asarray(W.den[0][0], float), "f"))
+            if lam.size and np.max(np.abs(lam)) >= STABILITY_LIMIT:
+                raise DataError(f"the predictor filter {nm} is unstable (poles {np.round(lam, 4).tolist()}); "
+                                "the noise model must be minimum phase and contain the unstable plant poles")
+        yv, uv = data.y.reshape(-1), data.u.reshape(-1)
+        e = (lsim(Hinv, yv) - lsim(Wu, uv))[:, 0]
+        yhat = (yv - e).reshape(data.y.shape)
+        kind = "one-step prediction"
+    e = data.y - yhat
+    E = e.reshape(N, -1)
+    Y = data.y.reshape(N, -1)
+    loss = np.mean(E**2, axis=0)
+    fit = np.array([nrmse_fit(Y[:, i], yhat.reshape(N, -1)[:, i]) for i in range(Y.shape[1])])
+    if Y.shape[1] == 1:
+        loss, fit = float(loss[0]), float(fit[0])
+    return PredictionError(e, yhat, loss, fit, kind)
