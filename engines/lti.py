@@ -42,7 +42,9 @@ def tf_q(b, a, Ts=1.0):
     Returns
     -------
     control.TransferFunction
-        With numerator and denominator padded to equal length (descending powers of z).
+        ``b`` and ``a`` are padded to equal length before they are read as descending powers of
+        z, which makes the two readings agree (python-control then strips leading zeros of the
+        numerator; :func:`q_coeffs` pads them back).
 
     Examples
     --------

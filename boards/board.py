@@ -1,0 +1,145 @@
+"""Board: an ordered collection of items of one kind, with a selection."""
+from __future__ import annotations
+
+from engines.data import DataError
+
+from .items import KINDS, Item
+
+__all__ = ["Board"]
+
+
+class Board:
+    """Ordered items of one kind (data, frequency, controller or model) and their selection.
+
+    Parameters
+    ----------
+    kind : {"data", "frequency", "controller", "model"}
+    on_change : callable, optional
+        Called as ``on_change(board, message)`` after every change (the session uses it to log,
+        bump its version and autosave).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from engines.data import TimeData
+    >>> from boards.items import DataItem
+    >>> b = Board("data")
+    >>> it = b.add(DataItem(TimeData(np.ones(5), np.zeros(5), name="d")))
+    >>> b.copy(it.id).name
+    'd (copy)'
+    """
+
+    def __init__(self, kind, on_change=None):
+        if kind not in KINDS:
+            raise DataError(f"kind must be one of {', '.join(map(repr, KINDS))}, got {kind!r}")
+        self.kind = kind
+        self.items = []
+        self.selected = []
+        self.on_change = on_change
+
+    # -- lookup ------------------------------------------------------------------------------
+    def __len__(self):
+        return len(self.items)
+
+    def __iter__(self):
+        return iter(self.items)
+
+    def __contains__(self, item_id):
+        return any(it.id == item_id for it in self.items)
+
+    def get(self, item_id):
+        """The item with this id (DataError if it is not on this board)."""
+        for it in self.items:
+            if it.id == item_id:
+                return it
+        raise DataError(f"no item with id {item_id!r} on the {self.kind} board")
+
+    def index(self, item_id):
+        for i, it in enumerate(self.items):
+            if it.id == item_id:
+                return i
+        raise DataError(f"no item with id {item_id!r} on the {self.kind} board")
+
+    def by_name(self, name):
+        """The first item with this name (DataError if none)."""
+        for it in self.items:
+            if it.name == name:
+                return it
+        raise DataError(f"no item named {name!r} on the {self.kind} board")
+
+    # -- changes -----------------------------------------------------------------------------
+    def _changed(self, message):
+        if self.on_change is not None:
+            self.on_change(self, message)
+
+    def add(self, item, index=None):
+        """Append ``item`` (or insert it at ``index``); returns it."""
+        if not isinstance(item, Item):
+            raise DataError(f"item must be a boards Item, got {type(item).__name__}")
+        if item.kind != self.kind:
+            raise DataError(f"a {item.kind} item cannot go on the {self.kind} board")
+        if item.id in self:
+            raise DataError(f"an item with id {item.id!r} is already on the {self.kind} board")
+        if index is None:
+            self.items.append(item)
+        else:
+            self.items.insert(max(0, min(int(index), len(self.items))), item)
+        self._changed(f"add {self.kind} '{item.name}' ({item.id})")
+        return item
+
+    def select(self, item_id, add=False):
+        """Select one item; with ``add=True`` toggle it in or out of a multi-selection."""
+        self.get(item_id)
+        if add:
+            if item_id in self.selected:
+                self.selected.remove(item_id)
+            else:
+                self.selected.append(item_id)
+        else:
+            self.selected = [item_id]
+        self._changed(None)
+
+    def clear_selection(self):
+        if self.selected:
+            self.selected = []
+            self._changed(None)
+
+    def copy(self, item_id):
+        """Copy an item (new id, name "… (copy)"), placed right after the original."""
+        src = self.get(item_id)
+        new = src.copy()
+        self.items.insert(self.index(item_id) + 1, new)
+        self._changed(f"copy {self.kind} '{src.name}' ({src.id}) -> '{new.name}' ({new.id})")
+        return new
+
+    def rename(self, item_id, name):
+        it = self.get(item_id)
+        if not isinstance(name, str) or not name.strip():
+            raise DataError(f"name must be a non-empty string, got {name!r}")
+        if len(name) > 200:
+            raise DataError(f"name has {len(name)} characters; at most 200 are accepted")
+        old = it.name
+        it.name = name
+        self._changed(f"rename {self.kind} '{old}' ({item_id}) -> '{name}'")
+
+    def delete(self, item_id):
+        it = self.get(item_id)
+        self.items.remove(it)
+        if item_id in self.selected:
+            self.selected.remove(item_id)
+        self._changed(f"delete {self.kind} '{it.name}' ({item_id})")
+        return it
+
+    def move(self, item_id, index):
+        """Move an item to position ``index``."""
+        it = self.get(item_id)
+        self.items.remove(it)
+        self.items.insert(max(0, min(int(index), len(self.items))), it)
+        self._changed(f"move {self.kind} '{it.name}' to position {index}")
+
+    def info(self, item_id):
+        """Markdown description of an item (see :meth:`boards.items.Item.info`)."""
+        return self.get(item_id).info()
+
+    def __repr__(self):
+        return f"Board({self.kind!r}, {len(self.items)} items)"

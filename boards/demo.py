@@ -1,0 +1,129 @@
+"""The demo session shipped in ``assets/demo.idb`` (rebuilt by ``assets/make_demo.py``).
+
+Contents (all deterministic: fixed seeds, fixed ids, fixed timestamps):
+
+* **maglev experiment** — the simulated magnetic-suspension closed-loop experiment of [HVB]:
+  ``engines.scenarios.maglev_experiment`` when it exists, otherwise a placeholder built from
+  ALGORITHMS §5.8–5.11: plant ``gamma (q^-1 + q^-2) / (1 - beta q^-1 + q^-2)`` with
+  ``(beta, gamma) = (2.0203, 0.9217)``, controller ``C = S/R`` with ``R = 1 - 0.11 q^-1``,
+  ``S = 0.1344 - 0.091 q^-1``, reference ``r1 = (T/R) r`` with ``T = 0.0499`` and a square wave
+  ``r`` of amplitude 1.5 and period 200 samples, ``Ts = 5 ms``, ``N = 1000``, small coloured noise;
+* **maglev C0** — that controller;
+* **PI loop** — a stable 2nd-order plant under PI control, excited by a random binary r1 and a
+  slower random binary set-point r2, ``N = 2000``; **PI controller**;
+* **flexible FRF** — a lightly damped 4th-order flexible system (two modes) measured in
+  frequency: 300 log-spaced points with 3 % complex noise (continuous time).
+"""
+from __future__ import annotations
+
+import random
+
+import numpy as np
+from scipy import signal
+
+from engines.data import FreqData, TimeData
+from engines.lti import loop_ss, lsim, tf_q
+
+from .items import ControllerItem, DataItem, FrequencyItem
+from .session import Session
+
+__all__ = ["build_demo", "maglev_placeholder", "pi_loop", "flexible_frf", "MAGLEV"]
+
+#: true maglev parameters and the initial controller of [HVB] §6.1 (ALGORITHMS §5.9)
+MAGLEV = {"beta": 2.0203, "gamma": 0.9217, "R": [1.0, -0.11], "S": [0.1344, -0.091], "T": [0.0499],
+          "Ts": 0.005, "N": 1000, "period": 200, "amplitude": 1.5}
+CREATED = "2026-12-01T00:00:00+00:00"
+
+
+def _rst(R, S, T, Ts):
+    try:
+        from engines.robust import RST
+    except ImportError:
+        return None
+    try:
+        return RST(np.asarray(R, float), np.asarray(S, float), np.asarray(T, float))
+    except Exception:
+        return None
+
+
+def maglev_placeholder(seed=1, noise_std=0.02):
+    """Simulated maglev closed-loop experiment (placeholder for engines.scenarios)."""
+    p = MAGLEV
+    Ts, N = p["Ts"], p["N"]
+    rng = np.random.default_rng(seed)
+    b, g = p["beta"], p["gamma"]
+    plant = tf_q([0.0, g, g], [1.0, -b, 1.0], Ts)
+    C = tf_q(p["S"], p["R"], Ts)
+    k = np.arange(N)
+    r = p["amplitude"] * np.where((k % p["period"]) < p["period"] // 2, 1.0, -1.0)
+    r1 = signal.lfilter(p["T"], p["R"], r)  # Holmberg's reference enters as r1 = (T/R) r
+    v = signal.lfilter([1.0], [1.0, -0.7], noise_std * rng.standard_normal(N))
+    loop = loop_ss(plant, C, with_noise=True)
+    Y = lsim(loop, np.column_stack([np.zeros(N), r1, v]))
+    return TimeData(Y[:, 1], Y[:, 0], r1=r1, Ts=Ts, name="maglev experiment"), plant, C
+
+
+def pi_loop(seed=2, N=2000, Ts=0.01):
+    """Stable 2nd-order plant under PI control with random-binary r1 and r2 excitation."""
+    rng = np.random.default_rng(seed)
+    plant = tf_q([0.0, 0.1, 0.05], [1.0, -1.3, 0.45], Ts)
+    C = tf_q([0.8, -0.6], [1.0, -1.0], Ts)  # PI: (0.8 - 0.6 q^-1) / (1 - q^-1)
+    r1 = 0.5 * np.sign(rng.standard_normal(N))
+    r2 = np.repeat(np.sign(rng.standard_normal(N // 20 + 1)), 20)[:N]  # slower set-point changes
+    v = signal.lfilter([1.0], [1.0, -0.8], 0.02 * rng.standard_normal(N))
+    Y = lsim(loop_ss(plant, C, with_noise=True), np.column_stack([r2, r1, v]))
+    return TimeData(Y[:, 1], Y[:, 0], r1=r1, r2=r2, Ts=Ts, name="PI loop"), plant, C
+
+
+def flexible_frf(seed=3, K=300, noise=0.03):
+    """Noisy measured FRF of a lightly damped two-mode (4th-order) flexible system."""
+    rng = np.random.default_rng(seed)
+    w = np.logspace(np.log10(2 * np.pi * 0.5), np.log10(2 * np.pi * 100), K)
+    s = 1j * w
+    w1, z1, w2, z2 = 2 * np.pi * 5, 0.02, 2 * np.pi * 23, 0.015
+    G = w1 ** 2 / (s ** 2 + 2 * z1 * w1 * s + w1 ** 2) - 0.5 * w2 ** 2 / (s ** 2 + 2 * z2 * w2 * s + w2 ** 2)
+    e = (rng.standard_normal(K) + 1j * rng.standard_normal(K)) / np.sqrt(2)
+    return FreqData(w, G * (1 + noise * e), name="flexible FRF")
+
+
+def build_demo():
+    """Build the demo session (deterministic)."""
+    ids = random.Random(20261201)
+    nid = lambda: f"{ids.getrandbits(48):012x}"  # noqa: E731
+    common = dict(created=CREATED)
+    s = Session()
+    try:
+        from engines.scenarios import maglev_experiment
+    except ImportError:
+        maglev_experiment = None
+    if maglev_experiment is not None:
+        mdata, info = maglev_experiment(seed=1)
+        mdata = mdata.replace(name="maglev experiment")
+        morigin = "simulated by engines.scenarios.maglev_experiment(seed=1)"
+    else:
+        mdata, _, _ = maglev_placeholder()
+        morigin = "simulated maglev closed-loop experiment (placeholder of ALGORITHMS §5.8–5.11, seed 1)"
+    p = MAGLEV
+    rst = _rst(p["R"], p["S"], p["T"], p["Ts"])
+    mc = rst if rst is not None else tf_q(p["S"], p["R"], p["Ts"])
+    pdata, _, pC = pi_loop()
+    fdata = flexible_frf()
+    with s.transaction("build demo"):
+        s.add(DataItem(mdata, id=nid(), color="#1f77b4", origin=morigin, **common,
+                       description="Magnetic suspension under the initial PD-like RST controller; square-wave "
+                                   "reference ±1.5 (1e-4 m), Ts = 5 ms, 5 s."))
+        s.add(DataItem(pdata, id=nid(), color="#17becf", **common,
+                       origin="simulated: plant (0.1 q^-1 + 0.05 q^-2)/(1 - 1.3 q^-1 + 0.45 q^-2), PI controller, seed 2",
+                       description="Stable 2nd-order plant under PI control; random binary r1 and r2."))
+        s.add(FrequencyItem(fdata, id=nid(), color="#2ca02c", **common,
+                            origin="simulated: two lightly damped modes (5 Hz, 23 Hz), 3 % noise, seed 3",
+                            description="Measured frequency response of a flexible servo system (4th order)."))
+        s.add(ControllerItem(mc, Ts=p["Ts"], name="maglev C0", id=nid(), color="#d62728", **common,
+                             origin="initial controller of Holmberg et al. §6.1",
+                             description="R = 1 - 0.11 q^-1, S = 0.1344 - 0.091 q^-1, T = 0.0499"))
+        s.add(ControllerItem(pC, name="PI controller", id=nid(), color="#e377c2", **common,
+                             origin="PI controller of the PI loop", description="C = (0.8 - 0.6 q^-1)/(1 - q^-1)"))
+    s.log = [f"{CREATED}  demo session built by assets/make_demo.py",
+             f"{CREATED}  working data: maglev experiment; current controller: maglev C0"]
+    s.version = 0
+    return s

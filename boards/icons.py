@@ -1,0 +1,107 @@
+"""Item icons: small RGB images drawn with numpy and PIL (no matplotlib).
+
+The toolboxes drew each object on their boards as a tiny Bode amplitude plot; we do the same:
+the amplitude of element (1,1) on a logarithmic frequency axis for models, controllers and
+frequency data, and the (first) output signal for time data. The curve is drawn in the item's
+colour on a light background with a thin frame.
+"""
+from __future__ import annotations
+
+import io
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+__all__ = ["ICON_W", "ICON_H", "draw_curve", "draw_envelope", "to_png", "hex_to_rgb"]
+
+ICON_W, ICON_H = 128, 96
+BACKGROUND = (248, 248, 244)
+FRAME = (200, 200, 196)
+GRID = (232, 232, 226)
+MARGIN = 6
+
+
+def hex_to_rgb(color):
+    color = color.lstrip("#")
+    return tuple(int(color[i:i + 2], 16) for i in (0, 2, 4))
+
+
+def _canvas(with_grid_x=None):
+    img = Image.new("RGB", (ICON_W, ICON_H), BACKGROUND)
+    draw = ImageDraw.Draw(img)
+    if with_grid_x is not None:
+        for x in with_grid_x:
+            draw.line([(x, MARGIN), (x, ICON_H - 1 - MARGIN)], fill=GRID, width=1)
+    draw.rectangle([0, 0, ICON_W - 1, ICON_H - 1], outline=FRAME, width=1)
+    return img, draw
+
+
+def _scale(v, lo, hi, a, b):
+    """Map v in [lo, hi] linearly onto [a, b] (b may be < a: screen y grows downwards)."""
+    if hi - lo <= 0:
+        return np.full_like(v, (a + b) / 2.0, dtype=float)
+    return a + (v - lo) * (b - a) / (hi - lo)
+
+
+def _y_limits(v):
+    lo, hi = float(np.min(v)), float(np.max(v))
+    span = hi - lo
+    if span < 1e-12 * max(1.0, abs(hi)):
+        span = max(1.0, abs(hi) * 0.1)
+        return lo - span / 2, hi + span / 2
+    return lo - 0.08 * span, hi + 0.08 * span
+
+
+def draw_curve(omega, mag, color):
+    """Bode amplitude icon: ``mag`` (linear) against ``omega`` (log axis). Returns uint8 (H, W, 3)."""
+    omega = np.asarray(omega, float).ravel()
+    mag = np.abs(np.asarray(mag)).ravel()
+    ok = np.isfinite(omega) & (omega > 0) & np.isfinite(mag) & (mag > 0)
+    lw, ldb = np.log10(omega[ok]), 20 * np.log10(mag[ok])
+    if lw.size:
+        decades = np.arange(np.ceil(lw.min()), np.floor(lw.max()) + 1)
+        gx = _scale(decades, lw.min(), lw.max(), MARGIN, ICON_W - 1 - MARGIN) if lw.size > 1 else []
+    else:
+        gx = []
+    img, draw = _canvas(gx)
+    if lw.size >= 2:
+        x = _scale(lw, lw.min(), lw.max(), MARGIN, ICON_W - 1 - MARGIN)
+        lo, hi = _y_limits(ldb)
+        y = _scale(ldb, lo, hi, ICON_H - 1 - MARGIN, MARGIN)
+        draw.line(list(zip(x.tolist(), y.tolist())), fill=hex_to_rgb(color), width=2, joint="curve")
+    return np.asarray(img, dtype=np.uint8)
+
+
+def draw_envelope(signal, color):
+    """Time-signal icon: ``signal`` against the sample index, min/max per pixel column."""
+    s = np.asarray(signal, float).ravel()
+    s = s[np.isfinite(s)]
+    img, draw = _canvas()
+    if s.size >= 2:
+        width = ICON_W - 2 * MARGIN
+        lo, hi = _y_limits(s)
+        rgb = hex_to_rgb(color)
+        if s.size > width:
+            # one column per pixel: the min..max envelope keeps noise and steps visible
+            starts = np.linspace(0, s.size, width + 1).astype(int)[:-1]
+            mn = np.minimum.reduceat(s, starts)
+            mx = np.maximum.reduceat(s, starts)
+            x = MARGIN + np.arange(width, dtype=float)
+            y0 = _scale(mn, lo, hi, ICON_H - 1 - MARGIN, MARGIN)
+            y1 = _scale(mx, lo, hi, ICON_H - 1 - MARGIN, MARGIN)
+            for xi, a, b in zip(x.tolist(), y0.tolist(), y1.tolist()):  # one line per pixel column
+                draw.line([(xi, a), (xi, b)], fill=rgb, width=1)
+            mid = (y0 + y1) / 2
+            draw.line(list(zip(x.tolist(), mid.tolist())), fill=rgb, width=1)
+        else:
+            x = _scale(np.arange(s.size, dtype=float), 0, s.size - 1, MARGIN, ICON_W - 1 - MARGIN)
+            y = _scale(s, lo, hi, ICON_H - 1 - MARGIN, MARGIN)
+            draw.line(list(zip(x.tolist(), y.tolist())), fill=rgb, width=2)
+    return np.asarray(img, dtype=np.uint8)
+
+
+def to_png(rgb):
+    """PNG bytes of a uint8 (H, W, 3) image."""
+    buf = io.BytesIO()
+    Image.fromarray(np.asarray(rgb, dtype=np.uint8), "RGB").save(buf, format="PNG", optimize=False)
+    return buf.getvalue()

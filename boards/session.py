@@ -1,0 +1,932 @@
+"""Session: the four boards, the slots, the action log, session files and autosave.
+
+Every tool action is a method of :class:`Session`: it checks its arguments, calls one engine,
+and puts the result on the right board — or raises :class:`engines.data.DataError` and leaves the
+session exactly as it was (every action runs in a transaction that restores the boards, slots,
+selection and log on any error).
+
+Session files (``.idb``) are zip archives holding ``session.json`` (format name and version,
+items' metadata, board order, selection, slots, log) and ``arrays.npz`` (every array, loaded with
+``allow_pickle=False``). Nothing is pickled. Estimates keep model, method, settings, parameters,
+covariance, loss, fit, data name and the storable part of ``details`` (arrays, numbers, strings,
+lists/dicts of those, python-control models, data sets, estimator structures); other detail
+entries are dropped and listed in the model's info ("not stored in session files").
+"""
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import io
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+
+import control
+import numpy as np
+
+from engines.data import DataError, FreqData
+from engines.estimate import Estimate
+
+from . import io as bio
+from .board import Board
+from .items import KINDS, ControllerItem, DataItem, FrequencyItem, Item, ModelItem, item_from_state
+from .store import DETERMINISTIC_DATE, Packer, Unpacker, _arrays_equal, read_npz, write_npz
+
+__all__ = ["Session", "FORMAT_NAME", "FORMAT_VERSION", "SLOTS", "ZONES", "MAX_SESSION_BYTES"]
+
+FORMAT_NAME = "identboard-session"
+#: version of the session file format written by this code; files of other versions are refused
+FORMAT_VERSION = 1
+#: oldest format version this code reads (older files are refused with a clear message)
+OLDEST_READABLE = 1
+MAX_SESSION_BYTES = 200 * 1024 * 1024
+MAX_JSON_BYTES = 20 * 1024 * 1024
+AUTOSAVE_NAME = "session.idb"
+
+#: slot -> kind of item it holds
+SLOTS = {"working_data": "data", "validation_data": "data", "current_controller": "controller",
+         "working_frequency": "frequency"}
+ZONES = ("working_data", "validation_data", "current_controller", "closid", "freqid", "orttool", "robust",
+         "evaluate", "bin") + KINDS
+CLOSID_METHODS = ("two_stage", "indirect", "tailor_made", "coprime", "dual_youla", "spectral")
+
+
+def _now():
+    return _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
+
+
+class Session:
+    """The user's workbench state.
+
+    Attributes
+    ----------
+    data, frequency, controllers, models : Board
+        The four boards; ``boards`` maps kind ("data", "frequency", "controller", "model") to them.
+    slots : dict
+        ``"working_data"``, ``"validation_data"``, ``"current_controller"`` (and
+        ``"working_frequency"``) -> item id or None.
+    log : list of str
+        One line per action, like ORTTOOL's log file.
+    version : int
+        Incremented on every change (the app redraws when it changes).
+    listeners : list of callables
+        Called as ``listener(session)`` after every change.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from engines.data import TimeData
+    >>> s = Session()
+    >>> it = s.add(DataItem(TimeData(np.ones(5), np.zeros(5), name="d")))
+    >>> s.slots["working_data"] == it.id
+    True
+    """
+
+    def __init__(self):
+        self.boards = {k: Board(k, on_change=self._on_board_change) for k in KINDS}
+        self.slots = {k: None for k in SLOTS}
+        self.log = []
+        self.version = 0
+        self.listeners = []
+        self.autosave_dir = None
+        self.autosave_error = None
+        self._batch = 0
+        self._pending = False
+
+    # -- boards -----------------------------------------------------------------------------
+    @property
+    def data(self):
+        return self.boards["data"]
+
+    @property
+    def frequency(self):
+        return self.boards["frequency"]
+
+    @property
+    def controllers(self):
+        return self.boards["controller"]
+
+    @property
+    def models(self):
+        return self.boards["model"]
+
+    def items(self):
+        """All items, board by board."""
+        return [it for k in KINDS for it in self.boards[k].items]
+
+    def find(self, item_id):
+        """The item with this id on any board (DataError if unknown)."""
+        for b in self.boards.values():
+            for it in b.items:
+                if it.id == item_id:
+                    return it
+        raise DataError(f"no item with id {item_id!r} in the session")
+
+    def _find_kind(self, item_id, kind, what):
+        it = self.find(item_id)
+        if it.kind != kind:
+            raise DataError(f"{what} must be a {kind} item, but '{it.name}' is a {it.kind} item")
+        return it
+
+    # -- change notification -----------------------------------------------------------------
+    def _on_board_change(self, board, message):
+        if message:
+            self._log(message)
+        if board is not None and message and message.startswith("delete"):
+            ids = {it.id for b in self.boards.values() for it in b.items}
+            for k, v in self.slots.items():
+                if v is not None and v not in ids:
+                    self.slots[k] = None
+        self._changed()
+
+    def _log(self, message):
+        self.log.append(f"{_now()}  {message}")
+
+    def _changed(self):
+        if self._batch:
+            self._pending = True
+            return
+        self.version += 1
+        if self.autosave_dir is not None:
+            try:
+                self.save(Path(self.autosave_dir) / AUTOSAVE_NAME)
+                self.autosave_error = None
+            except OSError as exc:  # a full disk must not break the workbench; the app can show it
+                self.autosave_error = str(exc)
+        for cb in list(self.listeners):
+            cb(self)
+
+    def _snapshot(self):
+        return ({k: (list(b.items), list(b.selected)) for k, b in self.boards.items()},
+                {it.id: (it.name, it.color, it.description) for it in self.items()},
+                dict(self.slots), list(self.log), self.version)
+
+    def _restore(self, snap):
+        boards, meta, slots, log, version = snap
+        for k, (items, sel) in boards.items():
+            self.boards[k].items = items
+            self.boards[k].selected = sel
+        for it in self.items():
+            if it.id in meta:
+                it.name, color, it.description = meta[it.id]
+                if it.color != color:
+                    it.color = color
+        self.slots = slots
+        self.log = log
+        self.version = version
+
+    @contextlib.contextmanager
+    def transaction(self, what="action"):
+        """Group changes: one notification at the end, and a full rollback on any error.
+
+        Errors other than DataError (from an engine) are re-raised as DataError naming ``what``.
+        """
+        snap = self._snapshot()
+        self._batch += 1
+        try:
+            yield
+        except BaseException as exc:
+            self._batch -= 1
+            self._pending = False
+            self._restore(snap)
+            if isinstance(exc, DataError) or not isinstance(exc, Exception):
+                raise
+            raise DataError(f"{what} failed: {type(exc).__name__}: {exc}") from exc
+        self._batch -= 1
+        if self._batch == 0 and self._pending:
+            self._pending = False
+            self._changed()
+
+    # -- simple edits (also reachable through the boards) -------------------------------------
+    def add(self, item, select=False):
+        """Put an item on its board; fills empty slots of its kind (first data -> working data)."""
+        if not isinstance(item, Item):
+            raise DataError(f"item must be a boards Item, got {type(item).__name__}")
+        with self.transaction("add"):
+            self.boards[item.kind].add(item)
+            for slot in ("working_data", "current_controller", "working_frequency"):
+                if SLOTS[slot] == item.kind and self.slots[slot] is None:
+                    self.slots[slot] = item.id
+            if select:
+                self.boards[item.kind].select(item.id)
+        return item
+
+    def set_slot(self, slot, item_id):
+        """Put an item (or None) into a slot; checks the kind."""
+        if slot not in SLOTS:
+            raise DataError(f"slot must be one of {', '.join(map(repr, SLOTS))}, got {slot!r}")
+        if item_id is not None:
+            self._find_kind(item_id, SLOTS[slot], slot.replace("_", " "))
+        if self.slots[slot] == item_id:
+            return
+        self.slots[slot] = item_id
+        label = "nothing" if item_id is None else f"'{self.find(item_id).name}' ({item_id})"
+        self._log(f"set {slot.replace('_', ' ')} to {label}")
+        self._changed()
+
+    def select(self, item_id, add=False):
+        it = self.find(item_id)
+        self.boards[it.kind].select(item_id, add=add)
+
+    def rename(self, item_id, name):
+        it = self.find(item_id)
+        self.boards[it.kind].rename(item_id, name)
+
+    def copy(self, item_id):
+        it = self.find(item_id)
+        return self.boards[it.kind].copy(item_id)
+
+    def delete(self, item_id):
+        it = self.find(item_id)
+        return self.boards[it.kind].delete(item_id)
+
+    def set_color(self, item_id, color):
+        it = self.find(item_id)
+        with self.transaction("set colour"):
+            it.color = color
+            self._log(f"colour of '{it.name}' ({it.id}) -> {it.color}")
+            self._pending = True
+
+    def describe(self, item_id, text):
+        """Set the description of an item."""
+        it = self.find(item_id)
+        if not isinstance(text, str) or len(text) > 10_000:
+            raise DataError("the description must be a string of at most 10000 characters")
+        if it.description == text:
+            return
+        it.description = text
+        self._log(f"description of '{it.name}' ({it.id}) set")
+        self._changed()
+
+    def info(self, item_id):
+        return self.find(item_id).info()
+
+    def autosave(self):
+        """Save to the autosave directory now (no-op without :meth:`enable_autosave`)."""
+        if self.autosave_dir is not None:
+            self.save(Path(self.autosave_dir) / AUTOSAVE_NAME)
+
+    # -- import / export ---------------------------------------------------------------------
+    def import_file(self, path_or_bytes, filename=None, kind=None, name=None, **options):
+        """Import a file onto the board of its kind.
+
+        Parameters
+        ----------
+        path_or_bytes : path or bytes
+        filename : str, optional
+            File name (needed with bytes; gives the extension and the default item name).
+        kind : {"data", "frequency", "controller", "model"}, optional
+            Guessed from the content when omitted: u and y -> data, a frequency column / vector
+            or a VARYING/FREQFUNC matrix -> frequency, otherwise a model (``kind`` variable of
+            exported files is honoured).
+        **options
+            Passed to :func:`boards.io.load_time_data`, :func:`~boards.io.load_frequency_data`
+            or :func:`~boards.io.load_lti`.
+        """
+        data, fname, ext = bio._read_source(path_or_bytes, filename)
+        if kind is None:
+            kind = _guess_kind(data, fname, ext)
+        if kind not in KINDS:
+            raise DataError(f"kind must be one of {', '.join(map(repr, KINDS))}, got {kind!r}")
+        display = Path(fname).name
+        with self.transaction(f"import {display}"):
+            origin = f"imported from file {display}"
+            if kind == "data":
+                item = DataItem(bio.load_time_data(data, filename=fname, **options), name=name, origin=origin)
+            elif kind == "frequency":
+                is_weight = bool(options.pop("is_weight", False))
+                item = FrequencyItem(bio.load_frequency_data(data, filename=fname, **options),
+                                     is_weight=is_weight, name=name, origin=origin)
+            else:
+                obj, Ts = _load_lti_or_rst(data, fname, ext, **options)
+                nm = name or Path(fname).stem
+                if kind == "controller":
+                    item = ControllerItem(obj, Ts=Ts, name=nm, origin=origin)
+                else:
+                    if _is_rst_obj(obj):
+                        obj = ControllerItem(obj, Ts=Ts).lti
+                    item = ModelItem(Estimate(model=obj, method="imported", data_name=""), name=nm, origin=origin)
+            self.add(item)
+            self._log(f"import_file {display} as {kind} -> '{item.name}' ({item.id})")
+        return item
+
+    def import_lti(self, matrix_or_text, form="numden", nstates=None, Ts=1.0, kind="controller", name=None):
+        """Import a model or controller typed as a matrix ``[num; den]`` or ``[A B; C D]``."""
+        if kind not in ("controller", "model"):
+            raise DataError(f"kind must be 'controller' or 'model', got {kind!r}")
+        with self.transaction("import_lti"):
+            sys = bio.load_lti(matrix_or_text, form=form, nstates=nstates, Ts=Ts)
+            if isinstance(sys, control.FrequencyResponseData):
+                raise DataError("import_lti needs a parametric model, not frequency response data")
+            nm = name or ("controller" if kind == "controller" else "model")
+            origin = f"typed in as {'[num; den]' if form == 'numden' else '[A B; C D]'}"
+            if kind == "controller":
+                item = ControllerItem(sys, name=nm, origin=origin)
+            else:
+                item = ModelItem(Estimate(model=sys, method="imported"), name=nm, origin=origin)
+            self.add(item)
+            self._log(f"import_lti form={form} nstates={nstates} Ts={Ts} -> {kind} '{item.name}' ({item.id})")
+        return item
+
+    def export_item(self, item_id, fmt):
+        """(filename, bytes) of an item exported as "mat", "npz" or "csv"."""
+        it = self.find(item_id)
+        data = bio.item_bytes(it, fmt)
+        safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in it.name).strip("_") or it.kind
+        return f"{safe}.{fmt}", data
+
+    # -- actions -----------------------------------------------------------------------------
+    def _data_arg(self, data_id, slot="working_data"):
+        if data_id is None:
+            data_id = self.slots[slot]
+            if data_id is None:
+                raise DataError(f"no data given and the {slot.replace('_', ' ')} slot is empty; "
+                                "drop a data set on it or pass data_id")
+        return self._find_kind(data_id, "data", "the data")
+
+    def _controller_arg(self, controller_id, required=True):
+        if controller_id is None:
+            controller_id = self.slots["current_controller"]
+            if controller_id is None:
+                if required:
+                    raise DataError("no controller given and the current controller slot is empty; "
+                                    "drop a controller on it or pass controller_id")
+                return None
+        return self._find_kind(controller_id, "controller", "the controller")
+
+    def _add_estimate(self, est, name, origin, require_stable, what):
+        if not isinstance(est, Estimate):
+            raise DataError(f"{what} returned {type(est).__name__}, not an Estimate")
+        m = est.model
+        if require_stable and not isinstance(m, control.FrequencyResponseData):
+            from engines.lti import is_stable, poles
+
+            if not is_stable(m):
+                bad = np.max(np.abs(poles(m))) if m.dt else np.max(poles(m).real)
+                raise DataError(f"{what} gave an unstable model (largest pole {'modulus' if m.dt else 'real part'} "
+                                f"{bad:.4g}) and require_stable=True; the session is unchanged")
+        item = ModelItem(est, name=name or _unique(self.models, est.method), origin=origin)
+        self.add(item)
+        return item
+
+    def identify_closid(self, method, data_id=None, controller_id=None, name=None, require_stable=False, **options):
+        """Closed-loop identification with one CLOSID method; the model goes on the model board.
+
+        Parameters
+        ----------
+        method : {"two_stage", "indirect", "tailor_made", "coprime", "dual_youla", "spectral"}
+        data_id, controller_id : str, optional
+            Default: the working data and the current controller slots.
+        name : str, optional
+        require_stable : bool
+            Refuse (DataError, session unchanged) an unstable model.
+        **options
+            Passed to the engine, e.g. ``structure=ARX(2, 2, 1)`` (or its settings dict),
+            ``nb=2, nf=2`` for tailor_made, ``auxiliary=``.
+        """
+        if method not in CLOSID_METHODS:
+            raise DataError(f"method must be one of {', '.join(map(repr, CLOSID_METHODS))}, got {method!r}")
+        d = self._data_arg(data_id)
+        c = self._controller_arg(controller_id, required=method not in ("two_stage", "spectral"))
+        try:
+            from engines import closid
+        except ImportError:
+            raise DataError("closed-loop identification is not available: engines.closid is missing") from None
+        opts = _structure_opt(options)
+        if method in ("two_stage", "indirect", "coprime", "dual_youla") and "structure" not in opts:
+            raise DataError(f"closid.{method} needs a model structure: structure=ARX(na, nb, nk) (or OE, ARMAX, "
+                            "BJ, FIR, or their settings dict)")
+        if method == "tailor_made" and not {"nb", "nf"} <= set(opts):
+            raise DataError("closid.tailor_made needs the orders nb and nf of the plant model B/F")
+        with self.transaction(f"closid.{method}"):
+            fn = getattr(closid, method)
+            if method == "two_stage":
+                est = fn(d.data, **opts)
+            elif method == "spectral":
+                est = fn(d.data, controller=None if c is None else c.lti, **opts)
+            else:
+                est = fn(d.data, c.lti, **opts)
+            with_c = f" with controller '{c.name}'" if c is not None and method != "two_stage" else ""
+            origin = f"estimated by closid.{method} from data '{d.name}'{with_c}"
+            item = self._add_estimate(est, name, origin, require_stable, f"closid.{method}")
+            self._log(f"identify_closid {method} data='{d.name}'{with_c.replace(' with controller ', ' controller=')} "
+                      f"options={_short(opts)} -> '{item.name}' ({item.id})")
+        return item
+
+    def identify_open_loop(self, structure, data_id=None, name=None, require_stable=False):
+        """Open-loop estimate (ARX, FIR, ARMAX, OE, BJ of engines.estimate) from u to y."""
+        from engines.estimate import structure_from_dict
+
+        d = self._data_arg(data_id)
+        if isinstance(structure, dict):
+            structure = structure_from_dict(structure)
+        if not hasattr(structure, "fit"):
+            raise DataError(f"structure must be an estimator structure such as ARX(2, 2, 1), got {structure!r}")
+        with self.transaction("identify_open_loop"):
+            est = structure.fit(d.data)
+            origin = f"estimated by {est.method} (open loop) from data '{d.name}'"
+            item = self._add_estimate(est, name, origin, require_stable, est.method)
+            self._log(f"identify_open_loop {_short(structure)} data='{d.name}' -> '{item.name}' ({item.id})")
+        return item
+
+    def fit_freqid(self, freq_id=None, na=2, nb=2, method="ls", name=None, require_stable=False, **options):
+        """FREQID curve fit of a frequency response (fit_ls or fit_max); model to the model board."""
+        if method not in ("ls", "max"):
+            raise DataError(f"method must be 'ls' or 'max', got {method!r}")
+        if freq_id is None:
+            freq_id = self.slots["working_frequency"]
+            if freq_id is None:
+                raise DataError("no frequency data given and none is selected; pass freq_id")
+        f = self._find_kind(freq_id, "frequency", "the frequency data")
+        try:
+            from engines import freqid
+        except ImportError:
+            raise DataError("frequency-domain fitting is not available: engines.freqid is missing") from None
+        with self.transaction(f"freqid.fit_{method}"):
+            fn = freqid.fit_ls if method == "ls" else freqid.fit_max
+            w = options.pop("weight_id", None)
+            if w is not None:
+                options["weight"] = self._find_kind(w, "frequency", "the weighting").data
+            est = fn(f.data, na, nb, **options)
+            origin = f"estimated by freqid.fit_{method} from frequency data '{f.name}'"
+            item = self._add_estimate(est, name, origin, require_stable, f"freqid.fit_{method}")
+            self._log(f"fit_freqid {method} data='{f.name}' na={na} nb={nb} options={_short(options)} "
+                      f"-> '{item.name}' ({item.id})")
+        return item
+
+    def fit_orttool(self, data_id=None, poles=None, n=None, name=None, require_stable=False, **options):
+        """ORTTOOL fit with generalized orthonormal basis functions; model to the model board."""
+        d = self._data_arg(data_id)
+        if poles is None or n is None:
+            raise DataError("fit_orttool needs the basis poles and the number of basis functions n")
+        try:
+            from engines import orttool
+        except ImportError:
+            raise DataError("orthonormal-basis fitting is not available: engines.orttool is missing") from None
+        with self.transaction("orttool.fit"):
+            est = orttool.fit(d.data, poles, n, **options)
+            origin = f"estimated by orttool.fit from data '{d.name}'"
+            item = self._add_estimate(est, name, origin, require_stable, "orttool.fit")
+            self._log(f"fit_orttool data='{d.name}' poles={_short(poles)} n={n} options={_short(options)} "
+                      f"-> '{item.name}' ({item.id})")
+        return item
+
+    def design_robust(self, data_id=None, controller_id=None, name=None, filter_structure="armax", filter_order=2,
+                      parametrization="maglev", confidence=0.99, omega_min=0.05, zeta_min=0.7, Rfix=1.0, Sfix=1.0,
+                      require_feasible=False, add_model=True, **options):
+        """The Holmberg procedure (steps 2, 3, 5, 6, 7) from one closed-loop experiment.
+
+        Data filter (``engines.robust.data_filter``), filtered least squares
+        (``filtered_ls``), uncertainty ellipsoid (``ellipsoid``), performance region
+        ``DRegion(omega_min, zeta_min)`` and robust RST design (``design``). The new RST
+        controller goes on the controller board (its description gives the robust margin); with
+        ``add_model`` the filtered-LS plant model (with the parameter covariance) goes on the model
+        board as well.
+
+        Parameters
+        ----------
+        data_id, controller_id : str, optional
+            The experiment and the controller used in it (default: the slots).
+        require_feasible : bool
+            Refuse (DataError, session unchanged) a design whose robust margin is not above 1.
+        **options
+            Passed to ``engines.robust.design`` (``target``, ``starts``, ``maxfev``, ``seed``, …).
+        """
+        d = self._data_arg(data_id)
+        c = self._controller_arg(controller_id)
+        try:
+            from engines import robust
+        except ImportError:
+            raise DataError("robust design is not available: engines.robust is missing") from None
+        with self.transaction("robust.design"):
+            ctrl_in = c.controller
+            filt = robust.data_filter(d.data, ctrl_in, structure=filter_structure, order=filter_order)
+            ls = robust.filtered_ls(d.data, ctrl_in, filt, parametrization=parametrization)
+            ell = robust.ellipsoid(ls, confidence=confidence)
+            region = robust.DRegion(omega_min, zeta_min)
+            res = robust.design(ls.theta, ell, region, Rfix=Rfix, Sfix=Sfix, structure=ls.structure, **options)
+            if res.controller is None:
+                raise DataError(f"robust.design found no controller: {res.message}")
+            if require_feasible and not res.feasible:
+                raise DataError(f"the robust design is not feasible (margin {res.margin:.4g} <= 1): {res.message}")
+            Ts = d.data.Ts
+            settings = {"filter_structure": filter_structure, "filter_order": filter_order,
+                        "parametrization": parametrization if isinstance(parametrization, (str, tuple)) else repr(parametrization),
+                        "confidence": confidence, "omega_min": omega_min, "zeta_min": zeta_min,
+                        "Rfix": np.atleast_1d(np.asarray(Rfix, float)), "Sfix": np.atleast_1d(np.asarray(Sfix, float))}
+            if add_model:
+                est = Estimate(model=ls.model(Ts), method="robust.filtered_ls", settings=settings,
+                               parameters=np.asarray(ls.theta, float), covariance=np.asarray(ell.P, float),
+                               loss=float(ls.V), data_name=d.data.name,
+                               details={"filter_poles": np.asarray(filt.poles),
+                                        "closed_loop_poles": np.asarray(ls.poles),
+                                        "confidence": confidence, "covariance_is": "ellipsoid matrix P (11)"})
+                mitem = ModelItem(est, name=_unique(self.models, "robust plant"),
+                                  origin=f"estimated by robust.filtered_ls from data '{d.name}' with controller '{c.name}'")
+                self.add(mitem)
+            desc = (f"robust margin {res.margin:.4g} ({'robust' if res.feasible else 'NOT robust'} for the "
+                    f"{100 * confidence:g} % ellipsoid), D-region omega_min = {omega_min}, zeta_min = {zeta_min}; "
+                    f"nominal poles {', '.join(f'{z:.4g}' for z in np.asarray(res.poles))}. {res.message}")
+            item = ControllerItem(res.controller, Ts=Ts, name=name or _unique(self.controllers, "robust RST"),
+                                  origin=f"designed by robust.design from data '{d.name}' with controller '{c.name}'",
+                                  description=desc)
+            self.add(item)
+            self._log(f"design_robust data='{d.name}' controller='{c.name}' confidence={confidence} "
+                      f"omega_min={omega_min} zeta_min={zeta_min} options={_short(options)} -> '{item.name}' "
+                      f"({item.id}), margin {res.margin:.4g}")
+        return item
+
+    def frequency_response(self, item_id, omega=None, name=None):
+        """Frequency response of a model or controller as a new frequency-data item."""
+        it = self.find(item_id)
+        if it.kind not in ("model", "controller"):
+            raise DataError(f"'{it.name}' is a {it.kind} item; only models and controllers have a frequency response")
+        sys = bio.to_control(it)
+        from engines.lti import dt_of, freqresp
+
+        from .items import _omega_grid
+
+        with self.transaction("frequency_response"):
+            if isinstance(sys, control.FrequencyResponseData):
+                w = np.asarray(sys.omega, float)
+                H = np.asarray(sys.frdata if hasattr(sys, "frdata") else sys.fresp)
+            else:
+                w = _omega_grid(sys, 300) if omega is None else np.asarray(omega, float)
+                H = freqresp(sys, w)
+            Ts = dt_of(sys) or None
+            fd = FreqData(w, H if H.shape[:2] != (1, 1) else H[0, 0], Ts=Ts, name=name or f"{it.name} (response)")
+            item = FrequencyItem(fd, origin=f"frequency response of {it.kind} '{it.name}' ({it.id})")
+            self.add(item)
+            self._log(f"frequency_response of '{it.name}' ({it.id}) -> '{item.name}' ({item.id})")
+        return item
+
+    # -- drag & drop -------------------------------------------------------------------------
+    def drop(self, item_id, zone):
+        """The one entry point for a drag & drop; returns a message for the status line.
+
+        Zones: the slots ("working_data", "validation_data", "current_controller"), the tools
+        ("closid", "freqid", "orttool", "robust": put the item into the tool's input slot),
+        "evaluate" (add a model/controller to the evaluation selection; data become the validation
+        data), "bin" (delete), or a
+        board kind (copy onto that board; a model dropped on "frequency" gives its frequency
+        response, a model on "controller" becomes a controller and vice versa).
+        """
+        it = self.find(item_id)
+        if zone not in ZONES:
+            raise DataError(f"zone must be one of {', '.join(map(repr, ZONES))}, got {zone!r}")
+        k = it.kind
+        if zone in SLOTS:
+            if SLOTS[zone] != k:
+                raise DataError(f"a {k} item cannot go into the {zone.replace('_', ' ')} slot "
+                                f"(it takes {SLOTS[zone]} items)")
+            self.set_slot(zone, item_id)
+            return f"'{it.name}' is now the {zone.replace('_', ' ')}"
+        if zone in ("closid", "orttool", "robust"):
+            tool = {"closid": "CLOSID", "orttool": "ORTTOOL", "robust": "robust design"}[zone]
+            if k == "data":
+                self.set_slot("working_data", item_id)
+                return f"{tool}: working data '{it.name}'"
+            if k == "controller" and zone in ("closid", "robust"):
+                self.set_slot("current_controller", item_id)
+                return f"{tool}: controller '{it.name}'"
+            raise DataError(f"{tool} takes {'data' if zone == 'orttool' else 'data or a controller'}, "
+                            f"not a {k} item")
+        if zone == "freqid":
+            if k != "frequency":
+                raise DataError(f"FREQID fits frequency data, not a {k} item; convert models with a drop on the "
+                                "frequency board first")
+            self.set_slot("working_frequency", item_id)
+            return f"FREQID: frequency data '{it.name}'"
+        if zone == "evaluate":
+            if k == "data":
+                self.set_slot("validation_data", item_id)
+                return f"evaluate: validation data '{it.name}'"
+            if k not in ("model", "controller"):
+                raise DataError(f"the evaluation views take models, controllers and validation data, not a {k} item")
+            board = self.boards[k]
+            if item_id not in board.selected:
+                board.select(item_id, add=True)
+            return f"evaluate: '{it.name}' added to the views"
+        if zone == "bin":
+            self.delete(item_id)
+            return f"'{it.name}' deleted"
+        # a board
+        if zone == k:
+            new = self.copy(item_id)
+            return f"copied to '{new.name}'"
+        if k == "model" and zone == "frequency":
+            new = self.frequency_response(item_id)
+            return f"frequency response '{new.name}' made"
+        if k == "model" and zone == "controller":
+            m = it.model
+            with self.transaction("model to controller"):
+                new = ControllerItem(m, name=f"{it.name} (controller)", origin=f"copied from model '{it.name}' ({it.id})")
+                self.add(new)
+            return f"'{new.name}' added to the controllers"
+        if k == "controller" and zone == "model":
+            with self.transaction("controller to model"):
+                new = ModelItem(Estimate(model=it.lti, method="copied"), name=f"{it.name} (model)",
+                                origin=f"copied from controller '{it.name}' ({it.id})")
+                self.add(new)
+            return f"'{new.name}' added to the models"
+        if k == "controller" and zone == "frequency":
+            new = self.frequency_response(item_id)
+            return f"frequency response '{new.name}' made"
+        raise DataError(f"a {k} item cannot be dropped on the {zone} board")
+
+    # -- files -------------------------------------------------------------------------------
+    def to_state(self):
+        """(JSON-able dict, dict of arrays) describing the whole session."""
+        packer = Packer(prefix="a")
+        items = [it.to_state(packer) for it in self.items()]
+        doc = {
+            "format": FORMAT_NAME,
+            "version": FORMAT_VERSION,
+            "items": items,
+            "boards": {k: {"order": [it.id for it in b.items], "selected": list(b.selected)}
+                       for k, b in self.boards.items()},
+            "slots": dict(self.slots),
+            "log": list(self.log),
+        }
+        return doc, packer.arrays
+
+    @classmethod
+    def from_state(cls, doc, arrays):
+        if not isinstance(doc, dict):
+            raise DataError("session file is damaged: session.json is not an object")
+        fmt = doc.get("format")
+        if fmt != FORMAT_NAME:
+            raise DataError(f"not an identboard session file (format {fmt!r}, expected {FORMAT_NAME!r})")
+        ver = doc.get("version")
+        if not isinstance(ver, int) or isinstance(ver, bool):
+            raise DataError(f"session file has no valid format version (got {ver!r})")
+        if ver > FORMAT_VERSION:
+            raise DataError(f"session file has format version {ver}, written by a newer identboard; "
+                            f"this one reads versions {OLDEST_READABLE} to {FORMAT_VERSION} — please upgrade")
+        if ver < OLDEST_READABLE:
+            raise DataError(f"session file has format version {ver}, which is older than the oldest version this "
+                            f"identboard reads ({OLDEST_READABLE}); it cannot be loaded")
+        unp = Unpacker(arrays)
+        s = cls()
+        try:
+            byid = {}
+            for st in doc["items"]:
+                it = item_from_state(st, unp)
+                if it.id in byid:
+                    raise DataError(f"session file is damaged: item id {it.id!r} appears twice")
+                byid[it.id] = it
+            for k in KINDS:
+                b = doc["boards"][k]
+                for iid in b["order"]:
+                    if iid not in byid or byid[iid].kind != k:
+                        raise DataError(f"session file is damaged: board {k!r} lists unknown item {iid!r}")
+                    s.boards[k].items.append(byid[iid])
+                sel = [i for i in b.get("selected", []) if i in s.boards[k]]
+                s.boards[k].selected = sel
+            for k in SLOTS:
+                v = doc.get("slots", {}).get(k)
+                if v is not None and (v not in byid or byid[v].kind != SLOTS[k]):
+                    raise DataError(f"session file is damaged: slot {k!r} holds unknown item {v!r}")
+                s.slots[k] = v
+            log = doc.get("log", [])
+            if not isinstance(log, list) or not all(isinstance(x, str) for x in log):
+                raise DataError("session file is damaged: the log is not a list of lines")
+            s.log = list(log)
+        except (KeyError, TypeError) as exc:
+            raise DataError(f"session file is damaged ({type(exc).__name__}: {exc})") from None
+        return s
+
+    def to_bytes(self):
+        """The session file (.idb) as bytes; identical sessions give identical bytes."""
+        doc, arrays = self.to_state()
+        text = json.dumps(doc, indent=1, ensure_ascii=False, allow_nan=False).encode()
+        abuf = io.BytesIO()
+        write_npz(abuf, arrays)
+        out = io.BytesIO()
+        with zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            # JSON compresses well; the arrays (mostly noisy floats) hardly do, and deflating them
+            # would make every autosave of a large session slow, so they are stored as they are
+            for nm, payload, how in (("session.json", text, zipfile.ZIP_DEFLATED),
+                                     ("arrays.npz", abuf.getvalue(), zipfile.ZIP_STORED)):
+                info = zipfile.ZipInfo(nm, date_time=DETERMINISTIC_DATE)
+                info.compress_type = how
+                zf.writestr(info, payload)
+        return out.getvalue()
+
+    @classmethod
+    def from_bytes(cls, data, name="session file"):
+        if len(data) > MAX_SESSION_BYTES:
+            raise DataError(f"{name} has {len(data)} bytes; session files over {MAX_SESSION_BYTES} bytes are refused")
+        try:
+            zf = zipfile.ZipFile(io.BytesIO(data))
+        except (zipfile.BadZipFile, ValueError) as exc:
+            raise DataError(f"{name} is not an identboard session (not a zip archive: {exc})") from None
+        with zf:
+            names = set(zf.namelist())
+            if "session.json" not in names or "arrays.npz" not in names:
+                raise DataError(f"{name} is not an identboard session (session.json or arrays.npz is missing)")
+            ij, ia = zf.getinfo("session.json"), zf.getinfo("arrays.npz")
+            if ij.file_size > MAX_JSON_BYTES:
+                raise DataError(f"{name}: session.json has {ij.file_size} bytes; at most {MAX_JSON_BYTES} are accepted")
+            if ia.file_size > MAX_SESSION_BYTES:
+                raise DataError(f"{name}: arrays.npz has {ia.file_size} bytes; at most {MAX_SESSION_BYTES} are accepted")
+            try:
+                doc = json.loads(zf.read("session.json").decode("utf-8"))
+                araw = zf.read("arrays.npz")
+            except (zipfile.BadZipFile, UnicodeDecodeError, json.JSONDecodeError, OSError, EOFError) as exc:
+                raise DataError(f"{name} is damaged ({type(exc).__name__}: {exc})") from None
+        if isinstance(doc, dict) and doc.get("format") == FORMAT_NAME and isinstance(doc.get("version"), int) \
+                and not OLDEST_READABLE <= doc["version"] <= FORMAT_VERSION:
+            return cls.from_state(doc, {})  # raises the version message before reading arrays
+        arrays = read_npz(araw, what=f"{name} (arrays.npz)")
+        return cls.from_state(doc, arrays)
+
+    def save(self, path):
+        """Save the session to ``path`` (an .idb file), atomically.
+
+        The file is written to a temporary file in the same directory, flushed to disk and renamed
+        over ``path``, so a crash or kill at any moment leaves either the old or the new file.
+        """
+        path = Path(path)
+        data = self.to_bytes()
+        _atomic_write(path, data)
+        return path
+
+    @classmethod
+    def load(cls, path):
+        """Load a session saved with :meth:`save` (DataError for a bad or unreadable file)."""
+        path = Path(path)
+        if not path.is_file():
+            raise DataError(f"session file {str(path)!r} does not exist")
+        size = path.stat().st_size
+        if size > MAX_SESSION_BYTES:
+            raise DataError(f"session file {path.name!r} has {size} bytes; files over {MAX_SESSION_BYTES} bytes are refused")
+        return cls.from_bytes(path.read_bytes(), name=f"session file {path.name!r}")
+
+    def enable_autosave(self, directory):
+        """Save the session to ``directory``/session.idb now and after every change (atomically)."""
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        for stale in d.glob(f".{AUTOSAVE_NAME}.*.tmp"):  # left by a killed writer
+            with contextlib.suppress(OSError):
+                stale.unlink()
+        self.autosave_dir = str(d)
+        self.save(d / AUTOSAVE_NAME)
+
+    def disable_autosave(self):
+        self.autosave_dir = None
+
+    @classmethod
+    def restore(cls, directory):
+        """The session autosaved in ``directory``, or a new empty session if there is none."""
+        p = Path(directory) / AUTOSAVE_NAME
+        return cls.load(p) if p.is_file() else cls()
+
+    @classmethod
+    def demo(cls):
+        """The demo session: ``assets/demo.idb`` if present, else built (see boards.demo)."""
+        p = Path(__file__).resolve().parent.parent / "assets" / "demo.idb"
+        if p.is_file():
+            return cls.load(p)
+        from .demo import build_demo
+
+        return build_demo()
+
+    # -- comparison --------------------------------------------------------------------------
+    def __eq__(self, other):
+        if not isinstance(other, Session):
+            return NotImplemented
+        da, aa = self.to_state()
+        db, ab = other.to_state()
+        return da == db and _arrays_equal(aa, ab)
+
+    __hash__ = object.__hash__
+
+    def __repr__(self):
+        return "Session(" + ", ".join(f"{k}: {len(b)}" for k, b in self.boards.items()) + ")"
+
+
+# ============================================================================================
+# helpers
+# ============================================================================================
+def _atomic_write(path, data):
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    with contextlib.suppress(OSError):  # make the rename itself durable
+        dfd = os.open(directory, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+
+
+def _guess_kind(data, fname, ext):
+    if ext in bio._TEXT_EXT:
+        header, meta = _sniff_header(bio._text(data, fname))
+        if meta.get("kind") in KINDS:
+            return meta["kind"]
+        if header is None:
+            return "model"  # a bare matrix ([num; den] etc.): parsed by load_lti
+        low = {h.strip().lower().split("(")[0].strip() for h in header}
+        if low & {"omega", "w", "frequency", "freq", "hz", "f", "f_hz", "freq_hz", "frequency_hz"}:
+            return "frequency"
+        return "data"
+    if ext in ("mat", "npz"):
+        var = bio.read_variables(data, fname, ext)
+        kind = var.get("kind")
+        if isinstance(kind, str) and kind in KINDS:
+            return kind
+        if "u" in var and "y" in var:
+            return "data"
+        names = set(var)
+        if names & {"omega", "w", "freq", "frequency"}:
+            return "frequency"
+        for v in var.values():
+            M = np.asarray(v) if not isinstance(v, str) else None
+            if M is not None and M.ndim == 2 and M.shape[0] >= 2 and M.shape[1] >= 2 and M.dtype.kind in "fc" \
+                    and np.isinf(M[-1, -1].real) and M[-1, -1].real > 0:
+                return "frequency"
+        return "model"
+    raise DataError(f"file {fname!r}: unknown file type .{ext}; use .csv, .txt, .npz or .mat")
+
+
+def _sniff_header(text):
+    """(header fields or None, metadata) from the first lines of a text table, without parsing it all."""
+    meta = {}
+    for ln in text.splitlines():
+        st = ln.strip()
+        if not st:
+            continue
+        if st.startswith("#") or st.startswith("%"):
+            m = bio._META.match(st.replace("%", "#", 1))
+            if m:
+                meta[m.group(1).lower()] = m.group(2)
+            continue
+        st = st.replace("[", " ").replace("]", " ")
+        delim = "," if "," in st else (";" if ";" in st else ("\t" if "\t" in st else None))
+        fields = [f.strip().strip('"').strip("'") for f in (st.split(delim) if delim else st.split())]
+        return (fields if any(bio._not_number(f) for f in fields if f) else None), meta
+    return None, meta
+
+
+def _load_lti_or_rst(data, fname, ext, **options):
+    if ext in ("mat", "npz"):
+        var = bio.read_variables(data, fname, ext)
+        if all(k in var for k in ("R", "S", "T")) and not options.get("form"):
+            Ts = options.get("Ts")
+            if Ts is None:
+                for key in ("Ts", "ts", "dt"):
+                    if key in var and not isinstance(var[key], str):
+                        Ts = bio._scalar(fname, key, var[key])
+                        break
+            return bio.load_rst(data, filename=fname, Ts=Ts), Ts
+    sys = bio.load_lti(data, filename=fname, **options)
+    return sys, None
+
+
+def _is_rst_obj(obj):
+    from .store import _is_rst
+
+    return _is_rst(obj)
+
+
+def _structure_opt(options):
+    opts = dict(options)
+    s = opts.get("structure")
+    if isinstance(s, dict):
+        from engines.estimate import structure_from_dict
+
+        opts["structure"] = structure_from_dict(s)
+    return opts
+
+
+def _short(obj, limit=120):
+    if isinstance(obj, dict):
+        obj = {k: v for k, v in obj.items() if k != "progress"}
+    txt = repr(obj)
+    return txt if len(txt) <= limit else txt[: limit - 1] + "…"
+
+
+def _unique(board, base):
+    names = {it.name for it in board.items}
+    if base not in names:
+        return base
+    k = 2
+    while f"{base} {k}" in names:
+        k += 1
+    return f"{base} {k}"
+
+

@@ -1,0 +1,202 @@
+"""Autosave and kill-safety of session files.
+
+A save interrupted at any point — an exception in the middle, or the process killed with SIGKILL
+while the temporary file is half written, or at random moments during a stream of changes —
+must leave the previous session loadable.
+"""
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from boards import Session
+from boards.items import DataItem
+from boards.session import AUTOSAVE_NAME
+from engines.data import TimeData
+from engines.estimate import ARX
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _data(name, N=200, seed=0):
+    rng = np.random.default_rng(seed)
+    u = rng.standard_normal(N)
+    return DataItem(TimeData(u, np.convolve(u, [0, 0.5, 0.3])[:N] + 0.01 * rng.standard_normal(N), Ts=0.1, name=name))
+
+
+def test_autosave_on_every_change(tmp_path):
+    s = Session()
+    s.enable_autosave(tmp_path)
+    f = tmp_path / AUTOSAVE_NAME
+    assert Session.load(f) == s
+    steps = [
+        lambda: s.add(_data("a")),
+        lambda: s.add(_data("b", seed=1)),
+        lambda: s.rename(s.data.items[1].id, "b2"),
+        lambda: s.select(s.data.items[0].id),
+        lambda: s.set_slot("validation_data", s.data.items[1].id),
+        lambda: s.identify_open_loop(ARX(2, 2, 1)),
+        lambda: s.copy(s.models.items[0].id),
+        lambda: s.set_color(s.models.items[0].id, "#123456"),
+        lambda: s.describe(s.models.items[0].id, "first model"),
+        lambda: s.delete(s.data.items[1].id),
+    ]
+    for step in steps:
+        v = s.version
+        step()
+        assert s.version == v + 1
+        assert Session.load(f) == s  # the file on disk is always the current session
+    assert Session.restore(tmp_path) == s
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_failed_write_keeps_previous_file(tmp_path, monkeypatch):
+    s = Session()
+    s.add(_data("kept"))
+    s.enable_autosave(tmp_path)
+    good = (tmp_path / AUTOSAVE_NAME).read_bytes()
+
+    def broken_replace(a, b):
+        raise OSError("disk full (simulated)")
+
+    monkeypatch.setattr(os, "replace", broken_replace)
+    s.add(_data("lost", seed=2))  # the change itself succeeds; the autosave reports the error
+    assert "disk full" in s.autosave_error
+    assert (tmp_path / AUTOSAVE_NAME).read_bytes() == good
+    assert not list(tmp_path.glob("*.tmp"))  # the temporary file was removed
+    monkeypatch.undo()
+    s.rename(s.data.items[0].id, "kept2")
+    assert s.autosave_error is None and Session.load(tmp_path / AUTOSAVE_NAME) == s
+
+
+def test_explicit_save_interrupted_by_exception(tmp_path, monkeypatch):
+    s = Session()
+    s.add(_data("one"))
+    p = s.save(tmp_path / "x.idb")
+    s.add(_data("two", seed=3))
+
+    def boom(fd):
+        raise KeyboardInterrupt  # e.g. Ctrl-C between writing and renaming
+
+    monkeypatch.setattr(os, "fsync", boom)
+    with pytest.raises(KeyboardInterrupt):
+        s.save(p)
+    monkeypatch.undo()
+    back = Session.load(p)
+    assert [it.name for it in back.items()] == ["one"]
+
+
+CHILD = textwrap.dedent(r"""
+    import os, sys, time
+    import numpy as np
+    sys.path.insert(0, {root!r})
+    import boards.session as bs
+    from boards import Session
+    from boards.items import DataItem
+    from engines.data import TimeData
+
+    mode, directory = sys.argv[1], sys.argv[2]
+    rng = np.random.default_rng(0)
+
+    def item(k, N):
+        u = rng.standard_normal(N)
+        return DataItem(TimeData(u, u + 0.1, Ts=0.01, name=f"item {{k}}"))
+
+    s = Session.restore(directory)
+    s.enable_autosave(directory)
+    if mode == "pause":
+        s.add(item(0, 1000))
+        print("SAVED 1", flush=True)
+        real_fdopen = os.fdopen
+
+        class HalfWriter:
+            def __init__(self, fh):
+                self.fh = fh
+            def __enter__(self):
+                return self
+            def __exit__(self, *a):
+                return self.fh.__exit__(*a)
+            def write(self, data):
+                self.fh.write(data[: len(data) // 2])
+                self.fh.flush()
+                print("MIDWRITE", flush=True)
+                time.sleep(60)
+            def __getattr__(self, k):
+                return getattr(self.fh, k)
+
+        bs.os.fdopen = lambda fd, mode="r": HalfWriter(real_fdopen(fd, mode))
+        s.add(item(1, 1000))   # killed in the middle of this autosave
+    else:
+        k = len(s.data)
+        while True:
+            s.add(item(k, 50_000))   # ~ 0.8 MB per item, so every autosave takes a while
+            print(f"SAVED {{len(s.data)}}", flush=True)
+            k += 1
+""")
+
+
+def _child(tmp_path, mode):
+    script = tmp_path / "child.py"
+    script.write_text(CHILD.format(root=str(ROOT)))
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    return subprocess.Popen([sys.executable, str(script), mode, str(tmp_path / "auto")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+
+
+def _wait_line(proc, prefix, timeout=60):
+    t0 = time.time()
+    lines = []
+    while time.time() - t0 < timeout:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line.strip())
+        if line.startswith(prefix):
+            return lines
+    proc.kill()
+    raise AssertionError(f"child never printed {prefix!r}; stdout {lines}, stderr {proc.stderr.read()[-2000:]}")
+
+
+def test_kill_in_the_middle_of_a_write(tmp_path):
+    proc = _child(tmp_path, "pause")
+    try:
+        _wait_line(proc, "MIDWRITE")
+        tmps = list((tmp_path / "auto").glob("*.tmp"))
+        assert len(tmps) == 1 and tmps[0].stat().st_size > 0  # a half-written temporary file
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+        proc.stdout.close()
+        proc.stderr.close()
+    s = Session.load(tmp_path / "auto" / AUTOSAVE_NAME)  # the last good session
+    assert [it.name for it in s.items()] == ["item 0"]
+    s2 = Session.restore(tmp_path / "auto")
+    s2.enable_autosave(tmp_path / "auto")  # cleans the stale temporary file
+    assert not list((tmp_path / "auto").glob("*.tmp"))
+
+
+def test_kill_at_random_moments(tmp_path):
+    """SIGKILL at several moments during a stream of autosaves; each time the file loads."""
+    count = 0
+    for delay in (0.0, 0.13, 0.29, 0.41, 0.67):
+        proc = _child(tmp_path, "loop")
+        try:
+            _wait_line(proc, "SAVED")  # at least one complete save of this run
+            time.sleep(delay)
+        finally:
+            proc.send_signal(signal.SIGKILL)
+            proc.wait(10)
+            proc.stdout.close()
+            proc.stderr.close()
+        s = Session.load(tmp_path / "auto" / AUTOSAVE_NAME)
+        n = len(s.data)
+        assert n >= count + 1  # nothing that was saved before is lost
+        assert [it.name for it in s.data.items] == [f"item {k}" for k in range(n)]
+        assert all(it.data.N == 50_000 for it in s.data.items)
+        count = n
