@@ -402,13 +402,12 @@ class Session:
             raise DataError("closid.tailor_made needs the orders nb and nf of the plant model B/F")
         with self.transaction(f"closid.{method}"):
             fn = getattr(closid, method)
-            if method == "two_stage":
-                est = fn(d.data, **opts)
-            elif method == "spectral":
+            if method in ("two_stage", "spectral"):
+                # two-stage needs the controller only when both r1 and r2 are present
                 est = fn(d.data, controller=None if c is None else c.lti, **opts)
             else:
                 est = fn(d.data, c.lti, **opts)
-            with_c = f" with controller '{c.name}'" if c is not None and method != "two_stage" else ""
+            with_c = f" with controller '{c.name}'" if c is not None else ""
             origin = f"estimated by closid.{method} from data '{d.name}'{with_c}"
             item = self._add_estimate(est, name, origin, require_stable, f"closid.{method}")
             self._log(f"identify_closid {method} data='{d.name}'{with_c.replace(' with controller ', ' controller=')} "
@@ -474,7 +473,7 @@ class Session:
         return item
 
     def design_robust(self, data_id=None, controller_id=None, name=None, filter_structure="armax", filter_order=2,
-                      parametrization="maglev", confidence=0.99, omega_min=0.05, zeta_min=0.7, Rfix=1.0, Sfix=1.0,
+                      parametrization="maglev", confidence=0.99, omega_min=0.05, zeta_min=0.7, Rfix=(1.0, -1.0), Sfix=1.0,
                       require_feasible=False, add_model=True, **options):
         """The Holmberg procedure (steps 2, 3, 5, 6, 7) from one closed-loop experiment.
 
@@ -489,6 +488,9 @@ class Session:
         ----------
         data_id, controller_id : str, optional
             The experiment and the controller used in it (default: the slots).
+        Rfix, Sfix : array_like
+            Fixed controller factors in q^-1 (default: the paper's slow design, an integrator
+            ``Rfix = 1 - q^-1`` and ``Sfix = 1``).
         require_feasible : bool
             Refuse (DataError, session unchanged) a design whose robust margin is not above 1.
         **options

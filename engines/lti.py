@@ -220,11 +220,27 @@ def lsim(sys, U, x0=None):
     with a modal decomposition when the eigenvectors are well conditioned, and otherwise with a
     block recursion. Zero initial state unless ``x0`` is given.
     """
-    S = as_ss(sys)
-    if not is_discrete(S):
+    if not is_discrete(sys):
         raise DataError("lsim here simulates discrete-time models; discretise continuous ones first")
     U = np.asarray(U, dtype=float)
     U2 = U.reshape(U.shape[0], -1)
+    if isinstance(sys, control.TransferFunction) and x0 is None:
+        # filter with the model's own coefficients: exact for any order (long FIR models included)
+        if U2.shape[1] != sys.ninputs:
+            raise DataError(f"input has {U2.shape[1]} channels but the model has {sys.ninputs} inputs")
+        Y = np.zeros((U2.shape[0], sys.noutputs))
+        for i in range(sys.noutputs):
+            for j in range(sys.ninputs):
+                num = np.atleast_1d(np.asarray(sys.num[i][j], float))
+                den = np.trim_zeros(np.atleast_1d(np.asarray(sys.den[i][j], float)), "f")
+                if num.size > den.size and np.any(num[: num.size - den.size]):
+                    raise DataError("the model is improper (numerator degree above denominator degree)")
+                n = max(num.size, den.size)
+                num = np.pad(num, (n - num.size, 0))[-n:]
+                den = np.pad(den, (n - den.size, 0))
+                Y[:, i] += signal.lfilter(num, den, U2[:, j])
+        return Y
+    S = as_ss(sys)
     if U2.shape[1] != S.ninputs:
         raise DataError(f"input has {U2.shape[1]} channels but the model has {S.ninputs} inputs")
     A, B, C, D = (np.asarray(x, float) for x in (S.A, S.B, S.C, S.D))

@@ -1,0 +1,177 @@
+"""Simulated experiments used by the demo session, the tests and the benchmarks.
+
+``maglev_experiment`` is the closed-loop experiment of Holmberg, Valentinotti & Bonvin (2000),
+§6.1, simulated: the magnetic suspension model (14) with the paper's estimate as the truth, a
+small unmodelled pole, coloured output noise, the initial controller eta_i and a square-wave
+reference of amplitude 1.5 (units of 1e-4 m) over 5 s (ALGORITHMS §5.10 item 11, §5.11).
+``engines.simulate.maglev_experiment`` re-exports it.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import signal
+
+from .checks import as_float, as_int, as_real_array
+from .data import DataError, TimeData
+from .lti import tf_q
+
+__all__ = ["MAGLEV_THETA", "MAGLEV_THETA2", "MAGLEV_ETA_I", "MAGLEV_TS", "maglev_controller",
+           "maglev_plant", "maglev_experiment"]
+
+#: [HVB] (15): (beta, gamma) estimated from the first experiment, per sample at MAGLEV_TS
+MAGLEV_THETA = (2.0203, 0.9217)
+#: [HVB] §6.5: (beta, gamma) re-estimated from the second experiment
+MAGLEV_THETA2 = (2.0308, 1.2366)
+#: [HVB] §6.1: eta_i = (r1, s0, s1, t0)
+MAGLEV_ETA_I = (-0.11, 0.1344, -0.091, 0.0499)
+#: sampling period of the simulation (not given in the paper; ALGORITHMS §5.11: 5 ms)
+MAGLEV_TS = 0.005
+
+
+def maglev_controller():
+    """The paper's initial PD-like controller eta_i as an RST (R = 1 - 0.11 q^-1, S = 0.1344 - 0.091 q^-1, T = 0.0499)."""
+    from .robust import RST
+
+    r1, s0, s1, t0 = MAGLEV_ETA_I
+    return RST([1.0, r1], [s0, s1], [t0])
+
+
+def _theta_at(theta, Ts):
+    """(beta, gamma) of (14) for sampling period Ts from the values per MAGLEV_TS sample.
+
+    beta = 2 cosh(sqrt(a) h), gamma = (b/a)(cosh(sqrt(a) h) - 1) (ALGORITHMS §5.8).
+    """
+    beta, gamma = theta
+    if Ts == MAGLEV_TS:
+        return float(beta), float(gamma)
+    if beta <= 2.0:
+        raise DataError("beta must exceed 2 (an unstable pole pair e^{+-sqrt(a) h}) to re-sample the plant")
+    ch = beta / 2.0
+    sa = np.arccosh(ch) / MAGLEV_TS
+    ba = gamma / (ch - 1.0)
+    ch2 = np.cosh(sa * Ts)
+    return float(2.0 * ch2), float(ba * (ch2 - 1.0))
+
+
+def maglev_plant(theta=MAGLEV_THETA, unmodelled_pole=0.1, Ts=MAGLEV_TS):
+    """True plant: (14) times the unit-static-gain lag ``(1 - p)/(1 - p q^-1)``.
+
+    Returns
+    -------
+    (B0, A0) : ndarray
+        Numerator and denominator in ascending powers of q^-1.
+    """
+    beta, gamma = _theta_at(theta, Ts)
+    p = unmodelled_pole
+    A = np.convolve([1.0, -beta, 1.0], [1.0, -p])
+    B = np.convolve([0.0, gamma, gamma], [1.0 - p])
+    return B, A
+
+
+def maglev_experiment(seed=0, controller=None, N=1000, Ts=MAGLEV_TS, noise_std=0.15, theta=MAGLEV_THETA,
+                      unmodelled_pole=0.1, noise_pole=0.5, amplitude=1.5, period=1.0, name=None):
+    """Simulated closed-loop experiment on the magnetic suspension ([HVB] §5-6).
+
+    The loop is ``A0 y = B0 u + A0 v`` (true plant B0/A0 = (14) x a small lag ``(1-p)/(1-p q^-1)``,
+    output noise v), ``R u = -S y + T r``. It is simulated exactly with the closed-loop
+    polynomial ``A_c0 = A0 R + B0 S``: ``y = (B0 T r + A0 R v)/A_c0``, ``u = (A0 T r - A0 S v)/A_c0``
+    (zero initial state), which also handles controllers with integrators or unstable R.
+
+    Parameters
+    ----------
+    seed : int
+        Seed of the noise (``numpy.random.default_rng``).
+    controller : RST or control.LTI, optional
+        The controller in the loop; default the paper's eta_i. An LTI C = S/R gets T = S(1).
+    N : int
+        Number of samples (default 1000 = 5 s at 5 ms).
+    Ts : float
+        Sampling period; the plant is re-sampled from (14) at 5 ms (the paper gives no period;
+        ALGORITHMS §5.11). eta_i is a per-sample design for 5 ms.
+    noise_std : float
+        Standard deviation of the coloured output noise v (units of y, 1e-4 m).
+    theta : (beta, gamma)
+        True parameters of (14) per 5 ms sample (default: the paper's estimate (15)).
+    unmodelled_pole : float
+        Pole p in [0, 1) of the unmodelled unit-gain lag (0: no unmodelled dynamics).
+    noise_pole : float
+        v = noise_std * sqrt(1 - c^2) / (1 - c q^-1) e with e white, unit variance (so STD(v) = noise_std).
+    amplitude, period : float
+        Square-wave reference r = +-amplitude (units of y) with this period in seconds.
+    name : str, optional
+
+    Returns
+    -------
+    data : TimeData
+        u, y and the Delft reference ``r1 = (T/R) r`` (``r2`` = (T/S) r instead when R has roots
+        outside the unit circle and S has not), Ts and a name.
+    info : dict
+        ``r`` (Holmberg's reference), ``controller`` (RST), ``theta`` (true (beta, gamma) at Ts),
+        ``plant`` (true plant, python-control TF), ``model`` ((14) without the lag),
+        ``v`` (output noise), ``Ac0`` (true closed-loop polynomial), ``stable`` (bool), ``settings``.
+
+    Examples
+    --------
+    >>> data, info = maglev_experiment(seed=1)
+    >>> data.N, data.Ts, info["stable"]
+    (1000, 0.005, True)
+    """
+    from .robust import _as_rst, _roots, _stable
+
+    seed = as_int("seed", seed, 0, 2 ** 32 - 1)
+    N = as_int("N", N, 10, 10_000_000)
+    Ts = as_float("Ts", Ts, 0.0, strict_min=True)
+    noise_std = as_float("noise_std", noise_std, 0.0)
+    theta = as_real_array("theta", theta, ndim=1)
+    if theta.size != 2:
+        raise DataError(f"theta must be (beta, gamma), got {theta.size} values")
+    p = as_float("unmodelled_pole", unmodelled_pole, 0.0, 1.0)
+    if p >= 1.0:
+        raise DataError("unmodelled_pole must be below 1 (a stable lag)")
+    c = as_float("noise_pole", noise_pole, -1.0, 1.0)
+    if abs(c) >= 1.0:
+        raise DataError("noise_pole must lie strictly between -1 and 1")
+    amplitude = as_float("amplitude", amplitude, 0.0)
+    period = as_float("period", period, 0.0, strict_min=True)
+    if period < 2 * Ts:
+        raise DataError(f"period must be at least two samples (2 Ts = {2 * Ts}), got {period}")
+    rst = maglev_controller() if controller is None else _as_rst("controller", controller, Ts)
+    B0, A0 = maglev_plant(tuple(theta), p, Ts)
+    Ac0 = np.trim_zeros(np.polyadd(np.convolve(A0, rst.R)[::-1], np.convolve(B0, rst.S)[::-1])[::-1], "b")
+    stable = _stable(Ac0)
+    t = np.arange(N) * Ts
+    # +-amplitude, starting with the up-step at t = 0
+    r = amplitude * np.where(np.floor(2.0 * t / period) % 2 == 0, 1.0, -1.0)
+    rng = np.random.default_rng(seed)
+    e = rng.standard_normal(N)
+    v = noise_std * np.sqrt(1.0 - c * c) * signal.lfilter([1.0], [1.0, -c], e)
+    if stable:
+        T = rst.T
+        y = signal.lfilter(np.convolve(B0, T), Ac0, r) + signal.lfilter(np.convolve(A0, rst.R), Ac0, v)
+        u = signal.lfilter(np.convolve(A0, T), Ac0, r) - signal.lfilter(np.convolve(A0, rst.S), Ac0, v)
+    else:
+        raise DataError("the controller does not stabilise the simulated maglev plant "
+                        f"(closed-loop poles {np.round(_roots(Ac0), 4).tolist()})")
+    r1 = r2 = None
+    if np.all(np.abs(_roots(rst.R)) <= 1.0 + 1e-12):
+        r1 = signal.lfilter(rst.T, rst.R, r)
+    elif _stable(rst.S):
+        r2 = signal.lfilter(rst.T, rst.S, r)
+    if name is None:
+        name = f"maglev seed {seed}"
+    data = TimeData(u, y, r1=r1, r2=r2, Ts=Ts, name=name)
+    beta, gamma = _theta_at(tuple(theta), Ts)
+    info = {
+        "r": r,
+        "controller": rst,
+        "theta": (beta, gamma),
+        "plant": tf_q(B0, A0, Ts),
+        "model": tf_q([0.0, gamma, gamma], [1.0, -beta, 1.0], Ts),
+        "v": v,
+        "Ac0": Ac0,
+        "stable": stable,
+        "settings": {"seed": seed, "N": N, "Ts": Ts, "noise_std": noise_std, "theta": theta.tolist(),
+                     "unmodelled_pole": p, "noise_pole": c, "amplitude": amplitude, "period": period,
+                     "controller": rst.to_dict()},
+    }
+    return data, info
