@@ -9,14 +9,14 @@ from __future__ import annotations
 
 import control
 import numpy as np
-from scipy import signal
+from scipy import linalg, signal
 
 from .checks import as_float, as_real_array
 from .data import DataError
 
 __all__ = [
     "tf_q", "q_coeffs", "as_ss", "check_lti", "dt_of", "is_stable", "poles", "loop_ss",
-    "lsim", "minreal", "freqresp", "is_discrete",
+    "lsim", "minreal", "minreal_abcd", "freqresp", "resolvent_response", "is_discrete",
 ]
 
 #: default relative tolerance for cancelling pole-zero pairs in reconstructed models
@@ -288,38 +288,86 @@ def _first_order(lam, drive, x0):
     return out
 
 
+def _orth(X, thr):
+    if X.shape[1] == 0:
+        return X
+    U, sv, _ = np.linalg.svd(X, full_matrices=False)
+    return U[:, sv > thr]
+
+
+def _reachable(A, B, tol):
+    """Orthonormal basis of the reachable subspace (block Krylov with re-orthogonalisation)."""
+    n = A.shape[0]
+    nA = max(np.linalg.norm(A, 2), 1e-300)
+    V = _orth(B, tol * max(np.linalg.norm(B, 2), 1e-300))
+    W = V
+    while V.shape[1] < n and W.shape[1]:  # at most n passes
+        X = A @ W
+        for _ in range(2):
+            X = X - V @ (V.T @ X)
+        W = _orth(X, tol * nA)
+        V = np.hstack([V, W])
+    return V
+
+
+def minreal_abcd(A, B, C, D, tol=1e-9):
+    """Minimal realisation of (A, B, C, D) by orthogonal projection on the reachable, then the
+    observable subspace; returns (A, B, C, D, order_before, order_after).
+
+    Pure numpy: slycot's staircase routine (behind ``control.minreal``) crashed the process
+    (LAPACK "illegal value", then a segmentation fault) on badly scaled realisations.
+    """
+    A, B, C, D = (np.asarray(x, float) for x in (A, B, C, D))
+    n0 = A.shape[0]
+    if n0 == 0:
+        return A, B, C, D, 0, 0
+    V = _reachable(A, B, tol)
+    A, B, C = V.T @ A @ V, V.T @ B, C @ V
+    if A.shape[0]:
+        W = _reachable(A.T, C.T, tol)
+        A, B, C = W.T @ A @ W, W.T @ B, C @ W
+    return A, B, C, D, n0, A.shape[0]
+
+
 def minreal(sys, tol=MINREAL_TOL):
-    """Minimal realisation with an explicit relative tolerance; returns (model, order_before, order_after)."""
+    """Minimal realisation with an explicit relative tolerance; returns (model, order_before, order_after).
+
+    The result is a StateSpace (see :func:`minreal_abcd`).
+    """
     S = as_ss(sys)
-    before = S.nstates
-    if before == 0:
-        return S, 0, 0
-    scale = max(1.0, np.abs(S.A).max())
-    try:
-        R = control.minreal(S, tol=tol * scale, verbose=False)
-    except Exception:  # slycot missing or failure: keep the model as it is
-        R = S
-    return R, before, R.nstates
+    A, B, C, D, before, after = minreal_abcd(S.A, S.B, S.C, S.D, tol)
+    if after == 0:
+        A, B, C = np.zeros((0, 0)), np.zeros((0, S.ninputs)), np.zeros((S.noutputs, 0))
+    return control.ss(A, B, C, D, S.dt), before, after
+
+
+def resolvent_response(A, B, C, D, xi):
+    """``C (xi I - A)^-1 B + D`` at every point of ``xi``; shape (p, m, K).
+
+    A complex Schur form ``A = Z T Z^H`` (backward stable) turns every solve into a triangular
+    one, done by back substitution vectorised over all points: O(n^2 m K) work, no eigenvector
+    cancellation (accurate for wide bands and lightly damped modes), little memory.
+    """
+    A, B, C, D = (np.asarray(x) for x in (A, B, C, D))
+    xi = np.atleast_1d(np.asarray(xi, complex))
+    n = A.shape[0]
+    if n == 0:
+        return np.repeat(np.asarray(D, complex)[:, :, None], xi.size, axis=2)
+    T, Z = linalg.schur(A.astype(complex), output="complex")
+    W = Z.conj().T @ B.astype(complex)  # (n, m)
+    m, K = W.shape[1], xi.size
+    X = np.empty((n, m * K), complex)  # row i: state i at every (input, point)
+    Wr = np.repeat(W, K, axis=1)
+    den = np.tile(xi, m)
+    for i in range(n - 1, -1, -1):  # loop over states, each step vectorised over the points
+        X[i] = (Wr[i] + T[i, i + 1:] @ X[i + 1:]) / (den - T[i, i])
+    G = (C.astype(complex) @ Z) @ X  # (p, m K)
+    return G.reshape(-1, m, K) + np.asarray(D, complex)[:, :, None]
 
 
 def freqresp(sys, omega):
     """Complex frequency response of an LTI model, shape (p, m, K), at ``omega`` (rad/s)."""
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
     S = as_ss(sys)
-    A, B, C, D = (np.asarray(x, complex) for x in (S.A, S.B, S.C, S.D))
     s = np.exp(1j * omega * dt_of(S)) if is_discrete(S) else 1j * omega
-    n = A.shape[0]
-    if n == 0:
-        return np.repeat(D[:, :, None], omega.size, axis=2)
-    # eigendecomposition makes this O(K n^2) instead of K solves of n x n
-    lam, V = np.linalg.eig(A)
-    if np.linalg.cond(V) < 1e8:
-        Bm = np.linalg.solve(V, B)
-        Cm = C @ V
-        G = np.einsum("pk,kf,km->pmf", Cm, 1.0 / (s[None, :] - lam[:, None]), Bm)
-        return G + D[:, :, None]
-    out = np.empty((C.shape[0], B.shape[1], omega.size), complex)
-    I = np.eye(n)
-    for k, sk in enumerate(s):
-        out[:, :, k] = C @ np.linalg.solve(sk * I - A, B) + D
-    return out
+    return resolvent_response(S.A, S.B, S.C, S.D, s)

@@ -1,11 +1,13 @@
 """Shared pytest configuration."""
 import os
 
-import numpy as np
-import pytest
+# keep BLAS single-threaded inside tests (no oversubscription on 2 cores); must be set before
+# numpy is first imported to take effect
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-# keep BLAS single-threaded inside tests: deterministic timing, no oversubscription on 2 cores
-os.environ.setdefault("OMP_NUM_THREADS", "1")
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 
 @pytest.fixture

@@ -1,0 +1,1104 @@
+"""FREQID: weighted frequency-response curve fitting ([FQ], [MFD]; ALGORITHMS §3).
+
+Two criteria, as in the FREQID toolbox of de Callafon & Van den Hof (1996):
+
+* :func:`fit_ls` — the **least-squares** curve fit of de Callafon, de Roover & Van den Hof,
+  "Multivariable least squares frequency domain identification using polynomial matrix fraction
+  descriptions" ([MFD]): a left or right polynomial MFD in ``xi^-1`` with monic ``A``, estimated by
+  Sanathanan–Koerner (SK) iterations from a Levy start (Kronecker form of the Schur-weighted
+  equation error, [MFD] eq. 20–22), keeping the best iterate on the true criterion ``J`` ([MFD]
+  eq. 5), optionally refined by Gauss–Newton (Levenberg–Marquardt) on ``J``.
+* :func:`fit_max` — the **maximum-amplitude** curve fit (Hakvoort & Van den Hof 1994, only outlined
+  in [FQ]; ALGORITHMS §3.8 proposal): SK-type iterations of linear programs (HiGHS) that minimise
+  the weighted Chebyshev error, optionally with a linear constraint that keeps the denominator
+  stable.
+
+Weights (``"inverse"`` of the data = relative error, the FREQID default; ``"none"``; or any array
+of the data's shape, applied element-wise) and the weighting-editor operations live in
+:mod:`engines.freqid_weights`; the MVFR / FREQFUNC / VARYING layouts in :mod:`engines.freqid_io`.
+All public names are importable from here. :func:`fit_ls` also takes the input/output weighting
+``W_out E W_in`` of [MFD] eq. 3 and structural zero patterns of ``theta`` ([MFD] §4.2).
+
+Numerics (ALGORITHMS §3.6, pitfalls 19–22): real/imaginary stacking, frequency scaling of the
+continuous-time (and delta) variable, column scaling, a blocked QR followed by a rank-revealing
+pivoted QR for every least-squares step; models are realised in block observer form in the scaled
+variable, balanced, reduced to a minimal realisation and only then mapped to ``s`` / ``z``.
+
+Orders
+------
+SISO: ``na`` poles and ``nb`` zeros (degrees of the monic denominator and of the numerator in
+``s`` or ``z``, as Matlab's ``invfreqs``/``tfest``), ``nb <= na``; ``d`` adds ``d`` pure delays
+(discrete time only). In MFD terms ([MFD] eq. 9–10) this is ``a = na``, ``b = nb + 1``,
+``d_mfd = na - nb + d``.
+
+MIMO: the MFD degrees of [MFD] §3.1 directly: ``na = a`` (number of matrix coefficients of the
+monic ``A``), ``nb = b`` (number of matrix coefficients of ``B``), ``d`` leading zero coefficients
+of ``B`` (``d >= 1``: strictly proper; for the shift operator ``d`` delays). The McMillan degree is
+at most ``p * max(a, d + b - 1)`` (left) or ``m * max(a, d + b - 1)`` (right).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import linalg, signal
+
+import control
+
+from .checks import as_callable, as_choice, as_float, as_int
+from .data import DataError, FreqData
+from .estimate import Estimate
+from .lti import minreal_abcd, resolvent_response, tf_q
+from .freqid_weights import (inverse_weight, smooth, integrate, differentiate, shape,
+                             weight_array)
+from .freqid_io import (from_mvfr, to_mvfr, from_freqfunc, to_freqfunc, from_varying,
+                        to_varying)
+
+__all__ = [
+    "fit_ls", "fit_max", "criterion", "inverse_weight", "smooth", "integrate", "differentiate",
+    "shape", "from_mvfr", "to_mvfr", "from_freqfunc", "to_freqfunc", "from_varying",
+    "to_varying", "DataError",
+]
+
+# relative rank threshold of the column-scaled QR solves (basic solution below it)
+_RANK_RTOL = 1e-14
+# J below this fraction of the weighted data energy is a fit to rounding level (relative error ~1e-12)
+_EXACT = 1e-24
+
+
+# ============================================================================================
+# problem set-up
+# ============================================================================================
+class _Problem:
+    """Internal form of a fit: left MFD of (possibly transposed) data in the scaled variable.
+
+    A right MFD of G is fitted as the left MFD of G^T (the Schur-weighted Frobenius criterion is
+    invariant under transposition), so the numerics exist once.
+    """
+
+    def __init__(self, data, na, nb, d, weight, mfd, domain, structure=None, clip=1e-6,
+                 w_out=None, w_in=None):
+        if not isinstance(data, FreqData):
+            raise DataError(f"data must be an engines.data.FreqData, got {type(data).__name__}")
+        self.data = data
+        self.mfd = as_choice("mfd", mfd, ("left", "right"))
+        if domain is None:
+            domain = "continuous" if data.Ts is None else "discrete"
+        self.domain = as_choice("domain", domain, ("discrete", "continuous", "delta"))
+        if self.domain in ("discrete", "delta") and data.Ts is None:
+            raise DataError(f"domain={self.domain!r} needs sampled data: the FreqData has Ts=None; "
+                            "give FreqData(..., Ts=...) or use domain='continuous'")
+        self.Ts = data.Ts if self.domain != "continuous" else None
+        p, m = data.shape
+        self.siso = data.is_siso
+        na = as_int("na", na, 0)
+        nb = as_int("nb", nb, 0)
+        d = as_int("d", d, 0)
+        if self.siso:
+            if nb > na:
+                raise DataError(f"nb (number of zeros, {nb}) must not exceed na (number of poles, {na}): "
+                                "the model must be proper")
+            if d and self.domain != "discrete":
+                raise DataError("d (extra delays) is for discrete-time SISO fits; in continuous time "
+                                "the relative degree is na - nb, lower nb to raise it")
+            self.a, self.b, self.d = na, nb + 1, na - nb + d
+        else:
+            if nb < 1:
+                raise DataError(f"nb (number of B coefficients of the MFD) must be at least 1, got {nb}")
+            self.a, self.b, self.d = na, nb, d
+        self.orders = {"na": na, "nb": nb, "d": d}
+        self.eta = max(self.a, self.d + self.b - 1)
+        S = weight_array(data, weight, clip=clip)  # (p, m, K) real
+        G3 = data.H3
+        if self.mfd == "right":
+            G3 = np.transpose(G3, (1, 0, 2))
+            S = np.transpose(S, (1, 0, 2))
+        self.G = np.ascontiguousarray(np.transpose(G3, (2, 0, 1)))  # (K, p', m')
+        self.S = np.ascontiguousarray(np.transpose(S, (2, 0, 1)))
+        # input/output weighting ([MFD] eq. 3): E = S .* (W_out E_a W_in); for the transposed
+        # (right MFD) problem W_out' = W_in^T and W_in' = W_out^T
+        p0, m0 = data.shape
+        Wo = _io_weight("w_out", w_out, p0, data.K)
+        Wi = _io_weight("w_in", w_in, m0, data.K)
+        if self.mfd == "right":
+            Wo, Wi = (None if Wi is None else Wi.transpose(0, 2, 1),
+                      None if Wo is None else Wo.transpose(0, 2, 1))
+        self.Wo, self.Wi = Wo, Wi
+        self.p, self.m = self.G.shape[1:]
+        self.K = data.K
+        self.nc = self.m * self.b + self.p * self.a
+        self.npar_full = self.p * self.nc
+        self.free = self._structure(structure)
+        self.npar = int(self.free.sum())
+        if 2 * self.K * self.p * self.m < self.npar:
+            raise DataError(f"too few frequencies: {self.npar} real parameters need at least "
+                            f"{-(-self.npar // (2 * self.p * self.m))} frequencies for a "
+                            f"{data.shape[0]}x{data.shape[1]} response, got K = {self.K}; "
+                            "lower the orders or give more data")
+        w = data.omega
+        if self.domain == "continuous":
+            xi = 1j * w
+            # frequency scaling s -> s / xi0 (geometric mean of the band): keeps the powers of xi^-1
+            # symmetric around 1 and the realisation well scaled (ALGORITHMS §3.6)
+            self.xi0 = float(np.exp(np.mean(np.log(w))))
+        elif self.domain == "discrete":
+            xi = np.exp(1j * w * self.Ts)
+            self.xi0 = 1.0
+        else:
+            xi = (np.exp(1j * w * self.Ts) - 1.0) / self.Ts
+            self.xi0 = float(np.exp(np.mean(np.log(np.abs(xi)))))
+        self.xi_true = xi
+        self.xi = xi / self.xi0
+        k = np.arange(self.eta + 1)
+        self.Z = self.xi[:, None] ** (-k[None, :])  # (K, eta+1): xi^-k
+        self.SG = self.werr(self.G, minus=False)   # weighted data S .* (W_out G W_in)
+        self.J0 = float(np.sum(np.abs(self.SG) ** 2))
+        if self.J0 == 0:
+            raise DataError("the weighted data are identically zero (zero response or zero weight); "
+                            "nothing to fit")
+
+    # -- structure -----------------------------------------------------------------------------
+    def _structure(self, structure):
+        free = np.ones((self.p, self.nc), bool)
+        if structure is not None:
+            arr = np.asarray(structure)
+            want = (self.data.shape[0], self.nc) if self.mfd == "left" else (self.nc, self.data.shape[1])
+            if arr.shape != want or arr.dtype.kind not in "biu":
+                raise DataError(f"structure must be a boolean array of the parameter matrix's shape "
+                                f"{want} (True = free entry), got shape {arr.shape}")
+            free = arr.astype(bool)
+            if self.mfd == "right":
+                free = free.T
+        return free.flatten(order="F")
+
+    # -- theta <-> polynomial coefficients -----------------------------------------------------
+    def split(self, theta):
+        """theta (p, nc) -> B (b, p, m), A (a, p, p) coefficient stacks (scaled variable)."""
+        p, m, b, a = self.p, self.m, self.b, self.a
+        Bk = theta[:, : m * b].reshape(p, b, m).transpose(1, 0, 2)
+        Ak = theta[:, m * b:].reshape(p, a, p).transpose(1, 0, 2)
+        return Bk, Ak
+
+    def theta_of(self, vec):
+        full = np.zeros(self.npar_full)
+        full[self.free] = vec
+        return full.reshape(self.p, self.nc, order="F")
+
+    def polys(self, theta):
+        """A(xi^-1) (K, p, p) and B(xi^-1) (K, p, m) at the data points."""
+        Bk, Ak = self.split(theta)
+        Bx = np.einsum("kq,qij->kij", self.Z[:, self.d:self.d + self.b], Bk)
+        Ax = np.einsum("kq,qij->kij", self.Z[:, 1:self.a + 1], Ak) + np.eye(self.p)[None]
+        return Ax, Bx
+
+    def response(self, theta):
+        Ax, Bx = self.polys(theta)
+        if self.p == 1:
+            with np.errstate(all="ignore"):
+                Ainv = 1.0 / Ax
+            P = Ainv * Bx
+        else:
+            try:
+                Ainv = np.linalg.inv(Ax)
+            except np.linalg.LinAlgError:
+                return None, None
+            P = Ainv @ Bx
+        if not np.all(np.isfinite(P)):
+            return None, None
+        return P, Ainv
+
+    def io(self, X):
+        """W_out X W_in (batched; identity weights skipped)."""
+        if self.Wo is not None:
+            X = self.Wo @ X
+        if self.Wi is not None:
+            X = X @ self.Wi
+        return X
+
+    def werr(self, P, minus=True):
+        """Weighted error S .* (W_out (G - P) W_in), (K, p, m); with minus=False: of P itself."""
+        return self.S * self.io(self.G - P if minus else P)
+
+    def J(self, P):
+        if P is None:
+            return np.inf
+        return float(np.sum(np.abs(self.werr(P)) ** 2))
+
+    # -- regression matrices ([MFD] eq. 20-22, Schur weighting) ------------------------------
+    def regressor(self, X, Ainv, cols=None):
+        """Complex matrix diag(vec S)[Phi(X)^T kron Ainv] for all frequencies, (K*m*p, npar).
+
+        Phi(X) = [I xi^-d; ...; I xi^-(d+b-1); -X xi^-1; ...; -X xi^-a] (sign of ALGORITHMS §3.4).
+        With X = G and Ainv = A_prev^-1 this is the SK regressor; with X = P(theta) and
+        Ainv = A(theta)^-1 it is minus the Jacobian of the weighted error (Gauss-Newton).
+        """
+        K, p, m, b, a = self.K, self.p, self.m, self.b, self.a
+        Phi = np.empty((K, self.nc, m), complex)
+        eye = np.eye(m)
+        Phi[:, : m * b, :] = (self.Z[:, self.d:self.d + b, None, None] * eye).reshape(K, m * b, m)
+        if a:
+            Phi[:, m * b:, :] = -(self.Z[:, 1:a + 1, None, None] * X[:, None, :, :]).reshape(K, p * a, m)
+        if self.Wi is not None:
+            Phi = Phi @ self.Wi                       # [(Phi W_in)^T kron (W_out Ainv)], eq. 20
+        WA = Ainv if self.Wo is None else self.Wo @ Ainv
+        # M[k, l, i, c, r] = S[k, i, l] * Phi[k, c, l] * WA[k, i, r]; rows i + p l, cols r + p c
+        M = (self.S.transpose(0, 2, 1)[:, :, :, None, None]
+             * Phi.transpose(0, 2, 1)[:, :, None, :, None]
+             * WA[:, None, :, None, :])
+        M = M.reshape(K * m * p, self.nc * p)
+        return M[:, self.free] if cols is None else M[:, cols]
+
+    def target(self, Ainv):
+        T = self.S * self.io(Ainv @ self.G if self.p > 1 else Ainv * self.G)
+        return T.transpose(0, 2, 1).reshape(-1)
+
+
+def _io_weight(name, W, n, K):
+    """Validate an input/output weighting: (n, n, K) or (n, n) array -> (K, n, n) complex or None."""
+    if W is None:
+        return None
+    from .checks import as_complex_array
+
+    W = as_complex_array(name, W)
+    if W.shape == (n, n):
+        W = np.repeat(W[:, :, None], K, axis=2)
+    if W.shape != (n, n, K):
+        raise DataError(f"{name} must have shape ({n}, {n}, {K}) (one {n}x{n} matrix per frequency) "
+                        f"or ({n}, {n}), got {W.shape}")
+    return np.ascontiguousarray(np.transpose(W, (2, 0, 1)))
+
+
+def _ri(M):
+    """Stack real and imaginary parts (parameters are real, [MFD] eq. 17; pitfall 19)."""
+    return np.concatenate([M.real, M.imag], axis=0)
+
+
+def _lstsq(M, y, damping=0.0):
+    """Column-scaled least squares by QR with column pivoting ([MFD] §4.1).
+
+    Returns the solution, the condition number of the scaled matrix and its numerical rank.
+    """
+    scale = np.sqrt(np.sum(M * M, axis=0))
+    scale[scale == 0] = 1.0
+    Ms = M / scale
+    if damping > 0:
+        Ms = np.vstack([Ms, np.sqrt(damping) * np.eye(Ms.shape[1])])
+        y = np.concatenate([y, np.zeros(Ms.shape[1])])
+    # tall regressions (2 p m K rows): a blocked QR without pivoting first (Q^T y without forming
+    # Q), then the rank-revealing pivoted QR on the small triangular factor
+    if Ms.shape[0] > 2 * Ms.shape[1]:
+        qy, R0 = linalg.qr_multiply(Ms, y[None, :], mode="right")
+        Ms, y = R0, qy[0]
+    qty, R, piv = linalg.qr_multiply(Ms, y[None, :], mode="right", pivoting=True)
+    qty = qty[0]
+    dR = np.abs(np.diag(R))
+    if dR.size == 0 or dR[0] == 0:
+        return np.zeros(M.shape[1]), np.inf, 0
+    rank = int(np.sum(dR > _RANK_RTOL * dR[0]))
+    z = qty[:rank]
+    xs = np.zeros(M.shape[1])
+    xs[piv[:rank]] = linalg.solve_triangular(R[:rank, :rank], z, check_finite=False)
+    cond = float(dR[0] / dR[rank - 1]) if rank else np.inf
+    return xs / scale, cond, rank
+
+
+# ============================================================================================
+# least squares: SK iterations + Gauss-Newton  ([MFD] §4)
+# ============================================================================================
+def _sk(pr, iterations, tol, progress, p0=0.0, p1=1.0, Ainv0=None):
+    """Sanathanan-Koerner iterations from a Levy start; returns best theta, J, history, conds."""
+    if Ainv0 is None:
+        Ainv = np.broadcast_to(np.eye(pr.p), (pr.K, pr.p, pr.p)).copy()  # Levy: A_prev = I
+    else:
+        Ainv = Ainv0
+    hist, conds = [], []
+    best_theta, best_J = None, np.inf
+    J_prev = np.inf
+    stale = 0
+    for t in range(iterations):
+        M = pr.regressor(pr.G, Ainv)
+        y = pr.target(Ainv)
+        vec, cond, rank = _lstsq(_ri(M), _ri(y))
+        theta = pr.theta_of(vec)
+        P, Ainv_new = pr.response(theta)
+        J = pr.J(P)
+        hist.append(J)
+        conds.append(cond)
+        if J < best_J:
+            best_theta, best_J, stale = theta, J, 0
+        else:
+            stale += 1  # SK may wander (no convergence guarantee): stop after 5 non-improving steps
+        if progress is not None:
+            progress(p0 + (p1 - p0) * (t + 1) / iterations, f"SK iteration {t + 1}: J = {J:.6g}")
+        if Ainv_new is None:
+            break  # A(xi^-1) singular at a data point: no further SK weighting possible
+        if (J <= _EXACT * pr.J0 or stale >= 5
+                or (np.isfinite(J_prev) and abs(J_prev - J) <= tol * J_prev)):
+            break
+        J_prev = J
+        Ainv = Ainv_new
+    if best_theta is None:
+        raise DataError("the SK iteration failed (the fitted denominator is singular at the data "
+                        "frequencies); lower the orders or change the weighting")
+    return best_theta, best_J, hist, conds
+
+
+def _gauss_newton(pr, theta, J, iterations, tol, progress=None, p0=0.0, p1=1.0, guard=None):
+    """Levenberg-Marquardt on the true weighted criterion J (analytic Jacobian).
+
+    ``guard(theta) -> bool`` rejects trial steps (used to stay in the stable region).
+    """
+    hist = []
+    mu = 1e-6
+    vec = theta.flatten(order="F")[pr.free]
+    P, Ainv = pr.response(theta)
+    for it in range(iterations):
+        r = _ri(pr.werr(P).transpose(0, 2, 1).reshape(-1))
+        Jac = _ri(pr.regressor(P, Ainv))  # d(weighted error)/d theta = -Jac; step solves Jac dv = r
+        improved = False
+        for _ in range(8):  # bounded damping search
+            dv, _, _ = _lstsq(Jac, r, damping=mu)
+            th_new = pr.theta_of(vec + dv)
+            P_new, Ainv_new = pr.response(th_new)
+            J_new = pr.J(P_new)
+            if J_new < J and (guard is None or guard(th_new)):
+                improved = True
+                break
+            mu *= 10.0
+        if not improved:
+            break
+        rel = (J - J_new) / J
+        vec, P, Ainv, J = vec + dv, P_new, Ainv_new, J_new
+        hist.append(J)
+        mu = max(mu / 10.0, 1e-12)
+        if progress is not None:
+            progress(p0 + (p1 - p0) * (it + 1) / iterations, f"Gauss-Newton step {it + 1}: J = {J:.6g}")
+        if rel <= tol or J <= _EXACT * pr.J0:
+            break
+    return pr.theta_of(vec), J, hist
+
+
+# ============================================================================================
+# realisation, stability, model assembly
+# ============================================================================================
+def _observer_form(pr, theta):
+    """Block observer form of the left MFD in the scaled variable (ALGORITHMS §3.9)."""
+    p, m, eta = pr.p, pr.m, pr.eta
+    Bk, Ak = pr.split(theta)
+    Bf = np.zeros((eta + 1, p, m))
+    Bf[pr.d:pr.d + pr.b] = Bk
+    Af = np.zeros((eta + 1, p, p))
+    Af[0] = np.eye(p)
+    Af[1:pr.a + 1] = Ak
+    n = p * eta
+    A = np.zeros((n, n))
+    B = np.zeros((n, m))
+    for k in range(1, eta + 1):  # loop over coefficients, not frequencies
+        A[(k - 1) * p:k * p, :p] = -Af[k]
+        B[(k - 1) * p:k * p] = Bf[k] - Af[k] @ Bf[0]
+        if k < eta:
+            A[(k - 1) * p:k * p, k * p:(k + 1) * p] = np.eye(p)
+    C = np.zeros((p, n))
+    if n:
+        C[:, :p] = np.eye(p)
+    return A, B, C, Bf[0].copy()
+
+
+def _to_true_domain(pr, A, B, C, D):
+    """State space in the scaled variable -> model in s (continuous) or z (discrete/delta)."""
+    if pr.domain == "continuous":
+        return pr.xi0 * A, pr.xi0 * B, C, D
+    if pr.domain == "discrete":
+        return A, B, C, D
+    T = pr.Ts  # delta operator: delta x = A_d x + B_d u  ->  x(k+1) = (I + T A_d) x + T B_d u
+    Ad, Bd = pr.xi0 * A, pr.xi0 * B
+    return np.eye(A.shape[0]) + T * Ad, T * Bd, C, D
+
+
+def _model_xi(pr):
+    """The variable of the final model at the data frequencies (s = i w or z = e^{i w T})."""
+    if pr.domain == "continuous":
+        return 1j * pr.data.omega
+    return np.exp(1j * pr.data.omega * pr.Ts)
+
+
+def _is_stable_eigs(lam, discrete):
+    if lam.size == 0:
+        return True
+    return bool(np.all(np.abs(lam) < 1.0)) if discrete else bool(np.all(lam.real < 0))
+
+
+def _reflect(pr, A, B, C, D):
+    """Reflect unstable poles into the stability region and re-fit B, D on the true criterion.
+
+    Real modal form of A (one block per real pole / complex pair), unstable eigenvalues mirrored
+    (continuous: -conj(lambda); discrete: 1 / conj(lambda)); C is kept and B, D are re-estimated by
+    linear least squares on the weighted error (the optimal input map for the new poles).
+    """
+    discrete = pr.domain != "continuous"
+    lam, V = np.linalg.eig(A)
+    bad = (np.abs(lam) >= 1.0) if discrete else (lam.real >= 0)
+    if not bad.any():
+        return A, B, C, D, 0
+    new = lam.copy()
+    if discrete:
+        new[bad] = 1.0 / np.conj(lam[bad])
+        on = bad & (np.abs(np.abs(lam) - 1.0) < 1e-9)
+        new[on] = lam[on] * (1 - 1e-6)
+    else:
+        new[bad] = -np.conj(lam[bad])
+        on = bad & (np.abs(lam.real) < 1e-12 * np.maximum(1.0, np.abs(lam)))
+        new[on] = new[on] - 1e-6 * np.maximum(1.0, np.abs(lam[on]))
+    # complex modal coordinates: x = V z; A_z = diag(new), C_z = C V; fit B_z, D (complex B_z is
+    # constrained to conjugate symmetry by fitting in the real modal basis below)
+    Tr, blocks = _real_modal(lam, V)
+    n = A.shape[0]
+    Ar = np.zeros((n, n))
+    i = 0
+    for lam_b, kind in blocks:  # loop over modes
+        nl = new[np.argmin(np.abs(lam - lam_b))]
+        if kind == 1:
+            Ar[i, i] = nl.real
+            i += 1
+        else:
+            Ar[i:i + 2, i:i + 2] = [[nl.real, nl.imag], [-nl.imag, nl.real]]
+            i += 2
+    Cr = C @ Tr
+    Bn, Dn = _refit_BD(pr, Ar, Cr, D)
+    return Ar, Bn, Cr, Dn, int(bad.sum())
+
+
+def _real_modal(lam, V):
+    """Real transformation to block-diagonal modal form (1x1 real and 2x2 complex-pair blocks)."""
+    n = lam.size
+    cols, blocks = [], []
+    used = np.zeros(n, bool)
+    for k in np.argsort(-np.abs(lam.imag)):  # loop over modes
+        if used[k]:
+            continue
+        if abs(lam[k].imag) <= 1e-12 * max(1.0, abs(lam[k])):
+            cols.append(V[:, k].real)
+            blocks.append((lam[k], 1))
+            used[k] = True
+        else:
+            j = np.argmin(np.abs(lam - np.conj(lam[k])) + used * 1e300 + (np.arange(n) == k) * 1e300)
+            v = V[:, k] if lam[k].imag > 0 else V[:, j]
+            lk = lam[k] if lam[k].imag > 0 else lam[j]
+            cols += [v.real, v.imag]
+            blocks.append((lk, 2))
+            used[k] = used[j] = True
+    Tr = np.column_stack(cols) if cols else np.zeros((n, 0))
+    return Tr, blocks
+
+
+def _refit_BD(pr, A, C, D0):
+    """Linear LS for B and D of C (xi I - A)^-1 B + D on the weighted error."""
+    xi = _model_xi(pr)
+    K, p, m = pr.K, pr.p, pr.m
+    n = A.shape[0]
+    # F_k = C (xi_k I - A)^-1 by batched solves (accurate on wide bands)
+    Mx = xi[:, None, None] * np.eye(n) - A
+    F = np.transpose(np.linalg.solve(np.transpose(Mx, (0, 2, 1)),
+                                     np.broadcast_to(C.T.astype(complex), (K, n, p))), (0, 2, 1))
+    F = np.concatenate([F, np.broadcast_to(np.eye(p), (K, p, p))], axis=2)  # [F, I] -> [B; D]
+    if pr.Wo is not None:
+        F = pr.Wo @ F
+    Wi = np.broadcast_to(np.eye(m), (K, m, m)) if pr.Wi is None else pr.Wi
+    nn = n + p
+    # vec(W_out F X W_in) = (W_in^T kron W_out F) vec X; rows i + p l, cols r + nn c
+    M = (pr.S.transpose(0, 2, 1)[:, :, :, None, None]
+         * Wi.transpose(0, 2, 1)[:, :, None, :, None]
+         * F[:, None, :, None, :]).reshape(K * m * p, m * nn)
+    y = pr.SG.transpose(0, 2, 1).reshape(-1)
+    vec, _, _ = _lstsq(_ri(M), _ri(y))
+    BD = vec.reshape(nn, m, order="F")
+    return BD[:n], BD[n:]
+
+
+def _assemble(pr, theta, stable, method, settings, details):
+    """Realise theta, optionally reflect unstable poles, minimal realisation, Estimate."""
+    A, B, C, D = _observer_form(pr, theta)
+    xi_m = _model_xi(pr)
+    discrete = pr.domain != "continuous"
+    stab = {"requested": stable}
+    dt = pr.Ts if discrete else 0
+    if A.shape[0]:
+        # diagonal similarity that balances A: the observer form in powers of xi^-1 is badly scaled
+        A, Tb = linalg.matrix_balance(A, permute=False)
+        B, C = B / np.diag(Tb)[:, None], C * np.diag(Tb)[None, :]
+    # minimal realisation in the scaled variable (well-scaled matrices), then to s / z
+    Am, Bm, Cm, Dm, n0, n1 = minreal_abcd(A, B, C, D)
+    A, B, C, D = _to_true_domain(pr, A, B, C, D)
+    Am, Bm, Cm, Dm = _to_true_domain(pr, Am, Bm, Cm, Dm)
+    if stable == "reflect":
+        # on the minimal realisation: hidden modes of the MFD realisation are not poles
+        if n1:
+            Am, Bm, Cm, Dm, nref = _reflect(pr, Am, Bm, Cm, Dm)
+        else:
+            nref = 0
+        stab["reflected_poles"] = nref
+        if nref:
+            A, B, C, D = Am, Bm, Cm, Dm
+    if pr.mfd == "right":  # the fit was the left MFD of G^T
+        A, B, C, D = A.T, C.T, B.T, D.T
+        Am, Bm, Cm, Dm = Am.T, Cm.T, Bm.T, Dm.T
+    sys_min = control.ss(Am, Bm, Cm, Dm, dt)
+    details["order_before_minreal"] = n0
+    details["order"] = n1
+    if pr.siso and pr.domain != "delta":
+        if stable == "reflect" and stab.get("reflected_poles"):
+            num, den = signal.ss2tf(A, B, C, D)
+            num, den = num[0], den
+        else:
+            Bk, Ak = pr.split(theta)
+            sc = pr.xi0 ** np.arange(pr.eta + 1)  # undo the frequency scaling
+            num = np.zeros(pr.eta + 1)
+            num[pr.d:pr.d + pr.b] = Bk[:, 0, 0]
+            den = np.zeros(pr.eta + 1)
+            den[0] = 1.0
+            den[1:pr.a + 1] = Ak[:, 0, 0]
+            num, den = num * sc, den * sc
+        model = tf_q(num, den, pr.Ts) if discrete else control.tf(num, den, 0)
+        details["num"], details["den"] = np.asarray(num), np.asarray(den)
+    else:
+        model = sys_min
+    details["ss"] = (A, B, C, D)
+    if stab.get("reflected_poles"):
+        P = resolvent_response(A, B, C, D, xi_m)  # (p, m, K)
+    else:  # the polynomial evaluation in the scaled variable: exact and cheap
+        P = pr.response(theta)[0]
+        P = np.transpose(P, (2, 1, 0) if pr.mfd == "right" else (1, 2, 0))
+    G = pr.data.H3
+    P_int = np.transpose(P, (2, 0, 1) if pr.mfd == "left" else (2, 1, 0))  # problem orientation
+    E = pr.werr(P_int)
+    lam = np.linalg.eigvals(Am) if Am.shape[0] else np.zeros(0)  # poles of the minimal model
+    stab["stable"] = _is_stable_eigs(lam, discrete)
+    details["stability"] = stab
+    details["poles"] = lam
+    details["max_weighted_error"] = float(np.abs(E).max())
+    details["rms_error"] = float(np.sqrt(np.mean(np.abs(G - P) ** 2)))
+    loss = float(np.sum(np.abs(E) ** 2))
+    fit = float(100.0 * (1.0 - np.linalg.norm(G - P) / np.linalg.norm(G)))
+    Bk, Ak = pr.split(theta)
+    sc = pr.xi0 ** np.arange(pr.eta + 1)
+    if pr.domain in ("continuous", "delta"):
+        Bk = Bk * sc[pr.d:pr.d + pr.b, None, None]
+        Ak = Ak * sc[1:pr.a + 1, None, None]
+    if pr.mfd == "right":
+        Bk, Ak = Bk.transpose(0, 2, 1), Ak.transpose(0, 2, 1)
+    details["A"], details["B"] = Ak, Bk
+    details["xi_scale"] = pr.xi0
+    details["eta"] = pr.eta
+    # parameters: vec(theta) of [MFD] eq. 11 (right MFD: vec(theta_r)) in the unscaled variable
+    cols = np.arange(pr.nc)
+    powers = np.where(cols < pr.m * pr.b, pr.d + cols // pr.m, 1 + (cols - pr.m * pr.b) // pr.p)
+    theta_u = theta * (pr.xi0 ** powers)[None, :] if pr.domain in ("continuous", "delta") else theta
+    params = theta_u.flatten(order="F") if pr.mfd == "left" else theta_u.T.flatten(order="F")
+    return Estimate(model=model, method=method, settings=settings, parameters=params,
+                    loss=loss, fit=fit, details=details, data_name=pr.data.name)
+
+
+def _weight_name(weight):
+    if isinstance(weight, str):
+        return weight.lower()
+    return "array"
+
+
+def _scalar_poles(pr, theta):
+    """Poles (in the scaled model variable) of a one-row MFD: roots of xi^a A(xi^-1)."""
+    a_coef = theta[0, pr.m * pr.b:]
+    return np.roots(np.concatenate([[1.0], a_coef])) if a_coef.size else np.zeros(0, complex)
+
+
+def _stable_roots(pr, r):
+    """Boolean mask: roots (scaled variable) inside the stability region of the domain."""
+    if pr.domain == "continuous":
+        return r.real < 0
+    if pr.domain == "discrete":
+        return np.abs(r) < 1
+    return np.abs(1 + pr.Ts * pr.xi0 * r) < 1
+
+
+def _reflect_scalar(pr, theta):
+    """Reflect the unstable roots of a scalar denominator and re-fit B by linear least squares."""
+    r = _scalar_poles(pr, theta)
+    bad = ~_stable_roots(pr, r)
+    if not bad.any():
+        return theta, 0
+    if pr.domain == "continuous":
+        r[bad] = -np.conj(r[bad])
+        r[bad & (r.real >= 0)] -= 1e-9 * np.maximum(1.0, np.abs(r[bad & (r.real >= 0)]))
+    else:
+        z = r if pr.domain == "discrete" else 1 + pr.Ts * pr.xi0 * r
+        z[bad] = (1 - 1e-9) / np.conj(z[bad])
+        r = z if pr.domain == "discrete" else (z - 1) / (pr.Ts * pr.xi0)
+    a_new = np.real(np.poly(r))[1:]
+    th = theta.copy()
+    th[0, pr.m * pr.b:] = a_new
+    Ax = 1.0 + pr.Z[:, 1:pr.a + 1] @ a_new
+    Ainv = (1.0 / Ax)[:, None, None]
+    idx = np.arange(pr.npar_full)
+    bcols = np.flatnonzero(pr.free & (idx < pr.m * pr.b))
+    M = pr.regressor(pr.G, Ainv, cols=bcols)
+    vec, _, _ = _lstsq(_ri(M), _ri(pr.SG.transpose(0, 2, 1).reshape(-1)))
+    full = th.flatten(order="F")
+    full[bcols] = vec
+    return full.reshape(pr.p, pr.nc, order="F"), int(bad.sum())
+
+
+# ============================================================================================
+# public API
+# ============================================================================================
+def fit_ls(data, na, nb, weight="inverse", mfd="left", domain=None, d=0, iterations=20,
+           tol=1e-10, refine=10, stable=None, structure=None, w_out=None, w_in=None,
+           progress=None):
+    """Weighted least-squares fit of a polynomial MFD to a frequency response ([MFD], [FQ] §3.1).
+
+    Minimises ``J = sum_j ||S(w_j) .* (W_out(w_j) (G(w_j) - P(xi_j)) W_in(w_j))||_F^2``
+    ([MFD] eq. 3-6; FREQID's GUI uses the Schur weight ``S`` only, ``W_out = W_in = I``) over real
+    parameters by Sanathanan–Koerner iterations started with Levy's equation-error fit (each a
+    column-scaled QR least-squares solve of the Kronecker form [MFD] eq. 20-22), keeping the best
+    iterate on the true ``J``, then optionally Gauss–Newton / Levenberg–Marquardt steps on ``J``.
+
+    Parameters
+    ----------
+    data : FreqData
+        Measured response, SISO ``(K,)`` or ``(p, m, K)``, on any frequency grid (rad/s).
+    na, nb : int
+        Orders. SISO: number of poles and of zeros (``nb <= na``). MIMO: MFD degrees ``a`` and
+        ``b`` of [MFD] §3.1 (see the module docstring).
+    weight : "inverse", "none", array_like or FreqData
+        Schur (element-wise) weight: ``"inverse"`` = ``1 / |G|`` (relative error, FREQID's default;
+        clipped at ``1e-6 max |G_ij|``, exact zeros refused), ``"none"`` = absolute error, or a real
+        non-negative array of the data's shape (complex values: their modulus is used).
+    mfd : "left" or "right"
+        ``A^-1 B`` (denominator at the output) or ``B A^-1`` (at the input).
+    domain : "discrete", "continuous", "delta" or None
+        Model variable ``z = e^{i w T}``, ``s = i w`` or ``delta = (z - 1) / T``; default: discrete
+        if the data have ``Ts``, else continuous.
+    d : int
+        SISO discrete: extra pure delays. MIMO: number of leading zero coefficients of ``B``.
+    iterations : int
+        Maximum number of SK iterations (the first is the Levy fit).
+    tol : float
+        Stop when the relative change of ``J`` falls below ``tol``.
+    refine : int
+        Maximum number of Gauss–Newton steps on the true criterion after SK (0: none).
+    stable : None or "reflect"
+        ``"reflect"``: mirror unstable poles of the fit into the stability region and re-fit the
+        input and feed-through matrices; reported in ``details["stability"]``.
+    structure : bool array, optional
+        Free entries of the parameter matrix ``theta`` ([MFD] eq. 11; ``(p, m b + p a)`` for the
+        left, ``(p b + m a, m)`` for the right MFD); ``False`` entries are fixed to zero
+        (structural indices, [MFD] §4.2).
+    w_out, w_in : array_like, optional
+        Input/output weighting ([MFD] eq. 3, 18-20): complex ``(p, p, K)`` and ``(m, m, K)``
+        arrays (or one constant ``(p, p)`` / ``(m, m)`` matrix); combine with ``weight="none"``
+        for a pure input/output weighting.
+    progress : callable, optional
+        ``progress(fraction, message)``.
+
+    Returns
+    -------
+    Estimate
+        ``model``: a python-control ``TransferFunction`` (SISO) or minimal ``StateSpace`` (MIMO,
+        and SISO delta-operator fits: their shift-operator polynomial coefficients cluster and
+        lose the accuracy the delta operator was chosen for);
+        ``loss`` = ``J``; ``fit`` = ``100 (1 - ||G - P||_F / ||G||_F)``; ``details``:
+        ``history`` (J per SK iteration), ``gn_history``, ``sk_best_iteration``, ``cond``
+        (condition numbers of the scaled SK regressions), ``A``, ``B`` (coefficient stacks in
+        ``xi^-1``), ``ss``, ``poles``, ``stability``, ``order``, ``max_weighted_error``.
+
+    Examples
+    --------
+    >>> import numpy as np, control
+    >>> from engines.data import FreqData
+    >>> w = np.logspace(-1, 1, 50)
+    >>> G = control.tf([1.0], [1.0, 0.4, 1.0])
+    >>> est = fit_ls(FreqData(w, G(1j * w)), na=2, nb=0)
+    >>> np.allclose(est.model.den[0][0], [1.0, 0.4, 1.0])
+    True
+    """
+    iterations = as_int("iterations", iterations, 1, 1000)
+    refine = as_int("refine", refine, 0, 1000)
+    tol = as_float("tol", tol, 0.0)
+    if stable is not None:
+        stable = as_choice("stable", stable, ("reflect",))
+    progress = as_callable("progress", progress)
+    pr = _Problem(data, na, nb, d, weight, mfd, domain, structure, w_out=w_out, w_in=w_in)
+    frac = 0.8 if refine else 1.0
+    theta, J, hist, conds = _sk(pr, iterations, tol, progress, 0.0, frac)
+    best_it = int(np.argmin(hist))
+    gn_hist = []
+    if refine and J > _EXACT * pr.J0:
+        theta, J, gn_hist = _gauss_newton(pr, theta, J, refine, tol, progress, frac, 1.0)
+    nref = None
+    if stable == "reflect" and pr.p == 1:
+        # scalar denominator (SISO, one-output left / one-input right MFD): reflect its roots,
+        # re-fit B, then Gauss-Newton steps that are accepted only while the model stays stable
+        theta, nref = _reflect_scalar(pr, theta)
+        if nref and refine:
+            P0, _ = pr.response(theta)
+            theta, J, gn2 = _gauss_newton(pr, theta, pr.J(P0), refine, tol, guard=lambda th: bool(
+                np.all(_stable_roots(pr, _scalar_poles(pr, th)))))
+            gn_hist = gn_hist + gn2
+    settings = {"na": pr.orders["na"], "nb": pr.orders["nb"], "d": pr.orders["d"],
+                "weight": _weight_name(weight), "mfd": pr.mfd, "domain": pr.domain,
+                "Ts": pr.Ts, "iterations": iterations, "tol": tol, "refine": refine,
+                "stable": stable, "structure": structure is not None,
+                "io_weighting": w_out is not None or w_in is not None}
+    details = {"history": hist, "gn_history": gn_hist, "sk_best_iteration": best_it,
+               "cond": conds, "J_sk": float(hist[best_it]), "mfd_orders": {"a": pr.a, "b": pr.b, "d": pr.d}}
+    est = _assemble(pr, theta, None if nref is not None else stable, "freqid.ls", settings, details)
+    if nref is not None:
+        est.details["stability"]["requested"] = "reflect"
+        est.details["stability"]["reflected_poles"] = nref
+    if progress is not None:
+        progress(1.0, f"done: J = {est.loss:.6g}")
+    return est
+
+
+def criterion(data, model, weight="inverse", kind="ls"):
+    """Weighted error of a model on frequency data: ``"ls"`` -> J (sum of squares), ``"max"`` ->
+    maximum element-wise weighted amplitude.
+
+    Examples
+    --------
+    >>> import numpy as np, control
+    >>> from engines.data import FreqData
+    >>> w = np.logspace(-1, 1, 20); G = control.tf([1.0], [1.0, 1.0])
+    >>> float(criterion(FreqData(w, G(1j * w)), G)) < 1e-20
+    True
+    """
+    from .lti import check_lti, dt_of
+
+    if not isinstance(data, FreqData):
+        raise DataError(f"data must be an engines.data.FreqData, got {type(data).__name__}")
+    check_lti("model", model)
+    kind = as_choice("kind", kind, ("ls", "max"))
+    S = weight_array(data, weight)
+    dt = dt_of(model)
+    xi = np.exp(1j * data.omega * dt) if dt else 1j * data.omega
+    if isinstance(model, control.TransferFunction) and model.ninputs == 1 and model.noutputs == 1:
+        P = np.asarray(model(xi), complex).reshape(1, 1, -1)
+    else:
+        ss = control.ss(model)
+        P = resolvent_response(ss.A, ss.B, ss.C, ss.D, xi)
+    if P.shape[:2] != data.shape:
+        raise DataError(f"model is {P.shape[0]}x{P.shape[1]} but the data are {data.shape[0]}x{data.shape[1]}")
+    E = S * (data.H3 - P)
+    return float(np.sum(np.abs(E) ** 2)) if kind == "ls" else float(np.abs(E).max())
+
+
+# ============================================================================================
+# maximum amplitude (Hakvoort & Van den Hof 1994; ALGORITHMS §3.8 proposal)
+# ============================================================================================
+def _max_siso(pr, iterations, refine, tol, stable, n_sides, margin, progress, p0, p1):
+    """Weighted Chebyshev fit of one SISO element: SK-type LPs, then sequential LPs on the true error.
+
+    Phase 1 (SK-LP, ALGORITHMS §3.8): with ``A_prev`` fixed, ``min tau`` s.t.
+    ``|S (A G - B)| / |A_prev| <= tau`` (polygon form), ``A_prev`` <- ``A``.
+    Phase 2 (refinement, proposal): the SK fixed point is not the minimax point, so the true error
+    ``S (G - B/A)`` is linearised at the current parameters and ``min tau`` s.t.
+    ``|e + J delta| <= tau``, ``|delta| <= rho`` (trust region in column-scaled variables) is solved;
+    steps are accepted only if the true maximum error drops.
+    """
+    a, b, d = pr.a, pr.b, pr.d
+    G = pr.G[:, 0, 0]
+    S = pr.S[:, 0, 0]
+    Zb = pr.Z[:, d:d + b]            # xi^-k, k = d..d+b-1
+    Za = pr.Z[:, 1:a + 1]            # xi^-k, k = 1..a
+    rot = np.exp(-2j * np.pi * np.arange(n_sides) / n_sides)
+    cosf = np.cos(np.pi / n_sides)   # inscribed polygon: LP value tau bounds |x| <= tau / cos
+
+    def resp(vec):
+        Ax = 1.0 + Za @ vec[b:]
+        with np.errstate(all="ignore"):
+            return (Zb @ vec[:b]) / Ax, Ax
+
+    def true_max(vec):
+        P, _ = resp(vec)
+        val = float(np.abs(S * (G - P)).max())
+        return val if np.isfinite(val) else np.inf
+
+    if stable and a:
+        # stability boundary grid (scaled variable): Re(Abar(xi) / Abar_ref(xi)) >= margin
+        if pr.domain == "discrete":
+            xg = np.exp(1j * np.linspace(0, np.pi, 1024))
+        elif pr.domain == "delta":
+            xg = (np.exp(1j * np.linspace(0, np.pi, 1024)) - 1.0) / pr.Ts / pr.xi0
+        else:
+            wlo, whi = pr.data.omega[0] / pr.xi0, pr.data.omega[-1] / pr.xi0
+            xg = 1j * np.concatenate([[0.0], np.logspace(np.log10(wlo) - 3, np.log10(whi) + 3, 1024)])
+        pw = xg[:, None] ** (a - np.arange(1, a + 1))[None, :]   # Abar = xi^a + sum a_k xi^(a-k)
+
+    def stab_rows(a_ref):
+        """Rows R, rhs r with R a <= r  <=>  Re(Abar / Abar_ref) >= margin on the grid."""
+        Abr = xg ** a + pw @ a_ref
+        return -(pw / Abr[:, None]).real, (xg ** a / Abr).real - margin
+
+    def lp(rows, e0, extra=None, radius=None):
+        """min tau s.t. Re(rot (e0 + rows x)) <= tau cos(pi/n); extra = (R, r) on the a-part."""
+        nv = rows.shape[1]
+        sc = np.sqrt(np.sum(np.abs(rows) ** 2, axis=0))
+        sc[sc == 0] = 1.0
+        rs = rows / sc
+        A_ub = np.hstack([(rot[:, None, None] * rs[None]).real.reshape(-1, nv),
+                          -cosf * np.ones((n_sides * rows.shape[0], 1))])
+        b_ub = -(rot[:, None] * e0[None]).real.reshape(-1)
+        if extra is not None:
+            R, r = extra
+            Rx = np.zeros((R.shape[0], nv + 1))
+            Rx[:, b:nv] = R / sc[b:]
+            A_ub = np.vstack([A_ub, Rx])
+            b_ub = np.concatenate([b_ub, r])
+        x = _lp_generate(A_ub, b_ub, 1e8 if radius is None else radius)
+        return None if x is None else x[:-1] / sc
+
+    # start: the LS (SK) fit, with its poles reflected when stability is asked for
+    theta0, _, _, _ = _sk(pr, 20, 1e-10, None)
+    vec0 = theta0[0].copy()
+    if stable and a:
+        vec0 = _stabilise_den(pr, vec0)
+    best_vec, best = vec0.copy(), true_max(vec0)
+    hist = [best]
+    n_total = iterations + refine
+    a_prev = vec0[b:]
+    stale = 0
+    for t in range(iterations):  # phase 1: SK-type LP iterations
+        w = S / np.abs(1.0 + Za @ a_prev)
+        rows = w[:, None] * np.hstack([-Zb, G[:, None] * Za])
+        extra = stab_rows(a_prev) if stable and a else None
+        vec = lp(rows, w * G, extra)
+        if vec is None:
+            break
+        val = true_max(vec)
+        hist.append(val)
+        ok = (not (stable and a)) or _den_stable(pr, vec[b:])
+        if ok and val < best * (1 - tol):
+            best_vec, best, stale = vec.copy(), val, 0
+        else:
+            stale += 1
+        if progress is not None:
+            progress(p0 + (p1 - p0) * (t + 1) / n_total,
+                     f"max-amplitude SK-LP iteration {t + 1}: max weighted error = {val:.6g}")
+        if stale >= 3 or not ok:
+            break
+        a_prev = vec[b:]
+    vec = best_vec
+    radius = None
+    for it in range(refine):  # phase 2: sequential LP on the linearised true error
+        P, Ax = resp(vec)
+        e = S * (G - P)
+        J = np.hstack([-(S / Ax)[:, None] * Zb, (S * P / Ax)[:, None] * Za])
+        if radius is None:
+            radius = radius0 = best * np.sqrt(pr.K)
+        extra = None
+        if stable and a:
+            R, r = stab_rows(vec[b:])
+            extra = (R, r - R @ vec[b:])
+        dv = lp(J, e, extra, radius)
+        if dv is None:
+            radius /= 4.0
+        else:
+            trial = vec + dv
+            val = true_max(trial)
+            ok = (not (stable and a)) or _den_stable(pr, trial[b:])
+            if ok and val < best:
+                rel = (best - val) / best
+                vec, best = trial, val
+                hist.append(val)
+                radius = min(2.0 * radius, radius0)
+                if rel < tol:
+                    break
+            else:
+                radius /= 4.0
+        if progress is not None:
+            progress(p0 + (p1 - p0) * (iterations + it + 1) / n_total,
+                     f"max-amplitude refinement {it + 1}: max weighted error = {best:.6g}")
+        if radius < 1e-12 * best * np.sqrt(pr.K):
+            break
+    return vec, best, hist
+
+
+def _lp_generate(A_ub, b_ub, box, max_rounds=50):
+    """min x[-1] s.t. A_ub x <= b_ub, |x[:-1]| <= box, x[-1] >= 0, by constraint generation.
+
+    The max-amplitude LPs have few variables and thousands of rows, of which only about as many
+    as there are variables are active: solving on a growing subset of rows (HiGHS) and adding the
+    most violated ones is an order of magnitude faster than one solve with all rows.
+    """
+    from scipy.optimize import linprog
+
+    n_rows, nx = A_ub.shape
+    c = np.zeros(nx)
+    c[-1] = 1.0
+    bounds = [(-box, box)] * (nx - 1) + [(0, None)]
+    step = max(1, n_rows // (20 * nx))
+    active = np.zeros(n_rows, bool)
+    active[::step] = True
+    scale = max(1.0, float(np.abs(b_ub).max()))
+    x = None
+    for _ in range(max_rounds):  # bounded: every round adds at least one row
+        res = linprog(c, A_ub=A_ub[active], b_ub=b_ub[active], bounds=bounds, method="highs")
+        if res.status != 0:
+            return None
+        x = res.x
+        viol = A_ub @ x - b_ub
+        viol[active] = -np.inf
+        if viol.max() <= 1e-10 * scale:
+            return x
+        new = np.argsort(viol)[-4 * nx:]
+        new = new[viol[new] > 0]
+        active[new] = True
+    return x
+
+
+def _den_stable(pr, a_coef):
+    """True if the SISO denominator 1 + sum a_k xi^-k has all roots in the stability region."""
+    if a_coef.size == 0:
+        return True
+    return bool(np.all(_stable_roots(pr, np.roots(np.concatenate([[1.0], a_coef])))))
+
+
+def _stabilise_den(pr, vec):
+    """SISO parameter vector [b, a] with unstable poles reflected and b re-fitted."""
+    th, _ = _reflect_scalar(pr, vec[None, :].copy())
+    return th[0]
+
+
+def fit_max(data, na, nb, weight="inverse", domain=None, d=0, iterations=30, refine=30, tol=1e-6,
+            stable=False, n_sides=32, margin=1e-3, progress=None):
+    """Weighted maximum-amplitude (Chebyshev) curve fit ([FQ] §3; Hakvoort & Van den Hof 1994).
+
+    Minimises ``max_{i,j,k} |S_ij(w_k) (G_ij(w_k) - P_ij(xi_k))|`` by SK-type iterations: with the
+    previous denominator ``A_prev`` fixed, ``min tau`` subject to
+    ``|S (A G - B)| <= tau |A_prev|`` at every frequency is a linear program once the disc is
+    replaced by an inscribed regular polygon with ``n_sides`` sides (ALGORITHMS §3.8); solved with
+    ``scipy.optimize.linprog`` (HiGHS). Started from the least-squares (SK) fit; the best iterate
+    on the true maximum error is kept.
+
+    MIMO data are fitted element-wise: every element gets its own ``na``/``nb`` SISO fit (a
+    diagonal-MFD special case), assembled into one minimal state-space model.
+
+    Parameters
+    ----------
+    data : FreqData
+    na, nb : int
+        Number of poles and zeros of each (element) transfer function, ``nb <= na``.
+    weight : "inverse", "none", array_like or FreqData
+        As in :func:`fit_ls`.
+    domain : "discrete", "continuous", "delta" or None
+    d : int
+        Extra delays (discrete time).
+    iterations : int
+        Maximum number of SK-type LP iterations (they stop after 3 without improvement).
+    refine : int
+        Maximum number of sequential-LP steps on the linearised true error (trust region).
+    tol : float
+        Relative improvement below which an iterate does not count as better.
+    stable : bool
+        Add the linear stability constraint ``Re(A(xi) / A_prev(xi)) >= margin`` on a dense grid of
+        the stability boundary (ALGORITHMS §3.8): with a stable ``A_prev`` the curve ``A/A_prev``
+        cannot wind around 0, so ``A`` keeps all its roots in the stability region. The start is
+        made stable by reflecting the poles of the least-squares fit.
+    n_sides : int
+        Sides of the regular polygon inscribed in each error disc (each LP solution's true maximum
+        error is within a factor ``1 / cos(pi / n_sides)`` of the optimum of that LP's disc
+        problem).
+    margin : float
+        Positivity margin of the stability constraint.
+    progress : callable, optional
+
+    Returns
+    -------
+    Estimate
+        ``loss`` = the maximum weighted error; ``details["history"]`` its value per iteration
+        (first entry: the start), ``details["stability"]``.
+
+    Examples
+    --------
+    >>> import numpy as np, control
+    >>> from engines.data import FreqData
+    >>> w = np.logspace(-1, 1, 60)
+    >>> G = control.tf([1.0], [1.0, 0.4, 1.0])
+    >>> est = fit_max(FreqData(w, G(1j * w)), na=2, nb=0)
+    >>> est.loss < 1e-6
+    True
+    """
+    iterations = as_int("iterations", iterations, 0, 1000)
+    refine = as_int("refine", refine, 0, 1000)
+    tol = as_float("tol", tol, 0.0)
+    n_sides = as_int("n_sides", n_sides, 4, 1024)
+    margin = as_float("margin", margin, 0.0, 0.5)
+    if stable is None:
+        stable = False
+    if not isinstance(stable, (bool, np.bool_)):
+        raise DataError(f"stable must be True or False, got {stable!r}")
+    progress = as_callable("progress", progress)
+    if not isinstance(data, FreqData):
+        raise DataError(f"data must be an engines.data.FreqData, got {type(data).__name__}")
+    S_all = weight_array(data, weight)  # checks the weight once for all elements
+    p, m = data.shape
+    ests, hists = [], []
+    for i in range(p):          # loop over elements (element-wise MIMO fit)
+        for j in range(m):
+            sub = FreqData(data.omega, data.H3[i, j], Ts=data.Ts, name=data.name)
+            pr = _Problem(sub, na, nb, d, S_all[i, j], "left", domain)
+            k0 = (i * m + j) / (p * m)
+            vec, best, hist = _max_siso(pr, iterations, refine, tol, stable, n_sides, margin, progress,
+                                        k0, k0 + 1 / (p * m))
+            theta = vec[None, :]
+            settings = {"na": pr.orders["na"], "nb": pr.orders["nb"], "d": pr.orders["d"],
+                        "weight": _weight_name(weight), "domain": pr.domain, "Ts": pr.Ts,
+                        "iterations": iterations, "refine": refine, "tol": tol, "stable": bool(stable),
+                        "n_sides": n_sides}
+            det = {"history": hist}
+            e = _assemble(pr, theta, None, "freqid.max", settings, det)
+            e.details["stability"]["requested"] = "constrain" if stable else None
+            ests.append(e)
+            hists.append(hist)
+    if p * m == 1:
+        est = ests[0]
+        est.loss = est.details["max_weighted_error"]
+        return est
+    # assemble the element models into one state space: y_i = sum_j P_ij u_j
+    blocks = []
+    for idx, e in enumerate(ests):
+        i, j = divmod(idx, m)
+        A, B, C, D = e.details["ss"]
+        Bf = np.zeros((A.shape[0], m))
+        Bf[:, j:j + 1] = B
+        Cf = np.zeros((p, A.shape[0]))
+        Cf[i:i + 1, :] = C
+        Df = np.zeros((p, m))
+        Df[i, j] = D[0, 0]
+        blocks.append((A, Bf, Cf, Df))
+    A = linalg.block_diag(*[blk[0] for blk in blocks])
+    B = np.vstack([blk[1] for blk in blocks])
+    C = np.hstack([blk[2] for blk in blocks])
+    D = sum(blk[3] for blk in blocks)
+    dt = ests[0].settings["Ts"] or 0
+    Am, Bm, Cm, Dm, n0, n1 = minreal_abcd(A, B, C, D)
+    sys_min = control.ss(Am, Bm, Cm, Dm, dt)
+    Pm = resolvent_response(A, B, C, D, _model_xi_of(data, ests[0].settings))
+    E = S_all * (data.H3 - Pm)
+    lam = np.linalg.eigvals(Am) if n1 else np.zeros(0)
+    discrete = ests[0].settings["domain"] != "continuous"
+    # overall maximum error per iteration index (elements iterate independently; the last value of
+    # an element that stopped early is carried on)
+    L = max(len(h) for h in hists)
+    overall = np.max([np.concatenate([h, np.full(L - len(h), h[-1])]) for h in hists], axis=0)
+    details = {"history": [float(v) for v in overall], "element_histories": hists, "elements": ests, "ss": (A, B, C, D), "order_before_minreal": n0,
+               "order": n1, "poles": lam, "max_weighted_error": float(np.abs(E).max()),
+               "stability": {"requested": "constrain" if stable else None,
+                             "stable": _is_stable_eigs(lam, discrete)}}
+    return Estimate(model=sys_min, method="freqid.max", settings=ests[0].settings,
+                    parameters=np.concatenate([e.parameters for e in ests]),
+                    loss=details["max_weighted_error"],
+                    fit=float(100.0 * (1.0 - np.linalg.norm(data.H3 - Pm) / np.linalg.norm(data.H3))),
+                    details=details, data_name=data.name)
+
+
+def _model_xi_of(data, settings):
+    if settings["domain"] == "continuous":
+        return 1j * data.omega
+    return np.exp(1j * data.omega * settings["Ts"])
