@@ -2,7 +2,14 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+
+# One BLAS thread per computation: the server runs many users' work in parallel threads, and
+# multithreaded BLAS on top of that oversubscribes the cores (measured 20-100x slower under load).
+# Must be set before numpy is first imported.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 
 def build_parser():

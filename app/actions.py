@@ -1,0 +1,252 @@
+"""What the app's callbacks do, without viser: one method per user action, each one Session call.
+
+The viser callbacks (desk gestures, side-panel buttons, tool panels) call these methods and
+nothing else, so the whole behaviour of the app is testable without a browser
+(tests/test_app.py). A failing action raises ``engines.data.DataError`` and leaves the session
+unchanged (the session guarantees it); the UI turns the error into a notification.
+"""
+from __future__ import annotations
+
+import inspect
+import os
+import tempfile
+import threading
+from collections import deque
+
+from engines.data import DataError
+
+ZONES = ("working_data", "validation_data", "current_controller", "closid", "freqid", "orttool", "robust",
+         "evaluate", "bin", "data", "frequency", "controller", "model")
+CLOSID_METHODS = {"two-stage": "two_stage", "indirect": "indirect", "tailor-made": "tailor_made",
+                  "coprime factor": "coprime", "dual-Youla": "dual_youla", "spectral": "spectral"}
+MAX_UPLOAD = 64 * 1024 * 1024
+
+
+def _accepts(fn, name):
+    try:
+        sig = inspect.signature(fn)
+    except (TypeError, ValueError):
+        return False
+    if name in sig.parameters:
+        return True
+    # a **options that is forwarded to the engine also takes it (the engines all accept progress)
+    return any(p.kind is inspect.Parameter.VAR_KEYWORD for p in sig.parameters.values())
+
+
+class Actions:
+    """The user actions on one session.
+
+    Parameters
+    ----------
+    session : boards.session.Session
+    session_factory : callable() -> Session, optional
+        Makes the session for "reset to demo" (default ``Session.demo``).
+    autosave_dir : str, optional
+        Directory the session autosaves to; kept when the session is replaced (load / reset).
+    """
+
+    def __init__(self, session, session_factory=None, autosave_dir=None):
+        self.session = session
+        self.session_factory = session_factory
+        self.autosave_dir = autosave_dir
+        self.messages = deque(maxlen=8)        # the status line's last messages
+        self.on_replace = []                    # callables(session) after load / reset
+        self.lock = threading.RLock()           # one action at a time per session
+        self.evaluate_ids = []                  # items dropped on "evaluation views"
+
+    # -- helpers --------------------------------------------------------------------------------
+    def _status(self, msg):
+        if msg:
+            self.messages.append(str(msg))
+        return msg
+
+    def _call(self, fn, *args, progress=None, **kw):
+        if progress is not None and _accepts(fn, "progress"):
+            kw["progress"] = progress
+        with self.lock:
+            return fn(*args, **kw)
+
+    def item(self, item_id):
+        return self.session.find(item_id)
+
+    def selected_ids(self, kinds=None):
+        out = []
+        for kind, board in self.session.boards.items():
+            if kinds is None or kind in kinds:
+                out.extend(board.selected)
+        return out
+
+    # -- desk gestures and their button twins -----------------------------------------------------
+    def select(self, item_id, add=True):
+        item = self.item(item_id)
+        with self.lock:
+            self.session.boards[item.kind].select(item_id, add=add)
+        return item
+
+    def clear_selection(self):
+        with self.lock:
+            for b in self.session.boards.values():
+                b.clear_selection()
+
+    def drop(self, item_id, zone):
+        """A drag & drop of an item onto a zone (or a board) of the desk."""
+        if zone not in ZONES:
+            raise DataError(f"zone must be one of {', '.join(ZONES)}, got {zone!r}")
+        msg = self._call(self.session.drop, item_id, zone)
+        if zone == "evaluate" and item_id not in self.evaluate_ids:
+            self.evaluate_ids.append(item_id)
+        return self._status(msg)
+
+    def put_selected_into(self, zone):
+        """Button twin of a drag: every selected item goes into ``zone``."""
+        ids = self.selected_ids()
+        if not ids:
+            raise DataError("nothing is selected: click an icon first, then choose where to put it")
+        msgs = [self.drop(i, zone) for i in ids]
+        return "; ".join(m for m in msgs if m)
+
+    def rename(self, item_id, name):
+        item = self.item(item_id)
+        with self.lock:
+            self.session.boards[item.kind].rename(item_id, name)
+        return self._status(f"renamed to {name}")
+
+    # -- import / export --------------------------------------------------------------------------
+    def upload(self, filename, content, kind=None, **options):
+        if not isinstance(content, (bytes, bytearray)) or len(content) == 0:
+            raise DataError(f"the uploaded file {filename!r} is empty")
+        if len(content) > MAX_UPLOAD:
+            raise DataError(f"the uploaded file is {len(content) / 1e6:.0f} MB; at most {MAX_UPLOAD // 2**20} MB are accepted")
+        item = self._call(self.session.import_file, bytes(content), filename, kind=kind, **options)
+        self._status(f"imported {filename} as {item.kind} item {item.name!r}")
+        return item
+
+    def import_lti(self, text, form="numden", nstates=None, Ts=1.0, kind="controller", name=None):
+        kw = {} if not name else {"name": name}
+        item = self._call(self.session.import_lti, text, form=form, nstates=nstates, Ts=Ts, kind=kind, **kw)
+        self._status(f"imported {kind} {item.name!r}")
+        return item
+
+    def export_item(self, item_id, fmt):
+        filename, content = self._call(self.session.export_item, item_id, fmt)
+        self._status(f"exported {filename}")
+        return filename, content
+
+    def session_bytes(self):
+        """The session file (.idb) as bytes, for the download button."""
+        with self.lock, tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "session.idb")
+            self.session.save(path)
+            with open(path, "rb") as f:
+                return f.read()
+
+    def load_session(self, filename, content):
+        from boards.session import Session
+
+        if not content:
+            raise DataError(f"the session file {filename!r} is empty")
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "upload.idb")
+            with open(path, "wb") as f:
+                f.write(content)
+            new = Session.load(path)  # raises DataError on a bad file: the old session stays
+        self._replace(new)
+        return self._status(f"loaded session {filename}")
+
+    def reset_demo(self):
+        from boards.session import Session
+
+        new = (self.session_factory or Session.demo)()
+        self._replace(new)
+        return self._status("reset to the demo session")
+
+    def _replace(self, new):
+        with self.lock:
+            if self.autosave_dir:
+                new.enable_autosave(self.autosave_dir)
+                if hasattr(new, "autosave"):
+                    try:
+                        new.autosave()
+                    except Exception:
+                        pass
+            self.session = new
+            self.evaluate_ids = []
+        for cb in list(self.on_replace):
+            cb(new)
+
+    # -- the tools ----------------------------------------------------------------------------------
+    def closid(self, method, data_id=None, controller_id=None, progress=None, **options):
+        method = CLOSID_METHODS.get(method, method)
+        item = self._call(self.session.identify_closid, method, data_id=data_id, controller_id=controller_id,
+                          progress=progress, **options)
+        self._status(f"CLOSID {method}: model {item.name!r} on the model board")
+        return item
+
+    def freqid(self, freq_id, na, nb, method="ls", progress=None, **options):
+        item = self._call(self.session.fit_freqid, freq_id, na, nb, method=method, progress=progress, **options)
+        self._status(f"FREQID {method}: model {item.name!r} on the model board")
+        return item
+
+    def orttool(self, data_id=None, poles=None, n=None, progress=None, **options):
+        item = self._call(self.session.fit_orttool, data_id=data_id, poles=poles, n=n, progress=progress, **options)
+        self._status(f"ORTTOOL: model {item.name!r} on the model board")
+        return item
+
+    def robust(self, data_id=None, controller_id=None, progress=None, **options):
+        item = self._call(self.session.design_robust, data_id=data_id, controller_id=controller_id,
+                          progress=progress, **options)
+        self._status(f"robust design: controller {item.name!r} on the controller board")
+        return item
+
+    # -- what the evaluation views show -------------------------------------------------------------
+    def evaluation_items(self):
+        """Models (and data) to evaluate: the selected ones, else those dropped on the zone."""
+        ids = self.selected_ids(("model",)) or [i for i in self.evaluate_ids if self._exists(i)]
+        return [self.item(i) for i in ids]
+
+    def _exists(self, item_id):
+        try:
+            self.item(item_id)
+            return True
+        except DataError:
+            return False
+
+    def slot_item(self, slot):
+        iid = self.session.slots.get(slot)
+        return None if iid is None else self.item(iid)
+
+
+def _add_weight(self, fd, name="weight"):
+    """Put an edited weighting on the frequency board (FREQID's weight editor)."""
+    from boards.items import FrequencyItem
+
+    with self.lock:
+        return self.session.add(FrequencyItem(fd, is_weight=True, name=name, origin="weight editor"))
+
+
+def _describe(self, item_id, text):
+    """Set the description of an item (FREQID asks for it before the model goes on the board)."""
+    item = self.item(item_id)
+    with self.lock:
+        if hasattr(self.session, "describe"):
+            self.session.describe(item_id, text)
+        else:  # no session action for it yet: set the attribute (saved with the next change)
+            item.description = text
+    return self._status("description set")
+
+
+Actions.add_weight = _add_weight
+Actions.describe = _describe
+
+
+def _add_controller(self, controller, Ts, name, origin, description=""):
+    """Robust panel, last step: copy the designed controller to the controller board."""
+    from boards.items import ControllerItem
+
+    with self.lock:
+        item = self.session.add(ControllerItem(controller, Ts=Ts, name=name, origin=origin, description=description))
+    self._status(f"controller {item.name!r} on the controller board")
+    return item
+
+
+Actions.add_controller = _add_controller

@@ -1,0 +1,189 @@
+"""One browser tab: its session, its desk, its side panel and tool panels.
+
+Everything here is per client (``client.gui`` / ``client.scene``); nothing lives in
+``server.gui``. Callbacks stay thin: they hand one :class:`app.actions.Actions` call to this
+client's own worker thread, so long work (PEM, SK iterations, robust search) never blocks the
+event loop or viser's shared thread pool, actions of one user run in order, and other users
+are not delayed.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import sys
+import threading
+import traceback
+
+from engines.data import DataError
+
+from .actions import Actions
+from .desk import Desk
+
+
+class ClientUI:
+    def __init__(self, client, session, autosave_dir=None, session_factory=None):
+        self.client = client
+        self.actions = Actions(session, session_factory=session_factory, autosave_dir=autosave_dir)
+        self.actions.on_replace.append(self._session_replaced)
+        self.jobs = cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"identboard-client{client.client_id}")
+        self.closed = False
+        self._refresh_pending = threading.Event()
+        self.panels = {}
+        self._panel_lock = threading.RLock()
+        from .sidebar import Sidebar
+
+        self.desk = Desk(client, session, on_select=self._desk_select, on_drop=self._desk_drop,
+                         on_background=self._desk_background)
+        self.desk.set_camera()
+        self.sidebar = Sidebar(self)
+        self._listen(session)
+
+    # -- session plumbing ----------------------------------------------------------------------------
+    @property
+    def session(self):
+        return self.actions.session
+
+    def _listen(self, session):
+        if self._on_change not in session.listeners:
+            session.listeners.append(self._on_change)
+
+    def _on_change(self, session):
+        if session is not self.session or self.closed:
+            return
+        self.refresh()
+
+    def _session_replaced(self, new):
+        self._listen(new)
+        self.desk.session = new
+        self.refresh()
+
+    def refresh(self):
+        """Redraw desk and side panel (coalesced: many changes in a row cost one redraw)."""
+        if self.closed:
+            return
+        try:
+            self.desk.refresh()
+            self.sidebar.refresh()
+            for p in list(self.panels.values()):
+                if hasattr(p, "refresh"):
+                    p.refresh()
+        except Exception:  # a redraw must never kill the worker
+            traceback.print_exc(file=sys.stderr)
+
+    # -- running actions -------------------------------------------------------------------------------
+    def notify(self, title, body, error=False):
+        if self.closed:
+            return
+        try:
+            self.client.add_notification(title, body, color="red" if error else "teal",
+                                         auto_close_seconds=None if error else 4.0)
+        except Exception:
+            pass
+
+    def run(self, fn, *args, title="", progress_bar=None, on_done=None, **kw):
+        """Run one action on this client's worker; errors become notifications.
+
+        ``progress_bar`` (a viser progress bar handle) is shown while the action runs and fed by
+        the engines' ``progress(fraction, message)`` callback.
+        """
+        def progress(frac, msg=""):
+            if progress_bar is not None:
+                try:
+                    progress_bar.value = float(max(0.0, min(1.0, frac))) * 100.0
+                except Exception:
+                    pass
+            if msg and hasattr(self.sidebar, "set_progress_text"):
+                self.sidebar.set_progress_text(msg)
+
+        def job():
+            if progress_bar is not None:
+                progress_bar.value = 0.0
+                progress_bar.visible = True
+            try:
+                if progress_bar is not None:
+                    kw["progress"] = progress
+                result = fn(*args, **kw)
+            except DataError as e:
+                self.actions._status(f"error: {e}")
+                self.notify(title or "Not possible", str(e), error=True)
+                self.sidebar.refresh()
+                return None
+            except NotImplementedError as e:
+                self.actions._status(f"not available yet: {e}")
+                self.notify("Not available yet", str(e), error=True)
+                self.sidebar.refresh()
+                return None
+            except Exception as e:  # a bug: tell the user, keep the server alive
+                traceback.print_exc(file=sys.stderr)
+                self.actions._status(f"internal error: {type(e).__name__}: {e}")
+                self.notify("Internal error", f"{type(e).__name__}: {e}", error=True)
+                self.sidebar.refresh()
+                return None
+            finally:
+                if progress_bar is not None:
+                    progress_bar.value = 100.0
+            if isinstance(result, str) and result:
+                self.notify(title or "Done", result)
+            self.refresh()
+            if on_done is not None:
+                try:
+                    on_done(result)
+                except DataError as e:
+                    self.notify(title or "Not possible", str(e), error=True)
+                except Exception as e:
+                    traceback.print_exc(file=sys.stderr)
+                    self.notify("Internal error", f"{type(e).__name__}: {e}", error=True)
+            return result
+
+        if self.closed:
+            return None
+        return self.jobs.submit(job)
+
+    # -- desk gestures -------------------------------------------------------------------------------------
+    def _desk_select(self, item_id, add):
+        self.run(self._select_and_show, item_id, add)
+
+    def _select_and_show(self, item_id, add):
+        item = self.actions.select(item_id, add)
+        self.sidebar.show_info(item)
+
+    def _desk_background(self):
+        self.run(self.actions.clear_selection)
+
+    def _desk_drop(self, item_id, zone):
+        self.run(self.actions.drop, item_id, zone, title="Drop", on_done=lambda msg: self._after_drop(item_id, zone))
+
+    def _after_drop(self, item_id, zone):
+        if zone in ("closid", "freqid", "orttool", "robust"):
+            self.open_tool(zone, item_id)
+        elif zone == "evaluate":
+            self.open_tool("evaluate", item_id)
+
+    # -- tool panels ------------------------------------------------------------------------------------------
+    def open_tool(self, name, item_id=None):
+        from . import panel_closid, panel_eval, panel_freqid, panel_orttool, panel_robust
+
+        classes = {"closid": panel_closid.ClosidPanel, "freqid": panel_freqid.FreqidPanel,
+                   "orttool": panel_orttool.OrttoolPanel, "robust": panel_robust.RobustPanel,
+                   "evaluate": panel_eval.EvaluationPanel}
+        with self._panel_lock:
+            p = self.panels.get(name)
+            if p is None:
+                p = classes[name](self)
+                p.show(item_id)
+                self.panels[name] = p  # registered once built: refresh() may use it from now on
+            else:
+                p.show(item_id)
+        return p
+
+    def close_tool(self, name):
+        p = self.panels.pop(name, None)
+        if p is not None:
+            p.close()
+
+    def close(self):
+        self.closed = True
+        try:
+            self.session.listeners.remove(self._on_change)
+        except ValueError:
+            pass
+        self.jobs.shutdown(wait=False, cancel_futures=True)

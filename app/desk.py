@@ -1,0 +1,261 @@
+"""The desk: one client's 3D scene seen from above, with the boards' icons and the drop zones.
+
+The desk only draws and reports gestures; what a click or a drop means is decided by the
+callbacks it is given (``on_select(item_id, add)``, ``on_drop(item_id, zone_key)``,
+``on_background()``), which call the session. It redraws from the session on ``refresh()``.
+"""
+from __future__ import annotations
+
+import asyncio
+import threading
+
+import numpy as np
+
+from . import layout as L
+
+# viser draws images y-down facing -z; rotate 180° about x for a camera looking down -z, +y up
+FACE_UP = (0.0, 1.0, 0.0, 0.0)
+AMBIENT = 2.1
+LIFT = 0.35          # z while an icon is being dragged (reads as "picked up")
+SELECT_COLOR = (255, 140, 0)
+
+
+def _wrap(text, width):
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width))
+
+
+def _rgb(hex_color):
+    h = hex_color.lstrip("#")
+    return tuple(int(h[i:i + 2], 16) for i in (0, 2, 4))
+
+
+class Desk:
+    """The scene of one client.
+
+    Parameters
+    ----------
+    client : viser.ClientHandle
+    session : boards.session.Session
+    on_select, on_drop, on_background : callables (see module docstring); they are called from a
+        worker thread, never on the event loop, so they may run a long session action.
+    """
+
+    def __init__(self, client, session, on_select, on_drop, on_background=None):
+        self.client = client
+        self.scene = client.scene
+        self.session = session
+        self.on_select = on_select
+        self.on_drop = on_drop
+        self.on_background = on_background
+        self._nodes = {}        # item id -> dict(frame, image, label, ring, key)
+        self._positions = {}    # item id -> home position (x, y)
+        self._drag = {}         # item id -> grab offset during a drag
+        self._slot_nodes = {}
+        self._lock = threading.RLock()
+        self._build_static()
+        self.refresh()
+
+    # -- static scene: background, areas, zones, titles ---------------------------------------
+    def _build_static(self):
+        sc = self.scene
+        # flat, unshaded colours: no environment map, no directional lights, one ambient light
+        try:
+            sc.configure_environment_map(None)
+            sc.configure_default_lights(enabled=False, cast_shadow=False)
+            sc.add_light_ambient("/desk/light", intensity=AMBIENT)
+        except Exception:  # lights are cosmetic
+            pass
+        bg = sc.add_box("/desk/background", color=(226, 230, 238),
+                        dimensions=(L.DESK_W + 0.4, L.DESK_H + 0.4, 0.02),
+                        position=(L.DESK_W / 2, L.DESK_H / 2, -0.03), cast_shadow=False, receive_shadow=False)
+
+        @bg.on_drag
+        async def _bg_drag(event):  # keeps a missed grab from orbiting the camera
+            return None
+
+        @bg.on_click
+        def _bg_click(event):
+            if self.on_background is not None:
+                self.on_background()
+
+        for a in L.AREAS:
+            w, h = a.size
+            cx, cy = a.center
+            z = 0.0 if a.kind == "board" else 0.005
+            edge = tuple(int(c * 0.72) for c in a.color)
+            sc.add_box(f"/desk/edge/{a.key}", color=edge, dimensions=(w + 0.08, h + 0.08, 0.02),
+                       position=(cx, cy, z - 0.02), cast_shadow=False, receive_shadow=False)
+            box = sc.add_box(f"/desk/area/{a.key}", color=a.color, dimensions=(w, h, 0.02),
+                             position=(cx, cy, z - 0.01), cast_shadow=False, receive_shadow=False)
+
+            @box.on_drag
+            async def _area_drag(event):
+                return None
+
+            @box.on_click
+            def _area_click(event):
+                if self.on_background is not None:
+                    self.on_background()
+
+            sc.add_label(f"/desk/area/{a.key}/title", a.title, position=(a.x0 + 0.12 - cx, a.y1 - 0.1 - cy, 0.03),
+                         font_size_mode="scene", font_scene_height=0.30 if a.kind != "board" else 0.32,
+                         anchor="top-left", depth_test=False)
+            hint = L.ZONE_HINTS.get(a.key, "")
+            if hint:
+                sc.add_label(f"/desk/area/{a.key}/hint", _wrap(hint, 44 if a.kind == "tool" else 30),
+                             position=(a.x0 + 0.14 - cx, a.y1 - 0.62 - cy, 0.03), font_size_mode="scene",
+                             font_scene_height=0.19, anchor="top-left", depth_test=False)
+        sc.add_label("/desk/hint", "drag an icon onto a zone (onto its own board: copy) · click: select · "
+                     "every drag has a button in the side panel",
+                     position=(0.2, -0.15, 0.02), font_size_mode="scene", font_scene_height=0.24,
+                     anchor="top-left")
+
+    def set_camera(self, aspect=None):
+        """Top-down camera showing the whole desk; refits when the canvas shape changes."""
+        if aspect is None:
+            aspect = 1.3
+            if not getattr(self, "_camera_hooked", False):
+                self._camera_hooked = True
+                self._aspect = None
+                self.client.camera.on_update(self._camera_moved)
+        self._aspect = aspect
+        pos, look, fov = L.camera_for(aspect)
+        cam = self.client.camera
+        with self.client.atomic():
+            cam.up_direction = (0.0, 1.0, 0.0)
+            cam.fov = np.radians(fov)
+            cam.position = pos
+            cam.look_at = look
+
+    def _camera_moved(self, cam):
+        try:
+            a = float(cam.aspect)
+        except Exception:
+            return
+        if a > 0 and (self._aspect is None or abs(a - self._aspect) / self._aspect > 0.04):
+            self.set_camera(a)
+
+    # -- items ----------------------------------------------------------------------------------
+    def refresh(self):
+        """Bring the scene in line with the session: add, move, restyle and remove icons."""
+        with self._lock:
+            s = self.session
+            seen = set()
+            for kind in L.BOARD_KINDS:
+                board = s.boards[kind]
+                items = list(board.items)
+                pos, scale = L.grid_positions(kind, len(items))
+                selected = set(board.selected)
+                for item, (x, y) in zip(items, pos):
+                    seen.add(item.id)
+                    self._positions[item.id] = (float(x), float(y))
+                    self._place(item, kind, float(x), float(y), scale, item.id in selected)
+            for iid in list(self._nodes):
+                if iid not in seen:
+                    for h in self._nodes.pop(iid)["handles"]:
+                        try:
+                            h.remove()
+                        except Exception:
+                            pass
+                    self._positions.pop(iid, None)
+            self._refresh_slots()
+
+    def _place(self, item, kind, x, y, scale, selected):
+        icon = item.icon_rgb()
+        key = (item.name, item.color, id(icon), round(scale, 3))
+        node = self._nodes.get(item.id)
+        if node is not None and node["key"] != key:
+            for h in node["handles"]:
+                h.remove()
+            node = None
+        if node is None:
+            node = self._make_icon(item, kind, icon, x, y, scale)
+            node["key"] = key
+            self._nodes[item.id] = node
+        elif item.id not in self._drag:
+            node["frame"].position = (x, y, 0.02)
+        node["ring"].visible = bool(selected)
+
+    def _make_icon(self, item, kind, icon, x, y, scale):
+        sc = self.scene
+        base = f"/desk/items/{item.id}"
+        frame = sc.add_frame(base, show_axes=False, position=(x, y, 0.02))
+        ring = sc.add_box(f"{base}/ring", color=SELECT_COLOR,
+                          dimensions=((L.ICON_W + 0.16) * scale, (L.ICON_H + 0.16) * scale, 0.01),
+                          position=(0, 0, -0.005), visible=False, cast_shadow=False, receive_shadow=False)
+        img = sc.add_image(f"{base}/icon", icon, L.ICON_W * scale, L.ICON_H * scale, wxyz=FACE_UP,
+                           position=(0, 0, 0.01), cast_shadow=False, receive_shadow=False)
+        name = item.name if len(item.name) <= 18 else item.name[:17] + "…"
+        label = sc.add_label(f"{base}/name", name, position=(0, -(L.ICON_H / 2 + 0.04) * scale, 0.02),
+                             font_size_mode="scene", font_scene_height=0.24 * max(scale, 0.6),
+                             anchor="top-center")
+        iid = item.id
+
+        @img.on_click
+        def _click(event):
+            self.on_select(iid, True)
+
+        @img.on_drag
+        async def _drag(event):
+            # async: phases arrive in order on the event loop; the drop itself goes to a thread
+            if event.phase == "start":
+                fx, fy, _ = frame.position
+                px, py, _ = event.end_position
+                self._drag[iid] = (fx - px, fy - py)
+                frame.position = (fx, fy, LIFT)
+            elif event.phase == "update":
+                ox, oy = self._drag.get(iid, (0.0, 0.0))
+                px, py, _ = event.end_position
+                frame.position = (px + ox, py + oy, LIFT)
+            else:
+                ox, oy = self._drag.pop(iid, (0.0, 0.0))
+                px, py, _ = event.end_position
+                cx, cy = px + ox, py + oy
+                home = self._positions.get(iid, (cx, cy))
+                frame.position = (home[0], home[1], 0.02)  # snap back; a refresh moves it if it changed
+                zone = L.drop_target(kind, cx, cy)
+                moved = np.hypot(cx - home[0], cy - home[1]) > 0.3
+                if zone is not None and moved:
+                    loop = asyncio.get_running_loop()
+                    loop.run_in_executor(None, self.on_drop, iid, zone)
+
+        return {"frame": frame, "image": img, "label": label, "ring": ring,
+                "handles": [label, img, ring, frame]}
+
+    def _refresh_slots(self):
+        """Show the slotted item's icon and name inside each slot zone."""
+        s = self.session
+        for slot in ("working_data", "validation_data", "current_controller"):
+            iid = s.slots.get(slot)
+            item = None
+            if iid is not None:
+                try:
+                    item = s.find(iid)
+                except Exception:
+                    item = None
+            key = None if item is None else (item.id, item.name, id(item.icon_rgb()))
+            old = self._slot_nodes.get(slot)
+            if old is not None and old["key"] == key:
+                continue
+            if old is not None:
+                for h in old["handles"]:
+                    h.remove()
+                self._slot_nodes.pop(slot)
+            if item is None:
+                continue
+            a = L.AREA[slot]
+            cx, cy = a.center
+            sc = self.scene
+            base = f"/desk/slot/{slot}"
+            img = sc.add_image(f"{base}/icon", item.icon_rgb(), L.ICON_W * 0.8, L.ICON_H * 0.8, wxyz=FACE_UP,
+                               position=(cx, cy - 0.12, 0.015), cast_shadow=False, receive_shadow=False)
+            name = item.name if len(item.name) <= 16 else item.name[:15] + "…"
+            lab = sc.add_label(f"{base}/name", name, position=(cx, cy - 0.12 - L.ICON_H * 0.4 - 0.03, 0.03),
+                               font_size_mode="scene", font_scene_height=0.22, anchor="top-center")
+            self._slot_nodes[slot] = {"key": key, "handles": [lab, img]}
+
+    # -- for tests: where an item is drawn ------------------------------------------------------
+    def icon_position(self, item_id):
+        return self._positions.get(item_id)

@@ -1,0 +1,148 @@
+"""Common frame of the tool panels: a movable viser panel (``client.gui.add_panel``) with tabs,
+item choosers, a Run button with a progress bar, and plots that keep the user's zoom."""
+from __future__ import annotations
+
+import plotly.graph_objects as go
+import viser
+
+from engines.data import DataError
+
+
+def _choice_label(item):
+    return f"{item.name} · {item.id[:4]}"
+
+
+class ToolPanel:
+    title = "tool"
+    icon = viser.Icon.TOOL
+    width = 520
+
+    def __init__(self, ui):
+        self.ui = ui
+        self.gui = ui.client.gui
+        self.panel = None
+        self.plots = {}
+        self._choosers = []   # (dropdown, kind, allow_none, default_slot)
+        self._slot_seen = {}  # dropdown -> slot value at the last refresh
+
+    # -- life cycle -------------------------------------------------------------------------------
+    def show(self, item_id=None):
+        if self.panel is None:
+            self.panel = self.gui.add_panel()
+            with self.panel.add_tab(self.title, self.icon):
+                self.build()
+                close = self.gui.add_button("close panel", icon=viser.Icon.X, color="gray")
+                close.on_click(lambda _e: self.ui.close_tool(self.key))
+            self.place()
+        else:
+            try:
+                self.panel.expand()
+            except Exception:
+                pass
+        self.refresh()
+        if item_id is not None:
+            self.on_item(item_id)
+
+    def place(self):
+        # docked on the left: the desk refits to the rest of the canvas, nothing is hidden
+        self.panel.dock_left()
+        self.panel.set_width(self.width)
+        # once more after the client has made the dock region: a region re-created after a
+        # removed panel starts at its narrow default otherwise
+        import threading
+
+        def again(panel=self.panel):
+            try:
+                if self.panel is panel:
+                    panel.set_width(self.width)
+            except Exception:
+                pass
+        threading.Timer(1.0, again).start()
+
+    def close(self):
+        if self.panel is not None:
+            self.panel.remove()
+            self.panel = None
+
+    def build(self):
+        raise NotImplementedError
+
+    def on_item(self, item_id):
+        """An item was dropped on this tool's zone: choose it in the matching chooser."""
+        try:
+            item = self.ui.actions.item(item_id)
+        except DataError:
+            return
+        for dd, kind, _none, _slot in self._choosers:
+            if kind == item.kind:
+                label = _choice_label(item)
+                if label in dd.options:
+                    dd.value = label
+                break
+
+    # -- item choosers ---------------------------------------------------------------------------------
+    def chooser(self, label, kind, allow_none=False, slot=None, none_label="(none)", hint=None):
+        dd = self.gui.add_dropdown(label, [none_label] if allow_none else ["(board is empty)"], hint=hint)
+        self._choosers.append((dd, kind, none_label if allow_none else None, slot))
+        return dd
+
+    def refresh(self):
+        if self.panel is None:
+            return
+        s = self.ui.session
+        for dd, kind, none_label, slot in self._choosers:
+            items = list(s.boards[kind].items)
+            opts = ([none_label] if none_label else []) + [_choice_label(i) for i in items]
+            if not opts:
+                opts = ["(board is empty)"]
+            current = dd.value
+            if tuple(dd.options) != tuple(opts):
+                dd.options = opts
+            # follow the slot when it changes (a drop on "working data" shows up in the panels)
+            slot_val = s.slots.get(slot) if slot is not None else None
+            slot_changed = self._slot_seen.get(id(dd), object()) != slot_val
+            self._slot_seen[id(dd)] = slot_val
+            default = None
+            if slot_val:
+                try:
+                    default = _choice_label(s.find(slot_val))
+                except DataError:
+                    default = None
+            if slot_changed and default in opts:
+                dd.value = default
+            elif current in opts:
+                dd.value = current
+            else:
+                dd.value = default if default in opts else opts[0]
+
+    def chosen(self, dd, required=True, what="item"):
+        """The item id chosen in a dropdown (None for "(none)")."""
+        v = dd.value
+        if v.startswith("("):
+            if required:
+                raise DataError(f"choose a {what} first (its board is empty)")
+            return None
+        iid = v.rsplit(" · ", 1)[-1]
+        s = self.ui.session
+        for b in s.boards.values():
+            for it in b.items:
+                if it.id.startswith(iid) and _choice_label(it) == v:
+                    return it.id
+        raise DataError(f"{v!r} is no longer on its board")
+
+    # -- plots ---------------------------------------------------------------------------------------------
+    def plot_slot(self, key, aspect=1.3):
+        """Reserve a place for a plot (hidden until it has a figure)."""
+        h = self.gui.add_plotly(go.Figure(), aspect=aspect, visible=False)
+        self.plots[key] = h
+        return h
+
+    def show_figure(self, key, fig):
+        h = self.plots[key]
+        h.figure = fig
+        h.visible = True
+
+    def run_button(self, label, icon=viser.Icon.PLAYER_PLAY):
+        btn = self.gui.add_button(label, icon=icon, color="green")
+        bar = self.gui.add_progress_bar(0.0, visible=False, animated=True)
+        return btn, bar

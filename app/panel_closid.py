@@ -1,0 +1,153 @@
+"""CLOSID panel: method chooser and the three steps of every method (ALGORITHMS §2.0):
+1 construct signals (with quick-start), 2 identify with a structure and orders,
+3 calculate and copy the plant model to the model board."""
+from __future__ import annotations
+
+import numpy as np
+import viser
+
+from engines.data import DataError
+from engines.estimate import ARMAX, ARX, BJ, FIR, OE
+
+from . import views
+from .actions import CLOSID_METHODS
+from .panel_base import ToolPanel
+
+STRUCTURES = ("ARX", "ARMAX", "OE", "BJ", "FIR")
+# which orders each structure uses (SITB names)
+ORDERS = {"ARX": ("na", "nb", "nk"), "ARMAX": ("na", "nb", "nc", "nk"), "OE": ("nb", "nf", "nk"),
+          "BJ": ("nb", "nc", "nd", "nf", "nk"), "FIR": ("nb", "nk")}
+
+
+def make_structure(kind, orders):
+    """An engines.estimate structure from the panel's order fields."""
+    o = {k: int(orders[k]) for k in ORDERS[kind]}
+    return {"ARX": ARX, "ARMAX": ARMAX, "OE": OE, "BJ": BJ, "FIR": FIR}[kind](**o)
+
+
+def closid_options(method, structure, orders, fir_order=40, auxiliary=None, tm=(2, 2, 1)):
+    """Keyword options of ``Session.identify_closid`` for one method (what the Run button sends)."""
+    if method == "spectral":
+        return {}
+    if method == "tailor_made":
+        nb, nf, nk = tm
+        return {"nb": int(nb), "nf": int(nf), "nk": int(nk)}
+    opts = {"structure": make_structure(structure, orders)}
+    if method == "two_stage":
+        opts["sensitivity"] = FIR(int(fir_order), 0)
+    if method in ("coprime", "dual_youla") and auxiliary is not None:
+        opts["auxiliary"] = auxiliary
+    return opts
+
+
+class ClosidPanel(ToolPanel):
+    key = "closid"
+    title = "CLOSID"
+    icon = viser.Icon.REPEAT
+
+    def build(self):
+        g = self.gui
+        self.method = g.add_dropdown("method", list(CLOSID_METHODS), initial_value="indirect")
+        self.data = self.chooser("data", "data", slot="working_data")
+        self.controller = self.chooser("controller", "controller", allow_none=True, slot="current_controller")
+        with g.add_folder("1 · construct signals"):
+            self.quick = g.add_checkbox("quick start (default settings)", True)
+            self.fir = g.add_number("stage-1 sensitivity FIR order", 40, min=1, max=400, step=1, visible=False)
+            self.aux = self.chooser("auxiliary model G_x", "model", allow_none=True, none_label="(default)")
+            self.aux.visible = False
+            self.construct = g.add_button("construct signals", icon=viser.Icon.WAVE_SQUARE)
+            self.plot_slot("signals")
+        with g.add_folder("2 · identify"):
+            self.structure = g.add_dropdown("structure", list(STRUCTURES), initial_value="ARX")
+            self.orders = {k: g.add_number(k, v, min=0 if k == "nk" else 1, max=200, step=1)
+                           for k, v in (("na", 3), ("nb", 3), ("nc", 2), ("nd", 2), ("nf", 2), ("nk", 1))}
+            self.tm = {k: g.add_number(f"tailor-made {k}", v, min=0 if k == "nk" else 1, max=50, step=1, visible=False)
+                       for k, v in (("nb", 2), ("nf", 2), ("nk", 1))}
+        with g.add_folder("3 · calculate and copy plant model"):
+            self.run_btn, self.bar = self.run_button("calculate and copy plant model")
+            self.result = g.add_markdown("")
+            self.plot_slot("object")
+        self.method.on_update(lambda _e: self._visibility())
+        self.structure.on_update(lambda _e: self._visibility())
+        self.quick.on_update(lambda _e: self._visibility())
+        self.construct.on_click(lambda _e: self.ui.run(self._construct, title="Construct signals"))
+        self.run_btn.on_click(lambda _e: self._run())
+        self._visibility()
+
+    def _method(self):
+        return CLOSID_METHODS[self.method.value]
+
+    def _visibility(self):
+        m = self._method()
+        adv = not self.quick.value
+        self.fir.visible = adv and m == "two_stage"
+        self.aux.visible = adv and m in ("coprime", "dual_youla")
+        tm = m == "tailor_made"
+        parametric = m != "spectral"
+        self.structure.visible = parametric and not tm
+        used = ORDERS[self.structure.value]
+        for k, h in self.orders.items():
+            h.visible = parametric and not tm and k in used
+        for h in self.tm.values():
+            h.visible = tm
+
+    # -- step 1 ------------------------------------------------------------------------------------
+    def _construct(self):
+        from engines.closid import combined_excitation
+
+        data = self.ui.actions.item(self.chosen(self.data, what="data set")).data
+        cid = self.chosen(self.controller, required=False)
+        C = None if cid is None else self.ui.actions.item(cid).lti
+        r, L = combined_excitation(data, C)
+        m = self._method()
+        names = {"two_stage": ("r (x = Ŝ r after stage 1)", "y"), "indirect": ("r", "y"),
+                 "tailor_made": ("r", "y"), "coprime": ("r", "y"), "dual_youla": ("r", "y"),
+                 "spectral": ("r", "y")}[m]
+        fig = views.closid.signals(r, np.ravel(data.y), data.Ts, x_name=names[0], z_name=names[1],
+                                   title=f"Step 1 ({self.method.value}): constructed signals")
+        self.show_figure("signals", fig)
+        return "signals constructed"
+
+    # -- steps 2 and 3 ------------------------------------------------------------------------------
+    def options(self):
+        m = self._method()
+        aux = None
+        if m in ("coprime", "dual_youla") and not self.quick.value:
+            aid = self.chosen(self.aux, required=False)
+            aux = None if aid is None else self.ui.actions.item(aid).model
+        return closid_options(m, self.structure.value, {k: h.value for k, h in self.orders.items()},
+                              fir_order=self.fir.value, auxiliary=aux,
+                              tm=tuple(self.tm[k].value for k in ("nb", "nf", "nk")))
+
+    def _run(self):
+        try:
+            data_id = self.chosen(self.data, what="data set")
+            ctrl_id = self.chosen(self.controller, required=False)
+            opts = self.options()
+        except DataError as e:
+            self.ui.notify("CLOSID", str(e), error=True)
+            return
+        self.ui.run(self.ui.actions.closid, self._method(), data_id=data_id, controller_id=ctrl_id,
+                    title="CLOSID", progress_bar=self.bar, on_done=self._show_result, **opts)
+
+    def _show_result(self, item):
+        if item is None:
+            return
+        est = item.estimate
+        self.result.content = f"**{item.name}** is on the model board.\n\n" + item.info()
+        det = est.details or {}
+        if "x" in det and "z" in det:
+            z = np.asarray(det["z"])
+            Ts = float(getattr(item.model, "dt", 1.0) or 1.0)
+            self.show_figure("signals", views.closid.signals(det["x"], z, Ts, title="Constructed signals x, z"))
+        obj = det.get("object")
+        curves = []
+        if isinstance(obj, tuple):
+            curves = [("N̂", "#1f77b4", obj[0]), ("D̂", "#d62728", obj[1])]
+        elif obj is not None and (hasattr(obj, "A") or hasattr(obj, "num") or hasattr(obj, "omega")):
+            curves = [("identified object", "#1f77b4", obj)]
+        curves.append((item.name, item.color, item.model))
+        try:
+            self.show_figure("object", views.bode(curves, title="Identified closed-loop object and plant model"))
+        except DataError:
+            pass

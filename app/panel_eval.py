@@ -1,0 +1,130 @@
+"""Evaluation views of the selected models, overlaid: the seven CLOSID views, FREQID's
+frequency-response and pole/zero windows (with the frequency data), and the data views.
+
+The models are the selected ones on the model board (or those dropped on "evaluation views"),
+the controller is the current controller, the data the validation data (else the working data).
+Which views are drawn follows the side panel's check boxes."""
+from __future__ import annotations
+
+import sys
+import traceback
+
+import viser
+
+from engines.data import DataError
+
+from . import views
+from .panel_base import ToolPanel
+
+
+class EvaluationPanel(ToolPanel):
+    key = "evaluate"
+    title = "evaluation"
+    icon = viser.Icon.CHART_LINE
+    width = 540
+
+    def build(self):
+        self._key = None
+        self.msg = self.gui.add_markdown("")
+        self.update_btn = self.gui.add_button("update views", icon=viser.Icon.REFRESH)
+        self.update_btn.on_click(lambda _e: self.ui.run(self.draw, True, title="Evaluation"))
+        for k in views.EVALUATION_VIEWS:
+            self.plot_slot(k, aspect=1.2)
+
+    def show(self, item_id=None):
+        super().show(None)
+        self.ui.run(self.draw, True, title="Evaluation")
+
+    def refresh(self):
+        if self.panel is None:
+            return
+        super().refresh()
+        try:
+            self.draw(False)
+        except Exception:
+            traceback.print_exc(file=sys.stderr)
+
+    # -- drawing -------------------------------------------------------------------------------------
+    def inputs(self):
+        a = self.ui.actions
+        s = self.ui.session
+        models = [i for i in a.evaluation_items() if i.kind == "model"]
+        ctrl = a.slot_item("current_controller")
+        data = a.slot_item("validation_data") or a.slot_item("working_data")
+        sel_data = [a.item(i) for i in s.boards["data"].selected] or ([data] if data is not None else [])
+        sel_freq = [a.item(i) for i in s.boards["frequency"].selected]
+        if not sel_freq and s.slots.get("working_frequency"):
+            try:
+                sel_freq = [a.item(s.slots["working_frequency"])]
+            except DataError:
+                sel_freq = []
+        return models, ctrl, data, sel_data, sel_freq
+
+    def draw(self, force=False):
+        models, ctrl, data, sel_data, sel_freq = self.inputs()
+        checks = {k: cb.value for k, cb in self.ui.sidebar.checks.items()}
+        key = (tuple((m.id, m.name, m.color) for m in models), None if ctrl is None else ctrl.id,
+               None if data is None else data.id, tuple(d.id for d in sel_data), tuple(f.id for f in sel_freq),
+               tuple(sorted(k for k, v in checks.items() if v)))
+        if key == self._key and not force:
+            return None
+        self._key = key
+        notes = []
+        cur = [(m.name, m.color, m.model) for m in models]
+        C = None if ctrl is None else ctrl.lti
+        for k in views.EVALUATION_VIEWS:
+            h = self.plots[k]
+            if not checks.get(k):
+                h.visible = False
+                continue
+            try:
+                fig = self._figure(k, cur, C, data, sel_data, sel_freq)
+            except DataError as e:
+                notes.append(f"- {views.EVALUATION_VIEWS[k]}: {e}")
+                h.visible = False
+                continue
+            self.show_figure(k, fig)
+        head = (f"**{len(models)} model(s)**: " + ", ".join(m.name for m in models)) if models else \
+            "_Select models on the model board (click their icons) or drop them on **evaluation views**._"
+        ctx = f"controller: {ctrl.name if ctrl else '—'} · data: {data.name if data else '—'}"
+        self.msg.content = head + "\n\n" + ctx + ("\n\n" + "\n".join(notes) if notes else "")
+        return None
+
+    @staticmethod
+    def _figure(k, cur, C, data, sel_data, sel_freq):
+        def need_models():
+            if not cur:
+                raise DataError("select at least one model")
+
+        def need_loop():
+            need_models()
+            if C is None:
+                raise DataError("put a controller into the current controller slot")
+
+        if k == "cl_transfers":
+            need_loop()
+            return views.closed_loop_transfers(cur, C)
+        if k == "cl_poles":
+            need_loop()
+            return views.closed_loop_poles(cur, C)
+        if k in ("io_sim", "corr", "steps"):
+            need_loop()
+            if k == "steps":
+                return views.step_responses(cur, C)
+            if data is None:
+                raise DataError("put a data set into the working or validation data slot")
+            return views.io_simulation(cur, C, data.data) if k == "io_sim" else views.correlation_test(cur, C, data.data)
+        if k == "bode":
+            fd = [(f.name, None, f.data) for f in sel_freq]
+            if not cur and not fd:
+                raise DataError("select models (or frequency data)")
+            return views.bode(cur, data=fd, title="Bode diagram (models and frequency data)")
+        if k == "pz":
+            need_models()
+            return views.pole_zero(cur)
+        if k in ("time", "spectra"):
+            if not sel_data:
+                raise DataError("select a data set or fill the working data slot")
+            ds = [(d.name, d.color, d.data) for d in sel_data]
+            return views.time_series(ds) if k == "time" else views.spectra(ds)
+        raise DataError(f"unknown view {k}")

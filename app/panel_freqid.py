@@ -1,0 +1,159 @@
+"""FREQID panel: least squares / maximum amplitude, discrete/continuous, left/right MFD, orders,
+weighting (inverse / none / advanced with the weight editor), SK iteration options, a progress bar
+with the criterion per iteration, and name / description of the new model.
+
+(The frequency range used to *evaluate* a new model, [FQ] §2.4, needs a place in ModelItem that
+the boards layer does not have yet; the Bode views use the data's own grid.)"""
+from __future__ import annotations
+
+import numpy as np
+import viser
+
+from engines.data import DataError
+
+from . import views
+from .panel_base import ToolPanel
+
+
+class FreqidPanel(ToolPanel):
+    key = "freqid"
+    title = "FREQID"
+    icon = viser.Icon.WAVE_SINE
+
+    def build(self):
+        g = self.gui
+        self.weight_fd = None   # the weight being edited (engines.data.FreqData)
+        self.data = self.chooser("frequency data", "frequency")
+        self.method = g.add_dropdown("criterion", ["least squares", "maximum amplitude"], initial_value="least squares")
+        self.domain = g.add_dropdown("model", ["discrete", "continuous"], initial_value="discrete")
+        self.mfd = g.add_dropdown("MFD", ["left", "right"], initial_value="left")
+        self.na = g.add_number("poles na", 4, min=0, max=200, step=1)
+        self.nb = g.add_number("zeros nb", 2, min=0, max=200, step=1)
+        with g.add_folder("weighting"):
+            self.weight = g.add_dropdown("weighting", ["inverse", "none", "advanced"], initial_value="inverse")
+            self.wsrc = self.chooser("weight item", "frequency", allow_none=True, none_label="(inverse of the data)")
+            self.wa = g.add_number("interval from ω (rad/s)", 0.1, min=0.0, step=0.01)
+            self.wb = g.add_number("interval to ω (rad/s)", 1.0, min=0.0, step=0.01)
+            self.wdrag = g.add_number("shape at ω (rad/s)", 0.3, min=0.0, step=0.01)
+            self.wlevel = g.add_number("shape to level (dB)", 0.0, step=1.0)
+            self.wops = g.add_button_group("edit", ["load", "smooth", "integrate", "differentiate", "shape"])
+            self.wsave = g.add_button("put weight on the frequency board", icon=viser.Icon.DEVICE_FLOPPY)
+            self.plot_slot("weight")
+        with g.add_folder("iterations"):
+            self.iters = g.add_number("max. SK iterations", 20, min=1, max=500, step=1)
+            self.tol = g.add_number("tolerance 10^x, x =", -10, min=-16, max=0, step=1)
+        with g.add_folder("new model"):
+            self.name = g.add_text("name", "")
+            self.desc = g.add_text("description", "")
+        self.run_btn, self.bar = self.run_button("fit and put on the model board")
+        self.result = g.add_markdown("")
+        self.plot_slot("criterion", aspect=1.8)
+        self.plot_slot("fit")
+        self.wops.on_click(lambda e: self.ui.run(self._edit_weight, self.wops.value, title="Weight editor"))
+        self.wsave.on_click(lambda _e: self.ui.run(self._save_weight, title="Weight"))
+        self.run_btn.on_click(lambda _e: self._run())
+
+    def refresh(self):
+        super().refresh()
+        if self.panel is None:
+            return
+        # the model domain follows the data: continuous for a FreqData without Ts
+        v = self.data.value
+        if v != getattr(self, "_domain_for", None):
+            self._domain_for = v
+            try:
+                fd = self.ui.actions.item(self.chosen(self.data)).data
+                self.domain.value = "discrete" if fd.Ts else "continuous"
+            except DataError:
+                pass
+
+    # -- weight editor -----------------------------------------------------------------------------
+    def _edit_weight(self, op):
+        from engines import freqid_weights as fw
+
+        fd = self.ui.actions.item(self.chosen(self.data, what="frequency data set")).data
+        if op == "load" or self.weight_fd is None:
+            wid = self.chosen(self.wsrc, required=False)
+            self.weight_fd = fw.inverse_weight(fd) if wid is None else self.ui.actions.item(wid).data
+            if op == "load":
+                return self._draw_weight(fd)
+        a, b = float(self.wa.value), float(self.wb.value)
+        if op == "smooth":
+            self.weight_fd = fw.smooth(self.weight_fd, a, b)
+        elif op == "integrate":
+            self.weight_fd = fw.integrate(self.weight_fd, a, b)
+        elif op == "differentiate":
+            self.weight_fd = fw.differentiate(self.weight_fd, a, b)
+        elif op == "shape":
+            self.weight_fd = fw.shape(self.weight_fd, a, b, float(self.wdrag.value), float(self.wlevel.value))
+        self.weight.value = "advanced"
+        return self._draw_weight(fd)
+
+    def _draw_weight(self, fd):
+        from engines.data import FreqData
+
+        W = self.weight_fd
+        if not isinstance(W, FreqData):
+            W = FreqData(fd.omega, np.asarray(W).reshape(fd.H.shape), Ts=fd.Ts)
+            self.weight_fd = W
+        self.show_figure("weight", views.freqid.weight(W, intervals=[(self.wa.value, self.wb.value)], data=fd))
+        return None
+
+    def _save_weight(self):
+        if self.weight_fd is None:
+            raise DataError("load or edit a weight first")
+        item = self.ui.actions.add_weight(self.weight_fd, name="weight")
+        return f"weight {item.name!r} on the frequency board"
+
+    # -- fit ----------------------------------------------------------------------------------------
+    def options(self):
+        opts = {"domain": self.domain.value, "iterations": int(self.iters.value), "tol": 10.0 ** float(self.tol.value)}
+        if self.method.value == "least squares":
+            opts["mfd"] = self.mfd.value
+        w = self.weight.value
+        if w == "advanced":
+            if self.weight_fd is None:
+                wid = self.chosen(self.wsrc, required=False)
+                if wid is None:
+                    raise DataError("advanced weighting: load a weight in the editor first")
+                self.weight_fd = self.ui.actions.item(wid).data
+            opts["weight"] = self.weight_fd
+        else:
+            opts["weight"] = w
+        return opts
+
+    def _run(self):
+        try:
+            fid = self.chosen(self.data, what="frequency data set")
+            opts = self.options()
+        except DataError as e:
+            self.ui.notify("FREQID", str(e), error=True)
+            return
+        method = "ls" if self.method.value == "least squares" else "max"
+        self.ui.run(self._fit, fid, int(self.na.value), int(self.nb.value), method, opts,
+                    title="FREQID", progress_bar=self.bar, on_done=self._show_result)
+
+    def _fit(self, fid, na, nb, method, opts, progress=None):
+        a = self.ui.actions
+        item = a.freqid(fid, na, nb, method=method, progress=progress, **opts)
+        if self.name.value.strip():
+            a.rename(item.id, self.name.value.strip())
+        if self.desc.value.strip():
+            a.describe(item.id, self.desc.value.strip())
+        return item
+
+    def _show_result(self, item):
+        if item is None:
+            return
+        est = item.estimate
+        self.result.content = f"**{item.name}** is on the model board.\n\n" + item.info()
+        hist = (est.details or {}).get("history")
+        if hist is not None and len(hist):
+            self.show_figure("criterion", views.freqid.criterion(hist))
+        try:
+            fd_item = self.ui.actions.item(self.chosen(self.data))
+            self.show_figure("fit", views.bode([(item.name, item.color, item.model)],
+                                               data=[(fd_item.name, None, fd_item.data)],
+                                               title="Frequency response: data and model"))
+        except DataError:
+            pass

@@ -1,0 +1,272 @@
+"""ORTTOOL panel: the frames of the paper ([OT] §4) — data (range, remove means), basis (poles as
+text, Laguerre, Kautz, from a model, from the last result), order (with "max"), initial
+conditions (projection plot, choose), iteration, reduction (method, order from a Hankel
+singular-value plot), Run, ARX initial guess, the validation views and the log."""
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import viser
+
+from engines.data import DataError
+from engines.estimate import Estimate
+
+from . import views
+from .panel_base import ToolPanel
+
+BASIS = ("poles (text)", "Laguerre", "Kautz", "from a model", "from the last result")
+VALIDATION = ("simulation + impulse response", "Bode", "prediction error", "coefficients", "poles + zeros")
+REDUCTION = {"balanced truncation": "balanced_truncation", "singular perturbation": "singular_perturbation",
+             "approximate realization": "approximate_realization"}
+
+
+def parse_poles(text):
+    """Poles typed as text: ``0.9, 0.5+0.3j, 0.5-0.3j`` (also ``i``, spaces or semicolons)."""
+    if not isinstance(text, str) or not text.strip():
+        raise DataError("type the basis poles, e.g. 0.9, 0.6+0.3j, 0.6-0.3j")
+    out = []
+    for tok in re.split(r"[,;\s]+", text.strip().strip("[]")):
+        if not tok:
+            continue
+        try:
+            out.append(complex(tok.replace("i", "j")))
+        except ValueError:
+            raise DataError(f"basis pole {tok!r} is not a number; write e.g. 0.9 or 0.5+0.3j") from None
+    return np.array(out)
+
+
+class OrttoolPanel(ToolPanel):
+    key = "orttool"
+    title = "ORTTOOL"
+    icon = viser.Icon.GRID_DOTS
+
+    def build(self):
+        g = self.gui
+        self.last = None      # last ORTTOOL estimate (for "from the last result", reduction, views)
+        self.last_item = None
+        with g.add_folder("data"):
+            self.data = self.chooser("data", "data", slot="working_data")
+            self.start = g.add_number("from sample", 0, min=0, step=1)
+            self.stop = g.add_number("to sample (0 = end)", 0, min=0, step=1)
+            self.means = g.add_checkbox("remove means", True)
+            self.prep = g.add_button("put the selected range on the data board", icon=viser.Icon.SCISSORS)
+        with g.add_folder("basis"):
+            self.src = g.add_dropdown("basis from", list(BASIS), initial_value="poles (text)")
+            self.poles = g.add_text("poles", "0.9, 0.6+0.3j, 0.6-0.3j")
+            self.lag = g.add_number("Laguerre pole a", 0.8, min=-0.999, max=0.999, step=0.01, visible=False)
+            self.kautz = g.add_text("Kautz pole pair", "0.7+0.3j", visible=False)
+            self.model = self.chooser("model", "model")
+            self.model.visible = False
+            self.arx_order = g.add_number("ARX order", 3, min=1, max=50, step=1)
+            self.arx = g.add_button("ARX initial guess (poles)", icon=viser.Icon.BULB)
+        with g.add_folder("order"):
+            self.n = g.add_number("number of functions n", 6, min=1, max=500, step=1)
+            self.max_btn = g.add_button("max", icon=viser.Icon.ARROW_BAR_TO_UP)
+        with g.add_folder("initial conditions", expand_by_default=False):
+            self.ic = g.add_dropdown("initial conditions", ["auto", "none", "all", "chosen"], initial_value="auto")
+            self.ic_idx = g.add_text("chosen (indices)", "")
+            self.ic_btn = g.add_button("projection test", icon=viser.Icon.CHART_BAR)
+            self.plot_slot("ic", aspect=1.6)
+        with g.add_folder("iteration", expand_by_default=False):
+            self.iters = g.add_number("iterations", 3, min=1, max=50, step=1)
+            self.reduce_to = g.add_number("reduce to", 3, min=1, max=200, step=1)
+            self.iter_btn = g.add_button("iterate", icon=viser.Icon.REPEAT)
+        with g.add_folder("reduction", expand_by_default=False):
+            self.red_method = g.add_dropdown("method", list(REDUCTION), initial_value="balanced truncation")
+            self.red_order = g.add_number("order", 2, min=1, max=200, step=1)
+            self.hsv_btn = g.add_button("Hankel singular values of the last result", icon=viser.Icon.CHART_BAR)
+            self.red_btn = g.add_button("reduce the last result", icon=viser.Icon.ARROWS_MINIMIZE)
+            self.plot_slot("hsv", aspect=1.6)
+        self.run_btn, self.bar = self.run_button("Run (estimate and put on the model board)")
+        self.result = g.add_markdown("")
+        with g.add_folder("validation"):
+            self.view = g.add_dropdown("view", list(VALIDATION), initial_value="simulation + impulse response")
+            self.view_btn = g.add_button("show", icon=viser.Icon.EYE)
+            self.plot_slot("view1")
+            self.plot_slot("view2")
+        with g.add_folder("log", expand_by_default=False):
+            self.log = g.add_markdown("")
+        self.src.on_update(lambda _e: self._visibility())
+        self.prep.on_click(lambda _e: self.ui.run(self._prepare, title="ORTTOOL data"))
+        self.arx.on_click(lambda _e: self.ui.run(self._arx, title="ARX initial guess"))
+        self.max_btn.on_click(lambda _e: self.ui.run(self._max, title="max functions"))
+        self.ic_btn.on_click(lambda _e: self.ui.run(self._ic_test, title="initial conditions"))
+        self.iter_btn.on_click(lambda _e: self.ui.run(self._iterate, title="ORTTOOL iterate", progress_bar=self.bar))
+        self.hsv_btn.on_click(lambda _e: self.ui.run(self._hsv, title="Hankel singular values"))
+        self.red_btn.on_click(lambda _e: self.ui.run(self._reduce, title="reduction"))
+        self.run_btn.on_click(lambda _e: self._run())
+        self.view_btn.on_click(lambda _e: self.ui.run(self._view, title="ORTTOOL view"))
+
+    def _visibility(self):
+        v = self.src.value
+        self.poles.visible = v == "poles (text)"
+        self.lag.visible = v == "Laguerre"
+        self.kautz.visible = v == "Kautz"
+        self.model.visible = v == "from a model"
+
+    # -- inputs ------------------------------------------------------------------------------------
+    def _data(self):
+        return self.ui.actions.item(self.chosen(self.data, what="data set"))
+
+    def basis_poles(self):
+        v = self.src.value
+        if v == "poles (text)":
+            return parse_poles(self.poles.value)
+        if v == "Laguerre":
+            return np.array([float(self.lag.value)])
+        if v == "Kautz":
+            p = parse_poles(self.kautz.value)
+            if p.size != 1 or p[0].imag == 0:
+                raise DataError("Kautz: type one complex pole, e.g. 0.7+0.3j (its conjugate is added)")
+            return np.array([p[0], np.conj(p[0])])
+        if v == "from a model":
+            return self.ui.actions.item(self.chosen(self.model, what="model")).model
+        if self.last is None:
+            raise DataError("there is no last ORTTOOL result yet: press Run first")
+        return self.last
+
+    def ic_option(self):
+        if self.ic.value != "chosen":
+            return self.ic.value
+        try:
+            return [int(t) for t in re.split(r"[,;\s]+", self.ic_idx.value.strip()) if t]
+        except ValueError:
+            raise DataError("chosen initial conditions: type indices such as 0, 2, 3") from None
+
+    # -- frames --------------------------------------------------------------------------------------
+    def _prepare(self):
+        from boards.items import DataItem
+
+        it = self._data()
+        stop = int(self.stop.value) or None
+        d = it.data.select(int(self.start.value), stop)
+        if self.means.value:
+            d = d.remove_means()
+        rng = f"samples {int(self.start.value)}..{stop or it.data.N}" + (", means removed" if self.means.value else "")
+        with self.ui.actions.lock:
+            new = self.ui.session.add(DataItem(d, name=f"{it.name} ({rng})", origin=f"range of '{it.name}': {rng}"))
+        self.ui.session.set_slot("working_data", new.id)
+        return f"data {new.name!r} on the data board and in working data"
+
+    def _arx(self):
+        from engines.orttool import arx_poles
+
+        p = arx_poles(self._data().data, int(self.arx_order.value))
+        self.src.value = "poles (text)"
+        self.poles.value = ", ".join(f"{z.real:.4g}" if abs(z.imag) < 1e-12 else f"{z.real:.4g}{z.imag:+.4g}j"
+                                     for z in np.asarray(p, complex))
+        self._visibility()
+        return "ARX poles copied into the basis"
+
+    def _max(self):
+        from engines.orttool import max_functions
+
+        n = max_functions(self._data().data, self.basis_poles())
+        n = int(n[0] if isinstance(n, tuple) else n)
+        self.n.value = n
+        return f"at most {n} basis functions for these data"
+
+    def _ic_test(self):
+        from engines.orttool import initial_condition_test
+
+        t = initial_condition_test(self._data().data, self.basis_poles(), int(self.n.value))
+        self.show_figure("ic", views.orttool.initial_conditions(t["projection"], t.get("selected")))
+        self.ic_idx.value = ", ".join(str(int(i)) for i in t.get("selected", []))
+        return None
+
+    def _run(self):
+        try:
+            data_id = self.chosen(self.data, what="data set")
+            poles = self.basis_poles()
+            ic = self.ic_option()
+        except DataError as e:
+            self.ui.notify("ORTTOOL", str(e), error=True)
+            return
+        self.ui.run(self.ui.actions.orttool, data_id=data_id, poles=poles, n=int(self.n.value),
+                    initial_conditions=ic, title="ORTTOOL", progress_bar=self.bar, on_done=self._done)
+
+    def _done(self, item):
+        if item is None:
+            return
+        self.last, self.last_item = item.estimate, item
+        self.result.content = f"**{item.name}** is on the model board.\n\n" + item.info()
+        self.log.content = "\n".join(f"- {line}" for line in self.ui.session.log[-12:])
+        self._view()
+
+    def _iterate(self, progress=None):
+        from engines.orttool import iterate
+
+        steps = iterate(self._data().data, self.basis_poles(), int(self.n.value), int(self.iters.value),
+                        int(self.reduce_to.value), progress=progress)
+        last = steps[-1] if isinstance(steps, (list, tuple)) else steps
+        est = last if isinstance(last, Estimate) else getattr(last, "estimate", None)
+        if est is None and isinstance(last, dict):
+            est = last.get("estimate")
+        if not isinstance(est, Estimate):
+            raise DataError("iterate returned no estimate")
+        self.last = est
+        self.src.value = "from the last result"
+        self._visibility()
+        return f"{int(self.iters.value)} iterations done; the basis is now the last result (press Run)"
+
+    def _hsv(self):
+        from engines.reduce import hankel_singular_values
+
+        if self.last is None:
+            raise DataError("there is no last ORTTOOL result yet: press Run first")
+        hsv = hankel_singular_values(self.last.model)
+        self.show_figure("hsv", views.orttool.hankel(hsv, order=int(self.red_order.value)))
+        return None
+
+    def _reduce(self):
+        from boards.items import ModelItem
+        from engines.reduce import reduce
+
+        if self.last is None or self.last_item is None:
+            raise DataError("there is no last ORTTOOL result yet: press Run first")
+        method = REDUCTION[self.red_method.value]
+        red = reduce(self.last.model, int(self.red_order.value), method=method)
+        model = red.model if isinstance(red, Estimate) else (red[0] if isinstance(red, tuple) else red)
+        est = Estimate(model=model, method=f"reduce.{method}", settings={"order": int(self.red_order.value)},
+                       data_name=self.last.data_name)
+        with self.ui.actions.lock:
+            item = self.ui.session.add(ModelItem(est, name=f"{self.last_item.name} red{int(self.red_order.value)}",
+                                                 origin=f"reduced by {method} from '{self.last_item.name}'"))
+        return f"reduced model {item.name!r} on the model board"
+
+    def _view(self):
+        if self.last_item is None:
+            raise DataError("press Run first: the views show the last ORTTOOL result")
+        it = self.last_item
+        cur = [(it.name, it.color, it.model)]
+        v = self.view.value
+        data = self._data().data
+        if v == "simulation + impulse response":
+            self.show_figure("view1", views.orttool.simulation(cur, data))
+            self.show_figure("view2", views.impulse(cur, n=min(200, data.N)))
+        elif v == "Bode":
+            bounds = None
+            try:
+                from engines.orttool import frequency_uncertainty
+
+                from .views.common import frequency_grid
+                w = frequency_grid([it.model])
+                res = frequency_uncertainty(it.estimate, w, level=3.0)
+                H, sd = np.ravel(res["H"]), np.ravel(res["std_abs"])
+                bounds = {it.name: (np.maximum(np.abs(H) - sd, 1e-300), np.abs(H) + sd)}
+                self.show_figure("view1", views.bode(cur, omega=w, bounds=bounds, title="Bode with ±3σ"))
+            except Exception:
+                self.show_figure("view1", views.bode(cur))
+            self.plots["view2"].visible = False
+        elif v == "prediction error":
+            self.show_figure("view1", views.orttool.prediction_error(cur, data))
+            self.plots["view2"].visible = False
+        elif v == "coefficients":
+            self.show_figure("view1", views.orttool.coefficients(it.estimate))
+            self.plots["view2"].visible = False
+        else:
+            bp = (it.estimate.details or {}).get("basis_poles")
+            self.show_figure("view1", views.pole_zero(cur, basis_poles=bp))
+            self.plots["view2"].visible = False
+        return None

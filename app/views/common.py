@@ -1,0 +1,119 @@
+"""Shared helpers of the plot builders: curve lists, colours, frequency grids, layout.
+
+A *curve* is what the builders overlay: ``(label, color, obj)`` where ``obj`` is a python-control
+LTI model (or a ``control.FrequencyResponseData``, or an ``engines.data.FreqData``). Board items
+are accepted too (anything with ``name``, ``color`` and ``model`` / ``lti`` / ``data``), so the
+app can pass the selected items directly.
+"""
+from __future__ import annotations
+
+import numpy as np
+import plotly.graph_objects as go
+
+from engines.data import DataError, FreqData
+from engines.lti import as_ss, dt_of, is_discrete
+
+PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
+MEASURED = "#7f7f7f"  # measured signals and data are drawn grey, models in their colours
+
+
+def curves(models):
+    """Normalise the builders' model argument to a list of ``(label, color, obj)``."""
+    if models is None:
+        return []
+    if isinstance(models, tuple) and len(models) == 3 and isinstance(models[0], str):
+        models = [models]
+    if not isinstance(models, (list, tuple)):
+        models = [models]
+    out = []
+    for k, m in enumerate(models):
+        if isinstance(m, tuple) and len(m) == 3:
+            label, color, obj = m
+        elif hasattr(m, "name") and (hasattr(m, "model") or hasattr(m, "lti") or hasattr(m, "data")):
+            label, color = m.name, getattr(m, "color", None)
+            obj = getattr(m, "model", None)
+            if obj is None:
+                obj = getattr(m, "lti", None)
+            if obj is None:
+                obj = m.data
+        else:
+            label, color, obj = f"model {k + 1}", None, m
+        out.append((str(label), color or PALETTE[k % len(PALETTE)], obj))
+    return out
+
+
+def is_frd(obj):
+    return type(obj).__name__ == "FrequencyResponseData"
+
+
+def frequency_grid(objs, n=200):
+    """Log-spaced grid (rad/s): up to Nyquist for discrete models, around the poles otherwise.
+
+    ALGORITHMS §2.9 proposes 200 log-spaced points up to Nyquist.
+    """
+    hi, lo = [], []
+    for o in objs:
+        if isinstance(o, FreqData):
+            lo.append(o.omega[o.omega > 0].min() if np.any(o.omega > 0) else 1e-3)
+            hi.append(o.omega.max())
+        elif is_frd(o):
+            w = np.asarray(o.omega, float)
+            lo.append(w[w > 0].min() if np.any(w > 0) else 1e-3)
+            hi.append(w.max())
+        elif is_discrete(o):
+            hi.append(np.pi / dt_of(o))
+            lo.append(hi[-1] * 1e-3)
+        else:
+            A = np.asarray(as_ss(o).A)
+            p = np.abs(np.linalg.eigvals(A)) if A.size else np.array([1.0])
+            p = p[p > 0] if np.any(p > 0) else np.array([1.0])
+            lo.append(p.min() / 100)
+            hi.append(p.max() * 100)
+    if not hi:
+        return np.logspace(-3, np.log10(np.pi), n)
+    top = min(hi) if any(is_discrete(o) for o in objs if not isinstance(o, FreqData) and not is_frd(o)) else max(hi)
+    top = max(top, max(lo) * 10) if lo else top
+    return np.logspace(np.log10(min(lo)), np.log10(top), n)
+
+
+def style(fig, title, uirevision=None, height=None):
+    """Common layout: white template, legend, and a ``uirevision`` so the user's zoom survives updates."""
+    fig.update_layout(
+        title=dict(text=title, x=0.02, font=dict(size=13)),
+        template="plotly_white",
+        margin=dict(l=50, r=10, t=40, b=40),
+        legend=dict(orientation="h", y=-0.15, font=dict(size=10)),
+        uirevision=uirevision or title,
+        font=dict(size=11),
+    )
+    if height:
+        fig.update_layout(height=height)
+    return fig
+
+
+def unit_circle(fig, row=None, col=None, name="unit circle"):
+    th = np.linspace(0, 2 * np.pi, 361)
+    kw = {} if row is None else dict(row=row, col=col)
+    fig.add_trace(go.Scatter(x=np.cos(th), y=np.sin(th), mode="lines", name=name,
+                             line=dict(color="#999", width=1, dash="dot"), hoverinfo="skip",
+                             showlegend=False), **kw)
+
+
+def siso_response(obj, omega):
+    """Element (1,1) of the frequency response at ``omega`` (or at the object's own grid).
+
+    Returns (omega, H) with H complex 1-D.
+    """
+    from engines.lti import freqresp
+
+    if isinstance(obj, FreqData):
+        return np.asarray(obj.omega), np.asarray(obj.H3[0, 0])
+    if is_frd(obj):
+        fresp = np.asarray(getattr(obj, "frdata", None) if hasattr(obj, "frdata") else obj.fresp)
+        return np.asarray(obj.omega, float), fresp.reshape(-1, fresp.shape[-1])[0]
+    return omega, freqresp(obj, omega)[0, 0]
+
+
+def need(cond, message):
+    if not cond:
+        raise DataError(message)

@@ -1,0 +1,122 @@
+"""Open-loop model views shared by all tools: Bode (with measured frequency data), pole-zero,
+impulse response (CLOSID views 6-7, FREQID's frequency-response and pole/zero windows,
+ORTTOOL's Bode / poles + zeros / impulse views)."""
+from __future__ import annotations
+
+import numpy as np
+import plotly.graph_objects as go
+from plotly.subplots import make_subplots
+
+from engines.data import FreqData
+from engines.lti import as_ss, dt_of, is_discrete, lsim
+
+from .common import MEASURED, curves, frequency_grid, is_frd, need, siso_response, style, unit_circle
+
+
+def bode(models=(), omega=None, data=(), bounds=None, title="Bode diagram"):
+    """Magnitude and phase of element (1,1) of each model, with measured responses as markers.
+
+    Parameters
+    ----------
+    models : list of (label, color, LTI or FRD)
+        Parametric models (drawn as lines on ``omega``) and ``control.FrequencyResponseData``
+        (spectral estimates, drawn on their own grid).
+    omega : array_like, optional
+        Frequency grid in rad/s (default: 200 log-spaced points up to Nyquist).
+    data : list of (label, color, FreqData)
+        Measured frequency responses, drawn as markers (FREQID's data + models window).
+    bounds : dict label -> (lower, upper) magnitudes on ``omega``, optional
+        Uncertainty bounds drawn as a shaded band.
+    """
+    cs = curves(models)
+    ds = curves(data)
+    need(cs or ds, "select at least one model or frequency-data set for the Bode view")
+    objs = [c[2] for c in cs] + [d[2] for d in ds]
+    omega = frequency_grid(objs) if omega is None else np.asarray(omega, float)
+    fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.08,
+                        subplot_titles=("magnitude", "phase (deg)"))
+    for label, color, fd in ds:
+        w, H = siso_response(fd, omega)
+        for row, y in ((1, np.abs(H)), (2, np.degrees(np.unwrap(np.angle(H))))):
+            fig.add_trace(go.Scatter(x=w, y=y, mode="markers", name=label, legendgroup=label,
+                                     showlegend=row == 1, marker=dict(size=4, color=color or MEASURED)),
+                          row=row, col=1)
+    for label, color, sys in cs:
+        w, H = siso_response(sys, omega)
+        mode = "markers+lines" if is_frd(sys) or isinstance(sys, FreqData) else "lines"
+        dash = "dot" if is_frd(sys) else None
+        if bounds and label in bounds:
+            lo, hi = bounds[label]
+            fig.add_trace(go.Scatter(x=np.concatenate([w, w[::-1]]), y=np.concatenate([hi, lo[::-1]]),
+                                     fill="toself", fillcolor=color, opacity=0.2, line=dict(width=0),
+                                     name=f"{label} bounds", legendgroup=label, showlegend=False), row=1, col=1)
+        for row, y in ((1, np.abs(H)), (2, np.degrees(np.unwrap(np.angle(H))))):
+            fig.add_trace(go.Scatter(x=w, y=y, mode=mode, name=label, legendgroup=label, showlegend=row == 1,
+                                     line=dict(color=color, dash=dash), marker=dict(size=3)), row=row, col=1)
+    fig.update_xaxes(type="log")
+    fig.update_yaxes(type="log", row=1, col=1)
+    fig.update_xaxes(title_text="ω (rad/s)", row=2)
+    return style(fig, title, "bode", height=460)
+
+
+def zeros_of(sys):
+    """Transmission zeros: finite generalized eigenvalues of the Rosenbrock pencil (ALGORITHMS §3.9)."""
+    from scipy import linalg
+
+    S = as_ss(sys)
+    A, B, C, D = (np.asarray(x, float) for x in (S.A, S.B, S.C, S.D))
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros(0, complex)
+    if B.shape[1] != C.shape[0]:  # non-square: zeros of element (1,1)
+        B, C, D = B[:, :1], C[:1], D[:1, :1]
+    M = np.block([[A, B], [C, D]])
+    Nm = np.zeros_like(M)
+    Nm[:n, :n] = np.eye(n)
+    ev = linalg.eigvals(M, Nm)
+    ev = ev[np.isfinite(ev)]
+    return ev[np.abs(ev) < 1e8]
+
+
+def pole_zero(models, title="Poles (×) and zeros (○)", basis_poles=None):
+    """Poles × and zeros ○ of each model, unit circle for discrete-time models.
+
+    ``basis_poles`` (ORTTOOL) are overlaid as grey diamonds.
+    """
+    cs = [c for c in curves(models) if not is_frd(c[2]) and not isinstance(c[2], FreqData)]
+    need(cs, "the pole-zero view needs at least one parametric model")
+    fig = go.Figure()
+    if any(is_discrete(c[2]) for c in cs):
+        unit_circle(fig)
+    for label, color, sys in cs:
+        A = np.asarray(as_ss(sys).A)
+        p = np.linalg.eigvals(A) if A.size else np.zeros(0, complex)
+        z = zeros_of(sys)
+        fig.add_trace(go.Scatter(x=p.real, y=p.imag, mode="markers", name=f"{label} poles", legendgroup=label,
+                                 marker=dict(symbol="x", size=10, color=color)))
+        fig.add_trace(go.Scatter(x=z.real, y=z.imag, mode="markers", name=f"{label} zeros", legendgroup=label,
+                                 marker=dict(symbol="circle-open", size=10, color=color, line=dict(width=2))))
+    if basis_poles is not None:
+        bp = np.asarray(basis_poles, complex)
+        fig.add_trace(go.Scatter(x=bp.real, y=bp.imag, mode="markers", name="basis poles",
+                                 marker=dict(symbol="diamond-open", size=12, color=MEASURED)))
+    fig.update_xaxes(title_text="Re", zeroline=True)
+    fig.update_yaxes(title_text="Im", scaleanchor="x", scaleratio=1, zeroline=True)
+    return style(fig, title, "pz", height=420)
+
+
+def impulse(models, n=100, title="Impulse response"):
+    """Impulse responses g(0..n-1) of discrete-time models (ORTTOOL's simulation + impulse view)."""
+    cs = [c for c in curves(models) if not is_frd(c[2]) and not isinstance(c[2], FreqData)]
+    need(cs, "the impulse-response view needs at least one parametric model")
+    fig = go.Figure()
+    for label, color, sys in cs:
+        need(is_discrete(sys), f"{label}: impulse responses are shown for discrete-time models")
+        u = np.zeros(int(n))
+        u[0] = 1.0
+        g = lsim(sys, u)[:, 0]
+        t = np.arange(int(n)) * dt_of(sys)
+        fig.add_trace(go.Scatter(x=t, y=g, mode="lines+markers", name=label, line=dict(color=color, shape="hv"),
+                                 marker=dict(size=3)))
+    fig.update_xaxes(title_text="t (s)")
+    return style(fig, title, "impulse", height=360)

@@ -1,0 +1,99 @@
+"""ORTTOOL panel plots: initial-condition selection, Hankel singular values, coefficients with
+uncertainty, simulation and prediction error (ALGORITHMS §4.5–4.9)."""
+from __future__ import annotations
+
+import numpy as np
+import plotly.graph_objects as go
+from plotly.subplots import make_subplots
+
+from engines.data import TimeData
+from engines.lti import lsim
+
+from .common import MEASURED, curves, need, style
+
+
+def initial_conditions(c, selected=None, lo=0.05, hi=0.95, title="Initial conditions: projection onto R_u"):
+    """Bars of the projection measure c_j of each initial-condition column, the companion
+    sqrt(1 - c_j²), and the default selection band (ALGORITHMS §4.5)."""
+    c = np.asarray(c, float).ravel()
+    idx = np.arange(1, c.size + 1)
+    sel = np.zeros(c.size, bool) if selected is None else np.isin(idx - 1, np.asarray(selected, int))
+    fig = go.Figure()
+    fig.add_trace(go.Bar(x=idx, y=c, name="c_j = ‖Π r_j‖/‖r_j‖",
+                         marker_color=np.where(sel, "#2ca02c", "#1f77b4").tolist()))
+    fig.add_trace(go.Scatter(x=idx, y=np.sqrt(np.clip(1 - c ** 2, 0, None)), mode="markers",
+                             name="√(1 − c_j²)", marker=dict(symbol="diamond", color="#ff7f0e")))
+    fig.add_hrect(y0=lo, y1=hi, fillcolor="#2ca02c", opacity=0.07, line_width=0)
+    fig.update_xaxes(title_text="initial condition j", dtick=1)
+    fig.update_yaxes(range=[0, 1.05])
+    return style(fig, title, "ic", height=320)
+
+
+def hankel(hsv, order=None, title="Hankel singular values"):
+    """Hankel singular values (log scale) with the chosen reduction order marked."""
+    s = np.asarray(hsv, float).ravel()
+    k = np.arange(1, s.size + 1)
+    colors = ["#1f77b4" if (order is None or i <= order) else "#c7c7c7" for i in k]
+    fig = go.Figure(go.Bar(x=k, y=s, marker_color=colors, name="σ_k"))
+    if order is not None:
+        fig.add_vline(x=order + 0.5, line=dict(color="#d62728", dash="dash"),
+                      annotation_text=f"order {order}", annotation_position="top right")
+    fig.update_xaxes(title_text="k", dtick=1)
+    fig.update_yaxes(type="log")
+    return style(fig, title, "hsv", height=320)
+
+
+def coefficients(estimate, n_sigma=2.0, title="Coefficients α_k with ±2σ"):
+    """Estimated basis coefficients with ±n_sigma error bars (fast decay = good basis)."""
+    th = np.asarray(estimate.parameters, float).ravel()
+    need(th.size > 0, "the estimate has no parameters")
+    sd = estimate.std
+    k = np.arange(th.size)
+    err = None if sd is None else dict(type="data", array=n_sigma * np.asarray(sd)[: th.size], visible=True)
+    fig = go.Figure(go.Bar(x=k, y=th, error_y=err, name="α_k", marker_color="#1f77b4"))
+    fig.update_xaxes(title_text="k", dtick=1)
+    return style(fig, title.replace("2σ", f"{n_sigma:g}σ"), "coef", height=320)
+
+
+def simulation(models, data, title="Simulation ŷ = H(q) u"):
+    """Open-loop simulation of each model on the data's input, over the measured output, with fit."""
+    need(isinstance(data, TimeData) and data.is_siso, "the simulation view needs SISO time data")
+    cs = curves(models)
+    need(cs, "select at least one model")
+    y = np.ravel(data.y)
+    fig = go.Figure(go.Scatter(x=data.t, y=y, name="measured y", line=dict(color=MEASURED, width=1)))
+    for label, color, sys in cs:
+        yh = lsim(sys, np.ravel(data.u))[:, 0]
+        fit = 100 * (1 - np.linalg.norm(y - yh) / max(np.linalg.norm(y - y.mean()), 1e-300))
+        fig.add_trace(go.Scatter(x=data.t, y=yh, name=f"{label} (fit {fit:.1f} %)", line=dict(color=color)))
+    fig.update_xaxes(title_text="t (s)")
+    return style(fig, title, "ot-sim", height=340)
+
+
+def prediction_error(models, data, maxlag=25, title="Prediction error and residual tests"):
+    """Simulation error e = y − H u, its auto-correlation and its cross-correlation with u (99 % bands)."""
+    from .closid import _xcov
+
+    need(isinstance(data, TimeData) and data.is_siso, "the prediction-error view needs SISO time data")
+    cs = curves(models)
+    need(cs, "select at least one model")
+    y, u = np.ravel(data.y), np.ravel(data.u)
+    fig = make_subplots(rows=3, cols=1, subplot_titles=("e(t)", "normalised R_e(τ)", "normalised R_eu(τ)"),
+                        vertical_spacing=0.1)
+    band = 2.58 / np.sqrt(y.size)
+    for label, color, sys in cs:
+        e = y - lsim(sys, u)[:, 0]
+        fig.add_trace(go.Scatter(x=data.t, y=e, name=label, legendgroup=label, line=dict(color=color, width=1)),
+                      row=1, col=1)
+        lags, Re = _xcov(e, e, maxlag)
+        _, Reu = _xcov(e, u, maxlag)
+        s = np.sqrt(max(Re[maxlag], 1e-300) * max(np.var(u), 1e-300))
+        fig.add_trace(go.Scatter(x=lags, y=Re / max(Re[maxlag], 1e-300), mode="lines+markers", name=label,
+                                 legendgroup=label, showlegend=False, line=dict(color=color), marker=dict(size=3)),
+                      row=2, col=1)
+        fig.add_trace(go.Scatter(x=lags, y=Reu / s, mode="lines+markers", name=label, legendgroup=label,
+                                 showlegend=False, line=dict(color=color), marker=dict(size=3)), row=3, col=1)
+    for row in (2, 3):
+        for sgn in (1, -1):
+            fig.add_hline(y=sgn * band, line=dict(color=MEASURED, dash="dash", width=1), row=row, col=1)
+    return style(fig, title, "ot-pe", height=520)

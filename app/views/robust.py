@@ -1,0 +1,88 @@
+"""Robust-design panel plots: the uncertainty ellipse (HVB Fig. 3a), the D-region with the
+closed-loop poles for the ellipse boundary (Fig. 3b), and pole comparison (step 4)."""
+from __future__ import annotations
+
+import numpy as np
+import plotly.graph_objects as go
+
+from .common import MEASURED, need, style, unit_circle
+
+
+def kappa(omega, omega_min, zeta_min):
+    """Radius of the D-region boundary at angle ω (ALGORITHMS §5.5): κ = min(κ1, κ2)."""
+    omega = np.asarray(omega, float)
+    k1 = np.where(omega < omega_min, np.exp(-np.sqrt(np.clip(omega_min ** 2 - omega ** 2, 0, None))), 1.0)
+    k2 = np.exp(-zeta_min / np.sqrt(1 - zeta_min ** 2) * omega)
+    return np.minimum(k1, k2)
+
+
+def ellipse_points(center, P, n=200):
+    """Boundary θ̂ + P^{1/2} [cos φ, sin φ]ᵀ of the ellipse Δθᵀ P⁻¹ Δθ ≤ 1 (2-parameter case)."""
+    c = np.asarray(center, float).ravel()
+    P = np.asarray(P, float)
+    need(c.size == 2 and P.shape == (2, 2), "the ellipse plot needs 2 parameters and a 2 × 2 matrix P")
+    w, V = np.linalg.eigh((P + P.T) / 2)
+    need(np.all(w >= 0), "P must be positive semi-definite")
+    L = V @ np.diag(np.sqrt(w))
+    phi = np.linspace(0, 2 * np.pi, n + 1)
+    return c[:, None] + L @ np.vstack([np.cos(phi), np.sin(phi)])
+
+
+def uncertainty_ellipse(center, P, names=("β", "γ"), others=(), title="Parameter uncertainty ellipse"):
+    """HVB Fig. 3a: the confidence ellipse of θ = (β, γ) with its centre; ``others`` are extra
+    (label, θ) points, e.g. a second experiment's estimate."""
+    E = ellipse_points(center, P)
+    fig = go.Figure()
+    fig.add_trace(go.Scatter(x=E[0], y=E[1], mode="lines", name="ellipse", fill="toself",
+                             fillcolor="rgba(31,119,180,0.12)", line=dict(color="#1f77b4")))
+    fig.add_trace(go.Scatter(x=[center[0]], y=[center[1]], mode="markers", name="θ̂",
+                             marker=dict(symbol="cross", size=10, color="#1f77b4")))
+    for label, th in others:
+        fig.add_trace(go.Scatter(x=[th[0]], y=[th[1]], mode="markers", name=label,
+                                 marker=dict(symbol="x", size=10)))
+    fig.update_xaxes(title_text=names[0])
+    fig.update_yaxes(title_text=names[1])
+    return style(fig, title, "ellipse", height=360)
+
+
+def d_region(omega_min, zeta_min, boundary_poles=(), nominal=(), others=(), title="D-region and closed-loop poles"):
+    """HVB Fig. 3b: the boundary of D(ω_min, ζ_min), the closed-loop poles for θ on the ellipse
+    boundary (small dots) and the nominal / designed poles (crosses)."""
+    w = np.linspace(0, np.pi, 400)
+    k = kappa(w, omega_min, zeta_min)
+    z = k * np.exp(1j * w)
+    zz = np.concatenate([z, np.conj(z[::-1])])
+    fig = go.Figure()
+    unit_circle(fig)
+    fig.add_trace(go.Scatter(x=zz.real, y=zz.imag, mode="lines", name=f"∂D (ω_min={omega_min:g}, ζ_min={zeta_min:g})",
+                             line=dict(color="#2ca02c")))
+    bp = np.concatenate([np.ravel(np.asarray(p, complex)) for p in boundary_poles]) if len(boundary_poles) else np.zeros(0)
+    if bp.size:
+        fig.add_trace(go.Scatter(x=bp.real, y=bp.imag, mode="markers", name="poles on the ellipse boundary",
+                                 marker=dict(size=3, color=MEASURED)))
+    nom = np.asarray(nominal, complex).ravel()
+    if nom.size:
+        fig.add_trace(go.Scatter(x=nom.real, y=nom.imag, mode="markers", name="nominal poles",
+                                 marker=dict(symbol="x", size=11, color="#d62728")))
+    for label, p in others:
+        p = np.asarray(p, complex).ravel()
+        fig.add_trace(go.Scatter(x=p.real, y=p.imag, mode="markers", name=label,
+                                 marker=dict(symbol="circle-open", size=10)))
+    fig.update_xaxes(title_text="Re", range=[-1.1, 1.1])
+    fig.update_yaxes(title_text="Im", scaleanchor="x", scaleratio=1, range=[-1.1, 1.1])
+    return style(fig, title, "dregion", height=400)
+
+
+def pole_comparison(model_poles, filter_poles, title="Step 4: closed-loop poles, model vs. data filter"):
+    """A-priori validation: λ(A_c(θ̂, η_i)) against λ(A_c*) of the data filter."""
+    fig = go.Figure()
+    unit_circle(fig)
+    a = np.asarray(model_poles, complex).ravel()
+    b = np.asarray(filter_poles, complex).ravel()
+    fig.add_trace(go.Scatter(x=a.real, y=a.imag, mode="markers", name="λ(A_c(θ̂, η_i))",
+                             marker=dict(symbol="x", size=11, color="#d62728")))
+    fig.add_trace(go.Scatter(x=b.real, y=b.imag, mode="markers", name="λ(A_c*) (filter)",
+                             marker=dict(symbol="circle-open", size=11, color="#1f77b4", line=dict(width=2))))
+    fig.update_xaxes(title_text="Re")
+    fig.update_yaxes(title_text="Im", scaleanchor="x", scaleratio=1)
+    return style(fig, title, "polecmp", height=360)

@@ -1,0 +1,127 @@
+"""Harness for the real-browser tests: an identboard server on a free port in this process, and
+Debian's headless Chromium driven by Playwright (never ``playwright install``).
+
+Software WebGL renders at about 1–2 frames/s, so every gesture moves in steps with pauses.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+import time
+
+import numpy as np
+
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+def chromium_path():
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@contextlib.contextmanager
+def identboard_server(sessions_dir, session_file=None):
+    """Start the app on 127.0.0.1, port 0; yields (url, app)."""
+    from app.server import serve
+
+    server, app = serve(host="127.0.0.1", port=0, session_file=session_file, sessions_dir=str(sessions_dir),
+                        block=False)
+    try:
+        yield f"http://127.0.0.1:{server.get_port()}", app
+    finally:
+        server.stop()
+
+
+@contextlib.contextmanager
+def browser(profile_dir=None):
+    """A Playwright Chromium (persistent context in a fresh user-data dir)."""
+    from playwright.sync_api import sync_playwright
+
+    own = profile_dir is None
+    profile_dir = profile_dir or tempfile.mkdtemp(prefix="identboard-chromium-")
+    with sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(
+            profile_dir, executable_path=chromium_path(), headless=True, args=CHROMIUM_ARGS,
+            viewport={"width": 1600, "height": 1000}, accept_downloads=True)
+        try:
+            yield ctx
+        finally:
+            ctx.close()
+            if own:
+                shutil.rmtree(profile_dir, ignore_errors=True)
+
+
+def wait_for(cond, timeout=30.0, step=0.25, what="condition"):
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        v = cond()
+        if v:
+            return v
+        time.sleep(step)
+    raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+def ui_of(app, before=()):
+    """The ClientUI of the newest connected client not in ``before``."""
+    def find():
+        new = [ui for cid, ui in list(app.clients.items()) if cid not in before]
+        return new[-1] if new else None
+    return wait_for(find, 60, what="the browser to connect and its session to start")
+
+
+def canvas_box(page):
+    return page.evaluate("""() => {
+        let best = null;
+        for (const c of document.querySelectorAll('canvas')) {
+            const r = c.getBoundingClientRect();
+            if (!best || r.width * r.height > best.width * best.height) best = {x: r.x, y: r.y, width: r.width, height: r.height};
+        }
+        return best;
+    }""")
+
+
+def project(ui, page, xyz):
+    """Page pixel of a world point, with the camera the server knows (VISER-NOTES, "Testing")."""
+    import viser.transforms as tf
+
+    cam = ui.client.camera
+    R = tf.SO3(np.asarray(cam.wxyz)).as_matrix()
+    p = R.T @ (np.asarray(xyz, float) - np.asarray(cam.position))
+    box = canvas_box(page)
+    f = (box["height"] / 2) / np.tan(cam.fov / 2)
+    return (box["x"] + box["width"] / 2 + f * p[0] / p[2], box["y"] + box["height"] / 2 + f * p[1] / p[2])
+
+
+def drag(page, start, end, steps=14, pause=0.12):
+    """Press at ``start``, move to ``end`` in steps with pauses (slow software WebGL), release."""
+    page.mouse.move(*start)
+    time.sleep(0.4)
+    page.mouse.down()
+    time.sleep(0.4)
+    for k in range(1, steps + 1):
+        t = k / steps
+        page.mouse.move(start[0] + t * (end[0] - start[0]), start[1] + t * (end[1] - start[1]))
+        time.sleep(pause)
+    time.sleep(0.8)
+    page.mouse.up()
+
+
+def wait_camera(ui, timeout=30):
+    """Wait until the browser reports the top-down camera the server set, fitted to its canvas."""
+    from app import layout as L
+
+    look = np.array(L.camera_for()[1])
+
+    def ok():
+        try:
+            cam = ui.client.camera
+            pos, at, aspect = np.asarray(cam.position), np.asarray(cam.look_at), float(cam.aspect)
+        except AssertionError:
+            return False
+        want = np.array(L.camera_for(aspect)[0])
+        fitted = ui.desk._aspect is not None and abs(ui.desk._aspect - aspect) / aspect < 0.05
+        return fitted and np.allclose(at, look, atol=0.3) and np.allclose(pos, want, atol=0.3)
+    time.sleep(0.5)
+    return wait_for(ok, timeout, what="the top-down camera")

@@ -1,0 +1,443 @@
+"""Session-level tests of the app without a browser: the same methods the callbacks call
+(app.actions.Actions), the desk geometry, the token registry and the autosave/restore path."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+from engines.data import DataError
+
+pytest.importorskip("boards.session")
+from boards.session import Session  # noqa: E402
+
+from app import layout as L  # noqa: E402
+from app.actions import Actions  # noqa: E402
+from app.panel_closid import closid_options, make_structure  # noqa: E402
+from app.panel_orttool import parse_poles  # noqa: E402
+from app.tokens import TokenRegistry, parse_tokens  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def demo_bytes():
+    return Session.demo().to_bytes()
+
+
+@pytest.fixture
+def actions(demo_bytes):
+    return Actions(Session.from_bytes(demo_bytes), session_factory=lambda: Session.from_bytes(demo_bytes))
+
+
+def _by_name(s, kind, name):
+    return next(it for it in s.boards[kind].items if it.name == name)
+
+
+# -- desk geometry --------------------------------------------------------------------------------
+def test_every_zone_is_hit_at_its_centre_and_areas_do_not_overlap():
+    for a in L.AREAS:
+        assert L.hit(*a.center).key == a.key
+    for i, a in enumerate(L.AREAS):
+        for b in L.AREAS[i + 1:]:
+            overlap = a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+            assert not overlap, (a.key, b.key)
+    assert L.hit(-5, -5) is None
+    required = {"working_data", "validation_data", "current_controller", "closid", "freqid", "orttool", "robust",
+                "evaluate", "bin", "data", "frequency", "controller", "model"}
+    assert {a.key for a in L.AREAS} == required
+
+
+@pytest.mark.parametrize("n", [1, 5, 12, 40])
+def test_icon_grid_stays_inside_its_board(n):
+    pos, scale = L.grid_positions("data", n)
+    a = L.AREA["data"]
+    hw, hh = L.ICON_W * scale / 2, L.ICON_H * scale / 2
+    assert np.all(pos[:, 0] - hw >= a.x0) and np.all(pos[:, 0] + hw <= a.x1)
+    assert np.all(pos[:, 1] - hh - 0.3 * scale >= a.y0) and np.all(pos[:, 1] + hh <= a.y1)
+    # no two icons overlap
+    d = np.abs(pos[:, None, :] - pos[None, :, :])
+    off = ~np.eye(n, dtype=bool)
+    assert np.all((d[..., 0] >= 2 * hw) | (d[..., 1] >= 2 * hh) | ~off)
+
+
+def test_camera_sees_the_whole_desk():
+    for aspect in (0.8, 1.3, 2.0):
+        pos, look, fov = L.camera_for(aspect)
+        half_h = pos[2] * np.tan(np.radians(fov) / 2)
+        assert half_h >= L.DESK_H / 2 and half_h * aspect >= L.DESK_W / 2
+
+
+# -- actions: drag & drop and its button twins ------------------------------------------------------
+def test_drop_data_on_closid_then_indirect_puts_a_model_on_the_board(actions):
+    s = actions.session
+    maglev = _by_name(s, "data", "maglev experiment")
+    msg = actions.drop(maglev.id, "closid")
+    assert "maglev" in msg and s.slots["working_data"] == maglev.id
+    item = actions.closid("indirect", **closid_options("indirect", "ARX", {"na": 3, "nb": 3, "nk": 1}))
+    assert item.kind == "model" and item in s.boards["model"].items
+    assert "closid.indirect" in item.origin and "maglev" in item.origin
+    # the maglev plant has an unstable pole pair with product 1 (ALGORITHMS §5.8): the model sees it
+    p = np.abs(np.roots(np.asarray(item.model.den[0][0])))
+    assert p.max() > 1.05
+    assert actions.messages[-1].startswith("CLOSID indirect")
+
+
+def test_bad_drop_raises_and_leaves_the_session_unchanged(actions):
+    s = actions.session
+    ctrl = s.boards["controller"].items[0]
+    v = s.version
+    before = s.to_bytes()
+    with pytest.raises(DataError):
+        actions.drop(ctrl.id, "working_data")
+    with pytest.raises(DataError):
+        actions.drop(ctrl.id, "no such zone")
+    assert s.version == v and s.to_bytes() == before
+
+
+def test_put_selected_into_is_the_button_twin_of_the_drag(actions):
+    s = actions.session
+    with pytest.raises(DataError, match="nothing is selected"):
+        actions.put_selected_into("validation_data")
+    pi = _by_name(s, "data", "PI loop")
+    actions.select(pi.id)
+    actions.put_selected_into("validation_data")
+    assert s.slots["validation_data"] == pi.id
+    n = len(s.boards["data"].items)
+    actions.drop(pi.id, "data")  # onto its own board: copy
+    assert len(s.boards["data"].items) == n + 1
+    actions.drop(s.boards["data"].items[-1].id, "bin")
+    assert len(s.boards["data"].items) == n
+
+
+def test_bad_upload_raises_and_changes_nothing(actions):
+    s = actions.session
+    v, before = s.version, s.to_bytes()
+    for name, content in (("bad.csv", b"u,y\n1,2\nthree,4\n"), ("empty.csv", b""), ("x.exe", b"MZ\x00\x01")):
+        with pytest.raises(DataError):
+            actions.upload(name, content)
+    assert s.version == v and s.to_bytes() == before
+
+
+def test_upload_csv_and_typed_lti(actions):
+    s = actions.session
+    t = np.arange(50)
+    csv = "u,y\n" + "\n".join(f"{np.sin(k / 5):.6f},{np.cos(k / 5):.6f}" for k in t)
+    with pytest.raises(DataError, match="sampling period"):
+        actions.upload("sine.csv", csv.encode())
+    item = actions.upload("sine.csv", csv.encode(), Ts=0.1)   # the side panel's "Ts" field
+    assert item.kind == "data" and item.data.N == 50 and item.data.Ts == 0.1
+    np.testing.assert_allclose(np.ravel(item.data.u), np.round(np.sin(t / 5), 6))
+    c = actions.import_lti("[0 0.5; 1 -0.9]", form="numden", Ts=0.1, kind="controller", name="typed")
+    assert c.name == "typed" and c.lti.dt == 0.1
+    np.testing.assert_allclose(c.lti(np.exp(1j * 0.3 * 0.1)), 0.5 / (np.exp(1j * 0.03) - 0.9), rtol=1e-12)
+
+
+def test_session_file_roundtrip_load_and_reset(actions, demo_bytes):
+    s = actions.session
+    actions.rename(s.boards["data"].items[0].id, "renamed")
+    blob = actions.session_bytes()
+    replaced = []
+    actions.on_replace.append(replaced.append)
+    actions.reset_demo()
+    assert all(it.name != "renamed" for it in actions.session.items())
+    actions.load_session("mine.idb", blob)
+    assert actions.session.boards["data"].items[0].name == "renamed"
+    assert len(replaced) == 2
+    cur = actions.session
+    with pytest.raises(DataError):
+        actions.load_session("broken.idb", b"not a zip")
+    assert actions.session is cur  # a bad file keeps the session
+
+
+def test_export_item(actions):
+    s = actions.session
+    fn, content = actions.export_item(s.boards["data"].items[0].id, "csv")
+    assert fn.endswith(".csv") and len(content) > 100
+
+
+def test_evaluation_items_follow_selection_and_drops(actions):
+    s = actions.session
+    m = actions.closid("indirect", **closid_options("indirect", "ARX", {"na": 2, "nb": 2, "nk": 1}))
+    s.boards["model"].clear_selection()
+    assert actions.evaluation_items() == []
+    actions.drop(m.id, "evaluate")
+    assert [i.id for i in actions.evaluation_items()] == [m.id]
+
+
+# -- panel option builders ------------------------------------------------------------------------------
+def test_closid_options_per_method():
+    from engines.estimate import ARX, FIR
+
+    o = closid_options("two_stage", "ARX", {"na": 2, "nb": 2, "nk": 1}, fir_order=30)
+    assert o["structure"] == ARX(2, 2, 1) and o["sensitivity"] == FIR(30, 0)
+    assert closid_options("tailor_made", "ARX", {}, tm=(2, 2, 1)) == {"nb": 2, "nf": 2, "nk": 1}
+    assert closid_options("spectral", "ARX", {}) == {}
+    assert "auxiliary" not in closid_options("coprime", "ARX", {"na": 1, "nb": 1, "nk": 1})
+    assert make_structure("FIR", {"nb": 5, "nk": 0}) == FIR(5, 0)
+
+
+def test_parse_poles():
+    np.testing.assert_allclose(parse_poles("0.9, 0.5+0.3j; 0.5-0.3i"), [0.9, 0.5 + 0.3j, 0.5 - 0.3j])
+    with pytest.raises(DataError):
+        parse_poles("0.9, abc")
+    with pytest.raises(DataError):
+        parse_poles("")
+
+
+# -- tokens, autosave, restore -------------------------------------------------------------------------
+def test_token_registry(tmp_path):
+    reg = TokenRegistry(tmp_path)
+    t1, keep1 = reg.claim([])
+    assert len(t1) >= 30 and keep1 == [t1]
+    t2, keep2 = reg.claim(keep1)          # a second tab while the first is connected: a new token
+    assert t2 != t1 and keep2 == [t2, t1]
+    reg.release(t1)
+    t3, _ = reg.claim(keep2)              # a reload of the first tab gets its token back
+    assert t3 == t1
+    d = reg.directory(t1)
+    assert t1 not in d and os.path.dirname(d) == str(tmp_path)
+    assert parse_tokens(json.dumps([t1, "bad token!", 3])) == [t1]
+    assert parse_tokens("{not json") == [] and parse_tokens(None) == []
+
+
+def test_server_restart_restores_the_session(tmp_path, demo_bytes):
+    import viser
+
+    from app.server import IdentboardApp
+
+    def start():
+        srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+        return srv, IdentboardApp(srv, sessions_dir=str(tmp_path))
+
+    srv, app = start()
+    try:
+        token = app.tokens.claim([])[0]
+        s, restored, directory = app.session_for(token)
+        assert not restored and s.autosave_dir == directory
+        a = Actions(s, autosave_dir=directory)
+        a.rename(s.boards["data"].items[0].id, "kept across restarts")
+    finally:
+        srv.stop()
+    srv, app = start()
+    try:
+        s2, restored, _ = app.session_for(token)
+        assert restored and s2.boards["data"].items[0].name == "kept across restarts"
+        other, restored_other, _ = app.session_for(app.tokens.claim([])[0])
+        assert not restored_other and all(it.name != "kept across restarts" for it in other.items())
+    finally:
+        srv.stop()
+
+
+# -- one client's UI with a stand-in viser client: errors become notifications, work is off-loop -----
+def test_client_ui_runs_actions_on_its_worker_and_notifies_errors(demo_bytes):
+    import threading
+    from unittest.mock import MagicMock
+
+    from app.client import ClientUI
+
+    client = MagicMock()
+    client.client_id = 7
+    ui = ClientUI(client, Session.from_bytes(demo_bytes))
+    try:
+        assert set(ui.desk._nodes) == {it.id for it in ui.session.items()}  # every icon drawn
+        gate, caller = threading.Event(), threading.current_thread()
+        seen = {}
+
+        def slow():
+            seen["thread"] = threading.current_thread()
+            gate.wait(10)
+            return "slow done"
+
+        fut = ui.run(slow, title="slow")
+        assert not fut.done()            # run() returned at once: the caller (event loop) is free
+        gate.set()
+        assert fut.result(10) == "slow done" and seen["thread"] is not caller
+        # a DataError: red notification, session unchanged
+        v, before = ui.session.version, ui.session.to_bytes()
+        ctrl = ui.session.boards["controller"].items[0]
+        assert ui.run(ui.actions.drop, ctrl.id, "working_data", title="Drop").result(10) is None
+        kw = client.add_notification.call_args.kwargs
+        assert kw["color"] == "red" and "Drop" in client.add_notification.call_args.args[0]
+        assert ui.session.version == v and ui.session.to_bytes() == before
+        # a successful drop redraws the desk: the slot shows the dropped item
+        pi = _by_name(ui.session, "data", "PI loop")
+        ui.run(ui.actions.drop, pi.id, "validation_data").result(10)
+        assert ui.desk._slot_nodes["validation_data"]["key"][0] == pi.id
+        # the bin removes the icon from the scene
+        ui.run(ui.actions.drop, pi.id, "bin").result(10)
+        assert pi.id not in ui.desk._nodes
+    finally:
+        ui.close()
+
+
+def test_cli_defaults_bind_loopback():
+    from app.__main__ import build_parser
+
+    a = build_parser().parse_args([])
+    assert (a.host, a.port, a.session) == ("127.0.0.1", 8080, None)
+    b = build_parser().parse_args(["--host", "0.0.0.0", "--port", "0", "--session", "x.idb"])
+    assert (b.host, b.port, b.session) == ("0.0.0.0", 0, "x.idb")
+
+
+# -- the tool panels' computations, driven without a browser (stand-in viser client) ---------------------
+class FakeHandle:
+    """Stands in for a viser GUI handle: keeps value / options / figure, accepts callbacks."""
+
+    def __init__(self, **kw):
+        self.visible = True
+        self.__dict__.update(kw)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def _register(self, fn):
+        return fn
+
+    on_click = on_update = on_upload = _register
+
+    def add_tab(self, *a, **k):
+        return FakeHandle()
+
+    def __getattr__(self, name):  # dock_left, set_width, remove, expand, ...
+        return lambda *a, **k: None
+
+
+class FakeGui:
+    main_panel = FakeHandle()
+
+    def configure_theme(self, **kw):
+        pass
+
+    def add_dropdown(self, label, options, initial_value=None, **kw):
+        return FakeHandle(label=label, options=tuple(options), value=initial_value or options[0], **kw)
+
+    def add_plotly(self, figure, **kw):
+        return FakeHandle(figure=figure, **kw)
+
+    def add_button_group(self, label, options, **kw):
+        return FakeHandle(label=label, options=tuple(options), value=options[0])
+
+    def __getattr__(self, name):
+        def make(*args, **kw):
+            init = kw.pop("initial_value", args[1] if len(args) > 1 else (args[0] if args and name in (
+                "add_progress_bar",) else None))
+            return FakeHandle(label=args[0] if args else None, value=init, **kw)
+        return make
+
+
+@pytest.fixture
+def mock_ui(demo_bytes):
+    from unittest.mock import MagicMock
+
+    from app.client import ClientUI
+
+    client = MagicMock()
+    client.client_id = 9
+    client.gui = FakeGui()
+    ui = ClientUI(client, Session.from_bytes(demo_bytes))
+    yield ui
+    ui.close()
+
+
+def _shown(panel, key):
+    import plotly.graph_objects as go
+
+    fig = panel.plots[key].figure
+    return isinstance(fig, go.Figure) and len(fig.data) > 0
+
+
+def test_closid_panel_steps(mock_ui):
+    p = mock_ui.open_tool("closid")
+    assert p.method.value == "indirect" and p.data.value.startswith("maglev experiment")
+    assert p.controller.value.startswith("maglev C0")   # follows the current-controller slot
+    p._construct()
+    assert _shown(p, "signals")
+    n = len(mock_ui.session.boards["model"].items)
+    p.method.value = "two-stage"
+    p.structure.value = "ARX"
+    item = mock_ui.actions.closid(p._method(), data_id=p.chosen(p.data), **p.options())
+    p._show_result(item)
+    assert len(mock_ui.session.boards["model"].items) == n + 1 and _shown(p, "object")
+
+
+def test_freqid_panel_weight_editor_and_fit(mock_ui):
+    p = mock_ui.open_tool("freqid")
+    assert p.domain.value == "continuous"   # the demo FRF has no Ts
+    p.wa.value, p.wb.value, p.wdrag.value, p.wlevel.value = 50.0, 200.0, 100.0, -6.0
+    for op in ("load", "smooth", "integrate", "differentiate", "shape"):
+        p._edit_weight(op)
+    assert _shown(p, "weight") and p.weight.value == "advanced"
+    p._save_weight()
+    assert mock_ui.session.boards["frequency"].items[-1].is_weight
+    p.weight.value = "inverse"
+    p.name.value, p.desc.value = "my fit", "four poles"
+    item = p._fit(p.chosen(p.data), 4, 2, "ls", p.options())
+    p._show_result(item)
+    assert item.name == "my fit" and item.description == "four poles"
+    assert _shown(p, "criterion") and _shown(p, "fit")
+
+
+def test_orttool_panel_frames(mock_ui):
+    p = mock_ui.open_tool("orttool")
+    p._arx()
+    assert "," in p.poles.value
+    p.src.value = "Laguerre"
+    p._max()
+    assert p.n.value >= 1
+    p.n.value = 4
+    p._ic_test()
+    assert _shown(p, "ic")
+    item = mock_ui.actions.orttool(data_id=p.chosen(p.data), poles=p.basis_poles(), n=4, initial_conditions="none")
+    p._done(item)
+    for v in ("simulation + impulse response", "Bode", "prediction error", "coefficients", "poles + zeros"):
+        p.view.value = v
+        p._view()
+        assert _shown(p, "view1"), v
+    p.red_order.value = 2
+    p._hsv()
+    assert _shown(p, "hsv")
+    n = len(mock_ui.session.boards["model"].items)
+    p._reduce()
+    assert len(mock_ui.session.boards["model"].items) == n + 1
+    p.iters.value, p.reduce_to.value = 2, 2
+    p._iterate()
+    assert p.src.value == "from the last result"
+    p._prepare()
+    assert "means removed" in mock_ui.session.boards["data"].items[-1].name
+
+
+def test_robust_panel_steps_reach_a_robust_controller(mock_ui):
+    p = mock_ui.open_tool("robust")
+    p.step2_4()
+    assert p.state["validation"].close and _shown(p, "poles")
+    p.step5()
+    assert _shown(p, "ellipse")
+    p.step7()
+    res = p.state["design"]
+    assert res.feasible and res.margin > 1 and _shown(p, "dregion")
+    # every designed pole lies in the D-region (ALGORITHMS §5.5 membership test)
+    from app.views.robust import kappa
+    z = np.asarray(res.poles, complex)
+    assert np.all(np.abs(z) < kappa(np.abs(np.angle(z)), 0.05, 0.7))
+    p.step8()
+    assert _shown(p, "sim")
+    n = len(mock_ui.session.boards["controller"].items)
+    p.step9()
+    assert len(mock_ui.session.boards["controller"].items) == n + 1
+    assert "robust design" in mock_ui.session.boards["controller"].items[-1].origin
+
+
+def test_evaluation_panel_draws_every_checked_view(mock_ui):
+    a = mock_ui.actions
+    m = a.closid("indirect", **closid_options("indirect", "ARX", {"na": 3, "nb": 3, "nk": 1}))
+    a.select(m.id, add=False)
+    for cb in mock_ui.sidebar.checks.values():
+        cb.value = True
+    p = mock_ui.open_tool("evaluate")
+    p.draw(True)
+    from app.views import EVALUATION_VIEWS
+    for k in EVALUATION_VIEWS:
+        assert _shown(p, k), k
+    assert any(t.name == m.name for t in p.plots["bode"].figure.data)

@@ -1,0 +1,245 @@
+"""Real browser: Debian's headless Chromium driven by Playwright against identboard on a free port.
+
+One server and one browser for the module; the tests run in order and build on each other
+(desk -> drag & CLOSID -> Bode view -> second tab -> reload -> bad upload -> server restart).
+Screenshots of the desk and of each panel go to the test's output directory
+(``test-output/browser`` in the repository, or $IDENTBOARD_TEST_OUTPUT).
+"""
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.browser_util import (browser, canvas_box, chromium_path, drag, identboard_server, project, ui_of,
+                                wait_camera, wait_for)
+
+pytestmark = [pytest.mark.browser,
+              pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
+pytest.importorskip("playwright.sync_api")
+
+OUT = Path(os.environ.get("IDENTBOARD_TEST_OUTPUT", Path(__file__).resolve().parent.parent / "test-output" / "browser"))
+
+
+@pytest.fixture(scope="module")
+def env(tmp_path_factory):
+    OUT.mkdir(parents=True, exist_ok=True)
+    sessions = tmp_path_factory.mktemp("sessions")
+    profile = tmp_path_factory.mktemp("chromium-profile")
+    state = {"sessions": sessions, "profile": str(profile)}
+    with identboard_server(sessions) as (url, app):
+        with browser(str(profile)) as ctx:
+            page = ctx.pages[0] if ctx.pages else ctx.new_page()
+            state.update(url=url, app=app, ctx=ctx, page=page)
+            try:
+                yield state
+            finally:
+                if "server2" in state:
+                    state["server2"].stop()
+
+
+def shot(page, name):
+    # close the notifications (the "software WebGL" notice covers the data board)
+    page.evaluate("() => document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())")
+    time.sleep(0.8)
+    page.screenshot(path=str(OUT / f"{name}.png"))
+
+
+def pixel(png_path, xy):
+    from PIL import Image
+
+    im = Image.open(png_path).convert("RGB")
+    x, y = int(round(xy[0])), int(round(xy[1]))
+    return np.array(im.crop((x - 3, y - 3, x + 4, y + 4))).reshape(-1, 3).mean(axis=0)
+
+
+def _icon_xy(ui, page, item_id):
+    x, y = wait_for(lambda: ui.desk.icon_position(item_id), 20, what="the icon on the desk")
+    return project(ui, page, (x, y, 0.02))
+
+
+def test_desk_renders_demo_icons(env):
+    page, app = env["page"], env["app"]
+    page.goto(env["url"])
+    ui = ui_of(app)
+    env["ui"] = ui
+    wait_camera(ui)
+    s = ui.session
+    names = [it.name for it in s.items()]
+    assert "maglev experiment" in names
+    # every demo item has its icon node in this client's scene
+    wait_for(lambda: set(ui.desk._nodes) == {it.id for it in s.items()}, 20, what="all icons")
+    time.sleep(6)  # software WebGL: let the icons and labels render
+    shot(page, "desk")
+    # the icon is drawn where the server put it: its light plot background, not the grey board
+    data = s.boards["data"].items[0]
+    xy = _icon_xy(ui, page, data.id)
+    board_xy = project(ui, page, (6.5, 7.5, 0.0))  # an empty corner of the data board
+    icon_px, board_px = pixel(OUT / "desk.png", xy), pixel(OUT / "desk.png", board_xy)
+    assert icon_px.mean() > board_px.mean() + 15, (icon_px, board_px)
+    box = canvas_box(page)
+    assert box["width"] > 600 and box["height"] > 400
+
+
+def test_drag_maglev_onto_closid_and_run_indirect(env):
+    page, ui = env["page"], env["ui"]
+    s = ui.session
+    maglev = next(it for it in s.boards["data"].items if it.name == "maglev experiment")
+    n_models = len(s.boards["model"].items)
+    from app import layout as L
+
+    start = _icon_xy(ui, page, maglev.id)
+    cx, cy = L.AREA["closid"].center
+    end = project(ui, page, (cx, cy, 0.0))
+    t0 = time.time()
+    drag(page, start, end)
+    print(f"drag {time.time() - t0:.1f} s")
+    wait_for(lambda: "closid" in ui.panels, 30, what="the CLOSID panel to open after the drop")
+    print(f"panel {time.time() - t0:.1f} s")
+    assert ui.session.slots["working_data"] == maglev.id
+    panel = ui.panels["closid"]
+    assert panel.method.value == "indirect"
+    time.sleep(3)
+    page.get_by_role("button", name="calculate and copy plant model").click()
+    wait_for(lambda: len(ui.session.boards["model"].items) == n_models + 1, 60, what="the model on the model board")
+    print(f"model {time.time() - t0:.1f} s")
+    model = ui.session.boards["model"].items[-1]
+    assert "closid.indirect" in model.origin
+    wait_for(lambda: model.id in ui.desk._nodes, 20, what="the model icon")
+    time.sleep(5)
+    shot(page, "panel-closid")
+    page.mouse.move(5, 5)
+    env["model_id"] = model.id
+
+
+def test_bode_view_of_the_model_shows_a_figure(env):
+    page, ui = env["page"], env["ui"]
+    mid = env["model_id"]
+    page.mouse.click(*_icon_xy(ui, page, mid))  # click the model icon: selects it
+    wait_for(lambda: mid in ui.session.boards["model"].selected, 20, what="the model to be selected")
+    page.get_by_role("button", name="show views of the selected models").click()
+    wait_for(lambda: "evaluate" in ui.panels and ui.panels["evaluate"].plots["bode"].visible, 40,
+             what="the Bode view")
+    fig = ui.panels["evaluate"].plots["bode"].figure
+    assert any(t.name == ui.session.find(mid).name for t in fig.data)
+    # the figure is drawn in the browser: plotly made its svg with the curves
+    wait_for(lambda: page.locator(".js-plotly-plot .scatterlayer .trace").count() >= 2, 40,
+             what="plotly traces in the page")
+    time.sleep(3)
+    shot(page, "panel-evaluation")
+
+
+def _open_and_run(page, ui, tool_button, run_button, done, name, timeout=90):
+    page.get_by_role("button", name=tool_button).click()
+    wait_for(lambda: any(p.title.lower().startswith(name) for p in ui.panels.values()), 30, what=f"the {name} panel")
+    time.sleep(1.5)
+    page.get_by_role("button", name=run_button).click()
+    wait_for(done, timeout, what=f"the {name} result")
+
+
+def test_freqid_orttool_and_robust_panels(env):
+    page, ui = env["page"], env["ui"]
+    s = ui.session
+    for k in list(ui.panels):  # one tool at a time on the left
+        ui.close_tool(k)
+    n = len(s.boards["model"].items)
+    _open_and_run(page, ui, "FREQID frequency-response fit", "fit and put on the model board",
+                  lambda: len(ui.session.boards["model"].items) == n + 1, "freqid")
+    m = ui.session.boards["model"].items[-1]
+    assert "freqid" in m.origin
+    wait_for(lambda: ui.panels["freqid"].plots["fit"].visible, 20, what="the FREQID fit plot")
+    time.sleep(3)
+    shot(page, "panel-freqid")
+    ui.close_tool("freqid")
+    _open_and_run(page, ui, "ORTTOOL orthonormal bases", "Run (estimate and put on the model board)",
+                  lambda: len(ui.session.boards["model"].items) == n + 2, "orttool")
+    assert "orttool" in ui.session.boards["model"].items[-1].origin
+    wait_for(lambda: ui.panels["orttool"].plots["view1"].visible, 20, what="the ORTTOOL validation view")
+    time.sleep(3)
+    shot(page, "panel-orttool")
+    ui.close_tool("orttool")
+    _open_and_run(page, ui, "robust RST design (9 steps)", "run steps 2–4",
+                  lambda: ui.panels["robust"].plots["poles"].visible, "robust")
+    page.get_by_role("button", name="compute ellipse").click()
+    wait_for(lambda: ui.panels["robust"].plots["ellipse"].visible, 30, what="the uncertainty ellipse")
+    th = ui.panels["robust"].state["ls"].theta
+    assert abs(th[0] - 2.0203) < 0.1  # the demo's maglev plant (HVB (15)) is recovered from the data
+    nc = len(ui.session.boards["controller"].items)
+    page.get_by_role("button", name="7 · robust design (search)").click()
+    wait_for(lambda: ui.panels["robust"].plots["dregion"].visible, 60, what="the D-region plot of the design")
+    assert ui.panels["robust"].state["design"].feasible
+    page.get_by_role("button", name="copy the controller to the controller board").click()
+    wait_for(lambda: len(ui.session.boards["controller"].items) == nc + 1, 30, what="the new controller")
+    time.sleep(3)
+    shot(page, "panel-robust")
+    ui.close_tool("robust")
+
+
+def test_two_tabs_are_isolated(env):
+    page, ui, app, ctx = env["page"], env["ui"], env["app"], env["ctx"]
+    before = set(app.clients)
+    page2 = ctx.new_page()
+    page2.goto(env["url"])
+    ui2 = ui_of(app, before)
+    assert ui2.session is not ui.session
+    # the second tab starts from the demo session: no model from the first tab
+    assert len(ui2.session.boards["model"].items) == 0
+    assert len(ui.session.boards["model"].items) >= 1
+    # an action in the second tab does not touch the first
+    v1 = ui.session.version
+    d2 = ui2.session.boards["data"].items[0]
+    ui2.run(ui2.actions.rename, d2.id, "renamed in tab 2").result(timeout=20)
+    assert ui2.session.find(d2.id).name == "renamed in tab 2"
+    assert all(it.name != "renamed in tab 2" for it in ui.session.items())
+    assert ui.session.version == v1
+    wait_camera(ui2)
+    time.sleep(4)
+    shot(page2, "desk-tab2")
+    env["page2"] = page2
+
+
+def test_reload_restores_the_boards(env):
+    page, app = env["page"], env["app"]
+    old = env["ui"]
+    n = {k: [it.id for it in b.items] for k, b in old.session.boards.items()}
+    before = set(app.clients)
+    page.reload()
+    ui = ui_of(app, before - {old.client.client_id})
+    wait_for(lambda: ui.client.client_id != old.client.client_id, 20, what="a new client after reload")
+    assert {k: [it.id for it in b.items] for k, b in ui.session.boards.items()} == n
+    env["ui"] = ui
+    wait_camera(ui)
+
+
+def test_bad_upload_shows_an_error_and_changes_nothing(env, tmp_path):
+    page, ui = env["page"], env["ui"]
+    bad = tmp_path / "bad.csv"
+    bad.write_text("u,y\n1,2\nthree,4\n")
+    v0, items0 = ui.session.version, [it.id for it in ui.session.items()]
+    page.get_by_text("File", exact=True).click()
+    time.sleep(1)
+    page.locator("input[type=file]").first.set_input_files(str(bad))
+    wait_for(lambda: page.get_by_text("Import bad.csv").count() > 0, 30, what="the error notification")
+    assert ui.session.version == v0
+    assert [it.id for it in ui.session.items()] == items0
+    time.sleep(1)
+    shot(page, "bad-upload")
+
+
+def test_server_restart_restores_the_tab(env):
+    from app.server import serve
+
+    page, app = env["page"], env["app"]
+    ui = env["ui"]
+    env["page2"].close()  # tab 2 closed: tab 1 (the most recently active) must get its own session back
+    n = {k: [it.id for it in b.items] for k, b in ui.session.boards.items()}
+    port = app.server.get_port()
+    app.server.stop()
+    time.sleep(1.0)
+    server2, app2 = serve(host="127.0.0.1", port=port, sessions_dir=str(env["sessions"]), block=False)
+    env["server2"] = server2
+    page.reload()
+    ui2 = ui_of(app2)
+    assert {k: [it.id for it in b.items] for k, b in ui2.session.boards.items()} == n
+    assert "session restored" in list(ui2.actions.messages)

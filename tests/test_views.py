@@ -1,0 +1,202 @@
+"""Plot builders of app/views: each returns a figure with the expected traces, and the numbers
+in the traces are the ones computed independently from the transfer functions."""
+import numpy as np
+import plotly.graph_objects as go
+import pytest
+
+from engines.data import DataError, FreqData, TimeData
+from engines.estimate import Estimate
+from engines.lti import tf_q
+
+from app import views
+from app.views import freqid as vf, orttool as vo, robust as vr
+from app.views.closid import correlation, signals
+
+TS = 0.1
+G = tf_q([0, 0.5], [1, -0.9], TS)                # 0.5 q^-1 / (1 - 0.9 q^-1)
+G2 = tf_q([0, 0.2, 0.1], [1, -1.2, 0.5], TS)
+C = tf_q([0.8, -0.4], [1, -0.3], TS)             # (0.8 - 0.4 q^-1) / (1 - 0.3 q^-1)
+MODELS = [("G", "#ff0000", G), ("G2", "#00aa00", G2)]
+
+
+def _H(b, a, w):
+    z1 = np.exp(-1j * w * TS)
+    return np.polyval(np.asarray(b)[::-1], z1) / np.polyval(np.asarray(a)[::-1], z1)
+
+
+def _loop_data(N=400, seed=1):
+    rng = np.random.default_rng(seed)
+    r1 = np.sign(np.sin(np.arange(N) / 15.0))
+    r2 = rng.standard_normal(N) * 0.3
+    from engines.lti import loop_ss, lsim
+    Y = lsim(loop_ss(G, C), np.column_stack([r2, r1]))
+    return TimeData(Y[:, 1], Y[:, 0], r1=r1, r2=r2, Ts=TS, name="loop")
+
+
+def test_closed_loop_transfers_values():
+    w = np.logspace(-2, np.log10(np.pi / TS), 50)
+    fig = views.closed_loop_transfers(MODELS, C, omega=w)
+    assert isinstance(fig, go.Figure)
+    assert len(fig.data) == 8  # 2 models x 4 blocks
+    g, c = _H([0, 0.5], [1, -0.9], w), _H([0.8, -0.4], [1, -0.3], w)
+    S = 1 / (1 + c * g)
+    expected = [np.abs(g * c * S), np.abs(g * S), np.abs(c * S), np.abs(S)]  # T, GS, CS, S
+    for k in range(4):
+        np.testing.assert_allclose(fig.data[k].y, expected[k], rtol=1e-9)
+    assert fig.layout.uirevision == "cl-transfers"
+
+
+def test_closed_loop_poles_are_roots_of_characteristic_polynomial():
+    fig = views.closed_loop_poles(MODELS[:1], C)
+    tr = [t for t in fig.data if t.mode == "markers"]
+    assert len(tr) == 1 and "stable" in tr[0].name
+    # A dc + B nc in q^-1: (1-0.9q)(1-0.3q) + 0.5q(0.8-0.4q)
+    ac = np.polyadd(np.polymul([1, -0.9], [1, -0.3]), np.polymul([0, 0.5], [0.8, -0.4]))
+    got = np.sort_complex(np.asarray(tr[0].x) + 1j * np.asarray(tr[0].y))
+    np.testing.assert_allclose(got, np.sort_complex(np.roots(ac)), atol=1e-10)
+
+
+def test_unstable_loop_is_flagged():
+    fig = views.closed_loop_poles([("bad", None, G)], tf_q([5.0], [1.0], TS))
+    assert "UNSTABLE" in [t for t in fig.data if t.mode == "markers"][0].name
+
+
+def test_io_simulation_reproduces_noise_free_data():
+    d = _loop_data()
+    fig = views.io_simulation(MODELS[:1], C, d)
+    # measured y, measured u, model y, model u
+    assert len(fig.data) == 4
+    np.testing.assert_allclose(fig.data[2].y, d.y, atol=1e-10)
+    np.testing.assert_allclose(fig.data[3].y, d.u, atol=1e-10)
+
+
+def test_correlation_true_model_zero_wrong_model_outside_band():
+    d = _loop_data()
+    res = correlation(G, C, d)
+    assert np.max(np.abs(res["Ry"])) < 1e-10
+    wrong = correlation(tf_q([0, 0.3], [1, -0.9], TS), C, d)
+    assert np.max(np.abs(wrong["Ry"])) > 2 * wrong["band_y"]
+    fig = views.correlation_test(MODELS, C, d, maxlag=10)
+    assert len(fig.data) == 2 * 2 * 3  # models x rows x (curve + 2 band lines)
+    assert len(fig.data[0].x) == 21
+
+
+def test_xcov_matches_direct_sum():
+    from app.views.closid import _xcov
+    rng = np.random.default_rng(3)
+    a, b = rng.standard_normal(50), rng.standard_normal(50)
+    lags, R = _xcov(a, b, 5)
+    a0, b0 = a - a.mean(), b - b.mean()
+    for tau, val in zip(lags, R):
+        direct = sum(a0[t + tau] * b0[t] for t in range(50) if 0 <= t + tau < 50) / 50
+        assert val == pytest.approx(direct, abs=1e-12)
+
+
+def test_step_responses_final_values():
+    fig = views.step_responses(MODELS[:1], C, n=400)
+    assert len(fig.data) == 4
+    g1, c1 = 0.5 / 0.1, 0.4 / 0.7  # static gains
+    s1 = 1 / (1 + g1 * c1)
+    for k, val in enumerate([g1 * c1 * s1, g1 * s1, c1 * s1, s1]):
+        assert fig.data[k].y[-1] == pytest.approx(val, rel=1e-8)
+
+
+def test_bode_values_and_data_overlay():
+    w = np.logspace(-1, 1, 30)
+    fd = FreqData(w, _H([0, 0.5], [1, -0.9], w), Ts=TS, name="meas")
+    fig = views.bode(MODELS, omega=w, data=[("meas", None, fd)])
+    assert len(fig.data) == 2 + 2 * 2
+    assert fig.data[0].mode == "markers"
+    np.testing.assert_allclose(fig.data[2].y, np.abs(_H([0, 0.5], [1, -0.9], w)), rtol=1e-10)
+    ph = np.degrees(np.unwrap(np.angle(_H([0, 0.2, 0.1], [1, -1.2, 0.5], w))))
+    np.testing.assert_allclose(fig.data[5].y, ph, atol=1e-8)
+    with pytest.raises(DataError):
+        views.bode([])
+
+
+def test_bode_of_frequency_response_data():
+    import control
+    w = np.logspace(-1, 1, 20)
+    frd = control.frd(_H([0, 0.5], [1, -0.9], w), w, TS)
+    fig = views.bode([("spa", "#000000", frd)])
+    np.testing.assert_allclose(fig.data[0].x, w)
+    np.testing.assert_allclose(fig.data[0].y, np.abs(_H([0, 0.5], [1, -0.9], w)), rtol=1e-12)
+
+
+def test_pole_zero():
+    fig = views.pole_zero(MODELS[1:])
+    poles, zeros = [t for t in fig.data if t.name.endswith("poles")], [t for t in fig.data if t.name.endswith("zeros")]
+    got_p = np.sort_complex(np.asarray(poles[0].x) + 1j * np.asarray(poles[0].y))
+    np.testing.assert_allclose(got_p, np.sort_complex(np.roots([1, -1.2, 0.5])), atol=1e-10)
+    np.testing.assert_allclose(np.asarray(zeros[0].x) + 1j * np.asarray(zeros[0].y), [-0.5], atol=1e-10)
+    assert any(t.name == "unit circle" for t in fig.data)
+
+
+def test_impulse():
+    fig = views.impulse(MODELS[:1], n=10)
+    np.testing.assert_allclose(fig.data[0].y, [0] + [0.5 * 0.9 ** k for k in range(9)], atol=1e-12)
+
+
+def test_data_views():
+    d = _loop_data()
+    fig = views.time_series([("loop", None, d)])
+    assert [a.text for a in fig.layout.annotations] == ["r1", "r2", "u", "y"]
+    assert len(fig.data) == 4
+    np.testing.assert_allclose(fig.data[3].y, d.y)
+    sp = views.spectra([("loop", None, d)])
+    assert len(sp.data) == 4 and sp.layout.xaxis.type == "log"
+    # the square wave r1 has much more power at low frequency than the white r2 at its peak
+    with pytest.raises(DataError):
+        views.time_series([("m", None, G)])
+
+
+def test_signals_plot():
+    fig = signals(np.arange(5.0), np.ones(5), Ts=0.5, x_name="r", z_name="y")
+    assert len(fig.data) == 2
+    np.testing.assert_allclose(fig.data[0].x, [0, 0.5, 1, 1.5, 2])
+
+
+def test_freqid_weight_and_criterion():
+    w = np.logspace(-1, 1, 20)
+    W = FreqData(w, 1 / np.abs(_H([0, 0.5], [1, -0.9], w)), Ts=TS)
+    fig = vf.weight(W, intervals=[(0.2, 0.5)])
+    assert len(fig.data) == 1 and len(fig.layout.shapes) == 3  # band + 2 markers
+    c = vf.criterion([1.0, 0.1, 0.05])
+    np.testing.assert_allclose(c.data[0].y, [1, 0.1, 0.05])
+    assert c.layout.yaxis.type == "log"
+
+
+def test_orttool_views():
+    est = Estimate(model=G, method="orttool", parameters=np.array([1.0, 0.5, 0.1]),
+                   covariance=np.diag([0.01, 0.04, 0.09]))
+    fig = vo.coefficients(est)
+    np.testing.assert_allclose(fig.data[0].error_y.array, [0.2, 0.4, 0.6])
+    h = vo.hankel([3, 1, 0.1, 0.01], order=2)
+    assert list(h.data[0].marker.color) == ["#1f77b4", "#1f77b4", "#c7c7c7", "#c7c7c7"]
+    ic = vo.initial_conditions([0.01, 0.5, 0.99], selected=[1])
+    np.testing.assert_allclose(ic.data[1].y, np.sqrt(1 - np.array([0.01, 0.5, 0.99]) ** 2))
+    d = _loop_data()
+    ol = TimeData(d.u, d.y, Ts=TS)
+    sim = vo.simulation(MODELS[:1], ol)
+    assert "fit 100.0 %" in sim.data[1].name
+    pe = vo.prediction_error(MODELS[:1], ol)
+    assert np.max(np.abs(pe.data[0].y)) < 1e-10
+
+
+def test_robust_views():
+    # published D-region values, ALGORITHMS §5.5
+    assert vr.kappa(0.0, 0.05, 0.7) == pytest.approx(0.951229, abs=1e-6)
+    assert vr.kappa(np.pi, 0.05, 0.7) == pytest.approx(0.045988, abs=1e-6)
+    wb = 0.05 * np.sqrt(1 - 0.49)
+    assert vr.kappa(wb, 0.05, 0.7) == pytest.approx(np.exp(-0.7 * 0.05), rel=1e-9)
+    P = np.array([[0.04, 0.01], [0.01, 0.09]])
+    E = vr.ellipse_points([2.0203, 0.9217], P)
+    d = E - np.array([[2.0203], [0.9217]])
+    np.testing.assert_allclose(np.einsum("ik,ij,jk->k", d, np.linalg.inv(P), d), 1.0, rtol=1e-10)
+    fig = vr.uncertainty_ellipse([2.0203, 0.9217], P, others=[("θ̂₂", [2.0308, 1.2366])])
+    assert len(fig.data) == 3
+    dr = vr.d_region(0.2, 0.7, boundary_poles=[np.array([0.5 + 0.1j, 0.5 - 0.1j])], nominal=[0.76])
+    assert [t.name for t in dr.data][1].startswith("∂D")
+    assert len(dr.data) == 4
+    with pytest.raises(DataError):
+        vr.ellipse_points([1, 2, 3], np.eye(3))
