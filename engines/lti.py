@@ -49,7 +49,7 @@ def tf_q(b, a, Ts=1.0):
     Examples
     --------
     >>> G = tf_q([0, 0.5], [1, -0.9], Ts=1.0)   # 0.5 q^-1 / (1 - 0.9 q^-1) = 0.5 / (z - 0.9)
-    >>> float(G(1.0).real)
+    >>> round(float(G(1.0).real), 12)
     5.0
     """
     b = as_real_array("b", np.atleast_1d(b), ndim=1)
