@@ -19,16 +19,9 @@ from engines import closid as cl
 from engines import estimate as est
 from engines.data import TimeData
 from engines.lti import freqresp, loop_ss, lsim, tf_q
+from bench.timing import best_of
 
 
-def _time(f, repeat=3):
-    best = np.inf
-    out = None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = f()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def main(N=100_000):
@@ -51,8 +44,8 @@ def main(N=100_000):
     rows = []
 
     def add(name, method, ref_name, ref, true):
-        tm, e = _time(method)
-        tr, _ = _time(ref)
+        tm, e = best_of(method)
+        tr, _ = best_of(ref)
         if hasattr(e.model, "frdata"):  # FRD: compare on its own grid, where the plant is not tiny
             om = e.model.omega
             H, T = np.asarray(e.model.frdata).reshape(-1), freqresp(true, om)[0, 0]

@@ -25,15 +25,9 @@ from scipy.signal import lfilter  # noqa: E402
 
 from engines.estimate import ARMAX, ARX, OE, _arx_core  # noqa: E402
 from engines.lti import q_coeffs  # noqa: E402
+from bench.timing import best_of  # noqa: E402
 
 
-def _best(fn, repeat):
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t)
-    return best, out
 
 
 def _dense_arx(u, y, na, nb, nk):
@@ -84,18 +78,18 @@ def main(argv=None):
     for N in (10**6, 10**5):
         u = rng.standard_normal(N)
         y = lfilter(B, A, u) + lfilter([1.0], A, 0.1 * rng.standard_normal(N))
-        t_read, _ = _best(lambda: float(np.dot(u, u) + np.dot(y, y)), 5)
-        t_ours, est = _best(lambda: ARX(5, 5, 1).fit(u, y), 7)
-        t_core, _ = _best(lambda: _arx_core(y, [u], 5, [5], [1]), 7)
+        t_read, _ = best_of(lambda: float(np.dot(u, u) + np.dot(y, y)), 5)
+        t_ours, est = best_of(lambda: ARX(5, 5, 1).fit(u, y), 7)
+        t_core, _ = best_of(lambda: _arx_core(y, [u], 5, [5], [1]), 7)
         rows.append((N, "read the data once (2 dot products)", t_read, None))
         rows.append((N, "identboard ARX (lagged sums)", t_ours, _err(est.parameters, th0)))
         rows.append((N, "  of which normal eq. + solve", t_core, None))
-        t_d, th_d = _best(lambda: _dense_arx(u, y, 5, 5, 1), 2)
+        t_d, th_d = best_of(lambda: _dense_arx(u, y, 5, 5, 1), 2)
         rows.append((N, "dense regressor + numpy lstsq", t_d, _err(th_d, th0)))
         if N == 10**5 or args.sippy_full:
-            t_s, m = _best(lambda: _sippy(y, u, "ARX", [5, 5, 0]), 1)
+            t_s, m = best_of(lambda: _sippy(y, u, "ARX", [5, 5, 0]), 1)
             rows.append((N, "SIPPY ARX (first call)", t_s, _err(_sippy_theta(m, 5, 5, 1), th0)))
-            t_s, m = _best(lambda: _sippy(y, u, "ARX", [5, 5, 0]), 2)
+            t_s, m = best_of(lambda: _sippy(y, u, "ARX", [5, 5, 0]), 2)
             rows.append((N, "SIPPY ARX", t_s, _err(_sippy_theta(m, 5, 5, 1), th0)))
         base = t_ours
         for n, name, t, e in rows:
@@ -109,8 +103,8 @@ def main(argv=None):
     th0 = np.r_[Bo[1:], Fo[1:]]
     u = rng.standard_normal(N)
     y = lfilter(Bo, Fo, u) + 0.5 * rng.standard_normal(N)
-    t_ours, est = _best(lambda: OE(2, 2, 1).fit(u, y), 5)
-    t_s, m = _best(lambda: _sippy(y, u, "OE", [2, 2, 0]), 1)
+    t_ours, est = best_of(lambda: OE(2, 2, 1).fit(u, y), 5)
+    t_s, m = best_of(lambda: _sippy(y, u, "OE", [2, 2, 0]), 1)
     print(f"{'estimator':<34} {'time [ms]':>11} {'x identboard':>13} {'param err':>10} {'err / std':>10}")
     print(f"{'identboard OE (LM on lagged sums)':<34} {1e3 * t_ours:>11.2f} {1.0:>13.2f} "
           f"{_err(est.parameters, th0):10.2e} {np.max(np.abs(est.parameters - th0) / est.std):10.2f}")
@@ -122,8 +116,8 @@ def main(argv=None):
     print("ARMAX(2, 2, 1, 1), N = 10^4")
     th0 = np.r_[Fo[1:], Bo[1:], -0.5]
     y = lfilter(Bo, Fo, u) + lfilter([1.0, -0.5], Fo, 0.5 * rng.standard_normal(N))
-    t_ours, est = _best(lambda: ARMAX(2, 2, 1, 1).fit(u, y), 5)
-    t_s, m = _best(lambda: _sippy(y, u, "ARMAX", [2, 2, 1, 0]), 1)
+    t_ours, est = best_of(lambda: ARMAX(2, 2, 1, 1).fit(u, y), 5)
+    t_s, m = best_of(lambda: _sippy(y, u, "ARMAX", [2, 2, 1, 0]), 1)
     bs, as_ = q_coeffs(m.G)
     cs = np.asarray(q_coeffs(m.H)[0], float)
     th_s = np.r_[np.pad(as_, (0, 5))[1:3], np.pad(bs, (0, 5))[1:3], np.pad(cs, (0, 5))[1:2]]

@@ -32,15 +32,9 @@ import numpy as np  # noqa: E402
 
 from engines.data import FreqData  # noqa: E402
 from engines.freqid import fit_ls  # noqa: E402
+from bench.timing import best_of  # noqa: E402
 
 
-def _best_time(fn, repeat=5):
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t)
-    return best, out
 
 
 def _rms(P, H):
@@ -60,7 +54,7 @@ def _vf(skrf, f, H, n_real, n_cmplx):
                 warnings.simplefilter("ignore")
                 vf.vector_fit(n_poles_real=n_real, n_poles_cmplx=n_cmplx, init_pole_spacing=spacing)
             return vf
-        t, vf = _best_time(run)
+        t, vf = best_of(run, 5)
         P = vf.get_model_response(0, 0, f)
         stable = bool(np.all(vf.poles.real < 0))
         results.append((_rms(P, H), t, spacing, stable))
@@ -69,7 +63,7 @@ def _vf(skrf, f, H, n_real, n_cmplx):
 
 def _ours(w, H, n, stable=None):
     data = FreqData(w, H)
-    t, est = _best_time(lambda: fit_ls(data, n, n, weight="none", stable=stable))
+    t, est = best_of(lambda: fit_ls(data, n, n, weight="none", stable=stable), 5)
     P = np.asarray(est.model(1j * w))
     return _rms(P, H), t, est.details["stability"]["stable"]
 

@@ -14,16 +14,9 @@ from scipy import signal
 from engines import orttool, reduce
 from engines.data import TimeData
 from engines.lti import lsim
+from bench.timing import best_of
 
 
-def best(fn, repeat=3):
-    t = []
-    out = None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        t.append(time.perf_counter() - t0)
-    return min(t), out
 
 
 def rand_stable(n, seed, discrete):
@@ -54,10 +47,10 @@ def bench_fit():
         X = control.forced_response(V, T=np.arange(N), U=u).outputs.T
         return np.linalg.lstsq(np.column_stack([u, X]), y, rcond=None)[0]
 
-    t_ours, est = best(lambda: orttool.fit(data, poles, n, initial_conditions="none"))
-    t_ic, _ = best(lambda: orttool.fit(data, poles, n, initial_conditions="auto"))
-    t_sc, th_sc = best(peer_scipy, 1)
-    t_ct, th_ct = best(peer_control, 1)
+    t_ours, est = best_of(lambda: orttool.fit(data, poles, n, initial_conditions="none"))
+    t_ic, _ = best_of(lambda: orttool.fit(data, poles, n, initial_conditions="auto"))
+    t_sc, th_sc = best_of(peer_scipy, 1)
+    t_ct, th_ct = best_of(peer_control, 1)
     agree = max(np.abs(th_sc - est.parameters).max(), np.abs(th_ct - est.parameters).max())
     print(f"fit N={N}, n={n} (LS + covariance with AR(3) prewhitening):")
     print(f"  identboard fit (no IC)       {t_ours * 1e3:8.1f} ms")
@@ -71,11 +64,11 @@ def bench_reduce():
     n, r = 200, 20
     Gc = rand_stable(n, 1, discrete=False)
     Gd = rand_stable(n, 2, discrete=True)
-    t_c, Rc = best(lambda: reduce.balanced_truncation(Gc, r))
-    t_p, Rp = best(lambda: control.balred(Gc, r, method="truncate"))
+    t_c, Rc = best_of(lambda: reduce.balanced_truncation(Gc, r))
+    t_p, Rp = best_of(lambda: control.balred(Gc, r, method="truncate"))
     w = np.logspace(-2, 2, 200)
     dc = np.max(np.abs(Rc(1j * w) - Rp(1j * w)))
-    t_d, Rd = best(lambda: reduce.balanced_truncation(Gd, r))
+    t_d, Rd = best_of(lambda: reduce.balanced_truncation(Gd, r))
     hsv = reduce.hankel_singular_values(Gd)
     err = float(control.linfnorm(Gd - Rd)[0])
     print(f"balanced truncation {n} -> {r} states:")
@@ -88,7 +81,7 @@ def bench_reduce():
             A, B, C = (np.asarray(x) for x in (Gd.A, Gd.B, Gd.C))
             return slycot.ab09ad("D", "B", "N", n, 1, 1, A.copy(), B.copy(), C.copy(), nr=r)
 
-        t_s, out = best(peer_slycot)
+        t_s, out = best_of(peer_slycot)
         Rs = control.ss(out[1][: out[0], : out[0]], out[2][: out[0]], out[3][:, : out[0]], [[0.0]], 1.0)
         z = np.exp(1j * np.linspace(0.001, np.pi, 400))
         ds = np.max(np.abs(Rs(z) - Rd(z)))

@@ -28,15 +28,9 @@ from engines.robust import (  # noqa: E402
     sample_check,
 )
 from engines.scenarios import maglev_experiment  # noqa: E402
+from bench.timing import best_of  # noqa: E402
 
 
-def _best(fn, repeat):
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t)
-    return best, out
 
 
 def _loop_check(K, thetas, D):
@@ -67,13 +61,13 @@ def main():
     D1, D2 = DRegion(0.05, 0.7), DRegion(0.2, 0.7)
     print(f"maglev seed 0: theta-hat = {np.round(ls.theta, 4).tolist()}, N = {ls.N}")
 
-    t_slow, slow = _best(lambda: design(ls.theta, e99, D1, Rfix=[1, -1]), 3)
+    t_slow, slow = best_of(lambda: design(ls.theta, e99, D1, Rfix=[1, -1]), 3)
     K = slow.controller
-    t_mu, mu = _best(lambda: robust_margin(K, ls.theta, e99, D1, n=2000), 20)
-    t_sc, sc = _best(lambda: sample_check(K, e99, D1, n=10_000, seed=0), 5)
+    t_mu, mu = best_of(lambda: robust_margin(K, ls.theta, e99, D1, n=2000), 20)
+    t_sc, sc = best_of(lambda: sample_check(K, e99, D1, n=10_000, seed=0), 5)
     thetas = sc.thetas
-    t_loop, bad = _best(lambda: _loop_check(K, thetas, D1), 1)
-    t_bm, mu_b = _best(lambda: _brute_margin(K, e99, D1), 1)
+    t_loop, bad = best_of(lambda: _loop_check(K, thetas, D1), 1)
+    t_bm, mu_b = best_of(lambda: _brute_margin(K, e99, D1), 1)
     print("\nrobust-performance test of the slow design (99 % ellipse, D(0.05, 0.7))")
     print(f"{'method':52s} {'time':>10s} {'ratio':>8s}  result")
     print(f"{'robust_margin, 2,000 boundary points + refinement':52s} {t_mu * 1e3:8.2f}ms {1.0:8.1f}  mu = {mu:.4f}")
@@ -84,7 +78,7 @@ def main():
     print(f"{'brute-force margin (bisection, 20 x 10,000 plants)':52s} {t_bm * 1e3:8.2f}ms {t_bm / t_mu:8.1f}  "
           f"mu ~ {mu_b:.4f} (exact {mu:.4f}, rel. diff {abs(mu_b - mu) / mu:.1e})")
 
-    t_fast, fast = _best(lambda: design(ls.theta, e90, D2, Rfix=[1, -0.96], Sfix=[1, 1]), 1)
+    t_fast, fast = best_of(lambda: design(ls.theta, e90, D2, Rfix=[1, -0.96], Sfix=[1, 1]), 1)
     print("\nstep-7 design (Nelder-Mead search over the nominal poles, exact margin as objective)")
     for label, t, res in (("slow: 99 %, D(0.05, 0.7), R_fix = 1 - q^-1", t_slow, slow),
                           ("fast: 90 %, D(0.2, 0.7), R_fix = 1 - 0.96 q^-1, S_fix = 1 + q^-1", t_fast, fast)):
