@@ -13,13 +13,13 @@ import tempfile
 import threading
 from collections import deque
 
+from boards.io import MAX_FILE_BYTES as MAX_UPLOAD  # also enforced while an upload arrives (app.client)
 from engines.data import DataError
 
 ZONES = ("working_data", "validation_data", "current_controller", "closid", "freqid", "orttool", "robust",
          "evaluate", "bin", "data", "frequency", "controller", "model")
 CLOSID_METHODS = {"two-stage": "two_stage", "indirect": "indirect", "tailor-made": "tailor_made",
                   "coprime factor": "coprime", "dual-Youla": "dual_youla", "spectral": "spectral"}
-MAX_UPLOAD = 64 * 1024 * 1024
 
 
 def _accepts(fn, name):

@@ -24,6 +24,9 @@ class ToolPanel:
         self.plots = {}
         self._choosers = []   # (dropdown, kind, allow_none, default_slot)
         self._slot_seen = {}  # dropdown -> slot value at the last refresh
+        import threading
+
+        self.lock = threading.RLock()  # a close waits for a draw in progress (no removed handles)
 
     # -- life cycle -------------------------------------------------------------------------------
     def show(self, item_id=None):
@@ -60,9 +63,10 @@ class ToolPanel:
         threading.Timer(1.0, again).start()
 
     def close(self):
-        if self.panel is not None:
-            self.panel.remove()
-            self.panel = None
+        with self.lock:
+            if self.panel is not None:
+                self.panel.remove()
+                self.panel = None
 
     def build(self):
         raise NotImplementedError
@@ -138,9 +142,12 @@ class ToolPanel:
         return h
 
     def show_figure(self, key, fig):
-        h = self.plots[key]
-        h.figure = fig
-        h.visible = True
+        with self.lock:
+            if self.panel is None:  # closed while a draw was queued: nothing to show it in
+                return
+            h = self.plots[key]
+            h.figure = fig
+            h.visible = True
 
     def run_button(self, label, icon=viser.Icon.PLAYER_PLAY):
         btn = self.gui.add_button(label, icon=icon, color="green")

@@ -32,8 +32,8 @@ class EvaluationPanel(ToolPanel):
             self.plot_slot(k, aspect=1.2)
 
     def show(self, item_id=None):
-        super().show(None)
-        self.ui.run(self.draw, True, title="Evaluation")
+        super().show(None)  # its refresh() draws what changed
+        self.ui.run(self.draw, False, title="Evaluation")  # no-op unless that draw was skipped
 
     def refresh(self):
         if self.panel is None:
@@ -61,6 +61,12 @@ class EvaluationPanel(ToolPanel):
         return models, ctrl, data, sel_data, sel_freq
 
     def draw(self, force=False):
+        with self.lock:  # close() waits for a draw in progress
+            return self._draw(force)
+
+    def _draw(self, force=False):
+        if self.panel is None:  # closed before this queued draw ran
+            return None
         models, ctrl, data, sel_data, sel_freq = self.inputs()
         checks = {k: cb.value for k, cb in self.ui.sidebar.checks.items()}
         key = (tuple((m.id, m.name, m.color) for m in models), None if ctrl is None else ctrl.id,

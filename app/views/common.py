@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import plotly.graph_objects as go
+import plotly.io as pio
 
 from engines.data import DataError, FreqData
 from engines.lti import as_ss, dt_of, is_discrete
@@ -76,11 +77,18 @@ def frequency_grid(objs, n=200):
     return np.logspace(np.log10(min(lo)), np.log10(top), n)
 
 
+# The white template as plotly's default: a new figure takes it without validation, while
+# ``update_layout(template="plotly_white")`` re-validates the whole template on every figure
+# (measured 19 ms vs 4.5 ms per figure; same JSON sent to the browser). Under load with 40
+# clients this was the largest cost of drawing the evaluation views.
+pio.templates.default = "plotly_white"
+
+
 def style(fig, title, uirevision=None, height=None):
-    """Common layout: white template, legend, and a ``uirevision`` so the user's zoom survives updates."""
+    """Common layout: white template (the default, see above), legend, and a ``uirevision`` so the
+    user's zoom survives updates."""
     fig.update_layout(
         title=dict(text=title, x=0.02, font=dict(size=13)),
-        template="plotly_white",
         margin=dict(l=50, r=10, t=40, b=40),
         legend=dict(orientation="h", y=-0.15, font=dict(size=10)),
         uirevision=uirevision or title,
