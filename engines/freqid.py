@@ -724,9 +724,26 @@ def fit_ls(data, na, nb, weight="inverse", mfd="left", domain=None, d=0, iterati
         stable = as_choice("stable", stable, ("reflect",))
     progress = as_callable("progress", progress)
     pr = _Problem(data, na, nb, d, weight, mfd, domain, structure, w_out=w_out, w_in=w_in)
+    weight_is_none = isinstance(weight, str) and weight.lower() == "none"
     frac = 0.8 if refine else 1.0
-    theta, J, hist, conds = _sk(pr, iterations, tol, progress, 0.0, frac)
+    theta, J, hist, conds = _sk(pr, iterations, tol, progress, 0.0, frac / (1 if weight_is_none else 2))
     best_it = int(np.argmin(hist))
+    start = "levy"
+    if not weight_is_none and J > _EXACT * pr.J0:
+        # A strong weight (e.g. the inverse of data with a deep anti-resonance) can trap SK far
+        # from the minimum; a second SK run started from the unweighted fit's denominator often
+        # escapes (demo FRF: J 138 -> 0.27). Keep whichever is best on the true criterion.
+        pr_u = _Problem(data, na, nb, d, "none", mfd, domain, structure, w_out=w_out, w_in=w_in)
+        theta_u, _, _, _ = _sk(pr_u, iterations, tol, None)
+        P_u, Ainv_u = pr.response(theta_u)
+        if Ainv_u is not None:
+            theta2, J2, hist2, conds2 = _sk(pr, iterations, tol, progress, frac / 2, frac, Ainv0=Ainv_u)
+            J_u = pr.J(P_u)
+            if J_u < min(J, J2):
+                theta2, J2 = theta_u, J_u
+            if J2 < J:
+                theta, J, start = theta2, J2, "unweighted fit"
+            hist, conds = hist + hist2, conds + conds2
     gn_hist = []
     if refine and J > _EXACT * pr.J0:
         theta, J, gn_hist = _gauss_newton(pr, theta, J, refine, tol, progress, frac, 1.0)
@@ -745,7 +762,7 @@ def fit_ls(data, na, nb, weight="inverse", mfd="left", domain=None, d=0, iterati
                 "Ts": pr.Ts, "iterations": iterations, "tol": tol, "refine": refine,
                 "stable": stable, "structure": structure is not None,
                 "io_weighting": w_out is not None or w_in is not None}
-    details = {"history": hist, "gn_history": gn_hist, "sk_best_iteration": best_it,
+    details = {"history": hist, "gn_history": gn_hist, "sk_best_iteration": best_it, "sk_start": start,
                "cond": conds, "J_sk": float(hist[best_it]), "mfd_orders": {"a": pr.a, "b": pr.b, "d": pr.d}}
     est = _assemble(pr, theta, None if nref is not None else stable, "freqid.ls", settings, details)
     if nref is not None:

@@ -643,3 +643,20 @@ def test_varying_layout():
         from_varying(np.ones((3, 2)))
     with pytest.raises(DataError, match="multiple"):
         from_varying(np.array([[1, 1.0], [2, 2.0], [3, 1.0], [2, np.inf]]))
+
+
+def test_inverse_weight_escapes_anti_resonance_trap():
+    """Two modes with an anti-resonance between them and 3 % noise: with the inverse-of-data
+    weight, SK from the Levy start alone stalls far from the minimum (J ~ 138, one mode and an
+    unstable pole); the second start from the unweighted fit's denominator finds both modes."""
+    rng = np.random.default_rng(3)
+    w = np.logspace(np.log10(2 * np.pi * 0.5), np.log10(2 * np.pi * 100), 300)
+    s = 1j * w
+    w1, z1, w2, z2 = 2 * np.pi * 5, 0.02, 2 * np.pi * 23, 0.015
+    G = w1 ** 2 / (s ** 2 + 2 * z1 * w1 * s + w1 ** 2) - 0.5 * w2 ** 2 / (s ** 2 + 2 * z2 * w2 * s + w2 ** 2)
+    H = G * (1 + 0.03 * (rng.standard_normal(300) + 1j * rng.standard_normal(300)) / np.sqrt(2))
+    est = fit_ls(FreqData(w, H), 4, 2, weight="inverse", domain="continuous")
+    p = np.sort(np.abs(np.asarray(est.model.poles())))
+    np.testing.assert_allclose(p, [w1, w1, w2, w2], rtol=0.02)
+    assert np.all(np.asarray(est.model.poles()).real < 0)
+    assert est.loss < 1.0
