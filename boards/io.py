@@ -682,7 +682,8 @@ def _freq_from_vars(var, fname, layout, variable, omega_variable, orientation, h
         errors = []
         for k in candidates:
             M = np.asarray(numeric.get(k, var.get(k)))
-            if M.ndim == 2 and M.shape[0] >= 2 and M.dtype.kind in "biuf":
+            # a FREQFUNC matrix has a frequency column and at least one value column
+            if M.ndim == 2 and M.shape[0] >= 2 and M.shape[1] >= 2 and M.dtype.kind in "biuf":
                 try:
                     return _layout("from_freqfunc", M)
                 except DataError as exc:
@@ -740,8 +741,8 @@ def numden_to_tf(num, den, Ts=1.0, powers="z"):
     >>> round(float(abs(G(1j))), 4), round(float(abs(H(1j))), 4)
     (0.3716, 0.3716)
     """
-    num = as_real_array("num", np.atleast_1d(np.asarray(num, dtype=float) if not isinstance(num, str) else num), ndim=1)
-    den = as_real_array("den", np.atleast_1d(np.asarray(den, dtype=float) if not isinstance(den, str) else den), ndim=1)
+    num = as_real_array("num", num, ndim=1, atleast_1d=True)
+    den = as_real_array("den", den, ndim=1, atleast_1d=True)
     Ts = as_float("Ts", Ts, 0.0)
     if num.size == 0 or den.size == 0:
         raise DataError("num and den must not be empty")
@@ -798,6 +799,8 @@ def _lti_from_matrix(M, form, nstates, Ts, label):
     M = np.asarray(M, dtype=float)
     if M.ndim == 1:
         raise DataError(f"{label} is a vector; give [num; den] as a 2-row matrix or [A B; C D] with nstates")
+    if M.ndim != 2:
+        raise DataError(f"{label} has shape {M.shape}; a matrix ([num; den] or [A B; C D]) is needed")
     forms = ("auto", "numden", "abcd", "system")
     if form not in forms:
         raise DataError(f"form must be one of {', '.join(map(repr, forms))}, got {form!r}")

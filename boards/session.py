@@ -21,6 +21,7 @@ import json
 import os
 import tempfile
 import zipfile
+import zlib
 from pathlib import Path
 
 import control
@@ -576,7 +577,7 @@ class Session:
         response, a model on "controller" becomes a controller and vice versa).
         """
         it = self.find(item_id)
-        if zone not in ZONES:
+        if not isinstance(zone, str) or zone not in ZONES:
             raise DataError(f"zone must be one of {', '.join(map(repr, ZONES))}, got {zone!r}")
         k = it.kind
         if zone in SLOTS:
@@ -696,7 +697,10 @@ class Session:
             if not isinstance(log, list) or not all(isinstance(x, str) for x in log):
                 raise DataError("session file is damaged: the log is not a list of lines")
             s.log = list(log)
-        except (KeyError, TypeError) as exc:
+        except (KeyError, TypeError, AttributeError, IndexError, ValueError) as exc:
+            if isinstance(exc, DataError):
+                raise
+            # a well-formed zip with a tampered session.json: wrong types anywhere in the tree
             raise DataError(f"session file is damaged ({type(exc).__name__}: {exc})") from None
         return s
 
@@ -737,7 +741,8 @@ class Session:
             try:
                 doc = json.loads(zf.read("session.json").decode("utf-8"))
                 araw = zf.read("arrays.npz")
-            except (zipfile.BadZipFile, UnicodeDecodeError, json.JSONDecodeError, OSError, EOFError) as exc:
+            except (zipfile.BadZipFile, UnicodeDecodeError, json.JSONDecodeError, OSError, EOFError,
+                    zlib.error, RecursionError, ValueError) as exc:
                 raise DataError(f"{name} is damaged ({type(exc).__name__}: {exc})") from None
         if isinstance(doc, dict) and doc.get("format") == FORMAT_NAME and isinstance(doc.get("version"), int) \
                 and not OLDEST_READABLE <= doc["version"] <= FORMAT_VERSION:

@@ -61,7 +61,13 @@ def read_npz(data, what="arrays", max_bytes=MAX_ARRAY_BYTES):
     array is read, so a huge or malicious file is refused with :class:`DataError` without being
     loaded. Pickled (object) arrays are refused.
     """
-    fobj = io.BytesIO(data) if isinstance(data, (bytes, bytearray)) else data
+    if isinstance(data, (bytes, bytearray, memoryview)):
+        fobj = io.BytesIO(bytes(data))
+    elif hasattr(data, "read") and hasattr(data, "seek"):
+        fobj = data
+    else:
+        # never a path: zipfile would open it (a device such as /dev/zero never ends)
+        raise DataError(f"{what}: .npz content must be bytes or a binary file object, got {type(data).__name__}")
     try:
         zf = zipfile.ZipFile(fobj)
     except (zipfile.BadZipFile, OSError, ValueError) as exc:

@@ -51,10 +51,11 @@ def as_float(name, value, minimum=None, maximum=None, strict_min=False):
     return out
 
 
-def as_real_array(name, value, ndim=None, min_len=0, allow_none=False):
+def as_real_array(name, value, ndim=None, min_len=0, allow_none=False, atleast_1d=False):
     """Return ``value`` as a finite float64 array or raise DataError.
 
-    ``ndim`` may be an int or a tuple of accepted dimensions.
+    ``ndim`` may be an int or a tuple of accepted dimensions; ``atleast_1d`` turns a scalar into
+    a one-element array (like ``np.atleast_1d``, but ragged input still gives a DataError).
     """
     if value is None:
         if allow_none:
@@ -64,6 +65,8 @@ def as_real_array(name, value, ndim=None, min_len=0, allow_none=False):
         arr = np.asarray(value)
     except Exception as exc:  # ragged lists and the like
         raise DataError(f"{name} must be an array of real numbers ({exc})") from None
+    if atleast_1d and arr.ndim == 0:
+        arr = arr.reshape(1)
     if arr.dtype == object or arr.dtype.kind not in "biuf":
         if arr.dtype.kind == "c":
             raise DataError(f"{name} must be real, got complex values")
@@ -106,8 +109,12 @@ def as_choice(name, value, choices):
         for c in choices:
             if isinstance(c, str) and c.lower() == low:
                 return c
-    elif value in choices:
-        return value
+    elif not isinstance(value, np.ndarray):
+        try:
+            if value in choices:
+                return value
+        except (TypeError, ValueError):  # unhashable / array-like values compare badly
+            pass
     raise DataError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
 
 

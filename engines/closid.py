@@ -59,6 +59,8 @@ __all__ = [
 
 #: relative tolerance for cancelling common pole-zero pairs in reconstructed plant models
 CANCEL_TOL = 1e-6
+#: largest degree of a reconstructed plant whose common factors are cancelled (work ~ degree^4)
+CANCEL_MAX_DEGREE = 80
 #: a polynomial counts as stable when all its (forward-shift) roots have modulus below this
 _STAB_RADIUS = 1.0 - 1e-9
 _STRUCTURES = (ARX, ARMAX, OE, BJ, FIR)
@@ -429,22 +431,34 @@ def cancel_common_factors(num, den, tol=CANCEL_TOL):
         Reduced numerator and denominator, equal length, ascending q^-1, ``a[0] = 1``.
     order_before, order_after : int
     """
-    num = np.asarray(num, float)
-    den = np.asarray(den, float)
+    num = as_real_array("num", num, ndim=1, min_len=1, atleast_1d=True)
+    den = as_real_array("den", den, ndim=1, min_len=1, atleast_1d=True)
+    tol = _check_tol(tol)
     L = max(num.size, den.size)
+    if L - 1 > CANCEL_MAX_DEGREE:
+        # the search below costs up to n SVDs of 2n x 2n matrices: bound the work up front
+        raise DataError(f"the reconstructed plant has degree {L - 1}; common factors can be cancelled up to "
+                        f"degree {CANCEL_MAX_DEGREE}; use lower model orders")
+    if den[0] == 0:
+        raise DataError("den must have a nonzero constant term den[0] (a proper plant)")
     num, den = np.pad(num, (0, L - num.size)), np.pad(den, (0, L - den.size))
     if not np.any(num):
         return np.zeros(1), np.ones(1), L - 1, 0
     p = np.trim_zeros(num, "f")                 # descending z: leading zeros lower the degree
     q = den
-    gain = np.linalg.norm(p) / np.linalg.norm(q)  # the scaling below changes num/den by this
+    sp, sq = np.abs(p).max(), np.abs(q).max()   # scale first: the norms of 1e200 coefficients overflow
+    p, q = p / sp, q / sq
+    gain = (sp / sq) * (np.linalg.norm(p) / np.linalg.norm(q))  # the scaling below changes num/den by this
     p = p / np.linalg.norm(p)
     q = q / np.linalg.norm(q)
     m, n = p.size - 1, q.size - 1
     u, v = p, q
     for k in range(min(m, n), 0, -1):
         T = np.hstack([_convmat(p, n - k + 1), -_convmat(q, m - k + 1)])
-        U, s, Vt = np.linalg.svd(T)
+        try:
+            U, s, Vt = np.linalg.svd(T)
+        except np.linalg.LinAlgError:
+            raise DataError("num and den are too badly scaled to find their common factors") from None
         if s[-1] <= tol * s[0]:
             vec = Vt[-1]
             v, u = vec[: n - k + 1], vec[n - k + 1:]

@@ -271,8 +271,10 @@ class FreqData:
 
     def select(self, w_min=None, w_max=None):
         """Return the frequencies in [w_min, w_max] (rad/s)."""
-        lo = -np.inf if w_min is None else w_min
-        hi = np.inf if w_max is None else w_max
+        from .checks import as_float
+
+        lo = -np.inf if w_min is None else as_float("w_min", w_min)
+        hi = np.inf if w_max is None else as_float("w_max", w_max)
         keep = (self.omega >= lo) & (self.omega <= hi)
         if not keep.any():
             raise DataError(f"no frequency of {self.name or 'the data'} lies in [{w_min}, {w_max}] rad/s")

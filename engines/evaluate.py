@@ -30,7 +30,7 @@ import control
 import numpy as np
 from scipy import linalg, signal, stats
 
-from .checks import MAX_SAMPLES, as_choice, as_float, as_int, as_real_array
+from .checks import as_choice, as_float, as_int, as_real_array
 from .data import DataError, TimeData
 from .lti import as_ss, check_lti, dt_of, freqresp, is_discrete, loop_ss, lsim, minreal, q_coeffs
 from .simulate import _ss
@@ -46,6 +46,8 @@ __all__ = [
 STABILITY_LIMIT = 1.0 - 1e-10
 #: number of points and decades of the default frequency grid (ALGORITHMS §2.9 view 1 proposal)
 N_OMEGA = 200
+#: longest step / impulse response computed (time and memory bound)
+MAX_RESPONSE_SAMPLES = 1_000_000
 DECADES = 3.0
 
 
@@ -499,7 +501,7 @@ def step_responses(plant, controller, n=100, allow_unstable=False):
     [0.0, 0.2, 0.34]
     """
     plant, controller = _loop_args(plant, controller)
-    n = as_int("n", n, 1, MAX_SAMPLES)
+    n = as_int("n", n, 1, MAX_RESPONSE_SAMPLES)
     L = loop_ss(plant, controller)
     if not allow_unstable:
         _require_stable(L)
@@ -568,7 +570,7 @@ def default_omega(models, n=N_OMEGA):
 def _omega_arg(omega, lst):
     if omega is None:
         return default_omega([m for _, m in lst])
-    w = as_real_array("omega", np.atleast_1d(omega), ndim=1, min_len=1)
+    w = as_real_array("omega", omega, ndim=1, min_len=1, atleast_1d=True)
     if np.any(w < 0):
         raise DataError("omega must contain non-negative frequencies (rad/s)")
     return w
@@ -677,7 +679,7 @@ def impulse_response(model, n=100, Ts=None):
     [0.0, 1.0, 0.5, 0.25]
     """
     model = _model("model", model)
-    n = as_int("n", n, 1, MAX_SAMPLES)
+    n = as_int("n", n, 1, MAX_RESPONSE_SAMPLES)
     p, m = model.noutputs, model.ninputs
     if is_discrete(model):
         h = np.empty((n, p, m))
@@ -691,9 +693,10 @@ def impulse_response(model, n=100, Ts=None):
             raise DataError("model is continuous-time: give Ts (the sampling of the impulse response)")
         Ts = as_float("Ts", Ts, 0.0, strict_min=True)
         t = np.arange(n) * Ts
-        res = control.impulse_response(as_ss(model), T=t)
+        # python-control needs at least two time points: simulate two, keep n
+        res = control.impulse_response(as_ss(model), T=np.arange(max(n, 2)) * Ts)
         h = np.asarray(res.outputs, float).reshape(p, m, -1) if m > 1 or p > 1 else np.asarray(res.outputs, float).reshape(1, 1, -1)
-        h = np.moveaxis(h, -1, 0)
+        h = np.moveaxis(h, -1, 0)[:n]
     if not np.all(np.isfinite(h)):
         raise DataError("the impulse response overflowed (unstable model); reduce n")
     return ImpulseResponse(t, h[:, 0, 0] if p == m == 1 else h)

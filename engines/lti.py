@@ -52,8 +52,8 @@ def tf_q(b, a, Ts=1.0):
     >>> round(float(G(1.0).real), 12)
     5.0
     """
-    b = as_real_array("b", np.atleast_1d(b), ndim=1)
-    a = as_real_array("a", np.atleast_1d(a), ndim=1)
+    b = as_real_array("b", b, ndim=1, atleast_1d=True)
+    a = as_real_array("a", a, ndim=1, atleast_1d=True)
     if a.size == 0 or a[0] == 0:
         raise DataError("a (the denominator in q^-1) must have a nonzero constant term a[0]")
     n = max(b.size, a.size)
@@ -82,14 +82,20 @@ def q_coeffs(sys):
     return num / den[0], den / den[0]
 
 
+def _dt(sys):
+    if not isinstance(sys, control.LTI):
+        raise DataError(f"a python-control LTI model is needed, got {type(sys).__name__}")
+    return sys.dt
+
+
 def is_discrete(sys):
-    dt = sys.dt
+    dt = _dt(sys)
     return dt is True or (dt is not None and dt > 0)
 
 
 def dt_of(sys):
     """Sampling period of a model: 0.0 for continuous time, float for discrete (True -> 1.0)."""
-    dt = sys.dt
+    dt = _dt(sys)
     if dt is None or dt == 0:
         return 0.0
     if dt is True:
@@ -116,6 +122,8 @@ def check_lti(name, sys, Ts=None, discrete=None, siso=False):
         raise DataError(f"{name} must be a python-control TransferFunction or StateSpace, got {type(sys).__name__}")
     if siso and (sys.ninputs != 1 or sys.noutputs != 1):
         raise DataError(f"{name} must be SISO, got {sys.noutputs} outputs x {sys.ninputs} inputs")
+    if Ts is not None:
+        Ts = as_float("Ts", Ts, 0.0, strict_min=True)
     dt = dt_of(sys)
     if discrete is True and dt == 0:
         raise DataError(f"{name} must be a discrete-time model (dt > 0), got a continuous-time one")
@@ -138,7 +146,9 @@ def as_ss(sys):
     """State-space form of an LTI object (TransferFunction converted with a minimal realisation)."""
     if isinstance(sys, control.StateSpace):
         return sys
-    if isinstance(sys, control.TransferFunction) and sys.ninputs == 1 and sys.noutputs == 1:
+    if not isinstance(sys, control.TransferFunction):
+        raise DataError(f"a python-control TransferFunction or StateSpace is needed, got {type(sys).__name__}")
+    if sys.ninputs == 1 and sys.noutputs == 1:
         # scipy's tf2ss is reliable for SISO and needs no slycot
         num = np.atleast_1d(np.asarray(sys.num[0][0], dtype=float))
         den = np.atleast_1d(np.asarray(sys.den[0][0], dtype=float))
@@ -162,6 +172,7 @@ def poles(sys):
 
 def is_stable(sys, margin=0.0):
     """True if every pole lies strictly inside the stability region (shrunk by ``margin``)."""
+    margin = as_float("margin", margin)
     p = poles(sys)
     if p.size == 0:
         return True
@@ -208,7 +219,7 @@ def loop_ss(plant, controller, with_noise=False):
     if not with_noise:
         B, D = B[:, : p + m], D[:, : p + m]
     A = A.reshape(ng + nk, ng + nk)
-    B = B.reshape(ng + nk, -1)
+    B = B.reshape(ng + nk, D.shape[1])  # explicit width: a loop of static gains has no state
     Cm = Cm.reshape(p + m, ng + nk)
     return control.ss(A, B, Cm, D, P.dt)
 
@@ -222,7 +233,7 @@ def lsim(sys, U, x0=None):
     """
     if not is_discrete(sys):
         raise DataError("lsim here simulates discrete-time models; discretise continuous ones first")
-    U = np.asarray(U, dtype=float)
+    U = as_real_array("U", U, ndim=(1, 2), min_len=1)
     U2 = U.reshape(U.shape[0], -1)
     if isinstance(sys, control.TransferFunction) and x0 is None:
         # filter with the model's own coefficients: exact for any order (long FIR models included)
@@ -248,7 +259,9 @@ def lsim(sys, U, x0=None):
     Y = U2 @ D.T
     if n == 0:
         return Y
-    X0 = np.zeros(n) if x0 is None else np.asarray(x0, float).reshape(n)
+    X0 = np.zeros(n) if x0 is None else as_real_array("x0", x0, atleast_1d=True).ravel()
+    if X0.size != n:
+        raise DataError(f"x0 must have one value per state ({n}), got {X0.size}")
     if n <= 12 and x0 is None:
         # exact transfer-function filtering per input-output pair
         for j in range(S.ninputs):
@@ -334,6 +347,7 @@ def minreal(sys, tol=MINREAL_TOL):
 
     The result is a StateSpace (see :func:`minreal_abcd`).
     """
+    tol = as_float("tol", tol, 0.0)
     S = as_ss(sys)
     A, B, C, D, before, after = minreal_abcd(S.A, S.B, S.C, S.D, tol)
     if after == 0:
@@ -367,7 +381,7 @@ def resolvent_response(A, B, C, D, xi):
 
 def freqresp(sys, omega):
     """Complex frequency response of an LTI model, shape (p, m, K), at ``omega`` (rad/s)."""
-    omega = np.atleast_1d(np.asarray(omega, dtype=float))
+    omega = as_real_array("omega", omega, ndim=1, min_len=1, atleast_1d=True)
     S = as_ss(sys)
     s = np.exp(1j * omega * dt_of(S)) if is_discrete(S) else 1j * omega
     return resolvent_response(S.A, S.B, S.C, S.D, s)

@@ -278,11 +278,11 @@ def basis_poles(source, Ts=None, name="poles"):
     if p.dtype == object or p.dtype.kind not in "biufc":
         raise DataError(f"{name} must be an array of (complex) poles, a model or an Estimate, "
                         f"got {type(source).__name__}")
+    if p.size > 500:  # before the copy below: a huge array is refused without work
+        raise DataError(f"{name} has {p.size} poles; at most 500 are accepted")
     p = p.astype(complex).ravel()
     if p.size == 0:
         raise DataError(f"{name} must contain at least one pole")
-    if p.size > 500:
-        raise DataError(f"{name} has {p.size} poles; at most 500 are accepted")
     return p
 
 
@@ -580,7 +580,10 @@ def _free_regressors(secs, N):
 
 
 def _ic_test(Ru, Rx, ic_range, sv_tol):
-    lo, hi = (as_float("ic_range[0]", ic_range[0], 0, 1), as_float("ic_range[1]", ic_range[1], 0, 1))
+    rng = as_real_array("ic_range", ic_range, ndim=1)
+    if rng.size != 2:
+        raise DataError(f"ic_range must be (low, high) in [0, 1], got {rng.size} values")
+    lo, hi = (as_float("ic_range[0]", rng[0], 0, 1), as_float("ic_range[1]", rng[1], 0, 1))
     if lo >= hi:
         raise DataError(f"ic_range must be (low, high) with low < high, got {tuple(ic_range)}")
     sv_tol = as_float("sv_tol", sv_tol, 0.0, 1.0)
@@ -932,7 +935,7 @@ def frequency_uncertainty(estimate, omega, level=1.0):
     """
     if not isinstance(estimate, Estimate) or not str(estimate.method).startswith("orttool"):
         raise DataError("estimate must be an Estimate returned by orttool.fit or orttool.iterate")
-    omega = as_real_array("omega", np.atleast_1d(omega), ndim=1, min_len=1)
+    omega = as_real_array("omega", omega, ndim=1, min_len=1, atleast_1d=True)
     level = as_float("level", level, 0.0)
     S = estimate.model
     n = S.nstates

@@ -38,7 +38,7 @@ import control
 import numpy as np
 from scipy import linalg, optimize, signal, stats
 
-from .checks import as_callable, as_choice, as_float, as_int, as_real_array
+from .checks import MAX_ORDER, MAX_SAMPLES, as_callable, as_choice, as_float, as_int, as_real_array
 from .data import DataError, TimeData
 from .lti import check_lti, q_coeffs, tf_q
 
@@ -58,12 +58,34 @@ SKIP = 10
 # polynomial helpers (ascending powers of q^-1)
 # --------------------------------------------------------------------------------------------
 def _poly(name, p, monic=False, min_len=1):
-    p = as_real_array(name, np.atleast_1d(p), ndim=1, min_len=min_len)
+    p = as_real_array(name, p, ndim=1, min_len=min_len, atleast_1d=True)
     if p.size == 0:
         raise DataError(f"{name} must have at least one coefficient")
     if monic and p[0] == 0:
         raise DataError(f"{name} must have a nonzero constant term (it is normalised to 1), got {p.tolist()}")
     return p
+
+
+#: work bounds of design() (see there) and sample_check(): every call ends in seconds
+DESIGN_MAX_EVALUATIONS = 6000
+DESIGN_MAX_WORK = 6_000_000
+DESIGN_MAX_CHECK = 50_000_000
+SAMPLE_CHECK_MAX = 1_000_000
+
+
+def _numbers(name, value, kinds):
+    """``value`` as a numeric array of dtype kind in ``kinds`` (NaN allowed: internal callers
+    pass roots of polynomials), size-checked; DataError otherwise."""
+    try:
+        arr = np.asarray(value)
+    except Exception as exc:  # ragged lists and the like
+        raise DataError(f"{name} must be an array of numbers ({exc})") from None
+    if arr.dtype == object or arr.dtype.kind not in kinds:
+        raise DataError(f"{name} must be an array of {'real ' if 'c' not in kinds else ''}numbers, "
+                        f"got dtype {arr.dtype}")
+    if arr.size > MAX_SAMPLES:
+        raise DataError(f"{name} has {arr.size} elements; at most {MAX_SAMPLES} are accepted")
+    return arr
 
 
 def _trimb(p):
@@ -288,7 +310,7 @@ class PlantStructure:
         return self.A0 + theta @ self.dA, self.B0 + theta @ self.dB
 
     def check_theta(self, name, theta):
-        theta = as_real_array(name, np.atleast_1d(theta), ndim=1)
+        theta = as_real_array(name, theta, ndim=1, atleast_1d=True)
         if theta.size != self.n:
             raise DataError(f"{name} must have {self.n} entries {self.names} for the {self.name} structure, "
                             f"got {theta.size}")
@@ -668,8 +690,10 @@ def compare_poles(poles_model, poles_filter, n_dominant=None, tol=0.05):
     >>> v.close, round(v.delta, 4)
     (True, 0.0099)
     """
-    pm = np.atleast_1d(np.asarray(poles_model, complex))
-    pf = np.atleast_1d(np.asarray(poles_filter, complex))
+    pm = np.atleast_1d(_numbers("poles_model", poles_model, "biufc")).astype(complex).ravel()
+    pf = np.atleast_1d(_numbers("poles_filter", poles_filter, "biufc")).astype(complex).ravel()
+    if max(pm.size, pf.size) > 10 * MAX_ORDER:
+        raise DataError(f"compare_poles takes at most {10 * MAX_ORDER} poles per set, got {pm.size} and {pf.size}")
     if pm.size == 0 or pf.size == 0 or not (np.all(np.isfinite(pm)) and np.all(np.isfinite(pf))):
         raise DataError("compare_poles needs two non-empty sets of finite poles")
     tol = as_float("tol", tol, 0.0, strict_min=True)
@@ -752,8 +776,10 @@ class Ellipsoid:
 
     def sample(self, n, seed=0, surface=False):
         """n parameter vectors uniformly distributed in (or on the surface of) the ellipsoid."""
+        from .simulate import as_rng
+
         n = as_int("n", n, 1, 10_000_000)
-        rng = np.random.default_rng(seed)
+        rng = as_rng(seed)
         k = self.center.size
         g = rng.standard_normal((n, k))
         g /= np.linalg.norm(g, axis=1, keepdims=True)
@@ -856,14 +882,14 @@ class DRegion:
 
     def kappa(self, omega):
         """Boundary radius kappa(omega) for omega in [0, pi] (vectorised)."""
-        w = np.abs(np.asarray(omega, float))
+        w = np.abs(_numbers("omega", omega, "biuf").astype(float))
         k1 = np.exp(-np.sqrt(np.clip(self.omega_min ** 2 - w ** 2, 0.0, None)))
         k2 = np.exp(-self.zeta_min / np.sqrt(1.0 - self.zeta_min ** 2) * w)
         return np.minimum(k1, k2)
 
     def depth(self, z):
         """``log kappa(|arg z|) - log |z|``: positive inside D, zero on the boundary."""
-        z = np.asarray(z, complex)
+        z = _numbers("z", z, "biufc").astype(complex)
         return np.log(self.kappa(np.abs(np.angle(z)))) - np.log(np.abs(z) + 1e-300)
 
     def contains(self, z):
@@ -1004,7 +1030,9 @@ def place(theta, poles, structure="maglev", Rfix=1.0, Sfix=1.0, T="unit"):
     """
     structure = _as_structure("structure", structure)
     A, B = structure.polys(theta)
-    p = np.atleast_1d(np.asarray(poles, complex))
+    p = np.atleast_1d(_numbers("poles", poles, "biufc")).astype(complex).ravel()
+    if p.size > MAX_ORDER:
+        raise DataError(f"poles: at most {MAX_ORDER} closed-loop poles are accepted, got {p.size}")
     if not np.all(np.isfinite(p)):
         raise DataError("poles must be finite")
     Ac = np.poly(p) if p.size else np.ones(1)
@@ -1199,7 +1227,8 @@ def sample_check(controller, ell, region, n=10_000, seed=0, surface_fraction=0.5
     structure = _as_structure("structure", structure if structure is not None else (ell.structure or "maglev"))
     region = _as_region(region)
     rst = _as_rst("controller", controller)
-    n = as_int("n", n, 1, 10_000_000)
+    n = as_int("n", n, 1, SAMPLE_CHECK_MAX)
+    seed = as_int("seed", seed, 0, 2 ** 32 - 2)   # seed and seed + 1 are used
     frac = as_float("surface_fraction", surface_fraction, 0.0, 1.0)
     ns = int(round(n * frac))
     parts = ([ell.sample(ns, seed, surface=True)] if ns else []) + ([ell.sample(n - ns, seed + 1)] if ns < n else [])
@@ -1331,6 +1360,16 @@ def design(theta, P, region, Rfix=1.0, Sfix=1.0, structure="maglev", target=1.05
     n_check = as_int("n_check", n_check, 8, 10_000_000)
     starts = as_int("starts", starts, 1, 100)
     maxfev = as_int("maxfev", maxfev, 10, 1_000_000)
+    # bound the run time up front (about 1 ms per evaluation at n_grid = 1000 on the maglev case)
+    if starts * maxfev > DESIGN_MAX_EVALUATIONS:
+        raise DataError(f"starts x maxfev = {starts * maxfev} objective evaluations; at most "
+                        f"{DESIGN_MAX_EVALUATIONS} are allowed (lower starts or maxfev)")
+    if starts * maxfev * max(n_grid, 1000) > DESIGN_MAX_WORK:
+        raise DataError(f"starts x maxfev x n_grid = {starts * maxfev * n_grid:.3g}; at most {DESIGN_MAX_WORK:.3g} "
+                        "are allowed (lower n_grid, starts or maxfev)")
+    if starts * n_check > DESIGN_MAX_CHECK:
+        raise DataError(f"starts x n_check = {starts * n_check:.3g} boundary points; at most {DESIGN_MAX_CHECK:.3g} "
+                        "are allowed (lower n_check or starts)")
     seed = as_int("seed", seed, 0, 2 ** 31)
     progress = as_callable("progress", progress)
     A, B = structure.polys(theta)

@@ -41,7 +41,11 @@ def _theta_at(theta, Ts):
 
     beta = 2 cosh(sqrt(a) h), gamma = (b/a)(cosh(sqrt(a) h) - 1) (ALGORITHMS §5.8).
     """
+    theta = as_real_array("theta", theta, ndim=1)
+    if theta.size != 2:
+        raise DataError(f"theta must be (beta, gamma), got {theta.size} values")
     beta, gamma = theta
+    Ts = as_float("Ts", Ts, 0.0, strict_min=True)
     if Ts == MAGLEV_TS:
         return float(beta), float(gamma)
     if beta <= 2.0:
@@ -62,7 +66,9 @@ def maglev_plant(theta=MAGLEV_THETA, unmodelled_pole=0.1, Ts=MAGLEV_TS):
         Numerator and denominator in ascending powers of q^-1.
     """
     beta, gamma = _theta_at(theta, Ts)
-    p = unmodelled_pole
+    p = as_float("unmodelled_pole", unmodelled_pole, 0.0)
+    if p >= 1.0:
+        raise DataError(f"unmodelled_pole must lie in [0, 1), got {p}")
     A = np.convolve([1.0, -beta, 1.0], [1.0, -p])
     B = np.convolve([0.0, gamma, gamma], [1.0 - p])
     return B, A

@@ -217,7 +217,7 @@ def multisine(N, frequencies=None, band=None, Ts=1.0, amplitude=1.0, phases="sch
             raise DataError(f"no DFT grid line (spacing {dw:g} rad/s, up to {kmax * dw:g}) lies in the band "
                             f"[{b[0]:g}, {b[1]:g}] rad/s; widen the band or lengthen the period")
     else:
-        f = as_real_array("frequencies", np.atleast_1d(frequencies), ndim=1, min_len=1)
+        f = as_real_array("frequencies", frequencies, ndim=1, min_len=1, atleast_1d=True)
         k = np.rint(f / dw).astype(int)
         if np.any(k < 1) or np.any(k > kmax):
             raise DataError(f"frequencies must lie between the grid spacing {dw:g} and {kmax * dw:g} rad/s "
@@ -227,8 +227,9 @@ def multisine(N, frequencies=None, band=None, Ts=1.0, amplitude=1.0, phases="sch
                             "use distinct lines or a longer period")
         k = np.sort(k)
     K = k.size
-    a = as_real_array("amplitude", np.broadcast_to(np.asarray(amplitude, float), (K,)) if np.ndim(amplitude) == 0
-                      else amplitude, ndim=1)
+    a = as_real_array("amplitude", amplitude, ndim=(0, 1))
+    if a.ndim == 0:
+        a = np.full(K, float(a))
     if a.size != K:
         raise DataError(f"amplitude must be a scalar or have one value per line ({K}), got {a.size}")
     if isinstance(phases, str):
@@ -363,7 +364,11 @@ def _noise_signal(noise, noise_model, seed, N, p, Ts):
         if noise_model is not None:
             raise DataError("noise_model is given but noise is None; give noise (std or samples of e)")
         return np.zeros((N, p))
-    if np.ndim(noise) == 0:
+    try:
+        scalar = np.ndim(noise) == 0
+    except ValueError:  # ragged sequences
+        raise DataError("noise must be a standard deviation or an array of samples of e") from None
+    if scalar:
         std = as_float("noise", noise, 0.0)
         e = as_rng(seed).standard_normal((N, p)) * std
     else:

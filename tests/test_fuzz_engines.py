@@ -1,0 +1,864 @@
+"""Fuzzing of every public engine entry point (issue 9, reliability).
+
+Each entry point is called with a valid base call in which hypothesis replaces some arguments by
+hostile values: wrong types, random shapes and dtypes, NaN/inf, empty and huge arrays, absurd
+orders, non-monotone frequencies, wrong sampling times, singular / unstable / MIMO /
+continuous-time models. The only allowed failure is ``DataError`` with a message; any other
+exception, or a call that takes longer than ``CALL_LIMIT_S``, fails the test and prints the
+inputs. Hypothesis runs derandomized (fixed seed) with a bounded number of examples.
+
+"Huge" arrays are zero-stride views (``np.broadcast_to``) whose *declared* size exceeds the
+limits of ``engines.checks``; they are refused before any copy is made (checked with a time
+bound and an address-space cap, so that a copy would fail fast instead of filling memory).
+"""
+from __future__ import annotations
+
+import contextlib
+import inspect
+import os
+import resource
+import time
+
+import control
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from engines import closid, evaluate, freqid, freqid_io, freqid_weights, lti, orttool, reduce, robust
+from engines import estimate, scenarios, simulate
+from engines.checks import MAX_SAMPLES
+from engines.data import DataError, FreqData, TimeData
+
+#: no single engine call may take longer than this (seconds); "no hang"
+CALL_LIMIT_S = 20.0
+#: no single engine call may allocate more than this (an absurd size must be refused, not tried)
+CALL_MEMORY_BYTES = 2 << 30
+
+# no shrinking: the guard's message already shows the failing input, and shrinking slow calls
+# could take minutes
+FUZZ = dict(deadline=None, derandomize=True, database=None, print_blob=False,
+            phases=[Phase.explicit, Phase.generate],
+            suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
+                                   HealthCheck.filter_too_much])
+
+
+# ============================================================================================
+# the guard: DataError with a message, or success, within the time limit
+# ============================================================================================
+def _short(v, n=160):
+    if isinstance(v, np.ndarray):
+        s = f"ndarray(shape={v.shape}, dtype={v.dtype}, strides={v.strides})"
+    else:
+        try:
+            s = repr(v)
+        except Exception:  # pragma: no cover - exotic objects
+            s = object.__repr__(v)
+    s = " ".join(s.split())
+    return s if len(s) <= n else s[:n] + "..."
+
+
+def guard(fn, *args, **kwargs):
+    """Call ``fn``; return its result or the DataError. Anything else fails the test."""
+    t0 = time.perf_counter()
+    try:
+        with address_space_cap(CALL_MEMORY_BYTES):
+            out = fn(*args, **kwargs)
+    except DataError as exc:
+        assert str(exc).strip(), f"{_name(fn)} raised DataError without a message"
+        out = exc
+    except Exception as exc:
+        shown = ", ".join([_short(a) for a in args] + [f"{k}={_short(v)}" for k, v in kwargs.items()])
+        raise AssertionError(f"{_name(fn)}({shown}) raised {type(exc).__name__}: {exc}") from exc
+    dt = time.perf_counter() - t0
+    assert dt < CALL_LIMIT_S, f"{_name(fn)} took {dt:.1f} s (limit {CALL_LIMIT_S} s)"
+    return out
+
+
+def _name(fn):
+    return getattr(fn, "__qualname__", None) or getattr(fn, "__name__", None) or repr(fn)
+
+
+@contextlib.contextmanager
+def address_space_cap(extra_bytes=1 << 30):
+    """Cap this process's address space at its current size + ``extra_bytes`` (a copy of a huge
+    array then raises MemoryError at once instead of filling the machine's memory)."""
+    with open("/proc/self/status") as fh:
+        vm = next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmSize"))
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    cap = vm + extra_bytes
+    if hard != resource.RLIM_INFINITY:
+        cap = min(cap, hard)
+    resource.setrlimit(resource.RLIMIT_AS, (cap, hard))
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+
+
+# ============================================================================================
+# fixtures: one small closed-loop experiment and a zoo of models (built once, small N)
+# ============================================================================================
+TS = 1.0
+G = lti.tf_q([0, 0.5, 0.2], [1, -1.2, 0.5], TS)            # stable plant, poles 0.6 +- 0.37j
+C = lti.tf_q([0.4, -0.1], [1, -0.5], TS)                   # stabilising controller (coprime num/den)
+N = 200
+R1 = simulate.prbs(N, nbits=7, seed=1)
+R2 = simulate.square_wave(N, period=40)
+D = simulate.closed_loop(G, C, r1=R1, noise=0.05, seed=2, name="cl")           # r1 only
+D12 = simulate.closed_loop(G, C, r1=R1, r2=R2, noise=0.05, seed=3, name="cl12")  # r1 and r2
+D_OPEN = simulate.open_loop(G, R1, noise=0.05, seed=4, name="ol")
+MAG, MAGINFO = scenarios.maglev_experiment(seed=0, N=300)
+MAG_K = MAGINFO["controller"]
+TH1 = np.array(scenarios.MAGLEV_THETA)
+
+W = np.logspace(-2, np.log10(np.pi), 40)
+FD = FreqData(W, lti.freqresp(G, W)[0, 0], Ts=TS, name="G")
+WC = np.logspace(-1, 2, 40)
+GC = control.tf([1.0], [1.0, 0.4, 1.0])
+FDC = FreqData(WC, lti.freqresp(GC, WC)[0, 0], name="Gc")
+G22 = control.ss(np.diag([0.5, -0.3]), np.eye(2), [[1.0, 0.2], [0.0, 1.0]], np.zeros((2, 2)), TS)
+FD22 = FreqData(W, lti.freqresp(G22, W), Ts=TS, name="G22")
+
+# hostile but well-formed models
+UNSTABLE = lti.tf_q([0, 1.0], [1, -1.5], TS)
+INTEGRATOR = lti.tf_q([0, 1.0], [1, -1.0], TS)
+STATIC = control.tf([2.0], [1.0], TS)
+ZERO = control.tf([0.0], [1.0], TS)
+DELAY = lti.tf_q([0, 0, 0, 0, 0, 1.0], [1.0], TS)
+HIGH = control.ss(np.diag(np.linspace(-0.9, 0.9, 30)), np.ones((30, 1)), np.ones((1, 30)), 0.0, TS)
+WRONG_TS = lti.tf_q([0, 0.5], [1, -0.8], 0.1)
+CONT = control.tf([1.0], [1.0, 1.0])
+CONT_UNSTABLE = control.tf([1.0], [1.0, -1.0])
+IMPROPER = control.tf([1.0, 0.0, 0.0], [1.0, 1.0])
+TRUE_DT = control.tf([0.5], [1.0, -0.5], True)
+NEAR_CANCEL = control.tf(np.poly([0.5, 0.3]), np.poly([0.5 + 1e-12, 0.9]), TS)
+MARGINAL = lti.tf_q([0, 1.0], [1, 0, 1.0], TS)              # poles +-j on the unit circle
+FRD = control.frd(lti.freqresp(G, W)[0, 0], W)
+
+HUGE = np.broadcast_to(np.float64(0.5), (MAX_SAMPLES * 4 + 1,))          # declared 1.6 GB, 8 bytes real
+HUGE2 = np.broadcast_to(np.float64(0.5), (MAX_SAMPLES * 4 + 1, 1))
+
+# generic junk for any argument
+JUNK = [
+    None, True, False, 0, -1, 1, 3, 10**9, -(10**12), 0.5, -2.5, 1e300, np.nan, np.inf, -np.inf, 1j, "x", "",
+    [], [[1.0, 2.0], [3.0]], {"a": 1}, (1, 2), np.array([]), np.zeros((0, 3)), np.full(5, np.nan),
+    np.array([1.0, np.inf, 2.0]), np.zeros((2, 3, 4)), np.array(["a", "b"]), np.array([1 + 2j, 3j]),
+    np.arange(7, dtype=np.int8), np.ones(3, dtype=bool), np.array([object(), 1], dtype=object), object(),
+    np.float32(np.nan), np.int64(2), HUGE,
+]
+FLAG_JUNK = [None, 0, 1, 2, -1, 0.5, np.nan, "x", "", np.bool_(True)]
+NAME_JUNK = [None, 3, "", "x" * 1000, "ü"]
+ORDERS = [-1, 0, 1, 2, 3, 7, 60, 499, 501, 10**7, 2.0, 2.5, np.nan, "2", None, np.int32(2), True]
+MODELS = [G, C, UNSTABLE, INTEGRATOR, STATIC, ZERO, DELAY, HIGH, WRONG_TS, CONT, CONT_UNSTABLE, IMPROPER, TRUE_DT,
+          NEAR_CANCEL, MARGINAL, FRD, G22, "G", None, 1.0]
+SIGNALS = [R1, R1[:2], R1[:3], np.zeros(N), np.ones(N) * 1e300, np.full(N, 1e-300), np.c_[R1, R1], R1[::-1].copy(),
+           np.zeros((N, 0)), R1[:, None], np.arange(N, dtype=np.int64), R1.astype(np.float32), HUGE, HUGE2]
+
+
+def _td(u, y, **kw):
+    return TimeData(u, y, **kw)
+
+
+TIMEDATA = [
+    D, D12, D_OPEN, MAG,
+    _td(D.u[:2], D.y[:2], r1=D.r1[:2], name="2 samples"),
+    _td(D.u[:12], D.y[:12], r1=D.r1[:12], name="12 samples"),
+    _td(np.zeros(N), np.zeros(N), r1=np.zeros(N), name="all zero"),
+    _td(D.u * 1e150, D.y * 1e150, r1=D.r1 * 1e150, name="1e150"),
+    _td(D.u * 1e-300, D.y * 1e-300, r1=D.r1 * 1e-300, name="tiny"),
+    _td(D.u, D.y, r1=D.r1, Ts=0.1, name="wrong Ts"),
+    _td(np.c_[D.u, D.u], np.c_[D.y, D.y[::-1]], r1=np.c_[D.r1, D.r1], name="2x2"),
+    _td(D.u, np.c_[D.y, D.y], name="1x2 no r"),
+    _td(np.ones(N), D.y, r2=np.ones(N), name="constant r2"),
+    FD, None, "data", (D.u, D.y), np.c_[D.u, D.y],
+]
+FREQDATA = [
+    FD, FDC, FD22,
+    FreqData([1.0], [1.0 + 0j], name="K=1"),
+    FreqData(W[:3], np.ones(3), Ts=TS, name="K=3"),
+    FreqData(W, np.zeros(W.size), Ts=TS, name="zero H"),
+    FreqData(W, np.full(W.size, 1e300), Ts=TS, name="1e300"),
+    FreqData(W, np.full(W.size, 1e-300), Ts=TS, name="1e-300"),
+    FreqData(W[::-1], FD.H[::-1], Ts=TS, name="reversed"),
+    FreqData(WC, FDC.H, Ts=0.01, name="Ts=0.01"),
+    FreqData(np.array([1e-300, 1e-200, 1.0]), np.ones(3), name="tiny omega"),
+    FreqData(np.array([1.0, 1e300]), np.ones(2), name="huge omega"),
+    D, None, "fd",
+]
+OMEGAS = [W, W[::-1].copy(), np.array([1.0, 1.0, 2.0]), np.array([-1.0, 1.0]), np.array([0.0, 1.0]),
+          np.array([4.0, 100.0]), np.array([]), np.array([np.nan]), np.array([1e-300]), np.array([1e300]), 1.0,
+          np.zeros((2, 2)), HUGE]
+
+
+RANDOM_ARRAYS = hnp.arrays(
+    dtype=st.sampled_from([np.float64, np.float32, np.int64, np.int8, np.uint8, np.bool_, np.complex128]),
+    shape=hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=6),
+    elements=None)
+
+
+# ============================================================================================
+# the table of entry points: name -> (callable, valid base kwargs, per-argument extra pools, examples)
+# ============================================================================================
+def _fit(structure_cls):
+    k = sum(p.default is inspect.Parameter.empty for p in inspect.signature(structure_cls).parameters.values())
+
+    def f(orders, x, z=None, Ts=1.0, **kw):
+        # the right number of orders (a wrong count is a Python TypeError, not a data error),
+        # each of which may be hostile
+        orders = tuple(orders) if isinstance(orders, tuple) else (orders,) * k
+        orders = (orders + (1,) * k)[:max(k, min(len(orders), k + 1))]
+        return structure_cls(*orders, **kw).fit(x, z, Ts=Ts)
+    f.__qualname__ = f"{structure_cls.__name__}(...).fit"
+    return f
+
+
+def _method(obj_pool_name, meth):
+    def f(obj, *args, **kwargs):
+        return getattr(obj, meth)(*args, **kwargs)
+    f.__qualname__ = f"{obj_pool_name}.{meth}"
+    return f
+
+
+ORDER_TUPLES = [(2, 2, 1), (0, 0, 0), (-1, 2, 1), (1, 1, 0), (500, 500, 1), (2, 2, 10**6), (1,), (), (2.5, 2, 1),
+                (np.nan, 1, 1), (60, 60, 60), (2, [1, 2], [1, 1]), ("a", "b", "c"), None]
+RST_PID = robust.RST([1.0, -1.0], [0.5, -0.3], [0.2])
+P2 = np.array([[1e-4, 3e-4], [3e-4, 4e-3]])
+REGION = robust.DRegion(0.05, 0.7)
+RST_POOL = [MAG_K, RST_PID, robust.RST([1.0], [0.0]), robust.RST([1.0, -2.0], [10.0]), C, UNSTABLE, CONT, G22,
+            "K", None]
+THETAS = [TH1, TH1[:1], np.r_[TH1, 1.0], np.array([np.nan, 1.0]), np.array([1e300, 1e300]), np.zeros(2),
+          np.array([-2.0, 0.9]), np.array([[2.0, 0.9]])]
+PMATS = [P2, np.zeros((2, 2)), -np.eye(2), np.array([[1.0, 2.0], [0.0, 1.0]]), np.eye(3), np.full((2, 2), np.nan),
+         np.eye(2) * 1e300, np.eye(2) * 1e-300, np.array([[1.0, 1.0], [1.0, 1.0]])]
+REGIONS = [REGION, robust.DRegion(0.9, 0.1), robust.DRegion(1e-9, 1e-9), robust.DRegion(3.0, 0.99), (0.05, 0.7)]
+POLES = [[0.5], [0.5, 0.5], [0.6 + 0.3j, 0.6 - 0.3j], [0.0], [0.99999], [1.0], [1.5], [-0.999], [0.6 + 0.3j],
+         [0.5] * 60, np.array([]), [np.nan], G, CONT, UNSTABLE, FRD]
+
+
+def _ls():
+    F = robust.data_filter(MAG, MAG_K, "armax", 2)
+    return robust.filtered_ls(MAG, MAG_K, F, "maglev"), F
+
+
+LS, MAGF = _ls()
+ELL = robust.ellipsoid(LS, 0.99)
+FF = freqid_io.to_freqfunc(FD)
+EST_ARX = estimate.ARX(2, 2, 1).fit(D_OPEN)
+EST_ORT = orttool.fit(D_OPEN, [0.6, 0.6], 2)
+
+ENTRIES = {
+    # ---- engines.data --------------------------------------------------------------------
+    "TimeData": (TimeData, dict(u=D.u, y=D.y, r1=D.r1, r2=None, Ts=1.0, name="x"),
+                 dict(u=SIGNALS, y=SIGNALS, r1=SIGNALS, r2=SIGNALS, Ts=[0.0, -1.0, 1e-300, 1e300]), 60),
+    "FreqData": (FreqData, dict(omega=W, H=FD.H, Ts=1.0, name="x"),
+                 dict(omega=OMEGAS, H=[FD22.H, FD.H[:3], np.zeros((2, 2, 3)), np.full(W.size, np.nan), FD.H.real]),
+                 60),
+    "TimeData.select": (_method("TimeData", "select"), dict(obj=D, start=0, stop=None),
+                        dict(obj=TIMEDATA[:13], start=[-N, N, N + 1, -N - 1, 199, 10**30],
+                             stop=[-N, N, N + 1, 1, 0, 10**30]), 30),
+    "TimeData.replace": (_method("TimeData", "replace"), dict(obj=D, Ts=2.0),
+                         dict(Ts=[0.0, -1.0, 1e-300, 1e300]), 20),
+    "TimeData.remove_means": (_method("TimeData", "remove_means"), dict(obj=D), dict(obj=TIMEDATA[:13]), 15),
+    "TimeData.detrend": (_method("TimeData", "detrend"), dict(obj=D), dict(obj=TIMEDATA[:13]), 15),
+    "FreqData.select": (_method("FreqData", "select"), dict(obj=FD, w_min=None, w_max=None),
+                        dict(obj=FREQDATA[:12], w_min=[0.1, 10.0, np.nan, -1.0, 1e300],
+                             w_max=[0.1, 1e-9, np.nan, -1.0, 1e300]), 30),
+    # ---- engines.estimate ----------------------------------------------------------------
+    "ARX.fit": (_fit(estimate.ARX), dict(orders=(2, 2, 1), x=D_OPEN, z=None, Ts=1.0),
+                dict(orders=ORDER_TUPLES, x=TIMEDATA + SIGNALS, z=SIGNALS, Ts=[0.0, -1.0, 0.1]), 40),
+    "FIR.fit": (_fit(estimate.FIR), dict(orders=(5, 0), x=D_OPEN, z=None, Ts=1.0),
+                dict(orders=ORDER_TUPLES, x=TIMEDATA + SIGNALS, z=SIGNALS, Ts=[0.0, -1.0, 0.1]), 40),
+    "ARMAX.fit": (_fit(estimate.ARMAX), dict(orders=(2, 2, 1, 1), x=D_OPEN, z=None, Ts=1.0),
+                  dict(orders=ORDER_TUPLES + [(2, 2, 2, 1), (1, 1, 5, 1), (3, 3, 3, 0)],
+                       x=TIMEDATA + SIGNALS, z=SIGNALS, Ts=[0.0, 0.1]), 25),
+    "OE.fit": (_fit(estimate.OE), dict(orders=(2, 2, 1), x=D_OPEN, z=None, Ts=1.0),
+               dict(orders=ORDER_TUPLES + [(5, 5, 1), (1, 8, 0)], x=TIMEDATA + SIGNALS, z=SIGNALS, Ts=[0.0, 0.1]), 25),
+    "BJ.fit": (_fit(estimate.BJ), dict(orders=(2, 1, 1, 2, 1), x=D_OPEN, z=None, Ts=1.0),
+               dict(orders=ORDER_TUPLES + [(2, 2, 2, 2, 1), (1, 0, 0, 1, 0), (4, 4, 4, 4, 1)],
+                    x=TIMEDATA + SIGNALS, z=SIGNALS, Ts=[0.0, 0.1]), 25),
+    "estimate.spectral": (estimate.spectral, dict(x=D_OPEN, z=None, Ts=1.0, method="blackman-tukey", lag=None,
+                                                  omega=None, n_freq=128, nperseg=None),
+                          dict(x=TIMEDATA + SIGNALS, z=SIGNALS, method=["welch", "etfe", "nope", 3],
+                               lag=ORDERS, omega=OMEGAS, n_freq=ORDERS, nperseg=ORDERS), 40),
+    # ---- engines.simulate ----------------------------------------------------------------
+    "prbs": (simulate.prbs, dict(N=100, nbits=7, clock=1, amplitude=1.0, offset=0.0, seed=0, period=None),
+             dict(N=ORDERS + [MAX_SAMPLES + 1, 10**12], nbits=ORDERS, clock=ORDERS, period=ORDERS,
+                  seed=[-1, 2**70, "s", np.random.default_rng(0)]), 40),
+    "random_binary": (simulate.random_binary, dict(N=100, amplitude=1.0, clock=1, offset=0.0, seed=0),
+                      dict(N=ORDERS + [10**12], clock=ORDERS + [10**9]), 30),
+    "multisine": (simulate.multisine, dict(N=128, frequencies=None, band=(0.1, 1.0), Ts=1.0, amplitude=1.0,
+                                           phases="schroeder", seed=0, period=None, rms=None),
+                  dict(N=ORDERS + [10**12], frequencies=OMEGAS + [[1, 2, 3], [0.1, 0.1]],
+                       band=[(0.0, 1.0), (1.0, 0.1), (0.1, 100.0), (np.nan, 1), (0.1,), 3.0],
+                       Ts=[0.0, -1.0, 1e-300], phases=["random", "zero", "nope", np.zeros(3)],
+                       period=ORDERS, rms=[0.0, -1.0, np.inf]), 40),
+    "square_wave": (simulate.square_wave, dict(N=100, period=10, amplitude=1.0, Ts=1.0, period_s=None, offset=0.0,
+                                               duty=0.5),
+                    dict(N=ORDERS + [10**12], period=ORDERS, period_s=[0.0, -1.0, 1e-9, 1e300],
+                         duty=[0.0, 1.0, -0.5, 2.0, np.nan], Ts=[0.0, 1e-300]), 40),
+    "white_noise": (simulate.white_noise, dict(N=100, std=1.0, channels=1, seed=0),
+                    dict(N=ORDERS + [10**12], std=[-1.0, 0.0, np.inf], channels=ORDERS + [10**6]), 30),
+    "coloured_noise": (simulate.coloured_noise, dict(N=100, filter=lti.tf_q([1.0], [1, -0.5]), std=1.0, channels=1,
+                                                     seed=0),
+                       dict(N=ORDERS + [10**12], filter=MODELS, std=[-1.0, 0.0, np.inf], channels=ORDERS), 40),
+    "closed_loop": (simulate.closed_loop, dict(plant=G, controller=C, r1=R1, r2=None, noise=0.1, noise_model=None,
+                                               seed=0, N=None, Ts=None, allow_unstable=False),
+                    dict(plant=MODELS, controller=MODELS, r1=SIGNALS, r2=SIGNALS,
+                         noise=[-1.0, np.inf, np.zeros(N), np.zeros(3), np.zeros((N, 2))],
+                         noise_model=MODELS, N=ORDERS + [10**12], Ts=[0.1, 0.0, -1.0], allow_unstable=[True]), 60),
+    "open_loop": (simulate.open_loop, dict(plant=G, u=R1, noise=0.1, noise_model=None, seed=0, Ts=None,
+                                           allow_unstable=False),
+                  dict(plant=MODELS, u=SIGNALS, noise=[-1.0, np.inf, np.zeros(3)], noise_model=MODELS,
+                       Ts=[0.1, 0.0], allow_unstable=[True]), 50),
+    "as_rng": (simulate.as_rng, dict(seed=0), dict(seed=[-1, 2**200, 1.5, np.random.default_rng(1)]), 20),
+    "maglev_experiment": (scenarios.maglev_experiment, dict(seed=0, controller=None, N=200, Ts=0.005, noise_std=0.15,
+                                                           theta=scenarios.MAGLEV_THETA, unmodelled_pole=0.1,
+                                                           noise_pole=0.5, amplitude=1.5, period=1.0),
+                          dict(controller=RST_POOL, N=ORDERS + [10**12], Ts=[0.0, 1.0, 1e-300], noise_std=[-1.0],
+                               theta=THETAS, unmodelled_pole=[1.0, -1.0, 2.0], noise_pole=[1.0, -1.0, 5.0],
+                               amplitude=[1e300], period=[0.0, 1e-9, 1e300]), 40),
+    "maglev_plant": (scenarios.maglev_plant, dict(theta=scenarios.MAGLEV_THETA, unmodelled_pole=0.1, Ts=0.005),
+                     dict(theta=THETAS, unmodelled_pole=[1.0, -1.0], Ts=[0.0, 1e300]), 20),
+    # ---- engines.lti ---------------------------------------------------------------------
+    "tf_q": (lti.tf_q, dict(b=[0, 0.5], a=[1, -0.8], Ts=1.0),
+             dict(b=SIGNALS + [[], [1e300]], a=[[0.0, 1.0], [], [1.0, np.nan], [1e-300]] + SIGNALS, Ts=[0.0, -1.0]), 30),
+    "q_coeffs": (lti.q_coeffs, dict(sys=G), dict(sys=MODELS), 25),
+    "check_lti": (lti.check_lti, dict(name="G", sys=G, Ts=1.0, discrete=True, siso=True),
+                  dict(sys=MODELS, Ts=[0.1, 0.0, -1.0, np.nan]), 25),
+    "as_ss": (lti.as_ss, dict(sys=G), dict(sys=MODELS), 25),
+    "poles": (lti.poles, dict(sys=G), dict(sys=MODELS), 25),
+    "is_stable": (lti.is_stable, dict(sys=G, margin=0.0), dict(sys=MODELS, margin=[-1.0, 2.0, np.nan]), 25),
+    "loop_ss": (lti.loop_ss, dict(plant=G, controller=C, with_noise=False), dict(plant=MODELS, controller=MODELS), 40),
+    "lti.lsim": (lti.lsim, dict(sys=G, U=R1, x0=None),
+                 dict(sys=MODELS, U=SIGNALS, x0=[np.zeros(2), np.zeros(7), np.full(2, np.nan)]), 40),
+    "lti.minreal": (lti.minreal, dict(sys=G, tol=1e-6), dict(sys=MODELS, tol=[-1.0, 0.0, 1e300, np.nan]), 30),
+    "dt_of": (lti.dt_of, dict(sys=G), dict(sys=MODELS), 15),
+    "is_discrete": (lti.is_discrete, dict(sys=G), dict(sys=MODELS), 15),
+    "lti.freqresp": (lti.freqresp, dict(sys=G, omega=W), dict(sys=MODELS, omega=OMEGAS), 30),
+    # ---- engines.evaluate ----------------------------------------------------------------
+    "four_transfers": (evaluate.four_transfers, dict(plant=G, controller=C, minimal=False, tol=None),
+                       dict(plant=MODELS, controller=MODELS, minimal=[True], tol=[-1.0, 1e300]), 40),
+    "closed_loop_poles": (evaluate.closed_loop_poles, dict(plant=G, controller=C),
+                          dict(plant=MODELS, controller=MODELS), 40),
+    "simulate_loop": (evaluate.simulate_loop, dict(plant=G, controller=C, data=D, allow_unstable=False),
+                      dict(plant=MODELS, controller=MODELS, data=TIMEDATA, allow_unstable=[True]), 40),
+    "correlation_test": (evaluate.correlation_test, dict(plant=G, controller=C, data=D, maxlag=25, confidence=0.99,
+                                                         reference="auto"),
+                         dict(plant=MODELS, controller=MODELS, data=TIMEDATA, maxlag=ORDERS + [N, 10**9],
+                              confidence=[0.0, 1.0, -1.0, 0.5, np.nan], reference=["r1", "r2", "r", "bad"]), 50),
+    "step_responses": (evaluate.step_responses, dict(plant=G, controller=C, n=50, allow_unstable=False),
+                       dict(plant=MODELS, controller=MODELS, n=ORDERS + [10**9], allow_unstable=[True]), 40),
+    "bode": (evaluate.bode, dict(models=[G, C], omega=None),
+             dict(models=[[G, CONT], [FRD], [], G, [ZERO], [HIGH, G22], ["x"], {"a": G}, [IMPROPER], [DELAY]] + MODELS,
+                  omega=OMEGAS), 40),
+    "frequency_response": (evaluate.frequency_response, dict(models=[G], omega=None),
+                           dict(models=[[G, CONT], [FRD], [], G, [ZERO], [G22]] + MODELS, omega=OMEGAS), 30),
+    "default_omega": (evaluate.default_omega, dict(models=[G], n=200),
+                      dict(models=[[G, CONT], [FRD], [], [ZERO], [MARGINAL], [INTEGRATOR]] + MODELS,
+                           n=ORDERS + [10**9]), 30),
+    "poles_zeros": (evaluate.poles_zeros, dict(model=G), dict(model=MODELS + [EST_ARX]), 25),
+    "impulse_response": (evaluate.impulse_response, dict(model=G, n=50, Ts=None),
+                         dict(model=MODELS, n=ORDERS + [10**9], Ts=[0.0, -1.0, 0.1, 1e-300]), 40),
+    "prediction_error": (evaluate.prediction_error, dict(model=G, data=D_OPEN, noise_model=None),
+                         dict(model=MODELS + [EST_ARX], data=TIMEDATA, noise_model=MODELS), 40),
+    # ---- engines.closid ------------------------------------------------------------------
+    "two_stage": (closid.two_stage, dict(data=D, structure=estimate.ARX(2, 2, 1), sensitivity=estimate.FIR(20, 0),
+                                         controller=None),
+                  dict(data=TIMEDATA, structure=[estimate.OE(2, 2, 1), estimate.FIR(5), estimate.ARX(60, 60, 1),
+                                                 "ARX", None, {"kind": "ARX"}],
+                       sensitivity=[estimate.ARX(2, 2, 0), estimate.FIR(150, 0), None, "FIR"],
+                       controller=MODELS), 30),
+    "indirect": (closid.indirect, dict(data=D, controller=C, structure=estimate.ARX(3, 3, 1), tol=1e-6),
+                 dict(data=TIMEDATA, controller=MODELS,
+                      structure=[estimate.OE(3, 3, 1), estimate.FIR(5), estimate.ARX(40, 40, 1), "ARX", None],
+                      tol=[-1.0, 0.0, 1e300, np.nan]), 30),
+    "tailor_made": (closid.tailor_made, dict(data=D, controller=C, nb=2, nf=2, nk=1, init=None, max_iter=20),
+                    dict(data=TIMEDATA, controller=MODELS, nb=ORDERS, nf=ORDERS, nk=ORDERS,
+                         init=[np.zeros(4), np.ones(3), np.full(4, np.nan), [0, 0, 5, 5], "arx"],
+                         max_iter=ORDERS + [10**9]), 30),
+    "coprime": (closid.coprime, dict(data=D, controller=C, structure=estimate.ARX(2, 2, 1), auxiliary=None,
+                                     factors="normalized", tol=1e-6),
+                dict(data=TIMEDATA, controller=MODELS, structure=[estimate.OE(2, 2, 1), estimate.FIR(5), "ARX"],
+                     auxiliary=MODELS, factors=["polynomial", "nope", None], tol=[-1.0, np.nan]), 30),
+    "dual_youla": (closid.dual_youla, dict(data=D, controller=C, structure=estimate.ARX(2, 2, 1), auxiliary=None,
+                                           factors="normalized", tol=1e-6),
+                   dict(data=TIMEDATA, controller=MODELS, structure=[estimate.OE(2, 2, 1), estimate.FIR(5), "ARX"],
+                        auxiliary=MODELS, factors=["polynomial", "nope", None], tol=[-1.0, np.nan]), 30),
+    "closid.spectral": (closid.spectral, dict(data=D, controller=None, lag=None, n_freq=64, period=None),
+                        dict(data=TIMEDATA, controller=MODELS, lag=ORDERS + [10**9], n_freq=ORDERS + [10**9],
+                             period=ORDERS + [N, N // 2]), 30),
+    "normalized_coprime": (closid.normalized_coprime, dict(sys=G), dict(sys=MODELS), 30),
+    "polynomial_coprime": (closid.polynomial_coprime, dict(sys=G), dict(sys=MODELS), 30),
+    "deadbeat_auxiliary": (closid.deadbeat_auxiliary, dict(controller=C), dict(controller=MODELS), 25),
+    "combined_excitation": (closid.combined_excitation, dict(data=D12, controller=C),
+                            dict(data=TIMEDATA, controller=MODELS), 25),
+    "stabilizes": (closid.stabilizes, dict(controller=C, plant=G), dict(controller=MODELS, plant=MODELS), 30),
+    "cancel_common_factors": (closid.cancel_common_factors, dict(num=[1.0, -0.5], den=[1.0, -0.5, 0.06], tol=1e-6),
+                              dict(num=SIGNALS + [[], [0.0]], den=SIGNALS + [[0.0, 1.0], [], [0.0]],
+                                   tol=[-1.0, np.nan, 1e300]), 30),
+    "theta_set_matrix": (closid.theta_set_matrix, dict(controller=C, nb=2, nf=2, nk=1),
+                         dict(controller=MODELS, nb=ORDERS, nf=ORDERS, nk=ORDERS), 30),
+    "indirect_plant": (closid.indirect_plant, dict(R=lti.tf_q([0, 0.5, 0.2], [1, -0.8, 0.3]), controller=C, tol=1e-6),
+                       dict(R=MODELS, controller=MODELS, tol=[-1.0, np.nan]), 30),
+    "dual_youla_plant": (closid.dual_youla_plant, dict(R=lti.tf_q([0, 0.1], [1, -0.3]), controller=C, auxiliary=None,
+                                                       factors="normalized", tol=1e-6),
+                         dict(R=MODELS, controller=MODELS, auxiliary=MODELS, factors=["polynomial", "x"]), 30),
+    # ---- engines.freqid ------------------------------------------------------------------
+    "fit_ls": (freqid.fit_ls, dict(data=FD, na=2, nb=2, weight="inverse", mfd="left", domain=None, d=0,
+                                   iterations=5, tol=1e-10, refine=3, stable=None),
+               dict(data=FREQDATA, na=ORDERS, nb=ORDERS, weight=["none", None, np.ones(40), np.ones(3), FD, "x",
+                                                                np.full(40, np.nan), -np.ones(40), np.zeros(40)],
+                    mfd=["right", "x"], domain=["discrete", "continuous", "x"], d=ORDERS, iterations=ORDERS + [10**9],
+                    tol=[-1.0, np.nan], refine=ORDERS + [10**9], stable=[True, False, "x"]), 40),
+    "fit_max": (freqid.fit_max, dict(data=FD, na=2, nb=2, weight="inverse", domain=None, d=0, iterations=5,
+                                     refine=3, tol=1e-6, stable=False, n_sides=16, margin=1e-3),
+                dict(data=FREQDATA, na=ORDERS, nb=ORDERS, weight=["none", np.ones(3), np.zeros(40)],
+                     domain=["continuous", "x"], iterations=ORDERS + [10**9], refine=ORDERS + [10**9],
+                     stable=[True], n_sides=ORDERS + [10**9], margin=[-1.0, np.nan, 10.0]), 30),
+    "criterion": (freqid.criterion, dict(data=FD, model=G, weight="inverse", kind="ls"),
+                  dict(data=FREQDATA, model=MODELS, weight=["none", np.ones(3)], kind=["max", "x"]), 30),
+    "inverse_weight": (freqid_weights.inverse_weight, dict(data=FD, clip=1e-6),
+                       dict(data=FREQDATA, clip=[0.0, -1.0, np.nan, 1e300]), 25),
+    "weight_array": (freqid_weights.weight_array, dict(data=FD, weight="inverse", clip=1e-6),
+                     dict(data=FREQDATA, weight=JUNK + [FD, FD22, np.ones(40), np.ones((1, 1, 40))]), 40),
+    "smooth": (freqid_weights.smooth, dict(weight=FD, w_a=0.1, w_b=1.0, omega=None, k=3, element=None),
+               dict(weight=FREQDATA + [np.ones(40)], w_a=[1.0, -1.0, np.nan, 1e300], w_b=[0.1, 1e-300, np.nan],
+                    omega=OMEGAS, k=ORDERS, element=[(0, 0), (5, 5), 0, "x", (0, 0, 0)]), 40),
+    "integrate": (freqid_weights.integrate, dict(weight=FD, w_a=0.1, w_b=1.0, omega=None, element=None),
+                  dict(weight=FREQDATA + [np.ones(40)], w_a=[1.0, -1.0, np.nan], w_b=[0.1, np.nan], omega=OMEGAS,
+                       element=[(0, 0), (5, 5), "x"]), 30),
+    "differentiate": (freqid_weights.differentiate, dict(weight=FD, w_a=0.1, w_b=1.0, omega=None, element=None),
+                      dict(weight=FREQDATA + [np.ones(40)], w_a=[1.0, -1.0, np.nan], w_b=[0.1, np.nan],
+                           omega=OMEGAS, element=[(0, 0), (5, 5), "x"]), 30),
+    "shape": (freqid_weights.shape, dict(weight=FD, w_a=0.1, w_b=1.0, w_drag=0.5, level_db=10.0, omega=None,
+                                         profile="linear", element=None),
+              dict(weight=FREQDATA + [np.ones(40)], w_a=[1.0, np.nan], w_b=[0.1, np.nan],
+                   w_drag=[-1.0, 5.0, np.nan], level_db=[1e300, -1e300, np.nan, 1e4], omega=OMEGAS,
+                   profile=["cubic", "x", None], element=[(0, 0), (5, 5)]), 30),
+    "from_mvfr": (freqid_io.from_mvfr, dict(matrix=np.vstack([FD.H]), omega=W, Ts=1.0, name="x", layout="auto"),
+                  dict(matrix=[FD22.H.reshape(2, -1), np.zeros((0, 0)), np.zeros((3, 40)), np.zeros((40, 7)), HUGE2]
+                       + SIGNALS, omega=OMEGAS, Ts=[0.0, 1e-3, -1.0], layout=["vertical", "horizontal", "x"]), 40),
+    "from_freqfunc": (freqid_io.from_freqfunc, dict(matrix=FF, Ts=1.0, name="x"),
+                      dict(matrix=[FF[::-1], FF[:, [0, 0, 1]], np.c_[FF[:, 0], -FF[:, 1:]], np.zeros((0, 2)),
+                                   np.zeros((5, 1)), np.r_[FF[:1] + 0.5, FF[1:]], np.r_[[[7, 3, 9999, 1, 1]], FF[1:]],
+                                   np.r_[[[101, 1, 21]], [[np.nan, 1, 1]]], np.c_[W, FD.H], HUGE2] + SIGNALS, Ts=[0.0, 1e-3]), 40),
+    "from_varying": (freqid_io.from_varying, dict(matrix=freqid_io.to_varying(FD), Ts=1.0, name="x"),
+                     dict(matrix=[freqid_io.to_varying(FD22), np.zeros((0, 0)), np.zeros((5, 5)), np.ones((41, 2)),
+                                  HUGE2] + SIGNALS, Ts=[0.0, 1e-3]), 40),
+    "to_mvfr": (freqid_io.to_mvfr, dict(data=FD, layout="vertical"), dict(data=FREQDATA, layout=["horizontal", "x"]),
+                20),
+    "to_freqfunc": (freqid_io.to_freqfunc, dict(data=FD), dict(data=FREQDATA), 15),
+    "to_varying": (freqid_io.to_varying, dict(data=FD), dict(data=FREQDATA), 15),
+    # ---- engines.orttool -----------------------------------------------------------------
+    "basis": (orttool.basis, dict(poles=[0.6, 0.6 + 0.2j, 0.6 - 0.2j], n=1, Ts=1.0),
+              dict(poles=POLES, n=ORDERS + [10**9], Ts=[0.0, -1.0, np.nan]), 40),
+    "inner": (orttool.inner, dict(poles=[0.5, 0.3], Ts=1.0), dict(poles=POLES, Ts=[0.0, -1.0]), 30),
+    "laguerre": (orttool.laguerre, dict(a=0.5, n=4, Ts=1.0),
+                 dict(a=[1.0, -1.0, 1.5, np.nan, 0.5j, [0.5, 0.2], 0.0], n=ORDERS + [10**9], Ts=[0.0]), 30),
+    "kautz": (orttool.kautz, dict(pole_pair=(0.5 + 0.3j, 0.5 - 0.3j), n=2, Ts=1.0),
+              dict(pole_pair=[(0.5 + 0.3j,), (1.0 + 1j, 1.0 - 1j), (0.5, 0.3), 0.5 + 0.3j, (np.nan, 0), (0.5 + 0.3j,
+                                                                                                         0.5 + 0.3j)],
+                   n=ORDERS + [10**9], Ts=[0.0]), 30),
+    "basis_poles": (orttool.basis_poles, dict(source=[0.5, 0.3], Ts=None, name="poles"),
+                    dict(source=POLES + [EST_ARX, EST_ORT], Ts=[0.0, 0.1, -1.0, 1e-300]), 30),
+    "arx_poles": (orttool.arx_poles, dict(data=D_OPEN, order=2, max_radius=0.995),
+                  dict(data=TIMEDATA, order=ORDERS, max_radius=[0.0, 1.0, 2.0, -1.0, np.nan]), 30),
+    "stabilize_poles": (orttool.stabilize_poles, dict(poles=[0.5, 1.5], max_radius=0.995),
+                        dict(poles=POLES, max_radius=[0.0, 1.0, 2.0, -1.0, np.nan]), 30),
+    "basis_impulse_responses": (orttool.basis_impulse_responses, dict(poles=[0.5, 0.3], n=2, length=50),
+                                dict(poles=POLES, n=ORDERS + [10**9], length=ORDERS + [10**9, MAX_SAMPLES + 1]), 30),
+    "orttool.fit": (orttool.fit, dict(data=D_OPEN, poles=[0.6, 0.6], n=2, initial_conditions="auto", alpha0=True,
+                                      covariance="sandwich", ic_range=(0.05, 0.95), sv_tol=1e-3),
+                    dict(data=TIMEDATA, poles=POLES, n=ORDERS + [10**9],
+                         initial_conditions=["none", [0, 1], [99], "x", [], np.array([True, False])],
+                         alpha0=[False, "x"], covariance=["white", "none", "x"],
+                         ic_range=[(0.9, 0.1), (0.0, 1.0), (-1, 2), 0.5, (np.nan, 1)], sv_tol=[-1.0, 0.0, 1e300]), 40),
+    "initial_condition_test": (orttool.initial_condition_test, dict(data=D_OPEN, poles=[0.6, 0.6], n=2),
+                               dict(data=TIMEDATA, poles=POLES, n=ORDERS), 25),
+    "max_functions": (orttool.max_functions, dict(data=D_OPEN, poles=[0.6, 0.6], eps=0.01, initial_conditions=False),
+                      dict(data=TIMEDATA, poles=POLES, eps=[0.0, -1.0, 1.0, 2.0, np.nan],
+                           initial_conditions=[True, "x"]), 30),
+    "iterate": (orttool.iterate, dict(data=D_OPEN, poles=[0.6, 0.6], n=2, iterations=2, reduce_to=2),
+                dict(data=TIMEDATA, poles=POLES, n=ORDERS, iterations=ORDERS + [10**9], reduce_to=ORDERS,
+                     method=["singular_perturbation", "x"], initial_conditions=["auto", "x"],
+                     max_radius=[0.0, 2.0, np.nan]), 30),
+    "frequency_uncertainty": (orttool.frequency_uncertainty, dict(estimate=EST_ORT, omega=W, level=1.0),
+                              dict(estimate=[EST_ARX, None, G], omega=OMEGAS, level=[-1.0, 0.0, np.nan, 1e300]), 25),
+    # ---- engines.reduce ------------------------------------------------------------------
+    "hankel_singular_values": (reduce.hankel_singular_values, dict(sys=G), dict(sys=MODELS), 30),
+    "balanced_truncation": (reduce.balanced_truncation, dict(sys=HIGH, order=3),
+                            dict(sys=MODELS, order=ORDERS), 40),
+    "singular_perturbation": (reduce.singular_perturbation, dict(sys=HIGH, order=3),
+                              dict(sys=MODELS, order=ORDERS), 40),
+    "frequency_weighted": (reduce.frequency_weighted, dict(sys=HIGH, order=3, input_weight=None, output_weight=None),
+                           dict(sys=MODELS, order=ORDERS, input_weight=MODELS, output_weight=MODELS), 40),
+    "approximate_realization": (reduce.approximate_realization, dict(sys=HIGH, order=3, n_markov=None, Ts=1.0),
+                                dict(sys=MODELS + [np.ones(20), np.zeros(20), R1, np.ones((20, 2, 2)), HUGE],
+                                     order=ORDERS, n_markov=ORDERS + [10**9], Ts=[0.0, -1.0, 0.1]), 40),
+    "reduce": (reduce.reduce, dict(sys=HIGH, order=3, method="balanced_truncation"),
+               dict(sys=MODELS, order=ORDERS, method=["singular_perturbation", "frequency_weighted",
+                                                      "approximate_realization", "x", None]), 40),
+    "stable_unstable_split": (reduce.stable_unstable_split, dict(sys=G), dict(sys=MODELS), 30),
+    "bilinear": (reduce.bilinear, dict(sys=CONT, alpha=1.0, inverse=False),
+                 dict(sys=MODELS, alpha=[0.0, -1.0, np.nan, 1e300], inverse=[True, "x"]), 30),
+    # ---- engines.robust ------------------------------------------------------------------
+    "RST": (robust.RST, dict(R=[1.0, -1.0], S=[0.5, -0.3], T=None),
+            dict(R=SIGNALS + [[0.0, 1.0], [], [1e-300]], S=SIGNALS + [[]], T=SIGNALS + [[], [0.0]]), 40),
+    "RST.from_lti": (robust.RST.from_lti, dict(C=C, T=None), dict(C=MODELS, T=SIGNALS + [[0.0]]), 25),
+    "RST.from_dict": (robust.RST.from_dict, dict(d=RST_PID.to_dict()),
+                      dict(d=[{}, {"R": [1]}, {"R": "x", "S": [1]}, {"R": [1], "S": [1], "T": [np.nan]}, None, []]),
+                      20),
+    "RST.to_lti": (_method("RST", "to_lti"), dict(obj=RST_PID, Ts=1.0),
+                   dict(obj=RST_POOL[:4], Ts=[0.0, -1.0, np.nan]), 20),
+    "PlantStructure.general": (robust.PlantStructure.general, dict(na=2, nb=2, d=1),
+                               dict(na=ORDERS, nb=ORDERS, d=ORDERS), 30),
+    "closed_loop_poly": (robust.closed_loop_poly, dict(theta=TH1, controller=MAG_K, structure="maglev"),
+                         dict(theta=THETAS, controller=RST_POOL, structure=["general", (2, 2, 1), "x", None]), 30),
+    "unmodeled_response": (robust.unmodeled_response, dict(data=MAG, controller=MAG_K, theta=TH1, structure="maglev",
+                                                           reference=None),
+                           dict(data=TIMEDATA, controller=RST_POOL, theta=THETAS, reference=SIGNALS), 30),
+    "data_filter": (robust.data_filter, dict(data=MAG, controller=MAG_K, structure="armax", order=2, reference=None),
+                    dict(data=TIMEDATA, controller=RST_POOL, structure=["arx", "oe", "x", None], order=ORDERS,
+                         reference=SIGNALS), 30),
+    "filtered_ls": (robust.filtered_ls, dict(data=MAG, controller=MAG_K, filter=MAGF, parametrization="maglev",
+                                             skip=10),
+                    dict(data=TIMEDATA, controller=RST_POOL,
+                         filter=[MAGF.Ac, [1.0, -2.5, 1.2], [1.0], [0.0, 1.0], [1.0, np.nan], "x", None, G],
+                         parametrization=[(2, 2, 1), (1, 1, 0), (60, 60, 1), "x", None], skip=ORDERS + [10**9]), 30),
+    "validate": (robust.validate, dict(ls=LS, filt=MAGF, n_dominant=None, tol=0.05),
+                 dict(ls=[None, MAGF], filt=[LS, None, [1.0, -0.5]], n_dominant=ORDERS, tol=[-1.0, np.nan]), 20),
+    "compare_poles": (robust.compare_poles, dict(poles_model=[0.5, 0.3], poles_filter=[0.51, 0.29], n_dominant=None,
+                                                 tol=0.05),
+                      dict(poles_model=POLES, poles_filter=POLES, n_dominant=ORDERS, tol=[-1.0, np.nan, 0.0]), 30),
+    "ellipsoid": (robust.ellipsoid, dict(ls=LS, confidence=0.99),
+                  dict(ls=[None, MAGF, "x"], confidence=[0.0, 1.0, -1.0, np.nan, 1e-300, 1 - 1e-16]), 20),
+    "Ellipsoid": (robust.Ellipsoid, dict(center=TH1, P=P2), dict(center=THETAS, P=PMATS), 30),
+    "DRegion": (robust.DRegion, dict(omega_min=0.05, zeta_min=0.7),
+                dict(omega_min=[0.0, -1.0, np.pi, 4.0, np.nan, 1e300, 1e-300],
+                     zeta_min=[0.0, 1.0, -0.1, np.nan, 1e-300]), 30),
+    "DRegion.contains": (_method("DRegion", "contains"), dict(obj=REGION, z=[0.5, 0.9j]),
+                         dict(z=[np.nan, [], HUGE, "x", np.zeros((2, 2)), 1e300, 0.0]), 20),
+    "diophantine": (robust.diophantine, dict(A=[1.0, -2.02, 1.0], B=[0.0, 0.92, 0.92], Ac=[1.0, -1.5, 0.7, -0.1],
+                                             Rfix=1.0, Sfix=1.0),
+                    dict(A=[[1.0], [0.0, 1.0], [1.0, np.nan], []] + SIGNALS, B=[[0.0], [1.0, -2.02, 1.0], []],
+                         Ac=[[1.0], [0.0], [1.0] + [0.1] * 60], Rfix=[[1, -1], [0.0], [1, -2.02, 1.0]],
+                         Sfix=[[1, 1], [0.0], []]), 40),
+    "place": (robust.place, dict(theta=TH1, poles=[0.9, 0.6, 0.4, 0.2], structure="maglev", Rfix=[1, -1], Sfix=1.0,
+                                 T="unit"),
+              dict(theta=THETAS, poles=POLES, structure=["general", (2, 2, 1), "x"], Rfix=[[0.0], [1, -2.02, 1.0]],
+                   Sfix=[[0.0], [1, 1]], T=["x", None, [1.0], "static"]), 40),
+    "robust_margin": (robust.robust_margin, dict(controller=MAG_K, theta=TH1, P=P2, region=REGION, structure="maglev",
+                                                 n=200, refine=True),
+                      dict(controller=RST_POOL, theta=THETAS, P=PMATS + [ELL], region=REGIONS, n=ORDERS + [10**9],
+                           refine=[False]), 40),
+    "margin_profile": (robust.margin_profile, dict(controller=MAG_K, theta=TH1, P=P2, region=REGION, n=100),
+                       dict(controller=RST_POOL, theta=THETAS, P=PMATS, region=REGIONS, n=ORDERS + [10**9]), 30),
+    "sample_check": (robust.sample_check, dict(controller=MAG_K, ell=ELL, region=REGION, n=100, seed=0,
+                                               surface_fraction=0.5),
+                     dict(controller=RST_POOL, ell=[None, P2, robust.Ellipsoid(TH1, P2 * 1e300)], region=REGIONS,
+                          n=ORDERS + [10**9], surface_fraction=[-1.0, 2.0, np.nan]), 30),
+    "design": (robust.design, dict(theta=TH1, P=ELL, region=REGION, Rfix=[1, -1], Sfix=1.0, structure="maglev",
+                                   target=1.05, n_grid=100, n_check=200, starts=1, maxfev=30, seed=0),
+               dict(theta=THETAS, P=PMATS, region=REGIONS, Rfix=[[0.0], [1, -2.02, 1.0]], target=[-1.0, np.nan, 1e300],
+                    n_grid=ORDERS + [10**9], n_check=ORDERS + [10**9], starts=ORDERS + [10**9],
+                    maxfev=ORDERS + [10**9]), 12),
+    "internal_model": (robust.internal_model, dict(data2=MAG, controller=MAG_K, theta2=TH1, deg_q=0, Rfix=1.0,
+                                                   Sfix=(1.0, 1.0), structure="maglev", skip=20),
+                       dict(data2=TIMEDATA, controller=RST_POOL, theta2=THETAS, deg_q=ORDERS,
+                            Sfix=[(1.0,), (0.0, 0.0), 1.0, "x"], skip=ORDERS + [10**9]), 30),
+}
+
+# every public function of every engine module must be in the table (or be a plain dataclass)
+_COVERED_ELSEWHERE = {"DataError", "Estimate", "nrmse_fit", "structure_from_dict", "CANCEL_TOL", "METHODS",
+                      "CoprimeFactors", "LoopSimulation", "CorrelationTest", "StepResponses", "Bode",
+                      "FrequencyResponse", "PoleZero", "ImpulseResponse", "PredictionError", "PlantStructure",
+                      "DataFilter", "FilteredLS", "Validation", "SampleCheck", "Design", "InternalModel",
+                      "maglev_controller", "MAGLEV_THETA", "MAGLEV_THETA2", "MAGLEV_ETA_I", "MAGLEV_TS",
+                      # array kernels behind lti.minreal / lti.freqresp (fuzzed through those)
+                      "minreal_abcd", "resolvent_response"}
+
+
+def test_every_public_entry_point_is_fuzzed():
+    covered = {fn for fn, *_ in ENTRIES.values()}
+    names = {getattr(fn, "__name__", "") for fn in covered} | set(ENTRIES)
+    missing = []
+    for mod in (closid, evaluate, freqid, freqid_io, freqid_weights, lti, orttool, reduce, robust, simulate,
+                scenarios):
+        for n in mod.__all__:
+            obj = getattr(mod, n)
+            if n in _COVERED_ELSEWHERE or obj in covered or n in names:
+                continue
+            missing.append(f"{mod.__name__}.{n}")
+    assert not missing, f"entry points without a fuzz case: {missing}"
+
+
+# ============================================================================================
+# the fuzz test: each entry point, base call with some arguments replaced by hostile values
+# ============================================================================================
+def _fuzz_kwargs(draw, base, pools):
+    kw = dict(base)
+    names = list(base) + [k for k in pools if k not in base]
+    # replace 1..3 arguments (most bugs are one bad argument; combinations find the rest)
+    k = draw(st.integers(1, min(3, len(names))))
+    for name in draw(st.lists(st.sampled_from(names), min_size=k, max_size=k, unique=True)):
+        # the object of a method call comes from its pool only (None.select is no engine bug)
+        # flags get scalar junk, the argument-name labels of check helpers get strings
+        junk = [] if name == "obj" else FLAG_JUNK if isinstance(base.get(name), bool) else \
+            NAME_JUNK if name == "name" else JUNK
+        choices = list(pools.get(name, [])) + junk
+        if not choices:
+            continue
+        if junk is JUNK and draw(st.integers(0, 4)) == 0:
+            kw[name] = draw(RANDOM_ARRAYS)     # random shape, dtype and values (NaN/inf included)
+        else:
+            kw[name] = draw(st.sampled_from(choices))
+    return kw
+
+
+# entry name -> reason: known bugs in files this fuzzer may not edit (engines/estimate.py and
+# engines/freqid*.py are still being written); strict=False, so a fix shows up as XPASS
+_WEIGHTS = ("engines/freqid_weights.py: omega= / element= are not checked (a dict, an object, a string or "
+            "an integer element give TypeError / ValueError)")
+XFAIL = {
+    "smooth": _WEIGHTS, "integrate": _WEIGHTS, "differentiate": _WEIGHTS,
+    "weight_array": "engines/freqid_weights.weight_array: data is not checked (a scalar or an array gives "
+                    "ValueError / AttributeError)",
+    "from_freqfunc": "engines/freqid_io.from_freqfunc: a matrix with no columns gives ValueError (max() of an "
+                     "empty sequence)",
+    "FIR.fit": "engines/estimate._order_seq: an order given as a 0-d array gives TypeError (iteration over a "
+               "0-d array)",
+}
+HUGE_XFAIL = {
+    "ARX.fit arrays": "engines/estimate.py copies u and y (np.asarray(..., float)) before checking their size",
+    "FIR.fit arrays": "engines/estimate.py copies u and y (np.asarray(..., float)) before checking their size",
+    "spectral arrays": "engines/estimate.spectral copies u and y before checking their size (MemoryError)",
+}
+#: examples per entry point = table value x this (IDENTBOARD_FUZZ_SCALE=10 for a deep run outside CI)
+EXAMPLES_SCALE = float(os.environ.get("IDENTBOARD_FUZZ_SCALE", "1.5"))
+
+
+@pytest.mark.parametrize("entry", [
+    pytest.param(e, marks=pytest.mark.xfail(strict=False, reason=XFAIL[e])) if e in XFAIL else e
+    for e in sorted(ENTRIES)])
+def test_fuzz_entry_point(entry):
+    fn, base, pools, n = ENTRIES[entry]
+    n = int(n * EXAMPLES_SCALE)
+    # the base call itself must succeed: the fuzz cases are then "one step off a valid call"
+    out = guard(fn, **base)
+    assert not isinstance(out, DataError), f"base call of {entry} refused: {out}"
+
+    @settings(max_examples=n, **FUZZ)
+    @given(st.data())
+    def run(data):
+        kw = _fuzz_kwargs(data.draw, base, pools)
+        guard(fn, **kw)
+
+    run()
+
+
+# ============================================================================================
+# huge arrays: refused before any work (declared size over the limit, zero-stride views)
+# ============================================================================================
+HUGE_CASES = [
+    ("TimeData u", lambda: TimeData(HUGE, HUGE)),
+    ("TimeData 2-D", lambda: TimeData(HUGE2, HUGE2)),
+    ("FreqData omega", lambda: FreqData(HUGE, HUGE)),
+    ("FreqData H", lambda: FreqData(W, np.broadcast_to(np.complex128(1), (MAX_SAMPLES + 1,)))),
+    ("ARX.fit arrays", lambda: estimate.ARX(2, 2, 1).fit(HUGE, HUGE)),
+    ("FIR.fit arrays", lambda: estimate.FIR(2).fit(HUGE, HUGE)),
+    ("spectral arrays", lambda: estimate.spectral(HUGE, HUGE)),
+    ("open_loop u", lambda: simulate.open_loop(G, HUGE)),
+    ("closed_loop r1", lambda: simulate.closed_loop(G, C, r1=HUGE)),
+    ("closed_loop N", lambda: simulate.closed_loop(G, C, N=10**12)),
+    ("prbs N", lambda: simulate.prbs(10**12)),
+    ("multisine N", lambda: simulate.multisine(10**12)),
+    ("white_noise N", lambda: simulate.white_noise(10**12)),
+    ("white_noise channels", lambda: simulate.white_noise(10**6, channels=10**6)),
+    ("square_wave N", lambda: simulate.square_wave(10**12, period=10)),
+    ("lsim U", lambda: lti.lsim(G, HUGE)),
+    ("freqresp omega", lambda: lti.freqresp(G, HUGE)),
+    ("bode omega", lambda: evaluate.bode([G], HUGE)),
+    ("step_responses n", lambda: evaluate.step_responses(G, C, n=10**12)),
+    ("impulse_response n", lambda: evaluate.impulse_response(G, n=10**12)),
+    ("default_omega n", lambda: evaluate.default_omega([G], n=10**12)),
+    ("basis_impulse_responses length", lambda: orttool.basis_impulse_responses([0.5], 2, 10**12)),
+    ("tf_q b", lambda: lti.tf_q(HUGE, [1.0])),
+    ("RST R", lambda: robust.RST(HUGE, [1.0])),
+    ("from_freqfunc", lambda: freqid_io.from_freqfunc(np.broadcast_to(0.5, (MAX_SAMPLES * 4 + 1, 2)))),
+    ("from_mvfr", lambda: freqid_io.from_mvfr(HUGE2, HUGE)),
+    ("approximate_realization markov", lambda: reduce.approximate_realization(HUGE, 2)),
+    ("sample_check n", lambda: robust.sample_check(MAG_K, ELL, REGION, n=10**12)),
+    ("DRegion.contains", lambda: REGION.contains(np.broadcast_to(0.5 + 0j, (MAX_SAMPLES * 4 + 1,)))),
+]
+
+
+@pytest.mark.parametrize("case", [
+    pytest.param(c, marks=pytest.mark.xfail(strict=False, reason=HUGE_XFAIL[c[0]])) if c[0] in HUGE_XFAIL else c
+    for c in HUGE_CASES], ids=[c[0] for c in HUGE_CASES])
+def test_huge_input_refused_before_work(case):
+    name, call = case
+    t0 = time.perf_counter()
+    with address_space_cap():
+        try:
+            call()
+        except DataError as exc:
+            assert str(exc).strip()
+        except MemoryError:
+            pytest.fail(f"{name}: the huge input was copied (MemoryError) before it was refused")
+        except Exception as exc:
+            pytest.fail(f"{name}: {type(exc).__name__}: {exc}")
+        else:
+            pytest.fail(f"{name}: a huge input was accepted")
+    assert time.perf_counter() - t0 < 2.0, f"{name}: refusing a huge input took too long (work before the check)"
+
+
+# ============================================================================================
+# random data sets and orders into the identification methods (singular, rank-deficient,
+# badly scaled, very short data; absurd but allowed orders)
+# ============================================================================================
+@st.composite
+def random_timedata(draw, refs=True):
+    n = draw(st.integers(2, 300))
+    kind = draw(st.sampled_from(["noise", "constant", "zero", "step", "scaled", "repeated", "closed", "mimo",
+                                 "wrong Ts"]))
+    rng = np.random.default_rng(draw(st.integers(0, 2**16)))
+    if kind == "closed":
+        return simulate.closed_loop(G, C, r1=rng.standard_normal(n), noise=0.1, seed=1)
+    u = rng.standard_normal(n)
+    y = rng.standard_normal(n)
+    if kind == "constant":
+        u = np.full(n, 3.0)
+    elif kind == "zero":
+        u, y = np.zeros(n), np.zeros(n)
+    elif kind == "step":
+        u = (np.arange(n) >= n // 2).astype(float)
+    elif kind == "scaled":
+        s = 10.0 ** draw(st.integers(-150, 150))
+        u, y = u * s, y / s
+    elif kind == "repeated":
+        y = u.copy()
+    elif kind == "mimo":
+        u, y = np.c_[u, rng.standard_normal(n)], np.c_[y, u]
+    elif kind == "wrong Ts":
+        return TimeData(u, y, r1=u.copy(), Ts=0.1, name=kind)
+    r1 = u.copy() if refs and draw(st.booleans()) else None
+    r2 = y.copy() if refs and r1 is None else None
+    return TimeData(u, y, r1=r1, r2=r2, name=kind)
+
+
+ORDER = st.integers(0, 8)
+IDENT = {
+    "ARX": lambda d, o: estimate.ARX(o[0], o[1], o[2]).fit(d),
+    "FIR": lambda d, o: estimate.FIR(o[0], o[2]).fit(d),
+    "ARMAX": lambda d, o: estimate.ARMAX(o[0], o[1], o[3], o[2], maxiter=10).fit(d),
+    "OE": lambda d, o: estimate.OE(o[1], o[0], o[2], maxiter=10).fit(d),
+    "BJ": lambda d, o: estimate.BJ(o[1], o[3], o[3], o[0], o[2], maxiter=10).fit(d),
+    "spectral": lambda d, o: estimate.spectral(d, lag=o[0] or None),
+    "two_stage": lambda d, o: closid.two_stage(d, estimate.ARX(o[0], o[1], o[2]), sensitivity=estimate.FIR(o[3], 0),
+                                               controller=C),
+    "indirect": lambda d, o: closid.indirect(d, C, estimate.ARX(o[0], o[1], o[2])),
+    "tailor_made": lambda d, o: closid.tailor_made(d, C, o[1], o[0], o[2], max_iter=10),
+    "coprime": lambda d, o: closid.coprime(d, C, estimate.ARX(o[0], o[1], o[2])),
+    "dual_youla": lambda d, o: closid.dual_youla(d, C, estimate.ARX(o[0], o[1], o[2])),
+    "closid.spectral": lambda d, o: closid.spectral(d, C if o[3] % 2 else None, n_freq=16),
+    "orttool.fit": lambda d, o: orttool.fit(d, [0.5] * max(o[0], 1), max(o[1], 1)),
+    "max_functions": lambda d, o: orttool.max_functions(d, [0.5] * max(o[0], 1)),
+    "arx_poles": lambda d, o: orttool.arx_poles(d, o[0]),
+    "data_filter": lambda d, o: robust.data_filter(d.replace(Ts=scenarios.MAGLEV_TS), MAG_K, "armax", o[0]),
+    "filtered_ls": lambda d, o: robust.filtered_ls(d.replace(Ts=scenarios.MAGLEV_TS), MAG_K, MAGF.Ac, (o[0], o[1], 1)),
+    "correlation_test": lambda d, o: evaluate.correlation_test(G, C, d, maxlag=o[0] + 1),
+    "prediction_error": lambda d, o: evaluate.prediction_error(G, d),
+}
+
+
+IDENT_XFAIL = {
+    "ARMAX": "engines/estimate.ARMAX(7, 0, 1, nk=0).fit(data) raises ValueError from scipy.signal.lfilter "
+             "(an empty numerator b when nb = 0 and nk = 0)",
+}
+
+
+@pytest.mark.parametrize("method", [
+    pytest.param(m, marks=pytest.mark.xfail(strict=False, reason=IDENT_XFAIL[m])) if m in IDENT_XFAIL else m
+    for m in sorted(IDENT)])
+def test_fuzz_identification_random_data(method):
+    fn = IDENT[method]
+
+    @settings(max_examples=int(20 * EXAMPLES_SCALE), **FUZZ)
+    @given(random_timedata(), st.tuples(ORDER, ORDER, st.integers(0, 3), ORDER))
+    def run(data, orders):
+        guard(fn, data, orders)
+
+    run()
+
+
+@st.composite
+def random_freqdata(draw):
+    K = draw(st.integers(1, 60))
+    rng = np.random.default_rng(draw(st.integers(0, 2**16)))
+    discrete = draw(st.booleans())
+    top = np.pi if discrete else 10.0 ** draw(st.integers(-3, 6))
+    w = np.sort(rng.uniform(0, 1, K)) * top
+    w = np.unique(w[w > 0])
+    if w.size == 0:
+        w = np.array([top / 2])
+    kind = draw(st.sampled_from(["noise", "zero", "constant", "scaled", "model"]))
+    H = rng.standard_normal(w.size) + 1j * rng.standard_normal(w.size)
+    if kind == "zero":
+        H = np.zeros(w.size, complex)
+    elif kind == "constant":
+        H = np.ones(w.size, complex)
+    elif kind == "scaled":
+        H = H * 10.0 ** draw(st.integers(-150, 150))
+    elif kind == "model":
+        H = lti.freqresp(G if discrete else GC, w)[0, 0]
+    return FreqData(w, H, Ts=1.0 if discrete else None)
+
+
+@pytest.mark.parametrize("method", ["fit_ls", "fit_max", "inverse_weight"])
+def test_fuzz_freqid_random_data(method):
+    fns = {"fit_ls": lambda d, na, nb: freqid.fit_ls(d, na, nb, iterations=5, refine=3),
+           "fit_max": lambda d, na, nb: freqid.fit_max(d, na, nb, iterations=5, refine=3),
+           "inverse_weight": lambda d, na, nb: freqid_weights.inverse_weight(d)}
+
+    @settings(max_examples=int(25 * EXAMPLES_SCALE), **FUZZ)
+    @given(random_freqdata(), ORDER, ORDER)
+    def run(data, na, nb):
+        guard(fns[method], data, na, nb)
+
+    run()
+
+
+# ============================================================================================
+# work bounds: the largest allowed arguments end in time, larger ones are refused up front
+# ============================================================================================
+OVER_LIMIT = {
+    "design starts x maxfev": lambda: robust.design(TH1, ELL, REGION, Rfix=[1, -1], starts=100, maxfev=10**6),
+    "design n_grid": lambda: robust.design(TH1, ELL, REGION, Rfix=[1, -1], starts=3, maxfev=1000, n_grid=10**6),
+    "design n_check": lambda: robust.design(TH1, ELL, REGION, Rfix=[1, -1], starts=100, n_check=10**7, maxfev=10),
+    "sample_check n": lambda: robust.sample_check(MAG_K, ELL, REGION, n=10**7),
+    "step_responses n": lambda: evaluate.step_responses(G, C, n=MAX_SAMPLES),
+    "impulse_response n": lambda: evaluate.impulse_response(CONT, n=MAX_SAMPLES, Ts=0.01),
+    "cancel_common_factors degree": lambda: closid.cancel_common_factors(np.r_[1.0, np.zeros(200)],
+                                                                         np.r_[1.0, 0.5, np.zeros(199)]),
+    "indirect huge orders": lambda: closid.indirect(
+        simulate.closed_loop(G, C, r1=simulate.prbs(3000, seed=1), noise=0.1, seed=2), C, estimate.ARX(60, 60, 1)),
+}
+
+
+@pytest.mark.parametrize("case", sorted(OVER_LIMIT))
+def test_work_bounds_refused_up_front(case):
+    t0 = time.perf_counter()
+    out = guard(OVER_LIMIT[case])
+    assert time.perf_counter() - t0 < 5.0, f"{case}: refused too late (work before the check)"
+    if case != "indirect huge orders":      # this one may also succeed (cancellation bounded by degree)
+        assert isinstance(out, DataError), f"{case}: accepted"
+
+
+def test_largest_allowed_responses_end_in_time():
+    for call in (lambda: evaluate.step_responses(G, C, n=evaluate.MAX_RESPONSE_SAMPLES),
+                 lambda: evaluate.impulse_response(G, n=evaluate.MAX_RESPONSE_SAMPLES),
+                 lambda: closid.cancel_common_factors(np.r_[1.0, np.full(closid.CANCEL_MAX_DEGREE, 0.1)],
+                                                      np.r_[1.0, np.full(closid.CANCEL_MAX_DEGREE, 0.05)])):
+        assert not isinstance(guard(call), DataError)
