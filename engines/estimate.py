@@ -51,7 +51,7 @@ import control
 import numpy as np
 from scipy import linalg, signal
 
-from .checks import as_callable, as_choice, as_float, as_int, as_real_array
+from .checks import MAX_SAMPLES, as_callable, as_choice, as_float, as_int, as_real_array
 from .data import DataError, TimeData
 from .lti import lsim, tf_q
 
@@ -178,7 +178,8 @@ def _real_signal(name, v):
     is used as it is (the engines never write into their inputs); anything else, including a sum
     that overflows, goes through the full check and its message.
     """
-    if (isinstance(v, np.ndarray) and v.dtype == np.float64 and v.ndim in (1, 2) and v.size
+    # the size test comes first: summing (or copying) an absurdly large array is work before the check
+    if (isinstance(v, np.ndarray) and v.dtype == np.float64 and v.ndim in (1, 2) and 0 < v.size <= MAX_SAMPLES
             and np.isfinite(np.add.reduce(v, axis=None))):
         return v
     return as_real_array(name, v, ndim=(1, 2))
@@ -192,6 +193,8 @@ def _check_orders_vs_N(N, n_par, start, what):
 
 def _order_seq(name, value, minimum):
     """An order given as an int or as a sequence of ints (one per input)."""
+    if isinstance(value, np.ndarray) and value.ndim == 0:  # np.array(2) is one order, not a sequence
+        return as_int(name, value.item(), minimum)
     if isinstance(value, (list, tuple, np.ndarray)):
         vals = tuple(as_int(f"{name}[{i}]", v, minimum) for i, v in enumerate(value))
         if not vals:
@@ -728,7 +731,8 @@ class _PEM:
         o = np.cumsum([0, na, nb, nc, nd, nf])
         one = np.ones(1)
         A = np.concatenate([one, theta[o[0]:o[1]]])
-        B = np.concatenate([np.zeros(self.nk), theta[o[1]:o[2]]])
+        # nb = 0 (ARMA): B is the zero polynomial, kept non-empty as in ARX (lfilter, tf_q need a coefficient)
+        B = np.concatenate([np.zeros(self.nk if nb else max(self.nk, 1)), theta[o[1]:o[2]]])
         C = np.concatenate([one, theta[o[2]:o[3]]])
         D = np.concatenate([one, theta[o[3]:o[4]]])
         F = np.concatenate([one, theta[o[4]:o[5]]])
@@ -740,7 +744,7 @@ class _PEM:
 
     def residual(self, theta):
         A, B, C, D, F = self.polys(theta)
-        w = signal.lfilter(B, F, self.x) if B.size > self.nk else np.zeros(self.N)
+        w = signal.lfilter(B, F, self.x) if self.n[1] else np.zeros(self.N)
         v = (np.convolve(self.z, A)[:self.N] if A.size > 1 else self.z) - w
         eps = signal.lfilter(D, C, v) if (C.size > 1 or D.size > 1) else v
         return w, v, eps
@@ -934,7 +938,8 @@ class ARMAX:
     Parameters
     ----------
     na, nb, nc : int
-        Orders of A (poles), B (coefficients) and C (noise zeros).
+        Orders of A (poles), B (coefficients) and C (noise zeros). ``nb = 0`` gives the ARMA
+        model ``A z = C e`` (the input is not used, ``model`` is zero, ``details["B"]`` is zero).
     nk : int
         Input delay in samples.
     maxiter : int

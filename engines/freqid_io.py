@@ -133,6 +133,9 @@ def from_freqfunc(matrix, Ts=None, name=""):
     F = _matrix("matrix", matrix, real=True)
     if F.shape[0] < 2:
         raise DataError(f"a FREQFUNC matrix needs a code row and at least one data row, got {F.shape}")
+    if F.shape[1] < 3:
+        raise DataError(f"a FREQFUNC matrix needs at least three columns (frequency, amplitude and phase of "
+                        f"one transfer element), got shape {F.shape}")
     codes = F[0]
     if not np.all(codes == np.round(codes)) or np.any(codes < 0):
         raise DataError("the first row of a FREQFUNC matrix must hold non-negative integer column codes")

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .checks import as_choice, as_float, as_int, as_real_array
+from .checks import as_choice, as_complex_array, as_float, as_int, as_real_array
 from .data import DataError, FreqData
 
 __all__ = ["inverse_weight", "weight_array", "smooth", "integrate", "differentiate", "shape"]
@@ -62,6 +62,8 @@ def inverse_weight(data, clip=1e-6):
 
 def weight_array(data, weight, clip=1e-6):
     """Resolve a weight argument to a real non-negative ``(p, m, K)`` array."""
+    if not isinstance(data, FreqData):
+        raise DataError(f"data must be an engines.data.FreqData, got {type(data).__name__}")
     p, m = data.shape
     K = data.K
     if isinstance(weight, str):
@@ -80,10 +82,11 @@ def weight_array(data, weight, clip=1e-6):
         raise DataError(f"weight must be 'inverse', 'none' or an array ({exc})") from None
     if W.dtype == object or W.dtype.kind not in "biufc":
         raise DataError(f"weight must be 'inverse', 'none' or a numeric array, got {weight!r:.60}")
-    W = np.abs(W) if W.dtype.kind == "c" else W.astype(float)
+    # the shape test first: it bounds the size before the float copy
     if W.shape not in ((K,), (p, m, K)) or (W.ndim == 1 and (p, m) != (1, 1)):
         raise DataError(f"weight has shape {W.shape} but the data have shape {data.H.shape}; a weighting "
                         "must have the data's shape (one value per element and frequency)")
+    W = np.abs(W) if W.dtype.kind == "c" else W.astype(float)
     if not np.all(np.isfinite(W)):
         raise DataError("weight contains NaN or inf; only finite values are accepted")
     if np.any(W < 0):
@@ -98,12 +101,15 @@ def weight_array(data, weight, clip=1e-6):
 # --------------------------------------------------------------------------------------------
 def _unpack(weight, omega):
     if isinstance(weight, FreqData):
-        if omega is not None and not np.array_equal(np.asarray(omega, float), weight.omega):
+        if omega is not None and not np.array_equal(as_real_array("omega", omega, ndim=1), weight.omega):
             raise DataError("omega differs from the frequencies of the weighting FreqData; omit omega")
         return np.abs(weight.H), weight.omega, weight
-    W = np.asarray(weight)
+    try:
+        W = np.asarray(weight)
+    except Exception as exc:  # ragged lists and the like
+        raise DataError(f"weight must be a FreqData or an array of numbers ({exc})") from None
     if W.dtype.kind == "c":
-        W = np.abs(W)
+        W = np.abs(as_complex_array("weight", W))  # size and finiteness checked before the copy
     W = as_real_array("weight", W, ndim=(1, 3))
     if omega is None:
         raise DataError("omega (rad/s) is required when the weighting is an array")
@@ -136,20 +142,19 @@ def _interval(omega, w_a, w_b):
 
 def _elements(S, element):
     """Index tuples of the elements to edit."""
-    if S.ndim == 1:
-        if element not in (None, (0, 0)):
-            raise DataError(f"element must be None or (0, 0) for a SISO weighting, got {element!r}")
-        return [(...,)]
-    p, m = S.shape[:2]
+    p, m = (1, 1) if S.ndim == 1 else S.shape[:2]
     if element is None:
-        return [(i, j) for i in range(p) for j in range(m)]
+        return [(...,)] if S.ndim == 1 else [(i, j) for i in range(p) for j in range(m)]
+    # no `element in (...)` test: numpy scalars and arrays compare element-wise
+    if isinstance(element, (str, bytes, dict)) or (isinstance(element, np.ndarray) and element.ndim != 1):
+        raise DataError(f"element must be None or a pair (i, j), got {element!r:.60}")
     try:
         i, j = element
     except (TypeError, ValueError):
-        raise DataError(f"element must be a pair (i, j), got {element!r}") from None
+        raise DataError(f"element must be None or a pair (i, j), got {element!r:.60}") from None
     i = as_int("element[0]", i, 0, p - 1)
     j = as_int("element[1]", j, 0, m - 1)
-    return [(i, j)]
+    return [(...,)] if S.ndim == 1 else [(i, j)]
 
 
 def _apply(weight, omega, w_a, w_b, element, fn):
@@ -271,6 +276,11 @@ def shape(weight, w_a, w_b, w_drag, level_db, omega=None, profile="linear", elem
             prof = 0.5 * (1 - np.cos(np.pi * x))
         else:
             prof = inside.astype(float)
-        return s * 10.0 ** (delta * prof / 20.0)
+        with np.errstate(over="ignore"):
+            r = s * 10.0 ** (delta * prof / 20.0)
+        if not np.all(np.isfinite(r)):
+            raise DataError(f"level_db = {level_db:g} dB makes the weighting overflow; give a finite level "
+                            "(at most a few hundred dB)")
+        return r
 
     return _apply(weight, omega, w_a, w_b, element, fn)

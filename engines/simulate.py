@@ -560,6 +560,8 @@ def open_loop(plant, u, noise=None, noise_model=None, seed=None, Ts=None, allow_
     check_lti("plant", plant, discrete=True)
     Ts = _Ts_arg(Ts, plant)
     p, m = plant.noutputs, plant.ninputs
+    if u is None:
+        raise DataError("u is required (an array of input samples, N or N x m)")
     U = _signal_arg("u", u, m)
     N = U.shape[0]
     if not allow_unstable:

@@ -617,24 +617,10 @@ def _fuzz_kwargs(draw, base, pools):
     return kw
 
 
-# entry name -> reason: known bugs in files this fuzzer may not edit (engines/estimate.py and
-# engines/freqid*.py are still being written); strict=False, so a fix shows up as XPASS
-_WEIGHTS = ("engines/freqid_weights.py: omega= / element= are not checked (a dict, an object, a string or "
-            "an integer element give TypeError / ValueError)")
-XFAIL = {
-    "smooth": _WEIGHTS, "integrate": _WEIGHTS, "differentiate": _WEIGHTS,
-    "weight_array": "engines/freqid_weights.weight_array: data is not checked (a scalar or an array gives "
-                    "ValueError / AttributeError)",
-    "from_freqfunc": "engines/freqid_io.from_freqfunc: a matrix with no columns gives ValueError (max() of an "
-                     "empty sequence)",
-    "FIR.fit": "engines/estimate._order_seq: an order given as a 0-d array gives TypeError (iteration over a "
-               "0-d array)",
-}
-HUGE_XFAIL = {
-    "ARX.fit arrays": "engines/estimate.py copies u and y (np.asarray(..., float)) before checking their size",
-    "FIR.fit arrays": "engines/estimate.py copies u and y (np.asarray(..., float)) before checking their size",
-    "spectral arrays": "engines/estimate.spectral copies u and y before checking their size (MemoryError)",
-}
+# entry name -> reason: known bugs in files this fuzzer may not edit; strict=False, so a fix shows
+# up as XPASS (all found so far are fixed; keep the mechanism for new findings)
+XFAIL = {}
+HUGE_XFAIL = {}
 #: examples per entry point = table value x this (IDENTBOARD_FUZZ_SCALE=10 for a deep run outside CI)
 EXAMPLES_SCALE = float(os.environ.get("IDENTBOARD_FUZZ_SCALE", "1.5"))
 
@@ -773,10 +759,7 @@ IDENT = {
 }
 
 
-IDENT_XFAIL = {
-    "ARMAX": "engines/estimate.ARMAX(7, 0, 1, nk=0).fit(data) raises ValueError from scipy.signal.lfilter "
-             "(an empty numerator b when nb = 0 and nk = 0)",
-}
+IDENT_XFAIL = {}
 
 
 @pytest.mark.parametrize("method", [
@@ -862,3 +845,67 @@ def test_largest_allowed_responses_end_in_time():
                  lambda: closid.cancel_common_factors(np.r_[1.0, np.full(closid.CANCEL_MAX_DEGREE, 0.1)],
                                                       np.r_[1.0, np.full(closid.CANCEL_MAX_DEGREE, 0.05)])):
         assert not isinstance(guard(call), DataError)
+
+
+# ============================================================================================
+# the findings of earlier fuzz runs, as explicit regression cases (hypothesis may stop drawing them)
+# ============================================================================================
+FIXED_FINDINGS = {
+    "weight omega str": lambda: freqid_weights.smooth(FD, 0.1, 1.0, omega="x"),
+    "weight omega dict": lambda: freqid_weights.integrate(FD, 0.1, 1.0, omega={"a": 1}),
+    "weight omega object": lambda: freqid_weights.differentiate(FD, 0.1, 1.0, omega=np.array([object(), 1])),
+    "weight omega complex": lambda: freqid_weights.shape(FD, 0.1, 1.0, 0.5, 10.0, omega=1j),
+    "weight omega huge": lambda: freqid_weights.smooth(np.ones(40), 0.1, 1.0, omega=HUGE),
+    "weight ragged": lambda: freqid_weights.smooth([[1.0, 2.0], [3.0]], 0.1, 1.0, omega=W),
+    "element np.int64": lambda: freqid_weights.smooth(FD, 0.1, 1.0, element=np.int64(2)),
+    "element 0-d": lambda: freqid_weights.integrate(FD, 0.1, 1.0, element=np.array(0)),
+    "element str": lambda: freqid_weights.integrate(FD22, 0.1, 1.0, element="ab"),
+    "element dict": lambda: freqid_weights.integrate(FD22, 0.1, 1.0, element={"a": 0, "b": 0}),
+    "level_db overflow": lambda: freqid_weights.shape(FD, 0.1, 1.0, 0.5, 1e300),
+    "weight_array data int": lambda: freqid_weights.weight_array(3, "inverse"),
+    "weight_array data 0-d": lambda: freqid_weights.weight_array(np.array(1.0), "none"),
+    "weight_array data (0,6)": lambda: freqid_weights.weight_array(np.zeros((0, 6)), "none"),
+    "weight_array weight huge": lambda: freqid_weights.weight_array(FD, HUGE),
+    "from_freqfunc no columns": lambda: freqid_io.from_freqfunc(np.zeros((5, 0))),
+    "from_freqfunc 2 columns": lambda: freqid_io.from_freqfunc(np.array([[101, 1], [1.0, 1.0]])),
+    "FIR order 0-d float": lambda: estimate.FIR(np.array(2.5)),
+    "ARX order 0-d negative": lambda: estimate.ARX(1, np.array(-1)),
+    "ARX 2-D order": lambda: estimate.ARX(1, np.ones((2, 2), int)),
+}
+
+
+@pytest.mark.parametrize("case", sorted(FIXED_FINDINGS))
+def test_fixed_findings_refused(case):
+    out = guard(FIXED_FINDINGS[case])
+    assert isinstance(out, DataError), f"{case}: accepted ({out!r:.100})"
+
+
+def test_fixed_findings_accepted_correctly():
+    # a 0-d integer array is one order
+    est = estimate.FIR(np.array(3), np.int64(1)).fit(D_OPEN)
+    assert est.settings["nb"] == 3 and est.settings["nk"] == 1 and est.parameters.size == 3
+    assert guard(freqid_weights.smooth, FD, 0.1, 1.0, element=np.array([0, 0])).H.shape == FD.H.shape
+    # an omega equal to the FreqData's own is accepted with any real dtype
+    assert guard(freqid_weights.integrate, FD, 0.1, 1.0, omega=list(FD.omega)).K == FD.K
+
+
+def test_armax_with_nb_zero_is_arma():
+    """ARMAX(na, 0, nc, nk) is the ARMA model A z = C e for every nk (nk = 0 used to crash lfilter):
+    the estimates agree for all nk and lie within 4 standard deviations of the truth (fixed seed)."""
+    from scipy.signal import lfilter
+    rng = np.random.default_rng(3)
+    n = 4000
+    u, e = rng.standard_normal(n), rng.standard_normal(n)
+    y = lfilter([1.0, 0.5], [1.0, -0.7], e)
+    ests = [estimate.ARMAX(1, 0, 1, nk=nk).fit(u, y) for nk in (0, 1, 3)]
+    for est in ests:
+        # same optimum from different starts (the long ARX of the start sees the delayed input)
+        np.testing.assert_allclose(est.parameters, ests[0].parameters, rtol=0, atol=1e-4 * est.std.min())
+        assert np.all(np.abs(est.parameters - [-0.7, 0.5]) < 4 * est.std), (est.parameters, est.std)
+        assert not np.any(est.details["B"])
+        assert not np.any(lti.freqresp(est.model, W))       # no input path
+        zq = np.exp(-1j * W)                                # noise model C/A at q^-1 = e^{-iw}
+        np.testing.assert_allclose(lti.freqresp(est.details["noise_model"], W)[0, 0],
+                                   (1 + est.parameters[1] * zq) / (1 + est.parameters[0] * zq), rtol=1e-10)
+    np.testing.assert_allclose(ests[0].details["C"], [1.0, ests[0].parameters[1]])
+    np.testing.assert_allclose(ests[0].details["A"], [1.0, ests[0].parameters[0]])
