@@ -106,12 +106,12 @@ class RobustPanel(ToolPanel):
         return robust.DRegion(float(self.wmin.value), float(self.zmin.value))
 
     def _boundary_poles(self, rst):
-        from engines import robust
+        from engines import poly, robust
 
         ell = self.state["ellipsoid"]
         if ell.center.size != 2:
             return []
-        return [np.roots(robust.closed_loop_poly(th, rst, self.state["ls"].structure)) for th in ell.boundary(120)]
+        return [poly.roots(robust.closed_loop_poly(th, rst, self.state["ls"].structure)) for th in ell.boundary(120)]
 
     def step7(self, progress=None):
         from engines import robust

@@ -175,6 +175,19 @@ def _scalar(name, var, value):
 _META = re.compile(r"^\s*#\s*([A-Za-z_][A-Za-z0-9_]*)\s*[=:]\s*(.*?)\s*$")
 
 
+def _sort_line(s, meta, lines):
+    """File one stripped text line: blank lines are skipped, ``#``/``%`` comments may carry
+    ``# key = value`` metadata (into ``meta``), anything else is a data row (into ``lines``)."""
+    if not s:
+        return
+    if s.startswith("#") or s.startswith("%"):
+        m = _META.match(s.replace("%", "#", 1))
+        if m:
+            meta[m.group(1).lower()] = m.group(2)
+        return
+    lines.append(s)
+
+
 def _table(data, name):
     """Parse a CSV/text table: returns (header list or None, float array (N, c), metadata dict)."""
     text = _text(data, name)
@@ -185,30 +198,14 @@ def _table(data, name):
     # rest as it is when it holds no comments and no blank lines (fast path for large files)
     k = 0
     while k < len(raw) and len(lines) < 2:
-        s = raw[k].strip()
+        _sort_line(raw[k].strip(), meta, lines)
         k += 1
-        if not s:
-            continue
-        if s.startswith("#") or s.startswith("%"):
-            m = _META.match(s.replace("%", "#", 1))
-            if m:
-                meta[m.group(1).lower()] = m.group(2)
-            continue
-        lines.append(s)
     rest = raw[k:]
     tail = "\n".join(rest)
     if "#" in tail or "%" in tail or "\n\n" in tail or (rest and not rest[-1].strip()) or \
             any(not ln.strip() for ln in rest[:1]):
         for ln in rest:
-            s = ln.strip()
-            if not s:
-                continue
-            if s.startswith("#") or s.startswith("%"):
-                m = _META.match(s.replace("%", "#", 1))
-                if m:
-                    meta[m.group(1).lower()] = m.group(2)
-                continue
-            lines.append(s)
+            _sort_line(ln.strip(), meta, lines)
     else:
         lines.extend(rest)
     if not lines:

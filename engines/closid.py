@@ -49,6 +49,11 @@ from .checks import as_callable, as_choice, as_float, as_int, as_real_array
 from .data import DataError, TimeData
 from .estimate import ARMAX, ARX, BJ, FIR, OE, Estimate, nrmse_fit
 from .lti import check_lti, is_stable, loop_ss, poles, q_coeffs, tf_q
+from .poly import is_stable as is_stable_poly
+from .poly import padd as _padd
+from .poly import pmul as _pmul
+from .poly import roots as _proots
+from .poly import trim as _ptrim
 
 __all__ = [
     "two_stage", "indirect", "tailor_made", "coprime", "dual_youla", "spectral",
@@ -64,39 +69,16 @@ CANCEL_MAX_DEGREE = 80
 #: a polynomial counts as stable when all its (forward-shift) roots have modulus below this
 _STAB_RADIUS = 1.0 - 1e-9
 _STRUCTURES = (ARX, ARMAX, OE, BJ, FIR)
+#: the coprime factorisations offered by coprime(), dual_youla() and dual_youla_plant()
+_FACTORS = ("normalized", "polynomial", "unit")
 
 
 # ============================================================================================
 # polynomial helpers (ascending powers of q^-1)
 # ============================================================================================
-def _padd(*ps):
-    """Sum of polynomials of different lengths."""
-    n = max(len(p) for p in ps)
-    out = np.zeros(n)
-    for p in ps:
-        out[: len(p)] += p
-    return out
-
-
-def _pmul(*ps):
-    out = np.ones(1)
-    for p in ps:
-        out = np.convolve(out, p)
-    return out
-
-
-def _proots(p):
-    """Forward-shift roots of a q^-1 polynomial (Holmberg's lambda(X))."""
-    p = np.trim_zeros(np.asarray(p, float), "b")
-    return np.roots(p) if p.size > 1 else np.zeros(0, complex)
-
-
 def _pstable(p, radius=_STAB_RADIUS):
-    p = np.asarray(p, float)
-    if p.size == 0 or abs(p[0]) < 1e-14 * max(1.0, np.abs(p).max()):
-        return False  # no constant term: not a valid (causal, monic-able) denominator
-    r = _proots(p)
-    return bool(r.size == 0 or np.abs(r).max() < radius)
+    """Stable causal denominator: nonzero constant term, all roots inside ``radius``."""
+    return is_stable_poly(p, radius, causal=True)
 
 
 def _shift(s, k):
@@ -253,8 +235,8 @@ def deadbeat_auxiliary(controller):
     """
     check_lti("controller", controller, discrete=True, siso=True)
     nc, dc = q_coeffs(controller)
-    nc = np.trim_zeros(nc, "b") if np.any(nc) else np.zeros(1)
-    dc = np.trim_zeros(dc, "b")
+    nc = _ptrim(nc)
+    dc = _ptrim(dc)
     k = max(dc.size, nc.size) - 1
     Ts = _ts(controller)
     if k == 0:
@@ -405,6 +387,18 @@ def _progress(progress):
 
 def _check_tol(tol):
     return as_float("tol", tol, 0.0, 1e-1)
+
+
+def _factor_method_args(data, controller, structure, factors, tol, progress):
+    """Argument checks shared by coprime() and dual_youla(), in this order: progress, data,
+    controller, structure, factors, tol. Returns (callback, signals, controller, factors, tol)."""
+    cb = _progress(progress)
+    sig = _Sig(data)
+    ctrl = _Ctrl(controller, sig.Ts)
+    _check_structure("structure", structure)
+    factors = as_choice("factors", factors, _FACTORS)
+    tol = _check_tol(tol)
+    return cb, sig, ctrl, factors, tol
 
 
 def _convmat(p, n):
@@ -698,8 +692,8 @@ def theta_set_matrix(controller, nb, nf, nk=1):
     nb, nf, nk = as_int("nb", nb, 0), as_int("nf", nf, 0), as_int("nk", nk, 0)
     nc, dc = q_coeffs(controller)
     # true degrees: q_coeffs pads to equal length
-    dc = np.trim_zeros(dc, "b")
-    nc = np.trim_zeros(nc, "b") if np.any(nc) else np.zeros(1)
+    dc = _ptrim(dc)
+    nc = _ptrim(nc)
     n = max(nf + dc.size - 1, nk + nb - 1 + nc.size - 1, 1)
     S = np.zeros((n + 1, nf + nb))
     for j in range(1, nf + 1):
@@ -1124,12 +1118,7 @@ def coprime(data, controller, structure, auxiliary=None, factors="normalized", t
         ``auxiliary_factors``, ``Lambda_x``, ``plant_formula``, ``order_before``, ``order_after``,
         ``stabilized``, ``scales``.
     """
-    cb = _progress(progress)
-    sig = _Sig(data)
-    ctrl = _Ctrl(controller, sig.Ts)
-    _check_structure("structure", structure)
-    factors = as_choice("factors", factors, ("normalized", "polynomial", "unit"))
-    tol = _check_tol(tol)
+    cb, sig, ctrl, factors, tol = _factor_method_args(data, controller, structure, factors, tol, progress)
     Gx, Fx, Lam = _auxiliary(auxiliary, ctrl, sig.Ts, factors)
     x = _filt(Fx.f, Lam, ctrl.w(sig))
     sy, su = np.sqrt(np.mean(sig.y ** 2)), np.sqrt(np.mean(sig.u ** 2))
@@ -1185,7 +1174,7 @@ def dual_youla_plant(R, controller, auxiliary=None, factors="normalized", tol=CA
     check_lti("R", R, discrete=True, siso=True)
     Ts = _ts(R)
     ctrl = _Ctrl(controller, Ts)
-    factors = as_choice("factors", factors, ("normalized", "polynomial", "unit"))
+    factors = as_choice("factors", factors, _FACTORS)
     Fc = _factor(ctrl.sys, factors)
     _, Fx, _ = _auxiliary(auxiliary, ctrl, Ts, factors)
     return _dual_youla_plant(R, Fc, Fx, Ts, _check_tol(tol))
@@ -1233,12 +1222,7 @@ def dual_youla(data, controller, structure, auxiliary=None, factors="normalized"
         ``auxiliary_factors``, ``controller_factors``, ``Lambda_x``, ``plant_formula``,
         ``order_before``, ``order_after``, ``stabilized``, ``object_stable``.
     """
-    cb = _progress(progress)
-    sig = _Sig(data)
-    ctrl = _Ctrl(controller, sig.Ts)
-    _check_structure("structure", structure)
-    factors = as_choice("factors", factors, ("normalized", "polynomial", "unit"))
-    tol = _check_tol(tol)
+    cb, sig, ctrl, factors, tol = _factor_method_args(data, controller, structure, factors, tol, progress)
     Fc = _factor(ctrl.sys, factors)
     Gx, Fx, Lam = _auxiliary(auxiliary, ctrl, sig.Ts, factors)
     # Fc.n, Fc.d equal ctrl.nc, ctrl.dc (both from q_coeffs of the same model)

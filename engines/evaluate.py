@@ -33,6 +33,7 @@ from scipy import linalg, signal, stats
 from .checks import as_choice, as_float, as_int, as_real_array
 from .data import DataError, TimeData
 from .lti import as_ss, check_lti, dt_of, freqresp, is_discrete, loop_ss, lsim, minreal, q_coeffs
+from .poly import roots
 from .simulate import _ss
 
 __all__ = [
@@ -369,7 +370,7 @@ def simulate_loop(plant, controller, data, allow_unstable=False):
 def _split_unstable(a):
     """a(q^-1) = d_u(q^-1) d_s(q^-1), monic factors with the roots |z| >= 1 in d_u."""
     at = np.trim_zeros(np.asarray(a, float), "b")
-    lam = np.roots(at) if at.size > 1 else np.zeros(0)
+    lam = roots(at)
     unst = np.abs(lam) >= STABILITY_LIMIT
     du = np.real(np.poly(lam[unst])) if unst.any() else np.ones(1)
     ds = np.real(np.poly(lam[~unst])) * at[0] if (~unst).any() else at[:1].copy()

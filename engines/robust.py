@@ -41,6 +41,8 @@ from scipy import linalg, optimize, signal, stats
 from .checks import MAX_ORDER, MAX_SAMPLES, as_callable, as_choice, as_float, as_int, as_real_array
 from .data import DataError, TimeData
 from .lti import check_lti, q_coeffs, tf_q
+from .poly import is_stable as _poly_stable, pdiv_exact as _pdiv_exact, padd as _padd, pmul as _pmul
+from .poly import roots as _roots, trim as _trimb
 
 __all__ = [
     "RST", "PlantStructure", "closed_loop_poly", "unmodeled_response",
@@ -88,48 +90,9 @@ def _numbers(name, value, kinds):
     return arr
 
 
-def _trimb(p):
-    """Drop trailing (highest-power) zeros, keep at least one coefficient."""
-    p = np.asarray(p, float)
-    nz = np.flatnonzero(p != 0)
-    return p[: nz[-1] + 1].copy() if nz.size else np.zeros(1)
-
-
-def _padd(*ps):
-    n = max(len(p) for p in ps)
-    out = np.zeros(n)
-    for p in ps:
-        out[: len(p)] += p
-    return out
-
-
-def _pmul(a, b):
-    return np.convolve(a, b)
-
-
-def _roots(p):
-    """lambda(p) = {z : p(z^-1) = 0} (ALGORITHMS §1.2)."""
-    p = _trimb(p)
-    if p.size <= 1:
-        return np.zeros(0, complex)
-    return np.roots(p).astype(complex)
-
-
 def _stable(p, tol=0.0):
-    r = _roots(p)
-    return r.size == 0 or bool(np.all(np.abs(r) < 1.0 - tol))
-
-
-def _pdiv_exact(num, den, tol=1e-9):
-    """Quotient of num/den in q^-1 if den divides num (remainder below tol), else None."""
-    num, den = _trimb(num), _trimb(den)
-    if den.size > num.size:
-        return None
-    # division in ascending powers is division of the reversed (descending z) coefficients
-    q, r = np.polydiv(num[::-1], den[::-1])
-    if np.max(np.abs(r), initial=0.0) > tol * max(1.0, np.abs(num).max()):
-        return None
-    return _trimb(np.asarray(q)[::-1])
+    """All forward-shift roots of ``p`` inside the circle of radius ``1 - tol``."""
+    return _poly_stable(p, 1.0 - tol)
 
 
 # --------------------------------------------------------------------------------------------

@@ -8,16 +8,7 @@ from engines import evaluate as ev
 from engines import simulate as sm
 from engines.data import DataError, TimeData
 from engines.lti import tf_q
-
-BETA, GAMMA = 2.0203, 0.9217
-A_MAG = np.array([1.0, -BETA, 1.0])
-B_MAG = np.array([0.0, GAMMA, GAMMA])
-R_MAG = np.array([1.0, -0.11])
-S_MAG = np.array([0.1344, -0.091])
-
-
-def maglev():
-    return tf_q(B_MAG, A_MAG), tf_q(S_MAG, R_MAG)
+from tests.helpers import A_MAG, B_MAG, BETA, GAMMA, R_MAG, S_MAG, maglev
 
 
 def pi_loop():

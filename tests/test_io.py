@@ -215,19 +215,16 @@ def test_freq_csv_mimo_columns(tmp_path):
     np.testing.assert_array_equal(bio.load_frequency_data(p).H, H)
 
 
-def test_freq_csv_malformed(tmp_path):
+@pytest.mark.parametrize("text, match", [
+    ("real,imag\n1,2\n", "no frequency column"),
+    ("omega,foo\n1,2\n", "no response columns"),
+    ("omega,real,imag\n1,2,3\n1,2,3\n", "unique"),
+    ("omega,real,imag\n-1,2,3\n", "positive"),
+])
+def test_freq_csv_malformed(tmp_path, text, match):
     p = tmp_path / "x.csv"
-    p.write_text("real,imag\n1,2\n")
-    with pytest.raises(DataError, match="no frequency column"):
-        bio.load_frequency_data(p)
-    p.write_text("omega,foo\n1,2\n")
-    with pytest.raises(DataError, match="no response columns"):
-        bio.load_frequency_data(p)
-    p.write_text("omega,real,imag\n1,2,3\n1,2,3\n")
-    with pytest.raises(DataError, match="unique"):
-        bio.load_frequency_data(p)
-    p.write_text("omega,real,imag\n-1,2,3\n")
-    with pytest.raises(DataError, match="positive"):
+    p.write_text(text)
+    with pytest.raises(DataError, match=match):
         bio.load_frequency_data(p)
 
 

@@ -1,0 +1,228 @@
+"""Polynomials in ascending powers of q^-1 (ALGORITHMS §1.2).
+
+A polynomial ``X(q^-1) = x0 + x1 q^-1 + ... + xn q^-n`` is the 1-D array ``[x0, x1, ..., xn]``
+(the ``b``/``a`` convention of ``scipy.signal.lfilter``). These helpers are shared by the CLOSID
+engine (:mod:`engines.closid`) and the robust RST design (:mod:`engines.robust`).
+
+The functions check only that their arguments are 1-D real coefficient arrays (they sit in
+inner loops); non-finite coefficients are passed through, as numpy does.
+"""
+
+import numpy as np
+
+from .data import DataError
+
+__all__ = ["as_coeffs", "trim", "padd", "pmul", "roots", "is_stable", "pdiv_exact"]
+
+
+def as_coeffs(name, p):
+    """``p`` as a 1-D float64 coefficient array (a scalar becomes one coefficient).
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the error message.
+    p : array_like
+        Real coefficients, ascending powers of q^-1.
+
+    Returns
+    -------
+    ndarray
+        1-D float array (NaN/inf are kept).
+
+    Raises
+    ------
+    DataError
+        If ``p`` is not a real, at most 1-D array of numbers.
+
+    Examples
+    --------
+    >>> as_coeffs("a", 2)
+    array([2.])
+    """
+    try:
+        arr = np.asarray(p)
+    except Exception as exc:  # ragged lists and the like
+        raise DataError(f"{name} must be a 1-D array of real coefficients ({exc})") from None
+    if arr.dtype == object or arr.dtype.kind not in "biuf":
+        raise DataError(f"{name} must be a 1-D array of real coefficients, got dtype {arr.dtype}")
+    if arr.ndim > 1:
+        raise DataError(f"{name} must be a 1-D array of real coefficients, got shape {arr.shape}")
+    return np.atleast_1d(arr.astype(float, copy=False))
+
+
+def trim(p):
+    """Drop trailing (highest-power) zero coefficients, keeping at least one.
+
+    Parameters
+    ----------
+    p : array_like
+        Coefficients, ascending powers of q^-1.
+
+    Returns
+    -------
+    ndarray
+        A new float array; ``[0.]`` if all coefficients are zero (or ``p`` is empty).
+
+    Examples
+    --------
+    >>> trim([1.0, 0.5, 0.0, 0.0])
+    array([1. , 0.5])
+    >>> trim([0.0, 0.0])
+    array([0.])
+    """
+    p = as_coeffs("p", p)
+    nz = np.flatnonzero(p != 0)
+    return p[: nz[-1] + 1].copy() if nz.size else np.zeros(1)
+
+
+def padd(*ps):
+    """Sum of polynomials of different lengths (the shorter ones are zero-padded at the end).
+
+    Parameters
+    ----------
+    *ps : array_like
+        One or more coefficient arrays, ascending powers of q^-1.
+
+    Returns
+    -------
+    ndarray
+        Float array of the length of the longest argument (trailing zeros are kept).
+
+    Examples
+    --------
+    >>> padd([1.0, -0.5], [0.0, 0.0, 2.0])
+    array([ 1. , -0.5,  2. ])
+    """
+    if not ps:
+        raise DataError("padd needs at least one polynomial")
+    ps = [as_coeffs(f"ps[{i}]", p) for i, p in enumerate(ps)]
+    out = np.zeros(max(len(p) for p in ps))
+    for p in ps:
+        out[: len(p)] += p
+    return out
+
+
+def pmul(*ps):
+    """Product of polynomials (repeated convolution); ``pmul()`` is the constant ``[1.]``.
+
+    Parameters
+    ----------
+    *ps : array_like
+        Coefficient arrays, ascending powers of q^-1.
+
+    Returns
+    -------
+    ndarray
+        Float array of length ``sum(len(p)) - len(ps) + 1``.
+
+    Examples
+    --------
+    >>> pmul([1.0, -0.5], [1.0, 0.5])
+    array([ 1.  ,  0.  , -0.25])
+    """
+    ps = [as_coeffs(f"ps[{i}]", p) for i, p in enumerate(ps)]
+    if any(p.size == 0 for p in ps):
+        raise DataError("pmul: every polynomial needs at least one coefficient")
+    if not ps:
+        return np.ones(1)
+    out = ps[0].copy()
+    for p in ps[1:]:
+        out = np.convolve(out, p)
+    return out
+
+
+def roots(p):
+    """Forward-shift roots ``lambda(p) = {z : p(z^-1) = 0}`` ([HVB] §2.3, ALGORITHMS §1.2).
+
+    Since ``z^n p(z^-1) = p0 z^n + ... + pn``, these are ``numpy.roots`` of the coefficient array
+    after the trailing zeros are dropped. A leading zero (a pure delay, ``p0 = 0``) lowers the
+    degree of ``z^n p(z^-1)``; as in ``numpy.roots`` no root at infinity is reported.
+
+    Parameters
+    ----------
+    p : array_like
+        Coefficients, ascending powers of q^-1.
+
+    Returns
+    -------
+    ndarray
+        Complex roots (empty for a constant polynomial).
+
+    Examples
+    --------
+    >>> roots([1.0, -0.5, 0.0])
+    array([0.5+0.j])
+    >>> roots([3.0]).size
+    0
+    """
+    p = trim(p)
+    if p.size <= 1:
+        return np.zeros(0, complex)
+    return np.roots(p).astype(complex)
+
+
+def is_stable(p, radius=1.0, causal=False):
+    """True when every forward-shift root of ``p`` has modulus strictly below ``radius``.
+
+    Parameters
+    ----------
+    p : array_like
+        Coefficients, ascending powers of q^-1.
+    radius : float, optional
+        Stability radius (1.0: the unit circle).
+    causal : bool, optional
+        Also require a nonzero constant term ``p0`` (relative to ``1e-14 * max(1, max|p|)``),
+        i.e. that ``p`` is a valid causal denominator; an empty ``p`` is then not stable.
+
+    Returns
+    -------
+    bool
+
+    Examples
+    --------
+    >>> is_stable([1.0, -0.5])
+    True
+    >>> is_stable([1.0, -2.0])
+    False
+    >>> is_stable([0.0, 1.0]), is_stable([0.0, 1.0], causal=True)
+    (True, False)
+    """
+    p = as_coeffs("p", p)
+    if causal and (p.size == 0 or abs(p[0]) < 1e-14 * max(1.0, np.abs(p).max())):
+        return False
+    r = roots(p)
+    return r.size == 0 or bool(np.all(np.abs(r) < radius))
+
+
+def pdiv_exact(num, den, tol=1e-9):
+    """Quotient ``num / den`` if ``den`` divides ``num`` exactly, else None.
+
+    Parameters
+    ----------
+    num, den : array_like
+        Coefficients, ascending powers of q^-1 (trailing zeros are ignored).
+    tol : float, optional
+        Largest accepted remainder coefficient, relative to ``max(1, max|num|)``.
+
+    Returns
+    -------
+    ndarray or None
+        Trimmed quotient, or None when the remainder exceeds the tolerance or ``den`` has the
+        higher degree.
+
+    Examples
+    --------
+    >>> pdiv_exact([1.0, 0.0, -0.25], [1.0, 0.5])
+    array([ 1. , -0.5])
+    >>> pdiv_exact([1.0, 0.0, -0.25], [1.0, 0.4]) is None
+    True
+    """
+    num, den = trim(num), trim(den)
+    if den.size > num.size:
+        return None
+    # division in ascending powers of q^-1 is division of the reversed (descending z) coefficients
+    q, r = np.polydiv(num[::-1], den[::-1])
+    if np.max(np.abs(r), initial=0.0) > tol * max(1.0, np.abs(num).max()):
+        return None
+    return trim(np.asarray(q)[::-1])
