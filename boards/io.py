@@ -534,22 +534,29 @@ def _freq_from_table(header, arr, fname, phase_unit):
         raise DataError(f"file {fname!r} has response columns for {len(pairs)} of {p}x{m} input-output pairs")
     K = arr.shape[0]
     H = np.empty((p, m, K), complex)
-    for i, k in pairs:
-        has = {w for (w, a, b) in resp if (a, b) == (i, k)}
-        col = lambda w: arr[:, resp[(w, i, k)]]  # noqa: E731
-        if {"re", "im"} <= has:
-            H[i - 1, k - 1] = col("re") + 1j * col("im")
-        elif ("mag" in has or "db" in has) and ("ph" in has or "phr" in has):
-            mag = col("mag") if "mag" in has else 10 ** (col("db") / 20)
-            if "phr" in has:
-                ph = col("phr")
-            else:
-                ph = col("ph")
-                ph = ph if phase_unit == "rad" else np.deg2rad(ph)
-            H[i - 1, k - 1] = mag * np.exp(1j * ph)
-        else:
-            raise DataError(f"file {fname!r}: element ({i},{k}) needs real and imag, or magnitude and phase columns")
+    # absurd dB or magnitudes overflow to inf here and are refused by FreqData with a DataError
+    with np.errstate(over="ignore", invalid="ignore"):
+        for i, k in pairs:
+            _element_response(H, arr, resp, i, k, phase_unit, fname)
     return arr[:, wcol] * wscale, (H[0, 0] if (p, m) == (1, 1) else H)
+
+
+def _element_response(H, arr, resp, i, k, phase_unit, fname):
+    """Fill H[i-1, k-1] from the real/imag or magnitude/phase columns of one element."""
+    has = {w for (w, a, b) in resp if (a, b) == (i, k)}
+    col = lambda w: arr[:, resp[(w, i, k)]]  # noqa: E731
+    if {"re", "im"} <= has:
+        H[i - 1, k - 1] = col("re") + 1j * col("im")
+    elif ("mag" in has or "db" in has) and ("ph" in has or "phr" in has):
+        mag = col("mag") if "mag" in has else 10 ** (col("db") / 20)
+        if "phr" in has:
+            ph = col("phr")
+        else:
+            ph = col("ph")
+            ph = ph if phase_unit == "rad" else np.deg2rad(ph)
+        H[i - 1, k - 1] = mag * np.exp(1j * ph)
+    else:
+        raise DataError(f"file {fname!r}: element ({i},{k}) needs real and imag, or magnitude and phase columns")
 
 
 def load_frequency_data(source, Ts=None, filename=None, layout="auto", variable=None, omega_variable=None,

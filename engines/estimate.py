@@ -53,6 +53,7 @@ from scipy import linalg, signal
 
 from .checks import MAX_SAMPLES, as_callable, as_choice, as_float, as_int, as_real_array
 from .data import DataError, TimeData
+from .poly import is_stable
 from .lti import lsim, tf_q
 
 __all__ = ["Estimate", "ARX", "ARMAX", "OE", "BJ", "FIR", "spectral", "nrmse_fit", "structure_from_dict"]
@@ -438,8 +439,7 @@ def _arx_core(z, xs, na, nbs, nks, what="ARX"):
 
 
 def _stable_poly(a):
-    a = np.trim_zeros(np.asarray(a, float), "b")
-    return a.size <= 1 or bool(np.all(np.abs(np.roots(a)) < 1.0))
+    return is_stable(np.asarray(a, float))
 
 
 def _reflect(p, rmax=0.999):

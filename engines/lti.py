@@ -23,12 +23,6 @@ __all__ = [
 MINREAL_TOL = 1e-6
 
 
-def _trim(p):
-    p = np.atleast_1d(np.asarray(p, dtype=float))
-    nz = np.flatnonzero(np.abs(p) > 0)
-    return p[: nz[-1] + 1] if nz.size else np.zeros(1)
-
-
 def tf_q(b, a, Ts=1.0):
     """Transfer function b(q^-1)/a(q^-1) from ascending q^-1 coefficient arrays.
 
