@@ -11,10 +11,8 @@ action must leave the session unchanged.
 """
 from __future__ import annotations
 
-import contextlib
 import io
 import os
-import resource
 import struct
 import time
 import zipfile
@@ -23,7 +21,7 @@ import control
 import numpy as np
 import pytest
 import scipy.io as sio
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from boards import Session
@@ -32,64 +30,16 @@ from boards.items import ControllerItem, DataItem, FrequencyItem, ModelItem
 from boards.session import CLOSID_METHODS, ZONES
 from boards.store import MAX_ARRAY_BYTES, read_npz
 from engines import estimate, simulate
+from tests.fuzzing import FUZZ, guard
 from engines.data import DataError, FreqData, TimeData
 from engines.estimate import Estimate
 from engines.lti import freqresp, tf_q
 
-CALL_LIMIT_S = 20.0
-#: no single call may allocate more than this (a huge or endless file must be refused, not read)
-CALL_MEMORY_BYTES = 2 << 30
 #: examples per test x this (IDENTBOARD_FUZZ_SCALE=10 for a deep run outside CI)
 SCALE = float(os.environ.get("IDENTBOARD_FUZZ_SCALE", "1"))
-# no shrinking: the guard's message already shows the failing input, and shrinking slow calls
-# could take minutes
-FUZZ = dict(deadline=None, derandomize=True, database=None, print_blob=False,
-            phases=[Phase.explicit, Phase.generate],
-            suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
-                                   HealthCheck.filter_too_much])
 
 
-def _short(v, n=200):
-    if isinstance(v, (bytes, bytearray)):
-        s = f"bytes(len={len(v)}, head={bytes(v[:60])!r})"
-    elif isinstance(v, np.ndarray):
-        s = f"ndarray(shape={v.shape}, dtype={v.dtype})"
-    else:
-        s = repr(v)
-    s = " ".join(s.split())
-    return s if len(s) <= n else s[:n] + "..."
 
-
-def guard(fn, *args, **kwargs):
-    """Call ``fn``; return its result or the DataError. Anything else fails the test."""
-    t0 = time.perf_counter()
-    try:
-        with address_space_cap(CALL_MEMORY_BYTES):
-            out = fn(*args, **kwargs)
-    except DataError as exc:
-        assert str(exc).strip(), f"{fn.__qualname__} raised DataError without a message"
-        out = exc
-    except Exception as exc:
-        shown = ", ".join([_short(a) for a in args] + [f"{k}={_short(v)}" for k, v in kwargs.items()])
-        raise AssertionError(f"{getattr(fn, '__qualname__', fn)}({shown}) raised {type(exc).__name__}: {exc}") from exc
-    dt = time.perf_counter() - t0
-    assert dt < CALL_LIMIT_S, f"{fn.__qualname__} took {dt:.1f} s (limit {CALL_LIMIT_S} s)"
-    return out
-
-
-@contextlib.contextmanager
-def address_space_cap(extra_bytes):
-    """Cap this process's address space at its current size + ``extra_bytes`` (runaway reads then
-    raise MemoryError at once instead of filling the machine's memory)."""
-    with open("/proc/self/status") as fh:
-        vm = next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmSize"))
-    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
-    cap = vm + extra_bytes if hard == resource.RLIM_INFINITY else min(vm + extra_bytes, hard)
-    resource.setrlimit(resource.RLIMIT_AS, (cap, hard))
-    try:
-        yield
-    finally:
-        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
 
 
 # ============================================================================================

@@ -13,88 +13,31 @@ bound and an address-space cap, so that a copy would fail fast instead of fillin
 """
 from __future__ import annotations
 
-import contextlib
 import inspect
 import os
-import resource
 import time
 
 import control
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from engines import closid, evaluate, freqid, freqid_io, freqid_weights, lti, orttool, reduce, robust
 from engines import estimate, scenarios, simulate
 from engines.checks import MAX_SAMPLES
+from tests.fuzzing import FUZZ, address_space_cap, guard
 from engines.data import DataError, FreqData, TimeData
 
-#: no single engine call may take longer than this (seconds); "no hang"
-CALL_LIMIT_S = 20.0
-#: no single engine call may allocate more than this (an absurd size must be refused, not tried)
-CALL_MEMORY_BYTES = 2 << 30
 
-# no shrinking: the guard's message already shows the failing input, and shrinking slow calls
-# could take minutes
-FUZZ = dict(deadline=None, derandomize=True, database=None, print_blob=False,
-            phases=[Phase.explicit, Phase.generate],
-            suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
-                                   HealthCheck.filter_too_much])
 
 
 # ============================================================================================
 # the guard: DataError with a message, or success, within the time limit
 # ============================================================================================
-def _short(v, n=160):
-    if isinstance(v, np.ndarray):
-        s = f"ndarray(shape={v.shape}, dtype={v.dtype}, strides={v.strides})"
-    else:
-        try:
-            s = repr(v)
-        except Exception:  # pragma: no cover - exotic objects
-            s = object.__repr__(v)
-    s = " ".join(s.split())
-    return s if len(s) <= n else s[:n] + "..."
 
 
-def guard(fn, *args, **kwargs):
-    """Call ``fn``; return its result or the DataError. Anything else fails the test."""
-    t0 = time.perf_counter()
-    try:
-        with address_space_cap(CALL_MEMORY_BYTES):
-            out = fn(*args, **kwargs)
-    except DataError as exc:
-        assert str(exc).strip(), f"{_name(fn)} raised DataError without a message"
-        out = exc
-    except Exception as exc:
-        shown = ", ".join([_short(a) for a in args] + [f"{k}={_short(v)}" for k, v in kwargs.items()])
-        raise AssertionError(f"{_name(fn)}({shown}) raised {type(exc).__name__}: {exc}") from exc
-    dt = time.perf_counter() - t0
-    assert dt < CALL_LIMIT_S, f"{_name(fn)} took {dt:.1f} s (limit {CALL_LIMIT_S} s)"
-    return out
-
-
-def _name(fn):
-    return getattr(fn, "__qualname__", None) or getattr(fn, "__name__", None) or repr(fn)
-
-
-@contextlib.contextmanager
-def address_space_cap(extra_bytes=1 << 30):
-    """Cap this process's address space at its current size + ``extra_bytes`` (a copy of a huge
-    array then raises MemoryError at once instead of filling the machine's memory)."""
-    with open("/proc/self/status") as fh:
-        vm = next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmSize"))
-    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
-    cap = vm + extra_bytes
-    if hard != resource.RLIM_INFINITY:
-        cap = min(cap, hard)
-    resource.setrlimit(resource.RLIMIT_AS, (cap, hard))
-    try:
-        yield
-    finally:
-        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
 
 
 # ============================================================================================
