@@ -19,7 +19,6 @@ class Sidebar:
     def __init__(self, ui):
         self.ui = ui
         gui = ui.client.gui
-        a = ui.actions
         self._info_id = None
         gui.configure_theme(show_share_button=False, control_width="medium",
                             titlebar_content=None)
@@ -76,7 +75,7 @@ class Sidebar:
 
     # -- callbacks (thin: one action each, on the client's worker) ---------------------------------------
     def _wire(self):
-        ui, a = self.ui, self.ui.actions
+        ui = self.ui
 
         @self.put_btn.on_click
         def _(_):

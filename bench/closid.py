@@ -10,7 +10,6 @@ Not part of the test run; times are noisy, compare the ratios of one run.
 from __future__ import annotations
 
 import sys
-import time
 import warnings
 
 import numpy as np

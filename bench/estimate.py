@@ -16,7 +16,6 @@ import argparse
 import contextlib
 import io
 import os
-import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 

@@ -5,7 +5,6 @@ Run: ``python -m bench.orttool``. Prints times (best of a few runs) and ratios p
 """
 from __future__ import annotations
 
-import time
 
 import control
 import numpy as np

@@ -6,7 +6,6 @@ Software WebGL renders at about 1–2 frames/s, so every gesture moves in steps 
 from __future__ import annotations
 
 import contextlib
-import os
 import shutil
 import tempfile
 import time

@@ -136,8 +136,6 @@ def test_simulate_loop_noise_free_matches_data():
     np.testing.assert_array_equal(sim.y, d.y)
     np.testing.assert_allclose(sim.t, np.arange(600.0))
     # the simulation errors are S v and -C S v (no reference left in them)
-    AR = np.convolve(A_MAG, R_MAG)
-    Ac = AR + np.convolve(B_MAG, S_MAG)[:4]
     v = d.y - sm.closed_loop(G, C, r2=r2, r1=d.r1).y  # y - y_hat
     np.testing.assert_allclose(d.y - y_hat, v, atol=1e-12)
 

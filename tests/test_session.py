@@ -36,7 +36,6 @@ def full(rng):
     s = _fresh_demo()
     d = s.find(s.slots["working_data"])
     s.identify_open_loop(ARX(2, 2, 1), name="arx open loop")
-    closid = pytest.importorskip("engines.closid")
     s.identify_closid("indirect", structure=ARX(3, 3, 1))
     s.identify_closid("tailor_made", nb=2, nf=3)
     s.identify_closid("spectral")  # FrequencyResponseData model

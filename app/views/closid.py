@@ -9,7 +9,7 @@ import numpy as np
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
-from engines.data import DataError, TimeData
+from engines.data import TimeData
 from engines.lti import freqresp, loop_ss, lsim, poles as lti_poles
 
 from .common import MEASURED, curves, frequency_grid, need, style, unit_circle
