@@ -18,6 +18,7 @@ FACE_UP = (0.0, 1.0, 0.0, 0.0)
 AMBIENT = 2.1
 LIFT = 0.35          # z while an icon is being dragged (reads as "picked up")
 SELECT_COLOR = (255, 140, 0)
+REFIT_TOL = 0.003    # relative change of the canvas aspect that refits the camera
 
 
 def _wrap(text, width):
@@ -113,13 +114,15 @@ class Desk:
                      anchor="top-left")
 
     def set_camera(self, aspect=None):
-        """Top-down camera showing the whole desk; refits when the canvas shape changes."""
+        """Top-down camera fitting the whole desk into the canvas; refits when the canvas shape
+        changes (a tool panel docked on the left narrows the canvas, closing it widens it again)."""
+        if not getattr(self, "_camera_hooked", False):
+            self._camera_hooked = True
+            self._aspect = None
+            self._camera_lock = threading.Lock()
+            self.client.camera.on_update(self._camera_moved)
         if aspect is None:
-            aspect = 1.3
-            if not getattr(self, "_camera_hooked", False):
-                self._camera_hooked = True
-                self._aspect = None
-                self.client.camera.on_update(self._camera_moved)
+            aspect = self._client_aspect() or 1.3
         self._aspect = aspect
         pos, look, fov = L.camera_for(aspect)
         cam = self.client.camera
@@ -129,13 +132,24 @@ class Desk:
             cam.position = pos
             cam.look_at = look
 
-    def _camera_moved(self, cam):
+    def _client_aspect(self):
+        """The canvas aspect (w/h) the browser reported last, or None."""
         try:
-            a = float(cam.aspect)
+            a = float(self.client.camera.aspect)
         except Exception:
-            return
-        if a > 0 and (self._aspect is None or abs(a - self._aspect) / self._aspect > 0.04):
-            self.set_camera(a)
+            return None
+        return a if np.isfinite(a) and a > 0 else None
+
+    def _camera_moved(self, _cam):
+        # Camera callbacks run in viser's thread pool and may run out of order (many arrive while a
+        # docked panel eases in): fitting the aspect an event carried could end with a stale one
+        # (desk cut off or too small). Under the lock, fit the aspect reported LAST instead.
+        with self._camera_lock:
+            a = self._client_aspect()
+            # refit on any real change of the canvas shape: the fit leaves only a 2 % margin, so a
+            # tolerance as large as that would cut the desk off
+            if a is not None and (self._aspect is None or abs(a - self._aspect) / self._aspect > REFIT_TOL):
+                self.set_camera(a)
 
     # -- items ----------------------------------------------------------------------------------
     def refresh(self):

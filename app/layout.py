@@ -116,9 +116,20 @@ def drop_target(item_kind, x, y):
     return a.key
 
 
-def camera_for(aspect=1.6, fov_deg=30.0, margin=1.04):
-    """Camera position / look-at that shows the whole desk from above for a canvas aspect (w/h)."""
-    cx, cy = DESK_W / 2, DESK_H / 2
-    half_h = max(DESK_H / 2, DESK_W / 2 / max(aspect, 0.2)) * margin
+#: what the camera must show: the desk's background (0.2 beyond the areas) and the hint line under it
+VIEW_X0, VIEW_X1 = -0.2, DESK_W + 0.2
+VIEW_Y0, VIEW_Y1 = -0.5, DESK_H + 0.2
+
+
+def camera_for(aspect=1.6, fov_deg=30.0, margin=1.02):
+    """Camera position / look-at that shows the whole desk from above for a canvas aspect (w/h).
+
+    The camera looks at the centre of the visible extent (``VIEW_*``) and backs off until that
+    extent fills the canvas in its limiting direction (width on a narrow canvas, e.g. with a tool
+    panel docked, height on a wide one), with ``margin`` around it.
+    """
+    w, h = VIEW_X1 - VIEW_X0, VIEW_Y1 - VIEW_Y0
+    cx, cy = (VIEW_X0 + VIEW_X1) / 2, (VIEW_Y0 + VIEW_Y1) / 2
+    half_h = max(h / 2, w / 2 / max(float(aspect), 0.05)) * margin
     d = half_h / np.tan(np.radians(fov_deg) / 2)
     return (cx, cy, d), (cx, cy, 0.0), fov_deg

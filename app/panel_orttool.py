@@ -36,6 +36,16 @@ def parse_poles(text):
     return np.array(out)
 
 
+#: the basis poles before any data are known (replaced by a data-based proposal, see propose_poles)
+DEFAULT_POLES = "0.9, 0.6+0.3j, 0.6-0.3j"
+
+
+def format_poles(p):
+    """Poles as the text the "poles" field takes (4 significant digits)."""
+    return ", ".join(f"{z.real:.4g}" if abs(z.imag) < 1e-12 else f"{z.real:.4g}{z.imag:+.4g}j"
+                     for z in np.asarray(p, complex))
+
+
 class OrttoolPanel(ToolPanel):
     key = "orttool"
     title = "ORTTOOL"
@@ -53,7 +63,8 @@ class OrttoolPanel(ToolPanel):
             self.prep = g.add_button("put the selected range on the data board", icon=viser.Icon.SCISSORS)
         with g.add_folder("basis"):
             self.src = g.add_dropdown("basis from", list(BASIS), initial_value="poles (text)")
-            self.poles = g.add_text("poles", "0.9, 0.6+0.3j, 0.6-0.3j")
+            self.poles = g.add_text("poles", DEFAULT_POLES)
+            self.poles_note = g.add_markdown("_default poles (not from the data)_")
             self.lag = g.add_number("Laguerre pole a", 0.8, min=-0.999, max=0.999, step=0.01, visible=False)
             self.kautz = g.add_text("Kautz pole pair", "0.7+0.3j", visible=False)
             self.model = self.chooser("model", "model")
@@ -87,7 +98,10 @@ class OrttoolPanel(ToolPanel):
             self.plot_slot("view2")
         with g.add_folder("log", expand_by_default=False):
             self.log = g.add_markdown("")
+        self._proposed = DEFAULT_POLES   # the text we put into "poles" (not typed by the user)
+        self._proposed_for = None         # the data item id it was proposed for
         self.src.on_update(lambda _e: self._visibility())
+        self.data.on_update(lambda _e: self.ui.run(self.propose_poles, title="ORTTOOL basis poles"))
         self.prep.on_click(lambda _e: self.ui.run(self._prepare, title="ORTTOOL data"))
         self.arx.on_click(lambda _e: self.ui.run(self._arx, title="ARX initial guess"))
         self.max_btn.on_click(lambda _e: self.ui.run(self._max, title="max functions"))
@@ -98,9 +112,51 @@ class OrttoolPanel(ToolPanel):
         self.run_btn.on_click(lambda _e: self._run())
         self.view_btn.on_click(lambda _e: self.ui.run(self._view, title="ORTTOOL view"))
 
+    def show(self, item_id=None):
+        super().show(item_id)
+        self.ui.run(self.propose_poles, title="ORTTOOL basis poles")  # data-based poles for the chosen data
+
+    def propose_poles(self):
+        """Put data-based basis poles into the "poles" field for the chosen data set.
+
+        The poles of an ``ARX(k, k, 1)`` fit of the data (k = "ARX order"), stabilised
+        (``engines.orttool.arx_poles``, [OT] §4.6) replace the field's text only while that text
+        is one we proposed (the default or an earlier proposal): poles the user typed are kept.
+        The note under the field says where the poles come from.
+        """
+        from engines.orttool import arx_poles
+
+        try:
+            data_id = self.chosen(self.data, what="data set")
+        except DataError:
+            return None
+        if data_id == self._proposed_for:
+            return None
+        it = self.ui.actions.item(data_id)
+        k = int(self.arx_order.value)
+        with self.lock:
+            own = self.poles.value.strip() != self._proposed.strip()
+        if own:
+            self.poles_note.content = (f"_your poles are kept; **ARX initial guess** proposes poles from "
+                                       f"'{it.name}'_")
+            return None
+        try:
+            text = format_poles(arx_poles(it.data, k))
+        except DataError as e:
+            self.poles_note.content = f"_no data-based proposal for '{it.name}' ({e}); default poles_"
+            return None
+        with self.lock:  # the user may have typed meanwhile: theirs wins
+            if self.panel is None or self.poles.value.strip() != self._proposed.strip():
+                return None
+            self.poles.value = self._proposed = text
+            self._proposed_for = data_id
+            self.poles_note.content = (f"_proposed from the data: poles of an ARX({k}) fit of '{it.name}', "
+                                       "stabilised; type your own to replace them_")
+        return None
+
     def _visibility(self):
         v = self.src.value
-        self.poles.visible = v == "poles (text)"
+        self.poles.visible = self.poles_note.visible = v == "poles (text)"
         self.lag.visible = v == "Laguerre"
         self.kautz.visible = v == "Kautz"
         self.model.visible = v == "from a model"
@@ -152,10 +208,14 @@ class OrttoolPanel(ToolPanel):
     def _arx(self):
         from engines.orttool import arx_poles
 
-        p = arx_poles(self._data().data, int(self.arx_order.value))
-        self.src.value = "poles (text)"
-        self.poles.value = ", ".join(f"{z.real:.4g}" if abs(z.imag) < 1e-12 else f"{z.real:.4g}{z.imag:+.4g}j"
-                                     for z in np.asarray(p, complex))
+        it = self._data()
+        k = int(self.arx_order.value)
+        p = arx_poles(it.data, k)
+        with self.lock:
+            self.src.value = "poles (text)"
+            self.poles.value = self._proposed = format_poles(p)
+            self._proposed_for = it.id
+            self.poles_note.content = f"_poles of an ARX({k}) fit of '{it.name}', stabilised_"
         self._visibility()
         return "ARX poles copied into the basis"
 

@@ -20,6 +20,8 @@ class Sidebar:
         self.ui = ui
         gui = ui.client.gui
         self._info_id = None
+        self._draw = 0                 # counts redraws of the info: a click remembers which one it saw
+        self._shown_selection = ()     # the selection the panel counted at its last redraw
         gui.configure_theme(show_share_button=False, control_width="medium",
                             titlebar_content=None)
         try:  # dock the side panel: the canvas (the desk) keeps the rest of the window
@@ -77,27 +79,11 @@ class Sidebar:
     def _wire(self):
         ui = self.ui
 
-        @self.put_btn.on_click
-        def _(_):
-            zone = PUT_INTO[self.put_into.value]
-            if zone == "copy":
-                ui.run(self._copy_selected, title="Copy")
-            else:
-                ui.run(ui.actions.put_selected_into, zone, title="Put into",
-                       on_done=lambda _m: zone in ("closid", "freqid", "orttool", "robust", "evaluate")
-                       and ui.open_tool(zone))
-
-        @self.rename_btn.on_click
-        def _(_):
-            if self._info_id is not None:
-                ui.run(ui.actions.rename, self._info_id, self.name.value, title="Rename")
-
-        @self.export_btn.on_click
-        def _(_):
-            if self._info_id is None:
-                ui.notify("Download", "select an item first", error=True)
-                return
-            ui.run(self._download, self._info_id, self.fmt.value, title="Download")
+        # the selection-based buttons act on what the side panel showed when they were clicked
+        # (see shown()); the job refuses if the panel or the selection changed before it ran
+        self.put_btn.on_click(lambda _e: self.request_put(PUT_INTO[self.put_into.value]))
+        self.rename_btn.on_click(lambda _e: self.request_rename(self.name.value))
+        self.export_btn.on_click(lambda _e: self.request_download(self.fmt.value))
 
         @self.clear_btn.on_click
         def _(_):
@@ -138,6 +124,77 @@ class Sidebar:
         def _(_):
             ui.run(ui.actions.reset_demo, title="Reset")
 
+    # -- selection-based buttons: unambiguous targets ----------------------------------------------------
+    def shown(self):
+        """What the side panel shows right now: (item id of the info, its draw number, the selection).
+
+        A button click captures this; the job it queues checks it against the panel when it runs
+        (:meth:`check_shown`), so a click made before the panel caught up with a new desk click
+        never acts on the previous item.
+        """
+        return (self._info_id, self._draw, self._shown_selection)
+
+    def check_shown(self, shown, what):
+        """Raise DataError when the panel or the selection changed since ``shown`` was captured."""
+        from engines.data import DataError
+
+        info_id, draw, selection = shown
+        if (self._info_id, self._draw) != (info_id, draw):
+            now = self._info_name()
+            raise DataError(f"the side panel changed (now: {now}) after you clicked '{what}': nothing was done; "
+                            "check the item shown and click again")
+        if tuple(self.ui.actions.selected_ids()) != selection:
+            raise DataError(f"the selection changed after you clicked '{what}': nothing was done; "
+                            "check the selection and click again")
+
+    def _info_name(self):
+        try:
+            return repr(self.ui.session.find(self._info_id).name) if self._info_id is not None else "no item"
+        except Exception:
+            return "no item"
+
+    def request_rename(self, name):
+        """The "rename" button: rename the item whose information is shown (its name is on the button)."""
+        shown = self.shown()
+        if shown[0] is None:
+            self.ui.notify("Rename", "click an icon first: rename acts on the item shown here", error=True)
+            return None
+        return self.ui.run(self._rename_shown, shown, name, title="Rename")
+
+    def _rename_shown(self, shown, name):
+        self.check_shown(shown, "rename")
+        return self.ui.actions.rename(shown[0], name)
+
+    def request_download(self, fmt):
+        shown = self.shown()
+        if shown[0] is None:
+            self.ui.notify("Download", "select an item first", error=True)
+            return None
+        return self.ui.run(self._download_shown, shown, fmt, title="Download")
+
+    def _download_shown(self, shown, fmt):
+        self.check_shown(shown, "download")
+        return self._download(shown[0], fmt)
+
+    def request_put(self, zone):
+        """The "put N selected into" button: the N selected items the panel counted when clicked."""
+        ui = self.ui
+        shown = self.shown()
+        tools = ("closid", "freqid", "orttool", "robust", "evaluate")
+        return ui.run(self._put_shown, shown, zone, title="Copy" if zone == "copy" else "Put into",
+                      on_done=lambda _m: zone in tools and ui.open_tool(zone))
+
+    def _put_shown(self, shown, zone):
+        from engines.data import DataError
+
+        # only the selection matters here (the info shown is not the target)
+        if tuple(self.ui.actions.selected_ids()) != shown[2]:
+            raise DataError("the selection changed after you clicked 'put selected into': nothing was done; "
+                            "check the selection and click again")
+        if zone == "copy":
+            return self._copy_selected()
+        return self.ui.actions.put_selected_into(zone)
+
     def _copy_selected(self):
         a = self.ui.actions
         ids = a.selected_ids()
@@ -153,8 +210,17 @@ class Sidebar:
     # -- display -------------------------------------------------------------------------------------------
     def show_info(self, item):
         self._info_id = item.id
+        self._draw += 1
         self.name.value = item.name
         self.info.content = item.info()
+        self._label_buttons(item.name)
+        self._shown_selection = tuple(self.ui.actions.selected_ids())
+
+    def _label_buttons(self, name):
+        # the target of rename / download is written on the button: no guessing which item it is
+        short = name if len(name) <= 28 else name[:27] + "…"
+        self.rename_btn.label = f"rename '{short}'" if name else "rename"
+        self.export_btn.label = f"download '{short}'" if name else "download item"
 
     def set_progress_text(self, msg):
         self.status.content = self._status_text(extra=msg)
@@ -172,9 +238,13 @@ class Sidebar:
             try:
                 item = s.find(self._info_id)
                 self.info.content = item.info()
+                self._label_buttons(item.name)
             except Exception:
                 self._info_id = None
+                self._draw += 1
                 self.info.content = "_Click an icon on the desk to select it and see its information._"
-        n_sel = sum(len(b.selected) for b in s.boards.values())
+                self._label_buttons("")
+        self._shown_selection = tuple(self.ui.actions.selected_ids())
+        n_sel = len(self._shown_selection)
         self.put_btn.label = f"put {n_sel} selected into …" if n_sel else "put selected into …"
         self.status.content = self._status_text()

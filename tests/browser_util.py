@@ -124,3 +124,29 @@ def wait_camera(ui, timeout=30):
         return fitted and np.allclose(at, look, atol=0.3) and np.allclose(pos, want, atol=0.3)
     time.sleep(0.5)
     return wait_for(ok, timeout, what="the top-down camera")
+
+
+def desk_fit(ui, page):
+    """How the desk sits in the canvas: (all of it inside, fraction of the limiting side it fills)."""
+    from app import layout as L
+
+    box = canvas_box(page)
+    if not box or box["width"] < 10:
+        return False, 0.0
+    (x0, y1), (x1, y0) = (project(ui, page, (L.VIEW_X0, L.VIEW_Y0, 0.0)),
+                          project(ui, page, (L.VIEW_X1, L.VIEW_Y1, 0.0)))
+    inside = (x0 >= box["x"] - 1 and x1 <= box["x"] + box["width"] + 1
+              and y0 >= box["y"] - 1 and y1 <= box["y"] + box["height"] + 1)
+    fill = max((x1 - x0) / box["width"], (y1 - y0) / box["height"])
+    return inside, fill
+
+
+def wait_desk_fits(ui, page, timeout=30):
+    """Wait until the whole desk is in the canvas and fills its limiting side (≥ 95 %)."""
+    def ok():
+        try:
+            inside, fill = desk_fit(ui, page)
+        except AssertionError:
+            return False
+        return inside and fill >= 0.95
+    return wait_for(ok, timeout, what="the desk fitted into the visible canvas")

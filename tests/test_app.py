@@ -59,11 +59,40 @@ def test_icon_grid_stays_inside_its_board(n):
     assert np.all((d[..., 0] >= 2 * hw) | (d[..., 1] >= 2 * hh) | ~off)
 
 
-def test_camera_sees_the_whole_desk():
-    for aspect in (0.8, 1.3, 2.0):
-        pos, look, fov = L.camera_for(aspect)
-        half_h = pos[2] * np.tan(np.radians(fov) / 2)
-        assert half_h >= L.DESK_H / 2 and half_h * aspect >= L.DESK_W / 2
+@pytest.mark.parametrize("aspect", [0.55, 0.8, 1.3, 1.64, 2.0, 3.0])
+def test_camera_sees_the_whole_desk_and_fills_the_canvas(aspect):
+    pos, look, fov = L.camera_for(aspect)
+    half_h = pos[2] * np.tan(np.radians(fov) / 2)
+    half_w = half_h * aspect
+    # everything drawn (background and the hint line under it) is inside the view ...
+    assert pos[0] - half_w <= L.VIEW_X0 and pos[0] + half_w >= L.VIEW_X1
+    assert pos[1] - half_h <= L.VIEW_Y0 and pos[1] + half_h >= L.VIEW_Y1
+    assert L.VIEW_X0 < 0 and L.VIEW_X1 > L.DESK_W and L.VIEW_Y0 < 0 and L.VIEW_Y1 > L.DESK_H
+    # ... and as large as possible: the limiting direction is filled up to the 2 % margin
+    fill = max((L.VIEW_X1 - L.VIEW_X0) / (2 * half_w), (L.VIEW_Y1 - L.VIEW_Y0) / (2 * half_h))
+    assert fill == pytest.approx(1 / 1.02, rel=1e-9)
+
+
+def test_desk_refits_to_the_aspect_reported_last():
+    from unittest.mock import MagicMock
+
+    from app.desk import Desk
+
+    client = MagicMock()
+    client.camera.aspect = 1.6
+    desk = Desk(client, Session.demo(), on_select=lambda *a: None, on_drop=lambda *a: None)
+    desk.set_camera()
+    assert desk._aspect == 1.6
+    # a panel docks: the canvas narrows; an event handled late still fits the latest shape
+    client.camera.aspect = 0.7
+    desk._camera_moved(None)
+    assert desk._aspect == 0.7 and tuple(client.camera.position) == L.camera_for(0.7)[0]
+    client.camera.aspect = 0.703          # a change of 0.4 % refits too (the margin is 2 %)
+    desk._camera_moved(None)
+    assert desk._aspect == 0.703
+    client.camera.aspect = 1.6            # the panel closes: back to the full canvas
+    desk._camera_moved(None)
+    assert tuple(client.camera.position) == L.camera_for(1.6)[0]
 
 
 # -- actions: drag & drop and its button twins ------------------------------------------------------
@@ -441,3 +470,95 @@ def test_evaluation_panel_draws_every_checked_view(mock_ui):
     for k in EVALUATION_VIEWS:
         assert _shown(p, k), k
     assert any(t.name == m.name for t in p.plots["bode"].figure.data)
+
+
+# -- selection-based buttons act on what the side panel showed (no rename race) ----------------------
+def _gate(ui):
+    """Block the client's worker until the returned event is set (a slow job ahead in the queue)."""
+    import threading
+
+    gate = threading.Event()
+    ui.run(lambda: gate.wait(10))
+    return gate
+
+
+def test_rename_clicked_before_the_panel_caught_up_renames_nothing(mock_ui):
+    ui, sb = mock_ui, mock_ui.sidebar
+    s = ui.session
+    a = _by_name(s, "data", "maglev experiment")
+    b = _by_name(s, "data", "PI loop")
+    ui._select_and_show(a.id, False)
+    assert sb.rename_btn.label == "rename 'maglev experiment'"
+    gate = _gate(ui)
+    ui._desk_select(b.id, False)          # the desk click on B is queued behind a slow job ...
+    fut = sb.request_rename("renamed")    # ... and rename is clicked while the panel still shows A
+    gate.set()
+    assert fut.result(10) is None
+    assert a.name == "maglev experiment" and b.name == "PI loop"
+    title, body = ui.client.add_notification.call_args.args[:2]
+    assert title == "Rename" and "changed" in body and "'PI loop'" in body
+    assert ui.client.add_notification.call_args.kwargs["color"] == "red"
+    # now the panel shows B, with B's name on the button: the next click renames B
+    assert sb._info_id == b.id and sb.rename_btn.label == "rename 'PI loop'"
+    sb.request_rename("renamed").result(10)
+    assert b.name == "renamed" and a.name == "maglev experiment"
+    assert sb.rename_btn.label == "rename 'renamed'"
+
+
+def test_download_and_put_refuse_when_the_selection_changed_after_the_click(mock_ui):
+    ui, sb = mock_ui, mock_ui.sidebar
+    s = ui.session
+    a = _by_name(s, "data", "maglev experiment")
+    b = _by_name(s, "data", "PI loop")
+    ui._select_and_show(a.id, False)
+    ui.client.send_file_download.reset_mock()
+    gate = _gate(ui)
+    ui._desk_select(b.id, False)
+    fut = sb.request_download("npz")
+    gate.set()
+    fut.result(10)
+    ui.client.send_file_download.assert_not_called()
+    sb.request_download("npz").result(10)   # the panel shows B now: B is downloaded
+    assert ui.client.send_file_download.call_args.args[0].startswith("PI_loop")
+    # put: the click counted B selected; a clear queued ahead of it changes the selection
+    slot = s.slots.get("validation_data")
+    gate = _gate(ui)
+    ui._desk_background()
+    fut = sb.request_put("validation_data")
+    gate.set()
+    fut.result(10)
+    assert s.slots.get("validation_data") == slot
+    assert "selection changed" in ui.client.add_notification.call_args.args[1]
+    ui._select_and_show(b.id, False)
+    sb.request_put("validation_data").result(10)
+    assert s.slots.get("validation_data") == b.id
+
+
+# -- ORTTOOL: data-based basis poles -------------------------------------------------------------------------
+def test_orttool_proposes_arx_poles_of_the_chosen_data_and_keeps_typed_ones(mock_ui):
+    from engines.orttool import arx_poles
+
+    from app.panel_orttool import DEFAULT_POLES
+
+    ui = mock_ui
+    p = ui.open_tool("orttool")
+    ui.jobs.submit(lambda: None).result(10)     # the proposal queued by opening the panel has run
+    it = ui.actions.item(p.chosen(p.data))
+    want = arx_poles(it.data, int(p.arx_order.value))
+    got = parse_poles(p.poles.value)
+    assert p.poles.value != DEFAULT_POLES and len(got) == len(want) == 3
+    assert np.all(np.abs(got) < 1)
+    # the text is the ARX poles to its 4 printed digits (any order of the conjugates)
+    assert np.allclose(np.sort_complex(got), np.sort_complex(want), rtol=1e-3, atol=1e-3)
+    assert "ARX(3)" in p.poles_note.content and it.name in p.poles_note.content
+    # another data set: a new proposal (the field still holds our proposal)
+    other = _by_name(ui.session, "data", "PI loop")
+    p.data.value = f"{other.name} · {other.id[:4]}"
+    p.propose_poles()
+    assert np.allclose(np.sort_complex(parse_poles(p.poles.value)),
+                       np.sort_complex(arx_poles(other.data, 3)), rtol=1e-3, atol=1e-3)
+    # the user types poles: a later change of data keeps them and says so
+    p.poles.value = "0.5, 0.2"
+    p.data.value = f"{it.name} · {it.id[:4]}"
+    p.propose_poles()
+    assert p.poles.value == "0.5, 0.2" and "your poles are kept" in p.poles_note.content

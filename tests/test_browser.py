@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from tests.browser_util import (browser, canvas_box, chromium_path, drag, identboard_server, project, ui_of,
-                                wait_camera, wait_for)
+                                desk_fit, wait_camera, wait_desk_fits, wait_for)
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
@@ -149,15 +149,22 @@ def test_freqid_orttool_and_robust_panels(env):
     m = ui.session.boards["model"].items[-1]
     assert "freqid" in m.origin
     wait_for(lambda: ui.panels["freqid"].plots["fit"].visible, 20, what="the FREQID fit plot")
+    wait_desk_fits(ui, page)
     time.sleep(3)
     shot(page, "panel-freqid")
+    inside, fill = desk_fit(ui, page)
+    assert inside and fill >= 0.95, (inside, fill)
     ui.close_tool("freqid")
     _open_and_run(page, ui, "ORTTOOL orthonormal bases", "Run (estimate and put on the model board)",
                   lambda: len(ui.session.boards["model"].items) == n + 2, "orttool")
     assert "orttool" in ui.session.boards["model"].items[-1].origin
+    assert "proposed from the data" in ui.panels["orttool"].poles_note.content  # data-based basis poles
     wait_for(lambda: ui.panels["orttool"].plots["view1"].visible, 20, what="the ORTTOOL validation view")
+    wait_desk_fits(ui, page)
     time.sleep(3)
     shot(page, "panel-orttool")
+    inside, fill = desk_fit(ui, page)
+    assert inside and fill >= 0.95, (inside, fill)
     ui.close_tool("orttool")
     _open_and_run(page, ui, "robust RST design (9 steps)", "run steps 2–4",
                   lambda: ui.panels["robust"].plots["poles"].visible, "robust")
@@ -171,9 +178,20 @@ def test_freqid_orttool_and_robust_panels(env):
     assert ui.panels["robust"].state["design"].feasible
     page.get_by_role("button", name="copy the controller to the controller board").click()
     wait_for(lambda: len(ui.session.boards["controller"].items) == nc + 1, 30, what="the new controller")
+    wait_desk_fits(ui, page)
     time.sleep(3)
     shot(page, "panel-robust")
+    inside, fill = desk_fit(ui, page)
+    assert inside and fill >= 0.95, (inside, fill)
+    narrow = canvas_box(page)["width"]
     ui.close_tool("robust")
+    # the panel closed: the canvas is wider again and the desk grows back to fill it
+    wait_for(lambda: canvas_box(page)["width"] > narrow + 100, 20, what="the canvas to widen")
+    wait_desk_fits(ui, page)
+    time.sleep(2)
+    shot(page, "panel-closed")
+    inside, fill = desk_fit(ui, page)
+    assert inside and fill >= 0.95, (inside, fill)
 
 
 def test_two_tabs_are_isolated(env):
