@@ -451,14 +451,16 @@ class Worker:
         await c.click_node(f"/desk/items/{new}/icon")        # select it: the name field follows
         # as a user does: wait until the side panel shows the model (ring and name field)
         try:
-            await c.wait(lambda: c.ring_visible(new) and c.gui[field]["props"].get("value") == label, self.timeout)
+            # the rename button names the item it acts on: wait for it too, as a user reads it
+            await c.wait(lambda: c.ring_visible(new) and c.gui[field]["props"].get("value") == label
+                         and c.widgets("GuiButtonMessage", f"rename {label!r}", exact=True), self.timeout)
         except TimeoutError:
             raise TimeoutError(f"{c.name}: model {label!r} ring {c.ring_visible(new)}, name field "
                                f"{c.gui[field]['props'].get('value')!r}, status {c.status()!r}") from None
 
         async def rename():
             await c.set_value(field, name)
-            await c.click_button(c.widget("GuiButtonMessage", "rename", exact=True))
+            await c.click_button(c.widget("GuiButtonMessage", f"rename {label!r}", exact=True))
         await self._timed("rename", rename, lambda: name in c.items().values())
         self.renamed.append(name)
 

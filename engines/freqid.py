@@ -341,6 +341,88 @@ def _sk(pr, iterations, tol, progress, p0=0.0, p1=1.0, Ainv0=None):
     return best_theta, best_J, hist, conds
 
 
+def _spread_start(pr):
+    """A_prev^-1 (K, p, p) for an SK start from lightly damped poles spread over the band.
+
+    The vector-fitting start (Gustavsen & Semlyen 1999): ``na // 2`` complex pairs
+    ``-w_k / 100 +- i w_k`` with ``w_k`` log-spaced inside the data band (plus one real pole at the
+    band's geometric mean for odd ``na``), mapped to the model variable, times the identity.
+    Levy's start weights the equation error by ``|A(xi)|``, which with noise on lightly damped
+    modes can leave SK wandering far from the minimum (found on a two-mode continuous-time FRF
+    with 2 % noise: fit 2 % from Levy, 99 % from this start).
+    """
+    n = pr.a
+    w = pr.data.omega
+    w = w[w > 0]
+    if n == 0 or w.size == 0:
+        return None
+    if pr.domain != "continuous":
+        w = w[w < np.pi / pr.Ts]
+        if w.size == 0:
+            return None
+    lo, hi = float(w.min()), float(w.max())
+    wk = np.geomspace(lo, hi, n // 2 + 2)[1:-1] if n >= 2 else np.empty(0)
+    s = [x * (-0.01 + 1j) for x in wk] + [x * (-0.01 - 1j) for x in wk]
+    if n % 2:
+        s.append(-np.sqrt(lo * hi) + 0j)
+    s = np.asarray(s[:n])
+    if pr.domain == "continuous":
+        poles = s
+    else:
+        z = np.exp(s * pr.Ts)
+        poles = z if pr.domain == "discrete" else (z - 1.0) / pr.Ts
+    poles = poles / pr.xi0
+    A0 = np.prod(1.0 - poles[None, :] / pr.xi[:, None], axis=1)  # monic in xi^-1
+    if not np.all(np.isfinite(A0)) or np.any(A0 == 0):
+        return None
+    return (1.0 / A0)[:, None, None] * np.eye(pr.p)[None]
+
+
+def _sk_best(pr, iterations, tol, progress=None, p0=0.0, p1=1.0):
+    """SK from Levy's start and, unless that is exact, from :func:`_spread_start`; the best on J."""
+    pm = p0 + (p1 - p0) / 2
+    theta, J, hist, conds = _sk(pr, iterations, tol, progress, p0, pm)
+    start = "levy"
+    if J > _EXACT * pr.J0:
+        Ainv0 = _spread_start(pr)
+        if Ainv0 is not None:
+            try:
+                theta2, J2, hist2, conds2 = _sk(pr, iterations, tol, progress, pm, p1, Ainv0=Ainv0)
+            except DataError:
+                theta2, J2, hist2, conds2 = None, np.inf, [], []
+            if J2 < J:
+                theta, J, start = theta2, J2, "spread poles"
+            hist, conds = hist + hist2, conds + conds2
+    return theta, J, hist, conds, start
+
+
+def _spread_gn(pr, iterations, tol):
+    """Gauss-Newton on J from the spread-pole denominator of :func:`_spread_start` and its
+    least-squares numerator (scalar denominator, no structure or input/output weighting only).
+
+    With strong noise (~10 % relative) on lightly damped modes both SK runs can wander; a
+    Gauss-Newton descent from well-placed poles does not depend on the SK fixed point (two-mode
+    FRF, 10 % noise, inverse weight: J 177 from SK, 4.0 = the noise level from here).
+    Returns (theta, J, history) or None.
+    """
+    if pr.p != 1 or pr.m != 1 or not pr.free.all() or pr.Wo is not None or pr.Wi is not None:
+        return None
+    Ainv0 = _spread_start(pr)
+    if Ainv0 is None:
+        return None
+    Ainv0 = Ainv0[:, 0, 0]
+    S = pr.S[:, 0, 0]
+    Zb = pr.Z[:, pr.d:pr.d + pr.b]
+    beta = _lstsq(_ri((S * Ainv0)[:, None] * Zb), _ri(S * pr.G[:, 0, 0]))[0]
+    alpha = _lstsq(_ri(pr.Z[:, 1:pr.a + 1]), _ri(1.0 / Ainv0 - 1.0))[0]
+    theta = pr.theta_of(np.concatenate([beta, alpha]))
+    P, _ = pr.response(theta)
+    J = pr.J(P)
+    if not np.isfinite(J):
+        return None
+    return _gauss_newton(pr, theta, J, iterations, tol)
+
+
 def _gauss_newton(pr, theta, J, iterations, tol, progress=None, p0=0.0, p1=1.0, guard=None):
     """Levenberg-Marquardt on the true weighted criterion J (analytic Jacobian).
 
@@ -657,6 +739,9 @@ def fit_ls(data, na, nb, weight="inverse", mfd="left", domain=None, d=0, iterati
     parameters by Sanathanan–Koerner iterations started with Levy's equation-error fit (each a
     column-scaled QR least-squares solve of the Kronecker form [MFD] eq. 20-22), keeping the best
     iterate on the true ``J``, then optionally Gauss–Newton / Levenberg–Marquardt steps on ``J``.
+    Unless the fit is exact, SK is also started from lightly damped poles spread over the band
+    (the vector-fitting start), Gauss–Newton also from those poles (scalar denominators), and the
+    best result on ``J`` is kept; ``details["sk_start"]`` says which start won.
 
     Parameters
     ----------
@@ -726,15 +811,15 @@ def fit_ls(data, na, nb, weight="inverse", mfd="left", domain=None, d=0, iterati
     pr = _Problem(data, na, nb, d, weight, mfd, domain, structure, w_out=w_out, w_in=w_in)
     weight_is_none = isinstance(weight, str) and weight.lower() == "none"
     frac = 0.8 if refine else 1.0
-    theta, J, hist, conds = _sk(pr, iterations, tol, progress, 0.0, frac / (1 if weight_is_none else 2))
+    theta, J, hist, conds, start = _sk_best(pr, iterations, tol, progress, 0.0,
+                                            frac / (1 if weight_is_none else 2))
     best_it = int(np.argmin(hist))
-    start = "levy"
     if not weight_is_none and J > _EXACT * pr.J0:
         # A strong weight (e.g. the inverse of data with a deep anti-resonance) can trap SK far
         # from the minimum; a second SK run started from the unweighted fit's denominator often
         # escapes (demo FRF: J 138 -> 0.27). Keep whichever is best on the true criterion.
         pr_u = _Problem(data, na, nb, d, "none", mfd, domain, structure, w_out=w_out, w_in=w_in)
-        theta_u, _, _, _ = _sk(pr_u, iterations, tol, None)
+        theta_u, _, _, _, _ = _sk_best(pr_u, iterations, tol)
         P_u, Ainv_u = pr.response(theta_u)
         if Ainv_u is not None:
             theta2, J2, hist2, conds2 = _sk(pr, iterations, tol, progress, frac / 2, frac, Ainv0=Ainv_u)
@@ -747,6 +832,34 @@ def fit_ls(data, na, nb, weight="inverse", mfd="left", domain=None, d=0, iterati
     gn_hist = []
     if refine and J > _EXACT * pr.J0:
         theta, J, gn_hist = _gauss_newton(pr, theta, J, refine, tol, progress, frac, 1.0)
+    # Gauss-Newton from other starts (rescues fits of noisy lightly damped modes); only when the
+    # fit is not already within 0.1 % relative weighted error, to keep near-exact fits cheap.
+    # They stop at a looser tolerance: they only have to beat the SK start.
+    rescue = refine and J > 1e-6 * pr.J0
+    tol_alt = max(tol, 1e-6)
+    if rescue:
+        alt = _spread_gn(pr, 5 * refine, tol_alt)
+        if alt is not None and alt[1] < J:
+            theta, J, gn_hist = alt
+            start = "spread poles + Gauss-Newton"
+        if weight_is_none and structure is None and w_out is None and w_in is None:
+            # the mirror of the unweighted retry above: the relative (inverse-weighted) fit of
+            # noisy lightly damped modes is often found when the absolute one is not (two-mode
+            # FRF, 10 % noise: J 1220 -> 15); Gauss-Newton on the absolute J from there
+            try:
+                pr_i = _Problem(data, na, nb, d, "inverse", mfd, domain)
+            except DataError:
+                pr_i = None
+            if pr_i is not None:
+                alt = _spread_gn(pr_i, 5 * refine, tol_alt)
+                if alt is not None:
+                    P_i, _ = pr.response(alt[0])
+                    J_i = pr.J(P_i)
+                    if np.isfinite(J_i) and J_i < J:
+                        th_i, J_i, h_i = _gauss_newton(pr, alt[0], J_i, 5 * refine, tol_alt)
+                        if J_i < J:
+                            theta, J, gn_hist = th_i, J_i, h_i
+                            start = "relative fit + Gauss-Newton"
     nref = None
     if stable == "reflect" and pr.p == 1:
         # scalar denominator (SISO, one-output left / one-input right MFD): reflect its roots,
@@ -871,11 +984,30 @@ def _max_siso(pr, iterations, refine, tol, stable, n_sides, margin, progress, p0
         return None if x is None else x[:-1] / sc
 
     # start: the LS (SK) fit, with its poles reflected when stability is asked for
-    theta0, _, _, _ = _sk(pr, 20, 1e-10, None)
+    theta0, J0, _, _ = _sk(pr, 20, 1e-10, None)
     vec0 = theta0[0].copy()
     if stable and a:
         vec0 = _stabilise_den(pr, vec0)
-    best_vec, best = vec0.copy(), true_max(vec0)
+    best = true_max(vec0)
+    if J0 > _EXACT * pr.J0:
+        # also the SK fit from lightly damped poles spread over the band (see _spread_start):
+        # with noise on lightly damped modes the Levy-started SK can end near P = 0 (max error 1
+        # with the inverse weight), from which the LPs do not recover; the better start on the
+        # max error is kept
+        Ainv0 = _spread_start(pr)
+        if Ainv0 is not None:
+            try:
+                theta1 = _sk(pr, 20, 1e-10, None, Ainv0=Ainv0)[0]
+            except DataError:
+                theta1 = None
+            if theta1 is not None:
+                vec1 = theta1[0].copy()
+                if stable and a:
+                    vec1 = _stabilise_den(pr, vec1)
+                val1 = true_max(vec1)
+                if val1 < best:
+                    vec0, best = vec1, val1
+    best_vec = vec0.copy()
     hist = [best]
     n_total = iterations + refine
     a_prev = vec0[b:]
@@ -1094,9 +1226,17 @@ def fit_max(data, na, nb, weight="inverse", domain=None, d=0, iterations=30, ref
     C = np.hstack([blk[2] for blk in blocks])
     D = sum(blk[3] for blk in blocks)
     dt = ests[0].settings["Ts"] or 0
+    xi_data = _model_xi_of(data, ests[0].settings)
+    Pfull = resolvent_response(A, B, C, D, xi_data)
     Am, Bm, Cm, Dm, n0, n1 = minreal_abcd(A, B, C, D)
+    Pm = resolvent_response(Am, Bm, Cm, Dm, xi_data) if n1 else np.broadcast_to(Dm[:, :, None], Pfull.shape)
+    if not np.linalg.norm(Pm - Pfull) <= 1e-8 * max(np.linalg.norm(Pfull), np.finfo(float).tiny):
+        # the joint minimal realisation lost modes: its tolerance is relative to the whole
+        # realisation, and one element with a very fast pole (e.g. a first-order element fitted
+        # with na = 2: a pole near -1e18) swamps the others. Keep the block-diagonal realisation
+        # of the (individually minimal) elements instead, so the model is the one that was fitted.
+        Am, Bm, Cm, Dm, n1, Pm = A, B, C, D, n0, Pfull
     sys_min = control.ss(Am, Bm, Cm, Dm, dt)
-    Pm = resolvent_response(A, B, C, D, _model_xi_of(data, ests[0].settings))
     E = S_all * (data.H3 - Pm)
     lam = np.linalg.eigvals(Am) if n1 else np.zeros(0)
     discrete = ests[0].settings["domain"] != "continuous"
