@@ -46,6 +46,16 @@ def shot(page, name):
     page.screenshot(path=str(OUT / f"{name}.png"))
 
 
+def shot_desk_fitted(ui, page, name, settle=3):
+    """Wait for the camera refit, save a screenshot, and check the whole desk is in the canvas and
+    fills at least 95 % of its limiting side."""
+    wait_desk_fits(ui, page)
+    time.sleep(settle)  # software WebGL draws at 1-2 frames/s
+    shot(page, name)
+    inside, fill = desk_fit(ui, page)
+    assert inside and fill >= 0.95, (name, inside, fill)
+
+
 def pixel(png_path, xy):
     from PIL import Image
 
@@ -149,22 +159,14 @@ def test_freqid_orttool_and_robust_panels(env):
     m = ui.session.boards["model"].items[-1]
     assert "freqid" in m.origin
     wait_for(lambda: ui.panels["freqid"].plots["fit"].visible, 20, what="the FREQID fit plot")
-    wait_desk_fits(ui, page)
-    time.sleep(3)
-    shot(page, "panel-freqid")
-    inside, fill = desk_fit(ui, page)
-    assert inside and fill >= 0.95, (inside, fill)
+    shot_desk_fitted(ui, page, "panel-freqid", settle=3)
     ui.close_tool("freqid")
     _open_and_run(page, ui, "ORTTOOL orthonormal bases", "Run (estimate and put on the model board)",
                   lambda: len(ui.session.boards["model"].items) == n + 2, "orttool")
     assert "orttool" in ui.session.boards["model"].items[-1].origin
     assert "proposed from the data" in ui.panels["orttool"].poles_note.content  # data-based basis poles
     wait_for(lambda: ui.panels["orttool"].plots["view1"].visible, 20, what="the ORTTOOL validation view")
-    wait_desk_fits(ui, page)
-    time.sleep(3)
-    shot(page, "panel-orttool")
-    inside, fill = desk_fit(ui, page)
-    assert inside and fill >= 0.95, (inside, fill)
+    shot_desk_fitted(ui, page, "panel-orttool", settle=3)
     ui.close_tool("orttool")
     _open_and_run(page, ui, "robust RST design (9 steps)", "run steps 2–4",
                   lambda: ui.panels["robust"].plots["poles"].visible, "robust")
@@ -178,20 +180,12 @@ def test_freqid_orttool_and_robust_panels(env):
     assert ui.panels["robust"].state["design"].feasible
     page.get_by_role("button", name="copy the controller to the controller board").click()
     wait_for(lambda: len(ui.session.boards["controller"].items) == nc + 1, 30, what="the new controller")
-    wait_desk_fits(ui, page)
-    time.sleep(3)
-    shot(page, "panel-robust")
-    inside, fill = desk_fit(ui, page)
-    assert inside and fill >= 0.95, (inside, fill)
+    shot_desk_fitted(ui, page, "panel-robust", settle=3)
     narrow = canvas_box(page)["width"]
     ui.close_tool("robust")
     # the panel closed: the canvas is wider again and the desk grows back to fill it
     wait_for(lambda: canvas_box(page)["width"] > narrow + 100, 20, what="the canvas to widen")
-    wait_desk_fits(ui, page)
-    time.sleep(2)
-    shot(page, "panel-closed")
-    inside, fill = desk_fit(ui, page)
-    assert inside and fill >= 0.95, (inside, fill)
+    shot_desk_fitted(ui, page, "panel-closed", settle=2)
 
 
 def test_two_tabs_are_isolated(env):
