@@ -93,6 +93,26 @@ def _scenario_of(item):
 
 
 
+def _filtered_ls_estimate(d, c, filter_structure, filter_order, parametrization):
+    """Steps 2-3 on data item ``d`` with controller item ``c``: the data filter, the filtered least
+    squares, and the plant model as an Estimate with the LS covariance (what steps 5-7 start from)."""
+    from engines import robust
+
+    filt = robust.data_filter(d.data, c.controller, structure=filter_structure, order=filter_order)
+    ls = robust.filtered_ls(d.data, c.controller, filt, parametrization=parametrization)
+    # the LS covariance N/(N-n) V [sum phi phi^T]^-1 ((11) without the chi^2 quantile)
+    cov = ls.V * ls.N / max(ls.N - ls.n, 1) * np.linalg.pinv(np.asarray(ls.information, float))
+    est = Estimate(model=ls.model(d.data.Ts), method="robust.filtered_ls",
+                   settings={"filter_structure": filter_structure, "filter_order": filter_order,
+                             "parametrization": parametrization if isinstance(parametrization, (str, tuple))
+                             else repr(parametrization)},
+                   parameters=np.asarray(ls.theta, float), covariance=cov, loss=float(ls.V),
+                   data_name=d.data.name,
+                   details={"filter_poles": np.asarray(filt.poles), "closed_loop_poles": np.asarray(ls.poles),
+                            "N": int(ls.N)})
+    return filt, ls, est
+
+
 class RobustTools:
     """The Holmberg procedure's steps (mixed into :class:`~boards.session.Session`)."""
 
@@ -126,10 +146,8 @@ class RobustTools:
         from engines import robust
 
         with self.transaction("robust.design"):
-            ctrl_in = c.controller
-            filt = robust.data_filter(d.data, ctrl_in, structure=filter_structure, order=filter_order)
-            ls = robust.filtered_ls(d.data, ctrl_in, filt, parametrization=parametrization)
-            ell = robust.ellipsoid(ls, confidence=confidence)
+            filt, ls, est = _filtered_ls_estimate(d, c, filter_structure, filter_order, parametrization)
+            ell = robust.ellipsoid_from_covariance(ls.theta, est.covariance, confidence, ls.structure)
             region = robust.DRegion(omega_min, zeta_min)
             res = robust.design(ls.theta, ell, region, Rfix=Rfix, Sfix=Sfix, structure=ls.structure, **options)
             if res.controller is None:
@@ -137,19 +155,11 @@ class RobustTools:
             if require_feasible and not res.feasible:
                 raise DataError(f"the robust design is not feasible (margin {res.margin:.4g} <= 1): {res.message}")
             Ts = d.data.Ts
-            settings = {"filter_structure": filter_structure, "filter_order": filter_order,
-                        "parametrization": parametrization if isinstance(parametrization, (str, tuple)) else repr(parametrization),
-                        "confidence": confidence, "omega_min": omega_min, "zeta_min": zeta_min,
-                        "Rfix": np.atleast_1d(np.asarray(Rfix, float)), "Sfix": np.atleast_1d(np.asarray(Sfix, float))}
             if add_model:
-                # the LS covariance (as robust_estimate keeps it): steps 5-7 can start from this model
-                cov = np.asarray(ell.P, float) / ell.chi2
-                est = Estimate(model=ls.model(Ts), method="robust.filtered_ls", settings=settings,
-                               parameters=np.asarray(ls.theta, float), covariance=cov,
-                               loss=float(ls.V), data_name=d.data.name,
-                               details={"filter_poles": np.asarray(filt.poles),
-                                        "closed_loop_poles": np.asarray(ls.poles),
-                                        "confidence": confidence, "N": int(ls.N)})
+                est.settings.update({"confidence": confidence, "omega_min": omega_min, "zeta_min": zeta_min,
+                                     "Rfix": np.atleast_1d(np.asarray(Rfix, float)),
+                                     "Sfix": np.atleast_1d(np.asarray(Sfix, float))})
+                est.details["confidence"] = confidence
                 mitem = ModelItem(est, name=_unique(self.models, "robust plant"),
                                   origin=f"estimated by robust.filtered_ls from data '{d.name}' with controller '{c.name}'")
                 self.add(mitem)
@@ -203,20 +213,10 @@ class RobustTools:
         from engines import robust
 
         with self.transaction("robust steps 2-4"):
-            filt = robust.data_filter(d.data, c.controller, structure=filter_structure, order=filter_order)
-            ls = robust.filtered_ls(d.data, c.controller, filt, parametrization=parametrization)
+            filt, ls, est = _filtered_ls_estimate(d, c, filter_structure, filter_order, parametrization)
             val = robust.validate(ls, filt)
-            # the LS covariance N/(N-n) V [sum phi phi^T]^-1 ((11) without the chi^2 quantile)
-            cov = ls.V * ls.N / max(ls.N - ls.n, 1) * np.linalg.pinv(np.asarray(ls.information, float))
-            est = Estimate(model=ls.model(d.data.Ts), method="robust.filtered_ls",
-                           settings={"filter_structure": filter_structure, "filter_order": filter_order,
-                                     "parametrization": parametrization if isinstance(parametrization, (str, tuple))
-                                     else repr(parametrization)},
-                           parameters=np.asarray(ls.theta, float), covariance=cov, loss=float(ls.V),
-                           data_name=d.data.name,
-                           details={"filter_poles": np.asarray(filt.poles), "closed_loop_poles": np.asarray(ls.poles),
-                                    "validation_delta": float(val.delta), "validation_close": bool(val.close),
-                                    "controller": c.name, "N": int(ls.N)})
+            est.details.update({"validation_delta": float(val.delta), "validation_close": bool(val.close),
+                                "controller": c.name})
             item = ModelItem(est, name=name or _unique(self.models, default_name),
                              origin=f"estimated by robust.filtered_ls from data '{d.name}' with controller "
                                     f"'{c.name}'{note}",
