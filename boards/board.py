@@ -4,6 +4,7 @@ from __future__ import annotations
 from engines.data import DataError
 
 from .items import KINDS, Item
+from collections.abc import Callable, Iterable
 
 __all__ = ["Board"]
 
@@ -29,7 +30,7 @@ class Board:
     'd (copy)'
     """
 
-    def __init__(self, kind, on_change=None):
+    def __init__(self, kind: str, on_change: Callable[[Board, str], object] | None = None) -> None:
         if kind not in KINDS:
             raise DataError(f"kind must be one of {', '.join(map(repr, KINDS))}, got {kind!r}")
         self.kind = kind
@@ -47,20 +48,20 @@ class Board:
     def __contains__(self, item_id):
         return any(it.id == item_id for it in self.items)
 
-    def get(self, item_id):
+    def get(self, item_id: str) -> Item:
         """The item with this id (DataError if it is not on this board)."""
         for it in self.items:
             if it.id == item_id:
                 return it
         raise DataError(f"no item with id {item_id!r} on the {self.kind} board")
 
-    def index(self, item_id):
+    def index(self, item_id: str) -> int:
         for i, it in enumerate(self.items):
             if it.id == item_id:
                 return i
         raise DataError(f"no item with id {item_id!r} on the {self.kind} board")
 
-    def by_name(self, name):
+    def by_name(self, name: str) -> Item:
         """The first item with this name (DataError if none)."""
         for it in self.items:
             if it.name == name:
@@ -72,7 +73,7 @@ class Board:
         if self.on_change is not None:
             self.on_change(self, message)
 
-    def add(self, item, index=None):
+    def add(self, item: Item, index: int | None = None) -> Item:
         """Append ``item`` (or insert it at ``index``); returns it."""
         if not isinstance(item, Item):
             raise DataError(f"item must be a boards Item, got {type(item).__name__}")
@@ -87,7 +88,7 @@ class Board:
         self._changed(f"add {self.kind} '{item.name}' ({item.id})")
         return item
 
-    def select(self, item_id, add=False):
+    def select(self, item_id: str, add: bool = False) -> None:
         """Select one item; with ``add=True`` toggle it in or out of a multi-selection."""
         self.get(item_id)
         if add:
@@ -99,12 +100,12 @@ class Board:
             self.selected = [item_id]
         self._changed(None)
 
-    def clear_selection(self):
+    def clear_selection(self) -> None:
         if self.selected:
             self.selected = []
             self._changed(None)
 
-    def copy(self, item_id):
+    def copy(self, item_id: str) -> Item:
         """Copy an item (new id, name "… (copy)"), placed right after the original."""
         src = self.get(item_id)
         new = src.copy()
@@ -112,7 +113,7 @@ class Board:
         self._changed(f"copy {self.kind} '{src.name}' ({src.id}) -> '{new.name}' ({new.id})")
         return new
 
-    def rename(self, item_id, name):
+    def rename(self, item_id: str, name: str) -> None:
         it = self.get(item_id)
         if not isinstance(name, str) or not name.strip():
             raise DataError(f"name must be a non-empty string, got {name!r}")
@@ -122,7 +123,7 @@ class Board:
         it.name = name
         self._changed(f"rename {self.kind} '{old}' ({item_id}) -> '{name}'")
 
-    def delete(self, item_id):
+    def delete(self, item_id: str) -> Item:
         it = self.get(item_id)
         self.items.remove(it)
         if item_id in self.selected:
@@ -130,14 +131,14 @@ class Board:
         self._changed(f"delete {self.kind} '{it.name}' ({item_id})")
         return it
 
-    def move(self, item_id, index):
+    def move(self, item_id: str, index: int) -> None:
         """Move an item to position ``index``."""
         it = self.get(item_id)
         self.items.remove(it)
         self.items.insert(max(0, min(int(index), len(self.items))), it)
         self._changed(f"move {self.kind} '{it.name}' to position {index}")
 
-    def info(self, item_id):
+    def info(self, item_id: str) -> str:
         """Markdown description of an item (see :meth:`boards.items.Item.info`)."""
         return self.get(item_id).info()
 
@@ -145,7 +146,7 @@ class Board:
         return f"Board({self.kind!r}, {len(self.items)} items)"
 
 
-def unique_name(board, base):
+def unique_name(board: Iterable[Item], base: str) -> str:
     """``base``, or ``base 2``, ``base 3``, … : the first name not yet on ``board``."""
     names = {it.name for it in board.items}
     if base not in names:
@@ -156,7 +157,7 @@ def unique_name(board, base):
     return f"{base} {k}"
 
 
-def short_repr(obj, limit=120):
+def short_repr(obj: object, limit: int = 120) -> str:
     """``repr(obj)`` cut to ``limit`` characters, for log lines (a dict's progress callback left out)."""
     if isinstance(obj, dict):
         obj = {k: v for k, v in obj.items() if k != "progress"}

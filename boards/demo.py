@@ -31,6 +31,7 @@ from engines.lti import loop_ss, lsim, tf_q
 
 from .items import ControllerItem, DataItem, FrequencyItem
 from .session import Session
+from engines.types import LTIModel
 
 __all__ = ["build_demo", "pi_loop", "flexible_frf", "MAGLEV"]
 
@@ -40,7 +41,7 @@ MAGLEV = {"beta": 2.0203, "gamma": 0.9217, "R": [1.0, -0.11], "S": [0.1344, -0.0
 CREATED = "2026-12-01T00:00:00+00:00"
 
 
-def pi_loop(seed=2, N=2000, Ts=0.01):
+def pi_loop(seed: int = 2, N: int = 2000, Ts: float = 0.01) -> tuple[TimeData, LTIModel, LTIModel]:
     """Stable 2nd-order plant under PI control with random-binary r1 and r2 excitation."""
     rng = np.random.default_rng(seed)
     plant = tf_q([0.0, 0.1, 0.05], [1.0, -1.3, 0.45], Ts)
@@ -52,7 +53,7 @@ def pi_loop(seed=2, N=2000, Ts=0.01):
     return TimeData(Y[:, 1], Y[:, 0], r1=r1, r2=r2, Ts=Ts, name="PI loop"), plant, C
 
 
-def flexible_frf(seed=3, K=300, noise=0.03):
+def flexible_frf(seed: int = 3, K: int = 300, noise: float = 0.03) -> FreqData:
     """Noisy measured FRF of a lightly damped two-mode (4th-order) flexible system."""
     rng = np.random.default_rng(seed)
     w = np.logspace(np.log10(2 * np.pi * 0.5), np.log10(2 * np.pi * 100), K)
@@ -77,7 +78,7 @@ def _add_mimo(s, nid, common):
                          description="diag((0.7 - 0.5 q^-1)/(1 - q^-1), (0.5 - 0.3 q^-1)/(1 - q^-1)), Ts = 0.05 s"))
 
 
-def build_demo():
+def build_demo() -> Session:
     """Build the demo session (deterministic)."""
     ids = random.Random(20261201)
     nid = lambda: f"{ids.getrandbits(48):012x}"  # noqa: E731

@@ -11,6 +11,8 @@ import io
 
 import numpy as np
 from PIL import Image, ImageDraw
+import numpy.typing as npt
+from engines.types import ArrayLike, ComplexArray
 
 __all__ = ["ICON_W", "ICON_H", "draw_curve", "draw_curve_matrix", "draw_model_icon", "draw_envelope", "to_png",
            "hex_to_rgb"]
@@ -22,7 +24,7 @@ GRID = (232, 232, 226)
 MARGIN = 6
 
 
-def hex_to_rgb(color):
+def hex_to_rgb(color: str) -> tuple[int, ...]:
     color = color.lstrip("#")
     return tuple(int(color[i:i + 2], 16) for i in (0, 2, 4))
 
@@ -53,7 +55,7 @@ def _y_limits(v):
     return lo - 0.08 * span, hi + 0.08 * span
 
 
-def draw_curve(omega, mag, color):
+def draw_curve(omega: ArrayLike, mag: ArrayLike, color: str) -> npt.NDArray[np.uint8]:
     """Bode amplitude icon: ``mag`` (linear) against ``omega`` (log axis). Returns uint8 (H, W, 3)."""
     omega = np.asarray(omega, float).ravel()
     mag = np.abs(np.asarray(mag)).ravel()
@@ -73,7 +75,7 @@ def draw_curve(omega, mag, color):
     return np.asarray(img, dtype=np.uint8)
 
 
-def draw_curve_matrix(omega, H, color, max_cells=4):
+def draw_curve_matrix(omega: ArrayLike, H: ComplexArray, color: str, max_cells: int = 4) -> npt.NDArray[np.uint8]:
     """MIMO icon: a small matrix of Bode amplitude curves, one cell per element ``H[i, j]``.
 
     ``H`` has shape (p, m, K); at most ``max_cells`` rows and columns are drawn (the leading
@@ -106,7 +108,7 @@ def draw_curve_matrix(omega, H, color, max_cells=4):
     return np.asarray(img, dtype=np.uint8)
 
 
-def draw_model_icon(omega, H, color):
+def draw_model_icon(omega: ArrayLike, H: ComplexArray, color: str) -> npt.NDArray[np.uint8]:
     """``draw_curve`` for a SISO response (K,) or (1, 1, K), else ``draw_curve_matrix``."""
     H = np.asarray(H)
     if H.ndim == 3 and H.shape[0] * H.shape[1] > 1:
@@ -114,7 +116,7 @@ def draw_model_icon(omega, H, color):
     return draw_curve(omega, H.reshape(-1), color)
 
 
-def draw_envelope(signal, color):
+def draw_envelope(signal: ArrayLike, color: str) -> npt.NDArray[np.uint8]:
     """Time-signal icon: ``signal`` against the sample index, min/max per pixel column."""
     s = np.asarray(signal, float).ravel()
     s = s[np.isfinite(s)]
@@ -142,7 +144,7 @@ def draw_envelope(signal, color):
     return np.asarray(img, dtype=np.uint8)
 
 
-def to_png(rgb):
+def to_png(rgb: npt.NDArray[np.uint8]) -> bytes:
     """PNG bytes of a uint8 (H, W, 3) image."""
     buf = io.BytesIO()
     Image.fromarray(np.asarray(rgb, dtype=np.uint8), "RGB").save(buf, format="PNG", optimize=False)

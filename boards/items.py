@@ -29,6 +29,13 @@ from . import icons
 from .store import (Packer, _arrays_equal, _is_rst, decode_estimate, decode_freqdata, decode_lti,
                     decode_rst, decode_timedata, encode_estimate, encode_freqdata, encode_lti, encode_rst,
                     encode_timedata)
+from typing import Any, TYPE_CHECKING
+import numpy.typing as npt
+from engines.types import FloatArray, JSONDict, LTIModel
+
+if TYPE_CHECKING:  # annotations only
+    from .store import Unpacker
+    from engines.robust.rst import RST
 
 __all__ = ["Item", "DataItem", "FrequencyItem", "ControllerItem", "ModelItem", "KINDS", "new_id",
            "PALETTE", "item_from_state"]
@@ -46,7 +53,7 @@ _counters = {k: 0 for k in KINDS}
 _HEX = re.compile(r"^#[0-9a-fA-F]{6}$")
 
 
-def new_id():
+def new_id() -> str:
     """A fresh item id (12 hex digits of a uuid4)."""
     return uuid.uuid4().hex[:12]
 
@@ -143,7 +150,7 @@ class Item:
 
     kind = None
 
-    def __init__(self, name="", color=None, description="", origin="", id=None, created=None):
+    def __init__(self, name: str = "", color: str | None = None, description: str = "", origin: str = "", id: str | None = None, created: str | None = None) -> None:
         self.id = new_id() if id is None else _check_text("id", id, allow_empty=False, max_len=64)
         self.name = _check_text("name", name, max_len=200)
         self._color = None
@@ -155,21 +162,21 @@ class Item:
 
     # -- colour and icon ---------------------------------------------------------------------
     @property
-    def color(self):
+    def color(self) -> str:
         return self._color
 
     @color.setter
-    def color(self, value):
+    def color(self, value: str) -> None:
         if not isinstance(value, str) or not _HEX.match(value):
             raise DataError(f"color must be a hex colour '#rrggbb', got {value!r}")
         self._color = value.lower()
         self._icon = None  # the icon is drawn in the item's colour
 
-    def touch(self):
+    def touch(self) -> None:
         """Forget the cached icon (call after any change that affects the drawing)."""
         self._icon = None
 
-    def icon_rgb(self):
+    def icon_rgb(self) -> npt.NDArray[np.uint8]:
         """The item's icon, uint8 array of shape (96, 128, 3); cached until the item changes."""
         if self._icon is None:
             img = self._draw_icon()
@@ -177,7 +184,7 @@ class Item:
             self._icon = img
         return self._icon
 
-    def icon_png(self):
+    def icon_png(self) -> bytes:
         """The icon as PNG bytes."""
         return icons.to_png(self.icon_rgb())
 
@@ -185,7 +192,7 @@ class Item:
         raise NotImplementedError
 
     # -- text --------------------------------------------------------------------------------
-    def info(self):
+    def info(self) -> str:
         """Markdown text describing the item (what the toolboxes showed on a click on the name)."""
         lines = [f"**{self.name}** ({self.kind})", ""]
         if self.description:
@@ -198,7 +205,7 @@ class Item:
         return []
 
     # -- copy and storage --------------------------------------------------------------------
-    def copy(self, name=None):
+    def copy(self, name: str | None = None) -> Item:
         """A copy with a new id, the name "… (copy)" and origin "copied from …"."""
         state = self._payload_state()
         new = type(self)._from_payload(state, name=self.name + " (copy)" if name is None else name,
@@ -214,7 +221,7 @@ class Item:
     def _from_payload(cls, state, **common):
         return cls(**state, **common)
 
-    def to_state(self, packer):
+    def to_state(self, packer: Packer) -> JSONDict:
         """JSON-able dict of the item; arrays go into ``packer``."""
         return {"kind": self.kind, "id": self.id, "name": self.name, "color": self.color,
                 "description": self.description, "created": self.created, "origin": self.origin,
@@ -258,7 +265,7 @@ class DataItem(Item):
 
     kind = "data"
 
-    def __init__(self, data, name=None, scenario=None, **kw):
+    def __init__(self, data: TimeData, name: str | None = None, scenario: JSONDict | None = None, **kw: Any) -> None:
         if not isinstance(data, TimeData):
             raise DataError(f"data must be an engines.data.TimeData, got {type(data).__name__}")
         if scenario is not None and not (isinstance(scenario, dict) and isinstance(scenario.get("function"), str)
@@ -310,7 +317,7 @@ class FrequencyItem(Item):
 
     kind = "frequency"
 
-    def __init__(self, data, is_weight=False, name=None, **kw):
+    def __init__(self, data: FreqData, is_weight: bool = False, name: str | None = None, **kw: Any) -> None:
         if not isinstance(data, FreqData):
             raise DataError(f"data must be an engines.data.FreqData, got {type(data).__name__}")
         if not isinstance(is_weight, (bool, np.bool_)):
@@ -380,7 +387,7 @@ class ControllerItem(Item):
 
     kind = "controller"
 
-    def __init__(self, controller, Ts=None, name="controller", **kw):
+    def __init__(self, controller: RST | LTIModel, Ts: float | None = None, name: str = "controller", **kw: Any) -> None:
         if _is_rst(controller):
             for k in ("R", "S", "T"):
                 arr = np.atleast_1d(np.asarray(getattr(controller, k), dtype=float))
@@ -400,11 +407,11 @@ class ControllerItem(Item):
         super().__init__(name=name, **kw)
 
     @property
-    def is_rst(self):
+    def is_rst(self) -> bool:
         return _is_rst(self.controller)
 
     @property
-    def lti(self):
+    def lti(self) -> LTIModel:
         """The controller as a python-control object (C = S/R for an RST controller)."""
         c = self.controller
         if not self.is_rst:
@@ -462,7 +469,7 @@ class ModelItem(Item):
 
     kind = "model"
 
-    def __init__(self, estimate, name=None, omega_range=None, **kw):
+    def __init__(self, estimate: Estimate, name: str | None = None, omega_range: tuple[float, float] | None = None, **kw: Any) -> None:
         if not isinstance(estimate, Estimate):
             raise DataError(f"estimate must be an engines.estimate.Estimate, got {type(estimate).__name__}")
         m = estimate.model
@@ -475,17 +482,17 @@ class ModelItem(Item):
         super().__init__(name=estimate.method if name is None else name, **kw)
 
     @property
-    def model(self):
+    def model(self) -> LTIModel:
         return self.estimate.model
 
-    def evaluation_grid(self, n=200):
+    def evaluation_grid(self, n: int = 200) -> FloatArray | None:
         """Log-spaced frequencies (rad/s) over :attr:`omega_range`, or None without a range."""
         if self.omega_range is None:
             return None
         lo, hi = self.omega_range
         return np.logspace(np.log10(lo), np.log10(hi), n)
 
-    def set_range(self, omega_range):
+    def set_range(self, omega_range: tuple[float, float] | None) -> None:
         """Set (or clear with None) the evaluation range; the icon is redrawn."""
         self.omega_range = _check_range(omega_range, self.model)
         self.touch()
@@ -567,7 +574,7 @@ def _check_range(omega_range, model):
 _CLASSES = {"data": DataItem, "frequency": FrequencyItem, "controller": ControllerItem, "model": ModelItem}
 
 
-def item_from_state(state, unp):
+def item_from_state(state: JSONDict, unp: Unpacker) -> Item:
     """Rebuild an item from :meth:`Item.to_state` output."""
     try:
         cls = _CLASSES[state["kind"]]

@@ -28,6 +28,13 @@ from engines.data import DataError
 
 from .journal import ItemArg, ResultRef
 from .store import Packer, Unpacker, read_npz, write_npz
+from collections.abc import Mapping
+from typing import Any, TYPE_CHECKING
+from engines.types import JSONDict
+
+if TYPE_CHECKING:  # annotations only
+    from .items import Item
+    from .session import Session
 
 __all__ = ["ScriptData", "to_script", "write_script"]
 
@@ -43,12 +50,12 @@ class ScriptData:
     """The arrays and encoded values a generated script loads: ``item(key)``, ``value(key)``,
     ``bytes(key)``, ``array(key)``."""
 
-    def __init__(self, doc, arrays):
+    def __init__(self, doc: JSONDict, arrays: Mapping[str, np.ndarray]) -> None:
         self.doc, self.arrays = doc, arrays
         self._unp = Unpacker(arrays)
 
     @classmethod
-    def from_npz_bytes(cls, raw, what="script data"):
+    def from_npz_bytes(cls, raw: bytes, what: str = "script data") -> ScriptData:
         arrays = read_npz(raw, what=what)
         if _DOC_KEY not in arrays:
             raise DataError(f"{what} is not identboard script data (no {_DOC_KEY} member)")
@@ -56,27 +63,27 @@ class ScriptData:
         return cls(doc, arrays)
 
     @classmethod
-    def load(cls, script_file, name):
+    def load(cls, script_file: str | Path, name: str) -> ScriptData:
         """The blob ``name`` beside ``script_file`` (pass ``__file__``)."""
         p = Path(script_file).resolve().with_name(name)
         return cls.from_npz_bytes(p.read_bytes(), what=str(p.name))
 
     @classmethod
-    def embedded(cls, text):
+    def embedded(cls, text: str) -> ScriptData:
         return cls.from_npz_bytes(base64.b64decode("".join(text.split())), what="embedded script data")
 
-    def item(self, key):
+    def item(self, key: str) -> Item:
         from .items import item_from_state
 
         return item_from_state(self.doc["items"][key], self._unp)
 
-    def value(self, key):
+    def value(self, key: str) -> Any:
         return self._unp.value(self.doc["values"][key])
 
-    def bytes(self, key):
+    def bytes(self, key: str) -> bytes:
         return np.asarray(self.arrays[key], dtype=np.uint8).tobytes()
 
-    def array(self, key):
+    def array(self, key: str) -> np.ndarray:
         return np.array(self.arrays[key])
 
 
@@ -308,7 +315,7 @@ def _created_kinds(session):
     return kinds
 
 
-def to_script(session, blob_name=None):
+def to_script(session: Session, blob_name: str | None = None) -> tuple[str, bytes]:
     """(script text, data blob bytes); the blob is embedded unless ``blob_name`` is given and it is large."""
     kinds = _created_kinds(session)
 
@@ -321,7 +328,7 @@ def to_script(session, blob_name=None):
     return _script(session, data_line, kinds)
 
 
-def write_script(session, path):
+def write_script(session: Session, path: str | Path) -> list[Path]:
     """Write ``path`` (.py) and, when the arrays are large, ``path`` with suffix .npz beside it."""
     path = Path(path)
     blob_name = path.with_suffix(".npz").name

@@ -13,6 +13,14 @@ from engines.data import DataError, TimeData
 
 from .items import DataItem
 from .journal import action
+from collections.abc import Sequence
+from typing import Any, TYPE_CHECKING
+from engines.types import ArrayLike, Executor, Progress
+
+if TYPE_CHECKING:  # annotations only
+    from .items import ModelItem
+    from engines.select import Scan
+    from engines.validation import Comparison, ResidualTest
 
 #: CLOSID methods whose step 2 identifies an object with an open-loop structure (x -> z)
 CLOSID_SCAN_METHODS = ("two_stage", "indirect", "coprime", "dual_youla")
@@ -32,7 +40,7 @@ class SelectionActions:
 
     # -- estimation / validation split -------------------------------------------------------------
     @action
-    def split_data(self, data_id=None, fraction=0.5, names=None, set_slots=True):
+    def split_data(self, data_id: str | None = None, fraction: float = 0.5, names: Sequence[str] | None = None, set_slots: bool = True) -> tuple[DataItem, DataItem]:
         """Split a data set into an estimation part (the first ``fraction``) and a validation part.
 
         Both parts go on the data board; with ``set_slots`` they fill the working data and
@@ -73,8 +81,8 @@ class SelectionActions:
         return self._find_kind(validation_id, "data", "the validation data")
 
     @action
-    def scan_orders(self, family, data_id=None, criterion="mdl", validation_id=None, executor=None,
-                    progress=None, **orders):
+    def scan_orders(self, family: str, data_id: str | None = None, criterion: str = "mdl", validation_id: str | None = None, executor: Executor = None,
+                    progress: Progress = None, **orders: Any) -> Scan:
         """Open-loop order scan (``engines.select.scan``) on a data set; nothing is added to the boards.
 
         The returned Scan's ``meta`` holds the data ids (for :meth:`keep_candidate`).
@@ -93,7 +101,7 @@ class SelectionActions:
         return sc
 
     @action
-    def keep_candidate(self, scan, index, name=None, require_stable=False):
+    def keep_candidate(self, scan: Scan, index: int, name: str | None = None, require_stable: bool = False) -> ModelItem:
         """Fit the scan's candidate ``index`` (its row) on the scan's data and put the model on the board.
 
         For a CLOSID object scan the candidate becomes the method's structure (one CLOSID run).
@@ -112,8 +120,8 @@ class SelectionActions:
                                        require_stable=require_stable)
 
     @action
-    def scan_closid_object(self, method, family, data_id=None, controller_id=None, criterion="mdl",
-                           executor=None, progress=None, **orders):
+    def scan_closid_object(self, method: str, family: str, data_id: str | None = None, controller_id: str | None = None, criterion: str = "mdl",
+                           executor: Executor = None, progress: Progress = None, **orders: Any) -> Scan:
         """Order scan of the closed-loop object of a CLOSID method (its step 2).
 
         The method's signals ``x, z`` (step 1: for the two-stage method after its stage 1) are
@@ -158,7 +166,7 @@ class SelectionActions:
         return it, est
 
     @action
-    def model_uncertainty(self, model_id, omega=None, confidence=0.95, n_step=100):
+    def model_uncertainty(self, model_id: str, omega: ArrayLike | None = None, confidence: float = 0.95, n_step: int = 100) -> dict[str, Any]:
         """Bode bands, step bands and pole ellipses of a model with a parameter covariance.
 
         Returns a dict ``{"bode": BodeBands, "step": StepBands, "poles": PoleEllipses}``; an entry
@@ -182,7 +190,7 @@ class SelectionActions:
         return out
 
     @action
-    def residual_analysis(self, model_id, data_id=None, lags=25, confidence=0.99):
+    def residual_analysis(self, model_id: str, data_id: str | None = None, lags: int = 25, confidence: float = 0.99) -> ResidualTest:
         """Residual test of a model on data (default: the validation data, else the working data)."""
         from engines.validation import residual_test
 
@@ -197,7 +205,7 @@ class SelectionActions:
         return rt
 
     @action
-    def compare_models(self, model_ids, data_id=None):
+    def compare_models(self, model_ids: Sequence[str], data_id: str | None = None) -> Comparison:
         """Simulated / predicted outputs and fits of models on data (default: validation, else working)."""
         from engines.validation import compare
 

@@ -24,6 +24,12 @@ import numpy as np
 
 from engines.data import DataError, FreqData, TimeData
 from engines.estimate import Estimate
+from collections.abc import Mapping
+from typing import Any, IO, TYPE_CHECKING
+from engines.types import ArrayLike, Get, JSONDict, LTIModel, Put
+
+if TYPE_CHECKING:  # annotations only
+    from engines.robust.rst import RST
 
 __all__ = ["Packer", "Unpacker", "encode_lti", "decode_lti", "write_npz", "read_npz",
            "MAX_ARRAY_BYTES", "DETERMINISTIC_DATE"]
@@ -37,7 +43,7 @@ DETERMINISTIC_DATE = (2026, 1, 1, 0, 0, 0)
 # --------------------------------------------------------------------------------------------
 # npz writing / reading (deterministic, size-checked, never pickled)
 # --------------------------------------------------------------------------------------------
-def write_npz(fileobj, arrays):
+def write_npz(fileobj: IO[bytes], arrays: Mapping[str, np.ndarray]) -> None:
     """Write ``arrays`` (dict name -> ndarray) as an ``.npz`` archive readable by ``np.load``.
 
     Same format as ``np.savez`` (one ``.npy`` member per array, stored uncompressed) but with a
@@ -54,7 +60,7 @@ def write_npz(fileobj, arrays):
                 np.lib.format.write_array(fh, np.asarray(arr, order="C"), allow_pickle=False)
 
 
-def read_npz(data, what="arrays", max_bytes=MAX_ARRAY_BYTES):
+def read_npz(data: bytes | IO[bytes], what: str = "arrays", max_bytes: int = MAX_ARRAY_BYTES) -> dict[str, np.ndarray]:
     """Read an ``.npz`` (bytes or file object) into a dict of arrays, checking sizes first.
 
     Each member's uncompressed size and its ``.npy`` header (dtype, shape) are checked before the
@@ -106,7 +112,7 @@ def read_npz(data, what="arrays", max_bytes=MAX_ARRAY_BYTES):
 # --------------------------------------------------------------------------------------------
 # python-control models
 # --------------------------------------------------------------------------------------------
-def encode_lti(sys, put):
+def encode_lti(sys: LTIModel, put: Put) -> JSONDict:
     """Encode a python-control model; ``put(array) -> key`` stores an array. Returns a JSON dict."""
     dt = sys.dt
     dtj = True if dt is True else (None if dt is None else float(dt))
@@ -123,7 +129,7 @@ def encode_lti(sys, put):
     raise DataError(f"cannot store a model of type {type(sys).__name__}")
 
 
-def decode_lti(d, get):
+def decode_lti(d: JSONDict, get: Get) -> LTIModel:
     """Inverse of :func:`encode_lti`; ``get(key) -> array``."""
     try:
         typ = d["type"]
@@ -157,12 +163,12 @@ class Packer:
     ``prefix`` keeps keys of different items apart; ``dropped`` lists what could not be stored.
     """
 
-    def __init__(self, arrays=None, prefix="a"):
+    def __init__(self, arrays: dict[str, np.ndarray] | None = None, prefix: str = "a") -> None:
         self.arrays = {} if arrays is None else arrays
         self.prefix = prefix
         self.dropped = []
 
-    def put(self, arr):
+    def put(self, arr: ArrayLike) -> str:
         key = f"{self.prefix}{len(self.arrays):05d}"
         while key in self.arrays:  # shared dict between packers with the same prefix
             key = key + "_"
@@ -172,7 +178,7 @@ class Packer:
         self.arrays[key] = arr
         return key
 
-    def value(self, v, where="value"):
+    def value(self, v: Any, where: str = "value") -> Any:
         """Encode ``v``; returns a JSON-able object, or raises _Unstorable."""
         if v is None or isinstance(v, (bool, str)):
             return v
@@ -220,7 +226,7 @@ class Packer:
                                       "fields": fields}}
         raise _Unstorable(where)
 
-    def mapping(self, d, where):
+    def mapping(self, d: Mapping[Any, Any] | None, where: str) -> JSONDict:
         """Encode a dict entry by entry, dropping (and recording) entries that cannot be stored."""
         out = {}
         for k, v in (d or {}).items():
@@ -252,10 +258,10 @@ class _Unstorable(Exception):
 class Unpacker:
     """Decode what :class:`Packer` encoded, looking arrays up in ``arrays``."""
 
-    def __init__(self, arrays):
+    def __init__(self, arrays: Mapping[str, np.ndarray]) -> None:
         self.arrays = arrays
 
-    def get(self, key):
+    def get(self, key: str) -> np.ndarray:
         if not isinstance(key, str) or key not in self.arrays:
             raise DataError(f"session file is damaged: array {key!r} is missing from arrays.npz")
         return self.arrays[key]
@@ -264,7 +270,7 @@ class Unpacker:
         fields = {k: self.value(e) for k, e in x["fields"].items()}
         return _rebuild_dataclass(x["module"], x["class"], fields)
 
-    def value(self, v):
+    def value(self, v: Any) -> Any:
         if isinstance(v, list):
             return [self.value(x) for x in v]
         if not isinstance(v, dict):
@@ -304,7 +310,7 @@ class Unpacker:
 # --------------------------------------------------------------------------------------------
 # estimates
 # --------------------------------------------------------------------------------------------
-def encode_estimate(e, packer):
+def encode_estimate(e: Estimate, packer: Packer) -> JSONDict:
     """JSON + arrays of an Estimate; details that cannot be stored are dropped and listed."""
     outer = packer.dropped
     packer.dropped = []
@@ -330,7 +336,7 @@ def encode_estimate(e, packer):
     }
 
 
-def decode_estimate(p, unp):
+def decode_estimate(p: JSONDict, unp: Unpacker) -> Estimate:
     details = {}
     dropped = list(p.get("dropped", []))
     for k, v in p.get("details", {}).items():
@@ -368,23 +374,23 @@ def _arrays_equal(a, b):
 # --------------------------------------------------------------------------------------------
 # data sets and RST controllers
 # --------------------------------------------------------------------------------------------
-def encode_timedata(d, put):
+def encode_timedata(d: TimeData, put: Put) -> JSONDict:
     out = {"Ts": d.Ts, "name": d.name}
     for k, v in d.signals().items():
         out[k] = put(np.asarray(v))
     return out
 
 
-def decode_timedata(d, get):
+def decode_timedata(d: JSONDict, get: Get) -> TimeData:
     sig = {k: get(d[k]) for k in ("u", "y", "r1", "r2") if d.get(k) is not None}
     return TimeData(Ts=d["Ts"], name=d.get("name", ""), **sig)
 
 
-def encode_freqdata(d, put):
+def encode_freqdata(d: FreqData, put: Put) -> JSONDict:
     return {"Ts": d.Ts, "name": d.name, "omega": put(np.asarray(d.omega)), "H": put(np.asarray(d.H))}
 
 
-def decode_freqdata(d, get):
+def decode_freqdata(d: JSONDict, get: Get) -> FreqData:
     return FreqData(get(d["omega"]), get(d["H"]), Ts=d["Ts"], name=d.get("name", ""))
 
 
@@ -394,12 +400,12 @@ def _is_rst(obj):
     return isinstance(obj, RST)
 
 
-def encode_rst(c, put):
+def encode_rst(c: RST, put: Put) -> JSONDict:
     # the sampling time of an RST controller is kept by the item that holds it (ControllerItem.Ts)
     return {k: put(np.atleast_1d(np.asarray(getattr(c, k), float))) for k in ("R", "S", "T")}
 
 
-def decode_rst(d, get):
+def decode_rst(d: JSONDict, get: Get) -> RST:
     from engines.robust import RST
 
     return RST(*(get(d[k]) for k in ("R", "S", "T")))

@@ -41,6 +41,8 @@ from scipy import signal
 from engines.data import DataError
 from engines.estimate import Estimate
 from engines.lti import dt_of, is_discrete, q_coeffs, tf_q
+from typing import Any
+from engines.types import ArrayLike, FloatArray
 
 __all__ = ["parse_theta", "to_theta", "load_theta", "theta_bytes", "parse_theta_text", "THETA_VARIABLES"]
 
@@ -87,7 +89,7 @@ def _orders(M):
     return float(lam), float(T), nu, na, nb, nc, nd, nf, nk
 
 
-def parse_theta(M, label="THETA"):
+def parse_theta(M: ArrayLike, label: str = "THETA") -> Estimate:
     """The model of a THETA matrix as an :class:`engines.estimate.Estimate`.
 
     Parameters
@@ -288,7 +290,7 @@ def _orttool_oe(e, T):
     return _layout(_scalar_lambda(e), T, 1, 0, [b.size], 0, 0, [nx], [nk], par, cov)
 
 
-def to_theta(estimate, created=None):
+def to_theta(estimate: Estimate, created: str | None = None) -> FloatArray:
     """The THETA matrix of a polynomial model (module docstring for the layout and the choices).
 
     Parameters
@@ -364,7 +366,7 @@ def to_theta(estimate, created=None):
 _SPLIT = re.compile(r"[,\s]+")
 
 
-def parse_theta_text(text, label="the text"):
+def parse_theta_text(text: str, label: str = "the text") -> FloatArray:
     """The THETA matrix typed as text: rows separated by newlines or ``;``, entries by spaces or
     commas, optional brackets, ``#`` / ``%`` comments; short rows are padded with zeros.
 
@@ -399,7 +401,7 @@ def parse_theta_text(text, label="the text"):
     return np.array([r + [0.0] * (width - len(r)) for r in rows])
 
 
-def load_theta(source, filename=None, variable=None):
+def load_theta(source: Any, filename: str | None = None, variable: str | None = None) -> Estimate:
     """An Estimate from a THETA matrix: an array, typed text, or a .mat / .npz / text file.
 
     Parameters
@@ -438,7 +440,7 @@ def load_theta(source, filename=None, variable=None):
     raise DataError(f"file {fname!r}: a THETA matrix is read from .mat, .npz or text files, not .{ext}")
 
 
-def theta_bytes(estimate, fmt="mat", name="", created=None):
+def theta_bytes(estimate: Estimate, fmt: str = "mat", name: str = "", created: str | None = None) -> bytes:
     """File contents of the THETA matrix of a model: ``fmt`` "mat" (variable ``theta``) or "txt"."""
     M = to_theta(estimate, created=created)
     if fmt == "txt":

@@ -24,7 +24,7 @@ class FreqidTools:
     """The weight editor's operations (mixed into :class:`~boards.session.Session`)."""
 
     @action
-    def weight_operation(self, op, source, lo=None, hi=None, drag=None, level_db=None):
+    def weight_operation(self, op: str, source: str | FreqData, lo: float | None = None, hi: float | None = None, drag: float | None = None, level_db: float | None = None) -> FreqData:
         """One operation of the weight editor; returns the new weight (``FreqData``).
 
         Parameters

@@ -24,6 +24,11 @@ from engines.data import DataError
 
 from .board import short_repr, unique_name
 from .journal import action
+from typing import Any, TYPE_CHECKING
+from engines.types import ArrayLike, ComplexArray, FloatArray, Progress
+
+if TYPE_CHECKING:  # annotations only
+    from .items import DataItem, ModelItem
 
 __all__ = ["OrttoolTools", "BASIS_SOURCES", "REDUCTION_METHODS", "REDUCTION_SHORT"]
 
@@ -39,7 +44,7 @@ class OrttoolTools:
     """The ORTTOOL steps (mixed into :class:`~boards.session.Session`)."""
 
     @action
-    def orttool_range(self, data_id=None, start=0, stop=None, remove_means=True, name=None):
+    def orttool_range(self, data_id: str | None = None, start: int = 0, stop: int | None = None, remove_means: bool = True, name: str | None = None) -> DataItem:
         """Samples ``start:stop`` of a data set (means removed) as a new data set in working data."""
         from .items import DataItem
 
@@ -58,7 +63,7 @@ class OrttoolTools:
         return new
 
     @action
-    def orttool_basis_poles(self, source, value=None, data_id=None, model_id=None, order=3):
+    def orttool_basis_poles(self, source: str, value: ArrayLike | None = None, data_id: str | None = None, model_id: str | None = None, order: int = 3) -> ComplexArray:
         """The basis poles from one of :data:`BASIS_SOURCES`.
 
         Parameters
@@ -110,7 +115,7 @@ class OrttoolTools:
         return p
 
     @action
-    def orttool_max_functions(self, data_id=None, poles=None):
+    def orttool_max_functions(self, data_id: str | None = None, poles: ArrayLike | None = None) -> int:
         """The largest number of basis functions the data allow (ORTTOOL's "max")."""
         from engines.orttool import max_functions
 
@@ -122,7 +127,7 @@ class OrttoolTools:
         return n
 
     @action
-    def orttool_initial_conditions(self, data_id=None, poles=None, n=None):
+    def orttool_initial_conditions(self, data_id: str | None = None, poles: ArrayLike | None = None, n: int | None = None) -> dict[str, Any]:
         """The projection test for the initial conditions ([OT] §3.5): ``engines.orttool.initial_condition_test``."""
         from engines.orttool import initial_condition_test
 
@@ -135,8 +140,8 @@ class OrttoolTools:
         return t
 
     @action
-    def orttool_iterate(self, data_id=None, poles=None, n=None, iterations=3, reduce_to=3,
-                        method="balanced_truncation", name=None, progress=None):
+    def orttool_iterate(self, data_id: str | None = None, poles: ArrayLike | None = None, n: int | None = None, iterations: int = 3, reduce_to: int = 3,
+                        method: str = "balanced_truncation", name: str | None = None, progress: Progress = None) -> ModelItem:
         """Iterative basis improvement ([OT] §3.6); the last estimate goes on the model board.
 
         Its poles are the basis of the next Run ("basis from a model"); ``details["steps"]`` is
@@ -157,7 +162,7 @@ class OrttoolTools:
         return item
 
     @action
-    def hankel_singular_values(self, model_id):
+    def hankel_singular_values(self, model_id: str) -> FloatArray:
         """The Hankel singular values of a model (``engines.reduce``; unstable modes as inf)."""
         from engines.reduce import hankel_singular_values
 
@@ -169,7 +174,7 @@ class OrttoolTools:
         return hsv
 
     @action
-    def reduce_model(self, model_id, order, method="balanced_truncation", name=None, **options):
+    def reduce_model(self, model_id: str, order: int, method: str = "balanced_truncation", name: str | None = None, **options: Any) -> ModelItem:
         """A reduced model (one of :data:`REDUCTION_METHODS`) on the model board, named "… red. BT 2"."""
         from engines.estimate import Estimate
         from engines.reduce import reduce

@@ -31,6 +31,13 @@ from engines.estimate import Estimate
 from .board import short_repr as _short, unique_name as _unique
 from .items import ControllerItem, DataItem, ModelItem
 from .journal import action
+from engines.types import ArrayLike, Executor, LTIModel, Progress, Seed, StructureSpec
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # annotations only
+    from engines.robust.estimation import Ellipsoid
+    from engines.robust.region import SampleCheck
+    from engines.robust.rst import RST
 
 __all__ = ["RobustTools", "RobustEstimate", "RobustReestimate", "RobustInternalModel", "RobustDesignStep"]
 
@@ -117,9 +124,9 @@ class RobustTools:
     """The Holmberg procedure's steps (mixed into :class:`~boards.session.Session`)."""
 
     @action
-    def design_robust(self, data_id=None, controller_id=None, name=None, filter_structure="armax", filter_order=2,
-                      parametrization="maglev", confidence=0.99, omega_min=0.05, zeta_min=0.7, Rfix=(1.0, -1.0), Sfix=1.0,
-                      require_feasible=False, add_model=True, **options):
+    def design_robust(self, data_id: str | None = None, controller_id: str | None = None, name: str | None = None, filter_structure: str = "armax", filter_order: int = 2,
+                      parametrization: StructureSpec = "maglev", confidence: float = 0.99, omega_min: float = 0.05, zeta_min: float = 0.7, Rfix: ArrayLike = (1.0, -1.0), Sfix: ArrayLike = 1.0,
+                      require_feasible: bool = False, add_model: bool = True, **options: Any) -> ControllerItem:
         """The Holmberg procedure (steps 2, 3, 5, 6, 7) from one closed-loop experiment.
 
         Data filter (``engines.robust.data_filter``), filtered least squares
@@ -177,7 +184,7 @@ class RobustTools:
 
     # -- Holmberg steps 8-9 ([HVB] §3, §4, §6.5; ALGORITHMS §5.7) ---------------------------------
     @action
-    def robust_second_experiment(self, controller_id, data_id=None, seed=None, name=None):
+    def robust_second_experiment(self, controller_id: str, data_id: str | None = None, seed: Seed = None, name: str | None = None) -> DataItem:
         """Step 8 for simulated data: run the scenario's experiment again with ``controller_id`` in the loop.
 
         The first experiment (``data_id``, default the working data) must carry the scenario that
@@ -228,8 +235,8 @@ class RobustTools:
         return RobustEstimate(item=item, filter=filt, ls=ls, validation=val)
 
     @action
-    def robust_estimate(self, data_id=None, controller_id=None, filter_structure="armax", filter_order=2,
-                        parametrization="maglev", name=None):
+    def robust_estimate(self, data_id: str | None = None, controller_id: str | None = None, filter_structure: str = "armax", filter_order: int = 2,
+                        parametrization: StructureSpec = "maglev", name: str | None = None) -> RobustEstimate:
         """Steps 2-4: data filter, filtered least squares, pole comparison ([HVB] §4).
 
         The plant model θ̂ goes on the model board (``method="robust.filtered_ls"``, its
@@ -245,8 +252,8 @@ class RobustTools:
                                parametrization, name, "robust plant θ̂", " ([HVB] steps 2-4)")
 
     @action
-    def robust_reestimate(self, data_id, controller_id, filter_structure="armax", filter_order=2,
-                          parametrization="maglev", name=None):
+    def robust_reestimate(self, data_id: str, controller_id: str, filter_structure: str = "armax", filter_order: int = 2,
+                          parametrization: StructureSpec = "maglev", name: str | None = None) -> RobustEstimate:
         """Step 8, steps 2-4 on the second experiment (as :meth:`robust_estimate`; the model is θ̂2)."""
         return self._steps_2_4("robust_reestimate", data_id, controller_id, filter_structure, filter_order,
                                parametrization, name, "plant θ̂2", " ([HVB] step 8)")
@@ -262,7 +269,7 @@ class RobustTools:
             tuple(structure) if isinstance(structure, list) else structure)
 
     @action
-    def robust_ellipsoid(self, model_id, confidence=0.99):
+    def robust_ellipsoid(self, model_id: str, confidence: float = 0.99) -> Ellipsoid:
         """Step 5: the uncertainty ellipsoid (11) of a plant model from steps 2-4 (``engines.robust``)."""
         from engines import robust
 
@@ -274,8 +281,8 @@ class RobustTools:
         return ell
 
     @action
-    def robust_design_step(self, model_id, confidence=0.99, omega_min=0.05, zeta_min=0.7, Rfix=(1.0, -1.0),
-                           Sfix=1.0, progress=None, **options):
+    def robust_design_step(self, model_id: str, confidence: float = 0.99, omega_min: float = 0.05, zeta_min: float = 0.7, Rfix: ArrayLike = (1.0, -1.0),
+                           Sfix: ArrayLike = 1.0, progress: Progress = None, **options: Any) -> RobustDesignStep:
         """Steps 5-7: ellipsoid, D-region ``DRegion(omega_min, zeta_min)``, fixed factors, robust design.
 
         The controller is not put on the board (that is :meth:`add_controller`, the panel's copy);
@@ -299,8 +306,8 @@ class RobustTools:
         return RobustDesignStep(design=res, ellipsoid=ell, region=region, boundary_poles=bp, model_id=m.id)
 
     @action
-    def robust_sample_check(self, model_id, controller, confidence=0.99, omega_min=0.05, zeta_min=0.7, n=10_000,
-                            seed=0, executor=None):
+    def robust_sample_check(self, model_id: str, controller: str | RST | LTIModel, confidence: float = 0.99, omega_min: float = 0.05, zeta_min: float = 0.7, n: int = 10_000,
+                            seed: Seed = 0, executor: Executor = None) -> SampleCheck:
         """Brute-force confirmation of a design: ``n`` plants sampled in the ellipsoid of a plant
         model (steps 2-4), closed with ``controller`` (an RST, e.g. step 7's design, or the id of
         a controller on the board): how many have poles outside ``DRegion(omega_min, zeta_min)``.
@@ -324,7 +331,7 @@ class RobustTools:
         return chk
 
     @action
-    def add_controller(self, controller, Ts=None, name=None, origin="", description=""):
+    def add_controller(self, controller: RST | LTIModel, Ts: float | None = None, name: str | None = None, origin: str = "", description: str = "") -> ControllerItem:
         """Put a controller (e.g. the robust design of step 7) on the controller board: the copy step."""
         with self.transaction("add controller"):
             item = self.add(ControllerItem(controller, Ts=Ts, name=name or _unique(self.controllers, "controller"),
@@ -333,8 +340,8 @@ class RobustTools:
         return item
 
     @action
-    def robust_internal_model(self, data_id, controller_id, model_id, deg_q=1, Rfix=1.0, Sfix=(1.0, 1.0),
-                              name=None, skip=20):
+    def robust_internal_model(self, data_id: str, controller_id: str, model_id: str, deg_q: int = 1, Rfix: ArrayLike = 1.0, Sfix: ArrayLike = (1.0, 1.0),
+                              name: str | None = None, skip: int = 20) -> RobustInternalModel:
         """Step 9: ``deg Q``, ``R_fix``, ``S_fix``, theta_Q from (13), the controller (12) on the board.
 
         ``data_id`` is the second experiment, ``controller_id`` the controller in its loop (the

@@ -11,6 +11,9 @@ import numbers
 import numpy as np
 
 from .data import DataError
+from collections.abc import Callable, Iterable
+from typing import Any
+from .types import ComplexArray
 
 #: largest number of samples / frequencies any engine accepts (memory bound, see RELIABILITY)
 MAX_SAMPLES = 50_000_000
@@ -18,7 +21,7 @@ MAX_SAMPLES = 50_000_000
 MAX_ORDER = 500
 
 
-def as_int(name, value, minimum=0, maximum=MAX_ORDER):
+def as_int(name: str, value: Any, minimum: int = 0, maximum: int = MAX_ORDER) -> int:
     """Return ``value`` as an int in ``[minimum, maximum]`` or raise DataError."""
     if isinstance(value, bool) or not isinstance(value, (numbers.Integral, np.integer)):
         if isinstance(value, (float, np.floating)) and float(value).is_integer():
@@ -31,7 +34,7 @@ def as_int(name, value, minimum=0, maximum=MAX_ORDER):
     return value
 
 
-def as_float(name, value, minimum=None, maximum=None, strict_min=False):
+def as_float(name: str, value: Any, minimum: float | None = None, maximum: float | None = None, strict_min: bool = False) -> float:
     """Return ``value`` as a finite float within the given bounds or raise DataError."""
     try:
         if isinstance(value, bool):
@@ -51,7 +54,7 @@ def as_float(name, value, minimum=None, maximum=None, strict_min=False):
     return out
 
 
-def as_real_array(name, value, ndim=None, min_len=0, allow_none=False, atleast_1d=False):
+def as_real_array(name: str, value: Any, ndim: int | tuple[int, ...] | None = None, min_len: int = 0, allow_none: bool = False, atleast_1d: bool = False) -> Any:
     """Return ``value`` as a finite float64 array or raise DataError.
 
     ``ndim`` may be an int or a tuple of accepted dimensions; ``atleast_1d`` turns a scalar into
@@ -86,7 +89,7 @@ def as_real_array(name, value, ndim=None, min_len=0, allow_none=False, atleast_1
     return arr
 
 
-def as_complex_array(name, value):
+def as_complex_array(name: str, value: Any) -> ComplexArray:
     """Return ``value`` as a finite complex128 array or raise DataError."""
     try:
         arr = np.asarray(value)
@@ -102,7 +105,7 @@ def as_complex_array(name, value):
     return arr
 
 
-def as_choice(name, value, choices):
+def as_choice(name: str, value: Any, choices: Iterable[Any]) -> Any:
     """Return ``value`` if it is one of ``choices`` (strings compared case-insensitively)."""
     if isinstance(value, str):
         low = value.lower()
@@ -118,7 +121,7 @@ def as_choice(name, value, choices):
     raise DataError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
 
 
-def as_callable(name, value, allow_none=True):
+def as_callable(name: str, value: Any, allow_none: bool = True) -> Callable[..., Any] | None:
     if value is None and allow_none:
         return None
     if not callable(value):

@@ -11,6 +11,7 @@ import numpy as np
 from scipy import signal
 
 from .checks import as_int, as_real_array
+from .types import ArrayLike, FloatArray
 
 __all__ = ["xcov"]
 
@@ -18,7 +19,7 @@ __all__ = ["xcov"]
 DIRECT_LAGS = 65
 
 
-def xcov(a, b, maxlag, remove_means=False):
+def xcov(a: ArrayLike, b: ArrayLike, maxlag: int, remove_means: bool = False) -> FloatArray:
     """``R_ab(tau) = 1/N sum_t a(t + tau) b(t)``, ``tau = -maxlag..maxlag``.
 
     Parameters

@@ -6,6 +6,8 @@ so a data set on a board can never be corrupted by an engine that works on it.
 from __future__ import annotations
 
 import numpy as np
+from typing import Any
+from .types import ArrayLike, ComplexArray, FloatArray
 
 __all__ = ["DataError", "TimeData", "FreqData"]
 
@@ -63,7 +65,7 @@ class TimeData:
 
     __slots__ = ("u", "y", "r1", "r2", "Ts", "name")
 
-    def __init__(self, u, y, r1=None, r2=None, Ts=1.0, name=""):
+    def __init__(self, u: ArrayLike, y: ArrayLike, r1: ArrayLike | None = None, r2: ArrayLike | None = None, Ts: float = 1.0, name: str = "") -> None:
         from .checks import as_float
 
         u = _signal("u", u)
@@ -95,30 +97,30 @@ class TimeData:
 
     # -- shape facts --------------------------------------------------------------------------
     @property
-    def N(self):
+    def N(self) -> int:
         """Number of samples."""
         return self.u.shape[0]
 
     @property
-    def nu(self):
+    def nu(self) -> int:
         """Number of inputs m."""
         return _width(self.u)
 
     @property
-    def ny(self):
+    def ny(self) -> int:
         """Number of outputs p."""
         return _width(self.y)
 
     @property
-    def is_siso(self):
+    def is_siso(self) -> bool:
         return self.nu == 1 and self.ny == 1
 
     @property
-    def t(self):
+    def t(self) -> FloatArray:
         """Time axis in seconds, starting at 0."""
         return np.arange(self.N) * self.Ts
 
-    def signals(self):
+    def signals(self) -> dict[str, FloatArray]:
         """Dict of the present signals by name (u, y, and r1 / r2 when given)."""
         out = {"u": self.u, "y": self.y}
         if self.r1 is not None:
@@ -128,23 +130,23 @@ class TimeData:
         return out
 
     # -- helpers ------------------------------------------------------------------------------
-    def replace(self, **changes):
+    def replace(self, **changes: Any) -> TimeData:
         """Return a copy with some fields changed (validated again)."""
         kw = {k: getattr(self, k) for k in self.__slots__}
         kw.update(changes)
         return TimeData(**kw)
 
-    def remove_means(self):
+    def remove_means(self) -> TimeData:
         """Return a copy with the mean of every signal removed."""
         return self.replace(**{k: v - v.mean(axis=0) for k, v in self.signals().items()})
 
-    def detrend(self):
+    def detrend(self) -> TimeData:
         """Return a copy with a least-squares straight line removed from every signal."""
         from scipy.signal import detrend
 
         return self.replace(**{k: detrend(v, axis=0, type="linear") for k, v in self.signals().items()})
 
-    def select(self, start=0, stop=None):
+    def select(self, start: int = 0, stop: int | None = None) -> TimeData:
         """Return the samples ``start:stop`` (Python slice semantics, at least 2 samples)."""
         from .checks import as_int
 
@@ -199,7 +201,7 @@ class FreqData:
 
     __slots__ = ("omega", "H", "Ts", "name")
 
-    def __init__(self, omega, H, Ts=None, name=""):
+    def __init__(self, omega: ArrayLike, H: ArrayLike, Ts: float | None = None, name: str = "") -> None:
         from .checks import as_complex_array, as_float, as_real_array
 
         omega = as_real_array("omega", omega, ndim=1)
@@ -243,34 +245,34 @@ class FreqData:
         raise AttributeError("FreqData is immutable; use replace() to make a changed copy")
 
     @property
-    def K(self):
+    def K(self) -> int:
         """Number of frequencies."""
         return self.omega.shape[0]
 
     @property
-    def shape(self):
+    def shape(self) -> tuple[int, int]:
         """(p, m) of the response."""
         return (1, 1) if self.H.ndim == 1 else self.H.shape[:2]
 
     @property
-    def is_siso(self):
+    def is_siso(self) -> bool:
         return self.shape == (1, 1)
 
     @property
-    def is_discrete(self):
+    def is_discrete(self) -> bool:
         return self.Ts is not None
 
     @property
-    def H3(self):
+    def H3(self) -> ComplexArray:
         """The response as a (p, m, K) array (a view for MIMO, reshaped for SISO)."""
         return self.H.reshape(1, 1, -1) if self.H.ndim == 1 else self.H
 
-    def replace(self, **changes):
+    def replace(self, **changes: Any) -> FreqData:
         kw = {k: getattr(self, k) for k in self.__slots__}
         kw.update(changes)
         return FreqData(**kw)
 
-    def select(self, w_min=None, w_max=None):
+    def select(self, w_min: float | None = None, w_max: float | None = None) -> FreqData:
         """Return the frequencies in [w_min, w_max] (rad/s)."""
         from .checks import as_float
 

@@ -56,6 +56,7 @@ from .checks import MAX_SAMPLES, as_callable, as_choice, as_float, as_int, as_re
 from .data import DataError, TimeData
 from .poly import is_stable
 from .lti import lsim, tf_q
+from .types import ArrayLike, FloatArray, JSONDict, Progress, Structure
 
 __all__ = ["Estimate", "ARX", "ARMAX", "OE", "BJ", "FIR", "N4SID", "spectral", "nrmse_fit", "structure_from_dict"]
 
@@ -97,14 +98,14 @@ class Estimate:
     data_name: str = ""
 
     @property
-    def std(self):
+    def std(self) -> FloatArray | None:
         """Standard deviations of the parameters (None without covariance)."""
         if self.covariance is None:
             return None
         return np.sqrt(np.clip(np.diag(self.covariance), 0, None))
 
 
-def nrmse_fit(z, zhat):
+def nrmse_fit(z: ArrayLike, zhat: ArrayLike) -> float:
     """NRMSE fit in percent: ``100 (1 - ||z - zhat|| / ||z - mean(z)||)``.
 
     Examples
@@ -546,13 +547,13 @@ class ARX:
             raise DataError("ARX needs na + nb >= 1")
 
     @property
-    def n_params(self):
+    def n_params(self) -> int:
         return self.na + (sum(self.nb) if isinstance(self.nb, tuple) else self.nb)
 
-    def settings(self):
+    def settings(self) -> JSONDict:
         return {"structure": "ARX", "na": self.na, "nb": _jsonable(self.nb), "nk": _jsonable(self.nk)}
 
-    def fit(self, x, z=None, Ts=1.0, progress=None):
+    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0, progress: Progress = None) -> Estimate:
         """Estimate the model from input ``x`` (N,) or (N, m) and output ``z`` (N,) or (N, p).
 
         Parameters
@@ -689,13 +690,13 @@ class FIR:
         object.__setattr__(self, "nk", _order_seq("nk", self.nk, 0))
 
     @property
-    def n_params(self):
+    def n_params(self) -> int:
         return sum(self.nb) if isinstance(self.nb, tuple) else self.nb
 
-    def settings(self):
+    def settings(self) -> JSONDict:
         return {"structure": "FIR", "nb": _jsonable(self.nb), "nk": _jsonable(self.nk)}
 
-    def fit(self, x, z=None, Ts=1.0, progress=None):
+    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0, progress: Progress = None) -> Estimate:
         """Estimate the FIR model; arguments as :meth:`ARX.fit`."""
         est = ARX(0, self.nb, self.nk).fit(x, z, Ts, progress)
         est.method = "FIR"
@@ -977,14 +978,14 @@ class ARMAX:
             raise DataError("ARMAX needs na + nb >= 1")
 
     @property
-    def n_params(self):
+    def n_params(self) -> int:
         return self.na + self.nb + self.nc
 
-    def settings(self):
+    def settings(self) -> JSONDict:
         return {"structure": "ARMAX", "na": self.na, "nb": self.nb, "nc": self.nc, "nk": self.nk,
                 "maxiter": self.maxiter}
 
-    def fit(self, x, z=None, Ts=1.0, progress=None):
+    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0, progress: Progress = None) -> Estimate:
         """Estimate the model; arguments as :meth:`ARX.fit` (SISO)."""
         report = _progress(progress)
         x, z, Ts, name = _signals(x, z, Ts)
@@ -1036,13 +1037,13 @@ class OE:
         object.__setattr__(self, "maxiter", as_int("maxiter", self.maxiter, 1, 10_000))
 
     @property
-    def n_params(self):
+    def n_params(self) -> int:
         return self.nb + self.nf
 
-    def settings(self):
+    def settings(self) -> JSONDict:
         return {"structure": "OE", "nb": self.nb, "nf": self.nf, "nk": self.nk, "maxiter": self.maxiter}
 
-    def fit(self, x, z=None, Ts=1.0, progress=None):
+    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0, progress: Progress = None) -> Estimate:
         """Estimate the model; arguments as :meth:`ARX.fit` (SISO)."""
         report = _progress(progress)
         x, z, Ts, name = _signals(x, z, Ts)
@@ -1098,14 +1099,14 @@ class BJ:
         object.__setattr__(self, "maxiter", as_int("maxiter", self.maxiter, 1, 10_000))
 
     @property
-    def n_params(self):
+    def n_params(self) -> int:
         return self.nb + self.nc + self.nd + self.nf
 
-    def settings(self):
+    def settings(self) -> JSONDict:
         return {"structure": "BJ", "nb": self.nb, "nc": self.nc, "nd": self.nd, "nf": self.nf, "nk": self.nk,
                 "maxiter": self.maxiter}
 
-    def fit(self, x, z=None, Ts=1.0, progress=None):
+    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0, progress: Progress = None) -> Estimate:
         """Estimate the model; arguments as :meth:`ARX.fit` (SISO)."""
         report = _progress(progress)
         x, z, Ts, name = _signals(x, z, Ts)
@@ -1143,8 +1144,8 @@ def _xcorr(a, b, M):
     return fft.irfft(fft.rfft(a, n) * np.conj(fft.rfft(b, n)), n)[:M + 1]
 
 
-def spectral(x, z=None, Ts=1.0, method="blackman-tukey", lag=None, omega=None, n_freq=128, nperseg=None,
-             progress=None):
+def spectral(x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0, method: str = "blackman-tukey", lag: int | None = None, omega: ArrayLike | None = None, n_freq: int = 128, nperseg: int | None = None,
+             progress: Progress = None) -> Estimate:
     """Nonparametric frequency response ``G = Phi_zx / Phi_x`` with coherence (SITB ``spa``).
 
     Parameters
@@ -1256,7 +1257,7 @@ def spectral(x, z=None, Ts=1.0, method="blackman-tukey", lag=None, omega=None, n
         data_name=name)
 
 
-def structure_from_dict(d):
+def structure_from_dict(d: JSONDict) -> Structure:
     """Rebuild a structure from its ``settings()`` dict (used by session files).
 
     Examples

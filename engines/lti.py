@@ -13,6 +13,8 @@ from scipy import linalg, signal
 
 from .checks import as_float, as_real_array
 from .data import DataError
+from typing import Any
+from .types import ArrayLike, BoolArray, ComplexArray, FloatArray, LTIModel
 
 __all__ = [
     "tf_q", "q_coeffs", "as_ss", "check_lti", "dt_of", "is_stable", "stable_poles", "poles", "loop_ss",
@@ -23,7 +25,7 @@ __all__ = [
 MINREAL_TOL = 1e-6
 
 
-def tf_q(b, a, Ts=1.0):
+def tf_q(b: ArrayLike, a: ArrayLike, Ts: float = 1.0) -> LTIModel:
     """Transfer function b(q^-1)/a(q^-1) from ascending q^-1 coefficient arrays.
 
     Parameters
@@ -56,7 +58,7 @@ def tf_q(b, a, Ts=1.0):
     return control.tf(b / a[0], a / a[0], as_float("Ts", Ts, 0, strict_min=True))
 
 
-def q_coeffs(sys):
+def q_coeffs(sys: LTIModel) -> tuple[FloatArray, FloatArray]:
     """(b, a) of a SISO discrete-time model in ascending powers of q^-1, equal length, a[0] = 1.
 
     Inverse of :func:`tf_q` for proper models.
@@ -82,12 +84,12 @@ def _dt(sys):
     return sys.dt
 
 
-def is_discrete(sys):
+def is_discrete(sys: LTIModel) -> bool:
     dt = _dt(sys)
     return dt is True or (dt is not None and dt > 0)
 
 
-def dt_of(sys):
+def dt_of(sys: LTIModel) -> float:
     """Sampling period of a model: 0.0 for continuous time, float for discrete (True -> 1.0)."""
     dt = _dt(sys)
     if dt is None or dt == 0:
@@ -97,7 +99,7 @@ def dt_of(sys):
     return float(dt)
 
 
-def check_lti(name, sys, Ts=None, discrete=None, siso=False):
+def check_lti(name: str, sys: Any, Ts: float | None = None, discrete: bool | None = None, siso: bool = False) -> LTIModel:
     """Validate a python-control LTI argument.
 
     Parameters
@@ -136,7 +138,7 @@ def check_lti(name, sys, Ts=None, discrete=None, siso=False):
     return sys
 
 
-def as_ss(sys):
+def as_ss(sys: LTIModel) -> LTIModel:
     """State-space form of an LTI object (TransferFunction converted with a minimal realisation)."""
     if isinstance(sys, control.StateSpace):
         return sys
@@ -158,7 +160,7 @@ def as_ss(sys):
     return control.ss(sys)
 
 
-def poles(sys):
+def poles(sys: LTIModel) -> ComplexArray:
     """Poles as eigenvalues of the state matrix (hidden modes kept)."""
     A = as_ss(sys).A
     return np.linalg.eigvals(A) if A.size else np.zeros(0, complex)
@@ -172,7 +174,7 @@ STABILITY_TOL = 1e-9
 STABILITY_RADIUS = 1.0 - STABILITY_TOL
 
 
-def stable_poles(p, discrete):
+def stable_poles(p: ArrayLike, discrete: bool) -> BoolArray:
     """Which poles are stable under :data:`STABILITY_TOL` (boolean array).
 
     Examples
@@ -192,7 +194,7 @@ def stable_poles(p, discrete):
     return p.real < -STABILITY_TOL * np.abs(p)
 
 
-def is_stable(sys, margin=None):
+def is_stable(sys: LTIModel, margin: float | None = None) -> bool:
     """True if every pole is stable (:func:`stable_poles`); with ``margin`` instead: strictly
     inside the unit circle shrunk by ``margin`` (discrete) or left of ``-margin`` (continuous)."""
     p = poles(sys)
@@ -206,7 +208,7 @@ def is_stable(sys, margin=None):
     return bool(np.all(p.real < -margin))
 
 
-def loop_ss(plant, controller, with_noise=False):
+def loop_ss(plant: LTIModel, controller: LTIModel, with_noise: bool = False) -> LTIModel:
     """State-space model of the closed loop y = P u + v, u = r1 + C (r2 - y).
 
     Inputs are ``[r2, r1]`` (and ``v`` when ``with_noise``), outputs ``[y, u]``: the map
@@ -249,7 +251,7 @@ def loop_ss(plant, controller, with_noise=False):
     return control.ss(A, B, Cm, D, P.dt)
 
 
-def lsim(sys, U, x0=None):
+def lsim(sys: LTIModel, U: ArrayLike, x0: ArrayLike | None = None) -> FloatArray:
     """Simulate a discrete-time LTI system on input samples U (N,) or (N, m); returns (N, p).
 
     SISO paths of low order are filtered with ``scipy.signal.lfilter`` (compiled); higher orders
@@ -348,7 +350,7 @@ def _reachable(A, B, tol):
     return V
 
 
-def minreal_abcd(A, B, C, D, tol=1e-9):
+def minreal_abcd(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, tol: float = 1e-9) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Minimal realisation of (A, B, C, D) by orthogonal projection on the reachable, then the
     observable subspace; returns (A, B, C, D, order_before, order_after).
 
@@ -367,7 +369,7 @@ def minreal_abcd(A, B, C, D, tol=1e-9):
     return A, B, C, D, n0, A.shape[0]
 
 
-def minreal(sys, tol=MINREAL_TOL):
+def minreal(sys: LTIModel, tol: float = MINREAL_TOL) -> tuple[LTIModel, int, int]:
     """Minimal realisation with an explicit relative tolerance; returns (model, order_before, order_after).
 
     The result is a StateSpace (see :func:`minreal_abcd`).
@@ -380,7 +382,7 @@ def minreal(sys, tol=MINREAL_TOL):
     return control.ss(A, B, C, D, S.dt), before, after
 
 
-def resolvent_response(A, B, C, D, xi):
+def resolvent_response(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, xi: ArrayLike) -> ComplexArray:
     """``C (xi I - A)^-1 B + D`` at every point of ``xi``; shape (p, m, K).
 
     A complex Schur form ``A = Z T Z^H`` (backward stable) turns every solve into a triangular
@@ -404,7 +406,7 @@ def resolvent_response(A, B, C, D, xi):
     return G.reshape(-1, m, K) + np.asarray(D, complex)[:, :, None]
 
 
-def freqresp(sys, omega):
+def freqresp(sys: LTIModel, omega: ArrayLike) -> ComplexArray:
     """Complex frequency response of an LTI model, shape (p, m, K), at ``omega`` (rad/s)."""
     omega = as_real_array("omega", omega, ndim=1, min_len=1, atleast_1d=True)
     S = as_ss(sys)

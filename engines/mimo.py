@@ -20,6 +20,7 @@ from scipy import linalg
 from .checks import as_float, as_real_array
 from .data import DataError, FreqData
 from .lti import as_ss, check_lti, dt_of, minreal_abcd, resolvent_response
+from .types import ArrayLike, ComplexArray, LTIModel
 
 __all__ = ["ElementFit", "element_fit", "element_response", "element_poles_zeros", "mcmillan_degree"]
 
@@ -57,7 +58,7 @@ def _abcd(sys):
     return tuple(np.asarray(x, float) for x in (S.A, S.B, S.C, S.D))
 
 
-def element_response(sys, omega):
+def element_response(sys: LTIModel, omega: ArrayLike) -> ComplexArray:
     """Frequency response matrix ``(p, m, K)`` of a model at ``omega`` (rad/s).
 
     Examples
@@ -72,7 +73,7 @@ def element_response(sys, omega):
     return resolvent_response(A, B, C, D, _xi(sys, omega))
 
 
-def mcmillan_degree(sys, tol=1e-9):
+def mcmillan_degree(sys: LTIModel, tol: float = 1e-9) -> int:
     """Order of a minimal realisation of ``sys`` (the McMillan degree).
 
     Examples
@@ -88,7 +89,7 @@ def mcmillan_degree(sys, tol=1e-9):
     return int(minreal_abcd(*_abcd(sys), tol=tol)[5])
 
 
-def element_fit(data, sys):
+def element_fit(data: FreqData, sys: LTIModel) -> ElementFit:
     """Per-element fit of ``sys`` to the frequency data ``data`` and the model's McMillan degree.
 
     Parameters
@@ -144,7 +145,7 @@ def _zeros(A, B, C, D):
     return ev[np.abs(ev) < 1e8 * scale]
 
 
-def element_poles_zeros(sys):
+def element_poles_zeros(sys: LTIModel) -> list[list[tuple[ComplexArray, ComplexArray]]]:
     """Poles and zeros of the minimal realisation of every element ``G_ij``.
 
     Returns

@@ -11,11 +11,12 @@ inner loops); non-finite coefficients are passed through, as numpy does.
 import numpy as np
 
 from .data import DataError
+from .types import ArrayLike, ComplexArray, FloatArray
 
 __all__ = ["as_coeffs", "trim", "padd", "pmul", "roots", "is_stable", "pdiv_exact"]
 
 
-def as_coeffs(name, p):
+def as_coeffs(name: str, p: ArrayLike) -> FloatArray:
     """``p`` as a 1-D float64 coefficient array (a scalar becomes one coefficient).
 
     Parameters
@@ -51,7 +52,7 @@ def as_coeffs(name, p):
     return np.atleast_1d(arr.astype(float, copy=False))
 
 
-def trim(p):
+def trim(p: ArrayLike) -> FloatArray:
     """Drop trailing (highest-power) zero coefficients, keeping at least one.
 
     Parameters
@@ -76,7 +77,7 @@ def trim(p):
     return p[: nz[-1] + 1].copy() if nz.size else np.zeros(1)
 
 
-def padd(*ps):
+def padd(*ps: ArrayLike) -> FloatArray:
     """Sum of polynomials of different lengths (the shorter ones are zero-padded at the end).
 
     Parameters
@@ -103,7 +104,7 @@ def padd(*ps):
     return out
 
 
-def pmul(*ps):
+def pmul(*ps: ArrayLike) -> FloatArray:
     """Product of polynomials (repeated convolution); ``pmul()`` is the constant ``[1.]``.
 
     Parameters
@@ -132,7 +133,7 @@ def pmul(*ps):
     return out
 
 
-def roots(p):
+def roots(p: ArrayLike) -> ComplexArray:
     """Forward-shift roots ``lambda(p) = {z : p(z^-1) = 0}`` ([HVB] §2.3, ALGORITHMS §1.2).
 
     Since ``z^n p(z^-1) = p0 z^n + ... + pn``, these are ``numpy.roots`` of the coefficient array
@@ -162,7 +163,7 @@ def roots(p):
     return np.roots(p).astype(complex)
 
 
-def is_stable(p, radius=1.0, causal=False):
+def is_stable(p: ArrayLike, radius: float = 1.0, causal: bool = False) -> bool:
     """True when every forward-shift root of ``p`` has modulus strictly below ``radius``.
 
     Parameters
@@ -195,7 +196,7 @@ def is_stable(p, radius=1.0, causal=False):
     return r.size == 0 or bool(np.all(np.abs(r) < radius))
 
 
-def pdiv_exact(num, den, tol=1e-9):
+def pdiv_exact(num: ArrayLike, den: ArrayLike, tol: float = 1e-9) -> FloatArray | None:
     """Quotient ``num / den`` if ``den`` divides ``num`` exactly, else None.
 
     Parameters

@@ -38,6 +38,8 @@ from scipy import linalg
 from .checks import as_float, as_int, as_real_array
 from .data import DataError
 from .lti import as_ss, check_lti, dt_of
+from typing import Any
+from .types import ArrayLike, FloatArray, LTIModel
 
 __all__ = [
     "hankel_singular_values", "balanced_truncation", "singular_perturbation",
@@ -95,7 +97,7 @@ def _is_stable_eig(lam, discrete, A=None):
     return _ct_stable(lam.real, lam.imag, atol)
 
 
-def stable_unstable_split(sys):
+def stable_unstable_split(sys: LTIModel) -> tuple[LTIModel, LTIModel]:
     """Additive decomposition ``G = G_s + G_u`` into stable and unstable parts.
 
     Parameters
@@ -247,7 +249,7 @@ def _prepare(sys, order):
 # --------------------------------------------------------------------------------------------
 # public functions
 # --------------------------------------------------------------------------------------------
-def hankel_singular_values(sys):
+def hankel_singular_values(sys: LTIModel) -> FloatArray:
     """Hankel singular values, largest first, in the model's own time domain.
 
     Parameters
@@ -279,7 +281,7 @@ def hankel_singular_values(sys):
     return np.concatenate([np.full(Au.shape[0], np.inf), sig])
 
 
-def balanced_truncation(sys, order):
+def balanced_truncation(sys: LTIModel, order: int) -> LTIModel:
     """Balanced truncation (square-root method) to ``order`` states.
 
     Parameters
@@ -315,7 +317,7 @@ def balanced_truncation(sys, order):
     return _assemble(stable, unstable, D, dt)
 
 
-def singular_perturbation(sys, order):
+def singular_perturbation(sys: LTIModel, order: int) -> LTIModel:
     """Balanced singular perturbation (residualization), DC gain preserved.
 
     The stable part is balanced; the states with the smallest Hankel singular values are set to
@@ -370,7 +372,7 @@ def singular_perturbation(sys, order):
     return _assemble(stable, unstable, D, dt)
 
 
-def frequency_weighted(sys, order, input_weight=None, output_weight=None):
+def frequency_weighted(sys: LTIModel, order: int, input_weight: LTIModel | None = None, output_weight: LTIModel | None = None) -> LTIModel:
     """Frequency-weighted balanced truncation (Enns 1984).
 
     The controllability Gramian is taken from ``G W_i`` and the observability Gramian from
@@ -445,7 +447,7 @@ def frequency_weighted(sys, order, input_weight=None, output_weight=None):
     return _assemble(stable, unstable, D, dt)
 
 
-def bilinear(sys, alpha=1.0, inverse=False):
+def bilinear(sys: LTIModel, alpha: float = 1.0, inverse: bool = False) -> LTIModel:
     """Norm-preserving bilinear (Cayley) map between continuous and discrete time.
 
     ``s = alpha (z - 1) / (z + 1)``, realised with ``sqrt(2 alpha)`` scalings so that Hankel
@@ -537,7 +539,7 @@ def _kung(h, order):
     return A, Ctr[:, :m], O[:p], h[0], s
 
 
-def approximate_realization(sys, order, n_markov=None, Ts=1.0):
+def approximate_realization(sys: LTIModel | ArrayLike, order: int, n_markov: int | None = None, Ts: float = 1.0) -> LTIModel:
     """Approximate realization (Ho–Kalman / Kung) from Markov parameters.
 
     A block Hankel matrix of the Markov parameters ``h(1..K-1)`` is decomposed by SVD; the
@@ -605,7 +607,7 @@ def approximate_realization(sys, order, n_markov=None, Ts=1.0):
     return control.ss(Ar, Br, Cr, Dr, Ts)
 
 
-def reduce(sys, order, method="balanced_truncation", **options):
+def reduce(sys: LTIModel, order: int, method: str = "balanced_truncation", **options: Any) -> LTIModel:
     """Reduce ``sys`` to ``order`` states with one of :data:`METHODS`.
 
     Parameters

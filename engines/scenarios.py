@@ -18,6 +18,12 @@ from scipy import signal
 from .checks import as_float, as_int, as_real_array
 from .data import DataError, TimeData
 from .lti import tf_q
+from typing import Any, TYPE_CHECKING
+from .types import FloatArray, LTIModel, Seed
+
+if TYPE_CHECKING:  # annotations only
+    from .data import FreqData
+    from .robust.rst import RST
 
 __all__ = ["MAGLEV_THETA", "MAGLEV_THETA2", "MAGLEV_ETA_I", "MAGLEV_TS", "maglev_controller",
            "maglev_plant", "maglev_experiment", "mimo_plant", "mimo_controller", "mimo_experiment"]
@@ -32,7 +38,7 @@ MAGLEV_ETA_I = (-0.11, 0.1344, -0.091, 0.0499)
 MAGLEV_TS = 0.005
 
 
-def maglev_controller():
+def maglev_controller() -> RST:
     """The paper's initial PD-like controller eta_i as an RST (R = 1 - 0.11 q^-1, S = 0.1344 - 0.091 q^-1, T = 0.0499)."""
     from .robust import RST
 
@@ -61,7 +67,7 @@ def _theta_at(theta, Ts):
     return float(2.0 * ch2), float(ba * (ch2 - 1.0))
 
 
-def maglev_plant(theta=MAGLEV_THETA, unmodelled_pole=0.1, Ts=MAGLEV_TS):
+def maglev_plant(theta: tuple[float, float] = MAGLEV_THETA, unmodelled_pole: float = 0.1, Ts: float = MAGLEV_TS) -> tuple[FloatArray, FloatArray]:
     """True plant: (14) times the unit-static-gain lag ``(1 - p)/(1 - p q^-1)``.
 
     Returns
@@ -78,8 +84,8 @@ def maglev_plant(theta=MAGLEV_THETA, unmodelled_pole=0.1, Ts=MAGLEV_TS):
     return B, A
 
 
-def maglev_experiment(seed=0, controller=None, N=1000, Ts=MAGLEV_TS, noise_std=0.15, theta=MAGLEV_THETA,
-                      unmodelled_pole=0.1, noise_pole=0.5, amplitude=1.5, period=1.0, name=None):
+def maglev_experiment(seed: Seed = 0, controller: RST | LTIModel | None = None, N: int = 1000, Ts: float = MAGLEV_TS, noise_std: float = 0.15, theta: tuple[float, float] = MAGLEV_THETA,
+                      unmodelled_pole: float = 0.1, noise_pole: float = 0.5, amplitude: float = 1.5, period: float = 1.0, name: str | None = None) -> tuple[TimeData, dict[str, Any]]:
     """Simulated closed-loop experiment on the magnetic suspension ([HVB] §5-6).
 
     The loop is ``A0 y = B0 u + A0 v`` (true plant B0/A0 = (14) x a small lag ``(1-p)/(1-p q^-1)``,
@@ -191,7 +197,7 @@ def maglev_experiment(seed=0, controller=None, N=1000, Ts=MAGLEV_TS, noise_std=0
 MIMO_TS = 0.05
 
 
-def mimo_plant(Ts=MIMO_TS):
+def mimo_plant(Ts: float = MIMO_TS) -> LTIModel:
     """The 2 x 2 plant of the MIMO demo: poles 1.2 (unstable) and 0.6, coupled channels.
 
     ``x(t+1) = [[1.2, 0.3], [0, 0.6]] x + [[1, 0.2], [0.1, 1]] u``, ``y = [[1, 0], [0.3, 1]] x``.
@@ -203,7 +209,7 @@ def mimo_plant(Ts=MIMO_TS):
                       np.zeros((2, 2)), Ts)
 
 
-def mimo_controller(Ts=MIMO_TS):
+def mimo_controller(Ts: float = MIMO_TS) -> LTIModel:
     """Diagonal PI controller of the MIMO demo: ``(0.7 - 0.5 q^-1)/(1 - q^-1)`` on channel 1,
     ``(0.5 - 0.3 q^-1)/(1 - q^-1)`` on channel 2 (closed-loop poles within |z| < 0.77)."""
     import control
@@ -213,7 +219,7 @@ def mimo_controller(Ts=MIMO_TS):
     return control.ss(np.eye(2), np.eye(2), np.diag([0.2, 0.2]), np.diag([0.7, 0.5]), Ts)
 
 
-def mimo_experiment(seed=0, N=4000, noise_std=0.05, noise_pole=0.8, Ts=MIMO_TS, name=None):
+def mimo_experiment(seed: Seed = 0, N: int = 4000, noise_std: float = 0.05, noise_pole: float = 0.8, Ts: float = MIMO_TS, name: str | None = None) -> tuple[TimeData, dict[str, Any]]:
     """Simulated 2 x 2 closed-loop experiment (issue 15 demo): ``y = P u + v``,
     ``u = r1 + C (r2 - y)`` with :func:`mimo_plant`, :func:`mimo_controller`.
 
@@ -290,7 +296,7 @@ def _wafer_mode_data(seed):
     return wk, z, c, b * gain[:, None]
 
 
-def wafer_stepper_modes(seed=0):
+def wafer_stepper_modes(seed: Seed = 0) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """The true 3x3 model: eight lightly damped modes shared by all channels (16 states).
 
     ``G(s) = sum_k c_k b_k^T w_k^2 / (s^2 + 2 zeta_k w_k s + w_k^2)`` (force to position, relative
@@ -316,7 +322,7 @@ def wafer_stepper_modes(seed=0):
     return control.ss(A, B, C, np.zeros((3, 3)))
 
 
-def wafer_stepper_frf(seed=0, K=300, noise=0.01, f_min=1.0, f_max=2000.0):
+def wafer_stepper_frf(seed: Seed = 0, K: int = 300, noise: float = 0.01, f_min: float = 1.0, f_max: float = 2000.0) -> FreqData:
     """Measured-like 3x3 frequency response of :func:`wafer_stepper_modes`.
 
     ``K`` log-spaced frequencies from ``f_min`` to ``f_max`` Hz (as a swept-sine / multisine

@@ -50,6 +50,9 @@ from scipy import linalg
 
 from .checks import as_callable, as_choice, as_int
 from .data import DataError, TimeData
+from collections.abc import Callable, Sequence
+from typing import Any
+from .types import Progress, Structure
 
 __all__ = ["scan", "Scan", "FAMILIES", "CRITERIA", "map_chunks", "dask_client"]
 
@@ -115,12 +118,12 @@ class Scan:
     options: dict = field(default_factory=dict)
     meta: dict = field(default_factory=dict)
 
-    def structure(self, index):
+    def structure(self, index: int) -> Structure:
         """The structure of row ``index`` (to refit a chosen candidate)."""
         index = as_int("index", index, 0, len(self.table) - 1)
         return _structure(self.family, {k: self.table[index][k] for k in self.order_names}, self.options)
 
-    def plot_data(self):
+    def plot_data(self) -> dict[str, Any]:
         """Arrays for an ``arxstruc``-like plot: criterion and loss vs number of parameters.
 
         Returns
@@ -363,7 +366,7 @@ def _is_dask_client(ex):
     return type(ex).__module__.startswith("distributed") and hasattr(ex, "scatter") and hasattr(ex, "submit")
 
 
-def dask_client(address, timeout=None):
+def dask_client(address: str, timeout: float | None = None) -> Any:
     """Connect to a Dask scheduler at ``address`` (DataError if dask is missing or nobody answers
     within ``timeout`` seconds, default ``DASK_TIMEOUT``)."""
     timeout = DASK_TIMEOUT if timeout is None else timeout
@@ -433,7 +436,7 @@ def _collect(futs, as_completed, report):
             f.cancel()
 
 
-def map_chunks(fn, rows, executor, *args):
+def map_chunks(fn: Callable[..., list[Any]], rows: Sequence[Any], executor: Executor, *args: Any) -> list[Any]:
     """``[fn(chunk, *args) for chunk in row chunks of rows]`` on an executor, in order.
 
     One chunk per worker (interleaving is not needed: the rows cost the same). ``executor`` is a
@@ -474,7 +477,7 @@ def _scatter_args(shared, scatter_idx):
 # --------------------------------------------------------------------------------------------
 # the scan
 # --------------------------------------------------------------------------------------------
-def scan(data, family, criterion="mdl", validation=None, executor=None, progress=None, **orders):
+def scan(data: TimeData, family: str, criterion: str = "mdl", validation: TimeData | None = None, executor: Executor = None, progress: Progress = None, **orders: Any) -> Scan:
     """Fit every candidate of a grid of orders and rank them by a criterion (SITB ``arxstruc``/``selstruc``).
 
     Parameters

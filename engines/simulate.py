@@ -35,6 +35,8 @@ from scipy import signal
 from .checks import MAX_SAMPLES, as_choice, as_float, as_int, as_real_array
 from .data import DataError, TimeData
 from .lti import STABILITY_RADIUS, as_ss, check_lti, dt_of, loop_ss, lsim, poles
+from typing import Any
+from .types import ArrayLike, FloatArray, LTIModel, Seed
 
 __all__ = [
     "prbs", "random_binary", "multisine", "square_wave", "white_noise", "coloured_noise",
@@ -49,7 +51,7 @@ STABILITY_LIMIT = STABILITY_RADIUS  # the engines' one tolerance (engines.lti)
 # --------------------------------------------------------------------------------------------
 # helpers
 # --------------------------------------------------------------------------------------------
-def as_rng(seed):
+def as_rng(seed: Seed) -> np.random.Generator:
     """Return a :class:`numpy.random.Generator` for ``seed`` (None, int or Generator)."""
     if seed is None:
         return np.random.default_rng()
@@ -80,7 +82,7 @@ def _N(N):
 # --------------------------------------------------------------------------------------------
 # signal generators
 # --------------------------------------------------------------------------------------------
-def prbs(N, nbits=10, clock=1, amplitude=1.0, offset=0.0, seed=None, period=None):
+def prbs(N: int, nbits: int = 10, clock: int = 1, amplitude: float = 1.0, offset: float = 0.0, seed: Seed = None, period: int | None = None) -> FloatArray:
     """Pseudo-random binary sequence from a maximum-length linear feedback shift register.
 
     The register has ``nbits`` cells (period ``2**nbits - 1`` register steps) and feedback taps of
@@ -136,7 +138,7 @@ def prbs(N, nbits=10, clock=1, amplitude=1.0, offset=0.0, seed=None, period=None
     return offset + amplitude * (2.0 * seq - 1.0)
 
 
-def random_binary(N, amplitude=1.0, clock=1, offset=0.0, seed=None):
+def random_binary(N: int, amplitude: float = 1.0, clock: int = 1, offset: float = 0.0, seed: Seed = None) -> FloatArray:
     """Random binary signal: independent equiprobable values ``offset +- amplitude``.
 
     Each value is held for ``clock`` samples (a low-pass binary signal for ``clock > 1``).
@@ -157,8 +159,8 @@ def random_binary(N, amplitude=1.0, clock=1, offset=0.0, seed=None):
     return offset + amplitude * np.repeat(s, clock)[:N]
 
 
-def multisine(N, frequencies=None, band=None, Ts=1.0, amplitude=1.0, phases="schroeder", seed=None,
-              period=None, rms=None):
+def multisine(N: int, frequencies: ArrayLike | None = None, band: tuple[float, float] | None = None, Ts: float = 1.0, amplitude: float | ArrayLike = 1.0, phases: str | ArrayLike = "schroeder", seed: Seed = None,
+              period: int | None = None, rms: float | None = None) -> FloatArray:
     """Multisine ``sum_k a_k cos(w_k t + phi_k)`` with exact spectral lines.
 
     The frequencies lie on the DFT grid of the period: ``w_k = 2 pi k / (period Ts)`` rad/s
@@ -256,7 +258,7 @@ def multisine(N, frequencies=None, band=None, Ts=1.0, amplitude=1.0, phases="sch
     return np.resize(one, N)
 
 
-def square_wave(N, period=None, amplitude=1.0, Ts=1.0, period_s=None, offset=0.0, duty=0.5):
+def square_wave(N: int, period: float | None = None, amplitude: float = 1.0, Ts: float = 1.0, period_s: float | None = None, offset: float = 0.0, duty: float = 0.5) -> FloatArray:
     """Square wave ``offset + amplitude`` during the first ``duty`` part of each period, else
     ``offset - amplitude``.
 
@@ -298,7 +300,7 @@ def square_wave(N, period=None, amplitude=1.0, Ts=1.0, period_s=None, offset=0.0
     return offset + amplitude * np.where(ph < duty, 1.0, -1.0)
 
 
-def white_noise(N, std=1.0, channels=1, seed=None):
+def white_noise(N: int, std: float = 1.0, channels: int = 1, seed: Seed = None) -> FloatArray:
     """White Gaussian noise with standard deviation ``std``; shape (N,) or (N, channels)."""
     N = _N(N)
     std = as_float("std", std, 0.0)
@@ -328,7 +330,7 @@ def _filter_arg(name, filt, Ts=None):
     return b, a
 
 
-def coloured_noise(N, filter, std=1.0, channels=1, seed=None):
+def coloured_noise(N: int, filter: tuple[ArrayLike, ArrayLike] | LTIModel, std: float = 1.0, channels: int = 1, seed: Seed = None) -> FloatArray:
     """Coloured Gaussian noise ``v = F e``: white ``e`` (std ``std``) through a stable filter ``F``.
 
     Parameters
@@ -427,8 +429,8 @@ def _out(arr, ref):
     return arr[:, 0] if ref == 1 else arr
 
 
-def closed_loop(plant, controller, r1=None, r2=None, noise=None, noise_model=None, seed=None, N=None,
-                Ts=None, allow_unstable=False, name="closed loop", return_noise=False):
+def closed_loop(plant: LTIModel, controller: LTIModel, r1: ArrayLike | None = None, r2: ArrayLike | None = None, noise: float | ArrayLike | None = None, noise_model: LTIModel | None = None, seed: Seed = None, N: int | None = None,
+                Ts: float | None = None, allow_unstable: bool = False, name: str = "closed loop", return_noise: bool = False) -> Any:
     """Simulate the loop ``y = G u + H e``, ``u = r1 + C (r2 - y)`` (negative feedback).
 
     The loop is simulated as one state-space interconnection (:func:`engines.lti.loop_ss` with
@@ -526,8 +528,8 @@ def _require_stable_loop(L):
                         f"{', '.join(f'{z:.4g}' for z in lam)}); pass allow_unstable=True to simulate anyway")
 
 
-def open_loop(plant, u, noise=None, noise_model=None, seed=None, Ts=None, allow_unstable=False,
-              name="open loop", return_noise=False):
+def open_loop(plant: LTIModel, u: ArrayLike, noise: float | ArrayLike | None = None, noise_model: LTIModel | None = None, seed: Seed = None, Ts: float | None = None, allow_unstable: bool = False,
+              name: str = "open loop", return_noise: bool = False) -> Any:
     """Simulate ``y = G u + H e`` from zero initial state.
 
     Parameters
@@ -582,7 +584,7 @@ def open_loop(plant, u, noise=None, noise_model=None, seed=None, Ts=None, allow_
     return data
 
 
-def maglev_experiment(*args, **kwargs):
+def maglev_experiment(*args: Any, **kwargs: Any) -> tuple[TimeData, dict[str, Any]]:
     """The magnetic-suspension closed-loop experiment of [HVB] (ALGORITHMS §5.10 item 11).
 
     Thin wrapper: the scenario itself lives in :func:`engines.scenarios.maglev_experiment`; see

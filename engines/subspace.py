@@ -54,6 +54,12 @@ from scipy import linalg
 from .checks import as_int
 from .data import DataError
 from .lti import lsim
+from .types import ArrayLike, FloatArray, JSONDict, Progress
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # annotations only
+    from .data import TimeData
+    from .estimate import Estimate
 
 __all__ = ["N4SID"]
 
@@ -133,17 +139,17 @@ class N4SID:
             object.__setattr__(self, nm, bool(v))
         object.__setattr__(self, "max_order", as_int("max_order", self.max_order, 1, 200))
 
-    def n_parameters(self, m, p):
+    def n_parameters(self, m: int, p: int) -> int:
         """Number of identifiable parameters for ``m`` inputs and ``p`` outputs (nx given)."""
         n = self.nx if self.nx != "auto" else 0
         return n * (m + p) + (p * m if self.feedthrough else 0) + (n * p if self.kalman else 0)
 
     @property
-    def n_params(self):
+    def n_params(self) -> int:
         """Identifiable parameters for one input and one output (as the SISO structures)."""
         return self.n_parameters(1, 1)
 
-    def settings(self):
+    def settings(self) -> JSONDict:
         return {"structure": "N4SID", "nx": self.nx, "horizon": self.horizon, "feedthrough": self.feedthrough,
                 "kalman": self.kalman, "max_order": self.max_order}
 
@@ -152,7 +158,7 @@ class N4SID:
             return self.horizon
         return 10 if self.nx == "auto" else max(10, math.ceil(self.nx / p) + 2)
 
-    def fit(self, x, z=None, Ts=1.0, progress=None):
+    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0, progress: Progress = None) -> Estimate:
         """Estimate the state-space model; arguments as :meth:`engines.estimate.ARX.fit` (MIMO).
 
         Returns
@@ -377,7 +383,7 @@ def _unpack(theta, n, m, p, feedthrough, kalman):
     return out
 
 
-def similarity_tangents(A, B, C, K, feedthrough, kalman):
+def similarity_tangents(A: FloatArray, B: FloatArray, C: FloatArray, K: FloatArray | None, feedthrough: bool, kalman: bool) -> FloatArray:
     """(d, n^2): tangent vectors of ``(A, B, C, D, K) -> (T A T^-1, T B, C T^-1, D, T K)`` at T = I."""
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
     cols = []
@@ -389,7 +395,7 @@ def similarity_tangents(A, B, C, K, feedthrough, kalman):
     return np.array(cols).T
 
 
-def identifiable_basis(A, B, C, K, feedthrough, kalman):
+def identifiable_basis(A: FloatArray, B: FloatArray, C: FloatArray, K: FloatArray | None, feedthrough: bool, kalman: bool) -> FloatArray:
     """Orthonormal basis (d, d - n^2) of the complement of the similarity directions."""
     T = similarity_tangents(A, B, C, K, feedthrough, kalman)
     Q, _ = linalg.qr(T, mode="full")

@@ -10,6 +10,11 @@ import numpy as np
 from scipy import linalg, signal, stats
 
 from .data import DataError, TimeData
+from typing import Any, TYPE_CHECKING
+from .types import FloatArray
+
+if TYPE_CHECKING:  # annotations only
+    from .estimate import Estimate
 
 __all__ = ["prediction_errors", "residual_test", "compare", "ResidualTest", "Comparison"]
 
@@ -28,7 +33,7 @@ def _data_arrays(data, est):
     return data.u.reshape(data.N, -1), data.y.reshape(data.N, -1)
 
 
-def prediction_errors(estimate, data):
+def prediction_errors(estimate: Estimate, data: TimeData) -> FloatArray:
     """One-step-ahead prediction errors ``e(t) = y(t) - y_hat(t | t-1)`` of an estimate on data.
 
     Zero initial conditions. Polynomial structures use their polynomials
@@ -178,7 +183,7 @@ def _cross(e, s, M, z):
     return r, bound, stat
 
 
-def residual_test(estimate, data, lags=25, confidence=0.99):
+def residual_test(estimate: Estimate, data: TimeData, lags: int = 25, confidence: float = 0.99) -> ResidualTest:
     """Whiteness of the prediction errors and their independence of the input (and reference).
 
     Parameters
@@ -270,7 +275,7 @@ class Comparison:
     errors: dict
 
 
-def compare(models, data):
+def compare(models: Any, data: TimeData) -> Comparison:
     """Simulated and one-step predicted outputs of several models on one data set, with fits.
 
     Parameters

@@ -13,12 +13,17 @@ from engines.lti import dt_of
 
 from ..store import write_npz
 from .sources import FORMATS
+from engines.types import LTIModel
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # annotations only
+    from ..items import Item
 
 
 # ============================================================================================
 # export
 # ============================================================================================
-def to_control(item):
+def to_control(item: Item) -> LTIModel:
     """The python-control object of a model or controller item."""
     if item.kind == "model":
         return item.model
@@ -139,7 +144,7 @@ def _csv_bytes(item):
     return buf.getvalue().encode()
 
 
-def item_bytes(item, fmt):
+def item_bytes(item: Item, fmt: str) -> bytes:
     """File contents of an item exported as ``fmt`` ("mat", "npz" or "csv")."""
     from ..items import Item
 
@@ -164,7 +169,7 @@ def item_bytes(item, fmt):
     return buf.getvalue()
 
 
-def save_item(item, path):
+def save_item(item: Item, path: str | Path) -> Path:
     """Export an item to ``path``; the format follows the extension (.mat, .npz, .csv).
 
     Data sets: u, y, r1, r2, Ts, t. Frequency data: omega, H (p x m x K), Ts (and a μ-tools

@@ -11,6 +11,7 @@ from engines.data import DataError, FreqData
 from .sources import _TEXT_EXT, _numeric, _read_source, _scalar, read_variables
 from .text import _table
 from .time_data import _meta_float
+from engines.types import Source
 
 
 # ============================================================================================
@@ -96,8 +97,8 @@ def _element_response(H, arr, resp, i, k, phase_unit, fname):
         raise DataError(f"file {fname!r}: element ({i},{k}) needs real and imag, or magnitude and phase columns")
 
 
-def load_frequency_data(source, Ts=None, filename=None, layout="auto", variable=None, omega_variable=None,
-                        orientation="auto", phase_unit="deg", hz=False, name=None):
+def load_frequency_data(source: Source, Ts: float | None = None, filename: str | None = None, layout: str = "auto", variable: str | None = None, omega_variable: str | None = None,
+                        orientation: str = "auto", phase_unit: str = "deg", hz: bool = False, name: str | None = None) -> FreqData:
     """Read a measured frequency response from CSV, ``.npz`` or ``.mat``.
 
     Parameters

@@ -15,12 +15,17 @@ from ..store import _is_rst
 from .sources import _TEXT_EXT, _numeric, _read_source, _scalar, _text, read_variables
 from .text import parse_matrix_text
 from .time_data import _meta_float
+from typing import Any, TYPE_CHECKING
+from engines.types import ArrayLike, LTIModel, Source
+
+if TYPE_CHECKING:  # annotations only
+    from engines.robust.rst import RST
 
 
 # ============================================================================================
 # models and controllers
 # ============================================================================================
-def numden_to_tf(num, den, Ts=1.0, powers="z"):
+def numden_to_tf(num: ArrayLike, den: ArrayLike, Ts: float = 1.0, powers: str = "z") -> LTIModel:
     """SISO transfer function from numerator / denominator coefficient vectors.
 
     Parameters
@@ -73,7 +78,7 @@ def numden_to_tf(num, den, Ts=1.0, powers="z"):
     return control.tf(num, den, Ts)
 
 
-def abcd_to_ss(M, nstates, Ts=1.0):
+def abcd_to_ss(M: ArrayLike, nstates: int, Ts: float = 1.0) -> LTIModel:
     """State-space model from the system matrix ``[A B; C D]`` and the state dimension."""
     M = as_real_array("the system matrix [A B; C D]", M, ndim=2)
     r, c = M.shape
@@ -207,7 +212,7 @@ def _lti_from_text_meta(M, meta, form, nstates, Ts, label):
     return _lti_from_matrix(M, form, nstates, 1.0 if Ts is None else Ts, label)
 
 
-def load_lti(source, form="auto", nstates=None, Ts=None, filename=None, variable=None, powers="z"):
+def load_lti(source: Any, form: str = "auto", nstates: int | None = None, Ts: float | None = None, filename: str | None = None, variable: str | None = None, powers: str = "z") -> LTIModel | RST:
     """Read a model or controller.
 
     Parameters
@@ -250,7 +255,7 @@ def load_lti(source, form="auto", nstates=None, Ts=None, filename=None, variable
     return out
 
 
-def load_rst(source, filename=None, Ts=None):
+def load_rst(source: Source, filename: str | None = None, Ts: float | None = None) -> RST:
     """Read an RST controller (variables R, S, T in ascending powers of q^-1) from .mat/.npz."""
     data, fname, ext = _read_source(source, filename)
     var = read_variables(data, fname, ext)

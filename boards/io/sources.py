@@ -11,6 +11,7 @@ import numpy as np
 from engines.data import DataError
 
 from ..store import MAX_ARRAY_BYTES, read_npz
+from typing import Any
 
 
 #: largest file accepted by any reader (bytes); larger files are refused before they are parsed
@@ -55,7 +56,7 @@ def _read_source(source, filename=None, max_bytes=None):
     return data, str(name), ext
 
 
-def read_variables(data, name, ext):
+def read_variables(data: bytes, name: str, ext: str) -> dict[str, Any]:
     """Variables of a .mat or .npz file as a dict name -> ndarray (or str), size-checked."""
     if ext == "npz":
         raw = read_npz(data, what=f"file {name!r}")

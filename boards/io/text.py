@@ -10,6 +10,7 @@ import numpy as np
 from engines.data import DataError
 
 from .sources import _text
+from typing import Any
 
 
 # ============================================================================================
@@ -114,7 +115,7 @@ def _not_number(s):
         return True
 
 
-def parse_matrix_text(text, name="text"):
+def parse_matrix_text(text: str, name: str = "text") -> Any:
     """Parse a matrix written as text: Matlab style ``[0 0.5; 1 -0.9]`` or one row per line.
 
     Returns (matrix (r, c) float array, metadata dict from ``# key = value`` comment lines).

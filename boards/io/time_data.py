@@ -11,6 +11,9 @@ from engines.data import DataError, TimeData
 
 from .sources import _TEXT_EXT, _numeric, _read_source, _scalar, read_variables
 from .text import _table
+from collections.abc import Mapping
+from typing import Any
+from engines.types import Source
 
 
 # ============================================================================================
@@ -75,7 +78,7 @@ def _meta_float(meta, key, name):
         raise DataError(f"file {name!r}: comment '{key} = {meta[key]}' is not a number") from None
 
 
-def load_time_data(source, Ts=None, filename=None, columns=None, variables=None, name=None):
+def load_time_data(source: Source, Ts: float | None = None, filename: str | None = None, columns: Mapping[str, Any] | None = None, variables: Mapping[str, str] | None = None, name: str | None = None) -> TimeData:
     """Read time data from CSV, ``.npz`` or ``.mat``.
 
     Parameters

@@ -11,12 +11,18 @@ from ..poly import roots as _roots, trim as _trimb
 from .rst import DESIGN_MAX_CHECK, DESIGN_MAX_EVALUATIONS, DESIGN_MAX_WORK, RST, _affine_ac, _affine_ac_rs, _as_structure, _numbers, _poly
 from .estimation import _as_P
 from .region import _as_region, _margin_core
+from ..types import ArrayLike, FloatArray, Progress, StructureSpec
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # annotations only
+    from .estimation import Ellipsoid
+    from .region import DRegion
 
 
 # --------------------------------------------------------------------------------------------
 # step 7: pole placement and robust synthesis
 # --------------------------------------------------------------------------------------------
-def diophantine(A, B, Ac, Rfix=1.0, Sfix=1.0):
+def diophantine(A: ArrayLike, B: ArrayLike, Ac: ArrayLike, Rfix: ArrayLike = 1.0, Sfix: ArrayLike = 1.0) -> tuple[FloatArray, FloatArray]:
     """Minimal-degree solution of ``(A R_fix) R' + (B S_fix) S' = A_c`` ([HVB] §2.5.2, ALGORITHMS §5.6).
 
     ``deg R' = deg(B S_fix) - 1`` (R' monic), ``deg S' = deg(A R_fix) - 1``; ``A_c`` may have at
@@ -82,7 +88,7 @@ def _unit_gain_T(A, B, R, S):
     return np.atleast_1d(_padd(_pmul(A, R), _pmul(B, S)).sum() / Bs)
 
 
-def place(theta, poles, structure="maglev", Rfix=1.0, Sfix=1.0, T="unit"):
+def place(theta: ArrayLike, poles: ArrayLike, structure: StructureSpec = "maglev", Rfix: ArrayLike = 1.0, Sfix: ArrayLike = 1.0, T: str | ArrayLike = "unit") -> RST:
     """Pole placement with fixed factors: the RST controller giving lambda(A_c(theta, eta)) = poles.
 
     Parameters
@@ -179,8 +185,8 @@ def _pole_unmap(p_pairs, p_real, region):
     return np.array(x, float)
 
 
-def design(theta, P, region, Rfix=1.0, Sfix=1.0, structure="maglev", target=1.05, n_grid=1000,
-           n_check=20000, starts=3, maxfev=600, seed=0, T="unit", progress=None):
+def design(theta: ArrayLike, P: ArrayLike | Ellipsoid, region: DRegion, Rfix: ArrayLike = 1.0, Sfix: ArrayLike = 1.0, structure: StructureSpec = "maglev", target: float = 1.05, n_grid: int = 1000,
+           n_check: int = 20000, starts: int = 3, maxfev: int = 600, seed: int = 0, T: str | ArrayLike = "unit", progress: Progress = None) -> Design:
     """Step 7: robust pole placement with fixed factors ([HVB] §2.5, ALGORITHMS §5.6).
 
     Searches the nominal closed-loop poles p (real poles and conjugate pairs, parametrised so that

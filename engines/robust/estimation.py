@@ -10,6 +10,11 @@ from ..data import DataError
 from ..lti import tf_q
 from ..poly import roots as _roots, trim as _trimb
 from .rst import PlantStructure, RST, SKIP, _as_rst, _as_structure, _numbers, _poly, _reference, _siso_data, _stable, closed_loop_poly
+from ..types import ArrayLike, BoolArray, FloatArray, JSONDict, LTIModel, Seed, StructureSpec
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # annotations only
+    from ..data import TimeData
 
 
 # --------------------------------------------------------------------------------------------
@@ -40,15 +45,15 @@ class DataFilter:
     structure: str
     order: int
 
-    def apply(self, x):
+    def apply(self, x: ArrayLike) -> FloatArray:
         """F* x with zero initial state."""
         return signal.lfilter(self.num, self.den, np.asarray(x, float))
 
-    def model(self, Ts=1.0):
+    def model(self, Ts: float = 1.0) -> LTIModel:
         return tf_q(self.num, self.den, Ts)
 
 
-def data_filter(data, controller, structure="armax", order=2, reference=None):
+def data_filter(data: TimeData, controller: RST | LTIModel, structure: str = "armax", order: int = 2, reference: ArrayLike | None = None) -> DataFilter:
     """Step 2: estimate A_c* from r -> y and form the data filter ``F* = (1 - q^-1)/A_c*``.
 
     Parameters
@@ -141,10 +146,10 @@ class FilteredLS:
     data_name: str = ""
 
     @property
-    def n(self):
+    def n(self) -> int:
         return self.theta.size
 
-    def model(self, Ts=1.0):
+    def model(self, Ts: float = 1.0) -> LTIModel:
         return self.structure.model(self.theta, Ts)
 
 
@@ -157,7 +162,7 @@ def _filter_polys(filt):
     return np.array([1.0, -1.0]), den
 
 
-def filtered_ls(data, controller, filter, parametrization="maglev", skip=SKIP):
+def filtered_ls(data: TimeData, controller: RST | LTIModel, filter: DataFilter | ArrayLike | tuple[ArrayLike, ArrayLike], parametrization: StructureSpec = "maglev", skip: int = SKIP) -> FilteredLS:
     """Step 3: filtered least-squares estimate of the plant ([HVB] eq. 6-9, tailor-made §5.3).
 
     ``W e_u(t, theta) = A(theta) y_F - B_d(theta) u_F = z(t) - phi(t)' theta`` with
@@ -239,7 +244,7 @@ class Validation:
     close: bool
 
     @property
-    def message(self):
+    def message(self) -> str:
         if self.close:
             return f"dominant poles agree (delta = {self.delta:.3g} < {self.tol:g}): continue with step 5"
         return (f"dominant poles differ (delta = {self.delta:.3g} >= {self.tol:g}): repeat step 2 with "
@@ -251,7 +256,7 @@ def _slog(z):
     return np.log(np.abs(z) + 1e-300) + 1j * np.angle(z)
 
 
-def compare_poles(poles_model, poles_filter, n_dominant=None, tol=0.05):
+def compare_poles(poles_model: ArrayLike, poles_filter: ArrayLike, n_dominant: int | None = None, tol: float = 0.05) -> Validation:
     """Compare the dominant (|z| closest to 1) roots of two pole sets ([HVB] step 4).
 
     Each of the ``n_dominant`` dominant roots of ``poles_filter`` (default: all of them) is
@@ -284,7 +289,7 @@ def compare_poles(poles_model, poles_filter, n_dominant=None, tol=0.05):
     return Validation(poles_model=pm, poles_filter=pf, pairs=pairs, delta=delta, tol=tol, close=delta < tol)
 
 
-def validate(ls, filt, n_dominant=None, tol=0.05):
+def validate(ls: FilteredLS, filt: DataFilter, n_dominant: int | None = None, tol: float = 0.05) -> Validation:
     """Step 4: compare lambda(A_c(theta-hat, eta_i)) with lambda(A_c*) near the unit circle.
 
     Parameters
@@ -327,11 +332,11 @@ class Ellipsoid:
     structure: PlantStructure | None = None
 
     @property
-    def sqrtP(self):
+    def sqrtP(self) -> FloatArray:
         w, V = np.linalg.eigh(self.P)
         return (V * np.sqrt(np.clip(w, 0, None))) @ V.T
 
-    def contains(self, theta):
+    def contains(self, theta: ArrayLike) -> bool | BoolArray:
         """Boolean (array) of membership of theta (shape (n,) or (K, n))."""
         t = np.asarray(theta, float)
         d = np.atleast_2d(t) - self.center
@@ -339,7 +344,7 @@ class Ellipsoid:
         out = q <= 1.0 + 1e-12
         return bool(out[0]) if t.ndim == 1 else out
 
-    def boundary(self, n=200):
+    def boundary(self, n: int = 200) -> FloatArray:
         """n points on the boundary (2-D ellipses only), shape (n, 2)."""
         if self.center.size != 2:
             raise DataError("boundary() draws 2-D ellipses; use sample(..., surface=True) for higher dimensions")
@@ -347,7 +352,7 @@ class Ellipsoid:
         phi = np.linspace(0, 2 * np.pi, n, endpoint=False)
         return self.center + np.column_stack([np.cos(phi), np.sin(phi)]) @ self.sqrtP.T
 
-    def sample(self, n, seed=0, surface=False):
+    def sample(self, n: int, seed: Seed = 0, surface: bool = False) -> FloatArray:
         """n parameter vectors uniformly distributed in (or on the surface of) the ellipsoid."""
         from ..simulate import as_rng
 
@@ -360,12 +365,12 @@ class Ellipsoid:
             g *= rng.random((n, 1)) ** (1.0 / k)
         return self.center + g @ self.sqrtP.T
 
-    def to_dict(self):
+    def to_dict(self) -> JSONDict:
         return {"center": self.center.tolist(), "P": self.P.tolist(), "confidence": self.confidence,
                 "chi2": self.chi2, "structure": None if self.structure is None else self.structure.to_dict()}
 
 
-def ellipsoid(ls, confidence=0.99):
+def ellipsoid(ls: FilteredLS, confidence: float = 0.99) -> Ellipsoid:
     """Step 5: ``P = chi2_{n,alpha} N/(N-n) V [sum phi phi']^-1`` ([HVB] eq. 11).
 
     Parameters
@@ -392,7 +397,7 @@ def ellipsoid(ls, confidence=0.99):
     return Ellipsoid(center=ls.theta.copy(), P=P, confidence=confidence, chi2=chi2, structure=ls.structure)
 
 
-def ellipsoid_from_covariance(theta, covariance, confidence=0.99, structure="maglev"):
+def ellipsoid_from_covariance(theta: ArrayLike, covariance: ArrayLike, confidence: float = 0.99, structure: StructureSpec = "maglev") -> Ellipsoid:
     """Step 5 from a stored estimate: ``P = chi2_{n,alpha} cov`` with ``cov = N/(N-n) V [sum phi phi']^-1``.
 
     The same ellipsoid as :func:`ellipsoid` when ``covariance`` is the least-squares covariance of

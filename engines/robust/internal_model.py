@@ -10,6 +10,7 @@ from ..poly import pdiv_exact as _pdiv_exact, padd as _padd, pmul as _pmul
 from ..poly import roots as _roots, trim as _trimb
 from .rst import RST, _as_rst, _as_structure, _poly, _reference, _siso_data, _stable, closed_loop_poly, unmodeled_response
 from .design import diophantine
+from ..types import ArrayLike, LTIModel, StructureSpec
 
 
 # --------------------------------------------------------------------------------------------
@@ -72,8 +73,8 @@ class InternalModel:
     pole_shift: float = 0.0
 
 
-def internal_model(data2, controller, theta2, deg_q=0, Rfix=1.0, Sfix=(1.0, 1.0), structure="maglev",
-                   skip=20):
+def internal_model(data2: TimeData, controller: RST | LTIModel, theta2: ArrayLike, deg_q: int = 0, Rfix: ArrayLike = 1.0, Sfix: ArrayLike = (1.0, 1.0), structure: StructureSpec = "maglev",
+                   skip: int = 20) -> InternalModel:
     """Steps 8-9: the Q-parametrised controller of (12) with Q estimated from (13).
 
     Parameters
@@ -198,8 +199,8 @@ class UnmodeledComparison:
     reduction: float
 
 
-def unmodeled_comparison(data_before, data_after, controller_before, controller_after, theta,
-                         structure="maglev", skip=20):
+def unmodeled_comparison(data_before: TimeData, data_after: TimeData, controller_before: RST | LTIModel, controller_after: RST | LTIModel, theta: ArrayLike,
+                         structure: StructureSpec = "maglev", skip: int = 20) -> UnmodeledComparison:
     """STD(e_u) of two experiments on the same reference, for the same model theta ([HVB] §6.5).
 
     Parameters

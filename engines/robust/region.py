@@ -9,6 +9,11 @@ from ..data import DataError
 from ..poly import roots as _roots
 from .rst import SAMPLE_CHECK_MAX, _affine_ac, _as_rst, _as_structure, _numbers
 from .estimation import Ellipsoid, _as_P
+from ..types import ArrayLike, BoolArray, ComplexArray, Executor, FloatArray, JSONDict, LTIModel, Seed, StructureSpec
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # annotations only
+    from .rst import RST
 
 
 # --------------------------------------------------------------------------------------------
@@ -36,7 +41,7 @@ class DRegion:
 
     __slots__ = ("omega_min", "zeta_min")
 
-    def __init__(self, omega_min, zeta_min):
+    def __init__(self, omega_min: float, zeta_min: float) -> None:
         object.__setattr__(self, "omega_min", as_float("omega_min", omega_min, 0.0, np.pi, strict_min=True))
         zeta = as_float("zeta_min", zeta_min, 0.0, 1.0)
         if zeta >= 1.0:
@@ -55,27 +60,27 @@ class DRegion:
     __hash__ = None
 
     @property
-    def omega_break(self):
+    def omega_break(self) -> float:
         """``omega_min sqrt(1 - zeta_min^2)``: where the circle branch meets the damping branch."""
         return self.omega_min * np.sqrt(1.0 - self.zeta_min ** 2)
 
-    def kappa(self, omega):
+    def kappa(self, omega: ArrayLike) -> FloatArray:
         """Boundary radius kappa(omega) for omega in [0, pi] (vectorised)."""
         w = np.abs(_numbers("omega", omega, "biuf").astype(float))
         k1 = np.exp(-np.sqrt(np.clip(self.omega_min ** 2 - w ** 2, 0.0, None)))
         k2 = np.exp(-self.zeta_min / np.sqrt(1.0 - self.zeta_min ** 2) * w)
         return np.minimum(k1, k2)
 
-    def depth(self, z):
+    def depth(self, z: ArrayLike) -> FloatArray:
         """``log kappa(|arg z|) - log |z|``: positive inside D, zero on the boundary."""
         z = _numbers("z", z, "biufc").astype(complex)
         return np.log(self.kappa(np.abs(np.angle(z)))) - np.log(np.abs(z) + 1e-300)
 
-    def contains(self, z):
+    def contains(self, z: ArrayLike) -> BoolArray:
         """True where ``|z| < kappa(|arg z|)`` (vectorised)."""
         return self.depth(z) > 0
 
-    def boundary(self, n=2000, full=False):
+    def boundary(self, n: int = 2000, full: bool = False) -> ComplexArray:
         """About n points of the boundary ``kappa(w) e^{iw}``, w in [0, pi] (``full``: both halves).
 
         Half of the points are spread uniformly over [0, pi], half over [0, 4 omega_min] where
@@ -98,11 +103,11 @@ class DRegion:
                             [self.omega_break]])
         return np.unique(w)
 
-    def to_dict(self):
+    def to_dict(self) -> JSONDict:
         return {"omega_min": self.omega_min, "zeta_min": self.zeta_min}
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: JSONDict) -> DRegion:
         return cls(d["omega_min"], d["zeta_min"])
 
 
@@ -198,7 +203,7 @@ def _margin_core(c0, G, P, region, w, refine, n_refine=6, zooms=3, nominal=True)
     return mu, w_at
 
 
-def robust_margin(controller, theta, P, region, structure="maglev", n=2000, refine=True):
+def robust_margin(controller: RST | LTIModel, theta: ArrayLike, P: ArrayLike | Ellipsoid, region: DRegion, structure: StructureSpec = "maglev", n: int = 2000, refine: bool = True) -> float:
     """Exact robust-performance margin of a controller for the ellipsoid (zero exclusion, ALGORITHMS §5.6).
 
     ``A_c(theta', eta)(z)`` is affine in theta' with constant term 1, so its roots can leave D
@@ -236,7 +241,7 @@ def robust_margin(controller, theta, P, region, structure="maglev", n=2000, refi
     return _margin_core(c0, G, P, region, region._grid(n), refine)[0]
 
 
-def margin_profile(controller, theta, P, region, structure="maglev", n=2000):
+def margin_profile(controller: RST | LTIModel, theta: ArrayLike, P: ArrayLike | Ellipsoid, region: DRegion, structure: StructureSpec = "maglev", n: int = 2000) -> tuple[FloatArray, ComplexArray, FloatArray]:
     """``(w, z, rho)`` along the boundary of D (for plots of the zero-exclusion test)."""
     structure = _as_structure("structure", structure)
     theta = structure.check_theta("theta", theta)
@@ -260,7 +265,7 @@ class SampleCheck:
     thetas: np.ndarray
 
     @property
-    def all_inside(self):
+    def all_inside(self) -> bool:
         return self.n_outside == 0
 
 
@@ -286,7 +291,7 @@ def _roots_and_depth(C, region):
     return poles, region.depth(poles) if poles.size else np.full((C.shape[0], 1), np.inf)
 
 
-def sample_check(controller, ell, region, n=10_000, seed=0, surface_fraction=0.5, structure=None, executor=None):
+def sample_check(controller: RST | LTIModel, ell: Ellipsoid, region: DRegion, n: int = 10_000, seed: Seed = 0, surface_fraction: float = 0.5, structure: StructureSpec | None = None, executor: Executor = None) -> SampleCheck:
     """Brute-force check: sample plants of the ellipsoid, report how many have poles outside D.
 
     Parameters
@@ -328,7 +333,7 @@ def sample_check(controller, ell, region, n=10_000, seed=0, surface_fraction=0.5
     return SampleCheck(n=n, n_outside=int(np.sum(worst <= 0)), worst_depth=float(worst.min()), poles=poles, thetas=th)
 
 
-def boundary_poles(ell, controller, n=120, structure=None):
+def boundary_poles(ell: Ellipsoid, controller: RST | LTIModel, n: int = 120, structure: StructureSpec | None = None) -> ComplexArray:
     """Closed-loop poles ``lambda(A_c(theta, eta))`` for ``n`` plants theta on the boundary of a 2-D
     ellipse ([HVB] Fig. 3b), shape (n, deg A_c); batched companion eigenvalues.
 

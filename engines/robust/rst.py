@@ -10,6 +10,7 @@ from ..data import DataError, TimeData
 from ..lti import check_lti, q_coeffs, tf_q
 from ..poly import is_stable as _poly_stable, padd as _padd, pmul as _pmul
 from ..poly import trim as _trimb
+from ..types import ArrayLike, FloatArray, JSONDict, LTIModel, StructureSpec
 
 
 #: samples dropped from the start of every filtered sum (filter start-up, ALGORITHMS §5.11)
@@ -87,7 +88,7 @@ class RST:
 
     __slots__ = ("R", "S", "T")
 
-    def __init__(self, R, S, T=None):
+    def __init__(self, R: ArrayLike, S: ArrayLike, T: ArrayLike | None = None) -> None:
         R = _poly("R", R, monic=True)
         S = _poly("S", S)
         if T is None:   # S(1), or 1 when S(1) = 0 (S with a differentiator)
@@ -117,28 +118,28 @@ class RST:
     __hash__ = None
 
     @property
-    def eta(self):
+    def eta(self) -> FloatArray:
         """The paper's controller vector ``(r1 .. r_degR, s0 .. s_degS, t0 ..)``."""
         return np.concatenate([self.R[1:], self.S, self.T])
 
     @property
-    def deg_R(self):
+    def deg_R(self) -> int:
         return self.R.size - 1
 
     @property
-    def deg_S(self):
+    def deg_S(self) -> int:
         return self.S.size - 1
 
-    def to_lti(self, Ts=1.0):
+    def to_lti(self, Ts: float = 1.0) -> LTIModel:
         """The feedback part ``C = S/R`` as a python-control TransferFunction (dt = Ts)."""
         return tf_q(self.S, self.R, Ts)
 
-    def reference_filter(self, Ts=1.0):
+    def reference_filter(self, Ts: float = 1.0) -> LTIModel:
         """``T/R``: the Holmberg reference r enters the Delft loop as ``r1 = (T/R) r``."""
         return tf_q(self.T, self.R, Ts)
 
     @classmethod
-    def from_lti(cls, C, T=None):
+    def from_lti(cls, C: LTIModel, T: ArrayLike | None = None) -> RST:
         """RST controller with ``S/R = C`` (``R`` monic) from a discrete SISO python-control model.
 
         Parameters
@@ -152,12 +153,12 @@ class RST:
         S, R = q_coeffs(C)
         return cls(_trimb(R), _trimb(S), T)
 
-    def to_dict(self):
+    def to_dict(self) -> JSONDict:
         """JSON-serialisable form for session files."""
         return {"kind": "RST", "R": self.R.tolist(), "S": self.S.tolist(), "T": self.T.tolist()}
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: JSONDict) -> RST:
         """Inverse of :meth:`to_dict`."""
         if not isinstance(d, dict) or d.get("kind", "RST") != "RST" or not {"R", "S", "T"} <= set(d):
             raise DataError("an RST dict needs the keys 'R', 'S', 'T' (and kind 'RST'), got "
@@ -196,11 +197,11 @@ class PlantStructure:
     names: tuple
 
     @property
-    def n(self):
+    def n(self) -> int:
         return len(self.names)
 
     @classmethod
-    def general(cls, na, nb, d=1):
+    def general(cls, na: int, nb: int, d: int = 1) -> PlantStructure:
         """[HVB] §2.1: ``theta = (a1 .. a_na, b_d .. b_(d+nb-1))``.
 
         ``A = 1 + a1 q^-1 + .. + a_na q^-na``, ``B_d = b_d q^-d + .. + b_(d+nb-1) q^-(d+nb-1)``
@@ -220,30 +221,30 @@ class PlantStructure:
         return cls(f"general({na},{nb},{d})", np.eye(1, na + 1)[0], np.zeros(d + nb), dA, dB, names)
 
     @classmethod
-    def maglev(cls):
+    def maglev(cls) -> PlantStructure:
         """[HVB] (14): ``A = 1 - beta q^-1 + q^-2``, ``B_d = gamma (q^-1 + q^-2)``, theta = (beta, gamma)."""
         return cls("maglev", np.array([1.0, 0.0, 1.0]), np.zeros(3),
                    np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 0.0]]),
                    np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 1.0]]), ("beta", "gamma"))
 
-    def polys(self, theta):
+    def polys(self, theta: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """``(A, B_d)`` for a parameter vector theta."""
         theta = self.check_theta("theta", theta)
         return self.A0 + theta @ self.dA, self.B0 + theta @ self.dB
 
-    def check_theta(self, name, theta):
+    def check_theta(self, name: str, theta: ArrayLike) -> FloatArray:
         theta = as_real_array(name, theta, ndim=1, atleast_1d=True)
         if theta.size != self.n:
             raise DataError(f"{name} must have {self.n} entries {self.names} for the {self.name} structure, "
                             f"got {theta.size}")
         return theta
 
-    def model(self, theta, Ts=1.0):
+    def model(self, theta: ArrayLike, Ts: float = 1.0) -> LTIModel:
         """The plant model ``B_d/A`` as a python-control TransferFunction."""
         A, B = self.polys(theta)
         return tf_q(B, A, Ts)
 
-    def to_dict(self):
+    def to_dict(self) -> JSONDict:
         if self.name == "maglev":
             return {"structure": "maglev"}
         na = self.dA.shape[1] - 1
@@ -252,7 +253,7 @@ class PlantStructure:
         return {"structure": "general", "na": na, "nb": nb, "d": d}
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: JSONDict | StructureSpec) -> PlantStructure:
         return _as_structure("structure", d)
 
 
@@ -294,7 +295,7 @@ def _affine_ac_rs(structure, R, S, theta):
     return c0[:L], G[:, :L]
 
 
-def closed_loop_poly(theta, controller, structure="maglev"):
+def closed_loop_poly(theta: ArrayLike, controller: RST | LTIModel, structure: StructureSpec = "maglev") -> FloatArray:
     """``A_c(theta, eta) = A(theta) R(eta) + B_d(theta) S(eta)`` ([HVB] eq. 3), ascending q^-1.
 
     Examples
@@ -341,7 +342,7 @@ def _siso_data(data):
     return np.asarray(data.u, float).reshape(-1), np.asarray(data.y, float).reshape(-1)
 
 
-def unmodeled_response(data, controller, theta, structure="maglev", reference=None):
+def unmodeled_response(data: TimeData, controller: RST | LTIModel, theta: ArrayLike, structure: StructureSpec = "maglev", reference: ArrayLike | None = None) -> tuple[FloatArray, FloatArray]:
     """``e_u = y - y_m`` with ``y_m = B_d T / A_c r`` ([HVB] eq. 4-5) for the model theta.
 
     Returns

@@ -1,0 +1,96 @@
+"""Type hints on the public functions of engines/ and boards/, checked by mypy (issue 12).
+
+The configuration is ``[tool.mypy]`` in pyproject.toml (strictness documented there). The first test
+runs mypy on engines/ and boards/ and lists every error; the second checks that every public
+function and method of the modules in ``ANNOTATED`` has annotations on all its parameters and its
+return, so a new public name cannot slip in untyped (mypy alone would not check unannotated defs
+for that).
+"""
+from __future__ import annotations
+
+import importlib
+import inspect
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import mypy.api  # the test extra of pyproject.toml installs it
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: modules whose public functions and methods are fully annotated; the modules still to do are
+#: ignore_errors in pyproject.toml ("annotated next")
+ANNOTATED = [
+    "engines.types",
+    "engines.checks", "engines.correlation", "engines.data", "engines.estimate", "engines.lti",
+    "engines.mimo", "engines.orttool", "engines.poly", "engines.reduce", "engines.scenarios",
+    "engines.select", "engines.simulate", "engines.subspace", "engines.validation",
+    "engines.robust", "engines.robust.design", "engines.robust.estimation", "engines.robust.internal_model",
+    "engines.robust.region", "engines.robust.rst",
+    "boards.board", "boards.items", "boards.icons", "boards.demo", "boards.store", "boards.selection",
+    "boards.script", "boards.theta", "boards.tools_freqid", "boards.tools_orttool", "boards.tools_robust",
+    "boards.io", "boards.io.export", "boards.io.frequency", "boards.io.lti", "boards.io.sources",
+    "boards.io.text", "boards.io.time_data",
+]
+
+
+def _public_functions(modname: str) -> Iterator[tuple[str, Callable[..., Any]]]:
+    """(qualified name, function) of every public function of the module and public method of its
+    public classes, counting only what the module itself defines (not re-exports, not inherited)."""
+    mod = importlib.import_module(modname)
+    for name, obj in vars(mod).items():
+        if name.startswith("_") or getattr(obj, "__module__", None) != modname:
+            continue
+        if inspect.isfunction(obj):
+            yield name, obj
+        elif inspect.isclass(obj):
+            for mname, member in vars(obj).items():
+                # __init__ is public API too: its parameters are the constructor's
+                if mname.startswith("_") and mname != "__init__":
+                    continue
+                if isinstance(member, (staticmethod, classmethod)):
+                    member = member.__func__
+                elif isinstance(member, property):
+                    member = member.fget
+                if inspect.isfunction(member):
+                    yield f"{name}.{mname}", member
+
+
+def _missing_annotations(func: Callable[..., Any]) -> list[str]:
+    sig = inspect.signature(func, eval_str=False)
+    missing = [p.name for i, p in enumerate(sig.parameters.values())
+               if p.annotation is inspect.Parameter.empty and not (i == 0 and p.name in ("self", "cls"))]
+    if sig.return_annotation is inspect.Signature.empty:
+        missing.append("return")
+    return missing
+
+
+def test_mypy_finds_no_error() -> None:
+    stdout, stderr, status = mypy.api.run(["--config-file", str(ROOT / "pyproject.toml"), "--no-incremental"])
+    errors = [line for line in stdout.splitlines() if ": error:" in line]
+    assert status == 0 and not errors, (f"mypy (exit {status}) found {len(errors)} errors:\n"
+                                        + "\n".join(errors) + "\n" + stderr)
+
+
+def test_public_functions_are_annotated() -> None:
+    missing = [f"{modname}.{qual}: {', '.join(names)}" for modname in ANNOTATED
+               for qual, func in _public_functions(modname) if (names := _missing_annotations(func))]
+    assert missing == [], "public functions without annotations (parameter names, or 'return'):\n" + "\n".join(missing)
+
+
+def test_the_annotation_check_can_fail() -> None:
+    # the checker is not vacuous: it names the unannotated parameter and the missing return
+    def half(x: float, y):  # noqa: ANN001 - deliberately untyped
+        return x
+
+    def full(self, x: int, *args: int, **kw: str) -> int:
+        return x
+
+    assert _missing_annotations(half) == ["y", "return"]
+    assert _missing_annotations(full) == []
+
+
+def test_annotated_lists_every_module_once() -> None:
+    assert len(ANNOTATED) == len(set(ANNOTATED))
+    for modname in ANNOTATED:
+        assert (ROOT / (modname.replace(".", "/") + ".py")).exists() or \
+            (ROOT / modname.replace(".", "/") / "__init__.py").exists(), modname
