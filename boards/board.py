@@ -5,6 +5,13 @@ from engines.data import DataError
 
 from .items import KINDS, Item
 from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING, Any, ContextManager, TypeVar
+
+if TYPE_CHECKING:  # annotations only
+    from engines.estimate import Estimate
+    from engines.types import Structure
+
+    from .items import ControllerItem, DataItem, ModelItem
 
 __all__ = ["Board"]
 
@@ -34,8 +41,8 @@ class Board:
         if kind not in KINDS:
             raise DataError(f"kind must be one of {', '.join(map(repr, KINDS))}, got {kind!r}")
         self.kind = kind
-        self.items = []
-        self.selected = []
+        self.items: list[Item] = []
+        self.selected: list[str] = []
         self.on_change = on_change
 
     # -- lookup ------------------------------------------------------------------------------
@@ -146,7 +153,7 @@ class Board:
         return f"Board({self.kind!r}, {len(self.items)} items)"
 
 
-def unique_name(board: Iterable[Item], base: str) -> str:
+def unique_name(board: Board, base: str) -> str:
     """``base``, or ``base 2``, ``base 3``, … : the first name not yet on ``board``."""
     names = {it.name for it in board.items}
     if base not in names:
@@ -163,3 +170,41 @@ def short_repr(obj: object, limit: int = 120) -> str:
         obj = {k: v for k, v in obj.items() if k != "progress"}
     txt = repr(obj)
     return txt if len(txt) <= limit else txt[: limit - 1] + "…"
+
+
+if TYPE_CHECKING:
+    _I = TypeVar("_I", bound=Item)
+
+    class SessionHost:
+        """What the tool mixins of :class:`boards.session.Session` (tools_*, selection) use of it.
+
+        For the type checker only (at run time the mixins derive from ``object``); Session
+        implements every member.
+        """
+
+        boards: dict[str, Board]
+        slots: dict[str, str | None]
+        _pending: bool
+
+        @property
+        def data(self) -> Board: ...
+        @property
+        def controllers(self) -> Board: ...
+        @property
+        def models(self) -> Board: ...
+        def transaction(self, what: str = "action") -> ContextManager[None]: ...
+        def _log(self, message: str) -> None: ...
+        def add(self, item: _I, select: bool = False) -> _I: ...
+        def set_slot(self, slot: str, item_id: str | None) -> None: ...
+        # the item of the kind asked for (DataItem for "data", ...)
+        def _find_kind(self, item_id: str, kind: str, what: str) -> Any: ...
+        def _data_arg(self, data_id: str | None, slot: str = "working_data") -> DataItem: ...
+        def _controller_arg(self, controller_id: str | None, required: bool = True) -> ControllerItem: ...
+        def _add_estimate(self, est: Estimate, name: str | None, origin: str, require_stable: bool,
+                          what: str) -> ModelItem: ...
+        def identify_closid(self, method: str, data_id: str | None = None, controller_id: str | None = None,
+                            name: str | None = None, require_stable: bool = False, **options: Any) -> ModelItem: ...
+        def identify_open_loop(self, structure: Structure | dict[str, Any], data_id: str | None = None,
+                               name: str | None = None, require_stable: bool = False) -> ModelItem: ...
+else:
+    SessionHost = object

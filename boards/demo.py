@@ -22,6 +22,7 @@ Contents (all deterministic: fixed seeds, fixed ids, fixed timestamps):
 from __future__ import annotations
 
 import random
+from typing import Any
 
 import numpy as np
 from scipy import signal
@@ -36,7 +37,7 @@ from engines.types import LTIModel
 __all__ = ["build_demo", "pi_loop", "flexible_frf", "MAGLEV"]
 
 #: true maglev parameters and the initial controller of [HVB] §6.1 (ALGORITHMS §5.9)
-MAGLEV = {"beta": 2.0203, "gamma": 0.9217, "R": [1.0, -0.11], "S": [0.1344, -0.091], "T": [0.0499],
+MAGLEV: dict[str, Any] = {"beta": 2.0203, "gamma": 0.9217, "R": [1.0, -0.11], "S": [0.1344, -0.091], "T": [0.0499],
           "Ts": 0.005, "N": 1000, "period": 200, "amplitude": 1.5}
 CREATED = "2026-12-01T00:00:00+00:00"
 
@@ -82,7 +83,7 @@ def build_demo() -> Session:
     """Build the demo session (deterministic)."""
     ids = random.Random(20261201)
     nid = lambda: f"{ids.getrandbits(48):012x}"  # noqa: E731
-    common = dict(created=CREATED)
+    common: dict[str, Any] = dict(created=CREATED)
     s = Session()
     from engines.robust import RST
     from engines.scenarios import maglev_experiment

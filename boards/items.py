@@ -148,17 +148,17 @@ class Item:
         ISO-8601 creation time; now by default.
     """
 
-    kind = None
+    kind: str = ""  # set by each subclass
 
     def __init__(self, name: str = "", color: str | None = None, description: str = "", origin: str = "", id: str | None = None, created: str | None = None) -> None:
         self.id = new_id() if id is None else _check_text("id", id, allow_empty=False, max_len=64)
         self.name = _check_text("name", name, max_len=200)
-        self._color = None
+        self._color = ""  # set by the color setter next
         self.color = _next_color(self.kind) if color is None else color
         self.description = _check_text("description", description)
         self.origin = _check_text("origin", origin)
         self.created = _now() if created is None else _check_text("created", created, allow_empty=False, max_len=64)
-        self._icon = None
+        self._icon: npt.NDArray[np.uint8] | None = None
 
     # -- colour and icon ---------------------------------------------------------------------
     @property
@@ -521,7 +521,7 @@ class ModelItem(Item):
                 if keep.sum() >= 2:
                     w, H = w[keep], H[..., keep]
             return icons.draw_model_icon(w, H, self.color)
-        w = self.evaluation_grid() if self.omega_range is not None else _omega_grid(m)
+        w = self.evaluation_grid() if self.omega_range is not None else _omega_grid(m)  # type: ignore[assignment]  # a grid with a range
         return icons.draw_model_icon(w, freqresp(m, w), self.color)
 
     def _info_lines(self):
@@ -581,7 +581,7 @@ def item_from_state(state: JSONDict, unp: Unpacker) -> Item:
     except (KeyError, TypeError):
         raise DataError(f"session file is damaged: unknown item kind {state.get('kind') if isinstance(state, dict) else state!r}") from None
     try:
-        return cls._decode(state, unp)
+        return cls._decode(state, unp)  # type: ignore[attr-defined]  # every subclass defines _decode
     except DataError as exc:
         raise DataError(f"session file: item {state.get('name', '?')!r} cannot be read: {exc}") from None
     except (KeyError, TypeError, ValueError) as exc:

@@ -92,7 +92,7 @@ class _Writer:
 
     def __init__(self):
         self.packer = Packer(prefix="s")
-        self.doc = {"items": {}, "values": {}}
+        self.doc: dict[str, dict[str, Any]] = {"items": {}, "values": {}}
         self.imports = {}          # module -> set of names
         self.ids = {}              # item id -> variable name
         self._n = 0
@@ -230,7 +230,8 @@ def _script(session, data_line, created_kinds):
     from .session import Session
 
     w = _Writer()
-    lines, counts = [], {}
+    lines: list[str] = []
+    counts: dict[str, int] = {}
     base = session._journal_base if session._journal_base is not None else [ItemArg.of(it) for it in session.items()]
     slots = session._journal_slots if session._journal_base is not None else dict(session.slots)
     if base:
@@ -309,7 +310,7 @@ def _referenced(journal):
 
 def _created_kinds(session):
     """Kind of every item an action created (also of those deleted since)."""
-    kinds = {}
+    kinds: dict[str, str] = {}
     for e in session.journal:
         kinds.update(zip(e.created, e.created_kinds))
     return kinds

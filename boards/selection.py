@@ -12,10 +12,11 @@ import numpy as np
 from engines.data import DataError, TimeData
 
 from .items import DataItem
+from .board import SessionHost
 from .journal import action
 from collections.abc import Sequence
 from typing import Any, TYPE_CHECKING
-from engines.types import ArrayLike, Executor, Progress
+from engines.types import ArrayLike, ExecutorLike, Progress
 
 if TYPE_CHECKING:  # annotations only
     from .items import ModelItem
@@ -35,7 +36,7 @@ def _orders_text(orders):
     return " ".join(out)
 
 
-class SelectionActions:
+class SelectionActions(SessionHost):
     """Mixin: order scans, candidates, data split, bands, residual test, compare."""
 
     # -- estimation / validation split -------------------------------------------------------------
@@ -81,7 +82,7 @@ class SelectionActions:
         return self._find_kind(validation_id, "data", "the validation data")
 
     @action
-    def scan_orders(self, family: str, data_id: str | None = None, criterion: str = "mdl", validation_id: str | None = None, executor: Executor = None,
+    def scan_orders(self, family: str, data_id: str | None = None, criterion: str = "mdl", validation_id: str | None = None, executor: ExecutorLike = None,
                     progress: Progress = None, **orders: Any) -> Scan:
         """Open-loop order scan (``engines.select.scan``) on a data set; nothing is added to the boards.
 
@@ -121,7 +122,7 @@ class SelectionActions:
 
     @action
     def scan_closid_object(self, method: str, family: str, data_id: str | None = None, controller_id: str | None = None, criterion: str = "mdl",
-                           executor: Executor = None, progress: Progress = None, **orders: Any) -> Scan:
+                           executor: ExecutorLike = None, progress: Progress = None, **orders: Any) -> Scan:
         """Order scan of the closed-loop object of a CLOSID method (its step 2).
 
         The method's signals ``x, z`` (step 1: for the two-stage method after its stage 1) are

@@ -68,7 +68,7 @@ def read_npz(data: bytes | IO[bytes], what: str = "arrays", max_bytes: int = MAX
     loaded. Pickled (object) arrays are refused.
     """
     if isinstance(data, (bytes, bytearray, memoryview)):
-        fobj = io.BytesIO(bytes(data))
+        fobj: IO[bytes] = io.BytesIO(bytes(data))
     elif hasattr(data, "read") and hasattr(data, "seek"):
         fobj = data
     else:
@@ -166,7 +166,7 @@ class Packer:
     def __init__(self, arrays: dict[str, np.ndarray] | None = None, prefix: str = "a") -> None:
         self.arrays = {} if arrays is None else arrays
         self.prefix = prefix
-        self.dropped = []
+        self.dropped: list[str] = []
 
     def put(self, arr: ArrayLike) -> str:
         key = f"{self.prefix}{len(self.arrays):05d}"
@@ -246,7 +246,7 @@ def _rebuild_dataclass(module, qualname, fields):
     if not isinstance(module, str) or not module.startswith("engines.") or "." in qualname:
         raise DataError(f"session file: refusing to rebuild {module}.{qualname} (only engines.* classes)")
     cls = getattr(importlib.import_module(module), qualname, None)
-    if cls is None or not dataclasses.is_dataclass(cls):
+    if cls is None or not dataclasses.is_dataclass(cls) or not isinstance(cls, type):
         raise DataError(f"session file: {module}.{qualname} is not a known engine result")
     return cls(**fields)
 

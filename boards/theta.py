@@ -155,7 +155,7 @@ def parse_theta(M: ArrayLike, label: str = "THETA") -> Estimate:
             raise DataError(f"{label} row {4 + i} (covariance) contains NaN or inf")
     scale = max(1.0, float(np.abs(P).max()))
     if not np.allclose(P, P.T, rtol=1e-8, atol=1e-12 * scale):
-        i, k = np.unravel_index(np.argmax(np.abs(P - P.T)), P.shape)
+        i, k = (int(x) for x in np.unravel_index(np.argmax(np.abs(P - P.T)), P.shape))
         raise DataError(f"{label} rows 4..{3 + n}: the covariance is not symmetric "
                         f"(row {4 + i}, column {k + 1}: {P[i, k]!r} vs {P[k, i]!r})")
     if np.any(np.diag(P) < 0):
@@ -231,7 +231,7 @@ def _date(created):
 def _scalar_lambda(e):
     lam = (e.details or {}).get("lambda")
     try:
-        lam = float(np.asarray(lam, float).reshape(-1)[0]) if np.size(lam) == 1 else 0.0
+        lam = float(np.asarray(lam, float).reshape(-1)[0]) if np.size(lam) == 1 else 0.0  # type: ignore[arg-type]  # None: size 1, then TypeError below
     except (TypeError, ValueError):
         lam = 0.0
     return lam if np.isfinite(lam) and lam >= 0 else 0.0
@@ -379,7 +379,7 @@ def parse_theta_text(text: str, label: str = "the text") -> FloatArray:
         raise DataError(f"{label} must be a string, got {type(text).__name__}")
     if len(text) > 10_000_000:
         raise DataError(f"{label} has {len(text)} characters; at most 10,000,000 are accepted")
-    rows = []
+    rows: list[list[float]] = []
     for ln in re.split(r"[;\n]", text):
         ln = re.sub(r"[#%].*", "", ln).replace("[", " ").replace("]", " ").strip()
         if not ln:
@@ -452,6 +452,6 @@ def theta_bytes(estimate: Estimate, fmt: str = "mat", name: str = "", created: s
         raise DataError(f"fmt must be 'mat' or 'txt', got {fmt!r}")
     import scipy.io as sio
 
-    buf = io.BytesIO()
-    sio.savemat(buf, {"theta": M, "kind": "model", "name": name}, do_compression=True)
-    return buf.getvalue()
+    out = io.BytesIO()
+    sio.savemat(out, {"theta": M, "kind": "model", "name": name}, do_compression=True)
+    return out.getvalue()

@@ -12,6 +12,7 @@ import numpy as np
 
 from engines.data import DataError, FreqData
 
+from .board import SessionHost
 from .journal import action
 
 __all__ = ["FreqidTools", "WEIGHT_OPERATIONS"]
@@ -20,7 +21,7 @@ __all__ = ["FreqidTools", "WEIGHT_OPERATIONS"]
 WEIGHT_OPERATIONS = ("inverse", "smooth", "integrate", "differentiate", "shape")
 
 
-class FreqidTools:
+class FreqidTools(SessionHost):
     """The weight editor's operations (mixed into :class:`~boards.session.Session`)."""
 
     @action

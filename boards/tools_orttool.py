@@ -22,7 +22,7 @@ import numpy as np
 
 from engines.data import DataError
 
-from .board import short_repr, unique_name
+from .board import SessionHost, short_repr, unique_name
 from .journal import action
 from typing import Any, TYPE_CHECKING
 from engines.types import ArrayLike, ComplexArray, FloatArray, Progress
@@ -40,7 +40,7 @@ REDUCTION_SHORT = {"balanced_truncation": "BT", "singular_perturbation": "SP", "
                    "approximate_realization": "AR"}
 
 
-class OrttoolTools:
+class OrttoolTools(SessionHost):
     """The ORTTOOL steps (mixed into :class:`~boards.session.Session`)."""
 
     @action
@@ -133,7 +133,7 @@ class OrttoolTools:
 
         d = self._data_arg(data_id)
         with self.transaction("orttool initial conditions"):
-            t = initial_condition_test(d.data, poles, n)
+            t = initial_condition_test(d.data, poles, n)  # type: ignore[arg-type]  # n None: DataError there
             self._log(f"orttool_initial_conditions '{d.name}' poles={short_repr(poles, 80)} n={n} "
                       f"-> selected {list(map(int, t['selected']))}")
             self._pending = True
@@ -151,7 +151,8 @@ class OrttoolTools:
 
         d = self._data_arg(data_id)
         with self.transaction("orttool iterate"):
-            steps = iterate(d.data, poles, n, iterations, reduce_to, method=method, progress=progress)
+            # n None: DataError in iterate, naming n
+            steps = iterate(d.data, poles, n, iterations, reduce_to, method=method, progress=progress)  # type: ignore[arg-type]
             last = steps[-1]
             last.details = dict(last.details or {}, steps=len(steps))
             item = self._add_estimate(last, name or self._unique_model_name(f"orttool iter. {iterations}x n={n}"),

@@ -28,10 +28,10 @@ import numpy as np
 from engines.data import DataError
 from engines.estimate import Estimate
 
-from .board import short_repr as _short, unique_name as _unique
+from .board import SessionHost, short_repr as _short, unique_name as _unique
 from .items import ControllerItem, DataItem, ModelItem
 from .journal import action
-from engines.types import ArrayLike, Executor, LTIModel, Progress, Seed, StructureSpec
+from engines.types import ArrayLike, ExecutorLike, LTIModel, Progress, Seed, StructureSpec
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # annotations only
@@ -120,7 +120,7 @@ def _filtered_ls_estimate(d, c, filter_structure, filter_order, parametrization)
     return filt, ls, est
 
 
-class RobustTools:
+class RobustTools(SessionHost):
     """The Holmberg procedure's steps (mixed into :class:`~boards.session.Session`)."""
 
     @action
@@ -294,7 +294,7 @@ class RobustTools:
         with self.transaction("robust steps 5-7"):
             ell = robust.ellipsoid_from_covariance(theta, cov, confidence, structure)
             region = robust.DRegion(omega_min, zeta_min)
-            res = robust.design(theta, ell, region, Rfix=Rfix, Sfix=Sfix, structure=ell.structure, progress=progress,
+            res = robust.design(theta, ell, region, Rfix=Rfix, Sfix=Sfix, structure=ell.structure or structure, progress=progress,
                                 **options)
             bp = (robust.boundary_poles(ell, res.controller, n=120)
                   if res.controller is not None and theta.size == 2 else np.zeros((0, 0), complex))
@@ -307,7 +307,7 @@ class RobustTools:
 
     @action
     def robust_sample_check(self, model_id: str, controller: str | RST | LTIModel, confidence: float = 0.99, omega_min: float = 0.05, zeta_min: float = 0.7, n: int = 10_000,
-                            seed: Seed = 0, executor: Executor = None) -> SampleCheck:
+                            seed: Seed = 0, executor: ExecutorLike = None) -> SampleCheck:
         """Brute-force confirmation of a design: ``n`` plants sampled in the ellipsoid of a plant
         model (steps 2-4), closed with ``controller`` (an RST, e.g. step 7's design, or the id of
         a controller on the board): how many have poles outside ``DRegion(omega_min, zeta_min)``.
@@ -400,11 +400,12 @@ class RobustTools:
                 kind = "simulated"
             else:
                 data3 = None
+                assert im.e_before is not None and im.e_after is not None  # internal_model() fills them
                 cmp = robust.UnmodeledComparison(
                     t=d.data.t[im.start:], e_before=im.e_before, e_after=im.e_after, std_before=im.std_before,
                     std_after=im.std_after, reduction=1.0 - im.std_after / im.std_before if im.std_before else 0.0)
                 kind = "predicted (13)"
-            th = ", ".join(f"{q:.4g} ± {sd:.2g}" for q, sd in zip(im.theta_Q, im.std))
+            th = ", ".join(f"{q:.4g} ± {sd:.2g}" for q, sd in zip(im.theta_Q, im.std))  # type: ignore[arg-type]
             nm = name or _unique(self.controllers, "Q-controller")
             desc = (f"internal-model controller (12), deg Q = {deg_q}, R_fix = {np.atleast_1d(Rfix).tolist()}, "
                     f"S_fix = {np.atleast_1d(Sfix).tolist()}; θ̂_Q = ({th}); STD(e_u) {cmp.std_before:.4g} -> "

@@ -12,8 +12,8 @@ import numpy as np
 
 from .data import DataError
 from collections.abc import Callable, Iterable
-from typing import Any
-from .types import ComplexArray
+from typing import Any, Literal, overload
+from .types import ComplexArray, FloatArray
 
 #: largest number of samples / frequencies any engine accepts (memory bound, see RELIABILITY)
 MAX_SAMPLES = 50_000_000
@@ -54,7 +54,14 @@ def as_float(name: str, value: Any, minimum: float | None = None, maximum: float
     return out
 
 
-def as_real_array(name: str, value: Any, ndim: int | tuple[int, ...] | None = None, min_len: int = 0, allow_none: bool = False, atleast_1d: bool = False) -> Any:
+@overload
+def as_real_array(name: str, value: Any, ndim: int | tuple[int, ...] | None = None, min_len: int = 0,
+                  allow_none: Literal[False] = False, atleast_1d: bool = False) -> FloatArray: ...
+@overload
+def as_real_array(name: str, value: Any, ndim: int | tuple[int, ...] | None = None, min_len: int = 0,
+                  allow_none: bool = False, atleast_1d: bool = False) -> FloatArray | None: ...
+def as_real_array(name: str, value: Any, ndim: int | tuple[int, ...] | None = None, min_len: int = 0,
+                  allow_none: bool = False, atleast_1d: bool = False) -> FloatArray | None:
     """Return ``value`` as a finite float64 array or raise DataError.
 
     ``ndim`` may be an int or a tuple of accepted dimensions; ``atleast_1d`` turns a scalar into

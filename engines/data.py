@@ -6,7 +6,7 @@ so a data set on a board can never be corrupted by an engine that works on it.
 from __future__ import annotations
 
 import numpy as np
-from typing import Any
+from typing import Any, Literal, overload
 from .types import ArrayLike, ComplexArray, FloatArray
 
 __all__ = ["DataError", "TimeData", "FreqData"]
@@ -19,13 +19,17 @@ class DataError(ValueError):
     """
 
 
-def _readonly(a):
+def _readonly(a: np.ndarray) -> np.ndarray:
     a = np.array(a, copy=True)
     a.flags.writeable = False
     return a
 
 
-def _signal(name, value, allow_none=False):
+@overload
+def _signal(name: str, value: ArrayLike, allow_none: Literal[False] = False) -> FloatArray: ...
+@overload
+def _signal(name: str, value: ArrayLike | None, allow_none: bool) -> FloatArray | None: ...
+def _signal(name: str, value: ArrayLike | None, allow_none: bool = False) -> FloatArray | None:
     # local import: checks imports DataError from this module
     from .checks import as_real_array
 
@@ -64,6 +68,12 @@ class TimeData:
     """
 
     __slots__ = ("u", "y", "r1", "r2", "Ts", "name")
+    u: FloatArray
+    y: FloatArray
+    r1: FloatArray | None
+    r2: FloatArray | None
+    Ts: float
+    name: str
 
     def __init__(self, u: ArrayLike, y: ArrayLike, r1: ArrayLike | None = None, r2: ArrayLike | None = None, Ts: float = 1.0, name: str = "") -> None:
         from .checks import as_float
@@ -116,7 +126,7 @@ class TimeData:
         return self.nu == 1 and self.ny == 1
 
     @property
-    def t(self) -> FloatArray:
+    def t(self) -> np.ndarray:
         """Time axis in seconds, starting at 0."""
         return np.arange(self.N) * self.Ts
 
@@ -200,6 +210,10 @@ class FreqData:
     """
 
     __slots__ = ("omega", "H", "Ts", "name")
+    omega: FloatArray
+    H: ComplexArray
+    Ts: float | None
+    name: str
 
     def __init__(self, omega: ArrayLike, H: ArrayLike, Ts: float | None = None, name: str = "") -> None:
         from .checks import as_complex_array, as_float, as_real_array

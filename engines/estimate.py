@@ -144,7 +144,8 @@ def _sqdist(a, b):
 # --------------------------------------------------------------------------------------------
 # argument handling shared by the structures
 # --------------------------------------------------------------------------------------------
-def _signals(x, z, Ts, multi_input=False, multi_output=False):
+def _signals(x: ArrayLike | TimeData, z: ArrayLike | None, Ts: float, multi_input: bool = False,
+             multi_output: bool = False) -> tuple[FloatArray, FloatArray, float, str]:
     """Accept (x, z) arrays or a TimeData as x; return x (N,) or (N, m), z (N,), Ts and the data name."""
     name = ""
     if isinstance(x, TimeData):
@@ -174,7 +175,7 @@ def _signals(x, z, Ts, multi_input=False, multi_output=False):
     return x, z, Ts, name
 
 
-def _real_signal(name, v):
+def _real_signal(name: str, v: ArrayLike | None) -> FloatArray:
     """``as_real_array(name, v, ndim=(1, 2))`` without its copy for the common valid case.
 
     A float64 array whose sum is finite contains no NaN/inf (they propagate into the sum), so it

@@ -328,18 +328,18 @@ def _first_order(lam, drive, x0):
     return out
 
 
-def _orth(X, thr):
+def _orth(X: FloatArray, thr: float) -> FloatArray:
     if X.shape[1] == 0:
         return X
     U, sv, _ = np.linalg.svd(X, full_matrices=False)
     return U[:, sv > thr]
 
 
-def _reachable(A, B, tol):
+def _reachable(A: FloatArray, B: FloatArray, tol: float) -> FloatArray:
     """Orthonormal basis of the reachable subspace (block Krylov with re-orthogonalisation)."""
     n = A.shape[0]
-    nA = max(np.linalg.norm(A, 2), 1e-300)
-    V = _orth(B, tol * max(np.linalg.norm(B, 2), 1e-300))
+    nA = max(float(np.linalg.norm(A, 2)), 1e-300)
+    V = _orth(B, tol * max(float(np.linalg.norm(B, 2)), 1e-300))
     W = V
     while V.shape[1] < n and W.shape[1]:  # at most n passes
         X = A @ W
@@ -350,7 +350,8 @@ def _reachable(A, B, tol):
     return V
 
 
-def minreal_abcd(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, tol: float = 1e-9) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+def minreal_abcd(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, tol: float = 1e-9
+                 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, int, int]:
     """Minimal realisation of (A, B, C, D) by orthogonal projection on the reachable, then the
     observable subspace; returns (A, B, C, D, order_before, order_after).
 

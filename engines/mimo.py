@@ -20,7 +20,7 @@ from scipy import linalg
 from .checks import as_float, as_real_array
 from .data import DataError, FreqData
 from .lti import as_ss, check_lti, dt_of, minreal_abcd, resolvent_response
-from .types import ArrayLike, ComplexArray, LTIModel
+from .types import ArrayLike, ComplexArray, FloatArray, LTIModel
 
 __all__ = ["ElementFit", "element_fit", "element_response", "element_poles_zeros", "mcmillan_degree"]
 
@@ -53,9 +53,9 @@ def _xi(sys, omega):
     return np.exp(1j * omega * dt) if dt else 1j * omega
 
 
-def _abcd(sys):
+def _abcd(sys: LTIModel) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     S = as_ss(sys)
-    return tuple(np.asarray(x, float) for x in (S.A, S.B, S.C, S.D))
+    return np.asarray(S.A, float), np.asarray(S.B, float), np.asarray(S.C, float), np.asarray(S.D, float)
 
 
 def element_response(sys: LTIModel, omega: ArrayLike) -> ComplexArray:

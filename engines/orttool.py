@@ -938,6 +938,8 @@ def frequency_uncertainty(estimate: Estimate, omega: ArrayLike, level: float = 1
     """
     if not isinstance(estimate, Estimate) or not str(estimate.method).startswith("orttool"):
         raise DataError("estimate must be an Estimate returned by orttool.fit or orttool.iterate")
+    if estimate.covariance is None or estimate.parameters is None:
+        raise DataError("estimate has no parameter covariance (it was stored without one); refit it with orttool.fit")
     omega = as_real_array("omega", omega, ndim=1, min_len=1, atleast_1d=True)
     level = as_float("level", level, 0.0)
     S = estimate.model

@@ -97,10 +97,10 @@ def padd(*ps: ArrayLike) -> FloatArray:
     """
     if not ps:
         raise DataError("padd needs at least one polynomial")
-    ps = [as_coeffs(f"ps[{i}]", p) for i, p in enumerate(ps)]
-    out = np.zeros(max(len(p) for p in ps))
-    for p in ps:
-        out[: len(p)] += p
+    cs = [as_coeffs(f"ps[{i}]", p) for i, p in enumerate(ps)]
+    out = np.zeros(max(len(c) for c in cs))
+    for c in cs:
+        out[: len(c)] += c
     return out
 
 
@@ -122,14 +122,14 @@ def pmul(*ps: ArrayLike) -> FloatArray:
     >>> pmul([1.0, -0.5], [1.0, 0.5])
     array([ 1.  ,  0.  , -0.25])
     """
-    ps = [as_coeffs(f"ps[{i}]", p) for i, p in enumerate(ps)]
-    if any(p.size == 0 for p in ps):
+    cs = [as_coeffs(f"ps[{i}]", p) for i, p in enumerate(ps)]
+    if any(c.size == 0 for c in cs):
         raise DataError("pmul: every polynomial needs at least one coefficient")
-    if not ps:
+    if not cs:
         return np.ones(1)
-    out = ps[0].copy()
-    for p in ps[1:]:
-        out = np.convolve(out, p)
+    out = cs[0].copy()
+    for c in cs[1:]:
+        out = np.convolve(out, c)
     return out
 
 

@@ -203,7 +203,7 @@ def _psd_factor(P):
     return U * np.sqrt(np.clip(s, 0.0, None))
 
 
-def _balancing(P, Q):
+def _balancing(P: FloatArray, Q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """Square-root balancing: HSVs and the projections (Tl, Tr) with Tl Tr = I over the kept part."""
     Lc = _psd_factor(P)
     Lo = _psd_factor(Q)
@@ -407,7 +407,7 @@ def frequency_weighted(sys: LTIModel, order: int, input_weight: LTIModel | None 
     """
     stable, unstable, D, dt, discrete, r = _prepare(sys, order)
     p, m = D.shape
-    weights = []
+    weights: list[tuple[Any, Any, Any, Any] | None] = []
     for nm, W, size in (("input_weight", input_weight, m), ("output_weight", output_weight, p)):
         if W is None:
             weights.append(None)

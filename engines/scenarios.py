@@ -19,7 +19,7 @@ from .checks import as_float, as_int, as_real_array
 from .data import DataError, TimeData
 from .lti import tf_q
 from typing import Any, TYPE_CHECKING
-from .types import FloatArray, LTIModel, Seed
+from .types import ArrayLike, FloatArray, LTIModel, Seed
 
 if TYPE_CHECKING:  # annotations only
     from .data import FreqData
@@ -67,7 +67,7 @@ def _theta_at(theta, Ts):
     return float(2.0 * ch2), float(ba * (ch2 - 1.0))
 
 
-def maglev_plant(theta: tuple[float, float] = MAGLEV_THETA, unmodelled_pole: float = 0.1, Ts: float = MAGLEV_TS) -> tuple[FloatArray, FloatArray]:
+def maglev_plant(theta: ArrayLike = MAGLEV_THETA, unmodelled_pole: float = 0.1, Ts: float = MAGLEV_TS) -> tuple[FloatArray, FloatArray]:
     """True plant: (14) times the unit-static-gain lag ``(1 - p)/(1 - p q^-1)``.
 
     Returns
@@ -84,7 +84,7 @@ def maglev_plant(theta: tuple[float, float] = MAGLEV_THETA, unmodelled_pole: flo
     return B, A
 
 
-def maglev_experiment(seed: Seed = 0, controller: RST | LTIModel | None = None, N: int = 1000, Ts: float = MAGLEV_TS, noise_std: float = 0.15, theta: tuple[float, float] = MAGLEV_THETA,
+def maglev_experiment(seed: Seed = 0, controller: RST | LTIModel | None = None, N: int = 1000, Ts: float = MAGLEV_TS, noise_std: float = 0.15, theta: ArrayLike = MAGLEV_THETA,
                       unmodelled_pole: float = 0.1, noise_pole: float = 0.5, amplitude: float = 1.5, period: float = 1.0, name: str | None = None) -> tuple[TimeData, dict[str, Any]]:
     """Simulated closed-loop experiment on the magnetic suspension ([HVB] §5-6).
 

@@ -52,7 +52,7 @@ from .checks import as_callable, as_choice, as_int
 from .data import DataError, TimeData
 from collections.abc import Callable, Sequence
 from typing import Any
-from .types import Progress, Structure
+from .types import ExecutorLike, Progress, Structure
 
 __all__ = ["scan", "Scan", "FAMILIES", "CRITERIA", "map_chunks", "dask_client"]
 
@@ -157,7 +157,7 @@ class Scan:
 # --------------------------------------------------------------------------------------------
 def _order_range(name, value):
     if isinstance(value, (numbers.Integral, np.integer)) and not isinstance(value, bool):
-        vals = [value]
+        vals: list[Any] = [value]
     elif isinstance(value, (range, list, tuple, np.ndarray)):
         vals = list(np.asarray(value).ravel()) if isinstance(value, np.ndarray) else list(value)
     else:
@@ -329,7 +329,7 @@ def _arx_candidates(criterion, sums, sums_val, na_max, nk_min, cands):
     for idx, orders in cands:
         na, nb, nk = orders["na"], orders["nb"], orders.get("nk", 1)
         npar = na + m * nb
-        reg = list(range(1, na + 1))
+        reg: Any = list(range(1, na + 1))  # indices, then their array
         for j in range(m):
             o = na_max + 1 + j * width + (nk - nk_min)
             reg += list(range(o, o + nb))
@@ -415,7 +415,7 @@ def _execute(fn, args_of, cands, executor, report, total, cheap=False):
         chunks = [cands[i:i + size] for i in range(0, len(cands), size)]
         yield from _collect([executor.submit(fn, *shared, ch, pure=False) for ch in chunks], as_completed, report)
         return
-    from concurrent.futures import as_completed
+    from concurrent.futures import as_completed  # type: ignore[assignment]  # dask's in the branch above
 
     k = max(1, min(_n_workers(executor), len(cands)))
     chunks = [cands[i::k] for i in range(k)]  # interleaved: every worker gets small and large orders
@@ -436,7 +436,7 @@ def _collect(futs, as_completed, report):
             f.cancel()
 
 
-def map_chunks(fn: Callable[..., list[Any]], rows: Sequence[Any], executor: Executor, *args: Any) -> list[Any]:
+def map_chunks(fn: Callable[..., list[Any]], rows: Sequence[Any], executor: ExecutorLike, *args: Any) -> list[Any]:
     """``[fn(chunk, *args) for chunk in row chunks of rows]`` on an executor, in order.
 
     One chunk per worker (interleaving is not needed: the rows cost the same). ``executor`` is a
@@ -477,7 +477,7 @@ def _scatter_args(shared, scatter_idx):
 # --------------------------------------------------------------------------------------------
 # the scan
 # --------------------------------------------------------------------------------------------
-def scan(data: TimeData, family: str, criterion: str = "mdl", validation: TimeData | None = None, executor: Executor = None, progress: Progress = None, **orders: Any) -> Scan:
+def scan(data: TimeData, family: str, criterion: str = "mdl", validation: TimeData | None = None, executor: ExecutorLike = None, progress: Progress = None, **orders: Any) -> Scan:
     """Fit every candidate of a grid of orders and rank them by a criterion (SITB ``arxstruc``/``selstruc``).
 
     Parameters
@@ -569,7 +569,7 @@ def scan(data: TimeData, family: str, criterion: str = "mdl", validation: TimeDa
         raise DataError(f"executor must be None, a concurrent.futures.Executor, a dask.distributed.Client or a "
                         f"scheduler address, got {type(executor).__name__}")
     fast = family in ("ARX", "FIR") and data.ny == 1
-    rows = [None] * total
+    rows: list[Any] = [None] * total  # a dict per candidate, in grid order
     for i, msg in refused.items():
         rows[i] = {**cands[i][1], "n_parameters": None, "loss": None, "criterion": None, "fit": None,
                    "stable": None, "error": msg}
@@ -596,7 +596,7 @@ def scan(data: TimeData, family: str, criterion: str = "mdl", validation: TimeDa
         sums_val = None
         if validation is not None:
             sums_val = _arx_sums(validation, na_max, nb_max, nk_min, nk_max, start)
-        fn = _arx_candidates
+        fn: Callable[..., Any] = _arx_candidates
         shared = (criterion, sums, sums_val, na_max, nk_min)
         args_of = _scatter_args(shared, (1, 2))
     else:

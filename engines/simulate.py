@@ -509,8 +509,9 @@ def closed_loop(plant: LTIModel, controller: LTIModel, r1: ArrayLike | None = No
     y, u = Y[:, :p], Y[:, p:]
     if not (np.all(np.isfinite(y)) and np.all(np.isfinite(u))):
         raise DataError("the simulated loop diverged to inf/NaN (unstable closed loop); shorten N or stabilise the loop")
-    oned_u = m == 1 and (R1 is None or np.ndim(r1) == 1)
-    oned_y = p == 1 and (R2 is None or np.ndim(r2) == 1)
+    # r1 / r2 are not None when R1 / R2 are not
+    oned_u = m == 1 and (R1 is None or np.ndim(r1) == 1)  # type: ignore[arg-type]
+    oned_y = p == 1 and (R2 is None or np.ndim(r2) == 1)  # type: ignore[arg-type]
     data = TimeData(_out(u, 1 if oned_u else 0), _out(y, 1 if oned_y else 0),
                     r1=None if R1 is None else _out(R1, 1 if oned_u else 0),
                     r2=None if R2 is None else _out(R2, 1 if oned_y else 0), Ts=Ts, name=name)

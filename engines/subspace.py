@@ -169,8 +169,9 @@ class N4SID:
         E = _estimate_helpers()
         report = E._progress(progress)
         x, z, Ts, name = E._signals(x, z, Ts, multi_input=True, multi_output=True)
-        U = x.reshape(x.shape[0], -1)
-        Y = z.reshape(z.shape[0], -1)
+        # x, z are the arrays of _signals (lazily imported, so untyped here)
+        U = x.reshape(x.shape[0], -1)  # type: ignore[union-attr]
+        Y = z.reshape(z.shape[0], -1)  # type: ignore[union-attr]
         N, m = U.shape
         p = Y.shape[1]
         f = self._horizon(p)
@@ -383,7 +384,7 @@ def _unpack(theta, n, m, p, feedthrough, kalman):
     return out
 
 
-def similarity_tangents(A: FloatArray, B: FloatArray, C: FloatArray, K: FloatArray | None, feedthrough: bool, kalman: bool) -> FloatArray:
+def similarity_tangents(A: FloatArray, B: FloatArray, C: FloatArray, K: FloatArray, feedthrough: bool, kalman: bool) -> FloatArray:
     """(d, n^2): tangent vectors of ``(A, B, C, D, K) -> (T A T^-1, T B, C T^-1, D, T K)`` at T = I."""
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
     cols = []
@@ -395,7 +396,7 @@ def similarity_tangents(A: FloatArray, B: FloatArray, C: FloatArray, K: FloatArr
     return np.array(cols).T
 
 
-def identifiable_basis(A: FloatArray, B: FloatArray, C: FloatArray, K: FloatArray | None, feedthrough: bool, kalman: bool) -> FloatArray:
+def identifiable_basis(A: FloatArray, B: FloatArray, C: FloatArray, K: FloatArray, feedthrough: bool, kalman: bool) -> FloatArray:
     """Orthonormal basis (d, d - n^2) of the complement of the similarity directions."""
     T = similarity_tangents(A, B, C, K, feedthrough, kalman)
     Q, _ = linalg.qr(T, mode="full")

@@ -26,7 +26,7 @@ if TYPE_CHECKING:  # the aliases below name them in strings only: no import cycl
     from .subspace import N4SID
 
 __all__ = ["ArrayLike", "FloatArray", "ComplexArray", "BoolArray", "IntArray", "LTIModel", "Progress",
-           "Seed", "Executor", "JSONDict", "Source", "Put", "Get", "Structure", "StructureSpec"]
+           "Seed", "ExecutorLike", "JSONDict", "Source", "Put", "Get", "Structure", "StructureSpec"]
 
 #: anything numpy turns into an array (inputs: lists, scalars, arrays)
 ArrayLike: TypeAlias = npt.ArrayLike
@@ -46,7 +46,7 @@ Progress: TypeAlias = Callable[[float, str], object] | None
 #: random seed: None, an int or a ``numpy.random.Generator``
 Seed: TypeAlias = int | np.random.Generator | None
 #: None (serial), a ``concurrent.futures.Executor``, a ``dask.distributed.Client`` or an address
-Executor: TypeAlias = Any
+ExecutorLike: TypeAlias = Any
 #: JSON-able dict (session files, settings)
 JSONDict: TypeAlias = dict[str, Any]
 #: where a file is read from: a path, its bytes or a binary file object

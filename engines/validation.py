@@ -76,8 +76,9 @@ def prediction_errors(estimate: Estimate, data: TimeData) -> FloatArray:
         if estimate.method == "N4SID" and "K" in det:
             from .subspace import _prediction_errors
             m = estimate.model
-            E = _prediction_errors(*(np.asarray(v, float) for v in (m.A, m.B, m.C, m.D, det["K"])), U, Y)
-        elif estimate.method in _POLY and np.ndim(det.get("A")) == 1 and Y.shape[1] == 1:
+            # mypy cannot count the starred generator (5 matrices)
+            E = _prediction_errors(*(np.asarray(v, float) for v in (m.A, m.B, m.C, m.D, det["K"])), U, Y)  # type: ignore[call-arg]
+        elif estimate.method in _POLY and np.ndim(det.get("A", 0)) == 1 and Y.shape[1] == 1:
             A, C, D, F = (np.atleast_1d(np.asarray(det[k], float)) for k in "ACDF")
             Bm = np.atleast_2d(np.asarray(det["B"], float))
             v = np.convolve(Y[:, 0], A)[:data.N]
@@ -85,7 +86,7 @@ def prediction_errors(estimate: Estimate, data: TimeData) -> FloatArray:
                 if np.any(Bm[j]):
                     v = v - signal.lfilter(Bm[j], F, U[:, j])
             E = (signal.lfilter(D, C, v) if C.size > 1 or D.size > 1 else v)[:, None]
-        elif estimate.method in ("ARX", "FIR") and np.ndim(det.get("A")) == 3:  # MIMO ARX: A(q) y - B(q) u
+        elif estimate.method in ("ARX", "FIR") and np.ndim(det.get("A", 0)) == 3:  # MIMO ARX: A(q) y - B(q) u
             Apm, Bpm = np.asarray(det["A"], float), np.asarray(det["B"], float)
             E = np.zeros_like(Y)
             for i in range(Y.shape[1]):
@@ -310,7 +311,7 @@ def compare(models: Any, data: TimeData) -> Comparison:
     else:
         lst = models if isinstance(models, (list, tuple)) else [models]
         items = [(getattr(m, "method", None) or f"model {i + 1}", m) for i, m in enumerate(lst)]
-        seen = {}
+        seen: dict[str, int] = {}
         for k, (nm, m) in enumerate(items):  # unique names
             seen[nm] = seen.get(nm, 0) + 1
             if seen[nm] > 1:
@@ -320,7 +321,11 @@ def compare(models: Any, data: TimeData) -> Comparison:
     N = data.N
     U = data.u.reshape(N, -1)
     Y = data.y.reshape(N, -1)
-    sim, pred, fs, fp, errs = {}, {}, {}, {}, {}
+    sim: dict[str, FloatArray | None] = {}
+    pred: dict[str, FloatArray | None] = {}
+    fs: dict[str, float | None] = {}
+    fp: dict[str, float | None] = {}
+    errs: dict[str, str] = {}
 
     def fit(Yh):
         return float(np.mean([nrmse_fit(Y[:, i], Yh[:, i]) for i in range(Y.shape[1])]))

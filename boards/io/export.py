@@ -14,7 +14,7 @@ from engines.lti import dt_of
 from ..store import write_npz
 from .sources import FORMATS
 from engines.types import LTIModel
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # annotations only
     from ..items import Item
@@ -26,15 +26,15 @@ if TYPE_CHECKING:  # annotations only
 def to_control(item: Item) -> LTIModel:
     """The python-control object of a model or controller item."""
     if item.kind == "model":
-        return item.model
+        return item.model  # type: ignore[attr-defined]  # kind "model": a ModelItem
     if item.kind == "controller":
-        return item.lti
+        return item.lti  # type: ignore[attr-defined]  # kind "controller": a ControllerItem
     raise DataError(f"a {item.kind} item has no python-control model; only models and controllers do")
 
 
 def _lti_arrays(sys):
     """Variables describing an LTI (numden for SISO TF-able models, always A B C D)."""
-    out = {"Ts": float(dt_of(sys))}
+    out: dict[str, Any] = {"Ts": float(dt_of(sys))}
     if isinstance(sys, control.FrequencyResponseData):
         H = np.asarray(sys.frdata if hasattr(sys, "frdata") else sys.fresp)
         return {**out, "omega": np.asarray(sys.omega, float), "H": H}
@@ -164,7 +164,7 @@ def item_bytes(item: Item, fmt: str) -> bytes:
         if item.kind == "frequency":
             from engines.freqid_io import to_varying
 
-            v["varying"] = to_varying(item.data)
+            v["varying"] = to_varying(item.data)  # type: ignore[attr-defined]  # a FrequencyItem
         sio.savemat(buf, v, do_compression=True, oned_as="column")
     return buf.getvalue()
 

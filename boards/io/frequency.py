@@ -53,14 +53,14 @@ def _freq_from_table(header, arr, fname, phase_unit):
             elif unit in ("rad/s", "rad s^-1"):
                 wscale = 1.0
             continue
-        m = re.fullmatch(r"([a-z_]+?)(?:[_ ]?(\d)(\d))?", h)
-        if m and m.group(1) in _RESP:
-            what = _RESP[m.group(1)]
+        mt = re.fullmatch(r"([a-z_]+?)(?:[_ ]?(\d)(\d))?", h)
+        if mt and mt.group(1) in _RESP:
+            what = _RESP[mt.group(1)]
             if what == "ph" and unit.startswith("rad"):
                 what = "phr"
             if what == "mag" and unit == "db":
                 what = "db"
-            i, k = (int(m.group(2)), int(m.group(3))) if m.group(2) else (1, 1)
+            i, k = (int(mt.group(2)), int(mt.group(3))) if mt.group(2) else (1, 1)
             resp[(what, i, k)] = j
     if wcol is None:
         raise DataError(f"file {fname!r} has no frequency column: name it omega / w / frequency (rad/s) or hz / f (Hz)")

@@ -35,8 +35,8 @@ def _sort_line(s, meta, lines):
 def _table(data, name):
     """Parse a CSV/text table: returns (header list or None, float array (N, c), metadata dict)."""
     text = _text(data, name)
-    meta = {}
-    lines = []
+    meta: dict[str, Any] = {}
+    lines: list[str] = []
     raw = text.splitlines()
     # comment lines and the header usually sit at the top: scan those line by line, and take the
     # rest as it is when it holds no comments and no blank lines (fast path for large files)

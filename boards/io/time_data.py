@@ -26,7 +26,7 @@ _ROLES = ("u", "y", "r1", "r2")
 def _role_columns(header, columns):
     """Map roles u/y/r1/r2/t to lists of column indices."""
     low = [re.sub(r"\s*\(.*\)\s*$", "", h).strip().lower() for h in header]
-    out = {}
+    out: dict[str, list[Any]] = {}
     if columns:
         if isinstance(columns, dict):
             for role, cols in columns.items():

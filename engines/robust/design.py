@@ -12,7 +12,7 @@ from .rst import DESIGN_MAX_CHECK, DESIGN_MAX_EVALUATIONS, DESIGN_MAX_WORK, RST,
 from .estimation import _as_P
 from .region import _as_region, _margin_core
 from ..types import ArrayLike, FloatArray, Progress, StructureSpec
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # annotations only
     from .estimation import Ellipsoid
@@ -278,7 +278,7 @@ def design(theta: ArrayLike, P: ArrayLike | Ellipsoid, region: DRegion, Rfix: Ar
     w_check = region._grid(n_check)
     rng = np.random.default_rng(seed)
     evals = 0
-    run_best = [-np.inf, None]
+    run_best: list[Any] = [-np.inf, None]
 
     def controller_of(p, Tp=None):
         R, S = diophantine(A, B, np.real(np.poly(p)), Rfix, Sfix)

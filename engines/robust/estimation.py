@@ -93,7 +93,7 @@ def data_filter(data: TimeData, controller: RST | LTIModel, structure: str = "ar
 
     if structure == "arx":
         fit = est.ARX(order, order, 1).fit(r, y, data.Ts)
-        Ac = np.concatenate([[1.0], fit.parameters[:order]])
+        Ac = np.concatenate([[1.0], np.asarray(fit.parameters)[:order]])
     else:
         fit = est.ARMAX(order, order, order, 1).fit(r, y, data.Ts)
         Ac = np.asarray(fit.details["A"], float)

@@ -62,14 +62,14 @@ class InternalModel:
     std_before: float
     std_after: float
     Ac: np.ndarray
-    covariance: np.ndarray = None
-    std: np.ndarray = None
-    e_before: np.ndarray = None
-    e_after: np.ndarray = None
+    covariance: np.ndarray | None = None
+    std: np.ndarray | None = None
+    e_before: np.ndarray | None = None
+    e_after: np.ndarray | None = None
     start: int = 0
     particular: str = "controller"
-    poles_before: np.ndarray = None
-    poles_after: np.ndarray = None
+    poles_before: np.ndarray | None = None
+    poles_after: np.ndarray | None = None
     pole_shift: float = 0.0
 
 
@@ -125,6 +125,7 @@ def internal_model(data2: TimeData, controller: RST | LTIModel, theta2: ArrayLik
         R, S = diophantine(A, B, Ac, Rfix, Sfix)
         R1, S1 = _pdiv_exact(R, Rfix), _pdiv_exact(S, Sfix)
         particular = "recomputed"
+    assert R1 is not None and S1 is not None  # diophantine's R, S contain Rfix, Sfix by construction
     eps = signal.lfilter(A, [1.0], y) - signal.lfilter(B, [1.0], u)
     eps = eps - eps[skip:].mean()
     eps1 = signal.lfilter(_pmul(R1, Rfix), Ac, eps)

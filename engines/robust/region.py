@@ -9,7 +9,7 @@ from ..data import DataError
 from ..poly import roots as _roots
 from .rst import SAMPLE_CHECK_MAX, _affine_ac, _as_rst, _as_structure, _numbers
 from .estimation import Ellipsoid, _as_P
-from ..types import ArrayLike, BoolArray, ComplexArray, Executor, FloatArray, JSONDict, LTIModel, Seed, StructureSpec
+from ..types import ArrayLike, BoolArray, ComplexArray, ExecutorLike, FloatArray, JSONDict, LTIModel, Seed, StructureSpec
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # annotations only
@@ -40,6 +40,8 @@ class DRegion:
     """
 
     __slots__ = ("omega_min", "zeta_min")
+    omega_min: float
+    zeta_min: float
 
     def __init__(self, omega_min: float, zeta_min: float) -> None:
         object.__setattr__(self, "omega_min", as_float("omega_min", omega_min, 0.0, np.pi, strict_min=True))
@@ -57,7 +59,7 @@ class DRegion:
     def __eq__(self, other):
         return isinstance(other, DRegion) and (self.omega_min, self.zeta_min) == (other.omega_min, other.zeta_min)
 
-    __hash__ = None
+    __hash__ = None  # type: ignore[assignment]  # compared by value: unhashable on purpose
 
     @property
     def omega_break(self) -> float:
@@ -191,7 +193,7 @@ def _margin_core(c0, G, P, region, w, refine, n_refine=6, zooms=3, nominal=True)
         return mu, w_at
     inner = np.flatnonzero((rho[1:-1] <= rho[:-2]) & (rho[1:-1] <= rho[2:])) + 1
     inner = inner[np.argsort(rho[inner])][:n_refine]
-    for j in inner:
+    for j in inner.tolist():
         lo, hi = w[j - 1], w[j + 1]
         for _ in range(zooms):
             ww = np.linspace(lo, hi, 33)
@@ -291,7 +293,7 @@ def _roots_and_depth(C, region):
     return poles, region.depth(poles) if poles.size else np.full((C.shape[0], 1), np.inf)
 
 
-def sample_check(controller: RST | LTIModel, ell: Ellipsoid, region: DRegion, n: int = 10_000, seed: Seed = 0, surface_fraction: float = 0.5, structure: StructureSpec | None = None, executor: Executor = None) -> SampleCheck:
+def sample_check(controller: RST | LTIModel, ell: Ellipsoid, region: DRegion, n: int = 10_000, seed: Seed = 0, surface_fraction: float = 0.5, structure: StructureSpec | None = None, executor: ExecutorLike = None) -> SampleCheck:
     """Brute-force check: sample plants of the ellipsoid, report how many have poles outside D.
 
     Parameters

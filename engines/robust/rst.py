@@ -19,7 +19,7 @@ SKIP = 10
 # --------------------------------------------------------------------------------------------
 # polynomial helpers (ascending powers of q^-1)
 # --------------------------------------------------------------------------------------------
-def _poly(name, p, monic=False, min_len=1):
+def _poly(name: str, p: ArrayLike, monic: bool = False, min_len: int = 1) -> FloatArray:
     p = as_real_array(name, p, ndim=1, min_len=min_len, atleast_1d=True)
     if p.size == 0:
         raise DataError(f"{name} must have at least one coefficient")
@@ -35,7 +35,7 @@ DESIGN_MAX_CHECK = 50_000_000
 SAMPLE_CHECK_MAX = 1_000_000
 
 
-def _numbers(name, value, kinds):
+def _numbers(name: str, value: ArrayLike, kinds: str) -> np.ndarray:
     """``value`` as a numeric array of dtype kind in ``kinds`` (NaN allowed: internal callers
     pass roots of polynomials), size-checked; DataError otherwise."""
     try:
@@ -87,6 +87,9 @@ class RST:
     """
 
     __slots__ = ("R", "S", "T")
+    R: FloatArray
+    S: FloatArray
+    T: FloatArray
 
     def __init__(self, R: ArrayLike, S: ArrayLike, T: ArrayLike | None = None) -> None:
         R = _poly("R", R, monic=True)
@@ -115,7 +118,7 @@ class RST:
                 and self.T.shape == other.T.shape and np.array_equal(self.R, other.R)
                 and np.array_equal(self.S, other.S) and np.array_equal(self.T, other.T))
 
-    __hash__ = None
+    __hash__ = None  # type: ignore[assignment]  # compared by value: unhashable on purpose
 
     @property
     def eta(self) -> FloatArray:
@@ -166,7 +169,7 @@ class RST:
         return cls(d["R"], d["S"], d["T"])
 
 
-def _as_rst(name, controller, Ts=None):
+def _as_rst(name: str, controller: RST | LTIModel, Ts: float | None = None) -> RST:
     if isinstance(controller, RST):
         return controller
     if isinstance(controller, control.LTI):
@@ -257,7 +260,7 @@ class PlantStructure:
         return _as_structure("structure", d)
 
 
-def _as_structure(name, spec):
+def _as_structure(name: str, spec: StructureSpec) -> PlantStructure:
     if isinstance(spec, PlantStructure):
         return spec
     if isinstance(spec, str):
@@ -268,7 +271,8 @@ def _as_structure(name, spec):
         if kind == "maglev":
             return PlantStructure.maglev()
         if kind == "general":
-            return PlantStructure.general(spec.get("na"), spec.get("nb"), spec.get("d", 1))
+            # general() validates the orders: a missing one (None) is a DataError there
+            return PlantStructure.general(spec.get("na"), spec.get("nb"), spec.get("d", 1))  # type: ignore[arg-type]
         raise DataError(f"{name}: dict must have structure 'maglev' or 'general', got {kind!r}")
     if isinstance(spec, (tuple, list)) and len(spec) in (2, 3):
         return PlantStructure.general(*spec)
