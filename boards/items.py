@@ -150,7 +150,8 @@ class Item:
 
     kind: str = ""  # set by each subclass
 
-    def __init__(self, name: str = "", color: str | None = None, description: str = "", origin: str = "", id: str | None = None, created: str | None = None) -> None:
+    def __init__(self, name: str = "", color: str | None = None, description: str = "", origin: str = "",
+                 id: str | None = None, created: str | None = None) -> None:
         self.id = new_id() if id is None else _check_text("id", id, allow_empty=False, max_len=64)
         self.name = _check_text("name", name, max_len=200)
         self._color = ""  # set by the color setter next
@@ -387,7 +388,8 @@ class ControllerItem(Item):
 
     kind = "controller"
 
-    def __init__(self, controller: RST | LTIModel, Ts: float | None = None, name: str = "controller", **kw: Any) -> None:
+    def __init__(self, controller: RST | LTIModel, Ts: float | None = None, name: str = "controller",
+                 **kw: Any) -> None:
         if _is_rst(controller):
             for k in ("R", "S", "T"):
                 arr = np.atleast_1d(np.asarray(getattr(controller, k), dtype=float))
@@ -469,7 +471,8 @@ class ModelItem(Item):
 
     kind = "model"
 
-    def __init__(self, estimate: Estimate, name: str | None = None, omega_range: tuple[float, float] | None = None, **kw: Any) -> None:
+    def __init__(self, estimate: Estimate, name: str | None = None, omega_range: tuple[float, float] | None = None,
+                 **kw: Any) -> None:
         if not isinstance(estimate, Estimate):
             raise DataError(f"estimate must be an engines.estimate.Estimate, got {type(estimate).__name__}")
         m = estimate.model
@@ -521,7 +524,8 @@ class ModelItem(Item):
                 if keep.sum() >= 2:
                     w, H = w[keep], H[..., keep]
             return icons.draw_model_icon(w, H, self.color)
-        w = self.evaluation_grid() if self.omega_range is not None else _omega_grid(m)  # type: ignore[assignment]  # a grid with a range
+        # evaluation_grid() is None only without a range
+        w = self.evaluation_grid() if self.omega_range is not None else _omega_grid(m)  # type: ignore[assignment]
         return icons.draw_model_icon(w, freqresp(m, w), self.color)
 
     def _info_lines(self):

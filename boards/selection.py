@@ -41,7 +41,8 @@ class SelectionActions(SessionHost):
 
     # -- estimation / validation split -------------------------------------------------------------
     @action
-    def split_data(self, data_id: str | None = None, fraction: float = 0.5, names: Sequence[str] | None = None, set_slots: bool = True) -> tuple[DataItem, DataItem]:
+    def split_data(self, data_id: str | None = None, fraction: float = 0.5, names: Sequence[str] | None = None,
+                   set_slots: bool = True) -> tuple[DataItem, DataItem]:
         """Split a data set into an estimation part (the first ``fraction``) and a validation part.
 
         Both parts go on the data board; with ``set_slots`` they fill the working data and
@@ -82,8 +83,9 @@ class SelectionActions(SessionHost):
         return self._find_kind(validation_id, "data", "the validation data")
 
     @action
-    def scan_orders(self, family: str, data_id: str | None = None, criterion: str = "mdl", validation_id: str | None = None, executor: ExecutorLike = None,
-                    progress: Progress = None, **orders: Any) -> Scan:
+    def scan_orders(self, family: str, data_id: str | None = None, criterion: str = "mdl",
+                    validation_id: str | None = None, executor: ExecutorLike = None, progress: Progress = None,
+                    **orders: Any) -> Scan:
         """Open-loop order scan (``engines.select.scan``) on a data set; nothing is added to the boards.
 
         The returned Scan's ``meta`` holds the data ids (for :meth:`keep_candidate`).
@@ -102,7 +104,8 @@ class SelectionActions(SessionHost):
         return sc
 
     @action
-    def keep_candidate(self, scan: Scan, index: int, name: str | None = None, require_stable: bool = False) -> ModelItem:
+    def keep_candidate(self, scan: Scan, index: int, name: str | None = None,
+                       require_stable: bool = False) -> ModelItem:
         """Fit the scan's candidate ``index`` (its row) on the scan's data and put the model on the board.
 
         For a CLOSID object scan the candidate becomes the method's structure (one CLOSID run).
@@ -121,8 +124,9 @@ class SelectionActions(SessionHost):
                                        require_stable=require_stable)
 
     @action
-    def scan_closid_object(self, method: str, family: str, data_id: str | None = None, controller_id: str | None = None, criterion: str = "mdl",
-                           executor: ExecutorLike = None, progress: Progress = None, **orders: Any) -> Scan:
+    def scan_closid_object(self, method: str, family: str, data_id: str | None = None, controller_id: str | None = None,
+                           criterion: str = "mdl", executor: ExecutorLike = None, progress: Progress = None,
+                           **orders: Any) -> Scan:
         """Order scan of the closed-loop object of a CLOSID method (its step 2).
 
         The method's signals ``x, z`` (step 1: for the two-stage method after its stage 1) are
@@ -167,7 +171,8 @@ class SelectionActions(SessionHost):
         return it, est
 
     @action
-    def model_uncertainty(self, model_id: str, omega: ArrayLike | None = None, confidence: float = 0.95, n_step: int = 100) -> dict[str, Any]:
+    def model_uncertainty(self, model_id: str, omega: ArrayLike | None = None, confidence: float = 0.95,
+                          n_step: int = 100) -> dict[str, Any]:
         """Bode bands, step bands and pole ellipses of a model with a parameter covariance.
 
         Returns a dict ``{"bode": BodeBands, "step": StepBands, "poles": PoleEllipses}``; an entry
@@ -191,7 +196,8 @@ class SelectionActions(SessionHost):
         return out
 
     @action
-    def residual_analysis(self, model_id: str, data_id: str | None = None, lags: int = 25, confidence: float = 0.99) -> ResidualTest:
+    def residual_analysis(self, model_id: str, data_id: str | None = None, lags: int = 25,
+                          confidence: float = 0.99) -> ResidualTest:
         """Residual test of a model on data (default: the validation data, else the working data)."""
         from engines.validation import residual_test
 

@@ -231,7 +231,8 @@ def _date(created):
 def _scalar_lambda(e):
     lam = (e.details or {}).get("lambda")
     try:
-        lam = float(np.asarray(lam, float).reshape(-1)[0]) if np.size(lam) == 1 else 0.0  # type: ignore[arg-type]  # None: size 1, then TypeError below
+        # lam None: np.size(None) is 1, then float() raises the TypeError caught below
+        lam = float(np.asarray(lam, float).reshape(-1)[0]) if np.size(lam) == 1 else 0.0  # type: ignore[arg-type]
     except (TypeError, ValueError):
         lam = 0.0
     return lam if np.isfinite(lam) and lam >= 0 else 0.0

@@ -25,7 +25,8 @@ class FreqidTools(SessionHost):
     """The weight editor's operations (mixed into :class:`~boards.session.Session`)."""
 
     @action
-    def weight_operation(self, op: str, source: str | FreqData, lo: float | None = None, hi: float | None = None, drag: float | None = None, level_db: float | None = None) -> FreqData:
+    def weight_operation(self, op: str, source: str | FreqData, lo: float | None = None, hi: float | None = None,
+                         drag: float | None = None, level_db: float | None = None) -> FreqData:
         """One operation of the weight editor; returns the new weight (``FreqData``).
 
         Parameters

@@ -44,7 +44,8 @@ class OrttoolTools(SessionHost):
     """The ORTTOOL steps (mixed into :class:`~boards.session.Session`)."""
 
     @action
-    def orttool_range(self, data_id: str | None = None, start: int = 0, stop: int | None = None, remove_means: bool = True, name: str | None = None) -> DataItem:
+    def orttool_range(self, data_id: str | None = None, start: int = 0, stop: int | None = None,
+                      remove_means: bool = True, name: str | None = None) -> DataItem:
         """Samples ``start:stop`` of a data set (means removed) as a new data set in working data."""
         from .items import DataItem
 
@@ -63,7 +64,8 @@ class OrttoolTools(SessionHost):
         return new
 
     @action
-    def orttool_basis_poles(self, source: str, value: ArrayLike | None = None, data_id: str | None = None, model_id: str | None = None, order: int = 3) -> ComplexArray:
+    def orttool_basis_poles(self, source: str, value: ArrayLike | None = None, data_id: str | None = None,
+                            model_id: str | None = None, order: int = 3) -> ComplexArray:
         """The basis poles from one of :data:`BASIS_SOURCES`.
 
         Parameters
@@ -127,7 +129,8 @@ class OrttoolTools(SessionHost):
         return n
 
     @action
-    def orttool_initial_conditions(self, data_id: str | None = None, poles: ArrayLike | None = None, n: int | None = None) -> dict[str, Any]:
+    def orttool_initial_conditions(self, data_id: str | None = None, poles: ArrayLike | None = None,
+                                   n: int | None = None) -> dict[str, Any]:
         """The projection test for the initial conditions ([OT] §3.5): ``engines.orttool.initial_condition_test``."""
         from engines.orttool import initial_condition_test
 
@@ -140,8 +143,9 @@ class OrttoolTools(SessionHost):
         return t
 
     @action
-    def orttool_iterate(self, data_id: str | None = None, poles: ArrayLike | None = None, n: int | None = None, iterations: int = 3, reduce_to: int = 3,
-                        method: str = "balanced_truncation", name: str | None = None, progress: Progress = None) -> ModelItem:
+    def orttool_iterate(self, data_id: str | None = None, poles: ArrayLike | None = None, n: int | None = None,
+                        iterations: int = 3, reduce_to: int = 3, method: str = "balanced_truncation",
+                        name: str | None = None, progress: Progress = None) -> ModelItem:
         """Iterative basis improvement ([OT] §3.6); the last estimate goes on the model board.
 
         Its poles are the basis of the next Run ("basis from a model"); ``details["steps"]`` is
@@ -152,7 +156,8 @@ class OrttoolTools(SessionHost):
         d = self._data_arg(data_id)
         with self.transaction("orttool iterate"):
             # n None: DataError in iterate, naming n
-            steps = iterate(d.data, poles, n, iterations, reduce_to, method=method, progress=progress)  # type: ignore[arg-type]
+            steps = iterate(d.data, poles, n, iterations, reduce_to, method=method,  # type: ignore[arg-type]
+                            progress=progress)
             last = steps[-1]
             last.details = dict(last.details or {}, steps=len(steps))
             item = self._add_estimate(last, name or self._unique_model_name(f"orttool iter. {iterations}x n={n}"),
@@ -175,7 +180,8 @@ class OrttoolTools(SessionHost):
         return hsv
 
     @action
-    def reduce_model(self, model_id: str, order: int, method: str = "balanced_truncation", name: str | None = None, **options: Any) -> ModelItem:
+    def reduce_model(self, model_id: str, order: int, method: str = "balanced_truncation", name: str | None = None,
+                     **options: Any) -> ModelItem:
         """A reduced model (one of :data:`REDUCTION_METHODS`) on the model board, named "… red. BT 2"."""
         from engines.estimate import Estimate
         from engines.reduce import reduce

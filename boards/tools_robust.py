@@ -124,9 +124,11 @@ class RobustTools(SessionHost):
     """The Holmberg procedure's steps (mixed into :class:`~boards.session.Session`)."""
 
     @action
-    def design_robust(self, data_id: str | None = None, controller_id: str | None = None, name: str | None = None, filter_structure: str = "armax", filter_order: int = 2,
-                      parametrization: StructureSpec = "maglev", confidence: float = 0.99, omega_min: float = 0.05, zeta_min: float = 0.7, Rfix: ArrayLike = (1.0, -1.0), Sfix: ArrayLike = 1.0,
-                      require_feasible: bool = False, add_model: bool = True, **options: Any) -> ControllerItem:
+    def design_robust(self, data_id: str | None = None, controller_id: str | None = None, name: str | None = None,
+                      filter_structure: str = "armax", filter_order: int = 2, parametrization: StructureSpec = "maglev",
+                      confidence: float = 0.99, omega_min: float = 0.05, zeta_min: float = 0.7,
+                      Rfix: ArrayLike = (1.0, -1.0), Sfix: ArrayLike = 1.0, require_feasible: bool = False,
+                      add_model: bool = True, **options: Any) -> ControllerItem:
         """The Holmberg procedure (steps 2, 3, 5, 6, 7) from one closed-loop experiment.
 
         Data filter (``engines.robust.data_filter``), filtered least squares
@@ -184,7 +186,8 @@ class RobustTools(SessionHost):
 
     # -- Holmberg steps 8-9 ([HVB] §3, §4, §6.5; ALGORITHMS §5.7) ---------------------------------
     @action
-    def robust_second_experiment(self, controller_id: str, data_id: str | None = None, seed: Seed = None, name: str | None = None) -> DataItem:
+    def robust_second_experiment(self, controller_id: str, data_id: str | None = None, seed: Seed = None,
+                                 name: str | None = None) -> DataItem:
         """Step 8 for simulated data: run the scenario's experiment again with ``controller_id`` in the loop.
 
         The first experiment (``data_id``, default the working data) must carry the scenario that
@@ -235,7 +238,8 @@ class RobustTools(SessionHost):
         return RobustEstimate(item=item, filter=filt, ls=ls, validation=val)
 
     @action
-    def robust_estimate(self, data_id: str | None = None, controller_id: str | None = None, filter_structure: str = "armax", filter_order: int = 2,
+    def robust_estimate(self, data_id: str | None = None, controller_id: str | None = None,
+                        filter_structure: str = "armax", filter_order: int = 2,
                         parametrization: StructureSpec = "maglev", name: str | None = None) -> RobustEstimate:
         """Steps 2-4: data filter, filtered least squares, pole comparison ([HVB] §4).
 
@@ -252,8 +256,9 @@ class RobustTools(SessionHost):
                                parametrization, name, "robust plant θ̂", " ([HVB] steps 2-4)")
 
     @action
-    def robust_reestimate(self, data_id: str, controller_id: str, filter_structure: str = "armax", filter_order: int = 2,
-                          parametrization: StructureSpec = "maglev", name: str | None = None) -> RobustEstimate:
+    def robust_reestimate(self, data_id: str, controller_id: str, filter_structure: str = "armax",
+                          filter_order: int = 2, parametrization: StructureSpec = "maglev",
+                          name: str | None = None) -> RobustEstimate:
         """Step 8, steps 2-4 on the second experiment (as :meth:`robust_estimate`; the model is θ̂2)."""
         return self._steps_2_4("robust_reestimate", data_id, controller_id, filter_structure, filter_order,
                                parametrization, name, "plant θ̂2", " ([HVB] step 8)")
@@ -281,8 +286,9 @@ class RobustTools(SessionHost):
         return ell
 
     @action
-    def robust_design_step(self, model_id: str, confidence: float = 0.99, omega_min: float = 0.05, zeta_min: float = 0.7, Rfix: ArrayLike = (1.0, -1.0),
-                           Sfix: ArrayLike = 1.0, progress: Progress = None, **options: Any) -> RobustDesignStep:
+    def robust_design_step(self, model_id: str, confidence: float = 0.99, omega_min: float = 0.05,
+                           zeta_min: float = 0.7, Rfix: ArrayLike = (1.0, -1.0), Sfix: ArrayLike = 1.0,
+                           progress: Progress = None, **options: Any) -> RobustDesignStep:
         """Steps 5-7: ellipsoid, D-region ``DRegion(omega_min, zeta_min)``, fixed factors, robust design.
 
         The controller is not put on the board (that is :meth:`add_controller`, the panel's copy);
@@ -294,8 +300,8 @@ class RobustTools(SessionHost):
         with self.transaction("robust steps 5-7"):
             ell = robust.ellipsoid_from_covariance(theta, cov, confidence, structure)
             region = robust.DRegion(omega_min, zeta_min)
-            res = robust.design(theta, ell, region, Rfix=Rfix, Sfix=Sfix, structure=ell.structure or structure, progress=progress,
-                                **options)
+            res = robust.design(theta, ell, region, Rfix=Rfix, Sfix=Sfix, structure=ell.structure or structure,
+                                progress=progress, **options)
             bp = (robust.boundary_poles(ell, res.controller, n=120)
                   if res.controller is not None and theta.size == 2 else np.zeros((0, 0), complex))
             self._log(f"robust_design_step model='{m.name}' ({m.id}) confidence={confidence} omega_min={omega_min} "
@@ -306,8 +312,9 @@ class RobustTools(SessionHost):
         return RobustDesignStep(design=res, ellipsoid=ell, region=region, boundary_poles=bp, model_id=m.id)
 
     @action
-    def robust_sample_check(self, model_id: str, controller: str | RST | LTIModel, confidence: float = 0.99, omega_min: float = 0.05, zeta_min: float = 0.7, n: int = 10_000,
-                            seed: Seed = 0, executor: ExecutorLike = None) -> SampleCheck:
+    def robust_sample_check(self, model_id: str, controller: str | RST | LTIModel, confidence: float = 0.99,
+                            omega_min: float = 0.05, zeta_min: float = 0.7, n: int = 10_000, seed: Seed = 0,
+                            executor: ExecutorLike = None) -> SampleCheck:
         """Brute-force confirmation of a design: ``n`` plants sampled in the ellipsoid of a plant
         model (steps 2-4), closed with ``controller`` (an RST, e.g. step 7's design, or the id of
         a controller on the board): how many have poles outside ``DRegion(omega_min, zeta_min)``.
@@ -331,7 +338,8 @@ class RobustTools(SessionHost):
         return chk
 
     @action
-    def add_controller(self, controller: RST | LTIModel, Ts: float | None = None, name: str | None = None, origin: str = "", description: str = "") -> ControllerItem:
+    def add_controller(self, controller: RST | LTIModel, Ts: float | None = None, name: str | None = None,
+                       origin: str = "", description: str = "") -> ControllerItem:
         """Put a controller (e.g. the robust design of step 7) on the controller board: the copy step."""
         with self.transaction("add controller"):
             item = self.add(ControllerItem(controller, Ts=Ts, name=name or _unique(self.controllers, "controller"),
@@ -340,8 +348,9 @@ class RobustTools(SessionHost):
         return item
 
     @action
-    def robust_internal_model(self, data_id: str, controller_id: str, model_id: str, deg_q: int = 1, Rfix: ArrayLike = 1.0, Sfix: ArrayLike = (1.0, 1.0),
-                              name: str | None = None, skip: int = 20) -> RobustInternalModel:
+    def robust_internal_model(self, data_id: str, controller_id: str, model_id: str, deg_q: int = 1,
+                              Rfix: ArrayLike = 1.0, Sfix: ArrayLike = (1.0, 1.0), name: str | None = None,
+                              skip: int = 20) -> RobustInternalModel:
         """Step 9: ``deg Q``, ``R_fix``, ``S_fix``, theta_Q from (13), the controller (12) on the board.
 
         ``data_id`` is the second experiment, ``controller_id`` the controller in its loop (the

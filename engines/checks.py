@@ -34,7 +34,8 @@ def as_int(name: str, value: Any, minimum: int = 0, maximum: int = MAX_ORDER) ->
     return value
 
 
-def as_float(name: str, value: Any, minimum: float | None = None, maximum: float | None = None, strict_min: bool = False) -> float:
+def as_float(name: str, value: Any, minimum: float | None = None, maximum: float | None = None,
+             strict_min: bool = False) -> float:
     """Return ``value`` as a finite float within the given bounds or raise DataError."""
     try:
         if isinstance(value, bool):

@@ -75,7 +75,8 @@ class TimeData:
     Ts: float
     name: str
 
-    def __init__(self, u: ArrayLike, y: ArrayLike, r1: ArrayLike | None = None, r2: ArrayLike | None = None, Ts: float = 1.0, name: str = "") -> None:
+    def __init__(self, u: ArrayLike, y: ArrayLike, r1: ArrayLike | None = None, r2: ArrayLike | None = None,
+                 Ts: float = 1.0, name: str = "") -> None:
         from .checks import as_float
 
         u = _signal("u", u)

@@ -554,7 +554,8 @@ class ARX:
     def settings(self) -> JSONDict:
         return {"structure": "ARX", "na": self.na, "nb": _jsonable(self.nb), "nk": _jsonable(self.nk)}
 
-    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0, progress: Progress = None) -> Estimate:
+    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0,
+            progress: Progress = None) -> Estimate:
         """Estimate the model from input ``x`` (N,) or (N, m) and output ``z`` (N,) or (N, p).
 
         Parameters
@@ -697,7 +698,8 @@ class FIR:
     def settings(self) -> JSONDict:
         return {"structure": "FIR", "nb": _jsonable(self.nb), "nk": _jsonable(self.nk)}
 
-    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0, progress: Progress = None) -> Estimate:
+    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0,
+            progress: Progress = None) -> Estimate:
         """Estimate the FIR model; arguments as :meth:`ARX.fit`."""
         est = ARX(0, self.nb, self.nk).fit(x, z, Ts, progress)
         est.method = "FIR"
@@ -986,7 +988,8 @@ class ARMAX:
         return {"structure": "ARMAX", "na": self.na, "nb": self.nb, "nc": self.nc, "nk": self.nk,
                 "maxiter": self.maxiter}
 
-    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0, progress: Progress = None) -> Estimate:
+    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0,
+            progress: Progress = None) -> Estimate:
         """Estimate the model; arguments as :meth:`ARX.fit` (SISO)."""
         report = _progress(progress)
         x, z, Ts, name = _signals(x, z, Ts)
@@ -1044,7 +1047,8 @@ class OE:
     def settings(self) -> JSONDict:
         return {"structure": "OE", "nb": self.nb, "nf": self.nf, "nk": self.nk, "maxiter": self.maxiter}
 
-    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0, progress: Progress = None) -> Estimate:
+    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0,
+            progress: Progress = None) -> Estimate:
         """Estimate the model; arguments as :meth:`ARX.fit` (SISO)."""
         report = _progress(progress)
         x, z, Ts, name = _signals(x, z, Ts)
@@ -1107,7 +1111,8 @@ class BJ:
         return {"structure": "BJ", "nb": self.nb, "nc": self.nc, "nd": self.nd, "nf": self.nf, "nk": self.nk,
                 "maxiter": self.maxiter}
 
-    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0, progress: Progress = None) -> Estimate:
+    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0,
+            progress: Progress = None) -> Estimate:
         """Estimate the model; arguments as :meth:`ARX.fit` (SISO)."""
         report = _progress(progress)
         x, z, Ts, name = _signals(x, z, Ts)
@@ -1145,7 +1150,8 @@ def _xcorr(a, b, M):
     return fft.irfft(fft.rfft(a, n) * np.conj(fft.rfft(b, n)), n)[:M + 1]
 
 
-def spectral(x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0, method: str = "blackman-tukey", lag: int | None = None, omega: ArrayLike | None = None, n_freq: int = 128, nperseg: int | None = None,
+def spectral(x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0, method: str = "blackman-tukey",
+             lag: int | None = None, omega: ArrayLike | None = None, n_freq: int = 128, nperseg: int | None = None,
              progress: Progress = None) -> Estimate:
     """Nonparametric frequency response ``G = Phi_zx / Phi_x`` with coherence (SITB ``spa``).
 

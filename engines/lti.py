@@ -99,7 +99,8 @@ def dt_of(sys: LTIModel) -> float:
     return float(dt)
 
 
-def check_lti(name: str, sys: Any, Ts: float | None = None, discrete: bool | None = None, siso: bool = False) -> LTIModel:
+def check_lti(name: str, sys: Any, Ts: float | None = None, discrete: bool | None = None,
+              siso: bool = False) -> LTIModel:
     """Validate a python-control LTI argument.
 
     Parameters

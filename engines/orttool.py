@@ -534,7 +534,8 @@ def _projection_test(Ru, Rx):
     return np.divide(proj, norms, out=np.zeros_like(norms), where=norms > 0)
 
 
-def initial_condition_test(data: TimeData, poles: Any, n: int, alpha0: bool = True, ic_range: tuple[float, float] = IC_RANGE, sv_tol: float = IC_SV_TOL) -> dict[str, Any]:
+def initial_condition_test(data: TimeData, poles: Any, n: int, alpha0: bool = True,
+                           ic_range: tuple[float, float] = IC_RANGE, sv_tol: float = IC_SV_TOL) -> dict[str, Any]:
     """Which initial conditions matter ([OT] §3.4, ALGORITHMS §4.5).
 
     The regression is split as ``R = [R_u | R_x]`` with ``R_x(t, :) = (A^t B)^T`` (the basis
@@ -630,8 +631,9 @@ def _solve(Phi, y, what):
     return theta, (Rinv @ Rinv.T) / np.outer(scale, scale)
 
 
-def fit(data: TimeData, poles: Any, n: int, initial_conditions: str | Sequence[int] = "auto", alpha0: bool = True, covariance: str = "sandwich",
-        ic_range: tuple[float, float] = IC_RANGE, sv_tol: float = IC_SV_TOL, progress: Progress = None) -> Estimate:
+def fit(data: TimeData, poles: Any, n: int, initial_conditions: str | Sequence[int] = "auto", alpha0: bool = True,
+        covariance: str = "sandwich", ic_range: tuple[float, float] = IC_RANGE, sv_tol: float = IC_SV_TOL,
+        progress: Progress = None) -> Estimate:
     """Least-squares estimate of the expansion coefficients ([OT] eq. 1–2, ALGORITHMS §4.3).
 
     Parameters
@@ -832,7 +834,8 @@ def max_functions(data: TimeData | int, poles: Any, eps: float = 0.01, initial_c
 
 
 def iterate(data: TimeData, poles: Any, n: int, iterations: int, reduce_to: int, method: str = "balanced_truncation",
-            initial_conditions: str | Sequence[int] = "none", alpha0: bool = True, max_radius: float = MAX_POLE_RADIUS, progress: Progress = None) -> list[Estimate]:
+            initial_conditions: str | Sequence[int] = "none", alpha0: bool = True, max_radius: float = MAX_POLE_RADIUS,
+            progress: Progress = None) -> list[Estimate]:
     """Iterative basis improvement ([OT] §3.6, ALGORITHMS §4.7).
 
     Each step estimates a model with n functions, reduces it to ``reduce_to`` states and uses

@@ -372,7 +372,8 @@ def singular_perturbation(sys: LTIModel, order: int) -> LTIModel:
     return _assemble(stable, unstable, D, dt)
 
 
-def frequency_weighted(sys: LTIModel, order: int, input_weight: LTIModel | None = None, output_weight: LTIModel | None = None) -> LTIModel:
+def frequency_weighted(sys: LTIModel, order: int, input_weight: LTIModel | None = None,
+                       output_weight: LTIModel | None = None) -> LTIModel:
     """Frequency-weighted balanced truncation (Enns 1984).
 
     The controllability Gramian is taken from ``G W_i`` and the observability Gramian from
@@ -539,7 +540,8 @@ def _kung(h, order):
     return A, Ctr[:, :m], O[:p], h[0], s
 
 
-def approximate_realization(sys: LTIModel | ArrayLike, order: int, n_markov: int | None = None, Ts: float = 1.0) -> LTIModel:
+def approximate_realization(sys: LTIModel | ArrayLike, order: int, n_markov: int | None = None,
+                            Ts: float = 1.0) -> LTIModel:
     """Approximate realization (Ho–Kalman / Kung) from Markov parameters.
 
     A block Hankel matrix of the Markov parameters ``h(1..K-1)`` is decomposed by SVD; the

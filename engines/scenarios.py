@@ -67,7 +67,8 @@ def _theta_at(theta, Ts):
     return float(2.0 * ch2), float(ba * (ch2 - 1.0))
 
 
-def maglev_plant(theta: ArrayLike = MAGLEV_THETA, unmodelled_pole: float = 0.1, Ts: float = MAGLEV_TS) -> tuple[FloatArray, FloatArray]:
+def maglev_plant(theta: ArrayLike = MAGLEV_THETA, unmodelled_pole: float = 0.1,
+                 Ts: float = MAGLEV_TS) -> tuple[FloatArray, FloatArray]:
     """True plant: (14) times the unit-static-gain lag ``(1 - p)/(1 - p q^-1)``.
 
     Returns
@@ -84,8 +85,10 @@ def maglev_plant(theta: ArrayLike = MAGLEV_THETA, unmodelled_pole: float = 0.1, 
     return B, A
 
 
-def maglev_experiment(seed: Seed = 0, controller: RST | LTIModel | None = None, N: int = 1000, Ts: float = MAGLEV_TS, noise_std: float = 0.15, theta: ArrayLike = MAGLEV_THETA,
-                      unmodelled_pole: float = 0.1, noise_pole: float = 0.5, amplitude: float = 1.5, period: float = 1.0, name: str | None = None) -> tuple[TimeData, dict[str, Any]]:
+def maglev_experiment(seed: Seed = 0, controller: RST | LTIModel | None = None, N: int = 1000, Ts: float = MAGLEV_TS,
+                      noise_std: float = 0.15, theta: ArrayLike = MAGLEV_THETA, unmodelled_pole: float = 0.1,
+                      noise_pole: float = 0.5, amplitude: float = 1.5, period: float = 1.0,
+                      name: str | None = None) -> tuple[TimeData, dict[str, Any]]:
     """Simulated closed-loop experiment on the magnetic suspension ([HVB] §5-6).
 
     The loop is ``A0 y = B0 u + A0 v`` (true plant B0/A0 = (14) x a small lag ``(1-p)/(1-p q^-1)``,
@@ -219,7 +222,8 @@ def mimo_controller(Ts: float = MIMO_TS) -> LTIModel:
     return control.ss(np.eye(2), np.eye(2), np.diag([0.2, 0.2]), np.diag([0.7, 0.5]), Ts)
 
 
-def mimo_experiment(seed: Seed = 0, N: int = 4000, noise_std: float = 0.05, noise_pole: float = 0.8, Ts: float = MIMO_TS, name: str | None = None) -> tuple[TimeData, dict[str, Any]]:
+def mimo_experiment(seed: Seed = 0, N: int = 4000, noise_std: float = 0.05, noise_pole: float = 0.8,
+                    Ts: float = MIMO_TS, name: str | None = None) -> tuple[TimeData, dict[str, Any]]:
     """Simulated 2 x 2 closed-loop experiment (issue 15 demo): ``y = P u + v``,
     ``u = r1 + C (r2 - y)`` with :func:`mimo_plant`, :func:`mimo_controller`.
 
@@ -322,7 +326,8 @@ def wafer_stepper_modes(seed: Seed = 0) -> tuple[FloatArray, FloatArray, FloatAr
     return control.ss(A, B, C, np.zeros((3, 3)))
 
 
-def wafer_stepper_frf(seed: Seed = 0, K: int = 300, noise: float = 0.01, f_min: float = 1.0, f_max: float = 2000.0) -> FreqData:
+def wafer_stepper_frf(seed: Seed = 0, K: int = 300, noise: float = 0.01, f_min: float = 1.0,
+                      f_max: float = 2000.0) -> FreqData:
     """Measured-like 3x3 frequency response of :func:`wafer_stepper_modes`.
 
     ``K`` log-spaced frequencies from ``f_min`` to ``f_max`` Hz (as a swept-sine / multisine

@@ -477,7 +477,8 @@ def _scatter_args(shared, scatter_idx):
 # --------------------------------------------------------------------------------------------
 # the scan
 # --------------------------------------------------------------------------------------------
-def scan(data: TimeData, family: str, criterion: str = "mdl", validation: TimeData | None = None, executor: ExecutorLike = None, progress: Progress = None, **orders: Any) -> Scan:
+def scan(data: TimeData, family: str, criterion: str = "mdl", validation: TimeData | None = None,
+         executor: ExecutorLike = None, progress: Progress = None, **orders: Any) -> Scan:
     """Fit every candidate of a grid of orders and rank them by a criterion (SITB ``arxstruc``/``selstruc``).
 
     Parameters

@@ -82,7 +82,8 @@ def _N(N):
 # --------------------------------------------------------------------------------------------
 # signal generators
 # --------------------------------------------------------------------------------------------
-def prbs(N: int, nbits: int = 10, clock: int = 1, amplitude: float = 1.0, offset: float = 0.0, seed: Seed = None, period: int | None = None) -> FloatArray:
+def prbs(N: int, nbits: int = 10, clock: int = 1, amplitude: float = 1.0, offset: float = 0.0, seed: Seed = None,
+         period: int | None = None) -> FloatArray:
     """Pseudo-random binary sequence from a maximum-length linear feedback shift register.
 
     The register has ``nbits`` cells (period ``2**nbits - 1`` register steps) and feedback taps of
@@ -159,7 +160,8 @@ def random_binary(N: int, amplitude: float = 1.0, clock: int = 1, offset: float 
     return offset + amplitude * np.repeat(s, clock)[:N]
 
 
-def multisine(N: int, frequencies: ArrayLike | None = None, band: tuple[float, float] | None = None, Ts: float = 1.0, amplitude: float | ArrayLike = 1.0, phases: str | ArrayLike = "schroeder", seed: Seed = None,
+def multisine(N: int, frequencies: ArrayLike | None = None, band: tuple[float, float] | None = None, Ts: float = 1.0,
+              amplitude: float | ArrayLike = 1.0, phases: str | ArrayLike = "schroeder", seed: Seed = None,
               period: int | None = None, rms: float | None = None) -> FloatArray:
     """Multisine ``sum_k a_k cos(w_k t + phi_k)`` with exact spectral lines.
 
@@ -258,7 +260,8 @@ def multisine(N: int, frequencies: ArrayLike | None = None, band: tuple[float, f
     return np.resize(one, N)
 
 
-def square_wave(N: int, period: float | None = None, amplitude: float = 1.0, Ts: float = 1.0, period_s: float | None = None, offset: float = 0.0, duty: float = 0.5) -> FloatArray:
+def square_wave(N: int, period: float | None = None, amplitude: float = 1.0, Ts: float = 1.0,
+                period_s: float | None = None, offset: float = 0.0, duty: float = 0.5) -> FloatArray:
     """Square wave ``offset + amplitude`` during the first ``duty`` part of each period, else
     ``offset - amplitude``.
 
@@ -330,7 +333,8 @@ def _filter_arg(name, filt, Ts=None):
     return b, a
 
 
-def coloured_noise(N: int, filter: tuple[ArrayLike, ArrayLike] | LTIModel, std: float = 1.0, channels: int = 1, seed: Seed = None) -> FloatArray:
+def coloured_noise(N: int, filter: tuple[ArrayLike, ArrayLike] | LTIModel, std: float = 1.0, channels: int = 1,
+                   seed: Seed = None) -> FloatArray:
     """Coloured Gaussian noise ``v = F e``: white ``e`` (std ``std``) through a stable filter ``F``.
 
     Parameters
@@ -429,8 +433,10 @@ def _out(arr, ref):
     return arr[:, 0] if ref == 1 else arr
 
 
-def closed_loop(plant: LTIModel, controller: LTIModel, r1: ArrayLike | None = None, r2: ArrayLike | None = None, noise: float | ArrayLike | None = None, noise_model: LTIModel | None = None, seed: Seed = None, N: int | None = None,
-                Ts: float | None = None, allow_unstable: bool = False, name: str = "closed loop", return_noise: bool = False) -> Any:
+def closed_loop(plant: LTIModel, controller: LTIModel, r1: ArrayLike | None = None, r2: ArrayLike | None = None,
+                noise: float | ArrayLike | None = None, noise_model: LTIModel | None = None, seed: Seed = None,
+                N: int | None = None, Ts: float | None = None, allow_unstable: bool = False, name: str = "closed loop",
+                return_noise: bool = False) -> Any:
     """Simulate the loop ``y = G u + H e``, ``u = r1 + C (r2 - y)`` (negative feedback).
 
     The loop is simulated as one state-space interconnection (:func:`engines.lti.loop_ss` with
@@ -529,8 +535,9 @@ def _require_stable_loop(L):
                         f"{', '.join(f'{z:.4g}' for z in lam)}); pass allow_unstable=True to simulate anyway")
 
 
-def open_loop(plant: LTIModel, u: ArrayLike, noise: float | ArrayLike | None = None, noise_model: LTIModel | None = None, seed: Seed = None, Ts: float | None = None, allow_unstable: bool = False,
-              name: str = "open loop", return_noise: bool = False) -> Any:
+def open_loop(plant: LTIModel, u: ArrayLike, noise: float | ArrayLike | None = None,
+              noise_model: LTIModel | None = None, seed: Seed = None, Ts: float | None = None,
+              allow_unstable: bool = False, name: str = "open loop", return_noise: bool = False) -> Any:
     """Simulate ``y = G u + H e`` from zero initial state.
 
     Parameters

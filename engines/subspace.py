@@ -158,7 +158,8 @@ class N4SID:
             return self.horizon
         return 10 if self.nx == "auto" else max(10, math.ceil(self.nx / p) + 2)
 
-    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0, progress: Progress = None) -> Estimate:
+    def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0,
+            progress: Progress = None) -> Estimate:
         """Estimate the state-space model; arguments as :meth:`engines.estimate.ARX.fit` (MIMO).
 
         Returns
@@ -384,7 +385,8 @@ def _unpack(theta, n, m, p, feedthrough, kalman):
     return out
 
 
-def similarity_tangents(A: FloatArray, B: FloatArray, C: FloatArray, K: FloatArray, feedthrough: bool, kalman: bool) -> FloatArray:
+def similarity_tangents(A: FloatArray, B: FloatArray, C: FloatArray, K: FloatArray, feedthrough: bool,
+                        kalman: bool) -> FloatArray:
     """(d, n^2): tangent vectors of ``(A, B, C, D, K) -> (T A T^-1, T B, C T^-1, D, T K)`` at T = I."""
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
     cols = []
@@ -396,7 +398,8 @@ def similarity_tangents(A: FloatArray, B: FloatArray, C: FloatArray, K: FloatArr
     return np.array(cols).T
 
 
-def identifiable_basis(A: FloatArray, B: FloatArray, C: FloatArray, K: FloatArray, feedthrough: bool, kalman: bool) -> FloatArray:
+def identifiable_basis(A: FloatArray, B: FloatArray, C: FloatArray, K: FloatArray, feedthrough: bool,
+                       kalman: bool) -> FloatArray:
     """Orthonormal basis (d, d - n^2) of the complement of the similarity directions."""
     T = similarity_tangents(A, B, C, K, feedthrough, kalman)
     Q, _ = linalg.qr(T, mode="full")

@@ -77,7 +77,8 @@ def prediction_errors(estimate: Estimate, data: TimeData) -> FloatArray:
             from .subspace import _prediction_errors
             m = estimate.model
             # mypy cannot count the starred generator (5 matrices)
-            E = _prediction_errors(*(np.asarray(v, float) for v in (m.A, m.B, m.C, m.D, det["K"])), U, Y)  # type: ignore[call-arg]
+            E = _prediction_errors(*(np.asarray(v, float) for v in (m.A, m.B, m.C, m.D, det["K"])),  # type: ignore[call-arg]
+                                   U, Y)
         elif estimate.method in _POLY and np.ndim(det.get("A", 0)) == 1 and Y.shape[1] == 1:
             A, C, D, F = (np.atleast_1d(np.asarray(det[k], float)) for k in "ACDF")
             Bm = np.atleast_2d(np.asarray(det["B"], float))

@@ -64,11 +64,26 @@ def _missing_annotations(func: Callable[..., Any]) -> list[str]:
     return missing
 
 
+def _mypy(*paths: str) -> tuple[int, list[str], str]:
+    """(exit status, error lines, stderr) of mypy with the project's configuration; without paths
+    it checks the configured ``files`` (engines, boards). Incremental: the cache makes reruns fast."""
+    stdout, stderr, status = mypy.api.run(["--config-file", str(ROOT / "pyproject.toml"), *paths])
+    return status, [line for line in stdout.splitlines() if ": error:" in line], stderr
+
+
 def test_mypy_finds_no_error() -> None:
-    stdout, stderr, status = mypy.api.run(["--config-file", str(ROOT / "pyproject.toml"), "--no-incremental"])
-    errors = [line for line in stdout.splitlines() if ": error:" in line]
+    status, errors, stderr = _mypy()
     assert status == 0 and not errors, (f"mypy (exit {status}) found {len(errors)} errors:\n"
                                         + "\n".join(errors) + "\n" + stderr)
+
+
+def test_mypy_reports_a_type_error(tmp_path: Path) -> None:
+    # the check is not vacuous: with the same configuration, a wrong call of a typed engine
+    # function (a str where a float is expected) is one error naming the argument
+    bad = tmp_path / "bad_call.py"
+    bad.write_text("from engines.simulate import white_noise\n\nx = white_noise(10, std='large')\n")
+    status, errors, _ = _mypy(str(bad))
+    assert status == 1 and len(errors) == 1 and "white_noise" in errors[0] and '"std"' in errors[0], errors
 
 
 def test_public_functions_are_annotated() -> None:

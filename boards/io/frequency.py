@@ -97,8 +97,9 @@ def _element_response(H, arr, resp, i, k, phase_unit, fname):
         raise DataError(f"file {fname!r}: element ({i},{k}) needs real and imag, or magnitude and phase columns")
 
 
-def load_frequency_data(source: Source, Ts: float | None = None, filename: str | None = None, layout: str = "auto", variable: str | None = None, omega_variable: str | None = None,
-                        orientation: str = "auto", phase_unit: str = "deg", hz: bool = False, name: str | None = None) -> FreqData:
+def load_frequency_data(source: Source, Ts: float | None = None, filename: str | None = None, layout: str = "auto",
+                        variable: str | None = None, omega_variable: str | None = None, orientation: str = "auto",
+                        phase_unit: str = "deg", hz: bool = False, name: str | None = None) -> FreqData:
     """Read a measured frequency response from CSV, ``.npz`` or ``.mat``.
 
     Parameters

@@ -212,7 +212,8 @@ def _lti_from_text_meta(M, meta, form, nstates, Ts, label):
     return _lti_from_matrix(M, form, nstates, 1.0 if Ts is None else Ts, label)
 
 
-def load_lti(source: Any, form: str = "auto", nstates: int | None = None, Ts: float | None = None, filename: str | None = None, variable: str | None = None, powers: str = "z") -> LTIModel | RST:
+def load_lti(source: Any, form: str = "auto", nstates: int | None = None, Ts: float | None = None,
+             filename: str | None = None, variable: str | None = None, powers: str = "z") -> LTIModel | RST:
     """Read a model or controller.
 
     Parameters

@@ -78,7 +78,9 @@ def _meta_float(meta, key, name):
         raise DataError(f"file {name!r}: comment '{key} = {meta[key]}' is not a number") from None
 
 
-def load_time_data(source: Source, Ts: float | None = None, filename: str | None = None, columns: Mapping[str, Any] | None = None, variables: Mapping[str, str] | None = None, name: str | None = None) -> TimeData:
+def load_time_data(source: Source, Ts: float | None = None, filename: str | None = None,
+                   columns: Mapping[str, Any] | None = None, variables: Mapping[str, str] | None = None,
+                   name: str | None = None) -> TimeData:
     """Read time data from CSV, ``.npz`` or ``.mat``.
 
     Parameters

@@ -22,7 +22,8 @@ if TYPE_CHECKING:  # annotations only
 # --------------------------------------------------------------------------------------------
 # step 7: pole placement and robust synthesis
 # --------------------------------------------------------------------------------------------
-def diophantine(A: ArrayLike, B: ArrayLike, Ac: ArrayLike, Rfix: ArrayLike = 1.0, Sfix: ArrayLike = 1.0) -> tuple[FloatArray, FloatArray]:
+def diophantine(A: ArrayLike, B: ArrayLike, Ac: ArrayLike, Rfix: ArrayLike = 1.0,
+                Sfix: ArrayLike = 1.0) -> tuple[FloatArray, FloatArray]:
     """Minimal-degree solution of ``(A R_fix) R' + (B S_fix) S' = A_c`` ([HVB] §2.5.2, ALGORITHMS §5.6).
 
     ``deg R' = deg(B S_fix) - 1`` (R' monic), ``deg S' = deg(A R_fix) - 1``; ``A_c`` may have at
@@ -88,7 +89,8 @@ def _unit_gain_T(A, B, R, S):
     return np.atleast_1d(_padd(_pmul(A, R), _pmul(B, S)).sum() / Bs)
 
 
-def place(theta: ArrayLike, poles: ArrayLike, structure: StructureSpec = "maglev", Rfix: ArrayLike = 1.0, Sfix: ArrayLike = 1.0, T: str | ArrayLike = "unit") -> RST:
+def place(theta: ArrayLike, poles: ArrayLike, structure: StructureSpec = "maglev", Rfix: ArrayLike = 1.0,
+          Sfix: ArrayLike = 1.0, T: str | ArrayLike = "unit") -> RST:
     """Pole placement with fixed factors: the RST controller giving lambda(A_c(theta, eta)) = poles.
 
     Parameters
@@ -185,8 +187,10 @@ def _pole_unmap(p_pairs, p_real, region):
     return np.array(x, float)
 
 
-def design(theta: ArrayLike, P: ArrayLike | Ellipsoid, region: DRegion, Rfix: ArrayLike = 1.0, Sfix: ArrayLike = 1.0, structure: StructureSpec = "maglev", target: float = 1.05, n_grid: int = 1000,
-           n_check: int = 20000, starts: int = 3, maxfev: int = 600, seed: int = 0, T: str | ArrayLike = "unit", progress: Progress = None) -> Design:
+def design(theta: ArrayLike, P: ArrayLike | Ellipsoid, region: DRegion, Rfix: ArrayLike = 1.0, Sfix: ArrayLike = 1.0,
+           structure: StructureSpec = "maglev", target: float = 1.05, n_grid: int = 1000, n_check: int = 20000,
+           starts: int = 3, maxfev: int = 600, seed: int = 0, T: str | ArrayLike = "unit",
+           progress: Progress = None) -> Design:
     """Step 7: robust pole placement with fixed factors ([HVB] §2.5, ALGORITHMS §5.6).
 
     Searches the nominal closed-loop poles p (real poles and conjugate pairs, parametrised so that

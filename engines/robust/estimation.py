@@ -53,7 +53,8 @@ class DataFilter:
         return tf_q(self.num, self.den, Ts)
 
 
-def data_filter(data: TimeData, controller: RST | LTIModel, structure: str = "armax", order: int = 2, reference: ArrayLike | None = None) -> DataFilter:
+def data_filter(data: TimeData, controller: RST | LTIModel, structure: str = "armax", order: int = 2,
+                reference: ArrayLike | None = None) -> DataFilter:
     """Step 2: estimate A_c* from r -> y and form the data filter ``F* = (1 - q^-1)/A_c*``.
 
     Parameters
@@ -162,7 +163,9 @@ def _filter_polys(filt):
     return np.array([1.0, -1.0]), den
 
 
-def filtered_ls(data: TimeData, controller: RST | LTIModel, filter: DataFilter | ArrayLike | tuple[ArrayLike, ArrayLike], parametrization: StructureSpec = "maglev", skip: int = SKIP) -> FilteredLS:
+def filtered_ls(data: TimeData, controller: RST | LTIModel,
+                filter: DataFilter | ArrayLike | tuple[ArrayLike, ArrayLike], parametrization: StructureSpec = "maglev",
+                skip: int = SKIP) -> FilteredLS:
     """Step 3: filtered least-squares estimate of the plant ([HVB] eq. 6-9, tailor-made §5.3).
 
     ``W e_u(t, theta) = A(theta) y_F - B_d(theta) u_F = z(t) - phi(t)' theta`` with
@@ -256,7 +259,8 @@ def _slog(z):
     return np.log(np.abs(z) + 1e-300) + 1j * np.angle(z)
 
 
-def compare_poles(poles_model: ArrayLike, poles_filter: ArrayLike, n_dominant: int | None = None, tol: float = 0.05) -> Validation:
+def compare_poles(poles_model: ArrayLike, poles_filter: ArrayLike, n_dominant: int | None = None,
+                  tol: float = 0.05) -> Validation:
     """Compare the dominant (|z| closest to 1) roots of two pole sets ([HVB] step 4).
 
     Each of the ``n_dominant`` dominant roots of ``poles_filter`` (default: all of them) is
@@ -397,7 +401,8 @@ def ellipsoid(ls: FilteredLS, confidence: float = 0.99) -> Ellipsoid:
     return Ellipsoid(center=ls.theta.copy(), P=P, confidence=confidence, chi2=chi2, structure=ls.structure)
 
 
-def ellipsoid_from_covariance(theta: ArrayLike, covariance: ArrayLike, confidence: float = 0.99, structure: StructureSpec = "maglev") -> Ellipsoid:
+def ellipsoid_from_covariance(theta: ArrayLike, covariance: ArrayLike, confidence: float = 0.99,
+                              structure: StructureSpec = "maglev") -> Ellipsoid:
     """Step 5 from a stored estimate: ``P = chi2_{n,alpha} cov`` with ``cov = N/(N-n) V [sum phi phi']^-1``.
 
     The same ellipsoid as :func:`ellipsoid` when ``covariance`` is the least-squares covariance of

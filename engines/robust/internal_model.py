@@ -73,7 +73,8 @@ class InternalModel:
     pole_shift: float = 0.0
 
 
-def internal_model(data2: TimeData, controller: RST | LTIModel, theta2: ArrayLike, deg_q: int = 0, Rfix: ArrayLike = 1.0, Sfix: ArrayLike = (1.0, 1.0), structure: StructureSpec = "maglev",
+def internal_model(data2: TimeData, controller: RST | LTIModel, theta2: ArrayLike, deg_q: int = 0,
+                   Rfix: ArrayLike = 1.0, Sfix: ArrayLike = (1.0, 1.0), structure: StructureSpec = "maglev",
                    skip: int = 20) -> InternalModel:
     """Steps 8-9: the Q-parametrised controller of (12) with Q estimated from (13).
 
@@ -200,8 +201,9 @@ class UnmodeledComparison:
     reduction: float
 
 
-def unmodeled_comparison(data_before: TimeData, data_after: TimeData, controller_before: RST | LTIModel, controller_after: RST | LTIModel, theta: ArrayLike,
-                         structure: StructureSpec = "maglev", skip: int = 20) -> UnmodeledComparison:
+def unmodeled_comparison(data_before: TimeData, data_after: TimeData, controller_before: RST | LTIModel,
+                         controller_after: RST | LTIModel, theta: ArrayLike, structure: StructureSpec = "maglev",
+                         skip: int = 20) -> UnmodeledComparison:
     """STD(e_u) of two experiments on the same reference, for the same model theta ([HVB] §6.5).
 
     Parameters

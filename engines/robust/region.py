@@ -9,7 +9,8 @@ from ..data import DataError
 from ..poly import roots as _roots
 from .rst import SAMPLE_CHECK_MAX, _affine_ac, _as_rst, _as_structure, _numbers
 from .estimation import Ellipsoid, _as_P
-from ..types import ArrayLike, BoolArray, ComplexArray, ExecutorLike, FloatArray, JSONDict, LTIModel, Seed, StructureSpec
+from ..types import (ArrayLike, BoolArray, ComplexArray, ExecutorLike, FloatArray, JSONDict, LTIModel, Seed,
+                     StructureSpec)
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # annotations only
@@ -205,7 +206,8 @@ def _margin_core(c0, G, P, region, w, refine, n_refine=6, zooms=3, nominal=True)
     return mu, w_at
 
 
-def robust_margin(controller: RST | LTIModel, theta: ArrayLike, P: ArrayLike | Ellipsoid, region: DRegion, structure: StructureSpec = "maglev", n: int = 2000, refine: bool = True) -> float:
+def robust_margin(controller: RST | LTIModel, theta: ArrayLike, P: ArrayLike | Ellipsoid, region: DRegion,
+                  structure: StructureSpec = "maglev", n: int = 2000, refine: bool = True) -> float:
     """Exact robust-performance margin of a controller for the ellipsoid (zero exclusion, ALGORITHMS §5.6).
 
     ``A_c(theta', eta)(z)`` is affine in theta' with constant term 1, so its roots can leave D
@@ -243,7 +245,8 @@ def robust_margin(controller: RST | LTIModel, theta: ArrayLike, P: ArrayLike | E
     return _margin_core(c0, G, P, region, region._grid(n), refine)[0]
 
 
-def margin_profile(controller: RST | LTIModel, theta: ArrayLike, P: ArrayLike | Ellipsoid, region: DRegion, structure: StructureSpec = "maglev", n: int = 2000) -> tuple[FloatArray, ComplexArray, FloatArray]:
+def margin_profile(controller: RST | LTIModel, theta: ArrayLike, P: ArrayLike | Ellipsoid, region: DRegion,
+                   structure: StructureSpec = "maglev", n: int = 2000) -> tuple[FloatArray, ComplexArray, FloatArray]:
     """``(w, z, rho)`` along the boundary of D (for plots of the zero-exclusion test)."""
     structure = _as_structure("structure", structure)
     theta = structure.check_theta("theta", theta)
@@ -293,7 +296,9 @@ def _roots_and_depth(C, region):
     return poles, region.depth(poles) if poles.size else np.full((C.shape[0], 1), np.inf)
 
 
-def sample_check(controller: RST | LTIModel, ell: Ellipsoid, region: DRegion, n: int = 10_000, seed: Seed = 0, surface_fraction: float = 0.5, structure: StructureSpec | None = None, executor: ExecutorLike = None) -> SampleCheck:
+def sample_check(controller: RST | LTIModel, ell: Ellipsoid, region: DRegion, n: int = 10_000, seed: Seed = 0,
+                 surface_fraction: float = 0.5, structure: StructureSpec | None = None,
+                 executor: ExecutorLike = None) -> SampleCheck:
     """Brute-force check: sample plants of the ellipsoid, report how many have poles outside D.
 
     Parameters
@@ -335,7 +340,8 @@ def sample_check(controller: RST | LTIModel, ell: Ellipsoid, region: DRegion, n:
     return SampleCheck(n=n, n_outside=int(np.sum(worst <= 0)), worst_depth=float(worst.min()), poles=poles, thetas=th)
 
 
-def boundary_poles(ell: Ellipsoid, controller: RST | LTIModel, n: int = 120, structure: StructureSpec | None = None) -> ComplexArray:
+def boundary_poles(ell: Ellipsoid, controller: RST | LTIModel, n: int = 120,
+                   structure: StructureSpec | None = None) -> ComplexArray:
     """Closed-loop poles ``lambda(A_c(theta, eta))`` for ``n`` plants theta on the boundary of a 2-D
     ellipse ([HVB] Fig. 3b), shape (n, deg A_c); batched companion eigenvalues.
 

@@ -346,7 +346,9 @@ def _siso_data(data):
     return np.asarray(data.u, float).reshape(-1), np.asarray(data.y, float).reshape(-1)
 
 
-def unmodeled_response(data: TimeData, controller: RST | LTIModel, theta: ArrayLike, structure: StructureSpec = "maglev", reference: ArrayLike | None = None) -> tuple[FloatArray, FloatArray]:
+def unmodeled_response(data: TimeData, controller: RST | LTIModel, theta: ArrayLike,
+                       structure: StructureSpec = "maglev",
+                       reference: ArrayLike | None = None) -> tuple[FloatArray, FloatArray]:
     """``e_u = y - y_m`` with ``y_m = B_d T / A_c r`` ([HVB] eq. 4-5) for the model theta.
 
     Returns
