@@ -60,6 +60,7 @@ from .poly import pmul as _pmul
 from .poly import roots as _proots
 from .poly import trim as _ptrim
 from . import closid_mimo as _mimo
+from . import uncertainty as _unc
 from .closid_mimo import OBJECTS, admissible_objects, normalized_lcf, normalized_rcf, stabilized_auxiliary
 
 __all__ = [
@@ -608,12 +609,14 @@ def two_stage(data, structure, sensitivity=FIR(40, 0), controller=None, progress
     cb(0.5, "stage 2: plant x -> y")
     est = _fit_object(structure, x, yL, sig.Ts, "stage 2 (plant)")
     G = est.model
+    # the stage-1 error propagated into the plant parameters (uncertainty.two_stage_covariance)
+    cov = _unc.two_stage_covariance(S_est, r, uL, est, x, yL)
     cb(1.0, "done")
     return Estimate(
         model=G, method="closid.two_stage",
         settings={"structure": _struct_settings(structure), "sensitivity": _struct_settings(sensitivity),
                   "controller": None if controller is None else _Ctrl(controller, sig.Ts).settings()},
-        parameters=est.parameters, covariance=est.covariance, loss=est.loss, fit=est.fit,
+        parameters=est.parameters, covariance=est.covariance if cov is None else cov, loss=est.loss, fit=est.fit,
         details={"x": x, "z": yL, "r": r, "prefilter": L, "sensitivity": S_est, "object": G,
                  "object_estimate": est, "plant_formula": "G = G(theta)  (x = S_hat r, z = y)",
                  "steps": ("stage 1: identify S: r -> u; construct x = S_hat r, z = y",
@@ -723,7 +726,7 @@ def indirect(data, controller, structure, tol=CANCEL_TOL, progress=None, object=
     return Estimate(
         model=G, method="closid.indirect",
         settings={"structure": _struct_settings(structure), "controller": ctrl.settings(), "tol": tol},
-        parameters=obj.parameters, covariance=obj.covariance, loss=obj.loss, fit=obj.fit,
+        parameters=obj.parameters, covariance=_unc.object_covariance(obj, x, z), loss=obj.loss, fit=obj.fit,
         details={"x": x, "z": z, "prefilter": L, "object": obj.model, "object_estimate": obj,
                  "plant_formula": "G = R / (1 - C R)", "order_before": n0, "order_after": n1,
                  "stabilized": stabilizes(ctrl.sys, G), "object_stable": is_stable(obj.model),
@@ -1281,6 +1284,9 @@ def coprime(data, controller, structure, auxiliary=None, factors="normalized", t
         raise DataError("coprime: y or u is identically zero")
     cb(0.1, "identify (N, D): x -> (y, u)")
     b, c, f, th, cov, loss, ey, eu = _simo_fit(structure, x, sig.y / sy, sig.u / su)
+    if cov is not None and isinstance(structure, (OE, FIR)):  # coloured, correlated channel errors
+        nf = 0 if isinstance(structure, FIR) else structure.nf
+        cov = _unc.coprime_covariance(th, nf, structure.nb, structure.nk, x, sig.y / sy, sig.u / su)
     b, c = b * sy, c * su
     cb(0.9, "plant G = N/D")
     if abs(c[0]) <= 1e-10 * max(np.abs(c).max(), 1e-300):
@@ -1426,7 +1432,7 @@ def dual_youla(data, controller, structure, auxiliary=None, factors="normalized"
         settings={"structure": _struct_settings(structure), "controller": ctrl.settings(),
                   "factors": factors, "tol": tol,
                   "auxiliary": {"num": q_coeffs(Gx)[0].tolist(), "den": q_coeffs(Gx)[1].tolist()}},
-        parameters=obj.parameters, covariance=obj.covariance, loss=obj.loss, fit=obj.fit,
+        parameters=obj.parameters, covariance=_unc.object_covariance(obj, x, z), loss=obj.loss, fit=obj.fit,
         details={"x": x, "z": z, "object": obj.model, "object_estimate": obj, "auxiliary": Gx,
                  "auxiliary_factors": Fx, "controller_factors": Fc, "Lambda_x": Lam,
                  "plant_formula": "G = (N_x + D_c R) / (D_x - N_c R)", "order_before": n0,

@@ -33,7 +33,9 @@ from scipy import stats
 from .checks import as_float, as_int, as_real_array
 from .data import DataError
 
-__all__ = ["model_of", "bode_bands", "step_bands", "pole_ellipses", "BodeBands", "StepBands", "PoleEllipses"]
+__all__ = ["model_of", "bode_bands", "step_bands", "pole_ellipses", "sandwich_covariance", "object_covariance",
+           "two_stage_covariance", "coprime_covariance", "BodeBands",
+           "StepBands", "PoleEllipses"]
 
 _REL_STEP = 1e-6
 
@@ -414,3 +416,182 @@ def pole_ellipses(estimate, confidence=0.95, n_points=64):
         w, V = np.linalg.eigh((C2[i] + C2[i].T) / 2)
         ell[i] = np.array([[p0[i].real], [p0[i].imag]]) + scale * (V * np.sqrt(np.clip(w, 0, None))) @ circle
     return PoleEllipses(p0, C2, ell, conf, scale)
+
+
+# --------------------------------------------------------------------------------------------
+# covariances that stay valid when the noise model is wrong (CLOSID objects)
+# --------------------------------------------------------------------------------------------
+def _parzen(M):
+    """Parzen lag window ``w(0..M)``: its transform is non-negative, so the estimate stays PSD."""
+    x = np.arange(M + 1) / (M + 1)
+    return np.where(x <= 0.5, 1 - 6 * x ** 2 + 6 * x ** 3, 2 * (1 - x) ** 3)
+
+
+def sandwich_covariance(psi, v, maxlag=None, R=None):
+    """Parameter covariance ``R^-1 Q R^-1`` of a prediction-error estimate whose errors are coloured.
+
+    For ``sum_t sum_i psi_i(t) v_i(t) = R (theta_hat - theta)`` (the linearised normal equations
+    with gradients ``psi_i`` independent of the errors ``v_i``, as for output-error fits of
+    open-loop or closed-loop objects driven by a reference), the covariance of the score is
+    ``N Q`` with ``Q = sum_tau sum_ij R_psi_i psi_j(tau) R_v_i v_j(tau)`` (Ljung 1999, Thm 9.1 and
+    eq. 9.42: ``P = R^-1 Q R^-1``); the error covariances are estimated from the residuals and
+    weighted by a Parzen lag window of length ``maxlag`` (non-negative spectral window, so ``Q``
+    is positive semi-definite). With white errors this is ``lambda R^-1``, the usual formula.
+
+    Parameters
+    ----------
+    psi : array_like, shape (N, d) or (N, k, d)
+        Gradients of the predictions (one row per sample; ``k`` error channels).
+    v : array_like, shape (N,) or (N, k)
+        Errors (residuals) of the channels.
+    maxlag : int, optional
+        Lag window length; default ``min(N // 10, 60)``.
+    R : array_like, shape (d, d), optional
+        ``sum_t sum_i psi_i psi_i^T`` unless given (e.g. a two-stage fit passes its stage-2 matrix).
+
+    Returns
+    -------
+    ndarray, shape (d, d)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> x, e = rng.standard_normal(4000), rng.standard_normal(4000)
+    >>> P = sandwich_covariance(x[:, None], e, 20)          # white errors: lambda / sum x^2
+    >>> bool(abs(P[0, 0] * (x @ x) - 1) < 0.1)
+    True
+    """
+    psi = as_real_array("psi", psi)
+    if psi.ndim == 2:
+        psi = psi[:, None, :]
+    if psi.ndim != 3 or psi.shape[0] < 2 or psi.shape[2] < 1:
+        raise DataError(f"psi must have shape (N, d) or (N, k, d) with N >= 2, got {psi.shape}")
+    N, k, d = psi.shape
+    v = as_real_array("v", v).reshape(N, -1) if np.size(v) == N * k else None
+    if v is None or v.shape[1] != k:
+        raise DataError(f"v must have shape (N,) or (N, k) = ({N}, {k}) like psi, got {np.shape(v)}")
+    M = min(N // 10, 60) if maxlag is None else as_int("maxlag", maxlag, 0, N - 1)
+    if R is None:
+        R = np.einsum("tid,tie->de", psi, psi)
+    R = as_real_array("R", R, ndim=2)
+    if R.shape != (d, d):
+        raise DataError(f"R must be ({d}, {d}), got {R.shape}")
+    w = _parzen(M)
+    Q = np.zeros((d, d))
+    for tau in range(M + 1):  # a loop over lags, not samples
+        Gp = np.einsum("tid,tje->ijde", psi[tau:], psi[:N - tau]) / N
+        Gv = (v[tau:].T @ v[:N - tau]) / N
+        T = np.einsum("ijde,ij->de", Gp, Gv)
+        Q += w[tau] * (T if tau == 0 else T + T.T)
+    Ri = np.linalg.pinv((R + R.T) / 2, rcond=1e-13, hermitian=True)
+    P = Ri @ (N * Q) @ Ri
+    return (P + P.T) / 2
+
+
+_OUTPUT_ERROR = ("OE", "FIR")
+
+
+def _pe_orders(est):
+    s = est.settings
+    if est.method == "FIR":
+        return 0, s["nb"], 0, 0, 0, s.get("nk", 0)
+    return tuple(_orders(s, "na", "nb", "nc", "nd", "nf", "nk"))
+
+
+def _siso_poly(est):
+    """True for a SISO polynomial estimate (the structures of engines.estimate's PEM)."""
+    return (est is not None and est.method in ("ARX", "FIR", "ARMAX", "OE", "BJ") and est.parameters is not None
+            and np.ndim(est.details.get("A")) != 3 and est.model.ninputs == 1 and est.model.noutputs == 1)
+
+
+def _pe_residual(est, theta, x, z):
+    from .estimate import _PEM
+
+    return _PEM(np.asarray(x, float), np.asarray(z, float), *_pe_orders(est)).residual(theta)[2]
+
+
+def _gradient(fn, theta):
+    """``fn(theta)`` (N,) or (N, k) and ``-d fn / d theta`` (..., d) by central differences."""
+    theta = np.asarray(theta, float)
+    e0 = np.asarray(fn(theta))
+    psi = np.empty(e0.shape + (theta.size,))
+    for k, h in enumerate(1e-6 * np.maximum(np.abs(theta), 1e-3)):  # one residual per parameter
+        tp, tm = theta.copy(), theta.copy()
+        tp[k] += h
+        tm[k] -= h
+        psi[..., k] = (np.asarray(fn(tm)) - np.asarray(fn(tp))) / (2 * h)
+    return e0, psi
+
+
+def _pe_gradient(est, x, z):
+    """Residuals ``eps`` (N,) and gradients ``psi = -d eps / d theta`` (N, d) of a SISO PEM fit."""
+    return _gradient(lambda th: _pe_residual(est, th, x, z), est.parameters)
+
+
+def object_covariance(est, x, z):
+    """Covariance of an output-error (OE, FIR) object fit ``x -> z`` robust to coloured errors.
+
+    CLOSID objects are driven by the reference, but their errors are the loop-filtered noise
+    (e.g. ``S H e`` for the indirect method), never white: the output-error estimate stays
+    consistent, but ``lambda R^-1`` is not its covariance. Other structures model the noise and
+    keep their covariance (returned unchanged); so do estimates without one.
+    """
+    if not _siso_poly(est) or est.method not in _OUTPUT_ERROR or est.covariance is None:
+        return est.covariance
+    eps, psi = _pe_gradient(est, x, z)
+    return sandwich_covariance(psi, eps)
+
+
+def two_stage_covariance(stage1, r, u, stage2, x, z):
+    """Covariance of the two-stage plant parameters with the stage-1 (sensitivity) error propagated.
+
+    The two stages are one M-estimator (Newey & McFadden 1994, Handbook of Econometrics IV,
+    §6 "two-step estimators"; the closed-loop case: Forssell & Ljung 1999, Automatica 35, §6):
+    stage 1 solves ``sum psi_1 eps_1 = 0`` for ``eta`` (``r -> u``), stage 2
+    ``sum psi_2 eps_2(theta, x(eta)) = 0`` for ``theta`` (``x = S(eta) r -> z``). Linearised,
+    ``R_2 dtheta = sum psi_2 eps_2 + K R_1^-1 sum psi_1 eps_1`` with ``K = sum psi_2 (d eps_2/d eta)^T``,
+    so ``theta`` is driven by two error channels, ``(psi_2, eps_2)`` and
+    ``(psi_1 R_1^-1 K^T, eps_1)``, whose coloured and mutually correlated errors
+    (``S H e`` and ``-C S H e``) enter through :func:`sandwich_covariance`. ``d eps_2 / d eta``
+    by central differences of the simulated input.
+
+    Returns ``None`` unless both stages are SISO polynomial estimates (then the caller keeps the
+    stage-2 covariance).
+    """
+    from .lti import q_coeffs
+    from scipy.signal import lfilter
+
+    if not (_siso_poly(stage1) and _siso_poly(stage2)) or stage1.covariance is None or stage2.covariance is None:
+        return None
+    e1, psi1 = _pe_gradient(stage1, r, u)
+    e2, psi2 = _pe_gradient(stage2, x, z)
+    eta, theta = np.asarray(stage1.parameters, float), np.asarray(stage2.parameters, float)
+
+    def eps2(et):
+        b, a = q_coeffs(model_of(stage1, et))
+        return _pe_residual(stage2, theta, lfilter(b, a, r), z)
+
+    D = -_gradient(eps2, eta)[1]
+    R1, R2 = psi1.T @ psi1, psi2.T @ psi2
+    K = psi2.T @ D
+    chan1 = psi1 @ np.linalg.pinv(R1, rcond=1e-13, hermitian=True) @ K.T
+    return sandwich_covariance(np.stack([psi2, chan1], axis=1), np.column_stack([e2, e1]), R=R2)
+
+
+def coprime_covariance(theta, nf, nb, nk, x, ys, us):
+    """Covariance of the coprime-factor object ``ys = b/f x``, ``us = c/f x`` (output-error fit).
+
+    ``theta = [f_1..f_nf, b, c]`` as :func:`engines.closid.coprime` fits it (scaled channels); the
+    two channels' errors ``S H e`` and ``-C S H e`` are coloured and correlated, so the covariance
+    is :func:`sandwich_covariance` of both channels, not ``lambda (J^T J)^-1``.
+    """
+    from scipy.signal import lfilter
+
+    def res(th):
+        f = np.r_[1.0, th[:nf]]
+        b = np.r_[np.zeros(nk), th[nf:nf + nb]]
+        return np.column_stack([ys - lfilter(b, f, x), us - lfilter(th[nf + nb:], f, x)])
+
+    e, psi = _gradient(res, theta)
+    return sandwich_covariance(psi, e)

@@ -30,25 +30,50 @@ def oe_data(seed, N=400, sigma=0.3):
     return TimeData(u, lfilter(B0, A0, u) + e)
 
 
-def _coverage(make, fit, runs, true_H=H0, true_step=S0, true_poles=P0, poles=True):
-    """Fractions of (run, frequency / time / pole) where the 95 % band covers the truth."""
+def _coverage(make, fit, runs, true_H=H0, true_step=S0, true_poles=P0, poles=True, omega=W):
+    """Fractions of (run, frequency / time / true pole) where the 95 % band covers the truth.
+
+    Each true pole is compared with the ellipse of the nearest estimated pole (a model with
+    more poles than the truth, e.g. a CLOSID plant before all near-cancellations, has extra poles
+    that correspond to no true pole).
+    """
     cm, cp, cs, ce = [], [], [], []
     for s in range(runs):
         est = fit(make(s))
-        b = bode_bands(est, W, 0.95)
+        b = bode_bands(est, omega, 0.95)
         cm.append((b.magnitude_low <= np.abs(true_H)) & (np.abs(true_H) <= b.magnitude_high))
         ph = np.degrees(np.angle(true_H))
         ph = ph + 360 * np.round((b.phase - ph) / 360)  # the band's phase branch
         cp.append((b.phase_low <= ph) & (ph <= b.phase_high))
-        sb = step_bands(est, true_step.size, 0.95)
-        cs.append((sb.low <= true_step) & (true_step <= sb.high))
+        if true_step is not None:
+            sb = step_bands(est, true_step.size, 0.95)
+            cs.append((sb.low <= true_step) & (true_step <= sb.high))
         if poles:
             pe = pole_ellipses(est, 0.95)
-            for p, C in zip(pe.poles, pe.covariances):
-                q = true_poles[np.argmin(np.abs(true_poles - p))]
-                d = np.array([q.real - p.real, q.imag - p.imag])
-                ce.append(d @ np.linalg.pinv(C) @ d <= pe.scale ** 2)
-    return np.mean(cm), np.mean(cp), np.mean(cs), (np.mean(ce) if ce else None)
+            for q in true_poles:
+                i = np.argmin(np.abs(pe.poles - q))
+                d = np.array([q.real - pe.poles[i].real, q.imag - pe.poles[i].imag])
+                ce.append(d @ np.linalg.pinv(pe.covariances[i]) @ d <= pe.scale ** 2)
+    return np.mean(cm), np.mean(cp), (np.mean(cs) if cs else None), (np.mean(ce) if ce else None)
+
+
+# closed loop of G0 with a stable lead-lag controller; r excites at the plant input (r1) or the
+# set-point (r2); white output noise (so every object's noise is coloured by the loop)
+C0 = lti.tf_q([0.5, -0.3], [1, -0.2], 1.0)  # closed-loop poles |z| = 0.78, 0.48
+
+
+def cl_data(seed, N=1000, where="r2", sigma=0.3):
+    return simulate.closed_loop(G0, C0, **{where: simulate.prbs(N, nbits=8, seed=seed)}, noise=sigma,
+                                seed=1000 + seed)
+
+
+#: the CLOSID coverage set-ups (also run by bench/band_coverage.py)
+CASES = {
+    "indirect": {"make": cl_data, "fit": lambda d: closid.indirect(d, C0, ARMAX(3, 3, 3, 1))},
+    "two_stage": {"make": lambda s: cl_data(s, where="r1"), "fit": lambda d: closid.two_stage(d, OE(2, 2, 1))},
+    "coprime": {"make": cl_data, "fit": lambda d: closid.coprime(d, C0, OE(3, 3, 1))},
+    "dual_youla": {"make": cl_data, "fit": lambda d: closid.dual_youla(d, C0, OE(3, 3, 1))},
+}
 
 
 @pytest.mark.parametrize("name, make, fit, runs", [
