@@ -85,6 +85,7 @@ from .data import DataError, FreqData
 from .estimate import Estimate
 from .lti import minreal_abcd, resolvent_response, tf_q
 from . import freqid_vf as _vf
+from . import freqid_uncertainty as _fq_unc
 from .freqid_weights import (inverse_weight, smooth, integrate, differentiate, shape,
                              weight_array)
 from .freqid_io import (from_mvfr, to_mvfr, from_freqfunc, to_freqfunc, from_varying,
@@ -1112,6 +1113,7 @@ def fit_ls(data, na, nb, weight="inverse", mfd="left", domain=None, d=0, iterati
     if basis == "partial_fraction":
         details, res, spec, abcd, dd = _fit_pf(pr, iterations, tol, refine, stable, progress)
         est = _assemble_pf(pr, details, res, spec, abcd, dd, "freqid.ls", settings, stable)
+        _fq_unc.attach(est, pr)  # Gauss-approximation covariance (engines.freqid_uncertainty)
         if progress is not None:
             progress(1.0, f"done: J = {est.loss:.6g}")
         return est
@@ -1182,6 +1184,7 @@ def fit_ls(data, na, nb, weight="inverse", mfd="left", domain=None, d=0, iterati
     if nref is not None:
         est.details["stability"]["requested"] = "reflect"
         est.details["stability"]["reflected_poles"] = nref
+    _fq_unc.attach(est, pr)  # Gauss-approximation covariance (engines.freqid_uncertainty)
     if progress is not None:
         progress(1.0, f"done: J = {est.loss:.6g}")
     return est

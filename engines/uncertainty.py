@@ -172,14 +172,19 @@ def model_of(estimate, theta):
 
     if not isinstance(estimate, Estimate):
         raise DataError(f"estimate must be an engines.estimate.Estimate, got {type(estimate).__name__}")
-    if estimate.parameters is None or estimate.covariance is None:
+    theta0, cov0 = _band_parameters(estimate)
+    if theta0 is None or cov0 is None:
         raise DataError(f"the {estimate.method} estimate has no parameter covariance, so it has no "
                         "confidence bands")
     theta = as_real_array("theta", theta, ndim=1)
-    if theta.size != np.size(estimate.parameters):
-        raise DataError(f"theta has {theta.size} entries but the estimate has {np.size(estimate.parameters)} "
+    if theta.size != np.size(theta0):
+        raise DataError(f"theta has {theta.size} entries but the estimate has {np.size(theta0)} "
                         "parameters")
     m = estimate.method
+    if m == "freqid.ls":
+        from .freqid_uncertainty import modal_model
+
+        return modal_model(estimate.details["modal"], theta)
     if m in ("ARX", "FIR", "ARMAX", "OE", "BJ"):
         if np.ndim(estimate.details.get("A")) == 3:
             return _mimo_arx_model(estimate, theta)
@@ -237,18 +242,29 @@ def model_of(estimate, theta):
     raise DataError(f"confidence bands of {m} estimates are not available")
 
 
+def _band_parameters(estimate):
+    """``(theta, covariance)`` the bands use: the estimate's, or a FREQID fit's modal ones."""
+    modal = estimate.details.get("modal") if estimate.method == "freqid.ls" else None
+    if modal is not None:
+        return modal["theta"], modal["covariance"]
+    return estimate.parameters, estimate.covariance
+
+
 def _check(estimate):
     """DataError unless the estimate is supported and has a covariance (model_of checks both)."""
-    model_of(estimate, getattr(estimate, "parameters", None) if getattr(estimate, "parameters", None) is not None
-             else [])
+    from .estimate import Estimate
+
+    theta = _band_parameters(estimate)[0] if isinstance(estimate, Estimate) else None
+    model_of(estimate, theta if theta is not None else [])
 
 
 def _jacobian(estimate, fn):
     """Value of ``fn(model)`` (an array) at the estimate and its forward-difference Jacobian (..., d)."""
-    theta = np.asarray(estimate.parameters, float).ravel()
+    theta, cov = _band_parameters(estimate)
+    theta = np.asarray(theta, float).ravel()
     g0 = np.asarray(fn(model_of(estimate, theta)))
     J = np.zeros(g0.shape + (theta.size,), dtype=g0.dtype)
-    cov = np.asarray(estimate.covariance, float)
+    cov = np.asarray(cov, float)
     sd = np.sqrt(np.clip(np.diag(cov), 0, None))
     for k in range(theta.size):  # one model per parameter
         if sd[k] == 0:

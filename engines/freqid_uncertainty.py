@@ -1,0 +1,229 @@
+"""Parameter covariance of FREQID least-squares fits (Gauss approximation at the optimum).
+
+FREQID's ``fit_ls`` minimises ``J(theta) = sum |e_j(theta)|^2`` with the weighted errors
+``e = S .* (W_out (G - P(theta)) W_in)``. If the weighted data errors are independent with a common
+variance (e.g. relative errors with the default inverse weight, or equal absolute errors with
+``weight="none"``), the estimate is asymptotically normal with covariance
+``sigma^2 (J_r^T J_r)^-1`` (Ljung 1999, §9.4; Pintelon & Schoukens 2012, §9.11), ``J_r`` the
+Jacobian of the real-stacked weighted errors and ``sigma^2 = J / (2 K - n_free)``.
+
+Parametrisation: the final (minimal, SISO) model in real modal form, ``A`` block-diagonal with
+real poles ``lambda`` and 2x2 blocks ``[[sigma, omega], [-omega, sigma]]`` of complex pairs, ``B``
+normalised (1 per real mode, ``[1, 0]`` per pair: this removes the similarity directions), and
+free ``C`` and ``D``: ``theta = [lambda..., (sigma, omega)..., C..., D]``. Poles and residues are
+well conditioned where polynomial coefficients are not (high orders, the scaled variable of the
+fit). The fit's structural zeros (no feedthrough for a delay or a strictly proper fit, fewer
+numerator coefficients than the denominator) are linear constraints on the numerator
+``A(xi^-1) H(xi^-1)`` (``H`` the Markov expansion in the fit's operator ``xi``); the covariance is
+restricted to their tangent space (``N (N^T J_r^T J_r N)^-1 N^T``, ``N`` a null-space basis of the
+constraints' Jacobian), so it has the fit's number of free parameters.
+
+Only ``fit_ls`` gets a covariance: ``fit_max`` minimises the maximum weighted amplitude (a
+Chebyshev fit, whose optimum is set by a few worst frequencies, not a sum of squares), for which
+the Gauss approximation says nothing. Multivariable fits get none either (not done yet).
+"""
+from __future__ import annotations
+
+import warnings
+
+import control
+import numpy as np
+
+from .data import DataError
+
+__all__ = ["modal_parametrisation", "modal_model", "ls_covariance", "attach"]
+
+
+def modal_parametrisation(model):
+    """Real modal parameters of a SISO state-space model (module docstring).
+
+    Parameters
+    ----------
+    model : control.LTI
+        SISO, proper, with distinct poles.
+
+    Returns
+    -------
+    dict
+        ``theta`` (1-D array), ``n_real``, ``n_pairs``, ``dt`` (what :func:`modal_model` needs).
+
+    Examples
+    --------
+    >>> import control, numpy as np
+    >>> G = control.tf([1.0, 2.0], [1.0, 0.4, 1.0])
+    >>> m = modal_parametrisation(G)
+    >>> bool(np.allclose(control.freqresp(modal_model(m, m["theta"]), [0.3, 2.0]).eval(),
+    ...                  control.freqresp(G, [0.3, 2.0]).eval()))
+    True
+    """
+    with warnings.catch_warnings():  # scipy's "badly conditioned" note on the tf -> ss conversion
+        warnings.simplefilter("ignore")
+        ss = control.ss(model)
+    if ss.ninputs != 1 or ss.noutputs != 1:
+        raise DataError("model must be SISO for the modal parametrisation")
+    A, B, C, D = (np.atleast_2d(np.asarray(M, float)) for M in (ss.A, ss.B, ss.C, ss.D))
+    lam, V = np.linalg.eig(A) if A.size else (np.zeros(0), np.zeros((0, 0)))
+    real = np.abs(lam.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam))
+    cols, reals, pairs = [], [], []
+    for i in np.flatnonzero(real):  # one column per real mode
+        cols.append(V[:, i].real[:, None])
+        reals.append(lam[i].real)
+    for i in np.flatnonzero(~real & (lam.imag > 0)):  # two columns per pair
+        cols.append(np.column_stack([V[:, i].real, V[:, i].imag]))
+        pairs.append((lam[i].real, lam[i].imag))
+    if cols:
+        T = np.hstack(cols)
+        if np.linalg.cond(T) > 1e12:
+            raise DataError("the model has (nearly) repeated poles; the modal parametrisation needs distinct poles")
+        Bm, Cm = np.linalg.solve(T, B), C @ T
+    else:
+        Bm, Cm = np.zeros((0, 1)), np.zeros((1, 0))
+    nr = len(reals)
+    # normalise B: scale each real mode so that b = 1, rotate-and-scale each pair so that b = [1, 0]
+    scale = np.ones(Bm.shape[0], complex)
+    c = Cm[0].astype(complex)
+    for i in range(nr):
+        if Bm[i, 0] == 0:
+            raise DataError("the model is not minimal (an uncontrollable mode)")
+        c[i] = Cm[0, i] * Bm[i, 0]
+    for k in range(len(pairs)):
+        j = nr + 2 * k
+        beta = Bm[j, 0] + 1j * Bm[j + 1, 0]  # the pair block commutes with multiplication by beta
+        if beta == 0:
+            raise DataError("the model is not minimal (an uncontrollable mode)")
+        cz = (Cm[0, j] - 1j * Cm[0, j + 1]) * beta
+        c[j], c[j + 1] = cz.real, -cz.imag
+    theta = np.concatenate([np.asarray(reals, float), np.asarray(pairs, float).ravel(), c.real, D.ravel()])
+    return {"theta": theta, "n_real": nr, "n_pairs": len(pairs), "dt": ss.dt}
+
+
+def _modal_abcd(spec, theta):
+    nr, npair = spec["n_real"], spec["n_pairs"]
+    n = nr + 2 * npair
+    A = np.zeros((n, n))
+    A[np.arange(nr), np.arange(nr)] = theta[:nr]
+    sg, om = theta[nr:nr + 2 * npair:2], theta[nr + 1:nr + 2 * npair:2]
+    j = nr + 2 * np.arange(npair)
+    A[j, j], A[j + 1, j + 1], A[j, j + 1], A[j + 1, j] = sg, sg, om, -om
+    B = np.zeros((n, 1))
+    B[:nr, 0] = 1.0
+    B[j, 0] = 1.0
+    o = nr + 2 * npair
+    return A, B, theta[o:o + n][None, :], theta[o + n:o + n + 1][None, :]
+
+
+def modal_model(spec, theta):
+    """The SISO state-space model of modal parameters ``theta`` (layout of :func:`modal_parametrisation`)."""
+    A, B, C, D = _modal_abcd(spec, np.asarray(theta, float))
+    return control.ss(A, B, C, D, spec["dt"])
+
+
+def _polys(spec, theta, powers, delta_Ts):
+    """Numerator coefficients ``A(xi^-1) H(xi^-1)`` at ``powers`` and the denominator ``A(xi^-1)``."""
+    A, B, C, D = _modal_abcd(spec, theta)
+    if delta_Ts:  # the fit's operator is delta = (q - 1) / Ts
+        A, B = (A - np.eye(A.shape[0])) / delta_Ts, B / delta_Ts
+    kmax = max(powers) + 1
+    h = np.empty(kmax)
+    h[0] = D[0, 0]
+    v = B
+    for k in range(1, kmax):  # Markov parameters C A^(k-1) B
+        h[k] = (C @ v)[0, 0]
+        v = A @ v
+    a = np.real(np.poly(A)) if A.size else np.ones(1)
+    num = np.convolve(np.r_[a, np.zeros(max(0, kmax - a.size))], h)[:kmax]
+    return num[list(powers)], a
+
+
+def ls_covariance(pr, model):
+    """Gauss-approximation covariance of a SISO ``fit_ls`` result in modal parameters.
+
+    Parameters
+    ----------
+    pr : engines.freqid._Problem
+        The fit's problem (data, weights, operator, MFD orders).
+    model : control.LTI
+        The fitted model.
+
+    Returns
+    -------
+    spec : dict or None
+        :func:`modal_parametrisation` of the model plus ``covariance`` (d, d), ``sigma2`` and
+        ``n_free``; None when the fit is not SISO, has repeated poles, or has no residual degrees
+        of freedom.
+    """
+    from .lti import resolvent_response
+
+    if not pr.siso:
+        return None
+    try:
+        spec = modal_parametrisation(model)
+    except (DataError, ValueError, np.linalg.LinAlgError):
+        return None
+    theta = spec["theta"]
+    dt = spec["dt"]
+    w = pr.data.omega
+    xi = np.exp(1j * w * dt) if dt else 1j * w
+
+    def werr(th):
+        A, B, C, D = _modal_abcd(spec, th)
+        P = np.transpose(resolvent_response(A, B, C, D, xi), (2, 0, 1))  # (K, 1, 1) like pr.G
+        E = pr.werr(P).ravel()
+        return np.concatenate([E.real, E.imag])
+
+    e0 = werr(theta)
+    Jr = -_central(werr, theta)
+    n = spec["n_real"] + 2 * spec["n_pairs"]
+    zero = [k for k in range(n + 1) if k < pr.d or k >= pr.d + pr.b]
+    delta_Ts = pr.Ts if pr.domain == "delta" else None
+    Nb = np.eye(theta.size)
+    if zero:
+        Cj = -_central(lambda th: _polys(spec, th, zero, delta_Ts)[0], theta)
+        _, s, Vt = np.linalg.svd(Cj)
+        rank = int(np.sum(s > 1e-9 * max(s.max(), 1e-300)))
+        Nb = Vt[rank:].T
+    n_free = Nb.shape[1]
+    dof = e0.size - n_free
+    if dof <= 0 or n_free == 0:
+        return None
+    sigma2 = float(e0 @ e0) / dof
+    Jn = Jr @ Nb
+    cov = sigma2 * Nb @ np.linalg.pinv(Jn.T @ Jn, rcond=1e-12, hermitian=True) @ Nb.T
+    cov = (cov + cov.T) / 2
+    spec.update(covariance=cov, sigma2=sigma2, n_free=n_free, parameter_covariance=None)
+    if n == pr.a:
+        # the same covariance in the fit's own parameters [b_d .. b_(d+b-1), a_1 .. a_n]
+        def mfd(th):
+            num, a = _polys(spec, th, range(pr.d, pr.d + pr.b), delta_Ts)
+            return np.concatenate([num, a[1:]])
+
+        T = -_central(mfd, theta)
+        spec["parameter_covariance"] = T @ cov @ T.T
+    return spec
+
+
+def _central(fn, theta):
+    """``-d fn / d theta`` (rows: entries of fn) by central differences."""
+    cols = []
+    for k, hk in enumerate(1e-6 * np.maximum(np.abs(theta), 1e-6 * max(1.0, np.abs(theta).max()))):
+        tp, tm = theta.copy(), theta.copy()
+        tp[k] += hk
+        tm[k] -= hk
+        cols.append((fn(tm) - fn(tp)) / (2 * hk))  # one evaluation pair per parameter
+    return np.column_stack(cols)
+
+
+def attach(est, pr):
+    """Give a SISO ``fit_ls`` estimate its covariance (in place; returns ``est``).
+
+    ``details["modal"]``: the modal parameters, their covariance (what the bands use) and
+    ``sigma2``; ``est.covariance``: the same in ``est.parameters`` when they are the unscaled
+    MFD coefficients of a model of the fit's order (else None).
+    """
+    spec = ls_covariance(pr, est.model)
+    if spec is not None:
+        est.details["modal"] = spec
+        if not est.details.get("parameters_scaled") and spec["parameter_covariance"] is not None \
+                and spec["parameter_covariance"].shape[0] == np.size(est.parameters):
+            est.covariance = spec["parameter_covariance"]
+    return est
