@@ -31,7 +31,7 @@ import numpy as np
 
 from .data import DataError
 
-__all__ = ["modal_parametrisation", "modal_model", "ls_covariance", "attach"]
+__all__ = ["modal_parametrisation", "modal_model"]
 
 
 def modal_parametrisation(model):
@@ -56,12 +56,18 @@ def modal_parametrisation(model):
     ...                  control.freqresp(G, [0.3, 2.0]).eval()))
     True
     """
+    from .lti import check_lti
+
+    check_lti("model", model, siso=True)
     with warnings.catch_warnings():  # scipy's "badly conditioned" note on the tf -> ss conversion
         warnings.simplefilter("ignore")
-        ss = control.ss(model)
-    if ss.ninputs != 1 or ss.noutputs != 1:
-        raise DataError("model must be SISO for the modal parametrisation")
+        try:
+            ss = control.ss(model)
+        except ValueError as exc:
+            raise DataError(f"model has no state-space form (improper?): {exc}") from None
     A, B, C, D = (np.atleast_2d(np.asarray(M, float)) for M in (ss.A, ss.B, ss.C, ss.D))
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(C)) and np.all(np.isfinite(D))):
+        raise DataError("model has non-finite coefficients")
     lam, V = np.linalg.eig(A) if A.size else (np.zeros(0), np.zeros((0, 0)))
     real = np.abs(lam.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam))
     cols, reals, pairs = [], [], []
@@ -113,8 +119,30 @@ def _modal_abcd(spec, theta):
 
 
 def modal_model(spec, theta):
-    """The SISO state-space model of modal parameters ``theta`` (layout of :func:`modal_parametrisation`)."""
-    A, B, C, D = _modal_abcd(spec, np.asarray(theta, float))
+    """The SISO state-space model of modal parameters ``theta`` (layout of :func:`modal_parametrisation`).
+
+    Parameters
+    ----------
+    spec : dict
+        From :func:`modal_parametrisation` (``n_real``, ``n_pairs``, ``dt``).
+    theta : array_like
+        ``n_real + 2 n_pairs`` poles, as many ``C`` entries as states, ``D``.
+
+    Returns
+    -------
+    control.StateSpace
+    """
+    from .checks import as_int, as_real_array
+
+    if not isinstance(spec, dict) or not {"n_real", "n_pairs", "dt"} <= set(spec):
+        raise DataError("spec must be the dict of modal_parametrisation (n_real, n_pairs, dt)")
+    n = as_int("spec['n_real']", spec["n_real"], 0, 10_000) + 2 * as_int("spec['n_pairs']", spec["n_pairs"], 0, 5_000)
+    theta = as_real_array("theta", theta, ndim=1)
+    if theta.size != 2 * n + 1:
+        raise DataError(f"theta must have {2 * n + 1} entries (poles, C, D) for this spec, got {theta.size}")
+    if not np.all(np.isfinite(theta)):
+        raise DataError("theta contains NaN or inf")
+    A, B, C, D = _modal_abcd(spec, theta)
     return control.ss(A, B, C, D, spec["dt"])
 
 

@@ -13,8 +13,17 @@ BJ), N4SID,
 ORTTOOL fits (``orttool.fit``), and CLOSID's two-stage, indirect, dual-Youla and tailor-made
 estimates through their object (``G = R / (1 - C R)`` for the indirect method,
 ``G = (N_x + D_c R) / (D_x - N_c R)`` for dual-Youla, ``G = N / D`` of the common-denominator
-object of the coprime-factor method, with the object's parameters and covariance). Other estimates
-(FREQID fits have no covariance) raise DataError saying so.
+object of the coprime-factor method, with the object's parameters and covariance), and SISO
+FREQID least-squares fits (``freqid.fit_ls``) through the real modal parameters and covariance of
+``details["modal"]`` (:mod:`engines.freqid_uncertainty`; ``fit_max`` has none). Other estimates
+raise DataError saying so.
+
+CLOSID objects are fitted to reference-driven data whose errors are the loop-filtered noise, so
+their covariances are not the textbook ``lambda R^-1`` when the structure has no noise model:
+output-error (OE, FIR) objects of the indirect and dual-Youla methods and the coprime-factor
+object get :func:`sandwich_covariance` (Ljung 1999, Thm 9.1), the two-stage plant the covariance
+of the joint two-step estimator with the sensitivity (stage-1) error propagated
+(:func:`two_stage_covariance`).
 
 Bands: magnitude ``|G| -+ z sd(|G|)``, phase ``arg G -+ z sd(arg G)`` with
 ``d|G| = Re(conj(G) dG) / |G|``, ``d arg G = Im(conj(G) dG) / |G|^2`` and ``z`` the two-sided
@@ -33,8 +42,7 @@ from scipy import stats
 from .checks import as_float, as_int, as_real_array
 from .data import DataError
 
-__all__ = ["model_of", "bode_bands", "step_bands", "pole_ellipses", "sandwich_covariance", "object_covariance",
-           "two_stage_covariance", "coprime_covariance", "BodeBands",
+__all__ = ["model_of", "bode_bands", "step_bands", "pole_ellipses", "sandwich_covariance", "BodeBands",
            "StepBands", "PoleEllipses"]
 
 _REL_STEP = 1e-6
@@ -495,10 +503,11 @@ def sandwich_covariance(psi, v, maxlag=None, R=None):
         raise DataError(f"R must be ({d}, {d}), got {R.shape}")
     w = _parzen(M)
     Q = np.zeros((d, d))
+    flat = psi.reshape(N, k * d)
     for tau in range(M + 1):  # a loop over lags, not samples
-        Gp = np.einsum("tid,tje->ijde", psi[tau:], psi[:N - tau]) / N
+        Gp = (flat[tau:].T @ flat[:N - tau]).reshape(k, d, k, d) / N
         Gv = (v[tau:].T @ v[:N - tau]) / N
-        T = np.einsum("ijde,ij->de", Gp, Gv)
+        T = np.einsum("idje,ij->de", Gp, Gv)
         Q += w[tau] * (T if tau == 0 else T + T.T)
     Ri = np.linalg.pinv((R + R.T) / 2, rcond=1e-13, hermitian=True)
     P = Ri @ (N * Q) @ Ri
@@ -527,22 +536,23 @@ def _pe_residual(est, theta, x, z):
     return _PEM(np.asarray(x, float), np.asarray(z, float), *_pe_orders(est)).residual(theta)[2]
 
 
-def _gradient(fn, theta):
-    """``fn(theta)`` (N,) or (N, k) and ``-d fn / d theta`` (..., d) by central differences."""
+def _gradient(fn, theta, linear=False):
+    """``fn(theta)`` (N,) or (N, k) and ``-d fn / d theta`` (..., d) by central differences
+    (forward differences, exact up to rounding, when ``fn`` is affine in ``theta``)."""
     theta = np.asarray(theta, float)
     e0 = np.asarray(fn(theta))
     psi = np.empty(e0.shape + (theta.size,))
     for k, h in enumerate(1e-6 * np.maximum(np.abs(theta), 1e-3)):  # one residual per parameter
         tp, tm = theta.copy(), theta.copy()
         tp[k] += h
-        tm[k] -= h
-        psi[..., k] = (np.asarray(fn(tm)) - np.asarray(fn(tp))) / (2 * h)
+        tm[k] -= 0 if linear else h
+        psi[..., k] = ((e0 if linear else np.asarray(fn(tm))) - np.asarray(fn(tp))) / (h if linear else 2 * h)
     return e0, psi
 
 
 def _pe_gradient(est, x, z):
     """Residuals ``eps`` (N,) and gradients ``psi = -d eps / d theta`` (N, d) of a SISO PEM fit."""
-    return _gradient(lambda th: _pe_residual(est, th, x, z), est.parameters)
+    return _gradient(lambda th: _pe_residual(est, th, x, z), est.parameters, linear=est.method in ("ARX", "FIR"))
 
 
 def object_covariance(est, x, z):
@@ -588,7 +598,7 @@ def two_stage_covariance(stage1, r, u, stage2, x, z):
         b, a = q_coeffs(model_of(stage1, et))
         return _pe_residual(stage2, theta, lfilter(b, a, r), z)
 
-    D = -_gradient(eps2, eta)[1]
+    D = -_gradient(eps2, eta, linear=stage1.method == "FIR")[1]  # x is linear in FIR taps
     R1, R2 = psi1.T @ psi1, psi2.T @ psi2
     K = psi2.T @ D
     chan1 = psi1 @ np.linalg.pinv(R1, rcond=1e-13, hermitian=True) @ K.T

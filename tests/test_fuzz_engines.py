@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from engines import closid, closid_mimo, correlation, evaluate, freqid, freqid_io, freqid_weights, lti, orttool, reduce, robust
-from engines import estimate, mimo, scenarios, select, simulate, subspace, uncertainty, validation
+from engines import estimate, freqid_uncertainty, mimo, scenarios, select, simulate, subspace, uncertainty, validation
 from engines.checks import MAX_SAMPLES
 from tests.fuzzing import FUZZ, address_space_cap, guard
 from engines.data import DataError, FreqData, TimeData
@@ -207,7 +207,8 @@ EST_ORT = orttool.fit(D_OPEN, [0.6, 0.6], 2)
 SCAN = select.scan(D_OPEN, "OE", nb=range(1, 3), nf=range(1, 3), nk=1)
 EST_OE = estimate.OE(2, 2, 1).fit(D_OPEN)
 EST_N4 = estimate.N4SID(2).fit(D_OPEN)
-ESTIMATES = [EST_ARX, EST_OE, EST_N4, EST_ORT, estimate.spectral(D_OPEN), None, G, "est"]
+EST_FQ = freqid.fit_ls(FreqData(W, lti.freqresp(G, W)[0, 0] * (1 + 0.01 * np.cos(7 * W)), Ts=TS), 2, 2)
+ESTIMATES = [EST_ARX, EST_OE, EST_N4, EST_ORT, EST_FQ, estimate.spectral(D_OPEN), None, G, "est"]
 
 ENTRIES = {
     # ---- engines.data --------------------------------------------------------------------
@@ -265,6 +266,16 @@ ENTRIES = {
                    dict(estimate=ESTIMATES, n=ORDERS + [10**9], confidence=[0.0, 1.0, np.nan]), 30),
     "pole_ellipses": (evaluate.pole_ellipses, dict(estimate=EST_ARX, confidence=0.95, n_points=16),
                       dict(estimate=ESTIMATES, confidence=[0.0, 1.0, np.nan], n_points=ORDERS), 30),
+    "sandwich_covariance": (uncertainty.sandwich_covariance, dict(psi=np.ones((50, 2)) + np.arange(100).reshape(50, 2),
+                                                                  v=np.sin(np.arange(50.0)), maxlag=5, R=None),
+                            dict(psi=SIGNALS + [np.zeros((50, 2)), np.ones((50, 3, 2))], v=SIGNALS,
+                                 maxlag=ORDERS + [10**9], R=[np.eye(2), np.eye(3), np.zeros((2, 2))]), 30),
+    "modal_parametrisation": (freqid_uncertainty.modal_parametrisation, dict(model=G), dict(model=MODELS), 30),
+    "modal_model": (freqid_uncertainty.modal_model,
+                    dict(spec=freqid_uncertainty.modal_parametrisation(G),
+                         theta=freqid_uncertainty.modal_parametrisation(G)["theta"]),
+                    dict(spec=[{}, None, {"n_real": -1, "n_pairs": 0, "dt": 1.0}, {"n_real": 10**9, "n_pairs": 0, "dt": 1}],
+                         theta=SIGNALS + [np.zeros(5), [np.nan] * 5]), 30),
     "model_of": (evaluate.model_of, dict(estimate=EST_OE, theta=EST_OE.parameters),
                  dict(estimate=ESTIMATES, theta=SIGNALS + [np.zeros(3), [np.nan] * 4]), 30),
     "estimate.spectral": (estimate.spectral, dict(x=D_OPEN, z=None, Ts=1.0, method="blackman-tukey", lag=None,
@@ -655,7 +666,7 @@ def test_every_public_entry_point_is_fuzzed():
     names = {getattr(fn, "__name__", "") for fn in covered} | set(ENTRIES)
     missing = []
     for mod in (closid, closid_mimo, correlation, evaluate, freqid, freqid_io, freqid_weights, lti, orttool, reduce, robust,
-                simulate, scenarios, subspace, select, validation, uncertainty, mimo):
+                simulate, scenarios, subspace, select, validation, uncertainty, mimo, freqid_uncertainty):
         for n in mod.__all__:
             obj = getattr(mod, n)
             if n in _COVERED_ELSEWHERE or obj in covered or n in names:

@@ -62,7 +62,7 @@ def _coverage(make, fit, runs, true_H=H0, true_step=S0, true_poles=P0, poles=Tru
 C0 = lti.tf_q([0.5, -0.3], [1, -0.2], 1.0)  # closed-loop poles |z| = 0.78, 0.48
 
 
-def cl_data(seed, N=1000, where="r2", sigma=0.3):
+def cl_data(seed, N=2000, where="r2", sigma=0.3):
     return simulate.closed_loop(G0, C0, **{where: simulate.prbs(N, nbits=8, seed=seed)}, noise=sigma,
                                 seed=1000 + seed)
 
@@ -89,17 +89,73 @@ def test_95_percent_bands_cover_the_truth_in_90_to_99_percent(name, make, fit, r
     assert 0.90 <= pol <= 0.995, pol
 
 
-def test_closid_indirect_bands_through_the_object():
-    """The indirect plant G = R / (1 - C R) with the ARMAX object's covariance (consistent noise model)."""
-    C = lti.tf_q([0.3, -0.1], [1, -0.5], 1.0)
+@pytest.mark.parametrize("name, runs", [("indirect", 100), ("two_stage", 80), ("coprime", 80),
+                                        ("dual_youla", 100)])
+def test_closid_95_percent_bands_cover_the_truth_in_90_to_99_percent(name, runs):
+    """Bode magnitude, phase, step and pole coverage of every CLOSID method with a covariance.
 
-    def make(s):
-        return simulate.closed_loop(G0, C, r2=simulate.prbs(1000, nbits=8, seed=s), noise=0.3, seed=1000 + s)
+    Before the coloured-noise (sandwich) and two-stage covariances, the same set-ups (N = 1000)
+    covered: two-stage 0.80 / 0.90 / 0.70 / 0.73, coprime 0.88 / 0.83 / 0.94 / 0.65 (poles: the
+    old test matched every estimated pole, also the near-cancelled extra ones, to a true pole),
+    dual-Youla 0.81 / 0.77 / 0.83 / 0.60.
+    """
+    # measured (these runs): indirect .95/.97/.95/.97, two-stage .93/.95/.94/.93,
+    # coprime .95/.96/.94/.92, dual-Youla .95/.95/.95/.94
+    c = CASES[name]
+    mag, phase, step, pol = _coverage(c["make"], c["fit"], runs)
+    assert 0.90 <= mag <= 0.99 and 0.90 <= phase <= 0.99, (mag, phase)
+    assert 0.90 <= step <= 0.99 and 0.90 <= pol <= 0.99, (step, pol)
 
-    # measured (60 runs): magnitude 0.94, phase 0.92, step 0.90
-    mag, phase, step, _ = _coverage(make, lambda d: closid.indirect(d, C, ARMAX(3, 3, 3, 1)), 60, poles=False)
-    assert 0.88 <= mag <= 0.99 and 0.88 <= phase <= 0.99, (mag, phase)
-    assert 0.85 <= step <= 0.99
+
+def test_sandwich_covariance_is_the_textbook_one_for_white_errors_and_follows_coloured_ones():
+    """OE fits of open-loop data: white errors -> lambda R^-1; coloured errors -> the Monte-Carlo spread."""
+    from engines.uncertainty import sandwich_covariance
+    from engines.uncertainty import _pe_gradient
+
+    d = oe_data(0, 2000)
+    est = OE(2, 2, 1).fit(d)
+    e, psi = _pe_gradient(est, d.u, d.y)
+    assert np.allclose(psi.T @ psi * est.details["lambda"] / (e @ e / (e.size - 4)),
+                       np.linalg.inv(est.covariance) * est.details["lambda"], rtol=0.05)
+    P = sandwich_covariance(psi, e)
+    assert np.allclose(np.sqrt(np.diag(P)), est.std, rtol=0.15)
+    # coloured errors (1 / (1 - 0.9 q^-1)): the textbook formula is far off, the sandwich is not
+    th, sd_s, sd_t = [], [], []
+    for s in range(40):
+        rng = np.random.default_rng(s)
+        u = rng.standard_normal(2000)
+        y = lfilter(B0, A0, u) + lfilter([1], [1, -0.9], 0.3 * rng.standard_normal(2000))
+        est = OE(2, 2, 1).fit(u, y)
+        e, psi = _pe_gradient(est, u, y)
+        th.append(est.parameters)
+        sd_s.append(np.sqrt(np.diag(sandwich_covariance(psi, e))))
+        sd_t.append(est.std)
+    sd_mc = np.std(th, axis=0)
+    assert np.all(np.abs(np.mean(sd_s, axis=0) / sd_mc - 1) < 0.3), np.mean(sd_s, axis=0) / sd_mc
+    # measured: textbook / Monte Carlo 1.02, 0.98, 0.70, 0.59 (the denominator is too confident)
+    assert np.any(np.abs(np.mean(sd_t, axis=0) / sd_mc - 1) > 0.35), np.mean(sd_t, axis=0) / sd_mc
+    with pytest.raises(DataError, match="v must have shape"):
+        sandwich_covariance(psi, e[:10])
+
+
+def test_two_stage_covariance_includes_the_stage_one_error():
+    """The plant's standard deviations match the Monte-Carlo spread only with stage 1 propagated."""
+    from engines.uncertainty import object_covariance
+
+    th, sd, sd2 = [], [], []
+    for s in range(40):
+        est = closid.two_stage(cl_data(s, where="r1"), OE(2, 2, 1))
+        th.append(est.parameters)
+        sd.append(est.std)
+        o = est.details["object_estimate"]  # stage 2 alone, coloured noise accounted for
+        sd2.append(np.sqrt(np.diag(object_covariance(o, est.details["x"], est.details["z"]))))
+    mc = np.std(th, axis=0)
+    # measured: two-stage / Monte Carlo 1.02, 1.09, 0.94, 0.90; stage 2 alone 0.91, 1.69, 0.51, 0.56
+    assert np.all(np.abs(np.mean(sd, axis=0) / mc - 1) < 0.2), np.mean(sd, axis=0) / mc
+    assert np.any(np.abs(np.mean(sd2, axis=0) / mc - 1) > 0.35), np.mean(sd2, axis=0) / mc
+    # an N4SID stage (not a polynomial PEM fit) keeps the stage-2 covariance
+    est_n4 = closid.two_stage(cl_data(0, where="r1"), N4SID(2))
+    assert np.array_equal(est_n4.covariance, est_n4.details["object_estimate"].covariance)
 
 
 def test_closid_models_rebuilt_from_the_object_parameters():
@@ -153,8 +209,8 @@ def test_orttool_bands_are_the_linear_formula():
 
 
 def test_no_covariance_or_unsupported_is_a_data_error():
-    fd = FreqData(W, H0, Ts=1.0)
-    est = freqid.fit_ls(fd, 2, 1)
+    fd = FreqData(W, H0 * (1 + 0.01 * np.cos(5 * W)), Ts=1.0)
+    est = freqid.fit_max(fd, 2, 2, d=1)   # a Chebyshev fit: no Gauss approximation
     with pytest.raises(DataError, match="no parameter covariance"):
         bode_bands(est, W)
     d = arx_data(0)
