@@ -205,8 +205,15 @@ def ls_covariance(pr, model):
     zero = [k for k in range(n + 1) if k < pr.d or k >= pr.d + pr.b]
     delta_Ts = pr.Ts if pr.domain == "delta" else None
     Nb = np.eye(theta.size)
-    if zero:
-        Cj = -_central(lambda th: _polys(spec, th, zero, delta_Ts)[0], theta)
+
+    def constraints(th):
+        # structural zeros of the numerator, and of the denominator beyond the fit's order (the
+        # delay chain's poles at 0 when d + b - 1 > a)
+        num, a = _polys(spec, th, zero or [0], delta_Ts)
+        return np.concatenate([num if zero else [], a[pr.a + 1:]])
+
+    if zero or n > pr.a:
+        Cj = -_central(constraints, theta)
         _, s, Vt = np.linalg.svd(Cj)
         rank = int(np.sum(s > 1e-9 * max(s.max(), 1e-300)))
         Nb = Vt[rank:].T
@@ -219,11 +226,11 @@ def ls_covariance(pr, model):
     cov = sigma2 * Nb @ np.linalg.pinv(Jn.T @ Jn, rcond=1e-12, hermitian=True) @ Nb.T
     cov = (cov + cov.T) / 2
     spec.update(covariance=cov, sigma2=sigma2, n_free=n_free, parameter_covariance=None)
-    if n == pr.a:
-        # the same covariance in the fit's own parameters [b_d .. b_(d+b-1), a_1 .. a_n]
+    if n >= pr.a:
+        # the same covariance in the fit's own parameters [b_d .. b_(d+b-1), a_1 .. a_na]
         def mfd(th):
             num, a = _polys(spec, th, range(pr.d, pr.d + pr.b), delta_Ts)
-            return np.concatenate([num, a[1:]])
+            return np.concatenate([num, a[1:pr.a + 1]])
 
         T = -_central(mfd, theta)
         spec["parameter_covariance"] = T @ cov @ T.T

@@ -301,3 +301,48 @@ def test_compare_fits():
     assert unstable.fit_simulated["u"] is None and "diverges" in unstable.errors["u"]
     with pytest.raises(DataError, match="models is empty"):
         compare([], d)
+
+
+# --------------------------------------------------------------------------------------------
+# FREQID: Gauss approximation at the least-squares optimum
+# --------------------------------------------------------------------------------------------
+G2M = control.tf([1.0], [1, 0.2, 1]) + control.tf([0.5], [1, 0.3, 9])   # two lightly damped modes
+W2M = np.logspace(-1, 1.2, 120)
+
+
+def frf_data(seed, sigma=0.05, G=G2M, w=W2M, Ts=None):
+    """Relative complex noise (what the default inverse weight assumes)."""
+    rng = np.random.default_rng(seed)
+    H = lti.freqresp(G, w)[0, 0]
+    return FreqData(w, H * (1 + sigma * (rng.standard_normal(w.size) + 1j * rng.standard_normal(w.size))
+                            / np.sqrt(2)), Ts=Ts)
+
+
+def test_freqid_95_percent_bands_cover_the_truth_in_90_to_99_percent():
+    """fit_ls of a noisy 2-mode FRF (continuous time, order 4/2): Bode and pole coverage."""
+    w = W2M[::6]
+    P2 = np.roots(np.polymul([1, 0.2, 1], [1, 0.3, 9]))
+    # measured (100 runs): magnitude 0.936, phase 0.931, poles 0.920
+    mag, phase, _, pol = _coverage(frf_data, lambda d: freqid.fit_ls(d, 4, 2), 100,
+                                   true_H=lti.freqresp(G2M, w)[0, 0], true_step=None, true_poles=P2, omega=w)
+    assert 0.90 <= mag <= 0.99 and 0.90 <= phase <= 0.99, (mag, phase)
+    assert 0.90 <= pol <= 0.99, pol
+
+
+def test_freqid_covariance_structure():
+    """Free parameters = the fit's (a delay and a short numerator are constraints), the model is
+    rebuilt from the modal parameters, and the MFD-parameter covariance matches the spread."""
+    est = freqid.fit_ls(frf_data(0), 4, 2)
+    m = est.details["modal"]
+    assert m["n_free"] == 4 + 3 and est.covariance.shape == (7, 7)
+    assert np.allclose(lti.freqresp(model_of(est, m["theta"]), W2M), lti.freqresp(est.model, W2M), rtol=1e-8)
+    # discrete G0 = (q^-1 + 0.5 q^-2) / A0: delay 1, two numerator coefficients
+    fits = [freqid.fit_ls(frf_data(s, 0.02, G0, W, 1.0), 2, 1) for s in range(60)]
+    assert all(f.details["modal"]["n_free"] == 4 for f in fits)
+    assert np.linalg.matrix_rank(fits[0].details["modal"]["covariance"], tol=1e-12) == 4
+    th = np.array([f.parameters for f in fits])
+    assert np.allclose(th.mean(axis=0), [1.0, 0.5, -1.5, 0.7], atol=0.05)
+    ratio = np.mean([f.std for f in fits], axis=0) / th.std(axis=0)
+    assert np.all(np.abs(ratio - 1) < 0.3), ratio
+    sb = step_bands(fits[0], 30)
+    assert np.all(sb.std[1:] > 0) and sb.std[0] < 1e-9 * sb.std[1:].max()  # no feedthrough: y(0) = 0 exactly
