@@ -33,6 +33,9 @@ from .data import DataError
 
 __all__ = ["modal_parametrisation", "modal_model"]
 
+#: above this order the MFD coefficients (and their covariance) are numerically meaningless
+_MAX_MFD = 30
+
 
 def modal_parametrisation(model):
     """Real modal parameters of a SISO state-space model (module docstring).
@@ -146,19 +149,58 @@ def modal_model(spec, theta):
     return control.ss(A, B, C, D, spec["dt"])
 
 
+def _split(spec, theta):
+    nr, npair = spec["n_real"], spec["n_pairs"]
+    n = nr + 2 * npair
+    o = nr + 2 * npair
+    c = theta[o:o + n]
+    return (theta[:nr], theta[nr:o:2], theta[nr + 1:o:2], c[:nr], c[nr::2][:npair], c[nr + 1::2][:npair],
+            theta[o + n])
+
+
+def _response(spec, theta, xi):
+    """Frequency response ``P`` (K,) of the modal model and its Jacobian ``dP/dtheta`` (K, d), analytically.
+
+    A real mode adds ``c / (xi - lambda)``, a pair ``(c1 s - c2 omega) / (s^2 + omega^2)`` with
+    ``s = xi - sigma`` (``B = [1, 0]``).
+    """
+    lam, sg, om, cr, c1, c2, D = _split(spec, theta)
+    q = 1.0 / (xi[:, None] - lam[None, :])
+    s = xi[:, None] - sg[None, :]
+    Dl = s ** 2 + om ** 2
+    Nm = c1 * s - c2 * om
+    P = D + q @ cr + np.sum(Nm / Dl, axis=1)
+    nr, npair = lam.size, sg.size
+    J = np.empty((xi.size, theta.size), complex)
+    J[:, :nr] = cr * q ** 2
+    J[:, nr:nr + 2 * npair:2] = (-c1 * Dl + 2 * s * Nm) / Dl ** 2
+    J[:, nr + 1:nr + 2 * npair:2] = (-c2 * Dl - 2 * om * Nm) / Dl ** 2
+    o = nr + 2 * npair
+    J[:, o:o + nr] = q
+    J[:, o + nr::2][:, :npair] = s / Dl
+    J[:, o + nr + 1::2][:, :npair] = -om / Dl
+    J[:, -1] = 1.0
+    return P, J
+
+
 def _polys(spec, theta, powers, delta_Ts):
-    """Numerator coefficients ``A(xi^-1) H(xi^-1)`` at ``powers`` and the denominator ``A(xi^-1)``."""
-    A, B, C, D = _modal_abcd(spec, theta)
-    if delta_Ts:  # the fit's operator is delta = (q - 1) / Ts
-        A, B = (A - np.eye(A.shape[0])) / delta_Ts, B / delta_Ts
+    """Numerator coefficients ``A(xi^-1) H(xi^-1)`` at ``powers`` and the denominator ``A(xi^-1)``.
+
+    From the modes (no matrix powers): ``h_0 = D``, ``h_k = sum c mu^(k-1)`` (real modes) and
+    ``Re((c1 - i c2) mu^(k-1))`` with ``mu = sigma - i omega`` (pairs), in the fit's operator.
+    """
+    lam, sg, om, cr, c1, c2, D = _split(spec, theta)
+    mu = np.concatenate([lam, sg - 1j * om]).astype(complex)
+    gain = np.concatenate([cr, c1 - 1j * c2]).astype(complex)
+    if delta_Ts:  # delta = (q - 1) / Ts: modes (mu - 1) / Ts, B / Ts
+        mu, gain = (mu - 1) / delta_Ts, gain / delta_Ts
     kmax = max(powers) + 1
     h = np.empty(kmax)
-    h[0] = D[0, 0]
-    v = B
-    for k in range(1, kmax):  # Markov parameters C A^(k-1) B
-        h[k] = (C @ v)[0, 0]
-        v = A @ v
-    a = np.real(np.poly(A)) if A.size else np.ones(1)
+    h[0] = D
+    if kmax > 1:
+        h[1:] = np.real(mu[None, :] ** np.arange(kmax - 1)[:, None] @ gain) if mu.size else 0.0
+    roots = np.concatenate([mu[:lam.size], mu[lam.size:], np.conj(mu[lam.size:])])
+    a = np.real(np.poly(roots)) if roots.size else np.ones(1)
     num = np.convolve(np.r_[a, np.zeros(max(0, kmax - a.size))], h)[:kmax]
     return num[list(powers)], a
 
@@ -180,8 +222,6 @@ def ls_covariance(pr, model):
         ``n_free``; None when the fit is not SISO, has repeated poles, or has no residual degrees
         of freedom.
     """
-    from .lti import resolvent_response
-
     if not pr.siso:
         return None
     try:
@@ -193,14 +233,12 @@ def ls_covariance(pr, model):
     w = pr.data.omega
     xi = np.exp(1j * w * dt) if dt else 1j * w
 
-    def werr(th):
-        A, B, C, D = _modal_abcd(spec, th)
-        P = np.transpose(resolvent_response(A, B, C, D, xi), (2, 0, 1))  # (K, 1, 1) like pr.G
-        E = pr.werr(P).ravel()
-        return np.concatenate([E.real, E.imag])
-
-    e0 = werr(theta)
-    Jr = -_central(werr, theta)
+    P, dP = _response(spec, theta, xi)
+    E = pr.werr(P[:, None, None]).ravel()  # the fit's weighted errors (K, 1, 1) like pr.G
+    e0 = np.concatenate([E.real, E.imag])
+    # the weighted error is linear in P: its Jacobian is the weighting of dP (one column at a time)
+    JE = np.column_stack([pr.werr(dP[:, k, None, None], minus=False).ravel() for k in range(theta.size)])
+    Jr = np.vstack([JE.real, JE.imag])
     n = spec["n_real"] + 2 * spec["n_pairs"]
     zero = [k for k in range(n + 1) if k < pr.d or k >= pr.d + pr.b]
     delta_Ts = pr.Ts if pr.domain == "delta" else None
@@ -226,7 +264,7 @@ def ls_covariance(pr, model):
     cov = sigma2 * Nb @ np.linalg.pinv(Jn.T @ Jn, rcond=1e-12, hermitian=True) @ Nb.T
     cov = (cov + cov.T) / 2
     spec.update(covariance=cov, sigma2=sigma2, n_free=n_free, parameter_covariance=None)
-    if n >= pr.a:
+    if pr.a <= n <= _MAX_MFD:
         # the same covariance in the fit's own parameters [b_d .. b_(d+b-1), a_1 .. a_na]
         def mfd(th):
             num, a = _polys(spec, th, range(pr.d, pr.d + pr.b), delta_Ts)
