@@ -87,3 +87,28 @@ def test_n4sid_model_saves_and_loads():
     s2 = Session.from_bytes(s.to_bytes())
     m2 = _by_name(s2, "model", "ss")
     assert np.allclose(np.asarray(m2.model.A), np.asarray(it.model.A))
+
+
+def test_freqid_model_gets_bands_on_the_evaluation_view():
+    """A FREQID least-squares fit has a covariance now: the evaluation view's Bode figure gets its
+    band (headless: the same session action and view builder the panel calls), fit_max none."""
+    import control
+    from app import views
+    from boards.items import FrequencyItem
+    from engines.data import FreqData
+
+    w = np.logspace(-1, 1.2, 80)
+    G = control.tf([1.0], [1, 0.2, 1]) + control.tf([0.5], [1, 0.3, 9])
+    H = G(1j * w) * (1 + 0.03 * np.random.default_rng(0).standard_normal(w.size))
+    s = Session()
+    fr = s.add(FrequencyItem(FreqData(w, H, name="frf"), name="frf"))
+    item = s.fit_freqid(fr.id, na=4, nb=2, method="ls", name="fq")
+    unc = s.model_uncertainty(item.id, omega=w)
+    b = unc["bode"]
+    assert b is not None and unc["poles"] is not None and np.all(b.magnitude_high > b.magnitude_low)
+    fig = views.bode([("fq", "#1f77b4", item.model)], omega=w,
+                     bounds={"fq": (b.magnitude_low, b.magnitude_high)})
+    assert any(t.name == "fq bounds" for t in fig.data)
+    mx = s.fit_freqid(fr.id, na=4, nb=2, method="max", name="fq max")
+    with pytest.raises(DataError, match="no parameter covariance"):
+        s.model_uncertainty(mx.id, omega=w)
