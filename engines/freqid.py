@@ -1071,6 +1071,9 @@ def fit_ls(data, na, nb, weight="inverse", mfd="left", domain=None, d=0, iterati
         ``xi^-1``; None if they overflow), ``mfd_scaled`` (the same in the scaled variable, with
         ``xi_scale``), ``ss``, ``poles``, ``stability``, ``order``, ``max_weighted_error``; in the
         partial-fraction basis also ``mcmillan_degree``, ``residue_ranks``, ``poles_scaled``.
+        SISO fits: ``details["modal"]`` (modal parameters and their Gauss-approximation covariance,
+        what the confidence bands use) and ``covariance`` of ``parameters``
+        (:mod:`engines.freqid_uncertainty`).
 
     Examples
     --------

@@ -30,6 +30,7 @@ import control
 import numpy as np
 
 from .data import DataError
+from .uncertainty import _gradient
 
 __all__ = ["modal_parametrisation", "modal_model"]
 
@@ -251,7 +252,7 @@ def ls_covariance(pr, model):
         return np.concatenate([num if zero else [], a[pr.a + 1:]])
 
     if zero or n > pr.a:
-        Cj = -_central(constraints, theta)
+        Cj = -_gradient(constraints, theta)[1]
         _, s, Vt = np.linalg.svd(Cj)
         rank = int(np.sum(s > 1e-9 * max(s.max(), 1e-300)))
         Nb = Vt[rank:].T
@@ -270,20 +271,9 @@ def ls_covariance(pr, model):
             num, a = _polys(spec, th, range(pr.d, pr.d + pr.b), delta_Ts)
             return np.concatenate([num, a[1:pr.a + 1]])
 
-        T = -_central(mfd, theta)
+        T = -_gradient(mfd, theta)[1]
         spec["parameter_covariance"] = T @ cov @ T.T
     return spec
-
-
-def _central(fn, theta):
-    """``-d fn / d theta`` (rows: entries of fn) by central differences."""
-    cols = []
-    for k, hk in enumerate(1e-6 * np.maximum(np.abs(theta), 1e-6 * max(1.0, np.abs(theta).max()))):
-        tp, tm = theta.copy(), theta.copy()
-        tp[k] += hk
-        tm[k] -= hk
-        cols.append((fn(tm) - fn(tp)) / (2 * hk))  # one evaluation pair per parameter
-    return np.column_stack(cols)
 
 
 def attach(est, pr):

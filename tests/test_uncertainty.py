@@ -94,13 +94,13 @@ def test_95_percent_bands_cover_the_truth_in_90_to_99_percent(name, make, fit, r
 def test_closid_95_percent_bands_cover_the_truth_in_90_to_99_percent(name, runs):
     """Bode magnitude, phase, step and pole coverage of every CLOSID method with a covariance.
 
-    Before the coloured-noise (sandwich) and two-stage covariances, the same set-ups (N = 1000)
-    covered: two-stage 0.80 / 0.90 / 0.70 / 0.73, coprime 0.88 / 0.83 / 0.94 / 0.65 (poles: the
-    old test matched every estimated pole, also the near-cancelled extra ones, to a true pole),
-    dual-Youla 0.81 / 0.77 / 0.83 / 0.60.
+    Before the coloured-noise (sandwich) and two-stage covariances the same set-ups covered
+    (100 runs, magnitude / phase / step / poles): two-stage 0.84 / 0.94 / 0.75 / 0.81 (too
+    narrow), coprime 0.985 / 0.995 / 0.99 / 0.99 and dual-Youla 0.955 / 0.96 / 0.996 / 0.98 (too
+    wide); indirect (ARMAX object, a consistent noise model: unchanged) 0.95 / 0.97 / 0.95 / 0.97.
     """
-    # measured (these runs): indirect .95/.97/.95/.97, two-stage .93/.95/.94/.93,
-    # coprime .95/.96/.94/.92, dual-Youla .95/.95/.95/.94
+    # measured (bench/band_coverage.py, 200 runs): indirect .95/.96/.94/.97, two-stage .95/.95/.94/.94,
+    # coprime .94/.95/.94/.93, dual-Youla .95/.95/.96/.92
     c = CASES[name]
     mag, phase, step, pol = _coverage(c["make"], c["fit"], runs)
     assert 0.90 <= mag <= 0.99 and 0.90 <= phase <= 0.99, (mag, phase)
