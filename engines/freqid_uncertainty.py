@@ -75,10 +75,10 @@ def modal_parametrisation(model):
     lam, V = np.linalg.eig(A) if A.size else (np.zeros(0), np.zeros((0, 0)))
     real = np.abs(lam.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam))
     cols, reals, pairs = [], [], []
-    for i in np.flatnonzero(real):  # one column per real mode
+    for i in np.flatnonzero(real).tolist():  # one column per real mode
         cols.append(V[:, i].real[:, None])
         reals.append(lam[i].real)
-    for i in np.flatnonzero(~real & (lam.imag > 0)):  # two columns per pair
+    for i in np.flatnonzero(~real & (lam.imag > 0)).tolist():  # two columns per pair
         cols.append(np.column_stack([V[:, i].real, V[:, i].imag]))
         pairs.append((lam[i].real, lam[i].imag))
     if cols:
