@@ -1237,8 +1237,6 @@ def _max_siso(pr, iterations, refine, tol, stable, n_sides, margin, progress, p0
     S = pr.S[:, 0, 0]
     Zb = pr.Z[:, d:d + b]            # xi^-k, k = d..d+b-1
     Za = pr.Z[:, 1:a + 1]            # xi^-k, k = 1..a
-    rot = np.exp(-2j * np.pi * np.arange(n_sides) / n_sides)
-    cosf = np.cos(np.pi / n_sides)   # inscribed polygon: LP value tau bounds |x| <= tau / cos
 
     def resp(vec):
         Ax = 1.0 + Za @ vec[b:]
@@ -1268,21 +1266,7 @@ def _max_siso(pr, iterations, refine, tol, stable, n_sides, margin, progress, p0
 
     def lp(rows, e0, extra=None, radius=None):
         """min tau s.t. Re(rot (e0 + rows x)) <= tau cos(pi/n); extra = (R, r) on the a-part."""
-        nv = rows.shape[1]
-        sc = np.sqrt(np.sum(np.abs(rows) ** 2, axis=0))
-        sc[sc == 0] = 1.0
-        rs = rows / sc
-        A_ub = np.hstack([(rot[:, None, None] * rs[None]).real.reshape(-1, nv),
-                          -cosf * np.ones((n_sides * rows.shape[0], 1))])
-        b_ub = -(rot[:, None] * e0[None]).real.reshape(-1)
-        if extra is not None:
-            R, r = extra
-            Rx = np.zeros((R.shape[0], nv + 1))
-            Rx[:, b:nv] = R / sc[b:]
-            A_ub = np.vstack([A_ub, Rx])
-            b_ub = np.concatenate([b_ub, r])
-        x = _lp_generate(A_ub, b_ub, 1e8 if radius is None else radius)
-        return None if x is None else x[:-1] / sc
+        return _cheb_lp(rows, e0, n_sides, radius, extra, slice(b, rows.shape[1]))
 
     # start: the LS (SK) fit, with its poles reflected when stability is asked for
     theta0, J0, _, _ = _sk(pr, 20, 1e-10, None)
@@ -1415,8 +1399,153 @@ def _stabilise_den(pr, vec):
     return th[0]
 
 
+# ============================================================================================
+# maximum amplitude in the partial-fraction basis (high orders, w = 0)
+# ============================================================================================
+# Lawson iterations stop after this many steps without a better maximum error
+_LAWSON_PATIENCE = 3
+
+
+def _cheb_lp(rows, e0, n_sides, radius=None, extra=None, extra_cols=None):
+    """``min tau`` s.t. ``Re(rot_k (e0 + rows x)) <= tau cos(pi / n_sides)`` for all rotations.
+
+    The regular polygon with ``n_sides`` sides inscribed in the disc ``|e0 + rows x| <= tau``
+    (ALGORITHMS §3.8); ``rows`` complex (K, nv); columns scaled to unit norm, the box
+    ``|x_scaled| <= radius`` is the trust region. ``extra = (R, r)``: more rows ``R x[extra_cols]
+    <= r`` (the stability constraint). Returns x (unscaled) or None if the LP fails.
+    """
+    rot = np.exp(-2j * np.pi * np.arange(n_sides) / n_sides)
+    cosf = np.cos(np.pi / n_sides)
+    nv = rows.shape[1]
+    sc = np.sqrt(np.sum(np.abs(rows) ** 2, axis=0))
+    sc[sc == 0] = 1.0
+    rs = rows / sc
+    A_ub = np.hstack([(rot[:, None, None] * rs[None]).real.reshape(-1, nv),
+                      -cosf * np.ones((n_sides * rows.shape[0], 1))])
+    b_ub = -(rot[:, None] * e0[None]).real.reshape(-1)
+    if extra is not None:
+        R, r = extra
+        Rx = np.zeros((R.shape[0], nv + 1))
+        Rx[:, extra_cols] = R / sc[extra_cols]
+        A_ub = np.vstack([A_ub, Rx])
+        b_ub = np.concatenate([b_ub, r])
+    x = _lp_generate(A_ub, b_ub, 1e8 if radius is None else radius)
+    return None if x is None else x[:-1] / sc
+
+
+def _max_pf(pr, iterations, refine, tol, stable, n_sides, progress, p0, p1):
+    """Weighted Chebyshev fit of one SISO element in the partial-fraction basis.
+
+    1. start: the least-squares vector fit (:func:`engines.freqid_vf.fit`, stable if asked);
+    2. **Lawson iterations** (Lawson 1961; as in AAA-Lawson, Nakatsukasa & Trefethen 2020): the
+       least-squares weight is multiplied by the current error modulus, ``w <- w |e| / mean``,
+       and the poles relocated / residues re-fitted under that weight; the weighted LS optimum
+       moves towards the minimax one. The best iterate on the true maximum error is kept;
+    3. **sequential LPs** on the true error linearised in all parameters (poles: real parts and
+       real/imaginary parts of the upper pair members; residues), with a trust region; a step
+       counts only if the true maximum error drops (and the poles stay stable if asked).
+
+    Returns (VFResult, Spec, number of delays, history of the maximum error).
+    """
+    spec, n, dd = _pf_spec(pr)
+    enforce = "enforce" if stable else None
+    guard_ok = (lambda q: _vf.bounded(spec, q) and (not stable or _vf.is_stable(spec, q)))  # noqa: E731
+    res = _vf.fit(spec, n, 20, 10, 1e-10, enforce)
+    n_total = max(iterations + refine, 1)
+
+    def true_err(P):
+        e = spec.W[:, 0] * (spec.G[:, 0] - P[:, 0])
+        val = float(np.abs(e).max())
+        return (val if np.isfinite(val) else np.inf), e
+
+    poles, C = res.poles, res.C
+    P = _vf.basis_response(spec, poles, C)
+    best, e = true_err(P)
+    hist = [best]
+    # -- Lawson iterations -------------------------------------------------------------------
+    lw = np.ones(spec.xi.size)
+    cur = poles
+    stale = 0
+    floor = _EXACT * pr.J0
+    for t in range(iterations):
+        if best ** 2 <= floor:
+            break
+        lw = lw * np.abs(e)
+        mean = lw.mean()
+        if not np.isfinite(mean) or mean <= 0:
+            break
+        lw = lw / mean
+        spec_l = _vf.reweighted(spec, np.sqrt(lw))
+        new, _ = _vf.relocate(spec_l, cur)
+        if new is not None and new.n == cur.n and enforce:
+            new = _vf.flip(spec_l, new)[0]
+        if new is None or new.n != cur.n or not guard_ok(new):
+            new = cur                                   # keep the poles, re-weight the residues
+        C_t, _, _ = _vf.residues(spec_l, new)
+        P_t = _vf.basis_response(spec, new, C_t)
+        val, e = true_err(P_t)
+        hist.append(val)
+        cur = new
+        if val < best * (1 - tol):
+            poles, C, best, stale = new, C_t, val, 0
+        else:
+            stale += 1
+        if progress is not None:
+            progress(p0 + (p1 - p0) * (t + 1) / n_total,
+                     f"max-amplitude Lawson iteration {t + 1}: max weighted error = {val:.6g}")
+        if stale >= _LAWSON_PATIENCE:
+            break
+    # -- sequential LPs on all parameters -----------------------------------------------------
+    Phi, N = _vf._design(spec, poles)
+    x = C[0] if N is None else N.T @ C[0]
+    P = Phi @ (x if N is None else N @ x)
+    radius = radius0 = None
+    nt = poles.theta().size
+    for it in range(refine):
+        if best ** 2 <= floor:
+            break
+        e = spec.W[:, 0] * (spec.G[:, 0] - P)
+        Cfull = (x if N is None else N @ x)[None, :]
+        dM = _vf._dmodel(spec, poles, Cfull)[:, 0, :]
+        D = Phi if N is None else Phi @ N
+        rows = -spec.W[:, 0, None] * np.hstack([dM, D])
+        if radius is None:
+            radius = radius0 = best * np.sqrt(spec.xi.size)
+        dv = _cheb_lp(rows, e, n_sides, radius)
+        accepted = False
+        if dv is not None and np.all(np.isfinite(dv)):
+            trial = poles.with_theta(poles.theta() + dv[:nt])
+            if guard_ok(trial):
+                Phi2, N2 = _vf._design(spec, trial)
+                c2 = x + dv[nt:]
+                if N is not None:     # the residue constraints move with the poles: project
+                    c2 = N2.T @ (N @ c2)
+                P2 = Phi2 @ (c2 if N2 is None else N2 @ c2)
+                val = true_err(P2[:, None])[0]
+                if val < best:
+                    rel = (best - val) / best
+                    poles, Phi, N, x, P, best = trial, Phi2, N2, c2, P2, val
+                    hist.append(val)
+                    radius = min(2.0 * radius, radius0)
+                    accepted = True
+                    if rel < tol:
+                        break
+        if not accepted:
+            radius /= 4.0
+        if progress is not None:
+            progress(p0 + (p1 - p0) * (iterations + it + 1) / n_total,
+                     f"max-amplitude refinement {it + 1}: max weighted error = {best:.6g}")
+        if radius < 1e-12 * radius0:
+            break
+    C = (x if N is None else N @ x)[None, :]
+    P = Phi @ C.T
+    J = float(np.sum(np.abs(spec.W * (spec.G - P)) ** 2))
+    out = _vf.VFResult(poles, C, P, J, res.history, res.lm_history, res.start, res.flipped)
+    return out, spec, dd, hist
+
+
 def fit_max(data, na, nb, weight="inverse", domain=None, d=0, iterations=30, refine=30, tol=1e-6,
-            stable=False, n_sides=32, margin=1e-3, progress=None):
+            stable=False, n_sides=32, margin=1e-3, progress=None, basis="auto"):
     """Weighted maximum-amplitude (Chebyshev) curve fit ([FQ] §3; Hakvoort & Van den Hof 1994).
 
     Minimises ``max_{i,j,k} |S_ij(w_k) (G_ij(w_k) - P_ij(xi_k))|`` by SK-type iterations: with the
@@ -1455,8 +1584,16 @@ def fit_max(data, na, nb, weight="inverse", domain=None, d=0, iterations=30, ref
         error is within a factor ``1 / cos(pi / n_sides)`` of the optimum of that LP's disc
         problem).
     margin : float
-        Positivity margin of the stability constraint.
+        Positivity margin of the stability constraint (polynomial basis).
     progress : callable, optional
+    basis : "auto", "partial_fraction" or "polynomial"
+        ``"polynomial"``: the SK-type LPs above in powers of ``xi^-1``, then sequential LPs on the
+        linearised true error. ``"partial_fraction"`` (``"auto"`` for ``na > 8`` and for data with
+        ``w = 0`` in continuous time / with the delta operator, where ``xi^-1`` cannot be
+        evaluated): the least-squares vector fit as start, Lawson iterations (the LS weight
+        multiplied by the error modulus, poles relocated under it) and sequential LPs in the
+        poles and residues; conditioned at order 100. ``stable=True`` there starts from the
+        stability-enforced vector fit and rejects steps that leave the stability region.
 
     Returns
     -------
@@ -1486,11 +1623,16 @@ def fit_max(data, na, nb, weight="inverse", domain=None, d=0, iterations=30, ref
     progress = as_callable("progress", progress)
     if not isinstance(data, FreqData):
         raise DataError(f"data must be an engines.data.FreqData, got {type(data).__name__}")
+    basis = as_choice("basis", basis, ("auto", "partial_fraction", "polynomial"))
     S_all = weight_array(data, weight)  # checks the weight once for all elements
-    if (domain in ("continuous", "delta") or (domain is None and data.Ts is None)) and data.omega[0] == 0:
-        raise DataError("fit_max works with the polynomial MFD in xi^-1, which cannot be evaluated at "
-                        "w = 0 in continuous time or with the delta operator; drop w = 0 "
-                        "(data.select) or use fit_ls")
+    origin = ((domain in ("continuous", "delta") or (domain is None and data.Ts is None))
+              and data.omega[0] == 0)
+    if basis == "auto":
+        basis = "partial_fraction" if origin or as_int("na", na, 0) > _PF_MIMO_ORDER else "polynomial"
+    if basis == "polynomial" and origin:
+        raise DataError("omega contains 0, where the polynomial MFD in xi^-1 cannot be evaluated "
+                        "(continuous time / delta operator); use basis='partial_fraction' (or "
+                        "'auto') or drop w = 0")
     p, m = data.shape
     ests, hists = [], []
     for i in range(p):          # loop over elements (element-wise MIMO fit)
@@ -1498,15 +1640,24 @@ def fit_max(data, na, nb, weight="inverse", domain=None, d=0, iterations=30, ref
             sub = FreqData(data.omega, data.H3[i, j], Ts=data.Ts, name=data.name)
             pr = _Problem(sub, na, nb, d, S_all[i, j], "left", domain)
             k0 = (i * m + j) / (p * m)
-            vec, best, hist = _max_siso(pr, iterations, refine, tol, stable, n_sides, margin, progress,
-                                        k0, k0 + 1 / (p * m))
-            theta = vec[None, :]
             settings = {"na": pr.orders["na"], "nb": pr.orders["nb"], "d": pr.orders["d"],
                         "weight": _weight_name(weight), "domain": pr.domain, "Ts": pr.Ts,
                         "iterations": iterations, "refine": refine, "tol": tol, "stable": bool(stable),
-                        "n_sides": n_sides}
-            det = {"history": hist}
-            e = _assemble(pr, theta, None, "freqid.max", settings, det)
+                        "n_sides": n_sides, "basis": basis}
+            if basis == "partial_fraction":
+                res, spec, dd, hist = _max_pf(pr, iterations, refine, tol, stable, n_sides, progress,
+                                              k0, k0 + 1 / (p * m))
+                A, B, C, D, ranks = _vf.realise(res.poles, res.C, 1, 1, spec.rd)
+                det = {"history": hist, "basis": basis, "sk_start": res.start,
+                       "lm_history": [float(v) for v in res.lm_history],
+                       "poles_scaled": res.poles.all(), "residue_ranks": ranks}
+                e = _assemble_pf(pr, det, res, spec, _delay_chain(A, B, C, D, dd), dd, "freqid.max",
+                                 settings, "enforce" if stable else None)
+                e.details["history"] = hist
+            else:
+                vec, best, hist = _max_siso(pr, iterations, refine, tol, stable, n_sides, margin,
+                                            progress, k0, k0 + 1 / (p * m))
+                e = _assemble(pr, vec[None, :], None, "freqid.max", settings, {"history": hist})
             e.details["stability"]["requested"] = "constrain" if stable else None
             ests.append(e)
             hists.append(hist)

@@ -41,7 +41,7 @@ All computations are in the scaled variable ``xi / xi0`` of :class:`engines.freq
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy import linalg
@@ -185,6 +185,16 @@ def residues(spec, poles, want_q=False):
     if not np.isfinite(J):
         J = np.inf
     return (C, P, J, Qs) if want_q else (C, P, J)
+
+
+def basis_response(spec, poles, C):
+    """Model response (K, E) of residues ``C`` (E, nn) on ``poles`` (feed-through, delays)."""
+    return _design(spec, poles)[0] @ C.T
+
+
+def reweighted(spec, factor):
+    """The problem with its weights multiplied by ``factor`` (K,) (e.g. Lawson's weights)."""
+    return replace(spec, W=spec.W * factor[:, None])
 
 
 # ---------------------------------------------------------------------------------------------

@@ -799,7 +799,10 @@ def test_frequency_zero_continuous_and_nyquist_discrete():
     with pytest.raises(DataError, match="w = 0"):
         fit_ls(data, 2, 1, basis="polynomial")
     with pytest.raises(DataError, match="w = 0"):
-        fit_max(data, 2, 1)
+        fit_max(data, 2, 1, basis="polynomial")
+    mx = fit_max(data, 2, 1)                         # partial-fraction basis: w = 0 is fine
+    assert mx.settings["basis"] == "partial_fraction" and mx.loss < 1e-9
+    assert complex(mx.model(0)) == pytest.approx(0.25, rel=1e-9)
     num, den = [0.3, 0.2], [1.0, -1.2, 0.5]
     Gd = control.tf(num, den, 1.0)
     wd = np.linspace(0.0, np.pi, 80)                 # DC and Nyquist included
@@ -832,3 +835,59 @@ def test_partial_fraction_bad_options():
         fit_ls(data, 1, 0, basis="partial_fraction", structure=np.ones((1, 2), bool))
     with pytest.raises(DataError, match="enforce"):
         fit_ls(data, 1, 0, basis="polynomial", stable="enforce")
+
+
+def _noisy_modal(n, K, noise, seed):
+    rng = np.random.default_rng(seed)
+    f = np.geomspace(1.0, 1000.0, K)
+    H, p = _modal_response(n, f, rng)
+    H = H + noise * _rms(H) * (rng.standard_normal(K) + 1j * rng.standard_normal(K)) / np.sqrt(2)
+    return FreqData(2 * np.pi * f, H), p
+
+
+def _max_err_of_model(data, est):
+    return float(np.abs(_resp(est.model, data.omega) - data.H3).max())
+
+
+@pytest.mark.slow
+def test_fit_max_order40_partial_fraction_beats_polynomial():
+    data, _ = _noisy_modal(40, 160, 0.01, 41)
+    pf = fit_max(data, 40, 40, weight="none")
+    assert pf.settings["basis"] == "partial_fraction"
+    poly = fit_max(data, 40, 40, weight="none", basis="polynomial")
+    ls = fit_ls(data, 40, 40, weight="none")
+    e_pf, e_poly = _max_err_of_model(data, pf), _max_err_of_model(data, poly)
+    assert e_pf <= e_poly * (1 + 1e-9)
+    assert e_pf < 0.97 * criterion(data, ls.model, weight="none", kind="max")   # minimax, not LS
+    assert pf.details["stability"]["stable"] and np.all(control.poles(pf.model).real < 0)
+    A = np.asarray(control.ss(pf.model).A)
+    assert np.all(np.isfinite(A))
+    assert pf.loss == pytest.approx(e_pf, rel=1e-9)            # est.model is the fit
+    h = pf.details["history"]
+    assert pf.loss <= h[0] * (1 + 1e-9) and min(h) == pytest.approx(pf.loss, rel=1e-6)
+
+
+def test_fit_max_order100_noise_free():
+    data, p_true = _noisy_modal(100, 1000, 0.0, 100)
+    est = fit_max(data, 100, 100, weight="none")
+    P = _resp(est.model, data.omega)
+    assert np.abs(P - data.H3).max() < 1e-8 * np.abs(data.H3).max()
+    assert est.loss == pytest.approx(np.abs(P - data.H3).max(), rel=1e-6)
+    assert est.details["stability"]["stable"]
+    np.testing.assert_allclose(np.sort_complex(control.poles(est.model)), np.sort_complex(p_true),
+                               rtol=1e-6)
+
+
+def test_fit_max_partial_fraction_stable_and_discrete_nyquist():
+    data = _overmodelled_noisy()
+    st = fit_max(data, 14, 14, weight="none", stable=True, basis="partial_fraction")
+    assert st.details["stability"]["stable"] and np.all(control.poles(st.model).real < 0)
+    assert st.loss == pytest.approx(criterion(data, st.model, weight="none", kind="max"), rel=1e-9)
+    num, den = [0.3, 0.2], [1.0, -1.2, 0.5]
+    Gd = control.tf(num, den, 1.0)
+    wd = np.linspace(0.0, np.pi, 80)                 # DC and Nyquist included
+    dd = FreqData(wd, Gd(np.exp(1j * wd)), Ts=1.0)
+    e = fit_max(dd, 2, 1, basis="partial_fraction")
+    assert e.loss < 1e-9
+    np.testing.assert_allclose(np.sort_complex(e.details["poles"]), np.sort_complex(np.roots(den)),
+                               atol=1e-9)
