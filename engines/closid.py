@@ -53,6 +53,7 @@ from .checks import as_callable, as_choice, as_float, as_int, as_real_array
 from .data import DataError, TimeData
 from .correlation import xcov
 from .estimate import ARMAX, ARX, BJ, FIR, N4SID, OE, Estimate, nrmse_fit
+from .optimize import levenberg_marquardt
 from .lti import STABILITY_RADIUS, check_lti, is_stable, loop_ss, poles, q_coeffs, tf_q
 from .poly import is_stable as is_stable_poly
 from .poly import padd as _padd
@@ -832,48 +833,25 @@ def theta_set_matrix(controller, nb, nf, nk=1):
 
 
 def _lm(theta0, resjac, feasible, max_iter, cb=None, frac=(0.0, 1.0)):
-    """Levenberg-Marquardt on sum(e^2) with a feasibility guard; bounded iterations.
+    """Levenberg-Marquardt on sum(e^2) with a feasibility guard (:mod:`engines.optimize`).
 
-    ``resjac(theta, jac=True) -> (e, J)`` with J = d(prediction)/d(theta) (so de/dtheta = -J);
-    with ``jac=False`` J may be None.
+    ``resjac(theta, jac=True) -> (e, J)`` with J = d(prediction)/d(theta) (so de/dtheta = -J),
+    or its normal equations ``(J^T J, J^T e)``; with ``jac=False`` J may be None.
     """
-    theta = np.asarray(theta0, float).copy()
-    e, J = resjac(theta)
-    V = float(e @ e)
-    mu = 1e-4
-    it = 0
-    for it in range(1, max_iter + 1):
-        # J may be given as its normal equations (H, g) = (J^T J, J^T e)
-        H, g = J if isinstance(J, tuple) else (J.T @ J, J.T @ e)
-        d = np.sqrt(np.clip(np.diag(H), 1e-300, None))
-        Hs = H / np.outer(d, d)
-        gs = g / d
-        accepted = False
-        for _ in range(30):
-            try:
-                step = np.linalg.solve(Hs + mu * np.eye(Hs.shape[0]), gs) / d
-            except np.linalg.LinAlgError:
-                mu *= 10
-                continue
-            cand = theta + step
-            if feasible(cand):
-                e2, _ = resjac(cand, False)  # residual only; the Jacobian once accepted
-                V2 = float(e2 @ e2)
-                if V2 < V:
-                    accepted = True
-                    e2, J2 = resjac(cand)
-                    break
-            mu *= 4.0
-        if not accepted:
-            break
-        dec = V - V2
-        theta, e, J, V = cand, e2, J2, V2
-        mu = max(mu / 5.0, 1e-12)
-        if cb is not None:
-            cb(frac[0] + (frac[1] - frac[0]) * it / max_iter, f"iteration {it}, loss {V / e.size:.4g}")
-        if dec <= 1e-12 * V + 1e-300 or np.linalg.norm(step) <= 1e-10 * (1 + np.linalg.norm(theta)):
-            break
-    return theta, e, J, V, it
+    size = [1]
+
+    def rj(theta, jac=True):   # records the number of residuals for the progress message
+        e, J = resjac(theta, jac)
+        size[0] = max(1, np.size(e))
+        return e, J
+
+    def prog(it, V):
+        cb(frac[0] + (frac[1] - frac[0]) * it / max_iter, f"iteration {it}, loss {V / size[0]:.4g}")
+
+    r = levenberg_marquardt(rj, theta0, max_iter, tol=1e-12, feasible=feasible,
+                            step_tol=1e-10, mu0=1e-4, mu_up=4.0, mu_down=5.0, max_tries=30,
+                            progress=prog if cb is not None else None)
+    return r.x, r.residual, r.jac, r.cost, r.nit
 
 
 def _tm_predict(theta, w, dc, nc, nf, nb, nk, jac=True):

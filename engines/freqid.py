@@ -84,6 +84,7 @@ from .checks import as_callable, as_choice, as_float, as_int
 from .data import DataError, FreqData
 from .estimate import Estimate
 from .lti import minreal_abcd, resolvent_response, tf_q
+from .optimize import levenberg_marquardt
 from . import freqid_vf as _vf
 from .freqid_weights import (inverse_weight, smooth, integrate, differentiate, shape,
                              weight_array)
@@ -473,38 +474,33 @@ def _spread_gn(pr, iterations, tol):
 
 
 def _gauss_newton(pr, theta, J, iterations, tol, progress=None, p0=0.0, p1=1.0, guard=None):
-    """Levenberg-Marquardt on the true weighted criterion J (analytic Jacobian).
+    """Levenberg-Marquardt on the true weighted criterion J (analytic Jacobian;
+    :func:`engines.optimize.levenberg_marquardt`).
 
     ``guard(theta) -> bool`` rejects trial steps (used to stay in the stable region).
     """
-    hist = []
-    mu = 1e-6
-    vec = theta.flatten(order="F")[pr.free]
-    P, Ainv = pr.response(theta)
-    for it in range(iterations):
-        r = _ri(pr.werr(P).transpose(0, 2, 1).reshape(-1))
-        Jac = _ri(pr.regressor(P, Ainv))  # d(weighted error)/d theta = -Jac; step solves Jac dv = r
-        improved = False
-        for _ in range(8):  # bounded damping search
-            dv, _, _ = _lstsq(Jac, r, damping=mu)
-            th_new = pr.theta_of(vec + dv)
-            P_new, Ainv_new = pr.response(th_new)
-            J_new = pr.J(P_new)
-            if J_new < J and (guard is None or guard(th_new)):
-                improved = True
-                break
-            mu *= 10.0
-        if not improved:
-            break
-        rel = (J - J_new) / J
-        vec, P, Ainv, J = vec + dv, P_new, Ainv_new, J_new
-        hist.append(J)
-        mu = max(mu / 10.0, 1e-12)
-        if progress is not None:
-            progress(p0 + (p1 - p0) * (it + 1) / iterations, f"Gauss-Newton step {it + 1}: J = {J:.6g}")
-        if rel <= tol or J <= _EXACT * pr.J0:
-            break
-    return pr.theta_of(vec), J, hist
+    cache = {}
+
+    def resjac(vec, jac=True):
+        key = vec.tobytes()
+        if key not in cache:    # the accepted trial's response is reused for its Jacobian
+            cache.clear()
+            cache[key] = pr.response(pr.theta_of(vec))
+        P, Ainv = cache[key]
+        if P is None:
+            return np.array([np.inf]), None
+        e = _ri(pr.werr(P).transpose(0, 2, 1).reshape(-1))
+        # d(weighted error)/d theta = -regressor: the prediction's derivative, as the LM wants
+        return e, (_ri(pr.regressor(P, Ainv)) if jac else None)
+
+    def prog(it, V):
+        progress(p0 + (p1 - p0) * it / iterations, f"Gauss-Newton step {it}: J = {V:.6g}")
+
+    res = levenberg_marquardt(
+        resjac, theta.flatten(order="F")[pr.free], iterations, tol=tol, floor=_EXACT * pr.J0,
+        feasible=None if guard is None else (lambda v: guard(pr.theta_of(v))),
+        mu0=1e-6, max_tries=8, progress=prog if progress is not None else None)
+    return pr.theta_of(res.x), res.cost, res.history
 
 
 # ============================================================================================
@@ -1624,6 +1620,8 @@ def fit_max(data, na, nb, weight="inverse", domain=None, d=0, iterations=30, ref
     if not isinstance(data, FreqData):
         raise DataError(f"data must be an engines.data.FreqData, got {type(data).__name__}")
     basis = as_choice("basis", basis, ("auto", "partial_fraction", "polynomial"))
+    if domain is not None:
+        domain = as_choice("domain", domain, ("discrete", "continuous", "delta"))
     S_all = weight_array(data, weight)  # checks the weight once for all elements
     origin = ((domain in ("continuous", "delta") or (domain is None and data.Ts is None))
               and data.omega[0] == 0)

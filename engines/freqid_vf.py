@@ -46,6 +46,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import linalg
 
+from .optimize import levenberg_marquardt
+
 __all__: list[str] = []  # internal module: FREQID's public names live in engines.freqid
 
 _LM_MU0 = 1e-4
@@ -389,59 +391,39 @@ def _dmodel(spec, poles, C):
 
 
 def lm(spec, poles, iterations, tol, guard=None, progress=None):
-    """Levenberg-Marquardt on J over the poles (residues projected out). Returns poles, J, hist."""
-    C, P, J, Qs = residues(spec, poles, want_q=True)
-    hist = []
-    mu = _LM_MU0
-    K, E = spec.G.shape
-    J_exact = _LM_EXACT * spec.extra.get("J0", 1.0)
-    for it in range(iterations):
-        if not np.isfinite(J) or J <= J_exact:
-            break   # exact to rounding (relative weighted error 1e-10): nothing left to descend
-        dM = _dmodel(spec, poles, C)                      # (K, E, nt)
-        blocks, rs = [], []
+    """Levenberg-Marquardt on J over the poles (residues projected out). Returns poles, J, hist.
+
+    The residual is the weighted error of the residue fit on the trial poles (variable
+    projection), its Jacobian Kaufman's ``P_perp dPhi c``; the steps are those of
+    :func:`engines.optimize.levenberg_marquardt` (``guard`` rejects trial poles).
+    """
+    cache = {}
+    E = spec.G.shape[1]
+
+    def resjac(th, jac=True):
+        key = th.tobytes()
+        if key not in cache:   # the accepted trial's residue fit is reused for its Jacobian
+            cache.clear()
+            q = poles.with_theta(th)
+            cache[key] = (q,) + residues(spec, q, want_q=True)
+        q, C, P, J, Qs = cache[key]
+        r = _ri(spec.W * (spec.G - P)).ravel(order="F")
+        if not jac:
+            return r, None
+        dM = _dmodel(spec, q, C)                      # (K, E, nt)
+        blocks = []
         for e in range(E):  # loop over elements (projection per element)
             Je = _ri(spec.W[:, e, None] * dM[:, e, :])
-            Je = Je - Qs[e] @ (Qs[e].T @ Je)              # Kaufman: P_perp dPhi c
-            blocks.append(Je)
-            rs.append(_ri(spec.W[:, e] * (spec.G[:, e] - P[:, e])))
-        Jm = np.vstack(blocks)
-        r = np.concatenate(rs)
-        sc = np.sqrt(np.sum(Jm * Jm, axis=0))
-        sc[sc == 0] = 1.0
-        Js = Jm / sc
-        # normal-equation-free damped solve: QR of the small triangular factor (Js is tall)
-        R = linalg.qr(Js, mode="r", check_finite=False)[0][:Js.shape[1]]
-        g = Js.T @ r
-        th = poles.theta()
-        improved = False
-        for _ in range(10):  # bounded damping search
-            Hm = R.T @ R + mu * np.eye(R.shape[1])
-            try:
-                step = linalg.solve(Hm, g, assume_a="pos") / sc
-            except (linalg.LinAlgError, ValueError):
-                mu *= 10
-                continue
-            trial = poles.with_theta(th + step)
-            if guard is not None and not guard(trial):
-                mu *= 10
-                continue
-            C2, P2, J2, Q2 = residues(spec, trial, want_q=True)
-            if J2 < J:
-                improved = True
-                break
-            mu *= 10
-        if not improved:
-            break
-        rel = (J - J2) / J
-        poles, C, P, J, Qs = trial, C2, P2, J2, Q2
-        hist.append(J)
-        mu = max(mu / 10, 1e-12)
-        if progress is not None:
-            progress(it, J)
-        if rel < tol:
-            break
-    return poles, J, hist
+            blocks.append(Je - Qs[e] @ (Qs[e].T @ Je))   # Kaufman: P_perp dPhi c
+        return r, np.vstack(blocks)
+
+    res = levenberg_marquardt(
+        resjac, poles.theta(), iterations, tol=tol,
+        floor=_LM_EXACT * spec.extra.get("J0", 1.0),
+        feasible=None if guard is None else (lambda th: guard(poles.with_theta(th))),
+        mu0=_LM_MU0, max_tries=10,
+        progress=None if progress is None else (lambda it, V: progress(it - 1, V)))
+    return poles.with_theta(res.x), res.cost, res.history
 
 
 # ---------------------------------------------------------------------------------------------

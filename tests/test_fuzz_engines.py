@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from engines import closid, closid_mimo, correlation, evaluate, freqid, freqid_io, freqid_weights, lti, orttool, reduce, robust
-from engines import estimate, mimo, scenarios, select, simulate, subspace, uncertainty, validation
+from engines import estimate, mimo, optimize, scenarios, select, simulate, subspace, uncertainty, validation
 from engines.checks import MAX_SAMPLES
 from tests.fuzzing import FUZZ, address_space_cap, guard
 from engines.data import DataError, FreqData, TimeData
@@ -208,6 +208,20 @@ SCAN = select.scan(D_OPEN, "OE", nb=range(1, 3), nf=range(1, 3), nk=1)
 EST_OE = estimate.OE(2, 2, 1).fit(D_OPEN)
 EST_N4 = estimate.N4SID(2).fit(D_OPEN)
 ESTIMATES = [EST_ARX, EST_OE, EST_N4, EST_ORT, estimate.spectral(D_OPEN), None, G, "est"]
+
+def _rosen_resjac(x, jac=True):
+    """Chained Rosenbrock residuals of any length (J = -de/dx) for the LM fuzz case."""
+    e = np.concatenate([10.0 * (x[1:] - x[:-1] ** 2), 1.0 - x])
+    if not jac:
+        return e, None
+    n = x.size
+    J = np.zeros((max(n - 1, 0) + n, n))
+    k = np.arange(n - 1)
+    J[k, k] = 20.0 * x[:-1]
+    J[k, k + 1] = -10.0
+    J[n - 1 + np.arange(n), np.arange(n)] = 1.0
+    return e, J
+
 
 ENTRIES = {
     # ---- engines.data --------------------------------------------------------------------
@@ -462,11 +476,21 @@ ENTRIES = {
                     mfd=["right", "x"], domain=["discrete", "continuous", "x"], d=ORDERS, iterations=ORDERS + [10**9],
                     tol=[-1.0, np.nan], refine=ORDERS + [10**9], stable=[True, False, "x", "enforce"],
                     basis=["partial_fraction", "polynomial", "x", None]), 40),
+    # ---- engines.optimize ----------------------------------------------------------------
+    "levenberg_marquardt": (optimize.levenberg_marquardt,
+                            dict(resjac=_rosen_resjac, x0=np.array([-1.2, 1.0, 0.5]), max_iter=20, tol=1e-10,
+                                 feasible=None, floor=0.0, step_tol=0.0, mu0=1e-4, mu_up=10.0, mu_down=10.0,
+                                 mu_min=1e-12, max_tries=10, progress=None),
+                            dict(resjac=[_rosen_resjac, None, 3], x0=[np.zeros(1), np.zeros(0), [np.inf], np.ones((2, 2))],
+                                 max_iter=ORDERS + [10**9], tol=[-1.0, np.nan], feasible=[lambda x: False, 3],
+                                 floor=[-1.0, 1e9], mu0=[0.0, -1.0], mu_up=[1.0, 0.5], max_tries=[0, 10**9],
+                                 progress=[lambda it, V: None, 3]), 30),
     "fit_max": (freqid.fit_max, dict(data=FD, na=2, nb=2, weight="inverse", domain=None, d=0, iterations=5,
                                      refine=3, tol=1e-6, stable=False, n_sides=16, margin=1e-3),
                 dict(data=FREQDATA, na=ORDERS, nb=ORDERS, weight=["none", np.ones(3), np.zeros(40)],
                      domain=["continuous", "x"], iterations=ORDERS + [10**9], refine=ORDERS + [10**9],
-                     stable=[True], n_sides=ORDERS + [10**9], margin=[-1.0, np.nan, 10.0]), 30),
+                     stable=[True], n_sides=ORDERS + [10**9], margin=[-1.0, np.nan, 10.0],
+                     basis=["partial_fraction", "polynomial", "x", None]), 30),
     "criterion": (freqid.criterion, dict(data=FD, model=G, weight="inverse", kind="ls"),
                   dict(data=FREQDATA, model=MODELS, weight=["none", np.ones(3)], kind=["max", "x"]), 30),
     "inverse_weight": (freqid_weights.inverse_weight, dict(data=FD, clip=1e-6),
@@ -644,7 +668,7 @@ _COVERED_ELSEWHERE = {"N4SID", "ElementFit",  # as "N4SID.fit"
                       "CoprimeFactors", "LoopSimulation", "CorrelationTest", "StepResponses", "Bode",
                       "FrequencyResponse", "PoleZero", "ImpulseResponse", "PredictionError", "PlantStructure",
                       "DataFilter", "FilteredLS", "Validation", "SampleCheck", "Design", "InternalModel",
-                      "UnmodeledComparison",
+                      "UnmodeledComparison", "LMResult",
                       "maglev_controller", "MAGLEV_THETA", "MAGLEV_THETA2", "MAGLEV_ETA_I", "MAGLEV_TS",
                       # array kernels behind lti.minreal / lti.freqresp (fuzzed through those)
                       "minreal_abcd", "resolvent_response"}
@@ -654,8 +678,8 @@ def test_every_public_entry_point_is_fuzzed():
     covered = {fn for fn, *_ in ENTRIES.values()}
     names = {getattr(fn, "__name__", "") for fn in covered} | set(ENTRIES)
     missing = []
-    for mod in (closid, closid_mimo, correlation, evaluate, freqid, freqid_io, freqid_weights, lti, orttool, reduce, robust,
-                simulate, scenarios, subspace, select, validation, uncertainty, mimo):
+    for mod in (closid, closid_mimo, correlation, evaluate, freqid, freqid_io, freqid_weights, lti, optimize, orttool,
+                reduce, robust, simulate, scenarios, subspace, select, validation, uncertainty, mimo):
         for n in mod.__all__:
             obj = getattr(mod, n)
             if n in _COVERED_ELSEWHERE or obj in covered or n in names:

@@ -1,0 +1,212 @@
+"""One guarded Levenberg–Marquardt for the nonlinear least-squares fits of the engines.
+
+Used by CLOSID's tailor-made PEM (:mod:`engines.closid`), FREQID's Gauss–Newton refinement in the
+polynomial basis (:mod:`engines.freqid`) and its variable-projection refinement of the poles in
+the partial-fraction basis (:mod:`engines.freqid_vf`). Where no feasibility guard is needed
+``scipy.optimize.least_squares`` would do; the engines need one (stable predictors, stable poles,
+bounded poles), and a step that leaves the feasible set must be rejected *before* the residual is
+evaluated there (an unstable filter's residual may overflow).
+
+The method (Levenberg 1944; Marquardt 1963; Moré, "The Levenberg–Marquardt algorithm:
+implementation and theory", 1978): at ``x`` with residual ``e`` and ``J = -de/dx`` (the
+derivative of the *prediction*, so the Gauss–Newton step solves ``J dx ~= e``), the columns of
+``J`` are scaled to unit norm (Moré's diagonal scaling) and the damped step solves
+``min ||J_s dx_s - e||^2 + mu ||dx_s||^2`` by a QR factorisation of the stacked matrix
+``[R; sqrt(mu) I]`` (``R`` the triangular factor of ``J_s``), which avoids squaring the
+condition number. A trial is accepted when it is feasible and lowers ``||e||^2``; otherwise
+``mu`` grows by ``mu_up`` (at most ``max_tries`` times per iteration); after an accepted step it
+shrinks by ``mu_down`` (not below ``mu_min``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from scipy import linalg
+
+from .checks import as_callable, as_float, as_int
+from .data import DataError
+
+__all__ = ["LMResult", "levenberg_marquardt"]
+
+
+@dataclass
+class LMResult:
+    """Result of :func:`levenberg_marquardt`.
+
+    Attributes
+    ----------
+    x : ndarray
+        Final parameters (the best point found: every accepted step lowered the cost).
+    cost : float
+        ``||e(x)||^2``.
+    residual : ndarray
+        ``e(x)``.
+    jac : ndarray, tuple or None
+        ``J`` at ``x`` as returned by ``resjac`` (None if no step was taken and ``resjac`` gave
+        none).
+    nit : int
+        Number of iterations run (accepted steps, plus the last, failed one if any).
+    history : list of float
+        Cost after every accepted step.
+    status : str
+        Why it stopped: ``"floor"``, ``"tol"``, ``"step"``, ``"no descent"``, ``"max_iter"``,
+        ``"no parameters"``.
+    """
+
+    x: np.ndarray
+    cost: float
+    residual: np.ndarray
+    jac: object
+    nit: int
+    history: list = field(default_factory=list)
+    status: str = ""
+
+
+def _damped_solver(J, e):
+    """A function mu -> scaled step, and the column scales, for J (array) or (H, g) = (J^T J, J^T e)."""
+    if isinstance(J, tuple):
+        H, g = (np.asarray(a, float) for a in J)
+        d = np.sqrt(np.clip(np.diag(H), 1e-300, None))
+        Hs = H / np.outer(d, d)
+        gs = g / d
+        eye = np.eye(Hs.shape[0])
+        return (lambda mu: np.linalg.solve(Hs + mu * eye, gs)), d
+    J = np.asarray(J, float)
+    d = np.sqrt(np.sum(J * J, axis=0))
+    d[d == 0] = 1.0
+    Js = J / d
+    n = Js.shape[1]
+    # tall Jacobian: one QR (Q^T e without forming Q), then the damped solves on the small factor
+    if Js.shape[0] > n:
+        qe, R = linalg.qr_multiply(Js, e[None, :], mode="right")
+        R, qe = R[:n], qe[0][:n]
+    else:
+        R, qe = Js, e
+    rhs = np.concatenate([qe, np.zeros(n)])
+    eye = np.eye(n)
+
+    def solve(mu):
+        M = np.vstack([R, np.sqrt(mu) * eye])
+        q, r = linalg.qr(M, mode="economic", check_finite=False)
+        return linalg.solve_triangular(r, q.T @ rhs, check_finite=False)
+
+    return solve, d
+
+
+def levenberg_marquardt(resjac: Callable, x0, max_iter: int, *, tol: float = 1e-10,
+                        feasible: Callable | None = None, floor: float = 0.0,
+                        step_tol: float = 0.0, mu0: float = 1e-4, mu_up: float = 10.0,
+                        mu_down: float = 10.0, mu_min: float = 1e-12, max_tries: int = 10,
+                        progress: Callable | None = None) -> LMResult:
+    """Minimise ``||e(x)||^2`` by Levenberg–Marquardt steps that stay feasible.
+
+    Parameters
+    ----------
+    resjac : callable
+        ``resjac(x, jac) -> (e, J)``: residual vector ``e`` (real) and, when ``jac`` is True,
+        ``J = -de/dx`` (the derivative of the prediction), an ``(e.size, x.size)`` array or the
+        normal equations ``(J^T J, J^T e)`` as a tuple; with ``jac=False`` ``J`` may be None.
+        Variable projection (Golub & Pereyra 1973) is the caller's business: ``e`` is then the
+        projected residual and ``J`` its (e.g. Kaufman) Jacobian.
+    x0 : array_like
+        Start (1-D, real, finite).
+    max_iter : int
+        Maximum number of iterations (accepted steps).
+    tol : float
+        Stop when a step lowers the cost by less than ``tol`` times the previous cost.
+    feasible : callable, optional
+        ``feasible(x) -> bool``; infeasible trials are rejected without evaluating ``e`` there.
+    floor : float
+        Stop as soon as the cost is at or below ``floor`` (exact to rounding).
+    step_tol : float
+        Stop when ``||dx|| <= step_tol (1 + ||x||)``.
+    mu0, mu_up, mu_down, mu_min : float
+        Initial damping, its growth factor after a rejected trial, its reduction after an
+        accepted step, and its lower bound (damping of the column-scaled problem).
+    max_tries : int
+        Bounded damping search: at most this many trials per iteration.
+    progress : callable, optional
+        ``progress(iteration, cost)`` after every accepted step (iterations from 1).
+
+    Returns
+    -------
+    LMResult
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> def rosen(x, jac=True):   # Rosenbrock as residuals; J = -de/dx
+    ...     e = np.array([10 * (x[1] - x[0] ** 2), 1 - x[0]])
+    ...     return e, (-np.array([[-20 * x[0], 10.0], [-1.0, 0.0]]) if jac else None)
+    >>> res = levenberg_marquardt(rosen, [-1.2, 1.0], 100, tol=1e-15)
+    >>> bool(np.allclose(res.x, [1.0, 1.0]))
+    True
+    """
+    if not callable(resjac):
+        raise DataError(f"resjac must be callable (x, jac) -> (e, J), got {type(resjac).__name__}")
+    try:
+        x = np.array(x0, dtype=float, copy=True)
+    except (TypeError, ValueError):
+        raise DataError(f"x0 must be a finite 1-D real vector, got {type(x0).__name__}") from None
+    if x.ndim != 1 or not np.all(np.isfinite(x)):
+        raise DataError(f"x0 must be a finite 1-D real vector, got shape {x.shape}")
+    max_iter = as_int("max_iter", max_iter, 0, 10 ** 6)
+    max_tries = as_int("max_tries", max_tries, 1, 1000)
+    tol = as_float("tol", tol, 0.0)
+    floor = as_float("floor", floor, 0.0)
+    step_tol = as_float("step_tol", step_tol, 0.0)
+    mu = as_float("mu0", mu0, 0.0)
+    mu_up = as_float("mu_up", mu_up, 1.0, strict_min=True)
+    mu_down = as_float("mu_down", mu_down, 1.0)
+    mu_min = as_float("mu_min", mu_min, 0.0)
+    feasible = as_callable("feasible", feasible)
+    progress = as_callable("progress", progress)
+    e, J = resjac(x, True)
+    e = np.asarray(e, float)
+    V = float(e @ e)
+    hist: list = []
+    status = "max_iter"
+    it = 0
+    for it in range(1, max_iter + 1):
+        if not np.isfinite(V) or V <= floor:
+            status, it = "floor", it - 1
+            break
+        if x.size == 0:   # nothing to optimise
+            status, it = "no parameters", it - 1
+            break
+        solve, d = _damped_solver(J, e)
+        accepted = False
+        for _ in range(max_tries):   # bounded damping search
+            try:
+                step = solve(max(mu, mu_min)) / d
+            except (np.linalg.LinAlgError, ValueError):
+                mu = max(mu, mu_min) * mu_up
+                continue
+            cand = x + step
+            if np.all(np.isfinite(cand)) and (feasible is None or feasible(cand)):
+                e2, _ = resjac(cand, False)   # residual only; the Jacobian once accepted
+                e2 = np.asarray(e2, float)
+                V2 = float(e2 @ e2)
+                if V2 < V:
+                    accepted = True
+                    break
+            mu = max(mu, mu_min) * mu_up
+        if not accepted:
+            status = "no descent"
+            break
+        rel = (V - V2) / V
+        e2, J = resjac(cand, True)
+        x, e, V = cand, np.asarray(e2, float), V2
+        hist.append(V)
+        mu = max(mu / mu_down, mu_min)
+        if progress is not None:
+            progress(it, V)
+        if rel <= tol:
+            status = "tol"
+            break
+        if step_tol and np.linalg.norm(step) <= step_tol * (1 + np.linalg.norm(x)):
+            status = "step"
+            break
+    return LMResult(x=x, cost=V, residual=e, jac=J, nit=it, history=hist, status=status)

@@ -1,0 +1,89 @@
+"""Tests of engines.optimize.levenberg_marquardt: the one guarded LM of closid and freqid."""
+import numpy as np
+import pytest
+
+from engines.data import DataError
+from engines.optimize import levenberg_marquardt
+
+
+def _rosen(a=1.0, b=10.0):
+    """Rosenbrock as residuals e = [b (x1 - x0^2), a - x0]; J = -de/dx."""
+    calls = {"res": 0, "jac": 0}
+
+    def resjac(x, jac=True):
+        calls["res"] += 1
+        e = np.array([b * (x[1] - x[0] ** 2), a - x[0]])
+        if not jac:
+            return e, None
+        calls["jac"] += 1
+        return e, -np.array([[-2 * b * x[0], b], [-1.0, 0.0]])
+    return resjac, calls
+
+
+def test_rosenbrock_converges_from_the_classic_start():
+    rj, calls = _rosen()
+    res = levenberg_marquardt(rj, [-1.2, 1.0], 200, tol=1e-15)
+    np.testing.assert_allclose(res.x, [1.0, 1.0], atol=1e-8)
+    assert res.cost < 1e-16
+    assert all(np.diff(res.history) < 0)          # every accepted step lowers the cost
+    assert res.history[-1] == res.cost and res.nit == len(res.history)
+    assert calls["jac"] == res.nit + 1            # one Jacobian per accepted step (plus the start)
+
+
+def test_normal_equations_form_gives_the_same_minimum():
+    rj, _ = _rosen(a=2.0)
+
+    def rj_normal(x, jac=True):
+        e, J = rj(x, jac)
+        return e, ((J.T @ J, J.T @ e) if jac else None)
+    res = levenberg_marquardt(rj_normal, [-1.2, 1.0], 200, tol=1e-15)
+    np.testing.assert_allclose(res.x, [2.0, 4.0], atol=1e-7)
+
+
+def test_guard_rejects_steps_and_is_never_evaluated_outside():
+    rj, _ = _rosen()
+    seen = []
+
+    def rj_logged(x, jac=True):
+        seen.append(x.copy())
+        return rj(x, jac)
+    # feasible set x0 <= 0.5: the minimum (1, 1) is outside; LM must stop inside, at a lower cost
+    res = levenberg_marquardt(rj_logged, [-1.2, 1.0], 200, tol=1e-15, feasible=lambda x: x[0] <= 0.5)
+    assert all(x[0] <= 0.5 for x in seen)
+    assert res.x[0] <= 0.5 and res.cost < rj(np.array([-1.2, 1.0]))[0] @ rj(np.array([-1.2, 1.0]))[0]
+    assert res.cost > 0.2                          # it did not reach the unconstrained minimum
+    # a guard that rejects everything: no step, the start is returned
+    res0 = levenberg_marquardt(rj, [-1.2, 1.0], 50, feasible=lambda x: False, max_tries=5)
+    np.testing.assert_array_equal(res0.x, [-1.2, 1.0])
+    assert res0.status == "no descent" and res0.history == []
+
+
+def test_iteration_bound_floor_and_progress():
+    rj, calls = _rosen()
+    got = []
+    res = levenberg_marquardt(rj, [-1.2, 1.0], 3, tol=0.0, progress=lambda it, V: got.append((it, V)))
+    assert res.nit == 3 and len(res.history) == 3 and res.status == "max_iter"
+    assert [g[0] for g in got] == [1, 2, 3] and [g[1] for g in got] == res.history
+    # a floor above the start's cost: no iteration at all
+    res_f = levenberg_marquardt(rj, [-1.2, 1.0], 100, floor=1e9)
+    assert res_f.nit == 0 and res_f.status == "floor"
+    # a linear problem is solved in one step by the Gauss-Newton limit of LM (mu -> 0)
+    A = np.array([[1.0, 2.0], [3.0, 4.0], [5.0, 7.0]])
+    y = np.array([1.0, -1.0, 2.0])
+    lin = lambda x, jac=True: (y - A @ x, A if jac else None)  # noqa: E731
+    res_l = levenberg_marquardt(lin, np.zeros(2), 50, tol=1e-14, mu0=1e-12)
+    np.testing.assert_allclose(res_l.x, np.linalg.lstsq(A, y, rcond=None)[0], rtol=1e-9)
+
+
+def test_bad_input():
+    rj, _ = _rosen()
+    with pytest.raises(DataError, match="resjac"):
+        levenberg_marquardt(None, [0.0, 0.0], 10)
+    with pytest.raises(DataError, match="x0"):
+        levenberg_marquardt(rj, [[0.0, np.nan]], 10)
+    with pytest.raises(DataError, match="max_iter"):
+        levenberg_marquardt(rj, [0.0, 0.0], -1)
+    with pytest.raises(DataError, match="mu_up"):
+        levenberg_marquardt(rj, [0.0, 0.0], 10, mu_up=1.0)
+    with pytest.raises(DataError, match="feasible"):
+        levenberg_marquardt(rj, [0.0, 0.0], 10, feasible=3)
