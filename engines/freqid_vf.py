@@ -53,12 +53,15 @@ __all__: list[str] = []  # internal module: FREQID's public names live in engine
 _LM_MU0 = 1e-4
 # LM stops when a step improves J by less than this (relative): far below any visible change
 _LM_TOL = 1e-7
+# ... or when its last _LM_WINDOW steps together improved J by less than this (relative): slow
+# linear convergence at the noise floor (RMS error then within 0.5 % of the limit)
+_LM_WINDOW, _LM_WINDOW_TOL = 3, 1e-2
 # ... or when J is below this fraction of the weighted data energy (exact to rounding)
 _LM_EXACT = 1e-20
 # LM also runs from the second-best relocation result when its J is within this factor
 _RUNNER_UP = 1.5
 # relocation stops after two steps that improve J by less than this (relative); LM polishes
-_VF_TOL = 1e-4
+_VF_TOL = 1e-3
 # ... after this many such steps (VF's J fluctuates at the noise level while the poles still improve)
 _VF_PATIENCE = 4
 # poles are kept within this factor of the largest |xi| (see bounded)
@@ -171,7 +174,7 @@ def residues(spec, poles, want_q=False):
         y = _ri(spec.W[:, e] * spec.G[:, e])
         sc = np.sqrt(np.sum(M * M, axis=0))
         sc[sc == 0] = 1.0
-        Q, R = linalg.qr(M / sc, mode="economic", check_finite=False)
+        Q, R = np.linalg.qr(M / sc)   # numpy's QR: less call overhead on these small problems
         dR = np.abs(np.diag(R))
         good = dR > 1e-13 * max(dR.max(initial=0.0), 1e-300)
         if good.all():
@@ -254,7 +257,7 @@ def relocate(spec, poles):
         M = _ri(np.hstack([w * Pn, -(w * spec.G[:, e, None]) * Ps]))
         sc = np.sqrt(np.sum(M * M, axis=0))
         sc[sc == 0] = 1.0
-        R = linalg.qr(M / sc, mode="r", check_finite=False)[0]
+        R = np.linalg.qr(M / sc, mode="r")
         rows.append(R[nn:nn + n + 1, nn:] * sc[nn:])
         # the last column is -W G: its part orthogonal to the numerator columns is the residual
         # of the residue fit at the current poles, so J comes for free
@@ -268,11 +271,11 @@ def relocate(spec, poles):
     y[-1] = scale * K
     csc = np.sqrt(np.sum(Mx * Mx, axis=0))
     csc[csc == 0] = 1.0
-    x = linalg.lstsq(Mx / csc, y)[0] / csc
+    x = np.linalg.lstsq(Mx / csc, y, rcond=None)[0] / csc
     ct, dt = x[:n], x[n]
     if not np.isfinite(dt) or abs(dt) < 1e-8 * max(1.0, np.abs(ct).max(initial=0.0)):
         # the relaxed solution is degenerate: fall back to the non-relaxed sigma (d~ = 1)
-        x = linalg.lstsq(R2[:, :n] / csc[:n], -R2[:, n])[0] / csc[:n]
+        x = np.linalg.lstsq(R2[:, :n] / csc[:n], -R2[:, n], rcond=None)[0] / csc[:n]
         ct, dt = x, 1.0
     A, b = _sigma_ss(poles)
     lam = linalg.eigvals(A - np.outer(b, ct) / dt)
@@ -421,7 +424,7 @@ def lm(spec, poles, iterations, tol, guard=None, progress=None):
         resjac, poles.theta(), iterations, tol=tol,
         floor=_LM_EXACT * spec.extra.get("J0", 1.0),
         feasible=None if guard is None else (lambda th: guard(poles.with_theta(th))),
-        mu0=_LM_MU0, max_tries=10,
+        window=_LM_WINDOW, window_tol=_LM_WINDOW_TOL, mu0=_LM_MU0, max_tries=10,
         progress=None if progress is None else (lambda it, V: progress(it - 1, V)))
     return poles.with_theta(res.x), res.cost, res.history
 

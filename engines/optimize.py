@@ -11,9 +11,9 @@ The method (Levenberg 1944; Marquardt 1963; Moré, "The Levenberg–Marquardt al
 implementation and theory", 1978): at ``x`` with residual ``e`` and ``J = -de/dx`` (the
 derivative of the *prediction*, so the Gauss–Newton step solves ``J dx ~= e``), the columns of
 ``J`` are scaled to unit norm (Moré's diagonal scaling) and the damped step solves
-``min ||J_s dx_s - e||^2 + mu ||dx_s||^2`` by a QR factorisation of the stacked matrix
-``[R; sqrt(mu) I]`` (``R`` the triangular factor of ``J_s``), which avoids squaring the
-condition number. A trial is accepted when it is feasible and lowers ``||e||^2``; otherwise
+``min ||J_s dx_s - e||^2 + mu ||dx_s||^2`` through one singular value decomposition of ``J_s``
+per iteration (the step of every trial ``mu`` follows from it without squaring the condition
+number; given as normal equations ``(J^T J, J^T e)``, the scaled system ``H_s + mu I`` is solved). A trial is accepted when it is feasible and lowers ``||e||^2``; otherwise
 ``mu`` grows by ``mu_up`` (at most ``max_tries`` times per iteration); after an accepted step it
 shrinks by ``mu_down`` (not below ``mu_min``).
 """
@@ -23,8 +23,6 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
-from scipy import linalg
-
 from .checks import as_callable, as_float, as_int
 from .data import DataError
 
@@ -52,7 +50,7 @@ class LMResult:
         Cost after every accepted step.
     status : str
         Why it stopped: ``"floor"``, ``"tol"``, ``"step"``, ``"no descent"``, ``"max_iter"``,
-        ``"no parameters"``.
+        ``"window"``, ``"no parameters"``.
     """
 
     x: np.ndarray
@@ -77,27 +75,18 @@ def _damped_solver(J, e):
     d = np.sqrt(np.sum(J * J, axis=0))
     d[d == 0] = 1.0
     Js = J / d
-    n = Js.shape[1]
-    # tall Jacobian: one QR (Q^T e without forming Q), then the damped solves on the small factor
-    if Js.shape[0] > n:
-        qe, R = linalg.qr_multiply(Js, e[None, :], mode="right")
-        R, qe = R[:n], qe[0][:n]
-    else:
-        R, qe = Js, e
-    rhs = np.concatenate([qe, np.zeros(n)])
-    eye = np.eye(n)
-
-    def solve(mu):
-        M = np.vstack([R, np.sqrt(mu) * eye])
-        q, r = linalg.qr(M, mode="economic", check_finite=False)
-        return linalg.solve_triangular(r, q.T @ rhs, check_finite=False)
-
-    return solve, d
+    # one SVD per iteration, J_s = U S V^T: the damped step of every trial mu is then
+    # V diag(s / (s^2 + mu)) U^T e, the exact solution of min ||J_s x - e||^2 + mu ||x||^2 without
+    # squaring the condition number and without a factorisation per trial
+    U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+    ue = U.T @ e
+    return (lambda mu: Vt.T @ (sv * ue / (sv * sv + mu))), d
 
 
 def levenberg_marquardt(resjac: Callable, x0, max_iter: int, *, tol: float = 1e-10,
                         feasible: Callable | None = None, floor: float = 0.0,
-                        step_tol: float = 0.0, mu0: float = 1e-4, mu_up: float = 10.0,
+                        step_tol: float = 0.0, window: int = 0, window_tol: float = 0.0,
+                        mu0: float = 1e-4, mu_up: float = 10.0,
                         mu_down: float = 10.0, mu_min: float = 1e-12, max_tries: int = 10,
                         progress: Callable | None = None) -> LMResult:
     """Minimise ``||e(x)||^2`` by Levenberg–Marquardt steps that stay feasible.
@@ -122,6 +111,10 @@ def levenberg_marquardt(resjac: Callable, x0, max_iter: int, *, tol: float = 1e-
         Stop as soon as the cost is at or below ``floor`` (exact to rounding).
     step_tol : float
         Stop when ``||dx|| <= step_tol (1 + ||x||)``.
+    window, window_tol : int, float
+        Stop when the last ``window`` accepted steps together lowered the cost by less than
+        ``window_tol`` times the cost before them (slow linear convergence of a problem with a
+        non-zero residual: further steps would not change the fit visibly); 0: not used.
     mu0, mu_up, mu_down, mu_min : float
         Initial damping, its growth factor after a rejected trial, its reduction after an
         accepted step, and its lower bound (damping of the column-scaled problem).
@@ -161,11 +154,14 @@ def levenberg_marquardt(resjac: Callable, x0, max_iter: int, *, tol: float = 1e-
     mu_up = as_float("mu_up", mu_up, 1.0, strict_min=True)
     mu_down = as_float("mu_down", mu_down, 1.0)
     mu_min = as_float("mu_min", mu_min, 0.0)
+    window = as_int("window", window, 0, 10 ** 6)
+    window_tol = as_float("window_tol", window_tol, 0.0)
     feasible = as_callable("feasible", feasible)
     progress = as_callable("progress", progress)
     e, J = resjac(x, True)
     e = np.asarray(e, float)
     V = float(e @ e)
+    costs = [V]
     hist: list = []
     status = "max_iter"
     it = 0
@@ -176,7 +172,11 @@ def levenberg_marquardt(resjac: Callable, x0, max_iter: int, *, tol: float = 1e-
         if x.size == 0:   # nothing to optimise
             status, it = "no parameters", it - 1
             break
-        solve, d = _damped_solver(J, e)
+        try:
+            solve, d = _damped_solver(J, e)
+        except (np.linalg.LinAlgError, ValueError):   # a non-finite Jacobian
+            status = "no descent"
+            break
         accepted = False
         for _ in range(max_tries):   # bounded damping search
             try:
@@ -200,6 +200,7 @@ def levenberg_marquardt(resjac: Callable, x0, max_iter: int, *, tol: float = 1e-
         e2, J = resjac(cand, True)
         x, e, V = cand, np.asarray(e2, float), V2
         hist.append(V)
+        costs.append(V)
         mu = max(mu / mu_down, mu_min)
         if progress is not None:
             progress(it, V)
@@ -208,5 +209,8 @@ def levenberg_marquardt(resjac: Callable, x0, max_iter: int, *, tol: float = 1e-
             break
         if step_tol and np.linalg.norm(step) <= step_tol * (1 + np.linalg.norm(x)):
             status = "step"
+            break
+        if window and len(costs) > window and costs[-1 - window] - V <= window_tol * costs[-1 - window]:
+            status = "window"
             break
     return LMResult(x=x, cost=V, residual=e, jac=J, nit=it, history=hist, status=status)
