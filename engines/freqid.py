@@ -800,6 +800,15 @@ def _fit_pf(pr, iterations, tol, refine, stable, progress):
         cb = lm_progress
         progress(0.05, f"vector fitting: {n} poles, {len(_vf.starts(spec, n))} starts")
     res = _vf.fit(spec, n, iterations, refine, tol, stable, cb)
+    rank_info = None
+    if pr.p * pr.m > 1 and n:
+        # the residue ranks the data support: noise makes every residue matrix full rank
+        C, P, J, rk, rank_info = _vf.truncate_ranks(spec, res.poles, res.C, pr.p, pr.m,
+                                                    n + res.C.size)
+        if rank_info["dropped_terms"]:
+            C, P, J = _vf.refit_low_rank(spec, res.poles, C, pr.p, pr.m, rk)
+        rank_info["J_after"] = J
+        res = _vf.VFResult(res.poles, C, P, J, res.history, res.lm_history, res.start, res.flipped)
     A, B, C, D, ranks = _vf.realise(res.poles, res.C, pr.p, pr.m, spec.rd)
     A, B, C, D = _delay_chain(A, B, C, D, dd)
     hist = [float(j) for j in res.history]
@@ -807,7 +816,7 @@ def _fit_pf(pr, iterations, tol, refine, stable, progress):
                "sk_best_iteration": int(np.argmin(hist)), "sk_start": res.start, "cond": [],
                "J_sk": float(np.min(hist)), "basis": "partial_fraction",
                "mfd_orders": {"a": pr.a, "b": pr.b, "d": pr.d},
-               "residue_ranks": ranks, "shared_poles": n,
+               "residue_ranks": ranks, "shared_poles": n, "rank_truncation": rank_info,
                "poles_scaled": res.poles.all()}
     return details, res, spec, (A, B, C, D), dd
 

@@ -891,3 +891,26 @@ def test_fit_max_partial_fraction_stable_and_discrete_nyquist():
     assert e.loss < 1e-9
     np.testing.assert_allclose(np.sort_complex(e.details["poles"]), np.sort_complex(np.roots(den)),
                                atol=1e-9)
+
+
+@pytest.mark.parametrize("mfd", ["left", "right"])
+def test_mimo_3x3_noisy_mcmillan_degree_is_the_truth(mfd):
+    """The demo's wafer stepper with its 1 % noise: residue ranks truncated to what the data
+    support, then re-fitted with those ranks; McMillan degree 16 (8 rank-one pairs) and a fit that
+    is as good on the data as the true system's."""
+    from engines.scenarios import wafer_stepper_frf, wafer_stepper_modes
+
+    data = wafer_stepper_frf(seed=0)
+    truth = wafer_stepper_modes()
+    est = fit_ls(data, 16, 1, d=2, mfd=mfd)
+    info = est.details["rank_truncation"]
+    assert est.details["mcmillan_degree"] == 16 == est.model.nstates
+    assert est.details["residue_ranks"] == [1] * 8
+    assert info["dropped_terms"] == 8 * 2 and info["J_before"] < est.loss == pytest.approx(info["J_after"])
+    assert est.loss <= criterion(data, truth)                 # no worse than the truth on the data
+    assert est.loss == pytest.approx(criterion(data, est.model), rel=1e-9)
+    # unweighted: the model is close to the noise-free response (1 % noise)
+    est_n = fit_ls(data, 16, 1, d=2, mfd=mfd, weight="none")
+    assert est_n.details["mcmillan_degree"] == 16
+    H0 = wafer_stepper_frf(seed=0, noise=0.0).H3
+    assert np.linalg.norm(_resp(est_n.model, data.omega) - H0) <= 0.01 * np.linalg.norm(H0)
