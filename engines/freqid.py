@@ -897,12 +897,19 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
         tiny = np.finfo(float).tiny
         err = np.abs(Ptf - ref) / np.maximum(np.abs(ref), tiny)
         details["num"], details["den"] = np.asarray(num), np.asarray(den)
-        if np.all(np.isfinite(err)) and err.max() <= 1e-10:
+        # the TF's rounding must not show in the fit: its deviation from the modal form at most a
+        # tenth of the fit's own error, or a few units of rounding of the response (fits to the
+        # rounding level, e.g. measured shorts, keep the modal form: 2e-14 instead of 7e-17)
+        Gd = pr.data.H3[0, 0]
+        dev_ok = lambda Pc: bool(_rms(Pc - ref) <= max(0.1 * _rms(ref - Gd),   # noqa: E731
+                                                         8 * np.finfo(float).eps * _rms(Gd)))
+        if np.all(np.isfinite(err)) and err.max() <= 1e-10 and dev_ok(Ptf):
             # the views and python-control convert a TF to state space: that form must be the
             # fit too (at GHz the companion form of s-polynomials loses every digit)
             from .lti import as_ss
 
             err2 = np.zeros(1)
+            conv_ok = True
             for conv in (control.ss, as_ss):   # python-control's and identboard's conversion
                 try:
                     with warnings.catch_warnings():
@@ -910,9 +917,10 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
                         S = conv(tf)
                     Pss = resolvent_response(S.A, S.B, S.C, S.D, xi_m)[0, 0]
                     err2 = np.maximum(err2.max(), np.abs(Pss - ref) / np.maximum(np.abs(ref), tiny))
+                    conv_ok = conv_ok and dev_ok(Pss)
                 except (ValueError, np.linalg.LinAlgError, DataError):
                     err2 = np.array([np.inf])
-            if np.all(np.isfinite(err2)) and err2.max() <= 1e-9:
+            if np.all(np.isfinite(err2)) and err2.max() <= 1e-9 and conv_ok:
                 model = tf
     if model is None:
         # the polynomial form would lose digits or overflow: the modal real form is the model
@@ -951,6 +959,10 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
     return Estimate(model=model, method=method, settings=settings,
                     parameters=params_u if finite else params_s, loss=loss, fit=fit,
                     details=details, data_name=pr.data.name)
+
+
+def _rms(x):
+    return float(np.sqrt(np.mean(np.abs(x) ** 2)))
 
 
 def _weight_name(weight):

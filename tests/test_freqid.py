@@ -914,3 +914,31 @@ def test_mimo_3x3_noisy_mcmillan_degree_is_the_truth(mfd):
     assert est_n.details["mcmillan_degree"] == 16
     H0 = wafer_stepper_frf(seed=0, noise=0.0).H3
     assert np.linalg.norm(_resp(est_n.model, data.omega) - H0) <= 0.01 * np.linalg.norm(H0)
+
+
+def test_rounding_level_network_model_keeps_the_digits():
+    """A measured short (tee.s3p S11: VF reaches 5e-16 RMS): the model object keeps the fit's
+    digits (modal form where the TF's rounding would show: 2e-14 before, 46x VF)."""
+    skrf = pytest.importorskip("skrf")
+    import os
+    import warnings
+    from skrf.vectorFitting import VectorFitting
+
+    net = skrf.Network(os.path.join(os.path.dirname(skrf.__file__), "data", "tee.s3p"))
+    sub = skrf.Network(frequency=net.frequency, s=net.s[:, 0:1, 0:1])
+    vf = VectorFitting(sub)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        vf.vector_fit(n_poles_real=5, n_poles_cmplx=2, init_pole_spacing="lin")
+    H = sub.s[:, 0, 0]
+    rms_vf = _rms(vf.get_model_response(0, 0, sub.f) - H)
+    est = fit_ls(FreqData(2 * np.pi * sub.f, H), 9, 9, weight="none", stable="enforce")
+    rms = _rms(_resp(est.model, 2 * np.pi * sub.f)[0, 0] - H)
+    assert rms <= rms_vf and rms < 1e-15 * max(1.0, _rms(H)) * 2
+    assert est.details["model_form"] == "ss"
+    # a noisy fit keeps the transfer function (its rounding is far below the fit's error)
+    w = np.logspace(-1, 1, 50)
+    G = control.tf([1.0], [1.0, 0.4, 1.0])
+    rng = np.random.default_rng(1)
+    Hn = G(1j * w) * (1 + 0.01 * rng.standard_normal(w.size))
+    assert isinstance(fit_ls(FreqData(w, Hn), 2, 0).model, control.TransferFunction)
