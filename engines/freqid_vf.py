@@ -51,6 +51,9 @@ from .optimize import levenberg_marquardt
 __all__: list[str] = []  # internal module: FREQID's public names live in engines.freqid
 
 _LM_MU0 = 1e-4
+# damping reduction after an accepted step (3 rather than 10: fewer rejected trials, each of
+# which costs a residue fit)
+_LM_MU_DOWN = 3.0
 # LM stops when a step improves J by less than this (relative): far below any visible change
 _LM_TOL = 1e-7
 # ... or when its last _LM_WINDOW steps together improved J by less than this (relative): slow
@@ -424,7 +427,8 @@ def lm(spec, poles, iterations, tol, guard=None, progress=None):
         resjac, poles.theta(), iterations, tol=tol,
         floor=_LM_EXACT * spec.extra.get("J0", 1.0),
         feasible=None if guard is None else (lambda th: guard(poles.with_theta(th))),
-        window=_LM_WINDOW, window_tol=_LM_WINDOW_TOL, mu0=_LM_MU0, max_tries=10,
+        window=_LM_WINDOW, window_tol=_LM_WINDOW_TOL, mu0=_LM_MU0, mu_down=_LM_MU_DOWN,
+        max_tries=10,
         progress=None if progress is None else (lambda it, V: progress(it - 1, V)))
     return poles.with_theta(res.x), res.cost, res.history
 
