@@ -11,7 +11,10 @@ Two criteria, as in the FREQID toolbox of de Callafon & Van den Hof (1996):
 * :func:`fit_max` — the **maximum-amplitude** curve fit (Hakvoort & Van den Hof 1994, only outlined
   in [FQ]; ALGORITHMS §3.8 proposal): SK-type iterations of linear programs (HiGHS) that minimise
   the weighted Chebyshev error, optionally with a linear constraint that keeps the denominator
-  stable.
+  stable; at high orders and with ``w = 0`` in the partial-fraction basis (``basis="auto"`` for
+  ``na > 8``): the least-squares vector fit as start, Lawson iterations (Lawson 1961: the LS weight
+  multiplied by the error modulus, the poles relocated under it) and sequential LPs in the poles
+  and residues with a trust region.
 
 Weights (``"inverse"`` of the data = relative error, the FREQID default; ``"none"``; or any array
 of the data's shape, applied element-wise) and the weighting-editor operations live in
@@ -35,6 +38,10 @@ Two bases for the least-squares iterations (``fit_ls(..., basis=)``)
   Deschrijver et al. 2008), i.e. the left (= right) MFD with the common denominator
   ``A(xi^-1) = a(xi^-1) I`` of degree ``na`` ([MFD] §4.2 structure); the model is realised with
   the numerical rank of every residue matrix (Gilbert), so its order is the McMillan degree.
+  With noise every residue matrix is of full rank: the rank-one SVD terms whose weighted energy
+  is below 100 times the local noise variance per parameter are dropped and the fixed-rank
+  residues re-fitted by alternating least squares (:func:`engines.freqid_vf.truncate_ranks`,
+  ``details["rank_truncation"]``).
   The orders keep their meaning: ``na`` poles; the relative degree ``na - nb`` (SISO) or ``d``
   (MIMO) is imposed by a feed-through only for relative degree 0 and by linear constraints on
   the residues for relative degree >= 2; ``d`` extra delays multiply the basis in discrete time.
@@ -1086,7 +1093,9 @@ def fit_ls(data, na, nb, weight="inverse", mfd="left", domain=None, d=0, iterati
         (condition numbers of the scaled SK regressions), ``A``, ``B`` (coefficient stacks in
         ``xi^-1``; None if they overflow), ``mfd_scaled`` (the same in the scaled variable, with
         ``xi_scale``), ``ss``, ``poles``, ``stability``, ``order``, ``max_weighted_error``; in the
-        partial-fraction basis also ``mcmillan_degree``, ``residue_ranks``, ``poles_scaled``.
+        partial-fraction basis also ``mcmillan_degree``, ``residue_ranks``, ``poles_scaled`` and
+        (MIMO) ``rank_truncation`` (``J_before``, ``J_after``, ``dropped_terms``,
+        ``noise_variance``, ``kappa``).
 
     Examples
     --------
