@@ -11,7 +11,10 @@ Two criteria, as in the FREQID toolbox of de Callafon & Van den Hof (1996):
 * :func:`fit_max` — the **maximum-amplitude** curve fit (Hakvoort & Van den Hof 1994, only outlined
   in [FQ]; ALGORITHMS §3.8 proposal): SK-type iterations of linear programs (HiGHS) that minimise
   the weighted Chebyshev error, optionally with a linear constraint that keeps the denominator
-  stable.
+  stable; at high orders and with ``w = 0`` in the partial-fraction basis (``basis="auto"`` for
+  ``na > 8``): the least-squares vector fit as start, Lawson iterations (Lawson 1961: the LS weight
+  multiplied by the error modulus, the poles relocated under it) and sequential LPs in the poles
+  and residues with a trust region.
 
 Weights (``"inverse"`` of the data = relative error, the FREQID default; ``"none"``; or any array
 of the data's shape, applied element-wise) and the weighting-editor operations live in
@@ -35,6 +38,10 @@ Two bases for the least-squares iterations (``fit_ls(..., basis=)``)
   Deschrijver et al. 2008), i.e. the left (= right) MFD with the common denominator
   ``A(xi^-1) = a(xi^-1) I`` of degree ``na`` ([MFD] §4.2 structure); the model is realised with
   the numerical rank of every residue matrix (Gilbert), so its order is the McMillan degree.
+  With noise every residue matrix is of full rank: the rank-one SVD terms whose weighted energy
+  is below 100 times the local noise variance per parameter are dropped and the fixed-rank
+  residues re-fitted by alternating least squares (:func:`engines.freqid_vf.truncate_ranks`,
+  ``details["rank_truncation"]``).
   The orders keep their meaning: ``na`` poles; the relative degree ``na - nb`` (SISO) or ``d``
   (MIMO) is imposed by a feed-through only for relative degree 0 and by linear constraints on
   the residues for relative degree >= 2; ``d`` extra delays multiply the basis in discrete time.
@@ -84,6 +91,7 @@ from .checks import as_callable, as_choice, as_float, as_int
 from .data import DataError, FreqData
 from .estimate import Estimate
 from .lti import minreal_abcd, resolvent_response, tf_q
+from .optimize import levenberg_marquardt
 from . import freqid_vf as _vf
 from . import freqid_uncertainty as _fq_unc
 from .freqid_weights import (inverse_weight, smooth, integrate, differentiate, shape,
@@ -474,38 +482,33 @@ def _spread_gn(pr, iterations, tol):
 
 
 def _gauss_newton(pr, theta, J, iterations, tol, progress=None, p0=0.0, p1=1.0, guard=None):
-    """Levenberg-Marquardt on the true weighted criterion J (analytic Jacobian).
+    """Levenberg-Marquardt on the true weighted criterion J (analytic Jacobian;
+    :func:`engines.optimize.levenberg_marquardt`).
 
     ``guard(theta) -> bool`` rejects trial steps (used to stay in the stable region).
     """
-    hist = []
-    mu = 1e-6
-    vec = theta.flatten(order="F")[pr.free]
-    P, Ainv = pr.response(theta)
-    for it in range(iterations):
-        r = _ri(pr.werr(P).transpose(0, 2, 1).reshape(-1))
-        Jac = _ri(pr.regressor(P, Ainv))  # d(weighted error)/d theta = -Jac; step solves Jac dv = r
-        improved = False
-        for _ in range(8):  # bounded damping search
-            dv, _, _ = _lstsq(Jac, r, damping=mu)
-            th_new = pr.theta_of(vec + dv)
-            P_new, Ainv_new = pr.response(th_new)
-            J_new = pr.J(P_new)
-            if J_new < J and (guard is None or guard(th_new)):
-                improved = True
-                break
-            mu *= 10.0
-        if not improved:
-            break
-        rel = (J - J_new) / J
-        vec, P, Ainv, J = vec + dv, P_new, Ainv_new, J_new
-        hist.append(J)
-        mu = max(mu / 10.0, 1e-12)
-        if progress is not None:
-            progress(p0 + (p1 - p0) * (it + 1) / iterations, f"Gauss-Newton step {it + 1}: J = {J:.6g}")
-        if rel <= tol or J <= _EXACT * pr.J0:
-            break
-    return pr.theta_of(vec), J, hist
+    cache = {}
+
+    def resjac(vec, jac=True):
+        key = vec.tobytes()
+        if key not in cache:    # the accepted trial's response is reused for its Jacobian
+            cache.clear()
+            cache[key] = pr.response(pr.theta_of(vec))
+        P, Ainv = cache[key]
+        if P is None:
+            return np.array([np.inf]), None
+        e = _ri(pr.werr(P).transpose(0, 2, 1).reshape(-1))
+        # d(weighted error)/d theta = -regressor: the prediction's derivative, as the LM wants
+        return e, (_ri(pr.regressor(P, Ainv)) if jac else None)
+
+    def prog(it, V):
+        progress(p0 + (p1 - p0) * it / iterations, f"Gauss-Newton step {it}: J = {V:.6g}")
+
+    res = levenberg_marquardt(
+        resjac, theta.flatten(order="F")[pr.free], iterations, tol=tol, floor=_EXACT * pr.J0,
+        feasible=None if guard is None else (lambda v: guard(pr.theta_of(v))),
+        mu0=1e-6, max_tries=8, progress=prog if progress is not None else None)
+    return pr.theta_of(res.x), res.cost, res.history
 
 
 # ============================================================================================
@@ -805,6 +808,15 @@ def _fit_pf(pr, iterations, tol, refine, stable, progress):
         cb = lm_progress
         progress(0.05, f"vector fitting: {n} poles, {len(_vf.starts(spec, n))} starts")
     res = _vf.fit(spec, n, iterations, refine, tol, stable, cb)
+    rank_info = None
+    if pr.p * pr.m > 1 and n:
+        # the residue ranks the data support: noise makes every residue matrix full rank
+        C, P, J, rk, rank_info = _vf.truncate_ranks(spec, res.poles, res.C, pr.p, pr.m,
+                                                    n + res.C.size)
+        if rank_info["dropped_terms"]:
+            C, P, J = _vf.refit_low_rank(spec, res.poles, C, pr.p, pr.m, rk)
+        rank_info["J_after"] = J
+        res = _vf.VFResult(res.poles, C, P, J, res.history, res.lm_history, res.start, res.flipped)
     A, B, C, D, ranks = _vf.realise(res.poles, res.C, pr.p, pr.m, spec.rd)
     A, B, C, D = _delay_chain(A, B, C, D, dd)
     hist = [float(j) for j in res.history]
@@ -812,7 +824,7 @@ def _fit_pf(pr, iterations, tol, refine, stable, progress):
                "sk_best_iteration": int(np.argmin(hist)), "sk_start": res.start, "cond": [],
                "J_sk": float(np.min(hist)), "basis": "partial_fraction",
                "mfd_orders": {"a": pr.a, "b": pr.b, "d": pr.d},
-               "residue_ranks": ranks, "shared_poles": n,
+               "residue_ranks": ranks, "shared_poles": n, "rank_truncation": rank_info,
                "poles_scaled": res.poles.all()}
     return details, res, spec, (A, B, C, D), dd
 
@@ -893,12 +905,19 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
         tiny = np.finfo(float).tiny
         err = np.abs(Ptf - ref) / np.maximum(np.abs(ref), tiny)
         details["num"], details["den"] = np.asarray(num), np.asarray(den)
-        if np.all(np.isfinite(err)) and err.max() <= 1e-10:
+        # the TF's rounding must not show in the fit: its deviation from the modal form at most a
+        # tenth of the fit's own error, or a few units of rounding of the response (fits to the
+        # rounding level, e.g. measured shorts, keep the modal form: 2e-14 instead of 7e-17)
+        Gd = pr.data.H3[0, 0]
+        dev_ok = lambda Pc: bool(_rms(Pc - ref) <= max(0.1 * _rms(ref - Gd),   # noqa: E731
+                                                         8 * np.finfo(float).eps * _rms(Gd)))
+        if np.all(np.isfinite(err)) and err.max() <= 1e-10 and dev_ok(Ptf):
             # the views and python-control convert a TF to state space: that form must be the
             # fit too (at GHz the companion form of s-polynomials loses every digit)
             from .lti import as_ss
 
             err2 = np.zeros(1)
+            conv_ok = True
             for conv in (control.ss, as_ss):   # python-control's and identboard's conversion
                 try:
                     with warnings.catch_warnings():
@@ -906,9 +925,10 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
                         S = conv(tf)
                     Pss = resolvent_response(S.A, S.B, S.C, S.D, xi_m)[0, 0]
                     err2 = np.maximum(err2.max(), np.abs(Pss - ref) / np.maximum(np.abs(ref), tiny))
+                    conv_ok = conv_ok and dev_ok(Pss)
                 except (ValueError, np.linalg.LinAlgError, DataError):
                     err2 = np.array([np.inf])
-            if np.all(np.isfinite(err2)) and err2.max() <= 1e-9:
+            if np.all(np.isfinite(err2)) and err2.max() <= 1e-9 and conv_ok:
                 model = tf
     if model is None:
         # the polynomial form would lose digits or overflow: the modal real form is the model
@@ -947,6 +967,10 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
     return Estimate(model=model, method=method, settings=settings,
                     parameters=params_u if finite else params_s, loss=loss, fit=fit,
                     details=details, data_name=pr.data.name)
+
+
+def _rms(x):
+    return float(np.sqrt(np.mean(np.abs(x) ** 2)))
 
 
 def _weight_name(weight):
@@ -1070,7 +1094,9 @@ def fit_ls(data, na, nb, weight="inverse", mfd="left", domain=None, d=0, iterati
         (condition numbers of the scaled SK regressions), ``A``, ``B`` (coefficient stacks in
         ``xi^-1``; None if they overflow), ``mfd_scaled`` (the same in the scaled variable, with
         ``xi_scale``), ``ss``, ``poles``, ``stability``, ``order``, ``max_weighted_error``; in the
-        partial-fraction basis also ``mcmillan_degree``, ``residue_ranks``, ``poles_scaled``.
+        partial-fraction basis also ``mcmillan_degree``, ``residue_ranks``, ``poles_scaled`` and
+        (MIMO) ``rank_truncation`` (``J_before``, ``J_after``, ``dropped_terms``,
+        ``noise_variance``, ``kappa``).
         SISO fits: ``details["modal"]`` (modal parameters and their Gauss-approximation covariance,
         what the confidence bands use) and ``covariance`` of ``parameters``
         (:mod:`engines.freqid_uncertainty`).
@@ -1243,8 +1269,6 @@ def _max_siso(pr, iterations, refine, tol, stable, n_sides, margin, progress, p0
     S = pr.S[:, 0, 0]
     Zb = pr.Z[:, d:d + b]            # xi^-k, k = d..d+b-1
     Za = pr.Z[:, 1:a + 1]            # xi^-k, k = 1..a
-    rot = np.exp(-2j * np.pi * np.arange(n_sides) / n_sides)
-    cosf = np.cos(np.pi / n_sides)   # inscribed polygon: LP value tau bounds |x| <= tau / cos
 
     def resp(vec):
         Ax = 1.0 + Za @ vec[b:]
@@ -1274,21 +1298,7 @@ def _max_siso(pr, iterations, refine, tol, stable, n_sides, margin, progress, p0
 
     def lp(rows, e0, extra=None, radius=None):
         """min tau s.t. Re(rot (e0 + rows x)) <= tau cos(pi/n); extra = (R, r) on the a-part."""
-        nv = rows.shape[1]
-        sc = np.sqrt(np.sum(np.abs(rows) ** 2, axis=0))
-        sc[sc == 0] = 1.0
-        rs = rows / sc
-        A_ub = np.hstack([(rot[:, None, None] * rs[None]).real.reshape(-1, nv),
-                          -cosf * np.ones((n_sides * rows.shape[0], 1))])
-        b_ub = -(rot[:, None] * e0[None]).real.reshape(-1)
-        if extra is not None:
-            R, r = extra
-            Rx = np.zeros((R.shape[0], nv + 1))
-            Rx[:, b:nv] = R / sc[b:]
-            A_ub = np.vstack([A_ub, Rx])
-            b_ub = np.concatenate([b_ub, r])
-        x = _lp_generate(A_ub, b_ub, 1e8 if radius is None else radius)
-        return None if x is None else x[:-1] / sc
+        return _cheb_lp(rows, e0, n_sides, radius, extra, slice(b, rows.shape[1]))
 
     # start: the LS (SK) fit, with its poles reflected when stability is asked for
     theta0, J0, _, _ = _sk(pr, 20, 1e-10, None)
@@ -1421,8 +1431,153 @@ def _stabilise_den(pr, vec):
     return th[0]
 
 
+# ============================================================================================
+# maximum amplitude in the partial-fraction basis (high orders, w = 0)
+# ============================================================================================
+# Lawson iterations stop after this many steps without a better maximum error
+_LAWSON_PATIENCE = 3
+
+
+def _cheb_lp(rows, e0, n_sides, radius=None, extra=None, extra_cols=None):
+    """``min tau`` s.t. ``Re(rot_k (e0 + rows x)) <= tau cos(pi / n_sides)`` for all rotations.
+
+    The regular polygon with ``n_sides`` sides inscribed in the disc ``|e0 + rows x| <= tau``
+    (ALGORITHMS §3.8); ``rows`` complex (K, nv); columns scaled to unit norm, the box
+    ``|x_scaled| <= radius`` is the trust region. ``extra = (R, r)``: more rows ``R x[extra_cols]
+    <= r`` (the stability constraint). Returns x (unscaled) or None if the LP fails.
+    """
+    rot = np.exp(-2j * np.pi * np.arange(n_sides) / n_sides)
+    cosf = np.cos(np.pi / n_sides)
+    nv = rows.shape[1]
+    sc = np.sqrt(np.sum(np.abs(rows) ** 2, axis=0))
+    sc[sc == 0] = 1.0
+    rs = rows / sc
+    A_ub = np.hstack([(rot[:, None, None] * rs[None]).real.reshape(-1, nv),
+                      -cosf * np.ones((n_sides * rows.shape[0], 1))])
+    b_ub = -(rot[:, None] * e0[None]).real.reshape(-1)
+    if extra is not None:
+        R, r = extra
+        Rx = np.zeros((R.shape[0], nv + 1))
+        Rx[:, extra_cols] = R / sc[extra_cols]
+        A_ub = np.vstack([A_ub, Rx])
+        b_ub = np.concatenate([b_ub, r])
+    x = _lp_generate(A_ub, b_ub, 1e8 if radius is None else radius)
+    return None if x is None else x[:-1] / sc
+
+
+def _max_pf(pr, iterations, refine, tol, stable, n_sides, progress, p0, p1):
+    """Weighted Chebyshev fit of one SISO element in the partial-fraction basis.
+
+    1. start: the least-squares vector fit (:func:`engines.freqid_vf.fit`, stable if asked);
+    2. **Lawson iterations** (Lawson 1961; as in AAA-Lawson, Nakatsukasa & Trefethen 2020): the
+       least-squares weight is multiplied by the current error modulus, ``w <- w |e| / mean``,
+       and the poles relocated / residues re-fitted under that weight; the weighted LS optimum
+       moves towards the minimax one. The best iterate on the true maximum error is kept;
+    3. **sequential LPs** on the true error linearised in all parameters (poles: real parts and
+       real/imaginary parts of the upper pair members; residues), with a trust region; a step
+       counts only if the true maximum error drops (and the poles stay stable if asked).
+
+    Returns (VFResult, Spec, number of delays, history of the maximum error).
+    """
+    spec, n, dd = _pf_spec(pr)
+    enforce = "enforce" if stable else None
+    guard_ok = (lambda q: _vf.bounded(spec, q) and (not stable or _vf.is_stable(spec, q)))  # noqa: E731
+    res = _vf.fit(spec, n, 20, 10, 1e-10, enforce)
+    n_total = max(iterations + refine, 1)
+
+    def true_err(P):
+        e = spec.W[:, 0] * (spec.G[:, 0] - P[:, 0])
+        val = float(np.abs(e).max())
+        return (val if np.isfinite(val) else np.inf), e
+
+    poles, C = res.poles, res.C
+    P = _vf.basis_response(spec, poles, C)
+    best, e = true_err(P)
+    hist = [best]
+    # -- Lawson iterations -------------------------------------------------------------------
+    lw = np.ones(spec.xi.size)
+    cur = poles
+    stale = 0
+    floor = _EXACT * pr.J0
+    for t in range(iterations):
+        if best ** 2 <= floor:
+            break
+        lw = lw * np.abs(e)
+        mean = lw.mean()
+        if not np.isfinite(mean) or mean <= 0:
+            break
+        lw = lw / mean
+        spec_l = _vf.reweighted(spec, np.sqrt(lw))
+        new, _ = _vf.relocate(spec_l, cur)
+        if new is not None and new.n == cur.n and enforce:
+            new = _vf.flip(spec_l, new)[0]
+        if new is None or new.n != cur.n or not guard_ok(new):
+            new = cur                                   # keep the poles, re-weight the residues
+        C_t, _, _ = _vf.residues(spec_l, new)
+        P_t = _vf.basis_response(spec, new, C_t)
+        val, e = true_err(P_t)
+        hist.append(val)
+        cur = new
+        if val < best * (1 - tol):
+            poles, C, best, stale = new, C_t, val, 0
+        else:
+            stale += 1
+        if progress is not None:
+            progress(p0 + (p1 - p0) * (t + 1) / n_total,
+                     f"max-amplitude Lawson iteration {t + 1}: max weighted error = {val:.6g}")
+        if stale >= _LAWSON_PATIENCE:
+            break
+    # -- sequential LPs on all parameters -----------------------------------------------------
+    Phi, N = _vf._design(spec, poles)
+    x = C[0] if N is None else N.T @ C[0]
+    P = Phi @ (x if N is None else N @ x)
+    radius = radius0 = None
+    nt = poles.theta().size
+    for it in range(refine):
+        if best ** 2 <= floor:
+            break
+        e = spec.W[:, 0] * (spec.G[:, 0] - P)
+        Cfull = (x if N is None else N @ x)[None, :]
+        dM = _vf._dmodel(spec, poles, Cfull)[:, 0, :]
+        D = Phi if N is None else Phi @ N
+        rows = -spec.W[:, 0, None] * np.hstack([dM, D])
+        if radius is None:
+            radius = radius0 = best * np.sqrt(spec.xi.size)
+        dv = _cheb_lp(rows, e, n_sides, radius)
+        accepted = False
+        if dv is not None and np.all(np.isfinite(dv)):
+            trial = poles.with_theta(poles.theta() + dv[:nt])
+            if guard_ok(trial):
+                Phi2, N2 = _vf._design(spec, trial)
+                c2 = x + dv[nt:]
+                if N is not None:     # the residue constraints move with the poles: project
+                    c2 = N2.T @ (N @ c2)
+                P2 = Phi2 @ (c2 if N2 is None else N2 @ c2)
+                val = true_err(P2[:, None])[0]
+                if val < best:
+                    rel = (best - val) / best
+                    poles, Phi, N, x, P, best = trial, Phi2, N2, c2, P2, val
+                    hist.append(val)
+                    radius = min(2.0 * radius, radius0)
+                    accepted = True
+                    if rel < tol:
+                        break
+        if not accepted:
+            radius /= 4.0
+        if progress is not None:
+            progress(p0 + (p1 - p0) * (iterations + it + 1) / n_total,
+                     f"max-amplitude refinement {it + 1}: max weighted error = {best:.6g}")
+        if radius < 1e-12 * radius0:
+            break
+    C = (x if N is None else N @ x)[None, :]
+    P = Phi @ C.T
+    J = float(np.sum(np.abs(spec.W * (spec.G - P)) ** 2))
+    out = _vf.VFResult(poles, C, P, J, res.history, res.lm_history, res.start, res.flipped)
+    return out, spec, dd, hist
+
+
 def fit_max(data, na, nb, weight="inverse", domain=None, d=0, iterations=30, refine=30, tol=1e-6,
-            stable=False, n_sides=32, margin=1e-3, progress=None):
+            stable=False, n_sides=32, margin=1e-3, progress=None, basis="auto"):
     """Weighted maximum-amplitude (Chebyshev) curve fit ([FQ] §3; Hakvoort & Van den Hof 1994).
 
     Minimises ``max_{i,j,k} |S_ij(w_k) (G_ij(w_k) - P_ij(xi_k))|`` by SK-type iterations: with the
@@ -1461,8 +1616,16 @@ def fit_max(data, na, nb, weight="inverse", domain=None, d=0, iterations=30, ref
         error is within a factor ``1 / cos(pi / n_sides)`` of the optimum of that LP's disc
         problem).
     margin : float
-        Positivity margin of the stability constraint.
+        Positivity margin of the stability constraint (polynomial basis).
     progress : callable, optional
+    basis : "auto", "partial_fraction" or "polynomial"
+        ``"polynomial"``: the SK-type LPs above in powers of ``xi^-1``, then sequential LPs on the
+        linearised true error. ``"partial_fraction"`` (``"auto"`` for ``na > 8`` and for data with
+        ``w = 0`` in continuous time / with the delta operator, where ``xi^-1`` cannot be
+        evaluated): the least-squares vector fit as start, Lawson iterations (the LS weight
+        multiplied by the error modulus, poles relocated under it) and sequential LPs in the
+        poles and residues; conditioned at order 100. ``stable=True`` there starts from the
+        stability-enforced vector fit and rejects steps that leave the stability region.
 
     Returns
     -------
@@ -1492,11 +1655,18 @@ def fit_max(data, na, nb, weight="inverse", domain=None, d=0, iterations=30, ref
     progress = as_callable("progress", progress)
     if not isinstance(data, FreqData):
         raise DataError(f"data must be an engines.data.FreqData, got {type(data).__name__}")
+    basis = as_choice("basis", basis, ("auto", "partial_fraction", "polynomial"))
+    if domain is not None:
+        domain = as_choice("domain", domain, ("discrete", "continuous", "delta"))
     S_all = weight_array(data, weight)  # checks the weight once for all elements
-    if (domain in ("continuous", "delta") or (domain is None and data.Ts is None)) and data.omega[0] == 0:
-        raise DataError("fit_max works with the polynomial MFD in xi^-1, which cannot be evaluated at "
-                        "w = 0 in continuous time or with the delta operator; drop w = 0 "
-                        "(data.select) or use fit_ls")
+    origin = ((domain in ("continuous", "delta") or (domain is None and data.Ts is None))
+              and data.omega[0] == 0)
+    if basis == "auto":
+        basis = "partial_fraction" if origin or as_int("na", na, 0) > _PF_MIMO_ORDER else "polynomial"
+    if basis == "polynomial" and origin:
+        raise DataError("omega contains 0, where the polynomial MFD in xi^-1 cannot be evaluated "
+                        "(continuous time / delta operator); use basis='partial_fraction' (or "
+                        "'auto') or drop w = 0")
     p, m = data.shape
     ests, hists = [], []
     for i in range(p):          # loop over elements (element-wise MIMO fit)
@@ -1504,15 +1674,24 @@ def fit_max(data, na, nb, weight="inverse", domain=None, d=0, iterations=30, ref
             sub = FreqData(data.omega, data.H3[i, j], Ts=data.Ts, name=data.name)
             pr = _Problem(sub, na, nb, d, S_all[i, j], "left", domain)
             k0 = (i * m + j) / (p * m)
-            vec, best, hist = _max_siso(pr, iterations, refine, tol, stable, n_sides, margin, progress,
-                                        k0, k0 + 1 / (p * m))
-            theta = vec[None, :]
             settings = {"na": pr.orders["na"], "nb": pr.orders["nb"], "d": pr.orders["d"],
                         "weight": _weight_name(weight), "domain": pr.domain, "Ts": pr.Ts,
                         "iterations": iterations, "refine": refine, "tol": tol, "stable": bool(stable),
-                        "n_sides": n_sides}
-            det = {"history": hist}
-            e = _assemble(pr, theta, None, "freqid.max", settings, det)
+                        "n_sides": n_sides, "basis": basis}
+            if basis == "partial_fraction":
+                res, spec, dd, hist = _max_pf(pr, iterations, refine, tol, stable, n_sides, progress,
+                                              k0, k0 + 1 / (p * m))
+                A, B, C, D, ranks = _vf.realise(res.poles, res.C, 1, 1, spec.rd)
+                det = {"history": hist, "basis": basis, "sk_start": res.start,
+                       "lm_history": [float(v) for v in res.lm_history],
+                       "poles_scaled": res.poles.all(), "residue_ranks": ranks}
+                e = _assemble_pf(pr, det, res, spec, _delay_chain(A, B, C, D, dd), dd, "freqid.max",
+                                 settings, "enforce" if stable else None)
+                e.details["history"] = hist
+            else:
+                vec, best, hist = _max_siso(pr, iterations, refine, tol, stable, n_sides, margin,
+                                            progress, k0, k0 + 1 / (p * m))
+                e = _assemble(pr, vec[None, :], None, "freqid.max", settings, {"history": hist})
             e.details["stability"]["requested"] = "constrain" if stable else None
             ests.append(e)
             hists.append(hist)

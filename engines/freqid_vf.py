@@ -41,22 +41,30 @@ All computations are in the scaled variable ``xi / xi0`` of :class:`engines.freq
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy import linalg
 
+from .optimize import levenberg_marquardt
+
 __all__: list[str] = []  # internal module: FREQID's public names live in engines.freqid
 
 _LM_MU0 = 1e-4
+# damping reduction after an accepted step (3 rather than 10: fewer rejected trials, each of
+# which costs a residue fit)
+_LM_MU_DOWN = 3.0
 # LM stops when a step improves J by less than this (relative): far below any visible change
 _LM_TOL = 1e-7
+# ... or when its last _LM_WINDOW steps together improved J by less than this (relative): slow
+# linear convergence at the noise floor (RMS error then within 0.5 % of the limit)
+_LM_WINDOW, _LM_WINDOW_TOL = 3, 1e-2
 # ... or when J is below this fraction of the weighted data energy (exact to rounding)
 _LM_EXACT = 1e-20
 # LM also runs from the second-best relocation result when its J is within this factor
 _RUNNER_UP = 1.5
 # relocation stops after two steps that improve J by less than this (relative); LM polishes
-_VF_TOL = 1e-4
+_VF_TOL = 1e-3
 # ... after this many such steps (VF's J fluctuates at the noise level while the poles still improve)
 _VF_PATIENCE = 4
 # poles are kept within this factor of the largest |xi| (see bounded)
@@ -169,7 +177,7 @@ def residues(spec, poles, want_q=False):
         y = _ri(spec.W[:, e] * spec.G[:, e])
         sc = np.sqrt(np.sum(M * M, axis=0))
         sc[sc == 0] = 1.0
-        Q, R = linalg.qr(M / sc, mode="economic", check_finite=False)
+        Q, R = np.linalg.qr(M / sc)   # numpy's QR: less call overhead on these small problems
         dR = np.abs(np.diag(R))
         good = dR > 1e-13 * max(dR.max(initial=0.0), 1e-300)
         if good.all():
@@ -185,6 +193,16 @@ def residues(spec, poles, want_q=False):
     if not np.isfinite(J):
         J = np.inf
     return (C, P, J, Qs) if want_q else (C, P, J)
+
+
+def basis_response(spec, poles, C):
+    """Model response (K, E) of residues ``C`` (E, nn) on ``poles`` (feed-through, delays)."""
+    return _design(spec, poles)[0] @ C.T
+
+
+def reweighted(spec, factor):
+    """The problem with its weights multiplied by ``factor`` (K,) (e.g. Lawson's weights)."""
+    return replace(spec, W=spec.W * factor[:, None])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -242,7 +260,7 @@ def relocate(spec, poles):
         M = _ri(np.hstack([w * Pn, -(w * spec.G[:, e, None]) * Ps]))
         sc = np.sqrt(np.sum(M * M, axis=0))
         sc[sc == 0] = 1.0
-        R = linalg.qr(M / sc, mode="r", check_finite=False)[0]
+        R = np.linalg.qr(M / sc, mode="r")
         rows.append(R[nn:nn + n + 1, nn:] * sc[nn:])
         # the last column is -W G: its part orthogonal to the numerator columns is the residual
         # of the residue fit at the current poles, so J comes for free
@@ -256,11 +274,11 @@ def relocate(spec, poles):
     y[-1] = scale * K
     csc = np.sqrt(np.sum(Mx * Mx, axis=0))
     csc[csc == 0] = 1.0
-    x = linalg.lstsq(Mx / csc, y)[0] / csc
+    x = np.linalg.lstsq(Mx / csc, y, rcond=None)[0] / csc
     ct, dt = x[:n], x[n]
     if not np.isfinite(dt) or abs(dt) < 1e-8 * max(1.0, np.abs(ct).max(initial=0.0)):
         # the relaxed solution is degenerate: fall back to the non-relaxed sigma (d~ = 1)
-        x = linalg.lstsq(R2[:, :n] / csc[:n], -R2[:, n])[0] / csc[:n]
+        x = np.linalg.lstsq(R2[:, :n] / csc[:n], -R2[:, n], rcond=None)[0] / csc[:n]
         ct, dt = x, 1.0
     A, b = _sigma_ss(poles)
     lam = linalg.eigvals(A - np.outer(b, ct) / dt)
@@ -379,59 +397,40 @@ def _dmodel(spec, poles, C):
 
 
 def lm(spec, poles, iterations, tol, guard=None, progress=None):
-    """Levenberg-Marquardt on J over the poles (residues projected out). Returns poles, J, hist."""
-    C, P, J, Qs = residues(spec, poles, want_q=True)
-    hist = []
-    mu = _LM_MU0
-    K, E = spec.G.shape
-    J_exact = _LM_EXACT * spec.extra.get("J0", 1.0)
-    for it in range(iterations):
-        if not np.isfinite(J) or J <= J_exact:
-            break   # exact to rounding (relative weighted error 1e-10): nothing left to descend
-        dM = _dmodel(spec, poles, C)                      # (K, E, nt)
-        blocks, rs = [], []
+    """Levenberg-Marquardt on J over the poles (residues projected out). Returns poles, J, hist.
+
+    The residual is the weighted error of the residue fit on the trial poles (variable
+    projection), its Jacobian Kaufman's ``P_perp dPhi c``; the steps are those of
+    :func:`engines.optimize.levenberg_marquardt` (``guard`` rejects trial poles).
+    """
+    cache = {}
+    E = spec.G.shape[1]
+
+    def resjac(th, jac=True):
+        key = th.tobytes()
+        if key not in cache:   # the accepted trial's residue fit is reused for its Jacobian
+            cache.clear()
+            q = poles.with_theta(th)
+            cache[key] = (q,) + residues(spec, q, want_q=True)
+        q, C, P, J, Qs = cache[key]
+        r = _ri(spec.W * (spec.G - P)).ravel(order="F")
+        if not jac:
+            return r, None
+        dM = _dmodel(spec, q, C)                      # (K, E, nt)
+        blocks = []
         for e in range(E):  # loop over elements (projection per element)
             Je = _ri(spec.W[:, e, None] * dM[:, e, :])
-            Je = Je - Qs[e] @ (Qs[e].T @ Je)              # Kaufman: P_perp dPhi c
-            blocks.append(Je)
-            rs.append(_ri(spec.W[:, e] * (spec.G[:, e] - P[:, e])))
-        Jm = np.vstack(blocks)
-        r = np.concatenate(rs)
-        sc = np.sqrt(np.sum(Jm * Jm, axis=0))
-        sc[sc == 0] = 1.0
-        Js = Jm / sc
-        # normal-equation-free damped solve: QR of the small triangular factor (Js is tall)
-        R = linalg.qr(Js, mode="r", check_finite=False)[0][:Js.shape[1]]
-        g = Js.T @ r
-        th = poles.theta()
-        improved = False
-        for _ in range(10):  # bounded damping search
-            Hm = R.T @ R + mu * np.eye(R.shape[1])
-            try:
-                step = linalg.solve(Hm, g, assume_a="pos") / sc
-            except (linalg.LinAlgError, ValueError):
-                mu *= 10
-                continue
-            trial = poles.with_theta(th + step)
-            if guard is not None and not guard(trial):
-                mu *= 10
-                continue
-            C2, P2, J2, Q2 = residues(spec, trial, want_q=True)
-            if J2 < J:
-                improved = True
-                break
-            mu *= 10
-        if not improved:
-            break
-        rel = (J - J2) / J
-        poles, C, P, J, Qs = trial, C2, P2, J2, Q2
-        hist.append(J)
-        mu = max(mu / 10, 1e-12)
-        if progress is not None:
-            progress(it, J)
-        if rel < tol:
-            break
-    return poles, J, hist
+            blocks.append(Je - Qs[e] @ (Qs[e].T @ Je))   # Kaufman: P_perp dPhi c
+        return r, np.vstack(blocks)
+
+    res = levenberg_marquardt(
+        resjac, poles.theta(), iterations, tol=tol,
+        floor=_LM_EXACT * spec.extra.get("J0", 1.0),
+        feasible=None if guard is None else (lambda th: guard(poles.with_theta(th))),
+        window=_LM_WINDOW, window_tol=_LM_WINDOW_TOL, mu0=_LM_MU0, mu_down=_LM_MU_DOWN,
+        max_tries=10,
+        progress=None if progress is None else (lambda it, V: progress(it - 1, V)))
+    return poles.with_theta(res.x), res.cost, res.history
 
 
 # ---------------------------------------------------------------------------------------------
@@ -620,3 +619,182 @@ def realise(poles, C, p, m, rd, rank_tol=1e-11):
     else:
         A, B, Cr = np.zeros((0, 0)), np.zeros((0, m)), np.zeros((p, 0))
     return A, B, Cr, D, ranks
+
+
+# ---------------------------------------------------------------------------------------------
+# residue ranks the data support (MIMO)
+# ---------------------------------------------------------------------------------------------
+# a rank-one term of a residue matrix is kept when dropping it would raise J by more than this
+# many times the local noise variance per real parameter of the term (see truncate_ranks):
+# measured on the 3x3 wafer stepper with 1 % noise (engines.scenarios.wafer_stepper_frf),
+# terms fitted to noise alone give 0.2-2.4, the spurious second directions of its rank-one
+# modes 1.6-63 (they also absorb the bias of the pole estimates), the modes themselves 20-4000
+RANK_KAPPA = 100.0
+
+
+def _residue_matrices(poles, C, p, m):
+    """Per pole (real ones, then upper pair members): (kind, pole, complex p x m residue matrix)."""
+    nr, nc = poles.real.size, poles.cplx.size
+    Cm = C.reshape(p, m, -1)
+    out = [("r", poles.real[k], Cm[:, :, k].astype(complex)) for k in range(nr)]
+    out += [("c", poles.cplx[k], Cm[:, :, nr + k] + 1j * Cm[:, :, nr + nc + k]) for k in range(nc)]
+    return out
+
+
+def truncate_ranks(spec, poles, C, p, m, npar, kappa=RANK_KAPPA):
+    """Residue matrices truncated to the rank the data support; returns (C, P, J, ranks, info).
+
+    Each residue matrix ``R_k = sum_i s_i u_i v_i^H`` (SVD) of the shared-pole fit is, with noise,
+    of full rank ``min(p, m)`` although the system's are often rank one (one mode shape per
+    mode), and the realisation's order (the McMillan degree) is the sum of the ranks. The rank-one
+    term ``i`` of pole ``k`` is dropped when its weighted response energy
+    ``dJ_ki = sum_w ||S .* (s_i u_i v_i^H phi_k(w))||_F^2`` (a complex pair counts both members)
+    is below ``kappa`` times its number of real parameters ``q = 2 (p + m - 1)`` (``p + m - 1``
+    for a real pole) times the noise variance per real residual *where the term lives*:
+    ``s2_ki`` = the mean residual power per real residual, weighted over frequency by the
+    term's own energy profile and corrected by ``2 K p m / (2 K p m - npar)`` for the fitted
+    parameters (the weighted residuals are heteroscedastic: the inverse weight amplifies the
+    noise at anti-resonances, away from the modes). A term fitted to noise alone has
+    ``dJ ~ q s2_ki``. ``kappa`` = :data:`RANK_KAPPA` (100: ten times the noise in amplitude,
+    see its comment for the measured spread). At least one term per pole is kept (a pole without
+    residue is no pole); the feed-through is not changed, the poles neither (no refit).
+    """
+    K = spec.xi.size
+    E = p * m
+    Cw = C.copy()
+    nr, nc = poles.real.size, poles.cplx.size
+    P0 = _design(spec, poles)[0] @ C.T
+    J = float(np.sum(np.abs(spec.W * (spec.G - P0)) ** 2))
+    dof = max(2 * K * E - npar, 1)
+    s2 = J / dof
+    # residual power per frequency and real residual, corrected for the fitted parameters
+    pw = np.sum(np.abs(spec.W * (spec.G - P0)) ** 2, axis=1) / (2 * E) * (2 * K * E / dof)
+    mats = _residue_matrices(poles, C, p, m)
+    ranks, dropped = [], 0
+    W2 = (spec.W ** 2).reshape(K, p, m)
+    for k, (kind, a, R) in enumerate(mats):   # loop over poles (not frequencies)
+        U, s, Vh = np.linalg.svd(R)
+        if kind == "r":
+            phi = 1.0 / (spec.xi - a) * spec.delay
+            q = p + m - 1
+        else:
+            # the pair's contribution: r/(xi - a) + conj(r)/(xi - conj(a)); per term its response
+            u1 = spec.delay / (spec.xi - a)
+            u2 = spec.delay / (spec.xi - np.conj(a))
+            q = 2 * (p + m - 1)
+        dJ = np.empty(s.size)
+        s2k = np.empty(s.size)
+        for i in range(s.size):   # loop over the (few) singular values
+            T = s[i] * np.outer(U[:, i], Vh[i])
+            if kind == "r":
+                resp = phi[:, None, None] * T.real[None]
+            else:
+                resp = u1[:, None, None] * T[None] + u2[:, None, None] * np.conj(T)[None]
+            prof = np.sum(W2 * np.abs(resp) ** 2, axis=(1, 2))   # where the term lives
+            dJ[i] = float(prof.sum())
+            # the noise variance where the term lives (weighted residuals are heteroscedastic:
+            # the inverse weight amplifies the noise at anti-resonances, away from the modes)
+            s2k[i] = float(prof @ pw) / max(dJ[i], 1e-300)
+        keep = dJ > kappa * q * s2k
+        keep[0] = True
+        r = int(keep.sum())
+        ranks.append(r)
+        dropped += s.size - r
+        Rt = (U[:, keep] * s[keep]) @ Vh[keep]
+        Rt = Rt.reshape(-1)
+        if kind == "r":
+            Cw[:, k] = Rt.real
+        else:
+            j = k - nr
+            Cw[:, nr + j] = Rt.real
+            Cw[:, nr + nc + j] = Rt.imag
+    P = _design(spec, poles)[0] @ Cw.T
+    Jt = float(np.sum(np.abs(spec.W * (spec.G - P)) ** 2))
+    return Cw, P, Jt, ranks, {"J_before": J, "noise_variance": s2, "dropped_terms": dropped,
+                              "kappa": kappa}
+
+
+def _solve_right_factors(spec, G3, W3, mats, A_list, feed):
+    """Least-squares right factors B_k (m x r_k) of R_k = A_k B_k^T for fixed A_k, and D.
+
+    Column j of the response is ``sum_k (u1_k A_k + u2_k conj A_k) Re b + i (u1_k A_k - u2_k
+    conj A_k) Im b`` (complex pairs; ``b = B_k[j]``), ``phi_k A_k b`` for real poles: linear in
+    the real unknowns, one small weighted LS per input column j.
+    """
+    K, p, m = G3.shape
+    cols = []
+    for (kind, a, _), A in zip(mats, A_list):   # loop over poles: the design's column blocks
+        if kind == "r":
+            cols.append(((spec.delay / (spec.xi - a))[:, None, None] * A.real[None]))
+        else:
+            u1 = (spec.delay / (spec.xi - a))[:, None, None]
+            u2 = (spec.delay / (spec.xi - np.conj(a)))[:, None, None]
+            cols += [u1 * A[None] + u2 * np.conj(A)[None], 1j * (u1 * A[None] - u2 * np.conj(A)[None])]
+    if feed:
+        cols.append(np.broadcast_to(np.eye(p), (K, p, p)).astype(complex))
+    M = np.concatenate(cols, axis=2)            # (K, p, nu)
+    out = []
+    for j in range(m):   # loop over input columns (each a small LS)
+        Mj = _ri((W3[:, :, j, None] * M).reshape(K * p, -1))
+        yj = _ri((W3[:, :, j] * G3[:, :, j]).reshape(-1))
+        sc = np.sqrt(np.sum(Mj * Mj, axis=0))
+        sc[sc == 0] = 1.0
+        out.append(np.linalg.lstsq(Mj / sc, yj, rcond=None)[0] / sc)
+    X = np.array(out)                           # (m, nu)
+    B_list, i = [], 0
+    for (kind, _, _), A in zip(mats, A_list):
+        r = A.shape[1]
+        if kind == "r":
+            B_list.append(X[:, i:i + r].astype(complex))
+            i += r
+        else:
+            B_list.append(X[:, i:i + r] + 1j * X[:, i + r:i + 2 * r])
+            i += 2 * r
+    D = X[:, i:i + p].T if feed else None       # (p, m)
+    return B_list, D
+
+
+def refit_low_rank(spec, poles, C, p, m, ranks, sweeps=3):
+    """Alternating least squares for residues of fixed ranks: R_k = A_k B_k^T (A_k p x r_k).
+
+    Starts from the truncated SVD of every residue matrix (``C`` as returned by
+    :func:`truncate_ranks`), then alternates the linear LS for all B_k (fixed A_k) and for all
+    A_k (fixed B_k, on the transposed problem); each half-step cannot raise J. Returns (C, P, J).
+    """
+    K = spec.xi.size
+    G3 = spec.G.reshape(K, p, m)
+    W3 = spec.W.reshape(K, p, m)
+    nr, nc = poles.real.size, poles.cplx.size
+    feed = spec.rd == 0
+    mats = _residue_matrices(poles, C, p, m)
+    A_list, B_list = [], []
+    for (kind, a, R), r in zip(mats, ranks):
+        U, s, Vh = np.linalg.svd(R)
+        A_list.append(U[:, :r] * np.sqrt(s[:r]))
+        B_list.append((np.sqrt(s[:r])[:, None] * Vh[:r]).T)
+
+    def assemble(A_list, B_list, D):
+        Cn = np.zeros_like(C)
+        for k, ((kind, _, _), A, B) in enumerate(zip(mats, A_list, B_list)):
+            R = (A @ B.T).reshape(-1)
+            if kind == "r":
+                Cn[:, k] = R.real
+            else:
+                Cn[:, nr + k - nr] = R.real
+                Cn[:, nr + nc + k - nr] = R.imag
+        if feed:
+            Cn[:, -1] = (C[:, -1] if D is None else D.reshape(-1))
+        P = _design(spec, poles)[0] @ Cn.T
+        return Cn, P, float(np.sum(np.abs(spec.W * (spec.G - P)) ** 2))
+
+    best = assemble(A_list, B_list, None)
+    for _ in range(sweeps):   # bounded number of alternations
+        B_list, D = _solve_right_factors(spec, G3, W3, mats, A_list, feed)
+        At, Dt = _solve_right_factors(spec, G3.transpose(0, 2, 1), W3.transpose(0, 2, 1), mats,
+                                      B_list, feed)
+        A_list, D = At, (Dt.T if feed else None)
+        cand = assemble(A_list, B_list, D)
+        if not np.isfinite(cand[2]) or cand[2] >= best[2]:
+            break
+        best = cand
+    return best

@@ -799,7 +799,10 @@ def test_frequency_zero_continuous_and_nyquist_discrete():
     with pytest.raises(DataError, match="w = 0"):
         fit_ls(data, 2, 1, basis="polynomial")
     with pytest.raises(DataError, match="w = 0"):
-        fit_max(data, 2, 1)
+        fit_max(data, 2, 1, basis="polynomial")
+    mx = fit_max(data, 2, 1)                         # partial-fraction basis: w = 0 is fine
+    assert mx.settings["basis"] == "partial_fraction" and mx.loss < 1e-9
+    assert complex(mx.model(0)) == pytest.approx(0.25, rel=1e-9)
     num, den = [0.3, 0.2], [1.0, -1.2, 0.5]
     Gd = control.tf(num, den, 1.0)
     wd = np.linspace(0.0, np.pi, 80)                 # DC and Nyquist included
@@ -832,3 +835,110 @@ def test_partial_fraction_bad_options():
         fit_ls(data, 1, 0, basis="partial_fraction", structure=np.ones((1, 2), bool))
     with pytest.raises(DataError, match="enforce"):
         fit_ls(data, 1, 0, basis="polynomial", stable="enforce")
+
+
+def _noisy_modal(n, K, noise, seed):
+    rng = np.random.default_rng(seed)
+    f = np.geomspace(1.0, 1000.0, K)
+    H, p = _modal_response(n, f, rng)
+    H = H + noise * _rms(H) * (rng.standard_normal(K) + 1j * rng.standard_normal(K)) / np.sqrt(2)
+    return FreqData(2 * np.pi * f, H), p
+
+
+def _max_err_of_model(data, est):
+    return float(np.abs(_resp(est.model, data.omega) - data.H3).max())
+
+
+@pytest.mark.slow
+def test_fit_max_order40_partial_fraction_beats_polynomial():
+    data, _ = _noisy_modal(40, 160, 0.01, 41)
+    pf = fit_max(data, 40, 40, weight="none")
+    assert pf.settings["basis"] == "partial_fraction"
+    poly = fit_max(data, 40, 40, weight="none", basis="polynomial")
+    ls = fit_ls(data, 40, 40, weight="none")
+    e_pf, e_poly = _max_err_of_model(data, pf), _max_err_of_model(data, poly)
+    assert e_pf <= e_poly * (1 + 1e-9)
+    assert e_pf < 0.97 * criterion(data, ls.model, weight="none", kind="max")   # minimax, not LS
+    assert pf.details["stability"]["stable"] and np.all(control.poles(pf.model).real < 0)
+    A = np.asarray(control.ss(pf.model).A)
+    assert np.all(np.isfinite(A))
+    assert pf.loss == pytest.approx(e_pf, rel=1e-9)            # est.model is the fit
+    h = pf.details["history"]
+    assert pf.loss <= h[0] * (1 + 1e-9) and min(h) == pytest.approx(pf.loss, rel=1e-6)
+
+
+def test_fit_max_order100_noise_free():
+    data, p_true = _noisy_modal(100, 1000, 0.0, 100)
+    est = fit_max(data, 100, 100, weight="none")
+    P = _resp(est.model, data.omega)
+    assert np.abs(P - data.H3).max() < 1e-8 * np.abs(data.H3).max()
+    assert est.loss == pytest.approx(np.abs(P - data.H3).max(), rel=1e-6)
+    assert est.details["stability"]["stable"]
+    np.testing.assert_allclose(np.sort_complex(control.poles(est.model)), np.sort_complex(p_true),
+                               rtol=1e-6)
+
+
+def test_fit_max_partial_fraction_stable_and_discrete_nyquist():
+    data = _overmodelled_noisy()
+    st = fit_max(data, 14, 14, weight="none", stable=True, basis="partial_fraction")
+    assert st.details["stability"]["stable"] and np.all(control.poles(st.model).real < 0)
+    assert st.loss == pytest.approx(criterion(data, st.model, weight="none", kind="max"), rel=1e-9)
+    num, den = [0.3, 0.2], [1.0, -1.2, 0.5]
+    Gd = control.tf(num, den, 1.0)
+    wd = np.linspace(0.0, np.pi, 80)                 # DC and Nyquist included
+    dd = FreqData(wd, Gd(np.exp(1j * wd)), Ts=1.0)
+    e = fit_max(dd, 2, 1, basis="partial_fraction")
+    assert e.loss < 1e-9
+    np.testing.assert_allclose(np.sort_complex(e.details["poles"]), np.sort_complex(np.roots(den)),
+                               atol=1e-9)
+
+
+@pytest.mark.parametrize("mfd", ["left", "right"])
+def test_mimo_3x3_noisy_mcmillan_degree_is_the_truth(mfd):
+    """The demo's wafer stepper with its 1 % noise: residue ranks truncated to what the data
+    support, then re-fitted with those ranks; McMillan degree 16 (8 rank-one pairs) and a fit that
+    is as good on the data as the true system's."""
+    from engines.scenarios import wafer_stepper_frf, wafer_stepper_modes
+
+    data = wafer_stepper_frf(seed=0)
+    truth = wafer_stepper_modes()
+    est = fit_ls(data, 16, 1, d=2, mfd=mfd)
+    info = est.details["rank_truncation"]
+    assert est.details["mcmillan_degree"] == 16 == est.model.nstates
+    assert est.details["residue_ranks"] == [1] * 8
+    assert info["dropped_terms"] == 8 * 2 and info["J_before"] < est.loss == pytest.approx(info["J_after"])
+    assert est.loss <= criterion(data, truth)                 # no worse than the truth on the data
+    assert est.loss == pytest.approx(criterion(data, est.model), rel=1e-9)
+    # unweighted: the model is close to the noise-free response (1 % noise)
+    est_n = fit_ls(data, 16, 1, d=2, mfd=mfd, weight="none")
+    assert est_n.details["mcmillan_degree"] == 16
+    H0 = wafer_stepper_frf(seed=0, noise=0.0).H3
+    assert np.linalg.norm(_resp(est_n.model, data.omega) - H0) <= 0.01 * np.linalg.norm(H0)
+
+
+def test_rounding_level_network_model_keeps_the_digits():
+    """A measured short (tee.s3p S11: VF reaches 5e-16 RMS): the model object keeps the fit's
+    digits (modal form where the TF's rounding would show: 2e-14 before, 46x VF)."""
+    skrf = pytest.importorskip("skrf")
+    import os
+    import warnings
+    from skrf.vectorFitting import VectorFitting
+
+    net = skrf.Network(os.path.join(os.path.dirname(skrf.__file__), "data", "tee.s3p"))
+    sub = skrf.Network(frequency=net.frequency, s=net.s[:, 0:1, 0:1])
+    vf = VectorFitting(sub)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        vf.vector_fit(n_poles_real=5, n_poles_cmplx=2, init_pole_spacing="lin")
+    H = sub.s[:, 0, 0]
+    rms_vf = _rms(vf.get_model_response(0, 0, sub.f) - H)
+    est = fit_ls(FreqData(2 * np.pi * sub.f, H), 9, 9, weight="none", stable="enforce")
+    rms = _rms(_resp(est.model, 2 * np.pi * sub.f)[0, 0] - H)
+    assert rms <= rms_vf and rms < 1e-15 * max(1.0, _rms(H)) * 2
+    assert est.details["model_form"] == "ss"
+    # a noisy fit keeps the transfer function (its rounding is far below the fit's error)
+    w = np.logspace(-1, 1, 50)
+    G = control.tf([1.0], [1.0, 0.4, 1.0])
+    rng = np.random.default_rng(1)
+    Hn = G(1j * w) * (1 + 0.01 * rng.standard_normal(w.size))
+    assert isinstance(fit_ls(FreqData(w, Hn), 2, 0).model, control.TransferFunction)
