@@ -83,6 +83,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+from typing import Any
 from scipy import linalg, signal
 
 import control
@@ -92,6 +93,7 @@ from .data import DataError, FreqData
 from .estimate import Estimate
 from .lti import minreal_abcd, resolvent_response, tf_q
 from .optimize import levenberg_marquardt
+from .types import ArrayLike, LTIModel, Progress
 from . import freqid_vf as _vf
 from . import freqid_uncertainty as _fq_unc
 from .freqid_weights import (inverse_weight, smooth, integrate, differentiate, shape,
@@ -188,17 +190,18 @@ class _Problem:
         w = data.omega
         wp = w[w > 0] if np.any(w > 0) else np.ones(1)
         if self.domain == "continuous":
-            xi = 1j * w
+            xi: np.ndarray = 1j * w
             # frequency scaling s -> s / xi0 (geometric mean of the band): keeps the powers of xi^-1
             # symmetric around 1 and the realisation well scaled (ALGORITHMS §3.6); w = 0 is
             # left out of the mean
             self.xi0 = float(np.exp(np.mean(np.log(wp))))
         elif self.domain == "discrete":
-            xi = np.exp(1j * w * self.Ts)
+            xi = np.exp(1j * w * float(self.Ts))  # type: ignore[arg-type]  # Ts is set in discrete time
             self.xi0 = 1.0
         else:
-            xi = (np.exp(1j * w * self.Ts) - 1.0) / self.Ts
-            self.xi0 = float(np.exp(np.mean(np.log(np.abs((np.exp(1j * wp * self.Ts) - 1.0) / self.Ts)))))
+            Ts = float(self.Ts)  # type: ignore[arg-type]  # Ts is set for the delta operator
+            xi = (np.exp(1j * w * Ts) - 1.0) / Ts
+            self.xi0 = float(np.exp(np.mean(np.log(np.abs((np.exp(1j * wp * Ts) - 1.0) / Ts)))))
         self.xi_true = xi
         self.xi = xi / self.xi0
         # xi = 0 (w = 0 in continuous time or with the delta operator): the partial-fraction basis
@@ -420,10 +423,10 @@ def _spread_start(pr):
             return None
     lo, hi = float(w.min()), float(w.max())
     wk = np.geomspace(lo, hi, n // 2 + 2)[1:-1] if n >= 2 else np.empty(0)
-    s = [x * (-0.01 + 1j) for x in wk] + [x * (-0.01 - 1j) for x in wk]
+    sl = [x * (-0.01 + 1j) for x in wk] + [x * (-0.01 - 1j) for x in wk]
     if n % 2:
-        s.append(-np.sqrt(lo * hi) + 0j)
-    s = np.asarray(s[:n])
+        sl.append(-np.sqrt(lo * hi) + 0j)
+    s = np.asarray(sl[:n])
     if pr.domain == "continuous":
         poles = s
     else:
@@ -487,7 +490,7 @@ def _gauss_newton(pr, theta, J, iterations, tol, progress=None, p0=0.0, p1=1.0, 
 
     ``guard(theta) -> bool`` rejects trial steps (used to stay in the stable region).
     """
-    cache = {}
+    cache: dict = {}
 
     def resjac(vec, jac=True):
         key = vec.tobytes()
@@ -1024,9 +1027,10 @@ def _reflect_scalar(pr, theta):
 # ============================================================================================
 # public API
 # ============================================================================================
-def fit_ls(data, na, nb, weight="inverse", mfd="left", domain=None, d=0, iterations=20,
-           tol=1e-10, refine=30, stable=None, structure=None, w_out=None, w_in=None,
-           progress=None, basis="auto"):
+def fit_ls(data: FreqData, na: int, nb: int, weight: Any = "inverse", mfd: str = "left", domain: str | None = None,
+           d: int = 0, iterations: int = 20, tol: float = 1e-10, refine: int = 30, stable: bool | str | None = None,
+           structure: Any = None, w_out: ArrayLike | None = None, w_in: ArrayLike | None = None,
+           progress: Progress = None, basis: str = "auto") -> Estimate:
     """Weighted least-squares fit of a polynomial MFD to a frequency response ([MFD], [FQ] §3.1).
 
     Minimises ``J = sum_j ||S(w_j) .* (W_out(w_j) (G(w_j) - P(xi_j)) W_in(w_j))||_F^2``
@@ -1219,7 +1223,7 @@ def fit_ls(data, na, nb, weight="inverse", mfd="left", domain=None, d=0, iterati
     return est
 
 
-def criterion(data, model, weight="inverse", kind="ls"):
+def criterion(data: FreqData, model: LTIModel, weight: Any = "inverse", kind: str = "ls") -> float:
     """Weighted error of a model on frequency data: ``"ls"`` -> J (sum of squares), ``"max"`` ->
     maximum element-wise weighted amplitude.
 
@@ -1531,7 +1535,8 @@ def _max_pf(pr, iterations, refine, tol, stable, n_sides, progress, p0, p1):
     Phi, N = _vf._design(spec, poles)
     x = C[0] if N is None else N.T @ C[0]
     P = Phi @ (x if N is None else N @ x)
-    radius = radius0 = None
+    radius: float | None = None
+    radius0 = 0.0  # set with the first radius
     nt = poles.theta().size
     for it in range(refine):
         if best ** 2 <= floor:
@@ -1542,7 +1547,7 @@ def _max_pf(pr, iterations, refine, tol, stable, n_sides, progress, p0, p1):
         D = Phi if N is None else Phi @ N
         rows = -spec.W[:, 0, None] * np.hstack([dM, D])
         if radius is None:
-            radius = radius0 = best * np.sqrt(spec.xi.size)
+            radius = radius0 = float(best * np.sqrt(spec.xi.size))
         dv = _cheb_lp(rows, e, n_sides, radius)
         accepted = False
         if dv is not None and np.all(np.isfinite(dv)):
@@ -1576,8 +1581,9 @@ def _max_pf(pr, iterations, refine, tol, stable, n_sides, progress, p0, p1):
     return out, spec, dd, hist
 
 
-def fit_max(data, na, nb, weight="inverse", domain=None, d=0, iterations=30, refine=30, tol=1e-6,
-            stable=False, n_sides=32, margin=1e-3, progress=None, basis="auto"):
+def fit_max(data: FreqData, na: int, nb: int, weight: Any = "inverse", domain: str | None = None, d: int = 0,
+            iterations: int = 30, refine: int = 30, tol: float = 1e-6, stable: bool = False, n_sides: int = 32,
+            margin: float = 1e-3, progress: Progress = None, basis: str = "auto") -> Estimate:
     """Weighted maximum-amplitude (Chebyshev) curve fit ([FQ] §3; Hakvoort & Van den Hof 1994).
 
     Minimises ``max_{i,j,k} |S_ij(w_k) (G_ij(w_k) - P_ij(xi_k))|`` by SK-type iterations: with the
@@ -1714,7 +1720,7 @@ def fit_max(data, na, nb, weight="inverse", domain=None, d=0, iterations=30, ref
     A = linalg.block_diag(*[blk[0] for blk in blocks])
     B = np.vstack([blk[1] for blk in blocks])
     C = np.hstack([blk[2] for blk in blocks])
-    D = sum(blk[3] for blk in blocks)
+    D = np.sum([blk[3] for blk in blocks], axis=0)
     dt = ests[0].settings["Ts"] or 0
     xi_data = _model_xi_of(data, ests[0].settings)
     Pfull = resolvent_response(A, B, C, D, xi_data)
@@ -1740,7 +1746,7 @@ def fit_max(data, na, nb, weight="inverse", domain=None, d=0, iterations=30, ref
                              "stable": _is_stable_eigs(lam, discrete)}}
     return Estimate(model=sys_min, method="freqid.max", settings=ests[0].settings,
                     parameters=np.concatenate([e.parameters for e in ests]),
-                    loss=details["max_weighted_error"],
+                    loss=float(np.abs(E).max()),
                     fit=float(100.0 * (1.0 - np.linalg.norm(data.H3 - Pm) / np.linalg.norm(data.H3))),
                     details=details, data_name=data.name)
 

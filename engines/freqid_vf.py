@@ -42,11 +42,13 @@ All computations are in the scaled variable ``xi / xi0`` of :class:`engines.freq
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Any, Callable
 
 import numpy as np
 from scipy import linalg
 
 from .optimize import levenberg_marquardt
+from .types import ArrayLike, BoolArray, ComplexArray, FloatArray
 
 __all__: list[str] = []  # internal module: FREQID's public names live in engines.freqid
 
@@ -84,16 +86,16 @@ class Poles:
     cplx: np.ndarray
 
     @property
-    def n(self):
+    def n(self) -> int:
         return self.real.size + 2 * self.cplx.size
 
-    def all(self):
+    def all(self) -> ComplexArray:
         return np.concatenate([self.real.astype(complex), self.cplx, np.conj(self.cplx)])
 
-    def theta(self):
+    def theta(self) -> FloatArray:
         return np.concatenate([self.real.real, self.cplx.real, self.cplx.imag])
 
-    def with_theta(self, th):
+    def with_theta(self, th: FloatArray) -> Poles:
         nr, nc = self.real.size, self.cplx.size
         return Poles(th[:nr].copy(), th[nr:nr + nc] + 1j * th[nr + nc:])
 
@@ -116,7 +118,7 @@ class Spec:
 # ---------------------------------------------------------------------------------------------
 # basis, residues, criterion
 # ---------------------------------------------------------------------------------------------
-def basis(xi, poles):
+def basis(xi: ComplexArray, poles: Poles) -> FloatArray:
     """Real-form partial-fraction basis (K, n): real poles, then per pair phi1, phi2."""
     K = xi.size
     nr, nc = poles.real.size, poles.cplx.size
@@ -160,7 +162,7 @@ def _ri(M):
     return np.concatenate([M.real, M.imag], axis=0)
 
 
-def residues(spec, poles, want_q=False):
+def residues(spec: Spec, poles: Poles, want_q: bool = False) -> tuple[Any, ...]:
     """Weighted LS residues for given poles, per element.
 
     Returns ``C`` (E, nn) coefficients (the last column is the feed-through for rd = 0), the model
@@ -195,12 +197,12 @@ def residues(spec, poles, want_q=False):
     return (C, P, J, Qs) if want_q else (C, P, J)
 
 
-def basis_response(spec, poles, C):
+def basis_response(spec: Spec, poles: Poles, C: FloatArray) -> ComplexArray:
     """Model response (K, E) of residues ``C`` (E, nn) on ``poles`` (feed-through, delays)."""
     return _design(spec, poles)[0] @ C.T
 
 
-def reweighted(spec, factor):
+def reweighted(spec: Spec, factor: FloatArray) -> Spec:
     """The problem with its weights multiplied by ``factor`` (K,) (e.g. Lawson's weights)."""
     return replace(spec, W=spec.W * factor[:, None])
 
@@ -227,7 +229,7 @@ def _sigma_ss(poles):
     return A, b
 
 
-def split_poles(lam, tol=1e-9):
+def split_poles(lam: ArrayLike, tol: float = 1e-9) -> Poles:
     """Eigenvalues -> Poles (pairs by their upper member); near-real ones are made real."""
     lam = np.asarray(lam, complex)
     isreal = np.abs(lam.imag) <= tol * np.maximum(np.abs(lam), 1e-300)
@@ -243,7 +245,7 @@ def split_poles(lam, tol=1e-9):
     return Poles(real, np.sort_complex(up))
 
 
-def relocate(spec, poles):
+def relocate(spec: Spec, poles: Poles) -> tuple[Poles | None, float]:
     """One relaxed vector-fitting step: (the zeros of the scaling function sigma, J at ``poles``)."""
     Phi = basis(spec.xi, poles)
     n = Phi.shape[1]
@@ -260,7 +262,7 @@ def relocate(spec, poles):
         M = _ri(np.hstack([w * Pn, -(w * spec.G[:, e, None]) * Ps]))
         sc = np.sqrt(np.sum(M * M, axis=0))
         sc[sc == 0] = 1.0
-        R = np.linalg.qr(M / sc, mode="r")
+        R: np.ndarray = np.linalg.qr(M / sc, mode="r")  # type: ignore[assignment]  # mode "r": R only
         rows.append(R[nn:nn + n + 1, nn:] * sc[nn:])
         # the last column is -W G: its part orthogonal to the numerator columns is the residual
         # of the residue fit at the current poles, so J comes for free
@@ -287,7 +289,7 @@ def relocate(spec, poles):
     return split_poles(lam), J
 
 
-def stable_mask(spec, lam):
+def stable_mask(spec: Spec, lam: ComplexArray) -> BoolArray:
     lam = np.asarray(lam, complex)
     if spec.region == "continuous":
         return lam.real < 0
@@ -296,7 +298,7 @@ def stable_mask(spec, lam):
     return np.abs(1 + spec.Tsc * lam) < 1
 
 
-def bounded(spec, poles):
+def bounded(spec: Spec, poles: Poles) -> bool:
     """True if no pole is further than _POLE_BOUND times the largest |xi| from the origin.
 
     A pole far outside the band only adds a constant (or a ramp) there: with a forbidden
@@ -307,11 +309,11 @@ def bounded(spec, poles):
     return bool(np.all(np.abs(poles.all()) <= lim))
 
 
-def is_stable(spec, poles):
+def is_stable(spec: Spec, poles: Poles) -> bool:
     return bool(np.all(stable_mask(spec, poles.all())))
 
 
-def flip(spec, poles):
+def flip(spec: Spec, poles: Poles) -> tuple[Poles, int]:
     """Mirror unstable poles into the stability region; returns (poles, number flipped)."""
     def fl(x):
         x = np.asarray(x, complex).copy()
@@ -340,11 +342,11 @@ def flip(spec, poles):
 # ---------------------------------------------------------------------------------------------
 # starts
 # ---------------------------------------------------------------------------------------------
-def starts(spec, n):
+def starts(spec: Spec, n: int) -> list[tuple[str, Poles]]:
     """Starting pole sets (name, Poles): complex log- and linear-spread, real log-spread."""
     lo, hi = spec.band
     npair = n // 2
-    out = []
+    out: list[tuple[str, np.ndarray, np.ndarray]] = []
     odd = n % 2
 
     for name, beta in (("log-spread complex", np.geomspace(lo, hi, npair) if npair else np.zeros(0)),
@@ -396,14 +398,15 @@ def _dmodel(spec, poles, C):
     return D * spec.delay[:, None, None]
 
 
-def lm(spec, poles, iterations, tol, guard=None, progress=None):
+def lm(spec: Spec, poles: Poles, iterations: int, tol: float, guard: Callable | None = None,
+       progress: Callable | None = None) -> tuple[Poles, float, list]:
     """Levenberg-Marquardt on J over the poles (residues projected out). Returns poles, J, hist.
 
     The residual is the weighted error of the residue fit on the trial poles (variable
     projection), its Jacobian Kaufman's ``P_perp dPhi c``; the steps are those of
     :func:`engines.optimize.levenberg_marquardt` (``guard`` rejects trial poles).
     """
-    cache = {}
+    cache: dict = {}
     E = spec.G.shape[1]
 
     def resjac(th, jac=True):
@@ -475,7 +478,7 @@ def _run(spec, poles, iterations, tol, enforce, hist):
     return best_p, best_J
 
 
-def noise_floor(spec):
+def noise_floor(spec: Spec) -> float:
     """Rough J of the measurement noise: weighted second differences along the frequency axis.
 
     For white noise of variance s^2 on a smooth response ``|G_{k+1} - 2 G_k + G_{k-1}|^2`` has
@@ -512,7 +515,8 @@ def _relocate_all(spec, n, iterations, enforce, hist):
     return out
 
 
-def fit(spec, n, iterations=20, refine=10, tol=1e-10, stable=None, progress=None):
+def fit(spec: Spec, n: int, iterations: int = 20, refine: int = 10, tol: float = 1e-10, stable: str | None = None,
+        progress: Callable | None = None) -> VFResult:
     """Vector fitting with several starts, then LM on J; ``stable`` None, "reflect" or "enforce".
 
     ``"reflect"``: the unconstrained fit; if it has unstable poles, they are flipped, the residues
@@ -521,10 +525,10 @@ def fit(spec, n, iterations=20, refine=10, tol=1e-10, stable=None, progress=None
     """
     J0 = spec.extra.get("J0", 1.0)
     guard = lambda q: is_stable(spec, q) and bounded(spec, q)  # noqa: E731
-    hist = []
+    hist: list = []
 
     def finish_one(poles, start, use_guard, flipped=0):
-        lm_hist = []
+        lm_hist: list = []
         J = residues(spec, poles)[2]
         if refine and J > _LM_EXACT * J0:
             poles, J, lm_hist = lm(spec, poles, refine, max(tol, _LM_TOL),
@@ -573,7 +577,8 @@ def fit(spec, n, iterations=20, refine=10, tol=1e-10, stable=None, progress=None
 # ---------------------------------------------------------------------------------------------
 # realisation
 # ---------------------------------------------------------------------------------------------
-def realise(poles, C, p, m, rd, rank_tol=1e-11):
+def realise(poles: Poles, C: FloatArray, p: int, m: int, rd: int,
+            rank_tol: float = 1e-11) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, list[int]]:
     """Minimal real modal state space (scaled variable) of ``sum_k R_k phi_k + D``.
 
     ``C`` is (E = p m, nn) with element e = i m + j. Each residue matrix is realised with its
@@ -641,7 +646,8 @@ def _residue_matrices(poles, C, p, m):
     return out
 
 
-def truncate_ranks(spec, poles, C, p, m, npar, kappa=RANK_KAPPA):
+def truncate_ranks(spec: Spec, poles: Poles, C: FloatArray, p: int, m: int, npar: int,
+                   kappa: float = RANK_KAPPA) -> tuple[FloatArray, Any, float, list[int], dict[str, Any]]:
     """Residue matrices truncated to the rank the data support; returns (C, P, J, ranks, info).
 
     Each residue matrix ``R_k = sum_i s_i u_i v_i^H`` (SVD) of the shared-pole fit is, with noise,
@@ -754,7 +760,8 @@ def _solve_right_factors(spec, G3, W3, mats, A_list, feed):
     return B_list, D
 
 
-def refit_low_rank(spec, poles, C, p, m, ranks, sweeps=3):
+def refit_low_rank(spec: Spec, poles: Poles, C: FloatArray, p: int, m: int, ranks: list[int],
+                   sweeps: int = 3) -> Any:
     """Alternating least squares for residues of fixed ranks: R_k = A_k B_k^T (A_k p x r_k).
 
     Starts from the truncated SVD of every residue matrix (``C`` as returned by

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
+import numpy.typing as npt
 from .checks import as_callable, as_float, as_int
 from .data import DataError
 
@@ -83,7 +84,7 @@ def _damped_solver(J, e):
     return (lambda mu: Vt.T @ (sv * ue / (sv * sv + mu))), d
 
 
-def levenberg_marquardt(resjac: Callable, x0, max_iter: int, *, tol: float = 1e-10,
+def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, tol: float = 1e-10,
                         feasible: Callable | None = None, floor: float = 0.0,
                         step_tol: float = 0.0, window: int = 0, window_tol: float = 0.0,
                         mu0: float = 1e-4, mu_up: float = 10.0,
