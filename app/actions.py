@@ -96,10 +96,21 @@ class Actions:
         """A drag & drop of an item onto a zone (or a board) of the desk."""
         if zone not in ZONES:
             raise DataError(f"zone must be one of {', '.join(ZONES)}, got {zone!r}")
-        msg = self._call(self.session.drop, item_id, zone)
-        if zone == "evaluate" and item_id not in self.evaluate_ids:
-            self.evaluate_ids.append(item_id)
-        return self._status(msg)
+        from boards.session import TOOL_INPUTS
+
+        if zone in TOOL_INPUTS:
+            # a tool's own input (its panel chooses the item): no session change, no slot filled
+            msg = self._call(self.session.tool_input, item_id, zone)
+            item = self.item(item_id)
+            if zone == "evaluate" and item.kind in ("model", "frequency"):
+                with self.lock:  # the views overlay what is selected (and dropped)
+                    board = self.session.boards[item.kind]
+                    if item_id not in board.selected:
+                        board.select(item_id, add=True)
+                if item_id not in self.evaluate_ids:
+                    self.evaluate_ids.append(item_id)
+            return self._status(msg)
+        return self._status(self._call(self.session.drop, item_id, zone))
 
     def put_selected_into(self, zone):
         """Button twin of a drag: every selected item goes into ``zone``."""

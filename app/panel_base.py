@@ -22,7 +22,8 @@ class ToolPanel:
         self.gui = ui.client.gui
         self.panel = None
         self.plots = {}
-        self._choosers = []   # (dropdown, kind, allow_none, default_slot)
+        self._choosers = []   # (dropdown, kind, none label or None, default slot(s), takes drops)
+        self.input_note = None  # the line at the top that says what a drop set
         self._slot_seen = {}  # dropdown -> slot value at the last refresh
         import threading
 
@@ -72,29 +73,58 @@ class ToolPanel:
         raise NotImplementedError
 
     def on_item(self, item_id):
-        """An item was dropped on this tool's zone: choose it in the matching chooser."""
+        """An item was dropped on this tool's zone: it becomes this tool's input (its chooser at the
+        top shows it, and the line above the choosers says so). No slot changes."""
         try:
             item = self.ui.actions.item(item_id)
         except DataError:
-            return
-        for dd, kind, _none, _slot in self._choosers:
-            if kind == item.kind:
+            return None
+        for dd, kind, _none, _slot, drops in self._choosers:
+            if kind == item.kind and drops:
                 label = _choice_label(item)
                 if label in dd.options:
                     dd.value = label
+                    self.say_input(f"dropped: **{item.name}** is now this tool's {dd.label}")
+                    return dd
                 break
+        return None
+
+    # -- the inputs at the top -------------------------------------------------------------------------
+    def inputs_header(self, text="inputs — drop items on this tool's zone of the desk, or choose them here"):
+        """The first line of the panel; :meth:`say_input` writes what a drop chose into it."""
+        self.input_note = self.gui.add_markdown(f"_{text}_")
+        return self.input_note
+
+    def say_input(self, text):
+        if self.input_note is not None:
+            self.input_note.content = text
 
     # -- item choosers ---------------------------------------------------------------------------------
-    def chooser(self, label, kind, allow_none=False, slot=None, none_label="(none)", hint=None):
+    def chooser(self, label, kind, allow_none=False, slot=None, none_label="(none)", hint=None, drops=True):
+        """A dropdown of the items of one board.
+
+        ``slot`` (a slot name or a tuple of them, the first filled one counts) is the default
+        and is followed when the user changes that slot; ``drops``: an item of this kind dropped on
+        the tool is chosen here (the first such chooser of the panel).
+        """
         dd = self.gui.add_dropdown(label, [none_label] if allow_none else ["(board is empty)"], hint=hint)
-        self._choosers.append((dd, kind, none_label if allow_none else None, slot))
+        if not hasattr(dd, "label"):
+            dd.label = label
+        self._choosers.append((dd, kind, none_label if allow_none else None, slot, drops))
         return dd
+
+    @staticmethod
+    def _slot_value(s, slot):
+        for k in (slot,) if isinstance(slot, str) else (slot or ()):
+            if s.slots.get(k):
+                return s.slots[k]
+        return None
 
     def refresh(self):
         if self.panel is None:
             return
         s = self.ui.session
-        for dd, kind, none_label, slot in self._choosers:
+        for dd, kind, none_label, slot, _drops in self._choosers:
             items = list(s.boards[kind].items)
             opts = ([none_label] if none_label else []) + [_choice_label(i) for i in items]
             if not opts:
@@ -103,7 +133,7 @@ class ToolPanel:
             if tuple(dd.options) != tuple(opts):
                 dd.options = opts
             # follow the slot when it changes (a drop on "working data" shows up in the panels)
-            slot_val = s.slots.get(slot) if slot is not None else None
+            slot_val = self._slot_value(s, slot)
             slot_changed = self._slot_seen.get(id(dd), object()) != slot_val
             self._slot_seen[id(dd)] = slot_val
             default = None

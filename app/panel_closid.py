@@ -52,9 +52,12 @@ class ClosidPanel(ToolPanel):
 
     def build(self):
         g = self.gui
-        self.method = g.add_dropdown("method", list(CLOSID_METHODS), initial_value="indirect")
+        self.inputs_header()
         self.data = self.chooser("data", "data", slot="working_data")
-        self.controller = self.chooser("controller", "controller", allow_none=True, slot="current_controller")
+        self.controller = self.chooser("controller", "controller", allow_none=True, slot="current_controller",
+                                       hint="the controller in the loop during the experiment; (none): two-stage "
+                                            "and spectral run without one, the other methods need it")
+        self.method = g.add_dropdown("method", list(CLOSID_METHODS), initial_value="indirect")
         with g.add_folder("1 · construct signals"):
             self.quick = g.add_checkbox("quick start (default settings)", True)
             self.fir = g.add_number("stage-1 sensitivity FIR order", 40, min=1, max=400, step=1, visible=False)
@@ -86,6 +89,10 @@ class ClosidPanel(ToolPanel):
     def _method(self):
         return CLOSID_METHODS[self.method.value]
 
+    def controller_id(self):
+        """The chosen controller's id; False for "(none)": no controller (never the slot's)."""
+        return self.chosen(self.controller, required=False) or False
+
     # -- step 2: order scan of the closed-loop object (issue 16) -------------------------------------
     def _build_scan(self):
         from .scan_controls import ScanControls
@@ -101,7 +108,7 @@ class ClosidPanel(ToolPanel):
             opts["sensitivity"] = FIR(int(self.fir.value), 0)
         return self.ui.actions.scan_closid_object(
             m, family, data_id=self.chosen(self.data, what="data set"),
-            controller_id=self.chosen(self.controller, required=False), criterion=criterion, progress=progress,
+            controller_id=self.controller_id(), criterion=criterion, progress=progress,
             **opts, **orders)
 
     def _visibility(self):
@@ -153,7 +160,7 @@ class ClosidPanel(ToolPanel):
     def _run(self):
         try:
             data_id = self.chosen(self.data, what="data set")
-            ctrl_id = self.chosen(self.controller, required=False)
+            ctrl_id = self.controller_id()
             opts = self.options()
         except DataError as e:
             self.ui.notify("CLOSID", str(e), error=True)

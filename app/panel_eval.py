@@ -1,8 +1,12 @@
 """Evaluation views of the selected models, overlaid: the seven CLOSID views, FREQID's
 frequency-response and pole/zero windows (with the frequency data), and the data views.
 
-The models are the selected ones on the model board (or those dropped on "evaluation views"),
-the controller is the current controller, the data the validation data (else the working data).
+The inputs are choosers at the top: the models (the selected ones on the model board and those
+dropped on "evaluation views", or one chosen model), the controller (default: the current
+controller; "(none)" means none) and the data (default: the validation data, else the working
+data). The Bode view overlays the frequency data selected on the frequency board (or dropped on
+the views), nothing else. A controller with R, S, T is evaluated as the 2-DOF RST loop
+(``engines.evaluate.rst_responses``) besides the four transfers of its feedback part S/R.
 Which views are drawn follows the side panel's check boxes."""
 from __future__ import annotations
 
@@ -25,6 +29,13 @@ class EvaluationPanel(ToolPanel):
 
     def build(self):
         self._key = None
+        self.inputs_header()
+        self.models_dd = self.chooser("models", "model", allow_none=True, none_label="(selected or dropped models)",
+                                      drops=False)
+        self.ctrl_dd = self.chooser("controller", "controller", allow_none=True, slot="current_controller")
+        self.data_dd = self.chooser("data", "data", allow_none=True, slot=("validation_data", "working_data"))
+        for dd in (self.models_dd, self.ctrl_dd, self.data_dd):
+            dd.on_update(lambda _e: self.ui.run(self.draw, False, title="Evaluation"))
         self.msg = self.gui.add_markdown("")
         self.update_btn = self.gui.add_button("update views", icon=viser.Icon.REFRESH)
         self.update_btn.on_click(lambda _e: self.ui.run(self.draw, True, title="Evaluation"))
@@ -34,7 +45,7 @@ class EvaluationPanel(ToolPanel):
             self.plot_slot(k, aspect=1.2)
 
     def show(self, item_id=None):
-        super().show(None)  # its refresh() draws what changed
+        super().show(item_id)  # its refresh() draws what changed; a dropped item becomes its input
         self.ui.run(self.draw, False, title="Evaluation")  # no-op unless that draw was skipped
 
     def refresh(self):
@@ -47,19 +58,24 @@ class EvaluationPanel(ToolPanel):
             traceback.print_exc(file=sys.stderr)
 
     # -- drawing -------------------------------------------------------------------------------------
+    def _chosen_item(self, dd):
+        try:
+            iid = self.chosen(dd, required=False)
+        except DataError:  # removed since the last refresh
+            return None
+        return None if iid is None else self.ui.actions.item(iid)
+
     def inputs(self):
+        """(models, controller item, data item, data sets for the data views, frequency data): what
+        the choosers at the top and the selection say, and nothing else."""
         a = self.ui.actions
         s = self.ui.session
-        models = [i for i in a.evaluation_items() if i.kind == "model"]
-        ctrl = a.slot_item("current_controller")
-        data = a.slot_item("validation_data") or a.slot_item("working_data")
+        one = self._chosen_item(self.models_dd)
+        models = [one] if one is not None else [i for i in a.evaluation_items() if i.kind == "model"]
+        ctrl = self._chosen_item(self.ctrl_dd)
+        data = self._chosen_item(self.data_dd)
         sel_data = [a.item(i) for i in s.boards["data"].selected] or ([data] if data is not None else [])
         sel_freq = [a.item(i) for i in s.boards["frequency"].selected]
-        if not sel_freq and s.slots.get("working_frequency"):
-            try:
-                sel_freq = [a.item(s.slots["working_frequency"])]
-            except DataError:
-                sel_freq = []
         return models, ctrl, data, sel_data, sel_freq
 
     def draw(self, force=False):
@@ -83,6 +99,7 @@ class EvaluationPanel(ToolPanel):
         # FREQID's evaluation range ([FQ] §3.1): a model with one is drawn on its own grid
         self._omegas = {m.name: m.evaluation_grid() for m in models if getattr(m, "omega_range", None)}
         C = None if ctrl is None else ctrl.lti
+        rst = ctrl.controller if ctrl is not None and ctrl.is_rst else None
         for k in views.EVALUATION_VIEWS:
             h = self.plots[k]
             if not checks.get(k):
@@ -91,7 +108,7 @@ class EvaluationPanel(ToolPanel):
             try:
                 fig = self._figure_validation(k, models, data, sel_freq)
                 if fig is None:
-                    fig = self._figure(k, cur, C, data, sel_data, sel_freq, self._omegas)
+                    fig = self._figure(k, cur, C, data, sel_data, sel_freq, self._omegas, rst=rst)
             except DataError as e:
                 notes.append(f"- {views.EVALUATION_VIEWS[k]}: {e}")
                 h.visible = False
@@ -99,7 +116,9 @@ class EvaluationPanel(ToolPanel):
             self.show_figure(k, fig)
         head = (f"**{len(models)} model(s)**: " + ", ".join(m.name for m in models)) if models else \
             "_Select models on the model board (click their icons) or drop them on **evaluation views**._"
-        ctx = f"controller: {ctrl.name if ctrl else '—'} · data: {data.name if data else '—'}"
+        ctx = (f"controller: {ctrl.name + (' (RST: S/R feedback and T/R 2-DOF)' if rst is not None else '') if ctrl else '(none)'}"
+               f" · data: {data.name if data else '(none)'}"
+               f" · frequency data: {', '.join(f.name for f in sel_freq) if sel_freq else '(none selected)'}")
         self.msg.content = head + "\n\n" + ctx + ("\n\n" + "\n".join(notes) if notes else "")
         return None
 
@@ -108,12 +127,12 @@ class EvaluationPanel(ToolPanel):
         a = self.ui.actions
         if k == "resid":
             if not models or data is None:
-                raise DataError("select models and fill the working or validation data slot")
+                raise DataError("select models and choose a data set in the data field at the top")
             return views.selection.residual_tests([(m.name, m.color, a.residual_analysis(m.id, data_id=data.id))
                                                    for m in models])
         if k == "compare":
             if not models or data is None:
-                raise DataError("select models and fill the working or validation data slot")
+                raise DataError("select models and choose a data set in the data field at the top")
             return views.selection.comparison(a.compare_models([m.id for m in models], data_id=data.id),
                                               title=f"Compare on '{data.name}': measured and simulated outputs")
         if k not in ("bode", "pz") or not self.bands.value or not models:
@@ -137,7 +156,7 @@ class EvaluationPanel(ToolPanel):
                                                        if m.name in unc and unc[m.name]["poles"] is not None])
 
     @staticmethod
-    def _figure(k, cur, C, data, sel_data, sel_freq, omegas=None):
+    def _figure(k, cur, C, data, sel_data, sel_freq, omegas=None, rst=None):
         def need_models():
             if not cur:
                 raise DataError("select at least one model")
@@ -145,20 +164,20 @@ class EvaluationPanel(ToolPanel):
         def need_loop():
             need_models()
             if C is None:
-                raise DataError("put a controller into the current controller slot")
+                raise DataError("choose a controller in the controller field at the top of this panel (it says '(none)')")
 
         if k == "cl_transfers":
             need_loop()
-            return views.closed_loop_transfers(cur, C)
+            return views.closed_loop_transfers(cur, C, rst=rst)
         if k == "cl_poles":
             need_loop()
             return views.closed_loop_poles(cur, C)
         if k in ("io_sim", "corr", "steps"):
             need_loop()
             if k == "steps":
-                return views.step_responses(cur, C)
+                return views.step_responses(cur, C, rst=rst)
             if data is None:
-                raise DataError("put a data set into the working or validation data slot")
+                raise DataError("choose a data set in the data field at the top of this panel (it says '(none)')")
             return views.io_simulation(cur, C, data.data) if k == "io_sim" else views.correlation_test(cur, C, data.data)
         if k == "bode":
             fd = [(f.name, None, f.data) for f in sel_freq]
@@ -174,7 +193,7 @@ class EvaluationPanel(ToolPanel):
             return views.pole_zero(cur)
         if k in ("time", "spectra"):
             if not sel_data:
-                raise DataError("select a data set or fill the working data slot")
+                raise DataError("select a data set on the data board or choose one in the data field at the top")
             ds = [(d.name, d.color, d.data) for d in sel_data]
             return views.time_series(ds) if k == "time" else views.spectra(ds)
         raise DataError(f"unknown view {k}")

@@ -22,6 +22,7 @@ class FreqidPanel(ToolPanel):
     def build(self):
         g = self.gui
         self.weight_fd = None   # the weight being edited (engines.data.FreqData)
+        self.inputs_header()
         self.data = self.chooser("frequency data", "frequency")
         self.method = g.add_dropdown("criterion", ["least squares", "maximum amplitude"], initial_value="least squares")
         self.domain = g.add_dropdown("model", ["discrete", "continuous"], initial_value="discrete")
@@ -30,7 +31,8 @@ class FreqidPanel(ToolPanel):
         self.nb = g.add_number("zeros nb", 2, min=0, max=200, step=1)
         with g.add_folder("weighting"):
             self.weight = g.add_dropdown("weighting", ["inverse", "none", "advanced"], initial_value="inverse")
-            self.wsrc = self.chooser("weight item", "frequency", allow_none=True, none_label="(inverse of the data)")
+            self.wsrc = self.chooser("weight item", "frequency", allow_none=True, none_label="(inverse of the data)",
+                                     drops=False)
             self.wa = g.add_number("interval from ω (rad/s)", 0.1, min=0.0, step=0.01)
             self.wb = g.add_number("interval to ω (rad/s)", 1.0, min=0.0, step=0.01)
             self.wdrag = g.add_number("shape at ω (rad/s)", 0.3, min=0.0, step=0.01)

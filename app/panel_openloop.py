@@ -17,8 +17,9 @@ class OpenLoopPanel(ToolPanel):
 
     def build(self):
         g = self.gui
+        self.inputs_header()
         self.data = self.chooser("estimation data", "data", slot="working_data")
-        self.validation = self.chooser("validation data", "data", allow_none=True, slot="validation_data")
+        self.validation = self.chooser("validation data", "data", allow_none=True, slot="validation_data", drops=False)
         with g.add_folder("split the data", expand_by_default=False):
             self.fraction = g.add_slider("estimation part", 0.1, 0.9, 0.05, 0.5)
             self.split_btn = g.add_button("split into estimation / validation data", icon=viser.Icon.SCISSORS)

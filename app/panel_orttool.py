@@ -54,8 +54,9 @@ class OrttoolPanel(ToolPanel):
     def build(self):
         g = self.gui
         self.last_item = None  # the last ORTTOOL model made here (basis "from the last result", views)
-        with g.add_folder("data"):
-            self.data = self.chooser("data", "data", slot="working_data")
+        self.inputs_header()
+        self.data = self.chooser("data", "data", slot="working_data")
+        with g.add_folder("data range"):
             self.start = g.add_number("from sample", 0, min=0, step=1)
             self.stop = g.add_number("to sample (0 = end)", 0, min=0, step=1)
             self.means = g.add_checkbox("remove means", True)
@@ -197,7 +198,10 @@ class OrttoolPanel(ToolPanel):
     def _prepare(self):
         new = self.ui.actions.tool("orttool_range", self.chosen(self.data, what="data set"), int(self.start.value),
                                    int(self.stop.value) or None, bool(self.means.value))
-        return f"data {new.name!r} on the data board and in working data"
+        self.refresh()
+        with self.lock:   # this tool's own data (no slot changes)
+            self.data.value = _choice_label(new)
+        return f"data {new.name!r} on the data board; it is ORTTOOL's data now"
 
     def _arx(self):
         data_id, k = self.chosen(self.data, what="data set"), int(self.arx_order.value)

@@ -38,15 +38,16 @@ class RobustPanel(ToolPanel):
                        "(data below) · **2** data filter · **3** filtered least squares · **4** pole comparison · "
                        "**5** uncertainty ellipse · **6** D-region · **7** robust design · **8** second experiment "
                        "with the robust controller, steps 2–4 on it · **9** internal-model controller (12)–(13).")
+        self.inputs_header()
         self.data = self.chooser("1 · data (closed-loop experiment)", "data", slot="working_data")
         self.controller = self.chooser("1 · initial controller", "controller", slot="current_controller")
+        self.plant = self.chooser("5–7 · plant model θ̂ (from steps 2–4)", "model")
         with g.add_folder("2–4 · data filter, filtered LS, pole comparison"):
             self.fstruct = g.add_dropdown("filter model", ["armax", "arx"], initial_value="armax")
             self.forder = g.add_number("filter order deg A_c*", 2, min=1, max=10, step=1)
             self.b24 = g.add_button("run steps 2–4", icon=viser.Icon.PLAYER_PLAY)
             self.t24 = g.add_markdown("")
             self.plot_slot("poles", aspect=1.3)
-        self.plant = self.chooser("5–7 · plant model θ̂ (from steps 2–4)", "model")
         with g.add_folder("5 · uncertainty ellipse"):
             self.conf = g.add_number("confidence", 0.99, min=0.5, max=0.9999, step=0.01)
             self.b5 = g.add_button("compute ellipse", icon=viser.Icon.PLAYER_PLAY)
@@ -74,15 +75,15 @@ class RobustPanel(ToolPanel):
     def _build_steps_8_9(self):
         g = self.gui
         with g.add_folder("8 · second experiment with the robust controller"):
-            self.loop_ctrl = self.chooser("8 · controller in the loop (robust)", "controller")
-            self.exp2 = self.chooser("8 · second experiment (data board)", "data")
+            self.loop_ctrl = self.chooser("8 · controller in the loop (robust)", "controller", drops=False)
+            self.exp2 = self.chooser("8 · second experiment (data board)", "data", drops=False)
             self.b8sim = g.add_button("8 · run a second experiment (simulated on the scenario's plant)",
                                       icon=viser.Icon.PLAYER_PLAY)
             self.b8 = g.add_button("8 · steps 2–4 on the second experiment", icon=viser.Icon.PLAYER_PLAY)
             self.t8 = g.add_markdown("")
             self.plot_slot("poles2", aspect=1.3)
         with g.add_folder("9 · internal-model controller"):
-            self.plant2 = self.chooser("9 · plant re-estimated (θ̂2)", "model")
+            self.plant2 = self.chooser("9 · plant re-estimated (θ̂2)", "model", drops=False)
             self.degq = g.add_number("deg Q (dim θ_Q = deg Q + 1)", 1, min=0, max=10, step=1)
             self.rfix9 = g.add_dropdown("R_fix (step 9)", list(FIXED), initial_value="none")
             self.sfix9 = g.add_dropdown("S_fix (step 9)", list(FIXED), initial_value="1 + q⁻¹ (zero gain at Nyquist)")

@@ -130,7 +130,8 @@ class SelectionActions:
                             f"{', '.join(CLOSID_SCAN_METHODS)}")
         options = {k: orders.pop(k) for k in ("sensitivity", "auxiliary") if k in orders}
         d = self._data_arg(data_id)
-        c = self._controller_arg(controller_id, required=method != "two_stage")
+        c = self._controller_arg(controller_id, required=method != "two_stage",
+                                 what=f"the {method.replace('_', '-')} method")
         with self.transaction(f"scan_closid_object {method}"):
             fn = getattr(closid, method)
             probe = ARX(1, 1, 1)
@@ -142,7 +143,7 @@ class SelectionActions:
             sig = TimeData(x, z, Ts=d.data.Ts, name=f"{d.name}: object signals of closid.{method}")
             sc = scan(sig, family, criterion=criterion, executor=executor, progress=progress, **orders)
             sc.meta.update({"kind": "closid", "method": method, "data_id": d.id,
-                            "controller_id": None if c is None else c.id, "options": options})
+                            "controller_id": False if c is None else c.id, "options": options})
             self._log(f"scan_closid_object {method} {sc.family} {_orders_text(orders)} criterion={sc.criterion} "
                       f"data='{d.name}'{'' if c is None else f' controller={c.name!r}'} -> best row {sc.best_index}"
                       f"{' (cancelled)' if sc.cancelled else ''}")

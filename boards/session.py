@@ -57,6 +57,22 @@ SLOTS = {"working_data": "data", "validation_data": "data", "current_controller"
 ZONES = ("working_data", "validation_data", "current_controller", "closid", "freqid", "orttool", "robust",
          "evaluate", "bin") + KINDS
 CLOSID_METHODS = ("two_stage", "indirect", "tailor_made", "coprime", "dual_youla", "spectral")
+#: tool zone -> (its name for the user, the kinds of item it takes as input)
+TOOL_INPUTS = {"closid": ("CLOSID", ("data", "controller")), "orttool": ("ORTTOOL", ("data",)),
+               "robust": ("robust design", ("data", "controller", "model")), "freqid": ("FREQID", ("frequency",)),
+               "evaluate": ("the evaluation views", ("model", "controller", "data", "frequency"))}
+TOOL_KIND_WORDS = {"data": "data set", "controller": "controller", "model": "model", "frequency": "frequency data"}
+
+
+def structure_label(structure):
+    """A structure as a short name: ``ARX(3,3,1)``, ``OE(2,2,1)``, ``N4SID(3)``."""
+    try:
+        d = dict(structure.settings())
+    except Exception:
+        return type(structure).__name__
+    kind = d.pop("structure", type(structure).__name__)
+    keys = [k for k in ("na", "nb", "nc", "nd", "nf", "nk", "nx") if k in d]
+    return f"{kind}({','.join(str(d[k]) for k in keys)})"
 
 
 def _now():
@@ -415,7 +431,13 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
                                 "drop a data set on it or pass data_id")
         return self._find_kind(data_id, "data", "the data")
 
-    def _controller_arg(self, controller_id, required=True):
+    def _controller_arg(self, controller_id, required=True, what="this action"):
+        # False: the user chose "(none)" -- no controller, and no fall-back to the slot
+        if controller_id is False:
+            if required:
+                raise DataError(f"{what} needs the controller that was in the loop during the experiment: choose "
+                                "one in the controller field (it says '(none)')")
+            return None
         if controller_id is None:
             controller_id = self.slots["current_controller"]
             if controller_id is None:
@@ -425,7 +447,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
                 return None
         return self._find_kind(controller_id, "controller", "the controller")
 
-    def _add_estimate(self, est, name, origin, require_stable, what):
+    def _add_estimate(self, est, name, origin, require_stable, what, default_name=None):
         if not isinstance(est, Estimate):
             raise DataError(f"{what} returned {type(est).__name__}, not an Estimate")
         m = est.model
@@ -436,7 +458,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
                 bad = np.max(np.abs(poles(m))) if m.dt else np.max(poles(m).real)
                 raise DataError(f"{what} gave an unstable model (largest pole {'modulus' if m.dt else 'real part'} "
                                 f"{bad:.4g}) and require_stable=True; the session is unchanged")
-        item = ModelItem(est, name=name or _unique(self.models, est.method), origin=origin)
+        item = ModelItem(est, name=name or _unique(self.models, default_name or est.method), origin=origin)
         self.add(item)
         return item
 
@@ -448,7 +470,9 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
         ----------
         method : {"two_stage", "indirect", "tailor_made", "coprime", "dual_youla", "spectral"}
         data_id, controller_id : str, optional
-            Default: the working data and the current controller slots.
+            Default: the working data and the current controller slots. ``controller_id=False``
+            means no controller (the panel's "(none)"): two-stage and spectral run without one,
+            the other methods refuse.
         name : str, optional
         require_stable : bool
             Refuse (DataError, session unchanged) an unstable model.
@@ -461,7 +485,8 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
         if method not in CLOSID_METHODS:
             raise DataError(f"method must be one of {', '.join(map(repr, CLOSID_METHODS))}, got {method!r}")
         d = self._data_arg(data_id)
-        c = self._controller_arg(controller_id, required=method not in ("two_stage", "spectral"))
+        c = self._controller_arg(controller_id, required=method not in ("two_stage", "spectral"),
+                                 what=f"the {method.replace('_', '-')} method")
         from engines import closid
 
         opts = _structure_opt(options)
@@ -479,7 +504,11 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
                 est = fn(d.data, c.lti, **opts)
             with_c = f" with controller '{c.name}'" if c is not None else ""
             origin = f"estimated by closid.{method} from data '{d.name}'{with_c}"
-            item = self._add_estimate(est, name, origin, require_stable, f"closid.{method}")
+            label = method.replace("_", "-") + (f" {structure_label(opts['structure'])}" if "structure" in opts else "")
+            if method == "tailor_made":
+                label += f" B/F({opts['nb']},{opts['nf']},{opts.get('nk', 1)})"
+            item = self._add_estimate(est, name, origin, require_stable, f"closid.{method}",
+                                      default_name=f"{label} on {d.name}")
             self._log(f"identify_closid {method} data='{d.name}'{with_c.replace(' with controller ', ' controller=')} "
                       f"options={_short(opts)} -> '{item.name}' ({item.id})")
         return item
@@ -497,7 +526,8 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
         with self.transaction("identify_open_loop"):
             est = structure.fit(d.data)
             origin = f"estimated by {est.method} (open loop) from data '{d.name}'"
-            item = self._add_estimate(est, name, origin, require_stable, est.method)
+            item = self._add_estimate(est, name, origin, require_stable, est.method,
+                                      default_name=f"{structure_label(structure)} on {d.name}")
             self._log(f"identify_open_loop {_short(structure)} data='{d.name}' -> '{item.name}' ({item.id})")
         return item
 
@@ -526,7 +556,8 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
                 options["weight"] = self._find_kind(w, "frequency", "the weighting").data
             est = fn(f.data, na, nb, **options)
             origin = f"estimated by freqid.fit_{method} from frequency data '{f.name}'"
-            item = self._add_estimate(est, name, origin, require_stable, f"freqid.fit_{method}")
+            item = self._add_estimate(est, name, origin, require_stable, f"freqid.fit_{method}",
+                                      default_name=f"freqid {'LS' if method == 'ls' else 'max'} {na}/{nb} on {f.name}")
             if omega_range is not None:
                 item.set_range(omega_range)
             if description:
@@ -547,7 +578,8 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
         with self.transaction("orttool.fit"):
             est = orttool.fit(d.data, poles, n, **options)
             origin = f"estimated by orttool.fit from data '{d.name}'"
-            item = self._add_estimate(est, name, origin, require_stable, "orttool.fit")
+            item = self._add_estimate(est, name, origin, require_stable, "orttool.fit",
+                                      default_name=f"orttool n={n} on {d.name}")
             self._log(f"fit_orttool data='{d.name}' poles={_short(poles)} n={n} options={_short(options)} "
                       f"-> '{item.name}' ({item.id})")
         return item
@@ -578,6 +610,23 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
         return item
 
     # -- drag & drop -------------------------------------------------------------------------
+    def tool_input(self, item_id, zone):
+        """What a drop of ``item_id`` on a tool's zone means, as a message; changes nothing.
+
+        A drop on a tool sets that tool's own input (the app's tool panel chooses the item); it
+        never fills a slot, so no tool changes what the others use. DataError for an item the
+        tool does not take.
+        """
+        it = self.find(item_id)
+        if zone not in TOOL_INPUTS:
+            raise DataError(f"zone must be one of {', '.join(map(repr, TOOL_INPUTS))}, got {zone!r}")
+        tool, takes = TOOL_INPUTS[zone]
+        if it.kind not in takes:
+            hint = ("; convert a model with a drop on the frequency board first" if zone == "freqid" else "")
+            raise DataError(f"{tool} takes {' or '.join(TOOL_KIND_WORDS[k] for k in takes)}, not a {it.kind} "
+                            f"item{hint}")
+        return f"{tool}: {TOOL_KIND_WORDS[it.kind]} '{it.name}' is its input now"
+
     @action
     def drop(self, item_id, zone):
         """The one entry point for a drag & drop; returns a message for the status line.
@@ -599,32 +648,13 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
                                 f"(it takes {SLOTS[zone]} items)")
             self.set_slot(zone, item_id)
             return f"'{it.name}' is now the {zone.replace('_', ' ')}"
-        if zone in ("closid", "orttool", "robust"):
-            tool = {"closid": "CLOSID", "orttool": "ORTTOOL", "robust": "robust design"}[zone]
-            if k == "data":
-                self.set_slot("working_data", item_id)
-                return f"{tool}: working data '{it.name}'"
-            if k == "controller" and zone in ("closid", "robust"):
-                self.set_slot("current_controller", item_id)
-                return f"{tool}: controller '{it.name}'"
-            raise DataError(f"{tool} takes {'data' if zone == 'orttool' else 'data or a controller'}, "
-                            f"not a {k} item")
-        if zone == "freqid":
-            if k != "frequency":
-                raise DataError(f"FREQID fits frequency data, not a {k} item; convert models with a drop on the "
-                                "frequency board first")
-            self.set_slot("working_frequency", item_id)
-            return f"FREQID: frequency data '{it.name}'"
-        if zone == "evaluate":
-            if k == "data":
-                self.set_slot("validation_data", item_id)
-                return f"evaluate: validation data '{it.name}'"
-            if k not in ("model", "controller"):
-                raise DataError(f"the evaluation views take models, controllers and validation data, not a {k} item")
-            board = self.boards[k]
-            if item_id not in board.selected:
-                board.select(item_id, add=True)
-            return f"evaluate: '{it.name}' added to the views"
+        if zone in TOOL_INPUTS:
+            msg = self.tool_input(item_id, zone)
+            if zone == "evaluate" and k in ("model", "frequency"):
+                board = self.boards[k]   # the views overlay the selected models and frequency data
+                if item_id not in board.selected:
+                    board.select(item_id, add=True)
+            return msg
         if zone == "bin":
             self.delete(item_id)
             return f"'{it.name}' deleted"

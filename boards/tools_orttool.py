@@ -40,7 +40,8 @@ class OrttoolTools:
 
     @action
     def orttool_range(self, data_id=None, start=0, stop=None, remove_means=True, name=None):
-        """Samples ``start:stop`` of a data set (means removed) as a new data set in working data."""
+        """Samples ``start:stop`` of a data set (means removed) as a new data set (no slot changes: the
+        ORTTOOL panel chooses it as its own data)."""
         from .items import DataItem
 
         it = self._data_arg(data_id)
@@ -52,7 +53,6 @@ class OrttoolTools:
                 d = d.remove_means()
             rng = f"samples {start}..{stop or it.data.N}" + (", means removed" if remove_means else "")
             new = self.add(DataItem(d, name=name or f"{it.name} ({rng})", origin=f"range of '{it.name}': {rng}"))
-            self.set_slot("working_data", new.id)
             self._log(f"orttool_range '{it.name}' start={start} stop={stop} remove_means={bool(remove_means)} "
                       f"-> '{new.name}' ({new.id})")
         return new

@@ -32,7 +32,7 @@ from scipy import linalg, signal, stats
 
 from .checks import as_choice, as_float, as_int, as_real_array
 from .data import DataError, TimeData
-from .lti import STABILITY_RADIUS, as_ss, check_lti, dt_of, freqresp, is_discrete, is_stable, loop_ss, lsim, minreal, q_coeffs
+from .lti import STABILITY_RADIUS, as_ss, check_lti, dt_of, freqresp, is_discrete, is_stable, loop_ss, lsim, minreal, q_coeffs, tf_q
 from .correlation import xcov
 from .poly import roots
 from .simulate import _ss
@@ -43,6 +43,7 @@ __all__ = [
     "default_omega", "LoopSimulation", "CorrelationTest", "StepResponses", "Bode",
     "FrequencyResponse", "PoleZero", "ImpulseResponse", "PredictionError",
     "loop_magnitudes", "correlation_matrix", "LoopMagnitudes", "CorrelationMatrix",
+    "rst_responses", "RSTResponses", "is_rst",
 ]
 
 #: |z| at or above this is "unstable" (marginal poles included)
@@ -590,6 +591,99 @@ def step_responses(plant, controller, n=100, allow_unstable=False):
     if p == 1 and m == 1:
         blocks = {k: v[:, 0, 0] for k, v in blocks.items()}
     return StepResponses(np.arange(n) * dt_of(plant), **blocks)
+
+
+# --------------------------------------------------------------------------------------------
+# RST controllers: the two-degree-of-freedom loop
+# --------------------------------------------------------------------------------------------
+def is_rst(controller):
+    """Whether ``controller`` is an RST controller (has polynomials ``R``, ``S``, ``T``)."""
+    return all(hasattr(controller, k) for k in ("R", "S", "T")) and not isinstance(controller, control.LTI)
+
+
+@dataclass
+class RSTResponses:
+    """The loop of an RST controller ``R u = T r - S y`` around a SISO plant ``B/A``.
+
+    ``ry`` and ``ru`` are the step responses of the reference transfers ``B T / (A R + B S)``
+    (r -> y) and ``A T / (A R + B S)`` (r -> u) over ``t``; ``feedback`` holds the four transfers
+    of the feedback part ``C = S/R`` (:class:`StepResponses`); ``poles`` are the roots of
+    ``A R + B S``; with ``omega`` given, ``magnitude_ry`` and ``magnitude_ru`` are ``|.|`` there.
+    """
+
+    t: np.ndarray
+    ry: np.ndarray
+    ru: np.ndarray
+    poles: np.ndarray
+    feedback: StepResponses
+    omega: np.ndarray = None
+    magnitude_ry: np.ndarray = None
+    magnitude_ru: np.ndarray = None
+
+
+def _qpoly_at(p, zinv):
+    # sum p_k z^-k at every point at once (Horner in z^-1)
+    return np.polyval(np.asarray(p, float)[::-1], zinv)
+
+
+def rst_responses(plant, controller, n=None, omega=None, allow_unstable=False):
+    """Step and frequency responses of the two-degree-of-freedom RST loop ([HVB] eq. 1).
+
+    Parameters
+    ----------
+    plant : control.LTI or Estimate
+        Discrete-time SISO plant model ``B/A``.
+    controller : RST
+        Any object with polynomials ``R`` (monic), ``S``, ``T`` in q^-1 (``engines.robust.RST``);
+        the loop is ``R u = T r - S y``.
+    n : int, optional
+        Number of samples; default :func:`response_length` of the feedback loop (as
+        :func:`step_responses`, so that both share one time axis).
+    omega : array_like, optional
+        Frequencies (rad/s) for the magnitudes of the reference transfers.
+    allow_unstable : bool
+        Compute the responses of an unstable loop anyway.
+
+    Returns
+    -------
+    RSTResponses
+
+    Examples
+    --------
+    >>> from engines.robust import RST
+    >>> G = control.tf([0, 0.5], [1, -0.9], 1.0)
+    >>> r = rst_responses(G, RST([1.0], [0.4], [0.2]), n=3)
+    >>> np.round(r.ry, 3).tolist()                        # B T / (A R + B S) = 0.1 q^-1 / (1 - 0.7 q^-1)
+    [0.0, 0.1, 0.17]
+    """
+    if not is_rst(controller):
+        raise DataError(f"controller must be an RST controller (polynomials R, S, T), got {type(controller).__name__}")
+    plant = _model("plant", plant, discrete=True, siso=True)
+    Ts = dt_of(plant)
+    R, S, T = (np.atleast_1d(np.asarray(getattr(controller, k), float)) for k in ("R", "S", "T"))
+    if R.ndim != 1 or S.ndim != 1 or T.ndim != 1 or R[0] == 0:
+        raise DataError("controller: R, S, T must be 1-D polynomials in q^-1 with R[0] != 0")
+    fb = step_responses(plant, tf_q(S, R, Ts), n=n, allow_unstable=True)
+    B, A = q_coeffs(plant)
+    Ac = np.polyadd(np.convolve(A, R)[::-1], np.convolve(B, S)[::-1])[::-1]
+    Ac = np.trim_zeros(Ac, "b")
+    poles = roots(Ac) if Ac.size > 1 else np.zeros(0, complex)
+    bad = poles[np.abs(poles) >= STABILITY_LIMIT]
+    if bad.size and not allow_unstable:
+        raise DataError(f"the RST loop is unstable: roots {', '.join(f'{z:.4g}' for z in bad)} of A R + B S have "
+                        "|z| >= 1; its responses diverge (pass allow_unstable=True to compute them anyway)")
+    step = np.ones(fb.t.size)
+    ry = signal.lfilter(np.convolve(B, T), Ac, step)
+    ru = signal.lfilter(np.convolve(A, T), Ac, step)
+    out = RSTResponses(fb.t, ry, ru, poles, fb)
+    if omega is not None:
+        w = as_real_array("omega", omega, ndim=1)
+        zinv = np.exp(-1j * w * Ts)
+        den = _qpoly_at(Ac, zinv)
+        out.omega = w
+        out.magnitude_ry = np.abs(_qpoly_at(np.convolve(B, T), zinv) / den)
+        out.magnitude_ru = np.abs(_qpoly_at(np.convolve(A, T), zinv) / den)
+    return out
 
 
 # --------------------------------------------------------------------------------------------

@@ -18,6 +18,15 @@ from .common import MEASURED, curves, frequency_grid, need, style, unit_circle
 
 # the 2 x 2 layout of T(P, C): rows y, u; columns r2, r1 (ALGORITHMS §1.1)
 BLOCKS = (("T: r2 → y", 0, 0), ("G S: r1 → y", 0, 1), ("C S: r2 → u", 1, 0), ("S: r1 → u", 1, 1))
+# an RST controller R u = T r - S y: the four blocks are those of its feedback part S/R, and a third
+# row shows the reference transfers of the 2-DOF loop
+RST_BLOCKS = ("r → y (T/R 2-DOF): B T/(A R + B S)", "r → u (T/R 2-DOF): A T/(A R + B S)")
+
+
+def _titles(rst):
+    if rst is None:
+        return [b[0] for b in BLOCKS]
+    return [f"{b[0]} (S/R feedback)" for b in BLOCKS] + list(RST_BLOCKS)
 
 
 def _lti_only(cs, what):
@@ -31,22 +40,32 @@ def _any_mimo(cs):
     return any(_mimo.is_mimo(c[2]) for c in cs)
 
 
-def closed_loop_transfers(models, controller, omega=None):
-    """View 1: amplitudes of the four closed-loop transfers T(P̂, C), laid out 2 × 2."""
+def closed_loop_transfers(models, controller, omega=None, rst=None):
+    """View 1: amplitudes of the four closed-loop transfers T(P̂, C), laid out 2 × 2.
+
+    With ``rst`` (the RST controller whose feedback part is ``controller``), a third row shows the
+    reference transfers of the 2-DOF loop (``engines.evaluate.rst_responses``)."""
     cs = _lti_only(curves(models), "the closed-loop transfer view")
     if _any_mimo(cs):
         return _mimo.closed_loop_transfers(cs, controller, omega)
     omega = frequency_grid([c[2] for c in cs]) if omega is None else np.asarray(omega, float)
-    fig = make_subplots(rows=2, cols=2, subplot_titles=[b[0] for b in BLOCKS], shared_xaxes=True)
+    rows = 2 if rst is None else 3
+    fig = make_subplots(rows=rows, cols=2, subplot_titles=_titles(rst), shared_xaxes=True)
     for label, color, sys in cs:
         lm = evaluate.loop_magnitudes(sys, controller, omega)   # rows y, u; columns r2, r1
         for k, (title, i, j) in enumerate(BLOCKS):
             fig.add_trace(go.Scatter(x=lm.omega, y=lm.magnitude[i, j], name=label, legendgroup=label,
                                      showlegend=k == 0, line=dict(color=color)), row=i + 1, col=j + 1)
+        if rst is not None:
+            rr = evaluate.rst_responses(sys, rst, n=2, omega=lm.omega, allow_unstable=True)
+            for j, mag in enumerate((rr.magnitude_ry, rr.magnitude_ru)):
+                fig.add_trace(go.Scatter(x=rr.omega, y=mag, name=label, legendgroup=label, showlegend=False,
+                                         line=dict(color=color, dash="dot")), row=3, col=j + 1)
     fig.update_xaxes(type="log")
     fig.update_yaxes(type="log")
-    fig.update_xaxes(title_text="ω (rad/s)", row=2)
-    return style(fig, "Closed-loop transfer functions |T(P̂, C)|", "cl-transfers", height=460)
+    fig.update_xaxes(title_text="ω (rad/s)", row=rows)
+    title = "Closed-loop transfer functions |T(P̂, C)|" + ("" if rst is None else " — RST: S/R feedback and T/R 2-DOF")
+    return style(fig, title, "cl-transfers", height=460 if rst is None else 640)
 
 
 def closed_loop_poles(models, controller):
@@ -134,21 +153,34 @@ def correlation_test(models, controller, data, maxlag=25, confidence=0.99):
     return style(fig, f"Correlation test ({int(round(confidence * 100))} % band)", "corr", height=460)
 
 
-def step_responses(models, controller, n=None):
-    """View 5: step responses of the four closed-loop transfers (layout of view 1)."""
+def step_responses(models, controller, n=None, rst=None):
+    """View 5: step responses of the four closed-loop transfers (layout of view 1).
+
+    With ``rst`` (the RST controller whose feedback part is ``controller``), a third row shows the
+    step responses of the 2-DOF loop from the reference r (``engines.evaluate.rst_responses``)."""
     cs = _lti_only(curves(models), "the step-response view")
     if _any_mimo(cs):
         return _mimo.step_responses(cs, controller, n)
-    fig = make_subplots(rows=2, cols=2, subplot_titles=[b[0] for b in BLOCKS], shared_xaxes=True)
+    rows = 2 if rst is None else 3
+    fig = make_subplots(rows=rows, cols=2, subplot_titles=_titles(rst), shared_xaxes=True)
     for label, color, sys in cs:
-        res = evaluate.step_responses(sys, controller, n=n, allow_unstable=True)
+        if rst is None:
+            res = evaluate.step_responses(sys, controller, n=n, allow_unstable=True)
+        else:
+            rr = evaluate.rst_responses(sys, rst, n=n, allow_unstable=True)
+            res = rr.feedback
+            for j, y in enumerate((rr.ry, rr.ru)):
+                fig.add_trace(go.Scatter(x=rr.t, y=y, name=label, legendgroup=label, showlegend=False,
+                                         meta=RST_BLOCKS[j], line=dict(color=color, shape="hv", dash="dot")),
+                              row=3, col=j + 1)
         st = res.as_dict()
         for k, (title, i, j) in enumerate(BLOCKS):
             fig.add_trace(go.Scatter(x=res.t, y=st[title.split(":")[0].replace(" ", "")], name=label,
-                                     legendgroup=label, showlegend=k == 0,
+                                     legendgroup=label, showlegend=k == 0, meta=title,
                                      line=dict(color=color, shape="hv")), row=i + 1, col=j + 1)
-    fig.update_xaxes(title_text="t (s)", row=2)
-    return style(fig, "Closed-loop step responses", "cl-steps", height=460)
+    fig.update_xaxes(title_text="t (s)", row=rows)
+    title = "Closed-loop step responses" + ("" if rst is None else " — RST: S/R feedback and T/R 2-DOF")
+    return style(fig, title, "cl-steps", height=460 if rst is None else 640)
 
 
 def signals(x, z, Ts=1.0, x_name="x", z_name="z", title="Constructed signals"):
