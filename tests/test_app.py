@@ -674,3 +674,128 @@ def test_the_information_follows_the_selection(mock_ui):
     sb.name.value = "PI loop, renamed"    # a name being typed survives a redraw
     sb.refresh()
     assert sb.name.value == "PI loop, renamed"
+
+
+# -- issue 13: explicit inputs, "(none)" controller, RST as RST, names ------------------------------------
+def _label(item):
+    from app.panel_base import _choice_label
+
+    return _choice_label(item)
+
+
+def test_none_controller_means_none_two_stage_and_spectral_run_indirect_needs_one(mock_ui):
+    s = mock_ui.session
+    p = mock_ui.open_tool("closid")
+    assert s.slots["current_controller"] is not None        # the slot holds maglev C0 ...
+    p.controller.value = "(none)"                           # ... but the user chose no controller
+    for method in ("two-stage", "spectral"):
+        p.method.value = method
+        item = mock_ui.actions.closid(p._method(), data_id=p.chosen(p.data), controller_id=p.controller_id(),
+                                      **p.options())
+        assert "with controller" not in item.origin, item.origin
+    p.method.value = "indirect"
+    n = len(s.models.items)
+    with pytest.raises(DataError, match="indirect method needs the controller"):
+        mock_ui.actions.closid(p._method(), data_id=p.chosen(p.data), controller_id=p.controller_id(), **p.options())
+    assert len(s.models.items) == n
+    # the panel's Run button says so in a notification (the user's words)
+    p._run()
+    mock_ui.jobs.submit(lambda: None).result(30)
+    assert "needs the controller" in mock_ui.client.add_notification.call_args.args[1]
+
+
+def test_a_drop_on_a_tool_sets_that_tools_input_and_no_slot(mock_ui):
+    ui, s = mock_ui, mock_ui.session
+    maglev, pi = _by_name(s, "data", "maglev experiment"), _by_name(s, "data", "PI loop")
+    pic = _by_name(s, "controller", "PI controller")
+    ort = ui.open_tool("orttool")
+    assert ort.data.value == _label(maglev)
+    slots = dict(s.slots)
+    ui.run(ui.actions.drop, pi.id, "closid", on_done=lambda _m: ui._after_drop(pi.id, "closid")).result(30)
+    ui.run(ui.actions.drop, pic.id, "closid", on_done=lambda _m: ui._after_drop(pic.id, "closid")).result(30)
+    ui.jobs.submit(lambda: None).result(30)
+    cl = ui.panels["closid"]
+    assert s.slots == slots                                        # no tool changed a slot ...
+    assert cl.data.value == _label(pi) and cl.controller.value == _label(pic)   # ... CLOSID took both
+    assert "PI controller" in cl.input_note.content and "dropped" in cl.input_note.content
+    assert ort.data.value == _label(maglev)                         # ORTTOOL still uses its own data
+    assert "CLOSID" in ui.client.add_notification.call_args.args[1]
+    # ORTTOOL's "put the selected range on the data board" is ORTTOOL's data, not the working data
+    ort._prepare()
+    assert s.slots == slots and ort.data.value.startswith("maglev experiment (samples")
+    # a frequency item dropped on FREQID is FREQID's input only: the Bode view does not overlay it
+    frf = _by_name(s, "frequency", "flexible FRF")
+    ui.run(ui.actions.drop, frf.id, "freqid", on_done=lambda _m: ui._after_drop(frf.id, "freqid")).result(30)
+    ui.jobs.submit(lambda: None).result(30)
+    assert ui.panels["freqid"].data.value == _label(frf)
+    ev = ui.open_tool("evaluate")
+    assert ev.inputs()[4] == []
+    # choosers at the top of every tool: the first GUI element after the header line is an input
+    for key in ("closid", "orttool", "freqid", "robust", "evaluate", "openloop"):
+        panel = ui.open_tool(key)
+        assert panel.input_note is not None and panel._choosers, key
+
+
+def test_rst_step_response_in_the_evaluation_view_equals_robust_step_8(mock_ui):
+    """The robust controller (R, S, T) in the evaluation view: its r -> y step response is the loop
+    that step 8 simulates (here noise-free, on the scenario's own plant)."""
+    from boards.items import DataItem, ModelItem
+    from engines.estimate import Estimate
+    from engines.lti import tf_q
+    from engines.scenarios import maglev_plant
+
+    a, s = mock_ui.actions, mock_ui.session
+    d = _by_name(s, "data", "maglev experiment")
+    c0 = _by_name(s, "controller", "maglev C0")
+    k = s.design_robust(d.id, c0.id, Sfix=(1.0, 1.0), add_model=False, require_feasible=True)
+    assert k.is_rst and len(k.controller.T) >= 1
+    st = dict(d.scenario["settings"], noise_std=0.0)
+    quiet = s.add(DataItem(d.data, name="maglev, noise-free", scenario={"function": d.scenario["function"],
+                                                                         "settings": st}))
+    exp = s.robust_second_experiment(k.id, quiet.id)                 # step 8, simulated
+    B0, A0 = maglev_plant(tuple(st["theta"]), st["unmodelled_pole"], st["Ts"])
+    true = s.add(ModelItem(Estimate(model=tf_q(B0, A0, st["Ts"]), method="true plant"), name="true plant"))
+    for key, cb in mock_ui.sidebar.checks.items():
+        cb.value = key == "steps"
+    p = mock_ui.open_tool("evaluate")
+    p.refresh()
+    p.models_dd.value, p.ctrl_dd.value = _label(true), _label(k)
+    p.draw(True)
+    fig = p.plots["steps"].figure
+    ry = next(t for t in fig.data if (t.meta or "").startswith("r → y (T/R 2-DOF)"))
+    ru = next(t for t in fig.data if (t.meta or "").startswith("r → u (T/R 2-DOF)"))
+    half = int(round(st["period"] / 2 / st["Ts"]))                # the square wave's first up-step
+    n = min(half, len(ry.y))
+    assert n >= 50
+    amp = st["amplitude"]
+    np.testing.assert_allclose(np.asarray(ry.y[:n]) * amp, np.ravel(exp.data.y)[:n], atol=1e-9)
+    np.testing.assert_allclose(np.asarray(ru.y[:n]) * amp, np.ravel(exp.data.u)[:n], atol=1e-9)
+    # the four blocks stay those of the feedback part S/R, and say so
+    titles = [a_.text for a_ in fig.layout.annotations]
+    assert any("(S/R feedback)" in t for t in titles) and any("T/R 2-DOF" in t for t in titles)
+    assert "RST" in p.msg.content
+
+
+def test_new_items_get_names_that_tell_them_apart(actions):
+    from engines.estimate import ARX, OE
+
+    s = actions.session
+    maglev = _by_name(s, "data", "maglev experiment")
+    c0 = _by_name(s, "controller", "maglev C0")
+    ind = actions.closid("indirect", data_id=maglev.id, controller_id=c0.id, structure=ARX(3, 3, 1))
+    ind2 = actions.closid("indirect", data_id=maglev.id, controller_id=c0.id, structure=ARX(3, 3, 1))
+    two = actions.closid("two-stage", data_id=maglev.id, controller_id=False, structure=OE(2, 2, 1))
+    assert ind.name == "indirect ARX(3,3,1) on maglev experiment"
+    assert ind2.name == "indirect ARX(3,3,1) on maglev experiment 2"
+    assert two.name == "two-stage OE(2,2,1) on maglev experiment"
+    frf = _by_name(s, "frequency", "flexible FRF")
+    fq = actions.freqid(frf.id, 4, 2)
+    assert fq.name == "freqid LS 4/2 on flexible FRF"
+    ort = actions.orttool(data_id=maglev.id, poles=[0.9, 0.5], n=4)
+    assert ort.name == "orttool n=4 on maglev experiment"
+    red = s.reduce_model(ort.id, 2, "balanced_truncation")
+    assert red.name == "orttool n=4 on maglev experiment red. BT 2"
+    ol = s.identify_open_loop(ARX(2, 2, 1), data_id=maglev.id)
+    assert ol.name == "ARX(2,2,1) on maglev experiment"
+    names = [m.name for m in s.models.items]
+    assert len(names) == len(set(names))

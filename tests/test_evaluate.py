@@ -416,3 +416,40 @@ def test_the_one_cross_covariance_helper_matches_the_direct_sum():
         np.testing.assert_allclose(R, want, atol=1e-13)
     with pytest.raises(DataError):
         xcov(a, b[:10], 3)
+
+
+# -- RST controllers: the 2-DOF loop (issue 13) ---------------------------------------------------
+def _rst_loop_by_recursion(B, A, R, S, T, n):
+    """R u = T r - S y, A y = B u with a unit step r, sample by sample (independent of the engine)."""
+    y, u = np.zeros(n), np.zeros(n)
+    for k in range(n):
+        def past(x, p, j0):
+            return sum(p[j] * x[k - j] for j in range(j0, len(p)) if k - j >= 0)
+        # y[k] depends on u up to k - nk (B[0] = 0 here), so solve y first, then u
+        y[k] = (past(u, B, 1) - past(y, A, 1)) / A[0]
+        u[k] = (sum(T[j] for j in range(len(T)) if k - j >= 0) - past(y, S, 0) - past(u, R, 1)) / R[0]
+    return y, u
+
+
+def test_rst_responses_are_the_two_degree_of_freedom_loop():
+    from engines.robust import RST
+
+    B, A = B_MAG, A_MAG
+    K = RST(R_MAG, S_MAG, [0.05, 0.02])
+    G = tf_q(B, A, 0.005)
+    r = ev.rst_responses(G, K, n=120, omega=np.logspace(-1, 2.7, 30))
+    y, u = _rst_loop_by_recursion(B, A, K.R, K.S, K.T, 120)
+    np.testing.assert_allclose(r.ry, y, atol=1e-9)
+    np.testing.assert_allclose(r.ru, u, atol=1e-9)
+    # the feedback part S/R keeps its four transfers, and the same loop poles
+    fb = ev.step_responses(G, K.to_lti(0.005), n=120)
+    np.testing.assert_allclose(r.feedback.T, fb.T)
+    lam = ev.closed_loop_poles(G, K.to_lti(0.005))
+    assert np.allclose(np.sort_complex(r.poles), np.sort_complex(lam[np.abs(lam) > 1e-9]), atol=1e-7)
+    # r -> y differs from the one-DOF T (r2 -> y) when T != S
+    assert np.max(np.abs(r.ry - fb.T)) > 1e-3
+    # magnitudes: |B T / (A R + B S)| at e^{jωTs}, checked with python-control
+    ry_tf = tf_q(np.convolve(B, K.T), np.polyadd(np.convolve(A, K.R)[::-1], np.convolve(B, K.S)[::-1])[::-1], 0.005)
+    np.testing.assert_allclose(r.magnitude_ry, np.abs(ry_tf(np.exp(1j * r.omega * 0.005))), rtol=1e-9)
+    with pytest.raises(DataError, match="RST controller"):
+        ev.rst_responses(G, K.to_lti(0.005))

@@ -269,14 +269,14 @@ def test_drop_zones(demo):
     pi, frf = s.data.by_name("PI loop"), s.frequency.by_name("flexible FRF")
     pic, c0 = s.controllers.by_name("PI controller"), s.controllers.by_name("maglev C0")
     assert "validation data" in s.drop(pi.id, "validation_data") and s.slots["validation_data"] == pi.id
-    s.drop(pi.id, "closid")
-    assert s.slots["working_data"] == pi.id
+    # a drop on a tool is that tool's input (its panel chooses it): no slot changes (issue 13)
+    slots = dict(s.slots)
+    assert "CLOSID" in s.drop(pi.id, "closid") and s.slots == slots
     s.drop(pic.id, "current_controller")
     assert s.slots["current_controller"] == pic.id
-    s.drop(c0.id, "robust")
-    assert s.slots["current_controller"] == c0.id
-    s.drop(frf.id, "freqid")
-    assert s.slots["working_frequency"] == frf.id
+    slots = dict(s.slots)
+    assert "robust design" in s.drop(c0.id, "robust") and s.slots == slots
+    assert "FREQID" in s.drop(frf.id, "freqid") and s.slots == slots
     n = len(s.data)
     msg = s.drop(pi.id, "data")
     assert len(s.data) == n + 1 and s.data.items[2].name == "PI loop (copy)" and "copied" in msg
@@ -289,12 +289,12 @@ def test_drop_zones(demo):
     assert fr.origin.startswith("frequency response of model") and fr.data.Ts == 0.01
     s.drop(mod.id, "evaluate")
     assert mod.id in s.models.selected
-    with pytest.raises(DataError, match="evaluation views"):
-        s.drop(frf.id, "evaluate")
+    s.drop(frf.id, "evaluate")            # frequency data: overlaid on the Bode view (selected)
+    assert frf.id in s.frequency.selected
     s.drop(pi.id, "bin")
-    assert pi.id not in s.data and s.slots["working_data"] is None and s.slots["validation_data"] is None
-    s.drop(s.data.items[0].id, "evaluate")
-    assert s.slots["validation_data"] == s.data.items[0].id
+    assert pi.id not in s.data and s.slots["validation_data"] is None and pi.id not in s.slots.values()
+    slots = dict(s.slots)
+    assert "evaluation views" in s.drop(s.data.items[0].id, "evaluate") and s.slots == slots
     with pytest.raises(DataError, match="no item"):
         s.drop("missing", "bin")
 

@@ -42,8 +42,10 @@ def test_each_step_is_the_engines_result(s):
 def test_each_step_logs_its_arguments(s):
     pi = s.data.by_name("PI loop")
     n = len(s.log)
+    slots = dict(s.slots)
     new = s.orttool_range(pi.id, 100, 1500, remove_means=True)
-    assert s.slots["working_data"] == new.id and new.data.N == 1400
+    # the range is ORTTOOL's own data (its panel chooses it): the working data slot stays (issue 13)
+    assert s.slots == slots and new.data.N == 1400
     assert abs(new.data.u.mean()) < 1e-12
     s.orttool_max_functions(pi.id, [0.5])
     lines = s.log[n:]
