@@ -127,11 +127,21 @@ class Actions:
         return self._status(f"renamed to {name}")
 
     # -- import / export --------------------------------------------------------------------------
-    def upload(self, filename, content, kind=None, **options):
+    def upload(self, filename, content, kind=None, ts_data=None, ts_frequency=None, **options):
+        """Import an uploaded file onto its board.
+
+        ``ts_data`` is the sampling time for a time-data file and ``ts_frequency`` for a frequency
+        file (each None: the file's own time base); the one that fits the file's kind is used.
+        """
         if not isinstance(content, (bytes, bytearray)) or len(content) == 0:
             raise DataError(f"the uploaded file {filename!r} is empty")
         if len(content) > MAX_UPLOAD:
             raise DataError(f"the uploaded file is {len(content) / 1e6:.0f} MB; at most {MAX_UPLOAD // 2**20} MB are accepted")
+        if ts_data is not None or ts_frequency is not None:
+            target = kind or self.session.guess_kind(bytes(content), filename)
+            ts = {"data": ts_data, "frequency": ts_frequency}.get(target)
+            if ts is not None:
+                options["Ts"] = ts
         item = self._call(self.session.import_file, bytes(content), filename, kind=kind, **options)
         self._status(f"imported {filename} as {item.kind} item {item.name!r}")
         return item

@@ -160,8 +160,10 @@ class ClientUI:
                     kw["progress"] = progress
                 result = fn(*args, **kw)
             except DataError as e:
-                self.actions._status(f"error: {e}")
-                self.notify(title or "Not possible", str(e), error=True)
+                from .words import user_words
+
+                self.actions._status(f"error: {user_words(e)}")
+                self.notify(title or "Not possible", user_words(e), error=True)
                 self.sidebar.refresh()
                 return None
             except NotImplementedError as e:

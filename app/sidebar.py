@@ -54,10 +54,17 @@ class Sidebar:
             self.checks = {k: gui.add_checkbox(label, k in ("bode", "cl_poles")) for k, label in EVALUATION_VIEWS.items()}
             self.eval_btn = gui.add_button("show views of the selected models", icon=viser.Icon.CHART_LINE)
 
-        with gui.add_folder("File", expand_by_default=False):
+        with gui.add_folder("File", expand_by_default=False) as self.file_folder:
             self.import_kind = gui.add_dropdown("import as", list(IMPORT_KINDS), initial_value="detect from file")
-            self.import_ts = gui.add_number("Ts of imported data (s; 0 = from the file)", 0.0, min=0.0, step=0.001)
-            self.upload = gui.add_upload_button("import file (CSV, .npz, .mat)", icon=viser.Icon.UPLOAD)
+            self.import_ts = gui.add_number(
+                "Ts of imported data (s; 0 = from the file)", 0.0, min=0.0, step=0.001,
+                hint="the sampling time of the next time-data file you import (then back to 0: from the file)")
+            self.import_ts_f = gui.add_number(
+                "Ts of imported frequency data (s; 0 = from the file)", 0.0, min=0.0, step=0.001,
+                hint="the sampling time of the next frequency file you import (then back to 0: the file's own "
+                     "time base, continuous time if it has none)")
+            self.upload = None
+            self._make_upload()
             self.lti_text = gui.add_text("[num; den] or [A B; C D]", "[0 0.5; 1 -0.9]", multiline=True)
             self.lti_form = gui.add_dropdown("form", ["[num; den]", "[A B; C D]", "THETA (SITB v4)"],
                                             initial_value="[num; den]")
@@ -99,12 +106,6 @@ class Sidebar:
         def _(_):
             ui.open_tool("evaluate")
 
-        @self.upload.on_upload
-        def _(_):
-            f = self.upload.value
-            kind = IMPORT_KINDS[self.import_kind.value]
-            opts = {"Ts": float(self.import_ts.value)} if self.import_ts.value > 0 and kind in (None, "data") else {}
-            ui.run(ui.actions.upload, f.name, f.content, kind=kind, title=f"Import {f.name}", **opts)
 
         @self.lti_btn.on_click
         def _(_):
@@ -134,6 +135,43 @@ class Sidebar:
         @self.reset_btn.on_click
         def _(_):
             ui.run(ui.actions.reset_demo, title="Reset")
+
+    # -- file import ---------------------------------------------------------------------------------------
+    def _make_upload(self):
+        """The import button, made anew after every upload: choosing the same file again (after an
+        error, or after setting Ts) is a new upload, not a repeat the browser may swallow."""
+        old = self.upload
+        order = None if old is None else old.order
+        with self.file_folder:
+            self.upload = self.ui.client.gui.add_upload_button("import file (CSV, .npz, .mat)", icon=viser.Icon.UPLOAD,
+                                                               order=order)
+        self.upload.on_upload(self._on_upload)
+        if old is not None:
+            old.remove()
+        return self.upload
+
+    def _on_upload(self, event):
+        f = event.target.value if getattr(event, "target", None) is not None else self.upload.value
+        self._make_upload()
+        self.import_file(f.name, f.content)
+
+    def import_file(self, filename, content):
+        """Import an uploaded file. The "Ts of imported …" values apply to this import only: after a
+        successful import of their kind they go back to 0 (from the file); after an error they stay."""
+        ui = self.ui
+        kind = IMPORT_KINDS[self.import_kind.value]
+        ts_d, ts_f = float(self.import_ts.value or 0.0), float(self.import_ts_f.value or 0.0)
+
+        def done(item):
+            if item is None:
+                return
+            if item.kind == "data" and ts_d > 0:
+                self.import_ts.value = 0.0
+            if item.kind == "frequency" and ts_f > 0:
+                self.import_ts_f.value = 0.0
+
+        return ui.run(ui.actions.upload, filename, content, kind=kind, title=f"Import {filename}",
+                      ts_data=ts_d if ts_d > 0 else None, ts_frequency=ts_f if ts_f > 0 else None, on_done=done)
 
     # -- selection-based buttons: unambiguous targets ----------------------------------------------------
     def shown(self):

@@ -383,6 +383,12 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
             self._log(f"import_file {display} as {kind} -> '{item.name}' ({item.id})")
         return item
 
+    @staticmethod
+    def guess_kind(path_or_bytes, filename=None):
+        """The board a file would be imported onto when no kind is given ("data", "frequency", ...)."""
+        data, fname, ext = bio._read_source(path_or_bytes, filename)
+        return _guess_kind(data, fname, ext)
+
     @action
     def import_lti(self, matrix_or_text, form="numden", nstates=None, Ts=1.0, kind="controller", name=None):
         """Import a model or controller typed as a matrix ``[num; den]`` or ``[A B; C D]``."""

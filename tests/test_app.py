@@ -799,3 +799,41 @@ def test_new_items_get_names_that_tell_them_apart(actions):
     assert ol.name == "ARX(2,2,1) on maglev experiment"
     names = [m.name for m in s.models.items]
     assert len(names) == len(set(names))
+
+
+def test_ts_of_imported_data_applies_to_the_next_time_data_import_only(mock_ui):
+    ui, sb, s = mock_ui, mock_ui.sidebar, mock_ui.session
+    csv = b"u,y\n1,2\n3,4\n5,6\n7,8\n"
+    n = len(s.data.items)
+    # without Ts and without a time column: the error speaks of the side panel's field, not of Ts=
+    assert sb.import_file("a.csv", csv).result(30) is None
+    body = ui.client.add_notification.call_args.args[1]
+    assert "set the sampling time Ts of the imported data in the side panel" in body and "Ts=" not in body
+    assert len(s.data.items) == n
+    # the user sets Ts and chooses the same file again: imported with it, then the field clears
+    sb.import_ts.value = 0.01
+    item = sb.import_file("a.csv", csv).result(30)
+    assert item.kind == "data" and item.data.Ts == 0.01 and sb.import_ts.value == 0.0
+    assert "next time-data file" in sb.import_ts.hint
+    # the next import does not reuse it
+    assert sb.import_file("a.csv", csv).result(30) is None and len(s.data.items) == n + 1
+    # a frequency file keeps its own time base although a time-data Ts is set ...
+    sb.import_ts.value = 0.02
+    frf = b"# Ts = 0.05\nomega,real,imag\n0.1,1,0\n1,0.5,-0.5\n10,0.1,-0.1\n"
+    f1 = sb.import_file("f.csv", frf).result(30)
+    assert f1.kind == "frequency" and f1.data.Ts == 0.05 and sb.import_ts.value == 0.02
+    # ... unless the user sets one for frequency data (next import only, too)
+    sb.import_ts_f.value = 0.2
+    f2 = sb.import_file("f.csv", frf).result(30)
+    assert f2.data.Ts == 0.2 and sb.import_ts_f.value == 0.0
+
+
+def test_the_upload_button_is_new_after_every_upload(mock_ui):
+    from types import SimpleNamespace
+
+    sb = mock_ui.sidebar
+    first = sb.upload
+    ev = SimpleNamespace(target=SimpleNamespace(value=SimpleNamespace(name="a.csv", content=b"u,y\n1,2\n")))
+    sb._on_upload(ev)
+    mock_ui.jobs.submit(lambda: None).result(30)
+    assert sb.upload is not first   # choosing the same file again is a new upload
