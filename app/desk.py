@@ -13,6 +13,7 @@ import threading
 import numpy as np
 
 from . import layout as L
+from .guide import Guide
 
 # viser draws images y-down facing -z; rotate 180° about x for a camera looking down -z, +y up
 FACE_UP = (0.0, 1.0, 0.0, 0.0)
@@ -66,6 +67,7 @@ class Desk:
         self._fits = collections.deque(maxlen=16)  # camera positions set by refits (see _is_stale)
         self._build_static()
         self.refresh()
+        self.guide = Guide(self)  # the first-run guide (app/guide.py) draws itself on this desk
 
     # -- static scene: background, areas, zones, titles ---------------------------------------
     def _build_static(self):

@@ -837,3 +837,35 @@ def test_the_upload_button_is_new_after_every_upload(mock_ui):
     sb._on_upload(ev)
     mock_ui.jobs.submit(lambda: None).result(30)
     assert sb.upload is not first   # choosing the same file again is a new upload
+
+
+def test_first_run_guide_advances_with_the_steps_and_is_remembered(mock_ui):
+    from app.guide import DONE_TEXT, HIDDEN, STEPS, STORAGE_KEY
+
+    ui, s = mock_ui, mock_ui.session
+    g = ui.desk.guide
+    assert g.visible and g.step == 0 and "maglev experiment" in g.text()
+    maglev = _by_name(s, "data", "maglev experiment")
+    pi = _by_name(s, "data", "PI loop")
+    ui.desk.on_drop(pi.id, "orttool")                # not the step: nothing advances
+    assert g.step == 0
+    ui.desk.on_drop(maglev.id, "closid")
+    ui.jobs.submit(lambda: None).result(30)
+    assert g.step == 1 and "indirect" in g.text()
+    p = ui.panels["closid"]
+    p._run()
+    ui.jobs.submit(lambda: None).result(60)
+    model = next(m for m in s.models.items if "closid.indirect" in m.origin)
+    assert g.step == 2 and "evaluation views" in g.text()
+    ui.desk.on_drop(model.id, "evaluate")
+    ui.jobs.submit(lambda: None).result(60)
+    assert g.step == len(STEPS)
+    ui.client.local_storage.set_item.assert_called_with(STORAGE_KEY, HIDDEN)
+    assert g.text() == DONE_TEXT
+    # hidden with the side panel's button (or a click on the guide), brought back from the start
+    g.toggle()
+    assert not g.visible and g.text() == "" and g.button.label == "show first-run guide"
+    ui.client.local_storage.set_item.assert_called_with(STORAGE_KEY, HIDDEN)
+    g.toggle()
+    assert g.visible and g.step == 0 and g.button.label == "hide first-run guide"
+    ui.client.local_storage.set_item.assert_called_with(STORAGE_KEY, "shown")

@@ -1,0 +1,210 @@
+"""The first-run guide, drawn on the desk: three steps shown next to the zone where each happens,
+advancing as the user does them, dismissible, and remembered in the browser.
+
+1. drag "maglev experiment" onto CLOSID,
+2. run the indirect method (the CLOSID panel's green button),
+3. drag the new model onto "evaluation views".
+
+The guide watches the desk's drops (it wraps the desk's ``on_drop``) and its redraws (a new
+indirect model on the model board); it changes nothing in the session. Whether it was dismissed
+(or finished) is kept in the browser's local storage (``client.local_storage``, key
+:data:`STORAGE_KEY`), so a reload does not bring it back; the side panel's "show first-run guide"
+button does.
+"""
+from __future__ import annotations
+
+import threading
+
+from . import layout as L
+
+STORAGE_KEY = "identboard-guide"
+HIDDEN = "hidden"
+#: (text, zone it is drawn at)
+STEPS = (
+    ("drag the icon “maglev experiment” (data board) onto CLOSID", "closid"),
+    ("run the indirect method: press “calculate and copy plant model” in the CLOSID panel", "closid"),
+    ("drag the new model (model board) onto “evaluation views”", "evaluate"),
+)
+DONE_TEXT = "first run done ✓ — the side panel's “show first-run guide” brings this back"
+FONT = 0.26
+
+
+def _wrap(text, width):
+    words, lines, cur = text.split(), [], ""
+    for w in words:
+        if cur and len(cur) + 1 + len(w) > width:
+            lines.append(cur)
+            cur = w
+        else:
+            cur = f"{cur} {w}".strip()
+    return "\n".join(lines + [cur])
+
+
+class Guide:
+    """The guide of one desk (one browser tab).
+
+    Attributes
+    ----------
+    done : list of bool
+        Which of :data:`STEPS` the user has done.
+    visible : bool
+        Whether the guide is on the desk.
+    """
+
+    def __init__(self, desk, read_storage=True):
+        self.desk = desk
+        self.client = desk.client
+        self.done = [False] * len(STEPS)
+        self.visible = True
+        self._handles = []
+        self._lock = threading.RLock()
+        self._models_seen = self._indirect_models()
+        on_drop = desk.on_drop
+
+        def watched_drop(item_id, zone):  # the desk's drop, observed
+            out = on_drop(item_id, zone)
+            self.dropped(item_id, zone)
+            return out
+
+        desk.on_drop = watched_drop
+        refresh = desk.refresh
+
+        def watched_refresh():
+            refresh()
+            self.session_changed()
+
+        desk.refresh = watched_refresh
+        self.button = None
+        try:
+            # a high order: the button goes to the end of the side panel, built after the desk
+            self.button = self.client.gui.add_button("hide first-run guide", order=1e6)
+            self.button.on_click(lambda _e: self.toggle())
+        except Exception:  # a client without a GUI (tests of the desk alone)
+            self.button = None
+        self.draw()
+        if read_storage:
+            threading.Thread(target=self._read_storage, daemon=True, name="identboard-guide").start()
+
+    # -- state --------------------------------------------------------------------------------
+    @property
+    def step(self):
+        """Index of the step to do now (``len(STEPS)`` when all are done)."""
+        return next((i for i, d in enumerate(self.done) if not d), len(STEPS))
+
+    def _indirect_models(self):
+        try:
+            return {m.id for m in self.desk.session.models.items if "closid.indirect" in (m.origin or "")}
+        except Exception:
+            return set()
+
+    def dropped(self, item_id, zone):
+        try:
+            item = self.desk.session.find(item_id)
+        except Exception:
+            return
+        if zone == "closid" and item.kind == "data":
+            self._mark(0)
+        elif zone == "evaluate" and item.kind == "model" and self.done[1]:
+            self._mark(2)
+
+    def session_changed(self):
+        now = self._indirect_models()
+        if now - self._models_seen and self.done[0]:
+            self._mark(1)
+        self._models_seen = now
+
+    def _mark(self, i):
+        with self._lock:
+            if self.done[i]:
+                return
+            self.done[i] = True
+            if all(self.done):
+                self._store(HIDDEN)   # finished: not shown again on this browser
+        self.draw()
+
+    # -- shown / hidden -----------------------------------------------------------------------------
+    def toggle(self):
+        self.show() if not self.visible else self.dismiss()
+
+    def dismiss(self):
+        with self._lock:
+            self.visible = False
+        self._store(HIDDEN)
+        self.draw()
+
+    def show(self):
+        with self._lock:
+            if all(self.done):
+                self.done = [False] * len(STEPS)
+                self._models_seen = self._indirect_models()
+            self.visible = True
+        self._store("shown")
+        self.draw()
+
+    def _store(self, value):
+        try:
+            self.client.local_storage.set_item(STORAGE_KEY, value)
+        except Exception:
+            pass
+
+    def _read_storage(self):
+        try:
+            v = self.client.local_storage.get_item(STORAGE_KEY, timeout=10.0)
+        except Exception:
+            return
+        if v == HIDDEN:
+            with self._lock:
+                self.visible = False
+            self.draw()
+
+    # -- drawing --------------------------------------------------------------------------------------
+    def _clear(self):
+        for h in self._handles:
+            try:
+                h.remove()
+            except Exception:
+                pass
+        self._handles = []
+
+    def draw(self):
+        """Draw the current step next to its zone (or nothing when hidden)."""
+        with self._lock:
+            if getattr(self.desk, "closed", False):
+                return
+            self._clear()
+            if self.button is not None:
+                try:
+                    self.button.label = "hide first-run guide" if self.visible else "show first-run guide"
+                except Exception:
+                    pass
+            if not self.visible:
+                return
+            sc = self.desk.scene
+            k = self.step
+            if k < len(STEPS):
+                text, zone = STEPS[k]
+                head = f"first run · step {k + 1} of {len(STEPS)}"
+                body = _wrap(text, 34)
+            else:
+                zone, head, body = "evaluate", "first run", _wrap(DONE_TEXT, 34)
+            a = L.AREA[zone]
+            (cx, cy), (w, h) = a.center, a.size
+            ticks = " ".join("✓" if d else "○" for d in self.done)
+            text = f"{head}   {ticks}\n{body}\n(click here to hide the guide)"
+            lines = text.count("\n") + 1
+            # over the zone itself (drops are decided by the pointer position, so it does not
+            # block them) and above the icons' z, below a dragged icon's lift
+            bw, bh = w - 0.2, min(h - 0.2, lines * FONT * 1.4 + 0.25)
+            box = sc.add_box("/desk/guide/panel", color=(255, 246, 190), dimensions=(bw, bh, 0.02),
+                             position=(cx, cy, 0.2), cast_shadow=False, receive_shadow=False)
+            box.on_click(lambda _e: self.dismiss())
+            lab = sc.add_label("/desk/guide/text", text, position=(cx - bw / 2 + 0.12, cy + bh / 2 - 0.12, 0.25),
+                               font_size_mode="scene", font_scene_height=FONT, anchor="top-left", depth_test=False)
+            self._handles = [box, lab]
+
+    def text(self):
+        """What the guide shows now ("" when hidden), for tests and the status line."""
+        if not self.visible:
+            return ""
+        k = self.step
+        return STEPS[k][0] if k < len(STEPS) else DONE_TEXT
