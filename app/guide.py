@@ -195,7 +195,7 @@ class Guide:
             # over the zone itself (drops are decided by the pointer position, so it does not
             # block them) and above the icons' z, below a dragged icon's lift
             bw, bh = w - 0.2, min(h - 0.2, lines * FONT * 1.4 + 0.25)
-            box = sc.add_box("/desk/guide/panel", color=(255, 246, 190), dimensions=(bw, bh, 0.02),
+            box = sc.add_box("/desk/guide/panel", color=(255, 255, 255), dimensions=(bw, bh, 0.02),
                              position=(cx, cy, 0.2), cast_shadow=False, receive_shadow=False)
             box.on_click(lambda _e: self.dismiss())
             lab = sc.add_label("/desk/guide/text", text, position=(cx - bw / 2 + 0.12, cy + bh / 2 - 0.12, 0.25),

@@ -64,7 +64,7 @@ class Sidebar:
                 hint="the sampling time of the next frequency file you import (then back to 0: the file's own "
                      "time base, continuous time if it has none)")
             self.upload = None
-            self._make_upload()
+            self._make_upload(inside=True)
             self.lti_text = gui.add_text("[num; den] or [A B; C D]", "[0 0.5; 1 -0.9]", multiline=True)
             self.lti_form = gui.add_dropdown("form", ["[num; den]", "[A B; C D]", "THETA (SITB v4)"],
                                             initial_value="[num; den]")
@@ -137,12 +137,15 @@ class Sidebar:
             ui.run(ui.actions.reset_demo, title="Reset")
 
     # -- file import ---------------------------------------------------------------------------------------
-    def _make_upload(self):
+    def _make_upload(self, inside=False):
         """The import button, made anew after every upload: choosing the same file again (after an
-        error, or after setting Ts) is a new upload, not a repeat the browser may swallow."""
+        error, or after setting Ts) is a new upload, not a repeat the browser may swallow.
+        ``inside``: called within the File folder's ``with`` block (at start-up)."""
+        import contextlib
+
         old = self.upload
         order = None if old is None else old.order
-        with self.file_folder:
+        with contextlib.nullcontext() if inside else self.file_folder:
             self.upload = self.ui.client.gui.add_upload_button("import file (CSV, .npz, .mat)", icon=viser.Icon.UPLOAD,
                                                                order=order)
         self.upload.on_upload(self._on_upload)

@@ -1,0 +1,141 @@
+"""Real browser (issue 13): the first-run guide on the desk, and re-importing a file after an error.
+
+Own server and browser (a fresh profile: a first visit); the tests run in order.
+Screenshots go to ``test-output/browser`` (or $IDENTBOARD_TEST_OUTPUT).
+"""
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.browser_util import browser, chromium_path, drag, identboard_server, project, ui_of, wait_camera, wait_for
+
+pytestmark = [pytest.mark.browser,
+              pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
+pytest.importorskip("playwright.sync_api")
+
+OUT = Path(os.environ.get("IDENTBOARD_TEST_OUTPUT", Path(__file__).resolve().parent.parent / "test-output" / "browser"))
+
+
+@pytest.fixture(scope="module")
+def env(tmp_path_factory):
+    OUT.mkdir(parents=True, exist_ok=True)
+    sessions = tmp_path_factory.mktemp("sessions")
+    profile = tmp_path_factory.mktemp("chromium-profile")
+    with identboard_server(sessions) as (url, app):
+        with browser(str(profile)) as ctx:
+            page = ctx.pages[0] if ctx.pages else ctx.new_page()
+            yield {"url": url, "app": app, "page": page}
+
+
+def _shot(page, name):
+    page.evaluate("() => document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())")
+    time.sleep(0.8)
+    path = OUT / f"{name}.png"
+    page.screenshot(path=str(path))
+    return path
+
+
+def _pixel(path, xy):
+    from PIL import Image
+
+    im = Image.open(path).convert("RGB")
+    x, y = int(round(xy[0])), int(round(xy[1]))
+    return np.array(im.crop((x - 3, y - 3, x + 4, y + 4))).reshape(-1, 3).mean(axis=0)
+
+
+def _guide_on_screen(ui, page, zone, name):
+    """Whether the guide's panel is drawn over the zone: the zone's centre (under the panel) against
+    its corner (outside the panel), in a screenshot."""
+    from app import layout as L
+
+    time.sleep(4)  # software WebGL: 1-2 frames/s
+    path = _shot(page, name)
+    a = L.AREA[zone]
+    centre = _pixel(path, project(ui, page, (*a.center, 0.2)))
+    corner = _pixel(path, project(ui, page, (a.x0 + 0.05, a.y0 + 0.05, 0.0)))
+    diff = float(np.abs(centre - corner).max())
+    return diff > 25, (centre, corner)
+
+
+def _icon_xy(ui, page, item_id):
+    x, y = wait_for(lambda: ui.desk.icon_position(item_id), 20, what="the icon on the desk")
+    return project(ui, page, (x, y, 0.02))
+
+
+def test_first_run_guide_shows_advances_and_stays_dismissed(env):
+    from app import layout as L
+
+    page, app = env["page"], env["app"]
+    page.goto(env["url"])
+    ui = ui_of(app)
+    wait_camera(ui)
+    g = ui.desk.guide
+    time.sleep(2)   # the guide has read the (empty) local storage
+    assert g.visible and g.step == 0
+    on, px = _guide_on_screen(ui, page, "closid", "guide-step1")
+    assert on, px
+    # step 1: drag maglev experiment onto CLOSID
+    s = ui.session
+    maglev = next(it for it in s.data.items if it.name == "maglev experiment")
+    drag(page, _icon_xy(ui, page, maglev.id), project(ui, page, (*L.AREA["closid"].center, 0.0)))
+    wait_for(lambda: g.step == 1, 30, what="the guide at step 2")
+    wait_for(lambda: "closid" in ui.panels, 30, what="the CLOSID panel")
+    time.sleep(3)
+    # step 2: run indirect
+    n = len(s.models.items)
+    page.get_by_role("button", name="calculate and copy plant model").click()
+    wait_for(lambda: len(s.models.items) == n + 1, 60, what="the model")
+    wait_for(lambda: g.step == 2, 30, what="the guide at step 3")
+    model = s.models.items[-1]
+    assert model.name == "indirect ARX(3,3,1) on maglev experiment"
+    ui.close_tool("closid")
+    wait_camera(ui)
+    time.sleep(3)
+    on, px = _guide_on_screen(ui, page, "evaluate", "guide-step3")
+    assert on, px
+    # step 3: the model onto the evaluation views
+    drag(page, _icon_xy(ui, page, model.id), project(ui, page, (*L.AREA["evaluate"].center, 0.0)))
+    wait_for(lambda: g.step == 3, 30, what="the guide done")
+    ui.close_tool("evaluate")
+    # dismissed with the side panel's button
+    page.get_by_role("button", name="hide first-run guide").click()
+    wait_for(lambda: not g.visible, 20, what="the guide hidden")
+    wait_camera(ui)
+    on, px = _guide_on_screen(ui, page, "evaluate", "guide-dismissed")
+    assert not on, px
+    # a reload keeps it hidden (remembered in the browser), the button brings it back
+    before = set(app.clients)
+    page.reload()
+    ui2 = ui_of(app, before - {ui.client.client_id})
+    wait_for(lambda: ui2.client.client_id != ui.client.client_id, 20, what="a new client")
+    wait_camera(ui2)
+    wait_for(lambda: not ui2.desk.guide.visible, 20, what="the guide to stay hidden after the reload")
+    on, px = _guide_on_screen(ui2, page, "closid", "guide-after-reload")
+    assert not on, px
+    page.get_by_role("button", name="show first-run guide").click()
+    wait_for(lambda: ui2.desk.guide.visible, 20, what="the guide back")
+    env["ui"] = ui2
+
+
+def test_the_same_file_again_after_an_error_is_imported(env, tmp_path):
+    page, ui = env["page"], env["ui"]
+    f = tmp_path / "steps.csv"
+    f.write_text("u,y\n" + "\n".join(f"{i % 3},{i % 5}" for i in range(50)) + "\n")
+    n = len(ui.session.data.items)
+    page.get_by_text("File", exact=True).click()
+    time.sleep(1)
+    page.locator("input[type=file]").first.set_input_files(str(f))
+    wait_for(lambda: page.get_by_text("set the sampling time Ts of the imported data").count() > 0, 30,
+             what="the error in the user's words")
+    assert len(ui.session.data.items) == n
+    ui.sidebar.import_ts.value = 0.01   # the user sets Ts ...
+    time.sleep(1)
+    page.locator("input[type=file]").first.set_input_files(str(f))   # ... and chooses the same file again
+    wait_for(lambda: len(ui.session.data.items) == n + 1, 30, what="the file imported")
+    item = ui.session.data.items[-1]
+    assert item.data.Ts == 0.01 and item.data.N == 50
+    wait_for(lambda: ui.sidebar.import_ts.value == 0.0, 10, what="Ts back to 0 (next import only)")
+    _shot(page, "reimport")
