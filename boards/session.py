@@ -631,6 +631,8 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
             hint = ("; convert a model with a drop on the frequency board first" if zone == "freqid" else "")
             raise DataError(f"{tool} takes {' or '.join(TOOL_KIND_WORDS[k] for k in takes)}, not a {it.kind} "
                             f"item{hint}")
+        if zone == "evaluate" and it.kind in ("model", "frequency"):
+            return f"{tool}: '{it.name}' added (overlaid on the views)"
         return f"{tool}: {TOOL_KIND_WORDS[it.kind]} '{it.name}' is its input now"
 
     @action
