@@ -689,19 +689,21 @@ def test_none_controller_means_none_two_stage_and_spectral_run_indirect_needs_on
     assert s.slots["current_controller"] is not None        # the slot holds maglev C0 ...
     p.controller.value = "(none)"                           # ... but the user chose no controller
     for method in ("two-stage", "spectral"):
+        n = len(s.models.items)
         p.method.value = method
-        item = mock_ui.actions.closid(p._method(), data_id=p.chosen(p.data), controller_id=p.controller_id(),
-                                      **p.options())
+        p._run()                                            # the panel's Run button
+        mock_ui.jobs.submit(lambda: None).result(60)
+        assert len(s.models.items) == n + 1, method
+        item = s.models.items[-1]
         assert "with controller" not in item.origin, item.origin
     p.method.value = "indirect"
     n = len(s.models.items)
-    with pytest.raises(DataError, match="indirect method needs the controller"):
-        mock_ui.actions.closid(p._method(), data_id=p.chosen(p.data), controller_id=p.controller_id(), **p.options())
-    assert len(s.models.items) == n
-    # the panel's Run button says so in a notification (the user's words)
     p._run()
-    mock_ui.jobs.submit(lambda: None).result(30)
-    assert "needs the controller" in mock_ui.client.add_notification.call_args.args[1]
+    mock_ui.jobs.submit(lambda: None).result(60)
+    assert len(s.models.items) == n
+    assert "indirect method needs the controller" in mock_ui.client.add_notification.call_args.args[1]
+    with pytest.raises(DataError, match="indirect method needs the controller"):
+        mock_ui.actions.closid("indirect", data_id=p.chosen(p.data), controller_id=False, **p.options())
 
 
 def test_a_drop_on_a_tool_sets_that_tools_input_and_no_slot(mock_ui):
@@ -784,7 +786,7 @@ def test_new_items_get_names_that_tell_them_apart(actions):
     c0 = _by_name(s, "controller", "maglev C0")
     ind = actions.closid("indirect", data_id=maglev.id, controller_id=c0.id, structure=ARX(3, 3, 1))
     ind2 = actions.closid("indirect", data_id=maglev.id, controller_id=c0.id, structure=ARX(3, 3, 1))
-    two = actions.closid("two-stage", data_id=maglev.id, controller_id=False, structure=OE(2, 2, 1))
+    two = actions.closid("two-stage", data_id=maglev.id, structure=OE(2, 2, 1))
     assert ind.name == "indirect ARX(3,3,1) on maglev experiment"
     assert ind2.name == "indirect ARX(3,3,1) on maglev experiment 2"
     assert two.name == "two-stage OE(2,2,1) on maglev experiment"
