@@ -293,8 +293,10 @@ class Actions:
     # -- tool steps with a status line ------------------------------------------------------------
     def add_weight(self, fd, name="weight"):
         """Put an edited weighting on the frequency board (FREQID's weight editor)."""
+        from boards.board import unique_name
         from boards.items import FrequencyItem
 
+        name = unique_name(self.session.frequency, name)   # each saved weight keeps its own name
         return self._call(self.session.add, FrequencyItem(fd, is_weight=True, name=name, origin="weight editor"))
 
     def describe(self, item_id, text):

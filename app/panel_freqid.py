@@ -105,7 +105,8 @@ class FreqidPanel(ToolPanel):
     def _save_weight(self):
         if self.weight_fd is None:
             raise DataError("load or edit a weight first")
-        item = self.ui.actions.add_weight(self.weight_fd, name="weight")
+        data = self.ui.actions.item(self.chosen(self.data, what="frequency data set"))
+        item = self.ui.actions.add_weight(self.weight_fd, name=f"weight for {data.name}")
         return f"weight {item.name!r} on the frequency board"
 
     # -- fit ----------------------------------------------------------------------------------------

@@ -609,7 +609,8 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
                 w = _omega_grid(sys, 300) if omega is None else np.asarray(omega, float)
                 H = freqresp(sys, w)
             Ts = dt_of(sys) or None
-            fd = FreqData(w, H if H.shape[:2] != (1, 1) else H[0, 0], Ts=Ts, name=name or f"{it.name} (response)")
+            name = name or _unique(self.frequency, f"{it.name} (response)")
+            fd = FreqData(w, H if H.shape[:2] != (1, 1) else H[0, 0], Ts=Ts, name=name)
             item = FrequencyItem(fd, origin=f"frequency response of {it.kind} '{it.name}' ({it.id})")
             self.add(item)
             self._log(f"frequency_response of '{it.name}' ({it.id}) -> '{item.name}' ({item.id})")

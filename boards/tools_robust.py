@@ -217,7 +217,7 @@ class RobustTools:
                            details={"filter_poles": np.asarray(filt.poles), "closed_loop_poles": np.asarray(ls.poles),
                                     "validation_delta": float(val.delta), "validation_close": bool(val.close),
                                     "controller": c.name, "N": int(ls.N)})
-            item = ModelItem(est, name=name or _unique(self.models, default_name),
+            item = ModelItem(est, name=name or _unique(self.models, f"{default_name} on {d.name}"),
                              origin=f"estimated by robust.filtered_ls from data '{d.name}' with controller "
                                     f"'{c.name}'{note}",
                              description=f"step 4: {'close' if val.close else 'NOT close'} — {val.message}")

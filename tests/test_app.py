@@ -799,6 +799,12 @@ def test_new_items_get_names_that_tell_them_apart(actions):
     assert red.name == "orttool n=4 on maglev experiment red. BT 2"
     ol = s.identify_open_loop(ARX(2, 2, 1), data_id=maglev.id)
     assert ol.name == "ARX(2,2,1) on maglev experiment"
+    rob = s.robust_estimate(maglev.id, c0.id)
+    assert rob.item.name == "robust plant θ̂ on maglev experiment"
+    # the frequency responses of one model, and saved weights, are told apart too
+    r1, r2 = s.frequency_response(ind.id), s.frequency_response(ind.id)
+    w1, w2 = actions.add_weight(frf.data, "weight for flexible FRF"), actions.add_weight(frf.data, "weight for flexible FRF")
+    assert r1.name != r2.name and w1.name == "weight for flexible FRF" and w2.name == "weight for flexible FRF 2"
     names = [m.name for m in s.models.items]
     assert len(names) == len(set(names))
 
