@@ -320,3 +320,30 @@ def test_views_of_an_order_100_fit():
     np.testing.assert_allclose(np.sort(np.abs(np.asarray(poles.x) + 1j * np.asarray(poles.y))),
                                np.sort(np.abs(np.concatenate([p, np.conj(p)]))), rtol=1e-6)
     assert np.allclose(freqresp(est.model, fd.omega)[0, 0], H, rtol=1e-6)
+
+
+def test_rst_controller_views_draw_the_2dof_loop_and_label_it():
+    from engines import evaluate
+    from engines.robust import RST
+
+    G = tf_q([0, 0.5, 0.2], [1, -1.2, 0.5], 1.0)
+    K = RST([1, -0.5], [0.4, -0.1], [0.15])
+    C = K.to_lti(1.0)
+    steps = views.step_responses([("G", "#1f77b4", G)], C, n=40, rst=K)
+    rr = evaluate.rst_responses(G, K, n=40)
+    by_meta = {t.meta: t for t in steps.data}
+    ry = next(t for m, t in by_meta.items() if m.startswith("r → y (T/R 2-DOF)"))
+    ru = next(t for m, t in by_meta.items() if m.startswith("r → u (T/R 2-DOF)"))
+    np.testing.assert_allclose(ry.y, rr.ry)
+    np.testing.assert_allclose(ru.y, rr.ru)
+    np.testing.assert_allclose(by_meta["T: r2 → y"].y, rr.feedback.T)   # the S/R blocks stay
+    titles = [a.text for a in steps.layout.annotations]
+    assert "T: r2 → y (S/R feedback)" in titles and any(t.startswith("r → u (T/R 2-DOF)") for t in titles)
+    w = np.logspace(-2, np.log10(np.pi), 50)
+    mags = views.closed_loop_transfers([("G", "#1f77b4", G)], C, omega=w, rst=K)
+    dotted = [t for t in mags.data if t.line.dash == "dot"]
+    rm = evaluate.rst_responses(G, K, n=2, omega=w)
+    np.testing.assert_allclose(dotted[0].y, rm.magnitude_ry)
+    np.testing.assert_allclose(dotted[1].y, rm.magnitude_ru)
+    # without an RST controller the views are the four transfers only
+    assert len(views.step_responses([("G", "#1f77b4", G)], C, n=40).data) == 4
