@@ -121,12 +121,17 @@ def test_uploads_are_limited_and_parsed_as_data_only(tmp_path):
         buf = io.BytesIO()
         np.savez(buf, y=np.array([{"a": 1}, None], dtype=object), u=np.arange(3.0))
         await refused("pickle", lambda: c.upload(btn, "evil.npz", buf.getvalue()))
+        # the import button is made anew after every completed upload (issue 13: the same file again)
+        await c.wait(lambda: c.widget("GuiUploadButtonMessage", "import file") != btn, 20)
+        btn = c.widget("GuiUploadButtonMessage", "import file")
         # 4) a .mat with a cell array instead of numbers: refused
         import scipy.io as sio
 
         buf = io.BytesIO()
         sio.savemat(buf, {"u": np.array([["a", "b"]], dtype=object), "y": np.arange(4.0)})
         await refused("mat-cell", lambda: c.upload(btn, "cells.mat", buf.getvalue()))
+        await c.wait(lambda: c.widget("GuiUploadButtonMessage", "import file") != btn, 20)
+        btn = c.widget("GuiUploadButtonMessage", "import file")
         # 5) a good file still goes in
         n0 = len(c.items())
         t = np.arange(200)
