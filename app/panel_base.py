@@ -108,8 +108,6 @@ class ToolPanel:
         the tool is chosen here (the first such chooser of the panel).
         """
         dd = self.gui.add_dropdown(label, [none_label] if allow_none else ["(board is empty)"], hint=hint)
-        if not hasattr(dd, "label"):
-            dd.label = label
         self._choosers.append((dd, kind, none_label if allow_none else None, slot, drops))
         return dd
 
