@@ -243,12 +243,14 @@ def test_mimo_demo_through_closid_and_the_mimo_evaluation_views(env):
     ctrl = next(it for it in s.boards["controller"].items if it.name == "MIMO PI controller")
     drag(page, _icon_xy(ui, page, ctrl.id), project(ui, page, (*L.AREA["current_controller"].center, 0.0)))
     wait_for(lambda: ui.session.slots["current_controller"] == ctrl.id, 30, what="the MIMO controller in its slot")
+    working = ui.session.slots["working_data"]
     drag(page, _icon_xy(ui, page, data.id), project(ui, page, (*L.AREA["closid"].center, 0.0)))
-    wait_for(lambda: "closid" in ui.panels and ui.session.slots["working_data"] == data.id, 30,
-             what="the CLOSID panel with the MIMO data")
+    wait_for(lambda: "closid" in ui.panels, 30, what="the CLOSID panel")
     panel = ui.panels["closid"]
+    # the drop is CLOSID's input (issue 13: no slot changes); the controller follows its slot
     wait_for(lambda: panel.data.value == _choice_label(data) and panel.controller.value == _choice_label(ctrl), 20,
-             what="the panel to follow the slots")
+             what="the panel with the MIMO data and controller")
+    assert ui.session.slots["working_data"] == working
     panel._visibility()
     assert panel.mimo_object.visible                       # the object chooser is offered for MIMO data
     page.get_by_role("button", name="construct signals").click()
