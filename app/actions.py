@@ -96,10 +96,21 @@ class Actions:
         """A drag & drop of an item onto a zone (or a board) of the desk."""
         if zone not in ZONES:
             raise DataError(f"zone must be one of {', '.join(ZONES)}, got {zone!r}")
-        msg = self._call(self.session.drop, item_id, zone)
-        if zone == "evaluate" and item_id not in self.evaluate_ids:
-            self.evaluate_ids.append(item_id)
-        return self._status(msg)
+        from boards.session import TOOL_INPUTS
+
+        if zone in TOOL_INPUTS:
+            # a tool's own input (its panel chooses the item): no session change, no slot filled
+            msg = self._call(self.session.tool_input, item_id, zone)
+            item = self.item(item_id)
+            if zone == "evaluate" and item.kind in ("model", "frequency"):
+                with self.lock:  # the views overlay what is selected (and dropped)
+                    board = self.session.boards[item.kind]
+                    if item_id not in board.selected:
+                        board.select(item_id, add=True)
+                if item_id not in self.evaluate_ids:
+                    self.evaluate_ids.append(item_id)
+            return self._status(msg)
+        return self._status(self._call(self.session.drop, item_id, zone))
 
     def put_selected_into(self, zone):
         """Button twin of a drag: every selected item goes into ``zone``."""
@@ -116,11 +127,21 @@ class Actions:
         return self._status(f"renamed to {name}")
 
     # -- import / export --------------------------------------------------------------------------
-    def upload(self, filename, content, kind=None, **options):
+    def upload(self, filename, content, kind=None, ts_data=None, ts_frequency=None, **options):
+        """Import an uploaded file onto its board.
+
+        ``ts_data`` is the sampling time for a time-data file and ``ts_frequency`` for a frequency
+        file (each None: the file's own time base); the one that fits the file's kind is used.
+        """
         if not isinstance(content, (bytes, bytearray)) or len(content) == 0:
             raise DataError(f"the uploaded file {filename!r} is empty")
         if len(content) > MAX_UPLOAD:
             raise DataError(f"the uploaded file is {len(content) / 1e6:.0f} MB; at most {MAX_UPLOAD // 2**20} MB are accepted")
+        if ts_data is not None or ts_frequency is not None:
+            target = kind or self.session.guess_kind(bytes(content), filename)
+            ts = {"data": ts_data, "frequency": ts_frequency}.get(target)
+            if ts is not None:
+                options["Ts"] = ts
         item = self._call(self.session.import_file, bytes(content), filename, kind=kind, **options)
         self._status(f"imported {filename} as {item.kind} item {item.name!r}")
         return item
@@ -272,8 +293,10 @@ class Actions:
     # -- tool steps with a status line ------------------------------------------------------------
     def add_weight(self, fd, name="weight"):
         """Put an edited weighting on the frequency board (FREQID's weight editor)."""
+        from boards.board import unique_name
         from boards.items import FrequencyItem
 
+        name = unique_name(self.session.frequency, name)   # each saved weight keeps its own name
         return self._call(self.session.add, FrequencyItem(fd, is_weight=True, name=name, origin="weight editor"))
 
     def describe(self, item_id, text):

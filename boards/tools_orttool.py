@@ -46,7 +46,8 @@ class OrttoolTools(SessionHost):
     @action
     def orttool_range(self, data_id: str | None = None, start: int = 0, stop: int | None = None,
                       remove_means: bool = True, name: str | None = None) -> DataItem:
-        """Samples ``start:stop`` of a data set (means removed) as a new data set in working data."""
+        """Samples ``start:stop`` of a data set (means removed) as a new data set (no slot changes: the
+        ORTTOOL panel chooses it as its own data)."""
         from .items import DataItem
 
         it = self._data_arg(data_id)
@@ -58,7 +59,6 @@ class OrttoolTools(SessionHost):
                 d = d.remove_means()
             rng = f"samples {start}..{stop or it.data.N}" + (", means removed" if remove_means else "")
             new = self.add(DataItem(d, name=name or f"{it.name} ({rng})", origin=f"range of '{it.name}': {rng}"))
-            self.set_slot("working_data", new.id)
             self._log(f"orttool_range '{it.name}' start={start} stop={stop} remove_means={bool(remove_means)} "
                       f"-> '{new.name}' ({new.id})")
         return new

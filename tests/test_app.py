@@ -674,3 +674,206 @@ def test_the_information_follows_the_selection(mock_ui):
     sb.name.value = "PI loop, renamed"    # a name being typed survives a redraw
     sb.refresh()
     assert sb.name.value == "PI loop, renamed"
+
+
+# -- issue 13: explicit inputs, "(none)" controller, RST as RST, names ------------------------------------
+def _label(item):
+    from app.panel_base import _choice_label
+
+    return _choice_label(item)
+
+
+def test_none_controller_means_none_two_stage_and_spectral_run_indirect_needs_one(mock_ui):
+    s = mock_ui.session
+    p = mock_ui.open_tool("closid")
+    assert s.slots["current_controller"] is not None        # the slot holds maglev C0 ...
+    p.controller.value = "(none)"                           # ... but the user chose no controller
+    for method in ("two-stage", "spectral"):
+        n = len(s.models.items)
+        p.method.value = method
+        p._run()                                            # the panel's Run button
+        mock_ui.jobs.submit(lambda: None).result(60)
+        assert len(s.models.items) == n + 1, method
+        item = s.models.items[-1]
+        assert "with controller" not in item.origin, item.origin
+    p.method.value = "indirect"
+    n = len(s.models.items)
+    p._run()
+    mock_ui.jobs.submit(lambda: None).result(60)
+    assert len(s.models.items) == n
+    assert "indirect method needs the controller" in mock_ui.client.add_notification.call_args.args[1]
+    with pytest.raises(DataError, match="indirect method needs the controller"):
+        mock_ui.actions.closid("indirect", data_id=p.chosen(p.data), controller_id=False, **p.options())
+
+
+def test_a_drop_on_a_tool_sets_that_tools_input_and_no_slot(mock_ui):
+    ui, s = mock_ui, mock_ui.session
+    maglev, pi = _by_name(s, "data", "maglev experiment"), _by_name(s, "data", "PI loop")
+    pic = _by_name(s, "controller", "PI controller")
+    ort = ui.open_tool("orttool")
+    assert ort.data.value == _label(maglev)
+    slots = dict(s.slots)
+    ui.run(ui.actions.drop, pi.id, "closid", on_done=lambda _m: ui._after_drop(pi.id, "closid")).result(30)
+    ui.run(ui.actions.drop, pic.id, "closid", on_done=lambda _m: ui._after_drop(pic.id, "closid")).result(30)
+    ui.jobs.submit(lambda: None).result(30)
+    cl = ui.panels["closid"]
+    assert s.slots == slots                                        # no tool changed a slot ...
+    assert cl.data.value == _label(pi) and cl.controller.value == _label(pic)   # ... CLOSID took both
+    assert "PI controller" in cl.input_note.content and "dropped" in cl.input_note.content
+    assert ort.data.value == _label(maglev)                         # ORTTOOL still uses its own data
+    assert "CLOSID" in ui.client.add_notification.call_args.args[1]
+    # ORTTOOL's "put the selected range on the data board" is ORTTOOL's data, not the working data
+    ort._prepare()
+    assert s.slots == slots and ort.data.value.startswith("maglev experiment (samples")
+    # a frequency item dropped on FREQID is FREQID's input only: the Bode view does not overlay it
+    frf = _by_name(s, "frequency", "flexible FRF")
+    ui.run(ui.actions.drop, frf.id, "freqid", on_done=lambda _m: ui._after_drop(frf.id, "freqid")).result(30)
+    ui.jobs.submit(lambda: None).result(30)
+    assert ui.panels["freqid"].data.value == _label(frf)
+    ev = ui.open_tool("evaluate")
+    assert ev.inputs()[4] == []
+    # choosers at the top of every tool: the first GUI element after the header line is an input
+    for key in ("closid", "orttool", "freqid", "robust", "evaluate", "openloop"):
+        panel = ui.open_tool(key)
+        assert panel.input_note is not None and panel._choosers, key
+
+
+def test_rst_step_response_in_the_evaluation_view_equals_robust_step_8(mock_ui):
+    """The robust controller (R, S, T) in the evaluation view: its r -> y step response is the loop
+    that step 8 simulates (here noise-free, on the scenario's own plant)."""
+    from boards.items import DataItem, ModelItem
+    from engines.estimate import Estimate
+    from engines.lti import tf_q
+    from engines.scenarios import maglev_plant
+
+    a, s = mock_ui.actions, mock_ui.session
+    d = _by_name(s, "data", "maglev experiment")
+    c0 = _by_name(s, "controller", "maglev C0")
+    k = s.design_robust(d.id, c0.id, Sfix=(1.0, 1.0), add_model=False, require_feasible=True)
+    assert k.is_rst and len(k.controller.T) >= 1
+    st = dict(d.scenario["settings"], noise_std=0.0)
+    quiet = s.add(DataItem(d.data, name="maglev, noise-free", scenario={"function": d.scenario["function"],
+                                                                         "settings": st}))
+    exp = s.robust_second_experiment(k.id, quiet.id)                 # step 8, simulated
+    B0, A0 = maglev_plant(tuple(st["theta"]), st["unmodelled_pole"], st["Ts"])
+    true = s.add(ModelItem(Estimate(model=tf_q(B0, A0, st["Ts"]), method="true plant"), name="true plant"))
+    for key, cb in mock_ui.sidebar.checks.items():
+        cb.value = key == "steps"
+    p = mock_ui.open_tool("evaluate")
+    p.refresh()
+    p.models_dd.value, p.ctrl_dd.value = _label(true), _label(k)
+    p.draw(True)
+    fig = p.plots["steps"].figure
+    ry = next(t for t in fig.data if (t.meta or "").startswith("r → y (T/R 2-DOF)"))
+    ru = next(t for t in fig.data if (t.meta or "").startswith("r → u (T/R 2-DOF)"))
+    half = int(round(st["period"] / 2 / st["Ts"]))                # the square wave's first up-step
+    n = min(half, len(ry.y))
+    assert n >= 50
+    amp = st["amplitude"]
+    np.testing.assert_allclose(np.asarray(ry.y[:n]) * amp, np.ravel(exp.data.y)[:n], atol=1e-9)
+    np.testing.assert_allclose(np.asarray(ru.y[:n]) * amp, np.ravel(exp.data.u)[:n], atol=1e-9)
+    # the four blocks stay those of the feedback part S/R, and say so
+    titles = [a_.text for a_ in fig.layout.annotations]
+    assert any("(S/R feedback)" in t for t in titles) and any("T/R 2-DOF" in t for t in titles)
+    assert "RST" in p.msg.content
+
+
+def test_new_items_get_names_that_tell_them_apart(actions):
+    from engines.estimate import ARX, OE
+
+    s = actions.session
+    maglev = _by_name(s, "data", "maglev experiment")
+    c0 = _by_name(s, "controller", "maglev C0")
+    ind = actions.closid("indirect", data_id=maglev.id, controller_id=c0.id, structure=ARX(3, 3, 1))
+    ind2 = actions.closid("indirect", data_id=maglev.id, controller_id=c0.id, structure=ARX(3, 3, 1))
+    two = actions.closid("two-stage", data_id=maglev.id, structure=OE(2, 2, 1))
+    assert ind.name == "indirect ARX(3,3,1) on maglev experiment"
+    assert ind2.name == "indirect ARX(3,3,1) on maglev experiment 2"
+    assert two.name == "two-stage OE(2,2,1) on maglev experiment"
+    frf = _by_name(s, "frequency", "flexible FRF")
+    fq = actions.freqid(frf.id, 4, 2)
+    assert fq.name == "freqid LS 4/2 on flexible FRF"
+    ort = actions.orttool(data_id=maglev.id, poles=[0.9, 0.5], n=4)
+    assert ort.name == "orttool n=4 on maglev experiment"
+    red = s.reduce_model(ort.id, 2, "balanced_truncation")
+    assert red.name == "orttool n=4 on maglev experiment red. BT 2"
+    ol = s.identify_open_loop(ARX(2, 2, 1), data_id=maglev.id)
+    assert ol.name == "ARX(2,2,1) on maglev experiment"
+    rob = s.robust_estimate(maglev.id, c0.id)
+    assert rob.item.name == "robust plant θ̂ on maglev experiment"
+    # the frequency responses of one model, and saved weights, are told apart too
+    r1, r2 = s.frequency_response(ind.id), s.frequency_response(ind.id)
+    w1, w2 = actions.add_weight(frf.data, "weight for flexible FRF"), actions.add_weight(frf.data, "weight for flexible FRF")
+    assert r1.name != r2.name and w1.name == "weight for flexible FRF" and w2.name == "weight for flexible FRF 2"
+    names = [m.name for m in s.models.items]
+    assert len(names) == len(set(names))
+
+
+def test_ts_of_imported_data_applies_to_the_next_time_data_import_only(mock_ui):
+    ui, sb, s = mock_ui, mock_ui.sidebar, mock_ui.session
+    csv = b"u,y\n1,2\n3,4\n5,6\n7,8\n"
+    n = len(s.data.items)
+    # without Ts and without a time column: the error speaks of the side panel's field, not of Ts=
+    assert sb.import_file("a.csv", csv).result(30) is None
+    body = ui.client.add_notification.call_args.args[1]
+    assert "set the sampling time Ts of the imported data in the side panel" in body and "Ts=" not in body
+    assert len(s.data.items) == n
+    # the user sets Ts and chooses the same file again: imported with it, then the field clears
+    sb.import_ts.value = 0.01
+    item = sb.import_file("a.csv", csv).result(30)
+    assert item.kind == "data" and item.data.Ts == 0.01 and sb.import_ts.value == 0.0
+    assert "next time-data file" in sb.import_ts.hint
+    # the next import does not reuse it
+    assert sb.import_file("a.csv", csv).result(30) is None and len(s.data.items) == n + 1
+    # a frequency file keeps its own time base although a time-data Ts is set ...
+    sb.import_ts.value = 0.02
+    frf = b"# Ts = 0.05\nomega,real,imag\n0.1,1,0\n1,0.5,-0.5\n10,0.1,-0.1\n"
+    f1 = sb.import_file("f.csv", frf).result(30)
+    assert f1.kind == "frequency" and f1.data.Ts == 0.05 and sb.import_ts.value == 0.02
+    # ... unless the user sets one for frequency data (next import only, too)
+    sb.import_ts_f.value = 0.2
+    f2 = sb.import_file("f.csv", frf).result(30)
+    assert f2.data.Ts == 0.2 and sb.import_ts_f.value == 0.0
+
+
+def test_the_upload_button_is_new_after_every_upload(mock_ui):
+    from types import SimpleNamespace
+
+    sb = mock_ui.sidebar
+    first = sb.upload
+    ev = SimpleNamespace(target=SimpleNamespace(value=SimpleNamespace(name="a.csv", content=b"u,y\n1,2\n")))
+    sb._on_upload(ev)
+    mock_ui.jobs.submit(lambda: None).result(30)
+    assert sb.upload is not first   # choosing the same file again is a new upload
+
+
+def test_first_run_guide_advances_with_the_steps_and_is_remembered(mock_ui):
+    from app.guide import DONE_TEXT, HIDDEN, STEPS, STORAGE_KEY
+
+    ui, s = mock_ui, mock_ui.session
+    g = ui.desk.guide
+    assert g.visible and g.step == 0 and "maglev experiment" in g.text()
+    maglev = _by_name(s, "data", "maglev experiment")
+    pi = _by_name(s, "data", "PI loop")
+    ui.desk.on_drop(pi.id, "orttool")                # not the step: nothing advances
+    assert g.step == 0
+    ui.desk.on_drop(maglev.id, "closid")
+    ui.jobs.submit(lambda: None).result(30)
+    assert g.step == 1 and "indirect" in g.text()
+    p = ui.panels["closid"]
+    p._run()
+    ui.jobs.submit(lambda: None).result(60)
+    model = next(m for m in s.models.items if "closid.indirect" in m.origin)
+    assert g.step == 2 and "evaluation views" in g.text()
+    ui.desk.on_drop(model.id, "evaluate")
+    ui.jobs.submit(lambda: None).result(60)
+    assert g.step == len(STEPS)
+    ui.client.local_storage.set_item.assert_called_with(STORAGE_KEY, HIDDEN)
+    assert g.text() == DONE_TEXT
+    # hidden with the side panel's button (or a click on the guide), brought back from the start
+    g.toggle()
+    assert not g.visible and g.text() == "" and g.button.label == "show first-run guide"
+    ui.client.local_storage.set_item.assert_called_with(STORAGE_KEY, HIDDEN)
+    g.toggle()
+    assert g.visible and g.step == 0 and g.button.label == "hide first-run guide"
+    ui.client.local_storage.set_item.assert_called_with(STORAGE_KEY, "shown")
