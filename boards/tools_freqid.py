@@ -51,6 +51,7 @@ class FreqidTools(SessionHost):
             it = self._find_kind(source, "frequency", "the weight source")
             w, what = it.data, f"'{it.name}'"
         with self.transaction(f"weight {op}"):
+            out: FreqData | np.ndarray  # the engines return the kind of weight they were given
             if op == "inverse":
                 out = fw.inverse_weight(w)
             else:

@@ -25,6 +25,7 @@ import numpy as np
 
 from .checks import as_choice, as_complex_array, as_real_array
 from .data import DataError, FreqData
+from .types import ArrayLike, ComplexArray, FloatArray
 
 __all__ = ["from_mvfr", "to_mvfr", "from_freqfunc", "to_freqfunc", "from_varying", "to_varying"]
 
@@ -41,7 +42,8 @@ def _check_data(data):
         raise DataError(f"data must be an engines.data.FreqData, got {type(data).__name__}")
 
 
-def from_mvfr(matrix, omega, Ts=None, name="", layout="auto"):
+def from_mvfr(matrix: ArrayLike, omega: ArrayLike, Ts: float | None = None, name: str = "",
+              layout: str = "auto") -> FreqData:
     """FreqData from an MVFR matrix and its frequency vector (rad/s).
 
     Parameters
@@ -99,7 +101,7 @@ def from_mvfr(matrix, omega, Ts=None, name="", layout="auto"):
     return FreqData(omega, H, Ts=Ts, name=name)
 
 
-def to_mvfr(data, layout="vertical"):
+def to_mvfr(data: FreqData, layout: str = "vertical") -> tuple[ComplexArray, FloatArray]:
     """(MVFR matrix, omega) of a FreqData; the inverse of :func:`from_mvfr`.
 
     Examples
@@ -120,7 +122,7 @@ def to_mvfr(data, layout="vertical"):
     return M.copy(), data.omega.copy()
 
 
-def from_freqfunc(matrix, Ts=None, name=""):
+def from_freqfunc(matrix: ArrayLike, Ts: float | None = None, name: str = "") -> FreqData:
     """FreqData from a SITB-v4 FREQFUNC matrix (codes in row 0, see the module docstring).
 
     Examples
@@ -174,12 +176,13 @@ def from_freqfunc(matrix, Ts=None, name=""):
         H[y - 1, u - 1] = data[:, table[(y, u, "amp")]] * np.exp(1j * np.deg2rad(data[:, table[(y, u, "phase")]]))
     if len(pairs) != p * m:
         raise DataError(f"FREQFUNC matrix has {len(pairs)} transfer elements; a full {p}x{m} response is needed")
+    assert omega is not None  # for mypy: every column made a table entry, so pairs is not empty
     if (p, m) == (1, 1):
         H = H[0, 0]
     return FreqData(omega, H, Ts=Ts, name=name)
 
 
-def to_freqfunc(data):
+def to_freqfunc(data: FreqData) -> FloatArray:
     """SITB-v4 FREQFUNC matrix of a FreqData (phase in degrees, unwrapped; s.d. columns zero).
 
     Examples
@@ -202,7 +205,7 @@ def to_freqfunc(data):
     return np.vstack([np.asarray(codes, float), np.column_stack(cols)])
 
 
-def from_varying(matrix, Ts=None, name=""):
+def from_varying(matrix: ArrayLike, Ts: float | None = None, name: str = "") -> FreqData:
     """FreqData from a mu-tools VARYING matrix (layout in the module docstring).
 
     Examples
@@ -239,7 +242,7 @@ def from_varying(matrix, Ts=None, name=""):
     return FreqData(omega, H, Ts=Ts, name=name)
 
 
-def to_varying(data):
+def to_varying(data: FreqData) -> ComplexArray:
     """mu-tools VARYING matrix of a FreqData (complex; inverse of :func:`from_varying`).
 
     Examples

@@ -17,11 +17,12 @@ import numpy as np
 
 from .checks import as_choice, as_complex_array, as_float, as_int, as_real_array
 from .data import DataError, FreqData
+from .types import ArrayLike, FloatArray
 
 __all__ = ["inverse_weight", "weight_array", "smooth", "integrate", "differentiate", "shape"]
 
 
-def inverse_weight(data, clip=1e-6):
+def inverse_weight(data: FreqData, clip: float = 1e-6) -> FloatArray:
     """The default FREQID weighting ``S_ij(w) = 1 / |G_ij(w)|`` (relative error, [FQ] §3.1).
 
     Parameters
@@ -60,7 +61,7 @@ def inverse_weight(data, clip=1e-6):
     return 1.0 / np.maximum(mag, floor)
 
 
-def weight_array(data, weight, clip=1e-6):
+def weight_array(data: FreqData, weight: str | FreqData | ArrayLike, clip: float = 1e-6) -> FloatArray:
     """Resolve a weight argument to a real non-negative ``(p, m, K)`` array."""
     if not isinstance(data, FreqData):
         raise DataError(f"data must be an engines.data.FreqData, got {type(data).__name__}")
@@ -166,7 +167,8 @@ def _apply(weight, omega, w_a, w_b, element, fn):
     return _pack(out, omega, template)
 
 
-def smooth(weight, w_a, w_b, omega=None, k=3, element=None):
+def smooth(weight: FreqData | ArrayLike, w_a: float, w_b: float, omega: ArrayLike | None = None, k: int = 3,
+           element: tuple[int, int] | None = None) -> FreqData | FloatArray:
     """Smooth the weighting inside ``[w_a, w_b]``: centred moving average of ``log|S|`` over ±k points.
 
     Points near the markers average over neighbours outside the interval, so the result joins the
@@ -197,7 +199,8 @@ def smooth(weight, w_a, w_b, omega=None, k=3, element=None):
     return _apply(weight, omega, w_a, w_b, element, fn)
 
 
-def integrate(weight, w_a, w_b, omega=None, element=None):
+def integrate(weight: FreqData | ArrayLike, w_a: float, w_b: float, omega: ArrayLike | None = None,
+              element: tuple[int, int] | None = None) -> FreqData | FloatArray:
     """Add an integrator (−20 dB/decade) inside ``[w_a, w_b]``: multiply by ``w_a / w`` inside and
     by ``w_a / w_b`` above, so the level stays continuous (ALGORITHMS §3.7).
 
@@ -215,7 +218,8 @@ def integrate(weight, w_a, w_b, omega=None, element=None):
     return _apply(weight, omega, w_a, w_b, element, fn)
 
 
-def differentiate(weight, w_a, w_b, omega=None, element=None):
+def differentiate(weight: FreqData | ArrayLike, w_a: float, w_b: float, omega: ArrayLike | None = None,
+                  element: tuple[int, int] | None = None) -> FreqData | FloatArray:
     """Add a differentiator (+20 dB/decade) inside ``[w_a, w_b]``: multiply by ``w / w_a`` inside
     and by ``w_b / w_a`` above.
 
@@ -233,7 +237,9 @@ def differentiate(weight, w_a, w_b, omega=None, element=None):
     return _apply(weight, omega, w_a, w_b, element, fn)
 
 
-def shape(weight, w_a, w_b, w_drag, level_db, omega=None, profile="linear", element=None):
+def shape(weight: FreqData | ArrayLike, w_a: float, w_b: float, w_drag: float, level_db: float,
+          omega: ArrayLike | None = None, profile: str = "linear",
+          element: tuple[int, int] | None = None) -> FreqData | FloatArray:
     """Drag the weighting at ``w_drag`` to ``level_db`` (dB of |S|), spreading the change over
     ``[w_a, w_b]`` with the Shape profile ([FQ] §3.2; ALGORITHMS §3.7 proposal).
 
