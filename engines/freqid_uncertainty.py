@@ -25,12 +25,17 @@ the Gauss approximation says nothing. Multivariable fits get none either (not do
 from __future__ import annotations
 
 import warnings
+from typing import TYPE_CHECKING, Any
 
 import control
 import numpy as np
 
 from .data import DataError
+from .types import ArrayLike, LTIModel
 from .uncertainty import _gradient
+
+if TYPE_CHECKING:
+    from .estimate import Estimate
 
 __all__ = ["modal_parametrisation", "modal_model"]
 
@@ -38,7 +43,7 @@ __all__ = ["modal_parametrisation", "modal_model"]
 _MAX_MFD = 30
 
 
-def modal_parametrisation(model):
+def modal_parametrisation(model: LTIModel) -> dict[str, Any]:
     """Real modal parameters of a SISO state-space model (module docstring).
 
     Parameters
@@ -122,7 +127,7 @@ def _modal_abcd(spec, theta):
     return A, B, theta[o:o + n][None, :], theta[o + n:o + n + 1][None, :]
 
 
-def modal_model(spec, theta):
+def modal_model(spec: dict[str, Any], theta: ArrayLike) -> LTIModel:
     """The SISO state-space model of modal parameters ``theta`` (layout of :func:`modal_parametrisation`).
 
     Parameters
@@ -206,7 +211,7 @@ def _polys(spec, theta, powers, delta_Ts):
     return num[list(powers)], a
 
 
-def ls_covariance(pr, model):
+def ls_covariance(pr: Any, model: LTIModel) -> dict[str, Any] | None:
     """Gauss-approximation covariance of a SISO ``fit_ls`` result in modal parameters.
 
     Parameters
@@ -276,7 +281,7 @@ def ls_covariance(pr, model):
     return spec
 
 
-def attach(est, pr):
+def attach(est: Estimate, pr: Any) -> Estimate:
     """Give a SISO ``fit_ls`` estimate its covariance (in place; returns ``est``).
 
     ``details["modal"]``: the modal parameters, their covariance (what the bands use) and
@@ -287,6 +292,6 @@ def attach(est, pr):
     if spec is not None:
         est.details["modal"] = spec
         if not est.details.get("parameters_scaled") and spec["parameter_covariance"] is not None \
-                and spec["parameter_covariance"].shape[0] == np.size(est.parameters):
+                and est.parameters is not None and spec["parameter_covariance"].shape[0] == est.parameters.size:
             est.covariance = spec["parameter_covariance"]
     return est
