@@ -181,7 +181,8 @@ class SelectionActions(SessionHost):
         from engines.uncertainty import bode_bands, pole_ellipses, step_bands
 
         it, est = self._model_estimate(model_id)
-        out, errs = {}, {}
+        out: dict[str, Any] = {}  # the bands by key, None where unavailable, and "errors"
+        errs: dict[str, str] = {}
         with self.transaction("model_uncertainty"):
             for key, fn, kw in (("bode", bode_bands, {"omega": omega}), ("step", step_bands, {"n": n_step}),
                                 ("poles", pole_ellipses, {})):

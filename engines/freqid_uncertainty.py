@@ -59,10 +59,10 @@ def modal_parametrisation(model: LTIModel) -> dict[str, Any]:
     Examples
     --------
     >>> import control, numpy as np
+    >>> from engines.lti import freqresp
     >>> G = control.tf([1.0, 2.0], [1.0, 0.4, 1.0])
     >>> m = modal_parametrisation(G)
-    >>> bool(np.allclose(control.freqresp(modal_model(m, m["theta"]), [0.3, 2.0]).eval(),
-    ...                  control.freqresp(G, [0.3, 2.0]).eval()))
+    >>> bool(np.allclose(freqresp(modal_model(m, m["theta"]), [0.3, 2.0]), freqresp(G, [0.3, 2.0])))
     True
     """
     from .lti import check_lti

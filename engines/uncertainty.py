@@ -34,6 +34,7 @@ of freedom; for a real pole of a real model only ``Re p`` varies: an interval).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import control
 import numpy as np
@@ -41,6 +42,10 @@ from scipy import stats
 
 from .checks import as_float, as_int, as_real_array
 from .data import DataError
+from .types import ArrayLike, FloatArray, LTIModel
+
+if TYPE_CHECKING:
+    from .estimate import Estimate
 
 __all__ = ["model_of", "bode_bands", "step_bands", "pole_ellipses", "sandwich_covariance", "BodeBands",
            "StepBands", "PoleEllipses"]
@@ -152,7 +157,7 @@ def _mimo_arx_model(est, theta):
     return _left_mfd_ss(Apm, Bpm, est.model.dt)
 
 
-def model_of(estimate, theta):
+def model_of(estimate: Estimate, theta: ArrayLike) -> LTIModel:
     """The estimate's model rebuilt from a parameter vector ``theta`` (same layout as ``parameters``).
 
     Parameters
@@ -194,7 +199,7 @@ def model_of(estimate, theta):
 
         return modal_model(estimate.details["modal"], theta)
     if m in ("ARX", "FIR", "ARMAX", "OE", "BJ"):
-        if np.ndim(estimate.details.get("A")) == 3:
+        if np.ndim(estimate.details.get("A", 0)) == 3:  # a MIMO ARX keeps its (p, p, na+1) A
             return _mimo_arx_model(estimate, theta)
         return _poly_model(estimate, theta)
     if m == "N4SID":
@@ -296,7 +301,7 @@ def _z(confidence):
     return conf, float(stats.norm.ppf(0.5 + conf / 2))
 
 
-def bode_bands(estimate, omega=None, confidence=0.95):
+def bode_bands(estimate: Estimate, omega: ArrayLike | None = None, confidence: float = 0.95) -> BodeBands:
     """Magnitude and phase confidence bands of an estimate's frequency response.
 
     Parameters
@@ -352,7 +357,7 @@ def bode_bands(estimate, omega=None, confidence=0.95):
                      sm, sp, conf)
 
 
-def step_bands(estimate, n=100, confidence=0.95):
+def step_bands(estimate: Estimate, n: int = 100, confidence: float = 0.95) -> StepBands:
     """Step response of an estimate's model with confidence bands (``n`` samples).
 
     Returns
@@ -394,7 +399,7 @@ def step_bands(estimate, n=100, confidence=0.95):
     return StepBands(np.arange(n) * M0.dt, y, y - z * sd, y + z * sd, sd, conf)
 
 
-def pole_ellipses(estimate, confidence=0.95, n_points=64):
+def pole_ellipses(estimate: Estimate, confidence: float = 0.95, n_points: int = 64) -> PoleEllipses:
     """Poles of an estimate's model with confidence ellipses of ``(Re p, Im p)``.
 
     Each pole of the nominal model is followed to the nearest pole of every perturbed model, which
@@ -451,7 +456,8 @@ def _parzen(M):
     return np.where(x <= 0.5, 1 - 6 * x ** 2 + 6 * x ** 3, 2 * (1 - x) ** 3)
 
 
-def sandwich_covariance(psi, v, maxlag=None, R=None):
+def sandwich_covariance(psi: ArrayLike, v: ArrayLike, maxlag: int | None = None,
+                        R: ArrayLike | None = None) -> FloatArray:
     """Parameter covariance ``R^-1 Q R^-1`` of a prediction-error estimate whose errors are coloured.
 
     For ``sum_t sum_i psi_i(t) v_i(t) = R (theta_hat - theta)`` (the linearised normal equations
@@ -492,9 +498,10 @@ def sandwich_covariance(psi, v, maxlag=None, R=None):
     if psi.ndim != 3 or psi.shape[0] < 2 or psi.shape[2] < 1:
         raise DataError(f"psi must have shape (N, d) or (N, k, d) with N >= 2, got {psi.shape}")
     N, k, d = psi.shape
-    v = as_real_array("v", v).reshape(N, -1) if np.size(v) == N * k else None
-    if v is None or v.shape[1] != k:
-        raise DataError(f"v must have shape (N,) or (N, k) = ({N}, {k}) like psi, got {np.shape(v)}")
+    v = as_real_array("v", v)
+    if v.size != N * k:
+        raise DataError(f"v must have shape (N,) or (N, k) = ({N}, {k}) like psi, got {v.shape}")
+    v = v.reshape(N, k)
     M = min(N // 10, 60) if maxlag is None else as_int("maxlag", maxlag, 0, N - 1)
     if R is None:
         R = np.einsum("tid,tie->de", psi, psi)
@@ -555,7 +562,7 @@ def _pe_gradient(est, x, z):
     return _gradient(lambda th: _pe_residual(est, th, x, z), est.parameters, linear=est.method in ("ARX", "FIR"))
 
 
-def object_covariance(est, x, z):
+def object_covariance(est: Estimate, x: ArrayLike, z: ArrayLike) -> np.ndarray | None:
     """Covariance of an output-error (OE, FIR) object fit ``x -> z`` robust to coloured errors.
 
     CLOSID objects are driven by the reference, but their errors are the loop-filtered noise
@@ -569,7 +576,8 @@ def object_covariance(est, x, z):
     return sandwich_covariance(psi, eps)
 
 
-def two_stage_covariance(stage1, r, u, stage2, x, z):
+def two_stage_covariance(stage1: Estimate, r: ArrayLike, u: ArrayLike, stage2: Estimate, x: ArrayLike,
+                         z: ArrayLike) -> FloatArray | None:
     """Covariance of the two-stage plant parameters with the stage-1 (sensitivity) error propagated.
 
     The two stages are one M-estimator (Newey & McFadden 1994, Handbook of Econometrics IV,
@@ -605,7 +613,8 @@ def two_stage_covariance(stage1, r, u, stage2, x, z):
     return sandwich_covariance(np.stack([psi2, chan1], axis=1), np.column_stack([e2, e1]), R=R2)
 
 
-def coprime_covariance(theta, nf, nb, nk, x, ys, us):
+def coprime_covariance(theta: ArrayLike, nf: int, nb: int, nk: int, x: ArrayLike, ys: ArrayLike,
+                       us: ArrayLike) -> FloatArray:
     """Covariance of the coprime-factor object ``ys = b/f x``, ``us = c/f x`` (output-error fit).
 
     ``theta = [f_1..f_nf, b, c]`` as :func:`engines.closid.coprime` fits it (scaled channels); the

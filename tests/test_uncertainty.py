@@ -138,6 +138,16 @@ def test_sandwich_covariance_is_the_textbook_one_for_white_errors_and_follows_co
         sandwich_covariance(psi, e[:10])
 
 
+def test_sandwich_covariance_names_the_shape_of_a_wrong_v():
+    """The error names the shape given (it said "got ()" when v had the wrong size; found by mypy)."""
+    from engines.uncertainty import sandwich_covariance
+
+    psi = np.ones((50, 2)) + np.arange(100).reshape(50, 2)
+    with pytest.raises(DataError, match=r"v must have shape .* like psi, got \(10, 3\)"):
+        sandwich_covariance(psi, np.ones((10, 3)))
+    assert sandwich_covariance(psi, np.ones((50, 1))).shape == (2, 2)  # (N, 1) is the (N,) channel
+
+
 def test_two_stage_covariance_includes_the_stage_one_error():
     """The plant's standard deviations match the Monte-Carlo spread only with stage 1 propagated."""
     from engines.uncertainty import object_covariance
