@@ -48,6 +48,8 @@ Numerical choices where the paper is silent:
 """
 from __future__ import annotations
 
+from typing import Any, Callable
+
 import control
 import numpy as np
 from scipy import linalg, signal
@@ -56,6 +58,7 @@ from .checks import as_choice, as_int
 from .data import DataError, TimeData
 from .estimate import Estimate
 from .lti import STABILITY_RADIUS, as_ss, check_lti, minreal, poles
+from .types import ArrayLike, ComplexArray, FloatArray, JSONDict, LTIModel, Structure
 
 __all__ = ["normalized_rcf", "normalized_lcf", "stabilized_auxiliary", "admissible_objects",
            "OBJECTS"]
@@ -74,9 +77,10 @@ _FILTER_TOL = 1e-10
 # small state-space algebra (explicit formulas: python-control's interconnections add checks
 # and conversions we do not want for systems without states)
 # ============================================================================================
-def _abcd(sys):
+def _abcd(sys: LTIModel) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     S = as_ss(sys)
-    return tuple(np.atleast_2d(np.asarray(a, float)) for a in (S.A, S.B, S.C, S.D))
+    A, B, C, D = (np.atleast_2d(np.asarray(a, float)) for a in (S.A, S.B, S.C, S.D))
+    return A, B, C, D  # a fixed 4-tuple, so that _mk(*_abcd(S), Ts) type-checks
 
 
 def _mk(A, B, C, D, Ts):
@@ -172,7 +176,7 @@ def _transpose(sys):
     return _mk(A.T, C.T, B.T, D.T, sys.dt)
 
 
-def simulate(sys, U):
+def simulate(sys: LTIModel, U: ArrayLike) -> FloatArray:
     """Zero-state response of a state-space model to ``U`` (N, m), accurate for the large
     non-minimal (repeated-eigenvalue) filter realisations built here.
 
@@ -182,7 +186,8 @@ def simulate(sys, U):
     over samples).
     """
     A, B, C, D = _abcd(sys)
-    U = np.asarray(U, float).reshape(U.shape[0], -1)
+    U = np.asarray(U, float)  # first: a list has no .shape
+    U = U.reshape(U.shape[0], -1)
     Y = U @ D.T
     n = A.shape[0]
     if n == 0:
@@ -243,7 +248,7 @@ def _inv_sqrt(H):
     return (V / np.sqrt(w)) @ V.T
 
 
-def normalized_rcf(sys):
+def normalized_rcf(sys: LTIModel) -> tuple[LTIModel, LTIModel]:
     """Normalised right coprime factorisation ``sys = N M^-1`` of a discrete p x m model.
 
     With the stabilising solution ``X`` of the discrete Riccati equation
@@ -283,7 +288,7 @@ def normalized_rcf(sys):
     return N, M
 
 
-def normalized_lcf(sys):
+def normalized_lcf(sys: LTIModel) -> tuple[LTIModel, LTIModel]:
     """Normalised left coprime factorisation ``sys = M~^-1 N~`` (the transposed right one).
 
     Returns
@@ -304,7 +309,7 @@ def normalized_lcf(sys):
     return _transpose(M), _transpose(N)
 
 
-def stabilized_auxiliary(controller):
+def stabilized_auxiliary(controller: LTIModel) -> LTIModel:
     """A model ``G_x`` (p x m) stabilised by the m x p ``controller``.
 
     Zero (no states) for a stable controller; otherwise the observer-based compensator of the
@@ -349,7 +354,7 @@ def stabilized_auxiliary(controller):
 class MSig:
     """Validated p x m closed-loop data (2-D arrays)."""
 
-    def __init__(self, data):
+    def __init__(self, data: TimeData) -> None:
         if not isinstance(data, TimeData):
             raise DataError(f"data must be an engines.data.TimeData, got {type(data).__name__}")
         if data.r1 is None and data.r2 is None:
@@ -357,13 +362,14 @@ class MSig:
                             "and/or r2 (the external excitation); add them to the TimeData")
         N = data.N
         two = (lambda a: None if a is None else np.asarray(a, float).reshape(N, -1))
-        self.u, self.y, self.r1, self.r2 = two(data.u), two(data.y), two(data.r1), two(data.r2)
+        self.u, self.y = np.asarray(data.u, float).reshape(N, -1), np.asarray(data.y, float).reshape(N, -1)
+        self.r1, self.r2 = two(data.r1), two(data.r2)
         self.N, self.m, self.p, self.Ts, self.name = N, self.u.shape[1], self.y.shape[1], float(data.Ts), data.name
         if not any(np.any(r != 0) for r in (self.r1, self.r2) if r is not None):
             raise DataError("the reference signals of data are identically zero: the loop is not "
                             "excited externally, so no closed-loop method can identify the plant")
 
-    def refs(self):
+    def refs(self) -> tuple[FloatArray, list[str]]:
         """The present references side by side, and their names."""
         parts = [(n, r) for n, r in (("r1", self.r1), ("r2", self.r2)) if r is not None]
         return np.hstack([r for _, r in parts]), [n for n, _ in parts]
@@ -372,7 +378,7 @@ class MSig:
 class MCtrl:
     """Validated m x p discrete controller in state space."""
 
-    def __init__(self, controller, sig):
+    def __init__(self, controller: LTIModel, sig: MSig | _Dims) -> None:
         check_lti("controller", controller, Ts=sig.Ts, discrete=True)
         if controller.noutputs != sig.m or controller.ninputs != sig.p:
             raise DataError(f"controller must have {sig.m} outputs (one per plant input u) and {sig.p} "
@@ -388,13 +394,13 @@ class MCtrl:
         self.m, self.p, self.n = sig.m, sig.p, A.shape[0]
         self.stable = _stable_ss(self.sys)
 
-    def rank_D(self):
+    def rank_D(self) -> int:
         return int(np.linalg.matrix_rank(self.D, _RANK_TOL * max(np.abs(self.D).max(), 1e-300)))
 
-    def settings(self):
+    def settings(self) -> JSONDict:
         return {"A": self.A.tolist(), "B": self.B.tolist(), "C": self.C.tolist(), "D": self.D.tolist()}
 
-    def split(self):
+    def split(self) -> tuple[LTIModel, FloatArray, FloatArray, FloatArray]:
         """Stable and unstable modal parts ``C = C_s + C_u`` (``D`` in ``C_s``)."""
         n = self.n
         T, Z, k = linalg.schur(self.A, output="real", sort=lambda re, im: np.hypot(re, im) < _STAB)
@@ -404,7 +410,7 @@ class MCtrl:
         Cs = _mk(T[:k, :k], Bt[:k], Ct[:, :k], self.D, self.sys.dt)
         return Cs, T[k:, k:], Bt[k:], Ct[:, k:]
 
-    def reference(self, sig):
+    def reference(self, sig: MSig) -> tuple[FloatArray, FloatArray]:
         """``(r_L, L)``: ``r_L = L (r1 + C r2)`` with the scalar FIR ``L = d_u`` (1 without r2 or
         for a stable controller); only stable filters are used."""
         r1 = sig.r1 if sig.r1 is not None else np.zeros((sig.N, self.m))
@@ -421,7 +427,7 @@ class MCtrl:
         for _ in range(k):  # loop over the (few) unstable modes
             h.append(Cu @ Ak @ Bu)
             Ak = Ak @ Au
-        F = [sum(du[i] * h[j - i] for i in range(j + 1)) for j in range(k + 1)]
+        F = [sum((du[i] * h[j - i] for i in range(j + 1)), np.zeros((self.m, self.p))) for j in range(k + 1)]
         out = signal.lfilter(du, [1.0], r1, axis=0)
         out += signal.lfilter(du, [1.0], simulate(Cs, sig.r2), axis=0)
         for j in range(1, k + 1):
@@ -429,7 +435,8 @@ class MCtrl:
         return out, du
 
 
-def admissible_objects(m, p, r1=True, r2=False, controller_rank=None):
+def admissible_objects(m: int, p: int, r1: bool = True, r2: bool = False,
+                       controller_rank: int | None = None) -> list[str]:
     """The indirect objects ([DY] Prop. 3.1) that work for a p x m plant with these signals.
 
     Parameters
@@ -473,7 +480,8 @@ def admissible_objects(m, p, r1=True, r2=False, controller_rank=None):
 # ============================================================================================
 # object fit and reconstruction
 # ============================================================================================
-def fit_object(structure, x, z, Ts, what, realise=True):
+def fit_object(structure: Structure, x: FloatArray, z: FloatArray, Ts: float, what: str,
+               realise: bool = True) -> tuple[Estimate, LTIModel | None]:
     """``structure.fit(x, z, Ts)`` with the model as a state space of the right shape
     (``realise=False``: the Estimate alone, model as the structure returned it)."""
     if not hasattr(structure, "fit"):
@@ -497,7 +505,7 @@ def fit_object(structure, x, z, Ts, what, realise=True):
     return est, _mk(*_abcd(S), Ts)
 
 
-def fit_rows(structure, x, z, Ts, what):
+def fit_rows(structure: Structure, x: FloatArray, z: FloatArray, Ts: float, what: str) -> tuple[Estimate, LTIModel]:
     """One multi-input single-output fit per channel of ``z`` (ARX/FIR: a common denominator per
     row), stacked into one state space. Used for the coprime object ``x -> (y, u)``: its McMillan
     degree ``n_P + n_C`` is below ``(p + m) na`` for any full left MFD of p + m outputs, so the
@@ -518,11 +526,16 @@ def fit_rows(structure, x, z, Ts, what):
     for Ri in rows[1:]:
         G = _vstack(G, Ri)
     fits = [e.fit for e in ests]
+    # a row without covariance, loss or fit leaves the stacked one without it (block_diag of a
+    # None would give an object array)
+    covs = [e.covariance for e in ests if e.covariance is not None]
+    losses = [e.loss for e in ests if e.loss is not None]
+    known = [f for f in fits if f is not None]
     est = Estimate(model=G, method=ests[0].method, settings=ests[0].settings,
                    parameters=np.concatenate([e.parameters for e in ests]),
-                   covariance=linalg.block_diag(*[e.covariance for e in ests]),
-                   loss=float(np.mean([e.loss for e in ests])),
-                   fit=None if any(f is None for f in fits) else float(np.mean(fits)),
+                   covariance=linalg.block_diag(*covs) if len(covs) == len(ests) else None,
+                   loss=float(np.mean(losses)) if len(losses) == len(ests) else None,
+                   fit=float(np.mean(known)) if len(known) == len(fits) else None,
                    details={"rows": ests, "fit_per_output": fits}, data_name=ests[0].data_name)
     return est, G
 
@@ -533,7 +546,7 @@ def _dim_error(obj, why, adm):
                      "('GS' has no condition, [DY] Prop. 3.1)")
 
 
-def check_object(obj, sig, ctrl):
+def check_object(obj: str, sig: MSig | _Dims, ctrl: MCtrl) -> tuple[str, list[str]]:
     """Refuse an object whose [DY] Prop. 3.1 condition or excitation is missing."""
     obj = as_choice("object", obj, OBJECTS)
     m, p = sig.m, sig.p
@@ -577,7 +590,7 @@ def _oneside_inverse(ctrl, side):
     return _pinv_ss(ctrl.sys, Dp)
 
 
-def reconstruct(obj, R, ctrl, tol):
+def reconstruct(obj: str, R: LTIModel, ctrl: MCtrl, tol: float) -> tuple[LTIModel, int, int]:
     """The plant from an identified object ([DY] Prop. 3.1), minimal with tolerance ``tol``."""
     m, p = ctrl.m, ctrl.p
     Cs = ctrl.sys
@@ -595,13 +608,13 @@ def reconstruct(obj, R, ctrl, tol):
     return _mk(*_abcd(G), R.dt), n0, n1
 
 
-def loop_poles(P, ctrl):
+def loop_poles(P: LTIModel, ctrl: MCtrl) -> ComplexArray:
     """Closed-loop poles of (P, C) as eigenvalues of the interconnection (hidden modes kept)."""
     from .lti import loop_ss
     return poles(loop_ss(P, ctrl.sys))
 
 
-def stability_report(obj, R, P, ctrl):
+def stability_report(obj: str, R: LTIModel, P: LTIModel, ctrl: MCtrl) -> tuple[bool, str, bool, float]:
     """``(guaranteed, reason, stabilized, max |closed-loop pole|)`` for [DY] Prop. 4.1 / Cor. 4.2-4.3."""
     obj_stable = _stable_ss(R)
     if obj == "GS" and ctrl.stable:
@@ -655,7 +668,8 @@ def _indirect_signals(sig, ctrl, obj):
     return obj, adm, x, z, L
 
 
-def indirect(sig, ctrl, structure, obj, tol, cb, struct_settings):
+def indirect(sig: MSig, ctrl: MCtrl, structure: Structure, obj: str | None, tol: float,
+             cb: Callable[[float, str], object], struct_settings: JSONDict) -> Estimate:
     """Indirect method for p x m data from any admissible object (see the module docstring)."""
     obj, adm, x, z, L = _indirect_signals(sig, ctrl, obj)
     cb(0.1, f"identify {obj} ({_OBJECT_TEXT[obj]})")
@@ -676,7 +690,8 @@ def indirect(sig, ctrl, structure, obj, tol, cb, struct_settings):
                               f"identify {obj}: x -> z", f"plant {formula}")})
 
 
-def two_stage(sig, structure, sensitivity, cb, struct_settings, sens_settings, ctrl=None):
+def two_stage(sig: MSig, structure: Structure, sensitivity: Structure, cb: Callable[[float, str], object],
+              struct_settings: JSONDict, sens_settings: JSONDict, ctrl: MCtrl | None = None) -> Estimate:
     """Two-stage method for p x m data: stage 1 fits all present references -> u (the m x m
     sensitivity for r1, ``(I + C P)^-1 C`` for r2, both for both), stage 2 the plant from the
     simulated noise-free input. No controller is needed."""
@@ -718,7 +733,7 @@ def _check_sensitivity_stable(S, structure):
         raise DataError(sensitivity_unstable_message(type(structure).__name__, rad))
 
 
-def sensitivity_unstable_message(name, rad):
+def sensitivity_unstable_message(name: str, rad: float) -> str:
     """What happened in stage 1 of the two-stage method and what to do about it."""
     where = "on" if abs(rad - 1.0) < 1e-6 else "outside"
     return (f"stage 1: the {name} sensitivity estimate ended with a pole at |z| = {rad:.6g} ({where} the "
@@ -779,11 +794,17 @@ def _factor_signals(sig, ctrl, auxiliary):
 
 
 class _Dims:
+    """The dimensions (and which references are present) where MCtrl and check_object need no data."""
+
+    r1: bool | None = None
+    r2: bool | None = None
+
     def __init__(self, p, m, Ts):
         self.p, self.m, self.Ts = p, m, Ts
 
 
-def plant_from_object(kind, R, controller, auxiliary=None, tol=1e-6, obj="GS"):
+def plant_from_object(kind: str, R: LTIModel, controller: LTIModel, auxiliary: str | LTIModel | None = None,
+                      tol: float = 1e-6, obj: str = "GS") -> tuple[LTIModel, int, int]:
     """Step 3 alone for p x m models: ``kind`` "dual_youla" (``R`` p x m, [DY] eq. 18, factors as
     in :func:`dual_youla`) or "indirect" (``R`` the object ``obj``, [DY] Prop. 3.1).
     Returns ``(P, order_before, order_after)``."""
@@ -807,7 +828,7 @@ def plant_from_object(kind, R, controller, auxiliary=None, tol=1e-6, obj="GS"):
     return dual_youla_plant(Rs, F, tol)
 
 
-def dual_youla_plant(R, F, tol):
+def dual_youla_plant(R: LTIModel, F: dict[str, LTIModel], tol: float) -> tuple[LTIModel, int, int]:
     """``P = (N_x + D_c R)(D_x - N_c R)^-1`` ([DY] eq. 18) from factor dict ``F``."""
     Xn = _parallel(F["Nx"], _series(R, F["Dc"]))
     Yd = _parallel(F["Dx"], _series(R, F["Nc"]), -1.0)
@@ -816,7 +837,8 @@ def dual_youla_plant(R, F, tol):
     return _mk(*_abcd(G), R.dt), n0, n1
 
 
-def dual_youla(sig, ctrl, structure, auxiliary, tol, cb, struct_settings):
+def dual_youla(sig: MSig, ctrl: MCtrl, structure: Structure, auxiliary: str | LTIModel | None, tol: float,
+               cb: Callable[[float, str], object], struct_settings: JSONDict) -> Estimate:
     F = _factor_signals(sig, ctrl, auxiliary)
     cb(0.1, "identify the dual-Youla parameter R: x -> z")
     est, R = fit_object(structure, F["x"], F["z"], sig.Ts, "dual-Youla (object x -> z)")
@@ -841,7 +863,8 @@ def dual_youla(sig, ctrl, structure, auxiliary, tol, cb, struct_settings):
                               "plant P = (N_x + D_c R)(D_x - N_c R)^-1")})
 
 
-def coprime(sig, ctrl, structure, auxiliary, tol, cb, struct_settings):
+def coprime(sig: MSig, ctrl: MCtrl, structure: Structure, auxiliary: str | LTIModel | None, tol: float,
+            cb: Callable[[float, str], object], struct_settings: JSONDict) -> Estimate:
     F = _factor_signals(sig, ctrl, auxiliary)
     z = np.hstack([sig.y, sig.u])
     sc = np.sqrt(np.mean(z ** 2, axis=0))
@@ -872,7 +895,7 @@ def coprime(sig, ctrl, structure, auxiliary, tol, cb, struct_settings):
                               "identify (N, D): x -> (y, u)", "plant P = N D^-1")})
 
 
-def lag_window(N, lag, n_freq):
+def lag_window(N: int, lag: int | None, n_freq: int) -> tuple[int, int, FloatArray, FloatArray, ComplexArray]:
     """Blackman-Tukey grid: lag ``M`` (default ``min(30, N // 10)``), ``K`` frequencies
     ``pi k / K``, the Hamming lag window and the DFT matrix ``E`` (K x 2M+1)."""
     from .checks import as_int
@@ -886,7 +909,8 @@ def lag_window(N, lag, n_freq):
     return M, K, wn, win, np.exp(-1j * np.outer(wn, tau))
 
 
-def spectral(sig, lag, n_freq, period, cb, xcovs):
+def spectral(sig: MSig, lag: int | None, n_freq: int, period: int | None, cb: Callable[[float, str], object],
+             xcovs: Callable[..., Any]) -> Estimate:
     """``G = Phi_yx Phi_ux^+`` with ``x`` all present references stacked (exact when ``Phi_ux`` has
     full row rank m; no controller needed)."""
     from .checks import as_int
@@ -937,7 +961,8 @@ def spectral(sig, lag, n_freq, period, cb, xcovs):
                            "plant G = Phi_yr Phi_ur^+")})
 
 
-def construct(data, controller, method, obj=None, auxiliary=None):
+def construct(data: TimeData, controller: LTIModel | None, method: str, obj: str | None = None,
+              auxiliary: str | LTIModel | None = None) -> dict[str, Any]:
     """Step 1 alone: the signals ``x``, ``z`` a method would identify its object from."""
     sig = MSig(data)
     ctrl = None if controller is None else MCtrl(controller, sig)
@@ -962,7 +987,7 @@ def construct(data, controller, method, obj=None, auxiliary=None):
                     f"multivariable data (tailor-made is SISO), got {method!r}")
 
 
-def to_siso_tf(G):
+def to_siso_tf(G: LTIModel) -> LTIModel:
     """A 1 x 1 state space as the q^-1 transfer function the SISO code returns."""
     from .lti import tf_q
     tf = control.ss2tf(G) if G.nstates else control.tf([[G.D[0, 0]]], [[1.0]], G.dt)

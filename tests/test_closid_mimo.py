@@ -437,6 +437,36 @@ def test_schur_simulation_matches_the_recursion():
         Y.append(Li.C @ x + Li.D @ U[t])
         x = Li.A @ x + Li.B @ U[t]
     assert np.abs(cm.simulate(Li, U) - np.array(Y)).max() < 1e-10
+    assert np.array_equal(cm.simulate(Li, U.tolist()), cm.simulate(Li, U))  # a list is an input too
+
+
+def test_fit_rows_stacks_the_rows_and_drops_a_missing_covariance():
+    """One ARX per output channel, stacked: the covariance is block-diagonal (floats); a row
+    without covariance leaves the stack without one (it was an object array holding None)."""
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(3)
+    x = rng.standard_normal((600, 1))
+    z = np.column_stack([lfilter([0.0, 1.0], [1.0, -0.5], x[:, 0]), lfilter([0.0, 0.4], [1.0, 0.3], x[:, 0])])
+    z += 0.01 * rng.standard_normal(z.shape)
+    est, G = cm.fit_rows(ARX(1, 1, 1), x, z, TS, "test")
+    rows = est.details["rows"]
+    assert (G.noutputs, G.ninputs) == (2, 1) and est.covariance.dtype == float
+    assert np.array_equal(est.covariance, block_diag(*[e.covariance for e in rows]))
+    assert est.loss == pytest.approx(np.mean([e.loss for e in rows]))
+
+    calls = {"n": 0}
+
+    class SecondRowWithout(ARX):
+        def fit(self, *args, **kw):
+            e = super().fit(*args, **kw)
+            calls["n"] += 1
+            if calls["n"] == 2:
+                e.covariance = None
+            return e
+
+    est2, _ = cm.fit_rows(SecondRowWithout(1, 1, 1), x, z, TS, "test")
+    assert est2.covariance is None and est2.parameters.size == est.parameters.size
 
 
 def test_construct_signals_are_those_of_the_methods():
