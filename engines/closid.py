@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 import control
 import numpy as np
@@ -63,6 +64,7 @@ from .poly import trim as _ptrim
 from . import closid_mimo as _mimo
 from . import uncertainty as _unc
 from .closid_mimo import OBJECTS, admissible_objects, normalized_lcf, normalized_rcf, stabilized_auxiliary
+from .types import ArrayLike, FloatArray, LTIModel, Progress, Structure
 
 __all__ = [
     "two_stage", "indirect", "tailor_made", "coprime", "dual_youla", "spectral",
@@ -134,17 +136,17 @@ class CoprimeFactors:
     kind: str
 
     @property
-    def N(self):
+    def N(self) -> LTIModel:
         """The numerator factor as a transfer function."""
         return tf_q(self.n, self.f, self.Ts)
 
     @property
-    def D(self):
+    def D(self) -> LTIModel:
         """The denominator factor as a transfer function."""
         return tf_q(self.d, self.f, self.Ts)
 
 
-def normalized_coprime(sys):
+def normalized_coprime(sys: LTIModel) -> CoprimeFactors:
     """Normalised right coprime factorisation of a SISO discrete-time model (ALGORITHMS App. A).
 
     Finds stable ``N = n/f``, ``D = d/f`` with ``G = N/D`` and ``|N|^2 + |D|^2 = 1`` on the unit
@@ -199,7 +201,7 @@ def normalized_coprime(sys):
     return CoprimeFactors(n, d, f, Ts, "normalized")
 
 
-def polynomial_coprime(sys):
+def polynomial_coprime(sys: LTIModel) -> CoprimeFactors:
     """Polynomial (FIR, hence stable) coprime factors ``N = b``, ``D = a`` of ``G = b/a``.
 
     The pair is coprime over RH_inf iff ``b`` and ``a`` have no common zero in ``|z| >= 1``
@@ -222,7 +224,7 @@ def _factor(sys, kind):
             "unit": _unit_coprime}[kind](sys)
 
 
-def deadbeat_auxiliary(controller):
+def deadbeat_auxiliary(controller: LTIModel) -> LTIModel:
     """A model stabilised by ``controller``: strictly proper ``G_x = b_x/a_x`` with
     ``d_c a_x + n_c b_x = 1`` (all closed-loop poles at the origin).
 
@@ -264,7 +266,7 @@ def deadbeat_auxiliary(controller):
         M[j: j + dc.size, j - 1] += dc
         M[j: j + nc.size, k + j - 1] += nc
     sol, *_ = np.linalg.lstsq(M, rhs, rcond=None)
-    if np.linalg.norm(M @ sol - rhs) > 1e-8 * max(1.0, np.linalg.norm(rhs)):
+    if np.linalg.norm(M @ sol - rhs) > 1e-8 * max(1.0, float(np.linalg.norm(rhs))):
         raise DataError("controller: d_c a + n_c b = 1 has no solution (numerator and denominator "
                         "of the controller are not coprime); give an auxiliary model")
     a = np.concatenate([[1.0], sol[:k]])
@@ -272,7 +274,7 @@ def deadbeat_auxiliary(controller):
     return tf_q(b, a, Ts)
 
 
-def stabilizes(controller, plant):
+def stabilizes(controller: LTIModel, plant: LTIModel) -> bool:
     """True if ``controller`` internally stabilises ``plant`` (poles of T(P, C), hidden modes kept)."""
     p = poles(loop_ss(plant, controller))
     return bool(p.size == 0 or np.abs(p).max() < 1.0)
@@ -298,7 +300,8 @@ class _Sig:
             raise DataError("data has no reference signal: closed-loop identification needs r1 "
                             "and/or r2 (the external excitation); add them to the TimeData")
         flat = (lambda a: None if a is None else np.asarray(a, float).reshape(-1))
-        self.u, self.y, self.r1, self.r2 = flat(data.u), flat(data.y), flat(data.r1), flat(data.r2)
+        self.u, self.y = np.asarray(data.u, float).reshape(-1), np.asarray(data.y, float).reshape(-1)
+        self.r1, self.r2 = flat(data.r1), flat(data.r2)
         self.Ts, self.name, self.N = float(data.Ts), data.name, data.N
         if not any(np.any(r != 0) for r in (self.r1, self.r2) if r is not None):
             raise DataError("the reference signals of data are identically zero: the loop is not "
@@ -335,7 +338,7 @@ class _Ctrl:
         return {"num": self.nc.tolist(), "den": self.dc.tolist()}
 
 
-def combined_excitation(data, controller=None):
+def combined_excitation(data: TimeData, controller: LTIModel | None = None) -> tuple[FloatArray, FloatArray]:
     """The combined excitation ``r = r1 + C r2`` and the prefilter it needs.
 
     Returns ``(r_L, L)`` with ``r_L = L r`` and ``L`` an FIR polynomial in q^-1: ``L = 1`` when only
@@ -363,14 +366,21 @@ def combined_excitation(data, controller=None):
     if controller is None:
         if sig.r1 is not None and sig.r2 is not None:
             raise DataError("data has both r1 and r2: give the controller to form r = r1 + C r2")
-        return (sig.r1 if sig.r1 is not None else sig.r2).copy(), np.ones(1)
+        return _the_reference(sig).copy(), np.ones(1)
     ctrl = _Ctrl(controller, sig.Ts)
     return _reference(sig, ctrl)
 
 
+def _the_reference(sig):
+    """The one reference present (_Sig ensures there is one)."""
+    r = sig.r1 if sig.r1 is not None else sig.r2
+    assert r is not None  # for mypy: _Sig refuses data without r1 and r2
+    return r
+
+
 def _reference(sig, ctrl):
     if sig.r2 is None:
-        return sig.r1.copy(), np.ones(1)
+        return _the_reference(sig).copy(), np.ones(1)
     rL = _filt(ctrl.nc, ctrl.ds, sig.r2)
     if sig.r1 is not None:
         rL += _filt(ctrl.du, [1.0], sig.r1)
@@ -441,7 +451,8 @@ def _convmat(p, n):
     return T
 
 
-def cancel_common_factors(num, den, tol=CANCEL_TOL):
+def cancel_common_factors(num: ArrayLike, den: ArrayLike,
+                          tol: float = CANCEL_TOL) -> tuple[FloatArray, FloatArray, int, int]:
     """Cancel the approximate common factors of ``num/den`` (equal-length q^-1 arrays).
 
     The arrays are read as polynomials in z (descending powers, ALGORITHMS §1.2), so delays
@@ -539,7 +550,8 @@ def _fit_object(structure, x, z, Ts, what):
 # ============================================================================================
 # 1. two-stage method  [CL §4.1; AV §4.4]
 # ============================================================================================
-def two_stage(data, structure, sensitivity=FIR(40, 0), controller=None, progress=None):
+def two_stage(data: TimeData, structure: Structure, sensitivity: Structure = FIR(40, 0),
+              controller: LTIModel | None = None, progress: Progress = None) -> Estimate:
     """Two-stage method: estimate the sensitivity, simulate the noise-free input, fit the plant.
 
     Stage 1 fits ``sensitivity`` to ``r -> u`` (``S_o = 1/(1 + C G_o)``); ``x = S_hat r`` is the
@@ -636,7 +648,8 @@ def _indirect_plant(R, ctrl, Ts, tol):
     return _reduce(num, den, Ts, tol)
 
 
-def indirect_plant(R, controller, tol=CANCEL_TOL, object=None):
+def indirect_plant(R: LTIModel, controller: LTIModel, tol: float = CANCEL_TOL,
+                   object: str | None = None) -> tuple[LTIModel, int, int]:
     """Step 3 of the indirect method: ``G = R / (1 - C R)`` ([DY] eq. 8), common factors cancelled.
 
     Multivariable ``R`` (or ``object`` other than "GS"): the [DY] Prop. 3.1 reconstruction of
@@ -664,7 +677,8 @@ def indirect_plant(R, controller, tol=CANCEL_TOL, object=None):
     return _indirect_plant(R, ctrl, _ts(R), _check_tol(tol))
 
 
-def indirect(data, controller, structure, tol=CANCEL_TOL, progress=None, object=None):
+def indirect(data: TimeData, controller: LTIModel, structure: Structure, tol: float = CANCEL_TOL,
+             progress: Progress = None, object: str | None = None) -> Estimate:
     """Indirect method: identify ``R_o = G_o / (1 + C G_o)`` from ``r -> y``, then
     ``G = R / (1 - C R)``.
 
@@ -740,7 +754,8 @@ def indirect(data, controller, structure, tol=CANCEL_TOL, progress=None, object=
     )
 
 
-def construct_signals(data, controller=None, method="indirect", object=None, auxiliary=None):
+def construct_signals(data: TimeData, controller: LTIModel | None = None, method: str = "indirect",
+                      object: str | None = None, auxiliary: str | LTIModel | None = None) -> dict[str, Any]:
     """Step 1 of a method for multivariable data: the object's input ``x`` and output ``z``.
 
     The same signals the method builds (and reports in ``details``) before identifying its
@@ -805,7 +820,7 @@ def _tm_polys(theta, nf, nb, nk):
     return A, B
 
 
-def theta_set_matrix(controller, nb, nf, nk=1):
+def theta_set_matrix(controller: LTIModel, nb: int, nf: int, nk: int = 1) -> tuple[FloatArray, FloatArray]:
     """The matrix ``S`` of the affine map ``theta_cl = S theta + rho`` ([TM] eq. 8-9).
 
     ``D_c A + N_c B = 1 + [q^-1 ... q^-n] (S theta + rho)`` with ``theta = [a; b]``. Full row rank
@@ -874,7 +889,9 @@ def _tm_predict(theta, w, dc, nc, nf, nb, nk, jac=True):
     return yhat, J
 
 
-def tailor_made(data, controller, nb, nf, nk=1, init=None, max_iter=100, progress=None):
+def tailor_made(data: TimeData, controller: LTIModel, nb: int, nf: int, nk: int = 1,
+                init: LTIModel | ArrayLike | None = None, max_iter: int = 100,
+                progress: Progress = None) -> Estimate:
     """Tailor-made parametrisation: fit the plant ``G = B/A`` through the closed-loop output error.
 
     Minimises ``V_N = 1/N sum (y - D_c B / (D_c A + N_c B) r)^2`` over ``theta = [a_1..a_nf,
@@ -1202,8 +1219,8 @@ def _simo_fit_n4sid(structure, x, ys, us):
     return b, c, f, est.parameters, None, float(ey @ ey + eu @ eu) / (2 * N), ey, eu
 
 
-def coprime(data, controller, structure, auxiliary=None, factors="normalized", tol=CANCEL_TOL,
-            progress=None):
+def coprime(data: TimeData, controller: LTIModel, structure: Structure, auxiliary: str | LTIModel | None = None,
+            factors: str = "normalized", tol: float = CANCEL_TOL, progress: Progress = None) -> Estimate:
     """Coprime-factor method: identify ``(N_o, D_o)`` from ``x -> (y, u)``, then ``G = N / D``.
 
     ``x = r / (D_x + C N_x)`` (the corrected [CL] Table 1 signal, ALGORITHMS pitfall 6), computed
@@ -1311,7 +1328,8 @@ def _dual_youla_plant(R, Fc, Fx, Ts, tol):
     return _reduce(num, den, Ts, tol)
 
 
-def dual_youla_plant(R, controller, auxiliary=None, factors="normalized", tol=CANCEL_TOL):
+def dual_youla_plant(R: LTIModel, controller: LTIModel, auxiliary: str | LTIModel | None = None,
+                     factors: str = "normalized", tol: float = CANCEL_TOL) -> tuple[LTIModel, int, int]:
     """Step 3 of the dual-Youla method: ``G = (N_x + D_c R) / (D_x - N_c R)`` ([DY] eq. 18).
 
     Multivariable ``R`` (p x m): normalised factors, a minimal p x m state space.
@@ -1337,8 +1355,8 @@ def dual_youla_plant(R, controller, auxiliary=None, factors="normalized", tol=CA
     return _dual_youla_plant(R, Fc, Fx, Ts, _check_tol(tol))
 
 
-def dual_youla(data, controller, structure, auxiliary=None, factors="normalized", tol=CANCEL_TOL,
-               progress=None):
+def dual_youla(data: TimeData, controller: LTIModel, structure: Structure, auxiliary: str | LTIModel | None = None,
+               factors: str = "normalized", tol: float = CANCEL_TOL, progress: Progress = None) -> Estimate:
     """Dual-Youla method: identify the dual-Youla parameter ``R_o``, then
     ``G = (N_x + D_c R) / (D_x - N_c R)``.
 
@@ -1432,7 +1450,8 @@ def _xcovs(b, signals, M):
     return [xcov(a, b, M, remove_means=True) for a in signals]
 
 
-def spectral(data, controller=None, lag=None, n_freq=128, period=None, progress=None):
+def spectral(data: TimeData, controller: LTIModel | None = None, lag: int | None = None, n_freq: int = 128,
+             period: int | None = None, progress: Progress = None) -> Estimate:
     """Non-parametric method: ``G = Phi_yr / Phi_ur`` from spectral estimates of ``r -> (y, u)``.
 
     Default Blackman-Tukey estimate with a Hamming lag window of ``lag`` lags (default
@@ -1480,7 +1499,7 @@ def spectral(data, controller=None, lag=None, n_freq=128, period=None, progress=
     elif sig.r1 is not None and sig.r2 is not None:
         r = sig.r1 + sig.r2
     else:
-        r = (sig.r1 if sig.r1 is not None else sig.r2).copy()
+        r = _the_reference(sig).copy()
     u, y, N = sig.u, sig.y, sig.N
     if period is None:
         M, K, wn, win, E = _mimo.lag_window(N, lag, n_freq)

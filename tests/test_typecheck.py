@@ -25,7 +25,7 @@ ANNOTATED = [
     "engines.mimo", "engines.orttool", "engines.poly", "engines.reduce", "engines.scenarios",
     "engines.select", "engines.simulate", "engines.subspace", "engines.validation",
     "engines.freqid_io", "engines.freqid_weights", "engines.freqid_uncertainty",
-    "engines.uncertainty", "engines.closid_mimo",
+    "engines.uncertainty", "engines.closid_mimo", "engines.closid",
     "engines.robust", "engines.robust.design", "engines.robust.estimation", "engines.robust.internal_model",
     "engines.robust.region", "engines.robust.rst",
     "boards.board", "boards.items", "boards.icons", "boards.demo", "boards.store", "boards.selection",
