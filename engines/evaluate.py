@@ -25,6 +25,7 @@ Models may be given as python-control objects or as :class:`engines.estimate.Est
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import control
 import numpy as np
@@ -36,6 +37,7 @@ from .lti import STABILITY_RADIUS, as_ss, check_lti, dt_of, freqresp, is_discret
 from .correlation import xcov
 from .poly import roots
 from .simulate import _ss
+from .types import ArrayLike, ComplexArray, FloatArray, LTIModel
 
 __all__ = [
     "four_transfers", "closed_loop_poles", "loop_is_stable", "signal_spectra", "simulate_loop", "correlation_test", "step_responses", "response_length",
@@ -103,20 +105,20 @@ class CorrelationTest:
     confidence: float
     reference: str
     N: int
-    r: np.ndarray = field(repr=False, default=None)
+    r: np.ndarray | None = field(repr=False, default=None)
 
     @property
-    def bound(self):
+    def bound(self) -> tuple[float, float]:
         """(bound_yr, bound_ur)."""
         return self.bound_yr, self.bound_ur
 
     @property
-    def outside_yr(self):
+    def outside_yr(self) -> float:
         """Fraction of lags where ``|R_yr|`` exceeds its bound."""
         return float(np.mean(np.abs(self.R_yr) > self.bound_yr))
 
     @property
-    def outside_ur(self):
+    def outside_ur(self) -> float:
         """Fraction of lags where ``|R_ur|`` exceeds its bound."""
         return float(np.mean(np.abs(self.R_ur) > self.bound_ur))
 
@@ -134,7 +136,7 @@ class StepResponses:
     CS: np.ndarray
     S: np.ndarray
 
-    def as_dict(self):
+    def as_dict(self) -> dict[str, np.ndarray]:
         return {"T": self.T, "GS": self.GS, "CS": self.CS, "S": self.S}
 
 
@@ -160,7 +162,7 @@ class Bode:
     Ts: float
 
     @property
-    def magnitude_db(self):
+    def magnitude_db(self) -> np.ndarray:
         with np.errstate(divide="ignore"):
             return 20 * np.log10(self.magnitude)
 
@@ -174,7 +176,7 @@ class PoleZero:
     Ts: float
 
     @property
-    def is_stable(self):
+    def is_stable(self) -> bool:
         if self.poles.size == 0:
             return True
         if self.Ts > 0:
@@ -255,7 +257,8 @@ def _name(model, i):
 # --------------------------------------------------------------------------------------------
 # 1. four closed-loop transfers, 2. closed-loop poles
 # --------------------------------------------------------------------------------------------
-def four_transfers(plant, controller, minimal=False, tol=None):
+def four_transfers(plant: LTIModel, controller: LTIModel, minimal: bool = False,
+                   tol: float | None = None) -> dict[str, LTIModel]:
     """The four closed-loop transfers ``T(G, C)`` of ALGORITHMS §1.1, as state-space models.
 
     Parameters
@@ -296,7 +299,7 @@ def four_transfers(plant, controller, minimal=False, tol=None):
     return out
 
 
-def closed_loop_poles(plant, controller):
+def closed_loop_poles(plant: LTIModel, controller: LTIModel) -> ComplexArray:
     """Poles of the closed loop: eigenvalues of the interconnection's state matrix.
 
     Hidden (cancelled) modes are kept, so an unstable pole-zero cancellation between plant and
@@ -319,7 +322,7 @@ def closed_loop_poles(plant, controller):
     return lam[np.argsort(-np.abs(lam), kind="stable")]
 
 
-def loop_is_stable(plant, controller):
+def loop_is_stable(plant: LTIModel, controller: LTIModel) -> bool:
     """Whether the interconnection of plant and controller is internally stable (hidden modes
     kept): ``engines.lti.is_stable`` of the loop, the one stability test of the engines.
 
@@ -333,7 +336,7 @@ def loop_is_stable(plant, controller):
     return bool(is_stable(loop_ss(plant, controller)))
 
 
-def signal_spectra(data, nperseg=256):
+def signal_spectra(data: TimeData, nperseg: int = 256) -> dict[str, Any]:
     """Welch power spectral densities of every signal of a data set (the data views' spectra).
 
     Returns
@@ -376,7 +379,8 @@ def _data_arg(data, plant):
     return data
 
 
-def simulate_loop(plant, controller, data, allow_unstable=False):
+def simulate_loop(plant: LTIModel, controller: LTIModel, data: TimeData,
+                  allow_unstable: bool = False) -> LoopSimulation:
     """Noise-free simulation of the loop driven by the recorded references (CLOSID view 3).
 
     ``y_hat = G S r``, ``u_hat = S r`` with ``S = (1 + C G)^-1``, ``r = r1 + C r2``, computed by
@@ -445,7 +449,8 @@ def _corr_args(plant, controller, data, maxlag, confidence, siso):
     return plant, controller, N, M, conf
 
 
-def correlation_test(plant, controller, data, maxlag=25, confidence=0.99, reference="auto"):
+def correlation_test(plant: LTIModel, controller: LTIModel, data: TimeData, maxlag: int = 25,
+                     confidence: float = 0.99, reference: str = "auto") -> CorrelationTest:
     """Correlation between the reference and the simulation errors (CLOSID view 4).
 
     With ``y_hat, u_hat`` from :func:`simulate_loop`, computes the cross-covariances
@@ -534,7 +539,7 @@ def correlation_test(plant, controller, data, maxlag=25, confidence=0.99, refere
 # --------------------------------------------------------------------------------------------
 # 5. step responses
 # --------------------------------------------------------------------------------------------
-def response_length(sys, lo=20, hi=2000):
+def response_length(sys: LTIModel, lo: int = 20, hi: int = 2000) -> int:
     """Samples for a step or impulse response to settle: five time constants of the slowest stable
     pole (``5 / -ln|p|``), clipped to ``[lo, hi]``; 200 when no pole decays.
 
@@ -554,7 +559,8 @@ def response_length(sys, lo=20, hi=2000):
     return int(np.clip(5 * (-1 / np.log(decaying.max())), lo, hi))
 
 
-def step_responses(plant, controller, n=100, allow_unstable=False):
+def step_responses(plant: LTIModel, controller: LTIModel, n: int | None = 100,
+                   allow_unstable: bool = False) -> StepResponses:
     """Step responses of the four closed-loop transfers over ``n`` samples (CLOSID view 5);
     ``n=None``: :func:`response_length` of the loop.
 
@@ -596,7 +602,7 @@ def step_responses(plant, controller, n=100, allow_unstable=False):
 # --------------------------------------------------------------------------------------------
 # RST controllers: the two-degree-of-freedom loop
 # --------------------------------------------------------------------------------------------
-def is_rst(controller):
+def is_rst(controller: Any) -> bool:
     """Whether ``controller`` is an RST controller (has polynomials ``R``, ``S``, ``T``)."""
     return all(hasattr(controller, k) for k in ("R", "S", "T")) and not isinstance(controller, control.LTI)
 
@@ -616,9 +622,9 @@ class RSTResponses:
     ru: np.ndarray
     poles: np.ndarray
     feedback: StepResponses
-    omega: np.ndarray = None
-    magnitude_ry: np.ndarray = None
-    magnitude_ru: np.ndarray = None
+    omega: np.ndarray | None = None
+    magnitude_ry: np.ndarray | None = None
+    magnitude_ru: np.ndarray | None = None
 
 
 def _qpoly_at(p, zinv):
@@ -626,7 +632,8 @@ def _qpoly_at(p, zinv):
     return np.polyval(np.asarray(p, float)[::-1], zinv)
 
 
-def rst_responses(plant, controller, n=None, omega=None, allow_unstable=False):
+def rst_responses(plant: LTIModel, controller: Any, n: int | None = None, omega: ArrayLike | None = None,
+                  allow_unstable: bool = False) -> RSTResponses:
     """Step and frequency responses of the two-degree-of-freedom RST loop ([HVB] eq. 1).
 
     Parameters
@@ -706,15 +713,15 @@ def _model_list(models):
     return out, single
 
 
-def default_omega(models, n=N_OMEGA):
+def default_omega(models: Any, n: int = N_OMEGA) -> FloatArray:
     """Default frequency grid (rad/s): ``n`` log-spaced points over 3 decades up to the Nyquist
     frequency of the discrete-time models (the smallest one); for continuous-time models from a
     decade below the slowest to a decade above the fastest pole/zero."""
     lst, _ = _model_list(models)
     n = as_int("n", n, 2, 100_000)
     nyq = [np.pi / dt_of(m) for _, m in lst if not isinstance(m, control.FrequencyResponseData) and is_discrete(m)]
-    hi = min(nyq) if nyq else None
-    lo = hi * 10 ** (-DECADES) if hi else None
+    hi: float | None = min(nyq) if nyq else None
+    lo: float | None = hi * 10 ** (-DECADES) if hi else None
     cont = [m for _, m in lst if not isinstance(m, control.FrequencyResponseData) and not is_discrete(m)]
     if cont:
         mags = []
@@ -726,10 +733,12 @@ def default_omega(models, n=N_OMEGA):
         if hi is None:
             lo, hi = clo, chi
         else:
-            lo = min(lo, clo)
+            lo = min(lo, clo) if lo is not None else clo
     if hi is None:  # only FRD models: their own grids are used
         frd = [m for _, m in lst if isinstance(m, control.FrequencyResponseData)]
         lo, hi = min(float(m.omega.min()) for m in frd), max(float(m.omega.max()) for m in frd)
+    if lo is None:
+        lo = hi * 10 ** (-DECADES)
     return np.logspace(np.log10(lo), np.log10(hi), n)
 
 
@@ -742,7 +751,7 @@ def _omega_arg(omega, lst):
     return w
 
 
-def frequency_response(models, omega=None):
+def frequency_response(models: Any, omega: ArrayLike | None = None) -> Any:
     """Complex frequency responses of one model or a list of models.
 
     Parameters
@@ -772,7 +781,7 @@ def frequency_response(models, omega=None):
     return out[0] if single else out
 
 
-def bode(models, omega=None):
+def bode(models: Any, omega: ArrayLike | None = None) -> Any:
     """Bode data (magnitude, phase in degrees) of one model or a list of models (CLOSID view 6).
 
     Phases are unwrapped along frequency (continuity from the lowest frequency).
@@ -794,7 +803,7 @@ def bode(models, omega=None):
     return out[0] if isinstance(fr, FrequencyResponse) else out
 
 
-def poles_zeros(model):
+def poles_zeros(model: LTIModel) -> PoleZero:
     """Poles and (invariant) zeros of a model (CLOSID view 7).
 
     Poles are eigenvalues of the state matrix (hidden modes kept); zeros are the finite generalized
@@ -833,7 +842,7 @@ def poles_zeros(model):
 # --------------------------------------------------------------------------------------------
 # generic views for FREQID / ORTTOOL
 # --------------------------------------------------------------------------------------------
-def impulse_response(model, n=100, Ts=None):
+def impulse_response(model: LTIModel, n: int = 100, Ts: float | None = None) -> ImpulseResponse:
     """Impulse response over ``n`` samples (discrete time: Markov parameters ``h(0..n-1)``).
 
     For a continuous-time model give ``Ts``: the impulse response is then sampled at ``k Ts``.
@@ -868,7 +877,7 @@ def impulse_response(model, n=100, Ts=None):
     return ImpulseResponse(t, h[:, 0, 0] if p == m == 1 else h)
 
 
-def prediction_error(model, data, noise_model=None):
+def prediction_error(model: Any, data: TimeData, noise_model: LTIModel | None = None) -> PredictionError:
     """Prediction errors of a model on a data set.
 
     Without ``noise_model``: simulation, ``y_hat = G u`` (output-error view). With a noise model
@@ -927,11 +936,11 @@ def prediction_error(model, data, noise_model=None):
     e = data.y - yhat
     E = e.reshape(N, -1)
     Y = data.y.reshape(N, -1)
-    loss = np.mean(E**2, axis=0)
-    fit = np.array([nrmse_fit(Y[:, i], yhat.reshape(N, -1)[:, i]) for i in range(Y.shape[1])])
+    losses = np.mean(E**2, axis=0)
+    fits = np.array([nrmse_fit(Y[:, i], yhat.reshape(N, -1)[:, i]) for i in range(Y.shape[1])])
     if Y.shape[1] == 1:
-        loss, fit = float(loss[0]), float(fit[0])
-    return PredictionError(e, yhat, loss, fit, kind)
+        return PredictionError(e, yhat, float(losses[0]), float(fits[0]), kind)
+    return PredictionError(e, yhat, losses, fits, kind)
 
 
 # --------------------------------------------------------------------------------------------
@@ -974,7 +983,7 @@ class CorrelationMatrix:
     N: int
 
     @property
-    def outside(self):
+    def outside(self) -> np.ndarray:
         """Fraction of lags outside the band, per pair (p + m, n_r)."""
         return np.mean(np.abs(self.R) > self.bound[None], axis=0)
 
@@ -985,7 +994,7 @@ def _loop_names(p, m):
     return rows, cols
 
 
-def loop_magnitudes(plant, controller, omega=None):
+def loop_magnitudes(plant: LTIModel, controller: LTIModel, omega: ArrayLike | None = None) -> LoopMagnitudes:
     """Element-wise magnitudes and block singular values of the four closed-loop transfers.
 
     Works for any p x m loop (SISO included); the frequency responses come from the
@@ -1024,7 +1033,8 @@ def loop_magnitudes(plant, controller, omega=None):
     return LoopMagnitudes(w, np.abs(H), sv, rows, cols, p, m)
 
 
-def correlation_matrix(plant, controller, data, maxlag=25, confidence=0.99):
+def correlation_matrix(plant: LTIModel, controller: LTIModel, data: TimeData, maxlag: int = 25,
+                       confidence: float = 0.99) -> CorrelationMatrix:
     """Correlation test for a p x m loop: every simulation-error channel against every
     reference channel (CLOSID view 4 per pair).
 

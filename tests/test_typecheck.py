@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parent.parent
 #: modules whose public functions and methods are fully annotated; the modules still to do are
 #: ignore_errors in pyproject.toml ("annotated next")
 ANNOTATED = [
-    "engines.types", "engines.freqid", "engines.freqid_vf", "engines.optimize",
+    "engines.types", "engines.freqid", "engines.freqid_vf", "engines.optimize", "engines.evaluate",
     "engines.checks", "engines.correlation", "engines.data", "engines.estimate", "engines.lti",
     "engines.mimo", "engines.orttool", "engines.poly", "engines.reduce", "engines.scenarios",
     "engines.select", "engines.simulate", "engines.subspace", "engines.validation",
