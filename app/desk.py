@@ -27,12 +27,6 @@ PROBE_DELAYS = (0.3, 0.8, 1.6, 3.0)
 PROBE_DFOV = 2e-5    # rad: a change of fov viser's client setter does not drop (it skips allclose)
 
 
-def _wrap(text, width):
-    import textwrap
-
-    return "\n".join(textwrap.wrap(text, width))
-
-
 def _rgb(hex_color):
     h = hex_color.lstrip("#")
     return tuple(int(h[i:i + 2], 16) for i in (0, 2, 4))
@@ -109,18 +103,14 @@ class Desk:
                 if self.on_background is not None:
                     self.on_background()
 
-            sc.add_label(f"/desk/area/{a.key}/title", a.title, position=(a.x0 + 0.12 - cx, a.y1 - 0.1 - cy, 0.03),
-                         font_size_mode="scene", font_scene_height=0.30 if a.kind != "board" else 0.32,
-                         anchor="top-left", depth_test=False)
-            hint = L.ZONE_HINTS.get(a.key, "")
-            if hint:
-                sc.add_label(f"/desk/area/{a.key}/hint", _wrap(hint, 44 if a.kind == "tool" else 30),
-                             position=(a.x0 + 0.14 - cx, a.y1 - 0.62 - cy, 0.03), font_size_mode="scene",
-                             font_scene_height=0.19, anchor="top-left", depth_test=False)
+            # titles and hints fitted to the zone's width (layout.zone_texts): they never run out of it
+            for (text, fh, x, y), part in zip(L.zone_texts(a), ("title", "hint")):
+                sc.add_label(f"/desk/area/{a.key}/{part}", text, position=(x - cx, y - cy, 0.03),
+                             font_size_mode="scene", font_scene_height=fh, anchor="top-left", depth_test=False)
         sc.add_label("/desk/hint", "drag an icon onto a zone (onto its own board: copy) · click: select · "
                      "every drag has a button in the side panel",
-                     position=(0.2, -0.15, 0.02), font_size_mode="scene", font_scene_height=0.24,
-                     anchor="top-left")
+                     position=(L.DESK_W - 0.2, -0.15, 0.02), font_size_mode="scene", font_scene_height=0.24,
+                     anchor="top-right")  # right-aligned: viser's axes gizmo sits at the bottom left
 
     def set_camera(self, aspect=None):
         """Top-down camera fitting the whole desk into the canvas; refits when the canvas shape
@@ -255,10 +245,10 @@ class Desk:
                           position=(0, 0, -0.005), visible=False, cast_shadow=False, receive_shadow=False)
         img = sc.add_image(f"{base}/icon", icon, L.ICON_W * scale, L.ICON_H * scale, wxyz=FACE_UP,
                            position=(0, 0, 0.01), cast_shadow=False, receive_shadow=False)
-        name = item.name if len(item.name) <= 18 else item.name[:17] + "…"
-        label = sc.add_label(f"{base}/name", name, position=(0, -(L.ICON_H / 2 + 0.04) * scale, 0.02),
-                             font_size_mode="scene", font_scene_height=0.24 * max(scale, 0.6),
-                             anchor="top-center")
+        # the name fitted to the cell (two lines, then "…"; the full name is in the side panel's info)
+        name, fh, dy = L.icon_label(item.name, scale)
+        label = sc.add_label(f"{base}/name", name, position=(0, -dy, 0.02),
+                             font_size_mode="scene", font_scene_height=fh, anchor="top-center")
         iid = item.id
 
         @img.on_click
@@ -313,15 +303,13 @@ class Desk:
                 self._slot_nodes.pop(slot)
             if item is None:
                 continue
-            a = L.AREA[slot]
-            cx, cy = a.center
+            (cx, cy), name, (lx, ly), fh = L.slot_geometry(slot, item.name)
             sc = self.scene
             base = f"/desk/slot/{slot}"
-            img = sc.add_image(f"{base}/icon", item.icon_rgb(), L.ICON_W * 0.8, L.ICON_H * 0.8, wxyz=FACE_UP,
-                               position=(cx, cy - 0.12, 0.015), cast_shadow=False, receive_shadow=False)
-            name = item.name if len(item.name) <= 16 else item.name[:15] + "…"
-            lab = sc.add_label(f"{base}/name", name, position=(cx, cy - 0.12 - L.ICON_H * 0.4 - 0.03, 0.03),
-                               font_size_mode="scene", font_scene_height=0.22, anchor="top-center")
+            img = sc.add_image(f"{base}/icon", item.icon_rgb(), L.ICON_W * L.SLOT_ICON, L.ICON_H * L.SLOT_ICON,
+                               wxyz=FACE_UP, position=(cx, cy, 0.015), cast_shadow=False, receive_shadow=False)
+            lab = sc.add_label(f"{base}/name", name, position=(lx, ly, 0.03),
+                               font_size_mode="scene", font_scene_height=fh, anchor="top-center")
             self._slot_nodes[slot] = {"key": key, "handles": [lab, img]}
 
     # -- for tests: where an item is drawn ------------------------------------------------------

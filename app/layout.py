@@ -10,9 +10,16 @@ from dataclasses import dataclass
 import numpy as np
 
 ICON_W, ICON_H = 1.44, 1.08
-CELL_W, CELL_H = 1.72, 1.62          # icon + its name below
-DESK_W, DESK_H = 22.0, 13.4
-TITLE_H = 0.55                        # room for the area title
+# A squarish desk (view aspect 1.14): with a tool panel open the canvas is about square (≈ 940 x 900
+# at 1500 x 900), and a desk as wide as before (22 x 13.4) only used 60 % of its height there.
+DESK_W, DESK_H = 18.0, 15.4
+TITLE_H = 0.62                        # room for a board's title (one line at 0.32 and its padding)
+LABEL_H = 0.27                        # font height of an icon's name (world units)
+LABEL_LINES = 2                       # an icon's name wraps to at most two lines, then "…"
+LINE_H = 1.25                         # line height / font height of viser's labels (system sans; Segoe UI's is 1.33 em, Arial's 1.15)
+LABEL_PAD = 0.2                       # viser pads a label's background by 0.2 line heights
+CELL_W = 1.95                         # icon + a gap wide enough for a name of ~11 characters a line
+CELL_H = ICON_H + 0.05 + LABEL_LINES * LINE_H * LABEL_H + LABEL_PAD * LINE_H * LABEL_H + 0.1
 
 
 @dataclass(frozen=True)
@@ -45,19 +52,22 @@ _TOOL = {"closid": (176, 208, 240), "freqid": (180, 226, 180), "orttool": (214, 
 
 #: every area of the desk; boards first (their keys are the board kinds of the contract)
 AREAS = (
-    Rect("data", "data board (time data)", 0.2, 7.0, 7.3, 13.2, "board", _BOARD),
-    Rect("frequency", "frequency board (FRFs, weights)", 0.2, 3.2, 7.3, 6.8, "board", _BOARD),
-    Rect("controller", "controller board", 7.5, 3.2, 14.6, 6.8, "board", _BOARD),
-    Rect("model", "model board", 10.4, 7.0, 21.8, 13.2, "board", _BOARD),
-    Rect("working_data", "working data", 7.5, 11.2, 10.2, 13.2, "slot", _SLOT),
-    Rect("validation_data", "validation data", 7.5, 9.1, 10.2, 11.0, "slot", _SLOT),
-    Rect("current_controller", "current controller", 7.5, 7.0, 10.2, 8.9, "slot", _SLOT),
-    Rect("evaluate", "evaluation views", 14.8, 3.2, 19.6, 6.8, "evaluate", (250, 236, 170)),
-    Rect("bin", "bin", 19.8, 3.2, 21.8, 6.8, "bin", (200, 200, 200)),
-    Rect("closid", "CLOSID identification", 0.2, 0.2, 5.5, 3.0, "tool", _TOOL["closid"]),
-    Rect("freqid", "FREQID curve fit", 5.7, 0.2, 11.0, 3.0, "tool", _TOOL["freqid"]),
-    Rect("orttool", "ORTTOOL basis fit", 11.2, 0.2, 16.5, 3.0, "tool", _TOOL["orttool"]),
-    Rect("robust", "robust design", 16.7, 0.2, 21.8, 3.0, "tool", _TOOL["robust"]),
+    # top row: the boards that grow (data, models) beside the three slots
+    Rect("data", "data board (time data)", 0.2, 7.7, 6.2, 15.2, "board", _BOARD),
+    Rect("model", "model board", 9.2, 7.7, 17.8, 15.2, "board", _BOARD),
+    Rect("working_data", "working data", 6.4, 12.84, 9.0, 15.2, "slot", _SLOT),
+    Rect("validation_data", "validation data", 6.4, 10.27, 9.0, 12.64, "slot", _SLOT),
+    Rect("current_controller", "current controller", 6.4, 7.7, 9.0, 10.07, "slot", _SLOT),
+    # middle row: frequency data, controllers (two rows of icons each), evaluation, bin
+    Rect("frequency", "frequency board (FRFs, weights)", 0.2, 2.8, 6.2, 7.5, "board", _BOARD),
+    Rect("controller", "controller board", 6.4, 2.8, 11.4, 7.5, "board", _BOARD),
+    Rect("evaluate", "evaluation views", 11.6, 2.8, 15.6, 7.5, "evaluate", (250, 236, 170)),
+    Rect("bin", "bin", 15.8, 2.8, 17.8, 7.5, "bin", (200, 200, 200)),
+    # bottom row: the four tools
+    Rect("closid", "CLOSID identification", 0.2, 0.2, 4.45, 2.6, "tool", _TOOL["closid"]),
+    Rect("freqid", "FREQID curve fit", 4.65, 0.2, 8.9, 2.6, "tool", _TOOL["freqid"]),
+    Rect("orttool", "ORTTOOL basis fit", 9.1, 0.2, 13.35, 2.6, "tool", _TOOL["orttool"]),
+    Rect("robust", "robust design", 13.55, 0.2, 17.8, 2.6, "tool", _TOOL["robust"]),
 )
 AREA = {a.key: a for a in AREAS}
 BOARD_KINDS = ("data", "frequency", "controller", "model")
@@ -75,6 +85,119 @@ ZONE_HINTS = {
     "robust": "drop closed-loop data and the controller; 9 steps to a robust RST",
 }
 
+
+# -- text fitting: names and hints never run into each other --------------------------------------
+# viser draws labels with the system sans-serif (Arial / Liberation Sans in Debian's Chromium; Segoe
+# UI, SF or Roboto elsewhere). Advance widths in em of Arial, by character class, and a slack for
+# the wider system fonts: text measured with these is at least as wide as drawn (the browser test
+# checks it against the browser's own measureText).
+_EM = {}
+for _chars, _w in (("'", 0.19), ("ijl", 0.22), ("|", 0.26), ("ftI!,./:;[]\\ ·", 0.28), ('r()-`{}"', 0.33),
+                   ("*", 0.39), ("^", 0.47), ("cksvxyzJ", 0.5), ("+<=>~", 0.58), ("FTZ", 0.61),
+                   ("ABEKPSVXY&", 0.67), ("wCDHNRU", 0.72), ("GOQ", 0.78), ("mM", 0.83), ("%", 0.89),
+                   ("W", 0.94), ("@…", 1.02)):
+    for _c in _chars:
+        _EM[_c] = _w
+EM_DEFAULT = 0.56     # digits, most lower-case letters, anything not listed
+FONT_SLACK = 1.1      # Segoe UI / SF are up to ~8 % wider than Arial
+ELLIPSIS = "…"
+
+
+def text_width(text, height):
+    """Width of one line of ``text`` drawn at font height ``height`` (an upper estimate)."""
+    return FONT_SLACK * height * sum(_EM.get(c, EM_DEFAULT) for c in text)
+
+
+def fit_text(text, width, height, lines=LABEL_LINES):
+    """``text`` wrapped at spaces into at most ``lines`` lines no wider than ``width``; what does not
+    fit is cut and ends in "…". Returns the lines joined by newlines (viser's label line break)."""
+    words = str(text).split()
+    out = []
+    cur = ""
+    i = 0
+    while i < len(words) and len(out) < lines:
+        w = words[i]
+        trial = f"{cur} {w}" if cur else w
+        if text_width(trial, height) <= width:
+            cur, i = trial, i + 1
+        elif cur:
+            out.append(cur)
+            cur = ""
+        else:  # one word wider than the line: break it
+            k = len(w)
+            while k > 1 and text_width(w[:k], height) > width:
+                k -= 1
+            out.append(w[:k])
+            words[i] = w[k:]
+    if cur and len(out) < lines:
+        out.append(cur)
+        cur = ""
+    if i < len(words) or cur:  # cut: the last line ends in an ellipsis that fits
+        last = out[-1] if out else ""
+        while last and text_width(last + ELLIPSIS, height) > width:
+            last = last[:-1].rstrip()
+        out[-1:] = [last + ELLIPSIS]
+    return "\n".join(out)
+
+
+def label_box(x, y, text, height, anchor="top-center"):
+    """The background rectangle (x0, y0, x1, y1) viser draws for a label at (x, y): text block plus
+    its padding of 0.2 line heights (viser 1.1.1, ``labelLayout.ts``)."""
+    lines = text.split("\n")
+    lh = LINE_H * height
+    pad = LABEL_PAD * lh
+    w = max(text_width(t, height) for t in lines) + pad
+    h = len(lines) * lh + pad
+    if anchor == "top-center":
+        return (x - w / 2, y - h, x + w / 2, y)
+    if anchor == "top-left":
+        return (x, y - h, x + w, y)
+    raise ValueError(f"anchor {anchor!r}: only top-center and top-left are used on the desk")
+
+
+def icon_label(name, scale=1.0):
+    """(text, font height, offset below the icon centre) of an icon's name on a board drawn at ``scale``."""
+    h = LABEL_H * scale
+    return fit_text(name, (CELL_W - 0.12) * scale - LABEL_PAD * LINE_H * h, h), h, (ICON_H / 2 + 0.04) * scale
+
+
+def zone_texts(area):
+    """Title and hint of a zone, fitted to its width: ((text, font height, x, y), ...) with top-left
+    anchors; the title takes up to two lines, the hint up to four."""
+    w = area.x1 - area.x0 - 0.3
+    title_h = TITLE_FONT[area.kind]
+    title = fit_text(area.title, w, title_h, lines=2)
+    out = [(title, title_h, area.x0 + 0.12, area.y1 - 0.1)]
+    hint = ZONE_HINTS.get(area.key, "")
+    if hint:
+        y = out[0][3] - block_height(title, title_h) - 0.05
+        out.append((fit_text(hint, w, HINT_H, lines=4), HINT_H, area.x0 + 0.14, y))
+    return out
+
+
+def block_height(text, height):
+    """Height of a label's background box (its lines and padding)."""
+    return (text.count("\n") + 1 + LABEL_PAD) * LINE_H * height
+
+
+TITLE_FONT = {"board": 0.32, "slot": 0.27, "tool": 0.30, "evaluate": 0.30, "bin": 0.30}
+SLOT_ICON = 0.8       # the slotted item's icon, relative to a board icon
+SLOT_LABEL_H = 0.24
+
+
+def slot_geometry(slot_key, name):
+    """Where a slot draws the item it holds: (icon centre (x, y), label text, label position (x, y),
+    label font height); the icon sits under the slot's title."""
+    a = AREA[slot_key]
+    title, th, _x, ty = zone_texts(a)[0]
+    top = ty - block_height(title, th) - 0.06
+    cx = (a.x0 + a.x1) / 2
+    cy = top - ICON_H * SLOT_ICON / 2
+    text = fit_text(name, a.x1 - a.x0 - 0.3, SLOT_LABEL_H, lines=2)
+    return (cx, cy), text, (cx, cy - ICON_H * SLOT_ICON / 2 - 0.03), SLOT_LABEL_H
+
+
+HINT_H = 0.2
 
 def grid_positions(board_key, n):
     """Centres of ``n`` icons on a board, row by row; returns (positions (n, 2), scale).
@@ -133,3 +256,16 @@ def camera_for(aspect=1.6, fov_deg=30.0, margin=1.02):
     half_h = max(h / 2, w / 2 / max(float(aspect), 0.05)) * margin
     d = half_h / np.tan(np.radians(fov_deg) / 2)
     return (cx, cy, d), (cx, cy, 0.0), fov_deg
+
+
+def board_boxes(board_key, names):
+    """What a board draws for items named ``names``: per item (icon box, label text, font height,
+    label box), boxes as (x0, y0, x1, y1) in desk units. Used by the desk and by the tests that
+    check that no two of them overlap."""
+    pos, scale = grid_positions(board_key, len(names))
+    out = []
+    for name, (x, y) in zip(names, pos):
+        text, fh, dy = icon_label(name, scale)
+        icon = (x - ICON_W * scale / 2, y - ICON_H * scale / 2, x + ICON_W * scale / 2, y + ICON_H * scale / 2)
+        out.append((icon, text, fh, label_box(x, y - dy, text, fh)))
+    return out

@@ -47,8 +47,21 @@ class ToolPanel:
             self.on_item(item_id)
 
     def place(self):
-        # docked on the left: the desk refits to the rest of the canvas, nothing is hidden
-        self.panel.dock_left()
+        """Dock the panel on the right, in the side panel's place: the side panel folds to its rail
+        (one click on the rail brings it back), so the desk keeps most of the window (≈ 940 px of
+        1500; docs/app.md, "Layout"). A second tool shares the column of the first (tabs of one
+        tool area would hide the first tool's run). The desk refits to the canvas that remains."""
+        gui = self.gui
+        others = [p for p in list(self.ui.panels.values())
+                  if p is not self and isinstance(p, ToolPanel) and p.panel is not None]
+        try:
+            gui.main_panel.minimize()
+        except Exception:  # viser without placement commands: the panel docks anyway
+            pass
+        if others:
+            self.panel.dock_below(others[-1].panel)
+        else:
+            self.panel.dock_right()
         self.panel.set_width(self.width)
         # once more after the client has made the dock region: a region re-created after a
         # removed panel starts at its narrow default otherwise
@@ -67,6 +80,13 @@ class ToolPanel:
             if self.panel is not None:
                 self.panel.remove()
                 self.panel = None
+        # the last tool closed: the side panel comes back from its rail
+        if not any(isinstance(p, ToolPanel) and p is not self and p.panel is not None
+                   for p in list(self.ui.panels.values())):
+            try:
+                self.gui.main_panel.expand()
+            except Exception:
+                pass
 
     def build(self):
         raise NotImplementedError

@@ -21,7 +21,7 @@ class EvaluationPanel(ToolPanel):
     key = "evaluate"
     title = "evaluation"
     icon = viser.Icon.CHART_LINE
-    width = 540
+    width = 520
 
     def build(self):
         self._key = None

@@ -29,7 +29,7 @@ class RobustPanel(ToolPanel):
     key = "robust"
     title = "robust design"
     icon = viser.Icon.SHIELD
-    width = 540
+    width = 520
 
     def build(self):
         g = self.gui

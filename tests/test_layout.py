@@ -1,0 +1,81 @@
+"""Desk geometry without a browser: names and zone texts fitted so that no two boxes overlap."""
+import numpy as np
+import pytest
+
+from app import layout as L
+
+LONG = ["indirect ARX(3,3,1) on maglev experiment", "orttool red. BT 2", "maglev experiment",
+        "MIMO PI controller", "wafer stepper 3x3", "Q-controller", "averyveryverylongwordwithoutanyspace",
+        "PI loop", "x", "tailor-made OE(2,2,1) on maglev experiment (second run)", "robust RST · 99 %",
+        "WWWWWWWWWWWWWWWWWWWWWWWW"]
+
+
+def _overlap(a, b, tol=1e-9):
+    return a[0] < b[2] - tol and b[0] < a[2] - tol and a[1] < b[3] - tol and b[1] < a[3] - tol
+
+
+def _inside(box, area, tol=1e-9):
+    return (box[0] >= area.x0 - tol and box[2] <= area.x1 + tol and box[1] >= area.y0 - tol
+            and box[3] <= area.y1 + tol)
+
+
+@pytest.mark.parametrize("kind", L.BOARD_KINDS)
+@pytest.mark.parametrize("n", [1, 3, 7, 12, 20, 45])
+def test_icon_names_never_run_into_each_other_or_out_of_their_board(kind, n):
+    names = [LONG[k % len(LONG)] for k in range(n)]
+    boxes = L.board_boxes(kind, names)
+    area = L.AREA[kind]
+    title = L.zone_texts(area)[0]
+    title_box = L.label_box(title[2], title[3], title[0], title[1], anchor="top-left")
+    flat = [b for icon, _t, _h, lab in boxes for b in (icon, lab)]
+    for i, b in enumerate(flat):
+        assert _inside(b, area), (kind, n, i, b)
+        assert not _overlap(b, title_box), (kind, n, i)
+        for c in flat[i + 1:]:
+            assert not _overlap(b, c), (kind, n, i, b, c)
+    for _icon, text, fh, _lab in boxes:
+        assert text.count("\n") < L.LABEL_LINES
+        assert all(L.text_width(line, fh) <= (L.CELL_W - 0.12) * fh / L.LABEL_H + 1e-9 for line in text.split("\n"))
+
+
+def test_a_name_that_does_not_fit_is_cut_with_an_ellipsis_and_short_names_are_whole():
+    text, _h, _dy = L.icon_label("indirect ARX(3,3,1) on maglev experiment")
+    assert text.endswith("…") and text.count("\n") == 1 and text.startswith("indirect")
+    assert L.icon_label("PI loop")[0] == "PI loop"
+    assert L.icon_label("maglev experiment")[0] == "maglev\nexperiment"   # wrapped, not cut
+    assert L.fit_text("", 1.0, 0.3) == ""
+
+
+def test_zone_titles_and_hints_stay_in_their_zone_and_apart():
+    for a in L.AREAS:
+        texts = L.zone_texts(a)
+        boxes = [L.label_box(x, y, t, h, anchor="top-left") for t, h, x, y in texts]
+        for b in boxes:
+            assert _inside(b, a), (a.key, b)
+        if len(boxes) == 2:
+            assert not _overlap(*boxes), a.key
+        assert "…" not in texts[0][0], a.key       # every title is whole
+
+
+@pytest.mark.parametrize("slot", list(L.SLOT_KIND))
+def test_a_slotted_item_is_drawn_inside_its_slot_under_the_title(slot):
+    a = L.AREA[slot]
+    (cx, cy), text, (lx, ly), fh = L.slot_geometry(slot, LONG[0])
+    icon = (cx - L.ICON_W * L.SLOT_ICON / 2, cy - L.ICON_H * L.SLOT_ICON / 2,
+            cx + L.ICON_W * L.SLOT_ICON / 2, cy + L.ICON_H * L.SLOT_ICON / 2)
+    lab = L.label_box(lx, ly, text, fh)
+    t, th, tx, ty = L.zone_texts(a)[0]
+    title = L.label_box(tx, ty, t, th, anchor="top-left")
+    for b in (icon, lab, title):
+        assert _inside(b, a), (slot, b)
+    assert not _overlap(icon, lab) and not _overlap(icon, title) and not _overlap(lab, title)
+
+
+def test_the_desk_is_squarish_so_a_tool_panel_costs_little_scale():
+    """With a tool panel open the canvas is about square: the desk's view is at most 1.25 times as
+    wide as tall (it was 1.6)."""
+    w, h = L.VIEW_X1 - L.VIEW_X0, L.VIEW_Y1 - L.VIEW_Y0
+    assert 1.0 <= w / h <= 1.25
+    # the label height on screen for a 940 x 900 canvas (1500 x 900 window with a tool open)
+    px_per_unit = min(940 / w, 900 / h) / 1.02
+    assert L.LABEL_H * px_per_unit >= 11
