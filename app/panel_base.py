@@ -155,17 +155,31 @@ class ToolPanel:
         raise DataError(f"{v!r} is no longer on its board")
 
     # -- plots ---------------------------------------------------------------------------------------------
-    def plot_slot(self, key, aspect=1.3):
-        """Reserve a place for a plot (hidden until it has a figure)."""
+    def plot_slot(self, key, aspect=0.75, min_aspect=None):
+        """Reserve a place for a plot (hidden until it has a figure). ``aspect`` is height / width
+        (viser's), at most 1: no plot is taller than wide. A figure that sets its own height (a
+        matrix of subplots) gets the aspect of that height at the panel's width, also at most 1 and
+        at least ``min_aspect`` (default: the views' minimum)."""
+        from .views.common import MAX_ASPECT
+
+        aspect = min(float(aspect), MAX_ASPECT)
         h = self.gui.add_plotly(go.Figure(), aspect=aspect, visible=False)
         self.plots[key] = h
+        self._aspects = getattr(self, "_aspects", {})
+        self._aspects[key] = (aspect, min_aspect)
         return h
 
     def show_figure(self, key, fig):
+        from .views.common import figure_aspect
+
         with self.lock:
             if self.panel is None:  # closed while a draw was queued: nothing to show it in
                 return
             h = self.plots[key]
+            default, minimum = getattr(self, "_aspects", {}).get(key, (0.75, None))
+            aspect = figure_aspect(fig, default, self.width - 30, **({} if minimum is None else {"minimum": minimum}))
+            if abs(h.aspect - aspect) > 1e-6:
+                h.aspect = aspect
             h.figure = fig
             h.visible = True
 

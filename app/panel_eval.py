@@ -17,6 +17,17 @@ from . import views
 from .panel_base import ToolPanel
 
 
+#: tabs of the evaluation panel: label -> (icon, view keys); every view of views.EVALUATION_VIEWS once
+EVALUATION_TABS = {
+    "closed loop": (viser.Icon.REPEAT, ("cl_transfers", "cl_poles", "steps")),
+    "time": (viser.Icon.CHART_LINE, ("io_sim", "corr")),
+    "frequency": (viser.Icon.WAVE_SINE, ("bode", "pz")),
+    "validation": (viser.Icon.CHECKLIST, ("resid", "compare")),
+    "data": (viser.Icon.DATABASE, ("time", "spectra")),
+}
+EVALUATION_ASPECT = 0.7   # height / width of a view: ≥ 320 px tall at the panel's ≈ 490 px
+
+
 class EvaluationPanel(ToolPanel):
     key = "evaluate"
     title = "evaluation"
@@ -30,8 +41,16 @@ class EvaluationPanel(ToolPanel):
         self.update_btn.on_click(lambda _e: self.ui.run(self.draw, True, title="Evaluation"))
         self.bands = self.gui.add_checkbox("95 % confidence bands (Bode, pole-zero)", False)
         self.bands.on_update(lambda _e: self.ui.run(self.draw, True, title="Evaluation"))
-        for k in views.EVALUATION_VIEWS:
-            self.plot_slot(k, aspect=1.2)
+        # the views in tabs (each view at the panel's full width, ≈ 490 x 340 px): a tab holds at
+        # most three, so the seven CLOSID views take three tabs instead of a 4,500 px column
+        self._tab_notes = {}
+        tabs = self.gui.add_tab_group()
+        for tab, (icon, keys) in EVALUATION_TABS.items():
+            with tabs.add_tab(tab, icon):
+                self._tab_notes[tab] = self.gui.add_markdown(
+                    "_None of these views is checked in the side panel (Model evaluation)._")
+                for k in keys:
+                    self.plot_slot(k, aspect=EVALUATION_ASPECT, min_aspect=EVALUATION_ASPECT)
 
     def show(self, item_id=None):
         super().show(None)  # its refresh() draws what changed
@@ -97,6 +116,8 @@ class EvaluationPanel(ToolPanel):
                 h.visible = False
                 continue
             self.show_figure(k, fig)
+        for tab, (_icon, keys) in EVALUATION_TABS.items():
+            self._tab_notes[tab].visible = not any(checks.get(k) for k in keys)
         head = (f"**{len(models)} model(s)**: " + ", ".join(m.name for m in models)) if models else \
             "_Select models on the model board (click their icons) or drop them on **evaluation views**._"
         ctx = f"controller: {ctrl.name if ctrl else '—'} · data: {data.name if data else '—'}"

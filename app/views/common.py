@@ -80,22 +80,127 @@ def frequency_grid(objs, n=200):
 pio.templates.default = "plotly_white"
 
 
+MAX_ASPECT = 1.0        # height / width: no plot is taller than wide
+MIN_ASPECT = 0.5
+PANEL_PLOT_W = 490      # px: a plot's width in a 520 px tool panel, what the builders' heights are for
+UNIT_CIRCLE = "unit circle"
+PZ_MIN, PZ_MAX = 1.25, 2.0   # half-width of a pole-zero view with the unit circle: at least, at most
+
+
+def figure_aspect(fig, default=0.75, width=PANEL_PLOT_W, minimum=MIN_ASPECT):
+    """viser's aspect (height / width) for ``fig`` drawn ``width`` px wide: its own layout height
+    when it sets one (matrices of subplots do), else ``default``; always in [minimum, 1]."""
+    h = getattr(fig.layout, "height", None)
+    a = float(default) if not h else float(h) / float(width)
+    return float(min(MAX_ASPECT, max(minimum, MIN_ASPECT, a)))
+
+
 def style(fig, title, uirevision=None, height=None):
-    """Common layout: white template (the default, see above), legend, and a ``uirevision`` so the
-    user's zoom survives updates."""
+    """Common layout: white template (the default, see above), title at the left, plotly's mode
+    bar upright in the right margin (it never covers a title), legend below, readable log ticks,
+    the unit circle kept in view, and a ``uirevision`` so the user's zoom survives updates.
+
+    ``height`` is the figure's height in px for a plot :data:`PANEL_PLOT_W` wide (the app turns
+    it into viser's aspect, :func:`figure_aspect`); at most as tall as wide."""
     fig.update_layout(
-        title=dict(text=title, x=0.02, font=dict(size=13)),
-        margin=dict(l=50, r=10, t=40, b=40),
+        title=dict(text=title, x=0.01, xanchor="left", font=dict(size=13)),
+        margin=dict(l=55, r=38, t=44, b=40),
         legend=dict(orientation="h", y=-0.15, font=dict(size=10)),
+        modebar=dict(orientation="v", remove=["lasso2d", "select2d"]),
         uirevision=uirevision or title,
         font=dict(size=11),
     )
     if height:
-        fig.update_layout(height=height)
+        fig.update_layout(height=min(float(height), MAX_ASPECT * PANEL_PLOT_W))
+    _log_ticks(fig)
+    _keep_unit_circle(fig)
     return fig
 
 
-def unit_circle(fig, row=None, col=None, name="unit circle"):
+def _axes_of(fig):
+    """Layout axis names ("xaxis", "yaxis2", ...) with the traces drawn on each: {name: [trace, ...]}."""
+    out = {}
+    for tr in fig.data:
+        for ax in ("x", "y"):
+            ref = getattr(tr, f"{ax}axis", None) or ax
+            out.setdefault(f"{ax}axis{ref[1:]}", []).append(tr)
+    return out
+
+
+def _positive(values):
+    try:
+        v = np.asarray(values, float).ravel()
+    except (TypeError, ValueError):
+        return np.empty(0)
+    return v[np.isfinite(v) & (v > 0)]
+
+
+def _log_ticks(fig):
+    """Log axes with one labelled tick per decade (or per two) written as powers of ten, instead of
+    plotly's crowded 2-5-10 labels; an axis spanning less than a decade and a half keeps 2 and 5."""
+    lay = fig.layout
+    logs = [n for n in _axis_names(fig) if lay[n].type == "log"]
+    if not logs:
+        return
+    update = {}
+    for name, trs in _axes_of(fig).items():
+        if name not in logs:
+            continue
+        vals = [_positive(t[name[0]]) for t in trs]
+        vals = np.concatenate(vals) if vals else np.empty(0)
+        span = float(np.log10(vals.max() / vals.min())) if vals.size else 0.0
+        update[name] = dict(dtick=(1 if span <= 7 else 2) if span >= 1.5 else "D2", exponentformat="power",
+                            showexponent="all")
+    fig.update_layout(update)   # one validated update for all axes (this runs for every figure)
+
+
+def _axis_names(fig):
+    return [k for k in fig.layout._props if k[1:5] == "axis" and k[0] in "xy"]
+
+
+def _keep_unit_circle(fig):
+    """On every subplot with the unit circle: fix the axes to show it with a margin, and draw a
+    pole or zero outside that view on its edge (open symbol, the true value in the hover) instead
+    of letting plotly's autorange zoom the circle away."""
+    groups = {}
+    for tr in fig.data:
+        if tr.name == UNIT_CIRCLE:
+            groups[(tr.xaxis or "x", tr.yaxis or "y")] = []
+    if not groups:
+        return
+    for tr in fig.data:
+        key = (tr.xaxis or "x", tr.yaxis or "y")
+        if key in groups and tr.name != UNIT_CIRCLE and "markers" in (tr.mode or ""):
+            groups[key].append(tr)
+    for (xa, ya), trs in groups.items():
+        pts = [np.asarray(t.x, float) + 1j * np.asarray(t.y, float) for t in trs if t.x is not None]
+        r = np.abs(np.concatenate(pts)) if pts else np.empty(0)
+        r = r[np.isfinite(r)]
+        near = r[r <= PZ_MAX / 1.1]
+        L = float(np.clip(1.1 * near.max(), PZ_MIN, PZ_MAX)) if near.size else PZ_MIN
+        edge = 0.96 * L
+        for t in trs:
+            if t.x is None:
+                continue
+            z = np.asarray(t.x, float) + 1j * np.asarray(t.y, float)
+            m = np.maximum(np.abs(z.real), np.abs(z.imag))
+            far = m > edge
+            if not far.any():
+                continue
+            zs = np.where(far, z * (edge / np.where(far, m, 1.0)), z)
+            base = t.marker.symbol if isinstance(t.marker.symbol, str) else "circle"
+            open_sym = base if "open" in base else f"{base}-open"
+            t.update(x=zs.real, y=zs.imag,
+                     marker=dict(symbol=np.where(far, f"{open_sym}-dot" if "dot" not in open_sym else open_sym,
+                                                 base).tolist()),
+                     hovertext=[f"{t.name}: {v.real:.4g}{v.imag:+.4g}j" + (" (outside the view, drawn at its edge)"
+                                                                        if f else "") for v, f in zip(z, far)],
+                     hoverinfo="text")
+        getattr(fig.layout, f"xaxis{xa[1:]}").update(range=[-L, L], autorange=False)
+        getattr(fig.layout, f"yaxis{ya[1:]}").update(range=[-L, L], autorange=False)
+
+
+def unit_circle(fig, row=None, col=None, name=UNIT_CIRCLE):
     th = np.linspace(0, 2 * np.pi, 361)
     kw = {} if row is None else dict(row=row, col=col)
     fig.add_trace(go.Scatter(x=np.cos(th), y=np.sin(th), mode="lines", name=name,
