@@ -279,7 +279,7 @@ class Desk:
                     loop = asyncio.get_running_loop()
                     loop.run_in_executor(None, self.on_drop, iid, zone)
 
-        return {"frame": frame, "image": img, "label": label, "ring": ring,
+        return {"frame": frame, "image": img, "label": label, "ring": ring, "text": name,
                 "handles": [label, img, ring, frame]}
 
     def _refresh_slots(self):

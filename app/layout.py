@@ -5,6 +5,7 @@ the -z axis. Units are arbitrary ("desk units"); an icon is 1.44 x 1.08 (the 128
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,24 +112,25 @@ def text_width(text, height):
 def fit_text(text, width, height, lines=LABEL_LINES):
     """``text`` wrapped at spaces into at most ``lines`` lines no wider than ``width``; what does not
     fit is cut and ends in "…". Returns the lines joined by newlines (viser's label line break)."""
-    words = str(text).split()
+    # break at spaces, and inside a long word after . _ / , - (a name like "closid.indirect")
+    words = [w for part in str(text).split() for w in _pieces(part)]
     out = []
     cur = ""
     i = 0
     while i < len(words) and len(out) < lines:
-        w = words[i]
-        trial = f"{cur} {w}" if cur else w
+        w, glued = words[i]
+        trial = (cur + w if glued else f"{cur} {w}") if cur else w
         if text_width(trial, height) <= width:
             cur, i = trial, i + 1
         elif cur:
             out.append(cur)
             cur = ""
-        else:  # one word wider than the line: break it
+        else:  # one piece wider than the line: break it
             k = len(w)
             while k > 1 and text_width(w[:k], height) > width:
                 k -= 1
             out.append(w[:k])
-            words[i] = w[k:]
+            words[i] = (w[k:], False)
     if cur and len(out) < lines:
         out.append(cur)
         cur = ""
@@ -138,6 +140,12 @@ def fit_text(text, width, height, lines=LABEL_LINES):
             last = last[:-1].rstrip()
         out[-1:] = [last + ELLIPSIS]
     return "\n".join(out)
+
+
+def _pieces(word):
+    """A word split after its punctuation: [(piece, glued to the previous piece), ...]."""
+    parts = re.findall(r"[^._/,-]*[._/,-]+|[^._/,-]+$", word) or [word]
+    return [(p, k > 0) for k, p in enumerate(parts)]
 
 
 def label_box(x, y, text, height, anchor="top-center"):

@@ -156,3 +156,15 @@ def wait_desk_fits(ui, page, timeout=30):
         raise TimeoutError(f"{exc}: fit {desk_fit(ui, page)}, canvas {canvas_box(page)}, browser aspect "
                            f"{cam.aspect:.4f}, desk fitted for {ui.desk._aspect}, camera at "
                            f"{np.round(cam.position, 3).tolist()} fov {cam.fov:.5f}") from None
+
+
+def side_button(page, name, timeout=10_000):
+    """A button of the side panel, unfolded first when it is folded to its rail (a tool panel is open
+    in its place): the user's click on the rail ("Expand column")."""
+    btn = page.get_by_role("button", name=name)
+    if not btn.first.is_visible():
+        rail = page.get_by_label("Expand column")
+        if rail.count():
+            rail.first.click()
+        btn.first.wait_for(state="visible", timeout=timeout)
+    return btn

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from tests.browser_util import (browser, canvas_box, chromium_path, drag, identboard_server, project, ui_of,
-                                desk_fit, wait_camera, wait_desk_fits, wait_for)
+                                desk_fit, side_button, wait_camera, wait_desk_fits, wait_for)
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
@@ -128,7 +128,7 @@ def test_bode_view_of_the_model_shows_a_figure(env):
     mid = env["model_id"]
     page.mouse.click(*_icon_xy(ui, page, mid))  # click the model icon: selects it
     wait_for(lambda: mid in ui.session.boards["model"].selected, 20, what="the model to be selected")
-    page.get_by_role("button", name="show views of the selected models").click()
+    side_button(page, "show views of the selected models").click()
     wait_for(lambda: "evaluate" in ui.panels and ui.panels["evaluate"].plots["bode"].visible, 40,
              what="the Bode view")
     fig = ui.panels["evaluate"].plots["bode"].figure
@@ -141,7 +141,7 @@ def test_bode_view_of_the_model_shows_a_figure(env):
 
 
 def _open_and_run(page, ui, tool_button, run_button, done, name, timeout=90):
-    page.get_by_role("button", name=tool_button).click()
+    side_button(page, tool_button).click()
     wait_for(lambda: any(p.title.lower().startswith(name) for p in ui.panels.values()), 30, what=f"the {name} panel")
     time.sleep(1.5)
     page.get_by_role("button", name=run_button).click()
@@ -268,7 +268,7 @@ def test_mimo_demo_through_closid_and_the_mimo_evaluation_views(env):
     wait_desk_fits(ui, page)
     time.sleep(3)
     if any(ui.session.boards[b].selected for b in ui.session.boards):   # the SISO model of the earlier tests
-        page.get_by_role("button", name="clear selection").click()
+        side_button(page, "clear selection").click()
         wait_for(lambda: not any(ui.session.boards[b].selected for b in ui.session.boards), 20,
                  what="the selection to be cleared")
     page.mouse.click(*_icon_xy(ui, page, model.id))
@@ -276,7 +276,7 @@ def test_mimo_demo_through_closid_and_the_mimo_evaluation_views(env):
     for k in ("cl_transfers", "cl_poles", "steps", "corr"):
         ui.sidebar.checks[k].value = True
     ui.sidebar.checks["bode"].value = False
-    page.get_by_role("button", name="show views of the selected models").click()
+    side_button(page, "show views of the selected models").click()
     ev = wait_for(lambda: ui.panels.get("evaluate"), 40, what="the evaluation panel")
     ev.draw(True)
     for k, n_traces in (("cl_transfers", 16), ("steps", 16), ("corr", 16)):
@@ -297,7 +297,7 @@ def test_mimo_demo_through_closid_and_the_mimo_evaluation_views(env):
         it = next(i for i in s.boards[board].items if i.name == name)
         ui.run(ui.actions.drop, it.id, slot).result(timeout=20)
     assert ui.session.slots["working_data"] != data.id and ui.session.slots["current_controller"] != ctrl.id
-    page.get_by_role("button", name="clear selection").click()
+    side_button(page, "clear selection").click()
     wait_for(lambda: not ui.session.boards["model"].selected, 20, what="the selection to be cleared")
 
 
@@ -309,7 +309,7 @@ def test_freqid_mimo_matrix_bode_view(env):
     for k in list(ui.panels):
         ui.close_tool(k)
     wafer = next(it for it in s.boards["frequency"].items if it.name == "wafer stepper 3x3")
-    page.get_by_role("button", name="FREQID frequency-response fit").click()
+    side_button(page, "FREQID frequency-response fit").click()
     wait_for(lambda: "freqid" in ui.panels and ui.panels["freqid"].panel is not None, 30, what="the FREQID panel")
     panel = ui.panels["freqid"]
     label = next(o for o in panel.data.options if o.startswith("wafer stepper 3x3"))
@@ -362,7 +362,7 @@ def test_session_script_download_replays_the_clicks(env, tmp_path):
     time.sleep(1)
     try:
         with page.expect_download(timeout=90_000) as dl:
-            page.get_by_role("button", name="session as Python script").click()
+            side_button(page, "session as Python script").click()
     except Exception as exc:
         raise AssertionError(f"no download: status {list(ui.actions.messages)}") from exc
     page.get_by_text("File", exact=True).click()           # and closes again, as the later tests expect
