@@ -25,14 +25,14 @@ EVALUATION_TABS = {
     "validation": (viser.Icon.CHECKLIST, ("resid", "compare")),
     "data": (viser.Icon.DATABASE, ("time", "spectra")),
 }
-EVALUATION_ASPECT = 0.7   # height / width of a view: ≥ 320 px tall at the panel's ≈ 490 px
+EVALUATION_ASPECT = 0.7   # least height / width of a view: ≥ 340 px tall at the tab's ≈ 500 px
 
 
 class EvaluationPanel(ToolPanel):
     key = "evaluate"
     title = "evaluation"
     icon = viser.Icon.CHART_LINE
-    width = 520
+    width = 560   # its views ≥ 480 px wide inside the tabs; the desk keeps ≈ 910 px at 1500
 
     def build(self):
         self._key = None
@@ -41,7 +41,7 @@ class EvaluationPanel(ToolPanel):
         self.update_btn.on_click(lambda _e: self.ui.run(self.draw, True, title="Evaluation"))
         self.bands = self.gui.add_checkbox("95 % confidence bands (Bode, pole-zero)", False)
         self.bands.on_update(lambda _e: self.ui.run(self.draw, True, title="Evaluation"))
-        # the views in tabs (each view at the panel's full width, ≈ 490 x 340 px): a tab holds at
+        # the views in tabs (each view at the tab's full width, ≈ 500 x 350-380 px): a tab holds at
         # most three, so the seven CLOSID views take three tabs instead of a 4,500 px column
         self._tab_notes = {}
         tabs = self.gui.add_tab_group()

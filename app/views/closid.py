@@ -46,7 +46,7 @@ def closed_loop_transfers(models, controller, omega=None):
     fig.update_xaxes(type="log")
     fig.update_yaxes(type="log")
     fig.update_xaxes(title_text="ω (rad/s)", row=2)
-    return style(fig, "Closed-loop transfer functions |T(P̂, C)|", "cl-transfers", height=460)
+    return style(fig, "Closed-loop transfer functions |T(P̂, C)|", "cl-transfers", height=400)
 
 
 def closed_loop_poles(models, controller):
@@ -61,7 +61,7 @@ def closed_loop_poles(models, controller):
                                  marker=dict(symbol="x", size=10, color=color)))
     fig.update_xaxes(title_text="Re", zeroline=True)
     fig.update_yaxes(title_text="Im", scaleanchor="x", scaleratio=1, zeroline=True)
-    return style(fig, "Closed-loop poles", "cl-poles", height=420)
+    return style(fig, "Closed-loop poles", "cl-poles", height=400)
 
 
 def _refs(data):
@@ -99,7 +99,7 @@ def io_simulation(models, controller, data):
         fig.add_trace(go.Scatter(x=t, y=uh, name=label, legendgroup=label, showlegend=False,
                                  line=dict(color=color)), row=2, col=1)
     fig.update_xaxes(title_text="t (s)", row=2)
-    return style(fig, f"Input/output simulation over {data.name or 'data'}", "io-sim", height=460)
+    return style(fig, f"Input/output simulation over {data.name or 'data'}", "io-sim", height=380)
 
 
 def correlation(plant, controller, data, maxlag=25, confidence=0.99):
@@ -131,7 +131,7 @@ def correlation_test(models, controller, data, maxlag=25, confidence=0.99):
                                          showlegend=False, line=dict(color=color, dash="dash", width=1)),
                               row=row, col=1)
     fig.update_xaxes(title_text="lag τ (samples)", row=2)
-    return style(fig, f"Correlation test ({int(round(confidence * 100))} % band)", "corr", height=460)
+    return style(fig, f"Correlation test ({int(round(confidence * 100))} % band)", "corr", height=380)
 
 
 def step_responses(models, controller, n=None):
@@ -148,7 +148,7 @@ def step_responses(models, controller, n=None):
                                      legendgroup=label, showlegend=k == 0,
                                      line=dict(color=color, shape="hv")), row=i + 1, col=j + 1)
     fig.update_xaxes(title_text="t (s)", row=2)
-    return style(fig, "Closed-loop step responses", "cl-steps", height=460)
+    return style(fig, "Closed-loop step responses", "cl-steps", height=360)
 
 
 def signals(x, z, Ts=1.0, x_name="x", z_name="z", title="Constructed signals"):
@@ -167,4 +167,4 @@ def signals(x, z, Ts=1.0, x_name="x", z_name="z", title="Constructed signals"):
         fig.add_trace(go.Scatter(x=t, y=z2[:, k], name=f"{z_name}{k + 1 if z2.shape[1] > 1 else ''}",
                                  line=dict(width=1)), row=2, col=1)
     fig.update_xaxes(title_text="t (s)", row=2)
-    return style(fig, title, "closid-signals", height=420)
+    return style(fig, title, "closid-signals", height=380)

@@ -60,7 +60,7 @@ def bode(models=(), omega=None, data=(), bounds=None, title="Bode diagram", omeg
     fig.update_xaxes(type="log")
     fig.update_yaxes(type="log", row=1, col=1)
     fig.update_xaxes(title_text="ω (rad/s)", row=2)
-    return style(fig, title, "bode", height=460)
+    return style(fig, title, "bode", height=400)
 
 
 def pole_zero(models, title="Poles (×) and zeros (○)", basis_poles=None):
@@ -86,7 +86,7 @@ def pole_zero(models, title="Poles (×) and zeros (○)", basis_poles=None):
                                  marker=dict(symbol="diamond-open", size=12, color=MEASURED)))
     fig.update_xaxes(title_text="Re", zeroline=True)
     fig.update_yaxes(title_text="Im", scaleanchor="x", scaleratio=1, zeroline=True)
-    return style(fig, title, "pz", height=420)
+    return style(fig, title, "pz", height=400)
 
 
 def impulse(models, n=100, title="Impulse response"):

@@ -95,4 +95,4 @@ def prediction_error(models, data, maxlag=25, confidence=0.99, title="Prediction
         for row, b in ((2, r.bound_auto), (3, float(np.max(r.bound_cross)))):
             for sgn in (1, -1):
                 fig.add_hline(y=sgn * b, line=dict(color=color, dash="dash", width=1), row=row, col=1)
-    return style(fig, title, "ot-pe", height=520)
+    return style(fig, title, "ot-pe", height=460)

@@ -58,7 +58,7 @@ def residual_tests(results, title="Residual test: autocorrelation of e and cross
                                          line=dict(color=color, dash="dash", width=1), showlegend=False,
                                          hoverinfo="skip", legendgroup=label), row=row, col=1)
     fig.update_xaxes(title_text="lag τ (samples)", row=2)
-    return style(fig, title, "resid", height=460)
+    return style(fig, title, "resid", height=400)
 
 
 def add_pole_ellipses(fig, ellipses):
