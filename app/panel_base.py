@@ -8,6 +8,9 @@ import viser
 from engines.data import DataError
 
 
+WIDTH_AGAIN = (0.5, 1.2, 2.5, 5.0)   # s after docking: the panel's width is sent again
+
+
 def _choice_label(item):
     return f"{item.name} · {item.id[:4]}"
 
@@ -63,8 +66,9 @@ class ToolPanel:
         else:
             self.panel.dock_right()
         self.panel.set_width(self.width)
-        # once more after the client has made the dock region: a region re-created after a
-        # removed panel starts at its narrow default otherwise
+        # again after the client has made the dock region: a region re-created after a removed
+        # panel starts at its narrow default otherwise (seen: a 345 px column and the desk at full
+        # scale behind it when the browser was slow); the desk refits when the canvas changes
         import threading
 
         def again(panel=self.panel):
@@ -73,7 +77,10 @@ class ToolPanel:
                     panel.set_width(self.width)
             except Exception:
                 pass
-        threading.Timer(1.0, again).start()
+        for delay in WIDTH_AGAIN:
+            t = threading.Timer(delay, again)
+            t.daemon = True
+            t.start()
 
     def close(self):
         with self.lock:

@@ -85,7 +85,10 @@ def test_desk_renders_demo_icons(env):
     # the icon is drawn where the server put it: its light plot background, not the grey board
     data = s.boards["data"].items[0]
     xy = _icon_xy(ui, page, data.id)
-    board_xy = project(ui, page, (6.5, 7.5, 0.0))  # an empty corner of the data board
+    from app import layout as L
+
+    a = L.AREA["data"]
+    board_xy = project(ui, page, (a.x1 - 0.4, a.y0 + 0.4, 0.0))  # an empty corner of the data board
     icon_px, board_px = pixel(OUT / "desk.png", xy), pixel(OUT / "desk.png", board_xy)
     assert icon_px.mean() > board_px.mean() + 15, (icon_px, board_px)
     box = canvas_box(page)

@@ -174,6 +174,8 @@ def _evaluation_checks(page, ui, height):
             _shot(page, "panel-evaluate-frequency", docs=True)
     # every tab's views, from the panel's top, fit in two screens (the longest tab counts)
     assert max(extents.values()) + 250 <= 2 * height, extents
+    page.get_by_role("tab", name="closed loop").click()   # the panel's screenshot shows the first tab
+    time.sleep(2)
     return extents
 
 
@@ -183,7 +185,7 @@ def _pole_zero_checks(page):
             const t = gd.layout && gd.layout.title && gd.layout.title.text;
             if (!t || !t.startsWith('Poles')) continue;
             const far = [];
-            for (const tr of gd.data) for (let i = 0; i < (tr.hovertext || []).length; i++)
+            for (const tr of gd._fullData) for (let i = 0; i < (tr.hovertext || []).length; i++)
                 if (String(tr.hovertext[i]).includes('outside the view')) far.push([tr.x[i], tr.y[i], tr.hovertext[i]]);
             return {x: gd._fullLayout.xaxis.range, y: gd._fullLayout.yaxis.range, far: far};
         }
@@ -192,7 +194,7 @@ def _pole_zero_checks(page):
     assert pz is not None, "no pole-zero view in the page"
     for lo, hi in (pz["x"], pz["y"]):
         assert lo <= -1.1 and hi >= 1.1, pz      # the unit circle with a margin
-    assert pz["far"] and "12" in pz["far"][0][2], pz  # the zero at 12 is marked, with its value
+    assert any("far zero zeros: 12+0j" in t for _x, _y, t in pz["far"]), pz  # the zero at 12, with its value
     for x, y, _t in pz["far"]:                        # ... on the edge of the view, not off it
         assert pz["x"][0] <= x <= pz["x"][1] and pz["y"][0] <= y <= pz["y"][1], pz
 
@@ -238,6 +240,9 @@ def test_desk_layout_with_each_tool_panel_open(env):
             print(size, key, MEASURES[f"{size} {key}"], f"{time.time() - t0:.0f} s")
             if min_width is not None:
                 assert dw >= min_width, (size, key, dw)
+            # the panel has its width (not viser's narrow default region, with the desk behind it)
+            width = 560 if key == "evaluate" else 520
+            assert box["width"] <= w - width + 15, (size, key, box)
             assert lh >= min_label, (size, key, lh)
             if key == "evaluate" and size == "1500x900":
                 MEASURES["evaluation tab extents"] = _evaluation_checks(page, ui, h)
