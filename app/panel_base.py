@@ -8,6 +8,9 @@ import viser
 from engines.data import DataError
 
 
+WIDTH_AGAIN = (0.5, 1.2, 2.5, 5.0)   # s after docking: the panel's width is sent again
+
+
 def _choice_label(item):
     return f"{item.name} · {item.id[:4]}"
 
@@ -48,11 +51,25 @@ class ToolPanel:
             self.on_item(item_id)
 
     def place(self):
-        # docked on the left: the desk refits to the rest of the canvas, nothing is hidden
-        self.panel.dock_left()
+        """Dock the panel on the right, in the side panel's place: the side panel folds to its rail
+        (one click on the rail brings it back), so the desk keeps most of the window (≈ 940 px of
+        1500; docs/app.md, "Layout"). A second tool shares the column of the first (tabs of one
+        tool area would hide the first tool's run). The desk refits to the canvas that remains."""
+        gui = self.gui
+        others = [p for p in list(self.ui.panels.values())
+                  if p is not self and isinstance(p, ToolPanel) and p.panel is not None]
+        try:
+            gui.main_panel.minimize()
+        except Exception:  # viser without placement commands: the panel docks anyway
+            pass
+        if others:
+            self.panel.dock_below(others[-1].panel)
+        else:
+            self.panel.dock_right()
         self.panel.set_width(self.width)
-        # once more after the client has made the dock region: a region re-created after a
-        # removed panel starts at its narrow default otherwise
+        # again after the client has made the dock region: a region re-created after a removed
+        # panel starts at its narrow default otherwise (seen: a 345 px column and the desk at full
+        # scale behind it when the browser was slow); the desk refits when the canvas changes
         import threading
 
         def again(panel=self.panel):
@@ -61,13 +78,23 @@ class ToolPanel:
                     panel.set_width(self.width)
             except Exception:
                 pass
-        threading.Timer(1.0, again).start()
+        for delay in WIDTH_AGAIN:
+            t = threading.Timer(delay, again)
+            t.daemon = True
+            t.start()
 
     def close(self):
         with self.lock:
             if self.panel is not None:
                 self.panel.remove()
                 self.panel = None
+        # the last tool closed: the side panel comes back from its rail
+        if not any(isinstance(p, ToolPanel) and p is not self and p.panel is not None
+                   for p in list(self.ui.panels.values())):
+            try:
+                self.gui.main_panel.expand()
+            except Exception:
+                pass
 
     def build(self):
         raise NotImplementedError
@@ -163,17 +190,31 @@ class ToolPanel:
         raise DataError(f"{v!r} is no longer on its board")
 
     # -- plots ---------------------------------------------------------------------------------------------
-    def plot_slot(self, key, aspect=1.3):
-        """Reserve a place for a plot (hidden until it has a figure)."""
+    def plot_slot(self, key, aspect=0.75, min_aspect=None):
+        """Reserve a place for a plot (hidden until it has a figure). ``aspect`` is height / width
+        (viser's), at most 1: no plot is taller than wide. A figure that sets its own height (a
+        matrix of subplots) gets the aspect of that height at the panel's width, also at most 1 and
+        at least ``min_aspect`` (default: the views' minimum)."""
+        from .views.common import MAX_ASPECT
+
+        aspect = min(float(aspect), MAX_ASPECT)
         h = self.gui.add_plotly(go.Figure(), aspect=aspect, visible=False)
         self.plots[key] = h
+        self._aspects = getattr(self, "_aspects", {})
+        self._aspects[key] = (aspect, min_aspect)
         return h
 
     def show_figure(self, key, fig):
+        from .views.common import figure_aspect
+
         with self.lock:
             if self.panel is None:  # closed while a draw was queued: nothing to show it in
                 return
             h = self.plots[key]
+            default, minimum = getattr(self, "_aspects", {}).get(key, (0.75, None))
+            aspect = figure_aspect(fig, default, self.width - 30, **({} if minimum is None else {"minimum": minimum}))
+            if abs(h.aspect - aspect) > 1e-6:
+                h.aspect = aspect
             h.figure = fig
             h.visible = True
 

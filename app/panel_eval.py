@@ -21,11 +21,22 @@ from . import views
 from .panel_base import ToolPanel
 
 
+#: tabs of the evaluation panel: label -> (icon, view keys); every view of views.EVALUATION_VIEWS once
+EVALUATION_TABS = {
+    "closed loop": (viser.Icon.REPEAT, ("cl_transfers", "cl_poles", "steps")),
+    "time": (viser.Icon.CHART_LINE, ("io_sim", "corr")),
+    "frequency": (viser.Icon.WAVE_SINE, ("bode", "pz")),
+    "validation": (viser.Icon.CHECKLIST, ("resid", "compare")),
+    "data": (viser.Icon.DATABASE, ("time", "spectra")),
+}
+EVALUATION_ASPECT = 0.7   # least height / width of a view: ≥ 340 px tall at the tab's ≈ 500 px
+
+
 class EvaluationPanel(ToolPanel):
     key = "evaluate"
     title = "evaluation"
     icon = viser.Icon.CHART_LINE
-    width = 540
+    width = 560   # its views ≥ 480 px wide inside the tabs; the desk keeps ≈ 910 px at 1500
 
     def build(self):
         self._key = None
@@ -41,8 +52,16 @@ class EvaluationPanel(ToolPanel):
         self.update_btn.on_click(lambda _e: self.ui.run(self.draw, True, title="Evaluation"))
         self.bands = self.gui.add_checkbox("95 % confidence bands (Bode, pole-zero)", False)
         self.bands.on_update(lambda _e: self.ui.run(self.draw, True, title="Evaluation"))
-        for k in views.EVALUATION_VIEWS:
-            self.plot_slot(k, aspect=1.2)
+        # the views in tabs (each view at the tab's full width, ≈ 500 x 350-380 px): a tab holds at
+        # most three, so the seven CLOSID views take three tabs instead of a 4,500 px column
+        self._tab_notes = {}
+        tabs = self.gui.add_tab_group()
+        for tab, (icon, keys) in EVALUATION_TABS.items():
+            with tabs.add_tab(tab, icon):
+                self._tab_notes[tab] = self.gui.add_markdown(
+                    "_None of these views is checked in the side panel (Model evaluation)._")
+                for k in keys:
+                    self.plot_slot(k, aspect=EVALUATION_ASPECT, min_aspect=EVALUATION_ASPECT)
 
     def show(self, item_id=None):
         super().show(item_id)  # its refresh() draws what changed; a dropped item becomes its input
@@ -114,6 +133,8 @@ class EvaluationPanel(ToolPanel):
                 h.visible = False
                 continue
             self.show_figure(k, fig)
+        for tab, (_icon, keys) in EVALUATION_TABS.items():
+            self._tab_notes[tab].visible = not any(checks.get(k) for k in keys)
         head = (f"**{len(models)} model(s)**: " + ", ".join(m.name for m in models)) if models else \
             "_Select models on the model board (click their icons) or drop them on **evaluation views**._"
         ctx = (f"controller: {ctrl.name + (' (RST: S/R feedback and T/R 2-DOF)' if rst is not None else '') if ctrl else '(none)'}"
