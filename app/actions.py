@@ -110,10 +110,18 @@ class Actions:
         return "; ".join(m for m in msgs if m)
 
     def rename(self, item_id, name):
-        item = self.item(item_id)
-        with self.lock:
-            self.session.boards[item.kind].rename(item_id, name)
+        self._call(self.session.rename, item_id, name)  # journaled and undoable (not the board's rename)
         return self._status(f"renamed to {name}")
+
+    # -- undo / redo (boards.undo) -------------------------------------------------------------------
+    def undo(self):
+        label = self._call(self.session.undo)
+        self.evaluate_ids = [i for i in self.evaluate_ids if self._exists(i)]
+        return self._status(f"undone: {label.replace('_', ' ')}")
+
+    def redo(self):
+        label = self._call(self.session.redo)
+        return self._status(f"redone: {label.replace('_', ' ')}")
 
     # -- import / export --------------------------------------------------------------------------
     def upload(self, filename, content, kind=None, **options):
@@ -159,17 +167,27 @@ class Actions:
             with open(path, "wb") as f:
                 f.write(content)
             new = Session.load(path)  # raises DataError on a bad file: the old session stays
-        self._replace(new)
+        self._replace_contents(new, "load session")
         return self._status(f"loaded session {filename}")
 
     def reset_demo(self):
         from boards.session import Session
 
         new = (self.session_factory or Session.demo)()
-        self._replace(new)
-        return self._status("reset to the demo session")
+        self._replace_contents(new, "reset to demo")
+        return self._status("reset to the demo session (undo brings your work back)")
+
+    def _replace_contents(self, new, label):
+        """Reset / load: the session takes ``new``'s contents in place, as one undoable step (its
+        autosave directory, listeners and undo history stay)."""
+        with self.lock:
+            self.session.replace_with(new, label=label)
+            self.evaluate_ids = []
+        for cb in list(self.on_replace):
+            cb(self.session)
 
     def _replace(self, new):
+        """Another session object takes over (the sessions menu opens another session)."""
         with self.lock:
             if self.autosave_dir:
                 # the old session's pending writes go first; then it writes nothing more, so it

@@ -228,6 +228,8 @@ def action(fn):
         if prepare is not None:
             args, kwargs = prepare(args, kwargs)
         before = {it.id for it in self.items()}
+        # the state before the action, for undo (boards.undo): pushed only if the action succeeds
+        undo_before = self._undo_capture() if hasattr(self, "_undo_capture") else None
         # one transaction around the call and its entry: the change is notified (and autosaved)
         # with the entry in the journal, and a failed call leaves neither
         with self.transaction(fn.__name__):
@@ -241,6 +243,8 @@ def action(fn):
             self.journal.append(_entry(sig, self, fn.__name__, args, kwargs, result, created))
             self._pending = True
         self.last_created = created
+        if undo_before is not None:
+            self._undo_push(fn.__name__, undo_before)
         if result is not None and not (created and getattr(result, "id", None) == created[0].id):
             self._journal_results = (self._journal_results + [(len(self.journal) - 1, result)])[-_RESULTS_KEPT:]
         return result

@@ -35,6 +35,7 @@ from .journal import action, decode_journal, encode_journal
 from .tools_freqid import FreqidTools
 from .tools_orttool import OrttoolTools
 from .tools_robust import RobustTools
+from .undo import UndoMixin
 from .board import Board, short_repr as _short, unique_name as _unique
 from .items import KINDS, ControllerItem, DataItem, FrequencyItem, Item, ModelItem, item_from_state
 from .selection import SelectionActions
@@ -63,7 +64,7 @@ def _now():
     return _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
 
 
-class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
+class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixin):
     """The user's workbench state.
 
     Attributes
@@ -79,6 +80,10 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
         Incremented on every change (the app redraws when it changes).
     listeners : list of callables
         Called as ``listener(session)`` after every change.
+    name : str
+        The session's name ("" until the user names it; :meth:`set_name`).
+
+    Undo/redo: :meth:`undo`, :meth:`redo` (:mod:`boards.undo`).
 
     Examples
     --------
@@ -107,6 +112,8 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
         self._journal_slots = None
         self._journal_depth = 0
         self._journal_results = []   # (entry index, result) of recent actions (boards.journal.ResultRef)
+        self.name = ""
+        self._undo_init()
 
     # -- boards -----------------------------------------------------------------------------
     @property
@@ -168,7 +175,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
         if persist and self._autosaver is not None:
             # the state is captured here (cheap: JSON-able values and references to arrays that are
             # never modified); serialising and writing it happens on the autosave thread
-            self._autosaver.request(self.to_state())
+            self._autosaver.request(self._state_now())
         for cb in list(self.listeners):
             cb(self)
 
@@ -308,6 +315,13 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
             self._log(f"evaluation range of '{it.name}' ({it.id}) -> {it.omega_range}")
             self._changed()
         return it
+
+    @action
+    def set_name(self, name):
+        """Name the session (shown in the app's sessions menu)."""
+        self.name = _check_session_name(name)
+        self._log(f"session named {self.name!r}")
+        self._changed()
 
     def info(self, item_id):
         return self.find(item_id).info()
@@ -667,6 +681,8 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
             "log": list(self.log),
             "journal": encode_journal(self, Packer(packer.arrays, prefix="j")),
         }
+        if self.name:  # only when named: files of unnamed sessions stay as they were
+            doc["name"] = self.name
         return doc, packer.arrays
 
     @classmethod
@@ -711,6 +727,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions):
             if not isinstance(log, list) or not all(isinstance(x, str) for x in log):
                 raise DataError("session file is damaged: the log is not a list of lines")
             s.log = list(log)
+            s.name = _check_session_name(doc.get("name", ""), what="session file is damaged: the session name")
             decode_journal(doc.get("journal"), unp, s)
         except (KeyError, TypeError, AttributeError, IndexError, ValueError) as exc:
             if isinstance(exc, DataError):
@@ -943,6 +960,15 @@ def _load_lti_or_rst(data, fname, ext, **options):
             return bio.load_rst(data, filename=fname, Ts=Ts), Ts
     sys = bio.load_lti(data, filename=fname, **options)
     return sys, None
+
+
+MAX_NAME = 200
+
+
+def _check_session_name(name, what="the session name"):
+    if not isinstance(name, str) or len(name.strip()) > MAX_NAME or "\n" in name:
+        raise DataError(f"{what} must be one line of text of at most {MAX_NAME} characters, got {_short(name)}")
+    return name.strip()
 
 
 def _check_description(text):
