@@ -186,19 +186,18 @@ class Actions:
         for cb in list(self.on_replace):
             cb(self.session)
 
-    def _replace(self, new):
-        """Another session object takes over (the sessions menu opens another session)."""
+    def _replace(self, new, autosave_dir=None):
+        """Another session object takes over (the sessions menu opens another session, autosaved
+        to ``autosave_dir``)."""
         with self.lock:
+            if autosave_dir:
+                self.autosave_dir = autosave_dir
             if self.autosave_dir:
                 # the old session's pending writes go first; then it writes nothing more, so it
                 # can never overwrite its successor's file
                 self.session.disable_autosave()
-                new.enable_autosave(self.autosave_dir)
-                if hasattr(new, "autosave"):
-                    try:
-                        new.autosave()
-                    except Exception:
-                        pass
+                if new.autosave_dir != os.path.abspath(self.autosave_dir):
+                    new.enable_autosave(self.autosave_dir)
             self.session = new
             self.evaluate_ids = []
         for cb in list(self.on_replace):

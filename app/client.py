@@ -24,8 +24,9 @@ def _uuid(handle):
 
 
 class ClientUI:
-    def __init__(self, client, session, autosave_dir=None, session_factory=None):
+    def __init__(self, client, session, autosave_dir=None, session_factory=None, app=None):
         self.client = client
+        self.app = app                 # the IdentboardApp (sessions menu), None in tests without a server
         self.actions = Actions(session, session_factory=session_factory, autosave_dir=autosave_dir)
         self.actions.on_replace.append(self._session_replaced)
         self.jobs = cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"identboard-client{client.client_id}")
@@ -195,6 +196,26 @@ class ClientUI:
             return None
         return self.jobs.submit(job)
 
+    def confirm(self, heading, body, ok_label, fn, *args, **kw):
+        """A viser modal asking to confirm; ``ok_label`` runs ``fn(*args, **kw)`` like :meth:`run`."""
+        if self.closed:
+            return None
+        gui = self.client.gui
+        modal = gui.add_modal(heading)
+        with modal:
+            gui.add_markdown(body)
+            ok = gui.add_button(ok_label, color="red")
+            cancel = gui.add_button("cancel")
+
+        @ok.on_click
+        def _(_e):
+            modal.close()
+            self.run(fn, *args, **kw)
+
+        cancel.on_click(lambda _e: modal.close())
+        self.modal = modal  # the open confirmation (tests)
+        return modal
+
     # -- desk gestures -------------------------------------------------------------------------------------
     def _desk_select(self, item_id, add):
         self.run(self._select_and_show, item_id, add)
@@ -207,6 +228,14 @@ class ClientUI:
         self.run(self.actions.clear_selection)
 
     def _desk_drop(self, item_id, zone):
+        if zone == "bin":  # the icon snaps back; it goes once confirmed (and can be undone)
+            try:
+                name = self.session.find(item_id).name
+            except DataError:
+                return
+            self.confirm(f"Delete '{name}'?", f"**{name}** goes in the bin. Undo (Ctrl+Z) brings it back.",
+                         "delete", self.actions.drop, item_id, "bin", title="Drop")
+            return
         self.run(self.actions.drop, item_id, zone, title="Drop", on_done=lambda msg: self._after_drop(item_id, zone))
 
     def _after_drop(self, item_id, zone):

@@ -17,12 +17,14 @@ import traceback
 from engines.data import DataError
 
 from . import layout as L
-from .tokens import STORAGE_KEY, TokenRegistry, parse_tokens
+from .sessions import SessionsMixin
+from .tokens import (ACK_PREFIX, HELLO_PREFIX, HELLO_TIMEOUT, SESSION_PREFIX, STORAGE_KEY, TokenRegistry, hello_html,
+                     new_token, parse_hello, parse_tokens, tab_html)
 
 DEFAULT_SESSIONS_DIR = os.path.join("~", ".identboard", "sessions")
 
 
-class IdentboardApp:
+class IdentboardApp(SessionsMixin):
     """The application on a running ViserServer.
 
     Parameters
@@ -47,6 +49,7 @@ class IdentboardApp:
         self.tokens = TokenRegistry(sessions_dir or DEFAULT_SESSIONS_DIR)
         self.clients = {}              # client id -> ClientUI
         self._tokens_of = {}           # client id -> token
+        self._known = {}               # client id -> this browser's other session tokens
         self._lock = threading.Lock()
         server.gui.configure_theme(show_share_button=False)
         pos, look, fov = L.camera_for()
@@ -90,23 +93,100 @@ class IdentboardApp:
         return s, restored, directory
 
     # -- clients ---------------------------------------------------------------------------------
+    def _hello(self, client, timeout=None):
+        """Ask the tab (see :mod:`app.tokens`) for its own token and this browser's sessions.
+
+        Returns (tab token or None, session tokens), or None when no answer came (a client that
+        runs no script). Runs in viser's thread pool: the local-storage round trips block here."""
+        nonce = new_token()
+        key = HELLO_PREFIX + nonce
+        handle = client.gui.add_html(hello_html(nonce), order=-1e6)
+        deadline = time.monotonic() + (HELLO_TIMEOUT if timeout is None else timeout)
+        text = None
+        try:
+            while time.monotonic() < deadline:
+                try:
+                    text = client.local_storage.get_item(key, timeout=max(0.5, deadline - time.monotonic()))
+                except TimeoutError:
+                    break
+                if text is not None:
+                    break
+                time.sleep(0.05)
+        finally:
+            handle.remove()
+        if text is None:
+            return None
+        client.local_storage.remove_item(key)
+        return parse_hello(text)
+
+    def _tell_tab(self, client, token):
+        """Make ``token`` the tab's own (its sessionStorage), so that a reload comes back to it;
+        True once the tab acknowledged it."""
+        nonce = new_token()
+        handle = client.gui.add_html(tab_html(token, nonce), order=-1e6)
+        try:
+            deadline = time.monotonic() + HELLO_TIMEOUT
+            while time.monotonic() < deadline:
+                if client.local_storage.get_item(ACK_PREFIX + nonce, timeout=5.0) is not None:
+                    client.local_storage.remove_item(ACK_PREFIX + nonce)
+                    return True
+                time.sleep(0.05)
+        except (TimeoutError, RuntimeError):  # the tab went away
+            pass
+        finally:
+            try:
+                handle.remove()
+            except Exception:
+                pass
+        return False
+
+    def browser_sessions(self, client_id):
+        """This browser's session tokens as the tab last reported them (plus those made since)."""
+        with self._lock:
+            return list(self._known.get(client_id, []))
+
+    def _remember(self, client_id, token, client=None):
+        with self._lock:
+            known = self._known.setdefault(client_id, [])
+            if token not in known:
+                known.insert(0, token)
+        if client is not None:
+            client.local_storage.set_item(SESSION_PREFIX + token, "1")
+
     def _connect(self, client):
         # runs in viser's thread pool: local storage round trips may block here, not the event loop
         from .client import ClientUI
 
         try:
             try:
-                stored = client.local_storage.get_item(STORAGE_KEY, timeout=10.0)
-            except (TimeoutError, RuntimeError):
-                stored = None
-            token, keep = self.tokens.claim(parse_tokens(stored))
-            import json
-
-            client.local_storage.set_item(STORAGE_KEY, json.dumps(keep))
+                hello = self._hello(client)
+            except RuntimeError:  # the tab went away, or blocks local storage
+                hello = None
+            if hello is not None:
+                tab, known = hello
+                token, own = self.tokens.claim(tab)
+                if tab is not None and not own:
+                    print("identboard: a tab came with a token in use by another tab (a duplicated tab?): "
+                          "it gets a new session", file=sys.stderr)
+            else:
+                print(f"identboard: client {client.client_id} sent no hello within {HELLO_TIMEOUT:.0f} s; "
+                      "its session is chosen by the reload rule (app.tokens)", file=sys.stderr)
+                known = []
+                try:
+                    known = parse_tokens(client.local_storage.get_item(STORAGE_KEY, timeout=5.0))
+                except (TimeoutError, RuntimeError):
+                    pass
+                token, own = self.tokens.claim_recent(known)
             with self._lock:
                 self._tokens_of[client.client_id] = token
+                self._known[client.client_id] = [t for t in known if t != token]
+            self._remember(client.client_id, token, client)
+            if hello is not None:
+                if not self._tell_tab(client, token):
+                    print(f"identboard: client {client.client_id} did not confirm its token: a reload of it "
+                          "may start a new session", file=sys.stderr)
             session, restored, directory = self.session_for(token)
-            ui = ClientUI(client, session, autosave_dir=directory, session_factory=self.new_session)
+            ui = ClientUI(client, session, autosave_dir=directory, session_factory=self.new_session, app=self)
             ui.actions.batch_executor = self.batch
             with self._lock:
                 gone = client.client_id not in self._tokens_of
@@ -114,7 +194,6 @@ class IdentboardApp:
             if gone:  # disconnected while we were building
                 self._disconnect(client)
                 return
-            self._watch(ui, client, token)
             ui.actions._status("session restored" if restored else "new session (demo)")
             ui.sidebar.refresh()
         except Exception:
@@ -125,34 +204,15 @@ class IdentboardApp:
             except Exception:
                 pass
 
-    def _watch(self, ui, client, token):
-        """After a change, move this tab's token to the front of the browser's list (at most every
-        few seconds): when tabs of one browser come back together (server restart, tabs closed),
-        the most recently active session is the one a reconnecting tab gets first."""
-        last = [0.0]
-
-        def touch(_session):
-            now = time.monotonic()
-            if now - last[0] < 5.0 or ui.closed:
-                return
-            last[0] = now
-            try:
-                stored = parse_tokens(client.local_storage.get_item(STORAGE_KEY, timeout=5.0))
-                order = [token] + [t for t in stored if t != token]
-                if order != stored:
-                    import json
-
-                    client.local_storage.set_item(STORAGE_KEY, json.dumps(order))
-            except Exception:  # the tab went away: nothing to keep in order
-                pass
-
-        ui.actions.on_replace.append(lambda s: s.listeners.append(touch))
-        ui.session.listeners.append(touch)
+    def token_of(self, client_id):
+        with self._lock:
+            return self._tokens_of.get(client_id)
 
     def _disconnect(self, client):
         with self._lock:
             ui = self.clients.pop(client.client_id, None)
             token = self._tokens_of.pop(client.client_id, None)
+            self._known.pop(client.client_id, None)
         if ui is not None:
             ui.close()
             # a reload reconnects at once and reads the autosave: it must hold every change

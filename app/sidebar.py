@@ -30,6 +30,9 @@ class Sidebar:
         except Exception:
             pass
         gui.add_markdown("**identboard** · identification for control — CLOSID · FREQID · ORTTOOL · robust RST")
+        from .sessions import SessionsMenu
+
+        self.sessions = SessionsMenu(ui, gui)  # undo/redo, and the "Sessions" folder
 
         with gui.add_folder("Selection"):
             self.info = gui.add_markdown("_Click an icon on the desk to select it and see its information._")
@@ -133,7 +136,8 @@ class Sidebar:
 
         @self.reset_btn.on_click
         def _(_):
-            ui.run(ui.actions.reset_demo, title="Reset")
+            ui.confirm("Reset to the demo session?", "The boards go back to the demo. Undo (Ctrl+Z) brings "
+                       "your work back.", "reset", ui.actions.reset_demo, title="Reset")
 
     # -- selection-based buttons: unambiguous targets ----------------------------------------------------
     def shown(self):
@@ -192,6 +196,11 @@ class Sidebar:
         ui = self.ui
         shown = self.shown()
         tools = ("closid", "freqid", "orttool", "robust", "evaluate")
+        if zone == "bin":
+            n = len(shown[2])
+            return ui.confirm("Delete the selected items?", f"{n} selected item{'s' * (n != 1)} go in the bin. "
+                              "Undo (Ctrl+Z) brings them back.", "delete", self._put_shown, shown, zone,
+                              title="Put into")
         return ui.run(self._put_shown, shown, zone, title="Copy" if zone == "copy" else "Put into",
                       on_done=lambda _m: zone in tools and ui.open_tool(zone))
 
@@ -278,3 +287,4 @@ class Sidebar:
         n_sel = len(self._shown_selection)
         self.put_btn.label = f"put {n_sel} selected into …" if n_sel else "put selected into …"
         self.status.content = self._status_text()
+        self.sessions.refresh()

@@ -1,13 +1,29 @@
 """Session tokens: which autosave directory belongs to which browser tab.
 
-Each tab gets a random token (``secrets.token_urlsafe``) kept in the browser's local storage
-(viser's ``client.local_storage``). Local storage is shared by the tabs of one browser, so it
-holds a short list of tokens; a connecting tab takes the first one no connected tab is using,
-or a new one. A reload therefore gets its own session back, a second tab gets a session of its
-own, and a server restart restores every tab from its autosave directory.
+A session is named by a random token (``secrets.token_urlsafe``); its autosave directory is a
+hash of the token, so the token itself is never written to disk or to a log.
 
-The directory name is a hash of the token, so the token itself is never written to disk or to
-a log; without the token no one can open the session.
+Per tab, not per browser. viser 1.1.1 gives the server the browser's ``localStorage`` only, which
+all tabs of a browser share (a list of tokens there let a reload take another tab's token). A
+tab's own store, ``sessionStorage``, survives a reload of that tab only. viser's ``add_html``
+does not run ``<script>``, but it does run an HTML event attribute: an ``<img src="data:,">``
+whose ``onerror`` handler runs this module's small scripts (verified in Chromium,
+tests/test_browser_sessions.py). Two of them, both keyed by a one-time nonce so tabs never race:
+
+* :func:`hello_html` — the tab writes ``identboard.hello.<nonce>`` into localStorage: its token
+  from sessionStorage (empty in a fresh tab) and the tokens of this browser's sessions (one
+  localStorage key ``identboard.session.<token>`` each, so tabs adding sessions at the same time
+  cannot lose one another's). The server reads it with ``client.local_storage.get_item``.
+* :func:`tab_html` — the tab stores the token the server chose in its sessionStorage and
+  acknowledges with ``identboard.ack.<nonce>``.
+
+So a reload (or viser's reconnect after a server restart) brings back the tab's own session
+whatever other tabs opened and closed meanwhile; a fresh tab gets a new token and the demo; a
+duplicated tab (whose sessionStorage is a copy) gets a new token when its original is connected.
+A client that runs no script (a simulated browser) and sends no hello within
+:data:`HELLO_TIMEOUT` falls back to :meth:`TokenRegistry.claim_recent`: the token of this
+browser released most recently, within :data:`RELOAD_WINDOW` seconds (a reload reconnects
+within a second or two of its own disconnect), else a new token.
 """
 from __future__ import annotations
 
@@ -17,9 +33,21 @@ import os
 import re
 import secrets
 import threading
+import time
 
+#: localStorage key of the list of tokens written by earlier versions (read once, migrated)
 STORAGE_KEY = "identboard.tokens"
-MAX_TOKENS = 8
+#: one localStorage key per session of this browser: prefix + token
+SESSION_PREFIX = "identboard.session."
+HELLO_PREFIX = "identboard.hello."
+ACK_PREFIX = "identboard.ack."
+#: the tab's token in its sessionStorage
+TAB_KEY = "identboard.tab"
+#: viser's prefix of the localStorage keys its server-side API reads and writes (viser 1.1.1)
+VISER_PREFIX = "viser-user:"
+MAX_TOKENS = 64
+HELLO_TIMEOUT = 20.0
+RELOAD_WINDOW = 10.0
 _TOKEN_RE = re.compile(r"^[A-Za-z0-9_-]{20,100}$")
 
 
@@ -27,8 +55,12 @@ def new_token():
     return secrets.token_urlsafe(24)
 
 
+def valid_token(t):
+    return isinstance(t, str) and bool(_TOKEN_RE.match(t))
+
+
 def parse_tokens(stored):
-    """The valid tokens of the stored JSON list (anything malformed is ignored)."""
+    """The valid tokens of a stored JSON list (anything malformed is ignored)."""
     if not stored:
         return []
     try:
@@ -37,32 +69,121 @@ def parse_tokens(stored):
         return []
     if not isinstance(lst, list):
         return []
-    return [t for t in lst if isinstance(t, str) and _TOKEN_RE.match(t)][:MAX_TOKENS]
+    return [t for t in lst if valid_token(t)][:MAX_TOKENS]
+
+
+# -- the tab's scripts -----------------------------------------------------------------------------
+def _img(js):
+    # the handler is an attribute in double quotes: the scripts use single quotes only; tokens
+    # and nonces are [A-Za-z0-9_-] (checked), so they cannot break out of the quotes
+    return f'<img src="data:," alt="" style="display:none" onerror="try{{{js}}}catch(e){{}}this.remove()">'
+
+
+def hello_html(nonce):
+    """The snippet with which a tab tells the server its token and this browser's sessions."""
+    assert valid_token(nonce)
+    p = VISER_PREFIX
+    js = (f"var P='{p}{SESSION_PREFIX}',s=[];"
+          "for(var i=0;i<localStorage.length;i++){var k=localStorage.key(i);"
+          "if(k&&k.indexOf(P)==0)s.push(k.slice(P.length))}"
+          f"localStorage.setItem('{p}{HELLO_PREFIX}{nonce}',JSON.stringify({{tab:sessionStorage.getItem('{TAB_KEY}')||'',"
+          f"sessions:s,legacy:localStorage.getItem('{p}{STORAGE_KEY}')}}));")
+    return _img(js)
+
+
+def tab_html(token, nonce):
+    """The snippet that stores ``token`` as the tab's own (sessionStorage) and acknowledges it."""
+    assert valid_token(token) and valid_token(nonce)
+    return _img(f"sessionStorage.setItem('{TAB_KEY}','{token}');"
+                f"localStorage.setItem('{VISER_PREFIX}{ACK_PREFIX}{nonce}','1');")
+
+
+def emulate(html, local, session):
+    """What a browser does with the snippets above, for a simulated browser (bench/load.py):
+    ``local`` and ``session`` are dicts standing for localStorage (keys without viser's prefix)
+    and sessionStorage."""
+    m = re.search(re.escape(HELLO_PREFIX) + r"([A-Za-z0-9_-]+)'", html)
+    if m:
+        sessions = [k[len(SESSION_PREFIX):] for k in local if k.startswith(SESSION_PREFIX)]
+        local[HELLO_PREFIX + m.group(1)] = json.dumps({"tab": session.get(TAB_KEY, ""), "sessions": sessions,
+                                                       "legacy": local.get(STORAGE_KEY)})
+    m = re.search(r"sessionStorage\.setItem\('" + re.escape(TAB_KEY) + r"','([A-Za-z0-9_-]+)'\);.*"
+                  + re.escape(ACK_PREFIX) + r"([A-Za-z0-9_-]+)'", html)
+    if m:
+        session[TAB_KEY] = m.group(1)
+        local[ACK_PREFIX + m.group(2)] = "1"
+
+
+def parse_hello(text):
+    """(the tab's token or None, this browser's session tokens) from a hello message."""
+    try:
+        doc = json.loads(text)
+    except (ValueError, TypeError):
+        return None, []
+    if not isinstance(doc, dict):
+        return None, []
+    tab = doc.get("tab")
+    sessions = [t for t in doc.get("sessions") or [] if valid_token(t)]
+    for t in parse_tokens(doc.get("legacy")):  # a browser of an earlier version: its list migrates
+        if t not in sessions:
+            sessions.append(t)
+    return (tab if valid_token(tab) else None), sessions[:MAX_TOKENS]
 
 
 class TokenRegistry:
-    """Tokens in use by connected clients, and the token -> directory map."""
+    """Tokens in use by connected clients, when each was released, and the token -> directory map."""
 
     def __init__(self, sessions_dir):
         self.sessions_dir = os.path.abspath(os.path.expanduser(sessions_dir))
         self._in_use = set()
+        self._released = {}     # token -> time.monotonic() of its release
         self._lock = threading.Lock()
 
-    def claim(self, stored_tokens):
-        """Pick a token for a connecting tab; returns (token, tokens_to_store)."""
+    def claim(self, tab_token=None):
+        """The token of a connecting tab: its own (from its sessionStorage) unless another connected
+        tab holds it (a duplicated tab), else a new one. Returns (token, is_own)."""
         with self._lock:
-            for t in stored_tokens:
-                if t not in self._in_use:
-                    self._in_use.add(t)
-                    rest = [x for x in stored_tokens if x != t]
-                    return t, [t] + rest
+            if valid_token(tab_token) and tab_token not in self._in_use:
+                self._in_use.add(tab_token)
+                return tab_token, True
             t = new_token()
             self._in_use.add(t)
-            return t, ([t] + list(stored_tokens))[:MAX_TOKENS]
+            return t, False
 
-    def release(self, token):
+    def claim_recent(self, known, window=RELOAD_WINDOW, now=None):
+        """Fallback without a per-tab token: of this browser's tokens ``known``, the one released most
+        recently within ``window`` seconds and not in use; else a new one. Returns (token, is_own).
+
+        Limits: two tabs of one browser reloaded within the window may swap sessions; a tab
+        reconnecting after the window gets a new session (its old one stays in the menu).
+        """
+        now = time.monotonic() if now is None else now
+        with self._lock:
+            free = [(self._released[t], t) for t in known
+                    if t in self._released and t not in self._in_use and now - self._released[t] <= window]
+            if free:
+                t = max(free)[1]
+                self._in_use.add(t)
+                return t, True
+            t = new_token()
+            self._in_use.add(t)
+            return t, False
+
+    def acquire(self, token):
+        """Take ``token`` for a tab that opens that session; False if another tab holds it."""
+        with self._lock:
+            if token in self._in_use:
+                return False
+            self._in_use.add(token)
+            return True
+
+    def release(self, token, now=None):
         with self._lock:
             self._in_use.discard(token)
+            self._released[token] = time.monotonic() if now is None else now
+            if len(self._released) > 4096:  # forget the oldest releases
+                for t, _ in sorted(self._released.items(), key=lambda kv: kv[1])[:2048]:
+                    self._released.pop(t, None)
 
     def in_use(self, token):
         with self._lock:

@@ -154,10 +154,11 @@ def decode_frame(raw):
 class SimClient:
     """A browser tab as the server sees it: its GUI widgets, scene nodes, local storage."""
 
-    def __init__(self, url, name="client", storage=None, camera_aspect=1.6):
+    def __init__(self, url, name="client", storage=None, camera_aspect=1.6, session_storage=None):
         self.url = url
         self.name = name
         self.storage = dict(storage or {})    # the browser's local storage (shared by its tabs)
+        self.session_storage = dict(session_storage or {})  # the tab's own (survives a reload of this tab)
         self.aspect = camera_aspect
         self.gui = {}          # uuid -> {"type", "props", "container"}
         self.scene = {}        # name -> {"type", "props", "visible"}
@@ -245,6 +246,10 @@ class SimClient:
         elif t == "NotificationShowMessage":
             self.notifications.append(m)
         elif "uuid" in m and "props" in m and t.startswith("Gui"):
+            if t == "GuiHtmlMessage":  # the app's per-tab scripts (app.tokens), as a browser runs them
+                from app.tokens import emulate
+
+                emulate(m["props"].get("content", ""), self.storage, self.session_storage)
             self.gui[m["uuid"]] = {"type": t, "props": dict(m["props"]), "container": m.get("container_uuid"),
                                    "created": self.version, "updated": self.version}
         elif "name" in m and "props" in m and "owner" in m:
@@ -285,10 +290,9 @@ class SimClient:
 
     # -- what the tab shows ------------------------------------------------------------------------------
     def token(self):
-        try:
-            return json.loads(self.storage[STORAGE_KEY])[0]
-        except (KeyError, ValueError, IndexError):
-            return None
+        from app.tokens import TAB_KEY
+
+        return self.session_storage.get(TAB_KEY)
 
     def widgets(self, type_=None, label=None, exact=False):
         def match(text):

@@ -243,17 +243,43 @@ def test_parse_poles():
 # -- tokens, autosave, restore -------------------------------------------------------------------------
 def test_token_registry(tmp_path):
     reg = TokenRegistry(tmp_path)
-    t1, keep1 = reg.claim([])
-    assert len(t1) >= 30 and keep1 == [t1]
-    t2, keep2 = reg.claim(keep1)          # a second tab while the first is connected: a new token
-    assert t2 != t1 and keep2 == [t2, t1]
+    t1, own = reg.claim(None)             # a fresh tab: a new token
+    assert len(t1) >= 30 and not own
+    t2, own = reg.claim(t1)               # a duplicated tab while the first is connected: a new token
+    assert t2 != t1 and not own
     reg.release(t1)
-    t3, _ = reg.claim(keep2)              # a reload of the first tab gets its token back
-    assert t3 == t1
+    assert reg.claim(t1) == (t1, True)    # a reload of the first tab gets its own token back
+    assert not reg.acquire(t1) and not reg.acquire(t2)
     d = reg.directory(t1)
     assert t1 not in d and os.path.dirname(d) == str(tmp_path)
     assert parse_tokens(json.dumps([t1, "bad token!", 3])) == [t1]
     assert parse_tokens("{not json") == [] and parse_tokens(None) == []
+
+
+def test_token_fallback_prefers_the_most_recent_release(tmp_path):
+    reg = TokenRegistry(tmp_path)
+    a, b = reg.claim()[0], reg.claim()[0]
+    reg.release(a, now=100.0)
+    reg.release(b, now=103.0)
+    assert reg.claim_recent([a, b], now=104.0) == (b, True)      # b was released last: its reload
+    assert reg.claim_recent([a, b], now=104.5) == (a, True)      # a still within the window
+    reg.release(a, now=105.0)
+    t, own = reg.claim_recent([a], now=105.0 + 60)               # long after: a new session
+    assert t != a and not own
+
+
+def test_tab_scripts_round_trip():
+    from app.tokens import emulate, hello_html, parse_hello, tab_html
+
+    local, tab = {"identboard.session." + "s" * 32: "1", "identboard.tokens": json.dumps(["l" * 32])}, {}
+    emulate(hello_html("n" * 24), local, tab)
+    assert parse_hello(local["identboard.hello." + "n" * 24]) == (None, ["s" * 32, "l" * 32])
+    emulate(tab_html("t" * 32, "m" * 24), local, tab)
+    assert tab["identboard.tab"] == "t" * 32 and local["identboard.ack." + "m" * 24] == "1"
+    emulate(hello_html("k" * 24), local, tab)
+    assert parse_hello(local["identboard.hello." + "k" * 24])[0] == "t" * 32
+    assert parse_hello("{bad") == (None, [])
+    assert parse_hello(json.dumps({"tab": "x'); alert(1)//", "sessions": ["bad token!"]})) == (None, [])
 
 
 def test_server_restart_restores_the_session(tmp_path, demo_bytes):
@@ -267,7 +293,7 @@ def test_server_restart_restores_the_session(tmp_path, demo_bytes):
 
     srv, app = start()
     try:
-        token = app.tokens.claim([])[0]
+        token = app.tokens.claim()[0]
         s, restored, directory = app.session_for(token)
         assert not restored and s.autosave_dir == directory
         a = Actions(s, autosave_dir=directory)
@@ -279,7 +305,7 @@ def test_server_restart_restores_the_session(tmp_path, demo_bytes):
     try:
         s2, restored, _ = app.session_for(token)
         assert restored and s2.boards["data"].items[0].name == "kept across restarts"
-        other, restored_other, _ = app.session_for(app.tokens.claim([])[0])
+        other, restored_other, _ = app.session_for(app.tokens.claim()[0])
         assert not restored_other and all(it.name != "kept across restarts" for it in other.items())
     finally:
         srv.stop()

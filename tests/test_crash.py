@@ -91,8 +91,8 @@ def test_restart_restores_every_tab_with_its_token(crashed):
 
     async def go():
         out = {}
-        for w in workers:  # the same browser (its local storage holds the token) reconnects
-            c = SimClient(server.url, name=w.c.name, storage=w.c.storage)
+        for w in workers:  # the same tab (its sessionStorage holds the token) reconnects
+            c = SimClient(server.url, name=w.c.name, storage=w.c.storage, session_storage=w.c.session_storage)
             await c.connect(timeout=30.0)
             await c.wait(lambda: DATA_NAME in c.items().values() or not on_disk[w.index].boards["data"].items, 30)
             out[w.index] = (c.status(), sorted(c.items().values()), c.token())
