@@ -18,8 +18,8 @@ from engines.data import DataError
 
 from . import layout as L
 from .sessions import SessionsMixin
-from .tokens import (ACK_PREFIX, HELLO_PREFIX, HELLO_TIMEOUT, SESSION_PREFIX, STORAGE_KEY, TokenRegistry, hello_html,
-                     new_token, parse_hello, parse_tokens, tab_html)
+from .tokens import (ACK_PREFIX, HELLO_PREFIX, HELLO_TIMEOUT, SESSION_PREFIX, TokenRegistry, hello_html, new_token,
+                     parse_hello, tab_html)
 
 DEFAULT_SESSIONS_DIR = os.path.join("~", ".identboard", "sessions")
 
@@ -50,6 +50,7 @@ class IdentboardApp(SessionsMixin):
         self.clients = {}              # client id -> ClientUI
         self._tokens_of = {}           # client id -> token
         self._known = {}               # client id -> this browser's other session tokens
+        self._connecting = set()       # client ids waiting for their tab's hello
         self._lock = threading.Lock()
         server.gui.configure_theme(show_share_button=False)
         pos, look, fov = L.camera_for()
@@ -96,26 +97,37 @@ class IdentboardApp(SessionsMixin):
     def _hello(self, client, timeout=None):
         """Ask the tab (see :mod:`app.tokens`) for its own token and this browser's sessions.
 
-        Returns (tab token or None, session tokens), or None when no answer came (a client that
-        runs no script). Runs in viser's thread pool: the local-storage round trips block here."""
+        Returns (tab token or None, session tokens), or None when no answer came within
+        ``timeout`` seconds (None: as long as the client is connected). A tab in the background
+        renders nothing, so it answers once it is shown (after a server restart, a background tab
+        gets its session when the user comes back to it). RuntimeError when the client went away
+        or the browser blocks local storage."""
         nonce = new_token()
         key = HELLO_PREFIX + nonce
         handle = client.gui.add_html(hello_html(nonce), order=-1e6)
-        deadline = time.monotonic() + (HELLO_TIMEOUT if timeout is None else timeout)
-        text = None
+        t0 = time.monotonic()
+        pause, told = 0.05, False
         try:
-            while time.monotonic() < deadline:
-                try:
-                    text = client.local_storage.get_item(key, timeout=max(0.5, deadline - time.monotonic()))
-                except TimeoutError:
-                    break
+            while True:
+                text = client.local_storage.get_item(key, timeout=30.0)
                 if text is not None:
                     break
-                time.sleep(0.05)
-        finally:
-            handle.remove()
-        if text is None:
+                waited = time.monotonic() - t0
+                if timeout is not None and waited >= timeout:
+                    return None
+                if waited > HELLO_TIMEOUT and not told:
+                    told = True
+                    print(f"identboard: client {client.client_id} has not answered for {HELLO_TIMEOUT:.0f} s "
+                          "(a tab in the background?): its session starts once it does", file=sys.stderr)
+                time.sleep(pause)
+                pause = min(2.0, pause * 1.5)  # a hidden tab may take hours: poll ever more slowly
+        except TimeoutError:
             return None
+        finally:
+            try:
+                handle.remove()
+            except Exception:
+                pass
         client.local_storage.remove_item(key)
         return parse_hello(text)
 
@@ -154,37 +166,36 @@ class IdentboardApp(SessionsMixin):
             client.local_storage.set_item(SESSION_PREFIX + token, "1")
 
     def _connect(self, client):
-        # runs in viser's thread pool: local storage round trips may block here, not the event loop
+        # the tab's hello may take long (a tab in the background answers once shown): wait for it on
+        # a thread of our own, not in viser's shared pool
+        with self._lock:
+            self._connecting.add(client.client_id)
+        threading.Thread(target=self._start_tab, args=(client,), daemon=True,
+                         name=f"identboard-connect{client.client_id}").start()
+
+    def _start_tab(self, client):
         from .client import ClientUI
 
         try:
             try:
                 hello = self._hello(client)
-            except RuntimeError:  # the tab went away, or blocks local storage
+            except RuntimeError:  # the tab went away, or its browser blocks local storage
                 hello = None
-            if hello is not None:
-                tab, known = hello
-                token, own = self.tokens.claim(tab)
-                if tab is not None and not own:
-                    print("identboard: a tab came with a token in use by another tab (a duplicated tab?): "
-                          "it gets a new session", file=sys.stderr)
-            else:
-                print(f"identboard: client {client.client_id} sent no hello within {HELLO_TIMEOUT:.0f} s; "
-                      "its session is chosen by the reload rule (app.tokens)", file=sys.stderr)
-                known = []
-                try:
-                    known = parse_tokens(client.local_storage.get_item(STORAGE_KEY, timeout=5.0))
-                except (TimeoutError, RuntimeError):
-                    pass
-                token, own = self.tokens.claim_recent(known)
+            with self._lock:
+                if client.client_id not in self._connecting:  # disconnected meanwhile
+                    return
+            tab, known = hello if hello is not None else (None, [])
+            token, own = self.tokens.claim(tab)
+            if tab is not None and not own:
+                print("identboard: a tab came with a token another tab holds (a duplicated tab?): "
+                      "it gets a new session", file=sys.stderr)
             with self._lock:
                 self._tokens_of[client.client_id] = token
                 self._known[client.client_id] = [t for t in known if t != token]
             self._remember(client.client_id, token, client)
-            if hello is not None:
-                if not self._tell_tab(client, token):
-                    print(f"identboard: client {client.client_id} did not confirm its token: a reload of it "
-                          "may start a new session", file=sys.stderr)
+            if hello is not None and not self._tell_tab(client, token):
+                print(f"identboard: client {client.client_id} did not confirm its token: a reload of it "
+                      "may start a new session", file=sys.stderr)
             session, restored, directory = self.session_for(token)
             ui = ClientUI(client, session, autosave_dir=directory, session_factory=self.new_session, app=self)
             ui.actions.batch_executor = self.batch
@@ -203,6 +214,9 @@ class IdentboardApp(SessionsMixin):
                                         "see the server log; reload the page to try again", color="red")
             except Exception:
                 pass
+        finally:
+            with self._lock:
+                self._connecting.discard(client.client_id)
 
     def token_of(self, client_id):
         with self._lock:
@@ -213,6 +227,7 @@ class IdentboardApp(SessionsMixin):
             ui = self.clients.pop(client.client_id, None)
             token = self._tokens_of.pop(client.client_id, None)
             self._known.pop(client.client_id, None)
+            self._connecting.discard(client.client_id)
         if ui is not None:
             ui.close()
             # a reload reconnects at once and reads the autosave: it must hold every change

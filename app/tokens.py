@@ -20,10 +20,11 @@ tests/test_browser_sessions.py). Two of them, both keyed by a one-time nonce so 
 So a reload (or viser's reconnect after a server restart) brings back the tab's own session
 whatever other tabs opened and closed meanwhile; a fresh tab gets a new token and the demo; a
 duplicated tab (whose sessionStorage is a copy) gets a new token when its original is connected.
-A client that runs no script (a simulated browser) and sends no hello within
-:data:`HELLO_TIMEOUT` falls back to :meth:`TokenRegistry.claim_recent`: the token of this
-browser released most recently, within :data:`RELOAD_WINDOW` seconds (a reload reconnects
-within a second or two of its own disconnect), else a new token.
+A tab in the background renders nothing (Chromium throttles it), so it answers once it is
+shown: the server waits for the hello as long as the client is connected (on a thread of its
+own), so that after a server restart every tab gets its own session back when the user returns
+to it. A browser that blocks local storage gets a new session on every load. A simulated browser
+(bench/load.py) runs the snippets with :func:`emulate`.
 """
 from __future__ import annotations
 
@@ -33,7 +34,6 @@ import os
 import re
 import secrets
 import threading
-import time
 
 #: localStorage key of the list of tokens written by earlier versions (read once, migrated)
 STORAGE_KEY = "identboard.tokens"
@@ -46,8 +46,8 @@ TAB_KEY = "identboard.tab"
 #: viser's prefix of the localStorage keys its server-side API reads and writes (viser 1.1.1)
 VISER_PREFIX = "viser-user:"
 MAX_TOKENS = 64
+#: after this many seconds without a hello the server log says so (and goes on waiting)
 HELLO_TIMEOUT = 20.0
-RELOAD_WINDOW = 10.0
 _TOKEN_RE = re.compile(r"^[A-Za-z0-9_-]{20,100}$")
 
 
@@ -131,12 +131,11 @@ def parse_hello(text):
 
 
 class TokenRegistry:
-    """Tokens in use by connected clients, when each was released, and the token -> directory map."""
+    """Tokens in use by connected clients, and the token -> directory map."""
 
     def __init__(self, sessions_dir):
         self.sessions_dir = os.path.abspath(os.path.expanduser(sessions_dir))
         self._in_use = set()
-        self._released = {}     # token -> time.monotonic() of its release
         self._lock = threading.Lock()
 
     def claim(self, tab_token=None):
@@ -150,25 +149,6 @@ class TokenRegistry:
             self._in_use.add(t)
             return t, False
 
-    def claim_recent(self, known, window=RELOAD_WINDOW, now=None):
-        """Fallback without a per-tab token: of this browser's tokens ``known``, the one released most
-        recently within ``window`` seconds and not in use; else a new one. Returns (token, is_own).
-
-        Limits: two tabs of one browser reloaded within the window may swap sessions; a tab
-        reconnecting after the window gets a new session (its old one stays in the menu).
-        """
-        now = time.monotonic() if now is None else now
-        with self._lock:
-            free = [(self._released[t], t) for t in known
-                    if t in self._released and t not in self._in_use and now - self._released[t] <= window]
-            if free:
-                t = max(free)[1]
-                self._in_use.add(t)
-                return t, True
-            t = new_token()
-            self._in_use.add(t)
-            return t, False
-
     def acquire(self, token):
         """Take ``token`` for a tab that opens that session; False if another tab holds it."""
         with self._lock:
@@ -177,13 +157,9 @@ class TokenRegistry:
             self._in_use.add(token)
             return True
 
-    def release(self, token, now=None):
+    def release(self, token):
         with self._lock:
             self._in_use.discard(token)
-            self._released[token] = time.monotonic() if now is None else now
-            if len(self._released) > 4096:  # forget the oldest releases
-                for t, _ in sorted(self._released.items(), key=lambda kv: kv[1])[:2048]:
-                    self._released.pop(t, None)
 
     def in_use(self, token):
         with self._lock:

@@ -256,18 +256,6 @@ def test_token_registry(tmp_path):
     assert parse_tokens("{not json") == [] and parse_tokens(None) == []
 
 
-def test_token_fallback_prefers_the_most_recent_release(tmp_path):
-    reg = TokenRegistry(tmp_path)
-    a, b = reg.claim()[0], reg.claim()[0]
-    reg.release(a, now=100.0)
-    reg.release(b, now=103.0)
-    assert reg.claim_recent([a, b], now=104.0) == (b, True)      # b was released last: its reload
-    assert reg.claim_recent([a, b], now=104.5) == (a, True)      # a still within the window
-    reg.release(a, now=105.0)
-    t, own = reg.claim_recent([a], now=105.0 + 60)               # long after: a new session
-    assert t != a and not own
-
-
 def test_tab_scripts_round_trip():
     from app.tokens import emulate, hello_html, parse_hello, tab_html
 

@@ -406,6 +406,7 @@ def test_reload_restores_the_boards(env):
     old = env["ui"]
     n = {k: [it.id for it in b.items] for k, b in old.session.boards.items()}
     before = set(app.clients)
+    page.bring_to_front()  # a tab in the background renders nothing: it tells its token once shown
     page.reload()
     ui = ui_of(app, before - {old.client.client_id})
     wait_for(lambda: ui.client.client_id != old.client.client_id, 20, what="a new client after reload")
@@ -441,6 +442,7 @@ def test_server_restart_restores_the_tab(env):
     time.sleep(1.0)
     server2, app2 = serve(host="127.0.0.1", port=port, sessions_dir=str(env["sessions"]), block=False)
     env["server2"] = server2
+    page.bring_to_front()
     page.reload()
     ui2 = ui_of(app2)
     assert {k: [it.id for it in b.items] for k, b in ui2.session.boards.items()} == n

@@ -47,6 +47,7 @@ def open_tab(env, page=None):
 def reload(env, page, old):
     app = env["app"]
     before = set(app.clients) - {old.client.client_id}
+    page.bring_to_front()  # a tab in the background renders nothing: it tells its token once shown
     page.reload()
     ui = ui_of(app, before)
     wait_for(lambda: ui.client.client_id != old.client.client_id, 20, what="a new client after the reload")
@@ -93,6 +94,7 @@ def test_each_tab_keeps_its_own_session(env):
 def test_sessions_menu_lists_renames_duplicates_opens_and_deletes(env):
     app, page, ui = env["app"], env["page"], env["ui"]
     menu = ui.sidebar.sessions
+    page.bring_to_front()
     ui.run(app.refresh_sessions, ui).result(timeout=30)
     menu.refresh()
     infos = app.list_sessions(ui)
