@@ -291,7 +291,7 @@ class SessionsMenu:
         for k, i in enumerate(infos, 1):
             mark = "▶" if i.here else ("(open in another tab)" if i.elsewhere else "")
             rows.append(f"| {mark} | {i.label} | {i.when} | {i.n_items} |")
-            choices[f"{k}. {i.label}{' (this tab)' if i.here else ''}"] = i.token
+            choices[f"{k}. {i.label} · {'this tab' if i.here else i.when[5:16]}"] = i.token
         self.table.content = "\n".join(rows)
         keep = self.choice.value if self.choice.value in choices else next(iter(choices), "(this session)")
         if list(choices) != list(self._choices):
