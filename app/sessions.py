@@ -170,7 +170,6 @@ class SessionsMixin:
 
         if token == self.token_of(ui.client.client_id):
             with ui.actions.lock:
-                ui.session.flush_autosave(timeout=60)
                 s = Session.from_bytes(ui.session.to_bytes())
         else:  # a closed session, or one open in another tab (its autosave is at most a write behind)
             s = Session.load(_session_file(self.tokens.directory(token)))
@@ -200,6 +199,11 @@ class SessionsMixin:
             known[:] = [t for t in known if t != token]
         ui.client.local_storage.remove_item(SESSION_PREFIX + token)
         return ui.actions._status("session deleted")
+
+
+def _set(handle, prop, value):
+    if getattr(handle, prop) != value:
+        setattr(handle, prop, value)
 
 
 class SessionsMenu:
@@ -279,10 +283,11 @@ class SessionsMenu:
     def refresh(self):
         """Undo/redo labels, and the sessions table and chooser (cheap: cached file metadata)."""
         s = self.ui.session
-        self.undo_btn.disabled = not s.can_undo
-        self.redo_btn.disabled = not s.can_redo
-        self.undo_btn.label = f"undo {s.undo_label.replace('_', ' ')}" if s.can_undo else "undo"
-        self.redo_btn.label = f"redo {s.redo_label.replace('_', ' ')}" if s.can_redo else "redo"
+        # the side panel redraws after every change: send only what differs
+        _set(self.undo_btn, "disabled", not s.can_undo)
+        _set(self.redo_btn, "disabled", not s.can_redo)
+        _set(self.undo_btn, "label", f"undo {s.undo_label.replace('_', ' ')}" if s.can_undo else "undo")
+        _set(self.redo_btn, "label", f"redo {s.redo_label.replace('_', ' ')}" if s.can_redo else "redo")
         if self.app is None:
             return
         infos = self.app.list_sessions(self.ui)
@@ -292,7 +297,7 @@ class SessionsMenu:
             mark = "▶" if i.here else ("(open in another tab)" if i.elsewhere else "")
             rows.append(f"| {mark} | {i.label} | {i.when} | {i.n_items} |")
             choices[f"{k}. {i.label} · {'this tab' if i.here else i.when[5:16]}"] = i.token
-        self.table.content = "\n".join(rows)
+        _set(self.table, "content", "\n".join(rows))
         keep = self.choice.value if self.choice.value in choices else next(iter(choices), "(this session)")
         if list(choices) != list(self._choices):
             self.choice.options = list(choices) or ["(this session)"]
