@@ -198,10 +198,10 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         return ({k: (list(b.items), list(b.selected)) for k, b in self.boards.items()},
                 {it.id: (it.name, it.color, it.description) for it in self.items()},
                 dict(self.slots), list(self.log), self.version,
-                (len(self.journal), self._journal_base, self._journal_slots))
+                (len(self.journal), self._journal_base, self._journal_slots), self.name)
 
     def _restore(self, snap):
-        boards, meta, slots, log, version, (n_journal, base, base_slots) = snap
+        boards, meta, slots, log, version, (n_journal, base, base_slots), self.name = snap
         del self.journal[n_journal:]
         self._journal_base, self._journal_slots = base, base_slots
         for k, (items, sel) in boards.items():

@@ -193,3 +193,22 @@ def test_session_name_is_stored_and_checked(demo_bytes):
         s.set_name("two\nlines")
     with pytest.raises(DataError, match="session name"):
         s.set_name(3)
+
+
+def test_reset_to_demo_and_load_are_undoable_in_the_app(demo_bytes):
+    from app.actions import Actions
+
+    s = _demo(demo_bytes)
+    a = Actions(s, session_factory=Session)          # "reset" to an empty session: visibly different
+    a.rename(_ids(s)[0], "my work")
+    mine = s.to_bytes()
+    a.reset_demo()
+    assert a.session is s and s.items() == []
+    a.undo()
+    assert s.to_bytes() == mine
+    a.load_session("demo.idb", demo_bytes)
+    assert s.to_bytes() == demo_bytes
+    a.undo()
+    assert s.to_bytes() == mine
+    a.redo()
+    assert s.to_bytes() == demo_bytes
