@@ -678,7 +678,7 @@ _COVERED_ELSEWHERE = {"N4SID", "ElementFit",  # as "N4SID.fit"
                       "Scan",  # result of scan; its method as "Scan.structure"
                       # need a pool / cluster / scheduler timeouts: their bad input in tests/test_select.py
                       "map_chunks", "dask_client",
-                      "ResidualTest", "Comparison", "BodeBands", "StepBands", "PoleEllipses",  # result types
+                      "ResidualTest", "Comparison", "RSTResponses", "BodeBands", "StepBands", "PoleEllipses",  # result types
                       "DataError", "Estimate", "nrmse_fit", "structure_from_dict", "CANCEL_TOL", "METHODS", "OBJECTS",
                       "LoopMagnitudes", "CorrelationMatrix",
                       "CoprimeFactors", "LoopSimulation", "CorrelationTest", "StepResponses", "Bode",
