@@ -25,11 +25,12 @@ import tempfile
 import threading
 import weakref
 from pathlib import Path
+from typing import Any, Callable
 
 __all__ = ["Autosaver", "atomic_write"]
 
 
-def atomic_write(path, data):
+def atomic_write(path: str | os.PathLike[str], data: bytes) -> None:
     """Write ``data`` (bytes) to ``path`` atomically: temporary file, fsync, rename."""
     path = Path(path)
     directory = path.parent if str(path.parent) else Path(".")
@@ -52,11 +53,11 @@ def atomic_write(path, data):
             os.close(dfd)
 
 
-_LIVE = weakref.WeakSet()
+_LIVE: weakref.WeakSet[Autosaver] = weakref.WeakSet()
 
 
 @atexit.register
-def _flush_all_at_exit():
+def _flush_all_at_exit() -> None:
     for saver in list(_LIVE):
         saver.flush(timeout=120)
 
@@ -90,21 +91,21 @@ class Autosaver:
     (b'hello', True)
     """
 
-    def __init__(self, path, serialize):
+    def __init__(self, path: str | os.PathLike[str], serialize: Callable[[Any], bytes]) -> None:
         self.path = Path(path)
         self.serialize = serialize
         self.requested = 0
         self.written = 0
-        self.error = None
-        self._state = None
+        self.error: str | None = None
+        self._state: Any = None
         self._has_state = False
         self._busy = False
         self._stopped = False
         self._cv = threading.Condition()
-        self._thread = None
+        self._thread: threading.Thread | None = None
         _LIVE.add(self)
 
-    def request(self, state):
+    def request(self, state: Any) -> int:
         """Ask for ``state`` to be written; returns its sequence number (see :attr:`written`)."""
         with self._cv:
             if self._stopped:
@@ -118,12 +119,12 @@ class Autosaver:
             self._cv.notify_all()
             return self.requested
 
-    def flush(self, timeout=None):
+    def flush(self, timeout: float | None = None) -> bool:
         """Wait until every requested state is on disk (or failed); False on time-out."""
         with self._cv:
             return self._cv.wait_for(lambda: not self._has_state and not self._busy, timeout)
 
-    def stop(self, timeout=None):
+    def stop(self, timeout: float | None = None) -> None:
         """Drop what is pending, wait for the write in flight, and write nothing more."""
         with self._cv:
             self._stopped = True
@@ -131,7 +132,7 @@ class Autosaver:
             self._cv.notify_all()
             self._cv.wait_for(lambda: not self._busy, timeout)
 
-    def _run(self):
+    def _run(self) -> None:
         while True:
             with self._cv:
                 self._cv.wait_for(lambda: self._has_state or self._stopped)

@@ -8,10 +8,16 @@ from collections.abc import Callable, Iterable
 from typing import TYPE_CHECKING, Any, ContextManager, TypeVar
 
 if TYPE_CHECKING:  # annotations only
+    from collections.abc import Mapping
+    from typing import Self
+
+    import numpy as np
+
     from engines.estimate import Estimate
     from engines.types import Structure
 
     from .items import ControllerItem, DataItem, ModelItem
+    from .journal import Entry, ItemArg
 
 __all__ = ["Board"]
 
@@ -184,7 +190,17 @@ if TYPE_CHECKING:
 
         boards: dict[str, Board]
         slots: dict[str, str | None]
+        version: int
+        log: list[str]
+        name: str
+        journal: list[Entry]
+        last_created: list[Item]
         _pending: bool
+        _batch: int
+        _journal_base: list[ItemArg] | None
+        _journal_slots: dict[str, str | None] | None
+        _journal_depth: int
+        _journal_results: list[tuple[int, Any]]
 
         @property
         def data(self) -> Board: ...
@@ -192,8 +208,13 @@ if TYPE_CHECKING:
         def controllers(self) -> Board: ...
         @property
         def models(self) -> Board: ...
+        def items(self) -> list[Item]: ...
         def transaction(self, what: str = "action") -> ContextManager[None]: ...
         def _log(self, message: str) -> None: ...
+        def _changed(self, persist: bool = True) -> None: ...
+        def to_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]: ...
+        @classmethod
+        def from_state(cls, doc: dict[str, Any], arrays: Mapping[str, np.ndarray]) -> Self: ...
         def add(self, item: _I, select: bool = False) -> _I: ...
         def set_slot(self, slot: str, item_id: str | None) -> None: ...
         # the item of the kind asked for (DataItem for "data", ...)

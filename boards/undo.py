@@ -19,8 +19,20 @@ from __future__ import annotations
 
 import dataclasses
 from collections import deque
+from typing import TYPE_CHECKING, Any
 
 from engines.data import DataError
+
+from .board import SessionHost
+
+if TYPE_CHECKING:  # annotations only
+    import numpy as np
+
+    from .session import Session
+
+    #: (doc, arrays) of Session.to_state()
+    _State = tuple[dict[str, Any], dict[str, np.ndarray]]
+    _Captured = tuple[_State, list[tuple[int, Any]]]
 
 __all__ = ["UNDO_DEPTH", "UndoMixin"]
 
@@ -31,22 +43,23 @@ UNDO_DEPTH = 100
 @dataclasses.dataclass
 class _Step:
     label: str       # the action that this step undoes (or redoes)
-    state: tuple     # (doc, arrays) of Session.to_state()
-    results: list    # session._journal_results then (results a later ResultRef may name)
+    state: _State  # (doc, arrays) of Session.to_state()
+    results: list[tuple[int, Any]]  # session._journal_results then (results a later ResultRef may name)
 
 
-class UndoMixin:
+class UndoMixin(SessionHost):
     """Undo/redo for :class:`boards.session.Session` (expects ``to_state``/``from_state``)."""
 
     _undo_depth = UNDO_DEPTH
 
-    def _undo_init(self):
-        self._undo = deque(maxlen=self._undo_depth)
-        self._redo = []
-        self._state_cache = None   # (version, state): to_state() of an unchanged session is reused
+    def _undo_init(self) -> None:
+        self._undo: deque[_Step] = deque(maxlen=self._undo_depth)
+        self._redo: list[_Step] = []
+        # (version, state): to_state() of an unchanged session is reused
+        self._state_cache: tuple[int, _State] | None = None
 
     # -- state capture ------------------------------------------------------------------------------
-    def _state_now(self):
+    def _state_now(self) -> _State:
         """``to_state()``, reused while nothing changed (``version`` counts every change, selection
         included); outside a transaction only, where the version is up to date."""
         c = self._state_cache
@@ -57,10 +70,10 @@ class UndoMixin:
             self._state_cache = (self.version, st)
         return st
 
-    def _undo_capture(self):
+    def _undo_capture(self) -> _Captured:
         return self._state_now(), list(self._journal_results)
 
-    def _undo_push(self, label, captured):
+    def _undo_push(self, label: str, captured: _Captured) -> None:
         """After a successful action: one step, unless the action only computed something (an
         analysis such as residual_analysis adds a log line and a journal entry, nothing else:
         the evaluation views run them on every redraw, and they must not flood the stack nor
@@ -73,23 +86,23 @@ class UndoMixin:
 
     # -- the user's commands -------------------------------------------------------------------------
     @property
-    def can_undo(self):
+    def can_undo(self) -> bool:
         return bool(self._undo)
 
     @property
-    def can_redo(self):
+    def can_redo(self) -> bool:
         return bool(self._redo)
 
     @property
-    def undo_label(self):
+    def undo_label(self) -> str:
         """The action the next undo takes back ("" if none)."""
         return self._undo[-1].label if self._undo else ""
 
     @property
-    def redo_label(self):
+    def redo_label(self) -> str:
         return self._redo[-1].label if self._redo else ""
 
-    def undo(self):
+    def undo(self) -> str:
         """Take back the last change; returns its label. DataError if there is nothing to undo.
 
         Not journaled itself: the journal goes back with the state (see the module docstring).
@@ -101,7 +114,7 @@ class UndoMixin:
         self._apply_state(step)
         return step.label
 
-    def redo(self):
+    def redo(self) -> str:
         """Do again the last undone change; returns its label. DataError if there is none."""
         if not self._redo:
             raise DataError("nothing to redo")
@@ -110,7 +123,7 @@ class UndoMixin:
         self._apply_state(step)
         return step.label
 
-    def replace_with(self, other, label="replace session"):
+    def replace_with(self, other: Session, label: str = "replace session") -> None:
         """Make this session a copy of ``other`` (reset to the demo, a loaded file) as one undoable step.
 
         The journal becomes ``other``'s, so the script of the session rebuilds ``other``.
@@ -121,12 +134,12 @@ class UndoMixin:
         self._apply_state(_Step(label, other.to_state(), []))
         self._undo_push(label, before)
 
-    def clear_history(self):
+    def clear_history(self) -> None:
         self._undo.clear()
         self._redo.clear()
 
     # -- putting a state back --------------------------------------------------------------------------
-    def _apply_state(self, step):
+    def _apply_state(self, step: _Step) -> None:
         doc, arrays = step.state
         other = type(self).from_state(doc, arrays)
         for k, b in other.boards.items():
