@@ -19,10 +19,18 @@ import dataclasses
 import functools
 import inspect
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable, TypeVar, cast
 
 import numpy as np
 
 from engines.data import DataError
+
+if TYPE_CHECKING:  # annotations only
+    from .items import Item
+    from .session import Session
+    from .store import Packer, Unpacker
+
+_F = TypeVar("_F", bound=Callable[..., Any])
 
 __all__ = ["Entry", "ItemArg", "ResultRef", "action", "record_base", "encode_journal", "decode_journal"]
 
@@ -40,12 +48,12 @@ class Entry:
     says so instead of replaying a different call)."""
 
     op: str
-    args: list
-    kwargs: dict
-    created: list
+    args: list[Any]
+    kwargs: dict[str, Any]
+    created: list[str]
     unstorable: str = ""
     returns_created: bool = False
-    created_kinds: list = dataclasses.field(default_factory=list)
+    created_kinds: list[str] = dataclasses.field(default_factory=list)
 
 
 @dataclasses.dataclass
@@ -53,16 +61,16 @@ class ItemArg:
     """An item as it was when an action took it (or when the journal began): the item object and
     its name, colour and description at that moment (they may change later)."""
 
-    item: object
+    item: Item
     name: str
     color: str
     description: str
 
     @classmethod
-    def of(cls, item):
+    def of(cls, item: Item) -> ItemArg:
         return cls(item, item.name, item.color, item.description)
 
-    def as_it_was(self):
+    def as_it_was(self) -> Item:
         """A copy of the item with the name, colour and description of that moment (same id)."""
         import copy
 
@@ -72,7 +80,11 @@ class ItemArg:
         return it
 
 
-def _import_file_args(args, kwargs):
+#: (args, kwargs) of an action call
+_Args = tuple[tuple[Any, ...], dict[str, Any]]
+
+
+def _import_file_args(args: tuple[Any, ...], kwargs: dict[str, Any]) -> _Args:
     """import_file: a path is recorded as its bytes (the file may be gone when the script runs)."""
     src = args[0] if args else kwargs.get("path_or_bytes")
     rest = dict(kwargs)
@@ -84,11 +96,11 @@ def _import_file_args(args, kwargs):
         rest["filename"] = rest.get("filename") or Path(fname).name
         src = data
     if not isinstance(src, (bytes, bytearray)):
-        return list(args), dict(kwargs)  # import_file refuses it with its own message
-    return [bytes(src)] + list(args[1:]), rest
+        return tuple(args), dict(kwargs)  # import_file refuses it with its own message
+    return (bytes(src), *args[1:]), rest
 
 
-_PREPARE = {"import_file": _import_file_args}
+_PREPARE: dict[str, Callable[[tuple[Any, ...], dict[str, Any]], _Args]] = {"import_file": _import_file_args}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,7 +111,7 @@ class ResultRef:
     index: int
 
 
-def record_base(session):
+def record_base(session: Session) -> None:
     """Remember the items now on the boards as the journal's base (if no base is kept yet)."""
     if session._journal_base is None:
         session._journal_base = [ItemArg.of(it) for it in session.items()]
@@ -146,7 +158,7 @@ def _enc(v, packer, live):
     return packer.value(v)
 
 
-def encode_journal(session, packer):
+def encode_journal(session: Session, packer: Packer) -> dict[str, Any]:
     """JSON-able journal (arrays into ``packer``); items still on a board are stored by id."""
     from .store import _Unstorable
 
@@ -189,7 +201,7 @@ def _dec(v, unp, byid):
     return unp.value(v)
 
 
-def decode_journal(doc, unp, session):
+def decode_journal(doc: Any, unp: Unpacker, session: Session) -> None:
     """Restore ``session.journal`` and its base from :func:`encode_journal` output (or None)."""
     if doc is None:
         return
@@ -212,7 +224,7 @@ def decode_journal(doc, unp, session):
         raise DataError(f"session file is damaged: the journal cannot be read ({type(exc).__name__}: {exc})") from None
 
 
-def action(fn):
+def action(fn: _F) -> _F:
     """Record a successful call of the session method ``fn`` in ``session.journal``.
 
     The callable arguments (a ``progress`` callback) are not recorded; ``session.last_created``
@@ -222,7 +234,7 @@ def action(fn):
     prepare = _PREPARE.get(fn.__name__)
 
     @functools.wraps(fn)
-    def wrapper(self, *args, **kwargs):
+    def wrapper(self: Session, *args: Any, **kwargs: Any) -> Any:
         if self._journal_depth:
             return fn(self, *args, **kwargs)
         if prepare is not None:
@@ -249,8 +261,9 @@ def action(fn):
             self._journal_results = (self._journal_results + [(len(self.journal) - 1, result)])[-_RESULTS_KEPT:]
         return result
 
-    wrapper.__journaled__ = True
-    return wrapper
+    wrapper.__journaled__ = True  # type: ignore[attr-defined]  # the mark boards.script and the tests look for
+    # the wrapper passes its arguments through: the method keeps its signature for the type checker
+    return cast(_F, wrapper)
 
 
 def _entry(sig, session, op, args, kwargs, result, created):
