@@ -5,7 +5,7 @@ from engines.data import DataError
 
 from .items import KINDS, Item
 from collections.abc import Callable, Iterable
-from typing import TYPE_CHECKING, Any, ContextManager, TypeVar
+from typing import TYPE_CHECKING, Any, ContextManager, Literal, TypeVar, overload
 
 if TYPE_CHECKING:  # annotations only
     from collections.abc import Mapping
@@ -220,11 +220,18 @@ if TYPE_CHECKING:
         # the item of the kind asked for (DataItem for "data", ...)
         def _find_kind(self, item_id: str, kind: str, what: str) -> Any: ...
         def _data_arg(self, data_id: str | None, slot: str = "working_data") -> DataItem: ...
-        def _controller_arg(self, controller_id: str | bool | None, required: bool = True,
+        @overload
+        def _controller_arg(self, controller_id: str | Literal[False] | None, required: Literal[True] = True,
                             what: str = "this action") -> ControllerItem: ...
+        @overload
+        def _controller_arg(self, controller_id: str | Literal[False] | None, required: bool = True,
+                            what: str = "this action") -> ControllerItem | None: ...
+        def _controller_arg(self, controller_id: str | Literal[False] | None, required: bool = True,
+                            what: str = "this action") -> ControllerItem | None: ...
         def _add_estimate(self, est: Estimate, name: str | None, origin: str, require_stable: bool,
-                          what: str) -> ModelItem: ...
-        def identify_closid(self, method: str, data_id: str | None = None, controller_id: str | None = None,
+                          what: str, default_name: str | None = None) -> ModelItem: ...
+        def identify_closid(self, method: str, data_id: str | None = None,
+                            controller_id: str | Literal[False] | None = None,
                             name: str | None = None, require_stable: bool = False, **options: Any) -> ModelItem: ...
         def identify_open_loop(self, structure: Structure | dict[str, Any], data_id: str | None = None,
                                name: str | None = None, require_stable: bool = False) -> ModelItem: ...

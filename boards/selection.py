@@ -151,6 +151,7 @@ class SelectionActions(SessionHost):
             if method == "two_stage":
                 est = fn(d.data, probe, controller=None if c is None else c.lti, **options)
             else:
+                assert c is not None  # required for these methods
                 est = fn(d.data, c.lti, probe, **options)
             x, z = est.details["x"], np.asarray(est.details["z"])
             sig = TimeData(x, z, Ts=d.data.Ts, name=f"{d.name}: object signals of closid.{method}")

@@ -20,7 +20,9 @@ import io
 import json
 import zipfile
 import zlib
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal, Self, TypeVar, overload
 
 import control
 import numpy as np
@@ -40,6 +42,17 @@ from .board import Board, short_repr as _short, unique_name as _unique
 from .items import KINDS, ControllerItem, DataItem, FrequencyItem, Item, ModelItem, item_from_state
 from .selection import SelectionActions
 from .store import DETERMINISTIC_DATE, Packer, Unpacker, _arrays_equal, read_npz, write_npz
+
+if TYPE_CHECKING:  # annotations only
+    import os
+
+    from engines.types import ArrayLike, Source, Structure
+
+    from .journal import Entry, ItemArg
+
+_I = TypeVar("_I", bound=Item)
+#: (doc, arrays) of Session.to_state()
+State = tuple[dict[str, Any], dict[str, np.ndarray]]
 
 __all__ = ["Session", "FORMAT_NAME", "FORMAT_VERSION", "SLOTS", "ZONES", "MAX_SESSION_BYTES"]
 
@@ -65,7 +78,7 @@ TOOL_INPUTS = {"closid": ("CLOSID", ("data", "controller")), "orttool": ("ORTTOO
 TOOL_KIND_WORDS = {"data": "data set", "controller": "controller", "model": "model", "frequency": "frequency data"}
 
 
-def structure_label(structure):
+def structure_label(structure: Any) -> str:
     """A structure as a short name: ``ARX(3,3,1)``, ``OE(2,2,1)``, ``N4SID(3)``."""
     try:
         d = dict(structure.settings())
@@ -76,7 +89,7 @@ def structure_label(structure):
     return f"{kind}({','.join(str(d[k]) for k in keys)})"
 
 
-def _now():
+def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
 
 
@@ -111,48 +124,50 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
     True
     """
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.boards = {k: Board(k, on_change=self._on_board_change) for k in KINDS}
-        self.slots = {k: None for k in SLOTS}
-        self.log = []
+        self.slots: dict[str, str | None] = {k: None for k in SLOTS}
+        self.log: list[str] = []
         self.version = 0
-        self.listeners = []
-        self.autosave_dir = None
-        self._autosaver = None
-        self._autosave_error = None
+        self.listeners: list[Callable[[Session], object]] = []
+        self.autosave_dir: str | None = None
+        self._autosaver: Autosaver | None = None
+        self._autosave_error: str | None = None
         self._batch = 0
         self._pending = False
-        self.journal = []            # boards.journal.Entry per action, for to_script()
-        self.last_created = []       # the items the last action created
-        self._journal_base = None    # the items before the first action (boards.journal)
-        self._journal_slots = None
+        self.journal: list[Entry] = []       # one per action, for to_script()
+        self.last_created: list[Item] = []   # the items the last action created
+        # the items before the first action (boards.journal)
+        self._journal_base: list[ItemArg] | None = None
+        self._journal_slots: dict[str, str | None] | None = None
         self._journal_depth = 0
-        self._journal_results = []   # (entry index, result) of recent actions (boards.journal.ResultRef)
+        # (entry index, result) of recent actions (boards.journal.ResultRef)
+        self._journal_results: list[tuple[int, Any]] = []
         self.name = ""
         self._undo_init()
 
     # -- boards -----------------------------------------------------------------------------
     @property
-    def data(self):
+    def data(self) -> Board:
         return self.boards["data"]
 
     @property
-    def frequency(self):
+    def frequency(self) -> Board:
         return self.boards["frequency"]
 
     @property
-    def controllers(self):
+    def controllers(self) -> Board:
         return self.boards["controller"]
 
     @property
-    def models(self):
+    def models(self) -> Board:
         return self.boards["model"]
 
-    def items(self):
+    def items(self) -> list[Item]:
         """All items, board by board."""
         return [it for k in KINDS for it in self.boards[k].items]
 
-    def find(self, item_id):
+    def find(self, item_id: str) -> Item:
         """The item with this id on any board (DataError if unknown)."""
         if not isinstance(item_id, str):
             raise DataError(f"an item id must be a string, got {type(item_id).__name__}")
@@ -162,14 +177,14 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
                     return it
         raise DataError(f"no item with id {item_id!r} in the session")
 
-    def _find_kind(self, item_id, kind, what):
+    def _find_kind(self, item_id: str, kind: str, what: str) -> Any:
         it = self.find(item_id)
         if it.kind != kind:
             raise DataError(f"{what} must be a {kind} item, but '{it.name}' is a {it.kind} item")
         return it
 
     # -- change notification -----------------------------------------------------------------
-    def _on_board_change(self, board, message):
+    def _on_board_change(self, board: Board | None, message: str | None) -> None:
         if message:
             self._log(message)
         if board is not None and message and message.startswith("delete"):
@@ -180,10 +195,10 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         # a board change without a message is a selection: redrawn, but not a session change to save
         self._changed(persist=bool(message))
 
-    def _log(self, message):
+    def _log(self, message: str) -> None:
         self.log.append(f"{_now()}  {message}")
 
-    def _changed(self, persist=True):
+    def _changed(self, persist: bool = True) -> None:
         if self._batch:
             self._pending = True
             return
@@ -196,13 +211,13 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
             cb(self)
 
     @property
-    def autosave_error(self):
+    def autosave_error(self) -> str | None:
         """The error of the last autosave write (e.g. a full disk), or None."""
         if self._autosaver is not None and self._autosaver.error is not None:
             return self._autosaver.error
         return self._autosave_error
 
-    def flush_autosave(self, timeout=None):
+    def flush_autosave(self, timeout: float | None = None) -> bool:
         """Wait until every change so far is in the autosave file; False on time-out.
 
         Autosaves are written in the background (:mod:`boards.autosave`); once this returns,
@@ -210,13 +225,13 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         """
         return True if self._autosaver is None else self._autosaver.flush(timeout)
 
-    def _snapshot(self):
+    def _snapshot(self) -> tuple[Any, ...]:
         return ({k: (list(b.items), list(b.selected)) for k, b in self.boards.items()},
                 {it.id: (it.name, it.color, it.description) for it in self.items()},
                 dict(self.slots), list(self.log), self.version,
                 (len(self.journal), self._journal_base, self._journal_slots), self.name)
 
-    def _restore(self, snap):
+    def _restore(self, snap: tuple[Any, ...]) -> None:
         boards, meta, slots, log, version, (n_journal, base, base_slots), self.name = snap
         del self.journal[n_journal:]
         self._journal_base, self._journal_slots = base, base_slots
@@ -233,7 +248,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         self.version = version
 
     @contextlib.contextmanager
-    def transaction(self, what="action"):
+    def transaction(self, what: str = "action") -> Iterator[None]:
         """Group changes: one notification at the end, and a full rollback on any error.
 
         Errors other than DataError (from an engine) are re-raised as DataError naming ``what``.
@@ -256,7 +271,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
 
     # -- simple edits (also reachable through the boards) -------------------------------------
     @action
-    def add(self, item, select=False):
+    def add(self, item: _I, select: bool = False) -> _I:
         """Put an item on its board; fills empty slots of its kind (first data -> working data)."""
         if not isinstance(item, Item):
             raise DataError(f"item must be a boards Item, got {type(item).__name__}")
@@ -270,7 +285,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         return item
 
     @action
-    def set_slot(self, slot, item_id):
+    def set_slot(self, slot: str, item_id: str | None) -> None:
         """Put an item (or None) into a slot; checks the kind."""
         if slot not in SLOTS:
             raise DataError(f"slot must be one of {', '.join(map(repr, SLOTS))}, got {slot!r}")
@@ -283,27 +298,27 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         self._log(f"set {slot.replace('_', ' ')} to {label}")
         self._changed()
 
-    def select(self, item_id, add=False):
+    def select(self, item_id: str, add: bool = False) -> None:
         it = self.find(item_id)
         self.boards[it.kind].select(item_id, add=add)
 
     @action
-    def rename(self, item_id, name):
+    def rename(self, item_id: str, name: str) -> None:
         it = self.find(item_id)
         self.boards[it.kind].rename(item_id, name)
 
     @action
-    def copy(self, item_id):
+    def copy(self, item_id: str) -> Item:
         it = self.find(item_id)
         return self.boards[it.kind].copy(item_id)
 
     @action
-    def delete(self, item_id):
+    def delete(self, item_id: str) -> Item:
         it = self.find(item_id)
         return self.boards[it.kind].delete(item_id)
 
     @action
-    def set_color(self, item_id, color):
+    def set_color(self, item_id: str, color: str) -> None:
         it = self.find(item_id)
         with self.transaction("set colour"):
             it.color = color
@@ -311,7 +326,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
             self._pending = True
 
     @action
-    def describe(self, item_id, text):
+    def describe(self, item_id: str, text: str) -> None:
         """Set the description of an item."""
         it = self.find(item_id)
         if not isinstance(text, str) or len(text) > 10_000:
@@ -323,7 +338,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         self._changed()
 
     @action
-    def set_evaluation_range(self, item_id, omega_range):
+    def set_evaluation_range(self, item_id: str, omega_range: tuple[float, float] | None) -> ModelItem:
         """Set (or clear with None) the frequency range in which a model is evaluated (rad/s)."""
         it = self._find_kind(item_id, "model", "the model")
         with self.transaction("set evaluation range"):
@@ -333,16 +348,16 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         return it
 
     @action
-    def set_name(self, name):
+    def set_name(self, name: str) -> None:
         """Name the session (shown in the app's sessions menu)."""
         self.name = _check_session_name(name)
         self._log(f"session named {self.name!r}")
         self._changed()
 
-    def info(self, item_id):
+    def info(self, item_id: str) -> str:
         return self.find(item_id).info()
 
-    def autosave(self):
+    def autosave(self) -> None:
         """Save to the autosave directory now, synchronously (no-op without :meth:`enable_autosave`)."""
         if self.autosave_dir is not None:
             self.flush_autosave()
@@ -350,7 +365,8 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
 
     # -- import / export ---------------------------------------------------------------------
     @action
-    def import_file(self, path_or_bytes, filename=None, kind=None, name=None, **options):
+    def import_file(self, path_or_bytes: Source, filename: str | None = None, kind: str | None = None,
+                    name: str | None = None, **options: Any) -> Item:
         """Import a file onto the board of its kind.
 
         Parameters
@@ -374,6 +390,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         display = Path(fname).name
         with self.transaction(f"import {display}"):
             origin = f"imported from file {display}"
+            item: Item
             if kind == "data":
                 item = DataItem(bio.load_time_data(data, filename=fname, **options), name=name, origin=origin)
             elif kind == "frequency":
@@ -398,16 +415,18 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         return item
 
     @staticmethod
-    def guess_kind(path_or_bytes, filename=None):
+    def guess_kind(path_or_bytes: Source, filename: str | None = None) -> str:
         """The board a file would be imported onto when no kind is given ("data", "frequency", ...)."""
         data, fname, ext = bio._read_source(path_or_bytes, filename)
         return _guess_kind(data, fname, ext)
 
     @action
-    def import_lti(self, matrix_or_text, form="numden", nstates=None, Ts=1.0, kind="controller", name=None):
+    def import_lti(self, matrix_or_text: Any, form: str = "numden", nstates: int | None = None, Ts: float | None = 1.0,
+                   kind: str = "controller", name: str | None = None) -> ControllerItem | ModelItem:
         """Import a model or controller typed as a matrix ``[num; den]`` or ``[A B; C D]``."""
         if kind not in ("controller", "model"):
             raise DataError(f"kind must be 'controller' or 'model', got {kind!r}")
+        item: ControllerItem | ModelItem
         with self.transaction("import_lti"):
             if form == "theta":
                 if kind != "model":
@@ -429,7 +448,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
             self._log(f"import_lti form={form} nstates={nstates} Ts={Ts} -> {kind} '{item.name}' ({item.id})")
         return item
 
-    def export_item(self, item_id, fmt):
+    def export_item(self, item_id: str, fmt: str) -> tuple[str, bytes]:
         """(filename, bytes) of an item exported as "mat", "npz" or "csv", or a model as a THETA
         matrix: "theta" (.mat, variable ``theta``) or "theta_txt" (text)."""
         it = self.find(item_id)
@@ -437,13 +456,14 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         if fmt in ("theta", "theta_txt"):
             if it.kind != "model":
                 raise DataError(f"only models have a THETA form; '{it.name}' is a {it.kind}")
+            assert isinstance(it, ModelItem)  # the kind says so
             ext = "mat" if fmt == "theta" else "txt"
             return f"{safe}_theta.{ext}", btheta.theta_bytes(it.estimate, ext, name=it.name, created=it.created)
         data = bio.item_bytes(it, fmt)
         return f"{safe}.{fmt}", data
 
     # -- actions -----------------------------------------------------------------------------
-    def _data_arg(self, data_id, slot="working_data"):
+    def _data_arg(self, data_id: str | None, slot: str = "working_data") -> DataItem:
         if data_id is None:
             data_id = self.slots[slot]
             if data_id is None:
@@ -451,7 +471,15 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
                                 "drop a data set on it or pass data_id")
         return self._find_kind(data_id, "data", "the data")
 
-    def _controller_arg(self, controller_id, required=True, what="this action"):
+    @overload
+    def _controller_arg(self, controller_id: str | Literal[False] | None, required: Literal[True] = True,
+                        what: str = "this action") -> ControllerItem: ...
+    @overload
+    def _controller_arg(self, controller_id: str | Literal[False] | None, required: bool = True,
+                        what: str = "this action") -> ControllerItem | None: ...
+
+    def _controller_arg(self, controller_id: str | Literal[False] | None, required: bool = True,
+                        what: str = "this action") -> ControllerItem | None:
         # False: the user chose "(none)" -- no controller, and no fall-back to the slot
         if controller_id is False:
             if required:
@@ -467,7 +495,8 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
                 return None
         return self._find_kind(controller_id, "controller", "the controller")
 
-    def _add_estimate(self, est, name, origin, require_stable, what, default_name=None):
+    def _add_estimate(self, est: Estimate, name: str | None, origin: str, require_stable: bool, what: str,
+                      default_name: str | None = None) -> ModelItem:
         if not isinstance(est, Estimate):
             raise DataError(f"{what} returned {type(est).__name__}, not an Estimate")
         m = est.model
@@ -483,7 +512,8 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         return item
 
     @action
-    def identify_closid(self, method, data_id=None, controller_id=None, name=None, require_stable=False, **options):
+    def identify_closid(self, method: str, data_id: str | None = None, controller_id: str | Literal[False] | None = None,
+                        name: str | None = None, require_stable: bool = False, **options: Any) -> ModelItem:
         """Closed-loop identification with one CLOSID method; the model goes on the model board.
 
         Parameters
@@ -521,6 +551,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
                 # two-stage needs the controller only when both r1 and r2 are present
                 est = fn(d.data, controller=None if c is None else c.lti, **opts)
             else:
+                assert c is not None  # required for these methods
                 est = fn(d.data, c.lti, **opts)
             with_c = f" with controller '{c.name}'" if c is not None else ""
             origin = f"estimated by closid.{method} from data '{d.name}'{with_c}"
@@ -534,7 +565,8 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         return item
 
     @action
-    def identify_open_loop(self, structure, data_id=None, name=None, require_stable=False):
+    def identify_open_loop(self, structure: Structure | dict[str, Any], data_id: str | None = None,
+                           name: str | None = None, require_stable: bool = False) -> ModelItem:
         """Open-loop estimate (ARX, FIR, ARMAX, OE, BJ of engines.estimate) from u to y."""
         from engines.estimate import structure_from_dict
 
@@ -552,8 +584,9 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         return item
 
     @action
-    def fit_freqid(self, freq_id=None, na=2, nb=2, method="ls", name=None, require_stable=False, description="",
-                   omega_range=None, **options):
+    def fit_freqid(self, freq_id: str | None = None, na: int = 2, nb: int = 2, method: str = "ls",
+                   name: str | None = None, require_stable: bool = False, description: str = "",
+                   omega_range: tuple[float, float] | None = None, **options: Any) -> ModelItem:
         """FREQID curve fit of a frequency response (fit_ls or fit_max); model to the model board.
 
         ``name``, ``description`` and ``omega_range`` (the frequency range, rad/s, in which the
@@ -588,7 +621,8 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         return item
 
     @action
-    def fit_orttool(self, data_id=None, poles=None, n=None, name=None, require_stable=False, **options):
+    def fit_orttool(self, data_id: str | None = None, poles: ArrayLike | None = None, n: int | None = None,
+                    name: str | None = None, require_stable: bool = False, **options: Any) -> ModelItem:
         """ORTTOOL fit with generalized orthonormal basis functions; model to the model board."""
         d = self._data_arg(data_id)
         if poles is None or n is None:
@@ -605,7 +639,8 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         return item
 
     @action
-    def frequency_response(self, item_id, omega=None, name=None):
+    def frequency_response(self, item_id: str, omega: ArrayLike | None = None,
+                           name: str | None = None) -> FrequencyItem:
         """Frequency response of a model or controller as a new frequency-data item."""
         it = self.find(item_id)
         if it.kind not in ("model", "controller"):
@@ -631,7 +666,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         return item
 
     # -- drag & drop -------------------------------------------------------------------------
-    def tool_input(self, item_id, zone):
+    def tool_input(self, item_id: str, zone: str) -> str:
         """What a drop of ``item_id`` on a tool's zone means, as a message; changes nothing.
 
         A drop on a tool sets that tool's own input (the app's tool panel chooses the item); it
@@ -651,7 +686,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         return f"{tool}: {TOOL_KIND_WORDS[it.kind]} '{it.name}' is its input now"
 
     @action
-    def drop(self, item_id, zone):
+    def drop(self, item_id: str, zone: str) -> str:
         """The one entry point for a drag & drop; returns a message for the status line.
 
         Zones: the slots ("working_data", "validation_data", "current_controller"), the tools
@@ -689,12 +724,14 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
             new = self.frequency_response(item_id)
             return f"frequency response '{new.name}' made"
         if k == "model" and zone == "controller":
+            assert isinstance(it, ModelItem)  # the kind says so
             m = it.model
             with self.transaction("model to controller"):
                 new = ControllerItem(m, name=f"{it.name} (controller)", origin=f"copied from model '{it.name}' ({it.id})")
                 self.add(new)
             return f"'{new.name}' added to the controllers"
         if k == "controller" and zone == "model":
+            assert isinstance(it, ControllerItem)  # the kind says so
             with self.transaction("controller to model"):
                 new = ModelItem(Estimate(model=it.lti, method="copied"), name=f"{it.name} (model)",
                                 origin=f"copied from controller '{it.name}' ({it.id})")
@@ -706,7 +743,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         raise DataError(f"a {k} item cannot be dropped on the {zone} board")
 
     # -- files -------------------------------------------------------------------------------
-    def to_state(self):
+    def to_state(self) -> State:
         """(JSON-able dict, dict of arrays) describing the whole session."""
         packer = Packer(prefix="a")
         items = [it.to_state(packer) for it in self.items()]
@@ -725,7 +762,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         return doc, packer.arrays
 
     @classmethod
-    def from_state(cls, doc, arrays):
+    def from_state(cls, doc: dict[str, Any], arrays: Mapping[str, np.ndarray]) -> Self:
         if not isinstance(doc, dict):
             raise DataError("session file is damaged: session.json is not an object")
         fmt = doc.get("format")
@@ -775,12 +812,12 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
             raise DataError(f"session file is damaged ({type(exc).__name__}: {exc})") from None
         return s
 
-    def to_bytes(self):
+    def to_bytes(self) -> bytes:
         """The session file (.idb) as bytes; identical sessions give identical bytes."""
         return _state_bytes(self.to_state())
 
     @classmethod
-    def from_bytes(cls, data, name="session file"):
+    def from_bytes(cls, data: bytes, name: str = "session file") -> Self:
         if len(data) > MAX_SESSION_BYTES:
             raise DataError(f"{name} has {len(data)} bytes; session files over {MAX_SESSION_BYTES} bytes are refused")
         try:
@@ -808,7 +845,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         arrays = read_npz(araw, what=f"{name} (arrays.npz)")
         return cls.from_state(doc, arrays)
 
-    def save(self, path):
+    def save(self, path: str | os.PathLike[str]) -> Path:
         """Save the session to ``path`` (an .idb file), atomically.
 
         The file is written to a temporary file in the same directory, flushed to disk and renamed
@@ -820,7 +857,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         return path
 
     @classmethod
-    def load(cls, path):
+    def load(cls, path: str | os.PathLike[str]) -> Self:
         """Load a session saved with :meth:`save` (DataError for a bad or unreadable file)."""
         path = Path(path)
         if not path.is_file():
@@ -830,7 +867,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
             raise DataError(f"session file {path.name!r} has {size} bytes; files over {MAX_SESSION_BYTES} bytes are refused")
         return cls.from_bytes(path.read_bytes(), name=f"session file {path.name!r}")
 
-    def enable_autosave(self, directory):
+    def enable_autosave(self, directory: str | os.PathLike[str]) -> None:
         """Save the session to ``directory``/session.idb now, and after every change in the background.
 
         The first save is synchronous. Later ones are written by :class:`boards.autosave.Autosaver`:
@@ -847,7 +884,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         self.autosave_dir = str(d)
         self._autosaver = Autosaver(d / AUTOSAVE_NAME, serialize=_state_bytes)
 
-    def disable_autosave(self, flush=True):
+    def disable_autosave(self, flush: bool = True) -> None:
         """Stop autosaving; with ``flush`` (default) the changes made so far are written first."""
         saver, self._autosaver, self.autosave_dir = self._autosaver, None, None
         if saver is not None:
@@ -856,13 +893,13 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
             saver.stop()
 
     @classmethod
-    def restore(cls, directory):
+    def restore(cls, directory: str | os.PathLike[str]) -> Self:
         """The session autosaved in ``directory``, or a new empty session if there is none."""
         p = Path(directory) / AUTOSAVE_NAME
         return cls.load(p) if p.is_file() else cls()
 
     @classmethod
-    def demo(cls):
+    def demo(cls) -> Session:
         """The demo session: ``assets/demo.idb`` if present, else built (see boards.demo)."""
         p = Path(__file__).resolve().parent.parent / "assets" / "demo.idb"
         if p.is_file():
@@ -872,13 +909,18 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         return build_demo()
 
     # -- script ----------------------------------------------------------------------------------
-    def start_journal(self):
+    def start_journal(self) -> None:
         """Forget the recorded actions: the items now on the boards are the base of :meth:`to_script`."""
         self.journal = []
         self._journal_base = None
         self._journal_slots = None
 
-    def to_script(self, path=None):
+    @overload
+    def to_script(self, path: None = None) -> str: ...
+    @overload
+    def to_script(self, path: str | Path) -> list[Path]: ...
+
+    def to_script(self, path: str | Path | None = None) -> str | list[Path]:
         """The session as a Python script that replays it (see :mod:`boards.script`).
 
         Without ``path`` the script text is returned, with the session's arrays embedded. With
@@ -903,7 +945,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         return write_script(self, path)
 
     # -- comparison --------------------------------------------------------------------------
-    def __eq__(self, other):
+    def __eq__(self, other: object) -> bool:
         if not isinstance(other, Session):
             return NotImplemented
         da, aa = self.to_state()
@@ -912,14 +954,14 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
 
     __hash__ = object.__hash__
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return "Session(" + ", ".join(f"{k}: {len(b)}" for k, b in self.boards.items()) + ")"
 
 
 # ============================================================================================
 # helpers
 # ============================================================================================
-def _state_bytes(state):
+def _state_bytes(state: State) -> bytes:
     """The .idb bytes of a session state ``(doc, arrays)`` (see :meth:`Session.to_state`)."""
     doc, arrays = state
     text = json.dumps(doc, indent=1, ensure_ascii=False, allow_nan=False).encode()
