@@ -26,12 +26,8 @@ from engines.data import DataError
 from .board import SessionHost
 
 if TYPE_CHECKING:  # annotations only
-    import numpy as np
+    from .session import Session, State as _State
 
-    from .session import Session
-
-    #: (doc, arrays) of Session.to_state()
-    _State = tuple[dict[str, Any], dict[str, np.ndarray]]
     _Captured = tuple[_State, list[tuple[int, Any]]]
 
 __all__ = ["UNDO_DEPTH", "UndoMixin"]
