@@ -512,8 +512,9 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         return item
 
     @action
-    def identify_closid(self, method: str, data_id: str | None = None, controller_id: str | Literal[False] | None = None,
-                        name: str | None = None, require_stable: bool = False, **options: Any) -> ModelItem:
+    def identify_closid(self, method: str, data_id: str | None = None,
+                        controller_id: str | Literal[False] | None = None, name: str | None = None,
+                        require_stable: bool = False, **options: Any) -> ModelItem:
         """Closed-loop identification with one CLOSID method; the model goes on the model board.
 
         Parameters
