@@ -5,13 +5,20 @@ from engines.data import DataError
 
 from .items import KINDS, Item
 from collections.abc import Callable, Iterable
-from typing import TYPE_CHECKING, Any, ContextManager, TypeVar
+from typing import TYPE_CHECKING, Any, ContextManager, Literal, TypeVar, overload
 
 if TYPE_CHECKING:  # annotations only
+    from collections.abc import Mapping
+    from typing import Self
+
+    import numpy as np
+
     from engines.estimate import Estimate
     from engines.types import Structure
 
     from .items import ControllerItem, DataItem, ModelItem
+    from .journal import Entry, ItemArg
+    from .session import State
 
 __all__ = ["Board"]
 
@@ -184,7 +191,17 @@ if TYPE_CHECKING:
 
         boards: dict[str, Board]
         slots: dict[str, str | None]
+        version: int
+        log: list[str]
+        name: str
+        journal: list[Entry]
+        last_created: list[Item]
         _pending: bool
+        _batch: int
+        _journal_base: list[ItemArg] | None
+        _journal_slots: dict[str, str | None] | None
+        _journal_depth: int
+        _journal_results: list[tuple[int, Any]]
 
         @property
         def data(self) -> Board: ...
@@ -192,18 +209,30 @@ if TYPE_CHECKING:
         def controllers(self) -> Board: ...
         @property
         def models(self) -> Board: ...
+        def items(self) -> list[Item]: ...
         def transaction(self, what: str = "action") -> ContextManager[None]: ...
         def _log(self, message: str) -> None: ...
+        def _changed(self, persist: bool = True) -> None: ...
+        def to_state(self) -> State: ...
+        @classmethod
+        def from_state(cls, doc: dict[str, Any], arrays: Mapping[str, np.ndarray]) -> Self: ...
         def add(self, item: _I, select: bool = False) -> _I: ...
         def set_slot(self, slot: str, item_id: str | None) -> None: ...
         # the item of the kind asked for (DataItem for "data", ...)
         def _find_kind(self, item_id: str, kind: str, what: str) -> Any: ...
         def _data_arg(self, data_id: str | None, slot: str = "working_data") -> DataItem: ...
-        def _controller_arg(self, controller_id: str | bool | None, required: bool = True,
+        @overload
+        def _controller_arg(self, controller_id: str | Literal[False] | None, required: Literal[True] = True,
                             what: str = "this action") -> ControllerItem: ...
+        @overload
+        def _controller_arg(self, controller_id: str | Literal[False] | None, required: bool = True,
+                            what: str = "this action") -> ControllerItem | None: ...
+        def _controller_arg(self, controller_id: str | Literal[False] | None, required: bool = True,
+                            what: str = "this action") -> ControllerItem | None: ...
         def _add_estimate(self, est: Estimate, name: str | None, origin: str, require_stable: bool,
-                          what: str) -> ModelItem: ...
-        def identify_closid(self, method: str, data_id: str | None = None, controller_id: str | None = None,
+                          what: str, default_name: str | None = None) -> ModelItem: ...
+        def identify_closid(self, method: str, data_id: str | None = None,
+                            controller_id: str | Literal[False] | None = None,
                             name: str | None = None, require_stable: bool = False, **options: Any) -> ModelItem: ...
         def identify_open_loop(self, structure: Structure | dict[str, Any], data_id: str | None = None,
                                name: str | None = None, require_stable: bool = False) -> ModelItem: ...
