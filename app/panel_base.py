@@ -134,9 +134,17 @@ class ToolPanel:
         and is followed when the user changes that slot; ``drops``: an item of this kind dropped on
         the tool is chosen here (the first such chooser of the panel).
         """
-        dd = self.gui.add_dropdown(label, [none_label] if allow_none else ["(board is empty)"], hint=hint)
-        self._choosers.append((dd, kind, none_label if allow_none else None, slot, drops))
+        none = none_label if allow_none else None
+        # created with the board's items and its default chosen: a Run clicked right after the panel
+        # appears uses them (not the placeholder of a chooser that the first refresh has not reached)
+        dd = self.gui.add_dropdown(label, self._options(kind, none), hint=hint)
+        self._choosers.append((dd, kind, none, slot, drops))
+        self._sync(dd, kind, none, slot)
         return dd
+
+    def _options(self, kind, none_label):
+        items = list(self.ui.session.boards[kind].items)
+        return ([none_label] if none_label else []) + [_choice_label(i) for i in items] or ["(board is empty)"]
 
     @staticmethod
     def _slot_value(s, slot):
@@ -148,31 +156,32 @@ class ToolPanel:
     def refresh(self):
         if self.panel is None:
             return
-        s = self.ui.session
         for dd, kind, none_label, slot, _drops in self._choosers:
-            items = list(s.boards[kind].items)
-            opts = ([none_label] if none_label else []) + [_choice_label(i) for i in items]
-            if not opts:
-                opts = ["(board is empty)"]
-            current = dd.value
-            if tuple(dd.options) != tuple(opts):
-                dd.options = opts
-            # follow the slot when it changes (a drop on "working data" shows up in the panels)
-            slot_val = self._slot_value(s, slot)
-            slot_changed = self._slot_seen.get(id(dd), object()) != slot_val
-            self._slot_seen[id(dd)] = slot_val
-            default = None
-            if slot_val:
-                try:
-                    default = _choice_label(s.find(slot_val))
-                except DataError:
-                    default = None
-            if slot_changed and default in opts:
-                dd.value = default
-            elif current in opts:
-                dd.value = current
-            else:
-                dd.value = default if default in opts else opts[0]
+            self._sync(dd, kind, none_label, slot)
+
+    def _sync(self, dd, kind, none_label, slot):
+        """One chooser follows its board (options) and its slot (the default when the slot changes)."""
+        s = self.ui.session
+        opts = self._options(kind, none_label)
+        current = dd.value
+        if tuple(dd.options) != tuple(opts):
+            dd.options = opts
+        # follow the slot when it changes (a drop on "working data" shows up in the panels)
+        slot_val = self._slot_value(s, slot)
+        slot_changed = self._slot_seen.get(id(dd), object()) != slot_val
+        self._slot_seen[id(dd)] = slot_val
+        default = None
+        if slot_val:
+            try:
+                default = _choice_label(s.find(slot_val))
+            except DataError:
+                default = None
+        if slot_changed and default in opts:
+            dd.value = default
+        elif current in opts:
+            dd.value = current
+        else:
+            dd.value = default if default in opts else opts[0]
 
     def chosen(self, dd, required=True, what="item"):
         """The item id chosen in a dropdown (None for "(none)")."""

@@ -151,6 +151,26 @@ def decode_frame(raw):
     return msgspec.msgpack.decode(inner)["messages"]
 
 
+
+def unwrap(text):
+    """An icon's name as the desk wraps it (``app.layout.fit_text``: lines broken at spaces, or after
+    ``. _ / , -`` inside a word) joined back into one line; a cut name keeps its trailing "…"."""
+    lines = str(text).split("\n")
+    out = lines[0]
+    for ln in lines[1:]:
+        out += ln if out[-1:] in "._/,-" else " " + ln
+    return out
+
+
+def _button_name(name):
+    """The item name as the side panel's rename/download buttons write it (app.sidebar: cut at 28)."""
+    return name if len(name) <= 28 else name[:27] + "…"
+
+
+def shows(label, name):
+    """True if the desk label ``label`` (unwrapped) shows the item name ``name`` (whole or cut with "…")."""
+    return label == name or (label.endswith("…") and name.startswith(label[:-1].rstrip()))
+
 class SimClient:
     """A browser tab as the server sees it: its GUI widgets, scene nodes, local storage."""
 
@@ -318,12 +338,12 @@ class SimClient:
         return None
 
     def items(self):
-        """Desk icons: item id -> label text."""
+        """Desk icons: item id -> label text (the desk's wrapped lines joined again, see :func:`unwrap`)."""
         out = {}
         for name, n in self.scene.items():
             m = re.fullmatch(r"/desk/items/([^/]+)/name", name)
             if m:
-                out[m.group(1)] = n["props"].get("text", "")
+                out[m.group(1)] = unwrap(n["props"].get("text", ""))
         return out
 
     def item_id(self, label):
@@ -442,13 +462,13 @@ class Worker:
             await c.click_node(icon)
             await c.wait(lambda: c.ring_visible(data), self.timeout)
 
-        # drop the data onto the CLOSID zone: the status line says so, the panel opens
+        # drop the data onto the CLOSID zone: it becomes the panel's input (the status line says so), the panel opens
         before = c.status()
         home = c.scene[f"/desk/items/{data}"].get("position", (0.0, 0.0, 0.0))[:2]
 
         def dropped():
             s = c.status() or ""
-            return s != before and "CLOSID: working data" in s.splitlines()[-1] and self._run_button() is not None
+            return s != before and "is its input now" in s.splitlines()[-1] and self._run_button() is not None
         await self._timed("drop", lambda: c.drag_node(icon, home, CLOSID_XY), dropped)
 
         # identify: Run in the CLOSID panel; a new model icon appears on the desk
@@ -468,15 +488,21 @@ class Worker:
         # as a user does: wait until the side panel shows the model (ring and name field)
         try:
             # the rename button names the item it acts on: wait for it too, as a user reads it
-            await c.wait(lambda: c.ring_visible(new) and c.gui[field]["props"].get("value") == label
-                         and c.widgets("GuiButtonMessage", f"rename {label!r}", exact=True), self.timeout)
+            # (the desk may show the name cut with "…"; the field and the button carry it whole)
+            def shown():
+                full = c.gui[field]["props"].get("value") or ""
+                return (c.ring_visible(new) and shows(label, full)
+                        and c.widgets("GuiButtonMessage", f"rename '{_button_name(full)}'", exact=True))
+            await c.wait(shown, self.timeout)
         except TimeoutError:
             raise TimeoutError(f"{c.name}: model {label!r} ring {c.ring_visible(new)}, name field "
                                f"{c.gui[field]['props'].get('value')!r}, status {c.status()!r}") from None
 
+        full = c.gui[field]["props"].get("value")
+
         async def rename():
             await c.set_value(field, name)
-            await c.click_button(c.widget("GuiButtonMessage", f"rename {label!r}", exact=True))
+            await c.click_button(c.widget("GuiButtonMessage", f"rename '{_button_name(full)}'", exact=True))
         await self._timed("rename", rename, lambda: name in c.items().values())
         self.renamed.append(name)
         self.renamed_at.append(time.monotonic())
@@ -515,7 +541,10 @@ class Worker:
         if not btns:
             return []
         cont = btns[-1][1]["container"]
-        return [u for u, g in c.gui.items() if g["type"] == "GuiPlotlyMessage" and g["container"] == cont]
+        # the views sit in the panel or in the tabs of its tab group (app.panel_eval)
+        inside = {cont} | {t for g in c.gui.values() if g["type"] == "GuiTabGroupMessage" and g["container"] == cont
+                           for t in g["props"].get("_tab_container_ids", ())}
+        return [u for u, g in c.gui.items() if g["type"] == "GuiPlotlyMessage" and g["container"] in inside]
 
 
 # ================================================================================================

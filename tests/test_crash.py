@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("websockets")
-from bench.load import DATA_NAME, ServerProcess, SimClient, Worker, session_dir  # noqa: E402
+from bench.load import DATA_NAME, ServerProcess, SimClient, Worker, session_dir, shows  # noqa: E402
 from boards.session import Session  # noqa: E402
 
 N_CLIENTS = 4
@@ -21,10 +21,6 @@ N_CLIENTS = 4
 #: generous for a loaded 2-core machine
 SAFE_AFTER = 0.5
 OWN = re.compile(r"^c(\d+)-m(\d+)$")
-
-
-def _shown(name):  # the desk shortens long names under the icons (app.desk)
-    return name if len(name) <= 18 else name[:17] + "…"
 
 
 @pytest.fixture(scope="module")
@@ -63,9 +59,10 @@ def crashed(tmp_path_factory):
 
 def test_the_clients_were_working_when_the_server_was_killed(crashed):
     workers, _sdir, _tmp, killed, _on_disk = crashed
-    assert all(n >= 1 for n, _ in killed["progress"])
+    why = [(w.c.name, n, w.done_actions, w.errors[:2]) for w, (n, _) in zip(workers, killed["progress"])]
+    assert all(n >= 1 for n, _ in killed["progress"]), why
     # the kill interrupted every client's loop (none finished its 50 iterations)
-    assert all(w.done_actions < 50 for w in workers)
+    assert all(w.done_actions < 50 for w in workers), why
 
 
 def test_every_autosave_loads_and_holds_everything_the_client_saw(crashed):
@@ -113,7 +110,12 @@ def test_restart_restores_every_tab_with_its_token(crashed):
         assert "session restored" in status, w.c.name
         assert token == w.c.token()
         before = on_disk[w.index]
-        assert labels == sorted(_shown(it.name) for it in before.items()), w.c.name
+        names = sorted(it.name for it in before.items())
+        assert len(labels) == len(names), w.c.name
+        for label in labels:   # every label shows one item's name (whole, or cut with "…" by the desk)
+            match = next((n for n in names if shows(label, n)), None)
+            assert match is not None, (w.c.name, label)
+            names.remove(match)
         after = Session.load(os.path.join(session_dir(sdir, token), "session.idb"))
         assert after == before, w.c.name   # reopened to exactly its last autosaved state
     for key in (("stranger", 0), ("stranger", 1)):
