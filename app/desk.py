@@ -52,6 +52,7 @@ class Desk:
         self.on_drop = on_drop
         self.on_background = on_background
         self._nodes = {}        # item id -> dict(frame, image, label, ring, key)
+        self.zone_hints = {}    # zone key -> its hint label (app.guide hides the one it covers)
         self._positions = {}    # item id -> home position (x, y)
         self._drag = {}         # item id -> grab offset during a drag
         self._slot_nodes = {}
@@ -107,8 +108,10 @@ class Desk:
 
             # titles and hints fitted to the zone's width (layout.zone_texts): they never run out of it
             for (text, fh, x, y), part in zip(L.zone_texts(a), ("title", "hint")):
-                sc.add_label(f"/desk/area/{a.key}/{part}", text, position=(x - cx, y - cy, 0.03),
-                             font_size_mode="scene", font_scene_height=fh, anchor="top-left", depth_test=False)
+                lab = sc.add_label(f"/desk/area/{a.key}/{part}", text, position=(x - cx, y - cy, 0.03),
+                                   font_size_mode="scene", font_scene_height=fh, anchor="top-left", depth_test=False)
+                if part == "hint":
+                    self.zone_hints[a.key] = lab  # the first-run guide hides the hint of the zone it covers
         sc.add_label("/desk/hint", "drag an icon onto a zone (onto its own board: copy) · click: select · "
                      "every drag has a button in the side panel",
                      position=(L.DESK_W - 0.2, -0.15, 0.02), font_size_mode="scene", font_scene_height=0.24,

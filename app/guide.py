@@ -53,6 +53,7 @@ class Guide:
 
     def __init__(self, desk, read_storage=True):
         self.desk = desk
+        self.rects = {}  # zone -> (x0, y0, x1, y1) of the panel last drawn over it (desk units)
         self.client = desk.client
         self.done = [False] * len(STEPS)
         self.visible = True
@@ -165,6 +166,16 @@ class Guide:
             except Exception:
                 pass
         self._handles = []
+        self._show_hint(None)
+
+    def _show_hint(self, covered):
+        """Every zone's own hint is shown except the one under the guide's panel (its text would run
+        through the guide's: labels are drawn over the panel)."""
+        for key, lab in getattr(self.desk, "zone_hints", {}).items():
+            try:
+                lab.visible = key != covered
+            except Exception:
+                pass
 
     def draw(self):
         """Draw the current step next to its zone (or nothing when hidden)."""
@@ -192,9 +203,14 @@ class Guide:
             ticks = " ".join("✓" if d else "○" for d in self.done)
             text = f"{head}   {ticks}\n{body}\n(click here to hide the guide)"
             lines = text.count("\n") + 1
-            # over the zone itself (drops are decided by the pointer position, so it does not
-            # block them) and above the icons' z, below a dragged icon's lift
-            bw, bh = w - 0.2, min(h - 0.2, lines * FONT * 1.4 + 0.25)
+            # over the zone itself, under its title, in place of its hint (drops are decided by the
+            # pointer position, so it does not block them); above the icons' z, below a dragged
+            # icon's lift
+            top = a.y1 - L.TITLE_H
+            bw, bh = w - 0.2, min(top - a.y0 - 0.1, lines * FONT * 1.4 + 0.25)
+            cy = top - bh / 2
+            self.rects[zone] = (cx - bw / 2, cy - bh / 2, cx + bw / 2, cy + bh / 2)
+            self._show_hint(zone)
             box = sc.add_box("/desk/guide/panel", color=(255, 255, 255), dimensions=(bw, bh, 0.02),
                              position=(cx, cy, 0.2), cast_shadow=False, receive_shadow=False)
             box.on_click(lambda _e: self.dismiss())

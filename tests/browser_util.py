@@ -168,3 +168,27 @@ def side_button(page, name, timeout=10_000):
             rail.first.click()
         btn.first.wait_for(state="visible", timeout=timeout)
     return btn
+
+
+def click_side(page, name, text=False, timeout=60.0):
+    """Click a side-panel button (or, with ``text``, a folder title such as "File"), unfolding the
+    side panel from its rail first; retried while the panel re-renders (it unfolds by itself when
+    the last tool closes, and a click during that animation lands on a detached element)."""
+    t_end = time.monotonic() + timeout
+    while True:
+        try:
+            if text:
+                loc = page.get_by_text(name, exact=True)
+                if not loc.first.is_visible():
+                    rail = page.get_by_label("Expand column")
+                    if rail.count():
+                        rail.first.click(timeout=5_000)
+                loc.first.click(timeout=5_000)
+            else:
+                side_button(page, name, timeout=5_000).first.click(timeout=5_000)
+            return
+        except Exception:
+            if time.monotonic() > t_end:
+                raise
+            time.sleep(0.5)
+

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.browser_util import browser, chromium_path, drag, identboard_server, project, ui_of, wait_camera, wait_for
+from tests.browser_util import browser, chromium_path, click_side, drag, identboard_server, project, ui_of, wait_camera, wait_for
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
@@ -46,15 +46,21 @@ def _pixel(path, xy):
     return np.array(im.crop((x - 3, y - 3, x + 4, y + 4))).reshape(-1, 3).mean(axis=0)
 
 
+_RECTS = {}  # zone -> the guide panel's rectangle where it was last drawn (kept across reloads)
+
+
 def _guide_on_screen(ui, page, zone, name):
-    """Whether the guide's panel is drawn over the zone: the zone's centre (under the panel) against
-    its corner (outside the panel), in a screenshot."""
+    """Whether the guide's panel is drawn over the zone: a point near the bottom of the panel's
+    rectangle (below its text and below the zone's own hint) against the zone's corner (outside the
+    panel), in a screenshot."""
     from app import layout as L
 
     time.sleep(4)  # software WebGL: 1-2 frames/s
     path = _shot(page, name)
     a = L.AREA[zone]
-    centre = _pixel(path, project(ui, page, (*a.center, 0.2)))
+    _RECTS.update(ui.desk.guide.rects)
+    x0, y0, x1, _y1 = _RECTS[zone]
+    centre = _pixel(path, project(ui, page, ((x0 + x1) / 2, y0 + 0.06, 0.2)))
     corner = _pixel(path, project(ui, page, (a.x0 + 0.05, a.y0 + 0.05, 0.0)))
     diff = float(np.abs(centre - corner).max())
     return diff > 25, (centre, corner)
@@ -101,7 +107,7 @@ def test_first_run_guide_shows_advances_and_stays_dismissed(env):
     wait_for(lambda: g.step == 3, 30, what="the guide done")
     ui.close_tool("evaluate")
     # dismissed with the side panel's button
-    page.get_by_role("button", name="hide first-run guide").click()
+    click_side(page, "hide first-run guide")
     wait_for(lambda: not g.visible, 20, what="the guide hidden")
     wait_camera(ui)
     on, px = _guide_on_screen(ui, page, "evaluate", "guide-dismissed")
@@ -115,7 +121,7 @@ def test_first_run_guide_shows_advances_and_stays_dismissed(env):
     wait_for(lambda: not ui2.desk.guide.visible, 20, what="the guide to stay hidden after the reload")
     on, px = _guide_on_screen(ui2, page, "closid", "guide-after-reload")
     assert not on, px
-    page.get_by_role("button", name="show first-run guide").click()
+    click_side(page, "show first-run guide")
     wait_for(lambda: ui2.desk.guide.visible, 20, what="the guide back")
     env["ui"] = ui2
 
@@ -125,7 +131,7 @@ def test_the_same_file_again_after_an_error_is_imported(env, tmp_path):
     f = tmp_path / "steps.csv"
     f.write_text("u,y\n" + "\n".join(f"{i % 3},{i % 5}" for i in range(50)) + "\n")
     n = len(ui.session.data.items)
-    page.get_by_text("File", exact=True).click()
+    click_side(page, "File", text=True)
     time.sleep(1)
     page.locator("input[type=file]").first.set_input_files(str(f))
     wait_for(lambda: page.get_by_text("set the sampling time Ts of the imported data").count() > 0, 30,
