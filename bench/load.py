@@ -468,7 +468,7 @@ class Worker:
 
         def dropped():
             s = c.status() or ""
-            return s != before and "is its input now" in s.splitlines()[-1] and self._run_button() is not None
+            return s != before and "is its input now" in s.splitlines()[-1] and self._panel_built()
         await self._timed("drop", lambda: c.drag_node(icon, home, CLOSID_XY), dropped)
 
         # identify: Run in the CLOSID panel; a new model icon appears on the desk
@@ -521,6 +521,16 @@ class Worker:
         await c.wait(lambda: not any(u in c.gui for u in plots), self.timeout)
         await c.click_node(f"/desk/items/{new}/icon")
         await c.wait(lambda: not c.ring_visible(new), self.timeout)
+
+    def _panel_built(self):
+        """The CLOSID panel is complete: its Run button and, made after it, the panel's "close panel"
+        button (its callbacks are attached once the whole panel is built; a click that arrives
+        before would find no callback)."""
+        run = self._run_button()
+        if run is None:
+            return False
+        t = self.c.gui[run]["created"]
+        return any(g["created"] >= t for _u, g in self.c.widgets("GuiButtonMessage", "close panel"))
 
     def _run_button(self):
         found = self.c.widgets("GuiButtonMessage", "calculate and copy plant model")

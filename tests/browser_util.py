@@ -158,15 +158,23 @@ def wait_desk_fits(ui, page, timeout=30):
                            f"{np.round(cam.position, 3).tolist()} fov {cam.fov:.5f}") from None
 
 
-def side_button(page, name, timeout=10_000):
+def side_button(page, name, timeout=30_000):
     """A button of the side panel, unfolded first when it is folded to its rail (a tool panel is open
-    in its place): the user's click on the rail ("Expand column")."""
+    in its place): the user's click on the rail ("Expand column"). The side panel also unfolds by
+    itself when the last tool closes, so the rail may vanish under the click: retried until the
+    button shows (``timeout`` in ms)."""
     btn = page.get_by_role("button", name=name)
-    if not btn.first.is_visible():
+    t_end = time.monotonic() + timeout / 1000
+    while not btn.first.is_visible():
+        if time.monotonic() > t_end:
+            btn.first.wait_for(state="visible", timeout=1_000)   # raises, naming the button
         rail = page.get_by_label("Expand column")
-        if rail.count():
-            rail.first.click()
-        btn.first.wait_for(state="visible", timeout=timeout)
+        try:
+            if rail.count() and rail.first.is_visible():
+                rail.first.click(timeout=3_000)
+        except Exception:   # the rail went away meanwhile (the panel unfolded by itself)
+            pass
+        time.sleep(0.5)
     return btn
 
 
