@@ -283,6 +283,8 @@ def test_mimo_demo_through_closid_and_the_mimo_evaluation_views(env):
     ui.sidebar.checks["bode"].value = False
     side_button(page, "show views of the selected models").click()
     ev = wait_for(lambda: ui.panels.get("evaluate"), 40, what="the evaluation panel")
+    # the drop on CLOSID left the data slots alone (issue 13): the views' data are chosen in their panel
+    ev.data_dd.value = _choice_label(data)
     ev.draw(True)
     for k, n_traces in (("cl_transfers", 16), ("steps", 16), ("corr", 16)):
         wait_for(lambda k=k: ev.plots[k].visible, 40, what=f"the MIMO view {k}")
