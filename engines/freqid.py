@@ -759,7 +759,7 @@ def _pf_spec(pr):
         rd = pr.d
         dd = 0
     delay = pr.xi ** (-dd) if dd else np.ones(K, complex)
-    extra = {"J0": pr.J0}
+    extra = {"J0": pr.J0, "has_delay": bool(dd)}
     if wp.size > 2:   # linearly rather than logarithmically spaced frequencies
         dw = np.diff(wp)
         extra["linear_grid"] = bool(dw.max() <= 3 * dw.min())

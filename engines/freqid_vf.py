@@ -145,17 +145,79 @@ def _constraints(poles, rd):
     return np.hstack(cols)
 
 
-def _design(spec, poles):
-    """Numerator design (K, nn) complex and the null-space map N (n_free -> nn) or None."""
-    Phi = basis(spec.xi, poles)
+def _design(spec, poles, Phi=None):
+    """Numerator design (K, nn) complex and the null-space map N (n_free -> nn) or None.
+
+    ``Phi`` (the plain basis on ``poles``) is reused when the caller has it already.
+    """
+    if Phi is None:
+        Phi = basis(spec.xi, poles)
     if spec.rd == 0:
         Phi = np.hstack([Phi, np.ones((spec.xi.size, 1))])
-    Phi = Phi * spec.delay[:, None]
+    if spec.extra.get("has_delay", True):
+        Phi = Phi * spec.delay[:, None]
     L = _constraints(poles, spec.rd)
     N = None
     if L is not None and L.shape[0]:
         N = linalg.null_space(L / np.maximum(np.abs(L).max(axis=1, keepdims=True), 1e-300))
     return Phi, N
+
+
+def _stacked(*blocks):
+    """Real form of the complex column blocks (K, c_i): a (2K, c) Fortran array whose rows are
+    ``Re`` and ``Im`` of each frequency in turn (row-interleaved).
+
+    A row permutation of ``[Re; Im]`` changes neither the least-squares solution nor R, and the
+    interleaved form is the complex array's own memory (``view(float)``): one copy per block,
+    and LAPACK's QR then works on it in place (at K = 10,000 the copies of the stacked form cost
+    as much as the QR itself). Residual vectors that go with it: :func:`_real`.
+    """
+    K = blocks[0].shape[0]
+    T = np.empty((sum(b.shape[1] for b in blocks), K), complex)
+    j = 0
+    for b in blocks:   # loop over the (two or three) column blocks
+        c = b.shape[1]
+        T[j:j + c] = b.T
+        j += c
+    return T.view(float).T
+
+
+def _real(z):
+    """Row-interleaved real form of a complex vector (K,): ``[Re z_0, Im z_0, Re z_1, ...]``."""
+    return np.ascontiguousarray(z, complex).view(float)
+
+
+_GEQRF = linalg.get_lapack_funcs("geqrf", (np.zeros(1),))
+
+
+def _qr_r(M):
+    """Upper-triangular R (min(rows, cols) x cols) of the QR of ``M`` (overwritten), no Q.
+
+    LAPACK's geqrf directly: ``scipy.linalg.qr(mode="r")`` returns an R with as many rows as
+    ``M`` (a triu of the whole 2K x c array). Householder QR is column-wise backward stable, so
+    column scaling would not change R beyond rounding: none is applied (callers judge ranks on
+    column-normalised R).
+    """
+    qr, _, _, info = _GEQRF(M, overwrite_a=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"geqrf failed (info {info})")
+    return np.triu(qr[:min(M.shape)])
+
+
+def _solve_upper(R, y):
+    """``R x = y`` for the upper-triangular R of a least-squares problem; minimum norm where R
+    is (numerically) singular. Ranks are judged on the column-normalised R (the norm of a column
+    of R is the norm of the design's column)."""
+    nn = R.shape[1]
+    if R.shape[0] < nn:   # fewer real equations than unknowns
+        return np.linalg.lstsq(R, y, rcond=None)[0]
+    sc = np.sqrt(np.sum(R * R, axis=0))
+    sc[sc == 0] = 1.0
+    dR = np.abs(np.diag(R)) / sc
+    if np.all(dR > 1e-13 * max(dR.max(initial=0.0), 1e-300)):
+        return linalg.solve_triangular(R, y, check_finite=False)
+    # (near-)coincident poles: minimum-norm solution of the column-scaled problem
+    return linalg.lstsq(R / sc, y, cond=1e-13)[0] / sc
 
 
 def _ri(M):
@@ -166,30 +228,27 @@ def residues(spec: Spec, poles: Poles, want_q: bool = False) -> tuple[Any, ...]:
     """Weighted LS residues for given poles, per element.
 
     Returns ``C`` (E, nn) coefficients (the last column is the feed-through for rd = 0), the model
-    response (K, E), ``J`` and, with ``want_q``, per element the orthonormal basis of the weighted
-    design (for the variable-projection Jacobian).
+    response (K, E), ``J`` and, with ``want_q``, per element the pair (weighted real design ``M``,
+    its R factor) that the variable-projection Jacobian projects with (semi-normal equations:
+    ``M R^-1 R^-T M^T``, no Q is formed).
     """
     Phi, N = _design(spec, poles)
     D = Phi if N is None else Phi @ N
     K, E = spec.G.shape
+    nd = D.shape[1]
     C = np.zeros((E, Phi.shape[1]))
     Qs = []
     for e in range(E):  # loop over the (few) response elements; each solve is vectorised
-        M = _ri(spec.W[:, e, None] * D)
-        y = _ri(spec.W[:, e] * spec.G[:, e])
-        sc = np.sqrt(np.sum(M * M, axis=0))
-        sc[sc == 0] = 1.0
-        Q, R = np.linalg.qr(M / sc)   # numpy's QR: less call overhead on these small problems
-        dR = np.abs(np.diag(R))
-        good = dR > 1e-13 * max(dR.max(initial=0.0), 1e-300)
-        if good.all():
-            x = linalg.solve_triangular(R, Q.T @ y, check_finite=False)
-        else:  # (near-)coincident poles: minimum-norm solution
-            x = linalg.lstsq(R, Q.T @ y, cond=1e-13)[0]
-        x = x / sc
+        w = spec.W[:, e, None]
+        WD = w * D
+        M = _stacked(WD, w * spec.G[:, e, None])
+        if want_q:
+            Qs.append((M[:, :nd].copy(), None))
+        R = _qr_r(M)
+        x = _solve_upper(R[:nd, :nd], R[:nd, nd])
         C[e] = x if N is None else N @ x
         if want_q:
-            Qs.append(Q)
+            Qs[-1] = (Qs[-1][0], R[:nd, :nd])
     P = Phi @ C.T
     J = float(np.sum(np.abs(spec.W * (spec.G - P)) ** 2))
     if not np.isfinite(J):
@@ -249,7 +308,7 @@ def relocate(spec: Spec, poles: Poles) -> tuple[Poles | None, float]:
     """One relaxed vector-fitting step: (the zeros of the scaling function sigma, J at ``poles``)."""
     Phi = basis(spec.xi, poles)
     n = Phi.shape[1]
-    Pn, N = _design(spec, poles)
+    Pn, N = _design(spec, poles, Phi)
     if N is not None:
         Pn = Pn @ N
     nn = Pn.shape[1]
@@ -259,14 +318,11 @@ def relocate(spec: Spec, poles: Poles) -> tuple[Poles | None, float]:
     J = 0.0
     for e in range(E):  # loop over elements: QR eliminates the residues of each (fast VF)
         w = spec.W[:, e, None]
-        M = _ri(np.hstack([w * Pn, -(w * spec.G[:, e, None]) * Ps]))
-        sc = np.sqrt(np.sum(M * M, axis=0))
-        sc[sc == 0] = 1.0
-        R: np.ndarray = np.linalg.qr(M / sc, mode="r")  # type: ignore[assignment]  # mode "r": R only
-        rows.append(R[nn:nn + n + 1, nn:] * sc[nn:])
+        R = _qr_r(_stacked(w * Pn, -(w * spec.G[:, e, None]) * Ps))
+        rows.append(R[nn:nn + n + 1, nn:])
         # the last column is -W G: its part orthogonal to the numerator columns is the residual
         # of the residue fit at the current poles, so J comes for free
-        J += float(np.sum(R[nn:, -1] ** 2)) * sc[-1] ** 2
+        J += float(np.sum(R[nn:, -1] ** 2))
     R2 = np.vstack(rows)
     # relaxation (Gustavsen 2006, eq. 9): Re sum_k sigma(xi_k) = K, weighted like the data rows
     scale = np.sqrt(np.sum(np.abs(spec.W * spec.G) ** 2)) / K
@@ -283,7 +339,7 @@ def relocate(spec: Spec, poles: Poles) -> tuple[Poles | None, float]:
         x = np.linalg.lstsq(R2[:, :n] / csc[:n], -R2[:, n], rcond=None)[0] / csc[:n]
         ct, dt = x, 1.0
     A, b = _sigma_ss(poles)
-    lam = linalg.eigvals(A - np.outer(b, ct) / dt)
+    lam = np.linalg.eigvals(A - np.outer(b, ct) / dt)
     if not np.all(np.isfinite(lam)):
         return None, J
     return split_poles(lam), J
@@ -398,32 +454,57 @@ def _dmodel(spec, poles, C):
     return D * spec.delay[:, None, None]
 
 
-def lm(spec: Spec, poles: Poles, iterations: int, tol: float, guard: Callable | None = None,
-       progress: Callable | None = None) -> tuple[Poles, float, list]:
-    """Levenberg-Marquardt on J over the poles (residues projected out). Returns poles, J, hist.
+def _project_out(M, R, X):
+    """``X - M M^+ X``: the part of ``X`` orthogonal to the columns of ``M`` (R its QR factor).
 
-    The residual is the weighted error of the residue fit on the trial poles (variable
+    By the semi-normal equations ``M^+ X = R^-1 R^-T M^T X`` (no Q is formed); where R is
+    (numerically) singular or has fewer rows than columns, by a least-squares solve.
+    """
+    nd = R.shape[1]
+    if R.shape[0] == nd and nd:
+        sc = np.sqrt(np.sum(R * R, axis=0))
+        dR = np.abs(np.diag(R)) / np.where(sc == 0, 1.0, sc)
+        if np.all(dR > 1e-10 * max(dR.max(initial=0.0), 1e-300)):
+            Z = linalg.solve_triangular(R, M.T @ X, trans="T", check_finite=False)
+            return X - M @ linalg.solve_triangular(R, Z, check_finite=False)
+    if not nd:
+        return X
+    return X - M @ np.linalg.lstsq(M, X, rcond=None)[0]
+
+
+def lm(spec: Spec, poles: Poles, iterations: int, tol: float, guard: Callable | None = None,
+       progress: Callable | None = None) -> tuple[Poles, float, list, Any, Any]:
+    """Levenberg-Marquardt on J over the poles (residues projected out).
+
+    Returns poles, J, the history of J and the residues ``C`` and response ``P`` at the final
+    poles. The residual is the weighted error of the residue fit on the trial poles (variable
     projection), its Jacobian Kaufman's ``P_perp dPhi c``; the steps are those of
-    :func:`engines.optimize.levenberg_marquardt` (``guard`` rejects trial poles).
+    :func:`engines.optimize.levenberg_marquardt` (``guard`` rejects trial poles). It stops
+    without a trial when the Gauss-Newton step predicts less than ``tol`` (relative): a
+    relocation that converged costs one residue fit and one Jacobian here.
     """
     cache: dict = {}
     E = spec.G.shape[1]
 
-    def resjac(th, jac=True):
+    def fitted(th):
         key = th.tobytes()
-        if key not in cache:   # the accepted trial's residue fit is reused for its Jacobian
-            cache.clear()
+        if key not in cache:   # the current point and the last trial (accepted: its Jacobian next)
+            if len(cache) >= 2:
+                cache.pop(next(iter(cache)))
             q = poles.with_theta(th)
             cache[key] = (q,) + residues(spec, q, want_q=True)
-        q, C, P, J, Qs = cache[key]
-        r = _ri(spec.W * (spec.G - P)).ravel(order="F")
+        return cache[key]
+
+    def resjac(th, jac=True):
+        q, C, P, J, Qs = fitted(th)
+        r = _real((spec.W * (spec.G - P)).T.ravel())   # element by element, rows as _stacked
         if not jac:
             return r, None
         dM = _dmodel(spec, q, C)                      # (K, E, nt)
         blocks = []
         for e in range(E):  # loop over elements (projection per element)
-            Je = _ri(spec.W[:, e, None] * dM[:, e, :])
-            blocks.append(Je - Qs[e] @ (Qs[e].T @ Je))   # Kaufman: P_perp dPhi c
+            Je = _stacked(spec.W[:, e, None] * dM[:, e, :])
+            blocks.append(_project_out(*Qs[e], Je))   # Kaufman: P_perp dPhi c
         return r, np.vstack(blocks)
 
     res = levenberg_marquardt(
@@ -431,9 +512,10 @@ def lm(spec: Spec, poles: Poles, iterations: int, tol: float, guard: Callable | 
         floor=_LM_EXACT * spec.extra.get("J0", 1.0),
         feasible=None if guard is None else (lambda th: guard(poles.with_theta(th))),
         window=_LM_WINDOW, window_tol=_LM_WINDOW_TOL, mu0=_LM_MU0, mu_down=_LM_MU_DOWN,
-        max_tries=10,
+        max_tries=10, gn_tol=tol, final_jac=False,
         progress=None if progress is None else (lambda it, V: progress(it - 1, V)))
-    return poles.with_theta(res.x), res.cost, res.history
+    q, C, P, J, _ = fitted(res.x)
+    return q, J, res.history, C, P
 
 
 # ---------------------------------------------------------------------------------------------
@@ -527,13 +609,13 @@ def fit(spec: Spec, n: int, iterations: int = 20, refine: int = 10, tol: float =
     guard = lambda q: is_stable(spec, q) and bounded(spec, q)  # noqa: E731
     hist: list = []
 
-    def finish_one(poles, start, use_guard, flipped=0):
+    def finish_one(poles, start, use_guard, flipped=0, J=None):
         lm_hist: list = []
-        J = residues(spec, poles)[2]
-        if refine and J > _LM_EXACT * J0:
-            poles, J, lm_hist = lm(spec, poles, refine, max(tol, _LM_TOL),
-                                   guard if use_guard else (lambda q: bounded(spec, q)), progress)
-        C, P, J = residues(spec, poles)
+        if refine and (J is None or J > _LM_EXACT * J0):
+            poles, J, lm_hist, C, P = lm(spec, poles, refine, max(tol, _LM_TOL),
+                                         guard if use_guard else (lambda q: bounded(spec, q)), progress)
+        else:
+            C, P, J = residues(spec, poles)
         return VFResult(poles, C, P, J, hist, lm_hist, start, flipped)
 
     def finish(cands, use_guard, suffix="", flip_first=False, flipped=0):
@@ -544,8 +626,9 @@ def fit(spec: Spec, n: int, iterations: int = 20, refine: int = 10, tol: float =
         near = [c for c in cands[1:2] if c[0] <= _RUNNER_UP * cands[0][0]]
         for J, start, poles in (cands[:1] + near) if refine else cands[:1]:
             if flip_first:
-                poles = flip(spec, poles)[0]
-            r = finish_one(poles, start + suffix, use_guard, flipped)
+                poles, nf = flip(spec, poles)
+                J = J if nf == 0 else None
+            r = finish_one(poles, start + suffix, use_guard, flipped, J)
             if best is None or r.J < best.J:
                 best = r
         return best

@@ -71,7 +71,7 @@ def _damped_solver(J, e):
         Hs = H / np.outer(d, d)
         gs = g / d
         eye = np.eye(Hs.shape[0])
-        return (lambda mu: np.linalg.solve(Hs + mu * eye, gs)), d
+        return (lambda mu: np.linalg.solve(Hs + mu * eye, gs)), d, np.inf
     J = np.asarray(J, float)
     d = np.sqrt(np.sum(J * J, axis=0))
     d[d == 0] = 1.0
@@ -81,7 +81,8 @@ def _damped_solver(J, e):
     # squaring the condition number and without a factorisation per trial
     U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
     ue = U.T @ e
-    return (lambda mu: Vt.T @ (sv * ue / (sv * sv + mu))), d
+    # the Gauss-Newton step lowers the linearised cost by ||U^T e||^2 (its predicted decrease)
+    return (lambda mu: Vt.T @ (sv * ue / (sv * sv + mu))), d, float(ue @ ue)
 
 
 def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, tol: float = 1e-10,
@@ -89,6 +90,7 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
                         step_tol: float = 0.0, window: int = 0, window_tol: float = 0.0,
                         mu0: float = 1e-4, mu_up: float = 10.0,
                         mu_down: float = 10.0, mu_min: float = 1e-12, max_tries: int = 10,
+                        gn_tol: float = 0.0, final_jac: bool = True,
                         progress: Callable | None = None) -> LMResult:
     """Minimise ``||e(x)||^2`` by Levenberg–Marquardt steps that stay feasible.
 
@@ -121,6 +123,14 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
         accepted step, and its lower bound (damping of the column-scaled problem).
     max_tries : int
         Bounded damping search: at most this many trials per iteration.
+    gn_tol : float
+        Stop (status ``"tol"``) before a trial when the Gauss–Newton step predicts a decrease of
+        the cost below ``gn_tol`` times the cost (a stationary point to that accuracy: no trial
+        is evaluated); 0: not used. Array Jacobians only.
+    final_jac : bool
+        Evaluate the Jacobian at the final point (``LMResult.jac``); False saves that evaluation
+        when the caller needs only ``x`` and the cost (``jac`` is then the last one evaluated,
+        or None).
     progress : callable, optional
         ``progress(iteration, cost)`` after every accepted step (iterations from 1).
 
@@ -157,6 +167,7 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
     mu_min = as_float("mu_min", mu_min, 0.0)
     window = as_int("window", window, 0, 10 ** 6)
     window_tol = as_float("window_tol", window_tol, 0.0)
+    gn_tol = as_float("gn_tol", gn_tol, 0.0)
     feasible = as_callable("feasible", feasible)
     progress = as_callable("progress", progress)
     e, J = resjac(x, True)
@@ -173,10 +184,16 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
         if x.size == 0:   # nothing to optimise
             status, it = "no parameters", it - 1
             break
+        if J is None:   # the Jacobian of the last accepted point, evaluated only now
+            e, J = resjac(x, True)
+            e = np.asarray(e, float)
         try:
-            solve, d = _damped_solver(J, e)
+            solve, d, pred = _damped_solver(J, e)
         except (np.linalg.LinAlgError, ValueError):   # a non-finite Jacobian
             status = "no descent"
+            break
+        if gn_tol and pred <= gn_tol * V:
+            status, it = "tol", it - 1
             break
         accepted = False
         for _ in range(max_tries):   # bounded damping search
@@ -198,8 +215,7 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
             status = "no descent"
             break
         rel = (V - V2) / V
-        e2, J = resjac(cand, True)
-        x, e, V = cand, np.asarray(e2, float), V2
+        x, e, V, J = cand, e2, V2, None
         hist.append(V)
         costs.append(V)
         mu = max(mu / mu_down, mu_min)
@@ -207,11 +223,13 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
             progress(it, V)
         if rel <= tol:
             status = "tol"
-            break
-        if step_tol and np.linalg.norm(step) <= step_tol * (1 + np.linalg.norm(x)):
+        elif step_tol and np.linalg.norm(step) <= step_tol * (1 + np.linalg.norm(x)):
             status = "step"
-            break
-        if window and len(costs) > window and costs[-1 - window] - V <= window_tol * costs[-1 - window]:
+        elif window and len(costs) > window and costs[-1 - window] - V <= window_tol * costs[-1 - window]:
             status = "window"
+        if status != "max_iter":
             break
+    if J is None and final_jac:
+        e, J = resjac(x, True)
+        e = np.asarray(e, float)
     return LMResult(x=x, cost=V, residual=e, jac=J, nit=it, history=hist, status=status)
