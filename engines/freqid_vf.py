@@ -69,6 +69,8 @@ _RUNNER_UP = 1.5
 _VF_TOL = 1e-3
 # ... after this many such steps (VF's J fluctuates at the noise level while the poles still improve)
 _VF_PATIENCE = 4
+# relocations from each further start before it is continued (if better) or dropped
+_VF_PRE = 3
 # poles are kept within this factor of the largest |xi| (see bounded)
 _POLE_BOUND = 1e3
 # other starts are tried unless the primary one converged to J below this fraction of the
@@ -534,14 +536,15 @@ class VFResult:
 
 
 def _run(spec, poles, iterations, tol, enforce, hist):
-    """Relocate up to ``iterations`` times; the best iterate on J (its poles) and its J.
-
-    Stops after ``_VF_PATIENCE`` steps that improve the best J by less than the relative ``tol``.
+    """Relocate up to ``iterations`` times; the best iterate on J (its poles), its J, and whether
+    the relocation converged (a fixed point, ``_VF_PATIENCE`` steps that improve the best J by
+    less than the relative ``tol``, or an exact fit) rather than ran out of steps or failed.
     """
     J0 = spec.extra.get("J0", 1.0)
     best_p, best_J = poles, np.inf
     stale = 0
     J_prev = np.inf
+    converged = False
     for it in range(iterations + 1):
         new, J = relocate(spec, poles)          # J of the current poles
         J = J if np.isfinite(J) else np.inf
@@ -553,11 +556,12 @@ def _run(spec, poles, iterations, tol, enforce, hist):
         # data, poles still moving) gets _VF_PATIENCE more steps
         fixed = abs(J - J_prev) <= 1e-9 * J
         J_prev = J
-        if (new is None or new.n != poles.n or not bounded(spec, new) or stale >= _VF_PATIENCE
-                or fixed or J <= 1e-28 * J0 or it == iterations):
+        converged = stale >= _VF_PATIENCE or fixed or J <= 1e-28 * J0
+        if (new is None or new.n != poles.n or not bounded(spec, new) or converged
+                or it == iterations):
             break
         poles = flip(spec, new)[0] if enforce else new
-    return best_p, best_J
+    return best_p, best_J, converged
 
 
 def noise_floor(spec: Spec) -> float:
@@ -575,23 +579,23 @@ def noise_floor(spec: Spec) -> float:
 
 def _relocate_all(spec, n, iterations, enforce, hist):
     """Relocation from the primary start to convergence, then from the other starts for a few
-    steps each (continued only if one of them is better); returns the candidates
-    [(J, start name, poles)], best first (only the primary one if it converged to a good fit)."""
+    steps each (continued only if one of them is better), until one converged to a good fit;
+    returns the candidates [(J, start name, poles)], best first."""
     J0 = spec.extra.get("J0", 1.0)
     cands = starts(spec, n)
     name, p0 = cands[0]
-    h0 = len(hist)
-    p, J = _run(spec, flip(spec, p0)[0] if enforce else p0, iterations, _VF_TOL, enforce, hist)
+    p, J, conv = _run(spec, flip(spec, p0)[0] if enforce else p0, iterations, _VF_TOL, enforce, hist)
     out = [(J, name, p)]
-    converged = len(hist) - h0 <= iterations
-    n_pre = min(3, iterations)
+    n_pre = min(_VF_PRE, iterations)
     good = max(_GOOD_FIT * J0, _FLOOR_FACTOR * noise_floor(spec))
     for name, p0 in cands[1:]:
-        if out[0][0] <= 1e-28 * J0 or (converged and out[0][0] <= good):
-            break   # the primary start converged to a good fit: no stall to escape from
-        p, J = _run(spec, flip(spec, p0)[0] if enforce else p0, n_pre, _VF_TOL, enforce, hist)
-        if J < out[0][0] and iterations > n_pre:
-            p, J = _run(spec, p, iterations - n_pre, _VF_TOL, enforce, hist)
+        if out[0][0] <= 1e-28 * J0 or (conv and out[0][0] <= good):
+            break   # the best start converged to a good fit: no stall to escape from
+        p, J, c = _run(spec, flip(spec, p0)[0] if enforce else p0, n_pre, _VF_TOL, enforce, hist)
+        if J < out[0][0] and not c and iterations > n_pre:
+            p, J, c = _run(spec, p, iterations - n_pre, _VF_TOL, enforce, hist)
+        if J < out[0][0]:
+            conv = c
         out.append((J, name, p))
         out.sort(key=lambda c: c[0])
     return out
