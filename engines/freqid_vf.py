@@ -120,18 +120,21 @@ class Spec:
 # ---------------------------------------------------------------------------------------------
 # basis, residues, criterion
 # ---------------------------------------------------------------------------------------------
-def basis(xi: ComplexArray, poles: Poles) -> FloatArray:
-    """Real-form partial-fraction basis (K, n): real poles, then per pair phi1, phi2."""
+def basis(xi: ComplexArray, poles: Poles, ones: bool = False) -> FloatArray:
+    """Real-form partial-fraction basis (K, n): real poles, then per pair phi1, phi2; with
+    ``ones`` a last column of ones (the constant of sigma and of a biproper numerator)."""
     K = xi.size
     nr, nc = poles.real.size, poles.cplx.size
-    Phi = np.empty((K, nr + 2 * nc), complex)
+    Phi = np.empty((K, nr + 2 * nc + int(ones)), complex)
+    if ones:
+        Phi[:, -1] = 1.0
     if nr:
         Phi[:, :nr] = 1.0 / (xi[:, None] - poles.real[None, :])
     if nc:
         u = 1.0 / (xi[:, None] - poles.cplx[None, :])
         v = 1.0 / (xi[:, None] - np.conj(poles.cplx)[None, :])
         Phi[:, nr:nr + nc] = u + v
-        Phi[:, nr + nc:] = 1j * (u - v)
+        Phi[:, nr + nc:nr + 2 * nc] = 1j * (u - v)
     return Phi
 
 
@@ -166,20 +169,25 @@ def _design(spec, poles, Phi=None):
 
 
 def _stacked(*blocks):
-    """Real form of the complex column blocks (K, c_i): a (2K, c) Fortran array whose rows are
-    ``Re`` and ``Im`` of each frequency in turn (row-interleaved).
+    """Real form of the complex column blocks: a (2K, c) Fortran array whose rows are ``Re`` and
+    ``Im`` of each frequency in turn (row-interleaved). A block is a (K, c_i) array or a pair
+    ``(v, B)`` for the row-scaled block ``v[:, None] * B`` (formed in place).
 
     A row permutation of ``[Re; Im]`` changes neither the least-squares solution nor R, and the
     interleaved form is the complex array's own memory (``view(float)``): one copy per block,
     and LAPACK's QR then works on it in place (at K = 10,000 the copies of the stacked form cost
     as much as the QR itself). Residual vectors that go with it: :func:`_real`.
     """
-    K = blocks[0].shape[0]
-    T = np.empty((sum(b.shape[1] for b in blocks), K), complex)
+    mats = [b[1] if isinstance(b, tuple) else b for b in blocks]
+    K = mats[0].shape[0]
+    T = np.empty((sum(m.shape[1] for m in mats), K), complex)
     j = 0
-    for b in blocks:   # loop over the (two or three) column blocks
-        c = b.shape[1]
-        T[j:j + c] = b.T
+    for b, m in zip(blocks, mats):   # loop over the (two or three) column blocks
+        c = m.shape[1]
+        if isinstance(b, tuple):
+            np.multiply(m.T, b[0], out=T[j:j + c])
+        else:
+            T[j:j + c] = m.T
         j += c
     return T.view(float).T
 
@@ -189,7 +197,26 @@ def _real(z):
     return np.ascontiguousarray(z, complex).view(float)
 
 
-_GEQRF = linalg.get_lapack_funcs("geqrf", (np.zeros(1),))
+_GEQRF, _TRTRS, _GEEV = linalg.get_lapack_funcs(("geqrf", "trtrs", "geev"), (np.zeros(1),))
+
+
+def _trsolve(R, y, trans=0):
+    """``R x = y`` (``trans=1``: ``R^T x = y``), R upper triangular: LAPACK trtrs directly
+    (scipy's solve_triangular costs tens of microseconds of checks on these small systems)."""
+    x, info = _TRTRS(R, y, lower=0, trans=trans)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"trtrs: singular triangular factor (info {info})")
+    return x
+
+
+def _eigvals(A):
+    """Eigenvalues of a small real matrix (LAPACK geev, no eigenvectors)."""
+    if A.shape[0] == 0:
+        return np.zeros(0, complex)
+    wr, wi, _, _, info = _GEEV(A, compute_vl=0, compute_vr=0)
+    if info != 0:
+        return np.full(A.shape[0], np.nan + 0j)
+    return wr + 1j * wi
 
 
 def _qr_r(M):
@@ -217,9 +244,9 @@ def _solve_upper(R, y):
     sc[sc == 0] = 1.0
     dR = np.abs(np.diag(R)) / sc
     if np.all(dR > 1e-13 * max(dR.max(initial=0.0), 1e-300)):
-        return linalg.solve_triangular(R, y, check_finite=False)
+        return _trsolve(R, y)
     # (near-)coincident poles: minimum-norm solution of the column-scaled problem
-    return linalg.lstsq(R / sc, y, cond=1e-13)[0] / sc
+    return np.linalg.lstsq(R / sc, y, rcond=1e-13)[0] / sc
 
 
 def _ri(M):
@@ -241,9 +268,8 @@ def residues(spec: Spec, poles: Poles, want_q: bool = False) -> tuple[Any, ...]:
     C = np.zeros((E, Phi.shape[1]))
     Qs = []
     for e in range(E):  # loop over the (few) response elements; each solve is vectorised
-        w = spec.W[:, e, None]
-        WD = w * D
-        M = _stacked(WD, w * spec.G[:, e, None])
+        w = spec.W[:, e]
+        M = _stacked((w, D), (w * spec.G[:, e])[:, None])
         if want_q:
             Qs.append((M[:, :nd].copy(), None))
         R = _qr_r(M)
@@ -308,40 +334,44 @@ def split_poles(lam: ArrayLike, tol: float = 1e-9) -> Poles:
 
 def relocate(spec: Spec, poles: Poles) -> tuple[Poles | None, float]:
     """One relaxed vector-fitting step: (the zeros of the scaling function sigma, J at ``poles``)."""
-    Phi = basis(spec.xi, poles)
-    n = Phi.shape[1]
-    Pn, N = _design(spec, poles, Phi)
-    if N is not None:
-        Pn = Pn @ N
+    Ps = basis(spec.xi, poles, ones=True)      # sigma's basis: partial fractions and 1
+    n = Ps.shape[1] - 1
+    if spec.rd == 0 and not spec.extra.get("has_delay", True):
+        Pn = Ps                                  # the numerator's basis is the same
+    else:
+        Pn, N = _design(spec, poles, Ps[:, :n])
+        if N is not None:
+            Pn = Pn @ N
     nn = Pn.shape[1]
-    Ps = np.hstack([Phi, np.ones((spec.xi.size, 1))])
     K, E = spec.G.shape
     rows = []
     J = 0.0
     for e in range(E):  # loop over elements: QR eliminates the residues of each (fast VF)
-        w = spec.W[:, e, None]
-        R = _qr_r(_stacked(w * Pn, -(w * spec.G[:, e, None]) * Ps))
+        w = spec.W[:, e]
+        R = _qr_r(_stacked((w, Pn), (-w * spec.G[:, e], Ps)))
         rows.append(R[nn:nn + n + 1, nn:])
         # the last column is -W G: its part orthogonal to the numerator columns is the residual
         # of the residue fit at the current poles, so J comes for free
         J += float(np.sum(R[nn:, -1] ** 2))
-    R2 = np.vstack(rows)
     # relaxation (Gustavsen 2006, eq. 9): Re sum_k sigma(xi_k) = K, weighted like the data rows
-    scale = np.sqrt(np.sum(np.abs(spec.W * spec.G) ** 2)) / K
-    relax = scale * np.sum(Ps.real, axis=0)
-    Mx = np.vstack([R2, relax[None, :]])
+    if "relax_scale" not in spec.extra:
+        spec.extra["relax_scale"] = float(np.sqrt(np.sum(np.abs(spec.W * spec.G) ** 2))) / K
+    scale = spec.extra["relax_scale"]
+    rows.append(scale * np.sum(Ps.real, axis=0)[None, :])
+    Mx = np.vstack(rows)
     y = np.zeros(Mx.shape[0])
     y[-1] = scale * K
     csc = np.sqrt(np.sum(Mx * Mx, axis=0))
     csc[csc == 0] = 1.0
-    x = np.linalg.lstsq(Mx / csc, y, rcond=None)[0] / csc
+    x = _lsq(Mx / csc, y) / csc
     ct, dt = x[:n], x[n]
     if not np.isfinite(dt) or abs(dt) < 1e-8 * max(1.0, np.abs(ct).max(initial=0.0)):
         # the relaxed solution is degenerate: fall back to the non-relaxed sigma (d~ = 1)
-        x = np.linalg.lstsq(R2[:, :n] / csc[:n], -R2[:, n], rcond=None)[0] / csc[:n]
+        R2 = Mx[:-1]
+        x = _lsq(R2[:, :n] / csc[:n], -R2[:, n]) / csc[:n]
         ct, dt = x, 1.0
     A, b = _sigma_ss(poles)
-    lam = np.linalg.eigvals(A - np.outer(b, ct) / dt)
+    lam = _eigvals(A - np.outer(b, ct) / dt)
     if not np.all(np.isfinite(lam)):
         return None, J
     return split_poles(lam), J
@@ -467,11 +497,21 @@ def _project_out(M, R, X):
         sc = np.sqrt(np.sum(R * R, axis=0))
         dR = np.abs(np.diag(R)) / np.where(sc == 0, 1.0, sc)
         if np.all(dR > 1e-10 * max(dR.max(initial=0.0), 1e-300)):
-            Z = linalg.solve_triangular(R, M.T @ X, trans="T", check_finite=False)
-            return X - M @ linalg.solve_triangular(R, Z, check_finite=False)
+            return X - M @ _trsolve(R, _trsolve(R, M.T @ X, trans=1))
     if not nd:
         return X
     return X - M @ np.linalg.lstsq(M, X, rcond=None)[0]
+
+
+def _lsq(M, y):
+    """Least-squares solution of a small dense ``M x = y`` (QR; minimum norm where rank deficient).
+
+    numpy's lstsq (an SVD) costs ~80 us even at 20 x 20, where the relocation's other steps
+    together cost less.
+    """
+    R = _qr_r(np.column_stack([M, y]).astype(float, order="F"))
+    nd = M.shape[1]
+    return _solve_upper(R[:nd, :nd], R[:nd, nd])
 
 
 def lm(spec: Spec, poles: Poles, iterations: int, tol: float, guard: Callable | None = None,
