@@ -20,7 +20,8 @@ ours / VF (<= 1: ours as fast or faster), and whether each model is stable. BLAS
 thread before numpy is imported.
 
 Run: ``python -m bench.freqid`` (a few minutes; ``--quick`` for the measured networks and the
-order-20 synthetic cases only).
+order-20 synthetic cases only; further words select the cases whose name contains one of them,
+e.g. ``python -m bench.freqid ind.s2p "synthetic 40"``).
 """
 from __future__ import annotations
 
@@ -108,7 +109,7 @@ def synthetic(n, K, band, rng, noise=0.01):
     return f, H0 + noise * _rms(H0) * e
 
 
-def main(quick=False):
+def main(quick=False, only=None):
     import skrf
 
     print(f"fit_ls (engines.freqid, stable='enforce') vs scikit-rf {skrf.__version__} VectorFitting; "
@@ -125,6 +126,8 @@ def main(quick=False):
         elements = [(0, 0)] if net.nports == 1 else [(0, 0), (1, 0)]
         for i, j in elements:
             sub = skrf.Network(frequency=net.frequency, s=net.s[:, i:i + 1, j:j + 1])
+            if only and not any(o in f"{fn} S{i + 1}{j + 1}" for o in only):
+                continue
             try:
                 nr, nc = _vf_order(skrf, sub)
             except Exception as exc:   # VectorFitting itself fails on some networks
@@ -136,7 +139,7 @@ def main(quick=False):
     for n in (20, 40, 60, 100):
         for K in (1000, 10_000):
             for band in ("GHz", "mech. Hz"):
-                if quick and n > 20:
+                if (quick and n > 20) or (only and not any(o in f"synthetic {n} {K} {band}" for o in only)):
                     continue
                 f, H = synthetic(n, K, band, rng)
                 rows.append(compare(skrf, f"synthetic {band}, 1 % noise", f, H, 0, n // 2,
@@ -150,4 +153,5 @@ def main(quick=False):
 
 
 if __name__ == "__main__":
-    main(quick="--quick" in sys.argv)
+    args = sys.argv[1:]
+    main(quick="--quick" in args, only=[a for a in args if not a.startswith("--")] or None)

@@ -197,6 +197,7 @@ def _real(z):
     return np.ascontiguousarray(z, complex).view(float)
 
 
+_LOWER: dict = {}   # strictly-lower masks of R by shape (geqrf leaves Householder vectors there)
 _GEQRF, _TRTRS, _GEEV = linalg.get_lapack_funcs(("geqrf", "trtrs", "geev"), (np.zeros(1),))
 
 
@@ -230,7 +231,13 @@ def _qr_r(M):
     qr, _, _, info = _GEQRF(M, overwrite_a=1)
     if info != 0:
         raise np.linalg.LinAlgError(f"geqrf failed (info {info})")
-    return np.triu(qr[:min(M.shape)])
+    k = min(M.shape)
+    R = qr[:k]
+    key = R.shape
+    if key not in _LOWER:
+        _LOWER[key] = np.tril(np.ones(key, bool), -1)
+    R[_LOWER[key]] = 0.0
+    return R
 
 
 def _solve_upper(R, y):
@@ -715,6 +722,8 @@ def realise(poles: Poles, C: FloatArray, p: int, m: int, rd: int,
     nr, nc = poles.real.size, poles.cplx.size
     Cm = C.reshape(p, m, -1)
     D = Cm[:, :, nr + 2 * nc] if rd == 0 else np.zeros((p, m))
+    if p * m == 1:
+        return _realise_siso(poles, C[0], D)
     As, Bs, Cs, ranks = [], [], [], []
     svmax = 0.0
     mats = []
@@ -750,6 +759,38 @@ def realise(poles: Poles, C: FloatArray, p: int, m: int, rd: int,
         Cr = np.hstack(Cs)
     else:
         A, B, Cr = np.zeros((0, 0)), np.zeros((0, m)), np.zeros((p, 0))
+    return A, B, Cr, D, ranks
+
+
+def _realise_siso(poles, c, D):
+    """:func:`realise` for one element, vectorised: the same states (Gilbert's realisation of
+    the scalar residue ``r = |r| e^{i phi}``: ``b = sqrt|r|``, ``c = e^{i phi} sqrt|r|``), no SVD
+    per pole."""
+    nr, nc = poles.real.size, poles.cplx.size
+    rr = c[:nr]
+    rc = c[nr:nr + nc] + 1j * c[nr + nc:nr + 2 * nc]
+    kr, kc = rr != 0, rc != 0
+    rr, ar = rr[kr], poles.real.real[kr]
+    rc, ac = rc[kc], poles.cplx[kc]
+    nr2, nc2 = rr.size, rc.size
+    n = nr2 + 2 * nc2
+    A = np.zeros((n, n))
+    B = np.zeros((n, 1))
+    Cr = np.zeros((1, n))
+    i = np.arange(nr2)
+    A[i, i] = ar
+    B[:nr2, 0] = np.sqrt(np.abs(rr))
+    Cr[0, :nr2] = np.sign(rr) * np.sqrt(np.abs(rr))
+    j = nr2 + 2 * np.arange(nc2)
+    A[j, j] = A[j + 1, j + 1] = ac.real
+    A[j, j + 1] = -ac.imag
+    A[j + 1, j] = ac.imag
+    sq = np.sqrt(np.abs(rc))
+    B[j, 0] = sq
+    cc = rc / np.where(sq == 0, 1.0, sq)
+    Cr[0, j] = 2 * cc.real
+    Cr[0, j + 1] = -2 * cc.imag
+    ranks = [int(v) for v in kr] + [int(v) for v in kc]
     return A, B, Cr, D, ranks
 
 
