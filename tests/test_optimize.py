@@ -87,3 +87,30 @@ def test_bad_input():
         levenberg_marquardt(rj, [0.0, 0.0], 10, mu_up=1.0)
     with pytest.raises(DataError, match="feasible"):
         levenberg_marquardt(rj, [0.0, 0.0], 10, feasible=3)
+
+
+def test_final_jacobian_is_optional_and_gn_tol_stops_before_a_trial():
+    rj, calls = _rosen()
+    full = levenberg_marquardt(rj, [-1.2, 1.0], 200, tol=1e-15)
+    rj2, calls2 = _rosen()
+    lean = levenberg_marquardt(rj2, [-1.2, 1.0], 200, tol=1e-15, final_jac=False)
+    np.testing.assert_allclose(lean.x, full.x, rtol=0, atol=0)   # the same steps
+    assert calls2["jac"] == calls["jac"] - 1                   # no Jacobian at the final point
+    # at the minimum of a problem with a residual the Gauss-Newton step predicts (almost)
+    # nothing: no trial is evaluated
+    A = np.array([[1.0, 0.0], [1.0, 1.0], [1.0, 2.0]])
+    y = np.array([0.0, 2.0, 1.0])
+    calls3 = {"res": 0}
+
+    def linear(x, jac=True):
+        calls3["res"] += 1
+        return y - A @ x, A
+    x_ls = np.linalg.lstsq(A, y, rcond=None)[0]
+    res = levenberg_marquardt(linear, x_ls, 50, tol=1e-15, gn_tol=1e-6)
+    assert res.status == "tol" and res.nit == 0 and calls3["res"] == 1
+    res = levenberg_marquardt(linear, x_ls + 0.1, 50, tol=1e-15, gn_tol=1e-6)
+    assert res.nit >= 1 and np.allclose(res.x, x_ls, atol=1e-4)   # within the first damped step
+    # away from it the same gn_tol does not stop the descent
+    rj4, _ = _rosen()
+    res = levenberg_marquardt(rj4, [-1.2, 1.0], 200, tol=1e-15, gn_tol=1e-6)
+    assert res.cost < 1e-10 and res.nit > 5

@@ -1,0 +1,106 @@
+"""The fast kernels of engines.freqid_vf against plain numpy references.
+
+The vector-fitting loop works on the row-interleaved real form of complex designs, R from
+LAPACK's geqrf without Q, triangular solves by trtrs and the Kaufman projection by the
+semi-normal equations; each must give what the textbook form gives.
+"""
+import numpy as np
+import pytest
+
+from engines import freqid_vf as vf
+
+
+def _rand(shape, rng, cplx=True):
+    x = rng.normal(size=shape)
+    return x + 1j * rng.normal(size=shape) if cplx else x
+
+
+def test_stacked_is_a_row_permutation_of_re_im_and_scales_in_place():
+    rng = np.random.default_rng(0)
+    B1, B2, v = _rand((7, 3), rng), _rand((7, 2), rng), _rand(7, rng)
+    M = vf._stacked((v, B1), B2)
+    ref = np.hstack([v[:, None] * B1, B2])
+    assert M.flags.f_contiguous and M.shape == (14, 5)
+    np.testing.assert_allclose(M[0::2], ref.real, rtol=1e-14)
+    np.testing.assert_allclose(M[1::2], ref.imag, rtol=1e-14)
+    z = _rand(7, rng)
+    r = vf._real(z)
+    np.testing.assert_array_equal(r[0::2], z.real)
+    np.testing.assert_array_equal(r[1::2], z.imag)
+
+
+@pytest.mark.parametrize("shape", [(40, 6), (6, 6), (4, 6)])
+def test_qr_r_is_the_triangular_factor(shape):
+    rng = np.random.default_rng(1)
+    M = rng.normal(size=shape)
+    R = vf._qr_r(np.asfortranarray(M.copy()))
+    assert R.shape == (min(shape), shape[1])
+    assert np.all(np.tril(R, -1) == 0)
+    np.testing.assert_allclose(R.T @ R, M.T @ M, atol=1e-12 * np.abs(M.T @ M).max())
+
+
+def test_solve_upper_exact_and_rank_deficient():
+    rng = np.random.default_rng(2)
+    M = rng.normal(size=(30, 5))
+    y = rng.normal(size=30)
+    R = vf._qr_r(np.asfortranarray(np.column_stack([M, y])))
+    x = vf._solve_upper(R[:5, :5], R[:5, 5])
+    np.testing.assert_allclose(x, np.linalg.lstsq(M, y, rcond=None)[0], rtol=1e-12)
+    Md = M.copy()
+    Md[:, 4] = Md[:, 3]                         # two equal columns: minimum-norm solution
+    R = vf._qr_r(np.asfortranarray(np.column_stack([Md, y])))
+    x = vf._solve_upper(R[:5, :5], R[:5, 5])
+    np.testing.assert_allclose(Md @ x, Md @ np.linalg.lstsq(Md, y, rcond=None)[0], atol=1e-10)
+    assert abs(x[3] - x[4]) < 1e-8
+    np.testing.assert_allclose(vf._lsq(M, y), np.linalg.lstsq(M, y, rcond=None)[0], rtol=1e-12)
+
+
+def test_project_out_by_semi_normal_equations():
+    rng = np.random.default_rng(3)
+    M = rng.normal(size=(50, 6))
+    X = rng.normal(size=(50, 4))
+    R = vf._qr_r(np.asfortranarray(M.copy()))
+    Q = np.linalg.qr(M)[0]
+    np.testing.assert_allclose(vf._project_out(M, R, X), X - Q @ (Q.T @ X), atol=1e-12)
+    # fewer rows than columns: everything is in the range of M
+    Mw = rng.normal(size=(4, 6))
+    Rw = vf._qr_r(np.asfortranarray(Mw.copy()))
+    np.testing.assert_allclose(vf._project_out(Mw, Rw, rng.normal(size=(4, 2))), 0, atol=1e-12)
+
+
+def test_eigvals_and_siso_realisation():
+    rng = np.random.default_rng(4)
+    A = rng.normal(size=(6, 6))
+    np.testing.assert_allclose(np.sort_complex(vf._eigvals(A)), np.sort_complex(np.linalg.eigvals(A)), rtol=1e-12)
+    assert vf._eigvals(np.zeros((0, 0))).size == 0
+    poles = vf.Poles(np.array([-1.0, -2.0, -0.5]), np.array([-0.1 + 1j, -0.2 + 3j]))
+    c = rng.normal(size=8)
+    c[1] = 0.0                                  # a real pole without residue is no state
+    A, B, C, D, ranks = vf.realise(poles, c[None, :], 1, 1, 0)
+    assert ranks == [1, 0, 1, 1, 1] and A.shape == (6, 6)
+    xi = 1j * np.linspace(0.1, 5.0, 9)
+    ref = vf.basis(xi, poles) @ c[:7] + c[7]
+    got = np.array([(C @ np.linalg.solve(x * np.eye(6) - A, B))[0, 0] for x in xi]) + D[0, 0]
+    np.testing.assert_allclose(got, ref, rtol=1e-12)
+    # the MIMO realisation of the same element (Gilbert, SVD per pole) has the same response
+    A2, B2, C2, D2, _ = vf.realise(poles, np.vstack([c, 0 * c]), 2, 1, 0)
+    got2 = np.array([(C2 @ np.linalg.solve(x * np.eye(A2.shape[0]) - A2, B2))[0, 0] for x in xi]) + D2[0, 0]
+    np.testing.assert_allclose(got2, ref, rtol=1e-12)
+
+
+def test_residues_match_a_complex_least_squares_reference():
+    rng = np.random.default_rng(5)
+    K = 60
+    xi = 1j * np.geomspace(0.1, 10, K)
+    poles = vf.Poles(np.array([-0.7]), np.array([-0.05 + 1.0j, -0.3 + 4.0j]))
+    G = _rand((K, 2), rng)
+    W = rng.uniform(0.5, 2.0, size=(K, 2))
+    spec = vf.Spec(xi=xi, G=G, W=W, rd=0, delay=np.ones(K, complex), region="continuous",
+                   extra={"has_delay": False})
+    C, P, J = vf.residues(spec, poles)
+    Phi = np.hstack([vf.basis(xi, poles), np.ones((K, 1))])
+    for e in range(2):
+        Mr = np.vstack([(W[:, e, None] * Phi).real, (W[:, e, None] * Phi).imag])
+        yr = np.concatenate([(W[:, e] * G[:, e]).real, (W[:, e] * G[:, e]).imag])
+        np.testing.assert_allclose(C[e], np.linalg.lstsq(Mr, yr, rcond=None)[0], rtol=1e-10)
+    assert J == pytest.approx(np.sum(np.abs(W * (G - Phi @ C.T)) ** 2), rel=1e-12)
