@@ -820,7 +820,10 @@ def _fit_pf(pr, iterations, tol, refine, stable, progress):
             C, P, J = _vf.refit_low_rank(spec, res.poles, C, pr.p, pr.m, rk)
         rank_info["J_after"] = J
         res = _vf.VFResult(res.poles, C, P, J, res.history, res.lm_history, res.start, res.flipped)
-    A, B, C, D, ranks = _vf.realise(res.poles, res.C, pr.p, pr.m, spec.rd)
+    if pr.siso:   # one element: its modal form directly (no SVD per mode)
+        A, B, C, D, ranks = _siso_modal(res.poles, res.C[0], spec.rd)
+    else:
+        A, B, C, D, ranks = _vf.realise(res.poles, res.C, pr.p, pr.m, spec.rd)
     A, B, C, D = _delay_chain(A, B, C, D, dd)
     hist = [float(j) for j in res.history]
     details = {"history": hist, "gn_history": [float(j) for j in res.lm_history],
@@ -832,34 +835,235 @@ def _fit_pf(pr, iterations, tol, refine, stable, progress):
     return details, res, spec, (A, B, C, D), dd
 
 
+def _siso_modal(poles, c, rd):
+    """Real modal state space of one element ``sum_k c_k phi_k (+ D)`` (scaled variable).
+
+    What :func:`engines.freqid_vf.realise` gives for ``p = m = 1`` (the same state order and
+    blocks, the residue split evenly between B and C), without one SVD per mode. Modes with a zero
+    residue are dropped (rank 0). Returns A, B, C, D and the residue ranks.
+    """
+    nr, nc = poles.real.size, poles.cplx.size
+    c = np.asarray(c, float)
+    rr = c[:nr]
+    R = c[nr:nr + nc] + 1j * c[nr + nc:nr + 2 * nc]
+    kr, kc = rr != 0, R != 0
+    ranks = np.concatenate([kr, kc]).astype(int).tolist()
+    rr, ar, R, ac = rr[kr], poles.real.real[kr], R[kc], poles.cplx[kc]
+    n1, n2 = rr.size, ac.size
+    n = n1 + 2 * n2
+    A = np.zeros((n, n))
+    B = np.zeros((n, 1))
+    C = np.zeros((1, n))
+    A[np.arange(n1), np.arange(n1)] = ar
+    B[:n1, 0] = np.sqrt(np.abs(rr))
+    C[0, :n1] = np.sign(rr) * np.sqrt(np.abs(rr))
+    i = n1 + 2 * np.arange(n2)      # first state of every pair's 2x2 block
+    A[i, i] = A[i + 1, i + 1] = ac.real
+    A[i, i + 1] = -ac.imag
+    A[i + 1, i] = ac.imag
+    sq = np.sqrt(np.abs(R))
+    B[i, 0] = sq                    # B_c = sqrt|R| (real), C_c = R / sqrt|R|
+    Cc = R / sq
+    C[0, i], C[0, i + 1] = 2 * Cc.real, -2 * Cc.imag
+    D = np.array([[c[nr + 2 * nc] if rd == 0 else 0.0]])
+    return A, B, C, D, ranks
+
+
+def _pf_numerators(poles, C, rd):
+    """Common denominator and numerators of ``sum_k c_k phi_k (+ D)`` for every element.
+
+    ``a(xi) = prod_k f_k(xi)`` over the real factors ``f_k = xi - r`` and
+    ``f_k = xi^2 - 2 Re(a) xi + |a|^2`` of the poles; element e's numerator is
+    ``D a + sum_k n_k(xi) prod_{j != k} f_j(xi)`` with the factor's own numerator ``n_k`` (``c``
+    for a real pole, ``2 c1 xi - 2 c1 Re a - 2 c2 Im a`` for a pair in Gustavsen's real basis).
+    All products ``prod_{j != k} f_j`` (and ``a``) are built together, one factor per step (a loop
+    over poles, vectorised over the products). Returns ``a`` (n + 1,) and the numerators
+    (E, n + 1), descending powers of xi (= ascending powers of xi^-1).
+    """
+    nr, nc = poles.real.size, poles.cplx.size
+    n, nf = nr + 2 * nc, nr + nc
+    C = np.asarray(C, float)
+    F = np.zeros((nf, 3))           # f_k = F0 xi^2 + F1 xi + F2
+    F[:nr, 1] = 1.0
+    F[:nr, 2] = -poles.real.real
+    F[nr:, 0] = 1.0
+    F[nr:, 1] = -2.0 * poles.cplx.real
+    F[nr:, 2] = poles.cplx.real ** 2 + poles.cplx.imag ** 2
+    # rows 0..nf-1: prod_{j != k} f_j, row nf: a; right-aligned (last column = constant term)
+    Pr = np.zeros((nf + 1, n + 3))
+    Pr[:, -1] = 1.0
+    for j in range(nf):             # loop over poles
+        Fj = np.broadcast_to(F[j], (nf + 1, 3)).copy()
+        Fj[j] = (0.0, 0.0, 1.0)
+        Q = Fj[:, 2, None] * Pr
+        Q[:, :-1] += Fj[:, 1, None] * Pr[:, 1:]
+        Q[:, :-2] += Fj[:, 0, None] * Pr[:, 2:]
+        Pr = Q
+    Pr = Pr[:, 2:]                  # degree <= n: the two guard columns are zero
+    a = Pr[nf].copy()
+    num = (C[:, n, None] * a[None, :]) if rd == 0 else np.zeros((C.shape[0], n + 1))
+    if nr:
+        num += C[:, :nr] @ Pr[:nr]
+    if nc:
+        c1, c2 = C[:, nr:nr + nc], C[:, nr + nc:nr + 2 * nc]
+        Op = Pr[nr:nf]
+        num[:, :-1] += (2.0 * c1) @ Op[:, 1:]                               # 2 c1 xi * O_k
+        num += (-2.0 * c1 * poles.cplx.real - 2.0 * c2 * poles.cplx.imag) @ Op
+    return a, num
+
+
 def _pf_polynomials(pr, res, spec, dd):
     """Common-denominator MFD ``A = a(xi^-1) I``, ``B(xi^-1)`` in the scaled variable.
 
-    ``a`` is monic with the shared poles as roots; ``B_ij`` from each element's modal realisation
-    (``ss2tf``). Stacks ``(n + 1, p, p)`` and ``(n + 1 + dd, p, m)`` in ascending powers of
-    ``xi^-1`` of the scaled variable.
+    ``a`` is monic with the shared poles as roots; ``B_ij`` the numerator of element ij's partial
+    fractions over ``a`` (:func:`_pf_numerators`). Stacks ``(n + 1, p, p)`` and
+    ``(n + 1 + dd, p, m)`` in ascending powers of ``xi^-1`` of the scaled variable.
     """
-    poles = res.poles
-    n = poles.n
-    a = np.real(np.poly(poles.all())) if n else np.ones(1)
-    E = pr.p * pr.m
+    n = res.poles.n
+    a, num = _pf_numerators(res.poles, res.C, spec.rd)
     Bs = np.zeros((n + 1 + dd, pr.p, pr.m))
-    As, bs = _vf._sigma_ss(poles)
-    for e in range(E):   # loop over elements (each a SISO modal realisation)
-        c = res.C[e]
-        Dv = c[n] if spec.rd == 0 else 0.0
-        if n:
-            with np.errstate(all="ignore"), warnings.catch_warnings():
-                warnings.simplefilter("ignore")   # BadCoefficients: only the details use these
-                num, _ = signal.ss2tf(As, bs[:, None], c[None, :n], np.array([[Dv]]))
-            num = np.real(num[0])
-        else:
-            num = np.array([Dv])
-        num = np.concatenate([np.zeros(n + 1 - num.size), num])
-        i, j = divmod(e, pr.m)
-        Bs[dd:, i, j] = num
+    Bs[dd:] = num.T.reshape(n + 1, pr.p, pr.m)           # element e = i m + j
     Ast = a[:, None, None] * np.eye(pr.p)[None]
     return Ast, Bs
+
+
+def _trim_leading(c):
+    """``np.trim_zeros(c, "f")`` (exact zeros) without its overhead."""
+    nz = np.flatnonzero(c)
+    return c[nz[0]:] if nz.size else c[:0]
+
+
+def _normalize_num(num, den):
+    """``scipy.signal.normalize`` of a SISO (num, den): divide by ``den[0]``, drop the leading
+    numerator coefficients of modulus <= 1e-14 (at least one kept), as ``tf2ss`` / ``tf2zpk`` do."""
+    num, den = num / den[0], den / den[0]
+    small = np.abs(num) <= 1e-14
+    lz = int(np.argmin(small)) if not small.all() else num.size - 1
+    return num[lz:], den
+
+
+def _tf_scipy_abcd(num, den):
+    """(A, B, C, D) of :func:`engines.lti.as_ss` for the SISO TF ``num / den`` (descending powers).
+
+    The arithmetic of ``scipy.signal.tf2ss`` (controller companion form) without its call
+    overhead; python-control's ``control.ss`` without slycot makes the same matrices.
+    """
+    num = _trim_leading(num) if np.any(num) else np.zeros(1)
+    den = _trim_leading(den) if np.any(num) else np.ones(1)   # python-control: 0 / 1
+    if den.size == 1:        # static gain: no state
+        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[num[-1] / den[0]]])
+    num, den = _normalize_num(num, den)
+    num = np.concatenate([np.zeros(den.size - num.size), num])
+    n = den.size - 1
+    A = np.zeros((n, n))
+    A[0] = -den[1:]
+    A[np.arange(1, n), np.arange(n - 1)] = 1.0
+    B = np.zeros((n, 1))
+    B[0, 0] = 1.0
+    C = (num[1:] - num[0] * den[1:])[None, :]
+    return A, B, C, np.array([[num[0]]])
+
+
+def _tf_slycot_abcd(num, den):
+    """(A, B, C, D) of python-control's ``control.ss(tf)`` with slycot for the SISO TF num / den.
+
+    python-control 0.10 rebuilds the polynomials from their roots (``_common_den``: scipy's
+    ``tf2zpk``, near-real poles made real, ``np.poly``) and realises them with slycot's
+    ``td04ad`` (minimal realisation); the same steps without building the python-control objects.
+    """
+    from slycot import td04ad
+
+    eps = np.finfo(float).eps
+    imag_tol = 2 * np.sqrt(eps)
+    nt = _trim_leading(num)               # python-control keeps the exact leading zeros off
+    nt = nt if nt.size else np.zeros(1)
+    dt_ = _trim_leading(den) if np.any(nt) else np.ones(1)   # python-control: 0 / 1
+    if np.abs(nt).max() <= eps:
+        z, p, k = np.zeros(0), np.roots(dt_), 0.0
+    else:
+        b, a = _normalize_num(nt, dt_)
+        k = b[0]
+        z, p = np.roots(b / b[0]), np.roots(a)
+    poles = [c.real if abs(c.imag) < imag_tol else c for c in p]   # loop over poles
+    nd = len(poles)
+    den_c = np.zeros((1, nd + 1))
+    num_c = np.zeros((1, 1, nd + 1))
+    if nd == 0:
+        den_c[0, 0] = 1.0
+        num_c[0, 0, 0] = k
+    else:
+        den_c[0] = np.poly(poles).real
+        numpoly = k * np.atleast_1d(np.poly(list(z)))
+        num_c[0, 0, nd + 1 - numpoly.size:] = numpoly.real
+    out = td04ad("C", 1, 1, np.array([nd]), den_c, num_c, tol=0)
+    s = out[0]
+    return out[1][:s, :s], out[2][:s, :1], out[3][:1, :s], out[4]
+
+
+def _slycot_available():
+    try:
+        import slycot  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _tf_reproduces(num, den, xi_m, ref, dev_ok):
+    """Do the TF ``num / den`` (descending powers of the model variable) and the state-space forms
+    python-control and identboard make of it reproduce the modal response ``ref`` at ``xi_m``?
+
+    Three tests, cheapest first, each stopping the decision when it fails: the TF's own (Horner)
+    evaluation to 1e-10 relative, then the realisations of :func:`engines.lti.as_ss` (scipy's
+    companion form) and of ``control.ss`` (slycot's when installed, else the same companion
+    form) evaluated as the views evaluate models (:func:`engines.lti.resolvent_response`) to 1e-9
+    relative; every one also within ``dev_ok``. Returns (accepted, the stage that failed or None).
+    """
+    tiny = np.finfo(float).tiny
+    aref = np.maximum(np.abs(ref), tiny)
+    with np.errstate(all="ignore"):
+        Ptf = np.polyval(num, xi_m) / np.polyval(den, xi_m)   # what TransferFunction.__call__ does
+        err = np.abs(Ptf - ref) / aref
+    if not (np.all(np.isfinite(err)) and err.max() <= 1e-10 and dev_ok(Ptf)):
+        return False, "polynomials"
+    convs = [("as_ss", _tf_scipy_abcd)]
+    if _slycot_available():
+        convs.append(("control.ss", _tf_slycot_abcd))
+    for name, conv in convs:
+        try:
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                S = conv(num, den)
+                Pss = resolvent_response(*S, xi_m)[0, 0]
+                err = np.abs(Pss - ref) / aref
+        except (ValueError, np.linalg.LinAlgError, DataError):
+            return False, name
+        if not (np.all(np.isfinite(err)) and err.max() <= 1e-9 and dev_ok(Pss)):
+            return False, name
+    return True, None
+
+
+def _true_poles(pr, lam):
+    """Poles in the scaled variable -> eigenvalues of the model's A (see :func:`_to_true_domain`)."""
+    if pr.domain == "continuous":
+        return pr.xi0 * lam
+    if pr.domain == "discrete":
+        return lam
+    return 1.0 + pr.Ts * pr.xi0 * lam
+
+
+def _pf_model_poles(pr, res, ranks, dd):
+    """Eigenvalues of the realised model from the fitted poles: every pole as often as the rank of
+    its residue matrix (Gilbert's realisation), then the ``dd`` delays at z = 0."""
+    poles = res.poles
+    nr = poles.real.size
+    rr = np.asarray(ranks[:nr], int)
+    rc = np.asarray(ranks[nr:], int)
+    lam = np.concatenate([np.repeat(poles.real.astype(complex), rr),
+                          np.repeat(poles.cplx, rc), np.repeat(np.conj(poles.cplx), rc)])
+    lam = _true_poles(pr, lam)
+    if dd:
+        lam = np.concatenate([lam, np.zeros(dd * pr.m, complex)])
+    return lam
 
 
 def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
@@ -867,8 +1071,18 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
     A, B, C, D = abcd                      # scaled variable, problem orientation
     discrete = pr.domain != "continuous"
     dt = pr.Ts if discrete else 0
+    K = pr.K
     Ast, Bst = _pf_polynomials(pr, res, spec, dd)            # scaled, problem orientation
-    if pr.siso and spec.rd >= 2 and res.poles.n <= _PF_OBSERVER_ORDER:
+    n_all = res.poles.n
+    ranks = details.get("residue_ranks") or [1] * (res.poles.real.size + res.poles.cplx.size)
+    # the modal model's response: the fit's own (basis) response for one element, which the
+    # modal realisation reproduces to rounding (tests/test_freqid.py checks it); MIMO realisations
+    # drop residue directions below the rank tolerance, so they are evaluated
+    P_int = None
+    if pr.siso and np.shape(res.P) == (K, 1):
+        P_int = np.asarray(res.P, complex).reshape(K, 1, 1)
+    observer = False
+    if pr.siso and spec.rd >= 2 and n_all <= _PF_OBSERVER_ORDER:
         # relative degree >= 2: in modal form C B = C A B = ... = 0 hold only to rounding, which
         # far above the poles is a relative error of eps * sum|r_k| / |G|; the observer form of
         # the (low-order, well-scaled) polynomials has those zeros structurally. Used when it
@@ -878,16 +1092,25 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
         if Ao.shape[0]:
             Ao, Tb = linalg.matrix_balance(Ao, permute=False)
             Bo, Co = Bo / np.diag(Tb)[:, None], Co * np.diag(Tb)[None, :]
-        Jm = pr.J(np.transpose(resolvent_response(A, B, C, D, pr.xi), (2, 0, 1)))
-        Jo = pr.J(np.transpose(resolvent_response(Ao, Bo, Co, Do, pr.xi), (2, 0, 1)))
+        if P_int is None:
+            P_int = np.transpose(resolvent_response(A, B, C, D, pr.xi), (2, 0, 1))
+        Jm = pr.J(P_int)
+        Po = np.transpose(resolvent_response(Ao, Bo, Co, Do, pr.xi), (2, 0, 1))
+        Jo = pr.J(Po)
         if np.isfinite(Jo) and Jo <= Jm * (1 + 1e-6) + 1e-18 * pr.J0:
             A, B, C, D = Ao, Bo, Co, Do
+            P_int = Po
+            observer = True
             details["realisation"] = "observer form"
     At, Bt, Ct, Dt = _to_true_domain(pr, A, B, C, D)
     if pr.mfd == "right":
         At, Bt, Ct, Dt = At.T, Ct.T, Bt.T, Dt.T
     xi_m = _model_xi(pr)
-    P = resolvent_response(At, Bt, Ct, Dt, xi_m)             # (p, m, K), data orientation
+    if P_int is None:
+        P = resolvent_response(At, Bt, Ct, Dt, xi_m)         # (p, m, K), data orientation
+        P_int = np.transpose(P, (2, 0, 1) if pr.mfd == "left" else (2, 1, 0))
+    else:
+        P = np.transpose(P_int, (1, 2, 0) if pr.mfd == "left" else (2, 1, 0))
     L = Bst.shape[0]
     with np.errstate(all="ignore"):
         sc = pr.xi0 ** np.arange(L) if pr.domain in ("continuous", "delta") else np.ones(L)
@@ -897,42 +1120,26 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
         Ast, Bst, Au, Bu = (x.transpose(0, 2, 1) for x in (Ast, Bst, Au, Bu))
     finite = bool(np.all(np.isfinite(Au)) and np.all(np.isfinite(Bu)))
     model = None
+    G = pr.data.H3
     if pr.siso and pr.domain != "delta" and finite:
         num = Bu[:, 0, 0]
         den = np.concatenate([Au[:, 0, 0], np.zeros(L - Au.shape[0])])
-        with np.errstate(all="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            tf = tf_q(num, den, pr.Ts) if discrete else control.tf(num, den, 0)
-            Ptf = np.asarray(tf(xi_m), complex).reshape(-1)
-        ref = P[0, 0]
-        tiny = np.finfo(float).tiny
-        err = np.abs(Ptf - ref) / np.maximum(np.abs(ref), tiny)
         details["num"], details["den"] = np.asarray(num), np.asarray(den)
+        ref = P[0, 0]
+        Gd = G[0, 0]
         # the TF's rounding must not show in the fit: its deviation from the modal form at most a
         # tenth of the fit's own error, or a few units of rounding of the response (fits to the
         # rounding level, e.g. measured shorts, keep the modal form: 2e-14 instead of 7e-17)
-        Gd = pr.data.H3[0, 0]
-        dev_ok = lambda Pc: bool(_rms(Pc - ref) <= max(0.1 * _rms(ref - Gd),   # noqa: E731
-                                                         8 * np.finfo(float).eps * _rms(Gd)))
-        if np.all(np.isfinite(err)) and err.max() <= 1e-10 and dev_ok(Ptf):
-            # the views and python-control convert a TF to state space: that form must be the
-            # fit too (at GHz the companion form of s-polynomials loses every digit)
-            from .lti import as_ss
-
-            err2 = np.zeros(1)
-            conv_ok = True
-            for conv in (control.ss, as_ss):   # python-control's and identboard's conversion
-                try:
-                    with warnings.catch_warnings():
-                        warnings.simplefilter("ignore")
-                        S = conv(tf)
-                    Pss = resolvent_response(S.A, S.B, S.C, S.D, xi_m)[0, 0]
-                    err2 = np.maximum(err2.max(), np.abs(Pss - ref) / np.maximum(np.abs(ref), tiny))
-                    conv_ok = conv_ok and dev_ok(Pss)
-                except (ValueError, np.linalg.LinAlgError, DataError):
-                    err2 = np.array([np.inf])
-            if np.all(np.isfinite(err2)) and err2.max() <= 1e-9 and conv_ok:
-                model = tf
+        dev_tol = max(0.1 * _rms(ref - Gd), 8 * np.finfo(float).eps * _rms(Gd))
+        dev_ok = lambda Pc: bool(_rms(Pc - ref) <= dev_tol)   # noqa: E731
+        # the views and python-control convert a TF to state space: that form must be the fit
+        # too (at GHz the companion form of s-polynomials loses every digit)
+        ok, failed = _tf_reproduces(num, den, xi_m, ref, dev_ok)
+        details["tf_check"] = "passed" if ok else f"{failed} differ from the fit"
+        if ok:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                model = tf_q(num, den, pr.Ts) if discrete else control.tf(num, den, 0)
     if model is None:
         # the polynomial form would lose digits or overflow: the modal real form is the model
         model = control.ss(At, Bt, Ct, Dt, dt)
@@ -947,14 +1154,18 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
                                      "(xi / xi_scale)^-k, k = 0, 1, ... (A_0 = I)"}
     details["xi_scale"] = pr.xi0
     details["eta"] = pr.eta
-    lam = np.linalg.eigvals(At) if At.shape[0] else np.zeros(0)
+    # the modal form's poles are the fitted ones, each as often as its residue's rank (no
+    # eigenvalue problem); the observer form's eigenvalues are those of its polynomials, which
+    # differ from the fitted poles by their rounding
+    if observer:
+        lam = np.linalg.eigvals(At) if At.shape[0] else np.zeros(0, complex)
+    else:
+        lam = _pf_model_poles(pr, res, ranks, dd)
     stab = {"requested": stable, "stable": _is_stable_eigs(lam, discrete)}
     if stable in ("reflect", "enforce"):
         stab["reflected_poles"] = int(res.flipped)
     details["stability"] = stab
     details["poles"] = lam
-    G = pr.data.H3
-    P_int = np.transpose(P, (2, 0, 1) if pr.mfd == "left" else (2, 1, 0))
     E = pr.werr(P_int)
     details["max_weighted_error"] = float(np.abs(E).max())
     details["rms_error"] = float(np.sqrt(np.mean(np.abs(G - P) ** 2)))
