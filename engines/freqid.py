@@ -116,6 +116,8 @@ _EXACT = 1e-24
 _PF_MIMO_ORDER = 8
 # SISO partial-fraction fits of relative degree >= 2 up to this order may be realised in observer form
 _PF_OBSERVER_ORDER = 20
+# TF check on more than 4x this many frequencies: realisations first evaluated on this many
+_TF_SUBSET = 64
 
 
 # ============================================================================================
@@ -971,7 +973,7 @@ def _tf_slycot_abcd(num, den):
     ``tf2zpk``, near-real poles made real, ``np.poly``) and realises them with slycot's
     ``td04ad`` (minimal realisation); the same steps without building the python-control objects.
     """
-    from slycot import td04ad
+    from slycot import td04ad  # type: ignore[import-untyped]
 
     eps = np.finfo(float).eps
     imag_tol = 2 * np.sqrt(eps)
@@ -979,7 +981,8 @@ def _tf_slycot_abcd(num, den):
     nt = nt if nt.size else np.zeros(1)
     dt_ = _trim_leading(den) if np.any(nt) else np.ones(1)   # python-control: 0 / 1
     if np.abs(nt).max() <= eps:
-        z, p, k = np.zeros(0), np.roots(dt_), 0.0
+        z: np.ndarray = np.zeros(0, complex)
+        p, k = np.roots(dt_), 0.0
     else:
         b, a = _normalize_num(nt, dt_)
         k = b[0]
@@ -1028,12 +1031,22 @@ def _tf_reproduces(num, den, xi_m, ref, dev_ok):
     convs = [("as_ss", _tf_scipy_abcd)]
     if _slycot_available():
         convs.append(("control.ss", _tf_slycot_abcd))
+    K = xi_m.size
+    # on many points a realisation is first evaluated on a subset: the test is a maximum over
+    # the points, so an error above the threshold there (with a margin far above the rounding of
+    # a re-evaluation) rejects for certain; else every point is evaluated
+    sub = np.unique(np.linspace(0, K - 1, _TF_SUBSET).astype(int)) if K > 4 * _TF_SUBSET else None
     for name, conv in convs:
         try:
             with np.errstate(all="ignore"), warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 S = conv(num, den)
-                Pss = resolvent_response(*S, xi_m)[0, 0]
+                if sub is not None:
+                    Ps = resolvent_response(S[0], S[1], S[2], S[3], xi_m[sub])[0, 0]
+                    es = np.abs(Ps - ref[sub]) / aref[sub]
+                    if not (np.all(np.isfinite(es)) and es.max() <= 1e-9 * (1 + 1e-3)):
+                        return False, name
+                Pss = resolvent_response(S[0], S[1], S[2], S[3], xi_m)[0, 0]
                 err = np.abs(Pss - ref) / aref
         except (ValueError, np.linalg.LinAlgError, DataError):
             return False, name

@@ -48,6 +48,9 @@ def _cases():
         if k % 2:
             H = H * (1 + 1e-4 * rng.normal(size=w.size))
         out.append((FreqData(w * (1e5 if k % 4 == 3 else 1.0), H), n, nb, {}))
+    wl = np.logspace(-1, 1, 600)      # many points: the realisations' subset test runs
+    for k, (n, sc) in enumerate([(4, 1.0), (8, 1e5), (3, 1.0), (6, 1e3)]):
+        out.append((FreqData(wl * sc, _random_response(rng, n, n - k % 2, wl)), n, n - k % 2, {}))
     wd = np.linspace(0.05, 3.0, 40)
     for k in range(6):
         n = 2 + k % 4
