@@ -822,10 +822,7 @@ def _fit_pf(pr, iterations, tol, refine, stable, progress):
             C, P, J = _vf.refit_low_rank(spec, res.poles, C, pr.p, pr.m, rk)
         rank_info["J_after"] = J
         res = _vf.VFResult(res.poles, C, P, J, res.history, res.lm_history, res.start, res.flipped)
-    if pr.siso:   # one element: its modal form directly (no SVD per mode)
-        A, B, C, D, ranks = _siso_modal(res.poles, res.C[0], spec.rd)
-    else:
-        A, B, C, D, ranks = _vf.realise(res.poles, res.C, pr.p, pr.m, spec.rd)
+    A, B, C, D, ranks = _vf.realise(res.poles, res.C, pr.p, pr.m, spec.rd)
     A, B, C, D = _delay_chain(A, B, C, D, dd)
     hist = [float(j) for j in res.history]
     details = {"history": hist, "gn_history": [float(j) for j in res.lm_history],
@@ -835,40 +832,6 @@ def _fit_pf(pr, iterations, tol, refine, stable, progress):
                "residue_ranks": ranks, "shared_poles": n, "rank_truncation": rank_info,
                "poles_scaled": res.poles.all()}
     return details, res, spec, (A, B, C, D), dd
-
-
-def _siso_modal(poles, c, rd):
-    """Real modal state space of one element ``sum_k c_k phi_k (+ D)`` (scaled variable).
-
-    What :func:`engines.freqid_vf.realise` gives for ``p = m = 1`` (the same state order and
-    blocks, the residue split evenly between B and C), without one SVD per mode. Modes with a zero
-    residue are dropped (rank 0). Returns A, B, C, D and the residue ranks.
-    """
-    nr, nc = poles.real.size, poles.cplx.size
-    c = np.asarray(c, float)
-    rr = c[:nr]
-    R = c[nr:nr + nc] + 1j * c[nr + nc:nr + 2 * nc]
-    kr, kc = rr != 0, R != 0
-    ranks = np.concatenate([kr, kc]).astype(int).tolist()
-    rr, ar, R, ac = rr[kr], poles.real.real[kr], R[kc], poles.cplx[kc]
-    n1, n2 = rr.size, ac.size
-    n = n1 + 2 * n2
-    A = np.zeros((n, n))
-    B = np.zeros((n, 1))
-    C = np.zeros((1, n))
-    A[np.arange(n1), np.arange(n1)] = ar
-    B[:n1, 0] = np.sqrt(np.abs(rr))
-    C[0, :n1] = np.sign(rr) * np.sqrt(np.abs(rr))
-    i = n1 + 2 * np.arange(n2)      # first state of every pair's 2x2 block
-    A[i, i] = A[i + 1, i + 1] = ac.real
-    A[i, i + 1] = -ac.imag
-    A[i + 1, i] = ac.imag
-    sq = np.sqrt(np.abs(R))
-    B[i, 0] = sq                    # B_c = sqrt|R| (real), C_c = R / sqrt|R|
-    Cc = R / sq
-    C[0, i], C[0, i + 1] = 2 * Cc.real, -2 * Cc.imag
-    D = np.array([[c[nr + 2 * nc] if rd == 0 else 0.0]])
-    return A, B, C, D, ranks
 
 
 def _pf_numerators(poles, C, rd):

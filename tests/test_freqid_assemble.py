@@ -199,19 +199,12 @@ def test_numerators_reproduce_the_partial_fractions(fits):
 
 
 def test_fit_response_is_the_modal_models(fits):
-    """res.P (used as the model's response) = the modal realisation's response; the one-element
-    modal form = engines.freqid_vf.realise's (same A, same ranks, same response)."""
+    """res.P (used as the model's response) = the modal realisation's response (the one-element
+    realisation against the generic one: tests/test_freqid_vf_kernels.py)."""
     for pr, det, res, spec, abcd, dd in fits:
         A, B, C, D = abcd
         Pm = resolvent_response(A, B, C, D, pr.xi)[0, 0]
         np.testing.assert_allclose(Pm, res.P[:, 0], rtol=1e-11, atol=1e-13 * np.abs(Pm).max())
-        A1, B1, C1, D1, r1 = fq._siso_modal(res.poles, res.C[0], spec.rd)
-        A2, B2, C2, D2, r2 = vf.realise(res.poles, res.C, 1, 1, spec.rd)
-        np.testing.assert_array_equal(A1, A2)
-        assert r1 == r2
-        np.testing.assert_allclose(resolvent_response(A1, B1, C1, D1, pr.xi),
-                                   resolvent_response(A2, B2, C2, D2, pr.xi), rtol=1e-13,
-                                   atol=1e-14 * np.abs(Pm).max())
 
 
 def _assert_poles_are_eigenvalues(est):
