@@ -47,7 +47,7 @@ from typing import Any, Callable
 import numpy as np
 from scipy import linalg
 
-from .optimize import levenberg_marquardt
+from .optimize import levenberg_marquardt, qr_r
 from .types import ArrayLike, BoolArray, ComplexArray, FloatArray
 
 __all__: list[str] = []  # internal module: FREQID's public names live in engines.freqid
@@ -197,8 +197,7 @@ def _real(z):
     return np.ascontiguousarray(z, complex).view(float)
 
 
-_LOWER: dict = {}   # strictly-lower masks of R by shape (geqrf leaves Householder vectors there)
-_GEQRF, _TRTRS, _GEEV = linalg.get_lapack_funcs(("geqrf", "trtrs", "geev"), (np.zeros(1),))
+_TRTRS, _GEEV = linalg.get_lapack_funcs(("trtrs", "geev"), (np.zeros(1),))
 
 
 def _trsolve(R, y, trans=0):
@@ -221,23 +220,10 @@ def _eigvals(A):
 
 
 def _qr_r(M):
-    """Upper-triangular R (min(rows, cols) x cols) of the QR of ``M`` (overwritten), no Q.
-
-    LAPACK's geqrf directly: ``scipy.linalg.qr(mode="r")`` returns an R with as many rows as
-    ``M`` (a triu of the whole 2K x c array). Householder QR is column-wise backward stable, so
-    column scaling would not change R beyond rounding: none is applied (callers judge ranks on
-    column-normalised R).
-    """
-    qr, _, _, info = _GEQRF(M, overwrite_a=1)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"geqrf failed (info {info})")
-    k = min(M.shape)
-    R = qr[:k]
-    key = R.shape
-    if key not in _LOWER:
-        _LOWER[key] = np.tril(np.ones(key, bool), -1)
-    R[_LOWER[key]] = 0.0
-    return R
+    """R of the QR of ``M`` (Fortran order, overwritten); no column scaling: Householder QR is
+    column-wise backward stable, so scaling would not change R beyond rounding (callers judge
+    ranks on column-normalised R)."""
+    return qr_r(M, overwrite=True)
 
 
 def _solve_upper(R, y):

@@ -23,11 +23,60 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
+from scipy import linalg
 import numpy.typing as npt
 from .checks import as_callable, as_float, as_int
 from .data import DataError
 
-__all__ = ["LMResult", "levenberg_marquardt"]
+__all__ = ["LMResult", "levenberg_marquardt", "qr_r"]
+
+_LOWER: dict = {}   # strictly-lower masks by shape (geqrf leaves its Householder vectors there)
+_GEQRF = linalg.get_lapack_funcs("geqrf", (np.zeros(1),))
+
+
+def qr_r(M: npt.ArrayLike, overwrite: bool = False) -> np.ndarray:
+    """The upper-triangular factor R (``min(m, n) x n``) of the QR of a real matrix, without Q.
+
+    LAPACK's geqrf directly: ``scipy.linalg.qr(M, mode="r")`` returns an R with as many rows as
+    ``M`` (the triangle of the whole tall array is copied and zeroed), which for the tall
+    least-squares problems of FREQID and the LM costs as much as the factorisation.
+
+    Parameters
+    ----------
+    M : array_like
+        Real (m, n) matrix.
+    overwrite : bool
+        Let LAPACK work in ``M`` itself (it must then be a Fortran-ordered float array; its
+        contents are destroyed).
+
+    Returns
+    -------
+    ndarray
+        R with ``R^T R = M^T M``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> M = np.array([[3.0, 1.0], [4.0, 2.0], [0.0, 2.0]])
+    >>> R = qr_r(M)
+    >>> bool(np.allclose(R.T @ R, M.T @ M)), R.shape
+    (True, (2, 2))
+    """
+    A = np.asarray(M, dtype=float)
+    if A.ndim != 2 or not np.all(np.isfinite(A)):
+        raise DataError(f"M must be a finite 2-D real matrix, got shape {A.shape}")
+    if not overwrite or not A.flags.f_contiguous:
+        A = np.array(A, dtype=float, order="F")
+    if A.size == 0:
+        return np.zeros((min(A.shape), A.shape[1]))
+    qr, _, _, info = _GEQRF(A, overwrite_a=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"geqrf failed (info {info})")
+    R = qr[:min(A.shape)]
+    if R.shape not in _LOWER:
+        _LOWER[R.shape] = np.tril(np.ones(R.shape, bool), -1)
+    R[_LOWER[R.shape]] = 0.0
+    return R
 
 
 @dataclass
@@ -79,8 +128,16 @@ def _damped_solver(J, e):
     # one SVD per iteration, J_s = U S V^T: the damped step of every trial mu is then
     # V diag(s / (s^2 + mu)) U^T e, the exact solution of min ||J_s x - e||^2 + mu ||x||^2 without
     # squaring the condition number and without a factorisation per trial
-    U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
-    ue = U.T @ e
+    m, n = Js.shape
+    if m > 2 * n:
+        # tall: R-SVD. The QR of [J_s | e] (R only) gives R and Q^T e; the SVD of the small R has
+        # the same S and V, and U_R^T Q^T e = U^T e (U = Q U_R is never formed)
+        Ra = qr_r(np.column_stack([Js, e]).astype(float, order="F"), overwrite=True)
+        U, sv, Vt = np.linalg.svd(Ra[:n, :n])
+        ue = U.T @ Ra[:n, n]
+    else:
+        U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+        ue = U.T @ e
     # the Gauss-Newton step lowers the linearised cost by ||U^T e||^2 (its predicted decrease)
     return (lambda mu: Vt.T @ (sv * ue / (sv * sv + mu))), d, float(ue @ ue)
 
