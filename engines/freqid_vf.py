@@ -69,6 +69,11 @@ _RUNNER_UP = 1.5
 _VF_TOL = 1e-3
 # ... after this many such steps (VF's J fluctuates at the noise level while the poles still improve)
 _VF_PATIENCE = 4
+# J below this fraction of the noise-floor estimate: data without visible noise (see _run)
+_QUIET = 1e-2
+# noisy data, fluctuating relocation: LM seeds (iterates within this factor of the best J, at
+# most this many), two LM steps each, the best continued (see _seeds)
+_POOL_RANGE, _POOL_MAX, _POOL_STEPS = 1.2, 6, 2
 # relocations from each further start before it is continued (if better) or dropped
 _VF_PRE = 3
 # poles are kept within this factor of the largest |xi| (see bounded)
@@ -284,7 +289,9 @@ def basis_response(spec: Spec, poles: Poles, C: FloatArray) -> ComplexArray:
 
 def reweighted(spec: Spec, factor: FloatArray) -> Spec:
     """The problem with its weights multiplied by ``factor`` (K,) (e.g. Lawson's weights)."""
-    return replace(spec, W=spec.W * factor[:, None])
+    # values cached in extra depend on the weights: the new problem starts without them
+    extra = {k: v for k, v in spec.extra.items() if k not in ("relax_scale", "noise_floor")}
+    return replace(spec, W=spec.W * factor[:, None], extra=extra)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -568,10 +575,12 @@ class VFResult:
     flipped: int = 0
 
 
-def _run(spec, poles, iterations, tol, enforce, hist):
-    """Relocate up to ``iterations`` times; the best iterate on J (its poles), its J, and whether
+def _run(spec, poles, iterations, tol, enforce, hist, pool=None):
+    """Relocate up to ``iterations`` times; the best iterate on J (its poles), its J, whether
     the relocation converged (a fixed point, ``_VF_PATIENCE`` steps that improve the best J by
-    less than the relative ``tol``, or an exact fit) rather than ran out of steps or failed.
+    less than the relative ``tol``, or an exact fit) rather than ran out of steps or failed, and
+    whether it settled (converged other than by patience: J did not fluctuate). Every iterate
+    (J, poles) is appended to ``pool`` if given.
     """
     J0 = spec.extra.get("J0", 1.0)
     best_p, best_J = poles, np.inf
@@ -582,19 +591,34 @@ def _run(spec, poles, iterations, tol, enforce, hist):
         new, J = relocate(spec, poles)          # J of the current poles
         J = J if np.isfinite(J) else np.inf
         hist.append(J)
+        if pool is not None and np.isfinite(J):
+            pool.append((J, poles))
         stale = 0 if J < best_J * (1 - tol) else stale + 1
+        # a new best by less than tol on data without visible noise (J far below the noise-floor
+        # estimate): the relocation converges linearly there and LM on J finishes in fewer,
+        # cheaper steps (line.s2p S21: 5 relocations instead of 9). On noisy data the patience
+        # rule stays: J fluctuates and a later step may still find a better basin.
+        smooth = stale and J < best_J and J < _QUIET * _floor(spec)
         if J < best_J:
             best_p, best_J = poles, J
         # a fixed point (J unchanged to 1e-9) ends the relocation at once; fluctuating J (noisy
         # data, poles still moving) gets _VF_PATIENCE more steps
         fixed = abs(J - J_prev) <= 1e-9 * J
         J_prev = J
-        converged = stale >= _VF_PATIENCE or fixed or J <= 1e-28 * J0
+        settled = fixed or smooth or J <= 1e-28 * J0
+        converged = settled or stale >= _VF_PATIENCE
         if (new is None or new.n != poles.n or not bounded(spec, new) or converged
                 or it == iterations):
             break
         poles = flip(spec, new)[0] if enforce else new
-    return best_p, best_J, converged
+    return best_p, best_J, converged, settled
+
+
+def _floor(spec):
+    """:func:`noise_floor` of the problem, computed once."""
+    if "noise_floor" not in spec.extra:
+        spec.extra["noise_floor"] = noise_floor(spec)
+    return spec.extra["noise_floor"]
 
 
 def noise_floor(spec: Spec) -> float:
@@ -612,25 +636,50 @@ def noise_floor(spec: Spec) -> float:
 
 def _relocate_all(spec, n, iterations, enforce, hist):
     """Relocation from the primary start to convergence, then from the other starts for a few
-    steps each (continued only if one of them is better), until one converged to a good fit;
-    returns the candidates [(J, start name, poles)], best first."""
+    steps each (continued only if one of them is better), until one converged to a good fit.
+
+    Returns the candidates [(J, start name, poles)], best first, and the pool of relocation
+    iterates [(J, poles)] to seed LM from when the best relocation fluctuated on noisy data
+    (empty otherwise; see :func:`_seeds`).
+    """
     J0 = spec.extra.get("J0", 1.0)
     cands = starts(spec, n)
     name, p0 = cands[0]
-    p, J, conv = _run(spec, flip(spec, p0)[0] if enforce else p0, iterations, _VF_TOL, enforce, hist)
+    pool: list = []
+    p, J, conv, settled = _run(spec, flip(spec, p0)[0] if enforce else p0, iterations, _VF_TOL, enforce,
+                               hist, pool)
     out = [(J, name, p)]
     n_pre = min(_VF_PRE, iterations)
-    good = max(_GOOD_FIT * J0, _FLOOR_FACTOR * noise_floor(spec))
+    good = max(_GOOD_FIT * J0, _FLOOR_FACTOR * _floor(spec))
     for name, p0 in cands[1:]:
         if out[0][0] <= 1e-28 * J0 or (conv and out[0][0] <= good):
             break   # the best start converged to a good fit: no stall to escape from
-        p, J, c = _run(spec, flip(spec, p0)[0] if enforce else p0, n_pre, _VF_TOL, enforce, hist)
+        p, J, c, st = _run(spec, flip(spec, p0)[0] if enforce else p0, n_pre, _VF_TOL, enforce, hist, pool)
         if J < out[0][0] and not c and iterations > n_pre:
-            p, J, c = _run(spec, p, iterations - n_pre, _VF_TOL, enforce, hist)
+            p, J, c, st = _run(spec, p, iterations - n_pre, _VF_TOL, enforce, hist, pool)
         if J < out[0][0]:
-            conv = c
+            conv, settled = c, st
         out.append((J, name, p))
         out.sort(key=lambda c: c[0])
+    if settled or out[0][0] < _QUIET * _floor(spec):
+        pool = []
+    return out, pool
+
+
+def _seeds(pool, J_best):
+    """Distinct relocation iterates within _POOL_RANGE of the best J, at most _POOL_MAX, best first.
+
+    On noisy data the relocation ends fluctuating (or cycling) between pole sets whose J says
+    little about the minimum of J their LM descent reaches: on ro,3.s1p (order 11) LM from the
+    best iterate ends 7 % above vector fitting's J, from the ninth best 18 % below it; two LM
+    steps from each already rank them as their full descents do.
+    """
+    out: list = []
+    for J, p in sorted(pool, key=lambda t: t[0]):   # loop over the (few dozen) iterates
+        if J > _POOL_RANGE * J_best or len(out) >= _POOL_MAX:
+            break
+        if not out or all(abs(J - q[0]) > 1e-9 * J for q in out):   # cycles repeat pole sets
+            out.append((J, p))
     return out
 
 
@@ -655,12 +704,30 @@ def fit(spec: Spec, n: int, iterations: int = 20, refine: int = 10, tol: float =
             C, P, J = residues(spec, poles)
         return VFResult(poles, C, P, J, hist, lm_hist, start, flipped)
 
-    def finish(cands, use_guard, suffix="", flip_first=False, flipped=0):
+    def finish(relocated, use_guard, suffix="", flip_first=False, flipped=0):
         """LM from the best relocation result, and from the runner-up when several starts ran
-        (the best VF fixed point is not always in the basin of the best minimum of J)."""
+        (the best VF fixed point is not always in the basin of the best minimum of J); when the
+        relocation fluctuated on noisy data, from the best of short LM descents from several of
+        its iterates (see _seeds)."""
+        cands, pool = relocated
         best = None
         # the runner-up only when its relocation J is close to the best one's
         near = [c for c in cands[1:2] if c[0] <= _RUNNER_UP * cands[0][0]]
+        seeds = _seeds(pool, cands[0][0]) if refine > _POOL_STEPS else []
+        if len(seeds) > 1:
+            chk = lambda q: guard(q) if use_guard else bounded(spec, q)  # noqa: E731
+            trial = []
+            for J, poles in seeds:   # loop over the (few) seeds: two LM steps each
+                q = flip(spec, poles)[0] if flip_first else poles
+                if use_guard and not guard(q):
+                    continue
+                trial.append(lm(spec, q, _POOL_STEPS, max(tol, _LM_TOL), chk))
+            if trial:
+                q, J, h = min(trial, key=lambda t: t[1])[:3]
+                r = finish_one(q, cands[0][1] + " (best of LM from relocation iterates)" + suffix,
+                               use_guard, flipped, J)
+                r.lm_history = list(h) + list(r.lm_history)
+                return r
         for J, start, poles in (cands[:1] + near) if refine else cands[:1]:
             if flip_first:
                 poles, nf = flip(spec, poles)
