@@ -32,7 +32,6 @@ import numpy as np
 
 from .data import DataError
 from .types import ArrayLike, LTIModel
-from .uncertainty import _gradient
 
 if TYPE_CHECKING:
     from .estimate import Estimate
@@ -74,42 +73,51 @@ def modal_parametrisation(model: LTIModel) -> dict[str, Any]:
             ss = control.ss(model)
         except ValueError as exc:
             raise DataError(f"model has no state-space form (improper?): {exc}") from None
-    A, B, C, D = (np.atleast_2d(np.asarray(M, float)) for M in (ss.A, ss.B, ss.C, ss.D))
+    return _modal_from_abcd(ss.A, ss.B, ss.C, ss.D, ss.dt)
+
+
+def _modal_from_abcd(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, dt: Any) -> dict[str, Any]:
+    """:func:`modal_parametrisation` of the real SISO state space ``(A, B, C, D)`` with sampling ``dt``.
+
+    Modes in a canonical order (real poles ascending, pairs by frequency then damping), so that
+    any realisation of the same model gives the same ``theta``.
+    """
+    A, B, C, D = (np.atleast_2d(np.asarray(M, float)) for M in (A, B, C, D))
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(C)) and np.all(np.isfinite(D))):
         raise DataError("model has non-finite coefficients")
-    lam, V = np.linalg.eig(A) if A.size else (np.zeros(0), np.zeros((0, 0)))
+    lam, V = np.linalg.eig(A) if A.size else (np.zeros(0, complex), np.zeros((0, 0), complex))
     real = np.abs(lam.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam))
-    cols, reals, pairs = [], [], []
-    for i in np.flatnonzero(real).tolist():  # one column per real mode
-        cols.append(V[:, i].real[:, None])
-        reals.append(lam[i].real)
-    for i in np.flatnonzero(~real & (lam.imag > 0)).tolist():  # two columns per pair
-        cols.append(np.column_stack([V[:, i].real, V[:, i].imag]))
-        pairs.append((lam[i].real, lam[i].imag))
-    if cols:
-        T = np.hstack(cols)
+    ir = np.flatnonzero(real)
+    ir = ir[np.argsort(lam[ir].real, kind="stable")]
+    ip = np.flatnonzero(~real & (lam.imag > 0))
+    ip = ip[np.lexsort((lam[ip].real, lam[ip].imag))]
+    nr, npair = ir.size, ip.size
+    if nr + 2 * npair != A.shape[0]:  # unpaired complex eigenvalues: A is not real
+        raise DataError("the model has (nearly) repeated poles; the modal parametrisation needs distinct poles")
+    # one column per real mode, two (real and imaginary parts) per pair
+    T = np.empty((A.shape[0], nr + 2 * npair))
+    T[:, :nr] = V[:, ir].real
+    T[:, nr::2], T[:, nr + 1::2] = V[:, ip].real, V[:, ip].imag
+    if T.size:
         if np.linalg.cond(T) > 1e12:
             raise DataError("the model has (nearly) repeated poles; the modal parametrisation needs distinct poles")
-        Bm, Cm = np.linalg.solve(T, B), C @ T
+        Bm, Cm = np.linalg.solve(T, B)[:, 0], (C @ T)[0]
     else:
-        Bm, Cm = np.zeros((0, 1)), np.zeros((1, 0))
-    nr = len(reals)
+        Bm, Cm = np.zeros(0), np.zeros(0)
     # normalise B: scale each real mode so that b = 1, rotate-and-scale each pair so that b = [1, 0]
-    scale = np.ones(Bm.shape[0], complex)
-    c = Cm[0].astype(complex)
-    for i in range(nr):
-        if Bm[i, 0] == 0:
-            raise DataError("the model is not minimal (an uncontrollable mode)")
-        c[i] = Cm[0, i] * Bm[i, 0]
-    for k in range(len(pairs)):
-        j = nr + 2 * k
-        beta = Bm[j, 0] + 1j * Bm[j + 1, 0]  # the pair block commutes with multiplication by beta
-        if beta == 0:
-            raise DataError("the model is not minimal (an uncontrollable mode)")
-        cz = (Cm[0, j] - 1j * Cm[0, j + 1]) * beta
-        c[j], c[j + 1] = cz.real, -cz.imag
-    theta = np.concatenate([np.asarray(reals, float), np.asarray(pairs, float).ravel(), c.real, D.ravel()])
-    return {"theta": theta, "n_real": nr, "n_pairs": len(pairs), "dt": ss.dt}
+    # (the pair block commutes with multiplication by beta = b1 + i b2)
+    beta = Bm[nr::2] + 1j * Bm[nr + 1::2]
+    if np.any(Bm[:nr] == 0) or np.any(beta == 0):
+        raise DataError("the model is not minimal (an uncontrollable mode)")
+    c = np.empty(nr + 2 * npair)
+    c[:nr] = Cm[:nr] * Bm[:nr]
+    cz = (Cm[nr::2] - 1j * Cm[nr + 1::2]) * beta
+    c[nr::2], c[nr + 1::2] = cz.real, -cz.imag
+    poles = np.empty(nr + 2 * npair)
+    poles[:nr] = lam[ir].real
+    poles[nr::2], poles[nr + 1::2] = lam[ip].real, lam[ip].imag
+    theta = np.concatenate([poles, c, D.ravel()])
+    return {"theta": theta, "n_real": int(nr), "n_pairs": int(npair), "dt": dt}
 
 
 def _modal_abcd(spec, theta):
@@ -189,29 +197,83 @@ def _response(spec, theta, xi):
     return P, J
 
 
-def _polys(spec, theta, powers, delta_Ts):
-    """Numerator coefficients ``A(xi^-1) H(xi^-1)`` at ``powers`` and the denominator ``A(xi^-1)``.
+def _toeplitz(v: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """Lower-triangular Toeplitz matrix ``M[k, j] = v[k - j]``: ``conv(v, x)[:rows] = M @ x[:cols]``."""
+    k = np.arange(rows)[:, None] - np.arange(cols)[None, :]
+    return np.concatenate([v, np.zeros(1)])[np.where((k >= 0) & (k < v.size), k, v.size)]
 
-    From the modes (no matrix powers): ``h_0 = D``, ``h_k = sum c mu^(k-1)`` (real modes) and
-    ``Re((c1 - i c2) mu^(k-1))`` with ``mu = sigma - i omega`` (pairs), in the fit's operator.
+
+def _poly_jacobian(spec: dict[str, Any], theta: np.ndarray, kmax: int,
+                   delta_Ts: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Numerator ``A(xi^-1) H(xi^-1)`` (powers ``0 .. kmax-1``), denominator ``A(xi^-1)`` (n + 1)
+    and their analytic derivatives w.r.t. the modal parameters, (kmax, d) and (n + 1, d).
+
+    From the modes (no matrix powers): ``h_0 = D``, ``h_k = Re(sum g mu^(k-1))`` with ``mu`` the
+    pole (``sigma - i omega`` for a pair) and ``g`` its gain (``c`` or ``c1 - i c2``), in the fit's
+    operator (delta: ``(mu - 1) / Ts``, ``g / Ts``). ``A`` is the product of the factors
+    ``1 - lambda x`` and ``1 - 2 sigma x + (sigma^2 + omega^2) x^2`` (``x = xi^-1``); the derivative
+    of ``A`` w.r.t. a factor's parameter is that factor's derivative times the product of the others.
+    ``num = conv(A, h)``, so ``d num = conv(dA, h) + conv(A, dh)`` (Toeplitz products).
     """
     lam, sg, om, cr, c1, c2, D = _split(spec, theta)
-    mu = np.concatenate([lam, sg - 1j * om]).astype(complex)
-    gain = np.concatenate([cr, c1 - 1j * c2]).astype(complex)
-    if delta_Ts:  # delta = (q - 1) / Ts: modes (mu - 1) / Ts, B / Ts
-        mu, gain = (mu - 1) / delta_Ts, gain / delta_Ts
-    kmax = max(powers) + 1
+    nr, npair = lam.size, sg.size
+    n, d = nr + 2 * npair, theta.size
+    f = 1.0 / delta_Ts if delta_Ts else 1.0  # d(operator pole) / d(pole), likewise for the gains
+    mu = np.concatenate([lam, sg - 1j * om])
+    g = np.concatenate([cr, c1 - 1j * c2]).astype(complex)
+    if delta_Ts:
+        mu, g = (mu - 1) * f, g * f
+    # Markov parameters and their derivatives (rows k = 1 .. kmax-1)
+    j = np.arange(max(kmax - 1, 0))
+    Mp = mu[None, :] ** j[:, None]                   # mu^(k-1)
+    Md = np.zeros_like(Mp)
+    Md[1:] = j[1:, None] * Mp[:-1]                   # d mu^(k-1) / d mu (no mu^-1: poles at 0)
     h = np.empty(kmax)
     h[0] = D
-    if kmax > 1:
-        h[1:] = np.real(mu[None, :] ** np.arange(kmax - 1)[:, None] @ gain) if mu.size else 0.0
-    roots = np.concatenate([mu[:lam.size], mu[lam.size:], np.conj(mu[lam.size:])])
-    a = np.real(np.poly(roots)) if roots.size else np.ones(1)
-    num = np.convolve(np.r_[a, np.zeros(max(0, kmax - a.size))], h)[:kmax]
-    return num[list(powers)], a
+    h[1:] = (Mp @ g).real
+    Dh = np.zeros((kmax, d))
+    Dh[0, -1] = 1.0
+    gM = f * Md * g
+    Dh[1:, :nr] = gM[:, :nr].real
+    Dh[1:, nr:n:2], Dh[1:, nr + 1:n:2] = gM[:, nr:].real, gM[:, nr:].imag    # d mu/d omega = -i
+    Dh[1:, n:n + nr] = f * Mp[:, :nr].real
+    Dh[1:, n + nr:2 * n:2], Dh[1:, n + nr + 1:2 * n:2] = f * Mp[:, nr:].real, f * Mp[:, nr:].imag
+    # denominator: row i of R = product of all factors but the i-th, the last row = all of them
+    st, omf = mu[nr:].real, -mu[nr:].imag
+    lin = np.concatenate([-mu[:nr].real, -2 * st])
+    quad = np.concatenate([np.zeros(nr), st ** 2 + omf ** 2])
+    nf = nr + npair
+    R = np.zeros((nf + 1, n + 1))
+    R[:, 0] = 1.0
+    for i in range(nf):  # a loop over the factors (not over parameters or frequencies)
+        Rn = R.copy()
+        Rn[:, 1:] += lin[i] * R[:, :-1]
+        Rn[:, 2:] += quad[i] * R[:, :-2]
+        Rn[i] = R[i]
+        R = Rn
+    a = R[-1]
+    Da = np.zeros((n + 1, d))
+    Rp = R[nr:nf]
+    Da[1:, :nr] = -f * R[:nr, :-1].T
+    Da[1:, nr:n:2] = -2 * f * Rp[:, :-1].T
+    Da[2:, nr:n:2] += 2 * f * st * Rp[:, :-2].T
+    Da[2:, nr + 1:n:2] = 2 * f * omf * Rp[:, :-2].T
+    Ta = _toeplitz(a, kmax, kmax)
+    num = Ta @ h
+    dnum = Ta @ Dh + _toeplitz(h, kmax, n + 1) @ Da
+    return num, a, dnum, Da
 
 
-def ls_covariance(pr: Any, model: LTIModel) -> dict[str, Any] | None:
+def _unit_rows(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``M`` with rows scaled to a largest entry of 1 (zero rows kept) and the scales (the 2-norm
+    would overflow on entries above 1e154)."""
+    r = np.max(np.abs(M), axis=1, initial=0.0)
+    r = np.where(r > 0, r, 1.0)
+    return M / r[:, None], r
+
+
+def ls_covariance(pr: Any, model: LTIModel, abcd: tuple[ArrayLike, ArrayLike, ArrayLike, ArrayLike] | None = None
+                  ) -> dict[str, Any] | None:
     """Gauss-approximation covariance of a SISO ``fit_ls`` result in modal parameters.
 
     Parameters
@@ -220,18 +282,23 @@ def ls_covariance(pr: Any, model: LTIModel) -> dict[str, Any] | None:
         The fit's problem (data, weights, operator, MFD orders).
     model : control.LTI
         The fitted model.
+    abcd : tuple of array_like, optional
+        A minimal real state-space realisation ``(A, B, C, D)`` of ``model`` (in s or z, sampling
+        ``model.dt``), e.g. the fit's ``details["ss"]``: the modal form is taken from it, without
+        converting ``model`` (slow, and lossy for a TransferFunction of high order).
 
     Returns
     -------
     spec : dict or None
-        :func:`modal_parametrisation` of the model plus ``covariance`` (d, d), ``sigma2`` and
-        ``n_free``; None when the fit is not SISO, has repeated poles, or has no residual degrees
-        of freedom.
+        :func:`modal_parametrisation` of the model plus ``covariance`` (d, d), ``sigma2``,
+        ``n_free`` and ``parameter_covariance`` (of the MFD coefficients; None above order 30 or
+        where they or their covariance overflow); None when the fit is not SISO, has repeated
+        poles, or has no residual degrees of freedom.
     """
     if not pr.siso:
         return None
     try:
-        spec = modal_parametrisation(model)
+        spec = modal_parametrisation(model) if abcd is None else _modal_from_abcd(*abcd, model.dt)
     except (DataError, ValueError, np.linalg.LinAlgError):
         return None
     theta = spec["theta"]
@@ -242,42 +309,57 @@ def ls_covariance(pr: Any, model: LTIModel) -> dict[str, Any] | None:
     P, dP = _response(spec, theta, xi)
     E = pr.werr(P[:, None, None]).ravel()  # the fit's weighted errors (K, 1, 1) like pr.G
     e0 = np.concatenate([E.real, E.imag])
-    # the weighted error is linear in P: its Jacobian is the weighting of dP (one column at a time)
-    JE = np.column_stack([pr.werr(dP[:, k, None, None], minus=False).ravel() for k in range(theta.size)])
+    # SISO: the weighting is one complex factor per frequency and the weighted error is linear in
+    # P, so its Jacobian is that factor times dP (one weighting call for all columns)
+    JE = pr.werr(np.ones((pr.K, 1, 1)), minus=False)[:, 0, :] * dP
     Jr = np.vstack([JE.real, JE.imag])
+    # parameters scaled to unit Jacobian columns: poles and residues in s at GHz are ~1e10, D ~1,
+    # and unscaled normal equations (condition 1e300) would lose all but D to the rank cut-off
+    sc = np.sqrt(np.einsum("ij,ij->j", Jr, Jr))
+    sc = np.where(sc > 0, sc, 1.0)
+    Jr = Jr / sc
     n = spec["n_real"] + 2 * spec["n_pairs"]
+    # structural zeros of the numerator, and of the denominator beyond the fit's order (the
+    # delay chain's poles at 0 when d + b - 1 > a)
     zero = [k for k in range(n + 1) if k < pr.d or k >= pr.d + pr.b]
-    delta_Ts = pr.Ts if pr.domain == "delta" else None
-    Nb = np.eye(theta.size)
-
-    def constraints(th):
-        # structural zeros of the numerator, and of the denominator beyond the fit's order (the
-        # delay chain's poles at 0 when d + b - 1 > a)
-        num, a = _polys(spec, th, zero or [0], delta_Ts)
-        return np.concatenate([num if zero else [], a[pr.a + 1:]])
-
+    mfd = pr.a <= n <= _MAX_MFD  # the covariance of the fit's own parameters too
+    if zero or n > pr.a or mfd:
+        kmax = max(zero + ([pr.d + pr.b - 1] if mfd else []) + [0]) + 1
+        delta_Ts = pr.Ts if pr.domain == "delta" else None
+        with np.errstate(all="ignore"):  # high powers of GHz poles overflow: checked below
+            _, _, dnum, da = _poly_jacobian(spec, theta, kmax, delta_Ts)
     if zero or n > pr.a:
-        Cj = -_gradient(constraints, theta)[1]
-        _, s, Vt = np.linalg.svd(Cj)
+        Cj = np.vstack([dnum[zero], da[pr.a + 1:]]) / sc
+        if not np.all(np.isfinite(Cj)):
+            return None
+        # rows of unit size too: the null space is the same, the rank decision no longer depends
+        # on the powers of the frequency scale in each constraint
+        _, s, Vt = np.linalg.svd(_unit_rows(Cj)[0])
         rank = int(np.sum(s > 1e-9 * max(s.max(), 1e-300)))
-        Nb = Vt[rank:].T
-    n_free = Nb.shape[1]
+        Jn = Jr @ Vt[rank:].T
+    else:
+        Vt, rank, Jn = None, 0, Jr
+    n_free = Jn.shape[1]
     dof = e0.size - n_free
     if dof <= 0 or n_free == 0:
         return None
     sigma2 = float(e0 @ e0) / dof
-    Jn = Jr @ Nb
-    cov = sigma2 * Nb @ np.linalg.pinv(Jn.T @ Jn, rcond=1e-12, hermitian=True) @ Nb.T
-    cov = (cov + cov.T) / 2
+    # pseudo-inverse of the (scaled) normal matrix, eigenvalues below 1e-12 of the largest dropped
+    ev, V = np.linalg.eigh(Jn.T @ Jn)
+    keep = ev > 1e-12 * max(ev[-1], 1e-300)
+    VN = V[:, keep] if Vt is None else Vt[rank:].T @ V[:, keep]   # back to all parameters
+    VN = VN / sc[:, None]                                          # and to their units
+    cov = sigma2 * (VN / ev[keep]) @ VN.T
     spec.update(covariance=cov, sigma2=sigma2, n_free=n_free, parameter_covariance=None)
-    if pr.a <= n <= _MAX_MFD:
+    if mfd:
         # the same covariance in the fit's own parameters [b_d .. b_(d+b-1), a_1 .. a_na]
-        def mfd(th):
-            num, a = _polys(spec, th, range(pr.d, pr.d + pr.b), delta_Ts)
-            return np.concatenate([num, a[1:pr.a + 1]])
-
-        T = -_gradient(mfd, theta)[1]
-        spec["parameter_covariance"] = T @ cov @ T.T
+        T = np.vstack([dnum[pr.d:pr.d + pr.b], da[1:pr.a + 1]])
+        if np.all(np.isfinite(T)):
+            Tn, r = _unit_rows(T)  # scaled rows: no overflow in the products unless in the result
+            with np.errstate(over="ignore", invalid="ignore"):
+                pc = (Tn @ cov @ Tn.T) * r[:, None] * r[None, :]
+            if np.all(np.isfinite(pc)):
+                spec["parameter_covariance"] = (pc + pc.T) / 2
     return spec
 
 
@@ -286,9 +368,13 @@ def attach(est: Estimate, pr: Any) -> Estimate:
 
     ``details["modal"]``: the modal parameters, their covariance (what the bands use) and
     ``sigma2``; ``est.covariance``: the same in ``est.parameters`` when they are the unscaled
-    MFD coefficients of a model of the fit's order (else None).
+    MFD coefficients of a model of the fit's order (else None). The modal form comes from the
+    fit's own real state space ``details["ss"]`` when it is minimal (of the model's order).
     """
-    spec = ls_covariance(pr, est.model)
+    abcd = est.details.get("ss")
+    if not (isinstance(abcd, tuple) and len(abcd) == 4 and np.shape(abcd[0]) == (est.details.get("order"),) * 2):
+        abcd = None
+    spec = ls_covariance(pr, est.model, abcd)
     if spec is not None:
         est.details["modal"] = spec
         if not est.details.get("parameters_scaled") and spec["parameter_covariance"] is not None \
