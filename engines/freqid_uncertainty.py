@@ -24,6 +24,7 @@ the Gauss approximation says nothing. Multivariable fits get none either (not do
 """
 from __future__ import annotations
 
+import functools
 import warnings
 from typing import TYPE_CHECKING, Any
 
@@ -83,7 +84,7 @@ def _modal_from_abcd(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, dt:
     any realisation of the same model gives the same ``theta``.
     """
     A, B, C, D = (np.atleast_2d(np.asarray(M, float)) for M in (A, B, C, D))
-    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(C)) and np.all(np.isfinite(D))):
+    if not np.isfinite(np.concatenate([A.ravel(), B.ravel(), C.ravel(), D.ravel()])).all():
         raise DataError("model has non-finite coefficients")
     lam, V = np.linalg.eig(A) if A.size else (np.zeros(0, complex), np.zeros((0, 0), complex))
     real = np.abs(lam.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam))
@@ -107,7 +108,7 @@ def _modal_from_abcd(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, dt:
     # normalise B: scale each real mode so that b = 1, rotate-and-scale each pair so that b = [1, 0]
     # (the pair block commutes with multiplication by beta = b1 + i b2)
     beta = Bm[nr::2] + 1j * Bm[nr + 1::2]
-    if np.any(Bm[:nr] == 0) or np.any(beta == 0):
+    if not (Bm[:nr].all() and beta.all()):
         raise DataError("the model is not minimal (an uncontrollable mode)")
     c = np.empty(nr + 2 * npair)
     c[:nr] = Cm[:nr] * Bm[:nr]
@@ -179,28 +180,35 @@ def _response(spec, theta, xi):
     ``s = xi - sigma`` (``B = [1, 0]``).
     """
     lam, sg, om, cr, c1, c2, D = _split(spec, theta)
-    q = 1.0 / (xi[:, None] - lam[None, :])
-    s = xi[:, None] - sg[None, :]
-    Dl = s ** 2 + om ** 2
-    Nm = c1 * s - c2 * om
-    P = D + q @ cr + np.sum(Nm / Dl, axis=1)
     nr, npair = lam.size, sg.size
-    J = np.empty((xi.size, theta.size), complex)
-    J[:, :nr] = cr * q ** 2
-    J[:, nr:nr + 2 * npair:2] = (-c1 * Dl + 2 * s * Nm) / Dl ** 2
-    J[:, nr + 1:nr + 2 * npair:2] = (-c2 * Dl - 2 * om * Nm) / Dl ** 2
     o = nr + 2 * npair
-    J[:, o:o + nr] = q
-    J[:, o + nr::2][:, :npair] = s / Dl
-    J[:, o + nr + 1::2][:, :npair] = -om / Dl
+    J = np.empty((xi.size, theta.size), complex)
+    q = J[:, o:o + nr]                      # dP/dc of the real modes
+    np.divide(1.0, xi[:, None] - lam, out=q)
+    s = xi[:, None] - sg
+    iD = 1.0 / (s * s + om * om)            # no complex powers: they are slow
+    J[:, o + nr:2 * o:2] = s * iD           # dP/dc1, dP/dc2 of the pairs
+    J[:, o + nr + 1:2 * o:2] = -om * iD
+    NiD = c1 * J[:, o + nr:2 * o:2] + c2 * J[:, o + nr + 1:2 * o:2]   # (c1 s - c2 omega) / (s^2 + omega^2)
+    P = D + q @ cr + NiD.sum(axis=1)
+    J[:, :nr] = cr * q * q
+    J[:, nr:o:2] = (2 * s * NiD - c1) * iD
+    J[:, nr + 1:o:2] = (-2 * om * NiD - c2) * iD
     J[:, -1] = 1.0
     return P, J
 
 
+@functools.lru_cache(maxsize=64)
+def _toeplitz_index(rows: int, cols: int, size: int) -> np.ndarray:
+    k = np.arange(rows)[:, None] - np.arange(cols)[None, :]
+    idx = np.where((k >= 0) & (k < size), k, size)
+    idx.flags.writeable = False
+    return idx
+
+
 def _toeplitz(v: np.ndarray, rows: int, cols: int) -> np.ndarray:
     """Lower-triangular Toeplitz matrix ``M[k, j] = v[k - j]``: ``conv(v, x)[:rows] = M @ x[:cols]``."""
-    k = np.arange(rows)[:, None] - np.arange(cols)[None, :]
-    return np.concatenate([v, np.zeros(1)])[np.where((k >= 0) & (k < v.size), k, v.size)]
+    return np.append(v, 0.0)[_toeplitz_index(rows, cols, v.size)]
 
 
 def _poly_jacobian(spec: dict[str, Any], theta: np.ndarray, kmax: int,
@@ -243,14 +251,14 @@ def _poly_jacobian(spec: dict[str, Any], theta: np.ndarray, kmax: int,
     lin = np.concatenate([-mu[:nr].real, -2 * st])
     quad = np.concatenate([np.zeros(nr), st ** 2 + omf ** 2])
     nf = nr + npair
-    R = np.zeros((nf + 1, n + 1))
-    R[:, 0] = 1.0
+    R = np.zeros((nf + 1, n + 3))   # two leading zeros: the shifted views R[:, 1:-1], R[:, :-2]
+    R[:, 2] = 1.0
     for i in range(nf):  # a loop over the factors (not over parameters or frequencies)
         Rn = R.copy()
-        Rn[:, 1:] += lin[i] * R[:, :-1]
-        Rn[:, 2:] += quad[i] * R[:, :-2]
+        Rn[:, 2:] += lin[i] * R[:, 1:-1] + quad[i] * R[:, :-2]
         Rn[i] = R[i]
         R = Rn
+    R = R[:, 2:]
     a = R[-1]
     Da = np.zeros((n + 1, d))
     Rp = R[nr:nf]
@@ -312,12 +320,13 @@ def ls_covariance(pr: Any, model: LTIModel, abcd: tuple[ArrayLike, ArrayLike, Ar
     # SISO: the weighting is one complex factor per frequency and the weighted error is linear in
     # P, so its Jacobian is that factor times dP (one weighting call for all columns)
     JE = pr.werr(np.ones((pr.K, 1, 1)), minus=False)[:, 0, :] * dP
-    Jr = np.vstack([JE.real, JE.imag])
+    # normal matrix of the real-stacked Jacobian [Re; Im] (real parameters): Re(JE^H JE)
+    M = (JE.conj().T @ JE).real
     # parameters scaled to unit Jacobian columns: poles and residues in s at GHz are ~1e10, D ~1,
     # and unscaled normal equations (condition 1e300) would lose all but D to the rank cut-off
-    sc = np.sqrt(np.einsum("ij,ij->j", Jr, Jr))
+    sc = np.sqrt(np.diag(M))
     sc = np.where(sc > 0, sc, 1.0)
-    Jr = Jr / sc
+    M = M / sc[:, None] / sc[None, :]
     n = spec["n_real"] + 2 * spec["n_pairs"]
     # structural zeros of the numerator, and of the denominator beyond the fit's order (the
     # delay chain's poles at 0 when d + b - 1 > a)
@@ -336,18 +345,19 @@ def ls_covariance(pr: Any, model: LTIModel, abcd: tuple[ArrayLike, ArrayLike, Ar
         # on the powers of the frequency scale in each constraint
         _, s, Vt = np.linalg.svd(_unit_rows(Cj)[0])
         rank = int(np.sum(s > 1e-9 * max(s.max(), 1e-300)))
-        Jn = Jr @ Vt[rank:].T
+        Nb = Vt[rank:].T
+        M = Nb.T @ M @ Nb
     else:
-        Vt, rank, Jn = None, 0, Jr
-    n_free = Jn.shape[1]
+        Nb = None
+    n_free = M.shape[0]
     dof = e0.size - n_free
     if dof <= 0 or n_free == 0:
         return None
     sigma2 = float(e0 @ e0) / dof
     # pseudo-inverse of the (scaled) normal matrix, eigenvalues below 1e-12 of the largest dropped
-    ev, V = np.linalg.eigh(Jn.T @ Jn)
+    ev, V = np.linalg.eigh(M)
     keep = ev > 1e-12 * max(ev[-1], 1e-300)
-    VN = V[:, keep] if Vt is None else Vt[rank:].T @ V[:, keep]   # back to all parameters
+    VN = V[:, keep] if Nb is None else Nb @ V[:, keep]             # back to all parameters
     VN = VN / sc[:, None]                                          # and to their units
     cov = sigma2 * (VN / ev[keep]) @ VN.T
     spec.update(covariance=cov, sigma2=sigma2, n_free=n_free, parameter_covariance=None)
