@@ -18,6 +18,16 @@ numerator coefficients than the denominator) are linear constraints on the numer
 restricted to their tangent space (``N (N^T J_r^T J_r N)^-1 N^T``, ``N`` a null-space basis of the
 constraints' Jacobian), so it has the fit's number of free parameters.
 
+Numerics: the modal form comes from the fit's own real state space (``details["ss"]``; no
+conversion of a high-order TransferFunction), read off directly when it is already block-diagonal
+(partial-fraction fits). The response Jacobian, the constraints' Jacobian and the map to the MFD
+coefficients are analytic (derivatives of the Markov parameters ``h_k = sum g mu^(k-1)`` and of
+the products of the denominator's factors), not finite differences. The normal equations are
+solved with the parameters scaled to unit Jacobian columns: in s at GHz poles and residues are
+~1e10 and ``D`` ~1, and the unscaled matrix (condition ~1e300) would lose all but ``D`` to the
+pseudo-inverse's cut-off. The MFD-coefficient covariance is None where it overflows (order 20 at
+GHz: coefficients ~1e200).
+
 Only ``fit_ls`` gets a covariance: ``fit_max`` minimises the maximum weighted amplitude (a
 Chebyshev fit, whose optimum is set by a few worst frequencies, not a sum of squares), for which
 the Gauss approximation says nothing. Multivariable fits get none either (not done yet).
@@ -77,6 +87,35 @@ def modal_parametrisation(model: LTIModel) -> dict[str, Any]:
     return _modal_from_abcd(ss.A, ss.B, ss.C, ss.D, ss.dt)
 
 
+def _blocks(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """A block-diagonal real modal form: 1x1 blocks and 2x2 blocks ``[[s, b], [c, s]]`` with
+    ``b c < 0`` (eigenvalues ``s +- i w``, ``w = sqrt(-b c)``).
+
+    Returns the states of the real modes, the first states of the pairs and the diagonal
+    similarity ``t`` to the blocks ``[[s, w], [-w, s]]`` (``diag(t)^-1 A diag(t)``), or None when
+    ``A`` is not of that form.
+    """
+    n = A.shape[0]
+    if n < 2:
+        return np.arange(n), np.zeros(0, int), np.ones(n)
+    dg, sub, sup = np.diag(A), np.diag(A, -1), np.diag(A, 1)
+    pair = sub != 0                                  # a 2x2 block on states (j, j + 1)
+    if np.any(pair[1:] & pair[:-1]) or np.any((sup != 0) & ~pair) \
+            or np.count_nonzero(A) != np.count_nonzero(dg) + np.count_nonzero(sub) + np.count_nonzero(sup):
+        return None
+    ip = np.flatnonzero(pair)
+    bc = sup[ip] * sub[ip]
+    w = np.sqrt(np.abs(bc))
+    # real-pole-like pairs (w below the eig path's test) take the eig path too
+    if np.any(dg[ip] != dg[ip + 1]) or np.any(bc >= 0) or np.any(w <= 1e-12 * np.maximum(1.0, np.hypot(dg[ip], w))):
+        return None
+    inpair = np.zeros(n, bool)
+    inpair[ip] = inpair[ip + 1] = True
+    t = np.ones(n)
+    t[ip + 1] = w / sup[ip]
+    return np.flatnonzero(~inpair), ip, t
+
+
 def _modal_from_abcd(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, dt: Any) -> dict[str, Any]:
     """:func:`modal_parametrisation` of the real SISO state space ``(A, B, C, D)`` with sampling ``dt``.
 
@@ -86,25 +125,38 @@ def _modal_from_abcd(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, dt:
     A, B, C, D = (np.atleast_2d(np.asarray(M, float)) for M in (A, B, C, D))
     if not np.isfinite(np.concatenate([A.ravel(), B.ravel(), C.ravel(), D.ravel()])).all():
         raise DataError("model has non-finite coefficients")
-    lam, V = np.linalg.eig(A) if A.size else (np.zeros(0, complex), np.zeros((0, 0), complex))
-    real = np.abs(lam.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam))
-    ir = np.flatnonzero(real)
-    ir = ir[np.argsort(lam[ir].real, kind="stable")]
-    ip = np.flatnonzero(~real & (lam.imag > 0))
-    ip = ip[np.lexsort((lam[ip].real, lam[ip].imag))]
-    nr, npair = ir.size, ip.size
-    if nr + 2 * npair != A.shape[0]:  # unpaired complex eigenvalues: A is not real
-        raise DataError("the model has (nearly) repeated poles; the modal parametrisation needs distinct poles")
-    # one column per real mode, two (real and imaginary parts) per pair
-    T = np.empty((A.shape[0], nr + 2 * npair))
-    T[:, :nr] = V[:, ir].real
-    T[:, nr::2], T[:, nr + 1::2] = V[:, ip].real, V[:, ip].imag
-    if T.size:
-        if np.linalg.cond(T) > 1e12:
-            raise DataError("the model has (nearly) repeated poles; the modal parametrisation needs distinct poles")
-        Bm, Cm = np.linalg.solve(T, B)[:, 0], (C @ T)[0]
+    blocks = _blocks(A)
+    if blocks is not None:
+        # already in real modal form (the partial-fraction fits): no eig, a diagonal similarity
+        ir, ip, t = blocks
+        lr, ps = np.diag(A)[ir], np.diag(A)[ip]
+        pw = np.sqrt(-A[ip, ip + 1] * A[ip + 1, ip])
+        o_r, o_p = np.argsort(lr, kind="stable"), np.lexsort((ps, pw))
+        ir, ip, lr, ps, pw = ir[o_r], ip[o_p], lr[o_r], ps[o_p], pw[o_p]
+        nr, npair = ir.size, ip.size
+        states = np.concatenate([ir, np.column_stack([ip, ip + 1]).ravel()])
+        Bm, Cm = (B[:, 0] / t)[states], (C[0] * t)[states]
     else:
-        Bm, Cm = np.zeros(0), np.zeros(0)
+        lam, V = np.linalg.eig(A) if A.size else (np.zeros(0, complex), np.zeros((0, 0), complex))
+        real = np.abs(lam.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam))
+        ir = np.flatnonzero(real)
+        ir = ir[np.argsort(lam[ir].real, kind="stable")]
+        ip = np.flatnonzero(~real & (lam.imag > 0))
+        ip = ip[np.lexsort((lam[ip].real, lam[ip].imag))]
+        nr, npair = ir.size, ip.size
+        if nr + 2 * npair != A.shape[0]:  # unpaired complex eigenvalues: A is not real
+            raise DataError("the model has (nearly) repeated poles; the modal parametrisation needs distinct poles")
+        lr, ps, pw = lam[ir].real, lam[ip].real, lam[ip].imag
+        # one column per real mode, two (real and imaginary parts) per pair
+        T = np.empty((A.shape[0], nr + 2 * npair))
+        T[:, :nr] = V[:, ir].real
+        T[:, nr::2], T[:, nr + 1::2] = V[:, ip].real, V[:, ip].imag
+        if T.size:
+            if np.linalg.cond(T) > 1e12:
+                raise DataError("the model has (nearly) repeated poles; the modal parametrisation needs distinct poles")
+            Bm, Cm = np.linalg.solve(T, B)[:, 0], (C @ T)[0]
+        else:
+            Bm, Cm = np.zeros(0), np.zeros(0)
     # normalise B: scale each real mode so that b = 1, rotate-and-scale each pair so that b = [1, 0]
     # (the pair block commutes with multiplication by beta = b1 + i b2)
     beta = Bm[nr::2] + 1j * Bm[nr + 1::2]
@@ -115,8 +167,8 @@ def _modal_from_abcd(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, dt:
     cz = (Cm[nr::2] - 1j * Cm[nr + 1::2]) * beta
     c[nr::2], c[nr + 1::2] = cz.real, -cz.imag
     poles = np.empty(nr + 2 * npair)
-    poles[:nr] = lam[ir].real
-    poles[nr::2], poles[nr + 1::2] = lam[ip].real, lam[ip].imag
+    poles[:nr] = lr
+    poles[nr::2], poles[nr + 1::2] = ps, pw
     theta = np.concatenate([poles, c, D.ravel()])
     return {"theta": theta, "n_real": int(nr), "n_pairs": int(npair), "dt": dt}
 
@@ -251,14 +303,14 @@ def _poly_jacobian(spec: dict[str, Any], theta: np.ndarray, kmax: int,
     lin = np.concatenate([-mu[:nr].real, -2 * st])
     quad = np.concatenate([np.zeros(nr), st ** 2 + omf ** 2])
     nf = nr + npair
-    R = np.zeros((nf + 1, n + 3))   # two leading zeros: the shifted views R[:, 1:-1], R[:, :-2]
-    R[:, 2] = 1.0
+    # multiplying a coefficient row by factor i is the row times F[i] (upper-banded)
+    F = np.eye(n + 1) + lin[:, None, None] * np.eye(n + 1, k=1) + quad[:, None, None] * np.eye(n + 1, k=2)
+    R = np.zeros((nf + 1, n + 1))
+    R[:, 0] = 1.0
     for i in range(nf):  # a loop over the factors (not over parameters or frequencies)
-        Rn = R.copy()
-        Rn[:, 2:] += lin[i] * R[:, 1:-1] + quad[i] * R[:, :-2]
-        Rn[i] = R[i]
-        R = Rn
-    R = R[:, 2:]
+        Ri = R[i].copy()
+        R = R @ F[i]
+        R[i] = Ri
     a = R[-1]
     Da = np.zeros((n + 1, d))
     Rp = R[nr:nf]
@@ -316,7 +368,6 @@ def ls_covariance(pr: Any, model: LTIModel, abcd: tuple[ArrayLike, ArrayLike, Ar
 
     P, dP = _response(spec, theta, xi)
     E = pr.werr(P[:, None, None]).ravel()  # the fit's weighted errors (K, 1, 1) like pr.G
-    e0 = np.concatenate([E.real, E.imag])
     # SISO: the weighting is one complex factor per frequency and the weighted error is linear in
     # P, so its Jacobian is that factor times dP (one weighting call for all columns)
     JE = pr.werr(np.ones((pr.K, 1, 1)), minus=False)[:, 0, :] * dP
@@ -326,7 +377,7 @@ def ls_covariance(pr: Any, model: LTIModel, abcd: tuple[ArrayLike, ArrayLike, Ar
     # and unscaled normal equations (condition 1e300) would lose all but D to the rank cut-off
     sc = np.sqrt(np.diag(M))
     sc = np.where(sc > 0, sc, 1.0)
-    M = M / sc[:, None] / sc[None, :]
+    M = M / np.outer(sc, sc)
     n = spec["n_real"] + 2 * spec["n_pairs"]
     # structural zeros of the numerator, and of the denominator beyond the fit's order (the
     # delay chain's poles at 0 when d + b - 1 > a)
@@ -350,26 +401,27 @@ def ls_covariance(pr: Any, model: LTIModel, abcd: tuple[ArrayLike, ArrayLike, Ar
     else:
         Nb = None
     n_free = M.shape[0]
-    dof = e0.size - n_free
+    dof = 2 * E.size - n_free    # real residuals: real and imaginary parts
     if dof <= 0 or n_free == 0:
         return None
-    sigma2 = float(e0 @ e0) / dof
+    sigma2 = float(np.vdot(E, E).real) / dof
     # pseudo-inverse of the (scaled) normal matrix, eigenvalues below 1e-12 of the largest dropped
     ev, V = np.linalg.eigh(M)
     keep = ev > 1e-12 * max(ev[-1], 1e-300)
     VN = V[:, keep] if Nb is None else Nb @ V[:, keep]             # back to all parameters
-    VN = VN / sc[:, None]                                          # and to their units
-    cov = sigma2 * (VN / ev[keep]) @ VN.T
+    W = VN * (np.sqrt(sigma2 / ev[keep]) / sc[:, None])           # and to their units: cov = W W^T
+    cov = W @ W.T
     spec.update(covariance=cov, sigma2=sigma2, n_free=n_free, parameter_covariance=None)
     if mfd:
         # the same covariance in the fit's own parameters [b_d .. b_(d+b-1), a_1 .. a_na]
         T = np.vstack([dnum[pr.d:pr.d + pr.b], da[1:pr.a + 1]])
         if np.all(np.isfinite(T)):
             Tn, r = _unit_rows(T)  # scaled rows: no overflow in the products unless in the result
+            TW = Tn @ W
             with np.errstate(over="ignore", invalid="ignore"):
-                pc = (Tn @ cov @ Tn.T) * r[:, None] * r[None, :]
+                pc = (TW @ TW.T) * np.outer(r, r)
             if np.all(np.isfinite(pc)):
-                spec["parameter_covariance"] = (pc + pc.T) / 2
+                spec["parameter_covariance"] = pc
     return spec
 
 
