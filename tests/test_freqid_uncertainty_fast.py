@@ -220,3 +220,21 @@ def test_modal_parametrisation_refuses_what_it_cannot_parametrise():
         fu._modal_from_abcd(np.diag([-1.0, -2.0]), [[1.0], [0.0]], [[1.0, 1.0]], [[0.0]], 0)
     with pytest.raises(fu.DataError, match="repeated"):
         fu._modal_from_abcd(np.array([[-1.0, 1.0], [0.0, -1.0]]), [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]], 0)
+
+
+@pytest.mark.parametrize("A, read_off", [
+    (np.array([[-1.0, 2.0, 0], [-0.5, -1.0, 0], [0, 0, -3.0]]), True),    # standard blocks: no eig
+    (np.array([[-3.0, 0, 0], [0, -1.0, -4.0], [0, 0.25, -1.0]]), True),
+    (np.array([[-1.0, 2.0, 0], [-0.5, -1.2, 0], [0, 0, -3.0]]), False),   # unequal diagonal: eig
+    (np.array([[-1.0, 2.0, 0.3], [-0.5, -1.0, 0], [0, 0, -3.0]]), False),  # not block-diagonal: eig
+])
+def test_modal_form_is_the_same_for_any_realisation(A, read_off):
+    assert (fu._blocks(A) is not None) == read_off
+    B, C, D = np.array([[1.0], [0.5], [2.0]]), np.array([[0.3, -1.0, 0.7]]), np.array([[0.1]])
+    s0 = fu._modal_from_abcd(A, B, C, D, 0)
+    Tz = np.random.default_rng(1).normal(size=(3, 3))
+    s1 = fu._modal_from_abcd(np.linalg.solve(Tz, A @ Tz), np.linalg.solve(Tz, B), C @ Tz, D, 0)
+    assert (s0["n_real"], s0["n_pairs"]) == (1, 1) and np.allclose(s0["theta"], s1["theta"], rtol=1e-9)
+    w = np.array([0.1, 1.0, 7.0])
+    P = (C @ np.linalg.solve(1j * w[:, None, None] * np.eye(3) - A, B))[:, 0, 0] + D[0, 0]
+    assert np.allclose(fu._response(s0, s0["theta"], 1j * w)[0], P, rtol=1e-12)
