@@ -86,7 +86,7 @@ def compare(skrf, name, f, H, n_real, n_cmplx, repeat):
     sv = bool(np.all(vf.poles.real < 0))
     so = bool(est.details["stability"]["stable"])
     row = (name, f.size, n, rv, ro / rv if rv > 0 else np.nan, 1e3 * tv, to / tv, so, sv)
-    print(f"| {row[0]:<34} | {row[1]:>6} | {row[2]:>4} | {row[3]:9.3g} | {row[4]:7.3f} | "
+    print(f"| {row[0]:<34} | {row[1]:>6} | {row[2]:>4} | {row[3]:9.3g} | {row[4]:9.6f} | "
           f"{row[5]:9.1f} | {row[6]:6.2f} | {'yes' if so else 'NO'} / {'yes' if sv else 'NO'} |", flush=True)
     return row
 

@@ -52,7 +52,7 @@ from .types import ArrayLike, BoolArray, ComplexArray, FloatArray
 
 __all__: list[str] = []  # internal module: FREQID's public names live in engines.freqid
 
-_LM_MU0 = 1e-4
+_LM_MU0 = 1e-8
 # damping reduction after an accepted step (3 rather than 10: fewer rejected trials, each of
 # which costs a residue fit)
 _LM_MU_DOWN = 3.0
@@ -71,6 +71,8 @@ _VF_TOL = 1e-3
 _VF_PATIENCE = 4
 # J below this fraction of the noise-floor estimate: data without visible noise (see _run)
 _QUIET = 1e-2
+# J above this fraction of the noise-floor estimate: a noise-limited fit (LM seeds below)
+_NOISY = 0.1
 # noisy data, fluctuating relocation: LM seeds (iterates within this factor of the best J, at
 # most this many), two LM steps each, the best continued (see _seeds)
 _POOL_RANGE, _POOL_MAX, _POOL_STEPS = 1.2, 6, 2
@@ -661,7 +663,7 @@ def _relocate_all(spec, n, iterations, enforce, hist):
             conv, settled = c, st
         out.append((J, name, p))
         out.sort(key=lambda c: c[0])
-    if settled or out[0][0] < _QUIET * _floor(spec):
+    if settled or out[0][0] < _NOISY * _floor(spec):
         pool = []
     return out, pool
 
