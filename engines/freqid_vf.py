@@ -204,7 +204,9 @@ def _real(z):
     return np.ascontiguousarray(z, complex).view(float)
 
 
-_TRTRS, _GEEV = linalg.get_lapack_funcs(("trtrs", "geev"), (np.zeros(1),))
+_TRTRS, _GEEV, _GELSY, _GELSY_LWORK = linalg.get_lapack_funcs(
+    ("trtrs", "geev", "gelsy", "gelsy_lwork"), (np.zeros(1),))
+_GELSY_LW: dict = {}   # workspace sizes by shape
 
 
 def _trsolve(R, y, trans=0):
@@ -239,14 +241,14 @@ def _solve_upper(R, y):
     of R is the norm of the design's column)."""
     nn = R.shape[1]
     if R.shape[0] < nn:   # fewer real equations than unknowns
-        return np.linalg.lstsq(R, y, rcond=None)[0]
+        return _lsq(R, y)
     sc = np.sqrt(np.sum(R * R, axis=0))
     sc[sc == 0] = 1.0
     dR = np.abs(np.diag(R)) / sc
     if np.all(dR > 1e-13 * max(dR.max(initial=0.0), 1e-300)):
         return _trsolve(R, y)
     # (near-)coincident poles: minimum-norm solution of the column-scaled problem
-    return np.linalg.lstsq(R / sc, y, rcond=1e-13)[0] / sc
+    return _lsq(R / sc, y, 1e-13) / sc
 
 
 def _ri(M):
@@ -266,17 +268,16 @@ def residues(spec: Spec, poles: Poles, want_q: bool = False) -> tuple[Any, ...]:
     K, E = spec.G.shape
     nd = D.shape[1]
     C = np.zeros((E, Phi.shape[1]))
-    Qs = []
+    Qs: list[tuple[np.ndarray, np.ndarray]] = []
     for e in range(E):  # loop over the (few) response elements; each solve is vectorised
         w = spec.W[:, e]
         M = _stacked((w, D), (w * spec.G[:, e])[:, None])
-        if want_q:
-            Qs.append((M[:, :nd].copy(), None))
+        Md = M[:, :nd].copy() if want_q else None   # the QR below overwrites M
         R = _qr_r(M)
         x = _solve_upper(R[:nd, :nd], R[:nd, nd])
         C[e] = x if N is None else N @ x
-        if want_q:
-            Qs[-1] = (Qs[-1][0], R[:nd, :nd])
+        if Md is not None:
+            Qs.append((Md, R[:nd, :nd]))
     P = Phi @ C.T
     J = float(np.sum(np.abs(spec.W * (spec.G - P)) ** 2))
     if not np.isfinite(J):
@@ -505,15 +506,25 @@ def _project_out(M, R, X):
     return X - M @ np.linalg.lstsq(M, X, rcond=None)[0]
 
 
-def _lsq(M, y):
-    """Least-squares solution of a small dense ``M x = y`` (QR; minimum norm where rank deficient).
+def _lsq(M, y, rcond=None):
+    """Minimum-norm least-squares solution of a small dense ``M x = y`` (LAPACK gelsy: QR with
+    column pivoting, rank from ``rcond``, default ``eps max(M.shape)`` as numpy's lstsq).
 
-    numpy's lstsq (an SVD) costs ~80 us even at 20 x 20, where the relocation's other steps
-    together cost less.
+    numpy's lstsq (an SVD behind several checks) costs 20-80 us even at 10 x 10, more than the
+    rest of a relocation step of a small problem.
     """
-    R = _qr_r(np.column_stack([M, y]).astype(float, order="F"))
-    nd = M.shape[1]
-    return _solve_upper(R[:nd, :nd], R[:nd, nd])
+    m, n = M.shape
+    if rcond is None:
+        rcond = np.finfo(float).eps * max(m, n)
+    key = (m, n)
+    if key not in _GELSY_LW:
+        _GELSY_LW[key] = int(_GELSY_LWORK(m, n, 1, rcond)[0])
+    b = np.zeros((max(m, n), 1))
+    b[:m, 0] = y
+    _, x, _, _, info = _GELSY(M, b, np.zeros(n, np.int32), rcond, _GELSY_LW[key])
+    if info != 0:
+        raise np.linalg.LinAlgError(f"gelsy failed (info {info})")
+    return x[:n, 0]
 
 
 def lm(spec: Spec, poles: Poles, iterations: int, tol: float, guard: Callable | None = None,
@@ -548,7 +559,8 @@ def lm(spec: Spec, poles: Poles, iterations: int, tol: float, guard: Callable | 
         blocks = []
         for e in range(E):  # loop over elements (projection per element)
             Je = _stacked(spec.W[:, e, None] * dM[:, e, :])
-            blocks.append(_project_out(*Qs[e], Je))   # Kaufman: P_perp dPhi c
+            Me, Re = Qs[e]
+            blocks.append(_project_out(Me, Re, Je))   # Kaufman: P_perp dPhi c
         return r, np.vstack(blocks)
 
     res = levenberg_marquardt(

@@ -25,7 +25,7 @@ from typing import Callable
 import numpy as np
 from scipy import linalg
 import numpy.typing as npt
-from .checks import as_callable, as_float, as_int
+from .checks import as_callable, as_float, as_int, as_real_array
 from .data import DataError
 
 __all__ = ["LMResult", "levenberg_marquardt", "qr_r"]
@@ -62,11 +62,15 @@ def qr_r(M: npt.ArrayLike, overwrite: bool = False) -> np.ndarray:
     >>> bool(np.allclose(R.T @ R, M.T @ M)), R.shape
     (True, (2, 2))
     """
-    A = np.asarray(M, dtype=float)
-    if A.ndim != 2 or not np.all(np.isfinite(A)):
-        raise DataError(f"M must be a finite 2-D real matrix, got shape {A.shape}")
-    if not overwrite or not A.flags.f_contiguous:
-        A = np.array(A, dtype=float, order="F")
+    if (overwrite and isinstance(M, np.ndarray) and M.dtype == np.float64 and M.ndim == 2
+            and M.flags.f_contiguous):
+        A = M
+        if not np.all(np.isfinite(A)):
+            raise DataError("M must be a finite 2-D real matrix: it contains NaN or inf")
+    else:
+        A = np.asfortranarray(as_real_array("M", M, ndim=2))
+        if A is M:   # as_real_array handed back the caller's array: do not overwrite it
+            A = A.copy(order="F")
     if A.size == 0:
         return np.zeros((min(A.shape), A.shape[1]))
     qr, _, _, info = _GEQRF(A, overwrite_a=1)
