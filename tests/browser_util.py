@@ -6,11 +6,16 @@ Software WebGL renders at about 1–2 frames/s, so every gesture moves in steps 
 from __future__ import annotations
 
 import contextlib
+import os
 import shutil
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent  # the repository
 
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
@@ -18,6 +23,71 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic"
 
 def chromium_path():
     return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def output_dir(name="browser"):
+    """Where a browser test module saves its screenshots: ``test-output/<name>`` in the repository;
+    with $IDENTBOARD_TEST_OUTPUT set, that directory itself for ``"browser"`` and ``<name>`` under it
+    for any other name. Not created here (the ``env`` fixture creates it)."""
+    out = os.environ.get("IDENTBOARD_TEST_OUTPUT")
+    if out is None:
+        return ROOT / "test-output" / name
+    return Path(out) if name == "browser" else Path(out) / name
+
+
+def browser_env(out, viewport=None, desk=False, teardown=None):
+    """A module-scoped ``env`` fixture: an identboard server (sessions in a fresh temporary directory)
+    and one Chromium profile for the whole module, whose tests run in order and share the dict.
+
+    Parameters
+    ----------
+    out : Path
+        The module's screenshot directory (:func:`output_dir`), created first.
+    viewport : (int, int), optional
+        The page's size in px (default: the browser's 1600 x 1000).
+    desk : bool
+        Open the desk in the page and wait for its top-down camera first (adds ``"ui"``).
+    teardown : callable, optional
+        Called with the dict at the end of the module, before the browser and the server close.
+
+    Returns
+    -------
+    A pytest fixture yielding ``{"url", "app", "ctx", "page", "sessions", "profile"}`` (and ``"ui"``).
+    """
+    @pytest.fixture(scope="module")
+    def env(tmp_path_factory):
+        """The module's server, browser and page (tests/browser_util.py: browser_env)."""
+        out.mkdir(parents=True, exist_ok=True)
+        sessions = tmp_path_factory.mktemp("sessions")
+        profile = str(tmp_path_factory.mktemp("chromium-profile"))
+        with identboard_server(sessions) as (url, app), browser(profile) as ctx:
+            page = ctx.pages[0] if ctx.pages else ctx.new_page()
+            state = {"url": url, "app": app, "ctx": ctx, "page": page, "sessions": sessions, "profile": profile}
+            if viewport is not None:
+                page.set_viewport_size({"width": viewport[0], "height": viewport[1]})
+            if desk:
+                page.goto(url)
+                state["ui"] = ui_of(app)
+                wait_camera(state["ui"])
+            try:
+                yield state
+            finally:
+                if teardown is not None:
+                    teardown(state)
+    return env
+
+
+def screenshot(page, path, settle=0.8):
+    """Save a screenshot of the page to ``path`` (returned), the notifications closed first (the
+    "software WebGL" notice covers the data board) and ``settle`` s let pass to draw without them."""
+    close_notifications(page)
+    time.sleep(settle)
+    page.screenshot(path=str(path))
+    return path
+
+
+def close_notifications(page):
+    page.evaluate("() => document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())")
 
 
 @contextlib.contextmanager

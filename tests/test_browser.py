@@ -5,45 +5,32 @@ One server and one browser for the module; the tests run in order and build on e
 Screenshots of the desk and of each panel go to the test's output directory
 (``test-output/browser`` in the repository, or $IDENTBOARD_TEST_OUTPUT).
 """
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tests.browser_util import (browser, canvas_box, chromium_path, drag, identboard_server, project, ui_of,
-                                desk_fit, side_button, wait_camera, wait_desk_fits, wait_for)
+from tests.browser_util import (browser_env, canvas_box, chromium_path, drag, output_dir, project, screenshot,
+                                ui_of, desk_fit, side_button, wait_camera, wait_desk_fits, wait_for)
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
 pytest.importorskip("playwright.sync_api")
 
-OUT = Path(os.environ.get("IDENTBOARD_TEST_OUTPUT", Path(__file__).resolve().parent.parent / "test-output" / "browser"))
+OUT = output_dir()
 
 
-@pytest.fixture(scope="module")
-def env(tmp_path_factory):
-    OUT.mkdir(parents=True, exist_ok=True)
-    sessions = tmp_path_factory.mktemp("sessions")
-    profile = tmp_path_factory.mktemp("chromium-profile")
-    state = {"sessions": sessions, "profile": str(profile)}
-    with identboard_server(sessions) as (url, app):
-        with browser(str(profile)) as ctx:
-            page = ctx.pages[0] if ctx.pages else ctx.new_page()
-            state.update(url=url, app=app, ctx=ctx, page=page)
-            try:
-                yield state
-            finally:
-                if "server2" in state:
-                    state["server2"].stop()
+def _stop_second_server(state):
+    if "server2" in state:  # test_server_restart_keeps_the_session started it
+        state["server2"].stop()
+
+
+env = browser_env(OUT, teardown=_stop_second_server)
 
 
 def shot(page, name):
-    # close the notifications (the "software WebGL" notice covers the data board)
-    page.evaluate("() => document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())")
-    time.sleep(0.8)
-    page.screenshot(path=str(OUT / f"{name}.png"))
+    screenshot(page, OUT / f"{name}.png")
 
 
 def shot_desk_fitted(ui, page, name, settle=3):

@@ -3,39 +3,24 @@
 Own server and browser (a fresh profile: a first visit); the tests run in order.
 Screenshots go to ``test-output/browser`` (or $IDENTBOARD_TEST_OUTPUT).
 """
-import os
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tests.browser_util import browser, chromium_path, click_side, drag, identboard_server, project, ui_of, wait_camera, wait_for
+from tests.browser_util import (browser_env, chromium_path, click_side, drag, output_dir, project, screenshot, ui_of,
+                                wait_camera, wait_for)
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
 pytest.importorskip("playwright.sync_api")
 
-OUT = Path(os.environ.get("IDENTBOARD_TEST_OUTPUT", Path(__file__).resolve().parent.parent / "test-output" / "browser"))
-
-
-@pytest.fixture(scope="module")
-def env(tmp_path_factory):
-    OUT.mkdir(parents=True, exist_ok=True)
-    sessions = tmp_path_factory.mktemp("sessions")
-    profile = tmp_path_factory.mktemp("chromium-profile")
-    with identboard_server(sessions) as (url, app):
-        with browser(str(profile)) as ctx:
-            page = ctx.pages[0] if ctx.pages else ctx.new_page()
-            yield {"url": url, "app": app, "page": page}
+OUT = output_dir()
+env = browser_env(OUT)
 
 
 def _shot(page, name):
-    page.evaluate("() => document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())")
-    time.sleep(0.8)
-    path = OUT / f"{name}.png"
-    page.screenshot(path=str(path))
-    return path
+    return screenshot(page, OUT / f"{name}.png")
 
 
 def _pixel(path, xy):

@@ -16,20 +16,18 @@ Screenshots of every state go to the test output directory; with IDENTBOARD_UPDA
 import json
 import os
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tests.browser_util import (browser, canvas_box, chromium_path, identboard_server, side_button,
-                                ui_of, wait_camera, wait_desk_fits, wait_for)
+from tests.browser_util import (ROOT, browser_env, canvas_box, chromium_path, output_dir, screenshot, side_button,
+                                wait_desk_fits, wait_for)
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
 pytest.importorskip("playwright.sync_api")
 
-ROOT = Path(__file__).resolve().parent.parent
-OUT = Path(os.environ.get("IDENTBOARD_TEST_OUTPUT", ROOT / "test-output" / "browser"))
+OUT = output_dir()
 DOCS = ROOT / "docs" if os.environ.get("IDENTBOARD_UPDATE_DOCS") else None
 
 #: (window, least desk width on screen (px), least icon-name height on screen (px))
@@ -43,28 +41,15 @@ LABEL_FONT_STACK = '-apple-system, BlinkMacSystemFont, "Segoe UI", "Roboto", "He
 MEASURES = {}
 
 
-@pytest.fixture(scope="module")
-def env(tmp_path_factory):
-    OUT.mkdir(parents=True, exist_ok=True)
-    with identboard_server(tmp_path_factory.mktemp("sessions")) as (url, app):
-        with browser(str(tmp_path_factory.mktemp("profile"))) as ctx:
-            page = ctx.pages[0] if ctx.pages else ctx.new_page()
-            page.set_viewport_size({"width": 1500, "height": 900})
-            page.goto(url)
-            ui = ui_of(app)
-            wait_camera(ui)
-            yield {"page": page, "ui": ui}
+def _write_measures(_state):
     (OUT / "layout-measures.json").write_text(json.dumps(MEASURES, indent=1))
 
 
-def _close_notifications(page):
-    page.evaluate("() => document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())")
+env = browser_env(OUT, viewport=(1500, 900), desk=True, teardown=_write_measures)
 
 
 def _shot(page, name, docs=False):
-    _close_notifications(page)
-    time.sleep(1.0)  # software WebGL draws at 1-2 frames/s
-    page.screenshot(path=str(OUT / f"layout-{name}.png"))
+    screenshot(page, OUT / f"layout-{name}.png", settle=1.0)  # software WebGL draws at 1-2 frames/s
     if docs and DOCS is not None:
         page.screenshot(path=str(DOCS / f"{name}.png"))
 

@@ -3,19 +3,17 @@
 Open the tool from the side panel, scan ARX orders of the working data (on the app's local process
 pool), see the criterion plot drawn by plotly in the page, keep the chosen candidate.
 """
-import os
 import time
-from pathlib import Path
 
 import pytest
 
-from tests.browser_util import browser, chromium_path, identboard_server, ui_of, wait_camera, wait_for
+from tests.browser_util import browser, chromium_path, identboard_server, output_dir, ui_of, wait_camera, wait_for
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
 pytest.importorskip("playwright.sync_api")
 
-OUT = Path(os.environ.get("IDENTBOARD_TEST_OUTPUT", Path(__file__).resolve().parent.parent / "test-output" / "browser"))
+OUT = output_dir()
 
 
 def test_scan_orders_in_the_browser_and_keep_the_best(tmp_path):

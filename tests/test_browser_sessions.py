@@ -5,35 +5,22 @@ the tests run in order and build on each other. Screenshots go to test-output/br
 """
 import os
 import time
-from pathlib import Path
 
 import pytest
 
-from tests.browser_util import (browser, chromium_path, drag, identboard_server, project, ui_of, wait_camera,
-                                wait_for)
+from tests.browser_util import (browser_env, chromium_path, drag, output_dir, project, screenshot, ui_of,
+                                wait_camera, wait_for)
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
 pytest.importorskip("playwright.sync_api")
 
-OUT = Path(os.environ.get("IDENTBOARD_TEST_OUTPUT",
-                          Path(__file__).resolve().parent.parent / "test-output")) / "browser-sessions"
-
-
-@pytest.fixture(scope="module")
-def env(tmp_path_factory):
-    OUT.mkdir(parents=True, exist_ok=True)
-    sessions = tmp_path_factory.mktemp("sessions")
-    profile = tmp_path_factory.mktemp("chromium-profile")
-    with identboard_server(sessions) as (url, app):
-        with browser(str(profile)) as ctx:
-            yield {"url": url, "app": app, "ctx": ctx, "sessions": sessions}
+OUT = output_dir("browser-sessions")
+env = browser_env(OUT)
 
 
 def shot(page, name):
-    page.evaluate("() => document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())")
-    time.sleep(0.8)
-    page.screenshot(path=str(OUT / f"{name}.png"))
+    screenshot(page, OUT / f"{name}.png")
 
 
 def open_tab(env, page=None):
