@@ -5,20 +5,11 @@ from engines.data import DataError
 
 from .items import KINDS, Item
 from collections.abc import Callable, Iterable
-from typing import TYPE_CHECKING, Any, ContextManager, Literal, TypeVar, overload
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # annotations only
-    from collections.abc import Mapping
-    from typing import Self
-
-    import numpy as np
-
-    from engines.estimate import Estimate
-    from engines.types import Structure
-
-    from .items import ControllerItem, DataItem, ModelItem
     from .journal import Entry, ItemArg
-    from .session import State
+    from .session import Session
 
 __all__ = ["Board"]
 
@@ -180,13 +171,20 @@ def short_repr(obj: object, limit: int = 120) -> str:
 
 
 if TYPE_CHECKING:
-    _I = TypeVar("_I", bound=Item)
+    _session: Session  # only its members' types are read (below); never a value
 
     class SessionHost:
-        """What the tool mixins of :class:`boards.session.Session` (tools_*, selection) use of it.
+        """What the tool mixins of :class:`boards.session.Session` (tools_*, selection, undo) use of it.
 
-        For the type checker only (at run time the mixins derive from ``object``); Session
-        implements every member.
+        For the type checker only (at run time the mixins derive from ``object``). The methods are
+        Session's own, named here once: each attribute assigned in ``__init__`` takes the type of
+        Session's bound method, so its signature (overloads, defaults, return) is written only in
+        Session and a mixin calling it wrongly is a mypy error (tests/test_typecheck.py). Why not
+        simpler: the mixins cannot derive from Session even for mypy (Session derives from them, a
+        cycle), ``self: Session`` in a mixin is rejected (not a supertype of the mixin), a class
+        attribute ``add = Session.add`` would be bound to the mixin's ``self`` (not a Session), and a
+        Protocol would repeat the signatures. The data attributes and properties are declared with
+        their types, which Session's assignments must match.
         """
 
         boards: dict[str, Board]
@@ -195,12 +193,10 @@ if TYPE_CHECKING:
         log: list[str]
         name: str
         journal: list[Entry]
-        last_created: list[Item]
         _pending: bool
         _batch: int
         _journal_base: list[ItemArg] | None
         _journal_slots: dict[str, str | None] | None
-        _journal_depth: int
         _journal_results: list[tuple[int, Any]]
 
         @property
@@ -209,32 +205,19 @@ if TYPE_CHECKING:
         def controllers(self) -> Board: ...
         @property
         def models(self) -> Board: ...
-        def items(self) -> list[Item]: ...
-        def transaction(self, what: str = "action") -> ContextManager[None]: ...
-        def _log(self, message: str) -> None: ...
-        def _changed(self, persist: bool = True) -> None: ...
-        def to_state(self) -> State: ...
-        @classmethod
-        def from_state(cls, doc: dict[str, Any], arrays: Mapping[str, np.ndarray]) -> Self: ...
-        def add(self, item: _I, select: bool = False) -> _I: ...
-        def set_slot(self, slot: str, item_id: str | None) -> None: ...
-        # the item of the kind asked for (DataItem for "data", ...)
-        def _find_kind(self, item_id: str, kind: str, what: str) -> Any: ...
-        def _data_arg(self, data_id: str | None, slot: str = "working_data") -> DataItem: ...
-        @overload
-        def _controller_arg(self, controller_id: str | Literal[False] | None, required: Literal[True] = True,
-                            what: str = "this action") -> ControllerItem: ...
-        @overload
-        def _controller_arg(self, controller_id: str | Literal[False] | None, required: bool = True,
-                            what: str = "this action") -> ControllerItem | None: ...
-        def _controller_arg(self, controller_id: str | Literal[False] | None, required: bool = True,
-                            what: str = "this action") -> ControllerItem | None: ...
-        def _add_estimate(self, est: Estimate, name: str | None, origin: str, require_stable: bool,
-                          what: str, default_name: str | None = None) -> ModelItem: ...
-        def identify_closid(self, method: str, data_id: str | None = None,
-                            controller_id: str | Literal[False] | None = None,
-                            name: str | None = None, require_stable: bool = False, **options: Any) -> ModelItem: ...
-        def identify_open_loop(self, structure: Structure | dict[str, Any], data_id: str | None = None,
-                               name: str | None = None, require_stable: bool = False) -> ModelItem: ...
+
+        def __init__(self) -> None:
+            self.transaction = _session.transaction
+            self._log = _session._log
+            self._changed = _session._changed
+            self.to_state = _session.to_state
+            self.from_state = _session.from_state
+            self.add = _session.add
+            self._find_kind = _session._find_kind
+            self._data_arg = _session._data_arg
+            self._controller_arg = _session._controller_arg
+            self._add_estimate = _session._add_estimate
+            self.identify_closid = _session.identify_closid
+            self.identify_open_loop = _session.identify_open_loop
 else:
     SessionHost = object

@@ -105,17 +105,19 @@ class UndoMixin(SessionHost):
         """
         if not self._undo:
             raise DataError("nothing to undo")
-        step = self._undo.pop()
-        self._redo.append(_Step(step.label, self._state_now(), list(self._journal_results)))
-        self._apply_state(step)
-        return step.label
+        return self._step(self._undo, self._redo)
 
     def redo(self) -> str:
         """Do again the last undone change; returns its label. DataError if there is none."""
         if not self._redo:
             raise DataError("nothing to redo")
-        step = self._redo.pop()
-        self._undo.append(_Step(step.label, self._state_now(), list(self._journal_results)))
+        return self._step(self._redo, self._undo)
+
+    def _step(self, source: deque[_Step] | list[_Step], target: deque[_Step] | list[_Step]) -> str:
+        """Put back the last state of ``source`` and push the present one on ``target`` (undo: from
+        the undo stack to the redo stack; redo: the other way round); returns the step's label."""
+        step = source.pop()
+        target.append(_Step(step.label, self._state_now(), list(self._journal_results)))
         self._apply_state(step)
         return step.label
 
@@ -137,7 +139,7 @@ class UndoMixin(SessionHost):
     # -- putting a state back --------------------------------------------------------------------------
     def _apply_state(self, step: _Step) -> None:
         doc, arrays = step.state
-        other = type(self).from_state(doc, arrays)
+        other = self.from_state(doc, arrays)  # a classmethod: a new Session, this one untouched
         for k, b in other.boards.items():
             self.boards[k].items = b.items
             self.boards[k].selected = b.selected

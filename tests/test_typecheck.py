@@ -120,63 +120,37 @@ def test_annotated_lists_every_module_once() -> None:
     assert on_disk - set(ANNOTATED) == set(), "modules missing from ANNOTATED"
 
 
-def _signature_shape(fn: ast.FunctionDef) -> list[tuple[str, str, str | None]]:
-    """(kind, name, default source) of each parameter: what a caller sees, types aside (mypy
-    compares the types: SessionHost is a base class of the mixins, so an incompatible override in
-    Session is a mypy error)."""
-    a = fn.args
-    shape = []
-    pos = a.posonlyargs + a.args
-    defaults = [None] * (len(pos) - len(a.defaults)) + a.defaults
-    shape += [("pos", p.arg, None if d is None else ast.unparse(d)) for p, d in zip(pos, defaults)]
-    if a.vararg:
-        shape.append(("*", a.vararg.arg, None))
-    shape += [("kw", p.arg, None if d is None else ast.unparse(d)) for p, d in zip(a.kwonlyargs, a.kw_defaults)]
-    if a.kwarg:
-        shape.append(("**", a.kwarg.arg, None))
-    return shape
+def test_mypy_checks_the_mixins_against_session(tmp_path: Path) -> None:
+    # boards.board.SessionHost (the mixins' base for mypy) gives them Session's own bound methods:
+    # a mixin calling one with a wrong argument type, an unknown keyword, a return taken as the wrong
+    # type (an overload picked by its arguments) or a helper Session does not declare is an error each
+    bad = tmp_path / "bad_mixin.py"
+    calls = ["self._data_arg(3)",                                    # an int for a str | None
+             "self.add(item, selected=True)",                        # the keyword is `select`
+             "c: ControllerItem = self._controller_arg(None, required=False)",  # may be None
+             "m: ModelItem = self._data_arg(None)",                  # a DataItem
+             "self.no_such_helper()"]
+    bad.write_text("from boards.board import SessionHost\n"
+                   "from boards.items import ControllerItem, DataItem, ModelItem\n\n\n"
+                   "class Bad(SessionHost):\n"
+                   "    def tool(self, item: DataItem) -> None:\n"
+                   "        ok: ControllerItem = self._controller_arg(None)  # required: never None\n"
+                   + "".join(f"        {c}\n" for c in calls))
+    status, errors, _ = _mypy(str(bad))
+    lines = sorted(int(e.split(":")[1]) for e in errors)
+    assert status == 1 and lines == list(range(8, 8 + len(calls))), errors
 
 
-def _methods(path: Path, cls: str) -> dict[str, ast.FunctionDef]:
-    """The methods a class of a module defines (the implementation, not the @overload stubs)."""
-    node = next(n for n in ast.walk(ast.parse(path.read_text())) if isinstance(n, ast.ClassDef) and n.name == cls)
-    return {f.name: f for f in node.body if isinstance(f, ast.FunctionDef)
-            and not any(isinstance(d, ast.Name) and d.id == "overload" for d in f.decorator_list)}
-
-
-def test_session_host_is_in_step_with_session() -> None:
-    # boards.board.SessionHost declares (for mypy, inside `if TYPE_CHECKING`) what the Session
-    # mixins use; each method must have the parameters, defaults and return of the real one
+def test_session_host_attributes_are_session_attributes() -> None:
+    # the data attributes SessionHost declares with their types (mypy checks Session's assignments
+    # against them) are set by Session() or are its properties
     from boards.session import Session
 
-    host = _methods(ROOT / "boards" / "board.py", "SessionHost")
-    assert {"add", "transaction", "_controller_arg", "to_state", "from_state"} <= set(host)
-    for name, decl in host.items():
-        owner = next(c for c in Session.__mro__ if name in vars(c))
-        real = _methods(Path(inspect.getfile(owner)), owner.__name__)[name]
-        assert _signature_shape(decl) == _signature_shape(real), name
-        # the same return (Session.add returns its argument's type: a TypeVar in both)
-        ret = [ast.unparse(f.returns).replace("ContextManager", "Iterator") if f.returns else None
-               for f in (decl, real)]
-        assert ret[0] == ret[1], (name, ret)
-    # attributes too: each declared one is set by Session() (or is a property of it)
     fresh = Session()
-    for node in ast.walk(ast.parse((ROOT / "boards" / "board.py").read_text())):
-        if isinstance(node, ast.ClassDef) and node.name == "SessionHost":
-            for st in node.body:
-                if isinstance(st, ast.AnnAssign) and isinstance(st.target, ast.Name):
-                    assert hasattr(fresh, st.target.id), st.target.id
-
-
-def test_session_host_check_can_fail() -> None:
-    # the comparison sees a parameter added, a default changed and a keyword-only parameter
-    def parse(src: str) -> ast.FunctionDef:
-        fn = ast.parse(src).body[0]
-        assert isinstance(fn, ast.FunctionDef)
-        return fn
-
-    base = _signature_shape(parse("def f(self, a, b=1): ..."))
-    assert base == [("pos", "self", None), ("pos", "a", None), ("pos", "b", "1")]
-    assert base != _signature_shape(parse("def f(self, a, b=2): ..."))
-    assert base != _signature_shape(parse("def f(self, a, b=1, c=None): ..."))
-    assert base != _signature_shape(parse("def f(self, a, *, b=1): ..."))
+    node = next(n for n in ast.walk(ast.parse((ROOT / "boards" / "board.py").read_text()))
+                if isinstance(n, ast.ClassDef) and n.name == "SessionHost")
+    declared = [st.target.id for st in node.body if isinstance(st, ast.AnnAssign) and isinstance(st.target, ast.Name)]
+    declared += [st.name for st in node.body if isinstance(st, ast.FunctionDef) and st.name != "__init__"]
+    assert {"boards", "slots", "journal", "data", "models"} <= set(declared)
+    missing = [name for name in declared if not hasattr(fresh, name)]
+    assert missing == [], missing
