@@ -163,6 +163,21 @@ def project(ui, page, xyz):
     return (box["x"] + box["width"] / 2 + f * p[0] / p[2], box["y"] + box["height"] / 2 + f * p[1] / p[2])
 
 
+def icon_xy(ui, page, item_id):
+    """Page pixel of an item's icon on the desk, once the desk has placed it."""
+    x, y = wait_for(lambda: ui.desk.icon_position(item_id), 20, what="the icon on the desk")
+    return project(ui, page, (x, y, 0.02))
+
+
+def pixel(png_path, xy):
+    """Mean RGB colour of the 7 x 7 px around page pixel ``xy`` in a screenshot."""
+    from PIL import Image
+
+    im = Image.open(png_path).convert("RGB")
+    x, y = int(round(xy[0])), int(round(xy[1]))
+    return np.array(im.crop((x - 3, y - 3, x + 4, y + 4))).reshape(-1, 3).mean(axis=0)
+
+
 def drag(page, start, end, steps=14, pause=0.12):
     """Press at ``start``, move to ``end`` in steps with pauses (slow software WebGL), release."""
     page.mouse.move(*start)

@@ -8,11 +8,11 @@ Screenshots of the desk and of each panel go to the test's output directory
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from tests.browser_util import (browser_env, canvas_box, chromium_path, drag, output_dir, project, screenshot,
-                                ui_of, desk_fit, side_button, wait_camera, wait_desk_fits, wait_for)
+from tests.browser_util import (browser_env, canvas_box, chromium_path, drag, icon_xy as _icon_xy, output_dir, pixel,
+                                project, screenshot, ui_of, desk_fit, side_button, wait_camera, wait_desk_fits,
+                                wait_for)
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
@@ -41,19 +41,6 @@ def shot_desk_fitted(ui, page, name, settle=3):
     shot(page, name)
     inside, fill = desk_fit(ui, page)
     assert inside and fill >= 0.95, (name, inside, fill)
-
-
-def pixel(png_path, xy):
-    from PIL import Image
-
-    im = Image.open(png_path).convert("RGB")
-    x, y = int(round(xy[0])), int(round(xy[1]))
-    return np.array(im.crop((x - 3, y - 3, x + 4, y + 4))).reshape(-1, 3).mean(axis=0)
-
-
-def _icon_xy(ui, page, item_id):
-    x, y = wait_for(lambda: ui.desk.icon_position(item_id), 20, what="the icon on the desk")
-    return project(ui, page, (x, y, 0.02))
 
 
 def test_desk_renders_demo_icons(env):

@@ -8,8 +8,8 @@ import time
 import numpy as np
 import pytest
 
-from tests.browser_util import (browser_env, chromium_path, click_side, drag, output_dir, project, screenshot, ui_of,
-                                wait_camera, wait_for)
+from tests.browser_util import (browser_env, chromium_path, click_side, drag, icon_xy as _icon_xy, output_dir,
+                                pixel as _pixel, project, screenshot, ui_of, wait_camera, wait_for)
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
@@ -21,14 +21,6 @@ env = browser_env(OUT)
 
 def _shot(page, name):
     return screenshot(page, OUT / f"{name}.png")
-
-
-def _pixel(path, xy):
-    from PIL import Image
-
-    im = Image.open(path).convert("RGB")
-    x, y = int(round(xy[0])), int(round(xy[1]))
-    return np.array(im.crop((x - 3, y - 3, x + 4, y + 4))).reshape(-1, 3).mean(axis=0)
 
 
 _RECTS = {}  # zone -> the guide panel's rectangle where it was last drawn (kept across reloads)
@@ -49,11 +41,6 @@ def _guide_on_screen(ui, page, zone, name):
     corner = _pixel(path, project(ui, page, (a.x0 + 0.05, a.y0 + 0.05, 0.0)))
     diff = float(np.abs(centre - corner).max())
     return diff > 25, (centre, corner)
-
-
-def _icon_xy(ui, page, item_id):
-    x, y = wait_for(lambda: ui.desk.icon_position(item_id), 20, what="the icon on the desk")
-    return project(ui, page, (x, y, 0.02))
 
 
 def test_first_run_guide_shows_advances_and_stays_dismissed(env):

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from tests.browser_util import (browser_env, chromium_path, drag, output_dir, project, screenshot, ui_of,
+from tests.browser_util import (browser_env, chromium_path, drag, icon_xy, output_dir, project, screenshot, ui_of,
                                 wait_camera, wait_for)
 
 pytestmark = [pytest.mark.browser,
@@ -142,8 +142,7 @@ def test_undo_button_after_a_drop_on_the_bin(env):
     s = ui.session
     item = s.boards["data"].items[0]
     before = s.to_bytes()
-    x, y = wait_for(lambda: ui.desk.icon_position(item.id), 20, what="the icon on the desk")
-    start = project(ui, page, (x, y, 0.02))
+    start = icon_xy(ui, page, item.id)
     end = project(ui, page, (*L.AREA["bin"].center, 0.0))
     drag(page, start, end)
     wait_for(lambda: page.get_by_role("button", name="delete", exact=True).count() > 0, 30,
