@@ -3,47 +3,24 @@
 Own server and browser (a fresh profile: a first visit); the tests run in order.
 Screenshots go to ``test-output/browser`` (or $IDENTBOARD_TEST_OUTPUT).
 """
-import os
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tests.browser_util import browser, chromium_path, click_side, drag, identboard_server, project, ui_of, wait_camera, wait_for
+from tests.browser_util import (browser_env, chromium_path, click_side, drag, icon_xy as _icon_xy, output_dir,
+                                pixel as _pixel, project, screenshot, ui_of, wait_camera, wait_for)
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
 pytest.importorskip("playwright.sync_api")
 
-OUT = Path(os.environ.get("IDENTBOARD_TEST_OUTPUT", Path(__file__).resolve().parent.parent / "test-output" / "browser"))
-
-
-@pytest.fixture(scope="module")
-def env(tmp_path_factory):
-    OUT.mkdir(parents=True, exist_ok=True)
-    sessions = tmp_path_factory.mktemp("sessions")
-    profile = tmp_path_factory.mktemp("chromium-profile")
-    with identboard_server(sessions) as (url, app):
-        with browser(str(profile)) as ctx:
-            page = ctx.pages[0] if ctx.pages else ctx.new_page()
-            yield {"url": url, "app": app, "page": page}
+OUT = output_dir()
+env = browser_env(OUT)
 
 
 def _shot(page, name):
-    page.evaluate("() => document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())")
-    time.sleep(0.8)
-    path = OUT / f"{name}.png"
-    page.screenshot(path=str(path))
-    return path
-
-
-def _pixel(path, xy):
-    from PIL import Image
-
-    im = Image.open(path).convert("RGB")
-    x, y = int(round(xy[0])), int(round(xy[1]))
-    return np.array(im.crop((x - 3, y - 3, x + 4, y + 4))).reshape(-1, 3).mean(axis=0)
+    return screenshot(page, OUT / f"{name}.png")
 
 
 _RECTS = {}  # zone -> the guide panel's rectangle where it was last drawn (kept across reloads)
@@ -64,11 +41,6 @@ def _guide_on_screen(ui, page, zone, name):
     corner = _pixel(path, project(ui, page, (a.x0 + 0.05, a.y0 + 0.05, 0.0)))
     diff = float(np.abs(centre - corner).max())
     return diff > 25, (centre, corner)
-
-
-def _icon_xy(ui, page, item_id):
-    x, y = wait_for(lambda: ui.desk.icon_position(item_id), 20, what="the icon on the desk")
-    return project(ui, page, (x, y, 0.02))
 
 
 def test_first_run_guide_shows_advances_and_stays_dismissed(env):
