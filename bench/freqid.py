@@ -135,12 +135,13 @@ def main(quick=False, only=None):
                       f"{type(exc).__name__}: {exc} | | | | |", flush=True)
                 continue
             rows.append(compare(skrf, f"{fn} S{i + 1}{j + 1}", sub.f, sub.s[:, 0, 0], nr, nc, 3))
-    rng = np.random.default_rng(2026)
     for n in (20, 40, 60, 100):
         for K in (1000, 10_000):
             for band in ("GHz", "mech. Hz"):
                 if (quick and n > 20) or (only and not any(o in f"synthetic {n} {K} {band}" for o in only)):
                     continue
+                # one generator per case: a case's data do not depend on which others run
+                rng = np.random.default_rng([2026, n, K, len(band)])
                 f, H = synthetic(n, K, band, rng)
                 rows.append(compare(skrf, f"synthetic {band}, 1 % noise", f, H, 0, n // 2,
                                     2 if K * n >= 200_000 else 3))

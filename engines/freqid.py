@@ -1215,7 +1215,7 @@ def _reflect_scalar(pr, theta):
 # public API
 # ============================================================================================
 def fit_ls(data: FreqData, na: int, nb: int, weight: Any = "inverse", mfd: str = "left", domain: str | None = None,
-           d: int = 0, iterations: int = 20, tol: float = 1e-10, refine: int = 30, stable: bool | str | None = None,
+           d: int = 0, iterations: int = 100, tol: float = 1e-10, refine: int = 30, stable: bool | str | None = None,
            structure: Any = None, w_out: ArrayLike | None = None, w_in: ArrayLike | None = None,
            progress: Progress = None, basis: str = "auto") -> Estimate:
     """Weighted least-squares fit of a polynomial MFD to a frequency response ([MFD], [FQ] §3.1).
@@ -1248,7 +1248,10 @@ def fit_ls(data: FreqData, na: int, nb: int, weight: Any = "inverse", mfd: str =
     d : int
         SISO discrete: extra pure delays. MIMO: number of leading zero coefficients of ``B``.
     iterations : int
-        Maximum number of SK iterations (the first is the Levy fit).
+        Maximum number of SK iterations (the first is the Levy fit), or of pole relocations from
+        the best start in the partial-fraction basis (as vector fitting's 100: at order 100 on
+        noisy data the relocation may need 80 to carry a misplaced pole pair into place; it stops
+        much earlier when it converges).
     tol : float
         Stop when the relative change of ``J`` falls below ``tol``.
     refine : int

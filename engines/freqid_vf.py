@@ -32,6 +32,22 @@ poles instead, which stays conditioned at order 100 as long as the poles stay di
   always re-fitted after a flip. ``enforce`` flips after every relocation and rejects
   Levenberg–Marquardt steps that leave the stability region.
 
+* **LM seeds on noisy data**: when the relocation ends fluctuating (cycling between pole sets,
+  as on noisy measured resonators), two LM steps from each of a few distinct relocation iterates
+  rank their basins (a relocation iterate's own J does not), and the best is continued.
+
+How the numbers are obtained (speed: ``python -m bench.freqid``). Every least-squares problem is
+real-valued in the **row-interleaved** form of its complex design (``Re`` and ``Im`` of each
+frequency in turn), which is the complex array's own memory, built in Fortran order so that
+LAPACK factors it in place; only R is formed (``geqrf``, :func:`engines.optimize.qr_r`), the
+residue fit reads its solution and residual off R of ``[M | y]``, and the variable-projection
+Jacobian is projected by the semi-normal equations ``M R^-1 R^-T M^T`` (no Q). Small solves call
+LAPACK directly (``trtrs``, ``geev``, ``gelsy``): at 10–200 frequencies a relocation step is then
+0.15 ms instead of 0.3–0.6 ms, at 10,000 frequencies 22 ms instead of 52–63 ms (the stacked copies
+cost as much as the QR). Relocation hands over to LM as soon as J converges smoothly on data without
+visible noise, and LM stops before a trial when the Gauss–Newton step predicts less than its
+tolerance.
+
 The relative degree of FREQID's orders (``na - nb`` for SISO, ``d`` for MIMO MFDs) is kept: a
 feed-through column only for relative degree 0, and for relative degree ``r >= 2`` the linear
 constraints ``sum_k r_k a_k^j = 0``, ``j = 0..r-2`` (the first Markov parameters vanish) on the
@@ -69,6 +85,10 @@ _RUNNER_UP = 1.5
 _VF_TOL = 1e-3
 # ... after this many such steps (VF's J fluctuates at the noise level while the poles still improve)
 _VF_PATIENCE = 4
+# a relocation step that moves a pole by more than this (relative) is a moving step (see _run)
+_MOVING = 1e-2
+# steady pole drift keeps the relocation going (see _drifting)
+_DRIFT_WINDOW, _DRIFT_STEP, _DRIFT_RATIO = 5, 1e-4, 0.7
 # J below this fraction of the noise-floor estimate: data without visible noise (see _run)
 _QUIET = 1e-2
 # J above this fraction of the noise-floor estimate: a noise-limited fit (LM seeds below)
@@ -76,6 +96,8 @@ _NOISY = 0.1
 # noisy data, fluctuating relocation: LM seeds (iterates within this factor of the best J, at
 # most this many), two LM steps each, the best continued (see _seeds)
 _POOL_RANGE, _POOL_MAX, _POOL_STEPS = 1.2, 6, 2
+# ... only when the seeds' J spread over more than this factor (distinct basins)
+_POOL_SPREAD = 1.05
 # relocations from each further start before it is continued (if better) or dropped
 _VF_PRE = 3
 # poles are kept within this factor of the largest |xi| (see bounded)
@@ -601,13 +623,22 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None):
     stale = 0
     J_prev = np.inf
     converged = False
+    trail: list = []   # the last _DRIFT_WINDOW + 1 pole sets (upper members)
     for it in range(iterations + 1):
         new, J = relocate(spec, poles)          # J of the current poles
         J = J if np.isfinite(J) else np.inf
         hist.append(J)
         if pool is not None and np.isfinite(J):
             pool.append((J, poles))
-        stale = 0 if J < best_J * (1 - tol) else stale + 1
+        # a step without progress counts fully while the poles stand still, a quarter while
+        # they still move (a misplaced pair is being relocated: J stays flat while it jumps
+        # between real and complex, then drops), nothing while they drift steadily
+        moving = new is not None and _pole_distance(_upper(new), _upper(poles)) > _MOVING
+        drifting = new is not None and _drifting(trail, new)
+        if J < best_J * (1 - tol):
+            stale = 0
+        elif not drifting:
+            stale += 0.25 if moving else 1
         # a new best by less than tol on data without visible noise (J far below the noise-floor
         # estimate): the relocation converges linearly there and LM on J finishes in fewer,
         # cheaper steps (line.s2p S21: 5 relocations instead of 9). On noisy data the patience
@@ -633,6 +664,39 @@ def _floor(spec):
     if "noise_floor" not in spec.extra:
         spec.extra["noise_floor"] = noise_floor(spec)
     return spec.extra["noise_floor"]
+
+
+def _upper(poles):
+    return np.concatenate([poles.real.astype(complex), poles.cplx])
+
+
+def _pole_distance(a, b):
+    """Largest distance of a pole of ``a`` to its nearest pole of ``b``, relative to that pole."""
+    if a.size == 0 or b.size == 0:
+        return 0.0 if a.size == b.size else np.inf
+    d = np.abs(a[:, None] - b[None, :]) / np.maximum(np.abs(b), 1e-300)[None, :]
+    return float(d.min(axis=1).max())
+
+
+def _drifting(trail, new):
+    """Whether the poles move steadily (append ``new`` to ``trail``, the recent pole sets).
+
+    On a plateau of J vector fitting often still moves a pole pair, step by step in one direction,
+    across a low ridge of J into a better basin (order 100 with 1 % noise: J stays 1.65 times
+    its final value for 40 relocations, then drops; LM on J stops on the near side of the ridge).
+    Steady: over the last _DRIFT_WINDOW steps each moved a pole by more than _DRIFT_STEP
+    (relative) and the net displacement is at least _DRIFT_RATIO of the path (jitter and cycles
+    on noisy data go back and forth).
+    """
+    trail.append(_upper(new))
+    if len(trail) > _DRIFT_WINDOW + 1:
+        del trail[0]
+    if len(trail) <= _DRIFT_WINDOW:
+        return False
+    steps = [_pole_distance(trail[i + 1], trail[i]) for i in range(_DRIFT_WINDOW)]
+    if min(steps) <= _DRIFT_STEP or not np.isfinite(sum(steps)):
+        return False
+    return _pole_distance(trail[-1], trail[0]) >= _DRIFT_RATIO * sum(steps)
 
 
 def noise_floor(spec: Spec) -> float:
@@ -728,7 +792,8 @@ def fit(spec: Spec, n: int, iterations: int = 20, refine: int = 10, tol: float =
         # the runner-up only when its relocation J is close to the best one's
         near = [c for c in cands[1:2] if c[0] <= _RUNNER_UP * cands[0][0]]
         seeds = _seeds(pool, cands[0][0]) if refine > _POOL_STEPS else []
-        if len(seeds) > 1:
+        # iterates within a few percent of each other fluctuate about one minimum: no seeding
+        if len(seeds) > 1 and seeds[-1][0] > _POOL_SPREAD * seeds[0][0]:
             chk = lambda q: guard(q) if use_guard else bounded(spec, q)  # noqa: E731
             trial = []
             for J, poles in seeds:   # loop over the (few) seeds: two LM steps each
