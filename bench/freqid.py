@@ -147,9 +147,10 @@ def main(quick=False, only=None):
                                     2 if K * n >= 200_000 else 3))
     r = np.array([row[4] for row in rows], float)
     t = np.array([row[6] for row in rows], float)
-    print(f"\n{len(rows)} cases: RMS ours/VF median {np.nanmedian(r):.3f}, max {np.nanmax(r):.3f}, "
-          f"<= 1.0 in {int(np.sum(r <= 1.0))}; time ours/VF median {np.median(t):.2f}, "
-          f"max {t.max():.2f}; ours stable in {sum(row[7] for row in rows)}")
+    # equal to 1e-9 counts as equal: both at the same minimum, the rest is evaluation rounding
+    print(f"\n{len(rows)} cases: RMS ours/VF median {np.nanmedian(r):.3f}, max {np.nanmax(r):.6f}, "
+          f"<= 1 (to 1e-9) in {int(np.sum(r <= 1.0 + 1e-9))}; time ours/VF median {np.median(t):.2f}, "
+          f"max {t.max():.2f}, <= 1 in {int(np.sum(t <= 1.0))}; ours stable in {sum(row[7] for row in rows)}")
     return rows
 
 

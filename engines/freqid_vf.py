@@ -87,6 +87,8 @@ _VF_TOL = 1e-3
 _VF_PATIENCE = 4
 # a relocation step that moves a pole by more than this (relative) is a moving step (see _run)
 _MOVING = 1e-2
+# J below this fraction of the weighted data energy (relative RMS error 1e-8): rounding level
+_ROUNDING = 1e-16
 # steady pole drift keeps the relocation going (see _drifting)
 _DRIFT_WINDOW, _DRIFT_STEP, _DRIFT_RATIO = 5, 1e-4, 0.7
 # J below this fraction of the noise-floor estimate: data without visible noise (see _run)
@@ -630,14 +632,18 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None):
         hist.append(J)
         if pool is not None and np.isfinite(J):
             pool.append((J, poles))
-        # a step without progress counts fully while the poles stand still, a quarter while
-        # they still move (a misplaced pair is being relocated: J stays flat while it jumps
-        # between real and complex, then drops), nothing while they drift steadily
-        moving = new is not None and _pole_distance(_upper(new), _upper(poles)) > _MOVING
+        # a step without progress counts fully while the poles stand still or cycle (J
+        # repeats), a quarter while they still move (a misplaced pair is being relocated: J
+        # stays flat while it jumps between real and complex, then drops), nothing while they
+        # drift steadily; at the rounding level fully (the poles only wander there)
+        noisy = J > _ROUNDING * J0
+        cycling = any(abs(J - Jr) <= 1e-9 * J for Jr in hist[-9:-1])
         drifting = new is not None and _drifting(trail, new)
+        moving = (noisy and not cycling and new is not None
+                  and _pole_distance(_upper(new), _upper(poles)) > _MOVING)
         if J < best_J * (1 - tol):
             stale = 0
-        elif not drifting:
+        elif not (drifting and noisy and not cycling):
             stale += 0.25 if moving else 1
         # a new best by less than tol on data without visible noise (J far below the noise-floor
         # estimate): the relocation converges linearly there and LM on J finishes in fewer,
