@@ -622,7 +622,7 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None):
     """
     J0 = spec.extra.get("J0", 1.0)
     best_p, best_J = poles, np.inf
-    stale = 0
+    stale = 0.0
     J_prev = np.inf
     converged = False
     trail: list = []   # the last _DRIFT_WINDOW + 1 pole sets (upper members)
