@@ -85,8 +85,9 @@ _RUNNER_UP = 1.5
 _VF_TOL = 1e-3
 # ... after this many such steps (VF's J fluctuates at the noise level while the poles still improve)
 _VF_PATIENCE = 4
-# a relocation step that moves a pole by more than this (relative) is a moving step (see _run)
-_MOVING = 1e-2
+# a relocation step that moves a pole by more than this (relative) is a moving step; a moving
+# step without progress counts this much towards the patience (see _run)
+_MOVING, _MOVING_STALE = 1e-2, 0.25
 # J below this fraction of the weighted data energy (relative RMS error 1e-8): rounding level
 _ROUNDING = 1e-16
 # steady pole drift keeps the relocation going (see _drifting)
@@ -644,7 +645,7 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None):
         if J < best_J * (1 - tol):
             stale = 0
         elif not (drifting and noisy and not cycling):
-            stale += 0.25 if moving else 1
+            stale += _MOVING_STALE if moving else 1
         # a new best by less than tol on data without visible noise (J far below the noise-floor
         # estimate): the relocation converges linearly there and LM on J finishes in fewer,
         # cheaper steps (line.s2p S21: 5 relocations instead of 9). On noisy data the patience
