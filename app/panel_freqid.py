@@ -41,7 +41,7 @@ class FreqidPanel(ToolPanel):
             self.wsave = g.add_button("put weight on the frequency board", icon=viser.Icon.DEVICE_FLOPPY)
             self.plot_slot("weight")
         with g.add_folder("iterations"):
-            self.iters = g.add_number("max. iterations (SK or pole relocations)", 100, min=1, max=500, step=1)
+            self.iters = g.add_number("max. iterations", 100, min=1, max=500, step=1)
             self.tol = g.add_number("tolerance 10^x, x =", -10, min=-16, max=0, step=1)
         self.run_btn, self.bar = self.run_button("fit and put on the model board")
         self.result = g.add_markdown("")

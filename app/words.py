@@ -24,7 +24,7 @@ FIELDS = {
     "freq_id": "the frequency data field",
     "model_id": "the model field",
     "n": "number of functions n",
-    "iterations": "max. iterations (SK or pole relocations)",
+    "iterations": "max. iterations",
     "tol": "tolerance",
     "omega_min": "ω_min",
     "zeta_min": "ζ_min",
