@@ -101,8 +101,9 @@ _NOISY = 0.1
 _POOL_RANGE, _POOL_MAX, _POOL_STEPS = 1.2, 6, 2
 # ... only when the seeds' J spread over more than this factor (distinct basins)
 _POOL_SPREAD = 1.05
-# relocations from each further start before it is continued (if better) or dropped
-_VF_PRE = 3
+# relocations from each further start before it is continued (if better) or dropped, and the
+# budget of every start before the winner is continued to convergence (see _relocate_all)
+_VF_PRE, _VF_FIRST = 3, 20
 # poles are kept within this factor of the largest |xi| (see bounded)
 _POLE_BOUND = 1e3
 # other starts are tried unless the primary one converged to J below this fraction of the
@@ -614,19 +615,25 @@ class VFResult:
     flipped: int = 0
 
 
-def _run(spec, poles, iterations, tol, enforce, hist, pool=None):
+def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None):
     """Relocate up to ``iterations`` times; the best iterate on J (its poles), its J, whether
     the relocation converged (a fixed point, ``_VF_PATIENCE`` steps that improve the best J by
     less than the relative ``tol``, or an exact fit) rather than ran out of steps or failed, and
     whether it settled (converged other than by patience: J did not fluctuate). Every iterate
-    (J, poles) is appended to ``pool`` if given.
+    (J, poles) is appended to ``pool`` if given. ``state`` (a dict) carries a run that stopped
+    at its step limit over to a later call (``poles`` is then ignored): the continuation goes on
+    where it stopped, with its patience and its pole trail.
     """
     J0 = spec.extra.get("J0", 1.0)
     best_p, best_J = poles, np.inf
     stale = 0.0
     J_prev = np.inf
-    converged = False
+    converged = settled = False
     trail: list = []   # the last _DRIFT_WINDOW + 1 pole sets (upper members)
+    own: list = []     # this run's J (cycles repeat them)
+    if state:
+        poles, best_p, best_J, stale, J_prev, trail, own = (
+            state[k] for k in ("next", "best_p", "best_J", "stale", "J_prev", "trail", "own"))
     for it in range(iterations + 1):
         new, J = relocate(spec, poles)          # J of the current poles
         J = J if np.isfinite(J) else np.inf
@@ -638,7 +645,8 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None):
         # stays flat while it jumps between real and complex, then drops), nothing while they
         # drift steadily; at the rounding level fully (the poles only wander there)
         noisy = J > _ROUNDING * J0
-        cycling = any(abs(J - Jr) <= 1e-9 * J for Jr in hist[-9:-1])
+        cycling = any(abs(J - Jr) <= 1e-9 * J for Jr in own[-8:])
+        own.append(J)
         drifting = new is not None and _drifting(trail, new)
         moving = (noisy and not cycling and new is not None
                   and _pole_distance(_upper(new), _upper(poles)) > _MOVING)
@@ -659,8 +667,12 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None):
         J_prev = J
         settled = fixed or smooth or J <= 1e-28 * J0
         converged = settled or stale >= _VF_PATIENCE
-        if (new is None or new.n != poles.n or not bounded(spec, new) or converged
-                or it == iterations):
+        failed = new is None or new.n != poles.n or not bounded(spec, new)
+        if new is None or failed or converged or it == iterations:
+            if state is not None:
+                nxt = None if (new is None or failed or converged) else (flip(spec, new)[0] if enforce else new)
+                state.update(next=nxt, best_p=best_p, best_J=best_J, stale=stale, J_prev=J_prev,
+                             trail=trail, own=own)
             break
         poles = flip(spec, new)[0] if enforce else new
     return best_p, best_J, converged, settled
@@ -720,8 +732,12 @@ def noise_floor(spec: Spec) -> float:
 
 
 def _relocate_all(spec, n, iterations, enforce, hist):
-    """Relocation from the primary start to convergence, then from the other starts for a few
-    steps each (continued only if one of them is better), until one converged to a good fit.
+    """Relocation from the primary start for up to ``_VF_FIRST`` steps, then from the other
+    starts for a few steps each (continued to the same budget if one of them is better), until
+    one converged to a good fit; the best is then continued to convergence within
+    ``iterations``. (A start that converges slowly to a poor minimum, e.g. linearly spread poles
+    on modes log-spread over a linear grid, is overtaken at ``_VF_FIRST``; a long relocation
+    that carries a misplaced pole into place is only done for the winner.)
 
     Returns the candidates [(J, start name, poles)], best first, and the pool of relocation
     iterates [(J, poles)] to seed LM from when the best relocation fluctuated on noisy data
@@ -731,21 +747,31 @@ def _relocate_all(spec, n, iterations, enforce, hist):
     cands = starts(spec, n)
     name, p0 = cands[0]
     pool: list = []
-    p, J, conv, settled = _run(spec, flip(spec, p0)[0] if enforce else p0, iterations, _VF_TOL, enforce,
-                               hist, pool)
+    first = min(iterations, _VF_FIRST)
+    states: dict[str, dict] = {name: {}}
+    p, J, conv, settled = _run(spec, flip(spec, p0)[0] if enforce else p0, first, _VF_TOL, enforce,
+                               hist, pool, states[name])
     out = [(J, name, p)]
-    n_pre = min(_VF_PRE, iterations)
+    n_pre = min(_VF_PRE, first)
     good = max(_GOOD_FIT * J0, _FLOOR_FACTOR * _floor(spec))
     for name, p0 in cands[1:]:
         if out[0][0] <= 1e-28 * J0 or (conv and out[0][0] <= good):
             break   # the best start converged to a good fit: no stall to escape from
-        p, J, c, st = _run(spec, flip(spec, p0)[0] if enforce else p0, n_pre, _VF_TOL, enforce, hist, pool)
-        if J < out[0][0] and not c and iterations > n_pre:
-            p, J, c, st = _run(spec, p, iterations - n_pre, _VF_TOL, enforce, hist, pool)
+        states[name] = {}
+        p, J, c, st = _run(spec, flip(spec, p0)[0] if enforce else p0, n_pre, _VF_TOL, enforce, hist,
+                           pool, states[name])
+        if J < out[0][0] and not c and first > n_pre and states[name].get("next") is not None:
+            p, J, c, st = _run(spec, None, first - n_pre, _VF_TOL, enforce, hist, pool, states[name])
         if J < out[0][0]:
             conv, settled = c, st
         out.append((J, name, p))
         out.sort(key=lambda c: c[0])
+    J, name, p = out[0]
+    if not conv and iterations > first and states[name].get("next") is not None:
+        # the winner goes on where it stopped, to convergence
+        p, J, conv, settled = _run(spec, None, iterations - first, _VF_TOL, enforce, hist, pool,
+                                   states[name])
+        out[0] = (J, name, p)
     if settled or out[0][0] < _NOISY * _floor(spec):
         pool = []
     return out, pool
