@@ -80,6 +80,8 @@ at most ``p * max(a, d + b - 1)`` (left) or ``m * max(a, d + b - 1)`` (right).
 """
 from __future__ import annotations
 
+import functools
+
 import warnings
 
 import numpy as np
@@ -966,7 +968,9 @@ def _tf_slycot_abcd(num, den):
     return out[1][:s, :s], out[2][:s, :1], out[3][:1, :s], out[4]
 
 
+@functools.lru_cache(maxsize=1)
 def _slycot_available():
+    # cached: a failed import is retried (and costs a file-system search) on every call
     try:
         import slycot  # noqa: F401
     except ImportError:

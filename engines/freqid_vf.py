@@ -254,24 +254,29 @@ def _eigvals(A):
     return wr + 1j * wi
 
 
-def _qr_r(M):
-    """R of the QR of ``M`` (Fortran order, overwritten); no column scaling: Householder QR is
-    column-wise backward stable, so scaling would not change R beyond rounding (callers judge
-    ranks on column-normalised R)."""
-    return qr_r(M, overwrite=True)
+def _column_norms(R):
+    """Norms of the columns of R (= of the design's columns), zeros replaced by 1."""
+    sc = np.sqrt(np.sum(R * R, axis=0))
+    sc[sc == 0] = 1.0
+    return sc
+
+
+def _regular(R, sc, tol):
+    """Whether the square upper-triangular R is regular on the column-normalised scale: every
+    ``|R_jj| / ||R_j||`` above ``tol`` times the largest. The factors below come from QRs
+    without column scaling (Householder QR is column-wise backward stable: scaling would not
+    change R beyond rounding), so ranks are judged here."""
+    dR = np.abs(np.diag(R)) / sc
+    return bool(np.all(dR > tol * max(dR.max(initial=0.0), 1e-300)))
 
 
 def _solve_upper(R, y):
     """``R x = y`` for the upper-triangular R of a least-squares problem; minimum norm where R
-    is (numerically) singular. Ranks are judged on the column-normalised R (the norm of a column
-    of R is the norm of the design's column)."""
-    nn = R.shape[1]
-    if R.shape[0] < nn:   # fewer real equations than unknowns
+    is (numerically) singular."""
+    if R.shape[0] < R.shape[1]:   # fewer real equations than unknowns
         return _lsq(R, y)
-    sc = np.sqrt(np.sum(R * R, axis=0))
-    sc[sc == 0] = 1.0
-    dR = np.abs(np.diag(R)) / sc
-    if np.all(dR > 1e-13 * max(dR.max(initial=0.0), 1e-300)):
+    sc = _column_norms(R)
+    if _regular(R, sc, 1e-13):
         return _trsolve(R, y)
     # (near-)coincident poles: minimum-norm solution of the column-scaled problem
     return _lsq(R / sc, y, 1e-13) / sc
@@ -299,7 +304,7 @@ def residues(spec: Spec, poles: Poles, want_q: bool = False) -> tuple[Any, ...]:
         w = spec.W[:, e]
         M = _stacked((w, D), (w * spec.G[:, e])[:, None])
         Md = M[:, :nd].copy() if want_q else None   # the QR below overwrites M
-        R = _qr_r(M)
+        R = qr_r(M, overwrite=True)
         x = _solve_upper(R[:nd, :nd], R[:nd, nd])
         C[e] = x if N is None else N @ x
         if Md is not None:
@@ -377,7 +382,7 @@ def relocate(spec: Spec, poles: Poles) -> tuple[Poles | None, float]:
     J = 0.0
     for e in range(E):  # loop over elements: QR eliminates the residues of each (fast VF)
         w = spec.W[:, e]
-        R = _qr_r(_stacked((w, Pn), (-w * spec.G[:, e], Ps)))
+        R = qr_r(_stacked((w, Pn), (-w * spec.G[:, e], Ps)), overwrite=True)
         rows.append(R[nn:nn + n + 1, nn:])
         # the last column is -W G: its part orthogonal to the numerator columns is the residual
         # of the residue fit at the current poles, so J comes for free
@@ -522,11 +527,8 @@ def _project_out(M, R, X):
     (numerically) singular or has fewer rows than columns, by a least-squares solve.
     """
     nd = R.shape[1]
-    if R.shape[0] == nd and nd:
-        sc = np.sqrt(np.sum(R * R, axis=0))
-        dR = np.abs(np.diag(R)) / np.where(sc == 0, 1.0, sc)
-        if np.all(dR > 1e-10 * max(dR.max(initial=0.0), 1e-300)):
-            return X - M @ _trsolve(R, _trsolve(R, M.T @ X, trans=1))
+    if R.shape[0] == nd and nd and _regular(R, _column_norms(R), 1e-10):
+        return X - M @ _trsolve(R, _trsolve(R, M.T @ X, trans=1))
     if not nd:
         return X
     return X - M @ np.linalg.lstsq(M, X, rcond=None)[0]
@@ -806,11 +808,14 @@ def fit(spec: Spec, n: int, iterations: int = 20, refine: int = 10, tol: float =
     guard = lambda q: is_stable(spec, q) and bounded(spec, q)  # noqa: E731
     hist: list = []
 
+    def check(use_guard):
+        """What LM steps must keep: stable and bounded poles, or bounded ones."""
+        return guard if use_guard else (lambda q: bounded(spec, q))
+
     def finish_one(poles, start, use_guard, flipped=0, J=None):
         lm_hist: list = []
         if refine and (J is None or J > _LM_EXACT * J0):
-            poles, J, lm_hist, C, P = lm(spec, poles, refine, max(tol, _LM_TOL),
-                                         guard if use_guard else (lambda q: bounded(spec, q)), progress)
+            poles, J, lm_hist, C, P = lm(spec, poles, refine, max(tol, _LM_TOL), check(use_guard), progress)
         else:
             C, P, J = residues(spec, poles)
         return VFResult(poles, C, P, J, hist, lm_hist, start, flipped)
@@ -827,7 +832,7 @@ def fit(spec: Spec, n: int, iterations: int = 20, refine: int = 10, tol: float =
         seeds = _seeds(pool, cands[0][0]) if refine > _POOL_STEPS else []
         # iterates within a few percent of each other fluctuate about one minimum: no seeding
         if len(seeds) > 1 and seeds[-1][0] > _POOL_SPREAD * seeds[0][0]:
-            chk = lambda q: guard(q) if use_guard else bounded(spec, q)  # noqa: E731
+            chk = check(use_guard)
             trial = []
             for J, poles in seeds:   # loop over the (few) seeds: two LM steps each
                 q = flip(spec, poles)[0] if flip_first else poles

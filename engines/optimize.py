@@ -190,8 +190,8 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
         is evaluated); 0: not used. Array Jacobians only.
     final_jac : bool
         Evaluate the Jacobian at the final point (``LMResult.jac``); False saves that evaluation
-        when the caller needs only ``x`` and the cost (``jac`` is then the last one evaluated,
-        or None).
+        when the caller needs only ``x`` and the cost (``jac`` is then None unless no step was
+        accepted).
     progress : callable, optional
         ``progress(iteration, cost)`` after every accepted step (iterations from 1).
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from engines import freqid_vf as vf
+from engines.optimize import qr_r
 
 
 def _rand(shape, rng, cplx=True):
@@ -33,7 +34,7 @@ def test_stacked_is_a_row_permutation_of_re_im_and_scales_in_place():
 def test_qr_r_is_the_triangular_factor(shape):
     rng = np.random.default_rng(1)
     M = rng.normal(size=shape)
-    R = vf._qr_r(np.asfortranarray(M.copy()))
+    R = qr_r(np.asfortranarray(M.copy()), overwrite=True)
     assert R.shape == (min(shape), shape[1])
     assert np.all(np.tril(R, -1) == 0)
     np.testing.assert_allclose(R.T @ R, M.T @ M, atol=1e-12 * np.abs(M.T @ M).max())
@@ -43,12 +44,12 @@ def test_solve_upper_exact_and_rank_deficient():
     rng = np.random.default_rng(2)
     M = rng.normal(size=(30, 5))
     y = rng.normal(size=30)
-    R = vf._qr_r(np.asfortranarray(np.column_stack([M, y])))
+    R = qr_r(np.asfortranarray(np.column_stack([M, y])), overwrite=True)
     x = vf._solve_upper(R[:5, :5], R[:5, 5])
     np.testing.assert_allclose(x, np.linalg.lstsq(M, y, rcond=None)[0], rtol=1e-12)
     Md = M.copy()
     Md[:, 4] = Md[:, 3]                         # two equal columns: minimum-norm solution
-    R = vf._qr_r(np.asfortranarray(np.column_stack([Md, y])))
+    R = qr_r(np.asfortranarray(np.column_stack([Md, y])), overwrite=True)
     x = vf._solve_upper(R[:5, :5], R[:5, 5])
     np.testing.assert_allclose(Md @ x, Md @ np.linalg.lstsq(Md, y, rcond=None)[0], atol=1e-10)
     assert abs(x[3] - x[4]) < 1e-8
@@ -59,12 +60,12 @@ def test_project_out_by_semi_normal_equations():
     rng = np.random.default_rng(3)
     M = rng.normal(size=(50, 6))
     X = rng.normal(size=(50, 4))
-    R = vf._qr_r(np.asfortranarray(M.copy()))
+    R = qr_r(np.asfortranarray(M.copy()), overwrite=True)
     Q = np.linalg.qr(M)[0]
     np.testing.assert_allclose(vf._project_out(M, R, X), X - Q @ (Q.T @ X), atol=1e-12)
     # fewer rows than columns: everything is in the range of M
     Mw = rng.normal(size=(4, 6))
-    Rw = vf._qr_r(np.asfortranarray(Mw.copy()))
+    Rw = qr_r(np.asfortranarray(Mw.copy()), overwrite=True)
     np.testing.assert_allclose(vf._project_out(Mw, Rw, rng.normal(size=(4, 2))), 0, atol=1e-12)
 
 
