@@ -79,6 +79,9 @@ _LM_TOL = 1e-7
 _LM_WINDOW, _LM_WINDOW_TOL = 3, 1e-2
 # ... or when J is below this fraction of the weighted data energy (exact to rounding)
 _LM_EXACT = 1e-20
+# fits with J below this fraction of the weighted data energy (relative RMS error 1e-12) get a
+# step of iterative refinement of their residues (see _polish)
+_POLISH = 1e-24
 # LM also runs from the second-best relocation result when its J is within this factor
 _RUNNER_UP = 1.5
 # relocation stops after two steps that improve J by less than this (relative); LM polishes
@@ -94,6 +97,10 @@ _ROUNDING = 1e-16
 _DRIFT_WINDOW, _DRIFT_STEP, _DRIFT_RATIO = 5, 1e-4, 0.7
 # J below this fraction of the noise-floor estimate: data without visible noise (see _run)
 _QUIET = 1e-2
+# linear convergence of the relocation: pole steps that shrink by at most this factor (see
+# _contracting), successive decreases of J likewise, at one rate (the two ratios within this factor of each other), and the
+# predicted rest of the descent below this fraction of the relocation's tolerance (see _geometric)
+_GEOM, _GEOM_SPREAD, _GEOM_REST = 0.8, 2.0, 0.1
 # J above this fraction of the noise-floor estimate: a noise-limited fit (LM seeds below)
 _NOISY = 0.1
 # noisy data, fluctuating relocation: LM seeds (iterates within this factor of the best J, at
@@ -633,9 +640,10 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None):
     converged = settled = False
     trail: list = []   # the last _DRIFT_WINDOW + 1 pole sets (upper members)
     own: list = []     # this run's J (cycles repeat them)
+    steps: list = []   # this run's pole steps (largest relative move)
     if state:
-        poles, best_p, best_J, stale, J_prev, trail, own = (
-            state[k] for k in ("next", "best_p", "best_J", "stale", "J_prev", "trail", "own"))
+        poles, best_p, best_J, stale, J_prev, trail, own, steps = (
+            state[k] for k in ("next", "best_p", "best_J", "stale", "J_prev", "trail", "own", "steps"))
     for it in range(iterations + 1):
         new, J = relocate(spec, poles)          # J of the current poles
         J = J if np.isfinite(J) else np.inf
@@ -649,18 +657,30 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None):
         noisy = J > _ROUNDING * J0
         cycling = any(abs(J - Jr) <= 1e-9 * J for Jr in own[-8:])
         own.append(J)
-        drifting = new is not None and _drifting(trail, new)
-        moving = (noisy and not cycling and new is not None
-                  and _pole_distance(_upper(new), _upper(poles)) > _MOVING)
-        if J < best_J * (1 - tol):
+        # the next poles (flipped when stability is enforced: an unstable pole flipped back and
+        # forth would look like a moving one)
+        nxt = None if new is None else (flip(spec, new)[0] if enforce else new)
+        drifting = nxt is not None and _drifting(trail, nxt)
+        step = np.inf if nxt is None else _pole_distance(_upper(nxt), _upper(poles))
+        moving = noisy and not cycling and step > _MOVING
+        # poles that converge to a fixed point (steps shrinking geometrically) are not carrying
+        # a pair across a ridge: no allowance for moving or drifting then
+        contracting = _contracting(steps, step)
+        geometric = contracting and _geometric(own, tol)
+        steps.append(step)
+        if J < best_J * (1 - tol) and not geometric:
             stale = 0
-        elif not (drifting and noisy and not cycling):
-            stale += _MOVING_STALE if moving else 1
+        elif not (drifting and noisy and not cycling and not contracting):
+            stale += 1 if contracting else (_MOVING_STALE if moving else 1)
         # a new best by less than tol on data without visible noise (J far below the noise-floor
         # estimate): the relocation converges linearly there and LM on J finishes in fewer,
         # cheaper steps (line.s2p S21: 5 relocations instead of 9). On noisy data the patience
         # rule stays: J fluctuates and a later step may still find a better basin.
-        smooth = stale and J < best_J and J < _QUIET * _floor(spec)
+        # The same in linear convergence (J and the poles converge geometrically, the rest of
+        # the descent below tol: wr1p5,line.s2p, a real pole outside the band creeping in, 14
+        # relocations instead of 6). (At the rounding level the patience stays: the poles wander
+        # there, and tee.s3p S11 found its best J, below vector fitting's, on the way.)
+        smooth = stale and J < best_J and (J < _QUIET * _floor(spec) or geometric)
         if J < best_J:
             best_p, best_J = poles, J
         # a fixed point (J unchanged to 1e-9) ends the relocation at once; fluctuating J (noisy
@@ -672,12 +692,44 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None):
         failed = new is None or new.n != poles.n or not bounded(spec, new)
         if new is None or failed or converged or it == iterations:
             if state is not None:
-                nxt = None if (new is None or failed or converged) else (flip(spec, new)[0] if enforce else new)
-                state.update(next=nxt, best_p=best_p, best_J=best_J, stale=stale, J_prev=J_prev,
-                             trail=trail, own=own)
+                state.update(next=None if (failed or converged) else nxt, best_p=best_p, best_J=best_J, stale=stale, J_prev=J_prev,
+                             trail=trail, own=own, steps=steps)
             break
-        poles = flip(spec, new)[0] if enforce else new
+        poles = nxt
     return best_p, best_J, converged, settled
+
+
+def _contracting(steps, step):
+    """Whether the poles converge linearly to a fixed point: the last three pole steps (the
+    run's ``steps`` and the current ``step``) each at most ``_GEOM`` times the one before.
+
+    A misplaced pole pair carried across a plateau of J (see :func:`_drifting`) moves by steps
+    that do not shrink.
+    """
+    if len(steps) < 2:
+        return False
+    s = np.array([steps[-2], steps[-1], step])
+    return bool(np.all(np.isfinite(s)) and np.all(s[1:] <= _GEOM * s[:-1]))
+
+
+def _geometric(own, tol):
+    """Whether J (``own``: the run's J up to the current one) falls at one linear rate with a
+    small rest: the last two decreases each at most ``_GEOM`` times the one before, their two
+    ratios within ``_GEOM_SPREAD`` of each other, and the rest of the descent, a geometric series
+    ``d rho / (1 - rho)``, below ``_GEOM_REST tol`` times J (LM on J, which converges slowly on
+    such problems too, then has little left to do).
+    """
+    if len(own) < 4:
+        return False
+    d = -np.diff(own[-4:])            # three successive decreases of J
+    if not (np.all(d > 0) and np.all(np.isfinite(d))):
+        return False
+    rho = d[1:] / d[:-1]
+    # one rate (the first steps from a start fall by orders of magnitude: no linear rate yet)
+    if not (rho.max() <= _GEOM and rho.max() <= _GEOM_SPREAD * rho.min()):
+        return False
+    r = rho.max()
+    return bool(d[-1] * r / (1 - r) <= _GEOM_REST * tol * own[-1])
 
 
 def _floor(spec):
@@ -803,7 +855,30 @@ def fit(spec: Spec, n: int, iterations: int = 20, refine: int = 10, tol: float =
     ``"reflect"``: the unconstrained fit; if it has unstable poles, they are flipped, the residues
     re-fitted and (``refine > 0``) LM continued with stable poles only; that result is compared
     with the ``"enforce"`` fit (poles flipped after every relocation) and the better on J is kept.
+    A fit exact to rounding gets one step of iterative refinement of its residues (see _polish).
     """
+    return _polish(spec, _fit(spec, n, iterations, refine, tol, stable, progress))
+
+
+def _polish(spec: Spec, res: VFResult) -> VFResult:
+    """One step of iterative refinement of the residues of a fit exact to rounding (J at most
+    _POLISH of the data energy): the residue fit of the residual, added (kept if J drops).
+
+    The least-squares solve leaves a residual of a few units in the last place of the residues;
+    the refinement step takes the last digits (tee.s3p S11, a constant 1/3: RMS error 4.5e-16
+    -> 1e-16, vector fitting's 3.0e-16).
+    """
+    J0 = spec.extra.get("J0", 1.0)
+    if not (0 < res.J <= _POLISH * J0):
+        return res
+    dC = residues(replace(spec, G=spec.G - res.P), res.poles)[0]
+    C = res.C + dC
+    P = basis_response(spec, res.poles, C)
+    J = float(np.sum(np.abs(spec.W * (spec.G - P)) ** 2))
+    return replace(res, C=C, P=P, J=J) if J < res.J else res
+
+
+def _fit(spec, n, iterations, refine, tol, stable, progress):
     J0 = spec.extra.get("J0", 1.0)
     guard = lambda q: is_stable(spec, q) and bounded(spec, q)  # noqa: E731
     hist: list = []

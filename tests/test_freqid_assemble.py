@@ -114,7 +114,12 @@ def _tf_inputs(fit):
     num, den = est.details["num"], est.details["den"]
     A, B, C, D = est.details["ss"]
     xi_m = fq._model_xi(pr)
-    ref = resolvent_response(A, B, C, D, xi_m)[0, 0]
+    # the reference _assemble_pf judges by: the fit's own response (its modal form's response
+    # differs by rounding, which decides fits to the rounding level), the observer form's if used
+    if est.details.get("realisation") == "observer form":
+        ref = resolvent_response(A, B, C, D, xi_m)[0, 0]
+    else:
+        ref = np.asarray(res.P, complex)[:, 0]
     Gd = pr.data.H3[0, 0]
     tol = max(0.1 * fq._rms(ref - Gd), 8 * np.finfo(float).eps * fq._rms(Gd))
     return est, num, den, xi_m, ref, (lambda Pc: bool(fq._rms(Pc - ref) <= tol))
