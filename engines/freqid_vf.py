@@ -63,7 +63,7 @@ from typing import Any, Callable
 import numpy as np
 from scipy import linalg
 
-from .optimize import levenberg_marquardt, qr_r
+from .optimize import _linear_rest, levenberg_marquardt, qr_r
 from .types import ArrayLike, BoolArray, ComplexArray, FloatArray
 
 __all__: list[str] = []  # internal module: FREQID's public names live in engines.freqid
@@ -77,8 +77,18 @@ _LM_TOL = 1e-7
 # ... or when its last _LM_WINDOW steps together improved J by less than this (relative): slow
 # linear convergence at the noise floor (RMS error then within 0.5 % of the limit)
 _LM_WINDOW, _LM_WINDOW_TOL = 3, 1e-2
+# ... or when J converges linearly with a predicted rest below this (relative; RMS error within
+# 0.05 % of the limit: ind.s2p, K = 10, 5 steps instead of 7)
+_LM_REST = 1e-3
+# a rejected LM trial is followed by one whose step is this fraction as long (see
+# engines.optimize.levenberg_marquardt's shrink: from a converged relocation the first trials at
+# 1e-8 ... 1e-5 damping were rejected in turn, their steps all about as long)
+_LM_SHRINK = 0.25
 # ... or when J is below this fraction of the weighted data energy (exact to rounding)
 _LM_EXACT = 1e-20
+# a pole further than this factor outside the band is parked there (see _parked); at most this
+# many swaps, each kept when it lowers J by more than this (relative; see _swap)
+_PARKED, _SWAPS, _SWAP_GAIN = 3.0, 2, 1e-4
 # fits with J below this fraction of the weighted data energy (relative RMS error 1e-12) get a
 # step of iterative refinement of their residues (see _polish)
 _POLISH = 1e-24
@@ -99,7 +109,7 @@ _DRIFT_WINDOW, _DRIFT_STEP, _DRIFT_RATIO = 5, 1e-4, 0.7
 _QUIET = 1e-2
 # linear convergence of the relocation: pole steps that shrink by at most this factor (see
 # _contracting), successive decreases of J likewise, at one rate (the two ratios within this factor of each other), and the
-# predicted rest of the descent below this fraction of the relocation's tolerance (see _geometric)
+# predicted rest of the descent below this fraction of the relocation's tolerance (see _limit)
 _GEOM, _GEOM_SPREAD, _GEOM_REST = 0.8, 2.0, 0.1
 # J above this fraction of the noise-floor estimate: a noise-limited fit (LM seeds below)
 _NOISY = 0.1
@@ -602,7 +612,7 @@ def lm(spec: Spec, poles: Poles, iterations: int, tol: float, guard: Callable | 
         resjac, poles.theta(), iterations, tol=tol,
         floor=_LM_EXACT * spec.extra.get("J0", 1.0),
         feasible=None if guard is None else (lambda th: guard(poles.with_theta(th))),
-        window=_LM_WINDOW, window_tol=_LM_WINDOW_TOL, mu0=_LM_MU0, mu_down=_LM_MU_DOWN,
+        window=_LM_WINDOW, window_tol=_LM_WINDOW_TOL, rest_tol=_LM_REST, shrink=_LM_SHRINK, mu0=_LM_MU0, mu_down=_LM_MU_DOWN,
         max_tries=10, gn_tol=tol, final_jac=False,
         progress=None if progress is None else (lambda it, V: progress(it - 1, V)))
     q, C, P, J, _ = fitted(res.x)
@@ -622,6 +632,7 @@ class VFResult:
     lm_history: list
     start: str
     flipped: int = 0
+    swaps: int = 0
 
 
 def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None):
@@ -660,14 +671,19 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None):
         # the next poles (flipped when stability is enforced: an unstable pole flipped back and
         # forth would look like a moving one)
         nxt = None if new is None else (flip(spec, new)[0] if enforce else new)
-        drifting = nxt is not None and _drifting(trail, nxt)
-        step = np.inf if nxt is None else _pole_distance(_upper(nxt), _upper(poles))
-        moving = noisy and not cycling and step > _MOVING
+        up = None if nxt is None else _upper(nxt)
+        steps.append(np.inf if up is None else _pole_distance(up, _upper(poles)))
+        drifting = up is not None and _drifting(trail, up, steps)
+        moving = noisy and not cycling and steps[-1] > _MOVING
         # poles that converge to a fixed point (steps shrinking geometrically) are not carrying
         # a pair across a ridge: no allowance for moving or drifting then
-        contracting = _contracting(steps, step)
-        geometric = contracting and _geometric(own, tol)
-        steps.append(step)
+        contracting = _contracting(steps)
+        limit = _limit(own)
+        geometric = contracting and limit is not None and abs(J - limit) <= _GEOM_REST * tol * J
+        # J rising at one linear rate above the best iterate: the relocation converges to a
+        # worse fixed point (a continued run drifting back uphill while a parked pole runs off:
+        # 12 relocations at K = 10,000, order 100, for nothing)
+        hopeless = limit is not None and J > best_J and own[-1] > own[-2] and limit >= best_J
         if J < best_J * (1 - tol) and not geometric:
             stale = 0
         elif not (drifting and noisy and not cycling and not contracting):
@@ -678,16 +694,16 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None):
         # rule stays: J fluctuates and a later step may still find a better basin.
         # The same in linear convergence (J and the poles converge geometrically, the rest of
         # the descent below tol: wr1p5,line.s2p, a real pole outside the band creeping in, 14
-        # relocations instead of 6). (At the rounding level the patience stays: the poles wander
-        # there, and tee.s3p S11 found its best J, below vector fitting's, on the way.)
-        smooth = stale and J < best_J and (J < _QUIET * _floor(spec) or geometric)
+        # relocations instead of 6), and at the rounding level (the data's own precision: the
+        # poles only wander there) after any step without progress.
+        smooth = stale and (not noisy or (J < best_J and (J < _QUIET * _floor(spec) or geometric)))
         if J < best_J:
             best_p, best_J = poles, J
         # a fixed point (J unchanged to 1e-9) ends the relocation at once; fluctuating J (noisy
         # data, poles still moving) gets _VF_PATIENCE more steps
         fixed = abs(J - J_prev) <= 1e-9 * J
         J_prev = J
-        settled = fixed or smooth or J <= 1e-28 * J0
+        settled = fixed or smooth or hopeless or J <= 1e-28 * J0
         converged = settled or stale >= _VF_PATIENCE
         failed = new is None or new.n != poles.n or not bounded(spec, new)
         if new is None or failed or converged or it == iterations:
@@ -699,37 +715,32 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None):
     return best_p, best_J, converged, settled
 
 
-def _contracting(steps, step):
-    """Whether the poles converge linearly to a fixed point: the last three pole steps (the
-    run's ``steps`` and the current ``step``) each at most ``_GEOM`` times the one before.
+def _contracting(steps):
+    """Whether the poles converge linearly to a fixed point: the last three pole steps (of the
+    run's ``steps``) each at most ``_GEOM`` times the one before.
 
     A misplaced pole pair carried across a plateau of J (see :func:`_drifting`) moves by steps
     that do not shrink.
     """
-    if len(steps) < 2:
+    if len(steps) < 3:
         return False
-    s = np.array([steps[-2], steps[-1], step])
+    s = np.array(steps[-3:])
     return bool(np.all(np.isfinite(s)) and np.all(s[1:] <= _GEOM * s[:-1]))
 
 
-def _geometric(own, tol):
-    """Whether J (``own``: the run's J up to the current one) falls at one linear rate with a
-    small rest: the last two decreases each at most ``_GEOM`` times the one before, their two
-    ratios within ``_GEOM_SPREAD`` of each other, and the rest of the descent, a geometric series
-    ``d rho / (1 - rho)``, below ``_GEOM_REST tol`` times J (LM on J, which converges slowly on
-    such problems too, then has little left to do).
+def _limit(own):
+    """The J a linearly converging relocation tends to (``own``: the run's J up to the current
+    one), or None: the last three changes of J of one sign, each at most ``_GEOM`` times the one
+    before and their ratios within ``_GEOM_SPREAD`` of each other (the first steps from a start
+    fall by orders of magnitude: no rate yet); the limit adds the geometric rest
+    ``d rho / (1 - rho)`` (:func:`engines.optimize._linear_rest`, either direction).
     """
     if len(own) < 4:
-        return False
-    d = -np.diff(own[-4:])            # three successive decreases of J
-    if not (np.all(d > 0) and np.all(np.isfinite(d))):
-        return False
-    rho = d[1:] / d[:-1]
-    # one rate (the first steps from a start fall by orders of magnitude: no linear rate yet)
-    if not (rho.max() <= _GEOM and rho.max() <= _GEOM_SPREAD * rho.min()):
-        return False
-    r = rho.max()
-    return bool(d[-1] * r / (1 - r) <= _GEOM_REST * tol * own[-1])
+        return None
+    x = np.asarray(own[-4:], float)
+    sign = 1.0 if x[-1] <= x[0] else -1.0
+    rest = _linear_rest(list(sign * x), _GEOM, _GEOM_SPREAD)
+    return None if not np.isfinite(rest) else float(x[-1] - sign * rest)
 
 
 def _floor(spec):
@@ -751,8 +762,9 @@ def _pole_distance(a, b):
     return float(d.min(axis=1).max())
 
 
-def _drifting(trail, new):
-    """Whether the poles move steadily (append ``new`` to ``trail``, the recent pole sets).
+def _drifting(trail, up, steps):
+    """Whether the poles move steadily (append ``up``, the upper members of the new poles, to
+    ``trail``, the recent pole sets; ``steps``: the run's pole steps, the step to ``up`` last).
 
     On a plateau of J vector fitting often still moves a pole pair, step by step in one direction,
     across a low ridge of J into a better basin (order 100 with 1 % noise: J stays 1.65 times
@@ -761,15 +773,16 @@ def _drifting(trail, new):
     (relative) and the net displacement is at least _DRIFT_RATIO of the path (jitter and cycles
     on noisy data go back and forth).
     """
-    trail.append(_upper(new))
+    trail.append(up)
     if len(trail) > _DRIFT_WINDOW + 1:
         del trail[0]
     if len(trail) <= _DRIFT_WINDOW:
         return False
-    steps = [_pole_distance(trail[i + 1], trail[i]) for i in range(_DRIFT_WINDOW)]
-    if min(steps) <= _DRIFT_STEP or not np.isfinite(sum(steps)):
+    # the steps between the trail's pole sets are the run's last steps
+    last = steps[-_DRIFT_WINDOW:]
+    if min(last) <= _DRIFT_STEP or not np.isfinite(sum(last)):
         return False
-    return _pole_distance(trail[-1], trail[0]) >= _DRIFT_RATIO * sum(steps)
+    return _pole_distance(trail[-1], trail[0]) >= _DRIFT_RATIO * sum(last)
 
 
 def noise_floor(spec: Spec) -> float:
@@ -855,9 +868,84 @@ def fit(spec: Spec, n: int, iterations: int = 20, refine: int = 10, tol: float =
     ``"reflect"``: the unconstrained fit; if it has unstable poles, they are flipped, the residues
     re-fitted and (``refine > 0``) LM continued with stable poles only; that result is compared
     with the ``"enforce"`` fit (poles flipped after every relocation) and the better on J is kept.
-    A fit exact to rounding gets one step of iterative refinement of its residues (see _polish).
+    A fit that left poles parked outside the band gets them moved to its largest residual
+    (see _swap); a fit exact to rounding one step of iterative refinement of its residues (see
+    _polish).
     """
-    return _polish(spec, _fit(spec, n, iterations, refine, tol, stable, progress))
+    res = _fit(spec, n, iterations, refine, tol, stable, progress)
+    if refine:
+        res = _swap(spec, res, stable, refine, tol)
+    return _polish(spec, res)
+
+
+def _parked(spec: Spec, poles: Poles) -> tuple[np.ndarray, np.ndarray]:
+    """Poles parked outside the band (continuous time): the real poles, farthest from the band
+    first, when the farthest lies more than a factor _PARKED outside the data's band (where a
+    pole only shapes the response's slope or constant), and the complex pairs outside it,
+    farthest first. Arrays of indices into ``poles.real`` and ``poles.cplx``."""
+    lo, hi = spec.band
+    mid = np.sqrt(lo * hi)
+
+    def order(x):
+        a = np.abs(x)
+        idx = np.argsort(-np.abs(np.log(np.maximum(a, 1e-300) / mid)))
+        return idx, (a[idx] < lo / _PARKED) | (a[idx] > hi * _PARKED)
+    ir, out_r = order(poles.real)
+    ic, out_c = order(poles.cplx)
+    return (ir if out_r.size and out_r[0] else ir[:0]), ic[out_c]
+
+
+def _residual_peak(spec: Spec, P: ComplexArray, n: int) -> tuple[float, float]:
+    """Frequency (scaled, continuous time) of the largest weighted residual energy, smoothed
+    over about a quarter of the mean pole spacing, and a damping ratio from its half-power width
+    (at least 1e-3)."""
+    e = np.sum(np.abs(spec.W * (spec.G - P)) ** 2, axis=1)
+    L = max(3, spec.G.shape[0] // max(4 * n, 1))
+    es = np.convolve(e, np.ones(L) / L, mode="same")
+    k = int(np.argmax(es))
+    below = np.flatnonzero(es <= es[k] / 2)
+    lo = below[below < k].max(initial=0)
+    hi = below[below > k].min(initial=es.size - 1)
+    w = spec.xi.imag
+    return float(w[k]), float(max(abs(w[hi] - w[lo]) / (2 * abs(w[k])), 1e-3))
+
+
+def _swap(spec: Spec, res: VFResult, stable: str | None, refine: int, tol: float) -> VFResult:
+    """Greedy pole swaps: while the fit keeps poles parked outside the band (a real one, taken
+    with the next real one farthest out, or a complex pair; see _parked), move them, as one
+    lightly damped pair, to the largest residual
+    (see _residual_peak) and run LM from there; kept when J drops (at most _SWAPS times).
+
+    Vector fitting's relocation can end with a pair split into two real poles pushed out of the
+    band (order 100, mechanical band, 1 % noise: one at 3e-3 and one at 1e3 times the band's
+    centre) while a resonance stays unfitted; the relocation would need 80 more steps across a
+    plateau of J to bring them in (vector fitting's own did not within 100 at 10,000
+    frequencies: J 1.55 times ours after the swap). Greedy placement at the largest error is
+    AAA's rule for its support points (Nakatsukasa, Sete & Trefethen 2018).
+    """
+    J0 = spec.extra.get("J0", 1.0)
+    if spec.region != "continuous" or not (res.J > _ROUNDING * J0) or not np.isfinite(res.J):
+        return res
+    guarded = stable is not None and is_stable(spec, res.poles)
+    chk = (lambda q: is_stable(spec, q) and bounded(spec, q)) if guarded else (lambda q: bounded(spec, q))
+    for _ in range(_SWAPS):   # loop over (at most two) swaps, each an LM run
+        ir, ic = _parked(spec, res.poles)
+        if ir.size >= 2:
+            real, cplx = np.delete(res.poles.real, ir[:2]), res.poles.cplx
+        elif ic.size:
+            real, cplx = res.poles.real, np.delete(res.poles.cplx, ic[:1])
+        else:
+            break
+        w, z = _residual_peak(spec, res.P, res.poles.n)
+        q = Poles(np.sort(real), np.sort_complex(np.append(cplx, w * (-z + 1j))))
+        if not chk(q):
+            break
+        q, J, h, C, P = lm(spec, q, refine, max(tol, _LM_TOL), chk)
+        if not J < res.J * (1 - _SWAP_GAIN):
+            break
+        res = replace(res, poles=q, C=C, P=P, J=J, lm_history=list(res.lm_history) + list(h),
+                      swaps=res.swaps + 1)
+    return res
 
 
 def _polish(spec: Spec, res: VFResult) -> VFResult:

@@ -14,13 +14,16 @@ derivative of the *prediction*, so the Gauss–Newton step solves ``J dx ~= e``)
 ``min ||J_s dx_s - e||^2 + mu ||dx_s||^2`` through one singular value decomposition of ``J_s``
 per iteration (the step of every trial ``mu`` follows from it without squaring the condition
 number; given as normal equations ``(J^T J, J^T e)``, the scaled system ``H_s + mu I`` is solved). A trial is accepted when it is feasible and lowers ``||e||^2``; otherwise
-``mu`` grows by ``mu_up`` (at most ``max_tries`` times per iteration); after an accepted step it
-shrinks by ``mu_down`` (not below ``mu_min``).
+``mu`` grows by ``mu_up`` (at most ``max_tries`` times per iteration) or, with ``shrink``, to
+where the step is that fraction as long (Moré's step-length control, read off the same SVD);
+after an accepted step it shrinks by ``mu_down`` (not below ``mu_min``). Stopping: relative
+decrease below ``tol``, a Gauss–Newton prediction below ``gn_tol``, a slow ``window``, or linear
+convergence with a small predicted rest (``rest_tol``).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 from scipy import linalg
@@ -117,14 +120,16 @@ class LMResult:
 
 
 def _damped_solver(J, e):
-    """A function mu -> scaled step, and the column scales, for J (array) or (H, g) = (J^T J, J^T e)."""
+    """For J (array) or (H, g) = (J^T J, J^T e): a function mu -> scaled step, the column scales,
+    the decrease the Gauss-Newton step predicts, and a function ``(mu, f) -> mu'``, the damping
+    that makes the scaled step ``f`` times as long as at ``mu`` (None for normal equations)."""
     if isinstance(J, tuple):
         H, g = (np.asarray(a, float) for a in J)
         d = np.sqrt(np.clip(np.diag(H), 1e-300, None))
         Hs = H / np.outer(d, d)
         gs = g / d
         eye = np.eye(Hs.shape[0])
-        return (lambda mu: np.linalg.solve(Hs + mu * eye, gs)), d, np.inf
+        return (lambda mu: np.linalg.solve(Hs + mu * eye, gs)), d, np.inf, None
     J = np.asarray(J, float)
     d = np.sqrt(np.sum(J * J, axis=0))
     d[d == 0] = 1.0
@@ -142,8 +147,44 @@ def _damped_solver(J, e):
     else:
         U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
         ue = U.T @ e
+    def shorter(mu, f):
+        # ||x(mu)||^2 = sum (s_i u_i / (s_i^2 + mu))^2 falls monotonically in mu: the smallest mu'
+        # on a grid of 8 per decade (above mu) whose step is at most f times as long
+        grid = max(mu, 1e-300) * _SHRINK_GRID
+        n2 = np.sum((sv * ue)[None, :] ** 2 / (sv[None, :] ** 2 + grid[:, None]) ** 2, axis=1)
+        ok = np.flatnonzero(n2 <= f * f * n2[0])
+        return float(grid[ok[0]] if ok.size else grid[-1])
+
     # the Gauss-Newton step lowers the linearised cost by ||U^T e||^2 (its predicted decrease)
-    return (lambda mu: Vt.T @ (sv * ue / (sv * sv + mu))), d, float(ue @ ue)
+    return (lambda mu: Vt.T @ (sv * ue / (sv * sv + mu))), d, float(ue @ ue), shorter
+
+
+_SHRINK_GRID = 10.0 ** (np.arange(0, 121) / 8.0)   # 1 ... 1e15, 8 per decade
+
+
+def _linear_rest(costs: Sequence[float], rate: float = 0.8, spread: float = 2.0) -> float:
+    """The rest of a linearly converging descent: ``d rho / (1 - rho)`` from the last three
+    decreases of ``costs`` (``d`` the last, ``rho`` the larger of the two ratios) when each ratio
+    is at most ``rate`` and the two agree within ``spread``; ``inf`` otherwise (fewer than four
+    costs, a rise, or no single rate: the first steps of a descent fall by orders of magnitude).
+
+    Examples
+    --------
+    >>> _linear_rest([1.0 + 0.5 ** k for k in range(5)])   # rate 1/2: the rest equals the last decrease
+    0.0625
+    >>> _linear_rest([4.0, 3.0, 2.9, 2.0])
+    inf
+    """
+    if len(costs) < 4:
+        return np.inf
+    d = -np.diff(np.asarray(costs[-4:], float))
+    if not (np.all(d > 0) and np.all(np.isfinite(d))):
+        return np.inf
+    rho = d[1:] / d[:-1]
+    r = float(rho.max())
+    if not (r <= rate and r <= spread * rho.min()):
+        return np.inf
+    return float(d[-1] * r / (1 - r))
 
 
 def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, tol: float = 1e-10,
@@ -151,7 +192,8 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
                         step_tol: float = 0.0, window: int = 0, window_tol: float = 0.0,
                         mu0: float = 1e-4, mu_up: float = 10.0,
                         mu_down: float = 10.0, mu_min: float = 1e-12, max_tries: int = 10,
-                        gn_tol: float = 0.0, final_jac: bool = True,
+                        gn_tol: float = 0.0, rest_tol: float = 0.0, shrink: float = 0.0,
+                        final_jac: bool = True,
                         progress: Callable | None = None) -> LMResult:
     """Minimise ``||e(x)||^2`` by Levenberg–Marquardt steps that stay feasible.
 
@@ -188,6 +230,17 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
         Stop (status ``"tol"``) before a trial when the Gauss–Newton step predicts a decrease of
         the cost below ``gn_tol`` times the cost (a stationary point to that accuracy: no trial
         is evaluated); 0: not used. Array Jacobians only.
+    rest_tol : float
+        Stop (status ``"rest"``) when the cost converges linearly: the last three decreases
+        shrink, each at most 0.8 times the one before, at one rate (the two ratios within a factor
+        2 of each other), and the rest of the descent they predict (a geometric series,
+        ``d rho / (1 - rho)``) is below ``rest_tol`` times the cost; 0: not used.
+    shrink : float
+        After a rejected trial, damp the next one so that its (column-scaled) step is ``shrink``
+        times as long (found on the SVD of the Jacobian; at least ``mu_up`` times the damping
+        when that is larger), instead of multiplying the damping by ``mu_up`` alone: where weak
+        directions dominate the step, ten times the damping hardly shortens it. 0: not used
+        (and not with normal-equation Jacobians).
     final_jac : bool
         Evaluate the Jacobian at the final point (``LMResult.jac``); False saves that evaluation
         when the caller needs only ``x`` and the cost (``jac`` is then None unless no step was
@@ -229,6 +282,10 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
     window = as_int("window", window, 0, 10 ** 6)
     window_tol = as_float("window_tol", window_tol, 0.0)
     gn_tol = as_float("gn_tol", gn_tol, 0.0)
+    rest_tol = as_float("rest_tol", rest_tol, 0.0)
+    shrink = as_float("shrink", shrink, 0.0)
+    if shrink >= 1.0:
+        raise DataError(f"shrink must be below 1 (the next step's length relative to the rejected one), got {shrink}")
     feasible = as_callable("feasible", feasible)
     progress = as_callable("progress", progress)
     e, J = resjac(x, True)
@@ -249,7 +306,7 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
             e, J = resjac(x, True)
             e = np.asarray(e, float)
         try:
-            solve, d, pred = _damped_solver(J, e)
+            solve, d, pred, shorter = _damped_solver(J, e)
         except (np.linalg.LinAlgError, ValueError):   # a non-finite Jacobian
             status = "no descent"
             break
@@ -271,7 +328,8 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
                 if V2 < V:
                     accepted = True
                     break
-            mu = max(mu, mu_min) * mu_up
+            mu = max(mu, mu_min) * mu_up if not (shrink and shorter) else max(
+                max(mu, mu_min) * mu_up, shorter(max(mu, mu_min), shrink))
         if not accepted:
             status = "no descent"
             break
@@ -288,6 +346,8 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
             status = "step"
         elif window and len(costs) > window and costs[-1 - window] - V <= window_tol * costs[-1 - window]:
             status = "window"
+        elif rest_tol and _linear_rest(costs) <= rest_tol * V:
+            status = "rest"
         if status != "max_iter":
             break
     if J is None and final_jac:

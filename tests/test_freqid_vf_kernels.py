@@ -105,3 +105,71 @@ def test_residues_match_a_complex_least_squares_reference():
         yr = np.concatenate([(W[:, e] * G[:, e]).real, (W[:, e] * G[:, e]).imag])
         np.testing.assert_allclose(C[e], np.linalg.lstsq(Mr, yr, rcond=None)[0], rtol=1e-10)
     assert J == pytest.approx(np.sum(np.abs(W * (G - Phi @ C.T)) ** 2), rel=1e-12)
+
+
+def test_linear_convergence_tests_of_the_relocation():
+    """_contracting: pole steps shrinking geometrically (three in a row); _limit: the J that
+    J converging at one linear rate tends to, either way (the first steps of a start, orders of
+    magnitude apart, are no rate)."""
+    assert vf._contracting([1.0, 0.5, 0.25])
+    assert not vf._contracting([1.0, 0.5])                       # too few steps
+    assert not vf._contracting([1.0, 0.9, 0.85])                 # a drift that does not shrink
+    assert not vf._contracting([0.3, 0.1, np.inf])               # a failed step
+    J = [2.0 + 0.01 * 0.3 ** k for k in range(8)]
+    assert vf._limit(J) == pytest.approx(2.0, abs=1e-15)          # falling to 2
+    up = [2.0 - 0.01 * 0.5 ** k for k in range(6)]
+    assert vf._limit(up) == pytest.approx(2.0, abs=1e-15)         # rising to 2
+    assert vf._limit(J[:3]) is None                               # too few
+    assert vf._limit([64.0, 1e-4, 4.7e-6, 4.6e-6]) is None        # no single rate
+    assert vf._limit([2.0, 1.9, 1.95, 1.9]) is None               # fluctuating J
+
+
+def test_relocation_stops_in_linear_convergence_and_lm_finishes():
+    """wr1p5,line.s2p S21 (order 9): a real pole outside the band creeps towards its fixed point
+    (steps shrinking by 0.46, J by 0.2 per relocation); the relocation hands over to LM after 6
+    steps instead of 14, and the fit is at most vector fitting's RMS."""
+    skrf = pytest.importorskip("skrf")
+    import os
+    import warnings
+    from skrf.vectorFitting import VectorFitting
+    from engines.data import FreqData
+    from engines.freqid import fit_ls
+
+    net = skrf.Network(os.path.join(os.path.dirname(skrf.__file__), "data", "wr1p5,line.s2p"))
+    sub = skrf.Network(frequency=net.frequency, s=net.s[:, 1:2, 0:1])
+    H = sub.s[:, 0, 0]
+    v = VectorFitting(sub)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v.vector_fit(n_poles_real=1, n_poles_cmplx=4, init_pole_spacing="lin")
+    rms_vf = np.sqrt(np.mean(np.abs(v.get_model_response(0, 0, sub.f) - H) ** 2))
+    est = fit_ls(FreqData(2 * np.pi * sub.f, H), 9, 9, weight="none", stable="enforce")
+    assert len(est.details["history"]) <= 8
+    assert est.details["rms_error"] <= rms_vf
+    # with the rule switched off the relocation runs on (the test can fail)
+    old = vf._GEOM
+    try:
+        vf._GEOM = 0.0
+        est_off = fit_ls(FreqData(2 * np.pi * sub.f, H), 9, 9, weight="none", stable="enforce")
+    finally:
+        vf._GEOM = old
+    assert len(est_off.details["history"]) >= 12
+
+
+def test_polish_takes_the_last_digits_of_an_exact_fit():
+    """A constant response (tee.s3p S11 is 1/3 at every frequency): the residue solve leaves a
+    few units in the last place; one refinement step takes them."""
+    K = 201
+    xi = 1j * np.linspace(0.8, 1.2, K)
+    G = np.full((K, 1), 0.333333333333 + 0j)
+    spec = vf.Spec(xi=xi, G=G, W=np.ones((K, 1)), rd=0, delay=np.ones(K, complex),
+                   region="continuous", extra={"has_delay": False, "J0": float(np.sum(np.abs(G) ** 2))})
+    poles = vf.Poles(np.array([-0.98]), np.array([-0.009 + 0.904j, -0.01 + 1.007j, -0.011 + 1.11j]))
+    C, P, J = vf.residues(spec, poles)
+    res = vf.VFResult(poles, C, P, J, [], [], "test")
+    out = vf._polish(spec, res)
+    assert out.J <= res.J
+    assert np.sqrt(out.J / K) <= 2e-17 or out.J == res.J == 0
+    # a noisy fit is left alone (its residues are at the least-squares optimum)
+    noisy = vf.VFResult(poles, C, P + 1e-3, 1e-6 * K, [], [], "test")
+    assert vf._polish(spec, noisy) is noisy

@@ -114,3 +114,58 @@ def test_final_jacobian_is_optional_and_gn_tol_stops_before_a_trial():
     rj4, _ = _rosen()
     res = levenberg_marquardt(rj4, [-1.2, 1.0], 200, tol=1e-15, gn_tol=1e-6)
     assert res.cost < 1e-10 and res.nit > 5
+
+
+def _slow_linear():
+    """A descent that converges linearly to a non-zero cost: e = [1 - x, 1] with a Jacobian twice
+    the true one (each step covers half the remaining distance, the cost above its minimum 1
+    falls by 4 per step)."""
+    def resjac(x, jac=True):
+        return np.array([1.0 - x[0], 1.0]), (np.array([[2.0], [0.0]]) if jac else None)
+    return resjac
+
+
+def test_linear_rest_predicts_the_rest_of_a_geometric_descent():
+    from engines.optimize import _linear_rest
+    costs = [1.0 + 0.5 ** k for k in range(6)]
+    assert _linear_rest(costs) == pytest.approx(0.5 ** 5)          # the geometric tail sum
+    assert _linear_rest(costs[:3]) == np.inf                       # too few costs
+    assert _linear_rest([4.0, 3.0, 2.9, 2.0]) == np.inf            # no single rate
+    assert _linear_rest([1.0, 2.0, 1.5, 1.2]) == np.inf            # a rise
+    assert _linear_rest([1.0, 0.1, 0.01, 0.001], rate=0.05) == np.inf  # rate 0.1 above the bound
+
+
+def test_rest_tol_stops_a_linear_descent_early_and_close():
+    full = levenberg_marquardt(_slow_linear(), [0.0], 200, tol=1e-14, mu0=1e-12)
+    early = levenberg_marquardt(_slow_linear(), [0.0], 200, tol=1e-14, mu0=1e-12, rest_tol=1e-3)
+    assert early.status == "rest" and full.status == "tol"
+    assert early.nit < full.nit / 2
+    # the predicted rest was right: the cost left above the minimum (1) is within rest_tol
+    assert full.cost == pytest.approx(1.0, abs=1e-12)
+    assert 0 < early.cost - full.cost <= 1e-3 * early.cost
+
+
+def test_shrink_rescues_a_descent_whose_damping_hardly_shortens_the_step():
+    """Rosenbrock from (-1.2, 1) with almost no initial damping: the Gauss-Newton step (scaled
+    length 71.7) is rejected, and ten times the damping, ten times over, leaves it as long; with
+    shrink the second trial is a quarter as long and the descent reaches the minimum."""
+    x0 = np.array([-1.2, 1.0])
+    log = []
+
+    def rj(x, jac=True):
+        log.append(x.copy())
+        e = np.array([10 * (x[1] - x[0] ** 2), 1 - x[0]])
+        return e, (-np.array([[-20 * x[0], 10.0], [-1.0, 0.0]]) if jac else None)
+    plain = levenberg_marquardt(rj, x0, 200, tol=1e-15, mu0=1e-12)
+    assert plain.status == "no descent" and plain.nit == 1 and plain.history == []
+    log.clear()
+    short = levenberg_marquardt(rj, x0, 200, tol=1e-15, mu0=1e-12, shrink=0.25)
+    np.testing.assert_allclose(short.x, [1.0, 1.0], atol=1e-8)
+    J = np.array([[-24.0, 10.0], [-1.0, 0.0]])
+    d = np.sqrt(np.sum(J * J, axis=0))                   # LM's column scales at x0
+    first, second = (np.linalg.norm((x - x0) * d) for x in log[1:3])
+    assert second <= 0.25 * first * (1 + 1e-9)
+    with pytest.raises(DataError, match="shrink"):
+        levenberg_marquardt(rj, x0, 5, shrink=1.0)
+    with pytest.raises(DataError, match="rest_tol"):
+        levenberg_marquardt(rj, x0, 5, rest_tol=-1.0)
