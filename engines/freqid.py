@@ -823,7 +823,8 @@ def _fit_pf(pr, iterations, tol, refine, stable, progress):
         if rank_info["dropped_terms"]:
             C, P, J = _vf.refit_low_rank(spec, res.poles, C, pr.p, pr.m, rk)
         rank_info["J_after"] = J
-        res = _vf.VFResult(res.poles, C, P, J, res.history, res.lm_history, res.start, res.flipped)
+        res = _vf.VFResult(res.poles, C, P, J, res.history, res.lm_history, res.start, res.flipped,
+                           res.swaps)
     A, B, C, D, ranks = _vf.realise(res.poles, res.C, pr.p, pr.m, spec.rd)
     A, B, C, D = _delay_chain(A, B, C, D, dd)
     hist = [float(j) for j in res.history]
@@ -832,7 +833,7 @@ def _fit_pf(pr, iterations, tol, refine, stable, progress):
                "J_sk": float(np.min(hist)), "basis": "partial_fraction",
                "mfd_orders": {"a": pr.a, "b": pr.b, "d": pr.d},
                "residue_ranks": ranks, "shared_poles": n, "rank_truncation": rank_info,
-               "poles_scaled": res.poles.all()}
+               "poles_scaled": res.poles.all(), "pole_swaps": int(res.swaps)}
     return details, res, spec, (A, B, C, D), dd
 
 
@@ -1292,7 +1293,7 @@ def fit_ls(data: FreqData, na: int, nb: int, weight: Any = "inverse", mfd: str =
         (condition numbers of the scaled SK regressions), ``A``, ``B`` (coefficient stacks in
         ``xi^-1``; None if they overflow), ``mfd_scaled`` (the same in the scaled variable, with
         ``xi_scale``), ``ss``, ``poles``, ``stability``, ``order``, ``max_weighted_error``; in the
-        partial-fraction basis also ``mcmillan_degree``, ``residue_ranks``, ``poles_scaled`` and
+        partial-fraction basis also ``mcmillan_degree``, ``residue_ranks``, ``poles_scaled``, ``pole_swaps`` and
         (MIMO) ``rank_truncation`` (``J_before``, ``J_after``, ``dropped_terms``,
         ``noise_variance``, ``kappa``).
         SISO fits: ``details["modal"]`` (modal parameters and their Gauss-approximation covariance,

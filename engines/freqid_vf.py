@@ -35,6 +35,25 @@ poles instead, which stays conditioned at order 100 as long as the poles stay di
 * **LM seeds on noisy data**: when the relocation ends fluctuating (cycling between pole sets,
   as on noisy measured resonators), two LM steps from each of a few distinct relocation iterates
   rank their basins (a relocation iterate's own J does not), and the best is continued.
+* **Greedy pole swaps** (continuous time): poles the fit left parked outside the band (a real
+  pole beyond a factor 3 of the band's edges, taken with the next real one farthest out, or a
+  complex pair) are moved, when the error peaks at one frequency (20 times its mean: an
+  unfitted mode), as one lightly damped pair to that frequency, and LM runs from there; the swap
+  is kept when J drops. Placing new degrees of freedom
+  where the error is largest is AAA's rule for its support points (Nakatsukasa, Sete &
+  Trefethen, "The AAA algorithm for rational approximation", SIAM J. Sci. Comput. 40(3), 2018);
+  vector fitting has no such move and needs tens of relocations across a plateau of J to bring a
+  pair split into two real poles back into the band, if it does at all.
+* **Iterative refinement** of the residues of fits exact to rounding (one residue fit of the
+  residual, added): the last digits of the least-squares solve.
+
+Stopping the relocation (``_run``): a fixed point, patience with the best J (steps that move a
+pole by more than 1 % count a quarter, a steady drift nothing, while J fluctuates on noisy data),
+smooth convergence on data without visible noise, linear convergence (pole steps and decreases
+of J shrinking at one rate, the predicted rest of the descent below a tenth of the tolerance: LM
+finishes faster), the rounding level. (Choice: a J that rises at one rate above the best iterate
+is *not* a reason to stop: on one of six order-100 noisy seeds it rose for three steps and then
+fell to half.)
 
 How the numbers are obtained (speed: ``python -m bench.freqid``). Every least-squares problem is
 real-valued in the **row-interleaved** form of its complex design (``Re`` and ``Im`` of each
@@ -46,7 +65,8 @@ LAPACK directly (``trtrs``, ``geev``, ``gelsy``): at 10–200 frequencies a relo
 0.15 ms instead of 0.3–0.6 ms, at 10,000 frequencies 22 ms instead of 52–63 ms (the stacked copies
 cost as much as the QR). Relocation hands over to LM as soon as J converges smoothly on data without
 visible noise, and LM stops before a trial when the Gauss–Newton step predicts less than its
-tolerance.
+tolerance, or when J converges linearly with a small predicted rest; a rejected LM trial is
+followed by one a quarter as long (the damping read off the step's SVD).
 
 The relative degree of FREQID's orders (``na - nb`` for SISO, ``d`` for MIMO MFDs) is kept: a
 feed-through column only for relative degree 0, and for relative degree ``r >= 2`` the linear
@@ -87,8 +107,10 @@ _LM_SHRINK = 0.25
 # ... or when J is below this fraction of the weighted data energy (exact to rounding)
 _LM_EXACT = 1e-20
 # a pole further than this factor outside the band is parked there (see _parked); at most this
-# many swaps, each kept when it lowers J by more than this (relative; see _swap)
-_PARKED, _SWAPS, _SWAP_GAIN = 3.0, 2, 1e-4
+# many swaps, each kept when it lowers J by more than this (relative), and tried only when the
+# smoothed residual energy peaks at this many times its mean (an unfitted mode; see _swap: on
+# two order-100 noisy fits with a missed mode 28 and 67, on measured networks 2-10)
+_PARKED, _SWAPS, _SWAP_GAIN, _SWAP_PEAK = 3.0, 2, 1e-4, 20.0
 # fits with J below this fraction of the weighted data energy (relative RMS error 1e-12) get a
 # step of iterative refinement of their residues (see _polish)
 _POLISH = 1e-24
@@ -206,8 +228,8 @@ def _design(spec, poles, Phi=None):
     ``Phi`` (the plain basis on ``poles``) is reused when the caller has it already.
     """
     if Phi is None:
-        Phi = basis(spec.xi, poles)
-    if spec.rd == 0:
+        Phi = basis(spec.xi, poles, ones=spec.rd == 0)
+    elif spec.rd == 0:
         Phi = np.hstack([Phi, np.ones((spec.xi.size, 1))])
     if spec.extra.get("has_delay", True):
         Phi = Phi * spec.delay[:, None]
@@ -273,7 +295,7 @@ def _eigvals(A):
 
 def _column_norms(R):
     """Norms of the columns of R (= of the design's columns), zeros replaced by 1."""
-    sc = np.sqrt(np.sum(R * R, axis=0))
+    sc = np.sqrt(np.einsum("ij,ij->j", R, R))
     sc[sc == 0] = 1.0
     return sc
 
@@ -283,8 +305,10 @@ def _regular(R, sc, tol):
     ``|R_jj| / ||R_j||`` above ``tol`` times the largest. The factors below come from QRs
     without column scaling (Householder QR is column-wise backward stable: scaling would not
     change R beyond rounding), so ranks are judged here."""
-    dR = np.abs(np.diag(R)) / sc
-    return bool(np.all(dR > tol * max(dR.max(initial=0.0), 1e-300)))
+    dR = np.abs(R.diagonal()) / sc
+    if not dR.size:
+        return True
+    return bool(dR.min() > tol * max(float(dR.max()), 1e-300))
 
 
 def _solve_upper(R, y):
@@ -327,7 +351,8 @@ def residues(spec: Spec, poles: Poles, want_q: bool = False) -> tuple[Any, ...]:
         if Md is not None:
             Qs.append((Md, R[:nd, :nd]))
     P = Phi @ C.T
-    J = float(np.sum(np.abs(spec.W * (spec.G - P)) ** 2))
+    r = (spec.W * (spec.G - P)).ravel()
+    J = float(np.vdot(r, r).real)
     if not np.isfinite(J):
         J = np.inf
     return (C, P, J, Qs) if want_q else (C, P, J)
@@ -348,22 +373,30 @@ def reweighted(spec: Spec, factor: FloatArray) -> Spec:
 # ---------------------------------------------------------------------------------------------
 # pole relocation (relaxed VF) and stability
 # ---------------------------------------------------------------------------------------------
+_SIGMA_IDX: dict = {}   # (nr, nc) -> the index arrays and b of _sigma_ss
+
+
 def _sigma_ss(poles):
-    """Real state-space (A, b) with c^T (xi I - A)^-1 b = sum c_k phi_k (Gustavsen's real form)."""
+    """Real state-space (A, b) with c^T (xi I - A)^-1 b = sum c_k phi_k (Gustavsen's real form).
+
+    ``b`` is shared between calls of one pole structure: read it, do not write it.
+    """
     nr, nc = poles.real.size, poles.cplx.size
     n = nr + 2 * nc
+    key = (nr, nc)
+    if key not in _SIGMA_IDX:   # built once per structure (called at every relocation)
+        # state order matches the basis order: phi1 of all pairs, then phi2 of all pairs
+        i1 = nr + np.arange(nc)
+        b = np.zeros(n)
+        b[:nr] = 1.0
+        b[i1] = 2.0
+        _SIGMA_IDX[key] = (np.arange(nr), i1, i1 + nc, b)
+    ir, i1, i2, b = _SIGMA_IDX[key]
     A = np.zeros((n, n))
-    b = np.zeros(n)
-    A[np.arange(nr), np.arange(nr)] = poles.real.real
-    b[:nr] = 1.0
-    # state order matches the basis order: phi1 of all pairs, then phi2 of all pairs
-    i1 = nr + np.arange(nc)
-    i2 = nr + nc + np.arange(nc)
-    A[i1, i1] = poles.cplx.real
-    A[i2, i2] = poles.cplx.real
+    A[ir, ir] = poles.real.real
+    A[i1, i1] = A[i2, i2] = poles.cplx.real
     A[i1, i2] = poles.cplx.imag
     A[i2, i1] = -poles.cplx.imag
-    b[i1] = 2.0
     return A, b
 
 
@@ -403,7 +436,8 @@ def relocate(spec: Spec, poles: Poles) -> tuple[Poles | None, float]:
         rows.append(R[nn:nn + n + 1, nn:])
         # the last column is -W G: its part orthogonal to the numerator columns is the residual
         # of the residue fit at the current poles, so J comes for free
-        J += float(np.sum(R[nn:, -1] ** 2))
+        r = R[nn:, -1]
+        J += float(r @ r)
     # relaxation (Gustavsen 2006, eq. 9): Re sum_k sigma(xi_k) = K, weighted like the data rows
     if "relax_scale" not in spec.extra:
         spec.extra["relax_scale"] = float(np.sqrt(np.sum(np.abs(spec.W * spec.G) ** 2))) / K
@@ -422,10 +456,16 @@ def relocate(spec: Spec, poles: Poles) -> tuple[Poles | None, float]:
         x = _lsq(R2[:, :n] / csc[:n], -R2[:, n]) / csc[:n]
         ct, dt = x, 1.0
     A, b = _sigma_ss(poles)
-    lam = _eigvals(A - np.outer(b, ct) / dt)
-    if not np.all(np.isfinite(lam)):
+    A -= np.outer(b, ct / dt)
+    if not A.size:
+        return Poles(np.zeros(0), np.zeros(0, complex)), J
+    wr, wi, _, _, info = _GEEV(A, compute_vl=0, compute_vr=0)
+    if info != 0 or not np.isfinite(wr.sum() + wi.sum()):
         return None, J
-    return split_poles(lam), J
+    # geev returns exact conjugate pairs (wi = +-b): split them directly (split_poles' rule)
+    isreal = np.abs(wi) <= 1e-9 * np.hypot(wr, wi)
+    up = ~isreal & (wi > 0)
+    return Poles(np.sort(wr[isreal]), np.sort_complex(wr[up] + 1j * wi[up])), J
 
 
 def stable_mask(spec: Spec, lam: ComplexArray) -> BoolArray:
@@ -444,12 +484,16 @@ def bounded(spec: Spec, poles: Poles) -> bool:
     feed-through (relative degree >= 1) the descent would otherwise push a pole to infinity with an
     infinite residue to emulate one, and the realisation would lose every digit.
     """
-    lim = _POLE_BOUND * max(1.0, float(np.abs(spec.xi).max()))
-    return bool(np.all(np.abs(poles.all()) <= lim))
+    if "pole_bound" not in spec.extra:   # checked at every relocation and LM trial
+        spec.extra["pole_bound"] = _POLE_BOUND * max(1.0, float(np.abs(spec.xi).max()))
+    lim = spec.extra["pole_bound"]
+    # a pair's members have one modulus: the upper members suffice
+    return bool(np.all(np.abs(poles.real) <= lim) and np.all(np.abs(poles.cplx) <= lim))
 
 
 def is_stable(spec: Spec, poles: Poles) -> bool:
-    return bool(np.all(stable_mask(spec, poles.all())))
+    # a pair's members are both stable or both not: the upper members suffice
+    return bool(np.all(stable_mask(spec, poles.real)) and np.all(stable_mask(spec, poles.cplx)))
 
 
 def flip(spec: Spec, poles: Poles) -> tuple[Poles, int]:
@@ -680,10 +724,7 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None):
         contracting = _contracting(steps)
         limit = _limit(own)
         geometric = contracting and limit is not None and abs(J - limit) <= _GEOM_REST * tol * J
-        # J rising at one linear rate above the best iterate: the relocation converges to a
-        # worse fixed point (a continued run drifting back uphill while a parked pole runs off:
-        # 12 relocations at K = 10,000, order 100, for nothing)
-        hopeless = limit is not None and J > best_J and own[-1] > own[-2] and limit >= best_J
+
         if J < best_J * (1 - tol) and not geometric:
             stale = 0
         elif not (drifting and noisy and not cycling and not contracting):
@@ -703,7 +744,7 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None):
         # data, poles still moving) gets _VF_PATIENCE more steps
         fixed = abs(J - J_prev) <= 1e-9 * J
         J_prev = J
-        settled = fixed or smooth or hopeless or J <= 1e-28 * J0
+        settled = fixed or smooth or J <= 1e-28 * J0
         converged = settled or stale >= _VF_PATIENCE
         failed = new is None or new.n != poles.n or not bounded(spec, new)
         if new is None or failed or converged or it == iterations:
@@ -724,8 +765,8 @@ def _contracting(steps):
     """
     if len(steps) < 3:
         return False
-    s = np.array(steps[-3:])
-    return bool(np.all(np.isfinite(s)) and np.all(s[1:] <= _GEOM * s[:-1]))
+    a, b, c = steps[-3:]   # plain floats: called at every relocation
+    return bool(np.isfinite(a + b + c) and b <= _GEOM * a and c <= _GEOM * b)
 
 
 def _limit(own):
@@ -737,9 +778,9 @@ def _limit(own):
     """
     if len(own) < 4:
         return None
-    x = np.asarray(own[-4:], float)
+    x = own[-4:]
     sign = 1.0 if x[-1] <= x[0] else -1.0
-    rest = _linear_rest(list(sign * x), _GEOM, _GEOM_SPREAD)
+    rest = _linear_rest([sign * v for v in x], _GEOM, _GEOM_SPREAD)
     return None if not np.isfinite(rest) else float(x[-1] - sign * rest)
 
 
@@ -895,25 +936,27 @@ def _parked(spec: Spec, poles: Poles) -> tuple[np.ndarray, np.ndarray]:
     return (ir if out_r.size and out_r[0] else ir[:0]), ic[out_c]
 
 
-def _residual_peak(spec: Spec, P: ComplexArray, n: int) -> tuple[float, float]:
+def _residual_peak(spec: Spec, P: ComplexArray, n: int) -> tuple[float, float, float]:
     """Frequency (scaled, continuous time) of the largest weighted residual energy, smoothed
-    over about a quarter of the mean pole spacing, and a damping ratio from its half-power width
-    (at least 1e-3)."""
+    over about a quarter of the mean pole spacing, a damping ratio from its half-power width
+    (at least 1e-3), and the peak's height relative to the mean of the smoothed energy."""
     e = np.sum(np.abs(spec.W * (spec.G - P)) ** 2, axis=1)
     L = max(3, spec.G.shape[0] // max(4 * n, 1))
     es = np.convolve(e, np.ones(L) / L, mode="same")
     k = int(np.argmax(es))
+    height = float(es[k] / max(float(es.mean()), 1e-300))
     below = np.flatnonzero(es <= es[k] / 2)
     lo = below[below < k].max(initial=0)
     hi = below[below > k].min(initial=es.size - 1)
     w = spec.xi.imag
-    return float(w[k]), float(max(abs(w[hi] - w[lo]) / (2 * abs(w[k])), 1e-3))
+    return float(w[k]), float(max(abs(w[hi] - w[lo]) / (2 * abs(w[k])), 1e-3)), height
 
 
 def _swap(spec: Spec, res: VFResult, stable: str | None, refine: int, tol: float) -> VFResult:
     """Greedy pole swaps: while the fit keeps poles parked outside the band (a real one, taken
-    with the next real one farthest out, or a complex pair; see _parked), move them, as one
-    lightly damped pair, to the largest residual
+    with the next real one farthest out, or a complex pair; see _parked) and its error peaks at
+    one frequency (``_SWAP_PEAK`` times the mean), move them, as one lightly damped pair, to the
+    largest residual
     (see _residual_peak) and run LM from there; kept when J drops (at most _SWAPS times).
 
     Vector fitting's relocation can end with a pair split into two real poles pushed out of the
@@ -936,7 +979,9 @@ def _swap(spec: Spec, res: VFResult, stable: str | None, refine: int, tol: float
             real, cplx = res.poles.real, np.delete(res.poles.cplx, ic[:1])
         else:
             break
-        w, z = _residual_peak(spec, res.P, res.poles.n)
+        w, z, height = _residual_peak(spec, res.P, res.poles.n)
+        if height < _SWAP_PEAK:   # the error is spread: no unfitted mode to move poles to
+            break
         q = Poles(np.sort(real), np.sort_complex(np.append(cplx, w * (-z + 1j))))
         if not chk(q):
             break

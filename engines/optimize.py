@@ -142,11 +142,12 @@ def _damped_solver(J, e):
         # tall: R-SVD. The QR of [J_s | e] (R only) gives R and Q^T e; the SVD of the small R has
         # the same S and V, and U_R^T Q^T e = U^T e (U = Q U_R is never formed)
         Ra = qr_r(np.column_stack([Js, e]).astype(float, order="F"), overwrite=True)
-        U, sv, Vt = np.linalg.svd(Ra[:n, :n])
+        U, sv, Vt = _svd(Ra[:n, :n])
         ue = U.T @ Ra[:n, n]
     else:
-        U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+        U, sv, Vt = _svd(Js)
         ue = U.T @ e
+
     def shorter(mu, f):
         # ||x(mu)||^2 = sum (s_i u_i / (s_i^2 + mu))^2 falls monotonically in mu: the smallest mu'
         # on a grid of 8 per decade (above mu) whose step is at most f times as long
@@ -160,6 +161,17 @@ def _damped_solver(J, e):
 
 
 _SHRINK_GRID = 10.0 ** (np.arange(0, 121) / 8.0)   # 1 ... 1e15, 8 per decade
+_GESDD = linalg.get_lapack_funcs("gesdd", (np.zeros(1),))
+
+
+def _svd(A):
+    """Thin SVD (U, s, V^T) by LAPACK gesdd directly: numpy's svd costs twice as much on the
+    small matrices of LM steps (20 x 19: 140 vs 66 us); numpy's (gesdd too, then its own
+    fallbacks) where LAPACK reports a failure."""
+    U, sv, Vt, info = _GESDD(A, compute_uv=1, full_matrices=0)
+    if info != 0:
+        return np.linalg.svd(A, full_matrices=False)
+    return U, sv, Vt
 
 
 def _linear_rest(costs: Sequence[float], rate: float = 0.8, spread: float = 2.0) -> float:
@@ -177,14 +189,15 @@ def _linear_rest(costs: Sequence[float], rate: float = 0.8, spread: float = 2.0)
     """
     if len(costs) < 4:
         return np.inf
-    d = -np.diff(np.asarray(costs[-4:], float))
-    if not (np.all(d > 0) and np.all(np.isfinite(d))):
+    c0, c1, c2, c3 = (float(c) for c in costs[-4:])   # plain floats: called every LM step
+    d1, d2, d3 = c0 - c1, c1 - c2, c2 - c3
+    if not (d1 > 0 and d2 > 0 and d3 > 0 and np.isfinite(d1 + d2 + d3)):
         return np.inf
-    rho = d[1:] / d[:-1]
-    r = float(rho.max())
-    if not (r <= rate and r <= spread * rho.min()):
+    r1, r2 = d2 / d1, d3 / d2
+    r = max(r1, r2)
+    if not (r <= rate and r <= spread * min(r1, r2)):
         return np.inf
-    return float(d[-1] * r / (1 - r))
+    return d3 * r / (1 - r)
 
 
 def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, tol: float = 1e-10,

@@ -173,3 +173,40 @@ def test_polish_takes_the_last_digits_of_an_exact_fit():
     # a noisy fit is left alone (its residues are at the least-squares optimum)
     noisy = vf.VFResult(poles, C, P + 1e-3, 1e-6 * K, [], [], "test")
     assert vf._polish(spec, noisy) is noisy
+
+
+def _modes(n, K, seed):
+    """Order-n response on a log grid 1-1000 Hz: n/2 lightly damped pairs, 1 % complex noise."""
+    rng = np.random.default_rng(seed)
+    f = np.geomspace(1.0, 1000.0, K)
+    wn = 2 * np.pi * np.geomspace(1.5, 1000.0 / 1.2, n // 2) * np.exp(rng.uniform(-0.03, 0.03, n // 2))
+    z = rng.uniform(0.005, 0.05, n // 2)
+    p = -z * wn + 1j * wn * np.sqrt(1 - z ** 2)
+    r = (rng.normal(size=n // 2) + 1j * rng.normal(size=n // 2)) * wn * z
+    s = 2j * np.pi * f[:, None]
+    H = (r / (s - p) + np.conj(r) / (s - np.conj(p))).sum(1) + 0.1
+    noise = rng.standard_normal(K) + 1j * rng.standard_normal(K)
+    return 2 * np.pi * f, H + 0.01 * np.sqrt(np.mean(np.abs(H) ** 2)) * noise / np.sqrt(2)
+
+
+def test_greedy_swap_brings_parked_poles_back_into_the_band():
+    """Order 100 with 1 % noise on a mechanical band: the relocation ends with a pair split into
+    two real poles pushed out of the band (one far below, one far above) and a resonance left
+    unfitted; the swap moves them to the largest residual, LM tunes them, and J drops by a tenth."""
+    from engines.data import FreqData
+    from engines.freqid import fit_ls
+
+    w, H = _modes(100, 1000, [2026, 100, 1000, 8])
+    data = FreqData(w, H)
+    est = fit_ls(data, 100, 100, weight="none", stable="enforce")
+    old = vf._SWAPS
+    try:
+        vf._SWAPS = 0
+        plain = fit_ls(data, 100, 100, weight="none", stable="enforce")
+    finally:
+        vf._SWAPS = old
+    assert plain.details["pole_swaps"] == 0 and est.details["pole_swaps"] >= 1
+    assert est.loss < 0.9 * plain.loss
+    assert est.details["stability"]["stable"]
+    lam = np.asarray(est.details["poles"])
+    assert np.sum(np.abs(lam.imag) < 1e-9) < np.sum(np.abs(np.asarray(plain.details["poles"]).imag) < 1e-9)
