@@ -15,7 +15,8 @@ Cases
    (damping 0.5-5 %) log-spread over the band, random residues, 1 % complex noise.
 
 Per case: RMS error of each (over frequencies, |G - P|), the ratio ours / VF (<= 1: ours as
-accurate or better), best wall time of interleaved runs (VF, ours, VF, ours, ...), the ratio
+accurate or better), best wall time of interleaved runs (VF, ours, VF, ours, ...; one untimed
+run of each first; 15 runs for cases under 0.1 s, else 2-3), the ratio
 ours / VF (<= 1: ours as fast or faster), and whether each model is stable. BLAS is pinned to one
 thread before numpy is imported.
 
@@ -31,6 +32,7 @@ pin_threads()
 
 import os  # noqa: E402
 import sys  # noqa: E402
+import time  # noqa: E402
 import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -80,6 +82,13 @@ def compare(skrf, name, f, H, n_real, n_cmplx, repeat):
     def run_ours():
         return fit_ls(data, n, n, weight="none", stable="enforce")
 
+    # short cases get more interleaved runs (best of 3 of a 3 ms fit is mostly noise); the
+    # first run of each (module caches, LAPACK workspace queries) is not timed
+    t0 = time.perf_counter()
+    run_vf()
+    run_ours()
+    if time.perf_counter() - t0 < 0.1:
+        repeat = max(repeat, 15)
     (tv, to), (vf, est) = interleaved([run_vf, run_ours], repeat)
     rv = _rms(vf.get_model_response(0, 0, f) - H)
     ro = _rms(freqresp(est.model, w)[0, 0] - H)

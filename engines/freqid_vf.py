@@ -124,7 +124,10 @@ _VF_PATIENCE = 4
 # step without progress counts this much towards the patience (see _run)
 _MOVING, _MOVING_STALE = 1e-2, 0.25
 # J below this fraction of the weighted data energy (relative RMS error 1e-8): rounding level
-_ROUNDING = 1e-16
+# (of Touchstone files' 9 digits, and far below any measurement's noise); LM takes at most this
+# many steps from there (short.s2p, K = 10: 11 steps from 5e-17 to 7e-18 of the data energy,
+# the last 8 of them for a factor 1.3)
+_ROUNDING, _LM_ROUNDING_STEPS = 1e-16, 3
 # steady pole drift keeps the relocation going (see _drifting)
 _DRIFT_WINDOW, _DRIFT_STEP, _DRIFT_RATIO = 5, 1e-4, 0.7
 # J below this fraction of the noise-floor estimate: data without visible noise (see _run)
@@ -1023,7 +1026,9 @@ def _fit(spec, n, iterations, refine, tol, stable, progress):
     def finish_one(poles, start, use_guard, flipped=0, J=None):
         lm_hist: list = []
         if refine and (J is None or J > _LM_EXACT * J0):
-            poles, J, lm_hist, C, P = lm(spec, poles, refine, max(tol, _LM_TOL), check(use_guard), progress)
+            # at the rounding level of the data LM's gains are gains on the data's last digits
+            steps = refine if J is None or J > _ROUNDING * J0 else min(refine, _LM_ROUNDING_STEPS)
+            poles, J, lm_hist, C, P = lm(spec, poles, steps, max(tol, _LM_TOL), check(use_guard), progress)
         else:
             C, P, J = residues(spec, poles)
         return VFResult(poles, C, P, J, hist, lm_hist, start, flipped)
