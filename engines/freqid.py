@@ -95,6 +95,7 @@ from .data import DataError, FreqData
 from .estimate import Estimate
 from .lti import minreal_abcd, resolvent_response, tf_q
 from .optimize import levenberg_marquardt
+from .poly import _factor_products
 from .types import ArrayLike, LTIModel, Progress
 from . import freqid_vf as _vf
 from . import freqid_uncertainty as _fq_unc
@@ -120,6 +121,8 @@ _PF_MIMO_ORDER = 8
 _PF_OBSERVER_ORDER = 20
 # TF check on more than 4x this many frequencies: realisations first evaluated on this many
 _TF_SUBSET = 64
+_EPS = float(np.finfo(float).eps)
+_TINY = float(np.finfo(float).tiny)
 
 
 # ============================================================================================
@@ -532,12 +535,9 @@ def _observer_form(pr, theta):
     Af[1:pr.a + 1] = Ak
     n = p * eta
     A = np.zeros((n, n))
-    B = np.zeros((n, m))
-    for k in range(1, eta + 1):  # loop over coefficients, not frequencies
-        A[(k - 1) * p:k * p, :p] = -Af[k]
-        B[(k - 1) * p:k * p] = Bf[k] - Af[k] @ Bf[0]
-        if k < eta:
-            A[(k - 1) * p:k * p, k * p:(k + 1) * p] = np.eye(p)
+    A[:, :p] = -Af[1:].reshape(n, p)                # block row k - 1: -A_k
+    A[np.arange(n - p), np.arange(p, n)] = 1.0      # identity blocks right of the diagonal
+    B = (Bf[1:] - Af[1:] @ Bf[0]).reshape(n, m)     # block row k - 1: B_k - A_k B_0
     C = np.zeros((p, n))
     if n:
         C[:, :p] = np.eye(p)
@@ -556,16 +556,17 @@ def _to_true_domain(pr, A, B, C, D):
 
 
 def _model_xi(pr):
-    """The variable of the final model at the data frequencies (s = i w or z = e^{i w T})."""
-    if pr.domain == "continuous":
-        return 1j * pr.data.omega
-    return np.exp(1j * pr.data.omega * pr.Ts)
+    """The variable of the final model at the data frequencies (s = i w or z = e^{i w T}); the
+    problem's own array except for the delta operator (do not modify it)."""
+    if pr.domain == "delta":
+        return np.exp(1j * pr.data.omega * pr.Ts)
+    return pr.xi_true
 
 
 def _is_stable_eigs(lam, discrete):
     if lam.size == 0:
         return True
-    return bool(np.all(np.abs(lam) < 1.0)) if discrete else bool(np.all(lam.real < 0))
+    return bool((np.abs(lam) < 1.0).all()) if discrete else bool((lam.real < 0).all())
 
 
 def _reflect(pr, A, B, C, D):
@@ -716,7 +717,7 @@ def _assemble(pr, theta, stable, method, settings, details):
     details["stability"] = stab
     details["poles"] = lam
     details["max_weighted_error"] = float(np.abs(E).max())
-    details["rms_error"] = float(np.sqrt(np.mean(np.abs(G - P) ** 2)))
+    details["rms_error"] = _rms(G - P)
     loss = float(np.sum(np.abs(E) ** 2))
     fit = float(100.0 * (1.0 - np.linalg.norm(G - P) / np.linalg.norm(G)))
     Bk, Ak = pr.split(theta)
@@ -843,39 +844,28 @@ def _pf_numerators(poles, C, rd):
     ``f_k = xi^2 - 2 Re(a) xi + |a|^2`` of the poles; element e's numerator is
     ``D a + sum_k n_k(xi) prod_{j != k} f_j(xi)`` with the factor's own numerator ``n_k`` (``c``
     for a real pole, ``2 c1 xi - 2 c1 Re a - 2 c2 Im a`` for a pair in Gustavsen's real basis).
-    All products ``prod_{j != k} f_j`` (and ``a``) are built together, one factor per step (a loop
-    over poles, vectorised over the products). Returns ``a`` (n + 1,) and the numerators
-    (E, n + 1), descending powers of xi (= ascending powers of xi^-1).
+    All products ``prod_{j != k} f_j`` (and ``a``) come from :func:`engines.poly._factor_products`.
+    Returns ``a`` (n + 1,) and the numerators (E, n + 1), descending powers of xi (= ascending
+    powers of xi^-1).
     """
     nr, nc = poles.real.size, poles.cplx.size
     n, nf = nr + 2 * nc, nr + nc
     C = np.asarray(C, float)
-    F = np.zeros((nf, 3))           # f_k = F0 xi^2 + F1 xi + F2
-    F[:nr, 1] = 1.0
-    F[:nr, 2] = -poles.real.real
-    F[nr:, 0] = 1.0
-    F[nr:, 1] = -2.0 * poles.cplx.real
-    F[nr:, 2] = poles.cplx.real ** 2 + poles.cplx.imag ** 2
-    # rows 0..nf-1: prod_{j != k} f_j, row nf: a; right-aligned (last column = constant term)
-    Pr = np.zeros((nf + 1, n + 3))
-    Pr[:, -1] = 1.0
-    for j in range(nf):             # loop over poles
-        Fj = np.broadcast_to(F[j], (nf + 1, 3)).copy()
-        Fj[j] = (0.0, 0.0, 1.0)
-        Q = Fj[:, 2, None] * Pr
-        Q[:, :-1] += Fj[:, 1, None] * Pr[:, 1:]
-        Q[:, :-2] += Fj[:, 0, None] * Pr[:, 2:]
-        Pr = Q
-    Pr = Pr[:, 2:]                  # degree <= n: the two guard columns are zero
-    a = Pr[nf].copy()
+    cr, ci = poles.cplx.real, poles.cplx.imag
+    lin = np.concatenate([-poles.real.real, -2.0 * cr])
+    quad = np.concatenate([np.zeros(nr), cr * cr + ci * ci])
+    # columns 0..nf-1: prod_{j != k} f_j, column nf: a; monic, from the top (degree n - 1 or n - 2)
+    Pr = _factor_products(lin, quad, n)
+    a = Pr[:, nf].copy()
     num = (C[:, n, None] * a[None, :]) if rd == 0 else np.zeros((C.shape[0], n + 1))
+    # the numerators end with the constant term: the products shifted by the factor's degree
     if nr:
-        num += C[:, :nr] @ Pr[:nr]
+        num[:, 1:] += C[:, :nr] @ Pr[:-1, :nr].T
     if nc:
         c1, c2 = C[:, nr:nr + nc], C[:, nr + nc:nr + 2 * nc]
-        Op = Pr[nr:nf]
-        num[:, :-1] += (2.0 * c1) @ Op[:, 1:]                               # 2 c1 xi * O_k
-        num += (-2.0 * c1 * poles.cplx.real - 2.0 * c2 * poles.cplx.imag) @ Op
+        Op = Pr[:, nr:nf]
+        num[:, 1:] += (2.0 * c1) @ Op[:-1].T                                # 2 c1 xi * O_k
+        num[:, 2:] += (-2.0 * c1 * cr - 2.0 * c2 * ci) @ Op[:-2].T
     return a, num
 
 
@@ -915,8 +905,11 @@ def _tf_scipy_abcd(num, den):
     The arithmetic of ``scipy.signal.tf2ss`` (controller companion form) without its call
     overhead; python-control's ``control.ss`` without slycot makes the same matrices.
     """
-    num = _trim_leading(num) if np.any(num) else np.zeros(1)
-    den = _trim_leading(den) if np.any(num) else np.ones(1)   # python-control: 0 / 1
+    nz = num.nonzero()[0]
+    if nz.size:
+        num, den = num[nz[0]:], _trim_leading(den)
+    else:
+        num, den = np.zeros(1), np.ones(1)   # python-control: 0 / 1
     if den.size == 1:        # static gain: no state
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[num[-1] / den[0]]])
     num, den = _normalize_num(num, den)
@@ -924,7 +917,7 @@ def _tf_scipy_abcd(num, den):
     n = den.size - 1
     A = np.zeros((n, n))
     A[0] = -den[1:]
-    A[np.arange(1, n), np.arange(n - 1)] = 1.0
+    A.ravel()[n::n + 1] = 1.0               # the subdiagonal
     B = np.zeros((n, 1))
     B[0, 0] = 1.0
     C = (num[1:] - num[0] * den[1:])[None, :]
@@ -963,7 +956,9 @@ def _tf_slycot_abcd(num, den):
         den_c[0] = np.poly(poles).real
         numpoly = k * np.atleast_1d(np.poly(list(z)))
         num_c[0, 0, nd + 1 - numpoly.size:] = numpoly.real
-    out = td04ad("C", 1, 1, np.array([nd]), den_c, num_c, tol=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        out = td04ad("C", 1, 1, np.array([nd]), den_c, num_c, tol=0)
     s = out[0]
     return out[1][:s, :s], out[2][:s, :1], out[3][:1, :s], out[4]
 
@@ -988,38 +983,46 @@ def _tf_reproduces(num, den, xi_m, ref, dev_ok):
     form) evaluated as the views evaluate models (:func:`engines.lti.resolvent_response`) to 1e-9
     relative; every one also within ``dev_ok``. Returns (accepted, the stage that failed or None).
     """
-    tiny = np.finfo(float).tiny
-    aref = np.maximum(np.abs(ref), tiny)
+    aref = np.maximum(np.abs(ref), _TINY)
+    # the tests compare maxima: NaN propagates into a maximum and inf exceeds every threshold,
+    # so one comparison also rejects non-finite responses
     with np.errstate(all="ignore"):
-        Ptf = np.polyval(num, xi_m) / np.polyval(den, xi_m)   # what TransferFunction.__call__ does
-        err = np.abs(Ptf - ref) / aref
-    if not (np.all(np.isfinite(err)) and err.max() <= 1e-10 and dev_ok(Ptf)):
-        return False, "polynomials"
-    convs = [("as_ss", _tf_scipy_abcd)]
-    if _slycot_available():
-        convs.append(("control.ss", _tf_slycot_abcd))
-    K = xi_m.size
-    # on many points a realisation is first evaluated on a subset: the test is a maximum over
-    # the points, so an error above the threshold there (with a margin far above the rounding of
-    # a re-evaluation) rejects for certain; else every point is evaluated
-    sub = np.unique(np.linspace(0, K - 1, _TF_SUBSET).astype(int)) if K > 4 * _TF_SUBSET else None
-    for name, conv in convs:
-        try:
-            with np.errstate(all="ignore"), warnings.catch_warnings():
-                warnings.simplefilter("ignore")
+        Ptf = _polyval_ratio(num, den, xi_m)   # what TransferFunction.__call__ does
+        if not ((np.abs(Ptf - ref) / aref).max() <= 1e-10 and dev_ok(Ptf)):
+            return False, "polynomials"
+        convs = [("as_ss", _tf_scipy_abcd)]
+        if _slycot_available():
+            convs.append(("control.ss", _tf_slycot_abcd))
+        K = xi_m.size
+        # on many points a realisation is first evaluated on a subset: the test is a maximum over
+        # the points, so an error above the threshold there (with a margin far above the rounding
+        # of a re-evaluation) rejects for certain; else every point is evaluated
+        sub = np.unique(np.linspace(0, K - 1, _TF_SUBSET).astype(int)) if K > 4 * _TF_SUBSET else None
+        for name, conv in convs:
+            try:
                 S = conv(num, den)
                 if sub is not None:
                     Ps = resolvent_response(S[0], S[1], S[2], S[3], xi_m[sub])[0, 0]
-                    es = np.abs(Ps - ref[sub]) / aref[sub]
-                    if not (np.all(np.isfinite(es)) and es.max() <= 1e-9 * (1 + 1e-3)):
+                    if not (np.abs(Ps - ref[sub]) / aref[sub]).max() <= 1e-9 * (1 + 1e-3):
                         return False, name
                 Pss = resolvent_response(S[0], S[1], S[2], S[3], xi_m)[0, 0]
-                err = np.abs(Pss - ref) / aref
-        except (ValueError, np.linalg.LinAlgError, DataError):
-            return False, name
-        if not (np.all(np.isfinite(err)) and err.max() <= 1e-9 and dev_ok(Pss)):
-            return False, name
+            except (ValueError, np.linalg.LinAlgError, DataError):
+                return False, name
+            if not ((np.abs(Pss - ref) / aref).max() <= 1e-9 and dev_ok(Pss)):
+                return False, name
     return True, None
+
+
+def _polyval_ratio(num, den, x):
+    """``np.polyval(num, x) / np.polyval(den, x)``, both by one Horner loop when of equal length
+    (the same operations as np.polyval, so the same numbers)."""
+    if num.size != den.size:
+        return np.polyval(num, x) / np.polyval(den, x)
+    y = np.zeros((2, x.size), complex)
+    for c in np.stack([num, den], axis=1)[:, :, None]:   # loop over coefficients, both at once
+        y *= x
+        y += c
+    return y[0] / y[1]
 
 
 def _true_poles(pr, lam):
@@ -1036,14 +1039,28 @@ def _pf_model_poles(pr, res, ranks, dd):
     its residue matrix (Gilbert's realisation), then the ``dd`` delays at z = 0."""
     poles = res.poles
     nr = poles.real.size
-    rr = np.asarray(ranks[:nr], int)
-    rc = np.asarray(ranks[nr:], int)
-    lam = np.concatenate([np.repeat(poles.real.astype(complex), rr),
-                          np.repeat(poles.cplx, rc), np.repeat(np.conj(poles.cplx), rc)])
+    if all(r == 1 for r in ranks):          # SISO fits: every pole once
+        lam = poles.all()
+    else:
+        rr = np.asarray(ranks[:nr], int)
+        rc = np.asarray(ranks[nr:], int)
+        lam = np.concatenate([np.repeat(poles.real.astype(complex), rr),
+                              np.repeat(poles.cplx, rc), np.repeat(np.conj(poles.cplx), rc)])
     lam = _true_poles(pr, lam)
     if dd:
         lam = np.concatenate([lam, np.zeros(dd * pr.m, complex)])
     return lam
+
+
+def _balance(A):
+    """``scipy.linalg.matrix_balance(A, permute=False)`` of a real square matrix as (balanced A,
+    the diagonal of the scaling): the same LAPACK call (dgebal) without the wrapper's overhead."""
+    if not np.isfinite(A).all():
+        raise ValueError("array must not contain infs or NaNs")
+    Ab, _, _, scale, info = linalg.lapack.dgebal(A, scale=1, permute=0)
+    if info < 0:
+        raise ValueError(f"illegal value in argument {-info} of dgebal")
+    return Ab, scale
 
 
 def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
@@ -1070,8 +1087,8 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
         theta = np.concatenate([Bst[pr.d:pr.d + pr.b, 0, 0], Ast[1:, 0, 0]])[None, :]
         Ao, Bo, Co, Do = _observer_form(pr, theta)
         if Ao.shape[0]:
-            Ao, Tb = linalg.matrix_balance(Ao, permute=False)
-            Bo, Co = Bo / np.diag(Tb)[:, None], Co * np.diag(Tb)[None, :]
+            Ao, tb = _balance(Ao)
+            Bo, Co = Bo / tb[:, None], Co * tb[None, :]
         if P_int is None:
             P_int = np.transpose(resolvent_response(A, B, C, D, pr.xi), (2, 0, 1))
         Jm = pr.J(P_int)
@@ -1098,7 +1115,7 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
         Bu = Bst * sc[:, None, None]
     if pr.mfd == "right":
         Ast, Bst, Au, Bu = (x.transpose(0, 2, 1) for x in (Ast, Bst, Au, Bu))
-    finite = bool(np.all(np.isfinite(Au)) and np.all(np.isfinite(Bu)))
+    finite = bool(np.isfinite(Au).all() and np.isfinite(Bu).all())
     model = None
     G = pr.data.H3
     if pr.siso and pr.domain != "delta" and finite:
@@ -1110,7 +1127,7 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
         # the TF's rounding must not show in the fit: its deviation from the modal form at most a
         # tenth of the fit's own error, or a few units of rounding of the response (fits to the
         # rounding level, e.g. measured shorts, keep the modal form: 2e-14 instead of 7e-17)
-        dev_tol = max(0.1 * _rms(ref - Gd), 8 * np.finfo(float).eps * _rms(Gd))
+        dev_tol = max(0.1 * _rms(ref - Gd), 8 * _EPS * _rms(Gd))
         dev_ok = lambda Pc: bool(_rms(Pc - ref) <= dev_tol)   # noqa: E731
         # the views and python-control convert a TF to state space: that form must be the fit
         # too (at GHz the companion form of s-polynomials loses every digit)
@@ -1147,24 +1164,22 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
     details["stability"] = stab
     details["poles"] = lam
     E = pr.werr(P_int)
+    R = G - P
+    eR, eG = np.vdot(R, R).real, np.vdot(G, G).real     # squared norms (one BLAS call each)
     details["max_weighted_error"] = float(np.abs(E).max())
-    details["rms_error"] = float(np.sqrt(np.mean(np.abs(G - P) ** 2)))
-    loss = float(np.sum(np.abs(E) ** 2))
-    fit = float(100.0 * (1.0 - np.linalg.norm(G - P) / np.linalg.norm(G)))
-    if pr.siso:
-        params_u = np.concatenate([Bu[pr.d:pr.d + pr.b, 0, 0], Au[1:, 0, 0]])
-        params_s = np.concatenate([Bst[pr.d:pr.d + pr.b, 0, 0], Ast[1:, 0, 0]])
-    else:
-        params_u = np.concatenate([Bu.ravel(), Au[1:, 0, 0]])
-        params_s = np.concatenate([Bst.ravel(), Ast[1:, 0, 0]])
+    details["rms_error"] = float(np.sqrt(eR / R.size))
+    loss = float(np.vdot(E, E).real)
+    fit = float(100.0 * (1.0 - np.sqrt(eR / eG)))
+    Ap, Bp = (Au, Bu) if finite else (Ast, Bst)      # unscaled, unless they overflow
+    params = np.concatenate([Bp[pr.d:pr.d + pr.b, 0, 0] if pr.siso else Bp.ravel(), Ap[1:, 0, 0]])
     details["parameters_scaled"] = not finite
-    return Estimate(model=model, method=method, settings=settings,
-                    parameters=params_u if finite else params_s, loss=loss, fit=fit,
-                    details=details, data_name=pr.data.name)
+    return Estimate(model=model, method=method, settings=settings, parameters=params, loss=loss,
+                    fit=fit, details=details, data_name=pr.data.name)
 
 
 def _rms(x):
-    return float(np.sqrt(np.mean(np.abs(x) ** 2)))
+    # the root mean square |x| by one BLAS dot product (np.mean of np.abs(x)**2 costs four calls)
+    return float(np.sqrt(np.vdot(x, x).real / x.size))
 
 
 def _weight_name(weight):

@@ -42,6 +42,7 @@ import control
 import numpy as np
 
 from .data import DataError
+from .poly import _factor_products
 from .types import ArrayLike, LTIModel
 
 if TYPE_CHECKING:
@@ -87,33 +88,32 @@ def modal_parametrisation(model: LTIModel) -> dict[str, Any]:
     return _modal_from_abcd(ss.A, ss.B, ss.C, ss.D, ss.dt)
 
 
-def _blocks(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def _blocks(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
     """A block-diagonal real modal form: 1x1 blocks and 2x2 blocks ``[[s, b], [c, s]]`` with
     ``b c < 0`` (eigenvalues ``s +- i w``, ``w = sqrt(-b c)``).
 
-    Returns the states of the real modes, the first states of the pairs and the diagonal
-    similarity ``t`` to the blocks ``[[s, w], [-w, s]]`` (``diag(t)^-1 A diag(t)``), or None when
-    ``A`` is not of that form.
+    Returns the states of the real modes, the first states of the pairs, the diagonal of ``A``,
+    the pairs' ``w`` and the entries ``t = w / b`` of the diagonal similarity ``diag(t)`` (1 but
+    at the pairs' second states) to the blocks ``[[s, w], [-w, s]]`` (``diag(t)^-1 A diag(t)``);
+    or None when ``A`` is not of that form.
     """
     n = A.shape[0]
     if n < 2:
-        return np.arange(n), np.zeros(0, int), np.ones(n)
-    dg, sub, sup = np.diag(A), np.diag(A, -1), np.diag(A, 1)
-    pair = sub != 0                                  # a 2x2 block on states (j, j + 1)
-    if np.any(pair[1:] & pair[:-1]) or np.any((sup != 0) & ~pair) \
-            or np.count_nonzero(A) != np.count_nonzero(dg) + np.count_nonzero(sub) + np.count_nonzero(sup):
-        return None
-    ip = np.flatnonzero(pair)
+        return np.arange(n), np.zeros(0, int), A.diagonal(), np.zeros(0), np.zeros(0)
+    dg, sub, sup = A.diagonal(), A.diagonal(-1), A.diagonal(1)
+    ip = sub.nonzero()[0]                            # a 2x2 block on states (j, j + 1)
     bc = sup[ip] * sub[ip]
     w = np.sqrt(np.abs(bc))
-    # real-pole-like pairs (w below the eig path's test) take the eig path too
-    if np.any(dg[ip] != dg[ip + 1]) or np.any(bc >= 0) or np.any(w <= 1e-12 * np.maximum(1.0, np.hypot(dg[ip], w))):
+    cnt = np.count_nonzero   # (no ufunc reductions: the checks run on every covariance)
+    # blocks not adjacent, the superdiagonal nonzero only in them (bc < 0, tested below, makes it
+    # nonzero there), no entry off the three diagonals; the blocks' diagonals equal, bc < 0, and
+    # no real-pole-like pairs (w below the eig path's test: they take the eig path too)
+    if cnt(ip[1:] == ip[:-1] + 1) or cnt(sup) != ip.size or cnt(A) != cnt(dg) + 2 * ip.size \
+            or cnt((dg[ip] != dg[ip + 1]) | (bc >= 0) | (w <= 1e-12 * np.maximum(1.0, np.hypot(dg[ip], w)))):
         return None
     inpair = np.zeros(n, bool)
     inpair[ip] = inpair[ip + 1] = True
-    t = np.ones(n)
-    t[ip + 1] = w / sup[ip]
-    return np.flatnonzero(~inpair), ip, t
+    return (~inpair).nonzero()[0], ip, dg, w, w / sup[ip]
 
 
 def _modal_from_abcd(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, dt: Any) -> dict[str, Any]:
@@ -128,14 +128,14 @@ def _modal_from_abcd(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, dt:
     blocks = _blocks(A)
     if blocks is not None:
         # already in real modal form (the partial-fraction fits): no eig, a diagonal similarity
-        ir, ip, t = blocks
-        lr, ps = np.diag(A)[ir], np.diag(A)[ip]
-        pw = np.sqrt(-A[ip, ip + 1] * A[ip + 1, ip])
+        # (t at the pairs' second states) read off at the modes' states
+        ir, ip, dg, pw, tp = blocks
+        lr, ps = dg[ir], dg[ip]
         o_r, o_p = np.argsort(lr, kind="stable"), np.lexsort((ps, pw))
-        ir, ip, lr, ps, pw = ir[o_r], ip[o_p], lr[o_r], ps[o_p], pw[o_p]
-        nr, npair = ir.size, ip.size
-        states = np.concatenate([ir, np.column_stack([ip, ip + 1]).ravel()])
-        Bm, Cm = (B[:, 0] / t)[states], (C[0] * t)[states]
+        ir, ip, lr, ps, pw, tp = ir[o_r], ip[o_p], lr[o_r], ps[o_p], pw[o_p], tp[o_p]
+        b, c = B[:, 0], C[0]
+        br, cr = b[ir], c[ir]
+        b1, b2, c1, c2 = b[ip], b[ip + 1] / tp, c[ip], c[ip + 1] * tp
     else:
         lam, V = np.linalg.eig(A) if A.size else (np.zeros(0, complex), np.zeros((0, 0), complex))
         real = np.abs(lam.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam))
@@ -157,19 +157,20 @@ def _modal_from_abcd(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, dt:
             Bm, Cm = np.linalg.solve(T, B)[:, 0], (C @ T)[0]
         else:
             Bm, Cm = np.zeros(0), np.zeros(0)
+        br, cr = Bm[:nr], Cm[:nr]
+        b1, b2, c1, c2 = Bm[nr::2], Bm[nr + 1::2], Cm[nr::2], Cm[nr + 1::2]
+    nr, npair = ir.size, ip.size
+    n = nr + 2 * npair
     # normalise B: scale each real mode so that b = 1, rotate-and-scale each pair so that b = [1, 0]
     # (the pair block commutes with multiplication by beta = b1 + i b2)
-    beta = Bm[nr::2] + 1j * Bm[nr + 1::2]
-    if not (Bm[:nr].all() and beta.all()):
+    beta = b1 + 1j * b2
+    if not (br.all() and beta.all()):
         raise DataError("the model is not minimal (an uncontrollable mode)")
-    c = np.empty(nr + 2 * npair)
-    c[:nr] = Cm[:nr] * Bm[:nr]
-    cz = (Cm[nr::2] - 1j * Cm[nr + 1::2]) * beta
-    c[nr::2], c[nr + 1::2] = cz.real, -cz.imag
-    poles = np.empty(nr + 2 * npair)
-    poles[:nr] = lr
-    poles[nr::2], poles[nr + 1::2] = ps, pw
-    theta = np.concatenate([poles, c, D.ravel()])
+    cz = (c1 - 1j * c2) * beta
+    theta = np.empty(2 * n + 1)           # poles (lambda..., (sigma, omega)...), C, D
+    theta[:nr], theta[nr:n:2], theta[nr + 1:n:2] = lr, ps, pw
+    theta[n:n + nr], theta[n + nr:2 * n:2], theta[n + nr + 1:2 * n:2] = cr * br, cz.real, -cz.imag
+    theta[-1] = D[0, 0]
     return {"theta": theta, "n_real": int(nr), "n_pairs": int(npair), "dt": dt}
 
 
@@ -226,7 +227,8 @@ def _split(spec, theta):
 
 
 def _response(spec, theta, xi):
-    """Frequency response ``P`` (K,) of the modal model and its Jacobian ``dP/dtheta`` (K, d), analytically.
+    """Frequency response ``P`` (K,) of the modal model and its Jacobian ``dP/dtheta`` (K, d), analytically
+    (the transposed view of a C-ordered (d, K) array: one contiguous row per parameter).
 
     A real mode adds ``c / (xi - lambda)``, a pair ``(c1 s - c2 omega) / (s^2 + omega^2)`` with
     ``s = xi - sigma`` (``B = [1, 0]``).
@@ -234,20 +236,38 @@ def _response(spec, theta, xi):
     lam, sg, om, cr, c1, c2, D = _split(spec, theta)
     nr, npair = lam.size, sg.size
     o = nr + 2 * npair
-    J = np.empty((xi.size, theta.size), complex)
-    q = J[:, o:o + nr]                      # dP/dc of the real modes
-    np.divide(1.0, xi[:, None] - lam, out=q)
-    s = xi[:, None] - sg
-    iD = 1.0 / (s * s + om * om)            # no complex powers: they are slow
-    J[:, o + nr:2 * o:2] = s * iD           # dP/dc1, dP/dc2 of the pairs
-    J[:, o + nr + 1:2 * o:2] = -om * iD
-    NiD = c1 * J[:, o + nr:2 * o:2] + c2 * J[:, o + nr + 1:2 * o:2]   # (c1 s - c2 omega) / (s^2 + omega^2)
-    P = D + q @ cr + NiD.sum(axis=1)
-    J[:, :nr] = cr * q * q
-    J[:, nr:o:2] = (2 * s * NiD - c1) * iD
-    J[:, nr + 1:o:2] = (-2 * om * NiD - c2) * iD
-    J[:, -1] = 1.0
-    return P, J
+    # built as (parameters, K): every (mode, frequency) array and every row of Jt is contiguous,
+    # which numpy loops over fast (a (K, modes) view strided across J would be K short loops);
+    # the (modes, K) arrays are formed in place in Jt's rows, one scratch array besides (on many
+    # frequencies every temporary is megabytes of fresh memory)
+    Jt = np.empty((theta.size, xi.size), complex)
+    q, dr = Jt[o:o + nr], Jt[:nr]           # dP/dc and dP/dlambda of the real modes
+    np.subtract(xi, lam[:, None], out=q)
+    np.divide(1.0, q, out=q)
+    np.multiply(cr[:, None], q, out=dr)
+    dr *= q                                 # c / (xi - lambda)^2
+    ds, dw = Jt[nr:o:2], Jt[nr + 1:o:2]     # dP/dsigma, dP/domega of the pairs
+    dc1, dc2 = Jt[o + nr:2 * o:2], Jt[o + nr + 1:2 * o:2]   # dP/dc1, dP/dc2
+    s, iD = ds, dw                          # s = xi - sigma, 1 / (s^2 + omega^2) first
+    np.subtract(xi, sg[:, None], out=s)
+    np.multiply(s, s, out=iD)               # no complex powers: they are slow
+    iD += (om * om)[:, None]
+    np.divide(1.0, iD, out=iD)
+    np.multiply(s, iD, out=dc1)
+    np.multiply(-om[:, None], iD, out=dc2)
+    NiD = c1[:, None] * dc1                 # (c1 s - c2 omega) / (s^2 + omega^2)
+    NiD += np.multiply(c2[:, None], dc2, out=ds)          # s is made again below
+    P = D + cr @ q + NiD.sum(axis=0)
+    np.subtract(xi, sg[:, None], out=s)     # ds = (2 s NiD - c1) iD (over s)
+    s *= NiD
+    s *= 2.0
+    s -= c1[:, None]
+    s *= iD
+    NiD *= (-2.0 * om)[:, None]             # dw = (-2 omega NiD - c2) iD (over iD)
+    NiD -= c2[:, None]
+    iD *= NiD
+    Jt[-1] = 1.0
+    return P, Jt.T
 
 
 @functools.lru_cache(maxsize=64)
@@ -260,7 +280,7 @@ def _toeplitz_index(rows: int, cols: int, size: int) -> np.ndarray:
 
 def _toeplitz(v: np.ndarray, rows: int, cols: int) -> np.ndarray:
     """Lower-triangular Toeplitz matrix ``M[k, j] = v[k - j]``: ``conv(v, x)[:rows] = M @ x[:cols]``."""
-    return np.append(v, 0.0)[_toeplitz_index(rows, cols, v.size)]
+    return np.concatenate([v, [0.0]])[_toeplitz_index(rows, cols, v.size)]
 
 
 def _poly_jacobian(spec: dict[str, Any], theta: np.ndarray, kmax: int,
@@ -279,45 +299,39 @@ def _poly_jacobian(spec: dict[str, Any], theta: np.ndarray, kmax: int,
     nr, npair = lam.size, sg.size
     n, d = nr + 2 * npair, theta.size
     f = 1.0 / delta_Ts if delta_Ts else 1.0  # d(operator pole) / d(pole), likewise for the gains
-    mu = np.concatenate([lam, sg - 1j * om])
-    g = np.concatenate([cr, c1 - 1j * c2]).astype(complex)
+    mu = np.concatenate([lam, sg - 1j * om])         # complex (the dtype of the pairs' part)
+    g = np.concatenate([cr, c1 - 1j * c2])
     if delta_Ts:
         mu, g = (mu - 1) * f, g * f
     # Markov parameters and their derivatives (rows k = 1 .. kmax-1)
     j = np.arange(max(kmax - 1, 0))
     Mp = mu[None, :] ** j[:, None]                   # mu^(k-1)
-    Md = np.zeros_like(Mp)
-    Md[1:] = j[1:, None] * Mp[:-1]                   # d mu^(k-1) / d mu (no mu^-1: poles at 0)
     h = np.empty(kmax)
     h[0] = D
     h[1:] = (Mp @ g).real
+    gM = np.zeros_like(Mp)                           # d h / d pole: f g d mu^(k-1) / d mu
+    gM[1:] = (f * j[1:, None]) * Mp[:-1] * g         # (no mu^-1: poles at 0)
     Dh = np.zeros((kmax, d))
     Dh[0, -1] = 1.0
-    gM = f * Md * g
+    # a real mode: the real part; a pair (d mu/d omega = d g/d c2 = -i): the real and imaginary
+    # parts, interleaved as (sigma, omega) and (c1, c2) are in theta (the complex array's float view)
     Dh[1:, :nr] = gM[:, :nr].real
-    Dh[1:, nr:n:2], Dh[1:, nr + 1:n:2] = gM[:, nr:].real, gM[:, nr:].imag    # d mu/d omega = -i
+    Dh[1:, nr:n] = gM[:, nr:].view(float)
     Dh[1:, n:n + nr] = f * Mp[:, :nr].real
-    Dh[1:, n + nr:2 * n:2], Dh[1:, n + nr + 1:2 * n:2] = f * Mp[:, nr:].real, f * Mp[:, nr:].imag
-    # denominator: row i of R = product of all factors but the i-th, the last row = all of them
+    Dh[1:, n + nr:2 * n] = f * Mp[:, nr:].view(float)
+    # denominator: the products of all factors but one (engines.poly._factor_products)
     st, omf = mu[nr:].real, -mu[nr:].imag
     lin = np.concatenate([-mu[:nr].real, -2 * st])
     quad = np.concatenate([np.zeros(nr), st ** 2 + omf ** 2])
     nf = nr + npair
-    # multiplying a coefficient row by factor i is the row times F[i] (upper-banded)
-    F = np.eye(n + 1) + lin[:, None, None] * np.eye(n + 1, k=1) + quad[:, None, None] * np.eye(n + 1, k=2)
-    R = np.zeros((nf + 1, n + 1))
-    R[:, 0] = 1.0
-    for i in range(nf):  # a loop over the factors (not over parameters or frequencies)
-        Ri = R[i].copy()
-        R = R @ F[i]
-        R[i] = Ri
-    a = R[-1]
+    R = _factor_products(lin, quad, n)   # column i: all factors but the i-th; the last: all
+    a = R[:, -1].copy()
     Da = np.zeros((n + 1, d))
-    Rp = R[nr:nf]
-    Da[1:, :nr] = -f * R[:nr, :-1].T
-    Da[1:, nr:n:2] = -2 * f * Rp[:, :-1].T
-    Da[2:, nr:n:2] += 2 * f * st * Rp[:, :-2].T
-    Da[2:, nr + 1:n:2] = 2 * f * omf * Rp[:, :-2].T
+    Rp = R[:, nr:nf]
+    Da[1:, :nr] = -f * R[:-1, :nr]
+    Da[1:, nr:n:2] = -2 * f * Rp[:-1]
+    Da[2:, nr:n:2] += 2 * f * st * Rp[:-2]
+    Da[2:, nr + 1:n:2] = 2 * f * omf * Rp[:-2]
     Ta = _toeplitz(a, kmax, kmax)
     num = Ta @ h
     dnum = Ta @ Dh + _toeplitz(h, kmax, n + 1) @ Da
@@ -327,7 +341,7 @@ def _poly_jacobian(spec: dict[str, Any], theta: np.ndarray, kmax: int,
 def _unit_rows(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``M`` with rows scaled to a largest entry of 1 (zero rows kept) and the scales (the 2-norm
     would overflow on entries above 1e154)."""
-    r = np.max(np.abs(M), axis=1, initial=0.0)
+    r = np.abs(M).max(axis=1, initial=0.0)
     r = np.where(r > 0, r, 1.0)
     return M / r[:, None], r
 
@@ -369,19 +383,24 @@ def ls_covariance(pr: Any, model: LTIModel, abcd: tuple[ArrayLike, ArrayLike, Ar
     P, dP = _response(spec, theta, xi)
     E = pr.werr(P[:, None, None]).ravel()  # the fit's weighted errors (K, 1, 1) like pr.G
     # SISO: the weighting is one complex factor per frequency and the weighted error is linear in
-    # P, so its Jacobian is that factor times dP (one weighting call for all columns)
-    JE = pr.werr(np.ones((pr.K, 1, 1)), minus=False)[:, 0, :] * dP
-    # normal matrix of the real-stacked Jacobian [Re; Im] (real parameters): Re(JE^H JE)
-    M = (JE.conj().T @ JE).real
+    # P, so its Jacobian is that factor times dP (one weighting call for all columns); formed in
+    # place in dP's (parameters, K) rows
+    JEt = np.ascontiguousarray(dP.T)         # (_response's own layout: no copy)
+    JEt *= pr.werr(np.ones((pr.K, 1, 1)), minus=False)[:, 0, 0]
+    # normal matrix of the real-stacked Jacobian [Re; Im] (real parameters), Re(JE^H JE): the
+    # product of the rows' float view (re, im interleaved) with itself, no copy, half the work
+    # of the complex product
+    Jv = JEt.view(float)
+    M = Jv @ Jv.T
     # parameters scaled to unit Jacobian columns: poles and residues in s at GHz are ~1e10, D ~1,
     # and unscaled normal equations (condition 1e300) would lose all but D to the rank cut-off
-    sc = np.sqrt(np.diag(M))
+    sc = np.sqrt(M.diagonal())
     sc = np.where(sc > 0, sc, 1.0)
-    M = M / np.outer(sc, sc)
+    M = M / (sc[:, None] * sc)
     n = spec["n_real"] + 2 * spec["n_pairs"]
     # structural zeros of the numerator, and of the denominator beyond the fit's order (the
     # delay chain's poles at 0 when d + b - 1 > a)
-    zero = [k for k in range(n + 1) if k < pr.d or k >= pr.d + pr.b]
+    zero = list(range(min(pr.d, n + 1))) + list(range(pr.d + pr.b, n + 1))
     mfd = pr.a <= n <= _MAX_MFD  # the covariance of the fit's own parameters too
     if zero or n > pr.a or mfd:
         kmax = max(zero + ([pr.d + pr.b - 1] if mfd else []) + [0]) + 1
@@ -389,7 +408,7 @@ def ls_covariance(pr: Any, model: LTIModel, abcd: tuple[ArrayLike, ArrayLike, Ar
         with np.errstate(all="ignore"):  # high powers of GHz poles overflow: checked below
             _, _, dnum, da = _poly_jacobian(spec, theta, kmax, delta_Ts)
     if zero or n > pr.a:
-        Cj = np.vstack([dnum[zero], da[pr.a + 1:]]) / sc
+        Cj = np.concatenate([dnum[zero], da[pr.a + 1:]]) / sc
         if not np.all(np.isfinite(Cj)):
             return None
         # rows of unit size too: the null space is the same, the rank decision no longer depends
@@ -414,13 +433,13 @@ def ls_covariance(pr: Any, model: LTIModel, abcd: tuple[ArrayLike, ArrayLike, Ar
     spec.update(covariance=cov, sigma2=sigma2, n_free=n_free, parameter_covariance=None)
     if mfd:
         # the same covariance in the fit's own parameters [b_d .. b_(d+b-1), a_1 .. a_na]
-        T = np.vstack([dnum[pr.d:pr.d + pr.b], da[1:pr.a + 1]])
-        if np.all(np.isfinite(T)):
+        T = np.concatenate([dnum[pr.d:pr.d + pr.b], da[1:pr.a + 1]])
+        if np.isfinite(T).all():
             Tn, r = _unit_rows(T)  # scaled rows: no overflow in the products unless in the result
             TW = Tn @ W
             with np.errstate(over="ignore", invalid="ignore"):
-                pc = (TW @ TW.T) * np.outer(r, r)
-            if np.all(np.isfinite(pc)):
+                pc = (TW @ TW.T) * (r[:, None] * r)
+            if np.isfinite(pc).all():
                 spec["parameter_covariance"] = pc
     return spec
 

@@ -7,6 +7,8 @@ to equal length, so the same arrays read as descending powers of z and ascending
 """
 from __future__ import annotations
 
+import functools
+
 import control
 import numpy as np
 from scipy import linalg, signal
@@ -384,6 +386,36 @@ def minreal(sys: LTIModel, tol: float = MINREAL_TOL) -> tuple[LTIModel, int, int
     return control.ss(A, B, C, D, S.dt), before, after
 
 
+@functools.lru_cache(maxsize=1)
+def _zgees() -> Any:
+    return linalg.get_lapack_funcs(("gees",), (np.zeros((1, 1), complex),))[0]
+
+
+@functools.lru_cache(maxsize=64)
+def _zgees_lwork(n: int) -> int:
+    """The optimal workspace zgees reports for order n (what scipy.linalg.schur queries per call)."""
+    return int(_zgees()(_no_sort, np.eye(n, dtype=complex), lwork=-1)[-2][0].real)
+
+
+def _no_sort(x: Any, y: Any = None) -> None:
+    return None
+
+
+def _schur_complex(A: np.ndarray) -> tuple[ComplexArray, ComplexArray]:
+    """``scipy.linalg.schur(A, output="complex")`` of a square matrix with n >= 1: the same LAPACK
+    call (zgees with the queried optimal workspace, so the same numbers) without the wrapper's
+    per-call argument handling and workspace query (half its time on small matrices)."""
+    a = np.array(A, complex)                 # a copy: zgees overwrites it
+    if not np.isfinite(a).all():
+        raise ValueError("array must not contain infs or NaNs")
+    T, _, _, Z, _, info = _zgees()(_no_sort, a, lwork=_zgees_lwork(a.shape[0]), overwrite_a=True, sort_t=0)
+    if info < 0:
+        raise ValueError(f"illegal value in {-info}-th argument of internal gees")
+    if info > 0:
+        raise np.linalg.LinAlgError("Schur form not found. Possibly ill-conditioned.")
+    return T, Z
+
+
 def resolvent_response(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, xi: ArrayLike) -> ComplexArray:
     """``C (xi I - A)^-1 B + D`` at every point of ``xi``; shape (p, m, K).
 
@@ -396,14 +428,17 @@ def resolvent_response(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, x
     n = A.shape[0]
     if n == 0:
         return np.repeat(np.asarray(D, complex)[:, :, None], xi.size, axis=2)
-    T, Z = linalg.schur(A.astype(complex), output="complex")
+    if A.ndim != 2 or A.shape[1] != n:
+        raise ValueError("expected square matrix")
+    T, Z = _schur_complex(A)
     W = Z.conj().T @ B.astype(complex)  # (n, m)
     m, K = W.shape[1], xi.size
     X = np.empty((n, m * K), complex)  # row i: state i at every (input, point)
-    Wr = np.repeat(W, K, axis=1)
-    den = np.tile(xi, m)
+    Wr, den = (np.repeat(W, K, axis=1), np.tile(xi, m)) if m > 1 else (W, xi)
     for i in range(n - 1, -1, -1):  # loop over states, each step vectorised over the points
-        X[i] = (Wr[i] + T[i, i + 1:] @ X[i + 1:]) / (den - T[i, i])
+        r = T[i, i + 1:] @ X[i + 1:]
+        r += Wr[i]
+        np.divide(r, den - T[i, i], out=X[i])
     G = (C.astype(complex) @ Z) @ X  # (p, m K)
     return G.reshape(-1, m, K) + np.asarray(D, complex)[:, :, None]
 

@@ -2,7 +2,9 @@
 
 A polynomial ``X(q^-1) = x0 + x1 q^-1 + ... + xn q^-n`` is the 1-D array ``[x0, x1, ..., xn]``
 (the ``b``/``a`` convention of ``scipy.signal.lfilter``). These helpers are shared by the CLOSID
-engine (:mod:`engines.closid`) and the robust RST design (:mod:`engines.robust`).
+engine (:mod:`engines.closid`) and the robust RST design (:mod:`engines.robust`);
+:func:`_factor_products` by the FREQID partial-fraction assembly (:mod:`engines.freqid`) and its
+covariance (:mod:`engines.freqid_uncertainty`).
 
 The functions check only that their arguments are 1-D real coefficient arrays (they sit in
 inner loops); non-finite coefficients are passed through, as numpy does.
@@ -227,3 +229,52 @@ def pdiv_exact(num: ArrayLike, den: ArrayLike, tol: float = 1e-9) -> FloatArray 
     if np.max(np.abs(r), initial=0.0) > tol * max(1.0, np.abs(num).max()):
         return None
     return trim(np.asarray(q)[::-1])
+
+
+def _factor_products(lin: FloatArray, quad: FloatArray, n: int) -> FloatArray:
+    """Leave-one-out products of the factors ``f_k(x) = 1 + lin_k x + quad_k x^2``.
+
+    Column ``k < nf`` of the result holds ``prod_{j != k} f_j`` and column ``nf`` the product of
+    all factors, in ascending powers of ``x`` down the column (zero-padded to ``n + 1`` rows; ``n``
+    at least the degree of the full product). For the poles of a real rational function,
+    ``x = xi^-1`` and ``f_k`` a real pole ``r`` (``lin = -r``, ``quad = 0``) or a pair ``a, conj(a)``
+    (``lin = -2 Re a``, ``quad = |a|^2``); the columns are then also the coefficients of the monic
+    polynomials in ``xi`` (descending powers).
+
+    All products are built together, one factor per step (a loop over the factors, vectorised over
+    the products, as ``np.poly`` builds one); powers along the first axis keep every update on
+    contiguous rows. No validation (an inner-loop helper).
+
+    Parameters
+    ----------
+    lin, quad : ndarray
+        1-D real arrays of the same length ``nf``: the coefficients of ``x`` and ``x^2``.
+    n : int
+        Number of rows minus one.
+
+    Returns
+    -------
+    ndarray
+        (n + 1, nf + 1) float array.
+
+    Examples
+    --------
+    >>> _factor_products(np.array([-0.5, 2.0]), np.array([0.0, 1.0]), 3)
+    array([[ 1. ,  1. ,  1. ],
+           [ 2. , -0.5,  1.5],
+           [ 1. ,  0. ,  0. ],
+           [ 0. ,  0. , -0.5]])
+    """
+    nf = lin.size
+    R = np.zeros((n + 1, nf + 1))
+    R[0] = 1.0
+    for j in range(nf):  # loop over the factors
+        keep = R[:, j].copy()                    # the product without factor j
+        if quad[j]:
+            t = quad[j] * R[:-2]                 # before the update: both terms use the old rows
+            R[1:] += lin[j] * R[:-1]
+            R[2:] += t
+        else:
+            R[1:] += lin[j] * R[:-1]
+        R[:, j] = keep
+    return R

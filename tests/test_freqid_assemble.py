@@ -191,6 +191,29 @@ def test_tf_decision_equals_the_full_check(fits, shift):
         assert any(decisions) and not all(decisions)   # both outcomes are exercised
 
 
+def test_helpers_without_wrappers_give_the_wrapped_numbers():
+    """_polyval_ratio = np.polyval / np.polyval and _balance = scipy.linalg.matrix_balance(permute
+    =False), bit for bit (the assembly's checks and observer form rely on the same numbers)."""
+    from scipy import linalg
+
+    rng = np.random.default_rng(7)
+    x = 1j * np.logspace(-2, 12, 60)
+    for L in (1, 2, 10, 31):
+        num, den = rng.normal(size=L) * 1e3 ** np.arange(L), rng.normal(size=L)
+        with np.errstate(all="ignore"):
+            np.testing.assert_array_equal(fq._polyval_ratio(num, den, x),
+                                          np.polyval(num, x) / np.polyval(den, x))
+    with np.errstate(all="ignore"):
+        np.testing.assert_array_equal(fq._polyval_ratio(num, den[1:], x),
+                                      np.polyval(num, x) / np.polyval(den[1:], x))
+    for n in (1, 4, 12):
+        A = rng.normal(size=(n, n)) * np.logspace(-4, 4, n)[None, :]
+        Ab, T = linalg.matrix_balance(A, permute=False)
+        Ab2, t = fq._balance(A)
+        np.testing.assert_array_equal(Ab2, Ab)
+        np.testing.assert_array_equal(t, np.diag(T))
+
+
 def test_numerators_reproduce_the_partial_fractions(fits):
     """The common-denominator numerators equal the fit's partial fractions (and the data-
     oriented polynomials in s reproduce the model where they are the model)."""

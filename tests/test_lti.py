@@ -125,3 +125,22 @@ def test_minreal_cancels_common_factor():
     R, before, after = minreal(G)
     assert (before, after) == (2, 1)
     np.testing.assert_allclose(poles(R), [0.8], atol=1e-8)
+
+
+@pytest.mark.parametrize("n", [1, 2, 9, 40, 150])
+def test_schur_without_the_wrapper_is_scipys(n, rng):
+    """resolvent_response's direct zgees call (workspace queried once per order) gives
+    scipy.linalg.schur's numbers, bit for bit, real and complex matrices (n = 150: blocked
+    LAPACK code); non-finite input is refused as scipy refuses it."""
+    from scipy import linalg
+
+    from engines.lti import _schur_complex
+
+    for A in (rng.normal(size=(n, n)), rng.normal(size=(n, n)) + 1j * rng.normal(size=(n, n))):
+        T, Z = _schur_complex(A)
+        T0, Z0 = linalg.schur(A.astype(complex), output="complex")
+        np.testing.assert_array_equal(T, T0)
+        np.testing.assert_array_equal(Z, Z0)
+    A[0, 0] = np.nan
+    with pytest.raises(ValueError, match="infs or NaNs"):
+        _schur_complex(A)

@@ -84,3 +84,51 @@ def test_bad_coefficients_raise_dataerror(bad):
             call(bad)
     with pytest.raises(DataError):
         poly.padd()
+
+
+def _loo_reference(real, cplx):
+    """np.poly of the roots that remain when each factor is left out (one column per factor),
+    then of all roots; and the same of the moduli (the scale of the rounding of any product)."""
+    factors = [[r] for r in real] + [[a, np.conj(a)] for a in cplx]
+    ref, scale = [], []
+    for k in range(len(factors) + 1):
+        rest = np.array([z for j, f in enumerate(factors) if j != k for z in f], complex)
+        ref.append(np.real(np.poly(rest)) if rest.size else np.ones(1))
+        scale.append(np.real(np.poly(-np.abs(rest))) if rest.size else np.ones(1))
+    return ref, scale
+
+
+def _matches(R, ref, scale, n):
+    """Column k equals ref[k] (zero-padded) to n * 8 eps of the moduli's coefficients."""
+    eps = np.finfo(float).eps
+    for k, (c, s) in enumerate(zip(ref, scale)):
+        col = R[:, k]
+        if not (np.all(np.abs(col[:c.size] - c) <= 8 * max(n, 1) * eps * s) and np.all(col[c.size:] == 0)):
+            return False
+    return True
+
+
+@pytest.mark.parametrize("nr, npair, radius", [(0, 0, 1.0), (1, 0, 1.0), (0, 1, 1.0), (3, 2, 1.0),
+                                               (5, 0, 0.3), (0, 7, 3.0), (2, 24, 1.0), (10, 45, 1.0),
+                                               (0, 50, 0.05), (100, 0, 1.0), (4, 30, 20.0)])
+def test_factor_products_are_the_polynomials_of_the_remaining_roots(nr, npair, radius):
+    """poly._factor_products (FREQID's partial-fraction numerators and covariance): every
+    leave-one-out product and the full product against np.poly of the remaining roots, real and
+    complex factors, orders up to 100, roots scaled by ``radius`` (log-spread moduli around it)."""
+    rng = np.random.default_rng([nr, npair, int(100 * radius)])
+    real = radius * rng.choice([-1.0, 1.0], nr) * np.exp(rng.uniform(-1.0, 1.0, nr))
+    cplx = radius * np.exp(rng.uniform(-1.0, 1.0, npair) + 1j * rng.uniform(0.05, np.pi - 0.05, npair))
+    lin = np.concatenate([-real, -2.0 * cplx.real])
+    quad = np.concatenate([np.zeros(nr), np.abs(cplx) ** 2])
+    n = nr + 2 * npair
+    R = poly._factor_products(lin, quad, n)
+    assert R.shape == (n + 1, nr + npair + 1)
+    ref, scale = _loo_reference(real, cplx)
+    assert _matches(R, ref, scale, n)
+    if nr + npair >= 2:
+        # the comparison can fail: two products swapped, or one factor's product wrong in one
+        # coefficient by a few units of its scale, is caught
+        assert not _matches(R[:, [1, 0] + list(range(2, R.shape[1]))], ref, scale, n)
+        bad = R.copy()
+        bad[1, -1] += 64 * max(n, 1) * np.finfo(float).eps * scale[-1][1]
+        assert not _matches(bad, ref, scale, n)
