@@ -128,6 +128,8 @@ _MOVING, _MOVING_STALE = 1e-2, 0.25
 # many steps from there (short.s2p, K = 10: 11 steps from 5e-17 to 7e-18 of the data energy,
 # the last 8 of them for a factor 1.3)
 _ROUNDING, _LM_ROUNDING_STEPS = 1e-16, 3
+# ... and a relocation step that improves J by less than this (relative) is one without progress
+_ROUNDING_TOL = 0.1
 # steady pole drift keeps the relocation going (see _drifting)
 _DRIFT_WINDOW, _DRIFT_STEP, _DRIFT_RATIO = 5, 1e-4, 0.7
 # J below this fraction of the noise-floor estimate: data without visible noise (see _run)
@@ -143,6 +145,9 @@ _NOISY = 0.1
 _POOL_RANGE, _POOL_MAX, _POOL_STEPS = 1.2, 6, 2
 # ... only when the seeds' J spread over more than this factor (distinct basins)
 _POOL_SPREAD = 1.05
+# a further start more than this factor behind the primary one's J at the same step is dropped
+# (order 100, K = 10,000: 50-5000x after one step, 4 relocations of 0.2 s each for nothing)
+_ABANDON = 10.0
 # relocations from each further start before it is continued (if better) or dropped, and the
 # budget of every start before the winner is continued to convergence (see _relocate_all)
 _VF_PRE, _VF_FIRST = 3, 20
@@ -682,14 +687,16 @@ class VFResult:
     swaps: int = 0
 
 
-def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None):
+def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None, lead=None):
     """Relocate up to ``iterations`` times; the best iterate on J (its poles), its J, whether
     the relocation converged (a fixed point, ``_VF_PATIENCE`` steps that improve the best J by
     less than the relative ``tol``, or an exact fit) rather than ran out of steps or failed, and
     whether it settled (converged other than by patience: J did not fluctuate). Every iterate
     (J, poles) is appended to ``pool`` if given. ``state`` (a dict) carries a run that stopped
     at its step limit over to a later call (``poles`` is then ignored): the continuation goes on
-    where it stopped, with its patience and its pole trail.
+    where it stopped, with its patience and its pole trail. ``lead`` (the J of the primary
+    start's run, step by step) abandons a further start that, from its second step on, is more
+    than _ABANDON times the primary start's J at the same step (it fails; not continued).
     """
     J0 = spec.extra.get("J0", 1.0)
     best_p, best_J = poles, np.inf
@@ -728,7 +735,8 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None):
         limit = _limit(own)
         geometric = contracting and limit is not None and abs(J - limit) <= _GEOM_REST * tol * J
 
-        if J < best_J * (1 - tol) and not geometric:
+        # at the rounding level a gain below a tenth is a gain on the data's last digits
+        if J < best_J * (1 - (tol if noisy else _ROUNDING_TOL)) and not geometric:
             stale = 0
         elif not (drifting and noisy and not cycling and not contracting):
             stale += 1 if contracting else (_MOVING_STALE if moving else 1)
@@ -750,6 +758,9 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None):
         settled = fixed or smooth or J <= 1e-28 * J0
         converged = settled or stale >= _VF_PATIENCE
         failed = new is None or new.n != poles.n or not bounded(spec, new)
+        k = len(own) - 1
+        if lead is not None and 1 <= k < len(lead) and J > _ABANDON * lead[k]:
+            failed = True   # far behind the primary start at the same step
         if new is None or failed or converged or it == iterations:
             if state is not None:
                 state.update(next=None if (failed or converged) else nxt, best_p=best_p, best_J=best_J, stale=stale, J_prev=J_prev,
@@ -862,6 +873,7 @@ def _relocate_all(spec, n, iterations, enforce, hist):
     states: dict[str, dict] = {name: {}}
     p, J, conv, settled = _run(spec, flip(spec, p0)[0] if enforce else p0, first, _VF_TOL, enforce,
                                hist, pool, states[name])
+    lead = list(states[name]["own"])   # the primary start's J, step by step
     out = [(J, name, p)]
     n_pre = min(_VF_PRE, first)
     good = max(_GOOD_FIT * J0, _FLOOR_FACTOR * _floor(spec))
@@ -870,7 +882,7 @@ def _relocate_all(spec, n, iterations, enforce, hist):
             break   # the best start converged to a good fit: no stall to escape from
         states[name] = {}
         p, J, c, st = _run(spec, flip(spec, p0)[0] if enforce else p0, n_pre, _VF_TOL, enforce, hist,
-                           pool, states[name])
+                           pool, states[name], lead)
         if J < out[0][0] and not c and first > n_pre and states[name].get("next") is not None:
             p, J, c, st = _run(spec, None, first - n_pre, _VF_TOL, enforce, hist, pool, states[name])
         if J < out[0][0]:
