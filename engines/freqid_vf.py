@@ -51,9 +51,10 @@ Stopping the relocation (``_run``): a fixed point, patience with the best J (ste
 pole by more than 1 % count a quarter, a steady drift nothing, while J fluctuates on noisy data),
 smooth convergence on data without visible noise, linear convergence (pole steps and decreases
 of J shrinking at one rate, the predicted rest of the descent below a tenth of the tolerance: LM
-finishes faster), the rounding level. (Choice: a J that rises at one rate above the best iterate
-is *not* a reason to stop: on one of six order-100 noisy seeds it rose for three steps and then
-fell to half.)
+finishes faster), the rounding level (where a gain below 10 % is no progress). A further start
+more than 10 times behind the primary start's J at the same step is dropped. (Choice: a J that
+rises at one rate above the best iterate is *not* a reason to stop: on one of six order-100
+noisy seeds it rose for three steps and then fell to half.)
 
 How the numbers are obtained (speed: ``python -m bench.freqid``). Every least-squares problem is
 real-valued in the **row-interleaved** form of its complex design (``Re`` and ``Im`` of each

@@ -210,3 +210,20 @@ def test_greedy_swap_brings_parked_poles_back_into_the_band():
     assert est.details["stability"]["stable"]
     lam = np.asarray(est.details["poles"])
     assert np.sum(np.abs(lam.imag) < 1e-9) < np.sum(np.abs(np.asarray(plain.details["poles"]).imag) < 1e-9)
+
+
+def test_a_start_far_behind_the_primary_one_is_dropped():
+    """_run with ``lead`` (the primary start's J by step): from the second step on, a start more
+    than _ABANDON times behind fails at once and is not continued; without it, it runs on."""
+    w, H = _modes(6, 200, [7, 6])
+    from engines.data import FreqData
+    from engines import freqid as fq
+    pr = fq._Problem(FreqData(w, H), 6, 6, 0, "none", "left", None, None)
+    spec, n, _ = fq._pf_spec(pr)
+    p0 = vf.flip(spec, vf.starts(spec, n)[2][1])[0]          # real poles: a poor start
+    hist, state = [], {}
+    vf._run(spec, p0, 10, vf._VF_TOL, True, hist, None, state, lead=[np.inf] + [1e-300] * 20)
+    assert len(hist) == 2 and state["next"] is None
+    hist2, state2 = [], {}
+    vf._run(spec, p0, 10, vf._VF_TOL, True, hist2, None, state2)
+    assert len(hist2) > 2
