@@ -1786,7 +1786,7 @@ def _max_pf(pr, iterations, refine, tol, stable, n_sides, progress, p0, p1):
             break
     C = (x if N is None else N @ x)[None, :]
     P = Phi @ C.T
-    J = float(np.sum(np.abs(spec.W * (spec.G - P)) ** 2))
+    J = _vf._sse(spec, P)
     out = _vf.VFResult(poles, C, P, J, res.history, res.lm_history, res.start, res.flipped)
     return out, spec, dd, hist
 

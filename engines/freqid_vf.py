@@ -39,8 +39,8 @@ poles instead, which stays conditioned at order 100 as long as the poles stay di
   pole beyond a factor 3 of the band's edges, taken with the next real one farthest out, or a
   complex pair) are moved, when the error peaks at one frequency (20 times its mean: an
   unfitted mode), as one lightly damped pair to that frequency, and LM runs from there; the swap
-  is kept when J drops. Placing new degrees of freedom
-  where the error is largest is AAA's rule for its support points (Nakatsukasa, Sete &
+  is kept when J drops. Placing new degrees of freedom where the error is largest is AAA's rule
+  for its support points (Nakatsukasa, Sete &
   Trefethen, "The AAA algorithm for rational approximation", SIAM J. Sci. Comput. 40(3), 2018);
   vector fitting has no such move and needs tens of relocations across a plateau of J to bring a
   pair split into two real poles back into the band, if it does at all.
@@ -78,6 +78,7 @@ All computations are in the scaled variable ``xi / xi0`` of :class:`engines.freq
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
@@ -136,8 +137,9 @@ _DRIFT_WINDOW, _DRIFT_STEP, _DRIFT_RATIO = 5, 1e-4, 0.7
 # J below this fraction of the noise-floor estimate: data without visible noise (see _run)
 _QUIET = 1e-2
 # linear convergence of the relocation: pole steps that shrink by at most this factor (see
-# _contracting), successive decreases of J likewise, at one rate (the two ratios within this factor of each other), and the
-# predicted rest of the descent below this fraction of the relocation's tolerance (see _limit)
+# _contracting), successive decreases of J likewise, at one rate (the two ratios within this
+# factor of each other), and the predicted rest of the descent below this fraction of the
+# relocation's tolerance (see _limit)
 _GEOM, _GEOM_SPREAD, _GEOM_REST = 0.8, 2.0, 0.1
 # J above this fraction of the noise-floor estimate: a noise-limited fit (LM seeds below)
 _NOISY = 0.1
@@ -336,6 +338,12 @@ def _ri(M):
     return np.concatenate([M.real, M.imag], axis=0)
 
 
+def _sse(spec: Spec, P: ComplexArray) -> float:
+    """J of the model response ``P`` (K, E): the weighted squared error ``sum |W (G - P)|^2``."""
+    r = (spec.W * (spec.G - P)).ravel()
+    return float(np.vdot(r, r).real)
+
+
 def residues(spec: Spec, poles: Poles, want_q: bool = False) -> tuple[Any, ...]:
     """Weighted LS residues for given poles, per element.
 
@@ -360,8 +368,7 @@ def residues(spec: Spec, poles: Poles, want_q: bool = False) -> tuple[Any, ...]:
         if Md is not None:
             Qs.append((Md, R[:nd, :nd]))
     P = Phi @ C.T
-    r = (spec.W * (spec.G - P)).ravel()
-    J = float(np.vdot(r, r).real)
+    J = _sse(spec, P)
     if not np.isfinite(J):
         J = np.inf
     return (C, P, J, Qs) if want_q else (C, P, J)
@@ -409,13 +416,20 @@ def _sigma_ss(poles):
     return A, b
 
 
+def _split_masks(wr: FloatArray, wi: FloatArray, tol: float = 1e-9) -> tuple[BoolArray, BoolArray, BoolArray]:
+    """Masks of the real (``|Im| <= tol |lam|``), upper and lower members of eigenvalues
+    ``wr + i wi``."""
+    isreal = np.abs(wi) <= tol * np.maximum(np.hypot(wr, wi), 1e-300)
+    return isreal, ~isreal & (wi > 0), ~isreal & (wi < 0)
+
+
 def split_poles(lam: ArrayLike, tol: float = 1e-9) -> Poles:
     """Eigenvalues -> Poles (pairs by their upper member); near-real ones are made real."""
     lam = np.asarray(lam, complex)
-    isreal = np.abs(lam.imag) <= tol * np.maximum(np.abs(lam), 1e-300)
+    isreal, upper, lower = _split_masks(lam.real, lam.imag, tol)
     real = np.sort(lam[isreal].real)
-    up = lam[~isreal & (lam.imag > 0)]
-    lo = lam[~isreal & (lam.imag < 0)]
+    up = lam[upper]
+    lo = lam[lower]
     if up.size != lo.size:  # an unpaired member (rounding): pair by conjugating
         allc = np.concatenate([up, np.conj(lo)])
         allc = np.sort_complex(allc)
@@ -471,9 +485,8 @@ def relocate(spec: Spec, poles: Poles) -> tuple[Poles | None, float]:
     wr, wi, _, _, info = _GEEV(A, compute_vl=0, compute_vr=0)
     if info != 0 or not np.isfinite(wr.sum() + wi.sum()):
         return None, J
-    # geev returns exact conjugate pairs (wi = +-b): split them directly (split_poles' rule)
-    isreal = np.abs(wi) <= 1e-9 * np.hypot(wr, wi)
-    up = ~isreal & (wi > 0)
+    # geev returns exact conjugate pairs (wi = +-b): split_poles' rule needs no pairing here
+    isreal, up, _ = _split_masks(wr, wi)
     return Poles(np.sort(wr[isreal]), np.sort_complex(wr[up] + 1j * wi[up])), J
 
 
@@ -665,7 +678,8 @@ def lm(spec: Spec, poles: Poles, iterations: int, tol: float, guard: Callable | 
         resjac, poles.theta(), iterations, tol=tol,
         floor=_LM_EXACT * spec.extra.get("J0", 1.0),
         feasible=None if guard is None else (lambda th: guard(poles.with_theta(th))),
-        window=_LM_WINDOW, window_tol=_LM_WINDOW_TOL, rest_tol=_LM_REST, shrink=_LM_SHRINK, mu0=_LM_MU0, mu_down=_LM_MU_DOWN,
+        window=_LM_WINDOW, window_tol=_LM_WINDOW_TOL, rest_tol=_LM_REST, shrink=_LM_SHRINK,
+        mu0=_LM_MU0, mu_down=_LM_MU_DOWN,
         max_tries=10, gn_tol=tol, final_jac=False,
         progress=None if progress is None else (lambda it, V: progress(it - 1, V)))
     q, C, P, J, _ = fitted(res.x)
@@ -764,8 +778,9 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None, lea
             failed = True   # far behind the primary start at the same step
         if new is None or failed or converged or it == iterations:
             if state is not None:
-                state.update(next=None if (failed or converged) else nxt, best_p=best_p, best_J=best_J, stale=stale, J_prev=J_prev,
-                             trail=trail, own=own, steps=steps)
+                state.update(next=None if (failed or converged) else nxt, best_p=best_p,
+                             best_J=best_J, stale=stale, J_prev=J_prev, trail=trail, own=own,
+                             steps=steps)
             break
         poles = nxt
     return best_p, best_J, converged, settled
@@ -968,12 +983,19 @@ def _residual_peak(spec: Spec, P: ComplexArray, n: int) -> tuple[float, float, f
     return float(w[k]), float(max(abs(w[hi] - w[lo]) / (2 * abs(w[k])), 1e-3)), height
 
 
+def _feasible(spec: Spec, stable: bool) -> Callable[[Poles], bool]:
+    """What LM steps must keep: stable and bounded poles (``stable``), or bounded ones."""
+    if stable:
+        return lambda q: is_stable(spec, q) and bounded(spec, q)
+    return lambda q: bounded(spec, q)
+
+
 def _swap(spec: Spec, res: VFResult, stable: str | None, refine: int, tol: float) -> VFResult:
     """Greedy pole swaps: while the fit keeps poles parked outside the band (a real one, taken
     with the next real one farthest out, or a complex pair; see _parked) and its error peaks at
     one frequency (``_SWAP_PEAK`` times the mean), move them, as one lightly damped pair, to the
-    largest residual
-    (see _residual_peak) and run LM from there; kept when J drops (at most _SWAPS times).
+    largest residual (see _residual_peak) and run LM from there; kept when J drops (at most
+    _SWAPS times).
 
     Vector fitting's relocation can end with a pair split into two real poles pushed out of the
     band (order 100, mechanical band, 1 % noise: one at 3e-3 and one at 1e3 times the band's
@@ -985,8 +1007,7 @@ def _swap(spec: Spec, res: VFResult, stable: str | None, refine: int, tol: float
     J0 = spec.extra.get("J0", 1.0)
     if spec.region != "continuous" or not (res.J > _ROUNDING * J0) or not np.isfinite(res.J):
         return res
-    guarded = stable is not None and is_stable(spec, res.poles)
-    chk = (lambda q: is_stable(spec, q) and bounded(spec, q)) if guarded else (lambda q: bounded(spec, q))
+    chk = _feasible(spec, stable is not None and is_stable(spec, res.poles))
     for _ in range(_SWAPS):   # loop over (at most two) swaps, each an LM run
         ir, ic = _parked(spec, res.poles)
         if ir.size >= 2:
@@ -1015,7 +1036,7 @@ def _polish(spec: Spec, res: VFResult) -> VFResult:
 
     The least-squares solve leaves a residual of a few units in the last place of the residues;
     the refinement step takes the last digits (tee.s3p S11, a constant 1/3: RMS error 4.5e-16
-    -> 1e-16, vector fitting's 3.0e-16).
+    -> 3.4e-18, vector fitting's 3.0e-16).
     """
     J0 = spec.extra.get("J0", 1.0)
     if not (0 < res.J <= _POLISH * J0):
@@ -1023,18 +1044,15 @@ def _polish(spec: Spec, res: VFResult) -> VFResult:
     dC = residues(replace(spec, G=spec.G - res.P), res.poles)[0]
     C = res.C + dC
     P = basis_response(spec, res.poles, C)
-    J = float(np.sum(np.abs(spec.W * (spec.G - P)) ** 2))
+    J = _sse(spec, P)
     return replace(res, C=C, P=P, J=J) if J < res.J else res
 
 
 def _fit(spec, n, iterations, refine, tol, stable, progress):
     J0 = spec.extra.get("J0", 1.0)
-    guard = lambda q: is_stable(spec, q) and bounded(spec, q)  # noqa: E731
+    guard = _feasible(spec, True)
     hist: list = []
-
-    def check(use_guard):
-        """What LM steps must keep: stable and bounded poles, or bounded ones."""
-        return guard if use_guard else (lambda q: bounded(spec, q))
+    check = functools.partial(_feasible, spec)
 
     def finish_one(poles, start, use_guard, flipped=0, J=None):
         lm_hist: list = []
@@ -1234,7 +1252,7 @@ def truncate_ranks(spec: Spec, poles: Poles, C: FloatArray, p: int, m: int, npar
     Cw = C.copy()
     nr, nc = poles.real.size, poles.cplx.size
     P0 = _design(spec, poles)[0] @ C.T
-    J = float(np.sum(np.abs(spec.W * (spec.G - P0)) ** 2))
+    J = _sse(spec, P0)
     dof = max(2 * K * E - npar, 1)
     s2 = J / dof
     # residual power per frequency and real residual, corrected for the fitted parameters
@@ -1279,7 +1297,7 @@ def truncate_ranks(spec: Spec, poles: Poles, C: FloatArray, p: int, m: int, npar
             Cw[:, nr + j] = Rt.real
             Cw[:, nr + nc + j] = Rt.imag
     P = _design(spec, poles)[0] @ Cw.T
-    Jt = float(np.sum(np.abs(spec.W * (spec.G - P)) ** 2))
+    Jt = _sse(spec, P)
     return Cw, P, Jt, ranks, {"J_before": J, "noise_variance": s2, "dropped_terms": dropped,
                               "kappa": kappa}
 
@@ -1356,7 +1374,7 @@ def refit_low_rank(spec: Spec, poles: Poles, C: FloatArray, p: int, m: int, rank
         if feed:
             Cn[:, -1] = (C[:, -1] if D is None else D.reshape(-1))
         P = _design(spec, poles)[0] @ Cn.T
-        return Cn, P, float(np.sum(np.abs(spec.W * (spec.G - P)) ** 2))
+        return Cn, P, _sse(spec, P)
 
     best = assemble(A_list, B_list, None)
     for _ in range(sweeps):   # bounded number of alternations

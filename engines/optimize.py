@@ -298,7 +298,8 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
     rest_tol = as_float("rest_tol", rest_tol, 0.0)
     shrink = as_float("shrink", shrink, 0.0)
     if shrink >= 1.0:
-        raise DataError(f"shrink must be below 1 (the next step's length relative to the rejected one), got {shrink}")
+        raise DataError(f"shrink must be below 1 (the next step's length relative to the rejected "
+                        f"one), got {shrink}")
     feasible = as_callable("feasible", feasible)
     progress = as_callable("progress", progress)
     e, J = resjac(x, True)
@@ -341,8 +342,9 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
                 if V2 < V:
                     accepted = True
                     break
-            mu = max(mu, mu_min) * mu_up if not (shrink and shorter) else max(
-                max(mu, mu_min) * mu_up, shorter(max(mu, mu_min), shrink))
+            m = max(mu, mu_min)
+            # at least mu_up times; with shrink as far as the step must go to be that much shorter
+            mu = m * mu_up if not (shrink and shorter) else max(m * mu_up, shorter(m, shrink))
         if not accepted:
             status = "no descent"
             break
