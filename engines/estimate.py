@@ -45,6 +45,8 @@ How the numbers are obtained
 from __future__ import annotations
 
 import math
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -85,6 +87,13 @@ class Estimate:
         Intermediate objects (polynomials, constructed signals, identified closed-loop object...).
     data_name : str
         Name of the data set the estimate came from.
+
+    Notes
+    -----
+    An engine may leave part of ``covariance`` and ``details`` to be computed on first use
+    (:meth:`defer`: FREQID's Gauss-approximation covariance costs as much as a small fit and
+    scripts fitting many models often never read it); reading either attribute, ``repr``,
+    comparison, ``dataclasses.replace`` and session files all see the complete values.
     """
 
     model: Any
@@ -103,6 +112,46 @@ class Estimate:
         if self.covariance is None:
             return None
         return np.sqrt(np.clip(np.diag(self.covariance), 0, None))
+
+    def defer(self, complete: Callable[[Estimate], None]) -> None:
+        """Have ``complete(self)`` fill in ``covariance`` and/or ``details`` entries when either is
+        first read (once; it reads and sets them like any caller)."""
+        self.__dict__["_pending"] = complete
+
+    def _complete(self) -> None:
+        if self.__dict__.get("_pending") is None:
+            return
+        with _DEFER_LOCK:   # two threads reading a fresh estimate: one computes, the other waits
+            complete = self.__dict__.get("_pending")
+            if complete is None or complete is _RUNNING:   # done, or read from inside complete
+                return
+            self.__dict__["_pending"] = _RUNNING
+            try:
+                complete(self)
+            finally:
+                del self.__dict__["_pending"]
+
+
+_DEFER_LOCK = threading.RLock()
+_RUNNING = object()
+
+
+def _deferred_field(name: str) -> property:
+    """A dataclass field read through :meth:`Estimate._complete` (the value lives in __dict__)."""
+    key = "_" + name
+
+    def get(self):
+        self._complete()
+        return self.__dict__[key]
+
+    def put(self, value):
+        self.__dict__[key] = value
+    return property(get, put, doc=f"See the class docstring ({name}).")
+
+
+# after the dataclass has made __init__, __eq__ and __repr__, which go through the attributes
+Estimate.covariance = _deferred_field("covariance")  # type: ignore[assignment]
+Estimate.details = _deferred_field("details")  # type: ignore[assignment]
 
 
 def nrmse_fit(z: ArrayLike, zhat: ArrayLike) -> float:

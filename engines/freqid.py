@@ -1313,7 +1313,9 @@ def fit_ls(data: FreqData, na: int, nb: int, weight: Any = "inverse", mfd: str =
         ``noise_variance``, ``kappa``).
         SISO fits: ``details["modal"]`` (modal parameters and their Gauss-approximation covariance,
         what the confidence bands use) and ``covariance`` of ``parameters``
-        (:mod:`engines.freqid_uncertainty`).
+        (:mod:`engines.freqid_uncertainty`), computed when ``covariance`` or ``details`` is first
+        read (:meth:`engines.estimate.Estimate.defer`: at ten frequencies it costs a sixth of
+        the fit).
 
     Examples
     --------
@@ -1356,7 +1358,7 @@ def fit_ls(data: FreqData, na: int, nb: int, weight: Any = "inverse", mfd: str =
     if basis == "partial_fraction":
         details, res, spec, abcd, dd = _fit_pf(pr, iterations, tol, refine, stable, progress)
         est = _assemble_pf(pr, details, res, spec, abcd, dd, "freqid.ls", settings, stable)
-        _fq_unc.attach(est, pr)  # Gauss-approximation covariance (engines.freqid_uncertainty)
+        _fq_unc.defer(est, pr)  # Gauss-approximation covariance on first use (engines.freqid_uncertainty)
         if progress is not None:
             progress(1.0, f"done: J = {est.loss:.6g}")
         return est
@@ -1427,7 +1429,7 @@ def fit_ls(data: FreqData, na: int, nb: int, weight: Any = "inverse", mfd: str =
     if nref is not None:
         est.details["stability"]["requested"] = "reflect"
         est.details["stability"]["reflected_poles"] = nref
-    _fq_unc.attach(est, pr)  # Gauss-approximation covariance (engines.freqid_uncertainty)
+    _fq_unc.defer(est, pr)  # Gauss-approximation covariance on first use (engines.freqid_uncertainty)
     if progress is not None:
         progress(1.0, f"done: J = {est.loss:.6g}")
     return est

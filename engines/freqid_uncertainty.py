@@ -452,10 +452,25 @@ def attach(est: Estimate, pr: Any) -> Estimate:
     MFD coefficients of a model of the fit's order (else None). The modal form comes from the
     fit's own real state space ``details["ss"]`` when it is minimal (of the model's order).
     """
-    abcd = est.details.get("ss")
-    if not (isinstance(abcd, tuple) and len(abcd) == 4 and np.shape(abcd[0]) == (est.details.get("order"),) * 2):
+    est.__dict__.pop("_pending", None)   # a deferred one (see defer) is computed now, from pr
+    _complete(est, pr, est.model, est.details)
+    return est
+
+
+def defer(est: Estimate, pr: Any) -> Estimate:
+    """:func:`attach` on first use of ``est.covariance`` or ``est.details`` (see
+    :meth:`engines.estimate.Estimate.defer`); the model and details of now are used. Returns
+    ``est``."""
+    model, details = est.model, est.__dict__["_details"]
+    est.defer(lambda e: _complete(e, pr, model, details))
+    return est
+
+
+def _complete(est, pr, model, details):
+    abcd = details.get("ss")
+    if not (isinstance(abcd, tuple) and len(abcd) == 4 and np.shape(abcd[0]) == (details.get("order"),) * 2):
         abcd = None
-    spec = ls_covariance(pr, est.model, abcd)
+    spec = ls_covariance(pr, model, abcd)
     if spec is not None:
         est.details["modal"] = spec
         if not est.details.get("parameters_scaled") and spec["parameter_covariance"] is not None \

@@ -45,17 +45,17 @@ def _ghz(seed=2026, n=20, K=1000):
 def _fit(data, *args, **kw):
     """fit_ls and its problem (the _Problem the covariance was computed from)."""
     seen = {}
-    real = fu.attach
+    real = fu.defer
 
     def spy(est, pr):
         seen["pr"] = pr
         return real(est, pr)
 
-    fu_attach, freqid._fq_unc.attach = freqid._fq_unc.attach, spy
+    fu_defer, freqid._fq_unc.defer = freqid._fq_unc.defer, spy
     try:
         est = freqid.fit_ls(data, *args, **kw)
     finally:
-        freqid._fq_unc.attach = fu_attach
+        freqid._fq_unc.defer = fu_defer
     return est, seen["pr"]
 
 
@@ -211,6 +211,41 @@ def test_attach_takes_the_modal_form_from_the_fits_state_space(monkeypatch):
     fu.attach(est2, _fit(data, 4, 2)[1])
     assert len(calls) == 1 and np.allclose(est2.details["modal"]["covariance"], est.details["modal"]["covariance"],
                                            rtol=1e-6, atol=0)
+
+
+def test_covariance_is_computed_on_first_use_and_equals_the_eager_one(monkeypatch):
+    """fit_ls leaves the covariance to the first read of ``covariance`` or ``details`` (once,
+    from the model of the fit even if the attribute was replaced since); the values are those
+    of attach, and copies, repr and replace see them."""
+    import copy
+    import dataclasses
+    import threading
+    data = _noisy(G2M, W2M, 0.05, 0)
+    calls = []
+    real = fu.ls_covariance
+    monkeypatch.setattr(fu, "ls_covariance", lambda *a: calls.append(1) or real(*a))
+    est, pr = _fit(data, 4, 2)
+    model = est.model
+    assert not calls and "_pending" in est.__dict__
+    twin = copy.deepcopy(est)                               # a copy completes on its own
+    est.model = None                                        # the fit's model is used, not this
+    out = []
+    threads = [threading.Thread(target=lambda: out.append(est.details["modal"])) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(calls) == 1 and all(o is out[0] for o in out)
+    assert est.covariance is not None and "_pending" not in est.__dict__
+    eager = freqid.fit_ls(data, 4, 2)
+    fu.attach(eager, pr)                                    # the eager path, same problem
+    assert np.allclose(est.covariance, eager.covariance, rtol=1e-9, atol=0)
+    assert np.allclose(twin.covariance, est.covariance, rtol=1e-12, atol=0) and len(calls) == 3
+    fresh, _ = _fit(data, 4, 2)
+    assert "covariance=array" in repr(fresh) and len(calls) == 4
+    fresh2, _ = _fit(data, 4, 2)
+    assert dataclasses.replace(fresh2, data_name="x").details["modal"] is fresh2.details["modal"]
+    est.model = model
 
 
 def test_modal_parametrisation_refuses_what_it_cannot_parametrise():
