@@ -311,26 +311,28 @@ def _column_norms(R):
     return sc
 
 
-def _regular(R, sc, tol):
-    """Whether the square upper-triangular R is regular on the column-normalised scale: every
-    ``|R_jj| / ||R_j||`` above ``tol`` times the largest. The factors below come from QRs
-    without column scaling (Householder QR is column-wise backward stable: scaling would not
-    change R beyond rounding), so ranks are judged here."""
+def _regularity(R, sc):
+    """How regular the square upper-triangular R is on the column-normalised scale: the smallest
+    ``|R_jj| / ||R_j||`` relative to the largest (1 for an empty R; ``sc`` the column norms).
+    The factors below come from QRs without column scaling (Householder QR is column-wise
+    backward stable: scaling would not change R beyond rounding), so ranks are judged here."""
     dR = np.abs(R.diagonal()) / sc
     if not dR.size:
-        return True
-    return bool(dR.min() > tol * max(float(dR.max()), 1e-300))
+        return 1.0
+    return float(dR.min()) / max(float(dR.max()), 1e-300)
 
 
-def _solve_upper(R, y):
+def _solve_upper(R, y, ratio=None):
     """``R x = y`` for the upper-triangular R of a least-squares problem; minimum norm where R
-    is (numerically) singular."""
+    is (numerically) singular (``ratio``: its :func:`_regularity` if known)."""
     if R.shape[0] < R.shape[1]:   # fewer real equations than unknowns
         return _lsq(R, y)
-    sc = _column_norms(R)
-    if _regular(R, sc, 1e-13):
+    if ratio is None:
+        ratio = _regularity(R, _column_norms(R))
+    if ratio > 1e-13:
         return _trsolve(R, y)
     # (near-)coincident poles: minimum-norm solution of the column-scaled problem
+    sc = _column_norms(R)
     return _lsq(R / sc, y, 1e-13) / sc
 
 
@@ -348,25 +350,27 @@ def residues(spec: Spec, poles: Poles, want_q: bool = False) -> tuple[Any, ...]:
     """Weighted LS residues for given poles, per element.
 
     Returns ``C`` (E, nn) coefficients (the last column is the feed-through for rd = 0), the model
-    response (K, E), ``J`` and, with ``want_q``, per element the pair (weighted real design ``M``,
-    its R factor) that the variable-projection Jacobian projects with (semi-normal equations:
-    ``M R^-1 R^-T M^T``, no Q is formed).
+    response (K, E), ``J`` and, with ``want_q``, per element the triple (weighted real design ``M``,
+    its R factor, R's :func:`_regularity`) that the variable-projection Jacobian projects with
+    (semi-normal equations: ``M R^-1 R^-T M^T``, no Q is formed).
     """
     Phi, N = _design(spec, poles)
     D = Phi if N is None else Phi @ N
     K, E = spec.G.shape
     nd = D.shape[1]
     C = np.zeros((E, Phi.shape[1]))
-    Qs: list[tuple[np.ndarray, np.ndarray]] = []
+    Qs: list[tuple[np.ndarray, np.ndarray, float]] = []
     for e in range(E):  # loop over the (few) response elements; each solve is vectorised
         w = spec.W[:, e]
         M = _stacked((w, D), (w * spec.G[:, e])[:, None])
         Md = M[:, :nd].copy() if want_q else None   # the QR below overwrites M
         R = qr_r(M, overwrite=True)
-        x = _solve_upper(R[:nd, :nd], R[:nd, nd])
+        Rd = R[:nd, :nd]
+        ratio = _regularity(Rd, _column_norms(Rd)) if Rd.shape[0] == nd else 0.0
+        x = _solve_upper(Rd, R[:nd, nd], ratio)
         C[e] = x if N is None else N @ x
         if Md is not None:
-            Qs.append((Md, R[:nd, :nd]))
+            Qs.append((Md, Rd, ratio))
     P = Phi @ C.T
     J = _sse(spec, P)
     if not np.isfinite(J):
@@ -509,17 +513,22 @@ def bounded(spec: Spec, poles: Poles) -> bool:
     if "pole_bound" not in spec.extra:   # checked at every relocation and LM trial
         spec.extra["pole_bound"] = _POLE_BOUND * max(1.0, float(np.abs(spec.xi).max()))
     lim = spec.extra["pole_bound"]
-    # a pair's members have one modulus: the upper members suffice
-    return bool(np.all(np.abs(poles.real) <= lim) and np.all(np.abs(poles.cplx) <= lim))
+    # a pair's members have one modulus: the upper members suffice (a NaN is not bounded)
+    return bool(np.abs(poles.real).max(initial=0.0) <= lim and np.abs(poles.cplx).max(initial=0.0) <= lim)
 
 
 def is_stable(spec: Spec, poles: Poles) -> bool:
     # a pair's members are both stable or both not: the upper members suffice
+    if spec.region == "continuous":   # plain reductions (called at every relocation and LM trial)
+        return bool(poles.real.max(initial=-1.0) < 0 and poles.cplx.real.max(initial=-1.0) < 0)
     return bool(np.all(stable_mask(spec, poles.real)) and np.all(stable_mask(spec, poles.cplx)))
 
 
 def flip(spec: Spec, poles: Poles) -> tuple[Poles, int]:
     """Mirror unstable poles into the stability region; returns (poles, number flipped)."""
+    if is_stable(spec, poles):
+        return poles, 0
+
     def fl(x):
         x = np.asarray(x, complex).copy()
         bad = ~stable_mask(spec, x)
@@ -549,23 +558,29 @@ def flip(spec: Spec, poles: Poles) -> tuple[Poles, int]:
 # ---------------------------------------------------------------------------------------------
 def starts(spec: Spec, n: int) -> list[tuple[str, Poles]]:
     """Starting pole sets (name, Poles): complex log- and linear-spread, real log-spread."""
+    return [_start(spec, n, k) for k in range(_N_STARTS)]
+
+
+_N_STARTS = 3
+
+
+def _start(spec: Spec, n: int, k: int) -> tuple[str, Poles]:
+    """The ``k``-th of :func:`starts` (made only when needed: the first start usually wins)."""
     lo, hi = spec.band
     npair = n // 2
-    out: list[tuple[str, np.ndarray, np.ndarray]] = []
     odd = n % 2
-
-    for name, beta in (("log-spread complex", np.geomspace(lo, hi, npair) if npair else np.zeros(0)),
-                       ("linear-spread complex", np.linspace(lo, hi, npair + 1)[1:] if npair else np.zeros(0))):
+    if spec.extra.get("linear_grid") and k < 2:
+        k = 1 - k   # linearly spaced data: linear spread first (as skrf)
+    if k == 2:
+        name, cp, rp = "log-spread real", np.zeros(0), (-np.geomspace(lo, hi, n) if n else np.zeros(0))
+    else:
+        if k == 0:
+            name, beta = "log-spread complex", np.geomspace(lo, hi, npair) if npair else np.zeros(0)
+        else:
+            name, beta = "linear-spread complex", np.linspace(lo, hi, npair + 1)[1:] if npair else np.zeros(0)
         cp = beta * (-0.01 + 1j)
         rp = np.array([-np.sqrt(lo * hi)]) if odd else np.zeros(0)
-        out.append((name, cp, rp))
-    out.append(("log-spread real", np.zeros(0), -np.geomspace(lo, hi, n) if n else np.zeros(0)))
-    if spec.extra.get("linear_grid"):
-        out = [out[1], out[0], out[2]]   # linearly spaced data: linear spread first (as skrf)
-    res = []
-    for name, cp, rp in out:
-        res.append((name, _to_region(spec, Poles(rp.astype(float), cp.astype(complex)))))
-    return res
+    return name, _to_region(spec, Poles(rp.astype(float), cp.astype(complex)))
 
 
 def _to_region(spec, poles_s):
@@ -600,17 +615,18 @@ def _dmodel(spec, poles, C):
         t2 = np.conj(r)[None] * v2[:, None, :]
         D[:, :, nr:nr + nc] = t1 + t2
         D[:, :, nr + nc:] = 1j * (t1 - t2)
-    return D * spec.delay[:, None, None]
+    return D * spec.delay[:, None, None] if spec.extra.get("has_delay", True) else D
 
 
-def _project_out(M, R, X):
-    """``X - M M^+ X``: the part of ``X`` orthogonal to the columns of ``M`` (R its QR factor).
+def _project_out(M, R, X, ratio):
+    """``X - M M^+ X``: the part of ``X`` orthogonal to the columns of ``M`` (R its QR factor,
+    ``ratio`` its :func:`_regularity`, 0 if R has fewer rows than columns).
 
     By the semi-normal equations ``M^+ X = R^-1 R^-T M^T X`` (no Q is formed); where R is
     (numerically) singular or has fewer rows than columns, by a least-squares solve.
     """
     nd = R.shape[1]
-    if R.shape[0] == nd and nd and _regular(R, _column_norms(R), 1e-10):
+    if nd and ratio > 1e-10:
         return X - M @ _trsolve(R, _trsolve(R, M.T @ X, trans=1))
     if not nd:
         return X
@@ -670,8 +686,8 @@ def lm(spec: Spec, poles: Poles, iterations: int, tol: float, guard: Callable | 
         blocks = []
         for e in range(E):  # loop over elements (projection per element)
             Je = _stacked(spec.W[:, e, None] * dM[:, e, :])
-            Me, Re = Qs[e]
-            blocks.append(_project_out(Me, Re, Je))   # Kaufman: P_perp dPhi c
+            Me, Re, ratio = Qs[e]
+            blocks.append(_project_out(Me, Re, Je, ratio))   # Kaufman: P_perp dPhi c
         return r, np.vstack(blocks)
 
     res = levenberg_marquardt(
@@ -724,6 +740,7 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None, lea
     if state:
         poles, best_p, best_J, stale, J_prev, trail, own, steps = (
             state[k] for k in ("next", "best_p", "best_J", "stale", "J_prev", "trail", "own", "steps"))
+    cur = _upper(poles)                         # upper members of the current poles
     for it in range(iterations + 1):
         new, J = relocate(spec, poles)          # J of the current poles
         J = J if np.isfinite(J) else np.inf
@@ -741,7 +758,7 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None, lea
         # forth would look like a moving one)
         nxt = None if new is None else (flip(spec, new)[0] if enforce else new)
         up = None if nxt is None else _upper(nxt)
-        steps.append(np.inf if up is None else _pole_distance(up, _upper(poles)))
+        steps.append(np.inf if up is None else _pole_distance(up, cur))
         drifting = up is not None and _drifting(trail, up, steps)
         moving = noisy and not cycling and steps[-1] > _MOVING
         # poles that converge to a fixed point (steps shrinking geometrically) are not carrying
@@ -782,7 +799,7 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None, lea
                              best_J=best_J, stale=stale, J_prev=J_prev, trail=trail, own=own,
                              steps=steps)
             break
-        poles = nxt
+        poles, cur = nxt, up
     return best_p, best_J, converged, settled
 
 
@@ -882,8 +899,7 @@ def _relocate_all(spec, n, iterations, enforce, hist):
     (empty otherwise; see :func:`_seeds`).
     """
     J0 = spec.extra.get("J0", 1.0)
-    cands = starts(spec, n)
-    name, p0 = cands[0]
+    name, p0 = _start(spec, n, 0)
     pool: list = []
     first = min(iterations, _VF_FIRST)
     states: dict[str, dict] = {name: {}}
@@ -893,9 +909,10 @@ def _relocate_all(spec, n, iterations, enforce, hist):
     out = [(J, name, p)]
     n_pre = min(_VF_PRE, first)
     good = max(_GOOD_FIT * J0, _FLOOR_FACTOR * _floor(spec))
-    for name, p0 in cands[1:]:
+    for k in range(1, _N_STARTS):
         if out[0][0] <= 1e-28 * J0 or (conv and out[0][0] <= good):
             break   # the best start converged to a good fit: no stall to escape from
+        name, p0 = _start(spec, n, k)
         states[name] = {}
         p, J, c, st = _run(spec, flip(spec, p0)[0] if enforce else p0, n_pre, _VF_TOL, enforce, hist,
                            pool, states[name], lead)

@@ -62,11 +62,19 @@ def test_project_out_by_semi_normal_equations():
     X = rng.normal(size=(50, 4))
     R = qr_r(np.asfortranarray(M.copy()), overwrite=True)
     Q = np.linalg.qr(M)[0]
-    np.testing.assert_allclose(vf._project_out(M, R, X), X - Q @ (Q.T @ X), atol=1e-12)
+    ratio = vf._regularity(R, vf._column_norms(R))
+    assert 0 < ratio <= 1
+    np.testing.assert_allclose(vf._project_out(M, R, X, ratio), X - Q @ (Q.T @ X), atol=1e-12)
+    # a singular R (a repeated column) goes the least-squares way
+    Ms = np.column_stack([M, M[:, :1]])
+    Rs = qr_r(np.asfortranarray(Ms.copy()), overwrite=True)
+    assert vf._regularity(Rs, vf._column_norms(Rs)) < 1e-10
+    Qs = np.linalg.qr(M)[0]
+    np.testing.assert_allclose(vf._project_out(Ms, Rs, X, 0.0), X - Qs @ (Qs.T @ X), atol=1e-12)
     # fewer rows than columns: everything is in the range of M
     Mw = rng.normal(size=(4, 6))
     Rw = qr_r(np.asfortranarray(Mw.copy()), overwrite=True)
-    np.testing.assert_allclose(vf._project_out(Mw, Rw, rng.normal(size=(4, 2))), 0, atol=1e-12)
+    np.testing.assert_allclose(vf._project_out(Mw, Rw, rng.normal(size=(4, 2)), 0.0), 0, atol=1e-12)
 
 
 def test_eigvals_and_siso_realisation():
