@@ -79,6 +79,7 @@ All computations are in the scaled variable ``xi / xi0`` of :class:`engines.freq
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
@@ -211,13 +212,15 @@ def basis(xi: ComplexArray, poles: Poles, ones: bool = False) -> FloatArray:
     Phi = np.empty((K, nr + 2 * nc + int(ones)), complex)
     if ones:
         Phi[:, -1] = 1.0
-    if nr:
-        Phi[:, :nr] = 1.0 / (xi[:, None] - poles.real[None, :])
+    # 1 / (xi - p) for the real poles, the upper and the lower members at once (called at every
+    # relocation and LM trial: few array operations)
+    D = np.subtract.outer(xi, np.concatenate([poles.real, poles.cplx, poles.cplx.conj()]))
+    np.divide(1.0, D, out=D)   # (np.reciprocal rounds differently)
+    Phi[:, :nr] = D[:, :nr]
     if nc:
-        u = 1.0 / (xi[:, None] - poles.cplx[None, :])
-        v = 1.0 / (xi[:, None] - np.conj(poles.cplx)[None, :])
-        Phi[:, nr:nr + nc] = u + v
-        Phi[:, nr + nc:nr + 2 * nc] = 1j * (u - v)
+        u, v = D[:, nr:nr + nc], D[:, nr + nc:]
+        np.add(u, v, out=Phi[:, nr:nr + nc])
+        np.multiply(np.subtract(u, v), 1j, out=Phi[:, nr + nc:nr + 2 * nc])
     return Phi
 
 
@@ -373,7 +376,7 @@ def residues(spec: Spec, poles: Poles, want_q: bool = False) -> tuple[Any, ...]:
             Qs.append((Md, Rd, ratio))
     P = Phi @ C.T
     J = _sse(spec, P)
-    if not np.isfinite(J):
+    if not math.isfinite(J):
         J = np.inf
     return (C, P, J, Qs) if want_q else (C, P, J)
 
@@ -469,29 +472,32 @@ def relocate(spec: Spec, poles: Poles) -> tuple[Poles | None, float]:
     if "relax_scale" not in spec.extra:
         spec.extra["relax_scale"] = float(np.sqrt(np.sum(np.abs(spec.W * spec.G) ** 2))) / K
     scale = spec.extra["relax_scale"]
-    rows.append(scale * np.sum(Ps.real, axis=0)[None, :])
-    Mx = np.vstack(rows)
+    rows.append(scale * Ps.real.sum(axis=0)[None, :])
+    Mx = np.concatenate(rows, axis=0)
     y = np.zeros(Mx.shape[0])
     y[-1] = scale * K
     csc = np.sqrt(np.sum(Mx * Mx, axis=0))
     csc[csc == 0] = 1.0
     x = _lsq(Mx / csc, y) / csc
-    ct, dt = x[:n], x[n]
-    if not np.isfinite(dt) or abs(dt) < 1e-8 * max(1.0, np.abs(ct).max(initial=0.0)):
+    ct, dt = x[:n], float(x[n])
+    if not math.isfinite(dt) or abs(dt) < 1e-8 * max(1.0, float(np.abs(ct).max(initial=0.0))):
         # the relaxed solution is degenerate: fall back to the non-relaxed sigma (d~ = 1)
         R2 = Mx[:-1]
         x = _lsq(R2[:, :n] / csc[:n], -R2[:, n]) / csc[:n]
         ct, dt = x, 1.0
     A, b = _sigma_ss(poles)
-    A -= np.outer(b, ct / dt)
+    A -= b[:, None] * (ct / dt)
     if not A.size:
         return Poles(np.zeros(0), np.zeros(0, complex)), J
     wr, wi, _, _, info = _GEEV(A, compute_vl=0, compute_vr=0)
-    if info != 0 or not np.isfinite(wr.sum() + wi.sum()):
+    if info != 0 or not math.isfinite(float(np.add.reduce(wr) + np.add.reduce(wi))):
         return None, J
     # geev returns exact conjugate pairs (wi = +-b): split_poles' rule needs no pairing here
     isreal, up, _ = _split_masks(wr, wi)
-    return Poles(np.sort(wr[isreal]), np.sort_complex(wr[up] + 1j * wi[up])), J
+    real, cplx = wr[isreal], wr[up] + 1j * wi[up]   # fresh arrays: sorted in place
+    real.sort()
+    cplx.sort()
+    return Poles(real, cplx), J
 
 
 def stable_mask(spec: Spec, lam: ComplexArray) -> BoolArray:
@@ -743,9 +749,9 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None, lea
     cur = _upper(poles)                         # upper members of the current poles
     for it in range(iterations + 1):
         new, J = relocate(spec, poles)          # J of the current poles
-        J = J if np.isfinite(J) else np.inf
+        J = J if math.isfinite(J) else np.inf
         hist.append(J)
-        if pool is not None and np.isfinite(J):
+        if pool is not None and math.isfinite(J):
             pool.append((J, poles))
         # a step without progress counts fully while the poles stand still or cycle (J
         # repeats), a quarter while they still move (a misplaced pair is being relocated: J

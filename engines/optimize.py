@@ -22,6 +22,7 @@ convergence with a small predicted rest (``rest_tol``).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -138,7 +139,7 @@ def _damped_solver(J, e):
     # V diag(s / (s^2 + mu)) U^T e, the exact solution of min ||J_s x - e||^2 + mu ||x||^2 without
     # squaring the condition number and without a factorisation per trial
     m, n = Js.shape
-    if m > 2 * n:
+    if m > 2 * n and m * n > _RSVD_SIZE:
         # tall: R-SVD. The QR of [J_s | e] (R only) gives R and Q^T e; the SVD of the small R has
         # the same S and V, and U_R^T Q^T e = U^T e (U = Q U_R is never formed)
         Ra = qr_r(np.column_stack([Js, e]).astype(float, order="F"), overwrite=True)
@@ -161,6 +162,9 @@ def _damped_solver(J, e):
 
 
 _SHRINK_GRID = 10.0 ** (np.arange(0, 121) / 8.0)   # 1 ... 1e15, 8 per decade
+# below this many entries the SVD of J itself is cheaper than QR + SVD of R (call overheads:
+# 20 x 9, an LM step on ten frequencies, 24 vs 72 us; 400 x 9 equal; 2000 x 20 1.1 ms vs 0.4)
+_RSVD_SIZE = 4000
 _GESDD = linalg.get_lapack_funcs("gesdd", (np.zeros(1),))
 
 
@@ -310,7 +314,7 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
     status = "max_iter"
     it = 0
     for it in range(1, max_iter + 1):
-        if not np.isfinite(V) or V <= floor:
+        if not math.isfinite(V) or V <= floor:
             status, it = "floor", it - 1
             break
         if x.size == 0:   # nothing to optimise
