@@ -6,6 +6,7 @@ and what would be accepted.
 """
 from __future__ import annotations
 
+import math
 import numbers
 
 import numpy as np
@@ -23,6 +24,8 @@ MAX_ORDER = 500
 
 def as_int(name: str, value: Any, minimum: int = 0, maximum: int = MAX_ORDER) -> int:
     """Return ``value`` as an int in ``[minimum, maximum]`` or raise DataError."""
+    if type(value) is int and minimum <= value <= maximum:
+        return value    # the common case without the ABC isinstance checks (bool is not int here)
     if isinstance(value, bool) or not isinstance(value, (numbers.Integral, np.integer)):
         if isinstance(value, (float, np.floating)) and float(value).is_integer():
             value = int(value)
@@ -37,6 +40,9 @@ def as_int(name: str, value: Any, minimum: int = 0, maximum: int = MAX_ORDER) ->
 def as_float(name: str, value: Any, minimum: float | None = None, maximum: float | None = None,
              strict_min: bool = False) -> float:
     """Return ``value`` as a finite float within the given bounds or raise DataError."""
+    if (type(value) is float and math.isfinite(value) and (minimum is None or value > minimum
+            or (value == minimum and not strict_min)) and (maximum is None or value <= maximum)):
+        return value    # the common case: a finite python float within the bounds
     try:
         if isinstance(value, bool):
             raise TypeError

@@ -148,8 +148,8 @@ class _Problem:
             raise DataError(f"domain={self.domain!r} needs sampled data: the FreqData has Ts=None; "
                             "give FreqData(..., Ts=...) or use domain='continuous'")
         self.Ts = data.Ts if self.domain != "continuous" else None
-        p, m = data.shape
-        self.siso = data.is_siso
+        p0, m0 = data.shape
+        self.siso = (p0, m0) == (1, 1)        # = data.is_siso
         na = as_int("na", na, 0)
         nb = as_int("nb", nb, 0)
         d = as_int("d", d, 0)
@@ -176,7 +176,6 @@ class _Problem:
         self.S = np.ascontiguousarray(np.transpose(S, (2, 0, 1)))
         # input/output weighting ([MFD] eq. 3): E = S .* (W_out E_a W_in); for the transposed
         # (right MFD) problem W_out' = W_in^T and W_in' = W_out^T
-        p0, m0 = data.shape
         Wo = _io_weight("w_out", w_out, p0, data.K)
         Wi = _io_weight("w_in", w_in, m0, data.K)
         if self.mfd == "right":
@@ -188,20 +187,24 @@ class _Problem:
         self.nc = self.m * self.b + self.p * self.a
         self.npar_full = self.p * self.nc
         self.free = self._structure(structure)
-        self.npar = int(self.free.sum())
+        self.npar = int(np.count_nonzero(self.free))
         if 2 * self.K * self.p * self.m < self.npar:
             raise DataError(f"too few frequencies: {self.npar} real parameters need at least "
                             f"{-(-self.npar // (2 * self.p * self.m))} frequencies for a "
                             f"{data.shape[0]}x{data.shape[1]} response, got K = {self.K}; "
                             "lower the orders or give more data")
         w = data.omega
-        wp = w[w > 0] if np.any(w > 0) else np.ones(1)
+        # array methods and ufunc reductions instead of np.any / np.mean: the same reductions
+        # without the module functions' dispatch (a few us each on a fit of a few ms)
+        pos = w > 0
+        self.w_pos = w[pos]      # the positive frequencies (for the bands of the fits)
+        wp = self.w_pos if self.w_pos.size else np.ones(1)
         if self.domain == "continuous":
             xi: np.ndarray = 1j * w
             # frequency scaling s -> s / xi0 (geometric mean of the band): keeps the powers of xi^-1
             # symmetric around 1 and the realisation well scaled (ALGORITHMS §3.6); w = 0 is
             # left out of the mean
-            self.xi0 = float(np.exp(np.mean(np.log(wp))))
+            self.xi0 = float(np.exp(np.add.reduce(np.log(wp)) / wp.size))   # = np.mean
         elif self.domain == "discrete":
             xi = np.exp(1j * w * float(self.Ts))  # type: ignore[arg-type]  # Ts is set in discrete time
             self.xi0 = 1.0
@@ -213,28 +216,33 @@ class _Problem:
         self.xi = xi / self.xi0
         # xi = 0 (w = 0 in continuous time or with the delta operator): the partial-fraction basis
         # can be evaluated there, the powers xi^-k of the polynomial MFD cannot
-        self.has_origin = bool(np.any(xi == 0))
-        k = np.arange(self.eta + 1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            self.Z = self.xi[:, None] ** (-k[None, :])  # (K, eta+1): xi^-k
+        self.has_origin = bool((xi == 0).any())
         self.SG = self.werr(self.G, minus=False)   # weighted data S .* (W_out G W_in)
-        self.J0 = float(np.sum(np.abs(self.SG) ** 2))
+        self.J0 = float(np.add.reduce(np.abs(self.SG) ** 2, axis=None))   # = np.sum
         if self.J0 == 0:
             raise DataError("the weighted data are identically zero (zero response or zero weight); "
                             "nothing to fit")
 
+    @functools.cached_property
+    def Z(self):
+        """(K, eta+1): xi^-k of the polynomial MFD; computed on first use (the partial-fraction
+        basis does not need it)."""
+        k = np.arange(self.eta + 1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return self.xi[:, None] ** (-k[None, :])
+
     # -- structure -----------------------------------------------------------------------------
     def _structure(self, structure):
-        free = np.ones((self.p, self.nc), bool)
-        if structure is not None:
-            arr = np.asarray(structure)
-            want = (self.data.shape[0], self.nc) if self.mfd == "left" else (self.nc, self.data.shape[1])
-            if arr.shape != want or arr.dtype.kind not in "biu":
-                raise DataError(f"structure must be a boolean array of the parameter matrix's shape "
-                                f"{want} (True = free entry), got shape {arr.shape}")
-            free = arr.astype(bool)
-            if self.mfd == "right":
-                free = free.T
+        if structure is None:
+            return np.ones(self.p * self.nc, bool)
+        arr = np.asarray(structure)
+        want = (self.data.shape[0], self.nc) if self.mfd == "left" else (self.nc, self.data.shape[1])
+        if arr.shape != want or arr.dtype.kind not in "biu":
+            raise DataError(f"structure must be a boolean array of the parameter matrix's shape "
+                            f"{want} (True = free entry), got shape {arr.shape}")
+        free = arr.astype(bool)
+        if self.mfd == "right":
+            free = free.T
         return free.flatten(order="F")
 
     # -- theta <-> polynomial coefficients -----------------------------------------------------
@@ -752,8 +760,7 @@ def _assemble(pr, theta, stable, method, settings, details):
 def _pf_spec(pr):
     """The problem in the form of :mod:`engines.freqid_vf` (scaled variable, elements flattened)."""
     K = pr.K
-    w = pr.data.omega
-    wp = w[w > 0]
+    wp = pr.w_pos
     if pr.siso:
         n = pr.orders["na"]
         rd = pr.orders["na"] - pr.orders["nb"]
@@ -766,7 +773,7 @@ def _pf_spec(pr):
     delay = pr.xi ** (-dd) if dd else np.ones(K, complex)
     extra = {"J0": pr.J0, "has_delay": bool(dd)}
     if wp.size > 2:   # linearly rather than logarithmically spaced frequencies
-        dw = np.diff(wp)
+        dw = wp[1:] - wp[:-1]   # = np.diff
         extra["linear_grid"] = bool(dw.max() <= 3 * dw.min())
     if pr.domain == "continuous":
         band = (wp.min() / pr.xi0, wp.max() / pr.xi0) if wp.size else (0.1, 10.0)
@@ -829,9 +836,10 @@ def _fit_pf(pr, iterations, tol, refine, stable, progress):
     A, B, C, D, ranks = _vf.realise(res.poles, res.C, pr.p, pr.m, spec.rd)
     A, B, C, D = _delay_chain(A, B, C, D, dd)
     hist = [float(j) for j in res.history]
+    ha = np.array(hist)       # one conversion for argmin and min
     details = {"history": hist, "gn_history": [float(j) for j in res.lm_history],
-               "sk_best_iteration": int(np.argmin(hist)), "sk_start": res.start, "cond": [],
-               "J_sk": float(np.min(hist)), "basis": "partial_fraction",
+               "sk_best_iteration": int(ha.argmin()), "sk_start": res.start, "cond": [],
+               "J_sk": float(ha.min()), "basis": "partial_fraction",
                "mfd_orders": {"a": pr.a, "b": pr.b, "d": pr.d},
                "residue_ranks": ranks, "shared_poles": n, "rank_truncation": rank_info,
                "poles_scaled": res.poles.all(), "pole_swaps": int(res.swaps)}
@@ -894,9 +902,10 @@ def _trim_leading(c):
 def _normalize_num(num, den):
     """``scipy.signal.normalize`` of a SISO (num, den): divide by ``den[0]``, drop the leading
     numerator coefficients of modulus <= 1e-14 (at least one kept), as ``tf2ss`` / ``tf2zpk`` do."""
-    num, den = num / den[0], den / den[0]
+    d0 = den[0]
+    num, den = num / d0, den / d0
     small = np.abs(num) <= 1e-14
-    lz = int(np.argmin(small)) if not small.all() else num.size - 1
+    lz = int(small.argmin()) if not small.all() else num.size - 1
     return num[lz:], den
 
 
@@ -914,7 +923,8 @@ def _tf_scipy_abcd(num, den):
     if den.size == 1:        # static gain: no state
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[num[-1] / den[0]]])
     num, den = _normalize_num(num, den)
-    num = np.concatenate([np.zeros(den.size - num.size), num])
+    if num.size < den.size:
+        num = np.concatenate([np.zeros(den.size - num.size), num])
     n = den.size - 1
     A = np.zeros((n, n))
     A[0] = -den[1:]
@@ -1019,11 +1029,18 @@ def _polyval_ratio(num, den, x):
     (the same operations as np.polyval, so the same numbers)."""
     if num.size != den.size:
         return np.polyval(num, x) / np.polyval(den, x)
-    y = np.zeros((2, x.size), complex)
-    for c in np.stack([num, den], axis=1)[:, :, None]:   # loop over coefficients, both at once
-        y *= x
+    K = x.size
+    # numerator and denominator side by side in one flat array: each Horner update is one ufunc
+    # call on contiguous operands, without broadcasting (half the time of a (2, K) layout)
+    xx = np.concatenate([x, x])
+    cs = np.empty((num.size, 2 * K))
+    cs[:, :K] = num[:, None]
+    cs[:, K:] = den[:, None]
+    y = np.zeros(2 * K, complex)
+    for c in cs:   # loop over coefficients, both polynomials at once
+        y *= xx
         y += c
-    return y[0] / y[1]
+    return y[:K] / y[K:]
 
 
 def _true_poles(pr, lam):

@@ -435,10 +435,11 @@ def resolvent_response(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, x
     m, K = W.shape[1], xi.size
     X = np.empty((n, m * K), complex)  # row i: state i at every (input, point)
     Wr, den = (np.repeat(W, K, axis=1), np.tile(xi, m)) if m > 1 else (W, xi)
+    Dg = den[None, :] - T.diagonal()[:, None]   # xi - t_ii of every state, in one call
     for i in range(n - 1, -1, -1):  # loop over states, each step vectorised over the points
         r = T[i, i + 1:] @ X[i + 1:]
         r += Wr[i]
-        np.divide(r, den - T[i, i], out=X[i])
+        np.divide(r, Dg[i], out=X[i])
     G = (C.astype(complex) @ Z) @ X  # (p, m K)
     return G.reshape(-1, m, K) + np.asarray(D, complex)[:, :, None]
 

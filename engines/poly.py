@@ -268,13 +268,15 @@ def _factor_products(lin: FloatArray, quad: FloatArray, n: int) -> FloatArray:
     nf = lin.size
     R = np.zeros((n + 1, nf + 1))
     R[0] = 1.0
-    for j in range(nf):  # loop over the factors
+    R0, R1, R2, Rq = R[:-1], R[1:], R[2:], R[:-2]     # the shifted views, made once
+    # python floats: the same float64 products without numpy scalar indexing per factor
+    for j, (lj, qj) in enumerate(zip(lin.tolist(), quad.tolist())):  # loop over the factors
         keep = R[:, j].copy()                    # the product without factor j
-        if quad[j]:
-            t = quad[j] * R[:-2]                 # before the update: both terms use the old rows
-            R[1:] += lin[j] * R[:-1]
-            R[2:] += t
+        if qj:
+            t = qj * Rq                          # before the update: both terms use the old rows
+            R1 += lj * R0
+            R2 += t
         else:
-            R[1:] += lin[j] * R[:-1]
+            R1 += lj * R0
         R[:, j] = keep
     return R
