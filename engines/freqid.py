@@ -81,6 +81,7 @@ at most ``p * max(a, d + b - 1)`` (left) or ``m * max(a, d + b - 1)`` (right).
 from __future__ import annotations
 
 import functools
+import math
 
 import warnings
 
@@ -122,6 +123,8 @@ _PF_OBSERVER_ORDER = 20
 # TF check on more than 4x this many frequencies: realisations first evaluated on this many
 _TF_SUBSET = 64
 _EPS = float(np.finfo(float).eps)
+# python-control's tolerance for making near-real poles real (statesp._common_den / tf2ss)
+_IMAG_TOL = 2 * np.sqrt(_EPS)
 _TINY = float(np.finfo(float).tiny)
 
 
@@ -861,8 +864,11 @@ def _pf_numerators(poles, C, rd):
     n, nf = nr + 2 * nc, nr + nc
     C = np.asarray(C, float)
     cr, ci = poles.cplx.real, poles.cplx.imag
-    lin = np.concatenate([-poles.real.real, -2.0 * cr])
-    quad = np.concatenate([np.zeros(nr), cr * cr + ci * ci])
+    # the factors' coefficients as python floats (the same float64 operations as on arrays;
+    # _factor_products loops over them one by one)
+    crl, cil = cr.tolist(), ci.tolist()
+    lin = [-r for r in poles.real.real.tolist()] + [-2.0 * c for c in crl]
+    quad = [0.0] * nr + [c * c + d * d for c, d in zip(crl, cil)]
     # columns 0..nf-1: prod_{j != k} f_j, column nf: a; monic, from the top (degree n - 1 or n - 2)
     Pr = _factor_products(lin, quad, n)
     a = Pr[:, nf].copy()
@@ -889,7 +895,8 @@ def _pf_polynomials(pr, res, spec, dd):
     a, num = _pf_numerators(res.poles, res.C, spec.rd)
     Bs = np.zeros((n + 1 + dd, pr.p, pr.m))
     Bs[dd:] = num.T.reshape(n + 1, pr.p, pr.m)           # element e = i m + j
-    Ast = a[:, None, None] * np.eye(pr.p)[None]
+    # A = a I; one output: a itself (a * 1.0 is a, exactly)
+    Ast = a.reshape(n + 1, 1, 1) if pr.p == 1 else a[:, None, None] * np.eye(pr.p)[None]
     return Ast, Bs
 
 
@@ -944,18 +951,18 @@ def _tf_slycot_abcd(num, den):
     """
     from slycot import td04ad  # type: ignore[import-untyped]
 
-    eps = np.finfo(float).eps
-    imag_tol = 2 * np.sqrt(eps)
+    eps = _EPS
+    imag_tol = _IMAG_TOL
     nt = _trim_leading(num)               # python-control keeps the exact leading zeros off
     nt = nt if nt.size else np.zeros(1)
-    dt_ = _trim_leading(den) if np.any(nt) else np.ones(1)   # python-control: 0 / 1
+    dt_ = _trim_leading(den) if nt.any() else np.ones(1)   # python-control: 0 / 1
     if np.abs(nt).max() <= eps:
         z: np.ndarray = np.zeros(0, complex)
-        p, k = np.roots(dt_), 0.0
+        p, k = _roots(dt_), 0.0
     else:
         b, a = _normalize_num(nt, dt_)
         k = b[0]
-        z, p = np.roots(b / b[0]), np.roots(a)
+        z, p = _roots(b / b[0]), _roots(a)
     poles = [c.real if abs(c.imag) < imag_tol else c for c in p]   # loop over poles
     nd = len(poles)
     den_c = np.zeros((1, nd + 1))
@@ -972,6 +979,25 @@ def _tf_slycot_abcd(num, den):
         out = td04ad("C", 1, 1, np.array([nd]), den_c, num_c, tol=0)
     s = out[0]
     return out[1][:s, :s], out[2][:s, :1], out[3][:1, :s], out[4]
+
+
+def _roots(p):
+    """``np.roots`` of a 1-D float array: the same companion matrix and ``np.linalg.eigvals`` call
+    (so the same roots, in the same order) without the wrapper's overhead (30 us of 50 at degree 4)."""
+    nz = np.flatnonzero(p)
+    if not nz.size:
+        return np.array([])
+    trailing = p.size - int(nz[-1]) - 1          # roots at 0
+    p = p[int(nz[0]):int(nz[-1]) + 1]
+    N = p.size
+    if N > 1:
+        A = np.zeros((N - 1, N - 1), p.dtype)
+        A.ravel()[N - 1::N] = 1.0                # the subdiagonal
+        A[0, :] = -p[1:] / p[0]
+        r = np.linalg.eigvals(A)
+    else:
+        r = np.array([])
+    return np.concatenate([r, np.zeros(trailing, r.dtype)])
 
 
 @functools.lru_cache(maxsize=1)
@@ -1052,13 +1078,14 @@ def _true_poles(pr, lam):
     return 1.0 + pr.Ts * pr.xi0 * lam
 
 
-def _pf_model_poles(pr, res, ranks, dd):
+def _pf_model_poles(pr, res, ranks, dd, scaled=None):
     """Eigenvalues of the realised model from the fitted poles: every pole as often as the rank of
-    its residue matrix (Gilbert's realisation), then the ``dd`` delays at z = 0."""
+    its residue matrix (Gilbert's realisation), then the ``dd`` delays at z = 0. ``scaled``:
+    ``res.poles.all()`` when already made (not modified; a copy is returned)."""
     poles = res.poles
     nr = poles.real.size
     if all(r == 1 for r in ranks):          # SISO fits: every pole once
-        lam = poles.all()
+        lam = poles.all() if scaled is None or pr.domain == "discrete" else scaled
     else:
         rr = np.asarray(ranks[:nr], int)
         rc = np.asarray(ranks[nr:], int)
@@ -1125,7 +1152,7 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
         P = resolvent_response(At, Bt, Ct, Dt, xi_m)         # (p, m, K), data orientation
         P_int = np.transpose(P, (2, 0, 1) if pr.mfd == "left" else (2, 1, 0))
     else:
-        P = np.transpose(P_int, (1, 2, 0) if pr.mfd == "left" else (2, 1, 0))
+        P = P_int.transpose((1, 2, 0) if pr.mfd == "left" else (2, 1, 0))
     L = Bst.shape[0]
     with np.errstate(all="ignore"):
         sc = pr.xi0 ** np.arange(L) if pr.domain in ("continuous", "delta") else np.ones(L)
@@ -1138,7 +1165,8 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
     G = pr.data.H3
     if pr.siso and pr.domain != "delta" and finite:
         num = Bu[:, 0, 0]
-        den = np.concatenate([Au[:, 0, 0], np.zeros(L - Au.shape[0])])
+        den = (Au[:, 0, 0].copy() if L == Au.shape[0]
+               else np.concatenate([Au[:, 0, 0], np.zeros(L - Au.shape[0])]))
         details["num"], details["den"] = np.asarray(num), np.asarray(den)
         ref = P[0, 0]
         Gd = G[0, 0]
@@ -1175,7 +1203,7 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
     if observer:
         lam = np.linalg.eigvals(At) if At.shape[0] else np.zeros(0, complex)
     else:
-        lam = _pf_model_poles(pr, res, ranks, dd)
+        lam = _pf_model_poles(pr, res, ranks, dd, details.get("poles_scaled"))
     stab = {"requested": stable, "stable": _is_stable_eigs(lam, discrete)}
     if stable in ("reflect", "enforce"):
         stab["reflected_poles"] = int(res.flipped)
@@ -1197,7 +1225,7 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
 
 def _rms(x):
     # the root mean square |x| by one BLAS dot product (np.mean of np.abs(x)**2 costs four calls)
-    return float(np.sqrt(np.vdot(x, x).real / x.size))
+    return math.sqrt(np.vdot(x, x).real / x.size)     # math.sqrt: the same IEEE root, no ufunc call
 
 
 def _weight_name(weight):

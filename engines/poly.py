@@ -231,7 +231,7 @@ def pdiv_exact(num: ArrayLike, den: ArrayLike, tol: float = 1e-9) -> FloatArray 
     return trim(np.asarray(q)[::-1])
 
 
-def _factor_products(lin: FloatArray, quad: FloatArray, n: int) -> FloatArray:
+def _factor_products(lin: FloatArray | list[float], quad: FloatArray | list[float], n: int) -> FloatArray:
     """Leave-one-out products of the factors ``f_k(x) = 1 + lin_k x + quad_k x^2``.
 
     Column ``k < nf`` of the result holds ``prod_{j != k} f_j`` and column ``nf`` the product of
@@ -247,8 +247,9 @@ def _factor_products(lin: FloatArray, quad: FloatArray, n: int) -> FloatArray:
 
     Parameters
     ----------
-    lin, quad : ndarray
-        1-D real arrays of the same length ``nf``: the coefficients of ``x`` and ``x^2``.
+    lin, quad : ndarray or list of float
+        1-D real arrays (or lists of floats) of the same length ``nf``: the coefficients of ``x``
+        and ``x^2``.
     n : int
         Number of rows minus one.
 
@@ -265,12 +266,14 @@ def _factor_products(lin: FloatArray, quad: FloatArray, n: int) -> FloatArray:
            [ 1. ,  0. ,  0. ],
            [ 0. ,  0. , -0.5]])
     """
-    nf = lin.size
+    # python floats: the same float64 products without numpy scalar indexing per factor
+    lin_f = lin.tolist() if isinstance(lin, np.ndarray) else lin
+    quad_f = quad.tolist() if isinstance(quad, np.ndarray) else quad
+    nf = len(lin_f)
     R = np.zeros((n + 1, nf + 1))
     R[0] = 1.0
     R0, R1, R2, Rq = R[:-1], R[1:], R[2:], R[:-2]     # the shifted views, made once
-    # python floats: the same float64 products without numpy scalar indexing per factor
-    for j, (lj, qj) in enumerate(zip(lin.tolist(), quad.tolist())):  # loop over the factors
+    for j, (lj, qj) in enumerate(zip(lin_f, quad_f)):  # loop over the factors
         keep = R[:, j].copy()                    # the product without factor j
         if qj:
             t = qj * Rq                          # before the update: both terms use the old rows

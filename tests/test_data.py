@@ -142,3 +142,21 @@ def test_checks():
         as_real_array("x", np.ones(3), min_len=5)
     with pytest.raises(DataError, match="must be an array of real numbers"):
         as_real_array("x", [[1, 2], [3]])
+
+
+def test_scalar_checks_fast_path_same_as_general():
+    """as_int / as_float return python ints / floats in range unchanged (the fast path) and give
+    the general path's answer and errors at the bounds."""
+    assert as_int("n", 0) == 0 and type(as_int("n", 7, 1, 7)) is int
+    assert as_int("n", np.int64(4)) == 4 and type(as_int("n", np.int64(4))) is int
+    for bad in (True, -1, 8):
+        with pytest.raises(DataError):
+            as_int("n", bad, 0, 7)
+    assert as_float("x", 0.0, minimum=0.0) == 0.0
+    assert as_float("x", 2.0, maximum=2.0) == 2.0
+    assert type(as_float("x", 3)) is float and type(as_float("x", np.float64(1.5))) is float
+    for value, kw in [(0.0, {"minimum": 0.0, "strict_min": True}), (-1e-300, {"minimum": 0.0}),
+                      (2.5, {"maximum": 2.0}), (np.nan, {}), (np.inf, {}), (-np.inf, {"minimum": 0.0}),
+                      (False, {})]:
+        with pytest.raises(DataError):
+            as_float("x", value, **kw)

@@ -214,6 +214,29 @@ def test_helpers_without_wrappers_give_the_wrapped_numbers():
         np.testing.assert_array_equal(t, np.diag(T))
 
 
+def test_roots_and_factor_products_give_the_wrapped_numbers():
+    """_roots = np.roots (same roots, order and dtype; leading / trailing zeros, degrees 0 and 1)
+    and _factor_products of lists of floats = of arrays, bit for bit."""
+    from engines.poly import _factor_products
+
+    rng = np.random.default_rng(11)
+    for k in range(400):
+        L = k % 13
+        p = rng.normal(size=L) * 10.0 ** rng.uniform(-8, 8, L)
+        if k % 3 == 0 and L:
+            p[rng.integers(0, L + 1):] = 0.0      # trailing zeros: roots at 0
+        if k % 4 == 0 and L:
+            p[:rng.integers(0, L + 1)] = 0.0      # leading zeros
+        r, r0 = fq._roots(p), np.roots(p)
+        assert r.dtype == r0.dtype and r.shape == r0.shape
+        np.testing.assert_array_equal(r, r0)
+        lin = rng.normal(size=L)
+        quad = np.where(rng.random(L) < 0.5, 0.0, rng.random(L))
+        n = L + int(np.count_nonzero(quad))
+        np.testing.assert_array_equal(_factor_products(lin.tolist(), quad.tolist(), n),
+                                      _factor_products(lin, quad, n))
+
+
 def test_numerators_reproduce_the_partial_fractions(fits):
     """The common-denominator numerators equal the fit's partial fractions (and the data-
     oriented polynomials in s reproduce the model where they are the model)."""
