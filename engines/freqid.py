@@ -81,6 +81,7 @@ at most ``p * max(a, d + b - 1)`` (left) or ``m * max(a, d + b - 1)`` (right).
 from __future__ import annotations
 
 import functools
+import math
 
 import warnings
 
@@ -122,6 +123,8 @@ _PF_OBSERVER_ORDER = 20
 # TF check on more than 4x this many frequencies: realisations first evaluated on this many
 _TF_SUBSET = 64
 _EPS = float(np.finfo(float).eps)
+# python-control's tolerance for making near-real poles real (statesp._common_den / tf2ss)
+_IMAG_TOL = 2 * np.sqrt(_EPS)
 _TINY = float(np.finfo(float).tiny)
 
 
@@ -148,8 +151,8 @@ class _Problem:
             raise DataError(f"domain={self.domain!r} needs sampled data: the FreqData has Ts=None; "
                             "give FreqData(..., Ts=...) or use domain='continuous'")
         self.Ts = data.Ts if self.domain != "continuous" else None
-        p, m = data.shape
-        self.siso = data.is_siso
+        p0, m0 = data.shape
+        self.siso = (p0, m0) == (1, 1)        # = data.is_siso
         na = as_int("na", na, 0)
         nb = as_int("nb", nb, 0)
         d = as_int("d", d, 0)
@@ -176,7 +179,6 @@ class _Problem:
         self.S = np.ascontiguousarray(np.transpose(S, (2, 0, 1)))
         # input/output weighting ([MFD] eq. 3): E = S .* (W_out E_a W_in); for the transposed
         # (right MFD) problem W_out' = W_in^T and W_in' = W_out^T
-        p0, m0 = data.shape
         Wo = _io_weight("w_out", w_out, p0, data.K)
         Wi = _io_weight("w_in", w_in, m0, data.K)
         if self.mfd == "right":
@@ -188,20 +190,24 @@ class _Problem:
         self.nc = self.m * self.b + self.p * self.a
         self.npar_full = self.p * self.nc
         self.free = self._structure(structure)
-        self.npar = int(self.free.sum())
+        self.npar = int(np.count_nonzero(self.free))
         if 2 * self.K * self.p * self.m < self.npar:
             raise DataError(f"too few frequencies: {self.npar} real parameters need at least "
                             f"{-(-self.npar // (2 * self.p * self.m))} frequencies for a "
                             f"{data.shape[0]}x{data.shape[1]} response, got K = {self.K}; "
                             "lower the orders or give more data")
         w = data.omega
-        wp = w[w > 0] if np.any(w > 0) else np.ones(1)
+        # array methods and ufunc reductions instead of np.any / np.mean: the same reductions
+        # without the module functions' dispatch (a few us each on a fit of a few ms)
+        pos = w > 0
+        self.w_pos = w[pos]      # the positive frequencies (for the bands of the fits)
+        wp = self.w_pos if self.w_pos.size else np.ones(1)
         if self.domain == "continuous":
             xi: np.ndarray = 1j * w
             # frequency scaling s -> s / xi0 (geometric mean of the band): keeps the powers of xi^-1
             # symmetric around 1 and the realisation well scaled (ALGORITHMS §3.6); w = 0 is
             # left out of the mean
-            self.xi0 = float(np.exp(np.mean(np.log(wp))))
+            self.xi0 = float(np.exp(np.add.reduce(np.log(wp)) / wp.size))   # = np.mean
         elif self.domain == "discrete":
             xi = np.exp(1j * w * float(self.Ts))  # type: ignore[arg-type]  # Ts is set in discrete time
             self.xi0 = 1.0
@@ -213,28 +219,33 @@ class _Problem:
         self.xi = xi / self.xi0
         # xi = 0 (w = 0 in continuous time or with the delta operator): the partial-fraction basis
         # can be evaluated there, the powers xi^-k of the polynomial MFD cannot
-        self.has_origin = bool(np.any(xi == 0))
-        k = np.arange(self.eta + 1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            self.Z = self.xi[:, None] ** (-k[None, :])  # (K, eta+1): xi^-k
+        self.has_origin = bool((xi == 0).any())
         self.SG = self.werr(self.G, minus=False)   # weighted data S .* (W_out G W_in)
-        self.J0 = float(np.sum(np.abs(self.SG) ** 2))
+        self.J0 = float(np.add.reduce(np.abs(self.SG) ** 2, axis=None))   # = np.sum
         if self.J0 == 0:
             raise DataError("the weighted data are identically zero (zero response or zero weight); "
                             "nothing to fit")
 
+    @functools.cached_property
+    def Z(self):
+        """(K, eta+1): xi^-k of the polynomial MFD; computed on first use (the partial-fraction
+        basis does not need it)."""
+        k = np.arange(self.eta + 1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return self.xi[:, None] ** (-k[None, :])
+
     # -- structure -----------------------------------------------------------------------------
     def _structure(self, structure):
-        free = np.ones((self.p, self.nc), bool)
-        if structure is not None:
-            arr = np.asarray(structure)
-            want = (self.data.shape[0], self.nc) if self.mfd == "left" else (self.nc, self.data.shape[1])
-            if arr.shape != want or arr.dtype.kind not in "biu":
-                raise DataError(f"structure must be a boolean array of the parameter matrix's shape "
-                                f"{want} (True = free entry), got shape {arr.shape}")
-            free = arr.astype(bool)
-            if self.mfd == "right":
-                free = free.T
+        if structure is None:
+            return np.ones(self.p * self.nc, bool)
+        arr = np.asarray(structure)
+        want = (self.data.shape[0], self.nc) if self.mfd == "left" else (self.nc, self.data.shape[1])
+        if arr.shape != want or arr.dtype.kind not in "biu":
+            raise DataError(f"structure must be a boolean array of the parameter matrix's shape "
+                            f"{want} (True = free entry), got shape {arr.shape}")
+        free = arr.astype(bool)
+        if self.mfd == "right":
+            free = free.T
         return free.flatten(order="F")
 
     # -- theta <-> polynomial coefficients -----------------------------------------------------
@@ -752,8 +763,7 @@ def _assemble(pr, theta, stable, method, settings, details):
 def _pf_spec(pr):
     """The problem in the form of :mod:`engines.freqid_vf` (scaled variable, elements flattened)."""
     K = pr.K
-    w = pr.data.omega
-    wp = w[w > 0]
+    wp = pr.w_pos
     if pr.siso:
         n = pr.orders["na"]
         rd = pr.orders["na"] - pr.orders["nb"]
@@ -766,7 +776,7 @@ def _pf_spec(pr):
     delay = pr.xi ** (-dd) if dd else np.ones(K, complex)
     extra = {"J0": pr.J0, "has_delay": bool(dd)}
     if wp.size > 2:   # linearly rather than logarithmically spaced frequencies
-        dw = np.diff(wp)
+        dw = wp[1:] - wp[:-1]   # = np.diff
         extra["linear_grid"] = bool(dw.max() <= 3 * dw.min())
     if pr.domain == "continuous":
         band = (wp.min() / pr.xi0, wp.max() / pr.xi0) if wp.size else (0.1, 10.0)
@@ -829,9 +839,10 @@ def _fit_pf(pr, iterations, tol, refine, stable, progress):
     A, B, C, D, ranks = _vf.realise(res.poles, res.C, pr.p, pr.m, spec.rd)
     A, B, C, D = _delay_chain(A, B, C, D, dd)
     hist = [float(j) for j in res.history]
+    ha = np.array(hist)       # one conversion for argmin and min
     details = {"history": hist, "gn_history": [float(j) for j in res.lm_history],
-               "sk_best_iteration": int(np.argmin(hist)), "sk_start": res.start, "cond": [],
-               "J_sk": float(np.min(hist)), "basis": "partial_fraction",
+               "sk_best_iteration": int(ha.argmin()), "sk_start": res.start, "cond": [],
+               "J_sk": float(ha.min()), "basis": "partial_fraction",
                "mfd_orders": {"a": pr.a, "b": pr.b, "d": pr.d},
                "residue_ranks": ranks, "shared_poles": n, "rank_truncation": rank_info,
                "poles_scaled": res.poles.all(), "pole_swaps": int(res.swaps)}
@@ -853,8 +864,11 @@ def _pf_numerators(poles, C, rd):
     n, nf = nr + 2 * nc, nr + nc
     C = np.asarray(C, float)
     cr, ci = poles.cplx.real, poles.cplx.imag
-    lin = np.concatenate([-poles.real.real, -2.0 * cr])
-    quad = np.concatenate([np.zeros(nr), cr * cr + ci * ci])
+    # the factors' coefficients as python floats (the same float64 operations as on arrays;
+    # _factor_products loops over them one by one)
+    crl, cil = cr.tolist(), ci.tolist()
+    lin = [-r for r in poles.real.real.tolist()] + [-2.0 * c for c in crl]
+    quad = [0.0] * nr + [c * c + d * d for c, d in zip(crl, cil)]
     # columns 0..nf-1: prod_{j != k} f_j, column nf: a; monic, from the top (degree n - 1 or n - 2)
     Pr = _factor_products(lin, quad, n)
     a = Pr[:, nf].copy()
@@ -881,7 +895,8 @@ def _pf_polynomials(pr, res, spec, dd):
     a, num = _pf_numerators(res.poles, res.C, spec.rd)
     Bs = np.zeros((n + 1 + dd, pr.p, pr.m))
     Bs[dd:] = num.T.reshape(n + 1, pr.p, pr.m)           # element e = i m + j
-    Ast = a[:, None, None] * np.eye(pr.p)[None]
+    # A = a I; one output: a itself (a * 1.0 is a, exactly)
+    Ast = a.reshape(n + 1, 1, 1) if pr.p == 1 else a[:, None, None] * np.eye(pr.p)[None]
     return Ast, Bs
 
 
@@ -894,9 +909,10 @@ def _trim_leading(c):
 def _normalize_num(num, den):
     """``scipy.signal.normalize`` of a SISO (num, den): divide by ``den[0]``, drop the leading
     numerator coefficients of modulus <= 1e-14 (at least one kept), as ``tf2ss`` / ``tf2zpk`` do."""
-    num, den = num / den[0], den / den[0]
+    d0 = den[0]
+    num, den = num / d0, den / d0
     small = np.abs(num) <= 1e-14
-    lz = int(np.argmin(small)) if not small.all() else num.size - 1
+    lz = int(small.argmin()) if not small.all() else num.size - 1
     return num[lz:], den
 
 
@@ -914,7 +930,8 @@ def _tf_scipy_abcd(num, den):
     if den.size == 1:        # static gain: no state
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[num[-1] / den[0]]])
     num, den = _normalize_num(num, den)
-    num = np.concatenate([np.zeros(den.size - num.size), num])
+    if num.size < den.size:
+        num = np.concatenate([np.zeros(den.size - num.size), num])
     n = den.size - 1
     A = np.zeros((n, n))
     A[0] = -den[1:]
@@ -934,18 +951,18 @@ def _tf_slycot_abcd(num, den):
     """
     from slycot import td04ad  # type: ignore[import-untyped]
 
-    eps = np.finfo(float).eps
-    imag_tol = 2 * np.sqrt(eps)
+    eps = _EPS
+    imag_tol = _IMAG_TOL
     nt = _trim_leading(num)               # python-control keeps the exact leading zeros off
     nt = nt if nt.size else np.zeros(1)
-    dt_ = _trim_leading(den) if np.any(nt) else np.ones(1)   # python-control: 0 / 1
+    dt_ = _trim_leading(den) if nt.any() else np.ones(1)   # python-control: 0 / 1
     if np.abs(nt).max() <= eps:
         z: np.ndarray = np.zeros(0, complex)
-        p, k = np.roots(dt_), 0.0
+        p, k = _roots(dt_), 0.0
     else:
         b, a = _normalize_num(nt, dt_)
         k = b[0]
-        z, p = np.roots(b / b[0]), np.roots(a)
+        z, p = _roots(b / b[0]), _roots(a)
     poles = [c.real if abs(c.imag) < imag_tol else c for c in p]   # loop over poles
     nd = len(poles)
     den_c = np.zeros((1, nd + 1))
@@ -962,6 +979,25 @@ def _tf_slycot_abcd(num, den):
         out = td04ad("C", 1, 1, np.array([nd]), den_c, num_c, tol=0)
     s = out[0]
     return out[1][:s, :s], out[2][:s, :1], out[3][:1, :s], out[4]
+
+
+def _roots(p):
+    """``np.roots`` of a 1-D float array: the same companion matrix and ``np.linalg.eigvals`` call
+    (so the same roots, in the same order) without the wrapper's overhead (30 us of 50 at degree 4)."""
+    nz = np.flatnonzero(p)
+    if not nz.size:
+        return np.array([])
+    trailing = p.size - int(nz[-1]) - 1          # roots at 0
+    p = p[int(nz[0]):int(nz[-1]) + 1]
+    N = p.size
+    if N > 1:
+        A = np.zeros((N - 1, N - 1), p.dtype)
+        A.ravel()[N - 1::N] = 1.0                # the subdiagonal
+        A[0, :] = -p[1:] / p[0]
+        r = np.linalg.eigvals(A)
+    else:
+        r = np.array([])
+    return np.concatenate([r, np.zeros(trailing, r.dtype)])
 
 
 @functools.lru_cache(maxsize=1)
@@ -1019,11 +1055,18 @@ def _polyval_ratio(num, den, x):
     (the same operations as np.polyval, so the same numbers)."""
     if num.size != den.size:
         return np.polyval(num, x) / np.polyval(den, x)
-    y = np.zeros((2, x.size), complex)
-    for c in np.stack([num, den], axis=1)[:, :, None]:   # loop over coefficients, both at once
-        y *= x
+    K = x.size
+    # numerator and denominator side by side in one flat array: each Horner update is one ufunc
+    # call on contiguous operands, without broadcasting (half the time of a (2, K) layout)
+    xx = np.concatenate([x, x])
+    cs = np.empty((num.size, 2 * K))
+    cs[:, :K] = num[:, None]
+    cs[:, K:] = den[:, None]
+    y = np.zeros(2 * K, complex)
+    for c in cs:   # loop over coefficients, both polynomials at once
+        y *= xx
         y += c
-    return y[0] / y[1]
+    return y[:K] / y[K:]
 
 
 def _true_poles(pr, lam):
@@ -1035,13 +1078,14 @@ def _true_poles(pr, lam):
     return 1.0 + pr.Ts * pr.xi0 * lam
 
 
-def _pf_model_poles(pr, res, ranks, dd):
+def _pf_model_poles(pr, res, ranks, dd, scaled=None):
     """Eigenvalues of the realised model from the fitted poles: every pole as often as the rank of
-    its residue matrix (Gilbert's realisation), then the ``dd`` delays at z = 0."""
+    its residue matrix (Gilbert's realisation), then the ``dd`` delays at z = 0. ``scaled``:
+    ``res.poles.all()`` when already made (not modified; a copy is returned)."""
     poles = res.poles
     nr = poles.real.size
     if all(r == 1 for r in ranks):          # SISO fits: every pole once
-        lam = poles.all()
+        lam = poles.all() if scaled is None or pr.domain == "discrete" else scaled
     else:
         rr = np.asarray(ranks[:nr], int)
         rc = np.asarray(ranks[nr:], int)
@@ -1108,7 +1152,7 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
         P = resolvent_response(At, Bt, Ct, Dt, xi_m)         # (p, m, K), data orientation
         P_int = np.transpose(P, (2, 0, 1) if pr.mfd == "left" else (2, 1, 0))
     else:
-        P = np.transpose(P_int, (1, 2, 0) if pr.mfd == "left" else (2, 1, 0))
+        P = P_int.transpose((1, 2, 0) if pr.mfd == "left" else (2, 1, 0))
     L = Bst.shape[0]
     with np.errstate(all="ignore"):
         sc = pr.xi0 ** np.arange(L) if pr.domain in ("continuous", "delta") else np.ones(L)
@@ -1121,7 +1165,8 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
     G = pr.data.H3
     if pr.siso and pr.domain != "delta" and finite:
         num = Bu[:, 0, 0]
-        den = np.concatenate([Au[:, 0, 0], np.zeros(L - Au.shape[0])])
+        den = (Au[:, 0, 0].copy() if L == Au.shape[0]
+               else np.concatenate([Au[:, 0, 0], np.zeros(L - Au.shape[0])]))
         details["num"], details["den"] = np.asarray(num), np.asarray(den)
         ref = P[0, 0]
         Gd = G[0, 0]
@@ -1158,7 +1203,7 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
     if observer:
         lam = np.linalg.eigvals(At) if At.shape[0] else np.zeros(0, complex)
     else:
-        lam = _pf_model_poles(pr, res, ranks, dd)
+        lam = _pf_model_poles(pr, res, ranks, dd, details.get("poles_scaled"))
     stab = {"requested": stable, "stable": _is_stable_eigs(lam, discrete)}
     if stable in ("reflect", "enforce"):
         stab["reflected_poles"] = int(res.flipped)
@@ -1180,7 +1225,7 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
 
 def _rms(x):
     # the root mean square |x| by one BLAS dot product (np.mean of np.abs(x)**2 costs four calls)
-    return float(np.sqrt(np.vdot(x, x).real / x.size))
+    return math.sqrt(np.vdot(x, x).real / x.size)     # math.sqrt: the same IEEE root, no ufunc call
 
 
 def _weight_name(weight):

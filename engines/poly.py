@@ -231,7 +231,7 @@ def pdiv_exact(num: ArrayLike, den: ArrayLike, tol: float = 1e-9) -> FloatArray 
     return trim(np.asarray(q)[::-1])
 
 
-def _factor_products(lin: FloatArray, quad: FloatArray, n: int) -> FloatArray:
+def _factor_products(lin: FloatArray | list[float], quad: FloatArray | list[float], n: int) -> FloatArray:
     """Leave-one-out products of the factors ``f_k(x) = 1 + lin_k x + quad_k x^2``.
 
     Column ``k < nf`` of the result holds ``prod_{j != k} f_j`` and column ``nf`` the product of
@@ -247,8 +247,9 @@ def _factor_products(lin: FloatArray, quad: FloatArray, n: int) -> FloatArray:
 
     Parameters
     ----------
-    lin, quad : ndarray
-        1-D real arrays of the same length ``nf``: the coefficients of ``x`` and ``x^2``.
+    lin, quad : ndarray or list of float
+        1-D real arrays (or lists of floats) of the same length ``nf``: the coefficients of ``x``
+        and ``x^2``.
     n : int
         Number of rows minus one.
 
@@ -265,16 +266,20 @@ def _factor_products(lin: FloatArray, quad: FloatArray, n: int) -> FloatArray:
            [ 1. ,  0. ,  0. ],
            [ 0. ,  0. , -0.5]])
     """
-    nf = lin.size
+    # python floats: the same float64 products without numpy scalar indexing per factor
+    lin_f = lin.tolist() if isinstance(lin, np.ndarray) else lin
+    quad_f = quad.tolist() if isinstance(quad, np.ndarray) else quad
+    nf = len(lin_f)
     R = np.zeros((n + 1, nf + 1))
     R[0] = 1.0
-    for j in range(nf):  # loop over the factors
+    R0, R1, R2, Rq = R[:-1], R[1:], R[2:], R[:-2]     # the shifted views, made once
+    for j, (lj, qj) in enumerate(zip(lin_f, quad_f)):  # loop over the factors
         keep = R[:, j].copy()                    # the product without factor j
-        if quad[j]:
-            t = quad[j] * R[:-2]                 # before the update: both terms use the old rows
-            R[1:] += lin[j] * R[:-1]
-            R[2:] += t
+        if qj:
+            t = qj * Rq                          # before the update: both terms use the old rows
+            R1 += lj * R0
+            R2 += t
         else:
-            R[1:] += lin[j] * R[:-1]
+            R1 += lj * R0
         R[:, j] = keep
     return R
