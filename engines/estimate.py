@@ -140,11 +140,11 @@ def _deferred_field(name: str) -> property:
     """A dataclass field read through :meth:`Estimate._complete` (the value lives in __dict__)."""
     key = "_" + name
 
-    def get(self):
+    def get(self: Estimate) -> Any:
         self._complete()
         return self.__dict__[key]
 
-    def put(self, value):
+    def put(self: Estimate, value: Any) -> None:
         self.__dict__[key] = value
     return property(get, put, doc=f"See the class docstring ({name}).")
 

@@ -577,6 +577,8 @@ def _start(spec: Spec, n: int, k: int) -> tuple[str, Poles]:
     odd = n % 2
     if spec.extra.get("linear_grid") and k < 2:
         k = 1 - k   # linearly spaced data: linear spread first (as skrf)
+    cp: np.ndarray
+    rp: np.ndarray
     if k == 2:
         name, cp, rp = "log-spread real", np.zeros(0), (-np.geomspace(lo, hi, n) if n else np.zeros(0))
     else:
