@@ -209,19 +209,21 @@ def basis(xi: ComplexArray, poles: Poles, ones: bool = False) -> FloatArray:
     ``ones`` a last column of ones (the constant of sigma and of a biproper numerator)."""
     K = xi.size
     nr, nc = poles.real.size, poles.cplx.size
-    Phi = np.empty((K, nr + 2 * nc + int(ones)), complex)
+    # built column by column in a (n, K) array, returned as its transpose: the stacked real
+    # designs (_stacked) copy columns, contiguous then
+    Phi = np.empty((nr + 2 * nc + int(ones), K), complex)
     if ones:
-        Phi[:, -1] = 1.0
+        Phi[-1] = 1.0
     # 1 / (xi - p) for the real poles, the upper and the lower members at once (called at every
     # relocation and LM trial: few array operations)
-    D = np.subtract.outer(xi, np.concatenate([poles.real, poles.cplx, poles.cplx.conj()]))
-    np.divide(1.0, D, out=D)   # (np.reciprocal rounds differently)
-    Phi[:, :nr] = D[:, :nr]
+    D = np.subtract.outer(np.concatenate([poles.real, poles.cplx, poles.cplx.conj()]), xi)
+    np.divide(-1.0, D, out=D)   # (np.reciprocal rounds differently)
+    Phi[:nr] = D[:nr]
     if nc:
-        u, v = D[:, nr:nr + nc], D[:, nr + nc:]
-        np.add(u, v, out=Phi[:, nr:nr + nc])
-        np.multiply(np.subtract(u, v), 1j, out=Phi[:, nr + nc:nr + 2 * nc])
-    return Phi
+        u, v = D[nr:nr + nc], D[nr + nc:]
+        np.add(u, v, out=Phi[nr:nr + nc])
+        np.multiply(np.subtract(u, v), 1j, out=Phi[nr + nc:nr + 2 * nc])
+    return Phi.T
 
 
 def _constraints(poles, rd):
@@ -608,22 +610,28 @@ def _to_region(spec, poles_s):
 # Levenberg-Marquardt by variable projection
 # ---------------------------------------------------------------------------------------------
 def _dmodel(spec, poles, C):
-    """d(model_e)/d theta (K, E, ntheta) complex, at residues C (E, nn)."""
+    """d(model_e)/d theta (K, E, ntheta) complex, at residues C (E, nn).
+
+    Built as an (E, ntheta, K) array and returned as its transposed view: the Jacobian's real
+    stacked form (:func:`_stacked`) copies columns, contiguous then.
+    """
     xi = spec.xi
     nr, nc = poles.real.size, poles.cplx.size
     K, E = spec.G.shape
-    D = np.empty((K, E, nr + 2 * nc), complex)
+    D = np.empty((E, nr + 2 * nc, K), complex)
     if nr:
-        D[:, :, :nr] = C[None, :, :nr] / ((xi[:, None] - poles.real[None, :]) ** 2)[:, None, :]
+        D[:, :nr] = C[:, :nr, None] / ((xi[None, :] - poles.real[:, None]) ** 2)[None]
     if nc:
         r = C[:, nr:nr + nc] + 1j * C[:, nr + nc:nr + 2 * nc]   # (E, nc)
-        u2 = 1.0 / (xi[:, None] - poles.cplx[None, :]) ** 2     # (K, nc)
-        v2 = 1.0 / (xi[:, None] - np.conj(poles.cplx)[None, :]) ** 2
-        t1 = r[None] * u2[:, None, :]
-        t2 = np.conj(r)[None] * v2[:, None, :]
-        D[:, :, nr:nr + nc] = t1 + t2
-        D[:, :, nr + nc:] = 1j * (t1 - t2)
-    return D * spec.delay[:, None, None] if spec.extra.get("has_delay", True) else D
+        u2 = 1.0 / (xi[None, :] - poles.cplx[:, None]) ** 2     # (nc, K)
+        v2 = 1.0 / (xi[None, :] - np.conj(poles.cplx)[:, None]) ** 2
+        t1 = r[:, :, None] * u2[None]
+        t2 = np.conj(r)[:, :, None] * v2[None]
+        np.add(t1, t2, out=D[:, nr:nr + nc])
+        np.multiply(np.subtract(t1, t2), 1j, out=D[:, nr + nc:])
+    if spec.extra.get("has_delay", True):
+        D *= spec.delay
+    return np.transpose(D, (2, 0, 1))
 
 
 def _project_out(M, R, X, ratio):
@@ -693,7 +701,7 @@ def lm(spec: Spec, poles: Poles, iterations: int, tol: float, guard: Callable | 
         dM = _dmodel(spec, q, C)                      # (K, E, nt)
         blocks = []
         for e in range(E):  # loop over elements (projection per element)
-            Je = _stacked(spec.W[:, e, None] * dM[:, e, :])
+            Je = _stacked((spec.W[:, e], dM[:, e, :]))
             Me, Re, ratio = Qs[e]
             blocks.append(_project_out(Me, Re, Je, ratio))   # Kaufman: P_perp dPhi c
         return r, np.vstack(blocks)
