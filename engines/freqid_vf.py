@@ -536,6 +536,15 @@ def flip(spec: Spec, poles: Poles) -> tuple[Poles, int]:
     """Mirror unstable poles into the stability region; returns (poles, number flipped)."""
     if is_stable(spec, poles):
         return poles, 0
+    if spec.region == "continuous":   # mirror: the real part negative (just left of 0 if it is 0)
+        bad_r, bad_c = ~(poles.real < 0), ~(poles.cplx.real < 0)
+        r = np.where(bad_r, -poles.real, poles.real)
+        c = np.where(bad_c, -poles.cplx.conj(), poles.cplx)
+        for x, bad in ((r, bad_r), (c, bad_c)):   # (two arrays) on the axis: pulled just inside
+            on = bad & (x.real >= 0)
+            if on.any():
+                x[on] -= 1e-6 * np.maximum(np.abs(x[on]), 1e-6)
+        return Poles(r, c), int(np.count_nonzero(bad_r)) + 2 * int(np.count_nonzero(bad_c))
 
     def fl(x):
         x = np.asarray(x, complex).copy()
@@ -704,7 +713,7 @@ def lm(spec: Spec, poles: Poles, iterations: int, tol: float, guard: Callable | 
             Je = _stacked((spec.W[:, e], dM[:, e, :]))
             Me, Re, ratio = Qs[e]
             blocks.append(_project_out(Me, Re, Je, ratio))   # Kaufman: P_perp dPhi c
-        return r, np.vstack(blocks)
+        return r, blocks[0] if E == 1 else np.vstack(blocks)
 
     res = levenberg_marquardt(
         resjac, poles.theta(), iterations, tol=tol,
@@ -862,7 +871,8 @@ def _pole_distance(a, b):
     """Largest distance of a pole of ``a`` to its nearest pole of ``b``, relative to that pole."""
     if a.size == 0 or b.size == 0:
         return 0.0 if a.size == b.size else np.inf
-    d = np.abs(a[:, None] - b[None, :]) / np.maximum(np.abs(b), 1e-300)[None, :]
+    d = np.abs(np.subtract.outer(a, b))   # (called at every relocation: few array operations)
+    d /= np.maximum(np.abs(b), 1e-300)
     return float(d.min(axis=1).max())
 
 
