@@ -93,7 +93,8 @@ class Estimate:
     An engine may leave part of ``covariance`` and ``details`` to be computed on first use
     (:meth:`defer`: FREQID's Gauss-approximation covariance costs as much as a small fit and
     scripts fitting many models often never read it); reading either attribute, ``repr``,
-    comparison, ``dataclasses.replace`` and session files all see the complete values.
+    comparison, ``dataclasses.replace``, copies, pickles and session files all see the complete
+    values.
     """
 
     model: Any
@@ -117,6 +118,11 @@ class Estimate:
         """Have ``complete(self)`` fill in ``covariance`` and/or ``details`` entries when either is
         first read (once; it reads and sets them like any caller)."""
         self.__dict__["_pending"] = complete
+
+    def __getstate__(self) -> dict:
+        # pickling and copying see the complete values (a pending function need not pickle)
+        self._complete()
+        return {k: v for k, v in self.__dict__.items() if k != "_pending"}
 
     def _complete(self) -> None:
         if self.__dict__.get("_pending") is None:

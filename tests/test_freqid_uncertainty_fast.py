@@ -219,6 +219,7 @@ def test_covariance_is_computed_on_first_use_and_equals_the_eager_one(monkeypatc
     of attach, and copies, repr and replace see them."""
     import copy
     import dataclasses
+    import pickle
     import threading
     data = _noisy(G2M, W2M, 0.05, 0)
     calls = []
@@ -227,7 +228,6 @@ def test_covariance_is_computed_on_first_use_and_equals_the_eager_one(monkeypatc
     est, pr = _fit(data, 4, 2)
     model = est.model
     assert not calls and "_pending" in est.__dict__
-    twin = copy.deepcopy(est)                               # a copy completes on its own
     est.model = None                                        # the fit's model is used, not this
     out = []
     threads = [threading.Thread(target=lambda: out.append(est.details["modal"])) for _ in range(4)]
@@ -239,12 +239,19 @@ def test_covariance_is_computed_on_first_use_and_equals_the_eager_one(monkeypatc
     assert est.covariance is not None and "_pending" not in est.__dict__
     eager = freqid.fit_ls(data, 4, 2)
     fu.attach(eager, pr)                                    # the eager path, same problem
-    assert np.allclose(est.covariance, eager.covariance, rtol=1e-9, atol=0)
-    assert np.allclose(twin.covariance, est.covariance, rtol=1e-12, atol=0) and len(calls) == 3
+    assert np.allclose(est.covariance, eager.covariance, rtol=1e-9, atol=0) and len(calls) == 2
     fresh, _ = _fit(data, 4, 2)
-    assert "covariance=array" in repr(fresh) and len(calls) == 4
+    assert "covariance=array" in repr(fresh) and len(calls) == 3
     fresh2, _ = _fit(data, 4, 2)
     assert dataclasses.replace(fresh2, data_name="x").details["modal"] is fresh2.details["modal"]
+    # copies and pickles complete the original first (a pending function does not pickle)
+    for dup in (copy.deepcopy, copy.copy, lambda e: pickle.loads(pickle.dumps(e))):
+        fresh3, _ = _fit(data, 4, 2)
+        n0 = len(calls)
+        twin = dup(fresh3)
+        assert len(calls) == n0 + 1 and "_pending" not in twin.__dict__ and "_pending" not in fresh3.__dict__
+        assert np.array_equal(twin.covariance, fresh3.covariance) and len(calls) == n0 + 1
+        assert np.array_equal(twin.details["modal"]["covariance"], fresh3.details["modal"]["covariance"])
     est.model = model
 
 
