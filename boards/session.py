@@ -608,7 +608,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
             w = options.pop("weight_id", None)
             if w is not None:
                 options["weight"] = self._find_kind(w, "frequency", "the weighting").data
-            est = fn(f.data, na, nb, **options)
+            est = fn(f.data, na, nb, **options).complete()   # the covariance in the action, not later
             origin = f"estimated by freqid.fit_{method} from frequency data '{f.name}'"
             item = self._add_estimate(est, name, origin, require_stable, f"freqid.fit_{method}",
                                       default_name=f"freqid {'LS' if method == 'ls' else 'max'} {na}/{nb} on {f.name}")

@@ -119,6 +119,12 @@ class Estimate:
         first read (once; it reads and sets them like any caller)."""
         self.__dict__["_pending"] = complete
 
+    def complete(self) -> Estimate:
+        """Compute what :meth:`defer` left for later now (nothing if nothing is pending); returns
+        the estimate. For callers that want the cost in a known place, e.g. a worker thread."""
+        self._complete()
+        return self
+
     def __getstate__(self) -> dict:
         # pickling and copying see the complete values (a pending function need not pickle)
         self._complete()

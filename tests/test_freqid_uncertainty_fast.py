@@ -253,6 +253,10 @@ def test_covariance_is_computed_on_first_use_and_equals_the_eager_one(monkeypatc
         assert np.array_equal(twin.covariance, fresh3.covariance) and len(calls) == n0 + 1
         assert np.array_equal(twin.details["modal"]["covariance"], fresh3.details["modal"]["covariance"])
     est.model = model
+    fresh4, _ = _fit(data, 4, 2)
+    n0 = len(calls)
+    assert fresh4.complete() is fresh4 and len(calls) == n0 + 1 and "_pending" not in fresh4.__dict__
+    assert fresh4.complete() is fresh4 and len(calls) == n0 + 1
 
 
 def test_modal_parametrisation_refuses_what_it_cannot_parametrise():
