@@ -824,7 +824,7 @@ def _fit_pf(pr, iterations, tol, refine, stable, progress):
     cb = None
     if progress is not None:
         cb = lm_progress
-        progress(0.05, f"vector fitting: {n} poles, {len(_vf.starts(spec, n))} starts")
+        progress(0.05, f"vector fitting: {n} poles, {_vf._N_STARTS} starts")
     res = _vf.fit(spec, n, iterations, refine, tol, stable, cb)
     rank_info = None
     if pr.p * pr.m > 1 and n:

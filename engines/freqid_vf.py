@@ -546,23 +546,18 @@ def flip(spec: Spec, poles: Poles) -> tuple[Poles, int]:
                 x[on] -= 1e-6 * np.maximum(np.abs(x[on]), 1e-6)
         return Poles(r, c), int(np.count_nonzero(bad_r)) + 2 * int(np.count_nonzero(bad_c))
 
-    def fl(x):
+    def fl(x):   # discrete time or delta operator: reflected into the unit disc
         x = np.asarray(x, complex).copy()
         bad = ~stable_mask(spec, x)
         if not bad.any():
             return x, 0
-        if spec.region == "continuous":
-            x[bad] = -np.conj(x[bad])
-            on = bad & (x.real >= 0)
-            x[on] -= 1e-6 * np.maximum(np.abs(x[on]), 1e-6)
-        else:
-            z = x if spec.region == "discrete" else 1 + spec.Tsc * x
-            zb = z[bad]
-            zb = np.where(np.abs(zb) > 1, 1.0 / np.conj(zb), zb)
-            # on the boundary: pulled just inside
-            zb = np.where(np.abs(zb) >= 1 - 1e-9, zb * (1 - 1e-6) / np.abs(zb), zb)
-            z[bad] = zb
-            x = z if spec.region == "discrete" else (z - 1) / spec.Tsc
+        z = x if spec.region == "discrete" else 1 + spec.Tsc * x
+        zb = z[bad]
+        zb = np.where(np.abs(zb) > 1, 1.0 / np.conj(zb), zb)
+        # on the boundary: pulled just inside
+        zb = np.where(np.abs(zb) >= 1 - 1e-9, zb * (1 - 1e-6) / np.abs(zb), zb)
+        z[bad] = zb
+        x = z if spec.region == "discrete" else (z - 1) / spec.Tsc
         return x, int(bad.sum())
 
     r, n1 = fl(poles.real)
