@@ -129,8 +129,10 @@ _MOVING, _MOVING_STALE = 1e-2, 0.25
 # J below this fraction of the weighted data energy (relative RMS error 1e-8): rounding level
 # (of Touchstone files' 9 digits, and far below any measurement's noise); LM takes at most this
 # many steps from there (short.s2p, K = 10: 11 steps from 5e-17 to 7e-18 of the data energy,
-# the last 8 of them for a factor 1.3)
-_ROUNDING, _LM_ROUNDING_STEPS = 1e-16, 3
+# the last 8 of them for a factor 1.3; each of the first steps gains a few percent of J on the
+# print rounding, and one is not always enough to match vector fitting's fit of it: short.s2p
+# S21 1.011 times its RMS after one step, 0.991 after two)
+_ROUNDING, _LM_ROUNDING_STEPS = 1e-16, 2
 # ... and a relocation step that improves J by less than this (relative) is one without progress
 _ROUNDING_TOL = 0.1
 # steady pole drift keeps the relocation going (see _drifting)
@@ -157,6 +159,9 @@ _ABANDON = 10.0
 _VF_PRE, _VF_FIRST = 3, 20
 # poles are kept within this factor of the largest |xi| (see bounded)
 _POLE_BOUND = 1e3
+# relocations keep their residue fit (the QR factors) for LM's start up to this many entries in a
+# design (2K x nn): a residue fit is a large part of the cost of small problems only
+_KEEP_SIZE = 100_000
 # other starts are tried unless the primary one converged to J below this fraction of the
 # weighted data energy (relative RMS error 0.1 %)
 _GOOD_FIT = 1e-6
@@ -170,6 +175,9 @@ class Poles:
 
     real: np.ndarray
     cplx: np.ndarray
+    # the residue fit at these poles from the QR of the relocation that evaluated them (small
+    # problems; see relocate): (spec, per element (Md, Rd, rhs), the design before N, N)
+    fit: Any = field(default=None, repr=False, compare=False)
 
     @property
     def n(self) -> int:
@@ -359,22 +367,32 @@ def residues(spec: Spec, poles: Poles, want_q: bool = False) -> tuple[Any, ...]:
     its R factor, R's :func:`_regularity`) that the variable-projection Jacobian projects with
     (semi-normal equations: ``M R^-1 R^-T M^T``, no Q is formed).
     """
-    Phi, N = _design(spec, poles)
-    D = Phi if N is None else Phi @ N
+    kept = poles.fit if poles.fit is not None and poles.fit[0] is spec else None
+    if kept is not None:   # the relocation at these poles made the QR already
+        _, factors, Phi, N = kept
+    else:
+        Phi, N = _design(spec, poles)
+        factors = None
     K, E = spec.G.shape
-    nd = D.shape[1]
     C = np.zeros((E, Phi.shape[1]))
     Qs: list[tuple[np.ndarray, np.ndarray, float]] = []
+    if factors is None:
+        D = Phi if N is None else Phi @ N
+        nd = D.shape[1]
     for e in range(E):  # loop over the (few) response elements; each solve is vectorised
-        w = spec.W[:, e]
-        M = _stacked((w, D), (w * spec.G[:, e])[:, None])
-        Md = M[:, :nd].copy() if want_q else None   # the QR below overwrites M
-        R = qr_r(M, overwrite=True)
-        Rd = R[:nd, :nd]
+        if factors is not None:
+            Md, Rd, rhs = factors[e]
+            nd = Rd.shape[1]
+        else:
+            w = spec.W[:, e]
+            M = _stacked((w, D), (w * spec.G[:, e])[:, None])
+            Md = M[:, :nd].copy() if want_q else None   # the QR below overwrites M
+            R = qr_r(M, overwrite=True)
+            Rd, rhs = R[:nd, :nd], R[:nd, nd]
         ratio = _regularity(Rd, _column_norms(Rd)) if Rd.shape[0] == nd else 0.0
-        x = _solve_upper(Rd, R[:nd, nd], ratio)
+        x = _solve_upper(Rd, rhs, ratio)
         C[e] = x if N is None else N @ x
-        if Md is not None:
+        if want_q:
             Qs.append((Md, Rd, ratio))
     P = Phi @ C.T
     J = _sse(spec, P)
@@ -448,23 +466,36 @@ def split_poles(lam: ArrayLike, tol: float = 1e-9) -> Poles:
     return Poles(real, np.sort_complex(up))
 
 
-def relocate(spec: Spec, poles: Poles) -> tuple[Poles | None, float]:
-    """One relaxed vector-fitting step: (the zeros of the scaling function sigma, J at ``poles``)."""
+def relocate(spec: Spec, poles: Poles, keep: bool = False) -> tuple[Poles | None, float]:
+    """One relaxed vector-fitting step: (the zeros of the scaling function sigma, J at ``poles``).
+
+    With ``keep`` (and a small problem: at most _KEEP_SIZE entries in a design) the residue fit
+    at ``poles`` that this step's QR contains is stored in ``poles.fit``, for :func:`residues`.
+    """
     Ps = basis(spec.xi, poles, ones=True)      # sigma's basis: partial fractions and 1
     n = Ps.shape[1] - 1
+    N = None
     if spec.rd == 0 and not spec.extra.get("has_delay", True):
-        Pn = Ps                                  # the numerator's basis is the same
+        Phi = Pn = Ps                            # the numerator's basis is the same
     else:
-        Pn, N = _design(spec, poles, Ps[:, :n])
-        if N is not None:
-            Pn = Pn @ N
+        Phi, N = _design(spec, poles, Ps[:, :n])
+        Pn = Phi if N is None else Phi @ N
     nn = Pn.shape[1]
     K, E = spec.G.shape
+    keep = keep and 2 * K * nn <= _KEEP_SIZE
+    factors = []
     rows = []
     J = 0.0
     for e in range(E):  # loop over elements: QR eliminates the residues of each (fast VF)
         w = spec.W[:, e]
-        R = qr_r(_stacked((w, Pn), (-w * spec.G[:, e], Ps)), overwrite=True)
+        M = _stacked((w, Pn), (-w * spec.G[:, e], Ps))
+        Md = M[:, :nn].copy() if keep else None   # the QR below overwrites M
+        R = qr_r(M, overwrite=True)
+        if keep:
+            # sigma's last basis function is 1: its column is -W G, so the residue fit's
+            # right-hand side is the negated last column (the QR of the numerator columns is the
+            # one residues() makes)
+            factors.append((Md, R[:nn, :nn].copy(), -R[:nn, -1]))
         rows.append(R[nn:nn + n + 1, nn:])
         # the last column is -W G: its part orthogonal to the numerator columns is the residual
         # of the residue fit at the current poles, so J comes for free
@@ -487,6 +518,8 @@ def relocate(spec: Spec, poles: Poles) -> tuple[Poles | None, float]:
         R2 = Mx[:-1]
         x = _lsq(R2[:, :n] / csc[:n], -R2[:, n]) / csc[:n]
         ct, dt = x, 1.0
+    if keep:
+        poles.fit = (spec, factors, Phi, N)
     A, b = _sigma_ss(poles)
     A -= b[:, None] * (ct / dt)
     if not A.size:
@@ -697,6 +730,10 @@ def lm(spec: Spec, poles: Poles, iterations: int, tol: float, guard: Callable | 
             cache[key] = (q,) + residues(spec, q, want_q=True)
         return cache[key]
 
+    th0 = poles.theta()
+    # the start's residue fit (from the relocation's QR when it kept it: poles.fit)
+    cache[th0.tobytes()] = (poles,) + residues(spec, poles, want_q=True)
+
     def resjac(th, jac=True):
         q, C, P, J, Qs = fitted(th)
         r = _real((spec.W * (spec.G - P)).T.ravel())   # element by element, rows as _stacked
@@ -711,7 +748,7 @@ def lm(spec: Spec, poles: Poles, iterations: int, tol: float, guard: Callable | 
         return r, blocks[0] if E == 1 else np.vstack(blocks)
 
     res = levenberg_marquardt(
-        resjac, poles.theta(), iterations, tol=tol,
+        resjac, th0, iterations, tol=tol,
         floor=_LM_EXACT * spec.extra.get("J0", 1.0),
         feasible=None if guard is None else (lambda th: guard(poles.with_theta(th))),
         window=_LM_WINDOW, window_tol=_LM_WINDOW_TOL, rest_tol=_LM_REST, shrink=_LM_SHRINK,
@@ -762,7 +799,7 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None, lea
             state[k] for k in ("next", "best_p", "best_J", "stale", "J_prev", "trail", "own", "steps"))
     cur = _upper(poles)                         # upper members of the current poles
     for it in range(iterations + 1):
-        new, J = relocate(spec, poles)          # J of the current poles
+        new, J = relocate(spec, poles, keep=True)   # J of the current poles
         J = J if math.isfinite(J) else np.inf
         hist.append(J)
         if pool is not None and math.isfinite(J):
@@ -802,7 +839,11 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None, lea
         # poles only wander there) after any step without progress.
         smooth = stale and (not noisy or (J < best_J and (J < _QUIET * _floor(spec) or geometric)))
         if J < best_J:
+            if best_p is not poles:
+                best_p.fit = None   # the residue fit is kept for the best poles only
             best_p, best_J = poles, J
+        else:
+            poles.fit = None
         # a fixed point (J unchanged to 1e-9) ends the relocation at once; fluctuating J (noisy
         # data, poles still moving) gets _VF_PATIENCE more steps
         fixed = abs(J - J_prev) <= 1e-9 * J
