@@ -122,6 +122,13 @@ _PF_MIMO_ORDER = 8
 _PF_OBSERVER_ORDER = 20
 # TF check on more than 4x this many frequencies: realisations first evaluated on this many
 _TF_SUBSET = 64
+# continuous-time models of order >= 3 whose poles' geometric mean modulus is at least this
+# (rad/s) are not offered as a TF: the controller companion form of s-polynomials graded by powers
+# of 1e7 and beyond does not reproduce them (none of 4,000 random models of order 3-13 with poles
+# there did to 1e-9; at 1e6 one of 6,000, the largest scale that did), so the check that would
+# reject it is skipped (at GHz it is a sixth of a ten-frequency fit's time). Only degenerate fits
+# pass there, e.g. an ideal short's constant -1 as -den/den: their state space is exact too.
+_TF_MAX_SCALE, _TF_MIN_ORDER = 1e8, 3
 _EPS = float(np.finfo(float).eps)
 # python-control's tolerance for making near-real poles real (statesp._common_den / tf2ss)
 _IMAG_TOL = 2 * np.sqrt(_EPS)
@@ -1010,6 +1017,17 @@ def _slycot_available():
     return True
 
 
+def _companion_hopeless(pr, poles):
+    """Continuous time, order at least _TF_MIN_ORDER and the poles' geometric mean modulus (rad/s)
+    at least _TF_MAX_SCALE: the companion form of the TF cannot reproduce the fit (see there)."""
+    if pr.domain != "continuous" or poles.n < _TF_MIN_ORDER:
+        return False
+    lam = np.abs(poles.all())
+    if not (lam > 0).all():
+        return False
+    return bool(pr.xi0 * np.exp(np.mean(np.log(lam))) >= _TF_MAX_SCALE)
+
+
 def _tf_reproduces(num, den, xi_m, ref, dev_ok):
     """Do the TF ``num / den`` (descending powers of the model variable) and the state-space forms
     python-control and identboard make of it reproduce the modal response ``ref`` at ``xi_m``?
@@ -1177,8 +1195,11 @@ def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
         dev_ok = lambda Pc: bool(_rms(Pc - ref) <= dev_tol)   # noqa: E731
         # the views and python-control convert a TF to state space: that form must be the fit
         # too (at GHz the companion form of s-polynomials loses every digit)
-        ok, failed = _tf_reproduces(num, den, xi_m, ref, dev_ok)
-        details["tf_check"] = "passed" if ok else f"{failed} differ from the fit"
+        if _companion_hopeless(pr, res.poles):
+            ok, details["tf_check"] = False, "not tried: poles beyond the companion form's range"
+        else:
+            ok, failed = _tf_reproduces(num, den, xi_m, ref, dev_ok)
+            details["tf_check"] = "passed" if ok else f"{failed} differ from the fit"
         if ok:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")

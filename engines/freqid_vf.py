@@ -428,18 +428,19 @@ def _sigma_ss(poles):
     n = nr + 2 * nc
     key = (nr, nc)
     if key not in _SIGMA_IDX:   # built once per structure (called at every relocation)
-        # state order matches the basis order: phi1 of all pairs, then phi2 of all pairs
-        i1 = nr + np.arange(nc)
+        # state order matches the basis order: phi1 of all pairs, then phi2 of all pairs; the
+        # flat positions of the diagonal (real poles, phi1, phi2) and of the pairs' couplings
+        ir, i1 = np.arange(nr), nr + np.arange(nc)
+        i2 = i1 + nc
         b = np.zeros(n)
         b[:nr] = 1.0
         b[i1] = 2.0
-        _SIGMA_IDX[key] = (np.arange(nr), i1, i1 + nc, b)
-    ir, i1, i2, b = _SIGMA_IDX[key]
+        flat = np.concatenate([ir * (n + 1), i1 * (n + 1), i2 * (n + 1), i1 * n + i2, i2 * n + i1])
+        _SIGMA_IDX[key] = (flat, b)
+    flat, b = _SIGMA_IDX[key]
     A = np.zeros((n, n))
-    A[ir, ir] = poles.real.real
-    A[i1, i1] = A[i2, i2] = poles.cplx.real
-    A[i1, i2] = poles.cplx.imag
-    A[i2, i1] = -poles.cplx.imag
+    re, im = poles.cplx.real, poles.cplx.imag
+    A.flat[flat] = np.concatenate([poles.real.real, re, re, im, -im])   # one scatter
     return A, b
 
 

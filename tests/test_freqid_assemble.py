@@ -293,3 +293,48 @@ def test_poles_from_the_fit_are_the_models_eigenvalues(kind):
     assert est.details["stability"]["stable"] == bool(
         np.all(np.abs(est.details["poles"]) < 1) if kind in ("discrete_delays", "delta")
         else np.all(est.details["poles"].real < 0))
+
+
+def test_companion_form_at_high_frequency_scales_never_reproduces_the_model():
+    """The rule that skips the TF check (continuous time, order >= 3, poles' geometric mean
+    modulus >= _TF_MAX_SCALE) drops no TF the check would accept: random stable models of order
+    3-13 with their poles' scale a decade *below* the threshold and above (the check's own
+    decision, as in _assemble_pf) are all rejected; below the rule's range TFs still pass."""
+    rng = np.random.default_rng(2026)
+    accepted = {"hopeless": 0, "moderate": 0}
+    for k in range(240):
+        n = int(rng.integers(fq._TF_MIN_ORDER, 14))
+        hopeless = k % 2 == 0
+        scale = 10 ** (rng.uniform(np.log10(fq._TF_MAX_SCALE) - 1, 11) if hopeless else rng.uniform(-0.5, 1.5))
+        npair = n // 2
+        wn = scale * 10 ** rng.uniform(-1, 1, npair)
+        z = 10 ** rng.uniform(-3, -0.3, npair)
+        pc = -z * wn + 1j * wn * np.sqrt(1 - z ** 2)
+        poles = np.concatenate([pc, np.conj(pc), -scale * 10 ** rng.uniform(-1, 1, n % 2)])
+        zs = (rng.normal(size=npair) + 1j * rng.normal(size=npair)) * scale
+        zeros = np.concatenate([zs, np.conj(zs), rng.normal(size=n % 2) * scale])
+        den = np.real(np.poly(poles))
+        num = np.real(np.poly(zeros)) * rng.uniform(0.5, 2.0)
+        xi = 1j * scale * np.geomspace(0.05, 20, 30)
+        ref = num[0] * np.prod(xi[:, None] - zeros, axis=1) / np.prod(xi[:, None] - poles, axis=1)
+        if hopeless:   # the scale test itself, on these poles (xi0 = 1: poles in true units)
+            pr = type("P", (), {"domain": "continuous", "xi0": 1.0})()
+            assert fq._companion_hopeless(pr, vf.Poles(poles[2 * npair:].real, pc)) == \
+                (np.exp(np.mean(np.log(np.abs(poles)))) >= fq._TF_MAX_SCALE)
+        ok, _ = fq._tf_reproduces(num, den, xi, ref, lambda P: True)
+        accepted["hopeless" if hopeless else "moderate"] += ok
+    assert accepted["hopeless"] == 0
+    assert accepted["moderate"] > 20   # the check does accept TFs at moderate scales
+
+
+def test_gigahertz_fit_skips_the_transfer_function():
+    import skrf
+
+    net = skrf.Network(os.path.join(os.path.dirname(skrf.__file__), "data", "ring slot.s2p"))
+    est = fq.fit_ls(FreqData(2 * np.pi * net.f, net.s[:, 0, 0]), 3, 3, weight="none")
+    assert est.details["tf_check"].startswith("not tried")
+    assert isinstance(est.model, control.StateSpace)
+    # the state-space model is the fit
+    P = resolvent_response(*est.details["ss"], 2j * np.pi * net.f)[0, 0]
+    np.testing.assert_allclose(control.frequency_response(est.model, 2 * np.pi * net.f).complex.ravel(),
+                               P, rtol=1e-12)
