@@ -1022,10 +1022,12 @@ def _companion_hopeless(pr, poles):
     at least _TF_MAX_SCALE: the companion form of the TF cannot reproduce the fit (see there)."""
     if pr.domain != "continuous" or poles.n < _TF_MIN_ORDER:
         return False
-    lam = np.abs(poles.all())
-    if not (lam > 0).all():
-        return False
-    return bool(pr.xi0 * np.exp(np.mean(np.log(lam))) >= _TF_MAX_SCALE)
+    # a pair's members have one modulus: the upper members count twice
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lr = np.log(np.abs(poles.real))
+        lc = np.log(np.abs(poles.cplx))
+    mean = (float(lr.sum()) + 2 * float(lc.sum())) / poles.n   # -inf (a pole at 0): not hopeless
+    return bool(math.isfinite(mean) and pr.xi0 * math.exp(mean) >= _TF_MAX_SCALE)
 
 
 def _tf_reproduces(num, den, xi_m, ref, dev_ok):
