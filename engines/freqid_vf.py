@@ -448,7 +448,8 @@ def _split_masks(wr: FloatArray, wi: FloatArray, tol: float = 1e-9) -> tuple[Boo
     """Masks of the real (``|Im| <= tol |lam|``), upper and lower members of eigenvalues
     ``wr + i wi``."""
     isreal = np.abs(wi) <= tol * np.maximum(np.hypot(wr, wi), 1e-300)
-    return isreal, ~isreal & (wi > 0), ~isreal & (wi < 0)
+    notreal = ~isreal
+    return isreal, notreal & (wi > 0), notreal & (wi < 0)
 
 
 def split_poles(lam: ArrayLike, tol: float = 1e-9) -> Poles:
@@ -875,7 +876,7 @@ def _contracting(steps):
     if len(steps) < 3:
         return False
     a, b, c = steps[-3:]   # plain floats: called at every relocation
-    return bool(np.isfinite(a + b + c) and b <= _GEOM * a and c <= _GEOM * b)
+    return bool(math.isfinite(a + b + c) and b <= _GEOM * a and c <= _GEOM * b)
 
 
 def _limit(own):
@@ -890,7 +891,7 @@ def _limit(own):
     x = own[-4:]
     sign = 1.0 if x[-1] <= x[0] else -1.0
     rest = _linear_rest([sign * v for v in x], _GEOM, _GEOM_SPREAD)
-    return None if not np.isfinite(rest) else float(x[-1] - sign * rest)
+    return None if not math.isfinite(rest) else float(x[-1] - sign * rest)
 
 
 def _floor(spec):
@@ -931,7 +932,7 @@ def _drifting(trail, up, steps):
         return False
     # the steps between the trail's pole sets are the run's last steps
     last = steps[-_DRIFT_WINDOW:]
-    if min(last) <= _DRIFT_STEP or not np.isfinite(sum(last)):
+    if min(last) <= _DRIFT_STEP or not math.isfinite(sum(last)):
         return False
     return _pole_distance(trail[-1], trail[0]) >= _DRIFT_RATIO * sum(last)
 
@@ -1264,21 +1265,25 @@ def _realise_siso(poles, c, D):
     rr = c[:nr]
     rc = c[nr:nr + nc] + 1j * c[nr + nc:nr + 2 * nc]
     kr, kc = rr != 0, rc != 0
-    rr, ar = rr[kr], poles.real.real[kr]
-    rc, ac = rc[kc], poles.cplx[kc]
+    ar, ac = poles.real.real, poles.cplx
+    if not (kr.all() and kc.all()):   # poles without residue are not realised
+        rr, ar, rc, ac = rr[kr], ar[kr], rc[kc], ac[kc]
     nr2, nc2 = rr.size, rc.size
     n = nr2 + 2 * nc2
+    key = (nr2, nc2)
+    if key not in _MODAL_IDX:   # built once per structure: the flat positions in A, B and C
+        i = np.arange(nr2)
+        j = nr2 + 2 * np.arange(nc2)
+        flat = np.concatenate([i * (n + 1), j * (n + 1), (j + 1) * (n + 1), j * n + j + 1, (j + 1) * n + j])
+        _MODAL_IDX[key] = (flat, j)
+    flat, j = _MODAL_IDX[key]
     A = np.zeros((n, n))
+    A.flat[flat] = np.concatenate([ar, ac.real, ac.real, -ac.imag, ac.imag])   # one scatter
     B = np.zeros((n, 1))
     Cr = np.zeros((1, n))
-    i = np.arange(nr2)
-    A[i, i] = ar
-    B[:nr2, 0] = np.sqrt(np.abs(rr))
-    Cr[0, :nr2] = np.sign(rr) * np.sqrt(np.abs(rr))
-    j = nr2 + 2 * np.arange(nc2)
-    A[j, j] = A[j + 1, j + 1] = ac.real
-    A[j, j + 1] = -ac.imag
-    A[j + 1, j] = ac.imag
+    sr = np.sqrt(np.abs(rr))
+    B[:nr2, 0] = sr
+    Cr[0, :nr2] = np.sign(rr) * sr
     sq = np.sqrt(np.abs(rc))
     B[j, 0] = sq
     cc = rc / np.where(sq == 0, 1.0, sq)
@@ -1286,6 +1291,9 @@ def _realise_siso(poles, c, D):
     Cr[0, j + 1] = -2 * cc.imag
     ranks = [int(v) for v in kr] + [int(v) for v in kc]
     return A, B, Cr, D, ranks
+
+
+_MODAL_IDX: dict = {}   # (n_real, n_pairs) -> flat positions of _realise_siso's A entries and the pairs' rows
 
 
 # ---------------------------------------------------------------------------------------------

@@ -69,7 +69,9 @@ def qr_r(M: npt.ArrayLike, overwrite: bool = False) -> np.ndarray:
     if (overwrite and isinstance(M, np.ndarray) and M.dtype == np.float64 and M.ndim == 2
             and M.flags.f_contiguous):
         A = M
-        if not np.all(np.isfinite(A)):
+        # the sum is finite only if every entry is (NaN and inf propagate); if it overflowed,
+        # the entries are checked one by one
+        if not (math.isfinite(A.sum()) or np.isfinite(A).all()):
             raise DataError("M must be a finite 2-D real matrix: it contains NaN or inf")
     else:
         A = np.asfortranarray(as_real_array("M", M, ndim=2))
@@ -195,7 +197,7 @@ def _linear_rest(costs: Sequence[float], rate: float = 0.8, spread: float = 2.0)
         return np.inf
     c0, c1, c2, c3 = (float(c) for c in costs[-4:])   # plain floats: called every LM step
     d1, d2, d3 = c0 - c1, c1 - c2, c2 - c3
-    if not (d1 > 0 and d2 > 0 and d3 > 0 and np.isfinite(d1 + d2 + d3)):
+    if not (d1 > 0 and d2 > 0 and d3 > 0 and math.isfinite(d1 + d2 + d3)):
         return np.inf
     r1, r2 = d2 / d1, d3 / d2
     r = max(r1, r2)
