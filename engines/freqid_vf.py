@@ -67,7 +67,10 @@ LAPACK directly (``trtrs``, ``geev``, ``gelsy``): at 10–200 frequencies a relo
 cost as much as the QR). Relocation hands over to LM as soon as J converges smoothly on data without
 visible noise, and LM stops before a trial when the Gauss–Newton step predicts less than its
 tolerance, or when J converges linearly with a small predicted rest; a rejected LM trial is
-followed by one a quarter as long (the damping read off the step's SVD).
+followed by one a quarter as long (the damping read off the step's SVD). The relocation's QR of
+``[W Phi | -W G sigma-basis]`` contains the residue fit at its input poles (the numerator columns
+come first, sigma's constant column is ``-W G``): on small problems it is kept for the best poles
+and LM starts from it without a residue fit of its own.
 
 The relative degree of FREQID's orders (``na - nb`` for SISO, ``d`` for MIMO MFDs) is kept: a
 feed-through column only for relative degree 0, and for relative degree ``r >= 2`` the linear

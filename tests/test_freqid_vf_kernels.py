@@ -115,6 +115,44 @@ def test_residues_match_a_complex_least_squares_reference():
     assert J == pytest.approx(np.sum(np.abs(W * (G - Phi @ C.T)) ** 2), rel=1e-12)
 
 
+@pytest.mark.parametrize("rd, delays, E", [(0, False, 1), (0, False, 2), (2, False, 1), (0, True, 1)])
+def test_relocation_keeps_the_residue_fit_of_its_poles(rd, delays, E):
+    """A relocation with keep=True stores the residue fit its QR contains at the input poles;
+    residues() then uses it and gives what a fresh residue fit gives (to rounding), with the
+    weighted design and R factor the variable-projection Jacobian needs; another problem's fit
+    is not used, and a large problem keeps none."""
+    rng = np.random.default_rng(9)
+    K = 40
+    xi = 1j * np.geomspace(0.1, 10, K)
+    delay = np.exp(-0.3 * xi) if delays else np.ones(K, complex)
+    spec = vf.Spec(xi=xi, G=_rand((K, E), rng), W=rng.uniform(0.5, 2.0, size=(K, E)), rd=rd,
+                   delay=delay, region="continuous", extra={"has_delay": delays})
+    poles = vf.Poles(np.array([-0.7]), np.array([-0.05 + 1.0j, -0.3 + 4.0j]))
+    fresh = vf.residues(spec, vf.Poles(poles.real, poles.cplx), want_q=True)
+    vf.relocate(spec, poles)
+    assert poles.fit is None                       # not asked to keep
+    vf.relocate(spec, poles, keep=True)
+    assert poles.fit is not None and poles.fit[0] is spec
+    kept = vf.residues(spec, poles, want_q=True)
+    np.testing.assert_allclose(kept[0], fresh[0], rtol=1e-10, atol=1e-12 * np.abs(fresh[0]).max())
+    np.testing.assert_allclose(kept[1], fresh[1], rtol=1e-10)
+    assert kept[2] == pytest.approx(fresh[2], rel=1e-9)
+    for (Mk, Rk, rk), (Mf, Rf, rf) in zip(kept[3], fresh[3]):
+        np.testing.assert_array_equal(Mk, Mf)      # the same weighted design
+        np.testing.assert_allclose(np.abs(Rk), np.abs(Rf), rtol=1e-10, atol=1e-12 * np.abs(Rf).max())
+        assert rk == pytest.approx(rf, rel=1e-9)
+    other = vf.reweighted(spec, np.full(K, 2.0))   # another problem: a fresh fit
+    assert vf.residues(other, poles)[2] == pytest.approx(4 * fresh[2], rel=1e-9)
+    big = vf.Poles(poles.real, poles.cplx)
+    old = vf._KEEP_SIZE
+    try:
+        vf._KEEP_SIZE = 10
+        vf.relocate(spec, big, keep=True)
+    finally:
+        vf._KEEP_SIZE = old
+    assert big.fit is None
+
+
 def test_linear_convergence_tests_of_the_relocation():
     """_contracting: pole steps shrinking geometrically (three in a row); _limit: the J that
     J converging at one linear rate tends to, either way (the first steps of a start, orders of
