@@ -101,8 +101,10 @@ _LM_MU_DOWN = 3.0
 # LM stops when a step improves J by less than this (relative): far below any visible change
 _LM_TOL = 1e-7
 # ... or when its last _LM_WINDOW steps together improved J by less than this (relative): slow
-# linear convergence at the noise floor (RMS error then within 0.5 % of the limit)
-_LM_WINDOW, _LM_WINDOW_TOL = 3, 1e-2
+# linear convergence at the noise floor (RMS error then within 0.5 % of the limit). Two steps
+# since the relocation hands over on quiet data only below a gain of _VF_TOL_QUIET (with 1e-3
+# there, three were needed: delay_short.s1p came out at 1.0000005 of vector fitting's RMS)
+_LM_WINDOW, _LM_WINDOW_TOL = 2, 1e-2
 # ... or when J converges linearly with a predicted rest below this (relative; RMS error within
 # 0.05 % of the limit: ind.s2p, K = 10, 5 steps instead of 7)
 _LM_REST = 1e-3
@@ -124,6 +126,11 @@ _POLISH = 1e-24
 _RUNNER_UP = 1.5
 # relocation stops after two steps that improve J by less than this (relative); LM polishes
 _VF_TOL = 1e-3
+# ... on data without visible noise (J below _QUIET times the noise-floor estimate) after one
+# step that improves J by less than this: the relocation converges linearly there, a relocation
+# costs less than an LM step and gains more (delay_short.s1p: 8e-4, then about 1e-4 per step;
+# LM 2e-6 per step), and LM then needs fewer steps (see _LM_WINDOW)
+_VF_TOL_QUIET = 1e-4
 # ... after this many such steps (VF's J fluctuates at the noise level while the poles still improve)
 _VF_PATIENCE = 4
 # a relocation step that moves a pole by more than this (relative) is a moving step; a moving
@@ -827,17 +834,18 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None, lea
         # a pair across a ridge: no allowance for moving or drifting then
         contracting = _contracting(steps)
         limit = _limit(own)
-        geometric = contracting and limit is not None and abs(J - limit) <= _GEOM_REST * tol * J
+        tq = min(tol, _VF_TOL_QUIET) if (noisy and J < _QUIET * _floor(spec)) else tol
+        geometric = contracting and limit is not None and abs(J - limit) <= _GEOM_REST * tq * J
 
         # at the rounding level a gain below a tenth is a gain on the data's last digits
-        if J < best_J * (1 - (tol if noisy else _ROUNDING_TOL)) and not geometric:
+        if J < best_J * (1 - (tq if noisy else _ROUNDING_TOL)) and not geometric:
             stale = 0
         elif not (drifting and noisy and not cycling and not contracting):
             stale += 1 if contracting else (_MOVING_STALE if moving else 1)
-        # a new best by less than tol on data without visible noise (J far below the noise-floor
-        # estimate): the relocation converges linearly there and LM on J finishes in fewer,
-        # cheaper steps (line.s2p S21: 5 relocations instead of 9). On noisy data the patience
-        # rule stays: J fluctuates and a later step may still find a better basin.
+        # a new best by less than _VF_TOL_QUIET on data without visible noise (J far below the
+        # noise-floor estimate): the relocation converges linearly there and LM on J finishes
+        # (line.s2p S21: 5 relocations instead of 9). On noisy data the patience rule stays: J
+        # fluctuates and a later step may still find a better basin.
         # The same in linear convergence (J and the poles converge geometrically, the rest of
         # the descent below tol: wr1p5,line.s2p, a real pole outside the band creeping in, 14
         # relocations instead of 6), and at the rounding level (the data's own precision: the
