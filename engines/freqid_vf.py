@@ -129,8 +129,9 @@ _VF_TOL = 1e-3
 # ... on data without visible noise (J below _QUIET times the noise-floor estimate) after one
 # step that improves J by less than this: the relocation converges linearly there, a relocation
 # costs less than an LM step and gains more (delay_short.s1p: 8e-4, then about 1e-4 per step;
-# LM 2e-6 per step), and LM then needs fewer steps (see _LM_WINDOW)
-_VF_TOL_QUIET = 1e-4
+# LM 2e-6 per step), and LM then needs fewer steps (see _LM_WINDOW). (1e-4: wr1p5,line.s2p one
+# relocation more for 3e-5, 7 % of its time; 3e-4: delay_short.s1p 4 % slower)
+_VF_TOL_QUIET = 2e-4
 # ... after this many such steps (VF's J fluctuates at the noise level while the poles still improve)
 _VF_PATIENCE = 4
 # a relocation step that moves a pole by more than this (relative) is a moving step; a moving

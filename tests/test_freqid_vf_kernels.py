@@ -172,7 +172,7 @@ def test_linear_convergence_tests_of_the_relocation():
 
 def test_relocation_stops_in_linear_convergence_and_lm_finishes():
     """wr1p5,line.s2p S21 (order 9): a real pole outside the band creeps towards its fixed point
-    (steps shrinking by 0.46, J by 0.2 per relocation); the relocation hands over to LM after 8
+    (steps shrinking by 0.46, J by 0.2 per relocation); the relocation hands over to LM after 7
     steps instead of 14, and the fit is at most vector fitting's RMS."""
     skrf = pytest.importorskip("skrf")
     import os
