@@ -835,7 +835,10 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None, lea
         # a pair across a ridge: no allowance for moving or drifting then
         contracting = _contracting(steps)
         limit = _limit(own)
-        tq = min(tol, _VF_TOL_QUIET) if (noisy and J < _QUIET * _floor(spec)) else tol
+        # the quiet-data tolerance while the poles converge linearly (on noisy data the floor
+        # estimate can be far above J too: high orders, sparsely sampled resonances; there the
+        # poles wander and J fluctuates, and the patience rule decides)
+        tq = min(tol, _VF_TOL_QUIET) if (noisy and contracting and J < _QUIET * _floor(spec)) else tol
         geometric = contracting and limit is not None and abs(J - limit) <= _GEOM_REST * tq * J
 
         # at the rounding level a gain below a tenth is a gain on the data's last digits
