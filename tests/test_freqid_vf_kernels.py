@@ -273,3 +273,29 @@ def test_a_start_far_behind_the_primary_one_is_dropped():
     hist2, state2 = [], {}
     vf._run(spec, p0, 10, vf._VF_TOL, True, hist2, None, state2)
     assert len(hist2) > 2
+
+
+def test_quiet_data_tolerance_needs_linear_convergence():
+    """Order 100 at 1,000 GHz points with 1 % noise: the noise-floor estimate (second
+    differences over sparsely sampled resonances) is far above J, but the poles wander; the
+    smaller quiet-data tolerance would keep the relocation going (87 steps), the patience rule
+    ends it (29)."""
+    from engines.data import FreqData
+    from engines.freqid import fit_ls
+    from engines.lti import freqresp
+
+    rng = np.random.default_rng([2026, 100, 1000, 3])
+    f = np.linspace(0.1e9, 20e9, 1000)
+    fn = np.geomspace(f[0] * 1.5, f[-1] / 1.2, 50) * np.exp(rng.uniform(-0.03, 0.03, 50))
+    wn = 2 * np.pi * fn
+    z = rng.uniform(0.005, 0.05, 50)
+    p = -z * wn + 1j * wn * np.sqrt(1 - z ** 2)
+    r = (rng.normal(size=50) + 1j * rng.normal(size=50)) * wn * z
+    s = 2j * np.pi * f
+    H0 = (r / (s[:, None] - p) + np.conj(r) / (s[:, None] - np.conj(p))).sum(1) + 0.1
+    e = (rng.standard_normal(1000) + 1j * rng.standard_normal(1000)) / np.sqrt(2)
+    H = H0 + 0.01 * np.sqrt(np.mean(np.abs(H0) ** 2)) * e
+    est = fit_ls(FreqData(2 * np.pi * f, H), 100, 100, weight="none", stable="enforce")
+    assert len(est.details["history"]) < 40
+    rms = np.sqrt(np.mean(np.abs(H - freqresp(est.model, 2 * np.pi * f)[0, 0]) ** 2))
+    assert rms < 1.1 * 0.01 * np.sqrt(np.mean(np.abs(H0) ** 2))   # at the noise level
