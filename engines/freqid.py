@@ -126,7 +126,7 @@ _TF_SUBSET = 64
 # (rad/s) are not offered as a TF: the controller companion form of s-polynomials graded by powers
 # of 1e7 and beyond does not reproduce them (none of 4,000 random models of order 3-13 with poles
 # there did to 1e-9; at 1e6 one of 6,000, the largest scale that did), so the check that would
-# reject it is skipped (at GHz it is a sixth of a ten-frequency fit's time). Only degenerate fits
+# reject it is skipped (at GHz 0.23 ms, 8 % of a ten-frequency fit's time). Only degenerate fits
 # pass there, e.g. an ideal short's constant -1 as -den/den: their state space is exact too.
 _TF_MAX_SCALE, _TF_MIN_ORDER = 1e8, 3
 _EPS = float(np.finfo(float).eps)

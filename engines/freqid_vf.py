@@ -1286,7 +1286,7 @@ def _realise_siso(poles, c, D):
     nr2, nc2 = rr.size, rc.size
     n = nr2 + 2 * nc2
     key = (nr2, nc2)
-    if key not in _MODAL_IDX:   # built once per structure: the flat positions in A, B and C
+    if key not in _MODAL_IDX:   # built once per structure: A's flat positions, the pairs' rows
         i = np.arange(nr2)
         j = nr2 + 2 * np.arange(nc2)
         flat = np.concatenate([i * (n + 1), j * (n + 1), (j + 1) * (n + 1), j * n + j + 1, (j + 1) * n + j])
@@ -1308,7 +1308,7 @@ def _realise_siso(poles, c, D):
     return A, B, Cr, D, ranks
 
 
-_MODAL_IDX: dict = {}   # (n_real, n_pairs) -> flat positions of _realise_siso's A entries and the pairs' rows
+_MODAL_IDX: dict = {}   # (n_real, n_pairs) -> _realise_siso's flat positions in A, the pairs' rows
 
 
 # ---------------------------------------------------------------------------------------------
