@@ -383,23 +383,11 @@ def residues(spec: Spec, poles: Poles, want_q: bool = False) -> tuple[Any, ...]:
         _, factors, Phi, N = kept
     else:
         Phi, N = _design(spec, poles)
-        factors = None
-    K, E = spec.G.shape
-    C = np.zeros((E, Phi.shape[1]))
+        factors = _residue_factors(spec, Phi if N is None else Phi @ N, want_q)
+    C = np.zeros((spec.G.shape[1], Phi.shape[1]))
     Qs: list[tuple[np.ndarray, np.ndarray, float]] = []
-    if factors is None:
-        D = Phi if N is None else Phi @ N
-        nd = D.shape[1]
-    for e in range(E):  # loop over the (few) response elements; each solve is vectorised
-        if factors is not None:
-            Md, Rd, rhs = factors[e]
-            nd = Rd.shape[1]
-        else:
-            w = spec.W[:, e]
-            M = _stacked((w, D), (w * spec.G[:, e])[:, None])
-            Md = M[:, :nd].copy() if want_q else None   # the QR below overwrites M
-            R = qr_r(M, overwrite=True)
-            Rd, rhs = R[:nd, :nd], R[:nd, nd]
+    for e, (Md, Rd, rhs) in enumerate(factors):  # loop over the (few) response elements
+        nd = Rd.shape[1]
         ratio = _regularity(Rd, _column_norms(Rd)) if Rd.shape[0] == nd else 0.0
         x = _solve_upper(Rd, rhs, ratio)
         C[e] = x if N is None else N @ x
@@ -410,6 +398,21 @@ def residues(spec: Spec, poles: Poles, want_q: bool = False) -> tuple[Any, ...]:
     if not math.isfinite(J):
         J = np.inf
     return (C, P, J, Qs) if want_q else (C, P, J)
+
+
+def _residue_factors(spec: Spec, D: ComplexArray, want_md: bool) -> list[tuple[Any, Any, Any]]:
+    """Per element the weighted real design ``W D`` (with ``want_md``, else None), the R factor of
+    its QR and ``Q^T W G``: the residue fit's least-squares problem in triangular form (the form
+    :func:`relocate` also leaves in ``Poles.fit``)."""
+    nd = D.shape[1]
+    out = []
+    for e in range(spec.G.shape[1]):  # loop over the (few) response elements
+        w = spec.W[:, e]
+        M = _stacked((w, D), (w * spec.G[:, e])[:, None])
+        Md = M[:, :nd].copy() if want_md else None   # the QR below overwrites M
+        R = qr_r(M, overwrite=True)
+        out.append((Md, R[:nd, :nd], R[:nd, nd]))
+    return out
 
 
 def basis_response(spec: Spec, poles: Poles, C: FloatArray) -> ComplexArray:
