@@ -113,6 +113,10 @@ __all__ = [
 
 # relative rank threshold of the column-scaled QR solves (basic solution below it)
 _RANK_RTOL = 1e-14
+#: largest (weighted) response magnitude fit_max accepts: its errors are squared (1e150**2 < 1.8e308)
+_MAX_PEAK = 1e150
+#: widest frequency span (largest over smallest positive omega) the fits accept
+_MAX_SPAN = 1e60
 # J below this fraction of the weighted data energy is a fit to rounding level (relative error ~1e-12)
 _EXACT = 1e-24
 # MIMO fits with a denominator degree na above this go to the partial-fraction basis by default
@@ -149,6 +153,12 @@ class _Problem:
                  w_out=None, w_in=None):
         if not isinstance(data, FreqData):
             raise DataError(f"data must be an engines.data.FreqData, got {type(data).__name__}")
+        pos = data.omega[data.omega > 0]
+        if pos.size and not pos.max() <= _MAX_SPAN * pos.min():
+            raise DataError(f"data: omega spans {np.log10(pos.max() / pos.min()):.0f} decades "
+                            f"({pos.min():.3g} to {pos.max():.3g}); the fits' bases (powers of xi, "
+                            f"poles across the band) overflow float64 beyond {np.log10(_MAX_SPAN):.0f}: "
+                            "fit the band in pieces or drop the outlying frequencies")
         self.data = data
         self.mfd = as_choice("mfd", mfd, ("left", "right"))
         if domain is None:
@@ -361,7 +371,15 @@ def _lstsq(M, y, damping=0.0):
     """Column-scaled least squares by QR with column pivoting ([MFD] §4.1).
 
     Returns the solution, the condition number of the scaled matrix and its numerical rank.
+    Raises DataError when M or y holds non-finite entries: finite data whose magnitudes, frequency
+    powers and orders together overflow float64 (e.g. |H| = 1e300 with 7 continuous-time poles).
     """
+    # the sum is finite whenever every entry is (one pass); only an inf/NaN sum needs the full check
+    if not (math.isfinite(float(np.sum(M))) and math.isfinite(float(np.sum(y)))) and \
+            not (np.isfinite(M).all() and np.isfinite(y).all()):
+        raise DataError("data: the fit's regression matrix overflows float64 (non-finite entries) for "
+                        "these response magnitudes, frequencies and orders; scale H and omega nearer "
+                        "to 1 (e.g. frequencies in units of the band's centre) or lower na and nb")
     scale = np.sqrt(np.sum(M * M, axis=0))
     scale[scale == 0] = 1.0
     Ms = M / scale
@@ -1945,6 +1963,13 @@ def fit_max(data: FreqData, na: int, nb: int, weight: Any = "inverse", domain: s
     if domain is not None:
         domain = as_choice("domain", domain, ("discrete", "continuous", "delta"))
     S_all = weight_array(data, weight)  # checks the weight once for all elements
+    # the Chebyshev steps square errors and differentiate them in the poles: beyond 1e150 that
+    # overflows float64 (a Python float's ** raises, linprog refuses an inf constraint)
+    peak = max(float(np.abs(data.H3).max(initial=0.0)), float(np.abs(S_all * data.H3).max(initial=0.0)))
+    if not peak <= _MAX_PEAK:
+        raise DataError(f"data: the (weighted) response reaches {peak:.3g}, beyond the {_MAX_PEAK:.0e} "
+                        "that the maximum-amplitude fit can square without overflow; scale H (and the "
+                        "weight) nearer to 1")
     origin = ((domain in ("continuous", "delta") or (domain is None and data.Ts is None))
               and data.omega[0] == 0)
     if basis == "auto":

@@ -1071,7 +1071,8 @@ def _residual_peak(spec: Spec, P: ComplexArray, n: int) -> tuple[float, float, f
     over about a quarter of the mean pole spacing, a damping ratio from its half-power width
     (at least 1e-3), and the peak's height relative to the mean of the smoothed energy."""
     e = np.sum(np.abs(spec.W * (spec.G - P)) ** 2, axis=1)
-    L = max(3, spec.G.shape[0] // max(4 * n, 1))
+    # np.convolve's 'same' is as long as the longer input: the window must not outgrow the data
+    L = min(max(3, spec.G.shape[0] // max(4 * n, 1)), e.size)
     es = np.convolve(e, np.ones(L) / L, mode="same")
     k = int(np.argmax(es))
     height = float(es[k] / max(float(es.mean()), 1e-300))

@@ -456,6 +456,36 @@ def test_input_output_weighting():
 # --------------------------------------------------------------------------------------------
 # bad input
 # --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("fit", [fit_ls, fit_max])
+def test_float64_overflow_is_a_refusal(fit):
+    """Finite data whose regressors overflow float64 are a DataError, never scipy's ValueError
+    (the fuzz case |H| = 1e300 with 7 continuous poles) nor an IndexError or OverflowError."""
+    w = np.linspace(0.1, 3.0, 40)
+    kw = dict(iterations=5, refine=3) if fit is fit_max else {}
+    huge = FreqData(w, np.full(40, 1e300), Ts=0.1)
+    if fit is fit_max:
+        with pytest.raises(DataError, match="overflow"):
+            fit(huge, 7, 0, domain="continuous", **kw)
+    else:   # the SK steps overflow: a refusal; the partial-fraction basis copes
+        with pytest.raises(DataError, match="SK iteration failed"):
+            fit(huge, 7, 0, domain="continuous", basis="polynomial")
+        assert np.isfinite(fit(huge, 7, 0, domain="continuous").model.A).all()
+    with pytest.raises(DataError, match="decades"):
+        fit(FreqData(np.array([1e-300, 1e-200, 1.0]), np.ones(3)), 3, 0)
+    with pytest.raises(DataError, match="decades"):
+        fit(FreqData(np.array([1.0, 1e300]), np.ones(2)), 2, 1)
+    # a wide but sane band (18 decades) still fits
+    wl = np.logspace(-9, 9, 60)
+    est = fit(FreqData(wl, 1 / (1j * wl + 1)), 1, 0, **kw)
+    assert abs(np.asarray(est.model(1e-3j)).ravel()[0] - 1 / (1e-3j + 1)) < 1e-6
+
+
+def test_short_data_residual_window():
+    """Two frequencies: the residual-peak smoother's window is cut to the data (was an
+    IndexError from np.convolve's 'same' output outgrowing the data)."""
+    fit_ls(FreqData(np.array([1.0, 2.0]), np.array([1.0, 0.5 + 0.1j])), 2, 1)
+
+
 def test_bad_input():
     w = np.logspace(-1, 1, 3)
     d = FreqData(w, 1 / (1j * w + 1))
