@@ -25,7 +25,7 @@ class Batch:
         self._ex = None
         self._lock = threading.Lock()
         if dask is not None:
-            from engines.select import dask_client
+            from engines.estimate.select import dask_client
 
             self._ex = dask_client(dask)
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import viser
 
 from engines.data import DataError
-from engines.select import CRITERIA, FAMILIES
+from engines.estimate.select import CRITERIA, FAMILIES
 
 from . import views
 

@@ -136,7 +136,7 @@ def mimo_loop(n, N, seed=0):
 
 
 def mimo(N=100_000):
-    from engines.closid_mimo import fit_rows
+    from engines.closid.mimo import fit_rows
 
     warnings.simplefilter("ignore")
     print(f"MIMO CLOSID methods, N = {N}, n x n loops (unstable pole, diagonal PI, coloured noise, r1); "

@@ -38,7 +38,7 @@ import warnings  # noqa: E402
 import numpy as np  # noqa: E402
 
 from engines.data import FreqData  # noqa: E402
-from engines.freqid import fit_ls  # noqa: E402
+from engines.freqid.ls import fit_ls  # noqa: E402
 from engines.lti import freqresp  # noqa: E402
 
 

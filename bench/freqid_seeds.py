@@ -1,6 +1,6 @@
 """Seed study: engines.freqid.fit_ls against scikit-rf's VectorFitting on hard synthetic cases.
 
-An accuracy study for the stopping rules of the pole relocation in ``engines.freqid_vf``: a change
+An accuracy study for the stopping rules of the pole relocation in ``engines.freqid.vf``: a change
 to them must not make the fit worse than VectorFitting's. The cases are the synthetic responses
 of ``bench.freqid`` (lightly damped pairs log-spread over the band, random residues, 1 % complex
 noise; ``bench.freqid.synthetic``) at orders 40, 60, 100 x a GHz band (0.1-20 GHz, linear grid)
@@ -41,7 +41,7 @@ import numpy as np  # noqa: E402
 
 from bench.freqid import _linear, _rms, synthetic  # noqa: E402
 from engines.data import FreqData  # noqa: E402
-from engines.freqid import fit_ls  # noqa: E402
+from engines.freqid.ls import fit_ls  # noqa: E402
 from engines.lti import freqresp  # noqa: E402
 
 ORDERS = (40, 60, 100)

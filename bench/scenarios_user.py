@@ -19,7 +19,7 @@ import control  # noqa: E402
 from bench.timing import best_of  # noqa: E402
 from engines import closid, freqid, orttool, robust, simulate  # noqa: E402
 from engines.data import FreqData  # noqa: E402
-from engines.estimate import ARMAX, BJ, OE, ARX  # noqa: E402
+from engines.estimate.structures import ARMAX, BJ, OE, ARX  # noqa: E402
 from engines.scenarios import maglev_experiment  # noqa: E402
 
 

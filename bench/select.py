@@ -29,8 +29,8 @@ from scipy.signal import lfilter  # noqa: E402
 
 from bench.timing import best_of  # noqa: E402
 from engines.data import TimeData  # noqa: E402
-from engines.estimate import ARX  # noqa: E402
-from engines.select import scan  # noqa: E402
+from engines.estimate.structures import ARX  # noqa: E402
+from engines.estimate.select import scan  # noqa: E402
 
 B0, A0 = [0, 1.0, 0.5], [1, -1.5, 0.7]
 

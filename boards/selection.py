@@ -20,8 +20,8 @@ from engines.types import ArrayLike, ExecutorLike, Progress
 
 if TYPE_CHECKING:  # annotations only
     from .items import ModelItem
-    from engines.select import Scan
-    from engines.validation import Comparison, ResidualTest
+    from engines.estimate.select import Scan
+    from engines.estimate.validation import Comparison, ResidualTest
 
 #: CLOSID methods whose step 2 identifies an object with an open-loop structure (x -> z)
 CLOSID_SCAN_METHODS = ("two_stage", "indirect", "coprime", "dual_youla")
@@ -90,7 +90,7 @@ class SelectionActions(SessionHost):
 
         The returned Scan's ``meta`` holds the data ids (for :meth:`keep_candidate`).
         """
-        from engines.select import scan
+        from engines.estimate.select import scan
 
         d = self._data_arg(data_id)
         v = self._validation_arg(validation_id, criterion)
@@ -110,7 +110,7 @@ class SelectionActions(SessionHost):
 
         For a CLOSID object scan the candidate becomes the method's structure (one CLOSID run).
         """
-        from engines.select import Scan
+        from engines.estimate.select import Scan
 
         if not isinstance(scan, Scan):
             raise DataError(f"scan must be an engines.select.Scan, got {type(scan).__name__}")
@@ -136,7 +136,7 @@ class SelectionActions(SessionHost):
         """
         from engines import closid
         from engines.estimate import ARX
-        from engines.select import scan
+        from engines.estimate.select import scan
 
         if method not in CLOSID_SCAN_METHODS:
             raise DataError(f"closid.{method} has no open-loop object to scan; scans exist for "
@@ -180,7 +180,7 @@ class SelectionActions(SessionHost):
         Returns a dict ``{"bode": BodeBands, "step": StepBands, "poles": PoleEllipses}``; an entry
         is None when that band is not available for this estimate (``"errors"`` says why).
         """
-        from engines.uncertainty import bode_bands, pole_ellipses, step_bands
+        from engines.estimate.uncertainty import bode_bands, pole_ellipses, step_bands
 
         it, est = self._model_estimate(model_id)
         out: dict[str, Any] = {}  # the bands by key, None where unavailable, and "errors"
@@ -202,7 +202,7 @@ class SelectionActions(SessionHost):
     def residual_analysis(self, model_id: str, data_id: str | None = None, lags: int = 25,
                           confidence: float = 0.99) -> ResidualTest:
         """Residual test of a model on data (default: the validation data, else the working data)."""
-        from engines.validation import residual_test
+        from engines.estimate.validation import residual_test
 
         it, est = self._model_estimate(model_id)
         if data_id is None and self.slots["validation_data"] is not None:
@@ -217,7 +217,7 @@ class SelectionActions(SessionHost):
     @action
     def compare_models(self, model_ids: Sequence[str], data_id: str | None = None) -> Comparison:
         """Simulated / predicted outputs and fits of models on data (default: validation, else working)."""
-        from engines.validation import compare
+        from engines.estimate.validation import compare
 
         if isinstance(model_ids, str):
             model_ids = [model_ids]

@@ -539,7 +539,6 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         c = self._controller_arg(controller_id, required=method not in ("two_stage", "spectral"),
                                  what=f"the {method.replace('_', '-')} method")
         from engines import closid
-
         opts = _structure_opt(options)
         if method in ("two_stage", "indirect", "coprime", "dual_youla") and "structure" not in opts:
             raise DataError(f"closid.{method} needs a model structure: structure=ARX(na, nb, nk) (or OE, ARMAX, "
@@ -602,7 +601,6 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
                 raise DataError("no frequency data given and none is selected; pass freq_id")
         f = self._find_kind(freq_id, "frequency", "the frequency data")
         from engines import freqid
-
         with self.transaction(f"freqid.fit_{method}"):
             fn = freqid.fit_ls if method == "ls" else freqid.fit_max
             w = options.pop("weight_id", None)
@@ -629,7 +627,6 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         if poles is None or n is None:
             raise DataError("fit_orttool needs the basis poles and the number of basis functions n")
         from engines import orttool
-
         with self.transaction("orttool.fit"):
             est = orttool.fit(d.data, poles, n, **options)
             origin = f"estimated by orttool.fit from data '{d.name}'"

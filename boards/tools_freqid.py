@@ -1,7 +1,7 @@
 """FREQID's weighting-function editor as session actions ([FQ] §2.3; ALGORITHMS §3.7).
 
 :meth:`weight_operation` is one operation of the editor (the inverse of a measured response, or
-smooth / integrate / differentiate / shape over an interval, by ``engines.freqid_weights``): a
+smooth / integrate / differentiate / shape over an interval, by ``engines.freqid.weights``): a
 transaction, one log line naming its arguments, a journal entry (so a script replays the edits; a
 later operation takes the earlier result as its source). The edited weight goes on the frequency
 board with :meth:`~boards.session.Session.add` (the editor's "put weight on the frequency board").
@@ -40,8 +40,7 @@ class FreqidTools(SessionHost):
         drag, level_db : float
             For "shape": the dragged frequency and its level in dB.
         """
-        from engines import freqid_weights as fw
-
+        from engines.freqid import weights as fw
         if op not in WEIGHT_OPERATIONS:
             raise DataError(f"the weight operation must be one of {', '.join(map(repr, WEIGHT_OPERATIONS))}, "
                             f"got {op!r}")

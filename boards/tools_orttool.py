@@ -86,7 +86,6 @@ class OrttoolTools(SessionHost):
         ndarray of complex
         """
         from engines import orttool
-
         if source not in BASIS_SOURCES:
             raise DataError(f"the basis source must be one of {', '.join(map(repr, BASIS_SOURCES))}, got {source!r}")
         with self.transaction("orttool basis"):

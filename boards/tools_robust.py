@@ -104,7 +104,6 @@ def _filtered_ls_estimate(d, c, filter_structure, filter_order, parametrization)
     """Steps 2-3 on data item ``d`` with controller item ``c``: the data filter, the filtered least
     squares, and the plant model as an Estimate with the LS covariance (what steps 5-7 start from)."""
     from engines import robust
-
     filt = robust.data_filter(d.data, c.controller, structure=filter_structure, order=filter_order)
     ls = robust.filtered_ls(d.data, c.controller, filt, parametrization=parametrization)
     # the LS covariance N/(N-n) V [sum phi phi^T]^-1 ((11) without the chi^2 quantile)
@@ -153,7 +152,6 @@ class RobustTools(SessionHost):
         d = self._data_arg(data_id)
         c = self._controller_arg(controller_id)
         from engines import robust
-
         with self.transaction("robust.design"):
             filt, ls, est = _filtered_ls_estimate(d, c, filter_structure, filter_order, parametrization)
             ell = robust.ellipsoid_from_covariance(ls.theta, est.covariance, confidence, ls.structure)
@@ -221,7 +219,6 @@ class RobustTools(SessionHost):
         d = self._data_arg(data_id)
         c = self._controller_arg(controller_id)
         from engines import robust
-
         with self.transaction("robust steps 2-4"):
             filt, ls, est = _filtered_ls_estimate(d, c, filter_structure, filter_order, parametrization)
             val = robust.validate(ls, filt)
@@ -277,7 +274,6 @@ class RobustTools(SessionHost):
     def robust_ellipsoid(self, model_id: str, confidence: float = 0.99) -> Ellipsoid:
         """Step 5: the uncertainty ellipsoid (11) of a plant model from steps 2-4 (``engines.robust``)."""
         from engines import robust
-
         m, theta, cov, structure = self._plant_model(model_id)
         with self.transaction("robust step 5"):
             ell = robust.ellipsoid_from_covariance(theta, cov, confidence, structure)
@@ -295,7 +291,6 @@ class RobustTools(SessionHost):
         ``**options`` go to ``engines.robust.design``.
         """
         from engines import robust
-
         m, theta, cov, structure = self._plant_model(model_id)
         with self.transaction("robust steps 5-7"):
             ell = robust.ellipsoid_from_covariance(theta, cov, confidence, structure)
@@ -323,7 +318,6 @@ class RobustTools(SessionHost):
         pole computations; the samples are drawn here, so the result does not depend on it.
         """
         from engines import robust
-
         m, theta, cov, structure = self._plant_model(model_id)
         if isinstance(controller, str):
             controller = self._find_kind(controller, "controller", "the controller").controller
@@ -376,7 +370,6 @@ class RobustTools(SessionHost):
         c = self._controller_arg(controller_id)
         m = self._find_kind(model_id, "model", "the plant model")
         from engines import poly, robust
-
         structure = (m.estimate.settings or {}).get("parametrization", "maglev")
         if isinstance(structure, list):
             structure = tuple(structure)

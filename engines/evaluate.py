@@ -897,7 +897,7 @@ def prediction_error(model: Any, data: TimeData, noise_model: LTIModel | None = 
     -------
     PredictionError
     """
-    from .estimate import nrmse_fit
+    from .estimate.structures import nrmse_fit
 
     if not isinstance(data, TimeData):
         raise DataError(f"data must be an engines.data.TimeData, got {type(data).__name__}")
@@ -1041,14 +1041,14 @@ def correlation_matrix(plant: LTIModel, controller: LTIModel, data: TimeData, ma
     The errors are those of :func:`simulate_loop`; the reference is ``r = r1 + C r2``
     (m channels) formed with stable filters only: for an unstable controller ``d_u r`` with
     ``d_u`` the characteristic polynomial of the controller's unstable modes (the MIMO version of
-    the ``"Du r"`` choice of :func:`correlation_test`; see :mod:`engines.closid_mimo`). The band
+    the ``"Du r"`` choice of :func:`correlation_test`; see :mod:`engines.closid.mimo`). The band
     accounts for coloured errors (pitfall 15).
 
     Returns
     -------
     CorrelationMatrix
     """
-    from .closid_mimo import MCtrl, MSig
+    from .closid.mimo import MCtrl, MSig
     plant, controller, N, M, conf = _corr_args(plant, controller, data, maxlag, confidence, siso=False)
     sim = simulate_loop(plant, controller, data)
     p, m = plant.noutputs, plant.ninputs
@@ -1075,9 +1075,9 @@ def correlation_matrix(plant: LTIModel, controller: LTIModel, data: TimeData, ma
 
 # residual analysis, compare and the uncertainty bands live in their own modules (issue 16);
 # re-exported here with the other evaluation views
-from .uncertainty import (BodeBands, PoleEllipses, StepBands, bode_bands, model_of,  # noqa: E402
+from .estimate.uncertainty import (BodeBands, PoleEllipses, StepBands, bode_bands, model_of,  # noqa: E402
                           pole_ellipses, step_bands)
-from .validation import Comparison, ResidualTest, compare, prediction_errors, residual_test  # noqa: E402
+from .estimate.validation import Comparison, ResidualTest, compare, prediction_errors, residual_test  # noqa: E402
 
 __all__ += ["residual_test", "compare", "prediction_errors", "bode_bands", "step_bands", "pole_ellipses",
             "model_of", "ResidualTest", "Comparison", "BodeBands", "StepBands", "PoleEllipses"]

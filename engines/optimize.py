@@ -2,7 +2,7 @@
 
 Used by CLOSID's tailor-made PEM (:mod:`engines.closid`), FREQID's Gauss–Newton refinement in the
 polynomial basis (:mod:`engines.freqid`) and its variable-projection refinement of the poles in
-the partial-fraction basis (:mod:`engines.freqid_vf`). Where no feasibility guard is needed
+the partial-fraction basis (:mod:`engines.freqid.vf`). Where no feasibility guard is needed
 ``scipy.optimize.least_squares`` would do; the engines need one (stable predictors, stable poles,
 bounded poles), and a step that leaves the feasible set must be rejected *before* the residual is
 evaluated there (an unstable filter's residual may overflow).

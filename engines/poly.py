@@ -4,7 +4,7 @@ A polynomial ``X(q^-1) = x0 + x1 q^-1 + ... + xn q^-n`` is the 1-D array ``[x0, 
 (the ``b``/``a`` convention of ``scipy.signal.lfilter``). These helpers are shared by the CLOSID
 engine (:mod:`engines.closid`) and the robust RST design (:mod:`engines.robust`);
 :func:`_factor_products` by the FREQID partial-fraction assembly (:mod:`engines.freqid`) and its
-covariance (:mod:`engines.freqid_uncertainty`).
+covariance (:mod:`engines.freqid.uncertainty`).
 
 The functions check only that their arguments are 1-D real coefficient arrays (they sit in
 inner loops); non-finite coefficients are passed through, as numpy does.

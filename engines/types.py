@@ -21,9 +21,9 @@ import numpy as np
 import numpy.typing as npt
 
 if TYPE_CHECKING:  # the aliases below name them in strings only: no import cycle at run time
-    from .estimate import ARMAX, ARX, BJ, FIR, OE
+    from .estimate.structures import ARMAX, ARX, BJ, FIR, OE
     from .robust.rst import PlantStructure
-    from .subspace import N4SID
+    from .estimate.subspace import N4SID
 
 __all__ = ["ArrayLike", "FloatArray", "ComplexArray", "BoolArray", "IntArray", "LTIModel", "Progress",
            "Seed", "ExecutorLike", "JSONDict", "Source", "Put", "Get", "Structure", "StructureSpec"]
@@ -55,7 +55,7 @@ Source: TypeAlias = "str | os.PathLike[str] | bytes | IO[bytes]"
 Put: TypeAlias = Callable[[npt.ArrayLike], str]
 #: ``get(key) -> array``: the stored array of a key
 Get: TypeAlias = Callable[[str], np.ndarray]
-#: an identification structure (``engines.estimate.ARX`` ... ``engines.subspace.N4SID``)
+#: an identification structure (``engines.estimate.ARX`` ... ``engines.estimate.subspace.N4SID``)
 Structure: TypeAlias = "ARX | FIR | ARMAX | OE | BJ | N4SID"
 #: a plant parametrisation of the robust procedure: "maglev", ``(na, nb, d)``, its dict or a PlantStructure
 StructureSpec: TypeAlias = "str | tuple[int, ...] | dict[str, Any] | PlantStructure"

@@ -121,8 +121,7 @@ def test_cli_dask_option_and_dead_scheduler(tmp_path):
     pytest.importorskip("distributed")
     from app.__main__ import build_parser
     from app.server import serve
-    from engines import select
-
+    from engines.estimate import select as select
     assert build_parser().parse_args([]).dask is None
     assert build_parser().parse_args(["--dask", "tcp://h:8786"]).dask == "tcp://h:8786"
     old = select.DASK_TIMEOUT

@@ -10,7 +10,7 @@ import control
 import numpy as np
 import pytest
 
-from engines import closid as cl
+from engines.closid import siso as cl
 from engines.data import DataError, TimeData
 from engines.estimate import ARX, OE
 from engines.lti import freqresp, is_stable, loop_ss, lsim, tf_q
@@ -525,7 +525,6 @@ def test_monte_carlo_unstable_controller_with_r2():
 # -- the subspace structure (N4SID) as CLOSID's step 2, SISO ------------------------------------------------
 def _loop_data(G, C, N=4000, seed=0):
     from engines import simulate
-
     r1 = np.random.default_rng(seed).standard_normal(N)
     d = simulate.closed_loop(G, C, r1=r1, Ts=1.0)
     return d[0] if isinstance(d, tuple) else d

@@ -14,7 +14,7 @@ import pytest
 from scipy.linalg import block_diag
 
 from engines import closid as cl
-from engines import closid_mimo as cm
+from engines.closid import mimo as cm
 from engines.data import DataError, TimeData
 from engines.estimate import ARX, FIR
 from engines.lti import freqresp, is_stable, loop_ss, lsim, poles, tf_q

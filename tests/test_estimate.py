@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from scipy.signal import lfilter
 
 from engines.data import DataError, TimeData
-from engines.estimate import (ARMAX, ARX, BJ, FIR, OE, Estimate, nrmse_fit, spectral,
+from engines.estimate.structures import (ARMAX, ARX, BJ, FIR, OE, Estimate, nrmse_fit, spectral,
                               structure_from_dict)
 from engines.lti import freqresp, q_coeffs, tf_q
 
@@ -132,8 +132,7 @@ def test_arx_normal_equations_equal_dense_regressor(na, nbs, nks, N, seed):
 def test_lagged_sums_equal_dense_products(start, rng, monkeypatch):
     # the private lagged-sum Gram (window and zero pre-history forms) against dense lag matrices;
     # a small chunk size exercises the chunk boundaries
-    import engines.estimate as est_mod
-
+    import engines.estimate.structures as est_mod
     monkeypatch.setattr(est_mod, "_CHUNK", 64)
     N = 500
     a, b = rng.standard_normal(N), rng.standard_normal(N)
@@ -210,7 +209,7 @@ def test_miso_arx_exact_recovery(rng):
 
 
 def _mimo_system():
-    from engines.estimate import _left_mfd_ss
+    from engines.estimate.structures import _left_mfd_ss
 
     A1 = np.array([[-0.5, 0.2], [0.1, -0.3]])
     A2 = np.array([[0.06, 0.0], [-0.05, 0.02]])

@@ -9,7 +9,7 @@ import pytest
 import control
 
 from engines.data import DataError, FreqData
-from engines.freqid import (fit_ls, fit_max, criterion, inverse_weight, smooth, integrate,
+from engines.freqid.ls import (fit_ls, fit_max, criterion, inverse_weight, smooth, integrate,
                             differentiate, shape, from_mvfr, to_mvfr, from_freqfunc, to_freqfunc,
                             from_varying, to_varying)
 from engines.lti import resolvent_response

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 import control
 
-from engines import freqid as fq
-from engines import freqid_vf as vf
+from engines.freqid import ls as fq
+from engines.freqid import vf as vf
 from engines.data import FreqData
 from engines.lti import as_ss, resolvent_response
 

@@ -10,10 +10,10 @@ import control
 import numpy as np
 import pytest
 
-from engines import freqid
-from engines import freqid_uncertainty as fu
+from engines.freqid import ls as freqid
+from engines.freqid import uncertainty as fu
 from engines.data import FreqData
-from engines.uncertainty import _gradient
+from engines.estimate.uncertainty import _gradient
 
 G2M = control.tf([1.0], [1, 0.2, 1]) + control.tf([0.5], [1, 0.3, 9])   # two lightly damped modes
 W2M = np.logspace(-1, 1.2, 120)

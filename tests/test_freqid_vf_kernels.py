@@ -1,4 +1,4 @@
-"""The fast kernels of engines.freqid_vf against plain numpy references.
+"""The fast kernels of engines.freqid.vf against plain numpy references.
 
 The vector-fitting loop works on the row-interleaved real form of complex designs, R from
 LAPACK's geqrf without Q, triangular solves by trtrs and the Kaufman projection by the
@@ -7,7 +7,7 @@ semi-normal equations; each must give what the textbook form gives.
 import numpy as np
 import pytest
 
-from engines import freqid_vf as vf
+from engines.freqid import vf as vf
 from engines.optimize import qr_r
 
 
@@ -263,7 +263,7 @@ def test_a_start_far_behind_the_primary_one_is_dropped():
     than _ABANDON times behind fails at once and is not continued; without it, it runs on."""
     w, H = _modes(6, 200, [7, 6])
     from engines.data import FreqData
-    from engines import freqid as fq
+    from engines.freqid import ls as fq
     pr = fq._Problem(FreqData(w, H), 6, 6, 0, "none", "left", None, None)
     spec, n, _ = fq._pf_spec(pr)
     p0 = vf.flip(spec, vf.starts(spec, n)[2][1])[0]          # real poles: a poor start

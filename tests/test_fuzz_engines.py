@@ -24,8 +24,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from engines import closid, closid_mimo, correlation, evaluate, freqid, freqid_io, freqid_weights, lti, orttool, reduce, robust
-from engines import estimate, freqid_uncertainty, mimo, optimize, scenarios, select, simulate, subspace, uncertainty, validation
+from engines import closid, correlation, evaluate, freqid, lti, orttool, reduce, robust
+
+from engines.closid import mimo as closid_mimo
+
+from engines.freqid import formats as freqid_io
+
+from engines.freqid import weights as freqid_weights
+from engines import estimate, mimo, optimize, scenarios, simulate
+from engines.freqid import uncertainty as freqid_uncertainty
+from engines.estimate import select as select
+from engines.estimate import subspace as subspace
+from engines.estimate import uncertainty as uncertainty
+from engines.estimate import validation as validation
 from engines.checks import MAX_SAMPLES
 from tests.fuzzing import FUZZ, address_space_cap, guard
 from engines.data import DataError, FreqData, TimeData
@@ -957,8 +968,8 @@ def test_work_bounds_refused_up_front(case):
 def test_largest_allowed_responses_end_in_time():
     for call in (lambda: evaluate.step_responses(G, C, n=evaluate.MAX_RESPONSE_SAMPLES),
                  lambda: evaluate.impulse_response(G, n=evaluate.MAX_RESPONSE_SAMPLES),
-                 lambda: closid.cancel_common_factors(np.r_[1.0, np.full(closid.CANCEL_MAX_DEGREE, 0.1)],
-                                                      np.r_[1.0, np.full(closid.CANCEL_MAX_DEGREE, 0.05)])):
+                 lambda: closid.cancel_common_factors(np.r_[1.0, np.full(closid.siso.CANCEL_MAX_DEGREE, 0.1)],
+                                                      np.r_[1.0, np.full(closid.siso.CANCEL_MAX_DEGREE, 0.05)])):
         assert not isinstance(guard(call), DataError)
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy import linalg, signal
 
-from engines import orttool as O
+from engines.orttool import gobf as O
 from engines.data import DataError, TimeData
 from engines.estimate import ARX, Estimate
 from engines.lti import lsim

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from engines import select
+from engines.estimate import select as select
 from engines.data import DataError, TimeData
 from engines.estimate import ARX, OE
-from engines.select import scan
+from engines.estimate.select import scan
 
 B0, A0 = [0, 1.0, 0.5], [1, -1.5, 0.7]   # ARX(2, 2, 1) / OE(2, 2, 1) true polynomials
 

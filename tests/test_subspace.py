@@ -1,4 +1,4 @@
-"""Tests of engines.subspace (N4SID): exact recovery, consistency with noise, covariance, bad input."""
+"""Tests of engines.estimate.subspace (N4SID): exact recovery, consistency with noise, covariance, bad input."""
 import control
 import numpy as np
 import pytest
@@ -7,7 +7,7 @@ from scipy import signal
 from engines.data import DataError, TimeData
 from engines.estimate import N4SID, structure_from_dict
 from engines.lti import freqresp
-from engines.subspace import identifiable_basis, similarity_tangents
+from engines.estimate.subspace import identifiable_basis, similarity_tangents
 
 W = np.linspace(0.02, 3.1, 60)
 

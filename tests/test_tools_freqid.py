@@ -4,7 +4,7 @@ import pytest
 
 from boards import Session
 from boards.items import FrequencyItem
-from engines import freqid_weights as fw
+from engines.freqid import weights as fw
 from engines.data import DataError, FreqData
 
 

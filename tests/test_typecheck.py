@@ -21,12 +21,12 @@ ROOT = Path(__file__).resolve().parent.parent
 #: modules whose public functions and methods are fully annotated: every module of engines/ and
 #: boards/ (test_annotated_lists_every_module_once checks that a new module is added here)
 ANNOTATED = [
-    "engines", "boards", "engines.types", "engines.freqid", "engines.freqid_vf", "engines.optimize", "engines.evaluate",
-    "engines.checks", "engines.correlation", "engines.data", "engines.estimate", "engines.lti",
-    "engines.mimo", "engines.orttool", "engines.poly", "engines.reduce", "engines.scenarios",
-    "engines.select", "engines.simulate", "engines.subspace", "engines.validation",
-    "engines.freqid_io", "engines.freqid_weights", "engines.freqid_uncertainty",
-    "engines.uncertainty", "engines.closid_mimo", "engines.closid",
+    "engines", "boards", "engines.types", "engines.freqid", "engines.freqid.ls", "engines.freqid.vf", "engines.optimize", "engines.evaluate",
+    "engines.checks", "engines.correlation", "engines.data", "engines.estimate", "engines.estimate.structures", "engines.estimate.select", "engines.select", "engines.lti",
+    "engines.mimo", "engines.orttool", "engines.orttool.gobf", "engines.poly", "engines.reduce", "engines.scenarios",
+    "engines.simulate", "engines.estimate.subspace", "engines.estimate.validation",
+    "engines.freqid.formats", "engines.freqid.weights", "engines.freqid.uncertainty",
+    "engines.estimate.uncertainty", "engines.closid.mimo", "engines.closid", "engines.closid.siso",
     "engines.robust", "engines.robust.design", "engines.robust.estimation", "engines.robust.internal_model",
     "engines.robust.region", "engines.robust.rst",
     "boards.board", "boards.items", "boards.icons", "boards.demo", "boards.store", "boards.selection",

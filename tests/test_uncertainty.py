@@ -1,4 +1,4 @@
-"""Tests of the uncertainty bands (engines.uncertainty), residual_test and compare (engines.validation),
+"""Tests of the uncertainty bands (engines.estimate.uncertainty), residual_test and compare (engines.estimate.validation),
 through their engines.evaluate names."""
 import control
 import numpy as np
@@ -109,8 +109,8 @@ def test_closid_95_percent_bands_cover_the_truth_in_90_to_99_percent(name, runs)
 
 def test_sandwich_covariance_is_the_textbook_one_for_white_errors_and_follows_coloured_ones():
     """OE fits of open-loop data: white errors -> lambda R^-1; coloured errors -> the Monte-Carlo spread."""
-    from engines.uncertainty import sandwich_covariance
-    from engines.uncertainty import _pe_gradient
+    from engines.estimate.uncertainty import sandwich_covariance
+    from engines.estimate.uncertainty import _pe_gradient
 
     d = oe_data(0, 2000)
     est = OE(2, 2, 1).fit(d)
@@ -140,7 +140,7 @@ def test_sandwich_covariance_is_the_textbook_one_for_white_errors_and_follows_co
 
 def test_sandwich_covariance_names_the_shape_of_a_wrong_v():
     """The error names the shape given (it said "got ()" when v had the wrong size; found by mypy)."""
-    from engines.uncertainty import sandwich_covariance
+    from engines.estimate.uncertainty import sandwich_covariance
 
     psi = np.ones((50, 2)) + np.arange(100).reshape(50, 2)
     with pytest.raises(DataError, match=r"v must have shape .* like psi, got \(10, 3\)"):
@@ -150,7 +150,7 @@ def test_sandwich_covariance_names_the_shape_of_a_wrong_v():
 
 def test_two_stage_covariance_includes_the_stage_one_error():
     """The plant's standard deviations match the Monte-Carlo spread only with stage 1 propagated."""
-    from engines.uncertainty import object_covariance
+    from engines.estimate.uncertainty import object_covariance
 
     th, sd, sd2 = [], [], []
     for s in range(40):
@@ -236,7 +236,7 @@ def test_no_covariance_or_unsupported_is_a_data_error():
 
 def test_mimo_arx_bands():
     """2x2 ARX: the model rebuilt from the parameters is the estimate; the bands cover the truth."""
-    from engines.estimate import _left_mfd_ss
+    from engines.estimate.structures import _left_mfd_ss
     A1 = np.array([[-0.5, 0.1], [0.0, -0.3]])
     Apm = np.stack([np.eye(2), A1], axis=2)
     Bpm = np.zeros((2, 2, 2))

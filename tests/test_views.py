@@ -84,7 +84,6 @@ def test_correlation_true_model_zero_wrong_model_outside_band():
 def test_closid_views_draw_the_engines_numbers():
     """Every CLOSID view plots what engines.evaluate returns for the same inputs."""
     from engines import evaluate
-
     d = _loop_data()
     w = np.logspace(-2, np.log10(np.pi / TS), 30)
     lm = evaluate.loop_magnitudes(G, C, w)
@@ -210,7 +209,6 @@ def test_orttool_views():
     assert np.max(np.abs(pe.data[0].y)) < 1e-10
     # a wrong model: the views draw the engine's simulation and residual test
     from engines import evaluate
-
     sim = vo.simulation(MODELS[1:], ol)
     want = evaluate.prediction_error(G2, ol)
     np.testing.assert_array_equal(sim.data[1].y, np.ravel(want.y_hat))
@@ -224,7 +222,6 @@ def test_orttool_views():
 
 def test_robust_views_draw_the_engines_ellipse_and_region():
     from engines import robust
-
     P = np.array([[0.04, 0.01], [0.01, 0.09]])
     ell = robust.Ellipsoid(center=np.array([2.0203, 0.9217]), P=P)
     fig = vr.uncertainty_ellipse(ell, others=[("θ̂₂", [2.0308, 1.2366])])

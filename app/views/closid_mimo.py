@@ -13,7 +13,6 @@ import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
 from engines import evaluate
-
 from .common import frequency_grid, need, style
 
 # beyond this many rows/columns the grid becomes unreadable in a panel

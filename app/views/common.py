@@ -52,7 +52,6 @@ def frequency_grid(objs, n=200):
     otherwise ``engines.evaluate.default_omega`` of the models (3 decades up to Nyquist for
     discrete-time models, around the poles and zeros for continuous-time ones; ALGORITHMS §2.9)."""
     from engines import evaluate
-
     data = [o for o in objs if isinstance(o, FreqData) or is_frd(o)]
     models = [o for o in objs if not isinstance(o, FreqData) and not is_frd(o)]
     if models:
@@ -215,7 +214,6 @@ def siso_response(obj, omega):
     Returns (omega, H) with H complex 1-D.
     """
     from engines import evaluate
-
     if isinstance(obj, FreqData):
         return np.asarray(obj.omega), np.asarray(obj.H3[0, 0])
     fr = evaluate.frequency_response(obj, omega)

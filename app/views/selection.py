@@ -1,6 +1,6 @@
 """Views of structure selection and validation: the order-scan plot (like SITB ``arxstruc`` /
 ``selstruc``), the residual test (``resid``), compare, pole ellipses on the pole-zero view.
-Each draws what an engine computed (engines.select / engines.validation / engines.uncertainty)."""
+Each draws what an engine computed (engines.select / engines.estimate.validation / engines.estimate.uncertainty)."""
 from __future__ import annotations
 
 import numpy as np

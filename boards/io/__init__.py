@@ -21,7 +21,7 @@ Every reader takes a path, or bytes with a ``filename`` (for the extension), che
 (:data:`MAX_FILE_BYTES`) and every array's size before parsing, and raises
 :class:`engines.data.DataError` naming the problem for a bad file. Nothing is ever unpickled.
 
-The FREQID matrix layouts are converted by the pure array functions of ``engines.freqid_io``
+The FREQID matrix layouts are converted by the pure array functions of ``engines.freqid.formats``
 (``from_mvfr``, ``from_freqfunc``, ``from_varying`` and their inverses).
 """
 from __future__ import annotations

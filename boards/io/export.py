@@ -162,7 +162,7 @@ def item_bytes(item: Item, fmt: str) -> bytes:
         import scipy.io as sio
 
         if item.kind == "frequency":
-            from engines.freqid_io import to_varying
+            from engines.freqid.formats import to_varying
 
             v["varying"] = to_varying(item.data)  # type: ignore[attr-defined]  # a FrequencyItem
         sio.savemat(buf, v, do_compression=True, oned_as="column")

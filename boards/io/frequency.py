@@ -15,11 +15,10 @@ from engines.types import Source
 
 
 # ============================================================================================
-# frequency data: layout converters (engines.freqid_io, ALGORITHMS §3.10)
+# frequency data: layout converters (engines.freqid.formats, ALGORITHMS §3.10)
 # ============================================================================================
 def _layout(fn, *args, **kw):
-    from engines import freqid_io
-
+    from engines.freqid import formats as freqid_io
     fd = getattr(freqid_io, fn)(*args, **kw)
     return fd.omega, fd.H
 
@@ -117,7 +116,7 @@ def load_frequency_data(source: Source, Ts: float | None = None, filename: str |
     variable, omega_variable : str, optional
         Names of the response matrix and of the frequency vector.
     orientation : {"auto", "vertical", "horizontal"}
-        MVFR stacking (see ``engines.freqid_io.from_mvfr``).
+        MVFR stacking (see ``engines.freqid.formats.from_mvfr``).
     phase_unit : {"deg", "rad"}
         CSV phase columns without a unit in their name.
     hz : bool

@@ -90,7 +90,7 @@ def data_filter(data: TimeData, controller: RST | LTIModel, structure: str = "ar
     r = _reference(data, rst, reference)
     if np.allclose(r, r[0]):
         raise DataError("the reference is constant: r -> y cannot be estimated (the paper excites r with a square wave)")
-    from .. import estimate as est
+    from ..estimate import structures as est
 
     if structure == "arx":
         fit = est.ARX(order, order, 1).fit(r, y, data.Ts)

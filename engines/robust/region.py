@@ -332,7 +332,7 @@ def sample_check(controller: RST | LTIModel, ell: Ellipsoid, region: DRegion, n:
     if executor is None:
         poles, dep = _roots_and_depth(C, region)
     else:
-        from ..select import map_chunks
+        from ..estimate.select import map_chunks
 
         parts = map_chunks(_roots_and_depth, C, executor, (region.omega_min, region.zeta_min))
         poles, dep = np.vstack([p for p, _ in parts]), np.vstack([d for _, d in parts])

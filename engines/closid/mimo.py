@@ -54,11 +54,11 @@ import control
 import numpy as np
 from scipy import linalg, signal
 
-from .checks import as_choice, as_int
-from .data import DataError, TimeData
-from .estimate import Estimate
-from .lti import STABILITY_RADIUS, as_ss, check_lti, minreal, poles
-from .types import ArrayLike, ComplexArray, FloatArray, JSONDict, LTIModel, Structure
+from ..checks import as_choice, as_int
+from ..data import DataError, TimeData
+from ..estimate.structures import Estimate
+from ..lti import STABILITY_RADIUS, as_ss, check_lti, minreal, poles
+from ..types import ArrayLike, ComplexArray, FloatArray, JSONDict, LTIModel, Structure
 
 __all__ = ["normalized_rcf", "normalized_lcf", "stabilized_auxiliary", "admissible_objects",
            "OBJECTS"]
@@ -511,7 +511,7 @@ def fit_rows(structure: Structure, x: FloatArray, z: FloatArray, Ts: float, what
     degree ``n_P + n_C`` is below ``(p + m) na`` for any full left MFD of p + m outputs, so the
     stacked left-MFD ARX is overparametrised (singular on noise-free data) while the row models
     are not."""
-    from .estimate import ARX, FIR, _left_mfd_ss
+    from ..estimate.structures import ARX, FIR, _left_mfd_ss
     if not isinstance(structure, (ARX, FIR)):
         return fit_object(structure, x, z, Ts, what)
     ests, rows = [], []
@@ -610,7 +610,7 @@ def reconstruct(obj: str, R: LTIModel, ctrl: MCtrl, tol: float) -> tuple[LTIMode
 
 def loop_poles(P: LTIModel, ctrl: MCtrl) -> ComplexArray:
     """Closed-loop poles of (P, C) as eigenvalues of the interconnection (hidden modes kept)."""
-    from .lti import loop_ss
+    from ..lti import loop_ss
     return poles(loop_ss(P, ctrl.sys))
 
 
@@ -898,7 +898,7 @@ def coprime(sig: MSig, ctrl: MCtrl, structure: Structure, auxiliary: str | LTIMo
 def lag_window(N: int, lag: int | None, n_freq: int) -> tuple[int, int, FloatArray, FloatArray, ComplexArray]:
     """Blackman-Tukey grid: lag ``M`` (default ``min(30, N // 10)``), ``K`` frequencies
     ``pi k / K``, the Hamming lag window and the DFT matrix ``E`` (K x 2M+1)."""
-    from .checks import as_int
+    from ..checks import as_int
     M = min(30, N // 10) if lag is None else as_int("lag", lag, 1, N - 1)
     if M < 1:
         raise DataError(f"spectral: N = {N} samples are too few for a lag window (need N >= 10)")
@@ -913,7 +913,7 @@ def spectral(sig: MSig, lag: int | None, n_freq: int, period: int | None, cb: Ca
              xcovs: Callable[..., Any]) -> Estimate:
     """``G = Phi_yx Phi_ux^+`` with ``x`` all present references stacked (exact when ``Phi_ux`` has
     full row rank m; no controller needed)."""
-    from .checks import as_int
+    from ..checks import as_int
     xr, names = sig.refs()
     nx, N, p, m = xr.shape[1], sig.N, sig.p, sig.m
     if nx < m:
@@ -989,7 +989,7 @@ def construct(data: TimeData, controller: LTIModel | None, method: str, obj: str
 
 def to_siso_tf(G: LTIModel) -> LTIModel:
     """A 1 x 1 state space as the q^-1 transfer function the SISO code returns."""
-    from .lti import tf_q
+    from ..lti import tf_q
     tf = control.ss2tf(G) if G.nstates else control.tf([[G.D[0, 0]]], [[1.0]], G.dt)
     num = np.atleast_1d(np.asarray(tf.num[0][0], float))
     den = np.atleast_1d(np.asarray(tf.den[0][0], float))

@@ -43,14 +43,14 @@ import control
 import numpy as np
 from scipy import linalg, signal
 
-from . import reduce as _reduce
-from .checks import as_callable, as_choice, as_float, as_int, as_real_array
-from .data import DataError, TimeData
-from .estimate import ARX, Estimate, nrmse_fit
-from .lti import check_lti, dt_of, freqresp
+from .. import reduce as _reduce
+from ..checks import as_callable, as_choice, as_float, as_int, as_real_array
+from ..data import DataError, TimeData
+from ..estimate.structures import ARX, Estimate, nrmse_fit
+from ..lti import check_lti, dt_of, freqresp
 from collections.abc import Sequence
 from typing import Any
-from .types import ArrayLike, ComplexArray, FloatArray, LTIModel, Progress
+from ..types import ArrayLike, ComplexArray, FloatArray, LTIModel, Progress
 
 __all__ = [
     "basis", "inner", "laguerre", "kautz", "basis_poles", "arx_poles", "stabilize_poles",

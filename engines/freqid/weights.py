@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .checks import as_choice, as_complex_array, as_float, as_int, as_real_array
-from .data import DataError, FreqData
-from .types import ArrayLike, FloatArray
+from ..checks import as_choice, as_complex_array, as_float, as_int, as_real_array
+from ..data import DataError, FreqData
+from ..types import ArrayLike, FloatArray
 
 __all__ = ["inverse_weight", "weight_array", "smooth", "integrate", "differentiate", "shape"]
 

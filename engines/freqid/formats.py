@@ -23,9 +23,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .checks import as_choice, as_complex_array, as_real_array
-from .data import DataError, FreqData
-from .types import ArrayLike, ComplexArray, FloatArray
+from ..checks import as_choice, as_complex_array, as_real_array
+from ..data import DataError, FreqData
+from ..types import ArrayLike, ComplexArray, FloatArray
 
 __all__ = ["from_mvfr", "to_mvfr", "from_freqfunc", "to_freqfunc", "from_varying", "to_varying"]
 

@@ -18,7 +18,7 @@ Step 3 alone is available as :func:`indirect_plant` and :func:`dual_youla_plant`
 
 Loop convention (ALGORITHMS §1.1): ``y = G u + v``, ``u = r1 + C (r2 - y)``, ``r = r1 + C r2``.
 
-Multivariable data (``u`` (N, m), ``y`` (N, p)) go to :mod:`engines.closid_mimo` (state-space
+Multivariable data (``u`` (N, m), ``y`` (N, p)) go to :mod:`engines.closid.mimo` (state-space
 algebra, normalised coprime factors by Riccati formulas, [DY] Prop. 3.1 objects for the indirect
 method); the returned model is then a minimal p x m ``StateSpace``. The polynomial code below is
 the SISO path; its results are unchanged. Tailor-made stays SISO.
@@ -50,21 +50,21 @@ import control
 import numpy as np
 from scipy import signal
 
-from .checks import as_callable, as_choice, as_float, as_int, as_real_array
-from .data import DataError, TimeData
-from .correlation import xcov
-from .estimate import ARMAX, ARX, BJ, FIR, N4SID, OE, Estimate, nrmse_fit
-from .optimize import levenberg_marquardt
-from .lti import STABILITY_RADIUS, check_lti, is_stable, loop_ss, poles, q_coeffs, tf_q
-from .poly import is_stable as is_stable_poly
-from .poly import padd as _padd
-from .poly import pmul as _pmul
-from .poly import roots as _proots
-from .poly import trim as _ptrim
-from . import closid_mimo as _mimo
-from . import uncertainty as _unc
-from .closid_mimo import OBJECTS, admissible_objects, normalized_lcf, normalized_rcf, stabilized_auxiliary
-from .types import ArrayLike, FloatArray, LTIModel, Progress, Structure
+from ..checks import as_callable, as_choice, as_float, as_int, as_real_array
+from ..data import DataError, TimeData
+from ..correlation import xcov
+from ..estimate.structures import ARMAX, ARX, BJ, FIR, N4SID, OE, Estimate, nrmse_fit
+from ..optimize import levenberg_marquardt
+from ..lti import STABILITY_RADIUS, check_lti, is_stable, loop_ss, poles, q_coeffs, tf_q
+from ..poly import is_stable as is_stable_poly
+from ..poly import padd as _padd
+from ..poly import pmul as _pmul
+from ..poly import roots as _proots
+from ..poly import trim as _ptrim
+from . import mimo as _mimo
+from ..estimate import uncertainty as _unc
+from .mimo import OBJECTS, admissible_objects, normalized_lcf, normalized_rcf, stabilized_auxiliary
+from ..types import ArrayLike, FloatArray, LTIModel, Progress, Structure
 
 __all__ = [
     "two_stage", "indirect", "tailor_made", "coprime", "dual_youla", "spectral",
@@ -688,7 +688,7 @@ def indirect(data: TimeData, controller: LTIModel, structure: Structure, tol: fl
     stabilised by ``C`` iff ``R_hat`` is stable [DY Cor. 4.2].
 
     ``object`` chooses which closed-loop transfer is identified ([DY] Prop. 3.1, see
-    :mod:`engines.closid_mimo`): ``"GS"`` (r1 -> y, the default when r1 is present; no condition),
+    :mod:`engines.closid.mimo`): ``"GS"`` (r1 -> y, the default when r1 is present; no condition),
     ``"S"`` (r1 -> u; p <= m and a left inverse of C), ``"T"`` (r2 -> y, the default with only r2
     when its condition holds; p >= m and a right inverse of C) or ``"CS"`` (r2 -> u; p = m and C
     invertible). A failing condition is refused with a DataError that names the objects that work.
@@ -1240,7 +1240,7 @@ def coprime(data: TimeData, controller: LTIModel, structure: Structure, auxiliar
     Multivariable data: normalised factors of ``C`` and ``G_x`` (Riccati formulas,
     :func:`normalized_rcf`), ``x = Lambda^-1 (D~_c r1 + N~_c r2)``, the (p + m) x m object fitted
     after scaling every channel of ``(y, u)`` to unit RMS (ARX/FIR: one MISO fit per channel,
-    see :func:`engines.closid_mimo.fit_rows`), plant ``P = N D^-1`` as a minimal state space;
+    see :func:`engines.closid.mimo.fit_rows`), plant ``P = N D^-1`` as a minimal state space;
     default ``G_x``: zero for a stable ``C``, else :func:`stabilized_auxiliary`.
 
     Parameters
@@ -1375,7 +1375,7 @@ def dual_youla(data: TimeData, controller: LTIModel, structure: Structure, auxil
 
     Multivariable data (p x m): normalised right and left coprime factors of ``C`` and ``G_x`` by
     the Riccati formulas (:func:`normalized_rcf`, :func:`normalized_lcf`), signals in the stable
-    left-factor form of :mod:`engines.closid_mimo`, ``P = (N_x + D_c R)(D_x - N_c R)^-1`` as a
+    left-factor form of :mod:`engines.closid.mimo`, ``P = (N_x + D_c R)(D_x - N_c R)^-1`` as a
     minimal state space; default ``G_x``: zero for a stable ``C``, else
     :func:`stabilized_auxiliary`; ``factors`` must be ``"normalized"``. ``details`` then also has
     ``factors``, ``stabilized_guaranteed`` (= object stable, Prop. 5.1) and ``closed_loop_radius``.

@@ -18,14 +18,14 @@ Two criteria, as in the FREQID toolbox of de Callafon & Van den Hof (1996):
 
 Weights (``"inverse"`` of the data = relative error, the FREQID default; ``"none"``; or any array
 of the data's shape, applied element-wise) and the weighting-editor operations live in
-:mod:`engines.freqid_weights`; the MVFR / FREQFUNC / VARYING layouts in :mod:`engines.freqid_io`.
+:mod:`engines.freqid.weights`; the MVFR / FREQFUNC / VARYING layouts in :mod:`engines.freqid.formats`.
 All public names are importable from here. :func:`fit_ls` also takes the input/output weighting
 ``W_out E W_in`` of [MFD] eq. 3 and structural zero patterns of ``theta`` ([MFD] §4.2).
 
 Two bases for the least-squares iterations (``fit_ls(..., basis=)``)
 ----------------------------------------------------------------------
 * ``"partial_fraction"`` (default for SISO fits, for MIMO fits with ``na > 8``, with ``w = 0`` in
-  continuous time and for ``stable="enforce"``; :mod:`engines.freqid_vf`): the SK/Levy iteration
+  continuous time and for ``stable="enforce"``; :mod:`engines.freqid.vf`): the SK/Levy iteration
   done as **vector fitting** — pole relocation in the partial-fraction basis ``1/(xi - a_k)`` on
   the current poles with the relaxed normalisation of Gustavsen (2006), complex pairs in real form
   (Gustavsen & Semlyen 1999), the weighted equation error of FREQID ([MFD] eq. 20 with the Schur
@@ -40,7 +40,7 @@ Two bases for the least-squares iterations (``fit_ls(..., basis=)``)
   the numerical rank of every residue matrix (Gilbert), so its order is the McMillan degree.
   With noise every residue matrix is of full rank: the rank-one SVD terms whose weighted energy
   is below 100 times the local noise variance per parameter are dropped and the fixed-rank
-  residues re-fitted by alternating least squares (:func:`engines.freqid_vf.truncate_ranks`,
+  residues re-fitted by alternating least squares (:func:`engines.freqid.vf.truncate_ranks`,
   ``details["rank_truncation"]``).
   The orders keep their meaning: ``na`` poles; the relative degree ``na - nb`` (SISO) or ``d``
   (MIMO) is imposed by a feed-through only for relative degree 0 and by linear constraints on
@@ -91,18 +91,18 @@ from scipy import linalg, signal
 
 import control
 
-from .checks import as_callable, as_choice, as_float, as_int
-from .data import DataError, FreqData
-from .estimate import Estimate
-from .lti import minreal_abcd, resolvent_response, tf_q
-from .optimize import levenberg_marquardt
-from .poly import _factor_products
-from .types import ArrayLike, LTIModel, Progress
-from . import freqid_vf as _vf
-from . import freqid_uncertainty as _fq_unc
-from .freqid_weights import (inverse_weight, smooth, integrate, differentiate, shape,
+from ..checks import as_callable, as_choice, as_float, as_int
+from ..data import DataError, FreqData
+from ..estimate.structures import Estimate
+from ..lti import minreal_abcd, resolvent_response, tf_q
+from ..optimize import levenberg_marquardt
+from ..poly import _factor_products
+from ..types import ArrayLike, LTIModel, Progress
+from . import vf as _vf
+from . import uncertainty as _fq_unc
+from .weights import (inverse_weight, smooth, integrate, differentiate, shape,
                              weight_array)
-from .freqid_io import (from_mvfr, to_mvfr, from_freqfunc, to_freqfunc, from_varying,
+from .formats import (from_mvfr, to_mvfr, from_freqfunc, to_freqfunc, from_varying,
                         to_varying)
 
 __all__ = [
@@ -153,10 +153,10 @@ class _Problem:
                  w_out=None, w_in=None):
         if not isinstance(data, FreqData):
             raise DataError(f"data must be an engines.data.FreqData, got {type(data).__name__}")
-        pos = data.omega[data.omega > 0]
-        if pos.size and not pos.max() <= _MAX_SPAN * pos.min():
-            raise DataError(f"data: omega spans {np.log10(pos.max() / pos.min()):.0f} decades "
-                            f"({pos.min():.3g} to {pos.max():.3g}); the fits' bases (powers of xi, "
+        wp0 = data.omega[data.omega > 0]
+        if wp0.size and not wp0.max() <= _MAX_SPAN * wp0.min():
+            raise DataError(f"data: omega spans {np.log10(wp0.max() / wp0.min()):.0f} decades "
+                            f"({wp0.min():.3g} to {wp0.max():.3g}); the fits' bases (powers of xi, "
                             f"poles across the band) overflow float64 beyond {np.log10(_MAX_SPAN):.0f}: "
                             "fit the band in pieces or drop the outlying frequencies")
         self.data = data
@@ -351,7 +351,7 @@ def _io_weight(name, W, n, K):
     """Validate an input/output weighting: (n, n, K) or (n, n) array -> (K, n, n) complex or None."""
     if W is None:
         return None
-    from .checks import as_complex_array
+    from ..checks import as_complex_array
 
     W = as_complex_array(name, W)
     if W.shape == (n, n):
@@ -786,7 +786,7 @@ def _assemble(pr, theta, stable, method, settings, details):
 # least squares in the partial-fraction basis (vector fitting + variable-projection LM)
 # ============================================================================================
 def _pf_spec(pr):
-    """The problem in the form of :mod:`engines.freqid_vf` (scaled variable, elements flattened)."""
+    """The problem in the form of :mod:`engines.freqid.vf` (scaled variable, elements flattened)."""
     K = pr.K
     wp = pr.w_pos
     if pr.siso:
@@ -1399,7 +1399,7 @@ def fit_ls(data: FreqData, na: int, nb: int, weight: Any = "inverse", mfd: str =
         ``noise_variance``, ``kappa``).
         SISO fits: ``details["modal"]`` (modal parameters and their Gauss-approximation covariance,
         what the confidence bands use) and ``covariance`` of ``parameters``
-        (:mod:`engines.freqid_uncertainty`), computed when ``covariance`` or ``details`` is first
+        (:mod:`engines.freqid.uncertainty`), computed when ``covariance`` or ``details`` is first
         read (:meth:`engines.estimate.Estimate.defer`: at ten frequencies it costs a sixth of
         the fit).
 
@@ -1444,7 +1444,7 @@ def fit_ls(data: FreqData, na: int, nb: int, weight: Any = "inverse", mfd: str =
     if basis == "partial_fraction":
         details, res, spec, abcd, dd = _fit_pf(pr, iterations, tol, refine, stable, progress)
         est = _assemble_pf(pr, details, res, spec, abcd, dd, "freqid.ls", settings, stable)
-        _fq_unc.defer(est, pr)  # Gauss-approximation covariance on first use (engines.freqid_uncertainty)
+        _fq_unc.defer(est, pr)  # Gauss-approximation covariance on first use (engines.freqid.uncertainty)
         if progress is not None:
             progress(1.0, f"done: J = {est.loss:.6g}")
         return est
@@ -1515,7 +1515,7 @@ def fit_ls(data: FreqData, na: int, nb: int, weight: Any = "inverse", mfd: str =
     if nref is not None:
         est.details["stability"]["requested"] = "reflect"
         est.details["stability"]["reflected_poles"] = nref
-    _fq_unc.defer(est, pr)  # Gauss-approximation covariance on first use (engines.freqid_uncertainty)
+    _fq_unc.defer(est, pr)  # Gauss-approximation covariance on first use (engines.freqid.uncertainty)
     if progress is not None:
         progress(1.0, f"done: J = {est.loss:.6g}")
     return est
@@ -1533,7 +1533,7 @@ def criterion(data: FreqData, model: LTIModel, weight: Any = "inverse", kind: st
     >>> float(criterion(FreqData(w, G(1j * w)), G)) < 1e-20
     True
     """
-    from .lti import check_lti, dt_of
+    from ..lti import check_lti, dt_of
 
     if not isinstance(data, FreqData):
         raise DataError(f"data must be an engines.data.FreqData, got {type(data).__name__}")
@@ -1770,7 +1770,7 @@ def _cheb_lp(rows, e0, n_sides, radius=None, extra=None, extra_cols=None):
 def _max_pf(pr, iterations, refine, tol, stable, n_sides, progress, p0, p1):
     """Weighted Chebyshev fit of one SISO element in the partial-fraction basis.
 
-    1. start: the least-squares vector fit (:func:`engines.freqid_vf.fit`, stable if asked);
+    1. start: the least-squares vector fit (:func:`engines.freqid.vf.fit`, stable if asked);
     2. **Lawson iterations** (Lawson 1961; as in AAA-Lawson, Nakatsukasa & Trefethen 2020): the
        least-squares weight is multiplied by the current error modulus, ``w <- w |e| / mean``,
        and the poles relocated / residues re-fitted under that weight; the weighted LS optimum

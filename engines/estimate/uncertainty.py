@@ -15,7 +15,7 @@ estimates through their object (``G = R / (1 - C R)`` for the indirect method,
 ``G = (N_x + D_c R) / (D_x - N_c R)`` for dual-Youla, ``G = N / D`` of the common-denominator
 object of the coprime-factor method, with the object's parameters and covariance), and SISO
 FREQID least-squares fits (``freqid.fit_ls``) through the real modal parameters and covariance of
-``details["modal"]`` (:mod:`engines.freqid_uncertainty`; ``fit_max`` has none). Other estimates
+``details["modal"]`` (:mod:`engines.freqid.uncertainty`; ``fit_max`` has none). Other estimates
 raise DataError saying so.
 
 CLOSID objects are fitted to reference-driven data whose errors are the loop-filtered noise, so
@@ -40,12 +40,12 @@ import control
 import numpy as np
 from scipy import stats
 
-from .checks import as_float, as_int, as_real_array
-from .data import DataError
-from .types import ArrayLike, FloatArray, LTIModel
+from ..checks import as_float, as_int, as_real_array
+from ..data import DataError
+from ..types import ArrayLike, FloatArray, LTIModel
 
 if TYPE_CHECKING:
-    from .estimate import Estimate
+    from .structures import Estimate
 
 __all__ = ["model_of", "bode_bands", "step_bands", "pole_ellipses", "sandwich_covariance", "BodeBands",
            "StepBands", "PoleEllipses"]
@@ -109,7 +109,7 @@ def _orders(settings, *names, default_nk=1):
 
 
 def _poly_model(est, theta):
-    from .estimate import _tf_miso
+    from .structures import _tf_miso
 
     s, Ts = est.settings, est.model.dt
     kind = est.method
@@ -135,7 +135,7 @@ def _poly_model(est, theta):
 
 def _mimo_arx_model(est, theta):
     """Several outputs: ``parameters`` stacked per output row i, ``A_i1..A_ip (1..na), B_i1..B_im``."""
-    from .estimate import _left_mfd_ss
+    from .structures import _left_mfd_ss
 
     Apm0, Bpm0 = np.asarray(est.details["A"]), np.asarray(est.details["B"])
     p, m = Bpm0.shape[0], Bpm0.shape[1]
@@ -181,7 +181,7 @@ def model_of(estimate: Estimate, theta: ArrayLike) -> LTIModel:
     >>> model_of(est, [1.0, -0.5]).dcgain().item()
     2.0
     """
-    from .estimate import Estimate
+    from .structures import Estimate
 
     if not isinstance(estimate, Estimate):
         raise DataError(f"estimate must be an engines.estimate.Estimate, got {type(estimate).__name__}")
@@ -195,7 +195,7 @@ def model_of(estimate: Estimate, theta: ArrayLike) -> LTIModel:
                         "parameters")
     m = estimate.method
     if m == "freqid.ls":
-        from .freqid_uncertainty import modal_model
+        from ..freqid.uncertainty import modal_model
 
         return modal_model(estimate.details["modal"], theta)
     if m in ("ARX", "FIR", "ARMAX", "OE", "BJ"):
@@ -216,13 +216,13 @@ def model_of(estimate: Estimate, theta: ArrayLike) -> LTIModel:
     if m == "closid.two_stage":
         return model_of(estimate.details["object_estimate"], theta)
     if m == "closid.tailor_made":
-        from .lti import tf_q
+        from ..lti import tf_q
         s = estimate.settings
         nf, nk = s["nf"], s["nk"]
         return tf_q(np.r_[np.zeros(nk), theta[nf:]], np.r_[1.0, theta[:nf]], estimate.model.dt)
     if m == "closid.indirect":
-        from .lti import q_coeffs, tf_q
-        from .poly import padd, pmul
+        from ..lti import q_coeffs, tf_q
+        from ..poly import padd, pmul
 
         R = model_of(estimate.details["object_estimate"], theta)
         br, ar = q_coeffs(R)
@@ -231,8 +231,8 @@ def model_of(estimate: Estimate, theta: ArrayLike) -> LTIModel:
         # G = R / (1 - C R) = b_R d_c / (a_R d_c - b_R n_c)
         return tf_q(pmul(br, dc), padd(pmul(ar, dc), -pmul(br, nc)), estimate.model.dt)
     if m == "closid.dual_youla":
-        from .lti import q_coeffs, tf_q
-        from .poly import padd, pmul
+        from ..lti import q_coeffs, tf_q
+        from ..poly import padd, pmul
 
         beta, alpha = q_coeffs(model_of(estimate.details["object_estimate"], theta))
         Fc, Fx = estimate.details["controller_factors"], estimate.details["auxiliary_factors"]
@@ -241,7 +241,7 @@ def model_of(estimate: Estimate, theta: ArrayLike) -> LTIModel:
         den = padd(pmul(Fc.f, Fx.d, alpha), -pmul(Fx.f, Fc.n, beta))
         return tf_q(num, den, estimate.model.dt)
     if m == "closid.coprime":
-        from .lti import tf_q
+        from ..lti import tf_q
 
         st = estimate.settings["structure"]
         kind = st.get("structure")
@@ -265,7 +265,7 @@ def _band_parameters(estimate):
 
 def _check(estimate):
     """DataError unless the estimate is supported and has a covariance (model_of checks both)."""
-    from .estimate import Estimate
+    from .structures import Estimate
 
     theta = _band_parameters(estimate)[0] if isinstance(estimate, Estimate) else None
     model_of(estimate, theta if theta is not None else [])
@@ -329,8 +329,8 @@ def bode_bands(estimate: Estimate, omega: ArrayLike | None = None, confidence: f
     >>> bool(np.all(b.magnitude_low < b.magnitude) and np.all(b.magnitude < b.magnitude_high))
     True
     """
-    from .evaluate import default_omega
-    from .lti import freqresp
+    from ..evaluate import default_omega
+    from ..lti import freqresp
 
     conf, z = _z(confidence)
     _check(estimate)
@@ -376,7 +376,7 @@ def step_bands(estimate: Estimate, n: int = 100, confidence: float = 0.95) -> St
     >>> bool(s.low[-1] < 2.5 < s.high[-1])   # the true steady state 0.5 / 0.2
     True
     """
-    from .lti import lsim
+    from ..lti import lsim
 
     conf, z = _z(confidence)
     n = as_int("n", n, 2, 1_000_000)
@@ -421,7 +421,7 @@ def pole_ellipses(estimate: Estimate, confidence: float = 0.95, n_points: int = 
     >>> pe.poles.size, pe.ellipses.shape
     (2, (2, 2, 64))
     """
-    from .lti import poles as lti_poles
+    from ..lti import poles as lti_poles
 
     conf = _z(confidence)[0]
     n_points = as_int("n_points", n_points, 4, 10_000)
@@ -538,7 +538,7 @@ def _siso_poly(est):
 
 
 def _pe_residual(est, theta, x, z):
-    from .estimate import _PEM
+    from .structures import _PEM
 
     return _PEM(np.asarray(x, float), np.asarray(z, float), *_pe_orders(est)).residual(theta)[2]
 
@@ -593,7 +593,7 @@ def two_stage_covariance(stage1: Estimate, r: ArrayLike, u: ArrayLike, stage2: E
     Returns ``None`` unless both stages are SISO polynomial estimates (then the caller keeps the
     stage-2 covariance).
     """
-    from .lti import q_coeffs
+    from ..lti import q_coeffs
     from scipy.signal import lfilter
 
     if not (_siso_poly(stage1) and _siso_poly(stage2)) or stage1.covariance is None or stage2.covariance is None:

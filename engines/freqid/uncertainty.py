@@ -41,12 +41,12 @@ from typing import TYPE_CHECKING, Any
 import control
 import numpy as np
 
-from .data import DataError
-from .poly import _factor_products
-from .types import ArrayLike, LTIModel
+from ..data import DataError
+from ..poly import _factor_products
+from ..types import ArrayLike, LTIModel
 
 if TYPE_CHECKING:
-    from .estimate import Estimate
+    from ..estimate.structures import Estimate
 
 __all__ = ["modal_parametrisation", "modal_model"]
 
@@ -76,7 +76,7 @@ def modal_parametrisation(model: LTIModel) -> dict[str, Any]:
     >>> bool(np.allclose(freqresp(modal_model(m, m["theta"]), [0.3, 2.0]), freqresp(G, [0.3, 2.0])))
     True
     """
-    from .lti import check_lti
+    from ..lti import check_lti
 
     check_lti("model", model, siso=True)
     with warnings.catch_warnings():  # scipy's "badly conditioned" note on the tf -> ss conversion
@@ -203,7 +203,7 @@ def modal_model(spec: dict[str, Any], theta: ArrayLike) -> LTIModel:
     -------
     control.StateSpace
     """
-    from .checks import as_int, as_real_array
+    from ..checks import as_int, as_real_array
 
     if not isinstance(spec, dict) or not {"n_real", "n_pairs", "dt"} <= set(spec):
         raise DataError("spec must be the dict of modal_parametrisation (n_real, n_pairs, dt)")

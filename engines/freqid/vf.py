@@ -89,8 +89,8 @@ from typing import Any, Callable
 import numpy as np
 from scipy import linalg
 
-from .optimize import _linear_rest, levenberg_marquardt, qr_r
-from .types import ArrayLike, BoolArray, ComplexArray, FloatArray
+from ..optimize import _linear_rest, levenberg_marquardt, qr_r
+from ..types import ArrayLike, BoolArray, ComplexArray, FloatArray
 
 __all__: list[str] = []  # internal module: FREQID's public names live in engines.freqid
 

@@ -9,12 +9,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import linalg, signal, stats
 
-from .data import DataError, TimeData
+from ..data import DataError, TimeData
 from typing import Any, TYPE_CHECKING
-from .types import FloatArray
+from ..types import FloatArray
 
 if TYPE_CHECKING:  # annotations only
-    from .estimate import Estimate
+    from .structures import Estimate
 
 __all__ = ["prediction_errors", "residual_test", "compare", "ResidualTest", "Comparison"]
 
@@ -65,8 +65,8 @@ def prediction_errors(estimate: Estimate, data: TimeData) -> FloatArray:
     >>> bool(np.allclose(prediction_errors(ARX(1, 1).fit(d), d)[1:], e[1:], atol=0.05))
     True
     """
-    from .estimate import Estimate
-    from .lti import lsim
+    from .structures import Estimate
+    from ..lti import lsim
 
     if not isinstance(estimate, Estimate):
         raise DataError(f"estimate must be an engines.estimate.Estimate, got {type(estimate).__name__}")
@@ -161,7 +161,7 @@ class ResidualTest:
 
 def _cross(e, s, M, z):
     """Normalised cross-correlations of each error column with each signal column, bands, statistic."""
-    from .evaluate import _xcov
+    from ..evaluate import _xcov
 
     p, m, N = e.shape[1], s.shape[1], e.shape[0]
     r = np.zeros((p, m, 2 * M + 1))
@@ -215,8 +215,8 @@ def residual_test(estimate: Estimate, data: TimeData, lags: int = 25, confidence
     >>> residual_test(ARX(1, 1).fit(d), d).passed
     True
     """
-    from .checks import as_float, as_int
-    from .evaluate import _xcov
+    from ..checks import as_float, as_int
+    from ..evaluate import _xcov
 
     E = prediction_errors(estimate, data)
     N = data.N
@@ -302,8 +302,8 @@ def compare(models: Any, data: TimeData) -> Comparison:
     >>> round(c.fit_simulated["arx"], 6), round(c.fit_predicted["oe"], 6)
     (100.0, 100.0)
     """
-    from .estimate import Estimate, nrmse_fit
-    from .lti import check_lti, is_stable, lsim
+    from .structures import Estimate, nrmse_fit
+    from ..lti import check_lti, is_stable, lsim
 
     if not isinstance(data, TimeData):
         raise DataError(f"data must be an engines.data.TimeData, got {type(data).__name__}")

@@ -14,7 +14,7 @@ FIR       ``z = B x + e``               linear least squares
 ARMAX     ``A z = B x + C e``           prediction-error method (PEM)
 OE        ``z = B/F x + e``             PEM
 BJ        ``z = B/F x + C/D e``         PEM
-N4SID     state space, innovation form  subspace (PO-MOESP) + least squares (engines.subspace)
+N4SID     state space, innovation form  subspace (PO-MOESP) + least squares (engines.estimate.subspace)
 ========  ===========================  ==========================================
 
 Each structure is a small frozen dataclass with ``.fit(x, z, Ts=1.0, progress=None) -> Estimate``;
@@ -54,11 +54,11 @@ import control
 import numpy as np
 from scipy import linalg, signal
 
-from .checks import MAX_SAMPLES, as_callable, as_choice, as_float, as_int, as_real_array
-from .data import DataError, TimeData
-from .poly import is_stable
-from .lti import lsim, tf_q
-from .types import ArrayLike, FloatArray, JSONDict, Progress, Structure
+from ..checks import MAX_SAMPLES, as_callable, as_choice, as_float, as_int, as_real_array
+from ..data import DataError, TimeData
+from ..poly import is_stable
+from ..lti import lsim, tf_q
+from ..types import ArrayLike, FloatArray, JSONDict, Progress, Structure
 
 __all__ = ["Estimate", "ARX", "ARMAX", "OE", "BJ", "FIR", "N4SID", "spectral", "nrmse_fit", "structure_from_dict"]
 

@@ -51,15 +51,15 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy import linalg
 
-from .checks import as_int
-from .data import DataError
-from .lti import lsim
-from .types import ArrayLike, FloatArray, JSONDict, Progress
+from ..checks import as_int
+from ..data import DataError
+from ..lti import lsim
+from ..types import ArrayLike, FloatArray, JSONDict, Progress
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # annotations only
-    from .data import TimeData
-    from .estimate import Estimate
+    from ..data import TimeData
+    from .structures import Estimate
 
 __all__ = ["N4SID"]
 
@@ -69,7 +69,7 @@ _ROWS = 4096
 
 def _estimate_helpers():
     # engines.estimate re-exports N4SID: import its helpers lazily (no import cycle)
-    from . import estimate as E
+    from . import structures as E
     return E
 
 
