@@ -128,20 +128,16 @@ class ClosidPanel(ToolPanel):
 
     # -- step 1 ------------------------------------------------------------------------------------
     def _construct(self):
-        from engines.closid import combined_excitation
-
-        data = self.ui.actions.item(self.chosen(self.data, what="data set")).data
-        cid = self.chosen(self.controller, required=False)
-        C = None if cid is None else self.ui.actions.item(cid).lti
-        if not data.is_siso:
-            return self._construct_mimo(data, C)
-        r, L = combined_excitation(data, C)
-        m = self._method()
-        names = {"two_stage": ("r (x = Ŝ r after stage 1)", "y"), "indirect": ("r", "y"),
-                 "tailor_made": ("r", "y"), "coprime": ("r", "y"), "dual_youla": ("r", "y"),
-                 "spectral": ("r", "y")}[m]
-        fig = views.closid.signals(r, np.ravel(data.y), data.Ts, x_name=names[0], z_name=names[1],
-                                   title=f"Step 1 ({self.method.value}): constructed signals")
+        """Step 1: the session constructs the signals (``Session.closid_signals``), the panel draws them."""
+        sig = self.ui.actions.tool("closid_signals", self._method(), data_id=self.chosen(self.data, what="data set"),
+                                   controller_id=self.controller_id(), **self._mimo_options())
+        if sig["mimo"]:
+            fig = views.closid_mimo.signals(sig["x"], sig["z"], sig["Ts"], x_name=sig["x_name"], z_name=sig["z_name"],
+                                            title=f"Step 1 ({self.method.value}, object {sig['object']}): "
+                                                  "constructed signals per channel")
+        else:
+            fig = views.closid.signals(sig["x"], sig["z"], sig["Ts"], x_name=sig["x_name"], z_name=sig["z_name"],
+                                       title=f"Step 1 ({self.method.value}): constructed signals")
         self.show_figure("signals", fig)
         return "signals constructed"
 
@@ -222,14 +218,3 @@ class ClosidPanel(ToolPanel):
             return {}
         v = self.mimo_object.value
         return {} if v == MIMO_OBJECTS[0] else {"object": v.split()[0]}
-
-    def _construct_mimo(self, data, C):
-        from engines.closid import construct_signals
-
-        m = self._method()
-        sig = construct_signals(data, C, m, **self._mimo_options())
-        fig = views.closid_mimo.signals(sig["x"], sig["z"], data.Ts, x_name=sig["x_name"], z_name=sig["z_name"],
-                                        title=f"Step 1 ({self.method.value}, object {sig['object']}): "
-                                              "constructed signals per channel")
-        self.show_figure("signals", fig)
-        return "signals constructed"

@@ -193,17 +193,19 @@ class FreqidPanel(ToolPanel):
             pass
 
     def _show_mimo(self, item, fd_item):
-        """MIMO result: p x m Bode magnitudes (data and model), the fit per element, McMillan degree."""
-        from engines.mimo import element_fit
-
-        r = element_fit(fd_item.data, item.model)
-        rows = [" | ".join(f"{v:.1f}" for v in row) for row in r.fit]
-        p, m = r.fit.shape
-        table = ("| " + " | ".join(f"u{j + 1}" for j in range(m)) + " |\n|" + "---|" * m + "\n"
-                 + "\n".join(f"| {row} |" for row in rows))
-        self.result.content += (f"\n\n**McMillan degree {r.mcmillan}** · fit per element (%), "
-                                f"rows y1..y{p}:\n\n{table}")
+        """MIMO result: p x m Bode magnitudes (data and model), the fit per element, McMillan degree
+        (computed by the fit action, ``Session.fit_freqid``: ``details["element_fit"]``, ``["mcmillan"]``)."""
+        det = item.estimate.details or {}
+        fit, mcm = det.get("element_fit"), det.get("mcmillan")
         self.plots["fit"].visible = False
+        if fit is not None and mcm is not None:   # (always, for a model made by the fit action)
+            fit, mcm = np.asarray(fit, float), int(mcm)
+            rows = [" | ".join(f"{v:.1f}" for v in row) for row in fit]
+            p, m = fit.shape
+            table = ("| " + " | ".join(f"u{j + 1}" for j in range(m)) + " |\n|" + "---|" * m + "\n"
+                     + "\n".join(f"| {row} |" for row in rows))
+            self.result.content += (f"\n\n**McMillan degree {mcm}** · fit per element (%), "
+                                    f"rows y1..y{p}:\n\n{table}")
         self.show_figure("fit_matrix", views.freqid.bode_matrix(
             [(item.name, item.color, item.model)], data=[(fd_item.name, None, fd_item.data)],
-            fits={item.name: r.fit}, mcmillan={item.name: r.mcmillan}))
+            fits=None if fit is None else {item.name: fit}, mcmillan=None if mcm is None else {item.name: mcm}))

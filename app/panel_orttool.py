@@ -101,6 +101,7 @@ class OrttoolPanel(ToolPanel):
             self.log = g.add_markdown("")
         self._proposed = DEFAULT_POLES   # the text we put into "poles" (not typed by the user)
         self._proposed_for = None         # the data item id it was proposed for
+        self._proposed_order = None       # and the ARX order it came from
         self.src.on_update(lambda _e: self._visibility())
         self.data.on_update(lambda _e: self.ui.run(self.propose_poles, title="ORTTOOL basis poles"))
         self.prep.on_click(lambda _e: self.ui.run(self._prepare, title="ORTTOOL data"))
@@ -123,7 +124,10 @@ class OrttoolPanel(ToolPanel):
         The poles of an ``ARX(k, k, 1)`` fit of the data (k = "ARX order"), stabilised
         (``engines.orttool.arx_poles``, [OT] §4.6) replace the field's text only while that text
         is one we proposed (the default or an earlier proposal): poles the user typed are kept.
-        The note under the field says where the poles come from.
+        The note under the field says where the poles come from. The proposal itself changes
+        nothing in the session (a pure engine call, redone on every change of data); a step that
+        uses the proposed poles asks the session for them (:meth:`basis_poles`), so the journal
+        and the exported script say they are the ARX poles of that data set.
         """
         from engines.orttool import arx_poles
 
@@ -150,7 +154,7 @@ class OrttoolPanel(ToolPanel):
             if self.panel is None or self.poles.value.strip() != self._proposed.strip():
                 return None
             self.poles.value = self._proposed = text
-            self._proposed_for = data_id
+            self._proposed_for, self._proposed_order = data_id, k
             self.poles_note.content = (f"_proposed from the data: poles of an ARX({k}) fit of '{it.name}', "
                                        "stabilised; type your own to replace them_")
         return None
@@ -170,6 +174,9 @@ class OrttoolPanel(ToolPanel):
         """Read the basis frame and ask the session for the poles (``Session.orttool_basis_poles``)."""
         v, act = self.src.value, self.ui.actions
         if v == "poles (text)":
+            arx = self._proposal_source()
+            if arx is not None:   # the field shows our ARX proposal: the session makes it (journaled)
+                return act.tool("orttool_basis_poles", "arx", data_id=arx[0], order=arx[1])
             return act.tool("orttool_basis_poles", "poles", parse_poles(self.poles.value))
         if v == "Laguerre":
             return act.tool("orttool_basis_poles", "laguerre", float(self.lag.value))
@@ -182,6 +189,18 @@ class OrttoolPanel(ToolPanel):
         if self.last_item is None:
             raise DataError("there is no last ORTTOOL result yet: press Run first")
         return act.tool("orttool_basis_poles", "model", model_id=self.last_item.id)
+
+    def _proposal_source(self):
+        """(data id, ARX order) when the "poles" field holds the ARX proposal for that data set, else None."""
+        with self.lock:
+            if self._proposed_for is None or self.poles.value.strip() != self._proposed.strip():
+                return None
+            data_id, k = self._proposed_for, self._proposed_order
+        try:
+            self.ui.actions.item(data_id)
+        except DataError:   # the data set is gone: the text is what is left of the proposal
+            return None
+        return data_id, int(k)
 
     def ic_option(self):
         if self.ic.value != "chosen":
@@ -209,7 +228,7 @@ class OrttoolPanel(ToolPanel):
         with self.lock:
             self.src.value = "poles (text)"
             self.poles.value = self._proposed = format_poles(p)
-            self._proposed_for = data_id
+            self._proposed_for, self._proposed_order = data_id, k
             self.poles_note.content = f"_poles of an ARX({k}) fit of '{self._data().name}', stabilised_"
         self._visibility()
         return "ARX poles copied into the basis"
@@ -283,18 +302,18 @@ class OrttoolPanel(ToolPanel):
             self.show_figure("view1", views.orttool.simulation(cur, data))
             self.show_figure("view2", views.impulse(cur, n=min(200, data.N)))
         elif v == "Bode":
-            bounds = None
-            try:
-                from engines.orttool import frequency_uncertainty
+            from engines.evaluate import frequency_grid
+            from engines.orttool import magnitude_bounds
 
-                from .views.common import frequency_grid
-                w = frequency_grid([it.model])
-                res = frequency_uncertainty(it.estimate, w, level=3.0)
-                H, sd = np.ravel(res["H"]), np.ravel(res["std_abs"])
-                bounds = {it.name: (np.maximum(np.abs(H) - sd, 1e-300), np.abs(H) + sd)}
-                self.show_figure("view1", views.bode(cur, omega=w, bounds=bounds, title="Bode with ±3σ"))
-            except Exception:
-                self.show_figure("view1", views.bode(cur))
+            w = frequency_grid([it.model])
+            try:
+                b = magnitude_bounds(it.estimate, w, level=3.0)
+            except DataError as e:   # e.g. a model stored without its covariance: the plain Bode, and why
+                self.show_figure("view1", views.bode(cur, omega=w))
+                self.ui.notify("ORTTOOL", f"Bode without ±3σ bounds for '{it.name}': {e}")
+            else:
+                self.show_figure("view1", views.bode(cur, omega=w, bounds={it.name: (b["lower"], b["upper"])},
+                                                     title="Bode with ±3σ"))
             self.plots["view2"].visible = False
         elif v == "prediction error":
             self.show_figure("view1", views.orttool.prediction_error(cur, data))

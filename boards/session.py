@@ -34,6 +34,7 @@ from . import io as bio
 from . import theta as btheta
 from .autosave import Autosaver, atomic_write as _atomic_write
 from .journal import action, decode_journal, encode_journal
+from .tools_closid import ClosidTools
 from .tools_freqid import FreqidTools
 from .tools_orttool import OrttoolTools
 from .tools_robust import RobustTools
@@ -93,7 +94,7 @@ def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
 
 
-class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixin):
+class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixin):
     """The user's workbench state.
 
     Attributes
@@ -592,6 +593,9 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         ``name``, ``description`` and ``omega_range`` (the frequency range, rad/s, in which the
         model is evaluated) are what FREQID's model dialog asks before the model goes on the
         board ([FQ] §3.1); the range is kept on the model item (``ModelItem.omega_range``).
+        For multivariable data the estimate's ``details`` also hold ``element_fit`` (the fit per
+        element in percent, p x m, ``engines.mimo.element_fit``) and ``mcmillan`` (the model's
+        McMillan degree), what the FREQID panel shows.
         """
         if method not in ("ls", "max"):
             raise DataError(f"method must be 'ls' or 'max', got {method!r}")
@@ -607,6 +611,11 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
             if w is not None:
                 options["weight"] = self._find_kind(w, "frequency", "the weighting").data
             est = fn(f.data, na, nb, **options).complete()   # the covariance in the action, not later
+            if f.data.shape != (1, 1):   # multivariable: the fit per element and the McMillan degree
+                from engines.mimo import element_fit
+
+                r = element_fit(f.data, est.model)
+                est.details = dict(est.details or {}, element_fit=r.fit, mcmillan=int(r.mcmillan))
             origin = f"estimated by freqid.fit_{method} from frequency data '{f.name}'"
             item = self._add_estimate(est, name, origin, require_stable, f"freqid.fit_{method}",
                                       default_name=f"freqid {'LS' if method == 'ls' else 'max'} {na}/{nb} on {f.name}")

@@ -32,7 +32,7 @@ import numpy as np
 from scipy import linalg, signal, stats
 
 from .checks import as_choice, as_float, as_int, as_real_array
-from .data import DataError, TimeData
+from .data import DataError, FreqData, TimeData
 from .lti import STABILITY_RADIUS, as_ss, check_lti, dt_of, freqresp, is_discrete, is_stable, loop_ss, lsim, minreal, q_coeffs, tf_q
 from .correlation import xcov
 from .poly import roots
@@ -42,7 +42,7 @@ from .types import ArrayLike, ComplexArray, FloatArray, LTIModel
 __all__ = [
     "four_transfers", "closed_loop_poles", "loop_is_stable", "signal_spectra", "simulate_loop", "correlation_test", "step_responses", "response_length",
     "bode", "frequency_response", "poles_zeros", "impulse_response", "prediction_error",
-    "default_omega", "LoopSimulation", "CorrelationTest", "StepResponses", "Bode",
+    "default_omega", "frequency_grid", "LoopSimulation", "CorrelationTest", "StepResponses", "Bode",
     "FrequencyResponse", "PoleZero", "ImpulseResponse", "PredictionError",
     "loop_magnitudes", "correlation_matrix", "LoopMagnitudes", "CorrelationMatrix",
     "rst_responses", "RSTResponses", "is_rst",
@@ -740,6 +740,61 @@ def default_omega(models: Any, n: int = N_OMEGA) -> FloatArray:
     if lo is None:
         lo = hi * 10 ** (-DECADES)
     return np.logspace(np.log10(lo), np.log10(hi), n)
+
+
+def frequency_grid(objs: Any, n: int = N_OMEGA) -> FloatArray:
+    """Log-spaced grid (rad/s) for models and measured responses drawn together.
+
+    The band is that of the measured data (``FreqData`` and ``control.FrequencyResponseData``:
+    their positive frequencies) joined with :func:`default_omega` of the parametric models; it
+    never goes past the Nyquist frequency ``pi / Ts`` of a discrete-time model (the smallest
+    one), and spans at least one decade. Without any object: ``1e-3 .. pi`` rad/s.
+
+    Parameters
+    ----------
+    objs : list
+        python-control LTI models, ``Estimate`` objects (their ``model``), ``FreqData`` or
+        ``control.FrequencyResponseData``, in any mix.
+    n : int
+        Number of points, 2 to 100000.
+
+    Returns
+    -------
+    ndarray of float, shape (n,)
+        Increasing frequencies in rad/s.
+
+    Examples
+    --------
+    >>> import control, numpy as np
+    >>> from engines.data import FreqData
+    >>> G = control.tf([0.5], [1, -0.5], 0.1)            # Nyquist frequency pi / 0.1 = 31.4 rad/s
+    >>> fd = FreqData(np.logspace(-1, 3, 50), np.ones(50))  # measured up to 1000 rad/s
+    >>> w = frequency_grid([G, fd], n=100)                 # 3 decades of G, clipped at its Nyquist
+    >>> round(float(w[0]), 4), round(float(w[-1]), 4), w.size
+    (0.0314, 31.4159, 100)
+    """
+    n = as_int("n", n, 2, 100_000)
+    lst = list(objs) if isinstance(objs, (list, tuple)) else [objs]
+    lst = [o.model if hasattr(o, "model") and hasattr(o, "method") else o for o in lst]
+    measured = [o for o in lst if isinstance(o, (FreqData, control.FrequencyResponseData))]
+    models = [o for o in lst if not isinstance(o, (FreqData, control.FrequencyResponseData))]
+    lo: float | None = None
+    hi: float | None = None
+    if models:
+        w = default_omega(models, n=n)
+        lo, hi = float(w[0]), float(w[-1])
+    for o in measured:
+        pos = np.asarray(o.omega, float)
+        pos = pos[pos > 0]
+        if pos.size:
+            lo = float(pos.min()) if lo is None else min(lo, float(pos.min()))
+            hi = float(pos.max()) if hi is None else max(hi, float(pos.max()))
+    if lo is None or hi is None:
+        return np.logspace(-3, np.log10(np.pi), n)
+    nyq = [np.pi / dt_of(m) for m in models if is_discrete(m)]
+    if nyq:  # never past the Nyquist frequency of a discrete model
+        hi = min(hi, min(nyq))
+    return np.logspace(np.log10(lo), np.log10(max(hi, lo * 10)), n)
 
 
 def _omega_arg(omega, lst):

@@ -12,7 +12,6 @@ import plotly.graph_objects as go
 import plotly.io as pio
 
 from engines.data import DataError, FreqData
-from engines.lti import dt_of, is_discrete
 
 PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
 MEASURED = "#7f7f7f"  # measured signals and data are drawn grey, models in their colours
@@ -48,28 +47,12 @@ def is_frd(obj):
 
 
 def frequency_grid(objs, n=200):
-    """Log-spaced grid (rad/s) for the models and data drawn together: the measured data's band,
-    otherwise ``engines.evaluate.default_omega`` of the models (3 decades up to Nyquist for
-    discrete-time models, around the poles and zeros for continuous-time ones; ALGORITHMS §2.9)."""
-    from engines import evaluate
-    data = [o for o in objs if isinstance(o, FreqData) or is_frd(o)]
-    models = [o for o in objs if not isinstance(o, FreqData) and not is_frd(o)]
-    if models:
-        w = evaluate.default_omega(models, n=n)
-        lo, hi = float(w[0]), float(w[-1])
-    else:
-        lo = hi = None
-    for o in data:
-        w = np.asarray(o.omega, float)
-        pos = w[w > 0]
-        if pos.size:
-            lo = pos.min() if lo is None else min(lo, pos.min())
-            hi = pos.max() if hi is None else max(hi, pos.max())
-    if lo is None:
-        return np.logspace(-3, np.log10(np.pi), n)
-    if any(is_discrete(o) for o in models):  # never past the Nyquist frequency of a discrete model
-        hi = min(hi, min(np.pi / dt_of(o) for o in models if is_discrete(o)))
-    return np.logspace(np.log10(lo), np.log10(max(hi, lo * 10)), n)
+    """Log-spaced grid (rad/s) for the models and data drawn together:
+    ``engines.evaluate.frequency_grid`` (the measured data's band joined with the models'
+    ``default_omega``, never past the Nyquist frequency of a discrete model)."""
+    from engines.evaluate import frequency_grid as grid
+
+    return grid(objs, n=n)
 
 
 # The white template as plotly's default: a new figure takes it without validation, while

@@ -55,7 +55,7 @@ from ..types import ArrayLike, ComplexArray, FloatArray, LTIModel, Progress
 __all__ = [
     "basis", "inner", "laguerre", "kautz", "basis_poles", "arx_poles", "stabilize_poles",
     "fit", "initial_condition_test", "max_functions", "iterate", "frequency_uncertainty",
-    "basis_impulse_responses",
+    "magnitude_bounds", "basis_impulse_responses",
 ]
 
 #: poles this close to conjugate (relative) are treated as an exact conjugate pair
@@ -965,3 +965,45 @@ def frequency_uncertainty(estimate: Estimate, omega: ArrayLike, level: float = 1
     sd_abs = sq(vabs)
     return {"H": H, "std_abs": sd_abs, "std": sd_abs, "std_phase": sq(vph), "std_real": sq(vr),
             "std_imag": sq(vi)}
+
+
+def magnitude_bounds(estimate: Estimate, omega: ArrayLike, level: float = 3.0) -> dict[str, Any]:
+    """Bounds of ``|H|`` of an ORTTOOL estimate: ``|H| -/+ level * std(|H|)`` (ORTTOOL's Bode view).
+
+    The standard deviation is that of :func:`frequency_uncertainty`; the lower bound is kept
+    above zero (``1e-300``) so that it can be drawn on a logarithmic axis.
+
+    Parameters
+    ----------
+    estimate : Estimate
+        Result of :func:`fit` (or one step of :func:`iterate`), with its parameter covariance.
+    omega : array_like
+        Frequencies in rad/s.
+    level : float
+        Number of standard deviations (3: the ±3σ band).
+
+    Returns
+    -------
+    dict
+        ``omega`` (K,), ``H`` (complex, (K,)), ``lower`` and ``upper`` (of ``|H|``, (K,)).
+
+    Raises
+    ------
+    DataError
+        For an estimate that is not ORTTOOL's or has no covariance, or bad ``omega`` / ``level``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(3)
+    >>> u = rng.standard_normal(300)
+    >>> y = np.convolve(u, [0.0, 0.8, 0.3])[:300] + 0.05 * rng.standard_normal(300)
+    >>> b = magnitude_bounds(fit(TimeData(u, y), [0.4], 3), np.logspace(-2, 0, 5))
+    >>> bool(np.all(b["lower"] < np.abs(b["H"]))), bool(np.all(np.abs(b["H"]) < b["upper"]))
+    (True, True)
+    """
+    res = frequency_uncertainty(estimate, omega, level=level)
+    H = np.ravel(res["H"])
+    a, sd = np.abs(H), np.ravel(res["std_abs"])
+    return {"omega": as_real_array("omega", omega, ndim=1, min_len=1, atleast_1d=True), "H": H,
+            "lower": np.maximum(a - sd, 1e-300), "upper": a + sd}
