@@ -11,10 +11,17 @@ import numbers
 
 import numpy as np
 
-from .data import DataError
 from collections.abc import Callable, Iterable
 from typing import Any, Literal, overload
-from .types import ComplexArray, FloatArray
+from .types import ComplexArray, FloatArray, Seed
+
+class DataError(ValueError):
+    """Invalid input to an engine.
+
+    The message names the argument, says what is wrong and what would be accepted. Defined here,
+    below every engine (the checks raise it), and public as ``engines.data.DataError``.
+    """
+
 
 #: largest number of samples / frequencies any engine accepts (memory bound, see RELIABILITY)
 MAX_SAMPLES = 50_000_000
@@ -141,3 +148,16 @@ def as_callable(name: str, value: Any, allow_none: bool = True) -> Callable[...,
     if not callable(value):
         raise DataError(f"{name} must be callable or None, got {type(value).__name__}")
     return value
+
+
+def as_rng(seed: Seed) -> np.random.Generator:
+    """Return a :class:`numpy.random.Generator` for ``seed`` (None, int or Generator)."""
+    if seed is None:
+        return np.random.default_rng()
+    if isinstance(seed, np.random.Generator):
+        return seed
+    if isinstance(seed, (numbers.Integral, np.integer)) and not isinstance(seed, bool):
+        if int(seed) < 0:
+            raise DataError(f"seed must be a non-negative integer, got {seed}")
+        return np.random.default_rng(int(seed))
+    raise DataError(f"seed must be None, a non-negative int or a numpy.random.Generator, got {type(seed).__name__}")

@@ -7,16 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 from typing import Any, Literal, overload
+from .checks import DataError, as_complex_array, as_float, as_int, as_real_array
 from .types import ArrayLike, ComplexArray, FloatArray
 
 __all__ = ["DataError", "TimeData", "FreqData"]
-
-
-class DataError(ValueError):
-    """Invalid input to an engine.
-
-    The message names the argument, says what is wrong and what would be accepted.
-    """
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -30,8 +24,6 @@ def _signal(name: str, value: ArrayLike, allow_none: Literal[False] = False) -> 
 @overload
 def _signal(name: str, value: ArrayLike | None, allow_none: bool) -> FloatArray | None: ...
 def _signal(name: str, value: ArrayLike | None, allow_none: bool = False) -> FloatArray | None:
-    # local import: checks imports DataError from this module
-    from .checks import as_real_array
 
     arr = as_real_array(name, value, ndim=(1, 2), allow_none=allow_none)
     if arr is None:
@@ -77,7 +69,6 @@ class TimeData:
 
     def __init__(self, u: ArrayLike, y: ArrayLike, r1: ArrayLike | None = None, r2: ArrayLike | None = None,
                  Ts: float = 1.0, name: str = "") -> None:
-        from .checks import as_float
 
         u = _signal("u", u)
         y = _signal("y", y)
@@ -159,7 +150,6 @@ class TimeData:
 
     def select(self, start: int = 0, stop: int | None = None) -> TimeData:
         """Return the samples ``start:stop`` (Python slice semantics, at least 2 samples)."""
-        from .checks import as_int
 
         N = self.N
         start = as_int("start", start, -N, N)
@@ -217,7 +207,6 @@ class FreqData:
     name: str
 
     def __init__(self, omega: ArrayLike, H: ArrayLike, Ts: float | None = None, name: str = "") -> None:
-        from .checks import as_complex_array, as_float, as_real_array
 
         omega = as_real_array("omega", omega, ndim=1)
         H = as_complex_array("H", H)
@@ -289,7 +278,6 @@ class FreqData:
 
     def select(self, w_min: float | None = None, w_max: float | None = None) -> FreqData:
         """Return the frequencies in [w_min, w_max] (rad/s)."""
-        from .checks import as_float
 
         lo = -np.inf if w_min is None else as_float("w_min", w_min)
         hi = np.inf if w_max is None else as_float("w_max", w_max)

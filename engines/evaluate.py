@@ -33,10 +33,12 @@ from scipy import linalg, signal, stats
 
 from .checks import as_choice, as_float, as_int, as_real_array
 from .data import DataError, TimeData
-from .lti import STABILITY_RADIUS, as_ss, check_lti, dt_of, freqresp, is_discrete, is_stable, loop_ss, lsim, minreal, q_coeffs, tf_q
+from .lti import (as_ss, check_lti, dt_of, freqresp, is_discrete, is_stable, is_stable_discrete, loop_ss, lsim, minreal,
+                  q_coeffs, stable_poles, tf_q, unstable_poles)
+# the default grid and the pole / zero numerics live in the core (engines.estimate uses them too)
+from .lti import DECADES, N_OMEGA, default_omega, poles_and_zeros, ss_without_dummy_state as _ss
 from .correlation import xcov
 from .poly import roots
-from .simulate import _ss
 from .types import ArrayLike, ComplexArray, FloatArray, LTIModel
 
 __all__ = [
@@ -48,13 +50,8 @@ __all__ = [
     "rst_responses", "RSTResponses", "is_rst",
 ]
 
-#: |z| at or above this is "unstable" (marginal poles included)
-STABILITY_LIMIT = STABILITY_RADIUS  # the engines' one tolerance (engines.lti)
-#: number of points and decades of the default frequency grid (ALGORITHMS §2.9 view 1 proposal)
-N_OMEGA = 200
 #: longest step / impulse response computed (time and memory bound)
 MAX_RESPONSE_SAMPLES = 1_000_000
-DECADES = 3.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -179,9 +176,7 @@ class PoleZero:
     def is_stable(self) -> bool:
         if self.poles.size == 0:
             return True
-        if self.Ts > 0:
-            return bool(np.all(np.abs(self.poles) < STABILITY_LIMIT))
-        return bool(np.all(self.poles.real < 0))
+        return bool(np.all(stable_poles(self.poles, discrete=self.Ts > 0)))
 
 
 @dataclass
@@ -236,7 +231,7 @@ def _eig(A):
 
 def _require_stable(L, what="closed loop"):
     lam = _eig(L.A)
-    bad = lam[np.abs(lam) >= STABILITY_LIMIT]
+    bad = unstable_poles(lam)
     if bad.size:
         raise DataError(f"the {what} is unstable: poles {', '.join(f'{z:.4g}' for z in bad)} have |z| >= 1; "
                         "its responses diverge (pass allow_unstable=True to compute them anyway)")
@@ -421,7 +416,7 @@ def _split_unstable(a):
     """a(q^-1) = d_u(q^-1) d_s(q^-1), monic factors with the roots |z| >= 1 in d_u."""
     at = np.trim_zeros(np.asarray(a, float), "b")
     lam = roots(at)
-    unst = np.abs(lam) >= STABILITY_LIMIT
+    unst = ~stable_poles(lam, discrete=True)
     du = np.real(np.poly(lam[unst])) if unst.any() else np.ones(1)
     ds = np.real(np.poly(lam[~unst])) * at[0] if (~unst).any() else at[:1].copy()
     return du, ds
@@ -675,7 +670,7 @@ def rst_responses(plant: LTIModel, controller: Any, n: int | None = None, omega:
     Ac = np.polyadd(np.convolve(A, R)[::-1], np.convolve(B, S)[::-1])[::-1]
     Ac = np.trim_zeros(Ac, "b")
     poles = roots(Ac) if Ac.size > 1 else np.zeros(0, complex)
-    bad = poles[np.abs(poles) >= STABILITY_LIMIT]
+    bad = unstable_poles(poles)
     if bad.size and not allow_unstable:
         raise DataError(f"the RST loop is unstable: roots {', '.join(f'{z:.4g}' for z in bad)} of A R + B S have "
                         "|z| >= 1; its responses diverge (pass allow_unstable=True to compute them anyway)")
@@ -711,35 +706,6 @@ def _model_list(models):
         else:
             out.append((nm, _model(f"models[{i}]", mdl)))
     return out, single
-
-
-def default_omega(models: Any, n: int = N_OMEGA) -> FloatArray:
-    """Default frequency grid (rad/s): ``n`` log-spaced points over 3 decades up to the Nyquist
-    frequency of the discrete-time models (the smallest one); for continuous-time models from a
-    decade below the slowest to a decade above the fastest pole/zero."""
-    lst, _ = _model_list(models)
-    n = as_int("n", n, 2, 100_000)
-    nyq = [np.pi / dt_of(m) for _, m in lst if not isinstance(m, control.FrequencyResponseData) and is_discrete(m)]
-    hi: float | None = min(nyq) if nyq else None
-    lo: float | None = hi * 10 ** (-DECADES) if hi else None
-    cont = [m for _, m in lst if not isinstance(m, control.FrequencyResponseData) and not is_discrete(m)]
-    if cont:
-        mags = []
-        for m in cont:
-            pz = poles_zeros(m)
-            mags.extend(np.abs(np.concatenate([pz.poles, pz.zeros])).tolist())
-        mags = [x for x in mags if x > 1e-12 and np.isfinite(x)]
-        clo, chi = (min(mags) / 10, max(mags) * 10) if mags else (1e-2, 1e2)
-        if hi is None:
-            lo, hi = clo, chi
-        else:
-            lo = min(lo, clo) if lo is not None else clo
-    if hi is None:  # only FRD models: their own grids are used
-        frd = [m for _, m in lst if isinstance(m, control.FrequencyResponseData)]
-        lo, hi = min(float(m.omega.min()) for m in frd), max(float(m.omega.max()) for m in frd)
-    if lo is None:
-        lo = hi * 10 ** (-DECADES)
-    return np.logspace(np.log10(lo), np.log10(hi), n)
 
 
 def _omega_arg(omega, lst):
@@ -818,25 +784,8 @@ def poles_zeros(model: LTIModel) -> PoleZero:
     ([-0.3, 0.5], [0.5])
     """
     model = _model("model", model)
-    S = _ss(model)
-    A, B, C, D = (np.asarray(x, float) for x in (S.A, S.B, S.C, S.D))
-    n = A.shape[0]
-    pol = np.linalg.eigvals(A) if n else np.zeros(0, complex)
-    if isinstance(model, control.TransferFunction) and model.ninputs == 1 and model.noutputs == 1:
-        num = np.trim_zeros(np.atleast_1d(np.asarray(model.num[0][0], float)), "f")
-        zer = np.roots(num) if num.size > 1 else np.zeros(0, complex)
-    elif B.shape[1] == C.shape[0]:
-        if n == 0:
-            zer = np.zeros(0, complex)
-        else:
-            k = B.shape[1]
-            Mp = np.block([[A, B], [C, D]])
-            Np = np.block([[np.eye(n), np.zeros((n, k))], [np.zeros((k, n)), np.zeros((k, k))]])
-            ev = linalg.eigvals(Mp, Np)
-            zer = ev[np.isfinite(ev) & (np.abs(ev) < 1e10)]
-    else:
-        zer = np.asarray(control.zeros(S), complex)
-    return PoleZero(np.asarray(pol, complex), np.asarray(zer, complex), dt_of(model))
+    pol, zer = poles_and_zeros(model)
+    return PoleZero(pol, zer, dt_of(model))
 
 
 # --------------------------------------------------------------------------------------------
@@ -908,7 +857,7 @@ def prediction_error(model: Any, data: TimeData, noise_model: LTIModel | None = 
     N = data.N
     if noise_model is None:
         lam = _eig(as_ss(G).A)
-        if lam.size and np.max(np.abs(lam)) >= STABILITY_LIMIT:
+        if not is_stable_discrete(lam):
             raise DataError("model is unstable: its simulation diverges; give a noise_model (predictor) or use "
                             "simulate_loop with the controller")
         yhat = lsim(G, data.u.reshape(N, -1)).reshape(data.y.shape)
@@ -926,7 +875,7 @@ def prediction_error(model: Any, data: TimeData, noise_model: LTIModel | None = 
         Hinv = control.minreal(Hinv, tol=tol, verbose=False)
         for nm, W in (("H^-1 (noise_model inverse)", Hinv), ("H^-1 G", Wu)):
             lam = np.roots(np.trim_zeros(np.asarray(W.den[0][0], float), "f"))
-            if lam.size and np.max(np.abs(lam)) >= STABILITY_LIMIT:
+            if not is_stable_discrete(lam):
                 raise DataError(f"the predictor filter {nm} is unstable (poles {np.round(lam, 4).tolist()}); "
                                 "the noise model must be minimum phase and contain the unstable plant poles")
         yv, uv = data.y.reshape(-1), data.u.reshape(-1)

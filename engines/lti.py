@@ -13,7 +13,7 @@ import control
 import numpy as np
 from scipy import linalg, signal
 
-from .checks import as_float, as_real_array
+from .checks import as_complex_array, as_float, as_int, as_real_array
 from .data import DataError
 from typing import Any
 from .types import ArrayLike, BoolArray, ComplexArray, FloatArray, LTIModel
@@ -21,6 +21,8 @@ from .types import ArrayLike, BoolArray, ComplexArray, FloatArray, LTIModel
 __all__ = [
     "tf_q", "q_coeffs", "as_ss", "check_lti", "dt_of", "is_stable", "stable_poles", "poles", "loop_ss",
     "lsim", "minreal", "minreal_abcd", "freqresp", "resolvent_response", "is_discrete",
+    "is_stable_discrete", "is_stable_continuous", "unstable_poles", "ss_without_dummy_state",
+    "poles_and_zeros", "default_omega", "N_OMEGA", "DECADES", "modal_model",
 ]
 
 #: default relative tolerance for cancelling pole-zero pairs in reconstructed models
@@ -169,6 +171,93 @@ def poles(sys: LTIModel) -> ComplexArray:
     return np.linalg.eigvals(A) if A.size else np.zeros(0, complex)
 
 
+def ss_without_dummy_state(sys: LTIModel) -> LTIModel:
+    """State space of an LTI model without the dummy state that scipy's tf2ss gives a static gain
+    (it would appear as a spurious closed-loop pole at 0)."""
+    S = as_ss(sys)
+    if (isinstance(sys, control.TransferFunction) and S.nstates > 0
+            and all(np.trim_zeros(np.atleast_1d(np.asarray(d, float)), "f").size == 1 for row in sys.den for d in row)):
+        D = np.asarray(S.D, float).reshape(sys.noutputs, sys.ninputs)
+        return control.ss(np.zeros((0, 0)), np.zeros((0, sys.ninputs)), np.zeros((sys.noutputs, 0)), D, sys.dt)
+    return S
+
+
+def poles_and_zeros(model: LTIModel) -> tuple[ComplexArray, ComplexArray]:
+    """``(poles, zeros)`` of a checked LTI model (``engines.evaluate.poles_zeros`` documents them).
+
+    Poles are eigenvalues of the state matrix (hidden modes kept); zeros are the finite generalized
+    eigenvalues of the Rosenbrock pencil for square systems (for a SISO transfer function: the
+    roots of the numerator), and python-control's ``zeros`` otherwise.
+    """
+    S = ss_without_dummy_state(model)
+    A, B, C, D = (np.asarray(x, float) for x in (S.A, S.B, S.C, S.D))
+    n = A.shape[0]
+    pol = np.linalg.eigvals(A) if n else np.zeros(0, complex)
+    if isinstance(model, control.TransferFunction) and model.ninputs == 1 and model.noutputs == 1:
+        num = np.trim_zeros(np.atleast_1d(np.asarray(model.num[0][0], float)), "f")
+        zer = np.roots(num) if num.size > 1 else np.zeros(0, complex)
+    elif B.shape[1] == C.shape[0]:
+        if n == 0:
+            zer = np.zeros(0, complex)
+        else:
+            k = B.shape[1]
+            Mp = np.block([[A, B], [C, D]])
+            Np = np.block([[np.eye(n), np.zeros((n, k))], [np.zeros((k, n)), np.zeros((k, k))]])
+            ev = linalg.eigvals(Mp, Np)
+            zer = ev[np.isfinite(ev) & (np.abs(ev) < 1e10)]
+    else:
+        zer = np.asarray(control.zeros(S), complex)
+    return np.asarray(pol, complex), np.asarray(zer, complex)
+
+
+#: number of points and decades of the default frequency grid (ALGORITHMS §2.9 view 1 proposal)
+N_OMEGA = 200
+DECADES = 3.0
+
+
+def default_omega(models: Any, n: int = N_OMEGA) -> FloatArray:
+    """Default frequency grid (rad/s): ``n`` log-spaced points over 3 decades up to the Nyquist
+    frequency of the discrete-time models (the smallest one); for continuous-time models from a
+    decade below the slowest to a decade above the fastest pole/zero.
+
+    ``models`` is one model or a list of python-control models, ``FrequencyResponseData`` (their
+    own grids) or estimates (anything with ``model`` and ``method``: its model is used). Also
+    ``engines.evaluate.default_omega``.
+    """
+    lst = list(models) if isinstance(models, (list, tuple)) else [models]
+    if not lst:
+        raise DataError("models must contain at least one model")
+    frd, ltis = [], []
+    for i, mdl in enumerate(lst):
+        if hasattr(mdl, "model") and hasattr(mdl, "method"):  # engines.estimate.Estimate
+            mdl = mdl.model
+        if isinstance(mdl, control.FrequencyResponseData):
+            frd.append(mdl)
+        else:
+            ltis.append(check_lti(f"models[{i}]", mdl))
+    n = as_int("n", n, 2, 100_000)
+    nyq = [np.pi / dt_of(m) for m in ltis if is_discrete(m)]
+    hi: float | None = min(nyq) if nyq else None
+    lo: float | None = hi * 10 ** (-DECADES) if hi else None
+    cont = [m for m in ltis if not is_discrete(m)]
+    if cont:
+        mags = []
+        for m in cont:
+            pol, zer = poles_and_zeros(m)
+            mags.extend(np.abs(np.concatenate([pol, zer])).tolist())
+        mags = [x for x in mags if x > 1e-12 and np.isfinite(x)]
+        clo, chi = (min(mags) / 10, max(mags) * 10) if mags else (1e-2, 1e2)
+        if hi is None:
+            lo, hi = clo, chi
+        else:
+            lo = min(lo, clo) if lo is not None else clo
+    if hi is None:  # only FRD models: their own grids are used
+        lo, hi = min(float(m.omega.min()) for m in frd), max(float(m.omega.max()) for m in frd)
+    if lo is None:
+        lo = hi * 10 ** (-DECADES)
+    return np.logspace(np.log10(lo), np.log10(hi), n)
+
+
 #: The engines' one stability tolerance: a discrete-time pole is stable when ``|z| < 1 - 1e-9``;
 #: a continuous-time one when ``Re s < -1e-9 |s|`` (relative damping above 1e-9, the same rule
 #: through ``z = e^{sT}``). The margin is far above rounding (1e-16 times a condition number) and
@@ -187,14 +276,46 @@ def stable_poles(p: ArrayLike, discrete: bool) -> BoolArray:
     >>> stable_poles([-1.0, 0.0, -1e-12 + 1j], discrete=False).tolist()
     [True, False, False]
     """
-    from .checks import as_complex_array
-
     if not isinstance(discrete, (bool, np.bool_)):
         raise DataError(f"discrete must be True or False, got {discrete!r}")
     p = np.ravel(as_complex_array("p", p))
     if discrete:
         return np.abs(p) < STABILITY_RADIUS
     return p.real < -STABILITY_TOL * np.abs(p)
+
+
+def is_stable_discrete(p: ArrayLike) -> bool:
+    """True if every discrete-time pole ``p`` is stable (:func:`stable_poles`; none: True).
+
+    Examples
+    --------
+    >>> is_stable_discrete([0.5, -0.9]), is_stable_discrete([0.5, 1.0]), is_stable_discrete([])
+    (True, False, True)
+    """
+    return bool(np.all(stable_poles(p, discrete=True)))
+
+
+def is_stable_continuous(p: ArrayLike) -> bool:
+    """True if every continuous-time pole ``p`` is stable (:func:`stable_poles`; none: True).
+
+    Examples
+    --------
+    >>> is_stable_continuous([-1.0, -2 + 3j]), is_stable_continuous([-1.0, 0.0])
+    (True, False)
+    """
+    return bool(np.all(stable_poles(p, discrete=False)))
+
+
+def unstable_poles(p: ArrayLike, discrete: bool = True) -> ComplexArray:
+    """The poles of ``p`` that are not stable (:func:`stable_poles`), for messages and splits.
+
+    Examples
+    --------
+    >>> unstable_poles([0.5, 1.0, 2.0]).real.tolist()
+    [1.0, 2.0]
+    """
+    p = np.ravel(as_complex_array("p", p))
+    return p[~stable_poles(p, discrete)]
 
 
 def is_stable(sys: LTIModel, margin: float | None = None) -> bool:
@@ -450,3 +571,47 @@ def freqresp(sys: LTIModel, omega: ArrayLike) -> ComplexArray:
     S = as_ss(sys)
     s = np.exp(1j * omega * dt_of(S)) if is_discrete(S) else 1j * omega
     return resolvent_response(S.A, S.B, S.C, S.D, s)
+
+
+# the model of FREQID's modal parameters (engines.freqid.uncertainty) is built in the core:
+# engines.estimate.uncertainty.model_of rebuilds FREQID estimates too
+def _modal_abcd(spec, theta):
+    nr, npair = spec["n_real"], spec["n_pairs"]
+    n = nr + 2 * npair
+    A = np.zeros((n, n))
+    A[np.arange(nr), np.arange(nr)] = theta[:nr]
+    sg, om = theta[nr:nr + 2 * npair:2], theta[nr + 1:nr + 2 * npair:2]
+    j = nr + 2 * np.arange(npair)
+    A[j, j], A[j + 1, j + 1], A[j, j + 1], A[j + 1, j] = sg, sg, om, -om
+    B = np.zeros((n, 1))
+    B[:nr, 0] = 1.0
+    B[j, 0] = 1.0
+    o = nr + 2 * npair
+    return A, B, theta[o:o + n][None, :], theta[o + n:o + n + 1][None, :]
+
+
+def modal_model(spec: dict[str, Any], theta: ArrayLike) -> LTIModel:
+    """The SISO state-space model of modal parameters ``theta`` (layout of
+    :func:`engines.freqid.uncertainty.modal_parametrisation`, which re-exports this function).
+
+    Parameters
+    ----------
+    spec : dict
+        From :func:`engines.freqid.uncertainty.modal_parametrisation` (``n_real``, ``n_pairs``, ``dt``).
+    theta : array_like
+        ``n_real + 2 n_pairs`` poles, as many ``C`` entries as states, ``D``.
+
+    Returns
+    -------
+    control.StateSpace
+    """
+    if not isinstance(spec, dict) or not {"n_real", "n_pairs", "dt"} <= set(spec):
+        raise DataError("spec must be the dict of modal_parametrisation (n_real, n_pairs, dt)")
+    n = as_int("spec['n_real']", spec["n_real"], 0, 10_000) + 2 * as_int("spec['n_pairs']", spec["n_pairs"], 0, 5_000)
+    theta = as_real_array("theta", theta, ndim=1)
+    if theta.size != 2 * n + 1:
+        raise DataError(f"theta must have {2 * n + 1} entries (poles, C, D) for this spec, got {theta.size}")
+    if not np.all(np.isfinite(theta)):
+        raise DataError("theta contains NaN or inf")
+    A, B, C, D = _modal_abcd(spec, theta)
+    return control.ss(A, B, C, D, spec["dt"])

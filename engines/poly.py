@@ -13,9 +13,10 @@ inner loops); non-finite coefficients are passed through, as numpy does.
 import numpy as np
 
 from .data import DataError
+from .lti import is_stable_discrete
 from .types import ArrayLike, ComplexArray, FloatArray
 
-__all__ = ["as_coeffs", "trim", "padd", "pmul", "roots", "is_stable", "pdiv_exact"]
+__all__ = ["as_coeffs", "trim", "padd", "pmul", "roots", "is_stable_poly", "pdiv_exact"]
 
 
 def as_coeffs(name: str, p: ArrayLike) -> FloatArray:
@@ -165,15 +166,16 @@ def roots(p: ArrayLike) -> ComplexArray:
     return np.roots(p).astype(complex)
 
 
-def is_stable(p: ArrayLike, radius: float = 1.0, causal: bool = False) -> bool:
-    """True when every forward-shift root of ``p`` has modulus strictly below ``radius``.
+def is_stable_poly(p: ArrayLike, radius: float | None = None, causal: bool = False) -> bool:
+    """True when every forward-shift root of the polynomial ``p`` is stable: modulus below
+    :data:`engines.lti.STABILITY_RADIUS` (the engines' one tolerance), or strictly below ``radius``.
 
     Parameters
     ----------
     p : array_like
         Coefficients, ascending powers of q^-1.
     radius : float, optional
-        Stability radius (1.0: the unit circle).
+        A different stability radius on purpose (e.g. a design's margin); default the engines' one.
     causal : bool, optional
         Also require a nonzero constant term ``p0`` (relative to ``1e-14 * max(1, max|p|)``),
         i.e. that ``p`` is a valid causal denominator; an empty ``p`` is then not stable.
@@ -184,17 +186,19 @@ def is_stable(p: ArrayLike, radius: float = 1.0, causal: bool = False) -> bool:
 
     Examples
     --------
-    >>> is_stable([1.0, -0.5])
+    >>> is_stable_poly([1.0, -0.5])
     True
-    >>> is_stable([1.0, -2.0])
-    False
-    >>> is_stable([0.0, 1.0]), is_stable([0.0, 1.0], causal=True)
+    >>> is_stable_poly([1.0, -2.0]), is_stable_poly([1.0, -1.0])
+    (False, False)
+    >>> is_stable_poly([0.0, 1.0]), is_stable_poly([0.0, 1.0], causal=True)
     (True, False)
     """
     p = as_coeffs("p", p)
     if causal and (p.size == 0 or abs(p[0]) < 1e-14 * max(1.0, np.abs(p).max())):
         return False
     r = roots(p)
+    if radius is None:
+        return is_stable_discrete(r)
     return r.size == 0 or bool(np.all(np.abs(r) < radius))
 
 

@@ -18,12 +18,13 @@ from scipy import signal
 from .checks import as_float, as_int, as_real_array
 from .data import DataError, TimeData
 from .lti import tf_q
+from .poly import is_stable_poly, roots
+from .robust.rst import RST, as_rst
 from typing import Any, TYPE_CHECKING
 from .types import ArrayLike, FloatArray, LTIModel, Seed
 
 if TYPE_CHECKING:  # annotations only
     from .data import FreqData
-    from .robust.rst import RST
 
 __all__ = ["MAGLEV_THETA", "MAGLEV_THETA2", "MAGLEV_ETA_I", "MAGLEV_TS", "maglev_controller",
            "maglev_plant", "maglev_experiment", "mimo_plant", "mimo_controller", "mimo_experiment"]
@@ -38,10 +39,14 @@ MAGLEV_ETA_I = (-0.11, 0.1344, -0.091, 0.0499)
 MAGLEV_TS = 0.005
 
 
+#: the reference r1 = (T/R) r is used when no root of R lies OUTSIDE the unit circle: roots on it
+#: (R's integrator) are allowed on purpose (T/R of the zero-mean square wave stays bounded), so
+#: this is not the engines' stability test (engines.lti.STABILITY_RADIUS); 1e-12 is rounding
+R_ROOT_BOUND = 1.0 + 1e-12
+
+
 def maglev_controller() -> RST:
     """The paper's initial PD-like controller eta_i as an RST (R = 1 - 0.11 q^-1, S = 0.1344 - 0.091 q^-1, T = 0.0499)."""
-    from .robust import RST
-
     r1, s0, s1, t0 = MAGLEV_ETA_I
     return RST([1.0, r1], [s0, s1], [t0])
 
@@ -135,8 +140,6 @@ def maglev_experiment(seed: Seed = 0, controller: RST | LTIModel | None = None, 
     >>> data.N, data.Ts, info["stable"]
     (1000, 0.005, True)
     """
-    from .robust import _as_rst, _roots, _stable
-
     seed = as_int("seed", seed, 0, 2 ** 32 - 1)
     N = as_int("N", N, 10, 10_000_000)
     Ts = as_float("Ts", Ts, 0.0, strict_min=True)
@@ -154,10 +157,10 @@ def maglev_experiment(seed: Seed = 0, controller: RST | LTIModel | None = None, 
     period = as_float("period", period, 0.0, strict_min=True)
     if period < 2 * Ts:
         raise DataError(f"period must be at least two samples (2 Ts = {2 * Ts}), got {period}")
-    rst = maglev_controller() if controller is None else _as_rst("controller", controller, Ts)
+    rst = maglev_controller() if controller is None else as_rst("controller", controller, Ts)
     B0, A0 = maglev_plant(tuple(theta), p, Ts)
     Ac0 = np.trim_zeros(np.polyadd(np.convolve(A0, rst.R)[::-1], np.convolve(B0, rst.S)[::-1])[::-1], "b")
-    stable = _stable(Ac0)
+    stable = is_stable_poly(Ac0)
     t = np.arange(N) * Ts
     # +-amplitude, starting with the up-step at t = 0
     r = amplitude * np.where(np.floor(2.0 * t / period) % 2 == 0, 1.0, -1.0)
@@ -170,11 +173,11 @@ def maglev_experiment(seed: Seed = 0, controller: RST | LTIModel | None = None, 
         u = signal.lfilter(np.convolve(A0, T), Ac0, r) - signal.lfilter(np.convolve(A0, rst.S), Ac0, v)
     else:
         raise DataError("the controller does not stabilise the simulated maglev plant "
-                        f"(closed-loop poles {np.round(_roots(Ac0), 4).tolist()})")
+                        f"(closed-loop poles {np.round(roots(Ac0), 4).tolist()})")
     r1 = r2 = None
-    if np.all(np.abs(_roots(rst.R)) <= 1.0 + 1e-12):
+    if np.all(np.abs(roots(rst.R)) <= R_ROOT_BOUND):
         r1 = signal.lfilter(rst.T, rst.R, r)
-    elif _stable(rst.S):
+    elif is_stable_poly(rst.S):
         r2 = signal.lfilter(rst.T, rst.S, r)
     if name is None:
         name = f"maglev seed {seed}"

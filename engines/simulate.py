@@ -26,15 +26,15 @@ disturbance added to the output is ``v = H e``. Without ``noise_model``, ``v = e
 """
 from __future__ import annotations
 
-import numbers
 
 import control
 import numpy as np
 from scipy import signal
 
-from .checks import MAX_SAMPLES, as_choice, as_float, as_int, as_real_array
+from .checks import MAX_SAMPLES, as_choice, as_float, as_int, as_real_array, as_rng
 from .data import DataError, TimeData
-from .lti import STABILITY_RADIUS, as_ss, check_lti, dt_of, loop_ss, lsim, poles
+# marginal poles (an integrator in the loop) do not settle: unstable, as engines.lti decides
+from .lti import as_ss, check_lti, dt_of, is_stable_discrete, loop_ss, lsim, poles, ss_without_dummy_state, unstable_poles
 from typing import Any
 from .types import ArrayLike, FloatArray, LTIModel, Seed
 
@@ -43,38 +43,10 @@ __all__ = [
     "closed_loop", "open_loop", "maglev_experiment", "as_rng",
 ]
 
-#: poles with modulus at or above this count as unstable (marginal poles, e.g. an integrator in
-#: the closed loop, do not settle and are rejected as well)
-STABILITY_LIMIT = STABILITY_RADIUS  # the engines' one tolerance (engines.lti)
-
 
 # --------------------------------------------------------------------------------------------
 # helpers
 # --------------------------------------------------------------------------------------------
-def as_rng(seed: Seed) -> np.random.Generator:
-    """Return a :class:`numpy.random.Generator` for ``seed`` (None, int or Generator)."""
-    if seed is None:
-        return np.random.default_rng()
-    if isinstance(seed, np.random.Generator):
-        return seed
-    if isinstance(seed, (numbers.Integral, np.integer)) and not isinstance(seed, bool):
-        if int(seed) < 0:
-            raise DataError(f"seed must be a non-negative integer, got {seed}")
-        return np.random.default_rng(int(seed))
-    raise DataError(f"seed must be None, a non-negative int or a numpy.random.Generator, got {type(seed).__name__}")
-
-
-def _ss(sys):
-    """State space of an LTI model without the dummy state that scipy's tf2ss gives a static gain
-    (it would appear as a spurious closed-loop pole at 0)."""
-    S = as_ss(sys)
-    if (isinstance(sys, control.TransferFunction) and S.nstates > 0
-            and all(np.trim_zeros(np.atleast_1d(np.asarray(d, float)), "f").size == 1 for row in sys.den for d in row)):
-        D = np.asarray(S.D, float).reshape(sys.noutputs, sys.ninputs)
-        return control.ss(np.zeros((0, 0)), np.zeros((0, sys.ninputs)), np.zeros((sys.noutputs, 0)), D, sys.dt)
-    return S
-
-
 def _N(N):
     return as_int("N", N, 1, MAX_SAMPLES)
 
@@ -328,7 +300,7 @@ def _filter_arg(name, filt, Ts=None):
                         f"ascending q^-1 coefficient arrays, got {type(filt).__name__}")
     at = np.trim_zeros(a, "b")
     r = np.roots(at) if at.size > 1 else np.zeros(0)
-    if r.size and np.max(np.abs(r)) >= STABILITY_LIMIT:
+    if not is_stable_discrete(r):
         raise DataError(f"{name} must be stable; its poles {np.round(r, 4).tolist()} include |z| >= 1")
     return b, a
 
@@ -389,14 +361,14 @@ def _noise_signal(noise, noise_model, seed, N, p, Ts):
     H = noise_model
     if H.ninputs == 1 and H.noutputs == 1:
         pH = poles(H)
-        if pH.size and np.max(np.abs(pH)) >= STABILITY_LIMIT:
+        if not is_stable_discrete(pH):
             raise DataError(f"noise_model must be stable; its poles {np.round(pH, 4).tolist()} include |z| >= 1")
         return np.column_stack([lsim(H, e[:, i]) for i in range(p)]).reshape(N, p)
     if H.ninputs != p or H.noutputs != p:
         raise DataError(f"noise_model must be SISO or {p}x{p} (one input and output per plant output), "
                         f"got {H.noutputs}x{H.ninputs}")
     pH = poles(H)
-    if pH.size and np.max(np.abs(pH)) >= STABILITY_LIMIT:
+    if not is_stable_discrete(pH):
         raise DataError(f"noise_model must be stable; its poles {np.round(pH, 4).tolist()} include |z| >= 1")
     return lsim(H, e).reshape(N, p)
 
@@ -506,7 +478,7 @@ def closed_loop(plant: LTIModel, controller: LTIModel, r1: ArrayLike | None = No
     if N < 2:
         raise DataError(f"at least 2 samples are needed, got {N}")
     allow_unstable = bool(allow_unstable)
-    L = loop_ss(_ss(plant), _ss(controller), with_noise=True)
+    L = loop_ss(ss_without_dummy_state(plant), ss_without_dummy_state(controller), with_noise=True)
     if not allow_unstable:
         _require_stable_loop(L)
     v = _noise_signal(noise, noise_model, seed, N, p, Ts)
@@ -528,7 +500,7 @@ def closed_loop(plant: LTIModel, controller: LTIModel, r1: ArrayLike | None = No
 
 def _require_stable_loop(L):
     lam = np.linalg.eigvals(np.asarray(L.A, float)) if L.nstates else np.zeros(0)
-    bad = lam[np.abs(lam) >= STABILITY_LIMIT]
+    bad = unstable_poles(lam)
     if bad.size:
         raise DataError("the closed loop is unstable: poles "
                         f"{', '.join(f'{z:.4g}' for z in bad)} have |z| >= 1 (all closed-loop poles: "
@@ -576,7 +548,7 @@ def open_loop(plant: LTIModel, u: ArrayLike, noise: float | ArrayLike | None = N
     N = U.shape[0]
     if not allow_unstable:
         lam = poles(plant)
-        bad = lam[np.abs(lam) >= STABILITY_LIMIT]
+        bad = unstable_poles(lam)
         if bad.size:
             raise DataError(f"the plant is unstable (poles {', '.join(f'{z:.4g}' for z in bad)} have |z| >= 1); "
                             "simulate it in closed loop, or pass allow_unstable=True")

@@ -48,19 +48,20 @@ def test_roots_are_forward_shift_roots():
     np.testing.assert_allclose(np.sort(np.angle(r)), [-np.pi / 3, np.pi / 3], rtol=1e-13)
 
 
-def test_is_stable_radius_and_causality():
-    assert poly.is_stable([1.0, -0.99])
-    assert not poly.is_stable([1.0, -1.0])  # on the circle: not strictly inside
-    assert not poly.is_stable([1.0, -1.01])
-    assert not poly.is_stable([1.0, -0.5], radius=0.5)
-    assert poly.is_stable([1.0, -0.5], radius=0.5 + 1e-12)
-    assert poly.is_stable([2.0])
+def test_is_stable_poly_radius_and_causality():
+    assert poly.is_stable_poly([1.0, -0.99])
+    assert not poly.is_stable_poly([1.0, -1.0])  # on the circle: not strictly inside
+    assert not poly.is_stable_poly([1.0, -(1 - 1e-12)])  # within engines.lti.STABILITY_TOL of it
+    assert not poly.is_stable_poly([1.0, -1.01])
+    assert not poly.is_stable_poly([1.0, -0.5], radius=0.5)
+    assert poly.is_stable_poly([1.0, -0.5], radius=0.5 + 1e-12)
+    assert poly.is_stable_poly([2.0])
     # a leading zero: no finite root, but not a causal denominator
-    assert poly.is_stable([0.0, 1.0])
-    assert not poly.is_stable([0.0, 1.0], causal=True)
-    assert not poly.is_stable([1e-15, 1.0], causal=True)
-    assert not poly.is_stable([], causal=True)
-    assert poly.is_stable([1.0, -0.5], causal=True)
+    assert poly.is_stable_poly([0.0, 1.0])
+    assert not poly.is_stable_poly([0.0, 1.0], causal=True)
+    assert not poly.is_stable_poly([1e-15, 1.0], causal=True)
+    assert not poly.is_stable_poly([], causal=True)
+    assert poly.is_stable_poly([1.0, -0.5], causal=True)
 
 
 def test_pdiv_exact():
@@ -78,7 +79,7 @@ def test_pdiv_exact():
 
 @pytest.mark.parametrize("bad", [[[1.0, 2.0], [3.0, 4.0]], [1 + 2j], ["a"], [[1, 2], [3]], None])
 def test_bad_coefficients_raise_dataerror(bad):
-    for call in (poly.roots, poly.trim, poly.is_stable, lambda p: poly.padd([1.0], p),
+    for call in (poly.roots, poly.trim, poly.is_stable_poly, lambda p: poly.padd([1.0], p),
                  lambda p: poly.pmul([1.0], p), lambda p: poly.pdiv_exact(p, [1.0])):
         with pytest.raises(DataError):
             call(bad)

@@ -57,7 +57,7 @@ from scipy import linalg, signal
 from ..checks import as_choice, as_int
 from ..data import DataError, TimeData
 from ..estimate.structures import Estimate
-from ..lti import STABILITY_RADIUS, as_ss, check_lti, minreal, poles
+from ..lti import as_ss, check_lti, is_stable_discrete, minreal, poles, stable_poles
 from ..types import ArrayLike, ComplexArray, FloatArray, JSONDict, LTIModel, Structure
 
 __all__ = ["normalized_rcf", "normalized_lcf", "stabilized_auxiliary", "admissible_objects",
@@ -67,7 +67,6 @@ __all__ = ["normalized_rcf", "normalized_lcf", "stabilized_auxiliary", "admissib
 OBJECTS = ("GS", "S", "T", "CS")
 _OBJECT_TEXT = {"GS": "r1 -> y, P (I + C P)^-1", "S": "r1 -> u, (I + C P)^-1",
                 "T": "r2 -> y, P (I + C P)^-1 C", "CS": "r2 -> u, (I + C P)^-1 C"}
-_STAB = STABILITY_RADIUS  # the engines' one tolerance (engines.lti)
 _RANK_TOL = 1e-9
 #: relative tolerance of the minimal realisation of the dual-Youla / coprime signal filters
 _FILTER_TOL = 1e-10
@@ -213,7 +212,7 @@ def simulate(sys: LTIModel, U: ArrayLike) -> FloatArray:
 
 def _stable_ss(sys):
     p = poles(sys)
-    return bool(p.size == 0 or np.abs(p).max() < _STAB)
+    return is_stable_discrete(p)
 
 
 def _ts(sys):
@@ -237,7 +236,7 @@ def _rcf_gain(A, B, C, D):
                         "reachable from its input or not visible in its output") from None
     H = R + B.T @ X @ B
     F = -np.linalg.solve(H, B.T @ X @ A + D.T @ C)
-    if A.size and np.abs(np.linalg.eigvals(A + B @ F)).max() >= _STAB:
+    if A.size and not is_stable_discrete(np.linalg.eigvals(A + B @ F)):
         raise DataError("no normalised coprime factorisation: the Riccati solution does not "
                         "stabilise the model (an unstable mode is not reachable)")
     return F, _inv_sqrt(H)
@@ -403,7 +402,7 @@ class MCtrl:
     def split(self) -> tuple[LTIModel, FloatArray, FloatArray, FloatArray]:
         """Stable and unstable modal parts ``C = C_s + C_u`` (``D`` in ``C_s``)."""
         n = self.n
-        T, Z, k = linalg.schur(self.A, output="real", sort=lambda re, im: np.hypot(re, im) < _STAB)
+        T, Z, k = linalg.schur(self.A, output="real", sort=lambda re, im: bool(stable_poles(complex(re, im), True)[0]))
         X = linalg.solve_sylvester(T[:k, :k], -T[k:, k:], -T[:k, k:]) if 0 < k < n else np.zeros((k, n - k))
         V = Z @ np.block([[np.eye(k), X], [np.zeros((n - k, k)), np.eye(n - k)]])
         Bt, Ct = np.linalg.solve(V, self.B), self.C @ V

@@ -55,8 +55,8 @@ from ..data import DataError, TimeData
 from ..correlation import xcov
 from ..estimate.structures import ARMAX, ARX, BJ, FIR, N4SID, OE, Estimate, nrmse_fit
 from ..optimize import levenberg_marquardt
-from ..lti import STABILITY_RADIUS, check_lti, is_stable, loop_ss, poles, q_coeffs, tf_q
-from ..poly import is_stable as is_stable_poly
+from ..lti import check_lti, is_stable, loop_ss, poles, q_coeffs, stable_poles, tf_q
+from ..poly import is_stable_poly
 from ..poly import padd as _padd
 from ..poly import pmul as _pmul
 from ..poly import roots as _proots
@@ -79,8 +79,6 @@ __all__ = [
 CANCEL_TOL = 1e-6
 #: largest degree of a reconstructed plant whose common factors are cancelled (work ~ degree^4)
 CANCEL_MAX_DEGREE = 80
-#: a polynomial counts as stable when all its (forward-shift) roots have modulus below this
-_STAB_RADIUS = STABILITY_RADIUS  # the engines' one tolerance (engines.lti)
 _STRUCTURES = (ARX, ARMAX, OE, BJ, FIR, N4SID)
 #: the coprime factorisations offered by coprime(), dual_youla() and dual_youla_plant()
 _FACTORS = ("normalized", "polynomial", "unit")
@@ -89,7 +87,7 @@ _FACTORS = ("normalized", "polynomial", "unit")
 # ============================================================================================
 # polynomial helpers (ascending powers of q^-1)
 # ============================================================================================
-def _pstable(p, radius=_STAB_RADIUS):
+def _pstable(p, radius=None):
     """Stable causal denominator: nonzero constant term, all roots inside ``radius``."""
     return is_stable_poly(p, radius, causal=True)
 
@@ -320,7 +318,7 @@ class _Ctrl:
         self.sys = tf_q(nc, dc, Ts)
         self.nc, self.dc = nc, dc
         roots = _proots(dc)
-        unst = np.abs(roots) >= _STAB_RADIUS
+        unst = ~stable_poles(roots, discrete=True)
         self.stable = not np.any(unst)
         self.du = np.real(np.poly(roots[unst])) if np.any(unst) else np.ones(1)
         self.ds = np.real(np.poly(roots[~unst])) if np.any(~unst) else np.ones(1)

@@ -322,7 +322,7 @@ def _arx_sums(data, na_max, nb_max, nk_min, nk_max, start):
 def _arx_candidates(criterion, sums, sums_val, na_max, nk_min, cands):
     """Rows of ARX candidates from the matrices of sums (runs anywhere, picklable)."""
     from .structures import _ls_solve
-    from ..poly import is_stable
+    from ..poly import is_stable_poly
 
     M, neq, den, m, width = sums
     out = []
@@ -352,7 +352,7 @@ def _arx_candidates(criterion, sums, sums_val, na_max, nk_min, cands):
                 Vval, dref = sse / neqv, denv
             fit = float(100.0 * (1.0 - math.sqrt(sse / dref))) if dref > 0 else 0.0
             row = _row(orders, npar, V, _criterion(criterion, V, npar, neq, Vval), fit,
-                       bool(is_stable(np.r_[1.0, theta[:na]])))
+                       bool(is_stable_poly(np.r_[1.0, theta[:na]])))
         except _CANDIDATE_ERRORS as exc:
             row = _row(orders, npar, error=f"{type(exc).__name__}: {exc}")
         out.append((idx, row, None))

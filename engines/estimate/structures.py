@@ -56,7 +56,7 @@ from scipy import linalg, signal
 
 from ..checks import MAX_SAMPLES, as_callable, as_choice, as_float, as_int, as_real_array
 from ..data import DataError, TimeData
-from ..poly import is_stable
+from ..poly import is_stable_poly
 from ..lti import lsim, tf_q
 from ..types import ArrayLike, FloatArray, JSONDict, Progress, Structure
 
@@ -503,7 +503,7 @@ def _arx_core(z, xs, na, nbs, nks, what="ARX"):
 
 
 def _stable_poly(a):
-    return is_stable(np.asarray(a, float))
+    return is_stable_poly(np.asarray(a, float))
 
 
 def _reflect(p, rmax=0.999):

@@ -195,7 +195,7 @@ def model_of(estimate: Estimate, theta: ArrayLike) -> LTIModel:
                         "parameters")
     m = estimate.method
     if m == "freqid.ls":
-        from ..freqid.uncertainty import modal_model
+        from ..lti import modal_model
 
         return modal_model(estimate.details["modal"], theta)
     if m in ("ARX", "FIR", "ARMAX", "OE", "BJ"):
@@ -329,8 +329,7 @@ def bode_bands(estimate: Estimate, omega: ArrayLike | None = None, confidence: f
     >>> bool(np.all(b.magnitude_low < b.magnitude) and np.all(b.magnitude < b.magnitude_high))
     True
     """
-    from ..evaluate import default_omega
-    from ..lti import freqresp
+    from ..lti import default_omega, freqresp
 
     conf, z = _z(confidence)
     _check(estimate)

@@ -161,7 +161,7 @@ class ResidualTest:
 
 def _cross(e, s, M, z):
     """Normalised cross-correlations of each error column with each signal column, bands, statistic."""
-    from ..evaluate import _xcov
+    from ..correlation import xcov as _xcov
 
     p, m, N = e.shape[1], s.shape[1], e.shape[0]
     r = np.zeros((p, m, 2 * M + 1))
@@ -216,7 +216,7 @@ def residual_test(estimate: Estimate, data: TimeData, lags: int = 25, confidence
     True
     """
     from ..checks import as_float, as_int
-    from ..evaluate import _xcov
+    from ..correlation import xcov as _xcov
 
     E = prediction_errors(estimate, data)
     N = data.N

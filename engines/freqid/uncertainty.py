@@ -42,6 +42,7 @@ import control
 import numpy as np
 
 from ..data import DataError
+from ..lti import modal_model  # re-exported: the model of modal parameters lives in the core
 from ..poly import _factor_products
 from ..types import ArrayLike, LTIModel
 
@@ -172,49 +173,6 @@ def _modal_from_abcd(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, dt:
     theta[n:n + nr], theta[n + nr:2 * n:2], theta[n + nr + 1:2 * n:2] = cr * br, cz.real, -cz.imag
     theta[-1] = D[0, 0]
     return {"theta": theta, "n_real": int(nr), "n_pairs": int(npair), "dt": dt}
-
-
-def _modal_abcd(spec, theta):
-    nr, npair = spec["n_real"], spec["n_pairs"]
-    n = nr + 2 * npair
-    A = np.zeros((n, n))
-    A[np.arange(nr), np.arange(nr)] = theta[:nr]
-    sg, om = theta[nr:nr + 2 * npair:2], theta[nr + 1:nr + 2 * npair:2]
-    j = nr + 2 * np.arange(npair)
-    A[j, j], A[j + 1, j + 1], A[j, j + 1], A[j + 1, j] = sg, sg, om, -om
-    B = np.zeros((n, 1))
-    B[:nr, 0] = 1.0
-    B[j, 0] = 1.0
-    o = nr + 2 * npair
-    return A, B, theta[o:o + n][None, :], theta[o + n:o + n + 1][None, :]
-
-
-def modal_model(spec: dict[str, Any], theta: ArrayLike) -> LTIModel:
-    """The SISO state-space model of modal parameters ``theta`` (layout of :func:`modal_parametrisation`).
-
-    Parameters
-    ----------
-    spec : dict
-        From :func:`modal_parametrisation` (``n_real``, ``n_pairs``, ``dt``).
-    theta : array_like
-        ``n_real + 2 n_pairs`` poles, as many ``C`` entries as states, ``D``.
-
-    Returns
-    -------
-    control.StateSpace
-    """
-    from ..checks import as_int, as_real_array
-
-    if not isinstance(spec, dict) or not {"n_real", "n_pairs", "dt"} <= set(spec):
-        raise DataError("spec must be the dict of modal_parametrisation (n_real, n_pairs, dt)")
-    n = as_int("spec['n_real']", spec["n_real"], 0, 10_000) + 2 * as_int("spec['n_pairs']", spec["n_pairs"], 0, 5_000)
-    theta = as_real_array("theta", theta, ndim=1)
-    if theta.size != 2 * n + 1:
-        raise DataError(f"theta must have {2 * n + 1} entries (poles, C, D) for this spec, got {theta.size}")
-    if not np.all(np.isfinite(theta)):
-        raise DataError("theta contains NaN or inf")
-    A, B, C, D = _modal_abcd(spec, theta)
-    return control.ss(A, B, C, D, spec["dt"])
 
 
 def _split(spec, theta):

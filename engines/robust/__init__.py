@@ -35,7 +35,7 @@ synthesis (:func:`design`) is a search over the nominal closed-loop poles that m
 from __future__ import annotations
 
 from ..poly import roots as _roots
-from .rst import closed_loop_poly, PlantStructure, RST, SKIP, unmodeled_response, _as_rst, _stable
+from .rst import closed_loop_poly, PlantStructure, RST, SKIP, unmodeled_response, as_rst, _stable
 from .estimation import compare_poles, data_filter, DataFilter, Ellipsoid, ellipsoid, ellipsoid_from_covariance, filtered_ls, FilteredLS, validate, Validation
 from .region import boundary_poles, DRegion, margin_profile, robust_margin, sample_check, SampleCheck, _batch_roots
 from .design import Design, design, diophantine, place
@@ -73,4 +73,4 @@ __all__ = [
 ]
 
 # helpers other engine modules use (engines.scenarios)
-_SHARED = (SKIP, _as_rst, _roots, _stable, _batch_roots)
+_SHARED = (SKIP, as_rst, _roots, _stable, _batch_roots)

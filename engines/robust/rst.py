@@ -8,7 +8,7 @@ from scipy import signal
 from ..checks import MAX_SAMPLES, as_choice, as_int, as_real_array
 from ..data import DataError, TimeData
 from ..lti import check_lti, q_coeffs, tf_q
-from ..poly import is_stable as _poly_stable, padd as _padd, pmul as _pmul
+from ..poly import is_stable_poly as _stable, padd as _padd, pmul as _pmul
 from ..poly import trim as _trimb
 from ..types import ArrayLike, FloatArray, JSONDict, LTIModel, StructureSpec
 
@@ -48,11 +48,6 @@ def _numbers(name: str, value: ArrayLike, kinds: str) -> np.ndarray:
     if arr.size > MAX_SAMPLES:
         raise DataError(f"{name} has {arr.size} elements; at most {MAX_SAMPLES} are accepted")
     return arr
-
-
-def _stable(p, tol=0.0):
-    """All forward-shift roots of ``p`` inside the circle of radius ``1 - tol``."""
-    return _poly_stable(p, 1.0 - tol)
 
 
 # --------------------------------------------------------------------------------------------
@@ -169,7 +164,7 @@ class RST:
         return cls(d["R"], d["S"], d["T"])
 
 
-def _as_rst(name: str, controller: RST | LTIModel, Ts: float | None = None) -> RST:
+def as_rst(name: str, controller: RST | LTIModel, Ts: float | None = None) -> RST:
     if isinstance(controller, RST):
         return controller
     if isinstance(controller, control.LTI):
@@ -309,7 +304,7 @@ def closed_loop_poly(theta: ArrayLike, controller: RST | LTIModel, structure: St
     [1.0, -2.006424, 1.262235, -0.193875]
     """
     structure = _as_structure("structure", structure)
-    rst = _as_rst("controller", controller)
+    rst = as_rst("controller", controller)
     A, B = structure.polys(theta)
     return _trimb(_padd(_pmul(A, rst.R), _pmul(B, rst.S)))
 
@@ -358,7 +353,7 @@ def unmodeled_response(data: TimeData, controller: RST | LTIModel, theta: ArrayL
     """
     _, y = _siso_data(data)
     structure = _as_structure("structure", structure)
-    rst = _as_rst("controller", controller, data.Ts)
+    rst = as_rst("controller", controller, data.Ts)
     r = _reference(data, rst, reference)
     Ac = closed_loop_poly(theta, rst, structure)
     if not _stable(Ac):
