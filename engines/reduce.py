@@ -37,7 +37,7 @@ from scipy import linalg
 
 from .checks import as_float, as_int, as_real_array
 from .data import DataError
-from .lti import as_ss, check_lti, dt_of
+from .lti import STABILITY_TOL, as_ss, check_lti, dt_of, stable_poles
 from typing import Any
 from .types import ArrayLike, FloatArray, LTIModel
 
@@ -52,7 +52,7 @@ METHODS = ("balanced_truncation", "singular_perturbation", "frequency_weighted",
            "approximate_realization")
 
 #: eigenvalues closer than this to the stability boundary count as unstable (kept unreduced)
-STABILITY_MARGIN = 1e-9
+STABILITY_MARGIN = STABILITY_TOL  # the engines' one tolerance (engines.lti)
 #: continuous time: real parts above -ROUNDING_FACTOR * eps * ||A||_1 count as on the boundary
 ROUNDING_FACTOR = 100.0
 #: Hankel singular values below this fraction of the largest count as zero (non-minimal states)
@@ -82,7 +82,7 @@ def _ct_stable(re, im, atol):
     declared a pole at -1e-3 unstable next to one at -1e6; this one separates poles over 12 and
     more decades and still sends integrators blurred by rounding to the unstable part.
     """
-    return (re < -STABILITY_MARGIN * np.hypot(re, im)) & (re < -atol)
+    return stable_poles(np.asarray(re) + 1j * np.asarray(im), discrete=False) & (re < -atol)
 
 
 def _ct_atol(A):
@@ -91,7 +91,7 @@ def _ct_atol(A):
 
 def _is_stable_eig(lam, discrete, A=None):
     if discrete:
-        return np.abs(lam) < 1.0 - STABILITY_MARGIN
+        return stable_poles(lam, discrete=True)
     atol = _ct_atol(A) if A is not None else ROUNDING_FACTOR * np.finfo(float).eps * float(
         np.max(np.abs(lam), initial=0.0))
     return _ct_stable(lam.real, lam.imag, atol)
@@ -133,10 +133,10 @@ def _split(A, B, C, discrete):
     if n == 0:
         return empty, empty
     if discrete:
-        sort = lambda re, im: np.hypot(re, im) < 1.0 - STABILITY_MARGIN  # noqa: E731
+        sort = lambda re, im: bool(stable_poles(complex(re, im), True)[0])  # noqa: E731
     else:
         atol = _ct_atol(A)
-        sort = lambda re, im: _ct_stable(re, im, atol)  # noqa: E731
+        sort = lambda re, im: bool(_ct_stable(re, im, atol)[0])  # noqa: E731
     T, Z, k = linalg.schur(A, output="real", sort=sort)
     Bt = Z.T @ B
     Ct = C @ Z

@@ -57,7 +57,7 @@ from scipy import linalg, signal
 from ..checks import MAX_SAMPLES, as_callable, as_choice, as_float, as_int, as_real_array
 from ..data import DataError, TimeData
 from ..poly import is_stable_poly
-from ..lti import lsim, tf_q
+from ..lti import is_stable_discrete, lsim, tf_q
 from ..types import ArrayLike, FloatArray, JSONDict, Progress, Structure
 
 __all__ = ["Estimate", "ARX", "ARMAX", "OE", "BJ", "FIR", "N4SID", "spectral", "nrmse_fit", "structure_from_dict"]
@@ -690,7 +690,7 @@ class ARX:
         model = _left_mfd_ss(Apm, Bpm, Ts)
         noise = _left_mfd_ss(Apm, np.eye(p)[:, :, None], Ts)
         fits = None
-        if model.nstates == 0 or np.all(np.abs(np.linalg.eigvals(model.A)) < 1):
+        if model.nstates == 0 or is_stable_discrete(np.linalg.eigvals(model.A)):
             Zs = lsim(model, np.column_stack(xs))
             fits = [nrmse_fit(Z[:, i], Zs[:, i]) for i in range(p)]
         return Estimate(

@@ -53,7 +53,7 @@ from scipy import linalg
 
 from ..checks import as_int
 from ..data import DataError
-from ..lti import lsim
+from ..lti import is_stable_discrete, lsim
 from ..types import ArrayLike, FloatArray, JSONDict, Progress
 from typing import TYPE_CHECKING
 
@@ -220,7 +220,7 @@ class N4SID:
         model = control.ss(A, B, C, D, Ts)
         noise = control.ss(A, K, C, np.eye(p), Ts)
         fits = None
-        if np.all(np.abs(np.linalg.eigvals(A)) < 1):
+        if is_stable_discrete(np.linalg.eigvals(A)):
             Ys = lsim(model, U)
             fits = [E.nrmse_fit(Y[:, i], Ys[:, i]) for i in range(p)]
         settings = {**self.settings(), "nx": n, "horizon": f}
@@ -346,7 +346,7 @@ def _input_and_noise(A, C, U, Y, n, f, feedthrough, kalman, E, report):
     K = np.zeros((n, p))
     if ehat is not None:
         K = sol[o:o + n * p].reshape(p, n).T
-        if np.any(np.abs(np.linalg.eigvals(A - K @ C)) >= 1):
+        if not is_stable_discrete(np.linalg.eigvals(A - K @ C)):
             # an unstable predictor is no innovation model: keep B, D, x0 without the noise part
             B, D, K, x0, eps, _ = _input_and_noise(A, C, U, Y, n, f, feedthrough, False, E, report)
             return B, D, K, x0, eps, "zero (the estimated predictor A - K C was unstable)"

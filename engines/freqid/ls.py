@@ -94,7 +94,7 @@ import control
 from ..checks import as_callable, as_choice, as_float, as_int
 from ..data import DataError, FreqData
 from ..estimate.structures import Estimate
-from ..lti import minreal_abcd, resolvent_response, tf_q
+from ..lti import minreal_abcd, resolvent_response, stable_poles, tf_q
 from ..optimize import levenberg_marquardt
 from ..poly import _factor_products
 from ..types import ArrayLike, LTIModel, Progress
@@ -602,7 +602,7 @@ def _model_xi(pr):
 def _is_stable_eigs(lam, discrete):
     if lam.size == 0:
         return True
-    return bool((np.abs(lam) < 1.0).all()) if discrete else bool((lam.real < 0).all())
+    return bool(np.all(stable_poles(lam, discrete)))
 
 
 def _reflect(pr, A, B, C, D):
@@ -614,7 +614,7 @@ def _reflect(pr, A, B, C, D):
     """
     discrete = pr.domain != "continuous"
     lam, V = np.linalg.eig(A)
-    bad = (np.abs(lam) >= 1.0) if discrete else (lam.real >= 0)
+    bad = ~stable_poles(lam, discrete)
     if not bad.any():
         return A, B, C, D, 0
     new = lam.copy()
@@ -624,7 +624,7 @@ def _reflect(pr, A, B, C, D):
         new[on] = lam[on] * (1 - 1e-6)
     else:
         new[bad] = -np.conj(lam[bad])
-        on = bad & (np.abs(lam.real) < 1e-12 * np.maximum(1.0, np.abs(lam)))
+        on = bad & ~stable_poles(new, discrete=False)
         new[on] = new[on] - 1e-6 * np.maximum(1.0, np.abs(lam[on]))
     # complex modal coordinates: x = V z; A_z = diag(new), C_z = C V; fit B_z, D (complex B_z is
     # constrained to conjugate symmetry by fitting in the real modal basis below)
@@ -1284,10 +1284,9 @@ def _scalar_poles(pr, theta):
 def _stable_roots(pr, r):
     """Boolean mask: roots (scaled variable) inside the stability region of the domain."""
     if pr.domain == "continuous":
-        return r.real < 0
-    if pr.domain == "discrete":
-        return np.abs(r) < 1
-    return np.abs(1 + pr.Ts * pr.xi0 * r) < 1
+        return stable_poles(r, discrete=False)
+    # delta operator: z = 1 + Ts xi0 r
+    return stable_poles(r if pr.domain == "discrete" else 1 + pr.Ts * pr.xi0 * r, discrete=True)
 
 
 def _reflect_scalar(pr, theta):
@@ -1298,10 +1297,11 @@ def _reflect_scalar(pr, theta):
         return theta, 0
     if pr.domain == "continuous":
         r[bad] = -np.conj(r[bad])
-        r[bad & (r.real >= 0)] -= 1e-9 * np.maximum(1.0, np.abs(r[bad & (r.real >= 0)]))
+        on = bad & ~stable_poles(r, discrete=False)   # mirrored onto the boundary: pulled inside
+        r[on] -= 1e-6 * np.maximum(1.0, np.abs(r[on]))
     else:
         z = r if pr.domain == "discrete" else 1 + pr.Ts * pr.xi0 * r
-        z[bad] = (1 - 1e-9) / np.conj(z[bad])
+        z[bad] = (1 - 1e-6) / np.conj(z[bad])   # a margin beyond engines.lti.STABILITY_TOL
         r = z if pr.domain == "discrete" else (z - 1) / (pr.Ts * pr.xi0)
     a_new = np.real(np.poly(r))[1:]
     th = theta.copy()

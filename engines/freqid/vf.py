@@ -89,6 +89,7 @@ from typing import Any, Callable
 import numpy as np
 from scipy import linalg
 
+from ..lti import stable_poles
 from ..optimize import _linear_rest, levenberg_marquardt, qr_r
 from ..types import ArrayLike, BoolArray, ComplexArray, FloatArray
 
@@ -554,10 +555,9 @@ def relocate(spec: Spec, poles: Poles, keep: bool = False) -> tuple[Poles | None
 def stable_mask(spec: Spec, lam: ComplexArray) -> BoolArray:
     lam = np.asarray(lam, complex)
     if spec.region == "continuous":
-        return lam.real < 0
-    if spec.region == "discrete":
-        return np.abs(lam) < 1
-    return np.abs(1 + spec.Tsc * lam) < 1
+        return stable_poles(lam, discrete=False)
+    # delta operator: z = 1 + Ts lambda
+    return stable_poles(lam if spec.region == "discrete" else 1 + spec.Tsc * lam, discrete=True)
 
 
 def bounded(spec: Spec, poles: Poles) -> bool:
@@ -576,8 +576,6 @@ def bounded(spec: Spec, poles: Poles) -> bool:
 
 def is_stable(spec: Spec, poles: Poles) -> bool:
     # a pair's members are both stable or both not: the upper members suffice
-    if spec.region == "continuous":   # plain reductions (called at every relocation and LM trial)
-        return bool(poles.real.max(initial=-1.0) < 0 and poles.cplx.real.max(initial=-1.0) < 0)
     return bool(np.all(stable_mask(spec, poles.real)) and np.all(stable_mask(spec, poles.cplx)))
 
 
@@ -586,11 +584,11 @@ def flip(spec: Spec, poles: Poles) -> tuple[Poles, int]:
     if is_stable(spec, poles):
         return poles, 0
     if spec.region == "continuous":   # mirror: the real part negative (just left of 0 if it is 0)
-        bad_r, bad_c = ~(poles.real < 0), ~(poles.cplx.real < 0)
+        bad_r, bad_c = ~stable_mask(spec, poles.real), ~stable_mask(spec, poles.cplx)
         r = np.where(bad_r, -poles.real, poles.real)
         c = np.where(bad_c, -poles.cplx.conj(), poles.cplx)
         for x, bad in ((r, bad_r), (c, bad_c)):   # (two arrays) on the axis: pulled just inside
-            on = bad & (x.real >= 0)
+            on = bad & ~stable_mask(spec, x)
             if on.any():
                 x[on] -= 1e-6 * np.maximum(np.abs(x[on]), 1e-6)
         return Poles(r, c), int(np.count_nonzero(bad_r)) + 2 * int(np.count_nonzero(bad_c))
