@@ -22,6 +22,7 @@ convergence with a small predicted rest (``rest_tol``).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
@@ -34,7 +35,15 @@ from .data import DataError
 
 __all__ = ["LMResult", "levenberg_marquardt", "qr_r"]
 
-_LOWER: dict = {}   # strictly-lower masks by shape (geqrf leaves its Householder vectors there)
+
+
+@functools.lru_cache(maxsize=64)   # bounded: a long session meets many shapes
+def _lower_mask(shape: tuple[int, ...]) -> np.ndarray:
+    """Strictly-lower mask of a shape (geqrf leaves its Householder vectors there); read-only."""
+    mask = np.tril(np.ones(shape, bool), -1)
+    mask.flags.writeable = False
+    return mask
+
 _GEQRF = linalg.get_lapack_funcs("geqrf", (np.zeros(1),))
 
 
@@ -83,9 +92,7 @@ def qr_r(M: npt.ArrayLike, overwrite: bool = False) -> np.ndarray:
     if info != 0:
         raise np.linalg.LinAlgError(f"geqrf failed (info {info})")
     R = qr[:min(A.shape)]
-    if R.shape not in _LOWER:
-        _LOWER[R.shape] = np.tril(np.ones(R.shape, bool), -1)
-    R[_LOWER[R.shape]] = 0.0
+    R[_lower_mask(R.shape)] = 0.0
     return R
 
 

@@ -117,6 +117,9 @@ class Estimate:
     def defer(self, complete: Callable[[Estimate], None]) -> None:
         """Have ``complete(self)`` fill in ``covariance`` and/or ``details`` entries when either is
         first read (once; it reads and sets them like any caller)."""
+        # one lock per estimate (not a field: no pickle, copy, replace or comparison sees it), set
+        # before the pending function so a reader that sees the one finds the other
+        self.__dict__["_lock"] = threading.RLock()
         self.__dict__["_pending"] = complete
 
     def complete(self) -> Estimate:
@@ -128,12 +131,12 @@ class Estimate:
     def __getstate__(self) -> dict:
         # pickling and copying see the complete values (a pending function need not pickle)
         self._complete()
-        return {k: v for k, v in self.__dict__.items() if k != "_pending"}
+        return {k: v for k, v in self.__dict__.items() if k not in ("_pending", "_lock")}
 
     def _complete(self) -> None:
         if self.__dict__.get("_pending") is None:
             return
-        with _DEFER_LOCK:   # two threads reading a fresh estimate: one computes, the other waits
+        with self.__dict__["_lock"]:   # two threads reading it: one computes, the other waits
             complete = self.__dict__.get("_pending")
             if complete is None or complete is _RUNNING:   # done, or read from inside complete
                 return
@@ -144,7 +147,6 @@ class Estimate:
                 del self.__dict__["_pending"]
 
 
-_DEFER_LOCK = threading.RLock()
 _RUNNING = object()
 
 

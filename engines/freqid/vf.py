@@ -307,7 +307,8 @@ def _real(z):
 
 _TRTRS, _GEEV, _GELSY, _GELSY_LWORK = linalg.get_lapack_funcs(
     ("trtrs", "geev", "gelsy", "gelsy_lwork"), (np.zeros(1),))
-_GELSY_LW: dict = {}   # workspace sizes by shape
+_gelsy_lwork = functools.lru_cache(maxsize=64)(   # workspace sizes by shape (bounded)
+    lambda m, n, rcond: int(_GELSY_LWORK(m, n, 1, rcond)[0]))
 
 
 def _trsolve(R, y, trans=0):
@@ -431,7 +432,20 @@ def reweighted(spec: Spec, factor: FloatArray) -> Spec:
 # ---------------------------------------------------------------------------------------------
 # pole relocation (relaxed VF) and stability
 # ---------------------------------------------------------------------------------------------
-_SIGMA_IDX: dict = {}   # (nr, nc) -> the index arrays and b of _sigma_ss
+@functools.lru_cache(maxsize=64)   # bounded: one entry per pole structure met
+def _sigma_index(nr, nc):
+    """The flat positions of _sigma_ss's A and its b (read-only, shared between calls)."""
+    n = nr + 2 * nc
+    # state order matches the basis order: phi1 of all pairs, then phi2 of all pairs; the
+    # flat positions of the diagonal (real poles, phi1, phi2) and of the pairs' couplings
+    ir, i1 = np.arange(nr), nr + np.arange(nc)
+    i2 = i1 + nc
+    b = np.zeros(n)
+    b[:nr] = 1.0
+    b[i1] = 2.0
+    b.flags.writeable = False
+    flat = np.concatenate([ir * (n + 1), i1 * (n + 1), i2 * (n + 1), i1 * n + i2, i2 * n + i1])
+    return flat, b
 
 
 def _sigma_ss(poles):
@@ -441,18 +455,7 @@ def _sigma_ss(poles):
     """
     nr, nc = poles.real.size, poles.cplx.size
     n = nr + 2 * nc
-    key = (nr, nc)
-    if key not in _SIGMA_IDX:   # built once per structure (called at every relocation)
-        # state order matches the basis order: phi1 of all pairs, then phi2 of all pairs; the
-        # flat positions of the diagonal (real poles, phi1, phi2) and of the pairs' couplings
-        ir, i1 = np.arange(nr), nr + np.arange(nc)
-        i2 = i1 + nc
-        b = np.zeros(n)
-        b[:nr] = 1.0
-        b[i1] = 2.0
-        flat = np.concatenate([ir * (n + 1), i1 * (n + 1), i2 * (n + 1), i1 * n + i2, i2 * n + i1])
-        _SIGMA_IDX[key] = (flat, b)
-    flat, b = _SIGMA_IDX[key]
+    flat, b = _sigma_index(nr, nc)   # built once per structure (called at every relocation)
     A = np.zeros((n, n))
     re, im = poles.cplx.real, poles.cplx.imag
     A.flat[flat] = np.concatenate([poles.real.real, re, re, im, -im])   # one scatter
@@ -710,12 +713,9 @@ def _lsq(M, y, rcond=None):
     m, n = M.shape
     if rcond is None:
         rcond = np.finfo(float).eps * max(m, n)
-    key = (m, n)
-    if key not in _GELSY_LW:
-        _GELSY_LW[key] = int(_GELSY_LWORK(m, n, 1, rcond)[0])
     b = np.zeros((max(m, n), 1))
     b[:m, 0] = y
-    _, x, _, _, info = _GELSY(M, b, np.zeros(n, np.int32), rcond, _GELSY_LW[key])
+    _, x, _, _, info = _GELSY(M, b, np.zeros(n, np.int32), rcond, _gelsy_lwork(m, n, rcond))
     if info != 0:
         raise np.linalg.LinAlgError(f"gelsy failed (info {info})")
     return x[:n, 0]
@@ -1287,13 +1287,7 @@ def _realise_siso(poles, c, D):
         rr, ar, rc, ac = rr[kr], ar[kr], rc[kc], ac[kc]
     nr2, nc2 = rr.size, rc.size
     n = nr2 + 2 * nc2
-    key = (nr2, nc2)
-    if key not in _MODAL_IDX:   # built once per structure: A's flat positions, the pairs' rows
-        i = np.arange(nr2)
-        j = nr2 + 2 * np.arange(nc2)
-        flat = np.concatenate([i * (n + 1), j * (n + 1), (j + 1) * (n + 1), j * n + j + 1, (j + 1) * n + j])
-        _MODAL_IDX[key] = (flat, j)
-    flat, j = _MODAL_IDX[key]
+    flat, j = _modal_index(nr2, nc2)   # built once per structure: A's flat positions, the pairs' rows
     A = np.zeros((n, n))
     A.flat[flat] = np.concatenate([ar, ac.real, ac.real, -ac.imag, ac.imag])   # one scatter
     B = np.zeros((n, 1))
@@ -1310,7 +1304,13 @@ def _realise_siso(poles, c, D):
     return A, B, Cr, D, ranks
 
 
-_MODAL_IDX: dict = {}   # (n_real, n_pairs) -> _realise_siso's flat positions in A, the pairs' rows
+@functools.lru_cache(maxsize=64)   # bounded: one entry per pole structure met
+def _modal_index(nr2, nc2):
+    """_realise_siso's flat positions in A and the pairs' rows (n_real, n_pairs)."""
+    n = nr2 + 2 * nc2
+    i = np.arange(nr2)
+    j = nr2 + 2 * np.arange(nc2)
+    return np.concatenate([i * (n + 1), j * (n + 1), (j + 1) * (n + 1), j * n + j + 1, (j + 1) * n + j]), j
 
 
 # ---------------------------------------------------------------------------------------------
