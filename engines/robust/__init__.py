@@ -43,6 +43,7 @@ from .internal_model import internal_model, InternalModel, unmodeled_comparison,
 
 __all__ = [
     "RST",
+    "as_rst",
     "PlantStructure",
     "closed_loop_poly",
     "unmodeled_response",

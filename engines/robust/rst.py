@@ -165,6 +165,8 @@ class RST:
 
 
 def as_rst(name: str, controller: RST | LTIModel, Ts: float | None = None) -> RST:
+    """``controller`` as an :class:`RST` (a discrete SISO python-control model is converted), or
+    DataError naming ``name``; ``Ts`` the sampling period a model must have."""
     if isinstance(controller, RST):
         return controller
     if isinstance(controller, control.LTI):
