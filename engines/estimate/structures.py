@@ -56,8 +56,8 @@ from scipy import linalg, signal
 
 from ..checks import MAX_SAMPLES, as_callable, as_choice, as_float, as_int, as_real_array
 from ..data import DataError, TimeData
-from ..poly import is_stable
-from ..lti import lsim, tf_q
+from ..poly import is_stable_poly
+from ..lti import is_stable_discrete, lsim, tf_q
 from ..types import ArrayLike, FloatArray, JSONDict, Progress, Structure
 
 __all__ = ["Estimate", "ARX", "ARMAX", "OE", "BJ", "FIR", "N4SID", "spectral", "nrmse_fit", "structure_from_dict"]
@@ -117,6 +117,9 @@ class Estimate:
     def defer(self, complete: Callable[[Estimate], None]) -> None:
         """Have ``complete(self)`` fill in ``covariance`` and/or ``details`` entries when either is
         first read (once; it reads and sets them like any caller)."""
+        # one lock per estimate (not a field: no pickle, copy, replace or comparison sees it), set
+        # before the pending function so a reader that sees the one finds the other
+        self.__dict__["_lock"] = threading.RLock()
         self.__dict__["_pending"] = complete
 
     def complete(self) -> Estimate:
@@ -128,12 +131,12 @@ class Estimate:
     def __getstate__(self) -> dict:
         # pickling and copying see the complete values (a pending function need not pickle)
         self._complete()
-        return {k: v for k, v in self.__dict__.items() if k != "_pending"}
+        return {k: v for k, v in self.__dict__.items() if k not in ("_pending", "_lock")}
 
     def _complete(self) -> None:
         if self.__dict__.get("_pending") is None:
             return
-        with _DEFER_LOCK:   # two threads reading a fresh estimate: one computes, the other waits
+        with self.__dict__["_lock"]:   # two threads reading it: one computes, the other waits
             complete = self.__dict__.get("_pending")
             if complete is None or complete is _RUNNING:   # done, or read from inside complete
                 return
@@ -144,7 +147,6 @@ class Estimate:
                 del self.__dict__["_pending"]
 
 
-_DEFER_LOCK = threading.RLock()
 _RUNNING = object()
 
 
@@ -503,7 +505,7 @@ def _arx_core(z, xs, na, nbs, nks, what="ARX"):
 
 
 def _stable_poly(a):
-    return is_stable(np.asarray(a, float))
+    return is_stable_poly(np.asarray(a, float))
 
 
 def _reflect(p, rmax=0.999):
@@ -690,7 +692,7 @@ class ARX:
         model = _left_mfd_ss(Apm, Bpm, Ts)
         noise = _left_mfd_ss(Apm, np.eye(p)[:, :, None], Ts)
         fits = None
-        if model.nstates == 0 or np.all(np.abs(np.linalg.eigvals(model.A)) < 1):
+        if model.nstates == 0 or is_stable_discrete(np.linalg.eigvals(model.A)):
             Zs = lsim(model, np.column_stack(xs))
             fits = [nrmse_fit(Z[:, i], Zs[:, i]) for i in range(p)]
         return Estimate(
