@@ -31,7 +31,7 @@ from engines.closid import mimo as closid_mimo
 from engines.freqid import formats as freqid_io
 
 from engines.freqid import weights as freqid_weights
-from engines import estimate, mimo, optimize, scenarios, simulate
+from engines import estimate, experiment, mimo, optimize, scenarios, simulate
 from engines.freqid import uncertainty as freqid_uncertainty
 from engines.estimate import select as select
 from engines.estimate import subspace as subspace
@@ -495,6 +495,44 @@ ENTRIES = {
     "dual_youla_plant": (closid.dual_youla_plant, dict(R=lti.tf_q([0, 0.1], [1, -0.3]), controller=C, auxiliary=None,
                                                        factors="normalized", tol=1e-6),
                          dict(R=MODELS, controller=MODELS, auxiliary=MODELS, factors=["polynomial", "x"]), 30),
+    # ---- engines.experiment ----------------------------------------------------------------
+    "experiment.prbs": (experiment.prbs, dict(N=None, n_bits=7, clock=1, amplitude=1.0, seed=0),
+                        dict(N=ORDERS + [10**12], n_bits=ORDERS, clock=ORDERS, amplitude=[0.0, -1.0, np.nan]), 30),
+    "experiment.rbs": (experiment.rbs, dict(N=100, band=(0.0, 1.0), amplitude=1.0, Ts=1.0, seed=0),
+                       dict(N=ORDERS + [10**12], band=[(1.0, 0.1), (0.0, 1e-9), (np.nan, 1), 3.0, (0, 100.0)],
+                            amplitude=[0.0, np.inf], Ts=[0.0, -1.0]), 30),
+    "experiment.multisine": (experiment.multisine, dict(N=128, Ts=1.0, band=(0.1, 1.0), lines=None, amplitude=1.0,
+                                                        phases="min_crest", weights=None, period=None, seed=0,
+                                                        iterations=20),
+                             dict(N=ORDERS + [10**12], band=[(1.0, 0.1), (0.1, 100.0), (np.nan, 1)],
+                                  lines=[[0], [1, 1], [1.5], [10**6]], phases=["nope", np.zeros(3)],
+                                  weights=[np.zeros(3), -np.ones(2)], period=ORDERS, iterations=ORDERS + [10**9]), 30),
+    "chirp": (experiment.chirp, dict(N=100, Ts=1.0, band=(0.1, 2.0), amplitude=1.0, method="linear"),
+              dict(N=ORDERS + [10**12], band=[(0.0, 10.0), (np.nan, 1), (0.0, 1.0)],
+                   method=["logarithmic", "x"], amplitude=[0.0, -1.0]), 30),
+    "crest_factor": (experiment.crest_factor, dict(x=np.sin(np.arange(50.0))), dict(x=SIGNALS + [np.zeros(5)]), 20),
+    "spectrum": (experiment.spectrum, dict(x=np.sin(np.arange(50.0)), Ts=1.0, period=None, tol=1e-10),
+                 dict(x=SIGNALS, period=ORDERS + [10**9], tol=[-1.0, 2.0, np.nan]), 25),
+    "predict": (experiment.predict, dict(plant=G, noise=0.1, controller=C, excitation=R1, N=500, structure=estimate.OE(3, 3),
+                                         method="indirect", auxiliary=None, factors="normalized", filter=None,
+                                         skip=10, grid=256),
+                dict(plant=MODELS, noise=[-1.0, (0.1, UNSTABLE), (0.1, None), "x"], controller=MODELS + [MAG_K],
+                     excitation=SIGNALS + [{"r9": R1}, {"r1": R1, "r2": R1[:5]}],
+                     method=["open", "dual_youla", "two_stage", "holmberg", "x"],
+                     structure=[estimate.ARX(2, 2), estimate.OE(1, 1), "maglev", estimate.FIR(3)],
+                     grid=ORDERS + [10**9], filter=[[1.0, 2.0], "x"]), 40),
+    "run": (experiment.run, dict(plant=G, noise=0.1, controller=C, excitation=R1, N=200, seed=0, Ts=None, name=None),
+            dict(plant=MODELS, noise=[-1.0, (0.1, UNSTABLE), "x"], controller=MODELS + [MAG_K, None],
+                 excitation=SIGNALS + [{"r2": R1}, {"r9": R1}], N=ORDERS + [10**12], seed=[-1, "x"]), 30),
+    "shortest": (experiment.shortest, dict(plant=scenarios.maglev_plant(), noise=0.1, controller=MAG_K,
+                                           excitation=simulate.square_wave(200, period=200, amplitude=1.5),
+                                           region=robust.DRegion(0.2, 0.7), structure="maglev", Rfix=[1, -1],
+                                           Sfix=1.0, confidence=0.99, target_margin=1.0, probability=0.8, N_min=50,
+                                           N_max=2000, filter=None, n_curve=4,
+                                           design_options={"starts": 1, "maxfev": 20, "target": 1.05}),
+                 dict(region=[None, "x"], target_margin=[0.0, -1.0, np.nan], probability=[0.0, 1.0],
+                      N_min=ORDERS, N_max=ORDERS, n_curve=ORDERS + [10**9], design_options=[{"nope": 1}, "x"],
+                      controller=MODELS), 15),
     # ---- engines.freqid ------------------------------------------------------------------
     "fit_ls": (freqid.fit_ls, dict(data=FD, na=2, nb=2, weight="inverse", mfd="left", domain=None, d=0,
                                    iterations=5, tol=1e-10, refine=3, stable=None),
@@ -700,6 +738,7 @@ _COVERED_ELSEWHERE = {"N4SID", "ElementFit",  # as "N4SID.fit"
                       "FrequencyResponse", "PoleZero", "ImpulseResponse", "PredictionError", "PlantStructure",
                       "DataFilter", "FilteredLS", "Validation", "SampleCheck", "Design", "InternalModel",
                       "UnmodeledComparison", "LMResult",
+                      "Spectrum", "Prediction", "Shortest", "METHODS",  # engines.experiment result types
                       "maglev_controller", "MAGLEV_THETA", "MAGLEV_THETA2", "MAGLEV_ETA_I", "MAGLEV_TS",
                       # array kernels behind lti.minreal / lti.freqresp (fuzzed through those)
                       "minreal_abcd", "resolvent_response"}
@@ -710,7 +749,7 @@ def test_every_public_entry_point_is_fuzzed():
     names = {getattr(fn, "__name__", "") for fn in covered} | set(ENTRIES)
     missing = []
     for mod in (closid, closid_mimo, correlation, evaluate, freqid, freqid_io, freqid_weights, lti, optimize, orttool,
-                reduce, robust, simulate, scenarios, subspace, select, validation, uncertainty, mimo, freqid_uncertainty):
+                reduce, robust, simulate, scenarios, experiment, subspace, select, validation, uncertainty, mimo, freqid_uncertainty):
         for n in mod.__all__:
             obj = getattr(mod, n)
             if n in _COVERED_ELSEWHERE or obj in covered or n in names:

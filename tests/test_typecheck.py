@@ -29,6 +29,8 @@ ANNOTATED = [
     "engines.estimate.uncertainty", "engines.closid.mimo", "engines.closid", "engines.closid.siso",
     "engines.robust", "engines.robust.design", "engines.robust.estimation", "engines.robust.internal_model",
     "engines.robust.region", "engines.robust.rst",
+    "engines.experiment", "engines.experiment.signals", "engines.experiment.predict", "engines.experiment.design",
+    "engines.experiment.run",
     "boards.board", "boards.items", "boards.icons", "boards.demo", "boards.store", "boards.selection",
     "boards.script", "boards.theta", "boards.tools_freqid", "boards.tools_orttool", "boards.tools_robust",
     "boards.session", "boards.journal", "boards.autosave", "boards.undo",
