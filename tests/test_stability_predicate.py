@@ -18,6 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 ALLOWED = {
     "engines/scenarios.py: np.abs(roots(rst.R)) <= R_ROOT_BOUND":
         "R may have roots ON the unit circle (an integrator) for the r1 reference",
+    "engines/experiment/run.py: np.abs(np.roots(controller.R)) <= R_ROOT_BOUND": "the same rule (scenarios)",
     "engines/scenarios.py: abs(c) >= 1.0": "argument check of noise_pole (strictly inside (-1, 1))",
     "engines/orttool/gobf.py: abs(a) >= 1": "argument check: a basis pole must lie strictly inside the disc",
     "engines/orttool/gobf.py: abs(a) >= 1.0": "argument check of the basis sections (same rule)",

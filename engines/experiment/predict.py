@@ -42,8 +42,8 @@ from ..checks import MAX_SAMPLES, as_choice, as_float, as_int, as_real_array
 from ..data import DataError
 from ..estimate import ARX, OE
 from ..estimate.uncertainty import BodeBands
-from ..lti import check_lti, q_coeffs
-from ..poly import pmul, padd, roots, is_stable, trim
+from ..lti import check_lti, q_coeffs, stable_poles
+from ..poly import pmul, padd, roots, is_stable_poly, trim
 from ..robust import (RST, DRegion, Ellipsoid, PlantStructure, design, ellipsoid_from_covariance,
                       robust_margin)
 from ..closid import cancel_common_factors, deadbeat_auxiliary, normalized_coprime, polynomial_coprime
@@ -176,7 +176,7 @@ def _noise(noise: Any, Ts: float | None) -> tuple[float, np.ndarray, np.ndarray]
                 raise DataError("noise model: the denominator must have a nonzero constant term")
         else:
             raise DataError("noise[1] must be the noise model H: a SISO discrete LTI or (c, d) q^-1 arrays")
-        if not is_stable(d):
+        if not is_stable_poly(d):
             raise DataError("the noise model H must be stable (roots of its denominator inside the unit circle)")
         if not np.any(c):
             raise DataError("the noise model H is zero")
@@ -522,7 +522,7 @@ def predict(plant: LTIModel | tuple[ArrayLike, ArrayLike], noise: float | tuple[
     if kind == "none" and "r2" in chans:
         raise DataError("excitation r2 (a set-point) needs a controller; in open loop give the input signal")
     Acl = padd(pmul(a, dc), pmul(b, nc))
-    if not is_stable(Acl):
+    if not is_stable_poly(Acl):
         what = "plant is unstable (open loop)" if kind == "none" else "closed loop is unstable"
         raise DataError(f"the {what}: poles {np.round(roots(Acl), 4).tolist()}; the experiment cannot be run")
     e = _Lin(np.zeros(K, complex), np.ones(f.all.size, complex))
@@ -542,7 +542,7 @@ def predict(plant: LTIModel | tuple[ArrayLike, ArrayLike], noise: float | tuple[
         plant_map = None  # type: ignore[assignment]
     elif method == "indirect":
         rts = roots(dc)
-        unst = np.abs(rts) >= 1.0 - 1e-9
+        unst = ~stable_poles(rts, discrete=True)
         du = np.real(np.poly(rts[unst])) if np.any(unst) else np.ones(1)
         ds = np.real(np.poly(rts[~unst])) if np.any(~unst) else np.ones(1)
         if "r2" in chans:
@@ -554,7 +554,7 @@ def predict(plant: LTIModel | tuple[ArrayLike, ArrayLike], noise: float | tuple[
     elif method == "dual_youla":
         from ..lti import tf_q
         Csys = tf_q(nc, dc, Ts)
-        stable_c = is_stable(dc)
+        stable_c = is_stable_poly(dc)
         aux = auxiliary if auxiliary is not None else ("zero" if stable_c else "deadbeat")
         if isinstance(aux, str):
             aux = as_choice("auxiliary", aux, ("zero", "deadbeat"))
@@ -577,14 +577,14 @@ def predict(plant: LTIModel | tuple[ArrayLike, ArrayLike], noise: float | tuple[
                 F = polynomial_coprime(sys)
                 return F.n, F.d, F.f
             n_, d_ = q_coeffs(sys)
-            if not is_stable(d_):
+            if not is_stable_poly(d_):
                 raise DataError("factors='unit' (N = G, D = 1) needs a stable model")
             return n_, d_, d_.copy()
 
         ncf, dcf, fc = fac(Csys)
         bx, ax, fx = fac(Gx)
         Lam = padd(pmul(dcf, ax), pmul(ncf, bx))
-        if not is_stable(Lam):
+        if not is_stable_poly(Lam):
             raise DataError("the auxiliary model G_x is not stabilised by the controller; choose another G_x")
         x = (r1.filt(f, dcf) + r2.filt(f, ncf)).filt(f, fx, Lam)
         z = (y.filt(f, ax) - u.filt(f, bx)).filt(f, fc, Lam)
@@ -730,7 +730,7 @@ def _holmberg(b: np.ndarray, a: np.ndarray, nc: np.ndarray, dc: np.ndarray, rst:
         else:
             num = np.array([1.0, -1.0])
             den = as_real_array("filter (A_c*)", filt, ndim=1, min_len=1, atleast_1d=True)
-    if den[0] == 0 or not is_stable(den):
+    if den[0] == 0 or not is_stable_poly(den):
         raise DataError("the data filter's denominator must be stable with a nonzero constant term")
     skip = as_int("skip", skip, 0, N // 2)
     yF, uF = y.filt(f, num, den), u.filt(f, num, den)

@@ -10,7 +10,8 @@ from scipy import signal
 from ..checks import MAX_SAMPLES, as_float, as_int, as_real_array
 from ..data import DataError, TimeData
 from ..lti import check_lti, tf_q
-from ..poly import is_stable
+from ..poly import is_stable_poly
+from ..scenarios import R_ROOT_BOUND
 from ..robust import RST
 from .. import simulate as _sim
 from ..types import ArrayLike, LTIModel, Seed
@@ -107,10 +108,11 @@ def run(plant: LTIModel | tuple[ArrayLike, ArrayLike], noise: float | tuple[floa
             raise DataError("with an RST controller the excitation is Holmberg's reference r (one array)")
         r = _signal("excitation", excitation, N)
         C = controller.to_lti(Ts_)
-        if np.all(np.abs(np.roots(controller.R)) <= 1.0 + 1e-12) if controller.R.size > 1 else True:
+        # R may have roots ON the unit circle (an integrator), as in engines.scenarios
+        if np.all(np.abs(np.roots(controller.R)) <= R_ROOT_BOUND) if controller.R.size > 1 else True:
             return _sim.closed_loop(G, C, r1=signal.lfilter(controller.T, controller.R, r), noise=e,
                                     noise_model=H, name=name)
-        if controller.S.size > 0 and controller.S[0] != 0 and is_stable(controller.S):
+        if controller.S.size > 0 and controller.S[0] != 0 and is_stable_poly(controller.S):
             return _sim.closed_loop(G, C, r2=signal.lfilter(controller.T, controller.S, r), noise=e,
                                     noise_model=H, name=name)
         raise DataError("the RST controller has R and S both unstable: r cannot be expressed as r1 or r2")
