@@ -9,14 +9,13 @@ are not delayed.
 from __future__ import annotations
 
 import concurrent.futures as cf
-import sys
 import threading
-import traceback
 
 from engines.data import DataError
 
 from .actions import Actions
 from .desk import Desk
+from .faults import cosmetic, is_refusal, report_fault
 
 
 def _uuid(handle):
@@ -124,8 +123,8 @@ class ClientUI:
             for p in list(self.panels.values()):
                 if hasattr(p, "refresh"):
                     p.refresh()
-        except Exception:  # a redraw must never kill the worker
-            traceback.print_exc(file=sys.stderr)
+        except Exception as e:  # a redraw must never kill the worker; it changes no session
+            self.fault(e, "Redraw")
 
     # -- running actions -------------------------------------------------------------------------------
     def notify(self, title, body, error=False):
@@ -134,8 +133,20 @@ class ClientUI:
         try:
             self.client.add_notification(title, body, color="red" if error else "teal",
                                          auto_close_seconds=None if error else 4.0)
-        except Exception:
-            pass
+        except Exception:  # the tab went away
+            cosmetic("notification")
+
+    def fault(self, exc, title="", unchanged=True, fields=None):
+        """Tell the user about an exception (the app's one fault path, :mod:`app.faults`).
+
+        A refusal (DataError) shows its message under ``title``; anything else is an internal
+        error: the notification gives its id, the server log its traceback. Returns the text.
+        """
+        text = report_fault(exc, fields=fields, unchanged=unchanged, where=title)
+        refusal = is_refusal(exc)
+        self.actions._status(f"error: {text}" if refusal else text)
+        self.notify((title or "Not possible") if refusal else "Internal error", text, error=True)
+        return text
 
     def run(self, fn, *args, title="", progress_bar=None, on_done=None, **kw):
         """Run one action on this client's worker; errors become notifications.
@@ -148,7 +159,7 @@ class ClientUI:
                 try:
                     progress_bar.value = float(max(0.0, min(1.0, frac))) * 100.0
                 except Exception:
-                    pass
+                    cosmetic("progress bar")
             if msg and hasattr(self.sidebar, "set_progress_text"):
                 self.sidebar.set_progress_text(msg)
 
@@ -156,26 +167,14 @@ class ClientUI:
             if progress_bar is not None:
                 progress_bar.value = 0.0
                 progress_bar.visible = True
+            # what the session was before the job: an internal error says truly whether it is unchanged
+            before = (self.session, self.session.version)
             try:
                 if progress_bar is not None:
                     kw["progress"] = progress
                 result = fn(*args, **kw)
-            except DataError as e:
-                from .words import user_words
-
-                self.actions._status(f"error: {user_words(e)}")
-                self.notify(title or "Not possible", user_words(e), error=True)
-                self.sidebar.refresh()
-                return None
-            except NotImplementedError as e:
-                self.actions._status(f"not available yet: {e}")
-                self.notify("Not available yet", str(e), error=True)
-                self.sidebar.refresh()
-                return None
-            except Exception as e:  # a bug: tell the user, keep the server alive
-                traceback.print_exc(file=sys.stderr)
-                self.actions._status(f"internal error: {type(e).__name__}: {e}")
-                self.notify("Internal error", f"{type(e).__name__}: {e}", error=True)
+            except Exception as e:  # a refusal, or a bug: tell the user, keep the server alive
+                self.fault(e, title, unchanged=before == (self.session, self.session.version))
                 self.sidebar.refresh()
                 return None
             finally:
@@ -187,11 +186,8 @@ class ClientUI:
             if on_done is not None:
                 try:
                     on_done(result)
-                except DataError as e:
-                    self.notify(title or "Not possible", str(e), error=True)
                 except Exception as e:
-                    traceback.print_exc(file=sys.stderr)
-                    self.notify("Internal error", f"{type(e).__name__}: {e}", error=True)
+                    self.fault(e, title, unchanged=before == (self.session, self.session.version))
             return result
 
         if self.closed:

@@ -12,7 +12,10 @@ import threading
 
 import numpy as np
 
+from engines.data import DataError
+
 from . import layout as L
+from .faults import cosmetic
 from .guide import Guide
 
 # viser draws images y-down facing -z; rotate 180° about x for a camera looking down -z, +y up
@@ -73,7 +76,7 @@ class Desk:
             sc.configure_default_lights(enabled=False, cast_shadow=False)
             sc.add_light_ambient("/desk/light", intensity=AMBIENT)
         except Exception:  # lights are cosmetic
-            pass
+            cosmetic("desk lights")
         bg = sc.add_box("/desk/background", color=(226, 230, 238),
                         dimensions=(L.DESK_W + 0.4, L.DESK_H + 0.4, 0.02),
                         position=(L.DESK_W / 2, L.DESK_H / 2, -0.03), cast_shadow=False, receive_shadow=False)
@@ -221,7 +224,7 @@ class Desk:
                         try:
                             h.remove()
                         except Exception:
-                            pass
+                            cosmetic("desk: remove icon")
                     self._positions.pop(iid, None)
             self._refresh_slots()
 
@@ -296,7 +299,7 @@ class Desk:
             if iid is not None:
                 try:
                     item = s.find(iid)
-                except Exception:
+                except DataError:  # deleted meanwhile
                     item = None
             key = None if item is None else (item.id, item.name, id(item.icon_rgb()))
             old = self._slot_nodes.get(slot)

@@ -15,7 +15,10 @@ from __future__ import annotations
 
 import threading
 
+from engines.data import DataError
+
 from . import layout as L
+from .faults import cosmetic, report_fault
 
 STORAGE_KEY = "identboard-guide"
 HIDDEN = "hidden"
@@ -81,6 +84,7 @@ class Guide:
             self.button = self.client.gui.add_button("hide first-run guide", order=1e6)
             self.button.on_click(lambda _e: self.toggle())
         except Exception:  # a client without a GUI (tests of the desk alone)
+            cosmetic("guide button")
             self.button = None
         self.draw()
         if read_storage:
@@ -95,13 +99,14 @@ class Guide:
     def _indirect_models(self):
         try:
             return {m.id for m in self.desk.session.models.items if "closid.indirect" in (m.origin or "")}
-        except Exception:
+        except Exception as e:  # the guide is a help: it goes on (the bug is in the log)
+            report_fault(e, where="first-run guide")
             return set()
 
     def dropped(self, item_id, zone):
         try:
             item = self.desk.session.find(item_id)
-        except Exception:
+        except DataError:  # gone meanwhile
             return
         if zone == "closid" and item.kind == "data":
             self._mark(0)
@@ -146,12 +151,13 @@ class Guide:
         try:
             self.client.local_storage.set_item(STORAGE_KEY, value)
         except Exception:
-            pass
+            cosmetic("guide: local storage")
 
     def _read_storage(self):
         try:
             v = self.client.local_storage.get_item(STORAGE_KEY, timeout=10.0)
         except Exception:
+            cosmetic("guide: local storage")
             return
         if v == HIDDEN:
             with self._lock:
@@ -164,7 +170,7 @@ class Guide:
             try:
                 h.remove()
             except Exception:
-                pass
+                cosmetic("guide: remove")
         self._handles = []
         self._show_hint(None)
 
@@ -175,7 +181,7 @@ class Guide:
             try:
                 lab.visible = key != covered
             except Exception:
-                pass
+                cosmetic("guide: zone hint")
 
     def draw(self):
         """Draw the current step next to its zone (or nothing when hidden)."""
@@ -187,7 +193,7 @@ class Guide:
                 try:
                     self.button.label = "hide first-run guide" if self.visible else "show first-run guide"
                 except Exception:
-                    pass
+                    cosmetic("guide button")
             if not self.visible:
                 return
             sc = self.desk.scene

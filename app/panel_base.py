@@ -7,6 +7,8 @@ import viser
 
 from engines.data import DataError
 
+from .faults import cosmetic
+
 
 WIDTH_AGAIN = (0.5, 1.2, 2.5, 5.0)   # s after docking: the panel's width is sent again
 
@@ -45,7 +47,7 @@ class ToolPanel:
             try:
                 self.panel.expand()
             except Exception:
-                pass
+                cosmetic("panel expand")
         self.refresh()
         if item_id is not None:
             self.on_item(item_id)
@@ -61,7 +63,7 @@ class ToolPanel:
         try:
             gui.main_panel.minimize()
         except Exception:  # viser without placement commands: the panel docks anyway
-            pass
+            cosmetic("side panel minimize")
         if others:
             self.panel.dock_below(others[-1].panel)
         else:
@@ -94,7 +96,7 @@ class ToolPanel:
             try:
                 self.gui.main_panel.expand()
             except Exception:
-                pass
+                cosmetic("side panel expand")
 
     def build(self):
         raise NotImplementedError

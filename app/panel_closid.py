@@ -162,8 +162,8 @@ class ClosidPanel(ToolPanel):
             data_id = self.chosen(self.data, what="data set")
             ctrl_id = self.controller_id()
             opts = self.options()
-        except DataError as e:
-            self.ui.notify("CLOSID", str(e), error=True)
+        except Exception as e:  # a refusal of the inputs (or a bug): nothing runs
+            self.ui.fault(e, "CLOSID")
             return
         self.ui.run(self.ui.actions.closid, self._method(), data_id=data_id, controller_id=ctrl_id,
                     title="CLOSID", progress_bar=self.bar, on_done=self._show_result, **opts)
@@ -203,7 +203,7 @@ class ClosidPanel(ToolPanel):
     def _chosen_data(self):
         try:
             return self.ui.actions.item(self.chosen(self.data, what="data set")).data
-        except (DataError, KeyError, AttributeError):
+        except DataError:  # nothing chosen, or no longer on its board
             return None
 
     def _is_mimo_data(self):

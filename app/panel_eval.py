@@ -10,9 +10,6 @@ the views), nothing else. A controller with R, S, T is evaluated as the 2-DOF RS
 Which views are drawn follows the side panel's check boxes."""
 from __future__ import annotations
 
-import sys
-import traceback
-
 import viser
 
 from engines.data import DataError
@@ -73,8 +70,8 @@ class EvaluationPanel(ToolPanel):
         super().refresh()
         try:
             self.draw(False)
-        except Exception:
-            traceback.print_exc(file=sys.stderr)
+        except Exception as e:  # a redraw changes no session
+            self.ui.fault(e, "Evaluation")
 
     # -- drawing -------------------------------------------------------------------------------------
     def _chosen_item(self, dd):
@@ -128,8 +125,9 @@ class EvaluationPanel(ToolPanel):
                 fig = self._figure_validation(k, models, data, sel_freq)
                 if fig is None:
                     fig = self._figure(k, cur, C, data, sel_data, sel_freq, self._omegas, rst=rst)
-            except DataError as e:
-                notes.append(f"- {views.EVALUATION_VIEWS[k]}: {e}")
+            except Exception as e:  # this view is not drawn (a bug is also notified): the others are
+                text = str(e) if isinstance(e, DataError) else self.ui.fault(e, "Evaluation")
+                notes.append(f"- {views.EVALUATION_VIEWS[k]}: {text}")
                 h.visible = False
                 continue
             self.show_figure(k, fig)

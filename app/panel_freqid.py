@@ -130,8 +130,8 @@ class FreqidPanel(ToolPanel):
         try:
             fid = self.chosen(self.data, what="frequency data set")
             opts = self.options()
-        except DataError as e:
-            self.ui.notify("FREQID", str(e), error=True)
+        except Exception as e:  # a refusal of the inputs (or a bug): nothing runs
+            self.ui.fault(e, "FREQID")
             return
         method = "ls" if self.method.value == "least squares" else "max"
         self._model_dialog(fid, int(self.na.value), int(self.nb.value), method, opts)

@@ -13,6 +13,7 @@ from boards.tools_orttool import REDUCTION_METHODS
 from engines.data import DataError
 
 from . import views
+from .faults import is_refusal
 from .panel_base import ToolPanel, _choice_label
 
 BASIS = ("poles (text)", "Laguerre", "Kautz", "from a model", "from the last result")
@@ -231,8 +232,8 @@ class OrttoolPanel(ToolPanel):
             data_id = self.chosen(self.data, what="data set")
             poles = self.basis_poles()
             ic = self.ic_option()
-        except DataError as e:
-            self.ui.notify("ORTTOOL", str(e), error=True)
+        except Exception as e:  # a refusal of the inputs (or a bug): nothing runs
+            self.ui.fault(e, "ORTTOOL")
             return
         self.ui.run(self.ui.actions.orttool, data_id=data_id, poles=poles, n=int(self.n.value),
                     initial_conditions=ic, title="ORTTOOL", progress_bar=self.bar, on_done=self._done)
@@ -293,7 +294,9 @@ class OrttoolPanel(ToolPanel):
                 H, sd = np.ravel(res["H"]), np.ravel(res["std_abs"])
                 bounds = {it.name: (np.maximum(np.abs(H) - sd, 1e-300), np.abs(H) + sd)}
                 self.show_figure("view1", views.bode(cur, omega=w, bounds=bounds, title="Bode with ±3σ"))
-            except Exception:
+            except Exception as e:  # no bounds for this estimate: the plain view (a bug is reported)
+                if not is_refusal(e):
+                    self.ui.fault(e, "ORTTOOL")
                 self.show_figure("view1", views.bode(cur))
             self.plots["view2"].visible = False
         elif v == "prediction error":

@@ -10,6 +10,7 @@ from engines.data import DataError
 from engines.estimate.select import CRITERIA, FAMILIES
 
 from . import views
+from .faults import cosmetic
 
 #: default text of each order range field
 DEFAULT_RANGES = {"na": "1:5", "nb": "1:5", "nc": "1:3", "nd": "1:3", "nf": "1:4", "nk": "1", "nx": "1:8"}
@@ -85,7 +86,7 @@ class ScanControls:
         try:
             self.bar.value = float(max(0.0, min(1.0, frac))) * 100.0
         except Exception:
-            pass
+            cosmetic("scan progress bar")
         return not self._cancel
 
     def cancel(self):
@@ -95,8 +96,8 @@ class ScanControls:
     def start(self):
         try:
             orders = self.orders()
-        except DataError as e:
-            self.panel.ui.notify("Scan", str(e), error=True)
+        except Exception as e:  # a refusal of the orders (or a bug): nothing runs
+            self.panel.ui.fault(e, "Scan")
             return
         self._cancel = False
         self.bar.value, self.bar.visible = 0.0, True
@@ -110,8 +111,8 @@ class ScanControls:
         self.scan = sc
         try:
             self.panel.show_figure(self.key, views.selection.scan(sc.plot_data()))
-        except DataError as e:
-            self.panel.ui.notify("Scan", str(e), error=True)
+        except Exception as e:  # no plot of this scan; its table still shows
+            self.panel.ui.fault(e, "Scan")
         self.table.content = self.summary(sc)
         if sc.best_index is not None:
             self.row.value = sc.best_index

@@ -12,11 +12,11 @@ import signal
 import sys
 import threading
 import time
-import traceback
 
 from engines.data import DataError
 
 from . import layout as L
+from .faults import configure_server_log, cosmetic, report_fault
 from .sessions import SessionsMixin
 from .tokens import (ACK_PREFIX, HELLO_PREFIX, HELLO_TIMEOUT, SESSION_PREFIX, TokenRegistry, hello_html, new_token,
                      parse_hello, tab_html)
@@ -61,7 +61,7 @@ class IdentboardApp(SessionsMixin):
 
             cam.fov = float(np.radians(fov))
         except Exception:
-            pass
+            cosmetic("initial camera fov")
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self._disconnect)
 
@@ -127,7 +127,7 @@ class IdentboardApp(SessionsMixin):
             try:
                 handle.remove()
             except Exception:
-                pass
+                cosmetic("remove the tab's script")
         client.local_storage.remove_item(key)
         return parse_hello(text)
 
@@ -149,7 +149,7 @@ class IdentboardApp(SessionsMixin):
             try:
                 handle.remove()
             except Exception:
-                pass
+                cosmetic("remove the tab's script")
         return False
 
     def browser_sessions(self, client_id):
@@ -207,13 +207,13 @@ class IdentboardApp(SessionsMixin):
                 return
             ui.actions._status("session restored" if restored else "new session (demo)")
             ui.sidebar.refresh()
-        except Exception:
-            traceback.print_exc(file=sys.stderr)
+        except Exception as e:
+            text = report_fault(e, unchanged=None, where="starting a tab's session")
             try:
                 client.add_notification("identboard could not start your session",
-                                        "see the server log; reload the page to try again", color="red")
+                                        f"{text}; reload the page to try again", color="red")
             except Exception:
-                pass
+                cosmetic("notification")
         finally:
             with self._lock:
                 self._connecting.discard(client.client_id)
@@ -250,6 +250,7 @@ def serve(host="127.0.0.1", port=8080, session_file=None, sessions_dir=None, blo
     """
     import viser
 
+    configure_server_log()  # internal errors (app.faults) go to stderr with their id and traceback
     server = viser.ViserServer(host=host, port=port, verbose=False)
     try:
         app = IdentboardApp(server, session_file=session_file, sessions_dir=sessions_dir, dask=dask)

@@ -20,6 +20,7 @@ import viser
 
 from engines.data import DataError
 
+from .faults import cosmetic
 from .tokens import SESSION_PREFIX, new_token
 
 _META_CACHE = {}          # path -> ((mtime_ns, size), (name, n_items))
@@ -223,6 +224,7 @@ class SessionsMenu:
             self.redo_cmd = gui.add_command("Redo", description="do the undone change again", hotkey="Z",
                                             modifier="cmd/ctrl+shift", icon=viser.Icon.ARROW_FORWARD_UP)
         except Exception:  # a stand-in client without a command palette
+            cosmetic("command palette")
             self.undo_cmd = self.redo_cmd = None
         with gui.add_folder("Sessions", expand_by_default=False):
             self.table = gui.add_markdown("")

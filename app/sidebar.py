@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import viser
 
+from engines.data import DataError
+
+from .faults import cosmetic
 from .views import EVALUATION_VIEWS
 
 PUT_INTO = {"working data": "working_data", "validation data": "validation_data",
@@ -28,7 +31,7 @@ class Sidebar:
             gui.main_panel.dock_right()
             gui.main_panel.set_width(370)
         except Exception:
-            pass
+            cosmetic("side panel dock")
         gui.add_markdown("**identboard** · identification for control — CLOSID · FREQID · ORTTOOL · robust RST")
         from .sessions import SessionsMenu
 
@@ -206,7 +209,7 @@ class Sidebar:
     def _info_name(self):
         try:
             return repr(self.ui.session.find(self._info_id).name) if self._info_id is not None else "no item"
-        except Exception:
+        except DataError:  # deleted meanwhile
             return "no item"
 
     def request_rename(self, name):
@@ -322,7 +325,7 @@ class Sidebar:
                     self.name.value = item.name
                 self.info.content = item.info()
                 self._label_buttons(item.name)
-            except Exception:
+            except DataError:  # deleted meanwhile
                 self._show_nothing()
         self._shown_selection = tuple(self.ui.actions.selected_ids())
         n_sel = len(self._shown_selection)

@@ -3,8 +3,9 @@
 Each public :class:`~boards.session.Session` method that changes the session is decorated with
 :func:`action`. A call that succeeds appends one :class:`Entry` (the method's name, its
 arguments as given — item ids, structures, arrays, file contents — and the ids of the items it
-created); a call that fails (``DataError``, rolled back by the session's transaction) leaves no
-entry. Actions called from inside another action are not recorded: replaying the outer one does
+created); a call that fails (any exception, rolled back by the session's transaction) leaves no
+entry. A method that only computes something from the session (a residual test, the bands of a
+model) is marked :func:`analysis` instead: it is not an action and leaves no trace. Actions called from inside another action are not recorded: replaying the outer one does
 them again. The journal is what :meth:`Session.to_script` turns into a Python script
 (:mod:`boards.script`), and it is kept in session files.
 
@@ -32,7 +33,8 @@ if TYPE_CHECKING:  # annotations only
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
-__all__ = ["Entry", "ItemArg", "ResultRef", "action", "record_base", "encode_journal", "decode_journal"]
+__all__ = ["Entry", "ItemArg", "ResultRef", "action", "analysis", "record_base", "encode_journal",
+           "decode_journal"]
 
 #: arguments that say how to run, not what to compute (a script replays without them)
 _NOT_RECORDED = ("progress", "executor")
@@ -264,6 +266,19 @@ def action(fn: _F) -> _F:
     wrapper.__journaled__ = True  # type: ignore[attr-defined]  # the mark boards.script and the tests look for
     # the wrapper passes its arguments through: the method keeps its signature for the type checker
     return cast(_F, wrapper)
+
+
+def analysis(fn: _F) -> _F:
+    """Mark the session method ``fn`` as a read-only analysis (the opposite of :func:`action`).
+
+    An analysis computes a result from items of the session and changes nothing: no journal
+    entry (a script need not replay it), no log line, no autosave request, no undo step, no
+    change notification. The evaluation views call analyses on every redraw; were they actions,
+    every redraw would grow the journal and the exported script. ``fn`` checks its arguments
+    like any action (a ``DataError`` for bad input) and must not change the session.
+    """
+    fn.__analysis__ = True  # type: ignore[attr-defined]  # the mark boards.script and the tests look for
+    return fn
 
 
 def _entry(sig, session, op, args, kwargs, result, created):

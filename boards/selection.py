@@ -2,8 +2,9 @@
 and the CLOSID object), keeping a scanned candidate, estimation/validation split, uncertainty
 bands, residual test and compare.
 
-:class:`SelectionActions` is a mixin of :class:`boards.session.Session`; its methods use the
-session's transaction, log and item lookup like every other action.
+:class:`SelectionActions` is a mixin of :class:`boards.session.Session`; its actions use the
+session's transaction, log and item lookup like every other action. Bands, residual test and
+compare are read-only analyses (:func:`boards.journal.analysis`): not journaled, not logged.
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from engines.data import DataError, TimeData
 
 from .items import DataItem
 from .board import SessionHost
-from .journal import action
+from .journal import action, analysis
 from collections.abc import Sequence
 from typing import Any, TYPE_CHECKING
 from engines.types import ArrayLike, ExecutorLike, Progress
@@ -172,7 +173,7 @@ class SelectionActions(SessionHost):
                             "covariance and no residuals")
         return it, est
 
-    @action
+    @analysis
     def model_uncertainty(self, model_id: str, omega: ArrayLike | None = None, confidence: float = 0.95,
                           n_step: int = 100) -> dict[str, Any]:
         """Bode bands, step bands and pole ellipses of a model with a parameter covariance.
@@ -185,20 +186,18 @@ class SelectionActions(SessionHost):
         it, est = self._model_estimate(model_id)
         out: dict[str, Any] = {}  # the bands by key, None where unavailable, and "errors"
         errs: dict[str, str] = {}
-        with self.transaction("model_uncertainty"):
-            for key, fn, kw in (("bode", bode_bands, {"omega": omega}), ("step", step_bands, {"n": n_step}),
-                                ("poles", pole_ellipses, {})):
-                try:
-                    out[key] = fn(est, confidence=confidence, **kw)
-                except DataError as exc:
-                    out[key], errs[key] = None, str(exc)
-            if all(v is None for v in out.values()):
-                raise DataError(f"model '{it.name}': {errs['bode']}")
-            self._log(f"model_uncertainty '{it.name}' ({it.id}) confidence={confidence}")
+        for key, fn, kw in (("bode", bode_bands, {"omega": omega}), ("step", step_bands, {"n": n_step}),
+                            ("poles", pole_ellipses, {})):
+            try:
+                out[key] = fn(est, confidence=confidence, **kw)
+            except DataError as exc:  # this band is not available for this estimate: the others may be
+                out[key], errs[key] = None, str(exc)
+        if all(v is None for v in out.values()):
+            raise DataError(f"model '{it.name}': {errs['bode']}")
         out["errors"] = errs
         return out
 
-    @action
+    @analysis
     def residual_analysis(self, model_id: str, data_id: str | None = None, lags: int = 25,
                           confidence: float = 0.99) -> ResidualTest:
         """Residual test of a model on data (default: the validation data, else the working data)."""
@@ -208,13 +207,9 @@ class SelectionActions(SessionHost):
         if data_id is None and self.slots["validation_data"] is not None:
             data_id = self.slots["validation_data"]
         d = self._data_arg(data_id)
-        with self.transaction("residual_analysis"):
-            rt = residual_test(est, d.data, lags=lags, confidence=confidence)
-            self._log(f"residual_analysis '{it.name}' ({it.id}) data='{d.name}' lags={lags} confidence={confidence}"
-                      f" -> {'passed' if rt.passed else 'failed'}")
-        return rt
+        return residual_test(est, d.data, lags=lags, confidence=confidence)
 
-    @action
+    @analysis
     def compare_models(self, model_ids: Sequence[str], data_id: str | None = None) -> Comparison:
         """Simulated / predicted outputs and fits of models on data (default: validation, else working)."""
         from engines.estimate.validation import compare
@@ -225,11 +220,8 @@ class SelectionActions(SessionHost):
         if data_id is None and self.slots["validation_data"] is not None:
             data_id = self.slots["validation_data"]
         d = self._data_arg(data_id)
-        with self.transaction("compare_models"):
-            models = {it.name: (it.estimate if getattr(it, "estimate", None) is not None else it.model)
-                      for it in items}
-            if len(models) != len(items):
-                raise DataError("the models to compare must have different names")
-            cmp = compare(models, d.data)
-            self._log(f"compare_models {', '.join(repr(i.name) for i in items)} data='{d.name}'")
-        return cmp
+        models = {it.name: (it.estimate if getattr(it, "estimate", None) is not None else it.model)
+                  for it in items}
+        if len(models) != len(items):
+            raise DataError("the models to compare must have different names")
+        return compare(models, d.data)

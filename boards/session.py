@@ -1,9 +1,13 @@
 """Session: the four boards, the slots, the action log, session files and autosave.
 
 Every tool action is a method of :class:`Session`: it checks its arguments, calls one engine,
-and puts the result on the right board — or raises :class:`engines.data.DataError` and leaves the
-session exactly as it was (every action runs in a transaction that restores the boards, slots,
-selection and log on any error).
+and puts the result on the right board — or raises and leaves the session exactly as it was
+(every action runs in a transaction that restores the boards, slots, selection, log, journal and
+undo stack on any exception). A refusal of bad input is an :class:`engines.data.DataError`; any
+other exception is a bug and reaches the caller unchanged (same type, same traceback).
+Read-only analyses (residual test, comparison, bands, Hankel singular values, ellipsoid) are
+plain methods marked :func:`boards.journal.analysis`: no journal line, no log line, no autosave,
+no undo step, no change notification.
 
 Session files (``.idb``) are zip archives holding ``session.json`` (format name and version,
 items' metadata, board order, selection, slots, log) and ``arrays.npz`` (every array, loaded with
@@ -249,21 +253,22 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
 
     @contextlib.contextmanager
     def transaction(self, what: str = "action") -> Iterator[None]:
-        """Group changes: one notification at the end, and a full rollback on any error.
+        """Group changes: one notification at the end, and a full rollback on any exception.
 
-        Errors other than DataError (from an engine) are re-raised as DataError naming ``what``.
+        The exception is re-raised as it came, type and traceback unchanged: a ``DataError`` is a
+        refusal the caller shows to the user; anything else is a bug, and turning it into a
+        refusal would hide it (the app reports it as an internal error, :mod:`app.faults`).
+        ``what`` names the group (kept for callers and readers; errors do not carry it).
         """
         snap = self._snapshot()
         self._batch += 1
         try:
             yield
-        except BaseException as exc:
+        except BaseException:
             self._batch -= 1
             self._pending = False
             self._restore(snap)
-            if isinstance(exc, DataError) or not isinstance(exc, Exception):
-                raise
-            raise DataError(f"{what} failed: {type(exc).__name__}: {exc}") from exc
+            raise
         self._batch -= 1
         if self._batch == 0 and self._pending:
             self._pending = False

@@ -14,7 +14,8 @@ these, and draws the result.
 * :meth:`~boards.session.Session.fit_orttool` — Run;
 * :meth:`orttool_iterate` — the iteration frame ([OT] §3.6): the last model goes on the board;
 * :meth:`hankel_singular_values` and :meth:`reduce_model` — the reduction frame, with the four
-  methods of :mod:`engines.reduce`.
+  methods of :mod:`engines.reduce` (the singular values are a read-only analysis,
+  :func:`boards.journal.analysis`: computed, not journaled).
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ import numpy as np
 from engines.data import DataError
 
 from .board import SessionHost, short_repr, unique_name
-from .journal import action
+from .journal import action, analysis
 from typing import Any, TYPE_CHECKING
 from engines.types import ArrayLike, ComplexArray, FloatArray, Progress
 
@@ -166,17 +167,13 @@ class OrttoolTools(SessionHost):
                       f"reduce_to={reduce_to} method={method} -> '{item.name}' ({item.id})")
         return item
 
-    @action
+    @analysis
     def hankel_singular_values(self, model_id: str) -> FloatArray:
         """The Hankel singular values of a model (``engines.reduce``; unstable modes as inf)."""
         from engines.reduce import hankel_singular_values
 
         m = self._find_kind(model_id, "model", "the model")
-        with self.transaction("hankel singular values"):
-            hsv = hankel_singular_values(m.model)
-            self._log(f"hankel_singular_values '{m.name}' ({m.id}) -> {short_repr(np.round(hsv, 6).tolist(), 80)}")
-            self._pending = True
-        return hsv
+        return hankel_singular_values(m.model)
 
     @action
     def reduce_model(self, model_id: str, order: int, method: str = "balanced_truncation", name: str | None = None,

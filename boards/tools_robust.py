@@ -8,7 +8,8 @@ parametrisation) on the model board, steps 5–7 start from that model, the copy
 controller on the controller board.
 
 * :meth:`robust_estimate` — steps 2–4: data filter, filtered least squares, pole comparison;
-* :meth:`robust_ellipsoid` — step 5: the uncertainty ellipsoid (11) of a plant model;
+* :meth:`robust_ellipsoid` — step 5: the uncertainty ellipsoid (11) of a plant model (a read-only
+  analysis, :func:`boards.journal.analysis`: computed, not journaled);
 * :meth:`robust_design_step` — steps 6–7: D-region, fixed factors, the robust design (not yet on
   the board), with the closed-loop poles for the ellipse boundary (Fig. 3b);
 * :meth:`robust_sample_check` — the brute-force check of a design on sampled plants (batch work:
@@ -30,7 +31,7 @@ from engines.estimate import Estimate
 
 from .board import SessionHost, short_repr as _short, unique_name as _unique
 from .items import ControllerItem, DataItem, ModelItem
-from .journal import action
+from .journal import action, analysis
 from engines.types import ArrayLike, ExecutorLike, LTIModel, Progress, Seed, StructureSpec
 from typing import TYPE_CHECKING
 
@@ -270,16 +271,12 @@ class RobustTools(SessionHost):
         return m, np.asarray(est.parameters, float), np.asarray(est.covariance, float), (
             tuple(structure) if isinstance(structure, list) else structure)
 
-    @action
+    @analysis
     def robust_ellipsoid(self, model_id: str, confidence: float = 0.99) -> Ellipsoid:
         """Step 5: the uncertainty ellipsoid (11) of a plant model from steps 2-4 (``engines.robust``)."""
         from engines import robust
-        m, theta, cov, structure = self._plant_model(model_id)
-        with self.transaction("robust step 5"):
-            ell = robust.ellipsoid_from_covariance(theta, cov, confidence, structure)
-            self._log(f"robust_ellipsoid model='{m.name}' ({m.id}) confidence={confidence} -> chi2={ell.chi2:.4g}")
-            self._pending = True
-        return ell
+        _m, theta, cov, structure = self._plant_model(model_id)
+        return robust.ellipsoid_from_covariance(theta, cov, confidence, structure)
 
     @action
     def robust_design_step(self, model_id: str, confidence: float = 0.99, omega_min: float = 0.05,

@@ -70,10 +70,11 @@ class UndoMixin(SessionHost):
         return self._state_now(), list(self._journal_results)
 
     def _undo_push(self, label: str, captured: _Captured) -> None:
-        """After a successful action: one step, unless the action only computed something (an
-        analysis such as residual_analysis adds a log line and a journal entry, nothing else:
-        the evaluation views run them on every redraw, and they must not flood the stack nor
-        clear the redo stack)."""
+        """After a successful action: one step, unless it changed no contents — an action that
+        only computes a result a later action takes (``scan_orders``, ``orttool_basis_poles``)
+        adds a log line and a journal entry, nothing else, and a no-op (``set_slot`` to the item
+        already there) not even that; neither may take an undo click nor clear the redo stack.
+        (Read-only analyses such as ``residual_analysis`` are no actions, so never get here.)"""
         state, results = captured
         if _same_contents(state, self._state_now()):
             return

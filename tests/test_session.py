@@ -249,7 +249,8 @@ def test_transaction_rolls_back_partial_changes(demo):
     s = Session.from_bytes(demo.to_bytes())
     before = _state(s)
     first = s.data.items[0]
-    with pytest.raises(DataError, match="boom failed: RuntimeError"):
+    # a bug (not a DataError) is rolled back and reaches the caller as it was raised
+    with pytest.raises(RuntimeError, match="^engine crashed$"):
         with s.transaction("boom"):
             s.add(DataItem(TimeData(np.ones(4), np.ones(4), name="new")))
             s.rename(first.id, "changed")
