@@ -247,7 +247,7 @@ def _script(session, data_line, created_kinds):
         lines.append("# the actions, in the order they happened")
     referenced = _referenced(session.journal)
     for k, e in enumerate(session.journal):
-        if k not in referenced and not getattr(getattr(Session, e.op, None), "__journaled__", True):
+        if k not in referenced and getattr(getattr(Session, e.op, None), "__analysis__", False):
             continue  # a read-only analysis journaled by an older version: replaying it changes nothing
         if e.unstorable:
             lines.append(f"# s.{e.op}(...) could not be recorded ({e.unstorable}); the replay differs from here on")

@@ -550,8 +550,9 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
                             "BJ, FIR, or their settings dict)")
         if method == "tailor_made" and not {"nb", "nf"} <= set(opts):
             raise DataError("closid.tailor_made needs the orders nb and nf of the plant model B/F")
+        fn = getattr(closid, method)
+        _engine_options(fn, opts, f"closid.{method}", passed=("data", "controller"))
         with self.transaction(f"closid.{method}"):
-            fn = getattr(closid, method)
             if method in ("two_stage", "spectral"):
                 # two-stage needs the controller only when both r1 and r2 are present
                 est = fn(d.data, controller=None if c is None else c.lti, **opts)
@@ -606,8 +607,10 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
                 raise DataError("no frequency data given and none is selected; pass freq_id")
         f = self._find_kind(freq_id, "frequency", "the frequency data")
         from engines import freqid
+        fn = freqid.fit_ls if method == "ls" else freqid.fit_max
+        _engine_options(fn, {k: v for k, v in options.items() if k != "weight_id"}, f"freqid.fit_{method}",
+                        passed=("data", "na", "nb"))
         with self.transaction(f"freqid.fit_{method}"):
-            fn = freqid.fit_ls if method == "ls" else freqid.fit_max
             w = options.pop("weight_id", None)
             if w is not None:
                 options["weight"] = self._find_kind(w, "frequency", "the weighting").data
@@ -632,6 +635,7 @@ class Session(FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixi
         if poles is None or n is None:
             raise DataError("fit_orttool needs the basis poles and the number of basis functions n")
         from engines import orttool
+        _engine_options(orttool.fit, options, "orttool.fit", passed=("data", "poles", "n"))
         with self.transaction("orttool.fit"):
             est = orttool.fit(d.data, poles, n, **options)
             origin = f"estimated by orttool.fit from data '{d.name}'"
@@ -1078,6 +1082,26 @@ def _is_rst_obj(obj):
     from .store import _is_rst
 
     return _is_rst(obj)
+
+
+def _engine_options(fn: Callable[..., Any], options: Mapping[str, Any], what: str,
+                    passed: tuple[str, ...] = ()) -> None:
+    """Refuse (DataError) options that the engine function ``fn`` does not take.
+
+    An unknown keyword is bad input to the action, not a bug: without this check it would reach
+    the engine as a TypeError. ``passed`` are the parameters the action itself fills in.
+    """
+    import inspect
+
+    params = inspect.signature(fn).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return
+    takes = [k for k, p in params.items() if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
+             and k not in passed]
+    unknown = [k for k in options if k not in takes]
+    if unknown:
+        raise DataError(f"{what} has no option {', '.join(map(repr, unknown))}; it takes "
+                        f"{', '.join(takes) or 'no options'}")
 
 
 def _structure_opt(options):

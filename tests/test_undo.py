@@ -71,9 +71,9 @@ CASES = {
     "robust_estimate": (None, lambda s, _: s.robust_estimate(_ids(s)[0], _ids(s)[1])),
     "replace_with": (None, lambda s, _: s.replace_with(Session(), label="reset")),
 }
-#: journaled actions that compute a result and change no item (not undo steps; see boards.undo)
-ANALYSES = {"compare_models", "model_uncertainty", "residual_analysis", "hankel_singular_values",
-            "orttool_basis_poles", "orttool_max_functions", "orttool_initial_conditions", "robust_ellipsoid",
+#: journaled actions that compute a result and change no item (not undo steps; see boards.undo);
+#: the read-only analyses (residual_analysis, ...) are no actions at all (tests/test_faults.py)
+ANALYSES = {"orttool_basis_poles", "orttool_max_functions", "orttool_initial_conditions",
             "robust_sample_check", "scan_orders", "scan_closid_object", "weight_operation"}
 #: heavy actions (tens of seconds) covered by the generic path of the same wrapper: documented, not run
 HEAVY = {"design_robust", "robust_design_step", "robust_internal_model", "robust_reestimate",
@@ -108,12 +108,16 @@ def test_undo_returns_the_bytes_and_redo_reapplies(demo_bytes, kind):
 def test_analyses_are_not_steps(demo_bytes):
     s = _demo(demo_bytes)
     m = _with_model(s)
-    n = len(s._undo)
-    s.undo()
-    s.redo()  # a redo available ...
-    s.residual_analysis(m)
+    s.set_color(m, "#123456")
+    s.undo()                                 # a redo available ...
+    n, n_journal = len(s._undo), len(s.journal)
+    s.residual_analysis(m)                   # an analysis: not even an action
     s.hankel_singular_values(m)
-    assert len(s._undo) == n and not s.can_redo  # ... the last step is the model; no redo left, as before
+    assert len(s.journal) == n_journal
+    s.scan_orders("ARX", data_id=_ids(s)[0], na=range(1, 3), nb=range(1, 3), nk=1)  # journaled, no contents
+    s.orttool_max_functions(_ids(s)[0], [0.5])
+    assert len(s.journal) == n_journal + 2
+    assert len(s._undo) == n and s.can_redo and s.redo_label == "set_color"  # ... and still there
     s.undo()
     assert s.models.items == []
 
