@@ -167,14 +167,17 @@ class ClientUI:
             if progress_bar is not None:
                 progress_bar.value = 0.0
                 progress_bar.visible = True
-            # what the session was before the job: an internal error says truly whether it is unchanged
-            before = (self.session, self.session.version)
+            # the session before the job: an internal error says truly whether it is unchanged
+            s0, v0 = self.session, self.session.version
+
+            def unchanged():
+                return self.session is s0 and s0.version == v0
             try:
                 if progress_bar is not None:
                     kw["progress"] = progress
                 result = fn(*args, **kw)
             except Exception as e:  # a refusal, or a bug: tell the user, keep the server alive
-                self.fault(e, title, unchanged=before == (self.session, self.session.version))
+                self.fault(e, title, unchanged=unchanged())
                 self.sidebar.refresh()
                 return None
             finally:
@@ -187,7 +190,7 @@ class ClientUI:
                 try:
                     on_done(result)
                 except Exception as e:
-                    self.fault(e, title, unchanged=before == (self.session, self.session.version))
+                    self.fault(e, title, unchanged=unchanged())
             return result
 
         if self.closed:

@@ -5,7 +5,8 @@ Each public :class:`~boards.session.Session` method that changes the session is 
 arguments as given — item ids, structures, arrays, file contents — and the ids of the items it
 created); a call that fails (any exception, rolled back by the session's transaction) leaves no
 entry. A method that only computes something from the session (a residual test, the bands of a
-model) is marked :func:`analysis` instead: it is not an action and leaves no trace. Actions called from inside another action are not recorded: replaying the outer one does
+model) is marked :func:`analysis` instead: it is not an action and leaves no trace. Actions
+called from inside another action are not recorded: replaying the outer one does
 them again. The journal is what :meth:`Session.to_script` turns into a Python script
 (:mod:`boards.script`), and it is kept in session files.
 

@@ -2,8 +2,8 @@
 
 Every tool action is a method of :class:`Session`: it checks its arguments, calls one engine,
 and puts the result on the right board — or raises and leaves the session exactly as it was
-(every action runs in a transaction that restores the boards, slots, selection, log, journal and
-undo stack on any exception). A refusal of bad input is an :class:`engines.data.DataError`; any
+(every action runs in a transaction that restores the boards, slots, selection, log and journal
+on any exception, and only a successful action becomes an undo step). A refusal of bad input is an :class:`engines.data.DataError`; any
 other exception is a bug and reaches the caller unchanged (same type, same traceback).
 Read-only analyses (residual test, comparison, bands, Hankel singular values, ellipsoid) are
 plain methods marked :func:`boards.journal.analysis`: no journal line, no log line, no autosave,

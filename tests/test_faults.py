@@ -216,6 +216,24 @@ def test_a_refusal_in_the_app_is_the_message_and_nothing_is_logged(demo_bytes, m
         ui.close()
 
 
+def test_a_bug_after_the_action_succeeded_does_not_claim_the_session_unchanged(demo_bytes, caplog):
+    client, ui = _fake_ui(demo_bytes)
+    try:
+        n = len(ui.session.models.items)
+
+        def show_result(_item):
+            raise IndexError("injected into showing the result")
+        with caplog.at_level(logging.ERROR, logger="identboard"):
+            ui.run(ui.actions.closid, "indirect", structure=ARX(2, 2, 1), title="CLOSID",
+                   on_done=show_result).result(60)
+        assert len(ui.session.models.items) == n + 1   # the action's change stays (Undo takes it back)
+        title, body, _color = _last_notification(client)
+        fid = re.match(r"^internal error \(id ([0-9a-f]{8})\) — the session may have changed", body).group(1)
+        assert title == "Internal error" and fid in caplog.text and "IndexError" in caplog.text
+    finally:
+        ui.close()
+
+
 def test_a_bug_in_a_view_is_reported_and_the_other_views_are_drawn(demo_bytes, monkeypatch, caplog):
     from app import views
 
