@@ -1,9 +1,13 @@
 """Session: the four boards, the slots, the action log, session files and autosave.
 
 Every tool action is a method of :class:`Session`: it checks its arguments, calls one engine,
-and puts the result on the right board — or raises :class:`engines.data.DataError` and leaves the
-session exactly as it was (every action runs in a transaction that restores the boards, slots,
-selection and log on any error).
+and puts the result on the right board — or raises and leaves the session exactly as it was
+(every action runs in a transaction that restores the boards, slots, selection, log and journal
+on any exception, and only a successful action becomes an undo step). A refusal of bad input is an :class:`engines.data.DataError`; any
+other exception is a bug and reaches the caller unchanged (same type, same traceback).
+Read-only analyses (residual test, comparison, bands, Hankel singular values, ellipsoid) are
+plain methods marked :func:`boards.journal.analysis`: no journal line, no log line, no autosave,
+no undo step, no change notification.
 
 Session files (``.idb``) are zip archives holding ``session.json`` (format name and version,
 items' metadata, board order, selection, slots, log) and ``arrays.npz`` (every array, loaded with
@@ -250,21 +254,22 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, SelectionActi
 
     @contextlib.contextmanager
     def transaction(self, what: str = "action") -> Iterator[None]:
-        """Group changes: one notification at the end, and a full rollback on any error.
+        """Group changes: one notification at the end, and a full rollback on any exception.
 
-        Errors other than DataError (from an engine) are re-raised as DataError naming ``what``.
+        The exception is re-raised as it came, type and traceback unchanged: a ``DataError`` is a
+        refusal the caller shows to the user; anything else is a bug, and turning it into a
+        refusal would hide it (the app reports it as an internal error, :mod:`app.faults`).
+        ``what`` names the group (kept for callers and readers; errors do not carry it).
         """
         snap = self._snapshot()
         self._batch += 1
         try:
             yield
-        except BaseException as exc:
+        except BaseException:
             self._batch -= 1
             self._pending = False
             self._restore(snap)
-            if isinstance(exc, DataError) or not isinstance(exc, Exception):
-                raise
-            raise DataError(f"{what} failed: {type(exc).__name__}: {exc}") from exc
+            raise
         self._batch -= 1
         if self._batch == 0 and self._pending:
             self._pending = False
@@ -546,8 +551,9 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, SelectionActi
                             "BJ, FIR, or their settings dict)")
         if method == "tailor_made" and not {"nb", "nf"} <= set(opts):
             raise DataError("closid.tailor_made needs the orders nb and nf of the plant model B/F")
+        fn = getattr(closid, method)
+        _engine_options(fn, opts, f"closid.{method}", passed=("data", "controller"))
         with self.transaction(f"closid.{method}"):
-            fn = getattr(closid, method)
             if method in ("two_stage", "spectral"):
                 # two-stage needs the controller only when both r1 and r2 are present
                 est = fn(d.data, controller=None if c is None else c.lti, **opts)
@@ -605,8 +611,10 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, SelectionActi
                 raise DataError("no frequency data given and none is selected; pass freq_id")
         f = self._find_kind(freq_id, "frequency", "the frequency data")
         from engines import freqid
+        fn = freqid.fit_ls if method == "ls" else freqid.fit_max
+        _engine_options(fn, {k: v for k, v in options.items() if k != "weight_id"}, f"freqid.fit_{method}",
+                        passed=("data", "na", "nb"))
         with self.transaction(f"freqid.fit_{method}"):
-            fn = freqid.fit_ls if method == "ls" else freqid.fit_max
             w = options.pop("weight_id", None)
             if w is not None:
                 options["weight"] = self._find_kind(w, "frequency", "the weighting").data
@@ -636,6 +644,7 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, SelectionActi
         if poles is None or n is None:
             raise DataError("fit_orttool needs the basis poles and the number of basis functions n")
         from engines import orttool
+        _engine_options(orttool.fit, options, "orttool.fit", passed=("data", "poles", "n"))
         with self.transaction("orttool.fit"):
             est = orttool.fit(d.data, poles, n, **options)
             origin = f"estimated by orttool.fit from data '{d.name}'"
@@ -1082,6 +1091,26 @@ def _is_rst_obj(obj):
     from .store import _is_rst
 
     return _is_rst(obj)
+
+
+def _engine_options(fn: Callable[..., Any], options: Mapping[str, Any], what: str,
+                    passed: tuple[str, ...] = ()) -> None:
+    """Refuse (DataError) options that the engine function ``fn`` does not take.
+
+    An unknown keyword is bad input to the action, not a bug: without this check it would reach
+    the engine as a TypeError. ``passed`` are the parameters the action itself fills in.
+    """
+    import inspect
+
+    params = inspect.signature(fn).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return
+    takes = [k for k, p in params.items() if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
+             and k not in passed]
+    unknown = [k for k in options if k not in takes]
+    if unknown:
+        raise DataError(f"{what} has no option {', '.join(map(repr, unknown))}; it takes "
+                        f"{', '.join(takes) or 'no options'}")
 
 
 def _structure_opt(options):
