@@ -13,7 +13,6 @@ from boards.tools_orttool import REDUCTION_METHODS
 from engines.data import DataError
 
 from . import views
-from .faults import is_refusal
 from .panel_base import ToolPanel, _choice_label
 
 BASIS = ("poles (text)", "Laguerre", "Kautz", "from a model", "from the last result")
