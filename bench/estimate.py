@@ -22,7 +22,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 from scipy.signal import lfilter  # noqa: E402
 
-from engines.estimate.structures import ARMAX, ARX, OE, _arx_core  # noqa: E402
+from engines.estimate.structures import ARMAX, ARX, OE  # noqa: E402
+from engines.estimate.arx import _arx_core  # noqa: E402
 from engines.lti import q_coeffs  # noqa: E402
 from bench.timing import best_of  # noqa: E402
 

@@ -14,13 +14,15 @@ correlation  auto- and cross-covariances
 
 The toolboxes, one package each (every public name is importable from the package):
 
-estimate     the SITB-like open-loop estimators: structures and PEM (ARX, ARMAX, OE, BJ, FIR),
-             subspace (N4SID), select (order scans; also ``engines.select``), validation,
-             uncertainty
-closid       closed-loop identification (CLOSID): siso, mimo
-freqid       frequency-response curve fitting (FREQID): ls (fit_ls, fit_max), vf, weights,
-             formats, uncertainty
-orttool      generalized orthonormal basis functions (ORTTOOL): gobf
+estimate     the SITB-like open-loop estimators: structures (result, arx, pem, lagged: ARX,
+             ARMAX, OE, BJ, FIR), subspace (N4SID), select (order scans; also
+             ``engines.select``), validation, uncertainty
+closid       closed-loop identification (CLOSID): one module per method (two_stage_method,
+             indirect_method, tailor_made_method, coprime_method, dual_youla_method,
+             spectral_method), factors, signals, common, siso (the index), mimo, mimo_algebra
+freqid       frequency-response curve fitting (FREQID): ls (fit_ls), max_amplitude (fit_max), sk,
+             partial_fraction, problem, vf, vf_fit, vf_realise, weights, formats, uncertainty
+orttool      generalized orthonormal basis functions (ORTTOOL): bases, gobf
 robust       the Holmberg-Valentinotti-Bonvin identification-for-control procedure, by step
 
 Shared on top of them:

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from engines.closid import siso as cl
+from engines.closid.tailor_made_method import _tm_predict
 from engines.data import DataError, TimeData
 from engines.estimate import ARX, OE
 from engines.lti import freqresp, is_stable, loop_ss, lsim, tf_q
@@ -355,12 +356,12 @@ def test_tailor_made_theta_set_rank_and_jacobian():
     w = rng.standard_normal(300)
     nc_, dc_ = _qc(MAGLEV_C)
     th = np.array([-1.9, 0.95, 0.8, 0.9])
-    yhat, J = cl._tm_predict(th, w, dc_, nc_, 2, 2, 1)
+    yhat, J = _tm_predict(th, w, dc_, nc_, 2, 2, 1)
     h = 1e-6
     for k in range(4):
         dth = np.zeros(4)
         dth[k] = h
-        fd = (cl._tm_predict(th + dth, w, dc_, nc_, 2, 2, 1)[0] - cl._tm_predict(th - dth, w, dc_, nc_, 2, 2, 1)[0]) / (2 * h)
+        fd = (_tm_predict(th + dth, w, dc_, nc_, 2, 2, 1)[0] - _tm_predict(th - dth, w, dc_, nc_, 2, 2, 1)[0]) / (2 * h)
         np.testing.assert_allclose(J[:, k], fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
 
 

@@ -132,7 +132,7 @@ def test_arx_normal_equations_equal_dense_regressor(na, nbs, nks, N, seed):
 def test_lagged_sums_equal_dense_products(start, rng, monkeypatch):
     # the private lagged-sum Gram (window and zero pre-history forms) against dense lag matrices;
     # a small chunk size exercises the chunk boundaries
-    import engines.estimate.structures as est_mod
+    import engines.estimate.lagged as est_mod
     monkeypatch.setattr(est_mod, "_CHUNK", 64)
     N = 500
     a, b = rng.standard_normal(N), rng.standard_normal(N)
@@ -209,7 +209,7 @@ def test_miso_arx_exact_recovery(rng):
 
 
 def _mimo_system():
-    from engines.estimate.structures import _left_mfd_ss
+    from engines.estimate.arx import _left_mfd_ss
 
     A1 = np.array([[-0.5, 0.2], [0.1, -0.3]])
     A2 = np.array([[0.06, 0.0], [-0.05, 0.02]])

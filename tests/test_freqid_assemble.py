@@ -1,4 +1,4 @@
-"""Tests of the assembly of partial-fraction FREQID fits (engines.freqid._assemble_pf, issue 14).
+"""Tests of the assembly of partial-fraction FREQID fits (engines.freqid.partial_fraction._assemble_pf, issue 14).
 
 The assembly decides between a TransferFunction and the modal state space without building
 python-control objects: its emulations of ``engines.lti.as_ss`` and ``control.ss`` must make the
@@ -14,9 +14,11 @@ import pytest
 import control
 
 from engines.freqid import ls as fq
+from engines.freqid import partial_fraction as pf
+from engines.freqid import problem as fpr
 from engines.freqid import vf as vf
 from engines.data import FreqData
-from engines.lti import as_ss, resolvent_response
+from engines.lti import as_ss, resolvent_response, tf_q
 
 
 def _random_response(rng, n, nb, omega, Ts=None):
@@ -72,8 +74,8 @@ def _cases():
 def _fits():
     fits = []
     for data, n, nb, kw in _cases():
-        pr = fq._Problem(data, n, nb, kw.get("d", 0), "none", "left", None, None)
-        det, res, spec, abcd, dd = fq._fit_pf(pr, 20, 1e-10, 10, "enforce", None)
+        pr = fpr._Problem(data, n, nb, kw.get("d", 0), "none", "left", None, None)
+        det, res, spec, abcd, dd = pf._fit_pf(pr, 20, 1e-10, 10, "enforce", None)
         fits.append((pr, det, res, spec, abcd, dd))
     return fits
 
@@ -89,7 +91,7 @@ def _full_check(num, den, Ts, xi_m, ref, dev_ok):
     """The TF decision with the python-control objects (the check before the fast assembly)."""
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
-        tf = fq.tf_q(num, den, Ts) if Ts else control.tf(num, den, 0)
+        tf = tf_q(num, den, Ts) if Ts else control.tf(num, den, 0)
         Ptf = np.asarray(tf(xi_m), complex).reshape(-1)
     err = np.abs(Ptf - ref) / np.abs(ref)
     if not (np.all(np.isfinite(err)) and err.max() <= 1e-10 and dev_ok(Ptf)):
@@ -110,10 +112,10 @@ def _full_check(num, den, Ts, xi_m, ref, dev_ok):
 
 def _tf_inputs(fit):
     pr, det, res, spec, abcd, dd = fit
-    est = fq._assemble_pf(pr, dict(det), res, spec, abcd, dd, "x", {}, "enforce")
+    est = pf._assemble_pf(pr, dict(det), res, spec, abcd, dd, "x", {}, "enforce")
     num, den = est.details["num"], est.details["den"]
     A, B, C, D = est.details["ss"]
-    xi_m = fq._model_xi(pr)
+    xi_m = fpr._model_xi(pr)
     # the reference _assemble_pf judges by: the fit's own response (its modal form's response
     # differs by rounding, which decides fits to the rounding level), the observer form's if used
     if est.details.get("realisation") == "observer form":
@@ -121,22 +123,22 @@ def _tf_inputs(fit):
     else:
         ref = np.asarray(res.P, complex)[:, 0]
     Gd = pr.data.H3[0, 0]
-    tol = max(0.1 * fq._rms(ref - Gd), 8 * np.finfo(float).eps * fq._rms(Gd))
-    return est, num, den, xi_m, ref, (lambda Pc: bool(fq._rms(Pc - ref) <= tol))
+    tol = max(0.1 * fpr._rms(ref - Gd), 8 * np.finfo(float).eps * fpr._rms(Gd))
+    return est, num, den, xi_m, ref, (lambda Pc: bool(fpr._rms(Pc - ref) <= tol))
 
 
 def test_conversion_emulations_make_python_controls_matrices(fits):
     """_tf_scipy_abcd = engines.lti.as_ss(tf) and _tf_slycot_abcd = control.ss(tf), entry by entry."""
-    has_slycot = fq._slycot_available()
+    has_slycot = pf._slycot_available()
     for fit in fits:
         est, num, den, xi_m, ref, dev_ok = _tf_inputs(fit)
         Ts = fit[0].Ts
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            tf = fq.tf_q(num, den, Ts) if Ts else control.tf(num, den, 0)
-            convs = [(fq._tf_scipy_abcd, as_ss(tf))]
+            tf = tf_q(num, den, Ts) if Ts else control.tf(num, den, 0)
+            convs = [(pf._tf_scipy_abcd, as_ss(tf))]
             if has_slycot:
-                convs.append((fq._tf_slycot_abcd, control.ss(tf)))
+                convs.append((pf._tf_slycot_abcd, control.ss(tf)))
             for conv, S in convs:
                 mine = conv(num, den)
                 for x, y in zip(mine, (S.A, S.B, S.C, S.D)):
@@ -161,10 +163,10 @@ def test_conversion_emulations_on_awkward_polynomials():
             for Ts in (None, 0.1):
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    tf = fq.tf_q(num, den, Ts) if Ts else control.tf(num, den, 0)
-                    convs = [(fq._tf_scipy_abcd, as_ss(tf))]
-                    if fq._slycot_available():
-                        convs.append((fq._tf_slycot_abcd, control.ss(tf)))
+                    tf = tf_q(num, den, Ts) if Ts else control.tf(num, den, 0)
+                    convs = [(pf._tf_scipy_abcd, as_ss(tf))]
+                    if pf._slycot_available():
+                        convs.append((pf._tf_slycot_abcd, control.ss(tf)))
                     for conv, S in convs:
                         for x, y in zip(conv(num, den), (S.A, S.B, S.C, S.D)):
                             np.testing.assert_array_equal(np.asarray(x, float).reshape(np.shape(y)), y)
@@ -180,10 +182,10 @@ def test_tf_decision_equals_the_full_check(fits, shift):
     for fit in fits:
         est, num, den, xi_m, ref, dev_ok = _tf_inputs(fit)
         if shift == 0.0:
-            assert (est.details["model_form"] == "tf") == fq._tf_reproduces(
+            assert (est.details["model_form"] == "tf") == pf._tf_reproduces(
                 num, den, xi_m, ref, dev_ok)[0]
         ref = ref * (1 + shift * np.exp(1j * np.arange(ref.size)))
-        fast, _ = fq._tf_reproduces(num, den, xi_m, ref, lambda Pc: True)
+        fast, _ = pf._tf_reproduces(num, den, xi_m, ref, lambda Pc: True)
         full = _full_check(num, den, fit[0].Ts, xi_m, ref, lambda Pc: True)
         assert fast == full
         decisions.append(fast)
@@ -201,15 +203,15 @@ def test_helpers_without_wrappers_give_the_wrapped_numbers():
     for L in (1, 2, 10, 31):
         num, den = rng.normal(size=L) * 1e3 ** np.arange(L), rng.normal(size=L)
         with np.errstate(all="ignore"):
-            np.testing.assert_array_equal(fq._polyval_ratio(num, den, x),
+            np.testing.assert_array_equal(pf._polyval_ratio(num, den, x),
                                           np.polyval(num, x) / np.polyval(den, x))
     with np.errstate(all="ignore"):
-        np.testing.assert_array_equal(fq._polyval_ratio(num, den[1:], x),
+        np.testing.assert_array_equal(pf._polyval_ratio(num, den[1:], x),
                                       np.polyval(num, x) / np.polyval(den[1:], x))
     for n in (1, 4, 12):
         A = rng.normal(size=(n, n)) * np.logspace(-4, 4, n)[None, :]
         Ab, T = linalg.matrix_balance(A, permute=False)
-        Ab2, t = fq._balance(A)
+        Ab2, t = pf._balance(A)
         np.testing.assert_array_equal(Ab2, Ab)
         np.testing.assert_array_equal(t, np.diag(T))
 
@@ -227,7 +229,7 @@ def test_roots_and_factor_products_give_the_wrapped_numbers():
             p[rng.integers(0, L + 1):] = 0.0      # trailing zeros: roots at 0
         if k % 4 == 0 and L:
             p[:rng.integers(0, L + 1)] = 0.0      # leading zeros
-        r, r0 = fq._roots(p), np.roots(p)
+        r, r0 = pf._roots(p), np.roots(p)
         assert r.dtype == r0.dtype and r.shape == r0.shape
         np.testing.assert_array_equal(r, r0)
         lin = rng.normal(size=L)
@@ -241,7 +243,7 @@ def test_numerators_reproduce_the_partial_fractions(fits):
     """The common-denominator numerators equal the fit's partial fractions (and the data-
     oriented polynomials in s reproduce the model where they are the model)."""
     for pr, det, res, spec, abcd, dd in fits:
-        a, num = fq._pf_numerators(res.poles, res.C, spec.rd)
+        a, num = pf._pf_numerators(res.poles, res.C, spec.rd)
         np.testing.assert_allclose(a, np.real(np.poly(res.poles.all())), rtol=1e-12,
                                    atol=1e-13 * np.abs(a).max())
         P = vf.basis_response(spec, res.poles, res.C)[:, 0] / spec.delay
@@ -303,9 +305,9 @@ def test_companion_form_at_high_frequency_scales_never_reproduces_the_model():
     rng = np.random.default_rng(2026)
     accepted = {"hopeless": 0, "moderate": 0}
     for k in range(240):
-        n = int(rng.integers(fq._TF_MIN_ORDER, 14))
+        n = int(rng.integers(pf._TF_MIN_ORDER, 14))
         hopeless = k % 2 == 0
-        scale = 10 ** (rng.uniform(np.log10(fq._TF_MAX_SCALE) - 1, 11) if hopeless else rng.uniform(-0.5, 1.5))
+        scale = 10 ** (rng.uniform(np.log10(pf._TF_MAX_SCALE) - 1, 11) if hopeless else rng.uniform(-0.5, 1.5))
         npair = n // 2
         wn = scale * 10 ** rng.uniform(-1, 1, npair)
         z = 10 ** rng.uniform(-3, -0.3, npair)
@@ -319,9 +321,9 @@ def test_companion_form_at_high_frequency_scales_never_reproduces_the_model():
         ref = num[0] * np.prod(xi[:, None] - zeros, axis=1) / np.prod(xi[:, None] - poles, axis=1)
         if hopeless:   # the scale test itself, on these poles (xi0 = 1: poles in true units)
             pr = type("P", (), {"domain": "continuous", "xi0": 1.0})()
-            assert fq._companion_hopeless(pr, vf.Poles(poles[2 * npair:].real, pc)) == \
-                (np.exp(np.mean(np.log(np.abs(poles)))) >= fq._TF_MAX_SCALE)
-        ok, _ = fq._tf_reproduces(num, den, xi, ref, lambda P: True)
+            assert pf._companion_hopeless(pr, vf.Poles(poles[2 * npair:].real, pc)) == \
+                (np.exp(np.mean(np.log(np.abs(poles)))) >= pf._TF_MAX_SCALE)
+        ok, _ = pf._tf_reproduces(num, den, xi, ref, lambda P: True)
         accepted["hopeless" if hopeless else "moderate"] += ok
     assert accepted["hopeless"] == 0
     assert accepted["moderate"] > 20   # the check does accept TFs at moderate scales

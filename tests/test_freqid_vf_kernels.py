@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from engines.freqid import vf as vf
+from engines.freqid import vf_fit, vf_realise
 from engines.optimize import qr_r
 
 
@@ -85,14 +86,14 @@ def test_eigvals_and_siso_realisation():
     poles = vf.Poles(np.array([-1.0, -2.0, -0.5]), np.array([-0.1 + 1j, -0.2 + 3j]))
     c = rng.normal(size=8)
     c[1] = 0.0                                  # a real pole without residue is no state
-    A, B, C, D, ranks = vf.realise(poles, c[None, :], 1, 1, 0)
+    A, B, C, D, ranks = vf_realise.realise(poles, c[None, :], 1, 1, 0)
     assert ranks == [1, 0, 1, 1, 1] and A.shape == (6, 6)
     xi = 1j * np.linspace(0.1, 5.0, 9)
     ref = vf.basis(xi, poles) @ c[:7] + c[7]
     got = np.array([(C @ np.linalg.solve(x * np.eye(6) - A, B))[0, 0] for x in xi]) + D[0, 0]
     np.testing.assert_allclose(got, ref, rtol=1e-12)
     # the MIMO realisation of the same element (Gilbert, SVD per pole) has the same response
-    A2, B2, C2, D2, _ = vf.realise(poles, np.vstack([c, 0 * c]), 2, 1, 0)
+    A2, B2, C2, D2, _ = vf_realise.realise(poles, np.vstack([c, 0 * c]), 2, 1, 0)
     got2 = np.array([(C2 @ np.linalg.solve(x * np.eye(A2.shape[0]) - A2, B2))[0, 0] for x in xi]) + D2[0, 0]
     np.testing.assert_allclose(got2, ref, rtol=1e-12)
 
@@ -157,17 +158,17 @@ def test_linear_convergence_tests_of_the_relocation():
     """_contracting: pole steps shrinking geometrically (three in a row); _limit: the J that
     J converging at one linear rate tends to, either way (the first steps of a start, orders of
     magnitude apart, are no rate)."""
-    assert vf._contracting([1.0, 0.5, 0.25])
-    assert not vf._contracting([1.0, 0.5])                       # too few steps
-    assert not vf._contracting([1.0, 0.9, 0.85])                 # a drift that does not shrink
-    assert not vf._contracting([0.3, 0.1, np.inf])               # a failed step
+    assert vf_fit._contracting([1.0, 0.5, 0.25])
+    assert not vf_fit._contracting([1.0, 0.5])                       # too few steps
+    assert not vf_fit._contracting([1.0, 0.9, 0.85])                 # a drift that does not shrink
+    assert not vf_fit._contracting([0.3, 0.1, np.inf])               # a failed step
     J = [2.0 + 0.01 * 0.3 ** k for k in range(8)]
-    assert vf._limit(J) == pytest.approx(2.0, abs=1e-15)          # falling to 2
+    assert vf_fit._limit(J) == pytest.approx(2.0, abs=1e-15)          # falling to 2
     up = [2.0 - 0.01 * 0.5 ** k for k in range(6)]
-    assert vf._limit(up) == pytest.approx(2.0, abs=1e-15)         # rising to 2
-    assert vf._limit(J[:3]) is None                               # too few
-    assert vf._limit([64.0, 1e-4, 4.7e-6, 4.6e-6]) is None        # no single rate
-    assert vf._limit([2.0, 1.9, 1.95, 1.9]) is None               # fluctuating J
+    assert vf_fit._limit(up) == pytest.approx(2.0, abs=1e-15)         # rising to 2
+    assert vf_fit._limit(J[:3]) is None                               # too few
+    assert vf_fit._limit([64.0, 1e-4, 4.7e-6, 4.6e-6]) is None        # no single rate
+    assert vf_fit._limit([2.0, 1.9, 1.95, 1.9]) is None               # fluctuating J
 
 
 def test_relocation_stops_in_linear_convergence_and_lm_finishes():
@@ -193,12 +194,12 @@ def test_relocation_stops_in_linear_convergence_and_lm_finishes():
     assert len(est.details["history"]) <= 8
     assert est.details["rms_error"] <= rms_vf
     # with the rule switched off the relocation runs on (the test can fail)
-    old = vf._GEOM
+    old = vf_fit._GEOM
     try:
-        vf._GEOM = 0.0
+        vf_fit._GEOM = 0.0
         est_off = fit_ls(FreqData(2 * np.pi * sub.f, H), 9, 9, weight="none", stable="enforce")
     finally:
-        vf._GEOM = old
+        vf_fit._GEOM = old
     assert len(est_off.details["history"]) >= 12
 
 
@@ -212,13 +213,13 @@ def test_polish_takes_the_last_digits_of_an_exact_fit():
                    region="continuous", extra={"has_delay": False, "J0": float(np.sum(np.abs(G) ** 2))})
     poles = vf.Poles(np.array([-0.98]), np.array([-0.009 + 0.904j, -0.01 + 1.007j, -0.011 + 1.11j]))
     C, P, J = vf.residues(spec, poles)
-    res = vf.VFResult(poles, C, P, J, [], [], "test")
-    out = vf._polish(spec, res)
+    res = vf_fit.VFResult(poles, C, P, J, [], [], "test")
+    out = vf_fit._polish(spec, res)
     assert out.J <= res.J
     assert np.sqrt(out.J / K) <= 2e-17 or out.J == res.J == 0
     # a noisy fit is left alone (its residues are at the least-squares optimum)
-    noisy = vf.VFResult(poles, C, P + 1e-3, 1e-6 * K, [], [], "test")
-    assert vf._polish(spec, noisy) is noisy
+    noisy = vf_fit.VFResult(poles, C, P + 1e-3, 1e-6 * K, [], [], "test")
+    assert vf_fit._polish(spec, noisy) is noisy
 
 
 def _modes(n, K, seed):
@@ -245,12 +246,12 @@ def test_greedy_swap_brings_parked_poles_back_into_the_band():
     w, H = _modes(100, 1000, [2026, 100, 1000, 8])
     data = FreqData(w, H)
     est = fit_ls(data, 100, 100, weight="none", stable="enforce")
-    old = vf._SWAPS
+    old = vf_fit._SWAPS
     try:
-        vf._SWAPS = 0
+        vf_fit._SWAPS = 0
         plain = fit_ls(data, 100, 100, weight="none", stable="enforce")
     finally:
-        vf._SWAPS = old
+        vf_fit._SWAPS = old
     assert plain.details["pole_swaps"] == 0 and est.details["pole_swaps"] >= 1
     assert est.loss < 0.9 * plain.loss
     assert est.details["stability"]["stable"]
@@ -263,15 +264,16 @@ def test_a_start_far_behind_the_primary_one_is_dropped():
     than _ABANDON times behind fails at once and is not continued; without it, it runs on."""
     w, H = _modes(6, 200, [7, 6])
     from engines.data import FreqData
-    from engines.freqid import ls as fq
-    pr = fq._Problem(FreqData(w, H), 6, 6, 0, "none", "left", None, None)
-    spec, n, _ = fq._pf_spec(pr)
+    from engines.freqid.partial_fraction import _pf_spec
+    from engines.freqid.problem import _Problem
+    pr = _Problem(FreqData(w, H), 6, 6, 0, "none", "left", None, None)
+    spec, n, _ = _pf_spec(pr)
     p0 = vf.flip(spec, vf.starts(spec, n)[2][1])[0]          # real poles: a poor start
     hist, state = [], {}
-    vf._run(spec, p0, 10, vf._VF_TOL, True, hist, None, state, lead=[np.inf] + [1e-300] * 20)
+    vf_fit._run(spec, p0, 10, vf_fit._VF_TOL, True, hist, None, state, lead=[np.inf] + [1e-300] * 20)
     assert len(hist) == 2 and state["next"] is None
     hist2, state2 = [], {}
-    vf._run(spec, p0, 10, vf._VF_TOL, True, hist2, None, state2)
+    vf_fit._run(spec, p0, 10, vf_fit._VF_TOL, True, hist2, None, state2)
     assert len(hist2) > 2
 
 

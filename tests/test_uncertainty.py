@@ -236,7 +236,7 @@ def test_no_covariance_or_unsupported_is_a_data_error():
 
 def test_mimo_arx_bands():
     """2x2 ARX: the model rebuilt from the parameters is the estimate; the bands cover the truth."""
-    from engines.estimate.structures import _left_mfd_ss
+    from engines.estimate.arx import _left_mfd_ss
     A1 = np.array([[-0.5, 0.1], [0.0, -0.3]])
     Apm = np.stack([np.eye(2), A1], axis=2)
     Bpm = np.zeros((2, 2, 2))

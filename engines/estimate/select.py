@@ -304,7 +304,7 @@ def _run_candidates(family, criterion, options, packed, packed_val, cands):
 
 # ---- ARX / FIR: one matrix of lagged sums ---------------------------------------------------
 def _arx_sums(data, na_max, nb_max, nk_min, nk_max, start):
-    from .structures import _gram
+    from .lagged import _gram
 
     z = data.y.reshape(-1)
     xs = [data.u] if data.u.ndim == 1 else [data.u[:, j] for j in range(data.u.shape[1])]
@@ -321,7 +321,7 @@ def _arx_sums(data, na_max, nb_max, nk_min, nk_max, start):
 
 def _arx_candidates(criterion, sums, sums_val, na_max, nk_min, cands):
     """Rows of ARX candidates from the matrices of sums (runs anywhere, picklable)."""
-    from .structures import _ls_solve
+    from .arx import _ls_solve
     from ..poly import is_stable
 
     M, neq, den, m, width = sums

@@ -69,7 +69,7 @@ _ROWS = 4096
 
 def _estimate_helpers():
     # engines.estimate re-exports N4SID: import its helpers lazily (no import cycle)
-    from . import structures as E
+    from . import arx as E  # _progress, _signals, _arx_core; Estimate and nrmse_fit as arx imports them
     return E
 
 

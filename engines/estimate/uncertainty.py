@@ -109,7 +109,7 @@ def _orders(settings, *names, default_nk=1):
 
 
 def _poly_model(est, theta):
-    from .structures import _tf_miso
+    from .arx import _tf_miso
 
     s, Ts = est.settings, est.model.dt
     kind = est.method
@@ -135,7 +135,7 @@ def _poly_model(est, theta):
 
 def _mimo_arx_model(est, theta):
     """Several outputs: ``parameters`` stacked per output row i, ``A_i1..A_ip (1..na), B_i1..B_im``."""
-    from .structures import _left_mfd_ss
+    from .arx import _left_mfd_ss
 
     Apm0, Bpm0 = np.asarray(est.details["A"]), np.asarray(est.details["B"])
     p, m = Bpm0.shape[0], Bpm0.shape[1]
@@ -538,7 +538,7 @@ def _siso_poly(est):
 
 
 def _pe_residual(est, theta, x, z):
-    from .structures import _PEM
+    from .pem import _PEM
 
     return _PEM(np.asarray(x, float), np.asarray(z, float), *_pe_orders(est)).residual(theta)[2]
 
