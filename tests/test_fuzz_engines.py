@@ -394,6 +394,16 @@ ENTRIES = {
              dict(a=SIGNALS, b=SIGNALS, maxlag=ORDERS + [10**9], remove_means=[1, "x"]), 30),
     "lti.stable_poles": (lti.stable_poles, dict(p=[0.5, -0.2], discrete=True),
                          dict(p=SIGNALS + [[np.nan], "x", None], discrete=[0, "yes", None]), 30),
+    "lti.is_stable_discrete": (lti.is_stable_discrete, dict(p=[0.5, -0.2]), dict(p=SIGNALS + [[np.nan], "x", None]), 25),
+    "lti.is_stable_continuous": (lti.is_stable_continuous, dict(p=[-0.5, -2.0]),
+                                 dict(p=SIGNALS + [[np.nan], "x", None, [1j]]), 25),
+    "lti.unstable_poles": (lti.unstable_poles, dict(p=[0.5, 2.0], discrete=True),
+                           dict(p=SIGNALS + [[np.nan], "x", None], discrete=[0, "yes", None]), 25),
+    "lti.ss_without_dummy_state": (lti.ss_without_dummy_state, dict(sys=G), dict(sys=MODELS), 25),
+    "lti.poles_and_zeros": (lti.poles_and_zeros, dict(model=G), dict(model=MODELS), 25),
+    "frequency_grid": (evaluate.frequency_grid, dict(objs=[G, FD], n=100),
+                       dict(objs=[[G, CONT], [FRD], [], [ZERO], [FD], FREQDATA, [EST_ARX], None, "x"] + MODELS,
+                            n=ORDERS + [10**9]), 30),
     "loop_is_stable": (evaluate.loop_is_stable, dict(plant=G, controller=C),
                        dict(plant=MODELS, controller=MODELS), 30),
     "signal_spectra": (evaluate.signal_spectra, dict(data=D_OPEN, nperseg=256),
@@ -629,6 +639,8 @@ ENTRIES = {
                      max_radius=[0.0, 2.0, np.nan]), 30),
     "frequency_uncertainty": (orttool.frequency_uncertainty, dict(estimate=EST_ORT, omega=W, level=1.0),
                               dict(estimate=[EST_ARX, None, G], omega=OMEGAS, level=[-1.0, 0.0, np.nan, 1e300]), 25),
+    "magnitude_bounds": (orttool.magnitude_bounds, dict(estimate=EST_ORT, omega=W, level=3.0),
+                         dict(estimate=[EST_ARX, None, G], omega=OMEGAS, level=[-1.0, 0.0, np.nan, 1e300]), 25),
     # ---- engines.reduce ------------------------------------------------------------------
     "hankel_singular_values": (reduce.hankel_singular_values, dict(sys=G), dict(sys=MODELS), 30),
     "balanced_truncation": (reduce.balanced_truncation, dict(sys=HIGH, order=3),
@@ -738,6 +750,7 @@ _COVERED_ELSEWHERE = {"N4SID", "ElementFit",  # as "N4SID.fit"
                       "FrequencyResponse", "PoleZero", "ImpulseResponse", "PredictionError", "PlantStructure",
                       "DataFilter", "FilteredLS", "Validation", "SampleCheck", "Design", "InternalModel",
                       "UnmodeledComparison", "LMResult",
+                      "N_OMEGA", "DECADES",  # engines.lti constants
                       "Spectrum", "Prediction", "Shortest", "METHODS",  # engines.experiment result types
                       "maglev_controller", "MAGLEV_THETA", "MAGLEV_THETA2", "MAGLEV_ETA_I", "MAGLEV_TS",
                       # array kernels behind lti.minreal / lti.freqresp (fuzzed through those)

@@ -20,15 +20,15 @@ ALLOWED = {
         "R may have roots ON the unit circle (an integrator) for the r1 reference",
     "engines/experiment/run.py: np.abs(np.roots(controller.R)) <= R_ROOT_BOUND": "the same rule (scenarios)",
     "engines/scenarios.py: abs(c) >= 1.0": "argument check of noise_pole (strictly inside (-1, 1))",
-    "engines/orttool/gobf.py: abs(a) >= 1": "argument check: a basis pole must lie strictly inside the disc",
-    "engines/orttool/gobf.py: abs(a) >= 1.0": "argument check of the basis sections (same rule)",
-    "engines/closid/siso.py: np.abs(roots[k - 1]) >= 1 - 1e-7":
+    "engines/orttool/bases.py: abs(a) >= 1": "argument check: a basis pole must lie strictly inside the disc",
+    "engines/orttool/bases.py: abs(a) >= 1.0": "argument check of the basis sections (same rule)",
+    "engines/closid/factors.py: np.abs(roots[k - 1]) >= 1 - 1e-7":
         "a common zero ON the unit circle (coprime factorisation), not a stability test",
-    "engines/closid/mimo.py: abs(T[k, k - 1]) > 0": "a Schur sub-diagonal entry (a 2x2 block), not a pole",
+    "engines/closid/mimo_algebra.py: abs(T[k, k - 1]) > 0": "a Schur sub-diagonal entry (a 2x2 block), not a pole",
     "engines/robust/rst.py: np.abs(c0) > 0": "a nonzero coefficient, not a pole",
     "engines/robust/rst.py: np.abs(G) > 0": "a nonzero frequency response, not a pole",
     "engines/freqid/formats.py: corner.real > 0": "an infinite corner of a Touchstone matrix, not a pole",
-    "engines/estimate/structures.py: np.abs(r) > 1":
+    "engines/estimate/arx.py: np.abs(r) > 1":
         "enforce step: roots outside the circle are reflected (1 / conj r) on purpose",
     "engines/freqid/vf.py: np.abs(zb) > 1": "enforce step: poles outside the circle are reflected",
     "engines/freqid/vf.py: np.abs(zb) >= 1 - 1e-9":
