@@ -377,7 +377,7 @@ class RobustTools(SessionHost):
         if theta2 is None:
             raise DataError(f"model '{m.name}' has no parameters; re-estimate the plant from the second experiment "
                             "(steps 2-4) first")
-        rst = robust._as_rst("controller", c.controller, d.data.Ts)
+        rst = robust.as_rst("controller", c.controller, d.data.Ts)
         for what, fixed, pol in (("R_fix", Rfix, rst.R), ("S_fix", Sfix, rst.S)):
             f = np.atleast_1d(np.asarray(fixed, float))
             if poly.pdiv_exact(pol, f / (f[0] if what == "R_fix" else 1.0)) is None:

@@ -180,7 +180,7 @@ def _svd(A):
     return U, sv, Vt
 
 
-def _linear_rest(costs: Sequence[float], rate: float = 0.8, spread: float = 2.0) -> float:
+def linear_rest(costs: Sequence[float], rate: float = 0.8, spread: float = 2.0) -> float:
     """The rest of a linearly converging descent: ``d rho / (1 - rho)`` from the last three
     decreases of ``costs`` (``d`` the last, ``rho`` the larger of the two ratios) when each ratio
     is at most ``rate`` and the two agree within ``spread``; ``inf`` otherwise (fewer than four
@@ -188,9 +188,9 @@ def _linear_rest(costs: Sequence[float], rate: float = 0.8, spread: float = 2.0)
 
     Examples
     --------
-    >>> _linear_rest([1.0 + 0.5 ** k for k in range(5)])   # rate 1/2: the rest equals the last decrease
+    >>> linear_rest([1.0 + 0.5 ** k for k in range(5)])   # rate 1/2: the rest equals the last decrease
     0.0625
-    >>> _linear_rest([4.0, 3.0, 2.9, 2.0])
+    >>> linear_rest([4.0, 3.0, 2.9, 2.0])
     inf
     """
     if len(costs) < 4:
@@ -281,14 +281,7 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
     >>> bool(np.allclose(res.x, [1.0, 1.0]))
     True
     """
-    if not callable(resjac):
-        raise DataError(f"resjac must be callable (x, jac) -> (e, J), got {type(resjac).__name__}")
-    try:
-        x = np.array(x0, dtype=float, copy=True)
-    except (TypeError, ValueError):
-        raise DataError(f"x0 must be a finite 1-D real vector, got {type(x0).__name__}") from None
-    if x.ndim != 1 or not np.all(np.isfinite(x)):
-        raise DataError(f"x0 must be a finite 1-D real vector, got shape {x.shape}")
+    x = _lm_start(resjac, x0)
     max_iter = as_int("max_iter", max_iter, 0, 10 ** 6)
     max_tries = as_int("max_tries", max_tries, 1, 1000)
     tol = as_float("tol", tol, 0.0)
@@ -333,24 +326,8 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
         if gn_tol and pred <= gn_tol * V:
             status, it = "tol", it - 1
             break
-        accepted = False
-        for _ in range(max_tries):   # bounded damping search
-            try:
-                step = solve(max(mu, mu_min)) / d
-            except (np.linalg.LinAlgError, ValueError):
-                mu = max(mu, mu_min) * mu_up
-                continue
-            cand = x + step
-            if np.all(np.isfinite(cand)) and (feasible is None or feasible(cand)):
-                e2, _ = resjac(cand, False)   # residual only; the Jacobian once accepted
-                e2 = np.asarray(e2, float)
-                V2 = float(e2 @ e2)
-                if V2 < V:
-                    accepted = True
-                    break
-            m = max(mu, mu_min)
-            # at least mu_up times; with shrink as far as the step must go to be that much shorter
-            mu = m * mu_up if not (shrink and shorter) else max(m * mu_up, shorter(m, shrink))
+        accepted, cand, e2, V2, step, mu = _damped_trials(resjac, x, V, solve, d, shorter, mu, mu_min, mu_up,
+                                                          shrink, max_tries, feasible)
         if not accepted:
             status = "no descent"
             break
@@ -361,17 +338,59 @@ def levenberg_marquardt(resjac: Callable, x0: npt.ArrayLike, max_iter: int, *, t
         mu = max(mu / mu_down, mu_min)
         if progress is not None:
             progress(it, V)
-        if rel <= tol:
-            status = "tol"
-        elif step_tol and np.linalg.norm(step) <= step_tol * (1 + np.linalg.norm(x)):
-            status = "step"
-        elif window and len(costs) > window and costs[-1 - window] - V <= window_tol * costs[-1 - window]:
-            status = "window"
-        elif rest_tol and _linear_rest(costs) <= rest_tol * V:
-            status = "rest"
+        status = _lm_stop(rel, step, x, V, costs, tol, step_tol, window, window_tol, rest_tol)
         if status != "max_iter":
             break
     if J is None and final_jac:
         e, J = resjac(x, True)
         e = np.asarray(e, float)
     return LMResult(x=x, cost=V, residual=e, jac=J, nit=it, history=hist, status=status)
+
+
+def _lm_start(resjac, x0):
+    """levenberg_marquardt's checks of ``resjac`` and ``x0``; the start as a float copy."""
+    if not callable(resjac):
+        raise DataError(f"resjac must be callable (x, jac) -> (e, J), got {type(resjac).__name__}")
+    try:
+        x = np.array(x0, dtype=float, copy=True)
+    except (TypeError, ValueError):
+        raise DataError(f"x0 must be a finite 1-D real vector, got {type(x0).__name__}") from None
+    if x.ndim != 1 or not np.all(np.isfinite(x)):
+        raise DataError(f"x0 must be a finite 1-D real vector, got shape {x.shape}")
+    return x
+
+
+def _damped_trials(resjac, x, V, solve, d, shorter, mu, mu_min, mu_up, shrink, max_tries, feasible):
+    """The bounded damping search of one LM iteration: at most ``max_tries`` trials, the damping
+    raised after each rejected one. Returns ``(accepted, x, e, V, step, mu)`` of the accepted
+    trial (``accepted`` False and Nones when none lowered the cost)."""
+    for _ in range(max_tries):   # bounded damping search
+        try:
+            step = solve(max(mu, mu_min)) / d
+        except (np.linalg.LinAlgError, ValueError):
+            mu = max(mu, mu_min) * mu_up
+            continue
+        cand = x + step
+        if np.all(np.isfinite(cand)) and (feasible is None or feasible(cand)):
+            e2, _ = resjac(cand, False)   # residual only; the Jacobian once accepted
+            e2 = np.asarray(e2, float)
+            V2 = float(e2 @ e2)
+            if V2 < V:
+                return True, cand, e2, V2, step, mu
+        m = max(mu, mu_min)
+        # at least mu_up times; with shrink as far as the step must go to be that much shorter
+        mu = m * mu_up if not (shrink and shorter) else max(m * mu_up, shorter(m, shrink))
+    return False, None, None, None, None, mu
+
+
+def _lm_stop(rel, step, x, V, costs, tol, step_tol, window, window_tol, rest_tol):
+    """The stopping test after an accepted step: its status, ``"max_iter"`` to go on."""
+    if rel <= tol:
+        return "tol"
+    if step_tol and np.linalg.norm(step) <= step_tol * (1 + np.linalg.norm(x)):
+        return "step"
+    if window and len(costs) > window and costs[-1 - window] - V <= window_tol * costs[-1 - window]:
+        return "window"
+    if rest_tol and linear_rest(costs) <= rest_tol * V:
+        return "rest"
+    return "max_iter"

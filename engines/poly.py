@@ -3,7 +3,7 @@
 A polynomial ``X(q^-1) = x0 + x1 q^-1 + ... + xn q^-n`` is the 1-D array ``[x0, x1, ..., xn]``
 (the ``b``/``a`` convention of ``scipy.signal.lfilter``). These helpers are shared by the CLOSID
 engine (:mod:`engines.closid`) and the robust RST design (:mod:`engines.robust`);
-:func:`_factor_products` by the FREQID partial-fraction assembly (:mod:`engines.freqid`) and its
+:func:`factor_products` by the FREQID partial-fraction assembly (:mod:`engines.freqid`) and its
 covariance (:mod:`engines.freqid.uncertainty`).
 
 The functions check only that their arguments are 1-D real coefficient arrays (they sit in
@@ -231,7 +231,7 @@ def pdiv_exact(num: ArrayLike, den: ArrayLike, tol: float = 1e-9) -> FloatArray 
     return trim(np.asarray(q)[::-1])
 
 
-def _factor_products(lin: FloatArray | list[float], quad: FloatArray | list[float], n: int) -> FloatArray:
+def factor_products(lin: FloatArray | list[float], quad: FloatArray | list[float], n: int) -> FloatArray:
     """Leave-one-out products of the factors ``f_k(x) = 1 + lin_k x + quad_k x^2``.
 
     Column ``k < nf`` of the result holds ``prod_{j != k} f_j`` and column ``nf`` the product of
@@ -260,7 +260,7 @@ def _factor_products(lin: FloatArray | list[float], quad: FloatArray | list[floa
 
     Examples
     --------
-    >>> _factor_products(np.array([-0.5, 2.0]), np.array([0.0, 1.0]), 3)
+    >>> factor_products(np.array([-0.5, 2.0]), np.array([0.0, 1.0]), 3)
     array([[ 1. ,  1. ,  1. ],
            [ 2. , -0.5,  1.5],
            [ 1. ,  0. ,  0. ],

@@ -135,7 +135,8 @@ def maglev_experiment(seed: Seed = 0, controller: RST | LTIModel | None = None, 
     >>> data.N, data.Ts, info["stable"]
     (1000, 0.005, True)
     """
-    from .robust import _as_rst, _roots, _stable
+    from .poly import is_stable as _stable, roots as _roots  # _stable(p): all roots inside the unit circle
+    from .robust import as_rst as _as_rst
 
     seed = as_int("seed", seed, 0, 2 ** 32 - 1)
     N = as_int("N", N, 10, 10_000_000)

@@ -209,7 +209,7 @@ def test_miso_arx_exact_recovery(rng):
 
 
 def _mimo_system():
-    from engines.estimate.arx import _left_mfd_ss
+    from engines.estimate.arx import left_mfd_ss
 
     A1 = np.array([[-0.5, 0.2], [0.1, -0.3]])
     A2 = np.array([[0.06, 0.0], [-0.05, 0.02]])
@@ -217,7 +217,7 @@ def _mimo_system():
     B2 = np.array([[0.3, 0.2], [0.0, 0.4]])
     Apm = np.stack([np.eye(2), A1, A2], axis=2)
     Bpm = np.stack([np.zeros((2, 2)), B1, B2], axis=2)
-    return Apm, Bpm, _left_mfd_ss(Apm, Bpm, 1.0), _left_mfd_ss(Apm, np.eye(2)[:, :, None], 1.0)
+    return Apm, Bpm, left_mfd_ss(Apm, Bpm, 1.0), left_mfd_ss(Apm, np.eye(2)[:, :, None], 1.0)
 
 
 def _recursion(Apm, Bpm, U, E):

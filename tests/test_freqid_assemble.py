@@ -218,8 +218,8 @@ def test_helpers_without_wrappers_give_the_wrapped_numbers():
 
 def test_roots_and_factor_products_give_the_wrapped_numbers():
     """_roots = np.roots (same roots, order and dtype; leading / trailing zeros, degrees 0 and 1)
-    and _factor_products of lists of floats = of arrays, bit for bit."""
-    from engines.poly import _factor_products
+    and factor_products of lists of floats = of arrays, bit for bit."""
+    from engines.poly import factor_products
 
     rng = np.random.default_rng(11)
     for k in range(400):
@@ -235,8 +235,8 @@ def test_roots_and_factor_products_give_the_wrapped_numbers():
         lin = rng.normal(size=L)
         quad = np.where(rng.random(L) < 0.5, 0.0, rng.random(L))
         n = L + int(np.count_nonzero(quad))
-        np.testing.assert_array_equal(_factor_products(lin.tolist(), quad.tolist(), n),
-                                      _factor_products(lin, quad, n))
+        np.testing.assert_array_equal(factor_products(lin.tolist(), quad.tolist(), n),
+                                      factor_products(lin, quad, n))
 
 
 def test_numerators_reproduce_the_partial_fractions(fits):

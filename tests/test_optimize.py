@@ -126,13 +126,13 @@ def _slow_linear():
 
 
 def test_linear_rest_predicts_the_rest_of_a_geometric_descent():
-    from engines.optimize import _linear_rest
+    from engines.optimize import linear_rest
     costs = [1.0 + 0.5 ** k for k in range(6)]
-    assert _linear_rest(costs) == pytest.approx(0.5 ** 5)          # the geometric tail sum
-    assert _linear_rest(costs[:3]) == np.inf                       # too few costs
-    assert _linear_rest([4.0, 3.0, 2.9, 2.0]) == np.inf            # no single rate
-    assert _linear_rest([1.0, 2.0, 1.5, 1.2]) == np.inf            # a rise
-    assert _linear_rest([1.0, 0.1, 0.01, 0.001], rate=0.05) == np.inf  # rate 0.1 above the bound
+    assert linear_rest(costs) == pytest.approx(0.5 ** 5)          # the geometric tail sum
+    assert linear_rest(costs[:3]) == np.inf                       # too few costs
+    assert linear_rest([4.0, 3.0, 2.9, 2.0]) == np.inf            # no single rate
+    assert linear_rest([1.0, 2.0, 1.5, 1.2]) == np.inf            # a rise
+    assert linear_rest([1.0, 0.1, 0.01, 0.001], rate=0.05) == np.inf  # rate 0.1 above the bound
 
 
 def test_rest_tol_stops_a_linear_descent_early_and_close():

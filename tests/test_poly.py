@@ -112,7 +112,7 @@ def _matches(R, ref, scale, n):
                                                (5, 0, 0.3), (0, 7, 3.0), (2, 24, 1.0), (10, 45, 1.0),
                                                (0, 50, 0.05), (100, 0, 1.0), (4, 30, 20.0)])
 def test_factor_products_are_the_polynomials_of_the_remaining_roots(nr, npair, radius):
-    """poly._factor_products (FREQID's partial-fraction numerators and covariance): every
+    """poly.factor_products (FREQID's partial-fraction numerators and covariance): every
     leave-one-out product and the full product against np.poly of the remaining roots, real and
     complex factors, orders up to 100, roots scaled by ``radius`` (log-spread moduli around it)."""
     rng = np.random.default_rng([nr, npair, int(100 * radius)])
@@ -121,7 +121,7 @@ def test_factor_products_are_the_polynomials_of_the_remaining_roots(nr, npair, r
     lin = np.concatenate([-real, -2.0 * cplx.real])
     quad = np.concatenate([np.zeros(nr), np.abs(cplx) ** 2])
     n = nr + 2 * npair
-    R = poly._factor_products(lin, quad, n)
+    R = poly.factor_products(lin, quad, n)
     assert R.shape == (n + 1, nr + npair + 1)
     ref, scale = _loo_reference(real, cplx)
     assert _matches(R, ref, scale, n)

@@ -236,18 +236,18 @@ def test_no_covariance_or_unsupported_is_a_data_error():
 
 def test_mimo_arx_bands():
     """2x2 ARX: the model rebuilt from the parameters is the estimate; the bands cover the truth."""
-    from engines.estimate.arx import _left_mfd_ss
+    from engines.estimate.arx import left_mfd_ss
     A1 = np.array([[-0.5, 0.1], [0.0, -0.3]])
     Apm = np.stack([np.eye(2), A1], axis=2)
     Bpm = np.zeros((2, 2, 2))
     Bpm[:, :, 1] = [[1.0, 0.5], [0.2, 1.0]]
-    G = _left_mfd_ss(Apm, Bpm, 1.0)
+    G = left_mfd_ss(Apm, Bpm, 1.0)
     H = lti.freqresp(G, W)
     cover = []
     for s in range(60):
         rng = np.random.default_rng(s)
         u, e = rng.standard_normal((600, 2)), 0.3 * rng.standard_normal((600, 2))
-        y = lti.lsim(G, u) + lti.lsim(_left_mfd_ss(Apm, np.eye(2)[:, :, None], 1.0), e)
+        y = lti.lsim(G, u) + lti.lsim(left_mfd_ss(Apm, np.eye(2)[:, :, None], 1.0), e)
         est = ARX(1, 1, 1).fit(u, y)
         if s == 0:
             assert np.allclose(lti.freqresp(model_of(est, est.parameters), W), lti.freqresp(est.model, W))

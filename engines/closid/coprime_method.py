@@ -29,6 +29,7 @@ def _simo_fit(structure, x, ys, us):
     Returns (b, c, f, theta, cov, loss, e_y, e_u). ``c`` has as many coefficients as ``f``
     (biproper D), ``b`` those of the structure.
     """
+    # long: starts, their iterations and the refinement share the row blocks
     N = x.shape[0]
     if isinstance(structure, N4SID):
         return _simo_fit_n4sid(structure, x, ys, us)

@@ -240,7 +240,7 @@ def fit_rows(structure: Structure, x: FloatArray, z: FloatArray, Ts: float, what
     stacked left-MFD ARX is overparametrised (singular on noise-free data) while the row models
     are not."""
     from ..estimate.structures import ARX, FIR
-    from ..estimate.arx import _left_mfd_ss
+    from ..estimate.arx import left_mfd_ss
     if not isinstance(structure, (ARX, FIR)):
         return fit_object(structure, x, z, Ts, what)
     ests, rows = [], []
@@ -250,7 +250,7 @@ def fit_rows(structure: Structure, x: FloatArray, z: FloatArray, Ts: float, what
         A = np.asarray(e.details["A"], float)
         B = np.asarray(e.details["B"], float).reshape(x.shape[1], -1)
         ests.append(e)
-        rows.append(_mk(*_abcd(_left_mfd_ss(A[None, None, :], B[None, :, :], Ts)), Ts))
+        rows.append(_mk(*_abcd(left_mfd_ss(A[None, None, :], B[None, :, :], Ts)), Ts))
     G = rows[0]
     for Ri in rows[1:]:
         G = _vstack(G, Ri)

@@ -120,6 +120,7 @@ def tailor_made(data: TimeData, controller: LTIModel, nb: int, nf: int, nk: int 
         ``theta_set_rank``, ``theta_set_connected`` (True if [TM] Lemma 4.3 guarantees it),
         ``plant_formula``.
     """
+    # long: checks, starts and optimisation (marked below) share the predictor data
     cb = _progress(progress)
     sig = _Sig(data)
     ctrl = _Ctrl(controller, sig.Ts)

@@ -389,8 +389,8 @@ class ARX:
         for i, (n, k) in enumerate(zip(nbs, nks)):
             Bpm[:, i, k:k + n] = theta[o:o + n].T
             o += n
-        model = _left_mfd_ss(Apm, Bpm, Ts)
-        noise = _left_mfd_ss(Apm, np.eye(p)[:, :, None], Ts)
+        model = left_mfd_ss(Apm, Bpm, Ts)
+        noise = left_mfd_ss(Apm, np.eye(p)[:, :, None], Ts)
         fits = None
         if model.nstates == 0 or np.all(np.abs(np.linalg.eigvals(model.A)) < 1):
             Zs = lsim(model, np.column_stack(xs))
@@ -405,7 +405,7 @@ class ARX:
         )
 
 
-def _left_mfd_ss(Apm, Bpm, Ts):
+def left_mfd_ss(Apm: FloatArray, Bpm: FloatArray, Ts: float) -> control.StateSpace:
     """State space (observer form) of ``A(q)^-1 B(q)`` for polynomial matrices in q^-1.
 
     ``Apm`` (p, p, na+1) with ``A_0 = I``, ``Bpm`` (p, m, nb+1); states ``p * n``, ``n`` the

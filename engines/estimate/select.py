@@ -523,52 +523,11 @@ def scan(data: TimeData, family: str, criterion: str = "mdl", validation: TimeDa
     family = as_choice("family", family, tuple(FAMILIES))
     criterion = as_choice("criterion", criterion, CRITERIA)
     report_cb = as_callable("progress", progress)
-    if criterion == "validation" and validation is None:
-        raise DataError("criterion='validation' needs validation data (validation=TimeData)")
-    if validation is not None and (validation.nu != data.nu or validation.ny != data.ny):
-        raise DataError(f"validation has {validation.ny} output(s) and {validation.nu} input(s) but data have "
-                        f"{data.ny} and {data.nu}; they must match")
-    if validation is not None and validation.Ts != data.Ts:
-        raise DataError(f"validation has Ts = {validation.Ts} but data have Ts = {data.Ts}; they must match")
-    names = FAMILIES[family]
-    unknown = sorted(set(orders) - set(names) - set(_OPTIONS.get(family, ())))
-    if unknown:
-        raise DataError(f"{family} scans take the orders {', '.join(names)}"
-                        f"{' and the options ' + ', '.join(_OPTIONS[family]) if family in _OPTIONS else ''}"
-                        f"; unknown: {', '.join(unknown)}")
-    options = {k: orders[k] for k in _OPTIONS.get(family, ()) if k in orders}
-    varied = [n for n in names if n in orders or n not in _DEFAULTS]
-    missing = [n for n in varied if n not in orders]
-    if missing:
-        raise DataError(f"{family} scans need a range for {', '.join(missing)} (e.g. {missing[0]}=range(1, 5))")
-    ranges = [_order_range(n, orders[n]) for n in varied]
-    total = math.prod(len(r) for r in ranges)
-    if total > MAX_CANDIDATES:
-        raise DataError(f"the grid has {total} candidates; at most {MAX_CANDIDATES} are accepted (narrow the ranges)")
-    cands = [(i, dict(zip(varied, combo))) for i, combo in enumerate(itertools.product(*ranges))]
-    # every structure is built (and its orders checked) before any work; the largest must fit the data
-    # (a candidate its structure refuses, e.g. ARX(0, 0), fails in its row; options are checked here)
-    structs, refused = [], {}
-    for i, o in cands:
-        try:
-            structs.append(_structure(family, o, options))
-        except DataError as exc:
-            structs.append(None)
-            refused[i] = f"DataError: {exc}"
-    if len(refused) == total and total:
-        raise DataError(f"no candidate of the {family} scan is a valid structure: {refused[0]}")
-    for st in structs:
-        if st is None:
-            continue
-        for d, what in ((data, "data"), (validation, "validation")):
-            if d is not None and (what == "data" or family != "N4SID"):
-                _check_size(family, st, d, what)
-    client, own_client = executor, False
-    if isinstance(executor, str):
-        client, own_client = dask_client(executor), True
-    elif executor is not None and not (isinstance(executor, Executor) or _is_dask_client(executor)):
-        raise DataError(f"executor must be None, a concurrent.futures.Executor, a dask.distributed.Client or a "
-                        f"scheduler address, got {type(executor).__name__}")
+    _check_validation(data, validation, criterion)
+    options, varied, cands = _grid(family, orders)
+    total = len(cands)
+    structs, refused = _structures(family, cands, options, data, validation)
+    client, own_client = _client(executor)
     fast = family in ("ARX", "FIR") and data.ny == 1
     rows: list[Any] = [None] * total  # a dict per candidate, in grid order
     for i, msg in refused.items():
@@ -584,26 +543,7 @@ def scan(data: TimeData, family: str, criterion: str = "mdl", validation: TimeDa
             return report_cb(done[0] / total, f"{family} scan: {done[0]} of {total} candidates")
         return None
 
-    if fast:
-        full = [{"na": 0, **o} if family == "FIR" else o for _, o in cands]
-        for (_, o), f in zip(cands, full):
-            f.setdefault("nk", 0 if family == "FIR" else 1)
-        cands = [(i, f) for (i, _), f in zip(cands, full)]
-        na_max = max(o["na"] for o in full)
-        nb_max = max(o["nb"] for o in full)
-        nk_min, nk_max = min(o["nk"] for o in full), max(o["nk"] for o in full)
-        start = max([na_max] + ([nk_max + nb_max - 1] if nb_max else []))
-        sums = _arx_sums(data, na_max, nb_max, nk_min, nk_max, start)
-        sums_val = None
-        if validation is not None:
-            sums_val = _arx_sums(validation, na_max, nb_max, nk_min, nk_max, start)
-        fn: Callable[..., Any] = _arx_candidates
-        shared = (criterion, sums, sums_val, na_max, nk_min)
-        args_of = _scatter_args(shared, (1, 2))
-    else:
-        fn = _run_candidates
-        shared = (family, criterion, options, _pack(data), _pack(validation))
-        args_of = _scatter_args(shared, (3, 4))
+    fn, args_of, cands = _work(family, criterion, options, cands, data, validation, fast)
     keep = set(varied) | set(COLUMNS)
 
     def strip(r):  # a row names the varied orders only (FIR rows have no na)
@@ -637,3 +577,98 @@ def scan(data: TimeData, family: str, criterion: str = "mdl", validation: TimeDa
     if report_cb is not None and not cancelled:
         report_cb(1.0, f"{family} scan: best {' '.join(f'{k}={rows[best_i][k]}' for k in varied)}")
     return sc
+
+
+def _check_validation(data, validation, criterion):
+    """scan()'s checks of the validation data against the criterion and the estimation data."""
+    if criterion == "validation" and validation is None:
+        raise DataError("criterion='validation' needs validation data (validation=TimeData)")
+    if validation is not None and (validation.nu != data.nu or validation.ny != data.ny):
+        raise DataError(f"validation has {validation.ny} output(s) and {validation.nu} input(s) but data have "
+                        f"{data.ny} and {data.nu}; they must match")
+    if validation is not None and validation.Ts != data.Ts:
+        raise DataError(f"validation has Ts = {validation.Ts} but data have Ts = {data.Ts}; they must match")
+
+
+def _grid(family, orders):
+    """scan()'s grid: the structure options, the varied order names and the candidates
+    ``(index, {order: value})`` in grid order (DataError for unknown, missing or too many)."""
+    names = FAMILIES[family]
+    unknown = sorted(set(orders) - set(names) - set(_OPTIONS.get(family, ())))
+    if unknown:
+        raise DataError(f"{family} scans take the orders {', '.join(names)}"
+                        f"{' and the options ' + ', '.join(_OPTIONS[family]) if family in _OPTIONS else ''}"
+                        f"; unknown: {', '.join(unknown)}")
+    options = {k: orders[k] for k in _OPTIONS.get(family, ()) if k in orders}
+    varied = [n for n in names if n in orders or n not in _DEFAULTS]
+    missing = [n for n in varied if n not in orders]
+    if missing:
+        raise DataError(f"{family} scans need a range for {', '.join(missing)} (e.g. {missing[0]}=range(1, 5))")
+    ranges = [_order_range(n, orders[n]) for n in varied]
+    total = math.prod(len(r) for r in ranges)
+    if total > MAX_CANDIDATES:
+        raise DataError(f"the grid has {total} candidates; at most {MAX_CANDIDATES} are accepted (narrow the ranges)")
+    cands = [(i, dict(zip(varied, combo))) for i, combo in enumerate(itertools.product(*ranges))]
+    return options, varied, cands
+
+
+def _structures(family, cands, options, data, validation):
+    """Every candidate's structure, built (and its orders checked) before any work, and the
+    messages of those refused by index; the structures must fit the data."""
+    total = len(cands)
+    # every structure is built (and its orders checked) before any work; the largest must fit the data
+    # (a candidate its structure refuses, e.g. ARX(0, 0), fails in its row; options are checked here)
+    structs, refused = [], {}
+    for i, o in cands:
+        try:
+            structs.append(_structure(family, o, options))
+        except DataError as exc:
+            structs.append(None)
+            refused[i] = f"DataError: {exc}"
+    if len(refused) == total and total:
+        raise DataError(f"no candidate of the {family} scan is a valid structure: {refused[0]}")
+    for st in structs:
+        if st is None:
+            continue
+        for d, what in ((data, "data"), (validation, "validation")):
+            if d is not None and (what == "data" or family != "N4SID"):
+                _check_size(family, st, d, what)
+    return structs, refused
+
+
+def _client(executor):
+    """scan()'s executor: a Dask client for a scheduler address (``own``: closed after the scan)."""
+    client, own_client = executor, False
+    if isinstance(executor, str):
+        client, own_client = dask_client(executor), True
+    elif executor is not None and not (isinstance(executor, Executor) or _is_dask_client(executor)):
+        raise DataError(f"executor must be None, a concurrent.futures.Executor, a dask.distributed.Client or a "
+                        f"scheduler address, got {type(executor).__name__}")
+    return client, own_client
+
+
+def _work(family, criterion, options, cands, data, validation, fast):
+    """What runs the candidates: the function, its arguments per chunk of candidates and the
+    candidates (single-output ARX / FIR: lagged sums of the largest orders shared by all; else
+    every candidate fitted on the packed data)."""
+    if fast:
+        full = [{"na": 0, **o} if family == "FIR" else o for _, o in cands]
+        for (_, o), f in zip(cands, full):
+            f.setdefault("nk", 0 if family == "FIR" else 1)
+        cands = [(i, f) for (i, _), f in zip(cands, full)]
+        na_max = max(o["na"] for o in full)
+        nb_max = max(o["nb"] for o in full)
+        nk_min, nk_max = min(o["nk"] for o in full), max(o["nk"] for o in full)
+        start = max([na_max] + ([nk_max + nb_max - 1] if nb_max else []))
+        sums = _arx_sums(data, na_max, nb_max, nk_min, nk_max, start)
+        sums_val = None
+        if validation is not None:
+            sums_val = _arx_sums(validation, na_max, nb_max, nk_min, nk_max, start)
+        fn: Callable[..., Any] = _arx_candidates
+        shared = (criterion, sums, sums_val, na_max, nk_min)
+        args_of = _scatter_args(shared, (1, 2))
+    else:
+        fn = _run_candidates
+        shared = (family, criterion, options, _pack(data), _pack(validation))
+        args_of = _scatter_args(shared, (3, 4))
+    return fn, args_of, cands

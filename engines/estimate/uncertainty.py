@@ -135,7 +135,7 @@ def _poly_model(est, theta):
 
 def _mimo_arx_model(est, theta):
     """Several outputs: ``parameters`` stacked per output row i, ``A_i1..A_ip (1..na), B_i1..B_im``."""
-    from .arx import _left_mfd_ss
+    from .arx import left_mfd_ss
 
     Apm0, Bpm0 = np.asarray(est.details["A"]), np.asarray(est.details["B"])
     p, m = Bpm0.shape[0], Bpm0.shape[1]
@@ -154,7 +154,7 @@ def _mimo_arx_model(est, theta):
         for j, (n, k) in enumerate(zip(nbs, nks)):
             Bpm[i, j, k:k + n] = rows[i, o:o + n]
             o += n
-    return _left_mfd_ss(Apm, Bpm, est.model.dt)
+    return left_mfd_ss(Apm, Bpm, est.model.dt)
 
 
 def model_of(estimate: Estimate, theta: ArrayLike) -> LTIModel:

@@ -213,6 +213,28 @@ def fit_ls(data: FreqData, na: int, nb: int, weight: Any = "inverse", mfd: str =
     progress = as_callable("progress", progress)
     pr = _Problem(data, na, nb, d, weight, mfd, domain, structure, w_out=w_out, w_in=w_in)
     pf_ok = structure is None and w_out is None and w_in is None
+    basis = _ls_basis(pr, basis, stable, pf_ok)
+    settings = {"na": pr.orders["na"], "nb": pr.orders["nb"], "d": pr.orders["d"],
+                "weight": _weight_name(weight), "mfd": pr.mfd, "domain": pr.domain,
+                "Ts": pr.Ts, "iterations": iterations, "tol": tol, "refine": refine,
+                "stable": stable, "structure": structure is not None,
+                "io_weighting": w_out is not None or w_in is not None, "basis": basis}
+    if basis == "partial_fraction":
+        details, res, spec, abcd, dd = _fit_pf(pr, iterations, tol, refine, stable, progress)
+        est = _assemble_pf(pr, details, res, spec, abcd, dd, "freqid.ls", settings, stable)
+    else:
+        args = (data, na, nb, d, mfd, domain, structure, w_out, w_in)
+        est = _fit_polynomial(pr, args, weight, pf_ok, iterations, tol, refine, stable, settings, progress)
+    _fq_unc.defer(est, pr)  # Gauss-approximation covariance on first use (engines.freqid.uncertainty)
+    if progress is not None:
+        progress(1.0, f"done: J = {est.loss:.6g}")
+    return est
+
+
+def _ls_basis(pr, basis, stable, pf_ok):
+    """The basis of the fit: ``"auto"`` resolved, and the choice checked against the problem (the
+    partial-fraction basis takes no structure and no I/O weighting: ``pf_ok``; the polynomial one
+    no w = 0 and no ``stable="enforce"``)."""
     if basis == "auto":
         basis = ("partial_fraction" if pf_ok and (pr.siso or pr.a > _PF_MIMO_ORDER
                                                   or stable == "enforce" or pr.has_origin)
@@ -227,20 +249,50 @@ def fit_ls(data: FreqData, na: int, nb: int, weight: Any = "inverse", mfd: str =
         if stable == "enforce":
             raise DataError("stable='enforce' works in the partial-fraction basis; use "
                             "basis='partial_fraction' (or 'auto'), or stable='reflect'")
-    settings = {"na": pr.orders["na"], "nb": pr.orders["nb"], "d": pr.orders["d"],
-                "weight": _weight_name(weight), "mfd": pr.mfd, "domain": pr.domain,
-                "Ts": pr.Ts, "iterations": iterations, "tol": tol, "refine": refine,
-                "stable": stable, "structure": structure is not None,
-                "io_weighting": w_out is not None or w_in is not None, "basis": basis}
-    if basis == "partial_fraction":
-        details, res, spec, abcd, dd = _fit_pf(pr, iterations, tol, refine, stable, progress)
-        est = _assemble_pf(pr, details, res, spec, abcd, dd, "freqid.ls", settings, stable)
-        _fq_unc.defer(est, pr)  # Gauss-approximation covariance on first use (engines.freqid.uncertainty)
-        if progress is not None:
-            progress(1.0, f"done: J = {est.loss:.6g}")
-        return est
+    return basis
+
+
+def _fit_polynomial(pr, args, weight, pf_ok, iterations, tol, refine, stable, settings, progress):
+    """The fit in the polynomial basis: SK (:func:`_sk_starts`), Gauss-Newton on ``J``, Gauss-Newton
+    from other starts (:func:`_rescue_starts`), the reflection of unstable roots, the model.
+    ``args`` are fit_ls's ``(data, na, nb, d, mfd, domain, structure, w_out, w_in)``."""
     weight_is_none = isinstance(weight, str) and weight.lower() == "none"
     frac = 0.8 if refine else 1.0
+    theta, J, hist, conds, start, best_it = _sk_starts(pr, args, weight_is_none, iterations, tol,
+                                                       progress, frac)
+    gn_hist = []
+    if refine and J > _EXACT * pr.J0:
+        theta, J, gn_hist = _gauss_newton(pr, theta, J, refine, tol, progress, frac, 1.0)
+    # Gauss-Newton from other starts (rescues fits of noisy lightly damped modes); only when the
+    # fit is not already within 0.1 % relative weighted error, to keep near-exact fits cheap.
+    rescue = refine and J > 1e-6 * pr.J0
+    if rescue:
+        theta, J, gn_hist, start = _rescue_starts(pr, args, weight_is_none and pf_ok, refine, tol,
+                                                  theta, J, gn_hist, start)
+    nref = None
+    if stable == "reflect" and pr.p == 1:
+        # scalar denominator (SISO, one-output left / one-input right MFD): reflect its roots,
+        # re-fit B, then Gauss-Newton steps that are accepted only while the model stays stable
+        theta, nref = _reflect_scalar(pr, theta)
+        if nref and refine:
+            P0, _ = pr.response(theta)
+            theta, J, gn2 = _gauss_newton(pr, theta, pr.J(P0), refine, tol, guard=lambda th: bool(
+                np.all(_stable_roots(pr, _scalar_poles(pr, th)))))
+            gn_hist = gn_hist + gn2
+    details = {"history": hist, "gn_history": gn_hist, "sk_best_iteration": best_it, "sk_start": start,
+               "cond": conds, "J_sk": float(hist[best_it]), "mfd_orders": {"a": pr.a, "b": pr.b, "d": pr.d}}
+    est = _assemble(pr, theta, None if nref is not None else stable, "freqid.ls", settings, details)
+    if nref is not None:
+        est.details["stability"]["requested"] = "reflect"
+        est.details["stability"]["reflected_poles"] = nref
+    return est
+
+
+def _sk_starts(pr, args, weight_is_none, iterations, tol, progress, frac):
+    """SK from the Levy start and from spread poles (:func:`_sk_best`) and, for a weighted fit that
+    is not exact, from the unweighted fit's denominator; the best on the true ``J``.
+    Returns ``theta, J, history, conds, start, best SK iteration``."""
+    data, na, nb, d, mfd, domain, structure, w_out, w_in = args
     theta, J, hist, conds, start = _sk_best(pr, iterations, tol, progress, 0.0,
                                             frac / (1 if weight_is_none else 2))
     best_it = int(np.argmin(hist))
@@ -259,57 +311,39 @@ def fit_ls(data: FreqData, na: int, nb: int, weight: Any = "inverse", mfd: str =
             if J2 < J:
                 theta, J, start = theta2, J2, "unweighted fit"
             hist, conds = hist + hist2, conds + conds2
-    gn_hist = []
-    if refine and J > _EXACT * pr.J0:
-        theta, J, gn_hist = _gauss_newton(pr, theta, J, refine, tol, progress, frac, 1.0)
-    # Gauss-Newton from other starts (rescues fits of noisy lightly damped modes); only when the
-    # fit is not already within 0.1 % relative weighted error, to keep near-exact fits cheap.
-    # They stop at a looser tolerance: they only have to beat the SK start.
-    rescue = refine and J > 1e-6 * pr.J0
+    return theta, J, hist, conds, start, best_it
+
+
+def _rescue_starts(pr, args, relative_too, refine, tol, theta, J, gn_hist, start):
+    """Gauss-Newton from spread poles and, for an unweighted fit without structure or I/O
+    weighting (``relative_too``), from the relative fit's spread-pole solution; a start replaces
+    ``theta, J, gn_hist, start`` when it is better on ``J``. These runs stop at a looser
+    tolerance: they only have to beat the SK start."""
+    data, na, nb, d, mfd, domain = args[:6]
     tol_alt = max(tol, 1e-6)
-    if rescue:
-        alt = _spread_gn(pr, 5 * refine, tol_alt)
-        if alt is not None and alt[1] < J:
-            theta, J, gn_hist = alt
-            start = "spread poles + Gauss-Newton"
-        if weight_is_none and structure is None and w_out is None and w_in is None:
-            # the mirror of the unweighted retry above: the relative (inverse-weighted) fit of
-            # noisy lightly damped modes is often found when the absolute one is not (two-mode
-            # FRF, 10 % noise: J 1220 -> 15); Gauss-Newton on the absolute J from there
-            try:
-                pr_i = _Problem(data, na, nb, d, "inverse", mfd, domain)
-            except DataError:
-                pr_i = None
-            if pr_i is not None:
-                alt = _spread_gn(pr_i, 5 * refine, tol_alt)
-                if alt is not None:
-                    P_i, _ = pr.response(alt[0])
-                    J_i = pr.J(P_i)
-                    if np.isfinite(J_i) and J_i < J:
-                        th_i, J_i, h_i = _gauss_newton(pr, alt[0], J_i, 5 * refine, tol_alt)
-                        if J_i < J:
-                            theta, J, gn_hist = th_i, J_i, h_i
-                            start = "relative fit + Gauss-Newton"
-    nref = None
-    if stable == "reflect" and pr.p == 1:
-        # scalar denominator (SISO, one-output left / one-input right MFD): reflect its roots,
-        # re-fit B, then Gauss-Newton steps that are accepted only while the model stays stable
-        theta, nref = _reflect_scalar(pr, theta)
-        if nref and refine:
-            P0, _ = pr.response(theta)
-            theta, J, gn2 = _gauss_newton(pr, theta, pr.J(P0), refine, tol, guard=lambda th: bool(
-                np.all(_stable_roots(pr, _scalar_poles(pr, th)))))
-            gn_hist = gn_hist + gn2
-    details = {"history": hist, "gn_history": gn_hist, "sk_best_iteration": best_it, "sk_start": start,
-               "cond": conds, "J_sk": float(hist[best_it]), "mfd_orders": {"a": pr.a, "b": pr.b, "d": pr.d}}
-    est = _assemble(pr, theta, None if nref is not None else stable, "freqid.ls", settings, details)
-    if nref is not None:
-        est.details["stability"]["requested"] = "reflect"
-        est.details["stability"]["reflected_poles"] = nref
-    _fq_unc.defer(est, pr)  # Gauss-approximation covariance on first use (engines.freqid.uncertainty)
-    if progress is not None:
-        progress(1.0, f"done: J = {est.loss:.6g}")
-    return est
+    alt = _spread_gn(pr, 5 * refine, tol_alt)
+    if alt is not None and alt[1] < J:
+        theta, J, gn_hist = alt
+        start = "spread poles + Gauss-Newton"
+    if relative_too:
+        # the mirror of the unweighted retry of _sk_starts: the relative (inverse-weighted) fit of
+        # noisy lightly damped modes is often found when the absolute one is not (two-mode
+        # FRF, 10 % noise: J 1220 -> 15); Gauss-Newton on the absolute J from there
+        try:
+            pr_i = _Problem(data, na, nb, d, "inverse", mfd, domain)
+        except DataError:
+            pr_i = None
+        if pr_i is not None:
+            alt = _spread_gn(pr_i, 5 * refine, tol_alt)
+            if alt is not None:
+                P_i, _ = pr.response(alt[0])
+                J_i = pr.J(P_i)
+                if np.isfinite(J_i) and J_i < J:
+                    th_i, J_i, h_i = _gauss_newton(pr, alt[0], J_i, 5 * refine, tol_alt)
+                    if J_i < J:
+                        theta, J, gn_hist = th_i, J_i, h_i
+                        start = "relative fit + Gauss-Newton"
+    return theta, J, gn_hist, start
 
 
 def criterion(data: FreqData, model: LTIModel, weight: Any = "inverse", kind: str = "ls") -> float:

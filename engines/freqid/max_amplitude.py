@@ -43,6 +43,7 @@ def _max_siso(pr, iterations, refine, tol, stable, n_sides, margin, progress, p0
     ``|e + J delta| <= tau``, ``|delta| <= rho`` (trust region in column-scaled variables) is solved;
     steps are accepted only if the true maximum error drops.
     """
+    # long: SK-LP and sequential-LP phases share LP rows, trust region and best state
     a, b, d = pr.a, pr.b, pr.d
     G = pr.G[:, 0, 0]
     S = pr.S[:, 0, 0]
@@ -258,6 +259,7 @@ def _max_pf(pr, iterations, refine, tol, stable, n_sides, progress, p0, p1):
 
     Returns (VFResult, Spec, number of delays, history of the maximum error).
     """
+    # long: start, Lawson and sequential LPs (marked below) share the running best
     spec, n, dd = _pf_spec(pr)
     enforce = "enforce" if stable else None
     guard_ok = (lambda q: _vf.bounded(spec, q) and (not stable or _vf.is_stable(spec, q)))  # noqa: E731
@@ -439,6 +441,25 @@ def fit_max(data: FreqData, na: int, nb: int, weight: Any = "inverse", domain: s
     basis = as_choice("basis", basis, ("auto", "partial_fraction", "polynomial"))
     if domain is not None:
         domain = as_choice("domain", domain, ("discrete", "continuous", "delta"))
+    S_all, basis = _max_weight_and_basis(data, weight, domain, basis, na)
+    p, m = data.shape
+    ests, hists = [], []
+    for i in range(p):          # loop over elements (element-wise MIMO fit)
+        for j in range(m):
+            e, hist = _max_element(data, S_all, i, j, (na, nb, d, domain), _weight_name(weight), iterations,
+                                   refine, tol, stable, n_sides, margin, basis, progress)
+            ests.append(e)
+            hists.append(hist)
+    if p * m == 1:
+        est = ests[0]
+        est.loss = est.details["max_weighted_error"]
+        return est
+    return _join_elements(data, S_all, ests, hists, stable)
+
+
+def _max_weight_and_basis(data, weight, domain, basis, na):
+    """fit_max's weight array (checked once for all elements, and the weighted response within
+    what the Chebyshev steps can square) and its basis, ``"auto"`` resolved."""
     S_all = weight_array(data, weight)  # checks the weight once for all elements
     # the Chebyshev steps square errors and differentiate them in the poles: beyond 1e150 that
     # overflows float64 (a Python float's ** raises, linprog refuses an inf constraint)
@@ -455,38 +476,44 @@ def fit_max(data: FreqData, na: int, nb: int, weight: Any = "inverse", domain: s
         raise DataError("omega contains 0, where the polynomial MFD in xi^-1 cannot be evaluated "
                         "(continuous time / delta operator); use basis='partial_fraction' (or "
                         "'auto') or drop w = 0")
+    return S_all, basis
+
+
+def _max_element(data, S_all, i, j, orders, weight_name, iterations, refine, tol, stable, n_sides, margin,
+                 basis, progress):
+    """The Chebyshev fit of element ``(i, j)`` (its Estimate and maximum-error history); ``orders``
+    are ``(na, nb, d, domain)``."""
+    na, nb, d, domain = orders
     p, m = data.shape
-    ests, hists = [], []
-    for i in range(p):          # loop over elements (element-wise MIMO fit)
-        for j in range(m):
-            sub = FreqData(data.omega, data.H3[i, j], Ts=data.Ts, name=data.name)
-            pr = _Problem(sub, na, nb, d, S_all[i, j], "left", domain)
-            k0 = (i * m + j) / (p * m)
-            settings = {"na": pr.orders["na"], "nb": pr.orders["nb"], "d": pr.orders["d"],
-                        "weight": _weight_name(weight), "domain": pr.domain, "Ts": pr.Ts,
-                        "iterations": iterations, "refine": refine, "tol": tol, "stable": bool(stable),
-                        "n_sides": n_sides, "basis": basis}
-            if basis == "partial_fraction":
-                res, spec, dd, hist = _max_pf(pr, iterations, refine, tol, stable, n_sides, progress,
-                                              k0, k0 + 1 / (p * m))
-                A, B, C, D, ranks = _vf_realise.realise(res.poles, res.C, 1, 1, spec.rd)
-                det = {"history": hist, "basis": basis, "sk_start": res.start,
-                       "lm_history": [float(v) for v in res.lm_history],
-                       "poles_scaled": res.poles.all(), "residue_ranks": ranks}
-                e = _assemble_pf(pr, det, res, spec, _delay_chain(A, B, C, D, dd), dd, "freqid.max",
-                                 settings, "enforce" if stable else None)
-                e.details["history"] = hist
-            else:
-                vec, best, hist = _max_siso(pr, iterations, refine, tol, stable, n_sides, margin,
-                                            progress, k0, k0 + 1 / (p * m))
-                e = _assemble(pr, vec[None, :], None, "freqid.max", settings, {"history": hist})
-            e.details["stability"]["requested"] = "constrain" if stable else None
-            ests.append(e)
-            hists.append(hist)
-    if p * m == 1:
-        est = ests[0]
-        est.loss = est.details["max_weighted_error"]
-        return est
+    sub = FreqData(data.omega, data.H3[i, j], Ts=data.Ts, name=data.name)
+    pr = _Problem(sub, na, nb, d, S_all[i, j], "left", domain)
+    k0 = (i * m + j) / (p * m)
+    settings = {"na": pr.orders["na"], "nb": pr.orders["nb"], "d": pr.orders["d"],
+                "weight": weight_name, "domain": pr.domain, "Ts": pr.Ts,
+                "iterations": iterations, "refine": refine, "tol": tol, "stable": bool(stable),
+                "n_sides": n_sides, "basis": basis}
+    if basis == "partial_fraction":
+        res, spec, dd, hist = _max_pf(pr, iterations, refine, tol, stable, n_sides, progress,
+                                      k0, k0 + 1 / (p * m))
+        A, B, C, D, ranks = _vf_realise.realise(res.poles, res.C, 1, 1, spec.rd)
+        det = {"history": hist, "basis": basis, "sk_start": res.start,
+               "lm_history": [float(v) for v in res.lm_history],
+               "poles_scaled": res.poles.all(), "residue_ranks": ranks}
+        e = _assemble_pf(pr, det, res, spec, _delay_chain(A, B, C, D, dd), dd, "freqid.max",
+                         settings, "enforce" if stable else None)
+        e.details["history"] = hist
+    else:
+        vec, best, hist = _max_siso(pr, iterations, refine, tol, stable, n_sides, margin,
+                                    progress, k0, k0 + 1 / (p * m))
+        e = _assemble(pr, vec[None, :], None, "freqid.max", settings, {"history": hist})
+    e.details["stability"]["requested"] = "constrain" if stable else None
+    return e, hist
+
+
+def _join_elements(data, S_all, ests, hists, stable):
+    """One Estimate of the element fits of a MIMO fit_max: their block-diagonal state space
+    ``y_i = sum_j P_ij u_j`` reduced to a minimal realisation (unless that loses modes)."""
+    p, m = data.shape
     # assemble the element models into one state space: y_i = sum_j P_ij u_j
     blocks = []
     for idx, e in enumerate(ests):

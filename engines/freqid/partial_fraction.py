@@ -17,7 +17,7 @@ import control
 from ..data import DataError
 from ..estimate.structures import Estimate
 from ..lti import resolvent_response, tf_q
-from ..poly import _factor_products
+from ..poly import factor_products
 from . import vf as _vf
 from . import vf_fit as _vf_fit
 from . import vf_realise as _vf_realise
@@ -139,7 +139,7 @@ def _pf_numerators(poles, C, rd):
     ``f_k = xi^2 - 2 Re(a) xi + |a|^2`` of the poles; element e's numerator is
     ``D a + sum_k n_k(xi) prod_{j != k} f_j(xi)`` with the factor's own numerator ``n_k`` (``c``
     for a real pole, ``2 c1 xi - 2 c1 Re a - 2 c2 Im a`` for a pair in Gustavsen's real basis).
-    All products ``prod_{j != k} f_j`` (and ``a``) come from :func:`engines.poly._factor_products`.
+    All products ``prod_{j != k} f_j`` (and ``a``) come from :func:`engines.poly.factor_products`.
     Returns ``a`` (n + 1,) and the numerators (E, n + 1), descending powers of xi (= ascending
     powers of xi^-1).
     """
@@ -148,12 +148,12 @@ def _pf_numerators(poles, C, rd):
     C = np.asarray(C, float)
     cr, ci = poles.cplx.real, poles.cplx.imag
     # the factors' coefficients as python floats (the same float64 operations as on arrays;
-    # _factor_products loops over them one by one)
+    # factor_products loops over them one by one)
     crl, cil = cr.tolist(), ci.tolist()
     lin = [-r for r in poles.real.real.tolist()] + [-2.0 * c for c in crl]
     quad = [0.0] * nr + [c * c + d * d for c, d in zip(crl, cil)]
     # columns 0..nf-1: prod_{j != k} f_j, column nf: a; monic, from the top (degree n - 1 or n - 2)
-    Pr = _factor_products(lin, quad, n)
+    Pr = factor_products(lin, quad, n)
     a = Pr[:, nf].copy()
     num = (C[:, n, None] * a[None, :]) if rd == 0 else np.zeros((C.shape[0], n + 1))
     # the numerators end with the constant term: the products shifted by the factor's degree
@@ -406,6 +406,7 @@ def _balance(A):
 
 def _assemble_pf(pr, details, res, spec, abcd, dd, method, settings, stable):
     """Estimate of a partial-fraction fit: modal real state space; TF only when exact enough."""
+    # long: one decision (TF or modal form), its checks in order on shared arrays
     A, B, C, D = abcd                      # scaled variable, problem orientation
     discrete = pr.domain != "continuous"
     dt = pr.Ts if discrete else 0

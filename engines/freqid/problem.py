@@ -45,6 +45,7 @@ class _Problem:
 
     def __init__(self, data, na, nb, d, weight, mfd, domain, structure=None, clip=1e-6,
                  w_out=None, w_in=None):
+        # long: the argument checks and set-up of a fit, in the order their errors are reported
         if not isinstance(data, FreqData):
             raise DataError(f"data must be an engines.data.FreqData, got {type(data).__name__}")
         wp0 = data.omega[data.omega > 0]
@@ -435,6 +436,7 @@ def _refit_BD(pr, A, C, D0):
 
 def _assemble(pr, theta, stable, method, settings, details):
     """Realise theta, optionally reflect unstable poles, minimal realisation, Estimate."""
+    # long: realise, reflect, minimal realisation, details: in order, shared matrices
     A, B, C, D = _observer_form(pr, theta)
     xi_m = _model_xi(pr)
     discrete = pr.domain != "continuous"

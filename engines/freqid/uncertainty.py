@@ -42,7 +42,7 @@ import control
 import numpy as np
 
 from ..data import DataError
-from ..poly import _factor_products
+from ..poly import factor_products
 from ..types import ArrayLike, LTIModel
 
 if TYPE_CHECKING:
@@ -319,12 +319,12 @@ def _poly_jacobian(spec: dict[str, Any], theta: np.ndarray, kmax: int,
     Dh[1:, nr:n] = gM[:, nr:].view(float)
     Dh[1:, n:n + nr] = f * Mp[:, :nr].real
     Dh[1:, n + nr:2 * n] = f * Mp[:, nr:].view(float)
-    # denominator: the products of all factors but one (engines.poly._factor_products)
+    # denominator: the products of all factors but one (engines.poly.factor_products)
     st, omf = mu[nr:].real, -mu[nr:].imag
     lin = np.concatenate([-mu[:nr].real, -2 * st])
     quad = np.concatenate([np.zeros(nr), st ** 2 + omf ** 2])
     nf = nr + npair
-    R = _factor_products(lin, quad, n)   # column i: all factors but the i-th; the last: all
+    R = factor_products(lin, quad, n)   # column i: all factors but the i-th; the last: all
     a = R[:, -1].copy()
     Da = np.zeros((n + 1, d))
     Rp = R[:, nr:nf]

@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..optimize import _linear_rest
+from ..optimize import linear_rest
 from ..types import ComplexArray
 from .vf import (Poles, Spec, _LM_EXACT, _LM_TOL, _N_STARTS, _sse, _start, basis_response, bounded,
                  flip, is_stable, lm, relocate, residues)
@@ -208,13 +208,13 @@ def _limit(own):
     one), or None: the last three changes of J of one sign, each at most ``_GEOM`` times the one
     before and their ratios within ``_GEOM_SPREAD`` of each other (the first steps from a start
     fall by orders of magnitude: no rate yet); the limit adds the geometric rest
-    ``d rho / (1 - rho)`` (:func:`engines.optimize._linear_rest`, either direction).
+    ``d rho / (1 - rho)`` (:func:`engines.optimize.linear_rest`, either direction).
     """
     if len(own) < 4:
         return None
     x = own[-4:]
     sign = 1.0 if x[-1] <= x[0] else -1.0
-    rest = _linear_rest([sign * v for v in x], _GEOM, _GEOM_SPREAD)
+    rest = linear_rest([sign * v for v in x], _GEOM, _GEOM_SPREAD)
     return None if not math.isfinite(rest) else float(x[-1] - sign * rest)
 
 

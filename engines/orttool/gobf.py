@@ -242,6 +242,7 @@ def fit(data: TimeData, poles: Any, n: int, initial_conditions: str | Sequence[i
     >>> bool(np.allclose(est.parameters[2:], 0, atol=1e-10))   # alpha_k = 0 for k > 1
     True
     """
+    # long: checks, regressors, initial conditions, covariance: in order, shared data
     u, y, Ts, name = _siso(data)
     progress = as_callable("progress", progress)
     sections, secs, n = _secs_for(poles, n, Ts)

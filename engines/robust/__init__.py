@@ -34,10 +34,9 @@ synthesis (:func:`design`) is a search over the nominal closed-loop poles that m
 """
 from __future__ import annotations
 
-from ..poly import roots as _roots
-from .rst import closed_loop_poly, PlantStructure, RST, SKIP, unmodeled_response, _as_rst, _stable
+from .rst import closed_loop_poly, PlantStructure, RST, SKIP, unmodeled_response, as_rst
 from .estimation import compare_poles, data_filter, DataFilter, Ellipsoid, ellipsoid, ellipsoid_from_covariance, filtered_ls, FilteredLS, validate, Validation
-from .region import boundary_poles, DRegion, margin_profile, robust_margin, sample_check, SampleCheck, _batch_roots
+from .region import boundary_poles, DRegion, margin_profile, robust_margin, sample_check, SampleCheck
 from .design import Design, design, diophantine, place
 from .internal_model import internal_model, InternalModel, unmodeled_comparison, UnmodeledComparison
 
@@ -70,7 +69,5 @@ __all__ = [
     "internal_model",
     "UnmodeledComparison",
     "unmodeled_comparison",
+    "as_rst",
 ]
-
-# helpers other engine modules use (engines.scenarios)
-_SHARED = (SKIP, _as_rst, _roots, _stable, _batch_roots)

@@ -255,16 +255,7 @@ def design(theta: ArrayLike, P: ArrayLike | Ellipsoid, region: DRegion, Rfix: Ar
     n_check = as_int("n_check", n_check, 8, 10_000_000)
     starts = as_int("starts", starts, 1, 100)
     maxfev = as_int("maxfev", maxfev, 10, 1_000_000)
-    # bound the run time up front (about 1 ms per evaluation at n_grid = 1000 on the maglev case)
-    if starts * maxfev > DESIGN_MAX_EVALUATIONS:
-        raise DataError(f"starts x maxfev = {starts * maxfev} objective evaluations; at most "
-                        f"{DESIGN_MAX_EVALUATIONS} are allowed (lower starts or maxfev)")
-    if starts * maxfev * max(n_grid, 1000) > DESIGN_MAX_WORK:
-        raise DataError(f"starts x maxfev x n_grid = {starts * maxfev * n_grid:.3g}; at most {DESIGN_MAX_WORK:.3g} "
-                        "are allowed (lower n_grid, starts or maxfev)")
-    if starts * n_check > DESIGN_MAX_CHECK:
-        raise DataError(f"starts x n_check = {starts * n_check:.3g} boundary points; at most {DESIGN_MAX_CHECK:.3g} "
-                        "are allowed (lower n_check or starts)")
+    _check_design_work(starts, maxfev, n_grid, n_check)
     seed = as_int("seed", seed, 0, 2 ** 31)
     progress = as_callable("progress", progress)
     A, B = structure.polys(theta)
@@ -280,17 +271,64 @@ def design(theta: ArrayLike, P: ArrayLike | Ellipsoid, region: DRegion, Rfix: Ar
     diophantine(A, B, np.ones(1), Rfix, Sfix)
     w = region._grid(n_grid)
     w_check = region._grid(n_check)
+    loop = (structure, theta, A, B, Rfix, Sfix)
+    best_p, evals = _search_poles(loop, P, region, w, w_check, target, starts, maxfev, seed, progress)
+    if best_p is None:
+        return Design(None, np.zeros(0, complex), 0.0, False,
+                      "no admissible pole placement was found; relax the fixed factors", evals)
+    if isinstance(T, str):
+        as_choice("T", T, ("unit",))
+        rst = _controller_of(A, B, Rfix, Sfix, best_p, "unit")
+    else:
+        rst = _controller_of(A, B, Rfix, Sfix, best_p, _poly("T", T))
+    c0, G = _affine_ac(structure, rst, theta)
+    mu = _margin_core(c0, G, P, region, w_check, refine=True, n_refine=8)[0]
+    settings = {"region": region.to_dict(), "Rfix": Rfix.tolist(), "Sfix": Sfix.tolist(),
+                "structure": structure.to_dict(), "target": target, "seed": seed}
+    if mu > 1.0:
+        msg = f"robust design found: margin {mu:.3f} > 1 (every plant of the ellipsoid has its poles in D)"
+    else:
+        msg = (f"no robust design found (best margin {mu:.3f} <= 1): lower the confidence level (smaller "
+               "ellipsoid, step 5) or relax omega_min / zeta_min (larger region D, step 6)")
+    return Design(rst, _roots(c0), mu, mu > 1.0, msg, evals, settings)
+
+
+def _check_design_work(starts, maxfev, n_grid, n_check):
+    """Bound design()'s run time up front (about 1 ms per evaluation at n_grid = 1000 on the
+    maglev case): DataError beyond the evaluation, work and check budgets."""
+    if starts * maxfev > DESIGN_MAX_EVALUATIONS:
+        raise DataError(f"starts x maxfev = {starts * maxfev} objective evaluations; at most "
+                        f"{DESIGN_MAX_EVALUATIONS} are allowed (lower starts or maxfev)")
+    if starts * maxfev * max(n_grid, 1000) > DESIGN_MAX_WORK:
+        raise DataError(f"starts x maxfev x n_grid = {starts * maxfev * n_grid:.3g}; at most {DESIGN_MAX_WORK:.3g} "
+                        "are allowed (lower n_grid, starts or maxfev)")
+    if starts * n_check > DESIGN_MAX_CHECK:
+        raise DataError(f"starts x n_check = {starts * n_check:.3g} boundary points; at most {DESIGN_MAX_CHECK:.3g} "
+                        "are allowed (lower n_check or starts)")
+
+
+def _controller_of(A, B, Rfix, Sfix, p, Tp=None):
+    """The RST controller that places the closed-loop poles ``p`` (Diophantine equation with the
+    fixed factors); ``T = 1``, the unit-gain ``T`` (``Tp = "unit"``) or ``Tp``."""
+    R, S = diophantine(A, B, np.real(np.poly(p)), Rfix, Sfix)
+    if Tp is None:
+        return RST(R, S, np.ones(1))
+    if isinstance(Tp, str):
+        Tp = _unit_gain_T(A, B, R, S)
+    return RST(R, S, Tp)
+
+
+def _search_poles(loop, P, region, w, w_check, target, starts, maxfev, seed, progress):
+    """design()'s search: Nelder-Mead on the margin over the poles of every split into pairs and
+    real poles (all real first), ``starts`` starts each (:func:`_start_poles`), the best point of a
+    start confirmed on ``w_check``. Returns the best poles (None if none) and the evaluations."""
+    structure, theta, A, B, Rfix, Sfix = loop
+    a = _trimb(_pmul(A, Rfix))
+    b = _trimb(_pmul(B, Sfix))
+    npoles = a.size + b.size - 3
     rng = np.random.default_rng(seed)
     evals = 0
     run_best: list[Any] = [-np.inf, None]
-
-    def controller_of(p, Tp=None):
-        R, S = diophantine(A, B, np.real(np.poly(p)), Rfix, Sfix)
-        if Tp is None:
-            return RST(R, S, np.ones(1))
-        if isinstance(Tp, str):
-            Tp = _unit_gain_T(A, B, R, S)
-        return RST(R, S, Tp)
 
     # the Sylvester matrix depends only on A R_fix and B S_fix: invert it once for the search
     Minv = np.linalg.inv(_sylvester(a, b))
@@ -317,27 +355,15 @@ def design(theta: ArrayLike, P: ArrayLike | Ellipsoid, region: DRegion, Rfix: Ar
     total = len(configs) * starts
     done = 0
     best_mu, best_p = -np.inf, None
-    k0, kpi = region.kappa(0.0), region.kappa(np.pi)
     for npairs, nreal in configs:
         for s in range(starts):
-            if s == 0:    # real poles spread from 0.9 kappa(0) towards the origin, pairs damped
-                pr = 0.9 * k0 * 0.6 ** np.arange(nreal)
-                pp = [0.8 * k0 * np.exp(1j * 0.5 * region.omega_min * (k + 1)) for k in range(npairs)]
-            elif s == 1:  # fast: everything near the origin
-                pr = np.linspace(0.5, 0.05, nreal) * k0
-                pp = [0.3 * np.exp(1j * 0.3 * (k + 1)) for k in range(npairs)]
-            else:
-                pr = rng.uniform(-0.5 * kpi, 0.97 * k0, nreal)
-                pp = []
-                for _ in range(npairs):
-                    phi = rng.uniform(0.01, 1.2)
-                    pp.append(region.kappa(phi) * rng.uniform(0.2, 0.97) * np.exp(1j * phi))
+            pp, pr = _start_poles(s, npairs, nreal, region, rng)
             run_best[:] = [-np.inf, None]
             optimize.minimize(objective, _pole_unmap(pp, pr, region), args=(npairs, nreal), method="Nelder-Mead",
                               callback=cb, options={"maxfev": maxfev, "xatol": 1e-6, "fatol": 1e-7, "adaptive": True})
             if run_best[1] is not None:
                 # the search grid may miss a narrow dip: confirm on the fine grid
-                rst = controller_of(run_best[1])
+                rst = _controller_of(A, B, Rfix, Sfix, run_best[1])
                 c0, G = _affine_ac(structure, rst, theta)
                 mu = _margin_core(c0, G, P, region, w_check, refine=True, n_refine=8)[0]
                 if mu > best_mu:
@@ -350,21 +376,23 @@ def design(theta: ArrayLike, P: ArrayLike | Ellipsoid, region: DRegion, Rfix: Ar
                 break
         if best_mu > 1.0:   # feasible in this pole configuration: good enough, stop searching
             break
-    if best_p is None:
-        return Design(None, np.zeros(0, complex), 0.0, False,
-                      "no admissible pole placement was found; relax the fixed factors", evals)
-    if isinstance(T, str):
-        as_choice("T", T, ("unit",))
-        rst = controller_of(best_p, "unit")
+    return best_p, evals
+
+
+def _start_poles(s, npairs, nreal, region, rng):
+    """Start ``s`` of a pole split: the pairs ``pp`` and the real poles ``pr`` (two deterministic
+    starts, then random ones from ``rng``)."""
+    k0, kpi = region.kappa(0.0), region.kappa(np.pi)
+    if s == 0:    # real poles spread from 0.9 kappa(0) towards the origin, pairs damped
+        pr = 0.9 * k0 * 0.6 ** np.arange(nreal)
+        pp = [0.8 * k0 * np.exp(1j * 0.5 * region.omega_min * (k + 1)) for k in range(npairs)]
+    elif s == 1:  # fast: everything near the origin
+        pr = np.linspace(0.5, 0.05, nreal) * k0
+        pp = [0.3 * np.exp(1j * 0.3 * (k + 1)) for k in range(npairs)]
     else:
-        rst = controller_of(best_p, _poly("T", T))
-    c0, G = _affine_ac(structure, rst, theta)
-    mu = _margin_core(c0, G, P, region, w_check, refine=True, n_refine=8)[0]
-    settings = {"region": region.to_dict(), "Rfix": Rfix.tolist(), "Sfix": Sfix.tolist(),
-                "structure": structure.to_dict(), "target": target, "seed": seed}
-    if mu > 1.0:
-        msg = f"robust design found: margin {mu:.3f} > 1 (every plant of the ellipsoid has its poles in D)"
-    else:
-        msg = (f"no robust design found (best margin {mu:.3f} <= 1): lower the confidence level (smaller "
-               "ellipsoid, step 5) or relax omega_min / zeta_min (larger region D, step 6)")
-    return Design(rst, _roots(c0), mu, mu > 1.0, msg, evals, settings)
+        pr = rng.uniform(-0.5 * kpi, 0.97 * k0, nreal)
+        pp = []
+        for _ in range(npairs):
+            phi = rng.uniform(0.01, 1.2)
+            pp.append(region.kappa(phi) * rng.uniform(0.2, 0.97) * np.exp(1j * phi))
+    return pp, pr

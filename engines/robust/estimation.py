@@ -9,7 +9,7 @@ from ..checks import MAX_ORDER, as_choice, as_float, as_int, as_real_array
 from ..data import DataError
 from ..lti import tf_q
 from ..poly import roots as _roots, trim as _trimb
-from .rst import PlantStructure, RST, SKIP, _as_rst, _as_structure, _numbers, _poly, _reference, _siso_data, _stable, closed_loop_poly
+from .rst import PlantStructure, RST, SKIP, as_rst, _as_structure, _numbers, _poly, _reference, _siso_data, _stable, closed_loop_poly
 from ..types import ArrayLike, BoolArray, FloatArray, JSONDict, LTIModel, Seed, StructureSpec
 from typing import TYPE_CHECKING
 
@@ -84,7 +84,7 @@ def data_filter(data: TimeData, controller: RST | LTIModel, structure: str = "ar
     3
     """
     u, y = _siso_data(data)
-    rst = _as_rst("controller", controller, data.Ts)
+    rst = as_rst("controller", controller, data.Ts)
     structure = as_choice("structure", structure, ("armax", "arx"))
     order = as_int("order", order, 1, 20)
     r = _reference(data, rst, reference)
@@ -190,7 +190,7 @@ def filtered_ls(data: TimeData, controller: RST | LTIModel,
     FilteredLS
     """
     u, y = _siso_data(data)
-    rst = _as_rst("controller", controller, data.Ts)
+    rst = as_rst("controller", controller, data.Ts)
     structure = _as_structure("parametrization", parametrization)
     num, den = _filter_polys(filter)
     if not _stable(den):

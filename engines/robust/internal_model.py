@@ -8,7 +8,7 @@ from ..checks import as_int
 from ..data import DataError, TimeData
 from ..poly import pdiv_exact as _pdiv_exact, padd as _padd, pmul as _pmul
 from ..poly import roots as _roots, trim as _trimb
-from .rst import RST, _as_rst, _as_structure, _poly, _reference, _siso_data, _stable, closed_loop_poly, unmodeled_response
+from .rst import RST, as_rst, _as_structure, _poly, _reference, _siso_data, _stable, closed_loop_poly, unmodeled_response
 from .design import diophantine
 from ..types import ArrayLike, LTIModel, StructureSpec
 
@@ -109,7 +109,7 @@ def internal_model(data2: TimeData, controller: RST | LTIModel, theta2: ArrayLik
     u, y = _siso_data(data2)
     structure = _as_structure("structure", structure)
     theta2 = structure.check_theta("theta2", theta2)
-    rst = _as_rst("controller", controller, data2.Ts)
+    rst = as_rst("controller", controller, data2.Ts)
     deg_q = as_int("deg_q", deg_q, 0, 50)
     skip = as_int("skip", skip, 0, max(data2.N - 1, 0))
     Rfix = _trimb(_poly("Rfix", Rfix, monic=True))
@@ -238,8 +238,8 @@ def unmodeled_comparison(data_before: TimeData, data_after: TimeData, controller
         raise DataError(f"the two experiments differ in length or sampling period ({data_before.N} samples at "
                         f"{data_before.Ts} s vs {data_after.N} at {data_after.Ts} s); the same reference is needed")
     skip = as_int("skip", skip, 0, max(data_before.N - 2, 0))
-    k0 = _as_rst("controller_before", controller_before, data_before.Ts)
-    k1 = _as_rst("controller_after", controller_after, data_after.Ts)
+    k0 = as_rst("controller_before", controller_before, data_before.Ts)
+    k1 = as_rst("controller_after", controller_after, data_after.Ts)
     r0 = _reference(data_before, k0, None)
     r1 = _reference(data_after, k1, None)
     scale = max(float(np.abs(r0).max()), 1e-300)

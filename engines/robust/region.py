@@ -7,7 +7,7 @@ import numpy as np
 from ..checks import as_float, as_int
 from ..data import DataError
 from ..poly import roots as _roots
-from .rst import SAMPLE_CHECK_MAX, _affine_ac, _as_rst, _as_structure, _numbers
+from .rst import SAMPLE_CHECK_MAX, _affine_ac, as_rst, _as_structure, _numbers
 from .estimation import Ellipsoid, _as_P
 from ..types import (ArrayLike, BoolArray, ComplexArray, ExecutorLike, FloatArray, JSONDict, LTIModel, Seed,
                      StructureSpec)
@@ -239,7 +239,7 @@ def robust_margin(controller: RST | LTIModel, theta: ArrayLike, P: ArrayLike | E
     theta = structure.check_theta("theta", theta)
     P = _as_P(P, structure.n)
     region = _as_region(region)
-    rst = _as_rst("controller", controller)
+    rst = as_rst("controller", controller)
     n = as_int("n", n, 4, 10_000_000)
     c0, G = _affine_ac(structure, rst, theta)
     return _margin_core(c0, G, P, region, region._grid(n), refine)[0]
@@ -252,7 +252,7 @@ def margin_profile(controller: RST | LTIModel, theta: ArrayLike, P: ArrayLike | 
     theta = structure.check_theta("theta", theta)
     P = _as_P(P, structure.n)
     region = _as_region(region)
-    rst = _as_rst("controller", controller)
+    rst = as_rst("controller", controller)
     w = region._grid(as_int("n", n, 4, 10_000_000))
     z = region.kappa(w) * np.exp(1j * w)
     c0, G = _affine_ac(structure, rst, theta)
@@ -320,7 +320,7 @@ def sample_check(controller: RST | LTIModel, ell: Ellipsoid, region: DRegion, n:
         raise DataError(f"ell must be an Ellipsoid, got {type(ell).__name__}")
     structure = _as_structure("structure", structure if structure is not None else (ell.structure or "maglev"))
     region = _as_region(region)
-    rst = _as_rst("controller", controller)
+    rst = as_rst("controller", controller)
     n = as_int("n", n, 1, SAMPLE_CHECK_MAX)
     seed = as_int("seed", seed, 0, 2 ** 32 - 2)   # seed and seed + 1 are used
     frac = as_float("surface_fraction", surface_fraction, 0.0, 1.0)
@@ -359,7 +359,7 @@ def boundary_poles(ell: Ellipsoid, controller: RST | LTIModel, n: int = 120,
     if structure.n != ell.center.size:
         raise DataError(f"the parametrisation has {structure.n} parameters ({', '.join(structure.names)}) but the "
                         f"ellipse has {ell.center.size}")
-    rst = _as_rst("controller", controller)
+    rst = as_rst("controller", controller)
     th = ell.boundary(as_int("n", n, 3, 100_000))
     c0, G = _affine_ac(structure, rst, ell.center)
     C = c0 + (th - ell.center) @ G

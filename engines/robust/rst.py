@@ -169,7 +169,9 @@ class RST:
         return cls(d["R"], d["S"], d["T"])
 
 
-def _as_rst(name: str, controller: RST | LTIModel, Ts: float | None = None) -> RST:
+def as_rst(name: str, controller: RST | LTIModel, Ts: float | None = None) -> RST:
+    """The controller as an :class:`RST`: an RST as is, a discrete SISO python-control model via
+    :meth:`RST.from_lti`; ``name`` is the argument named in the DataError otherwise."""
     if isinstance(controller, RST):
         return controller
     if isinstance(controller, control.LTI):
@@ -309,7 +311,7 @@ def closed_loop_poly(theta: ArrayLike, controller: RST | LTIModel, structure: St
     [1.0, -2.006424, 1.262235, -0.193875]
     """
     structure = _as_structure("structure", structure)
-    rst = _as_rst("controller", controller)
+    rst = as_rst("controller", controller)
     A, B = structure.polys(theta)
     return _trimb(_padd(_pmul(A, rst.R), _pmul(B, rst.S)))
 
@@ -358,7 +360,7 @@ def unmodeled_response(data: TimeData, controller: RST | LTIModel, theta: ArrayL
     """
     _, y = _siso_data(data)
     structure = _as_structure("structure", structure)
-    rst = _as_rst("controller", controller, data.Ts)
+    rst = as_rst("controller", controller, data.Ts)
     r = _reference(data, rst, reference)
     Ac = closed_loop_poly(theta, rst, structure)
     if not _stable(Ac):
