@@ -70,10 +70,6 @@ def private_imports(paths) -> list[str]:
 #: privates still imported across packages, renamed in the parallel split of the big engine files
 #: and boards.io (issue 26): each entry goes when its name is public; a stale entry fails too
 KNOWN = {
-    "engines/closid/mimo.py: from engines.estimate.arx import _left_mfd_ss",
-    "engines/freqid/partial_fraction.py: from engines.poly import _factor_products",
-    "engines/freqid/uncertainty.py: from engines.poly import _factor_products",
-    "engines/freqid/vf_fit.py: from engines.optimize import _linear_rest",
     "boards/io/lti.py: from boards.store import _is_rst",
     "boards/journal.py: from boards.io import _read_source",
 }

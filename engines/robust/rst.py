@@ -165,8 +165,8 @@ class RST:
 
 
 def as_rst(name: str, controller: RST | LTIModel, Ts: float | None = None) -> RST:
-    """``controller`` as an :class:`RST` (a discrete SISO python-control model is converted), or
-    DataError naming ``name``; ``Ts`` the sampling period a model must have."""
+    """The controller as an :class:`RST`: an RST as is, a discrete SISO python-control model via
+    :meth:`RST.from_lti`; ``name`` is the argument named in the DataError otherwise."""
     if isinstance(controller, RST):
         return controller
     if isinstance(controller, control.LTI):
