@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from typing import Sequence
 
 # One BLAS thread per computation: the server runs many users' work in parallel threads, and
 # multithreaded BLAS on top of that oversubscribes the cores (measured 20-100x slower under load).
@@ -13,7 +14,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 
-def build_parser():
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="identboard",
         description="identboard: a browser workbench for identification for control "
@@ -32,7 +33,7 @@ def build_parser():
     return p
 
 
-def build_export_parser():
+def build_export_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="identboard export-script",
         description="Write a session file as a Python script that replays it: the session's own arrays "
@@ -43,7 +44,7 @@ def build_export_parser():
     return p
 
 
-def export_script(argv):
+def export_script(argv: Sequence[str]) -> int:
     args = build_export_parser().parse_args(argv)
     from boards.session import Session
     from engines.data import DataError
@@ -57,7 +58,7 @@ def export_script(argv):
     return 0
 
 
-def main(argv=None):
+def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["export-script"]:
         return export_script(argv[1:])

@@ -12,9 +12,24 @@ import os
 import tempfile
 import threading
 from collections import deque
+from typing import TYPE_CHECKING, Any, Callable, Collection, Literal, Sequence, TypeAlias, TypeVar
 
 from boards.io import MAX_FILE_BYTES as MAX_UPLOAD  # also enforced while an upload arrives (app.client)
 from engines.data import DataError
+from engines.types import ArrayLike, ExecutorLike, LTIModel, Progress
+
+if TYPE_CHECKING:  # names for the annotations only
+    from boards.items import ControllerItem, DataItem, FrequencyItem, Item, ModelItem
+    from boards.session import Session
+    from boards.tools_robust import RobustEstimate, RobustInternalModel
+    from engines.data import FreqData
+    from engines.estimate.select import Scan
+    from engines.estimate.validation import Comparison, ResidualTest
+    from engines.robust import RST, SampleCheck
+
+_T = TypeVar("_T")
+#: a controller argument of the tools: an item id, False for "(none)" (no controller), None for the slot's
+ControllerId: TypeAlias = "str | Literal[False] | None"
 
 ZONES = ("working_data", "validation_data", "current_controller", "closid", "freqid", "orttool", "robust",
          "evaluate", "bin", "data", "frequency", "controller", "model")
@@ -22,7 +37,7 @@ CLOSID_METHODS = {"two-stage": "two_stage", "indirect": "indirect", "tailor-made
                   "coprime factor": "coprime", "dual-Youla": "dual_youla", "spectral": "spectral"}
 
 
-def _accepts(fn, name):
+def _accepts(fn: Callable[..., Any], name: str) -> bool:
     try:
         sig = inspect.signature(fn)
     except (TypeError, ValueError):
@@ -45,54 +60,55 @@ class Actions:
         Directory the session autosaves to; kept when the session is replaced (load / reset).
     """
 
-    def __init__(self, session, session_factory=None, autosave_dir=None):
+    def __init__(self, session: Session, session_factory: Callable[[], Session] | None = None,
+                 autosave_dir: str | None = None) -> None:
         self.session = session
         self.session_factory = session_factory
         self.autosave_dir = autosave_dir
-        self.messages = deque(maxlen=8)        # the status line's last messages
-        self.on_replace = []                    # callables(session) after load / reset
+        self.messages: deque[str] = deque(maxlen=8)        # the status line's last messages
+        self.on_replace: list[Callable[[Session], object]] = []   # callables(session) after load / reset
         self.lock = threading.RLock()           # one action at a time per session
-        self.evaluate_ids = []                  # items dropped on "evaluation views"
+        self.evaluate_ids: list[str] = []       # items dropped on "evaluation views"
 
     # -- helpers --------------------------------------------------------------------------------
-    def _status(self, msg):
+    def _status(self, msg: str) -> str:
         if msg:
             self.messages.append(str(msg))
         return msg
 
-    def _call(self, fn, *args, progress=None, **kw):
+    def _call(self, fn: Callable[..., _T], *args: Any, progress: Progress = None, **kw: Any) -> _T:
         if progress is not None and _accepts(fn, "progress"):
             kw["progress"] = progress
         with self.lock:
             return fn(*args, **kw)
 
-    def tool(self, step, *args, progress=None, **kw):
+    def tool(self, step: str, *args: Any, progress: Progress = None, **kw: Any) -> Any:
         """One step of a tool panel: the session method ``step`` (e.g. ``"orttool_iterate"``)."""
         return self._call(getattr(self.session, step), *args, progress=progress, **kw)
 
-    def item(self, item_id):
+    def item(self, item_id: str) -> Item:
         return self.session.find(item_id)
 
-    def selected_ids(self, kinds=None):
-        out = []
+    def selected_ids(self, kinds: Collection[str] | None = None) -> list[str]:
+        out: list[str] = []
         for kind, board in self.session.boards.items():
             if kinds is None or kind in kinds:
                 out.extend(board.selected)
         return out
 
     # -- desk gestures and their button twins -----------------------------------------------------
-    def select(self, item_id, add=True):
+    def select(self, item_id: str, add: bool = True) -> Item:
         item = self.item(item_id)
         with self.lock:
             self.session.boards[item.kind].select(item_id, add=add)
         return item
 
-    def clear_selection(self):
+    def clear_selection(self) -> None:
         with self.lock:
             for b in self.session.boards.values():
                 b.clear_selection()
 
-    def drop(self, item_id, zone):
+    def drop(self, item_id: str, zone: str) -> str:
         """A drag & drop of an item onto a zone (or a board) of the desk."""
         if zone not in ZONES:
             raise DataError(f"zone must be one of {', '.join(ZONES)}, got {zone!r}")
@@ -112,7 +128,7 @@ class Actions:
             return self._status(msg)
         return self._status(self._call(self.session.drop, item_id, zone))
 
-    def put_selected_into(self, zone):
+    def put_selected_into(self, zone: str) -> str:
         """Button twin of a drag: every selected item goes into ``zone``."""
         ids = self.selected_ids()
         if not ids:
@@ -120,22 +136,23 @@ class Actions:
         msgs = [self.drop(i, zone) for i in ids]
         return "; ".join(m for m in msgs if m)
 
-    def rename(self, item_id, name):
+    def rename(self, item_id: str, name: str) -> str:
         self._call(self.session.rename, item_id, name)  # journaled and undoable (not the board's rename)
         return self._status(f"renamed to {name}")
 
     # -- undo / redo (boards.undo) -------------------------------------------------------------------
-    def undo(self):
+    def undo(self) -> str:
         label = self._call(self.session.undo)
         self.evaluate_ids = [i for i in self.evaluate_ids if self._exists(i)]
         return self._status(f"undone: {label.replace('_', ' ')}")
 
-    def redo(self):
+    def redo(self) -> str:
         label = self._call(self.session.redo)
         return self._status(f"redone: {label.replace('_', ' ')}")
 
     # -- import / export --------------------------------------------------------------------------
-    def upload(self, filename, content, kind=None, ts_data=None, ts_frequency=None, **options):
+    def upload(self, filename: str, content: bytes | bytearray, kind: str | None = None, ts_data: float | None = None,
+               ts_frequency: float | None = None, **options: Any) -> Item:
         """Import an uploaded file onto its board.
 
         ``ts_data`` is the sampling time for a time-data file and ``ts_frequency`` for a frequency
@@ -154,23 +171,24 @@ class Actions:
         self._status(f"imported {filename} as {item.kind} item {item.name!r}")
         return item
 
-    def import_lti(self, text, form="numden", nstates=None, Ts=1.0, kind="controller", name=None):
-        kw = {} if not name else {"name": name}
+    def import_lti(self, text: str, form: str = "numden", nstates: int | None = None, Ts: float | None = 1.0,
+                   kind: str = "controller", name: str | None = None) -> ControllerItem | ModelItem:
+        kw: dict[str, Any] = {} if not name else {"name": name}
         item = self._call(self.session.import_lti, text, form=form, nstates=nstates, Ts=Ts, kind=kind, **kw)
         self._status(f"imported {kind} {item.name!r}")
         return item
 
-    def export_item(self, item_id, fmt):
+    def export_item(self, item_id: str, fmt: str) -> tuple[str, bytes]:
         filename, content = self._call(self.session.export_item, item_id, fmt)
         self._status(f"exported {filename}")
         return filename, content
 
-    def session_script(self):
+    def session_script(self) -> bytes:
         """The session as a Python script that replays it (arrays embedded: one file to download)."""
         with self.lock:
             return self.session.to_script().encode()
 
-    def session_bytes(self):
+    def session_bytes(self) -> bytes:
         """The session file (.idb) as bytes, for the download button."""
         with self.lock, tempfile.TemporaryDirectory() as tmp:
             path = os.path.join(tmp, "session.idb")
@@ -178,7 +196,7 @@ class Actions:
             with open(path, "rb") as f:
                 return f.read()
 
-    def load_session(self, filename, content):
+    def load_session(self, filename: str, content: bytes) -> str:
         from boards.session import Session
 
         if not content:
@@ -191,14 +209,14 @@ class Actions:
         self._replace_contents(new, "load session")
         return self._status(f"loaded session {filename}")
 
-    def reset_demo(self):
+    def reset_demo(self) -> str:
         from boards.session import Session
 
         new = (self.session_factory or Session.demo)()
         self._replace_contents(new, "reset to demo")
         return self._status("reset to the demo session (undo brings your work back)")
 
-    def _replace_contents(self, new, label):
+    def _replace_contents(self, new: Session, label: str) -> None:
         """Reset / load: the session takes ``new``'s contents in place, as one undoable step (its
         autosave directory, listeners and undo history stay)."""
         with self.lock:
@@ -207,7 +225,7 @@ class Actions:
         for cb in list(self.on_replace):
             cb(self.session)
 
-    def _replace(self, new, autosave_dir=None):
+    def _replace(self, new: Session, autosave_dir: str | None = None) -> None:
         """Another session object takes over (the sessions menu opens another session, autosaved
         to ``autosave_dir``)."""
         with self.lock:
@@ -225,24 +243,28 @@ class Actions:
             cb(new)
 
     # -- the tools ----------------------------------------------------------------------------------
-    def closid(self, method, data_id=None, controller_id=None, progress=None, **options):
+    def closid(self, method: str, data_id: str | None = None, controller_id: ControllerId = None,
+               progress: Progress = None, **options: Any) -> ModelItem:
         method = CLOSID_METHODS.get(method, method)
         item = self._call(self.session.identify_closid, method, data_id=data_id, controller_id=controller_id,
                           progress=progress, **options)
         self._status(f"CLOSID {method}: model {item.name!r} on the model board")
         return item
 
-    def freqid(self, freq_id, na, nb, method="ls", progress=None, **options):
+    def freqid(self, freq_id: str | None, na: int, nb: int, method: str = "ls", progress: Progress = None,
+               **options: Any) -> ModelItem:
         item = self._call(self.session.fit_freqid, freq_id, na, nb, method=method, progress=progress, **options)
         self._status(f"FREQID {method}: model {item.name!r} on the model board")
         return item
 
-    def orttool(self, data_id=None, poles=None, n=None, progress=None, **options):
+    def orttool(self, data_id: str | None = None, poles: ArrayLike | None = None, n: int | None = None,
+                progress: Progress = None, **options: Any) -> ModelItem:
         item = self._call(self.session.fit_orttool, data_id=data_id, poles=poles, n=n, progress=progress, **options)
         self._status(f"ORTTOOL: model {item.name!r} on the model board")
         return item
 
-    def robust(self, data_id=None, controller_id=None, progress=None, **options):
+    def robust(self, data_id: str | None = None, controller_id: str | None = None, progress: Progress = None,
+               **options: Any) -> ControllerItem:
         item = self._call(self.session.design_robust, data_id=data_id, controller_id=controller_id,
                           progress=progress, **options)
         self._status(f"robust design: controller {item.name!r} on the controller board")
@@ -250,19 +272,21 @@ class Actions:
 
     # -- order scans and validation (issue 16) -----------------------------------------------------------
     #: where scans run: callable() -> None, a concurrent.futures.Executor or a dask Client (set by the app)
-    batch_executor = None
+    batch_executor: Callable[[], ExecutorLike] | None = None
 
-    def _executor(self):
+    def _executor(self) -> ExecutorLike:
         return None if self.batch_executor is None else self.batch_executor()
 
-    def scan_orders(self, family, data_id=None, criterion="mdl", validation_id=None, progress=None, **orders):
+    def scan_orders(self, family: str, data_id: str | None = None, criterion: str = "mdl",
+                    validation_id: str | None = None, progress: Progress = None, **orders: Any) -> Scan:
         sc = self._call(self.session.scan_orders, family, data_id=data_id, criterion=criterion,
                         validation_id=validation_id, executor=self._executor(), progress=progress, **orders)
         self._status(f"{sc.family} scan: best row {sc.best_index}{' (cancelled)' if sc.cancelled else ''}")
         return sc
 
-    def scan_closid_object(self, method, family, data_id=None, controller_id=None, criterion="mdl", progress=None,
-                           **orders):
+    def scan_closid_object(self, method: str, family: str, data_id: str | None = None,
+                           controller_id: ControllerId = None, criterion: str = "mdl", progress: Progress = None,
+                           **orders: Any) -> Scan:
         method = CLOSID_METHODS.get(method, method)
         sc = self._call(self.session.scan_closid_object, method, family, data_id=data_id,
                         controller_id=controller_id, criterion=criterion, executor=self._executor(),
@@ -270,45 +294,47 @@ class Actions:
         self._status(f"CLOSID {method} object scan: best row {sc.best_index}")
         return sc
 
-    def keep_candidate(self, scan, index, name=None):
+    def keep_candidate(self, scan: Scan, index: int, name: str | None = None) -> ModelItem:
         item = self._call(self.session.keep_candidate, scan, index, name=name)
         self._status(f"candidate {index} kept: model {item.name!r} on the model board")
         return item
 
-    def split_data(self, data_id=None, fraction=0.5):
+    def split_data(self, data_id: str | None = None, fraction: float = 0.5) -> tuple[DataItem, DataItem]:
         est, val = self._call(self.session.split_data, data_id, fraction=fraction)
         self._status(f"split: {est.name!r} (working data) and {val.name!r} (validation data)")
         return est, val
 
-    def model_uncertainty(self, model_id, omega=None, confidence=0.95):
+    def model_uncertainty(self, model_id: str, omega: ArrayLike | None = None,
+                          confidence: float = 0.95) -> dict[str, Any]:
         return self._call(self.session.model_uncertainty, model_id, omega=omega, confidence=confidence)
 
-    def residual_analysis(self, model_id, data_id=None, lags=25, confidence=0.99):
+    def residual_analysis(self, model_id: str, data_id: str | None = None, lags: int = 25,
+                          confidence: float = 0.99) -> ResidualTest:
         return self._call(self.session.residual_analysis, model_id, data_id=data_id, lags=lags, confidence=confidence)
 
-    def compare_models(self, model_ids, data_id=None):
+    def compare_models(self, model_ids: Sequence[str], data_id: str | None = None) -> Comparison:
         return self._call(self.session.compare_models, model_ids, data_id=data_id)
 
     # -- what the evaluation views show -------------------------------------------------------------
-    def evaluation_items(self):
+    def evaluation_items(self) -> list[Item]:
         """Models (and data) to evaluate: the selected ones, else those dropped on the zone."""
         ids = self.selected_ids(("model",)) or [i for i in self.evaluate_ids if self._exists(i)]
         return [self.item(i) for i in ids]
 
-    def _exists(self, item_id):
+    def _exists(self, item_id: str) -> bool:
         try:
             self.item(item_id)
             return True
         except DataError:
             return False
 
-    def slot_item(self, slot):
+    def slot_item(self, slot: str) -> Item | None:
         iid = self.session.slots.get(slot)
         return None if iid is None else self.item(iid)
 
 
     # -- tool steps with a status line ------------------------------------------------------------
-    def add_weight(self, fd, name="weight"):
+    def add_weight(self, fd: FreqData, name: str = "weight") -> FrequencyItem:
         """Put an edited weighting on the frequency board (FREQID's weight editor)."""
         from boards.board import unique_name
         from boards.items import FrequencyItem
@@ -316,37 +342,39 @@ class Actions:
         name = unique_name(self.session.frequency, name)   # each saved weight keeps its own name
         return self._call(self.session.add, FrequencyItem(fd, is_weight=True, name=name, origin="weight editor"))
 
-    def describe(self, item_id, text):
+    def describe(self, item_id: str, text: str) -> str:
         """Set the description of an item (FREQID asks for it before the model goes on the board)."""
         self._call(self.session.describe, item_id, text)
         return self._status("description set")
 
-    def add_controller(self, controller, Ts, name, origin, description=""):
+    def add_controller(self, controller: RST | LTIModel, Ts: float | None, name: str | None, origin: str,
+                       description: str = "") -> ControllerItem:
         """Robust panel, the copy: the designed controller goes on the controller board."""
         item = self._call(self.session.add_controller, controller, Ts=Ts, name=name, origin=origin,
                           description=description)
         self._status(f"controller {item.name!r} on the controller board")
         return item
 
-    def robust_sample_check(self, model_id, controller, **kw):
+    def robust_sample_check(self, model_id: str, controller: str | RST | LTIModel, **kw: Any) -> SampleCheck:
         """Robust panel, after step 7: the sampled-plant check, on the batch executor (pool or Dask)."""
         chk = self._call(self.session.robust_sample_check, model_id, controller, executor=self._executor(), **kw)
         self._status(f"sample check: {chk.n_outside} of {chk.n} sampled plants outside D")
         return chk
 
-    def robust_second_experiment(self, controller_id, data_id=None, **kw):
+    def robust_second_experiment(self, controller_id: str, data_id: str | None = None, **kw: Any) -> DataItem:
         """Robust panel, step 8: simulate the second experiment on the scenario's plant."""
         item = self._call(self.session.robust_second_experiment, controller_id, data_id=data_id, **kw)
         self._status(f"second experiment {item.name!r} on the data board")
         return item
 
-    def robust_reestimate(self, data_id, controller_id, **kw):
+    def robust_reestimate(self, data_id: str, controller_id: str, **kw: Any) -> RobustEstimate:
         """Robust panel, step 8: steps 2-4 on the second experiment (the plant goes on the model board)."""
         res = self._call(self.session.robust_reestimate, data_id, controller_id, **kw)
         self._status(f"plant {res.item.name!r} re-estimated on the model board")
         return res
 
-    def robust_internal_model(self, data_id, controller_id, model_id, **kw):
+    def robust_internal_model(self, data_id: str, controller_id: str, model_id: str,
+                              **kw: Any) -> RobustInternalModel:
         """Robust panel, step 9: the internal-model controller on the controller board."""
         res = self._call(self.session.robust_internal_model, data_id, controller_id, model_id, **kw)
         self._status(f"controller {res.item.name!r} on the controller board")

@@ -6,6 +6,8 @@ import multiprocessing
 import threading
 from concurrent.futures import ProcessPoolExecutor
 
+from engines.types import ExecutorLike
+
 #: workers of the local process pool
 LOCAL_WORKERS = 2
 
@@ -20,26 +22,26 @@ class Batch:
         wrong address stops the server at start-up instead of failing in every tab.
     """
 
-    def __init__(self, dask=None):
+    def __init__(self, dask: str | None = None) -> None:
         self.address = dask
-        self._ex = None
+        self._ex: ExecutorLike = None
         self._lock = threading.Lock()
         if dask is not None:
             from engines.estimate.select import dask_client
 
             self._ex = dask_client(dask)
 
-    def __call__(self):
+    def __call__(self) -> ExecutorLike:
         with self._lock:
             if self._ex is None:
                 # spawn, not fork: the server process runs threads (viser, the tabs' workers)
                 self._ex = ProcessPoolExecutor(LOCAL_WORKERS, mp_context=multiprocessing.get_context("spawn"))
             return self._ex
 
-    def describe(self):
+    def describe(self) -> str:
         return f"Dask scheduler {self.address}" if self.address else f"local process pool ({LOCAL_WORKERS} workers)"
 
-    def shutdown(self):
+    def shutdown(self) -> None:
         with self._lock:
             ex, self._ex = self._ex, None
         if ex is not None:

@@ -14,11 +14,17 @@ button does.
 from __future__ import annotations
 
 import threading
+from typing import TYPE_CHECKING, Any
 
 from engines.data import DataError
 
 from . import layout as L
 from .faults import cosmetic, report_fault
+
+if TYPE_CHECKING:  # names for the annotations only
+    import viser
+
+    from .desk import Desk
 
 STORAGE_KEY = "identboard-guide"
 HIDDEN = "hidden"
@@ -32,8 +38,9 @@ DONE_TEXT = "first run done ✓ — the side panel's “show first-run guide” 
 FONT = 0.26
 
 
-def _wrap(text, width):
-    words, lines, cur = text.split(), [], ""
+def _wrap(text: str, width: int) -> str:
+    words, cur = text.split(), ""
+    lines: list[str] = []
     for w in words:
         if cur and len(cur) + 1 + len(w) > width:
             lines.append(cur)
@@ -54,18 +61,18 @@ class Guide:
         Whether the guide is on the desk.
     """
 
-    def __init__(self, desk, read_storage=True):
+    def __init__(self, desk: Desk, read_storage: bool = True) -> None:
         self.desk = desk
-        self.rects = {}  # zone -> (x0, y0, x1, y1) of the panel last drawn over it (desk units)
+        self.rects: dict[str, L.Box] = {}  # zone -> (x0, y0, x1, y1) of the panel last drawn over it (desk units)
         self.client = desk.client
         self.done = [False] * len(STEPS)
         self.visible = True
-        self._handles = []
+        self._handles: list[Any] = []   # the scene nodes drawn (viser handles)
         self._lock = threading.RLock()
         self._models_seen = self._indirect_models()
         on_drop = desk.on_drop
 
-        def watched_drop(item_id, zone):  # the desk's drop, observed
+        def watched_drop(item_id: str, zone: str) -> Any:  # the desk's drop, observed
             out = on_drop(item_id, zone)
             self.dropped(item_id, zone)
             return out
@@ -73,12 +80,12 @@ class Guide:
         desk.on_drop = watched_drop
         refresh = desk.refresh
 
-        def watched_refresh():
+        def watched_refresh() -> None:
             refresh()
             self.session_changed()
 
-        desk.refresh = watched_refresh
-        self.button = None
+        desk.refresh = watched_refresh  # type: ignore[method-assign]  # this desk's own (an instance attribute)
+        self.button: viser.GuiButtonHandle | None = None
         try:
             # a high order: the button goes to the end of the side panel, built after the desk
             self.button = self.client.gui.add_button("hide first-run guide", order=1e6)
@@ -92,18 +99,18 @@ class Guide:
 
     # -- state --------------------------------------------------------------------------------
     @property
-    def step(self):
+    def step(self) -> int:
         """Index of the step to do now (``len(STEPS)`` when all are done)."""
         return next((i for i, d in enumerate(self.done) if not d), len(STEPS))
 
-    def _indirect_models(self):
+    def _indirect_models(self) -> set[str]:
         try:
             return {m.id for m in self.desk.session.models.items if "closid.indirect" in (m.origin or "")}
         except Exception as e:  # the guide is a help: it goes on (the bug is in the log)
             report_fault(e, where="first-run guide")
             return set()
 
-    def dropped(self, item_id, zone):
+    def dropped(self, item_id: str, zone: str) -> None:
         try:
             item = self.desk.session.find(item_id)
         except DataError:  # gone meanwhile
@@ -113,13 +120,13 @@ class Guide:
         elif zone == "evaluate" and item.kind == "model" and self.done[1]:
             self._mark(2)
 
-    def session_changed(self):
+    def session_changed(self) -> None:
         now = self._indirect_models()
         if now - self._models_seen and self.done[0]:
             self._mark(1)
         self._models_seen = now
 
-    def _mark(self, i):
+    def _mark(self, i: int) -> None:
         with self._lock:
             if self.done[i]:
                 return
@@ -129,16 +136,16 @@ class Guide:
         self.draw()
 
     # -- shown / hidden -----------------------------------------------------------------------------
-    def toggle(self):
+    def toggle(self) -> None:
         self.show() if not self.visible else self.dismiss()
 
-    def dismiss(self):
+    def dismiss(self) -> None:
         with self._lock:
             self.visible = False
         self._store(HIDDEN)
         self.draw()
 
-    def show(self):
+    def show(self) -> None:
         with self._lock:
             if all(self.done):
                 self.done = [False] * len(STEPS)
@@ -147,13 +154,13 @@ class Guide:
         self._store("shown")
         self.draw()
 
-    def _store(self, value):
+    def _store(self, value: str) -> None:
         try:
             self.client.local_storage.set_item(STORAGE_KEY, value)
         except Exception:
             cosmetic("guide: local storage")
 
-    def _read_storage(self):
+    def _read_storage(self) -> None:
         try:
             v = self.client.local_storage.get_item(STORAGE_KEY, timeout=10.0)
         except Exception:
@@ -165,7 +172,7 @@ class Guide:
             self.draw()
 
     # -- drawing --------------------------------------------------------------------------------------
-    def _clear(self):
+    def _clear(self) -> None:
         for h in self._handles:
             try:
                 h.remove()
@@ -174,7 +181,7 @@ class Guide:
         self._handles = []
         self._show_hint(None)
 
-    def _show_hint(self, covered):
+    def _show_hint(self, covered: str | None) -> None:
         """Every zone's own hint is shown except the one under the guide's panel (its text would run
         through the guide's: labels are drawn over the panel)."""
         for key, lab in getattr(self.desk, "zone_hints", {}).items():
@@ -183,7 +190,7 @@ class Guide:
             except Exception:
                 cosmetic("guide: zone hint")
 
-    def draw(self):
+    def draw(self) -> None:
         """Draw the current step next to its zone (or nothing when hidden)."""
         with self._lock:
             if getattr(self.desk, "closed", False):
@@ -224,7 +231,7 @@ class Guide:
                                font_size_mode="scene", font_scene_height=FONT, anchor="top-left", depth_test=False)
             self._handles = [box, lab]
 
-    def text(self):
+    def text(self) -> str:
         """What the guide shows now ("" when hidden), for tests and the status line."""
         if not self.visible:
             return ""

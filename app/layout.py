@@ -7,8 +7,11 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import Sequence, TypeAlias
 
 import numpy as np
+
+from engines.types import FloatArray
 
 ICON_W, ICON_H = 1.44, 1.08
 # A squarish desk (view aspect 1.14): with a tool panel open the canvas is about square (≈ 940 x 900
@@ -22,6 +25,11 @@ LABEL_PAD = 0.2                       # viser pads a label's background by 0.2 l
 CELL_W = 1.95                         # icon + a gap wide enough for a name of ~11 characters a line
 CELL_H = ICON_H + 0.05 + LABEL_LINES * LINE_H * LABEL_H + LABEL_PAD * LINE_H * LABEL_H + 0.1
 
+#: a rectangle of the desk (x0, y0, x1, y1), desk units
+Box: TypeAlias = tuple[float, float, float, float]
+#: a point of the desk (x, y), desk units
+Point: TypeAlias = tuple[float, float]
+
 
 @dataclass(frozen=True)
 class Rect:
@@ -32,17 +40,17 @@ class Rect:
     x1: float
     y1: float
     kind: str         # "board", "slot", "tool", "evaluate", "bin"
-    color: tuple      # fill colour (r, g, b)
+    color: tuple[int, int, int]      # fill colour (r, g, b)
 
-    def contains(self, x, y):
+    def contains(self, x: float, y: float) -> bool:
         return self.x0 <= x <= self.x1 and self.y0 <= y <= self.y1
 
     @property
-    def center(self):
+    def center(self) -> Point:
         return ((self.x0 + self.x1) / 2, (self.y0 + self.y1) / 2)
 
     @property
-    def size(self):
+    def size(self) -> tuple[float, float]:
         return (self.x1 - self.x0, self.y1 - self.y0)
 
 
@@ -92,7 +100,7 @@ ZONE_HINTS = {
 # UI, SF or Roboto elsewhere). Advance widths in em of Arial, by character class, and a slack for
 # the wider system fonts: text measured with these is at least as wide as drawn (the browser test
 # checks it against the browser's own measureText).
-_EM = {}
+_EM: dict[str, float] = {}
 for _chars, _w in (("'", 0.19), ("ijl", 0.22), ("|", 0.26), ("ftI!,./:;[]\\ ·", 0.28), ('r()-`{}"', 0.33),
                    ("*", 0.39), ("^", 0.47), ("cksvxyzJ", 0.5), ("+<=>~", 0.58), ("FTZ", 0.61),
                    ("ABEKPSVXY&", 0.67), ("wCDHNRU", 0.72), ("GOQ", 0.78), ("mM", 0.83), ("%", 0.89),
@@ -104,17 +112,17 @@ FONT_SLACK = 1.1      # Segoe UI / SF are up to ~8 % wider than Arial
 ELLIPSIS = "…"
 
 
-def text_width(text, height):
+def text_width(text: str, height: float) -> float:
     """Width of one line of ``text`` drawn at font height ``height`` (an upper estimate)."""
     return FONT_SLACK * height * sum(_EM.get(c, EM_DEFAULT) for c in text)
 
 
-def fit_text(text, width, height, lines=LABEL_LINES):
+def fit_text(text: str, width: float, height: float, lines: int = LABEL_LINES) -> str:
     """``text`` wrapped at spaces into at most ``lines`` lines no wider than ``width``; what does not
     fit is cut and ends in "…". Returns the lines joined by newlines (viser's label line break)."""
     # break at spaces, and inside a long word after . _ / , - (a name like "closid.indirect")
     words = [w for part in str(text).split() for w in _pieces(part)]
-    out = []
+    out: list[str] = []
     cur = ""
     i = 0
     while i < len(words) and len(out) < lines:
@@ -142,13 +150,13 @@ def fit_text(text, width, height, lines=LABEL_LINES):
     return "\n".join(out)
 
 
-def _pieces(word):
+def _pieces(word: str) -> list[tuple[str, bool]]:
     """A word split after its punctuation: [(piece, glued to the previous piece), ...]."""
     parts = re.findall(r"[^._/,-]*[._/,-]+|[^._/,-]+$", word) or [word]
     return [(p, k > 0) for k, p in enumerate(parts)]
 
 
-def label_box(x, y, text, height, anchor="top-center"):
+def label_box(x: float, y: float, text: str, height: float, anchor: str = "top-center") -> Box:
     """The background rectangle (x0, y0, x1, y1) viser draws for a label at (x, y): text block plus
     its padding of 0.2 line heights (viser 1.1.1, ``labelLayout.ts``)."""
     lines = text.split("\n")
@@ -163,13 +171,13 @@ def label_box(x, y, text, height, anchor="top-center"):
     raise ValueError(f"anchor {anchor!r}: only top-center and top-left are used on the desk")
 
 
-def icon_label(name, scale=1.0):
+def icon_label(name: str, scale: float = 1.0) -> tuple[str, float, float]:
     """(text, font height, offset below the icon centre) of an icon's name on a board drawn at ``scale``."""
     h = LABEL_H * scale
     return fit_text(name, (CELL_W - 0.12) * scale - LABEL_PAD * LINE_H * h, h), h, (ICON_H / 2 + 0.04) * scale
 
 
-def zone_texts(area):
+def zone_texts(area: Rect) -> list[tuple[str, float, float, float]]:
     """Title and hint of a zone, fitted to its width: ((text, font height, x, y), ...) with top-left
     anchors; the title takes up to two lines, the hint up to four."""
     w = area.x1 - area.x0 - 0.3
@@ -183,7 +191,7 @@ def zone_texts(area):
     return out
 
 
-def block_height(text, height):
+def block_height(text: str, height: float) -> float:
     """Height of a label's background box (its lines and padding)."""
     return (text.count("\n") + 1 + LABEL_PAD) * LINE_H * height
 
@@ -193,7 +201,7 @@ SLOT_ICON = 0.8       # the slotted item's icon, relative to a board icon
 SLOT_LABEL_H = 0.24
 
 
-def slot_geometry(slot_key, name):
+def slot_geometry(slot_key: str, name: str) -> tuple[Point, str, Point, float]:
     """Where a slot draws the item it holds: (icon centre (x, y), label text, label position (x, y),
     label font height); the icon sits under the slot's title."""
     a = AREA[slot_key]
@@ -207,7 +215,7 @@ def slot_geometry(slot_key, name):
 
 HINT_H = 0.2
 
-def grid_positions(board_key, n):
+def grid_positions(board_key: str, n: int) -> tuple[FloatArray, float]:
     """Centres of ``n`` icons on a board, row by row; returns (positions (n, 2), scale).
 
     When the items do not fit, the grid shrinks (scale < 1) rather than overflowing the area.
@@ -230,7 +238,7 @@ def grid_positions(board_key, n):
     return np.column_stack([x, y]), scale
 
 
-def hit(x, y):
+def hit(x: float, y: float) -> Rect | None:
     """The area under the desk point (x, y), or None. Zones win over boards (they do not overlap)."""
     for a in AREAS:
         if a.contains(x, y):
@@ -238,7 +246,7 @@ def hit(x, y):
     return None
 
 
-def drop_target(item_kind, x, y):
+def drop_target(item_kind: str, x: float, y: float) -> str | None:
     """What a drop of an icon of ``item_kind`` at (x, y) means: the zone key for Session.drop, or
     None for "snap back" (the desk background, or the icon's own board position without moving)."""
     a = hit(x, y)
@@ -252,7 +260,8 @@ VIEW_X0, VIEW_X1 = -0.2, DESK_W + 0.2
 VIEW_Y0, VIEW_Y1 = -0.5, DESK_H + 0.2
 
 
-def camera_for(aspect=1.6, fov_deg=30.0, margin=1.02):
+def camera_for(aspect: float = 1.6, fov_deg: float = 30.0,
+               margin: float = 1.02) -> tuple[tuple[float, float, float], tuple[float, float, float], float]:
     """Camera position / look-at that shows the whole desk from above for a canvas aspect (w/h).
 
     The camera looks at the centre of the visible extent (``VIEW_*``) and backs off until that
@@ -266,7 +275,7 @@ def camera_for(aspect=1.6, fov_deg=30.0, margin=1.02):
     return (cx, cy, d), (cx, cy, 0.0), fov_deg
 
 
-def board_boxes(board_key, names):
+def board_boxes(board_key: str, names: Sequence[str]) -> list[tuple[Box, str, float, Box]]:
     """What a board draws for items named ``names``: per item (icon box, label text, font height,
     label box), boxes as (x0, y0, x1, y1) in desk units. Used by the desk and by the tests that
     check that no two of them overlap."""

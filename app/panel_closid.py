@@ -3,6 +3,8 @@
 3 calculate and copy the plant model to the model board."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, Literal, Mapping, Sequence
+
 import numpy as np
 import viser
 
@@ -13,6 +15,13 @@ from . import views
 from .actions import CLOSID_METHODS
 from .panel_base import ToolPanel
 
+if TYPE_CHECKING:  # names for the annotations only
+    from boards.items import ModelItem
+    from engines.estimate.select import Scan
+    from engines.types import LTIModel, Progress, Structure
+
+    from .types import Curve
+
 STRUCTURES = ("ARX", "ARMAX", "OE", "BJ", "FIR", "N4SID")
 SCAN_FAMILIES = ("ARX", "ARMAX", "OE", "BJ", "FIR")
 # object chooser of the indirect method for multivariable data (first entry: the engine's default)
@@ -22,7 +31,7 @@ ORDERS = {"ARX": ("na", "nb", "nk"), "ARMAX": ("na", "nb", "nc", "nk"), "OE": ("
           "BJ": ("nb", "nc", "nd", "nf", "nk"), "FIR": ("nb", "nk"), "N4SID": ("nx",)}
 
 
-def make_structure(kind, orders):
+def make_structure(kind: str, orders: Mapping[str, float]) -> Structure:
     """An engines.estimate structure from the panel's order fields."""
     o = {k: int(orders[k]) for k in ORDERS[kind]}
     if kind == "N4SID":  # subspace state space; nx = 0 picks the order from the singular values
@@ -30,14 +39,15 @@ def make_structure(kind, orders):
     return {"ARX": ARX, "ARMAX": ARMAX, "OE": OE, "BJ": BJ, "FIR": FIR}[kind](**o)
 
 
-def closid_options(method, structure, orders, fir_order=40, auxiliary=None, tm=(2, 2, 1)):
+def closid_options(method: str, structure: str, orders: Mapping[str, float], fir_order: float = 40,
+                   auxiliary: LTIModel | None = None, tm: Sequence[float] = (2, 2, 1)) -> dict[str, Any]:
     """Keyword options of ``Session.identify_closid`` for one method (what the Run button sends)."""
     if method == "spectral":
         return {}
     if method == "tailor_made":
         nb, nf, nk = tm
         return {"nb": int(nb), "nf": int(nf), "nk": int(nk)}
-    opts = {"structure": make_structure(structure, orders)}
+    opts: dict[str, Any] = {"structure": make_structure(structure, orders)}
     if method == "two_stage":
         opts["sensitivity"] = FIR(int(fir_order), 0)
     if method in ("coprime", "dual_youla") and auxiliary is not None:
@@ -50,7 +60,7 @@ class ClosidPanel(ToolPanel):
     title = "CLOSID"
     icon = viser.Icon.REPEAT
 
-    def build(self):
+    def build(self) -> None:
         g = self.gui
         self.inputs_header()
         self.data = self.chooser("data", "data", slot="working_data")
@@ -86,24 +96,24 @@ class ClosidPanel(ToolPanel):
         self.run_btn.on_click(lambda _e: self._run())
         self._visibility()
 
-    def _method(self):
+    def _method(self) -> str:
         return CLOSID_METHODS[self.method.value]
 
-    def controller_id(self):
+    def controller_id(self) -> str | Literal[False]:
         """The chosen controller's id; False for "(none)": no controller (never the slot's)."""
         return self.chosen(self.controller, required=False) or False
 
     # -- step 2: order scan of the closed-loop object (issue 16) -------------------------------------
-    def _build_scan(self):
+    def _build_scan(self) -> None:
         from .scan_controls import ScanControls
 
         with self.gui.add_folder("scan orders of the object", expand_by_default=False):
             self.scan_controls = ScanControls(self, self._run_scan, on_kept=self._show_result,
                                               families=SCAN_FAMILIES, key="object_scan")
 
-    def _run_scan(self, family, criterion, orders, progress):
+    def _run_scan(self, family: str, criterion: str, orders: dict[str, Any], progress: Progress) -> Scan:
         m = self._method()
-        opts = {}
+        opts: dict[str, Any] = {}
         if m == "two_stage":
             opts["sensitivity"] = FIR(int(self.fir.value), 0)
         return self.ui.actions.scan_closid_object(
@@ -111,7 +121,7 @@ class ClosidPanel(ToolPanel):
             controller_id=self.controller_id(), criterion=criterion, progress=progress,
             **opts, **orders)
 
-    def _visibility(self):
+    def _visibility(self) -> None:
         m = self._method()
         adv = not self.quick.value
         self.fir.visible = adv and m == "two_stage"
@@ -127,7 +137,7 @@ class ClosidPanel(ToolPanel):
         self._mimo_visibility()
 
     # -- step 1 ------------------------------------------------------------------------------------
-    def _construct(self):
+    def _construct(self) -> str:
         """Step 1: the session constructs the signals (``Session.closid_signals``), the panel draws them."""
         sig = self.ui.actions.tool("closid_signals", self._method(), data_id=self.chosen(self.data, what="data set"),
                                    controller_id=self.controller_id(), **self._mimo_options())
@@ -142,7 +152,7 @@ class ClosidPanel(ToolPanel):
         return "signals constructed"
 
     # -- steps 2 and 3 ------------------------------------------------------------------------------
-    def options(self):
+    def options(self) -> dict[str, Any]:
         m = self._method()
         aux = None
         if m in ("coprime", "dual_youla") and not self.quick.value:
@@ -153,7 +163,7 @@ class ClosidPanel(ToolPanel):
                               tm=tuple(self.tm[k].value for k in ("nb", "nf", "nk")))
         return {**opts, **self._mimo_options()}
 
-    def _run(self):
+    def _run(self) -> None:
         try:
             data_id = self.chosen(self.data, what="data set")
             ctrl_id = self.controller_id()
@@ -164,7 +174,7 @@ class ClosidPanel(ToolPanel):
         self.ui.run(self.ui.actions.closid, self._method(), data_id=data_id, controller_id=ctrl_id,
                     title="CLOSID", progress_bar=self.bar, on_done=self._show_result, **opts)
 
-    def _show_result(self, item):
+    def _show_result(self, item: ModelItem | None) -> None:
         if item is None:
             return
         est = item.estimate
@@ -176,7 +186,7 @@ class ClosidPanel(ToolPanel):
             plot = views.closid_mimo.signals if self._is_mimo_model(item.model) else views.closid.signals
             self.show_figure("signals", plot(det["x"], z, Ts, title="Constructed signals x, z"))
         obj = det.get("object")
-        curves = []
+        curves: list[Curve] = []
         if isinstance(obj, tuple):
             curves = [("N̂", "#1f77b4", obj[0]), ("D̂", "#d62728", obj[1])]
         elif obj is not None and (hasattr(obj, "A") or hasattr(obj, "num") or hasattr(obj, "omega")):
@@ -188,7 +198,7 @@ class ClosidPanel(ToolPanel):
             pass
 
     # -- multivariable data (issue 15) ------------------------------------------------------------
-    def _build_mimo(self):
+    def _build_mimo(self) -> None:
         """The object chooser of the indirect method for MIMO data ([DY] Prop. 3.1)."""
         self.mimo_object = self.gui.add_dropdown(
             "object (MIMO indirect)", list(MIMO_OBJECTS), initial_value=MIMO_OBJECTS[0], visible=False,
@@ -202,18 +212,18 @@ class ClosidPanel(ToolPanel):
         except DataError:  # nothing chosen, or no longer on its board
             return None
 
-    def _is_mimo_data(self):
+    def _is_mimo_data(self) -> bool:
         d = self._chosen_data()
         return d is not None and hasattr(d, "is_siso") and not d.is_siso
 
     @staticmethod
-    def _is_mimo_model(model):
+    def _is_mimo_model(model: LTIModel) -> bool:
         return hasattr(model, "ninputs") and model.ninputs * model.noutputs > 1
 
-    def _mimo_visibility(self):
+    def _mimo_visibility(self) -> None:
         self.mimo_object.visible = self._method() == "indirect" and self._is_mimo_data()
 
-    def _mimo_options(self):
+    def _mimo_options(self) -> dict[str, str]:
         if self._method() != "indirect" or not self._is_mimo_data():
             return {}
         v = self.mimo_object.value

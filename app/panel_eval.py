@@ -10,12 +10,17 @@ the views), nothing else. A controller with R, S, T is evaluated as the 2-DOF RS
 Which views are drawn follows the side panel's check boxes."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import viser
 
 from engines.data import DataError
 
 from . import views
 from .panel_base import ToolPanel
+
+if TYPE_CHECKING:  # names for the annotations only
+    from boards.items import ControllerItem, DataItem, FrequencyItem, ModelItem
 
 
 #: tabs of the evaluation panel: label -> (icon, view keys); every view of views.EVALUATION_VIEWS once
@@ -35,8 +40,8 @@ class EvaluationPanel(ToolPanel):
     icon = viser.Icon.CHART_LINE
     width = 560   # its views ≥ 480 px wide inside the tabs; the desk keeps ≈ 910 px at 1500
 
-    def build(self):
-        self._key = None
+    def build(self) -> None:
+        self._key: tuple[Any, ...] | None = None   # what the views were last drawn for
         self.inputs_header()
         self.models_dd = self.chooser("models", "model", allow_none=True, none_label="(selected or dropped models)",
                                       drops=False)
@@ -60,11 +65,11 @@ class EvaluationPanel(ToolPanel):
                 for k in keys:
                     self.plot_slot(k, aspect=EVALUATION_ASPECT, min_aspect=EVALUATION_ASPECT)
 
-    def show(self, item_id=None):
+    def show(self, item_id: str | None = None) -> None:
         super().show(item_id)  # its refresh() draws what changed; a dropped item becomes its input
         self.ui.run(self.draw, False, title="Evaluation")  # no-op unless that draw was skipped
 
-    def refresh(self):
+    def refresh(self) -> None:
         if self.panel is None:
             return
         super().refresh()
@@ -81,7 +86,7 @@ class EvaluationPanel(ToolPanel):
             return None
         return None if iid is None else self.ui.actions.item(iid)
 
-    def inputs(self):
+    def inputs(self) -> tuple[list[ModelItem], ControllerItem | None, DataItem | None, list[DataItem], list[FrequencyItem]]:
         """(models, controller item, data item, data sets for the data views, frequency data): what
         the choosers at the top and the selection say, and nothing else."""
         a = self.ui.actions
@@ -94,11 +99,11 @@ class EvaluationPanel(ToolPanel):
         sel_freq = [a.item(i) for i in s.boards["frequency"].selected]
         return models, ctrl, data, sel_data, sel_freq
 
-    def draw(self, force=False):
+    def draw(self, force: bool = False) -> None:
         with self.lock:  # close() waits for a draw in progress
             return self._draw(force)
 
-    def _draw(self, force=False):
+    def _draw(self, force: bool = False) -> None:
         if self.panel is None:  # closed before this queued draw ran
             return None
         models, ctrl, data, sel_data, sel_freq = self.inputs()
@@ -110,7 +115,7 @@ class EvaluationPanel(ToolPanel):
         if key == self._key and not force:
             return None
         self._key = key
-        notes = []
+        notes: list[str] = []
         cur = [(m.name, m.color, m.model) for m in models]
         # FREQID's evaluation range ([FQ] §3.1): a model with one is drawn on its own grid
         self._omegas = {m.name: m.evaluation_grid() for m in models if getattr(m, "omega_range", None)}

@@ -5,6 +5,8 @@ before a model goes on the model board the user sets its name, description and t
 range in which it is evaluated (kept on the model item, used by its icon and the Bode views)."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, Callable
+
 import numpy as np
 import viser
 
@@ -13,15 +15,20 @@ from engines.data import DataError
 from . import views
 from .panel_base import ToolPanel
 
+if TYPE_CHECKING:  # names for the annotations only
+    from boards.items import FrequencyItem, ModelItem
+    from engines.data import FreqData
+    from engines.types import Progress
+
 
 class FreqidPanel(ToolPanel):
     key = "freqid"
     title = "FREQID"
     icon = viser.Icon.WAVE_SINE
 
-    def build(self):
+    def build(self) -> None:
         g = self.gui
-        self.weight_fd = None   # the weight being edited (engines.data.FreqData)
+        self.weight_fd: FreqData | None = None   # the weight being edited (engines.data.FreqData)
         self.inputs_header()
         self.data = self.chooser("frequency data", "frequency")
         self.method = g.add_dropdown("criterion", ["least squares", "maximum amplitude"], initial_value="least squares")
@@ -52,7 +59,7 @@ class FreqidPanel(ToolPanel):
         self.wsave.on_click(lambda _e: self.ui.run(self._save_weight, title="Weight"))
         self.run_btn.on_click(lambda _e: self._run())
 
-    def refresh(self):
+    def refresh(self) -> None:
         super().refresh()
         if self.panel is None:
             return
@@ -70,7 +77,7 @@ class FreqidPanel(ToolPanel):
                 pass
 
     # -- weight editor -----------------------------------------------------------------------------
-    def _edit_weight(self, op):
+    def _edit_weight(self, op: str) -> None:
         """One editor operation = one session action (``Session.weight_operation``)."""
         a = self.ui.actions
         fid = self.chosen(self.data, what="frequency data set")
@@ -86,12 +93,13 @@ class FreqidPanel(ToolPanel):
         self.weight.value = "advanced"
         return self._draw_weight(fd)
 
-    def _draw_weight(self, fd):
+    def _draw_weight(self, fd: FreqData) -> None:
+        assert self.weight_fd is not None  # the caller has just loaded or edited it
         self.show_figure("weight", views.freqid.weight(self.weight_fd, intervals=[(self.wa.value, self.wb.value)],
                                                        data=fd))
         return None
 
-    def _default_interval(self, fd):
+    def _default_interval(self, fd: FreqData) -> None:
         """The editor's interval inside the data: the middle decade of its band (log scale)."""
         w = np.asarray(fd.omega, float)
         w = w[w > 0]
@@ -102,7 +110,7 @@ class FreqidPanel(ToolPanel):
         half = min(0.5, 0.25 * (hi - lo))
         self.wa.value, self.wb.value = float(f"{10 ** (mid - half):.4g}"), float(f"{10 ** (mid + half):.4g}")
 
-    def _save_weight(self):
+    def _save_weight(self) -> str:
         if self.weight_fd is None:
             raise DataError("load or edit a weight first")
         data = self.ui.actions.item(self.chosen(self.data, what="frequency data set"))
@@ -110,8 +118,8 @@ class FreqidPanel(ToolPanel):
         return f"weight {item.name!r} on the frequency board"
 
     # -- fit ----------------------------------------------------------------------------------------
-    def options(self):
-        opts = {"domain": self.domain.value, "iterations": int(self.iters.value), "tol": 10.0 ** float(self.tol.value)}
+    def options(self) -> dict[str, Any]:
+        opts: dict[str, Any] = {"domain": self.domain.value, "iterations": int(self.iters.value), "tol": 10.0 ** float(self.tol.value)}
         if self.method.value == "least squares":
             opts["mfd"] = self.mfd.value
         w = self.weight.value
@@ -126,7 +134,7 @@ class FreqidPanel(ToolPanel):
             opts["weight"] = w
         return opts
 
-    def _run(self):
+    def _run(self) -> None:
         try:
             fid = self.chosen(self.data, what="frequency data set")
             opts = self.options()
@@ -137,7 +145,7 @@ class FreqidPanel(ToolPanel):
         self._model_dialog(fid, int(self.na.value), int(self.nb.value), method, opts)
 
     # -- FREQID's model dialog ([FQ] §3.1) --------------------------------------------------------
-    def _model_dialog(self, fid, na, nb, method, opts):
+    def _model_dialog(self, fid: str, na: int, nb: int, method: str, opts: dict[str, Any]) -> Callable[..., None]:
         """Name, description and evaluation range of the new model, asked before it goes on the board."""
         fd = self.ui.actions.item(fid).data
         w = np.asarray(fd.omega, float)
@@ -153,7 +161,7 @@ class FreqidPanel(ToolPanel):
             ok = self.gui.add_button("put the new model on the board", icon=viser.Icon.CHECK, color="green")
             cancel = self.gui.add_button("cancel", icon=viser.Icon.X, color="gray")
 
-        def confirm(_e=None):
+        def confirm(_e: object = None) -> None:
             vals = self.dialog_values = {"name": self.name.value.strip(), "description": self.desc.value.strip(),
                                          "omega_range": (float(self.w_from.value), float(self.w_to.value))}
             m.close()
@@ -165,11 +173,13 @@ class FreqidPanel(ToolPanel):
         cancel.on_click(lambda _e: m.close())
         return confirm
 
-    def _fit(self, fid, na, nb, method, opts, progress=None, name=None, description="", omega_range=None):
+    def _fit(self, fid: str, na: int, nb: int, method: str, opts: dict[str, Any], progress: Progress = None,
+             name: str | None = None, description: str = "",
+             omega_range: tuple[float, float] | None = None) -> ModelItem:
         return self.ui.actions.freqid(fid, na, nb, method=method, progress=progress, name=name,
                                       description=description, omega_range=omega_range, **opts)
 
-    def _show_result(self, item):
+    def _show_result(self, item: ModelItem | None) -> None:
         if item is None:
             return
         est = item.estimate
@@ -192,7 +202,7 @@ class FreqidPanel(ToolPanel):
         except DataError:
             pass
 
-    def _show_mimo(self, item, fd_item):
+    def _show_mimo(self, item: ModelItem, fd_item: FrequencyItem) -> None:
         """MIMO result: p x m Bode magnitudes (data and model), the fit per element, McMillan degree
         (computed by the fit action, ``Session.fit_freqid``: ``details["element_fit"]``, ``["mcmillan"]``)."""
         det = item.estimate.details or {}

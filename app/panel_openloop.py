@@ -2,11 +2,18 @@
 ``selstruc`` on ARX, ARMAX, OE, BJ, FIR, N4SID), keep a candidate, and its residual test."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import viser
 
 from . import views
 from .panel_base import ToolPanel
 from .scan_controls import ScanControls
+
+if TYPE_CHECKING:  # names for the annotations only
+    from boards.items import ModelItem
+    from engines.estimate.select import Scan
+    from engines.types import Progress
 
 
 class OpenLoopPanel(ToolPanel):
@@ -15,7 +22,7 @@ class OpenLoopPanel(ToolPanel):
     icon = viser.Icon.CHART_DOTS
     width = 520
 
-    def build(self):
+    def build(self) -> None:
         g = self.gui
         self.inputs_header()
         self.data = self.chooser("estimation data", "data", slot="working_data")
@@ -32,17 +39,17 @@ class OpenLoopPanel(ToolPanel):
             self.plot_slot("resid", aspect=1.3)
         self.split_btn.on_click(lambda _e: self._split())
 
-    def _split(self):
+    def _split(self) -> None:
         data_id = self.chosen(self.data, what="data set")
         self.ui.run(self.ui.actions.split_data, data_id, fraction=float(self.fraction.value), title="Split data")
 
-    def _run_scan(self, family, criterion, orders, progress):
+    def _run_scan(self, family: str, criterion: str, orders: dict[str, Any], progress: Progress) -> Scan:
         data_id = self.chosen(self.data, what="data set")
         val_id = self.chosen(self.validation, required=False)
         return self.ui.actions.scan_orders(family, data_id=data_id, criterion=criterion, validation_id=val_id,
                                            progress=progress, **orders)
 
-    def _kept(self, item):
+    def _kept(self, item: ModelItem) -> None:
         self.result.content = f"**{item.name}** is on the model board.\n\n" + item.info()
         val_id = self.chosen(self.validation, required=False) or self.chosen(self.data, what="data set")
         self.ui.run(self.ui.actions.residual_analysis, item.id, data_id=val_id, title="Residual test",

@@ -5,6 +5,7 @@ singular-value plot), Run, ARX initial guess, the validation views and the log."
 from __future__ import annotations
 
 import re
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import viser
@@ -15,13 +16,17 @@ from engines.data import DataError
 from . import views
 from .panel_base import ToolPanel, _choice_label
 
+if TYPE_CHECKING:  # names for the annotations only
+    from boards.items import DataItem, ModelItem
+    from engines.types import ArrayLike, ComplexArray, Progress
+
 BASIS = ("poles (text)", "Laguerre", "Kautz", "from a model", "from the last result")
 VALIDATION = ("simulation + impulse response", "Bode", "prediction error", "coefficients", "poles + zeros")
 REDUCTION = dict(zip(("balanced truncation", "singular perturbation", "frequency weighted",
                       "approximate realization"), REDUCTION_METHODS))
 
 
-def parse_poles(text):
+def parse_poles(text: object) -> ComplexArray:
     """Poles typed as text: ``0.9, 0.5+0.3j, 0.5-0.3j`` (also ``i``, spaces or semicolons)."""
     if not isinstance(text, str) or not text.strip():
         raise DataError("type the basis poles, e.g. 0.9, 0.6+0.3j, 0.6-0.3j")
@@ -40,7 +45,7 @@ def parse_poles(text):
 DEFAULT_POLES = "0.9, 0.6+0.3j, 0.6-0.3j"
 
 
-def format_poles(p):
+def format_poles(p: ArrayLike) -> str:
     """Poles as the text the "poles" field takes (4 significant digits)."""
     return ", ".join(f"{z.real:.4g}" if abs(z.imag) < 1e-12 else f"{z.real:.4g}{z.imag:+.4g}j"
                      for z in np.asarray(p, complex))
@@ -51,9 +56,9 @@ class OrttoolPanel(ToolPanel):
     title = "ORTTOOL"
     icon = viser.Icon.GRID_DOTS
 
-    def build(self):
+    def build(self) -> None:
         g = self.gui
-        self.last_item = None  # the last ORTTOOL model made here (basis "from the last result", views)
+        self.last_item: ModelItem | None = None  # the last ORTTOOL model made here (basis "from the last result", views)
         self.inputs_header()
         self.data = self.chooser("data", "data", slot="working_data")
         with g.add_folder("data range"):
@@ -100,8 +105,8 @@ class OrttoolPanel(ToolPanel):
         with g.add_folder("log", expand_by_default=False):
             self.log = g.add_markdown("")
         self._proposed = DEFAULT_POLES   # the text we put into "poles" (not typed by the user)
-        self._proposed_for = None         # the data item id it was proposed for
-        self._proposed_order = None       # and the ARX order it came from
+        self._proposed_for: str | None = None     # the data item id it was proposed for
+        self._proposed_order: int | None = None   # and the ARX order it came from
         self.src.on_update(lambda _e: self._visibility())
         self.data.on_update(lambda _e: self.ui.run(self.propose_poles, title="ORTTOOL basis poles"))
         self.prep.on_click(lambda _e: self.ui.run(self._prepare, title="ORTTOOL data"))
@@ -114,11 +119,11 @@ class OrttoolPanel(ToolPanel):
         self.run_btn.on_click(lambda _e: self._run())
         self.view_btn.on_click(lambda _e: self.ui.run(self._view, title="ORTTOOL view"))
 
-    def show(self, item_id=None):
+    def show(self, item_id: str | None = None) -> None:
         super().show(item_id)
         self.ui.run(self.propose_poles, title="ORTTOOL basis poles")  # data-based poles for the chosen data
 
-    def propose_poles(self):
+    def propose_poles(self) -> None:
         """Put data-based basis poles into the "poles" field for the chosen data set.
 
         The poles of an ``ARX(k, k, 1)`` fit of the data (k = "ARX order"), stabilised
@@ -159,7 +164,7 @@ class OrttoolPanel(ToolPanel):
                                        "stabilised; type your own to replace them_")
         return None
 
-    def _visibility(self):
+    def _visibility(self) -> None:
         v = self.src.value
         self.poles.visible = self.poles_note.visible = v == "poles (text)"
         self.lag.visible = v == "Laguerre"
@@ -167,10 +172,10 @@ class OrttoolPanel(ToolPanel):
         self.model.visible = v == "from a model"
 
     # -- inputs ------------------------------------------------------------------------------------
-    def _data(self):
+    def _data(self) -> DataItem:
         return self.ui.actions.item(self.chosen(self.data, what="data set"))
 
-    def basis_poles(self):
+    def basis_poles(self) -> ComplexArray:
         """Read the basis frame and ask the session for the poles (``Session.orttool_basis_poles``)."""
         v, act = self.src.value, self.ui.actions
         if v == "poles (text)":
@@ -190,10 +195,12 @@ class OrttoolPanel(ToolPanel):
             raise DataError("there is no last ORTTOOL result yet: press Run first")
         return act.tool("orttool_basis_poles", "model", model_id=self.last_item.id)
 
-    def _proposal_source(self):
+    def _proposal_source(self) -> tuple[str, int] | None:
         """(data id, ARX order) when the "poles" field holds the ARX proposal for that data set, else None."""
         with self.lock:
-            if self._proposed_for is None or self.poles.value.strip() != self._proposed.strip():
+            # (_proposed_for and _proposed_order are set together)
+            if self._proposed_for is None or self._proposed_order is None \
+                    or self.poles.value.strip() != self._proposed.strip():
                 return None
             data_id, k = self._proposed_for, self._proposed_order
         try:
@@ -202,7 +209,7 @@ class OrttoolPanel(ToolPanel):
             return None
         return data_id, int(k)
 
-    def ic_option(self):
+    def ic_option(self) -> str | list[int]:
         if self.ic.value != "chosen":
             return self.ic.value
         try:  # typed 1-based, as the projection plot numbers them; the engine counts from 0
@@ -214,7 +221,7 @@ class OrttoolPanel(ToolPanel):
         return [i - 1 for i in idx]
 
     # -- frames --------------------------------------------------------------------------------------
-    def _prepare(self):
+    def _prepare(self) -> str:
         new = self.ui.actions.tool("orttool_range", self.chosen(self.data, what="data set"), int(self.start.value),
                                    int(self.stop.value) or None, bool(self.means.value))
         self.refresh()
@@ -222,7 +229,7 @@ class OrttoolPanel(ToolPanel):
             self.data.value = _choice_label(new)
         return f"data {new.name!r} on the data board; it is ORTTOOL's data now"
 
-    def _arx(self):
+    def _arx(self) -> str:
         data_id, k = self.chosen(self.data, what="data set"), int(self.arx_order.value)
         p = self.ui.actions.tool("orttool_basis_poles", "arx", data_id=data_id, order=k)
         with self.lock:
@@ -233,19 +240,19 @@ class OrttoolPanel(ToolPanel):
         self._visibility()
         return "ARX poles copied into the basis"
 
-    def _max(self):
+    def _max(self) -> str:
         n = self.ui.actions.tool("orttool_max_functions", self.chosen(self.data, what="data set"), self.basis_poles())
         self.n.value = n
         return f"at most {n} basis functions for these data"
 
-    def _ic_test(self):
+    def _ic_test(self) -> None:
         t = self.ui.actions.tool("orttool_initial_conditions", self.chosen(self.data, what="data set"),
                                  self.basis_poles(), int(self.n.value))
         self.show_figure("ic", views.orttool.initial_conditions(t["projection"], t.get("selected")))
         self.ic_idx.value = ", ".join(str(int(i) + 1) for i in t.get("selected", []))
         return None
 
-    def _run(self):
+    def _run(self) -> None:
         try:
             data_id = self.chosen(self.data, what="data set")
             poles = self.basis_poles()
@@ -256,7 +263,7 @@ class OrttoolPanel(ToolPanel):
         self.ui.run(self.ui.actions.orttool, data_id=data_id, poles=poles, n=int(self.n.value),
                     initial_conditions=ic, title="ORTTOOL", progress_bar=self.bar, on_done=self._done)
 
-    def _done(self, item):
+    def _done(self, item: ModelItem | None) -> None:
         if item is None:
             return
         self.last_item = item
@@ -267,7 +274,7 @@ class OrttoolPanel(ToolPanel):
         self.log.content = "\n".join(f"- {line}" for line in self.ui.session.log[-12:])
         self._view()
 
-    def _iterate(self, progress=None):
+    def _iterate(self, progress: Progress = None) -> str:
         item = self.ui.actions.tool("orttool_iterate", self.chosen(self.data, what="data set"), self.basis_poles(),
                                     int(self.n.value), int(self.iters.value), int(self.reduce_to.value),
                                     progress=progress)
@@ -278,20 +285,20 @@ class OrttoolPanel(ToolPanel):
         self._visibility()
         return f"{int(self.iters.value)} iterations: model {item.name!r} on the board; it is now the basis (press Run)"
 
-    def _reduction_model(self):
+    def _reduction_model(self) -> str:
         return self.chosen(self.red_model, what="model to reduce")
 
-    def _hsv(self):
+    def _hsv(self) -> None:
         hsv = self.ui.actions.tool("hankel_singular_values", self._reduction_model())
         self.show_figure("hsv", views.orttool.hankel(hsv, order=int(self.red_order.value)))
         return None
 
-    def _reduce(self):
+    def _reduce(self) -> str:
         item = self.ui.actions.tool("reduce_model", self._reduction_model(), int(self.red_order.value),
                                     REDUCTION[self.red_method.value])
         return self.ui.actions._status(f"reduced model {item.name!r} on the model board")
 
-    def _view(self):
+    def _view(self) -> None:
         if self.last_item is None:
             raise DataError("press Run first: the views show the last ORTTOOL result")
         it = self.last_item

@@ -14,12 +14,20 @@ session log and a script replay them. The procedure's state is on the boards: st
 plant model θ̂ on the model board and steps 5–7 start from the model chosen here."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import viser
 
 from engines.data import DataError
 
 from . import views
 from .panel_base import ToolPanel
+
+if TYPE_CHECKING:  # names for the annotations only
+    from boards.items import Item
+    from engines.types import Progress
+
+    from .types import Widget
 
 FIXED = {"none": [1.0], "1 - q⁻¹ (integral action)": [1.0, -1.0], "1 - 0.96 q⁻¹": [1.0, -0.96],
          "1 + q⁻¹ (zero gain at Nyquist)": [1.0, 1.0]}
@@ -31,9 +39,9 @@ class RobustPanel(ToolPanel):
     icon = viser.Icon.SHIELD
     width = 520
 
-    def build(self):
+    def build(self) -> None:
         g = self.gui
-        self.state = {}
+        self.state: dict[str, Any] = {}   # the results of the steps run so far
         g.add_markdown("Steps of the procedure ([HVB] §4): **1** experiment with the initial controller "
                        "(data below) · **2** data filter · **3** filtered least squares · **4** pole comparison · "
                        "**5** uncertainty ellipse · **6** D-region · **7** robust design · **8** second experiment "
@@ -72,7 +80,7 @@ class RobustPanel(ToolPanel):
         self.bcopy.on_click(lambda _e: self.ui.run(self.copy_controller, title="copy controller"))
         self.bcheck.on_click(lambda _e: self.ui.run(self.sample_check, title="sample check"))
 
-    def _build_steps_8_9(self):
+    def _build_steps_8_9(self) -> None:
         g = self.gui
         with g.add_folder("8 · second experiment with the robust controller"):
             self.loop_ctrl = self.chooser("8 · controller in the loop (robust)", "controller", drops=False)
@@ -97,7 +105,7 @@ class RobustPanel(ToolPanel):
         self.b9.on_click(lambda _e: self.ui.run(self.step9, title="step 9"))
 
     # -- the steps ----------------------------------------------------------------------------
-    def step2_4(self):
+    def step2_4(self) -> None:
         r = self.ui.actions.tool("robust_estimate", self.chosen(self.data, what="data set"),
                                  self.chosen(self.controller, what="controller"),
                                  filter_structure=self.fstruct.value, filter_order=int(self.forder.value))
@@ -112,12 +120,12 @@ class RobustPanel(ToolPanel):
         self._choose(self.plant, r.item)
         return None
 
-    def _plant_id(self):
+    def _plant_id(self) -> str:
         if self.plant.value.startswith("(") and "plant" not in self.state:
             self.step2_4()
         return self.chosen(self.plant, what="plant model (run steps 2–4)")
 
-    def step5(self):
+    def step5(self) -> None:
         pid = self._plant_id()
         ell = self.ui.actions.tool("robust_ellipsoid", pid, confidence=float(self.conf.value))
         names = tuple(getattr(ell.structure, "names", ("θ1", "θ2")))[:2]
@@ -126,7 +134,7 @@ class RobustPanel(ToolPanel):
                                                                           title=f"{ell.confidence:.0%} uncertainty ellipse"))
         return None
 
-    def step7(self, progress=None):
+    def step7(self, progress: Progress = None) -> None:
         r = self.ui.actions.tool("robust_design_step", self._plant_id(), confidence=float(self.conf.value),
                                  omega_min=float(self.wmin.value), zeta_min=float(self.zmin.value),
                                  Rfix=FIXED[self.rfix.value], Sfix=FIXED[self.sfix.value], progress=progress)
@@ -140,7 +148,7 @@ class RobustPanel(ToolPanel):
                 title="D-region and closed-loop poles for the ellipse boundary"))
         return None
 
-    def sample_check(self):
+    def sample_check(self) -> None:
         r = self.state.get("design_step")
         if r is None or r.design.controller is None:
             raise DataError("run step 7 (robust design) first")
@@ -152,7 +160,7 @@ class RobustPanel(ToolPanel):
                                f"(half on its surface): {verdict}; worst depth {chk.worst_depth:.3g} — run on {where}")
         return None
 
-    def copy_controller(self):
+    def copy_controller(self) -> str:
         r = self.state.get("design_step")
         if r is None or r.design.controller is None:
             raise DataError("run step 7 (robust design) first")
@@ -167,14 +175,14 @@ class RobustPanel(ToolPanel):
         self._choose(self.loop_ctrl, item)
         return f"controller {item.name!r} on the controller board"
 
-    def _choose(self, dd, item):
+    def _choose(self, dd: Widget, item: Item) -> None:
         from .panel_base import _choice_label
 
         if _choice_label(item) in dd.options:
             dd.value = _choice_label(item)
 
     # -- steps 8-9 (Session methods) -------------------------------------------------------------
-    def step8_experiment(self):
+    def step8_experiment(self) -> str:
         a = self.ui.actions
         item = a.robust_second_experiment(self.chosen(self.loop_ctrl, what="controller"),
                                           data_id=self.chosen(self.data, what="data set"))
@@ -182,7 +190,7 @@ class RobustPanel(ToolPanel):
         self._choose(self.exp2, item)
         return f"second experiment {item.name!r} on the data board (simulated)"
 
-    def step8(self):
+    def step8(self) -> None:
         a = self.ui.actions
         r = a.robust_reestimate(self.chosen(self.exp2, what="second experiment"),
                                 self.chosen(self.loop_ctrl, what="controller"),
@@ -203,7 +211,7 @@ class RobustPanel(ToolPanel):
         self._choose(self.plant2, r.item)
         return None
 
-    def step9(self):
+    def step9(self) -> str:
         a = self.ui.actions
         r = a.robust_internal_model(self.chosen(self.exp2, what="second experiment"),
                                     self.chosen(self.loop_ctrl, what="controller"),

@@ -4,6 +4,8 @@ criterion-vs-parameters plot and the candidate to keep (plotly clicks do not rea
 candidate is chosen by its row number, shown in the plot's hover and the table)."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, Callable, Sequence
+
 import viser
 
 from engines.data import DataError
@@ -12,11 +14,19 @@ from engines.estimate.select import CRITERIA, FAMILIES
 from . import views
 from .faults import cosmetic
 
+if TYPE_CHECKING:  # names for the annotations only
+    from boards.items import ModelItem
+    from engines.estimate.select import Scan
+    from engines.types import Progress
+
+    from .panel_base import ToolPanel
+
+
 #: default text of each order range field
 DEFAULT_RANGES = {"na": "1:5", "nb": "1:5", "nc": "1:3", "nd": "1:3", "nf": "1:4", "nk": "1", "nx": "1:8"}
 
 
-def parse_range(name, text):
+def parse_range(name: str, text: object) -> range | list[int] | int:
     """``"1:5"`` -> range(1, 6) (inclusive), ``"1:9:2"`` -> range(1, 10, 2), ``"3"`` -> 3, ``"1,2,4"`` -> [1, 2, 4]."""
     t = str(text).strip()
     try:
@@ -51,10 +61,12 @@ class ScanControls:
         Plot slot name.
     """
 
-    def __init__(self, panel, run_scan, on_kept=None, families=tuple(FAMILIES), key="scan"):
+    def __init__(self, panel: ToolPanel, run_scan: Callable[[str, str, dict[str, Any], Progress], Scan],
+                 on_kept: Callable[[ModelItem], object] | None = None, families: Sequence[str] = tuple(FAMILIES),
+                 key: str = "scan") -> None:
         self.panel, self.run_scan, self.on_kept, self.key = panel, run_scan, on_kept, key
         g = panel.gui
-        self.scan = None
+        self.scan: Scan | None = None
         self._cancel = False
         self.family = g.add_dropdown("family", list(families), initial_value=list(families)[0])
         self.criterion = g.add_dropdown("criterion", list(CRITERIA), initial_value="mdl",
@@ -73,27 +85,27 @@ class ScanControls:
         self.keep_btn.on_click(lambda _e: self.keep())
         self.visibility()
 
-    def visibility(self):
+    def visibility(self) -> None:
         used = FAMILIES[self.family.value]
         for k, h in self.ranges.items():
             h.visible = k in used
 
-    def orders(self):
+    def orders(self) -> dict[str, range | list[int] | int]:
         return {k: parse_range(k, self.ranges[k].value) for k in FAMILIES[self.family.value]}
 
     # -- scan ----------------------------------------------------------------------------------------
-    def progress(self, frac, msg=""):
+    def progress(self, frac: float, msg: str = "") -> bool:
         try:
             self.bar.value = float(max(0.0, min(1.0, frac))) * 100.0
         except Exception:
             cosmetic("scan progress bar")
         return not self._cancel
 
-    def cancel(self):
+    def cancel(self) -> None:
         """Runs in viser's callback threads while the scan runs on the client's worker."""
         self._cancel = True
 
-    def start(self):
+    def start(self) -> None:
         try:
             orders = self.orders()
         except Exception as e:  # a refusal of the orders (or a bug): nothing runs
@@ -104,7 +116,7 @@ class ScanControls:
         self.panel.ui.run(self.run_scan, self.family.value, self.criterion.value, orders, self.progress,
                           title="Order scan", on_done=self.show)
 
-    def show(self, sc):
+    def show(self, sc: Scan | None) -> None:
         self.bar.visible = False
         if sc is None:
             return
@@ -118,7 +130,7 @@ class ScanControls:
             self.row.value = sc.best_index
 
     @staticmethod
-    def summary(sc, top=8):
+    def summary(sc: Scan, top: int = 8) -> str:
         ok = sorted((i for i, r in enumerate(sc.table) if r["error"] is None), key=lambda i: sc.table[i]["criterion"])
         failed = sum(r["error"] not in (None, "cancelled") for r in sc.table)
         head = f"**{sc.family} scan, {len(sc.table)} candidates**" + (" — **cancelled**" if sc.cancelled else "")
@@ -133,13 +145,13 @@ class ScanControls:
         return "\n".join(lines)
 
     # -- keep ------------------------------------------------------------------------------------------
-    def keep(self):
+    def keep(self) -> None:
         if self.scan is None:
             self.panel.ui.notify("Keep candidate", "run a scan first", error=True)
             return
         self.panel.ui.run(self.panel.ui.actions.keep_candidate, self.scan, int(self.row.value),
                           title="Keep candidate", on_done=self.kept)
 
-    def kept(self, item):
+    def kept(self, item: ModelItem | None) -> None:
         if item is not None and self.on_kept is not None:
             self.on_kept(item)

@@ -12,6 +12,7 @@ import signal
 import sys
 import threading
 import time
+from typing import TYPE_CHECKING, Literal, overload
 
 from engines.data import DataError
 
@@ -20,6 +21,13 @@ from .faults import configure_server_log, cosmetic, report_fault
 from .sessions import SessionsMixin
 from .tokens import (ACK_PREFIX, HELLO_PREFIX, HELLO_TIMEOUT, SESSION_PREFIX, TokenRegistry, hello_html, new_token,
                      parse_hello, tab_html)
+
+if TYPE_CHECKING:  # names for the annotations only (viser is imported when the server starts)
+    import viser
+
+    from boards.session import Session
+
+    from .client import ClientUI
 
 DEFAULT_SESSIONS_DIR = os.path.join("~", ".identboard", "sessions")
 
@@ -36,7 +44,8 @@ class IdentboardApp(SessionsMixin):
         Where the per-tab sessions are autosaved (default ``~/.identboard/sessions``).
     """
 
-    def __init__(self, server, session_file=None, sessions_dir=None, dask=None):
+    def __init__(self, server: viser.ViserServer, session_file: str | None = None, sessions_dir: str | None = None,
+                 dask: str | None = None) -> None:
         from boards.session import Session
 
         from .batch import Batch
@@ -47,15 +56,15 @@ class IdentboardApp(SessionsMixin):
         if session_file is not None:
             Session.load(session_file)  # fail at start-up, not in every tab, for a bad file
         self.tokens = TokenRegistry(sessions_dir or DEFAULT_SESSIONS_DIR)
-        self.clients = {}              # client id -> ClientUI
-        self._tokens_of = {}           # client id -> token
-        self._known = {}               # client id -> this browser's other session tokens
-        self._connecting = set()       # client ids waiting for their tab's hello
+        self.clients: dict[int, ClientUI] = {}     # client id -> ClientUI
+        self._tokens_of: dict[int, str] = {}       # client id -> token
+        self._known: dict[int, list[str]] = {}     # client id -> this browser's other session tokens
+        self._connecting: set[int] = set()         # client ids waiting for their tab's hello
         self._lock = threading.Lock()
         server.gui.configure_theme(show_share_button=False)
         pos, look, fov = L.camera_for()
         cam = server.initial_camera
-        cam.position, cam.look_at, cam.up_direction = pos, look, (0.0, 1.0, 0.0)
+        cam.position, cam.look_at, cam.up = pos, look, (0.0, 1.0, 0.0)
         try:
             import numpy as np
 
@@ -66,7 +75,7 @@ class IdentboardApp(SessionsMixin):
         server.on_client_disconnect(self._disconnect)
 
     # -- sessions ------------------------------------------------------------------------------
-    def new_session(self):
+    def new_session(self) -> Session:
         """The session a new tab starts with: the --session file, else the demo session."""
         from boards.session import Session
 
@@ -74,7 +83,7 @@ class IdentboardApp(SessionsMixin):
             return Session.load(self.session_file)
         return Session.demo()
 
-    def session_for(self, token):
+    def session_for(self, token: str) -> tuple[Session, bool, str]:
         """Restore the tab's autosaved session or start a new one; autosave from now on."""
         from boards.session import Session
 
@@ -94,7 +103,7 @@ class IdentboardApp(SessionsMixin):
         return s, restored, directory
 
     # -- clients ---------------------------------------------------------------------------------
-    def _hello(self, client, timeout=None):
+    def _hello(self, client: viser.ClientHandle, timeout: float | None = None) -> tuple[str | None, list[str]] | None:
         """Ask the tab (see :mod:`app.tokens`) for its own token and this browser's sessions.
 
         Returns (tab token or None, session tokens), or None when no answer came within
@@ -131,7 +140,7 @@ class IdentboardApp(SessionsMixin):
         client.local_storage.remove_item(key)
         return parse_hello(text)
 
-    def _tell_tab(self, client, token):
+    def _tell_tab(self, client: viser.ClientHandle, token: str) -> bool:
         """Make ``token`` the tab's own (its sessionStorage), so that a reload comes back to it;
         True once the tab acknowledged it."""
         nonce = new_token()
@@ -152,12 +161,12 @@ class IdentboardApp(SessionsMixin):
                 cosmetic("remove the tab's script")
         return False
 
-    def browser_sessions(self, client_id):
+    def browser_sessions(self, client_id: int) -> list[str]:
         """This browser's session tokens as the tab last reported them (plus those made since)."""
         with self._lock:
             return list(self._known.get(client_id, []))
 
-    def _remember(self, client_id, token, client=None):
+    def _remember(self, client_id: int, token: str, client: viser.ClientHandle | None = None) -> None:
         with self._lock:
             known = self._known.setdefault(client_id, [])
             if token not in known:
@@ -165,7 +174,7 @@ class IdentboardApp(SessionsMixin):
         if client is not None:
             client.local_storage.set_item(SESSION_PREFIX + token, "1")
 
-    def _connect(self, client):
+    def _connect(self, client: viser.ClientHandle) -> None:
         # the tab's hello may take long (a tab in the background answers once shown): wait for it on
         # a thread of our own, not in viser's shared pool
         with self._lock:
@@ -173,7 +182,7 @@ class IdentboardApp(SessionsMixin):
         threading.Thread(target=self._start_tab, args=(client,), daemon=True,
                          name=f"identboard-connect{client.client_id}").start()
 
-    def _start_tab(self, client):
+    def _start_tab(self, client: viser.ClientHandle) -> None:
         from .client import ClientUI
 
         try:
@@ -218,11 +227,11 @@ class IdentboardApp(SessionsMixin):
             with self._lock:
                 self._connecting.discard(client.client_id)
 
-    def token_of(self, client_id):
+    def token_of(self, client_id: int) -> str | None:
         with self._lock:
             return self._tokens_of.get(client_id)
 
-    def _disconnect(self, client):
+    def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
             ui = self.clients.pop(client.client_id, None)
             token = self._tokens_of.pop(client.client_id, None)
@@ -235,7 +244,7 @@ class IdentboardApp(SessionsMixin):
         if token is not None:
             self.tokens.release(token)
 
-    def flush(self, timeout=60):
+    def flush(self, timeout: float = 60) -> None:
         """Write every tab's pending autosave (on shutdown)."""
         with self._lock:
             uis = list(self.clients.values())
@@ -243,7 +252,16 @@ class IdentboardApp(SessionsMixin):
             ui.session.flush_autosave(timeout=timeout)
 
 
-def serve(host="127.0.0.1", port=8080, session_file=None, sessions_dir=None, block=True, dask=None):
+@overload
+def serve(host: str = ..., port: int = ..., session_file: str | None = ..., sessions_dir: str | None = ...,
+          block: Literal[True] = ..., dask: str | None = ...) -> int: ...
+@overload
+def serve(host: str = ..., port: int = ..., session_file: str | None = ..., sessions_dir: str | None = ...,
+          *, block: Literal[False], dask: str | None = ...) -> int | tuple[viser.ViserServer, IdentboardApp]: ...
+
+
+def serve(host: str = "127.0.0.1", port: int = 8080, session_file: str | None = None, sessions_dir: str | None = None,
+          block: bool = True, dask: str | None = None) -> int | tuple[viser.ViserServer, IdentboardApp]:
     """Start identboard; with ``block=False`` return the running ``(server, app)``.
 
     ``dask``: address of a Dask scheduler for the order scans (default: a local process pool).
@@ -263,7 +281,7 @@ def serve(host="127.0.0.1", port=8080, session_file=None, sessions_dir=None, blo
     if not block:
         return server, app
 
-    def _terminate(_signum, _frame):  # a service manager's stop: write pending autosaves, then exit
+    def _terminate(_signum: int, _frame: object) -> None:  # a service manager's stop: write pending autosaves, then exit
         raise KeyboardInterrupt
     signal.signal(signal.SIGTERM, _terminate)
     try:

@@ -15,6 +15,8 @@ import shutil
 import threading
 import time
 import zipfile
+from concurrent.futures import Future
+from typing import TYPE_CHECKING, Any, Callable
 
 import viser
 
@@ -23,7 +25,15 @@ from engines.data import DataError
 from .faults import cosmetic
 from .tokens import SESSION_PREFIX, new_token
 
-_META_CACHE = {}          # path -> ((mtime_ns, size), (name, n_items))
+if TYPE_CHECKING:  # names for the annotations only
+    from boards.session import Session
+
+    from .client import ClientUI
+    from .server import IdentboardApp
+    from .tokens import TokenRegistry
+    from .types import Gui, Widget
+
+_META_CACHE: dict[str, tuple[tuple[int, int], tuple[str, int]]] = {}   # path -> ((mtime_ns, size), (name, n_items))
 _META_LOCK = threading.Lock()
 
 
@@ -37,15 +47,15 @@ class SessionInfo:
     elsewhere: bool            # open in another tab
 
     @property
-    def label(self):
+    def label(self) -> str:
         return self.name or "unnamed session"
 
     @property
-    def when(self):
+    def when(self) -> str:
         return "—" if self.changed is None else time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(self.changed))
 
 
-def session_meta(path):
+def session_meta(path: str) -> tuple[str, int] | None:
     """(name, number of items) of a session file, from its session.json only (arrays are not read);
     None for a missing or unreadable file. Cached by modification time and size."""
     try:
@@ -68,20 +78,48 @@ def session_meta(path):
     return meta
 
 
-def _session_file(directory):
+def _session_file(directory: str) -> str:
     from boards.session import AUTOSAVE_NAME
 
     return os.path.join(directory, AUTOSAVE_NAME)
 
 
-class SessionsMixin:
+if TYPE_CHECKING:
+    _app: IdentboardApp  # only its members' types are read (below); never a value
+
+    class AppHost:
+        """What :class:`SessionsMixin` uses of :class:`app.server.IdentboardApp`.
+
+        For the type checker only (at run time the mixin derives from ``object``), as
+        :class:`boards.board.SessionHost` for the session's mixins: each method is the app's own bound
+        method, so its signature is written once, in app.server; the data attributes are declared
+        with their types, which the app's assignments must match.
+        """
+
+        tokens: TokenRegistry
+        _lock: threading.Lock
+        _tokens_of: dict[int, str]
+        _known: dict[int, list[str]]
+
+        def __init__(self) -> None:
+            self.token_of = _app.token_of
+            self.browser_sessions = _app.browser_sessions
+            self.session_for = _app.session_for
+            self._hello = _app._hello
+            self._remember = _app._remember
+            self._tell_tab = _app._tell_tab
+else:
+    AppHost = object
+
+
+class SessionsMixin(AppHost):
     """Session management for the tabs of :class:`app.server.IdentboardApp`."""
 
-    def list_sessions(self, ui):
+    def list_sessions(self, ui: ClientUI) -> list[SessionInfo]:
         """This browser's sessions, the tab's own first, then by last change (newest first)."""
         cid = ui.client.client_id
         mine = self.token_of(cid)
-        out = []
+        out: list[SessionInfo] = []
         for t in [mine] + [t for t in self.browser_sessions(cid) if t != mine]:
             if t is None:
                 continue
@@ -100,7 +138,7 @@ class SessionsMixin:
             out.append(SessionInfo(t, meta[0], os.path.getmtime(path), meta[1], False, self.tokens.in_use(t)))
         return out[:1] + sorted(out[1:], key=lambda i: -(i.changed or 0))
 
-    def refresh_sessions(self, ui):
+    def refresh_sessions(self, ui: ClientUI) -> None:
         """Ask the tab again for this browser's sessions (other tabs may have made some)."""
         hello = self._hello(ui.client, timeout=3.0)
         if hello is not None:
@@ -110,7 +148,7 @@ class SessionsMixin:
                 known = self._known.setdefault(cid, [])
                 known[:] = [t for t in hello[1] if t != mine] + [t for t in known if t not in hello[1] and t != mine]
 
-    def _switch(self, ui, token):
+    def _switch(self, ui: ClientUI, token: str) -> bool:
         """Open the session ``token`` (already acquired) in the tab ``ui``."""
         try:
             session, restored, directory = self.session_for(token)
@@ -130,7 +168,7 @@ class SessionsMixin:
         self._tell_tab(ui.client, token)
         return restored
 
-    def open_session(self, ui, token):
+    def open_session(self, ui: ClientUI, token: str) -> str:
         if token == self.token_of(ui.client.client_id):
             return "this session is already open here"
         if not self.tokens.acquire(token):
@@ -138,13 +176,13 @@ class SessionsMixin:
         self._switch(ui, token)
         return ui.actions._status(f"opened session '{ui.session.name or 'unnamed session'}'")
 
-    def new_session_here(self, ui):
+    def new_session_here(self, ui: ClientUI) -> str:
         token = new_token()
         self.tokens.acquire(token)
         self._switch(ui, token)
         return ui.actions._status("new session (demo)")
 
-    def _edit_closed(self, token, edit):
+    def _edit_closed(self, token: str, edit: Callable[[Session], object]) -> None:
         """Load the closed session ``token``, ``edit(session)``, save it back (atomically)."""
         from boards.session import Session
 
@@ -158,14 +196,14 @@ class SessionsMixin:
         finally:
             self.tokens.release(token)
 
-    def rename_session(self, ui, token, name):
+    def rename_session(self, ui: ClientUI, token: str, name: str) -> str:
         if token == self.token_of(ui.client.client_id):
             ui.actions._call(ui.session.set_name, name)  # journaled and undoable
         else:
             self._edit_closed(token, lambda s: s.set_name(name))
         return ui.actions._status(f"session renamed to '{name.strip()}'")
 
-    def duplicate_session(self, ui, token):
+    def duplicate_session(self, ui: ClientUI, token: str) -> str:
         """A copy of the session ``token`` (named "copy of …") as a new session of this browser."""
         from boards.session import Session
 
@@ -182,7 +220,7 @@ class SessionsMixin:
         self._remember(ui.client.client_id, new, ui.client)
         return ui.actions._status(f"duplicated as '{s.name}' (in the sessions list)")
 
-    def delete_session(self, ui, token):
+    def delete_session(self, ui: ClientUI, token: str) -> str:
         """Delete the session ``token`` (its autosave directory); this tab's own gives it a new demo."""
         cid = ui.client.client_id
         if token == self.token_of(cid):
@@ -202,7 +240,7 @@ class SessionsMixin:
         return ui.actions._status("session deleted")
 
 
-def _set(handle, prop, value):
+def _set(handle: Any, prop: str, value: object) -> None:
     if getattr(handle, prop) != value:
         setattr(handle, prop, value)
 
@@ -210,9 +248,9 @@ def _set(handle, prop, value):
 class SessionsMenu:
     """The undo/redo buttons (and hotkeys) and the "Sessions" folder of one tab's side panel."""
 
-    def __init__(self, ui, gui):
+    def __init__(self, ui: ClientUI, gui: Gui) -> None:
         self.ui = ui
-        self._choices = {}       # dropdown label -> token
+        self._choices: dict[str, str] = {}       # dropdown label -> token
         with gui.add_folder("Undo"):
             self.undo_btn = gui.add_button("undo", icon=viser.Icon.ARROW_BACK_UP, disabled=True,
                                            hint="Ctrl+Z: take back the last change")
@@ -239,13 +277,20 @@ class SessionsMenu:
         self._wire()
 
     @property
-    def app(self):
+    def app(self) -> IdentboardApp | None:
         return self.ui.app
 
-    def chosen(self):
+    def _the_app(self) -> IdentboardApp:
+        """The app behind the buttons (None only for a tab built without a server, in tests: a click
+        there is an internal error)."""
+        app = self.app
+        assert app is not None, "the sessions menu of a tab without a server"
+        return app
+
+    def chosen(self) -> str | None:
         return self._choices.get(self.choice.value)
 
-    def _wire(self):
+    def _wire(self) -> None:
         ui = self.ui
         undo = lambda _e: ui.run(ui.actions.undo, title="Undo")  # noqa: E731
         redo = lambda _e: ui.run(ui.actions.redo, title="Redo")  # noqa: E731
@@ -255,34 +300,36 @@ class SessionsMenu:
             self.undo_cmd.on_trigger(undo)
             self.redo_cmd.on_trigger(redo)
 
-        def on(btn, fn, title, **kw):
+        def on(btn: Widget, fn: Callable[[Any], object], title: str, **kw: Any) -> None:
             btn.on_click(lambda _e: self._run(fn, title, **kw))
 
-        on(self.open_btn, lambda t: self.app.open_session(ui, t), "Open session")
-        on(self.rename_btn, lambda t: self.app.rename_session(ui, t, self.new_name.value), "Rename session")
-        on(self.dup_btn, lambda t: self.app.duplicate_session(ui, t), "Duplicate session")
-        on(self.new_btn, lambda _t: self.app.new_session_here(ui), "New session", need=False)
-        on(self.refresh_btn, lambda _t: self.app.refresh_sessions(ui), "Sessions", need=False)
+        on(self.open_btn, lambda t: self._the_app().open_session(ui, t), "Open session")
+        on(self.rename_btn, lambda t: self._the_app().rename_session(ui, t, self.new_name.value), "Rename session")
+        on(self.dup_btn, lambda t: self._the_app().duplicate_session(ui, t), "Duplicate session")
+        on(self.new_btn, lambda _t: self._the_app().new_session_here(ui), "New session", need=False)
+        on(self.refresh_btn, lambda _t: self._the_app().refresh_sessions(ui), "Sessions", need=False)
 
         @self.delete_btn.on_click
-        def _(_e):
+        def _(_e: object) -> None:
             token, label = self.chosen(), self.choice.value
             if token is None:
                 ui.notify("Delete session", "choose a session first", error=True)
                 return
             ui.confirm("Delete this session?", f"**{label}** and its autosave are deleted for good "
                        "(undo does not bring a deleted session back).", "delete session",
-                       lambda: self.app.delete_session(ui, token), title="Delete session",
+                       lambda: self._the_app().delete_session(ui, token), title="Delete session",
                        on_done=lambda _r: self.refresh())
 
-    def _run(self, fn, title, need=True):
+    def _run(self, fn: Callable[[Any], object], title: str, need: bool = True) -> Future[Any] | None:
+        """``fn(token)`` on the client's worker, for the session chosen (a str; with ``need=False`` it may
+        be None, and ``fn`` ignores it)."""
         token = self.chosen()
         if need and token is None:
             self.ui.notify(title, "choose a session first", error=True)
             return None
         return self.ui.run(fn, token, title=title, on_done=lambda _r: self.refresh())
 
-    def refresh(self):
+    def refresh(self) -> None:
         """Undo/redo labels, and the sessions table and chooser (cheap: cached file metadata)."""
         s = self.ui.session
         # the side panel redraws after every change: send only what differs

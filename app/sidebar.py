@@ -3,6 +3,9 @@ desk's drags), import / export, the identification menu, the model-evaluation ch
 the status line."""
 from __future__ import annotations
 
+from concurrent.futures import Future
+from typing import TYPE_CHECKING, Any, TypeAlias
+
 import viser
 
 from engines.data import DataError
@@ -10,21 +13,30 @@ from engines.data import DataError
 from .faults import cosmetic
 from .views import EVALUATION_VIEWS
 
+if TYPE_CHECKING:  # names for the annotations only
+    from boards.items import Item
+
+    from .client import ClientUI
+    from .types import Widget
+
 PUT_INTO = {"working data": "working_data", "validation data": "validation_data",
             "current controller": "current_controller", "CLOSID identification": "closid",
             "FREQID curve fit": "freqid", "ORTTOOL basis fit": "orttool", "robust design": "robust",
             "evaluation views": "evaluate", "bin": "bin", "its own board (copy)": "copy"}
 IMPORT_KINDS = {"detect from file": None, "time data": "data", "frequency data": "frequency",
                 "controller": "controller", "model": "model"}
+#: what the side panel showed when a button was clicked: (item id of the info, its draw number,
+#: the selection), see :meth:`Sidebar.shown`
+Shown: TypeAlias = "tuple[str | None, int, tuple[str, ...]]"
 
 
 class Sidebar:
-    def __init__(self, ui):
+    def __init__(self, ui: ClientUI) -> None:
         self.ui = ui
         gui = ui.client.gui
-        self._info_id = None
+        self._info_id: str | None = None
         self._draw = 0                 # counts redraws of the info: a click remembers which one it saw
-        self._shown_selection = ()     # the selection the panel counted at its last redraw
+        self._shown_selection: tuple[str, ...] = ()     # the selection the panel counted at its last redraw
         gui.configure_theme(show_share_button=False, control_width="medium",
                             titlebar_content=None)
         try:  # dock the side panel: the canvas (the desk) keeps the rest of the window
@@ -69,7 +81,7 @@ class Sidebar:
                 "Ts of imported frequency data (s; 0 = from the file)", 0.0, min=0.0, step=0.001,
                 hint="the sampling time of the next frequency file you import (then back to 0: the file's own "
                      "time base, continuous time if it has none)")
-            self.upload = None
+            self.upload: Widget = None   # made by _make_upload
             self._make_upload(inside=True)
             self.lti_text = gui.add_text("[num; den] or [A B; C D]", "[0 0.5; 1 -0.9]", multiline=True)
             self.lti_form = gui.add_dropdown("form", ["[num; den]", "[A B; C D]", "THETA (SITB v4)"],
@@ -92,7 +104,7 @@ class Sidebar:
         self.refresh()
 
     # -- callbacks (thin: one action each, on the client's worker) ---------------------------------------
-    def _wire(self):
+    def _wire(self) -> None:
         ui = self.ui
 
         # the selection-based buttons act on what the side panel showed when they were clicked
@@ -144,7 +156,7 @@ class Sidebar:
                        "your work back.", "reset", ui.actions.reset_demo, title="Reset")
 
     # -- file import ---------------------------------------------------------------------------------------
-    def _make_upload(self, inside=False):
+    def _make_upload(self, inside: bool = False) -> Widget:
         """The import button, made anew after every upload: choosing the same file again (after an
         error, or after setting Ts) is a new upload, not a repeat the browser may swallow.
         ``inside``: called within the File folder's ``with`` block (at start-up)."""
@@ -160,19 +172,19 @@ class Sidebar:
             old.remove()
         return self.upload
 
-    def _on_upload(self, event):
+    def _on_upload(self, event: Any) -> None:
         f = event.target.value if getattr(event, "target", None) is not None else self.upload.value
         self._make_upload()
         self.import_file(f.name, f.content)
 
-    def import_file(self, filename, content):
+    def import_file(self, filename: str, content: bytes) -> Future[Any] | None:
         """Import an uploaded file. The "Ts of imported …" values apply to this import only: after a
         successful import of their kind they go back to 0 (from the file); after an error they stay."""
         ui = self.ui
         kind = IMPORT_KINDS[self.import_kind.value]
         ts_d, ts_f = float(self.import_ts.value or 0.0), float(self.import_ts_f.value or 0.0)
 
-        def done(item):
+        def done(item: Item | None) -> None:
             if item is None:
                 return
             if item.kind == "data" and ts_d > 0:
@@ -184,7 +196,7 @@ class Sidebar:
                       ts_data=ts_d if ts_d > 0 else None, ts_frequency=ts_f if ts_f > 0 else None, on_done=done)
 
     # -- selection-based buttons: unambiguous targets ----------------------------------------------------
-    def shown(self):
+    def shown(self) -> Shown:
         """What the side panel shows right now: (item id of the info, its draw number, the selection).
 
         A button click captures this; the job it queues checks it against the panel when it runs
@@ -193,7 +205,7 @@ class Sidebar:
         """
         return (self._info_id, self._draw, self._shown_selection)
 
-    def check_shown(self, shown, what):
+    def check_shown(self, shown: Shown, what: str) -> None:
         """Raise DataError when the panel or the selection changed since ``shown`` was captured."""
         from engines.data import DataError
 
@@ -206,13 +218,13 @@ class Sidebar:
             raise DataError(f"the selection changed after you clicked '{what}': nothing was done; "
                             "check the selection and click again")
 
-    def _info_name(self):
+    def _info_name(self) -> str:
         try:
             return repr(self.ui.session.find(self._info_id).name) if self._info_id is not None else "no item"
         except DataError:  # deleted meanwhile
             return "no item"
 
-    def request_rename(self, name):
+    def request_rename(self, name: str) -> Future[Any] | None:
         """The "rename" button: rename the item whose information is shown (its name is on the button)."""
         shown = self.shown()
         if shown[0] is None:
@@ -220,22 +232,26 @@ class Sidebar:
             return None
         return self.ui.run(self._rename_shown, shown, name, title="Rename")
 
-    def _rename_shown(self, shown, name):
+    def _rename_shown(self, shown: Shown, name: str) -> str:
         self.check_shown(shown, "rename")
-        return self.ui.actions.rename(shown[0], name)
+        item_id = shown[0]
+        assert item_id is not None  # request_rename queues this for an item shown only
+        return self.ui.actions.rename(item_id, name)
 
-    def request_download(self, fmt):
+    def request_download(self, fmt: str) -> Future[Any] | None:
         shown = self.shown()
         if shown[0] is None:
             self.ui.notify("Download", "select an item first", error=True)
             return None
         return self.ui.run(self._download_shown, shown, fmt, title="Download")
 
-    def _download_shown(self, shown, fmt):
+    def _download_shown(self, shown: Shown, fmt: str) -> None:
         self.check_shown(shown, "download")
-        return self._download(shown[0], fmt)
+        item_id = shown[0]
+        assert item_id is not None  # request_download queues this for an item shown only
+        return self._download(item_id, fmt)
 
-    def request_put(self, zone):
+    def request_put(self, zone: str) -> Future[Any] | Widget | None:
         """The "put N selected into" button: the N selected items the panel counted when clicked."""
         ui = self.ui
         shown = self.shown()
@@ -248,7 +264,7 @@ class Sidebar:
         return ui.run(self._put_shown, shown, zone, title="Copy" if zone == "copy" else "Put into",
                       on_done=lambda _m: zone in tools and ui.open_tool(zone))
 
-    def _put_shown(self, shown, zone):
+    def _put_shown(self, shown: Shown, zone: str) -> str:
         from engines.data import DataError
 
         # only the selection matters here (the info shown is not the target)
@@ -259,7 +275,7 @@ class Sidebar:
             return self._copy_selected()
         return self.ui.actions.put_selected_into(zone)
 
-    def _copy_selected(self):
+    def _copy_selected(self) -> str:
         a = self.ui.actions
         ids = a.selected_ids()
         if not ids:
@@ -267,12 +283,12 @@ class Sidebar:
             raise DataError("nothing is selected: click an icon first")
         return "; ".join(a.drop(i, a.item(i).kind) or "" for i in ids)
 
-    def _download(self, item_id, fmt):
+    def _download(self, item_id: str, fmt: str) -> None:
         filename, content = self.ui.actions.export_item(item_id, fmt)
         self.ui.client.send_file_download(filename, content, save_immediately=True)
 
     # -- display -------------------------------------------------------------------------------------------
-    def show_info(self, item):
+    def show_info(self, item: Item) -> None:
         self._info_id = item.id
         self._draw += 1
         self.name.value = item.name
@@ -280,30 +296,30 @@ class Sidebar:
         self._label_buttons(item.name)
         self._shown_selection = tuple(self.ui.actions.selected_ids())
 
-    def _label_buttons(self, name):
+    def _label_buttons(self, name: str) -> None:
         # the target of rename / download is written on the button: no guessing which item it is
         short = name if len(name) <= 28 else name[:27] + "…"
         self.rename_btn.label = f"rename '{short}'" if name else "rename"
         self.export_btn.label = f"download '{short}'" if name else "download item"
 
-    def set_progress_text(self, msg):
+    def set_progress_text(self, msg: str) -> None:
         self.status.content = self._status_text(extra=msg)
 
-    def _status_text(self, extra=None):
+    def _status_text(self, extra: str | None = None) -> str:
         msgs = list(self.ui.actions.messages)[-4:]
         lines = [f"- {m}" for m in msgs] or ["ready"]
         if extra:
             lines.append(f"- _{extra}_")
         return "\n".join(lines)
 
-    def _show_nothing(self):
+    def _show_nothing(self) -> None:
         self._info_id = None
         self._draw += 1
         self.name.value = ""
         self.info.content = "_Click an icon on the desk to select it and see its information._"
         self._label_buttons("")
 
-    def refresh(self):
+    def refresh(self) -> None:
         s = self.ui.session
         sel = self.ui.actions.selected_ids()
         # the information follows the selection: after "clear selection" it goes, after a reload it

@@ -34,6 +34,7 @@ import os
 import re
 import secrets
 import threading
+from typing import MutableMapping, TypeGuard
 
 #: localStorage key of the list of tokens written by earlier versions (read once, migrated)
 STORAGE_KEY = "identboard.tokens"
@@ -51,15 +52,15 @@ HELLO_TIMEOUT = 20.0
 _TOKEN_RE = re.compile(r"^[A-Za-z0-9_-]{20,100}$")
 
 
-def new_token():
+def new_token() -> str:
     return secrets.token_urlsafe(24)
 
 
-def valid_token(t):
+def valid_token(t: object) -> TypeGuard[str]:
     return isinstance(t, str) and bool(_TOKEN_RE.match(t))
 
 
-def parse_tokens(stored):
+def parse_tokens(stored: str | bytes | None) -> list[str]:
     """The valid tokens of a stored JSON list (anything malformed is ignored)."""
     if not stored:
         return []
@@ -73,13 +74,13 @@ def parse_tokens(stored):
 
 
 # -- the tab's scripts -----------------------------------------------------------------------------
-def _img(js):
+def _img(js: str) -> str:
     # the handler is an attribute in double quotes: the scripts use single quotes only; tokens
     # and nonces are [A-Za-z0-9_-] (checked), so they cannot break out of the quotes
     return f'<img src="data:," alt="" style="display:none" onerror="try{{{js}}}catch(e){{}}this.remove()">'
 
 
-def hello_html(nonce):
+def hello_html(nonce: str) -> str:
     """The snippet with which a tab tells the server its token and this browser's sessions."""
     assert valid_token(nonce)
     p = VISER_PREFIX
@@ -91,14 +92,14 @@ def hello_html(nonce):
     return _img(js)
 
 
-def tab_html(token, nonce):
+def tab_html(token: str, nonce: str) -> str:
     """The snippet that stores ``token`` as the tab's own (sessionStorage) and acknowledges it."""
     assert valid_token(token) and valid_token(nonce)
     return _img(f"sessionStorage.setItem('{TAB_KEY}','{token}');"
                 f"localStorage.setItem('{VISER_PREFIX}{ACK_PREFIX}{nonce}','1');")
 
 
-def emulate(html, local, session):
+def emulate(html: str, local: MutableMapping[str, str], session: MutableMapping[str, str]) -> None:
     """What a browser does with the snippets above, for a simulated browser (bench/load.py):
     ``local`` and ``session`` are dicts standing for localStorage (keys without viser's prefix)
     and sessionStorage."""
@@ -114,7 +115,7 @@ def emulate(html, local, session):
         local[ACK_PREFIX + m.group(2)] = "1"
 
 
-def parse_hello(text):
+def parse_hello(text: str | bytes) -> tuple[str | None, list[str]]:
     """(the tab's token or None, this browser's session tokens) from a hello message."""
     try:
         doc = json.loads(text)
@@ -133,12 +134,12 @@ def parse_hello(text):
 class TokenRegistry:
     """Tokens in use by connected clients, and the token -> directory map."""
 
-    def __init__(self, sessions_dir):
+    def __init__(self, sessions_dir: str) -> None:
         self.sessions_dir = os.path.abspath(os.path.expanduser(sessions_dir))
-        self._in_use = set()
+        self._in_use: set[str] = set()
         self._lock = threading.Lock()
 
-    def claim(self, tab_token=None):
+    def claim(self, tab_token: str | None = None) -> tuple[str, bool]:
         """The token of a connecting tab: its own (from its sessionStorage) unless another connected
         tab holds it (a duplicated tab), else a new one. Returns (token, is_own)."""
         with self._lock:
@@ -149,7 +150,7 @@ class TokenRegistry:
             self._in_use.add(t)
             return t, False
 
-    def acquire(self, token):
+    def acquire(self, token: str) -> bool:
         """Take ``token`` for a tab that opens that session; False if another tab holds it."""
         with self._lock:
             if token in self._in_use:
@@ -157,14 +158,14 @@ class TokenRegistry:
             self._in_use.add(token)
             return True
 
-    def release(self, token):
+    def release(self, token: str) -> None:
         with self._lock:
             self._in_use.discard(token)
 
-    def in_use(self, token):
+    def in_use(self, token: str) -> bool:
         with self._lock:
             return token in self._in_use
 
-    def directory(self, token):
+    def directory(self, token: str) -> str:
         digest = hashlib.sha256(token.encode()).hexdigest()[:32]
         return os.path.join(self.sessions_dir, digest)

@@ -6,6 +6,7 @@ may pass the labels of its own fields."""
 from __future__ import annotations
 
 import re
+from typing import Mapping
 
 #: phrases of the import functions and the place in the side panel that sets the value instead
 PHRASES = (
@@ -32,7 +33,7 @@ FIELDS = {
 }
 
 
-def user_words(text, fields=None):
+def user_words(text: object, fields: Mapping[str, str] | None = None) -> str:
     """``text`` with argument names replaced by the names of the fields that set them.
 
     Only an argument name at the start of the message or of a clause (``"Ts must be …"``,

@@ -16,7 +16,7 @@ from .items import DataItem
 from .board import SessionHost
 from .journal import action, analysis
 from collections.abc import Sequence
-from typing import Any, TYPE_CHECKING
+from typing import Any, TYPE_CHECKING, Literal
 from engines.types import ArrayLike, ExecutorLike, Progress
 
 if TYPE_CHECKING:  # annotations only
@@ -125,7 +125,8 @@ class SelectionActions(SessionHost):
                                        require_stable=require_stable)
 
     @action
-    def scan_closid_object(self, method: str, family: str, data_id: str | None = None, controller_id: str | None = None,
+    def scan_closid_object(self, method: str, family: str, data_id: str | None = None,
+                           controller_id: str | Literal[False] | None = None,
                            criterion: str = "mdl", executor: ExecutorLike = None, progress: Progress = None,
                            **orders: Any) -> Scan:
         """Order scan of the closed-loop object of a CLOSID method (its step 2).

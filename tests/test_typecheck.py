@@ -1,7 +1,7 @@
-"""Type hints on the public functions of engines/ and boards/, checked by mypy (issue 12).
+"""Type hints on the public functions of engines/, boards/ and app/, checked by mypy (issues 12, 26).
 
 The configuration is ``[tool.mypy]`` in pyproject.toml (strictness documented there). The first test
-runs mypy on engines/ and boards/ and lists every error; the second checks that every public
+runs mypy on engines/, boards/ and app/ and lists every error; the second checks that every public
 function and method of the modules in ``ANNOTATED`` has annotations on all its parameters and its
 return, so a new public name cannot slip in untyped (mypy alone would not check unannotated defs
 for that).
@@ -11,6 +11,7 @@ from __future__ import annotations
 import ast
 import importlib
 import inspect
+import tomllib
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
@@ -18,8 +19,9 @@ import mypy.api  # the test extra of pyproject.toml installs it
 
 ROOT = Path(__file__).resolve().parent.parent
 
-#: modules whose public functions and methods are fully annotated: every module of engines/ and
-#: boards/ (test_annotated_lists_every_module_once checks that a new module is added here)
+#: modules whose public functions and methods are fully annotated: every module of engines/, boards/
+#: and app/ but those in PENDING (test_annotated_lists_every_module_once checks that a new module is
+#: added here)
 ANNOTATED = [
     "engines", "boards", "engines.types", "engines.freqid", "engines.freqid.ls", "engines.freqid.vf", "engines.optimize", "engines.evaluate",
     "engines.checks", "engines.correlation", "engines.data", "engines.estimate", "engines.estimate.structures", "engines.estimate.select", "engines.select", "engines.lti",
@@ -37,7 +39,19 @@ ANNOTATED = [
     "boards.session", "boards.journal", "boards.autosave", "boards.undo",
     "boards.io", "boards.io.export", "boards.io.frequency", "boards.io.lti", "boards.io.sources",
     "boards.io.text", "boards.io.time_data",
+    "app", "app.__main__", "app.actions", "app.batch", "app.faults", "app.guide", "app.layout",
+    "app.panel_closid", "app.panel_eval", "app.panel_freqid", "app.panel_openloop", "app.panel_orttool",
+    "app.panel_robust", "app.scan_controls", "app.server", "app.sessions", "app.sidebar", "app.tokens",
+    "app.types", "app.words",
+    "app.views", "app.views.closid", "app.views.closid_mimo", "app.views.data", "app.views.freqid",
+    "app.views.models", "app.views.orttool", "app.views.robust", "app.views.selection",
 ]
+
+#: app modules typed after the viser_compat change (issue 26 item 7 moves their viser / plotly private
+#: uses into app/viser_compat.py): not yet annotated, and mypy ignores their errors (the
+#: ``ignore_errors`` override of pyproject.toml, which test_pending_modules_are_the_ignored_ones keeps
+#: equal to this set)
+PENDING = {"app.client", "app.desk", "app.panel_base", "app.views.common"}
 
 
 def _public_functions(modname: str) -> Iterator[tuple[str, Callable[..., Any]]]:
@@ -73,7 +87,7 @@ def _missing_annotations(func: Callable[..., Any]) -> list[str]:
 
 def _mypy(*paths: str) -> tuple[int, list[str], str]:
     """(exit status, error lines, stderr) of mypy with the project's configuration; without paths
-    it checks the configured ``files`` (engines, boards). Incremental: the cache makes reruns fast."""
+    it checks the configured ``files`` (engines, boards, app). Incremental: the cache makes reruns fast."""
     stdout, stderr, status = mypy.api.run(["--config-file", str(ROOT / "pyproject.toml"), *paths])
     return status, [line for line in stdout.splitlines() if ": error:" in line], stderr
 
@@ -116,11 +130,30 @@ def test_annotated_lists_every_module_once() -> None:
     for modname in ANNOTATED:
         assert (ROOT / (modname.replace(".", "/") + ".py")).exists() or \
             (ROOT / modname.replace(".", "/") / "__init__.py").exists(), modname
-    # every module of engines/ and boards/ is listed: a new one cannot be left unannotated
+    # every module of engines/, boards/ and app/ is listed (or pending): a new one cannot be left
+    # unannotated
     on_disk = {".".join(p.relative_to(ROOT).with_suffix("").parts[:-1] if p.name == "__init__.py"
                         else p.relative_to(ROOT).with_suffix("").parts)
-               for pkg in ("engines", "boards") for p in (ROOT / pkg).rglob("*.py")}
-    assert on_disk - set(ANNOTATED) == set(), "modules missing from ANNOTATED"
+               for pkg in ("engines", "boards", "app") for p in (ROOT / pkg).rglob("*.py")}
+    assert on_disk - set(ANNOTATED) - PENDING == set(), "modules missing from ANNOTATED"
+    assert PENDING <= on_disk and not PENDING & set(ANNOTATED), "PENDING: modules of app/ not in ANNOTATED"
+
+
+def test_pending_modules_are_the_ignored_ones() -> None:
+    # mypy checks engines/, boards/ and app/, and ignores the errors of the PENDING modules only
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mypy"]
+    assert {"engines", "boards", "app"} <= set(config["files"])
+    ignored = [set(o["module"]) for o in config.get("overrides", []) if o.get("ignore_errors")]
+    assert ignored == [PENDING], ignored
+
+
+def test_mypy_reports_a_type_error_in_app(tmp_path: Path) -> None:
+    # app/ is typed as engines/ are: a wrong call of an app function (a str for the float width of
+    # the desk's text fitting) is one error naming the argument
+    bad = tmp_path / "bad_app_call.py"
+    bad.write_text("from app.layout import fit_text\n\ntext = fit_text('a name', width='wide', height=0.3)\n")
+    status, errors, _ = _mypy(str(bad))
+    assert status == 1 and len(errors) == 1 and "fit_text" in errors[0] and '"width"' in errors[0], errors
 
 
 def test_mypy_checks_the_mixins_against_session(tmp_path: Path) -> None:

@@ -6,6 +6,8 @@ those of ``engines.evaluate`` (the views compute nothing themselves).
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, Sequence
+
 import numpy as np
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
@@ -16,6 +18,12 @@ from engines.data import TimeData
 from . import closid_mimo as _mimo
 from .common import MEASURED, curves, frequency_grid, need, style, unit_circle
 
+if TYPE_CHECKING:  # names for the annotations only
+    from engines.robust import RST
+    from engines.types import ArrayLike, FloatArray, LTIModel
+
+    from ..types import Curve, Curves
+
 # the 2 x 2 layout of T(P, C): rows y, u; columns r2, r1 (ALGORITHMS §1.1)
 BLOCKS = (("T: r2 → y", 0, 0), ("G S: r1 → y", 0, 1), ("C S: r2 → u", 1, 0), ("S: r1 → u", 1, 1))
 # an RST controller R u = T r - S y: the four blocks are those of its feedback part S/R, and a third
@@ -23,24 +31,25 @@ BLOCKS = (("T: r2 → y", 0, 0), ("G S: r1 → y", 0, 1), ("C S: r2 → u", 1, 0
 RST_BLOCKS = ("r → y (T/R 2-DOF): B T/(A R + B S)", "r → u (T/R 2-DOF): A T/(A R + B S)")
 
 
-def _titles(rst):
+def _titles(rst: RST | None) -> list[str]:
     if rst is None:
         return [b[0] for b in BLOCKS]
     return [f"{b[0]} (S/R feedback)" for b in BLOCKS] + list(RST_BLOCKS)
 
 
-def _lti_only(cs, what):
+def _lti_only(cs: Sequence[Curve], what: str) -> list[Curve]:
     out = [c for c in cs if hasattr(c[2], "A") or hasattr(c[2], "num") or hasattr(c[2], "num_array")]
     need(out, f"{what} needs at least one parametric model (transfer function or state space)")
     return out
 
 
-def _any_mimo(cs):
+def _any_mimo(cs: Sequence[Curve]) -> bool:
     """Multivariable models (or a multivariable controller) go to the matrix views."""
     return any(_mimo.is_mimo(c[2]) for c in cs)
 
 
-def closed_loop_transfers(models, controller, omega=None, rst=None):
+def closed_loop_transfers(models: Curves, controller: LTIModel, omega: ArrayLike | None = None,
+                          rst: RST | None = None) -> go.Figure:
     """View 1: amplitudes of the four closed-loop transfers T(P̂, C), laid out 2 × 2.
 
     With ``rst`` (the RST controller whose feedback part is ``controller``), a third row shows the
@@ -68,7 +77,7 @@ def closed_loop_transfers(models, controller, omega=None, rst=None):
     return style(fig, title, "cl-transfers", height=400 if rst is None else 500)
 
 
-def closed_loop_poles(models, controller):
+def closed_loop_poles(models: Curves, controller: LTIModel) -> go.Figure:
     """View 2: poles of the interconnection (hidden modes kept) with the unit circle."""
     cs = _lti_only(curves(models), "the closed-loop pole view")
     fig = go.Figure()
@@ -83,7 +92,7 @@ def closed_loop_poles(models, controller):
     return style(fig, "Closed-loop poles", "cl-poles", height=400)
 
 
-def _refs(data):
+def _refs(data: TimeData) -> tuple[FloatArray, FloatArray]:
     need(isinstance(data, TimeData), "this view needs a time-domain data set (TimeData)")
     need(data.is_siso, "the CLOSID views handle SISO data")
     need(data.r1 is not None or data.r2 is not None, f"data set {data.name!r} has no reference r1 or r2")
@@ -92,7 +101,7 @@ def _refs(data):
     return r2, r1
 
 
-def simulate(plant, controller, data):
+def simulate(plant: LTIModel, controller: LTIModel, data: TimeData) -> tuple[FloatArray, FloatArray]:
     """Noise-free loop simulation driven by the recorded r1, r2 (``engines.evaluate.simulate_loop``):
     returns (ŷ, û)."""
     _refs(data)
@@ -100,7 +109,7 @@ def simulate(plant, controller, data):
     return np.ravel(sim.y_hat), np.ravel(sim.u_hat)
 
 
-def io_simulation(models, controller, data):
+def io_simulation(models: Curves, controller: LTIModel, data: TimeData) -> go.Figure:
     """View 3: simulated y, u of the loop with each model over the measured y, u."""
     cs = _lti_only(curves(models), "the simulation view")
     if _any_mimo(cs):
@@ -121,7 +130,8 @@ def io_simulation(models, controller, data):
     return style(fig, f"Input/output simulation over {data.name or 'data'}", "io-sim", height=380)
 
 
-def correlation(plant, controller, data, maxlag=25, confidence=0.99):
+def correlation(plant: LTIModel, controller: LTIModel, data: TimeData, maxlag: int = 25,
+                confidence: float = 0.99) -> dict[str, Any]:
     """``engines.evaluate.correlation_test`` as the view draws it: a dict with ``lags``, ``Ry``,
     ``Ru``, ``band_y``, ``band_u``."""
     res = evaluate.correlation_test(plant, controller, data, maxlag=maxlag, confidence=confidence)
@@ -129,7 +139,8 @@ def correlation(plant, controller, data, maxlag=25, confidence=0.99):
             "band_y": float(res.bound_yr), "band_u": float(res.bound_ur)}
 
 
-def correlation_test(models, controller, data, maxlag=25, confidence=0.99):
+def correlation_test(models: Curves, controller: LTIModel, data: TimeData, maxlag: int = 25,
+                     confidence: float = 0.99) -> go.Figure:
     """View 4: cross-covariance of r with ε_y (top) and ε_u (bottom), with the confidence band."""
     cs = _lti_only(curves(models), "the correlation test")
     if _any_mimo(cs):
@@ -153,7 +164,7 @@ def correlation_test(models, controller, data, maxlag=25, confidence=0.99):
     return style(fig, f"Correlation test ({int(round(confidence * 100))} % band)", "corr", height=380)
 
 
-def step_responses(models, controller, n=None, rst=None):
+def step_responses(models: Curves, controller: LTIModel, n: int | None = None, rst: RST | None = None) -> go.Figure:
     """View 5: step responses of the four closed-loop transfers (layout of view 1).
 
     With ``rst`` (the RST controller whose feedback part is ``controller``), a third row shows the
@@ -183,7 +194,8 @@ def step_responses(models, controller, n=None, rst=None):
     return style(fig, title, "cl-steps", height=360 if rst is None else 500)
 
 
-def signals(x, z, Ts=1.0, x_name="x", z_name="z", title="Constructed signals"):
+def signals(x: ArrayLike, z: ArrayLike, Ts: float = 1.0, x_name: str = "x", z_name: str = "z",
+            title: str = "Constructed signals") -> go.Figure:
     """The CLOSID step-1 plot: the constructed input x and output z of the object to identify."""
     x = np.asarray(x, float)
     z = np.asarray(z, float)

@@ -8,6 +8,8 @@ and the constructed CLOSID signals one channel per row. Every number comes from
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, Sequence
+
 import numpy as np
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
@@ -15,27 +17,33 @@ from plotly.subplots import make_subplots
 from engines import evaluate
 from .common import frequency_grid, need, style
 
+if TYPE_CHECKING:  # names for the annotations only
+    from engines.data import TimeData
+    from engines.types import ArrayLike, FloatArray, LTIModel
+
+    from ..types import Curve
+
 # beyond this many rows/columns the grid becomes unreadable in a panel
 MAX_GRID = 8
 
 
-def is_mimo(sys):
+def is_mimo(sys: LTIModel) -> bool:
     """True for a model with more than one input or output."""
     return hasattr(sys, "ninputs") and sys.ninputs * sys.noutputs > 1
 
 
-def _grid(rows, cols, titles, shared_x=True):
+def _grid(rows: int, cols: int, titles: Sequence[str], shared_x: bool = True) -> go.Figure:
     need(rows <= MAX_GRID and cols <= MAX_GRID, f"the loop has {rows} x {cols} channels; the matrix view "
                                                 f"draws at most {MAX_GRID} x {MAX_GRID}")
     return make_subplots(rows=rows, cols=cols, subplot_titles=titles, shared_xaxes=shared_x,
                          horizontal_spacing=0.04, vertical_spacing=0.06)
 
 
-def _titles(rows, cols):
+def _titles(rows: Sequence[str], cols: Sequence[str]) -> list[str]:
     return [f"{c} → {r}" for r in rows for c in cols]
 
 
-def closed_loop_transfers(cs, controller, omega=None):
+def closed_loop_transfers(cs: Sequence[Curve], controller: LTIModel, omega: ArrayLike | None = None) -> go.Figure:
     """|T(P̂, C)| element by element for p x m models ``cs`` = [(label, color, sys)]."""
     omega = frequency_grid([c[2] for c in cs]) if omega is None else np.asarray(omega, float)
     res = [(label, color, evaluate.loop_magnitudes(sys, controller, omega)) for label, color, sys in cs]
@@ -55,7 +63,7 @@ def closed_loop_transfers(cs, controller, omega=None):
                  "cl-transfers-mimo", height=140 * n + 80)
 
 
-def step_responses(cs, controller, n=None):
+def step_responses(cs: Sequence[Curve], controller: LTIModel, n: int | None = None) -> go.Figure:
     """Step responses of every channel of T(P̂, C), in the layout of :func:`closed_loop_transfers`."""
     res = []
     for label, color, sys in cs:
@@ -76,7 +84,8 @@ def step_responses(cs, controller, n=None):
     return style(fig, "Closed-loop step responses per channel", "cl-steps-mimo", height=140 * (p + m) + 80)
 
 
-def correlation_test(cs, controller, data, maxlag=25, confidence=0.99):
+def correlation_test(cs: Sequence[Curve], controller: LTIModel, data: TimeData, maxlag: int = 25,
+                     confidence: float = 0.99) -> go.Figure:
     """Cross-covariance of every simulation-error channel with every reference channel."""
     res = [(label, color, evaluate.correlation_matrix(sys, controller, data, maxlag, confidence))
            for label, color, sys in cs]
@@ -99,7 +108,8 @@ def correlation_test(cs, controller, data, maxlag=25, confidence=0.99):
                  "corr-mimo", height=120 * nrow + 80)
 
 
-def signals(x, z, Ts=1.0, x_name="x", z_name="z", title="Constructed signals"):
+def signals(x: FloatArray | Sequence[Any], z: FloatArray | Sequence[Any], Ts: float = 1.0, x_name: str = "x",
+            z_name: str = "z", title: str = "Constructed signals") -> go.Figure:
     """The CLOSID step-1 plot for several channels: one row per channel of x, then of z."""
     x2 = np.asarray(x, float).reshape(len(x), -1)
     z2 = np.asarray(z, float).reshape(len(z), -1)
@@ -117,7 +127,7 @@ def signals(x, z, Ts=1.0, x_name="x", z_name="z", title="Constructed signals"):
     return style(fig, title, "closid-signals-mimo", height=90 * (nx + nz) + 80)
 
 
-def io_simulation(cs, controller, data):
+def io_simulation(cs: Sequence[Curve], controller: LTIModel, data: TimeData) -> go.Figure:
     """Noise-free loop simulation per channel (y_1..y_p, u_1..u_m) over the measured signals."""
     from .common import MEASURED
     sims = [(label, color, evaluate.simulate_loop(sys, controller, data)) for label, color, sys in cs]

@@ -1,6 +1,8 @@
 """Data views: time series of every signal of a data set, and their spectra."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
@@ -10,16 +12,19 @@ from engines.data import TimeData
 
 from .common import PALETTE, curves, need, style
 
+if TYPE_CHECKING:  # names for the annotations only
+    from ..types import Curve, Curves
+
 _ORDER = ("r1", "r2", "u", "y")
 
 
-def _timedata(items):
+def _timedata(items: Curves) -> list[Curve]:
     cs = curves(items)
     need(cs and all(isinstance(c[2], TimeData) for c in cs), "select time-domain data sets for this view")
     return cs
 
 
-def time_series(items, max_points=20000):
+def time_series(items: Curves, max_points: int = 20000) -> go.Figure:
     """One subplot per signal present in any of the data sets (r1, r2, u, y); sets overlaid."""
     cs = _timedata(items)
     names = [k for k in _ORDER if any(k in c[2].signals() for c in cs)]
@@ -39,7 +44,7 @@ def time_series(items, max_points=20000):
     return style(fig, "Time series", "time-series", height=120 + 110 * len(names))
 
 
-def spectra(items, nperseg=256):
+def spectra(items: Curves, nperseg: int = 256) -> go.Figure:
     """Welch power spectral densities (one-sided, rad/s) of every signal of the data sets."""
     cs = _timedata(items)
     names = [k for k in _ORDER if any(k in c[2].signals() for c in cs)]

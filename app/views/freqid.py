@@ -3,6 +3,8 @@ the MIMO matrix views (p x m Bode magnitudes with data and models, per-element p
 the numbers come from :mod:`engines.mimo`)."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Iterable, Mapping, Sequence
+
 import numpy as np
 import plotly.graph_objects as go
 
@@ -10,8 +12,14 @@ from engines.data import FreqData
 
 from .common import MEASURED, need, style
 
+if TYPE_CHECKING:  # names for the annotations only
+    from engines.types import ArrayLike
 
-def weight(w, intervals=(), data=None, title="Weighting function"):
+    from ..types import Curve, Curves
+
+
+def weight(w: FreqData, intervals: Sequence[tuple[float, float]] = (), data: FreqData | None = None,
+           title: str = "Weighting function") -> go.Figure:
     """Amplitude of a weighting function (FreqData), with the editor's interval markers.
 
     Parameters
@@ -42,7 +50,7 @@ def weight(w, intervals=(), data=None, title="Weighting function"):
     return style(fig, title, "weight", height=340)
 
 
-def criterion(values, title="SK iterations: criterion per iteration"):
+def criterion(values: ArrayLike, title: str = "SK iterations: criterion per iteration") -> go.Figure:
     """The criterion J after each Sanathanan–Koerner / max-amplitude iteration (log scale)."""
     v = np.asarray(values, float).ravel()
     fig = go.Figure(go.Scatter(x=np.arange(1, v.size + 1), y=v, mode="lines+markers", name="J",
@@ -55,7 +63,7 @@ def criterion(values, title="SK iterations: criterion per iteration"):
 # --------------------------------------------------------------------------------------------
 # MIMO: matrix of Bode magnitude plots ([MFD] §5, the wafer stepper's 3 x 3 fit)
 # --------------------------------------------------------------------------------------------
-def _grid(p, m, titles, vertical=0.06, horizontal=0.04):
+def _grid(p: int, m: int, titles: Sequence[str], vertical: float = 0.06, horizontal: float = 0.04) -> go.Figure:
     from plotly.subplots import make_subplots
 
     return make_subplots(rows=p, cols=m, shared_xaxes=True, subplot_titles=titles,
@@ -63,7 +71,7 @@ def _grid(p, m, titles, vertical=0.06, horizontal=0.04):
                          horizontal_spacing=min(horizontal, 0.3 / max(m, 1)))
 
 
-def _mimo_shape(cs, ds):
+def _mimo_shape(cs: Sequence[Curve], ds: Sequence[Curve]) -> tuple[int, int]:
     from engines.lti import as_ss
 
     shapes = {d[2].shape for d in ds}
@@ -74,8 +82,9 @@ def _mimo_shape(cs, ds):
     return shapes.pop()
 
 
-def bode_matrix(models=(), data=(), omega=None, fits=None, mcmillan=None,
-                title="Frequency response matrix: |G_ij| of data and models"):
+def bode_matrix(models: Curves = (), data: Curves = (), omega: ArrayLike | None = None,
+                fits: Mapping[str, ArrayLike] | None = None, mcmillan: Mapping[str, int] | None = None,
+                title: str = "Frequency response matrix: |G_ij| of data and models") -> go.Figure:
     """p x m matrix of Bode magnitude plots: measured data as grey markers, models as lines.
 
     Parameters
@@ -135,7 +144,7 @@ def bode_matrix(models=(), data=(), omega=None, fits=None, mcmillan=None,
     return style(fig, title, "bode-matrix", height=max(360, 190 * p + 80))
 
 
-def pole_zero_matrix(models, title="Poles (×) and zeros (○) per element G_ij"):
+def pole_zero_matrix(models: Curves, title: str = "Poles (×) and zeros (○) per element G_ij") -> go.Figure:
     """p x m matrix of pole-zero maps of the elements' minimal realisations."""
     from engines.lti import is_discrete
     from engines.mimo import element_poles_zeros
@@ -166,7 +175,7 @@ def pole_zero_matrix(models, title="Poles (×) and zeros (○) per element G_ij"
     return style(fig, title, "pz-matrix", height=max(360, 190 * p + 80))
 
 
-def is_mimo(objs):
+def is_mimo(objs: Iterable[object]) -> bool:
     """True if any model or frequency-data set has more than one input or output."""
     from engines.lti import as_ss
 

@@ -3,6 +3,8 @@ impulse response (CLOSID views 6-7, FREQID's frequency-response and pole/zero wi
 ORTTOOL's Bode / poles + zeros / impulse views)."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Mapping
+
 import numpy as np
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
@@ -13,8 +15,15 @@ from engines.lti import is_discrete
 
 from .common import MEASURED, curves, frequency_grid, is_frd, need, siso_response, style, unit_circle
 
+if TYPE_CHECKING:  # names for the annotations only
+    from engines.types import ArrayLike, FloatArray
 
-def bode(models=(), omega=None, data=(), bounds=None, title="Bode diagram", omegas=None):
+    from ..types import Curves
+
+
+def bode(models: Curves = (), omega: ArrayLike | None = None, data: Curves = (),
+         bounds: Mapping[str, tuple[FloatArray, FloatArray]] | None = None, title: str = "Bode diagram",
+         omegas: Mapping[str, ArrayLike] | None = None) -> go.Figure:
     """Magnitude and phase of element (1,1) of each model, with measured responses as markers.
 
     Parameters
@@ -63,7 +72,7 @@ def bode(models=(), omega=None, data=(), bounds=None, title="Bode diagram", omeg
     return style(fig, title, "bode", height=400)
 
 
-def pole_zero(models, title="Poles (×) and zeros (○)", basis_poles=None):
+def pole_zero(models: Curves, title: str = "Poles (×) and zeros (○)", basis_poles: ArrayLike | None = None) -> go.Figure:
     """Poles × and zeros ○ of each model, unit circle for discrete-time models.
 
     ``basis_poles`` (ORTTOOL) are overlaid as grey diamonds.
@@ -89,7 +98,7 @@ def pole_zero(models, title="Poles (×) and zeros (○)", basis_poles=None):
     return style(fig, title, "pz", height=400)
 
 
-def impulse(models, n=100, title="Impulse response"):
+def impulse(models: Curves, n: int = 100, title: str = "Impulse response") -> go.Figure:
     """Impulse responses g(0..n-1) of discrete-time models (ORTTOOL's simulation + impulse view)."""
     cs = [c for c in curves(models) if not is_frd(c[2]) and not isinstance(c[2], FreqData)]
     need(cs, "the impulse-response view needs at least one parametric model")

@@ -2,6 +2,8 @@
 uncertainty, simulation and prediction error (ALGORITHMS §4.5–4.9)."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
@@ -11,8 +13,15 @@ from engines.data import TimeData
 
 from .common import MEASURED, curves, need, style
 
+if TYPE_CHECKING:  # names for the annotations only
+    from engines.estimate import Estimate
+    from engines.types import ArrayLike, LTIModel
 
-def initial_conditions(c, selected=None, lo=0.05, hi=0.95, title="Initial conditions: projection onto R_u"):
+    from ..types import Curves
+
+
+def initial_conditions(c: ArrayLike, selected: ArrayLike | None = None, lo: float = 0.05, hi: float = 0.95,
+                       title: str = "Initial conditions: projection onto R_u") -> go.Figure:
     """Bars of the projection measure c_j of each initial-condition column, the companion
     sqrt(1 - c_j²), and the default selection band (ALGORITHMS §4.5)."""
     c = np.asarray(c, float).ravel()
@@ -29,7 +38,7 @@ def initial_conditions(c, selected=None, lo=0.05, hi=0.95, title="Initial condit
     return style(fig, title, "ic", height=320)
 
 
-def hankel(hsv, order=None, title="Hankel singular values"):
+def hankel(hsv: ArrayLike, order: int | None = None, title: str = "Hankel singular values") -> go.Figure:
     """Hankel singular values (log scale) with the chosen reduction order marked."""
     s = np.asarray(hsv, float).ravel()
     k = np.arange(1, s.size + 1)
@@ -43,7 +52,7 @@ def hankel(hsv, order=None, title="Hankel singular values"):
     return style(fig, title, "hsv", height=320)
 
 
-def coefficients(estimate, n_sigma=2.0, title="Coefficients α_k with ±2σ"):
+def coefficients(estimate: Estimate, n_sigma: float = 2.0, title: str = "Coefficients α_k with ±2σ") -> go.Figure:
     """Estimated basis coefficients with ±n_sigma error bars (fast decay = good basis)."""
     th = np.asarray(estimate.parameters, float).ravel()
     need(th.size > 0, "the estimate has no parameters")
@@ -55,13 +64,13 @@ def coefficients(estimate, n_sigma=2.0, title="Coefficients α_k with ±2σ"):
     return style(fig, title.replace("2σ", f"{n_sigma:g}σ"), "coef", height=320)
 
 
-def _estimate(obj):
+def _estimate(obj: Estimate | LTIModel) -> Estimate:
     from engines.estimate import Estimate
 
     return obj if isinstance(obj, Estimate) else Estimate(model=obj, method="model")
 
 
-def simulation(models, data, title="Simulation ŷ = H(q) u"):
+def simulation(models: Curves, data: TimeData, title: str = "Simulation ŷ = H(q) u") -> go.Figure:
     """Open-loop simulation of each model on the data's input, over the measured output, with fit
     (``engines.evaluate.prediction_error`` without a noise model: the simulation)."""
     need(isinstance(data, TimeData) and data.is_siso, "the simulation view needs SISO time data")
@@ -76,7 +85,8 @@ def simulation(models, data, title="Simulation ŷ = H(q) u"):
     return style(fig, title, "ot-sim", height=340)
 
 
-def prediction_error(models, data, maxlag=25, confidence=0.99, title="Prediction error and residual tests"):
+def prediction_error(models: Curves, data: TimeData, maxlag: int = 25, confidence: float = 0.99,
+                     title: str = "Prediction error and residual tests") -> go.Figure:
     """Simulation error e = y − H u, its auto-correlation and its cross-correlation with u, with the
     bands (``engines.evaluate.residual_test``)."""
     need(isinstance(data, TimeData) and data.is_siso, "the prediction-error view needs SISO time data")
@@ -92,7 +102,7 @@ def prediction_error(models, data, maxlag=25, confidence=0.99, title="Prediction
                                  showlegend=False, line=dict(color=color), marker=dict(size=3)), row=2, col=1)
         fig.add_trace(go.Scatter(x=r.lags_cross, y=r.r_eu, mode="lines+markers", name=label, legendgroup=label,
                                  showlegend=False, line=dict(color=color), marker=dict(size=3)), row=3, col=1)
-        for row, b in ((2, r.bound_auto), (3, float(np.max(r.bound_cross)))):
+        for row, b in ((2, r.bound_auto), (3, float(np.max(np.asarray(r.bound_cross))))):
             for sgn in (1, -1):
                 fig.add_hline(y=sgn * b, line=dict(color=color, dash="dash", width=1), row=row, col=1)
     return style(fig, title, "ot-pe", height=460)

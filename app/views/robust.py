@@ -2,13 +2,21 @@
 closed-loop poles for the ellipse boundary (Fig. 3b), and pole comparison (step 4)."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Sequence
+
 import numpy as np
 import plotly.graph_objects as go
 
 from .common import MEASURED, need, style, unit_circle
 
+if TYPE_CHECKING:  # names for the annotations only
+    from engines.robust import DRegion, Ellipsoid, UnmodeledComparison
+    from engines.types import ArrayLike, FloatArray
 
-def uncertainty_ellipse(ell, names=("β", "γ"), others=(), title="Parameter uncertainty ellipse", n=200):
+
+def uncertainty_ellipse(ell: Ellipsoid, names: Sequence[str] = ("β", "γ"),
+                        others: Sequence[tuple[str, Sequence[float] | FloatArray]] = (),
+                        title: str = "Parameter uncertainty ellipse", n: int = 200) -> go.Figure:
     """HVB Fig. 3a: the confidence ellipse of θ = (β, γ) (an ``engines.robust.Ellipsoid``; its
     ``boundary`` gives the outline) with its centre; ``others`` are extra (label, θ) points, e.g.
     a second experiment's estimate."""
@@ -30,7 +38,8 @@ def uncertainty_ellipse(ell, names=("β", "γ"), others=(), title="Parameter unc
     return style(fig, title, "ellipse", height=360)
 
 
-def d_region(region, boundary_poles=(), nominal=(), others=(), title="D-region and closed-loop poles"):
+def d_region(region: DRegion, boundary_poles: ArrayLike = (), nominal: ArrayLike = (),
+             others: Sequence[tuple[str, ArrayLike]] = (), title: str = "D-region and closed-loop poles") -> go.Figure:
     """HVB Fig. 3b: the boundary of the region (an ``engines.robust.DRegion``: ``boundary``), the
     closed-loop poles for θ on the ellipse boundary (small dots; ``engines.robust.boundary_poles``)
     and the nominal / designed poles (crosses)."""
@@ -59,7 +68,8 @@ def d_region(region, boundary_poles=(), nominal=(), others=(), title="D-region a
     return style(fig, title, "dregion", height=400)
 
 
-def pole_comparison(model_poles, filter_poles, title="Step 4: closed-loop poles, model vs. data filter"):
+def pole_comparison(model_poles: ArrayLike, filter_poles: ArrayLike,
+                    title: str = "Step 4: closed-loop poles, model vs. data filter") -> go.Figure:
     """A-priori validation: λ(A_c(θ̂, η_i)) against λ(A_c*) of the data filter."""
     fig = go.Figure()
     unit_circle(fig)
@@ -74,8 +84,9 @@ def pole_comparison(model_poles, filter_poles, title="Step 4: closed-loop poles,
     return style(fig, title, "polecmp", height=360)
 
 
-def unmodeled_responses(comparison, before="robust controller", after="Q-controller", kind="simulated",
-                        title="Step 9: unmodeled response e_u of both controllers on the same reference"):
+def unmodeled_responses(comparison: UnmodeledComparison, before: str = "robust controller", after: str = "Q-controller",
+                        kind: str = "simulated",
+                        title: str = "Step 9: unmodeled response e_u of both controllers on the same reference") -> go.Figure:
     """[HVB] §6.5: e_u = y − y_m of the controller in the loop and of the internal-model controller
     (``engines.robust.UnmodeledComparison``), with STD(e_u) of each in the legend."""
     c = comparison

@@ -3,14 +3,20 @@
 Each draws what an engine computed (engines.select / engines.estimate.validation / engines.estimate.uncertainty)."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
+
 import numpy as np
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
 from .common import need, style
 
+if TYPE_CHECKING:  # names for the annotations only
+    from engines.estimate.uncertainty import PoleEllipses
+    from engines.estimate.validation import Comparison, ResidualTest
 
-def scan(plot_data, title=None):
+
+def scan(plot_data: Mapping[str, Any], title: str | None = None) -> go.Figure:
     """Criterion of every candidate vs its number of parameters; the best per count joined; the chosen one marked.
 
     ``plot_data`` is :meth:`engines.select.Scan.plot_data`; hover shows the row number (the
@@ -36,7 +42,8 @@ def scan(plot_data, title=None):
     return style(fig, title or f"{pd['family']} order scan: {crit} vs number of parameters", "scan", height=380)
 
 
-def residual_tests(results, title="Residual test: autocorrelation of e and cross-correlation with u"):
+def residual_tests(results: Sequence[tuple[str, str | None, ResidualTest]],
+                   title: str = "Residual test: autocorrelation of e and cross-correlation with u") -> go.Figure:
     """One or more residual tests ``[(label, color, ResidualTest)]`` (SISO element), with their bands."""
     need(results, "select a model and a data set for the residual test")
     fig = make_subplots(rows=2, cols=1, vertical_spacing=0.14,
@@ -45,7 +52,8 @@ def residual_tests(results, title="Residual test: autocorrelation of e and cross
     for label, color, rt in results:
         r_ee = np.atleast_2d(rt.r_ee)[0]
         r_eu = rt.r_eu if np.ndim(rt.r_eu) == 1 else rt.r_eu[0, 0]
-        b_eu = rt.bound_cross if np.ndim(rt.bound_cross) == 0 else rt.bound_cross[0, 0]
+        bound_cross = np.asarray(rt.bound_cross)   # a float (SISO) or one per output/input pair
+        b_eu = float(bound_cross) if bound_cross.ndim == 0 else float(bound_cross[0, 0])
         verdict = "passed" if rt.passed else ("not white" if not rt.white else "correlated with u")
         name = f"{label} ({verdict})"
         fig.add_trace(go.Bar(x=rt.lags_auto[1:], y=r_ee[1:], name=name, marker_color=color, legendgroup=label),
@@ -61,7 +69,7 @@ def residual_tests(results, title="Residual test: autocorrelation of e and cross
     return style(fig, title, "resid", height=400)
 
 
-def add_pole_ellipses(fig, ellipses):
+def add_pole_ellipses(fig: go.Figure, ellipses: Sequence[tuple[str, str | None, PoleEllipses]]) -> go.Figure:
     """Draw confidence ellipses ``[(label, color, PoleEllipses)]`` on a pole-zero figure (in place)."""
     for label, color, pe in ellipses:
         for i in range(pe.poles.size):
@@ -72,7 +80,7 @@ def add_pole_ellipses(fig, ellipses):
     return fig
 
 
-def comparison(cmp, title="Compare: measured and simulated outputs"):
+def comparison(cmp: Comparison, title: str = "Compare: measured and simulated outputs") -> go.Figure:
     """Measured output and each model's simulation (output 1), fits in the legend."""
     fig = go.Figure()
     y = np.asarray(cmp.y).reshape(len(cmp.t), -1)[:, 0]
