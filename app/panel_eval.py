@@ -86,7 +86,8 @@ class EvaluationPanel(ToolPanel):
             return None
         return None if iid is None else self.ui.actions.item(iid)
 
-    def inputs(self) -> tuple[list[ModelItem], ControllerItem | None, DataItem | None, list[DataItem], list[FrequencyItem]]:
+    def inputs(self) -> tuple[list[ModelItem], ControllerItem | None, DataItem | None, list[DataItem],
+                              list[FrequencyItem]]:
         """(models, controller item, data item, data sets for the data views, frequency data): what
         the choosers at the top and the selection say, and nothing else."""
         a = self.ui.actions

@@ -119,7 +119,8 @@ class FreqidPanel(ToolPanel):
 
     # -- fit ----------------------------------------------------------------------------------------
     def options(self) -> dict[str, Any]:
-        opts: dict[str, Any] = {"domain": self.domain.value, "iterations": int(self.iters.value), "tol": 10.0 ** float(self.tol.value)}
+        opts: dict[str, Any] = {"domain": self.domain.value, "iterations": int(self.iters.value),
+                                "tol": 10.0 ** float(self.tol.value)}
         if self.method.value == "least squares":
             opts["mfd"] = self.mfd.value
         w = self.weight.value

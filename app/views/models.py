@@ -72,7 +72,8 @@ def bode(models: Curves = (), omega: ArrayLike | None = None, data: Curves = (),
     return style(fig, title, "bode", height=400)
 
 
-def pole_zero(models: Curves, title: str = "Poles (×) and zeros (○)", basis_poles: ArrayLike | None = None) -> go.Figure:
+def pole_zero(models: Curves, title: str = "Poles (×) and zeros (○)",
+              basis_poles: ArrayLike | None = None) -> go.Figure:
     """Poles × and zeros ○ of each model, unit circle for discrete-time models.
 
     ``basis_poles`` (ORTTOOL) are overlaid as grey diamonds.

@@ -86,7 +86,8 @@ def pole_comparison(model_poles: ArrayLike, filter_poles: ArrayLike,
 
 def unmodeled_responses(comparison: UnmodeledComparison, before: str = "robust controller", after: str = "Q-controller",
                         kind: str = "simulated",
-                        title: str = "Step 9: unmodeled response e_u of both controllers on the same reference") -> go.Figure:
+                        title: str = "Step 9: unmodeled response e_u of both controllers on the same reference"
+                        ) -> go.Figure:
     """[HVB] §6.5: e_u = y − y_m of the controller in the loop and of the internal-model controller
     (``engines.robust.UnmodeledComparison``), with STD(e_u) of each in the legend."""
     c = comparison
