@@ -17,10 +17,7 @@ from engines.data import DataError
 
 from .actions import Actions
 from .desk import Desk
-
-
-def _uuid(handle):
-    return getattr(getattr(handle, "_impl", None), "uuid", None)
+from .viser_compat import guard_uploads, handle_uuid
 
 
 class ClientUI:
@@ -50,50 +47,17 @@ class ClientUI:
         from boards.session import MAX_SESSION_BYTES
 
         load = getattr(self.sidebar, "load", None)
-        return MAX_SESSION_BYTES if load is not None and _uuid(load) == button_uuid else MAX_FILE_BYTES
+        return MAX_SESSION_BYTES if load is not None and handle_uuid(load) == button_uuid else MAX_FILE_BYTES
 
     def _guard_uploads(self):
-        """Refuse an oversized upload while it arrives, not once it is all in memory.
-
-        viser buffers every part of an upload before ``on_upload`` fires. These handlers run right
-        after viser's own on this client's connection: a transfer whose declared size, or whose
-        bytes received so far, exceed the limit is dropped from viser's buffer (later parts are
-        then ignored) and the user gets a notification; the session is not touched.
-        """
-        try:
-            from viser import _messages as vm
-
-            conn = self.client._websock_connection
-            states = self.client.gui._current_file_upload_states  # viser 1.1.1 (pinned)
-            if not isinstance(states, dict):
-                return
-        except Exception:  # not a real viser client (tests with a mock)
-            return
-        refused = set()
-
-        def refuse(transfer_uuid, filename, size, limit):
-            states.pop(transfer_uuid, None)
-            if transfer_uuid in refused:
-                return
-            refused.add(transfer_uuid)
+        """Refuse an oversized upload while it arrives, not once it is all in memory
+        (:func:`app.viser_compat.guard_uploads`): the user gets a notification, the session is not
+        touched."""
+        def refused(filename, size, limit):
             self.notify("File refused", f"{filename!r} is {size / 2**20:.1f} MB; at most {limit / 2**20:.0f} MB "
                         "are accepted (nothing was imported)", error=True)
 
-        def on_start(_client_id, m):
-            limit = self.upload_limit(m.source_component_uuid)
-            if m.size_bytes > limit or m.size_bytes < 0:
-                refuse(m.transfer_uuid, m.filename, m.size_bytes, limit)
-
-        def on_part(_client_id, m):
-            st = states.get(m.transfer_uuid)
-            if st is None:
-                return
-            limit = self.upload_limit(m.source_component_uuid)
-            if st["transferred_bytes"] > limit:  # a client that sends more than it declared
-                refuse(m.transfer_uuid, st["filename"], st["transferred_bytes"], limit)
-
-        conn.register_handler(vm.FileTransferStartUpload, on_start)
-        conn.register_handler(vm.FileTransferPart, on_part)
+        guard_uploads(self.client, self.upload_limit, refused)
 
     # -- session plumbing ----------------------------------------------------------------------------
     @property

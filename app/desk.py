@@ -14,6 +14,7 @@ import numpy as np
 
 from . import layout as L
 from .guide import Guide
+from .viser_compat import request_camera_report
 
 # viser draws images y-down facing -z; rotate 180° about x for a camera looking down -z, +y up
 FACE_UP = (0.0, 1.0, 0.0, 0.0)
@@ -21,11 +22,6 @@ AMBIENT = 2.1
 LIFT = 0.35          # z while an icon is being dragged (reads as "picked up")
 SELECT_COLOR = (255, 140, 0)
 REFIT_TOL = 0.003    # relative change of the canvas aspect that refits the camera
-# After a layout change (a panel docks or closes) the browser is asked for its canvas size again
-# at these delays (s): its ResizeObserver can report the canvas before the drawing buffer has its
-# new size, and then no later report follows — the desk stayed at the old scale (1 open in ~20).
-PROBE_DELAYS = (0.3, 0.8, 1.6, 3.0)
-PROBE_DFOV = 2e-5    # rad: a change of fov viser's client setter does not drop (it skips allclose)
 
 
 def _rgb(hex_color):
@@ -59,6 +55,7 @@ class Desk:
         self._lock = threading.RLock()
         self.closed = False
         self._probe_flip = False
+        self._on_canvas_change = []  # one-shot callbacks of after_canvas_change
         self._fits = collections.deque(maxlen=16)  # camera positions set by refits (see _is_stale)
         self._build_static()
         self.refresh()
@@ -137,18 +134,25 @@ class Desk:
             cam.position = pos
             cam.look_at = look
 
-    def probe_canvas(self, delays=PROBE_DELAYS):
-        """Ask the browser for its canvas size again, a few times, after a layout change.
+    def probe_canvas(self):
+        """Ask the browser for its canvas size once more, after a layout change (a panel docks or
+        closes).
 
-        viser's client answers a (non-initial) fov message with a camera message that carries the
-        current canvas size (viser 1.1.1, ``MessageHandler``: ``SetCameraFovMessage`` calls
-        ``sendCamera``); :meth:`_camera_moved` then refits if the shape changed. The fov toggles
-        by :data:`PROBE_DFOV` (2e-5 of the view: invisible) so that the setter sends it.
+        The browser reports its canvas by itself when the canvas changes, but a report can carry
+        the size of a canvas still changing, and then no later report follows (seen: the desk at
+        the old scale, about 1 open in 20). So each layout change asks once, and each refit in
+        :meth:`_camera_moved` asks once more: the answer refits again if the shape changed, and
+        the chain ends at the first answer that confirms the fit. No timers: every request
+        follows an event (the layout change, or the browser's camera report).
         """
-        for d in delays:
-            t = threading.Timer(d, self._probe_once)
-            t.daemon = True
-            t.start()
+        self._probe_once()
+
+    def after_canvas_change(self, fn):
+        """Call ``fn()`` once, on the first camera report that shows the canvas changed shape: the
+        browser has laid out the change (e.g. the dock region of a new panel exists). Called from
+        viser's thread pool; ``fn`` must be short and must not raise."""
+        with self._lock:
+            self._on_canvas_change.append(fn)
 
     def _probe_once(self):
         if self.closed:
@@ -156,7 +160,7 @@ class Desk:
         self._probe_flip = not self._probe_flip
         _pos, _look, fov = L.camera_for(self._aspect or 1.3)
         try:
-            self.client.camera.fov = np.radians(fov) + (PROBE_DFOV if self._probe_flip else 0.0)
+            request_camera_report(self.client.camera, np.radians(fov), self._probe_flip)
         except Exception:  # the client left, or has not reported a camera yet
             pass
 
@@ -191,14 +195,20 @@ class Desk:
             a = self._client_aspect()
             # refit on any real change of the canvas shape: the fit leaves only a 2 % margin, so a
             # tolerance as large as that would cut the desk off
-            if a is not None and (self._aspect is None or abs(a - self._aspect) / self._aspect > REFIT_TOL
-                                  or self._is_stale(a)):
+            changed = a is not None and (self._aspect is None or abs(a - self._aspect) / self._aspect > REFIT_TOL)
+            refit = changed or (a is not None and self._is_stale(a))
+            if refit:
                 self.set_camera(a)
-                refit = True
-            else:
-                refit = False
-        if refit:  # the canvas is changing: make sure its final size is reported too
-            self.probe_canvas(PROBE_DELAYS[:2])
+        if changed:  # the browser has laid out a change of the canvas
+            with self._lock:
+                waiting, self._on_canvas_change = self._on_canvas_change, []
+            for fn in waiting:
+                try:
+                    fn()
+                except Exception:  # a caller's hook must not stop the refit chain
+                    pass
+        if refit:  # the canvas may still be changing: make sure its final size is reported too
+            self._probe_once()
 
     # -- items ----------------------------------------------------------------------------------
     def refresh(self):

@@ -8,8 +8,6 @@ import viser
 from engines.data import DataError
 
 
-WIDTH_AGAIN = (0.5, 1.2, 2.5, 5.0)   # s after docking: the panel's width is sent again
-
 
 def _choice_label(item):
     return f"{item.name} · {item.id[:4]}"
@@ -63,25 +61,22 @@ class ToolPanel:
         except Exception:  # viser without placement commands: the panel docks anyway
             pass
         if others:
-            self.panel.dock_below(others[-1].panel)
+            self.panel.dock_below(others[-1].panel)  # into the column of the first: it has its width
         else:
             self.panel.dock_right()
+            # once more when the browser has made the dock region (the canvas narrows: the desk's
+            # next camera report shows it): a region re-created after a removed panel starts at its
+            # narrow default otherwise (seen: a 345 px column, the desk at full scale behind it,
+            # when the browser was slow)
+            self.ui.desk.after_canvas_change(lambda panel=self.panel: self._width_again(panel))
         self.panel.set_width(self.width)
-        # again after the client has made the dock region: a region re-created after a removed
-        # panel starts at its narrow default otherwise (seen: a 345 px column and the desk at full
-        # scale behind it when the browser was slow); the desk refits when the canvas changes
-        import threading
 
-        def again(panel=self.panel):
-            try:
-                if self.panel is panel:
-                    panel.set_width(self.width)
-            except Exception:
-                pass
-        for delay in WIDTH_AGAIN:
-            t = threading.Timer(delay, again)
-            t.daemon = True
-            t.start()
+    def _width_again(self, panel):
+        try:
+            if self.panel is panel:  # still open (not closed, not re-made)
+                panel.set_width(self.width)
+        except Exception:  # the client left
+            pass
 
     def close(self):
         with self.lock:

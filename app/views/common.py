@@ -14,6 +14,8 @@ import plotly.io as pio
 from engines.data import DataError, FreqData
 from engines.lti import dt_of, is_discrete
 
+from ..viser_compat import layout_keys, set_template
+
 PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
 MEASURED = "#7f7f7f"  # measured signals and data are drawn grey, models in their colours
 
@@ -72,11 +74,13 @@ def frequency_grid(objs, n=200):
     return np.logspace(np.log10(lo), np.log10(max(hi, lo * 10)), n)
 
 
-# The white template as plotly's default: a new figure takes it without validation, while
-# ``update_layout(template="plotly_white")`` re-validates the whole template on every figure
-# (measured 19 ms vs 4.5 ms per figure; same JSON sent to the browser). Under load with 40
-# clients this was the largest cost of drawing the evaluation views.
-pio.templates.default = "plotly_white"
+#: The template of every figure the app draws (a copy of plotly's "plotly_white"), given by
+#: :func:`style` without validating it again (:func:`app.viser_compat.set_template`):
+#: ``update_layout(template=...)`` re-validates the whole template on every figure (measured 19 ms
+#: vs 4.5 ms per figure; under load with 40 clients that was the largest cost of drawing the
+#: evaluation views). plotly's global default template (``plotly.io.templates.default``) is left
+#: as it is.
+TEMPLATE = go.layout.Template(pio.templates["plotly_white"])
 
 
 MAX_ASPECT = 1.0        # height / width: no plot is taller than wide
@@ -95,12 +99,13 @@ def figure_aspect(fig, default=0.75, width=PANEL_PLOT_W, minimum=MIN_ASPECT):
 
 
 def style(fig, title, uirevision=None, height=None):
-    """Common layout: white template (the default, see above), title at the left, plotly's mode
+    """Common layout: white template (:data:`TEMPLATE`), title at the left, plotly's mode
     bar upright in the right margin (it never covers a title), legend below, readable log ticks,
     the unit circle kept in view, and a ``uirevision`` so the user's zoom survives updates.
 
     ``height`` is the figure's height in px for a plot :data:`PANEL_PLOT_W` wide (the app turns
     it into viser's aspect, :func:`figure_aspect`); at most as tall as wide."""
+    set_template(fig, TEMPLATE)
     fig.update_layout(
         title=dict(text=title, x=0.01, xanchor="left", font=dict(size=13)),
         margin=dict(l=55, r=38, t=44, b=40),
@@ -154,7 +159,7 @@ def _log_ticks(fig):
 
 
 def _axis_names(fig):
-    return [k for k in fig.layout._props if k[1:5] == "axis" and k[0] in "xy"]
+    return [k for k in layout_keys(fig) if k[1:5] == "axis" and k[0] in "xy"]
 
 
 def _keep_unit_circle(fig):

@@ -1,0 +1,140 @@
+"""Every use of viser's and plotly's internals, in one place.
+
+The app talks to viser (pinned exactly, ``viser==1.1.1`` in pyproject.toml) and plotly through
+their public API everywhere else. What the public API cannot do is here, as small functions, each
+saying which private attribute, module or undocumented behaviour it relies on and why the app
+needs it. ``tests/test_viser_compat.py`` pins each of those behaviours against the installed
+versions (it fails when an upgrade changes one) and fails on a private viser/plotly name used
+anywhere else in ``app/``. Upgrading viser or plotly is: change the pin, run that test file, fix
+this module.
+"""
+from __future__ import annotations
+
+from typing import Any, Callable, Optional
+
+#: the viser version the functions below were written against (the pin of pyproject.toml)
+VISER_VERSION = "1.1.1"
+
+#: rad: the nudge of the camera's fov that makes viser send it (see :func:`request_camera_report`);
+#: larger than ``np.allclose``'s tolerance at a 30° fov (5.2e-6 rad), invisible on screen
+CAMERA_NUDGE = 2e-5
+
+
+# -- GUI handles ---------------------------------------------------------------------------------
+def handle_uuid(handle: Any) -> Optional[str]:
+    """The uuid viser gives a GUI handle, the one its messages carry (e.g. an upload's
+    ``source_component_uuid``); None for an object that is not a viser handle (tests' mocks).
+
+    Relies on: viser 1.1.1 keeps it as ``handle._impl.uuid`` (no public accessor).
+    """
+    return getattr(getattr(handle, "_impl", None), "uuid", None)
+
+
+# -- uploads -------------------------------------------------------------------------------------
+def guard_uploads(client: Any, limit_of: Callable[[Optional[str]], int],
+                  on_refused: Callable[[str, int, int], None]) -> bool:
+    """Refuse an oversized upload while it arrives, not once it is all in memory.
+
+    viser buffers every part of an upload before the button's ``on_upload`` fires (no public hook
+    sees the declared size or the bytes so far). Two handlers are registered on this client's
+    connection, after viser's own: a transfer whose declared size, or whose bytes received so
+    far, exceed ``limit_of(button uuid)`` is dropped from viser's buffer (viser then ignores its
+    later parts and never calls ``on_upload``) and ``on_refused(filename, size, limit)`` is
+    called once per transfer.
+
+    Relies on (viser 1.1.1): ``client._websock_connection.register_handler`` runs handlers in the
+    order registered; the messages ``viser._messages.FileTransferStartUpload`` (``size_bytes``,
+    ``transfer_uuid``, ``filename``, ``source_component_uuid``) and ``FileTransferPart``;
+    ``client.gui._current_file_upload_states``, a dict transfer uuid -> state with
+    ``"transferred_bytes"`` and ``"filename"``, from which a popped transfer is ignored.
+
+    Returns
+    -------
+    bool
+        False (nothing registered) for an object that is not a viser client (tests' mocks).
+    """
+    try:
+        from viser import _messages as vm
+
+        conn = client._websock_connection
+        states = client.gui._current_file_upload_states
+        if not isinstance(states, dict):
+            return False
+    except Exception:  # not a real viser client
+        return False
+    refused = set()
+
+    def refuse(transfer_uuid, filename, size, limit):
+        states.pop(transfer_uuid, None)
+        if transfer_uuid in refused:
+            return
+        refused.add(transfer_uuid)
+        on_refused(filename, size, limit)
+
+    def on_start(_client_id, m):
+        limit = limit_of(m.source_component_uuid)
+        if m.size_bytes > limit or m.size_bytes < 0:
+            refuse(m.transfer_uuid, m.filename, m.size_bytes, limit)
+
+    def on_part(_client_id, m):
+        st = states.get(m.transfer_uuid)
+        if st is None:
+            return
+        limit = limit_of(m.source_component_uuid)
+        if st["transferred_bytes"] > limit:  # a client that sends more than it declared
+            refuse(m.transfer_uuid, st["filename"], st["transferred_bytes"], limit)
+
+    conn.register_handler(vm.FileTransferStartUpload, on_start)
+    conn.register_handler(vm.FileTransferPart, on_part)
+    return True
+
+
+# -- camera --------------------------------------------------------------------------------------
+def request_camera_report(camera: Any, fov: float, nudged: bool) -> None:
+    """Ask the browser for a camera report (with its current canvas size) now.
+
+    viser has no request for the canvas size; its client sends one on its own when the canvas's
+    CSS box changes (a ResizeObserver) and when the camera moves. The desk asks once more after a
+    layout change and after each refit (``app.desk``) so that a report taken while the canvas was
+    still changing is followed by one of its final size.
+
+    Relies on (viser 1.1.1): the browser client answers a non-initial ``SetCameraFovMessage`` by
+    sending its camera (``client/src/MessageHandler.tsx``: ``case "SetCameraFovMessage"`` calls
+    ``sendCamera``), whose ``image_width``/``image_height`` give ``camera.aspect``; the server's
+    ``CameraHandle.fov`` setter sends nothing for a value ``np.allclose`` to the current one, so
+    the fov alternates between ``fov`` and ``fov + CAMERA_NUDGE`` (``nudged``).
+    """
+    camera.fov = float(fov) + (CAMERA_NUDGE if nudged else 0.0)
+
+
+# -- plotly ----------------------------------------------------------------------------------------
+def layout_keys(fig: Any) -> list:
+    """The layout properties set on a plotly figure (e.g. ``"xaxis"``, ``"yaxis2"``, ``"template"``).
+
+    The public routes (``fig.select_xaxes()``, ``fig.layout.to_plotly_json()``) take 3-4 ms on a
+    figure of 6 subplots, this 0.006 ms; it runs on every figure the app draws.
+
+    Relies on (plotly 7.3): ``fig.layout._props`` is the dict of the layout's set properties.
+    """
+    return list(fig.layout._props)
+
+
+def set_template(fig: Any, template: Any) -> Any:
+    """Give ``fig`` the (already valid) template ``template`` without validating it again; returns fig.
+
+    ``fig.update_layout(template=T)`` re-validates the whole template on every figure (about 20 ms
+    for plotly_white's 26 trace types); plotly itself skips that for its global default template.
+    The app leaves that global alone (another user of plotly in the process keeps its default) and
+    does per figure what plotly does for the default: same JSON, same speed as the default.
+
+    Relies on (plotly 7.3, ``BaseFigure._initialize_layout_template``): with the layout's
+    ``_validate`` flag off, assigning ``layout.template`` stores the template's JSON as it is.
+    """
+    lay = fig.layout
+    before = lay._validate
+    lay._validate = False
+    try:
+        lay.template = template
+    finally:
+        lay._validate = before
+    return fig
