@@ -150,7 +150,7 @@ class Desk:
     def after_canvas_change(self, fn):
         """Call ``fn()`` once, on the first camera report that shows the canvas changed shape: the
         browser has laid out the change (e.g. the dock region of a new panel exists). Called from
-        viser's thread pool; ``fn`` must be short and must not raise."""
+        viser's thread pool: ``fn`` must be short (an exception it raises is ignored)."""
         with self._lock:
             self._on_canvas_change.append(fn)
 
