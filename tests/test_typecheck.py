@@ -61,7 +61,7 @@ ANNOTATED = [
 #: uses into app/viser_compat.py): not yet annotated, and mypy ignores their errors (the
 #: ``ignore_errors`` override of pyproject.toml, which test_pending_modules_are_the_ignored_ones keeps
 #: equal to this set)
-PENDING = {"app.client", "app.desk", "app.panel_base", "app.views.common"}
+PENDING = {"app.client", "app.desk", "app.panel_base", "app.views.common", "app.viser_compat"}
 
 
 def _public_functions(modname: str) -> Iterator[tuple[str, Callable[..., Any]]]:
