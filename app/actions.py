@@ -171,12 +171,9 @@ class Actions:
             return self.session.to_script().encode()
 
     def session_bytes(self):
-        """The session file (.idb) as bytes, for the download button."""
-        with self.lock, tempfile.TemporaryDirectory() as tmp:
-            path = os.path.join(tmp, "session.idb")
-            self.session.save(path)
-            with open(path, "rb") as f:
-                return f.read()
+        """The session file (.idb) as bytes, for the download button (hidden plants' models withheld)."""
+        with self.lock:
+            return self.session.to_bytes(public=True)
 
     def load_session(self, filename, content):
         from boards.session import Session

@@ -198,6 +198,7 @@ if TYPE_CHECKING:
         _journal_base: list[ItemArg] | None
         _journal_slots: dict[str, str | None] | None
         _journal_results: list[tuple[int, Any]]
+        hidden_plants: dict[str, Any]   # id -> boards.tools_experiment.HiddenPlant
 
         @property
         def data(self) -> Board: ...

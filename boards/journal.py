@@ -106,6 +106,23 @@ def _import_file_args(args: tuple[Any, ...], kwargs: dict[str, Any]) -> _Args:
 _PREPARE: dict[str, Callable[[tuple[Any, ...], dict[str, Any]], _Args]] = {"import_file": _import_file_args}
 
 
+def _hidden_plant_entry(session: Session, entry: Entry, created: list[Item]) -> Entry | None:
+    """add_hidden_plant is not recorded: its argument is the model that must not leave the server."""
+    return None
+
+
+def _experiment_entry(session: Session, entry: Entry, created: list[Item]) -> Entry | None:
+    """An experiment on a hidden plant is recorded as the data it made (a script adds them)."""
+    if entry.kwargs.get("plant") in getattr(session, "hidden_plants", {}) and len(created) == 1:
+        return Entry("add", [ItemArg.of(created[0])], {}, [created[0].id], "", True, [created[0].kind])
+    return entry
+
+
+#: how some actions are recorded: (session, entry, created items) -> the entry to keep, or None
+_RECORD: dict[str, Callable[[Session, Entry, list[Item]], Entry | None]] = {
+    "add_hidden_plant": _hidden_plant_entry, "run_experiment": _experiment_entry}
+
+
 @dataclasses.dataclass(frozen=True)
 class ResultRef:
     """An argument that is the result of an earlier action (journal entry ``index``), e.g. the Scan
@@ -235,6 +252,7 @@ def action(fn: _F) -> _F:
     """
     sig = inspect.signature(fn)
     prepare = _PREPARE.get(fn.__name__)
+    record = _RECORD.get(fn.__name__)
 
     @functools.wraps(fn)
     def wrapper(self: Session, *args: Any, **kwargs: Any) -> Any:
@@ -255,12 +273,16 @@ def action(fn: _F) -> _F:
             finally:
                 self._journal_depth -= 1
             created = [it for it in self.items() if it.id not in before]
-            self.journal.append(_entry(sig, self, fn.__name__, args, kwargs, result, created))
+            entry: Entry | None = _entry(sig, self, fn.__name__, args, kwargs, result, created)
+            if record is not None:
+                entry = record(self, entry, created)
+            if entry is not None:
+                self.journal.append(entry)
             self._pending = True
         self.last_created = created
         if undo_before is not None:
             self._undo_push(fn.__name__, undo_before)
-        if result is not None and not (created and getattr(result, "id", None) == created[0].id):
+        if record is None and result is not None and not (created and getattr(result, "id", None) == created[0].id):
             self._journal_results = (self._journal_results + [(len(self.journal) - 1, result)])[-_RESULTS_KEPT:]
         return result
 

@@ -39,6 +39,7 @@ from . import theta as btheta
 from .autosave import Autosaver, atomic_write as _atomic_write
 from .journal import action, decode_journal, encode_journal
 from .tools_closid import ClosidTools
+from .tools_experiment import ExperimentTools, HiddenPlant
 from .tools_freqid import FreqidTools
 from .tools_orttool import OrttoolTools
 from .tools_robust import RobustTools
@@ -63,7 +64,7 @@ __all__ = ["Session", "FORMAT_NAME", "FORMAT_VERSION", "SLOTS", "ZONES", "MAX_SE
 
 FORMAT_NAME = "identboard-session"
 #: version of the session file format written by this code; files of other versions are refused
-FORMAT_VERSION = 2  # 2: ModelItem.omega_range, DataItem.scenario (optional keys)
+FORMAT_VERSION = 2  # 2: ModelItem.omega_range, DataItem.scenario, hidden_plants (optional keys)
 #: oldest format version this code reads (older files are refused with a clear message)
 OLDEST_READABLE = 1
 MAX_SESSION_BYTES = 200 * 1024 * 1024
@@ -98,7 +99,7 @@ def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
 
 
-class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, SelectionActions, UndoMixin):
+class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentTools, SelectionActions, UndoMixin):
     """The user's workbench state.
 
     Attributes
@@ -116,6 +117,9 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, SelectionActi
         Called as ``listener(session)`` after every change.
     name : str
         The session's name ("" until the user names it; :meth:`set_name`).
+    hidden_plants : dict
+        id -> :class:`~boards.tools_experiment.HiddenPlant`: plants for exercises, on no board
+        (:meth:`add_hidden_plant`, :mod:`boards.tools_experiment`).
 
     Undo/redo: :meth:`undo`, :meth:`redo` (:mod:`boards.undo`).
 
@@ -149,6 +153,7 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, SelectionActi
         # (entry index, result) of recent actions (boards.journal.ResultRef)
         self._journal_results: list[tuple[int, Any]] = []
         self.name = ""
+        self.hidden_plants: dict[str, HiddenPlant] = {}
         self._undo_init()
 
     # -- boards -----------------------------------------------------------------------------
@@ -234,10 +239,10 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, SelectionActi
         return ({k: (list(b.items), list(b.selected)) for k, b in self.boards.items()},
                 {it.id: (it.name, it.color, it.description) for it in self.items()},
                 dict(self.slots), list(self.log), self.version,
-                (len(self.journal), self._journal_base, self._journal_slots), self.name)
+                (len(self.journal), self._journal_base, self._journal_slots), self.name, dict(self.hidden_plants))
 
     def _restore(self, snap: tuple[Any, ...]) -> None:
-        boards, meta, slots, log, version, (n_journal, base, base_slots), self.name = snap
+        boards, meta, slots, log, version, (n_journal, base, base_slots), self.name, self.hidden_plants = snap
         del self.journal[n_journal:]
         self._journal_base, self._journal_slots = base, base_slots
         for k, (items, sel) in boards.items():
@@ -759,8 +764,12 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, SelectionActi
         raise DataError(f"a {k} item cannot be dropped on the {zone} board")
 
     # -- files -------------------------------------------------------------------------------
-    def to_state(self) -> State:
-        """(JSON-able dict, dict of arrays) describing the whole session."""
+    def to_state(self, public: bool = False) -> State:
+        """(JSON-able dict, dict of arrays) describing the whole session.
+
+        ``public``: the form that may leave the server (the file a browser downloads): hidden
+        plants are listed by id and name, their models withheld.
+        """
         packer = Packer(prefix="a")
         items = [it.to_state(packer) for it in self.items()]
         doc = {
@@ -775,6 +784,9 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, SelectionActi
         }
         if self.name:  # only when named: files of unnamed sessions stay as they were
             doc["name"] = self.name
+        if self.hidden_plants:
+            hp = Packer(packer.arrays, prefix="h")
+            doc["hidden_plants"] = [_encode_hidden(p, hp, public) for p in self.hidden_plants.values()]
         return doc, packer.arrays
 
     @classmethod
@@ -821,6 +833,10 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, SelectionActi
             s.log = list(log)
             s.name = _check_session_name(doc.get("name", ""), what="session file is damaged: the session name")
             decode_journal(doc.get("journal"), unp, s)
+            for st in doc.get("hidden_plants", []):
+                p = _decode_hidden(st, unp)
+                if p is not None:
+                    s.hidden_plants[p.id] = p
         except (KeyError, TypeError, AttributeError, IndexError, ValueError) as exc:
             if isinstance(exc, DataError):
                 raise
@@ -828,9 +844,12 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, SelectionActi
             raise DataError(f"session file is damaged ({type(exc).__name__}: {exc})") from None
         return s
 
-    def to_bytes(self) -> bytes:
-        """The session file (.idb) as bytes; identical sessions give identical bytes."""
-        return _state_bytes(self.to_state())
+    def to_bytes(self, public: bool = False) -> bytes:
+        """The session file (.idb) as bytes; identical sessions give identical bytes.
+
+        ``public``: the file for a browser's download, hidden plants' models withheld (:meth:`to_state`).
+        """
+        return _state_bytes(self.to_state(public=public))
 
     @classmethod
     def from_bytes(cls, data: bytes, name: str = "session file") -> Self:
@@ -993,6 +1012,32 @@ def _state_bytes(state: State) -> bytes:
             info.compress_type = how
             zf.writestr(info, payload)
     return out.getvalue()
+
+
+def _encode_hidden(p: HiddenPlant, packer: Packer, public: bool) -> dict[str, Any]:
+    out: dict[str, Any] = {"id": p.id, "name": p.name, "hidden": True}
+    if public:
+        out["withheld"] = True
+        return out
+    from .store import encode_lti
+
+    out["model"] = encode_lti(p.model, packer.put)
+    out["noise_std"] = p.noise_std
+    out["noise_model"] = None if p.noise_model is None else encode_lti(p.noise_model, packer.put)
+    return out
+
+
+def _decode_hidden(st: Any, unp: Unpacker) -> HiddenPlant | None:
+    """A hidden plant of a session file; None for one whose model was withheld (a downloaded file)."""
+    from .store import decode_lti
+
+    if not isinstance(st, dict) or st.get("hidden") is not True or not isinstance(st.get("id"), str):
+        raise DataError("session file is damaged: a hidden plant entry has no id or no hidden flag")
+    if st.get("withheld"):
+        return None
+    H = st.get("noise_model")
+    return HiddenPlant(st["id"], str(st["name"]), decode_lti(st["model"], unp.get), float(st.get("noise_std", 0.0)),
+                       None if H is None else decode_lti(H, unp.get))
 
 
 def _guess_kind(data, fname, ext):

@@ -12,6 +12,7 @@ from boards.session import Session
 from boards.undo import UNDO_DEPTH
 from engines.data import DataError, TimeData
 from engines.estimate import ARX
+from engines.lti import tf_q
 
 
 @pytest.fixture(scope="module")
@@ -70,6 +71,10 @@ CASES = {
                        lambda s, sc: s.keep_candidate(sc, sc.best_index)),
     "robust_estimate": (None, lambda s, _: s.robust_estimate(_ids(s)[0], _ids(s)[1])),
     "replace_with": (None, lambda s, _: s.replace_with(Session(), label="reset")),
+    "add_hidden_plant": (None, lambda s, _: s.add_hidden_plant(tf_q([0, 0.5], [1, -0.8], 0.01), noise=0.1)),
+    "run_experiment": (None, lambda s, _: s.run_experiment("maglev", s.controllers.by_name("maglev C0").id,
+                                                           {"kind": "square", "period": 200, "amplitude": 1.5},
+                                                           N=400)),
 }
 #: journaled actions that compute a result and change no item (not undo steps; see boards.undo);
 #: the read-only analyses (residual_analysis, ...) are no actions at all (tests/test_faults.py)
