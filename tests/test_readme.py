@@ -9,10 +9,16 @@ def test_readme_python_blocks_run(capsys):
     text = (ROOT / "README.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     assert blocks, "the README has a headless example"
+    spaces = []
     for code in blocks:
-        exec(compile(code, "README.md", "exec"), {})
+        ns = {}
+        exec(compile(code, "README.md", "exec"), ns)
+        spaces.append(ns)
     out = capsys.readouterr().out
     assert "RST(" in out  # the robust design printed its controller
+    # the lab: the least costly experiment, run and identified, gives a robust design
+    lab = next(ns for ns in spaces if "best" in ns)
+    assert lab["best"].feasible and lab["lab"].N == lab["best"].N and lab["new"].margin >= 1.0
 
 
 def test_readme_has_the_two_commands():
