@@ -247,11 +247,13 @@ class ClientUI:
 
     # -- tool panels ------------------------------------------------------------------------------------------
     def open_tool(self, name, item_id=None):
-        from . import panel_closid, panel_eval, panel_freqid, panel_openloop, panel_orttool, panel_robust
+        from . import (panel_closid, panel_eval, panel_experiment, panel_freqid, panel_openloop, panel_orttool,
+                       panel_robust)
 
         classes = {"closid": panel_closid.ClosidPanel, "freqid": panel_freqid.FreqidPanel,
                    "orttool": panel_orttool.OrttoolPanel, "robust": panel_robust.RobustPanel,
-                   "evaluate": panel_eval.EvaluationPanel, "openloop": panel_openloop.OpenLoopPanel}
+                   "evaluate": panel_eval.EvaluationPanel, "openloop": panel_openloop.OpenLoopPanel,
+                   "experiment": panel_experiment.ExperimentPanel}
         with self._panel_lock:
             p = self.panels.get(name)
             if p is None:

@@ -54,6 +54,7 @@ class Sidebar:
                 "orttool": gui.add_button("ORTTOOL orthonormal bases", icon=viser.Icon.GRID_DOTS),
                 "robust": gui.add_button("robust RST design (9 steps)", icon=viser.Icon.SHIELD),
                 "openloop": gui.add_button("open-loop identification (order scan)", icon=viser.Icon.CHART_DOTS),
+                "experiment": gui.add_button("experiment: design, predict, run", icon=viser.Icon.FLASK),
             }
 
         with gui.add_folder("Model evaluation"):

@@ -273,9 +273,8 @@ def action(fn: _F) -> _F:
             finally:
                 self._journal_depth -= 1
             created = [it for it in self.items() if it.id not in before]
-            entry: Entry | None = _entry(sig, self, fn.__name__, args, kwargs, result, created)
-            if record is not None:
-                entry = record(self, entry, created)
+            made = _entry(sig, self, fn.__name__, args, kwargs, result, created)
+            entry = made if record is None else record(self, made, created)
             if entry is not None:
                 self.journal.append(entry)
             self._pending = True

@@ -147,7 +147,7 @@ def excitation_signal(spec: dict[str, Any], Ts: float = 1.0) -> np.ndarray:
     ----------
     spec : dict
         ``kind``: "prbs" (``n_bits`` 7, ``clock`` 1), "rbs", "multisine", "chirp" (``period``
-        samples, default 256, ``band`` (w_low, w_high) rad/s, default the whole band; multisine
+        samples, default 256, ``band`` (w_low, w_high) rad/s, default the whole band, w_high None: up to Nyquist; multisine
         ``phases`` default "min_crest"), "square" (``period``); ``amplitude`` (the limit on r,
         default 1); ``seed`` (random kinds, default 0).
     Ts : float
@@ -180,6 +180,8 @@ def excitation_signal(spec: dict[str, Any], Ts: float = 1.0) -> np.ndarray:
     seed = spec.get("seed", 0)
     nyq = np.pi / Ts
     band = tuple(spec["band"]) if spec.get("band") is not None else (0.0, nyq)
+    if len(band) == 2 and band[1] is None:   # up to Nyquist
+        band = (band[0], nyq)
     if kind == "prbs":
         return ex.prbs(n_bits=spec.get("n_bits", 7), clock=spec.get("clock", 1), amplitude=amp)
     period = spec.get("period", 256)

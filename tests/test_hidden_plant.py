@@ -176,3 +176,85 @@ def test_hidden_plant_input_is_checked():
         s.add_hidden_plant(tf_q([0, 0.5], [1.0, -0.5], 0.1), name="hidden plant 1")
     s.undo()   # adding a hidden plant is one undoable step
     assert not s.hidden_plants
+
+
+# -- what a browser receives: a real server, a simulated browser, every frame searched ---------------------
+def _markdown(c, start):
+    return [str(g["props"].get("_markdown", g["props"].get("markdown", ""))) for _u, g in c.gui.items()
+            if g["type"] == "GuiMarkdownMessage"
+            and str(g["props"].get("_markdown", g["props"].get("markdown", ""))).startswith(start)]
+
+
+def _pick(options, prefix):
+    found = [o for o in options if str(o).startswith(prefix)]
+    assert found, f"no option {prefix!r} in {options}"
+    return found[0]
+
+
+def test_no_websocket_message_holds_the_plant(tmp_path, monkeypatch):
+    pytest.importorskip("websockets")
+    import asyncio
+
+    import viser
+    import zstandard
+
+    import bench.load as load
+    from app.server import IdentboardApp
+
+    teacher = Session.demo()
+    teacher.add_hidden_plant(tf_q(B, A, 0.01), noise=(0.05, tf_q(NOISE_C, [1.0], 0.01)), name="exercise 1")
+    path = tmp_path / "exercise.idb"
+    teacher.save(path)
+    assert leaks(path.read_bytes())   # the teacher's file, on the server, holds the plant
+
+    frames: list[bytes] = []
+    decode = load.decode_frame
+
+    def recording(raw):
+        n_inner, n_comp = int.from_bytes(raw[0:8], "little"), int.from_bytes(raw[8:16], "little")
+        frames.append(zstandard.ZstdDecompressor().decompress(raw[16:16 + n_comp], max_output_size=n_inner))
+        frames.append(bytes(raw[16 + n_comp:]))   # binary buffers after the messages
+        return decode(raw)
+    monkeypatch.setattr(load, "decode_frame", recording)
+    srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    app = IdentboardApp(srv, session_file=str(path), sessions_dir=str(tmp_path / "sessions"))
+    seen = {}
+
+    async def go():
+        c = load.SimClient(f"ws://127.0.0.1:{srv.get_port()}")
+        await c.connect()
+        try:
+            await c.wait(lambda: "PI loop" in c.items().values())
+            await c.click_button(c.widget("GuiButtonMessage", "experiment: design, predict, run"))
+            await c.wait(lambda: c.widgets("GuiButtonMessage", "run the experiment") and _markdown(c, "**predicted**"),
+                         60)
+            plant = c.widget(None, "plant", exact=True)
+            await c.set_value(plant, _pick(c.gui[plant]["props"]["options"], "hidden:"))
+            ctrl = c.widget(None, "controller in the loop", exact=True)
+            await c.set_value(ctrl, _pick(c.gui[ctrl]["props"]["options"], "PI controller"))
+            await c.wait(lambda: any("indirect" in m for m in _markdown(c, "**predicted**")), 60)
+            n = len(c.items())
+            await c.click_button(c.widget("GuiButtonMessage", "run the experiment"))
+            await c.wait(lambda: len(c.items()) == n + 1 and _markdown(c, "**experiment on exercise 1"), 60)
+            new = [i for i, t in c.items().items() if t.startswith("experiment on")]
+            assert new, list(c.items().values())
+            new = new[0]
+            await c.click_node(f"/desk/items/{new}/icon")      # its info in the side panel
+            await c.wait(lambda: any("samples: 1000" in m for m in _markdown(c, "")), 30)
+            k = len(frames)
+            await c.click_button(c.widget("GuiButtonMessage", "download session file"))
+            await c.click_button(c.widget("GuiButtonMessage", "session as Python script"))
+            await c.wait(lambda: len(frames) > k + 4, 30)
+            ui = next(iter(app.clients.values()))
+            seen["download"] = ui.actions.session_bytes()
+            seen["hidden"] = dict(ui.session.hidden_plants)
+        finally:
+            await c.close()
+    try:
+        asyncio.run(go())
+    finally:
+        srv.stop()
+    assert len(seen["hidden"]) == 1     # the plant was there all along, on the server
+    assert not leaks(seen["download"])
+    bad = {i: leaks(f) for i, f in enumerate(frames) if f}
+    assert len(frames) > 50 and not {i: v for i, v in bad.items() if v}
