@@ -38,8 +38,8 @@ class ExperimentPanel(ToolPanel):
         self.controller = self.chooser("controller in the loop", "controller", allow_none=True,
                                        none_label=OPEN_LOOP, slot="current_controller")
         with g.add_folder("excitation"):
-            self.kind = g.add_dropdown("signal", list(KINDS), initial_value="prbs")
-            self.period = g.add_number("period (samples; PRBS: 2ⁿ − 1)", 127, min=4, max=65536, step=1)
+            self.kind = g.add_dropdown("signal", list(KINDS), initial_value="multisine")   # no mean: fits an integrator in R
+            self.period = g.add_number("period (samples; PRBS: 2ⁿ − 1)", 256, min=4, max=65536, step=1)
             self.wlo = g.add_number("band from (rad/s)", 0.0, min=0.0, step=0.1)
             self.whi = g.add_number("band to (rad/s; 0 = Nyquist)", 0.0, min=0.0, step=0.1)
             self.r_lim = g.add_number("amplitude limit on r", 1.0, min=1e-9, step=0.1)
@@ -160,5 +160,4 @@ class ExperimentPanel(ToolPanel):
             return
         self.last_run = item
         self.result.content = f"**{item.name}** is on the data board.\n\n{item.origin}"
-        self.ui.run(self.ui.actions.select, item.id, False)
 

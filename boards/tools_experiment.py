@@ -120,7 +120,7 @@ class ExperimentPrediction:
         out = (f"{self.method} {self.structure}, N = {self.N}: {self.confidence:.0%} band of |G| "
                f"±{100 * med:.3g} % (median)")
         if self.margin is not None:
-            out += f", robust margin {self.margin:.3g}"
+            out += f", robust margin of the controller in the loop {self.margin:.3g}"
         return out
 
 
@@ -307,7 +307,10 @@ class ExperimentTools(SessionHost):
 
             if noise is None:  # maglev_experiment's disturbance: STD 0.15, pole 0.5
                 noise = (0.15 * np.sqrt(0.75), ([1.0], [1.0, -0.5]))
-            return maglev_plant(), noise, MAGLEV_TS, "scenario maglev", None
+            from engines.lti import tf_q
+
+            # with its sampling period: the predicted band is then in rad/s
+            return tf_q(*maglev_plant(), MAGLEV_TS), noise, MAGLEV_TS, "scenario maglev", None
         it = self._find_kind(plant, "model", "the plant")
         m = it.model
         if isinstance(m, control.FrequencyResponseData) or not m.dt:

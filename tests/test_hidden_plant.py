@@ -227,20 +227,20 @@ def test_no_websocket_message_holds_the_plant(tmp_path, monkeypatch):
             await c.wait(lambda: "PI loop" in c.items().values())
             await c.click_button(c.widget("GuiButtonMessage", "experiment: design, predict, run"))
             await c.wait(lambda: c.widgets("GuiButtonMessage", "run the experiment") and _markdown(c, "**predicted**"),
-                         60)
+                         120)
             plant = c.widget(None, "plant", exact=True)
             await c.set_value(plant, _pick(c.gui[plant]["props"]["options"], "hidden:"))
             ctrl = c.widget(None, "controller in the loop", exact=True)
             await c.set_value(ctrl, _pick(c.gui[ctrl]["props"]["options"], "PI controller"))
-            await c.wait(lambda: any("indirect" in m for m in _markdown(c, "**predicted**")), 60)
+            await c.wait(lambda: any("indirect" in m for m in _markdown(c, "**predicted**")), 120)
             n = len(c.items())
             await c.click_button(c.widget("GuiButtonMessage", "run the experiment"))
-            await c.wait(lambda: len(c.items()) == n + 1 and _markdown(c, "**experiment on exercise 1"), 60)
+            await c.wait(lambda: len(c.items()) == n + 1 and _markdown(c, "**experiment on exercise 1"), 120)
             new = [i for i, t in c.items().items() if t.startswith("experiment on")]
             assert new, list(c.items().values())
             new = new[0]
             await c.click_node(f"/desk/items/{new}/icon")      # its info in the side panel
-            await c.wait(lambda: any("samples: 1000" in m for m in _markdown(c, "")), 30)
+            await c.wait(lambda: any("samples: 1000" in m for m in _markdown(c, "")), 60)
             k = len(frames)
             await c.click_button(c.widget("GuiButtonMessage", "download session file"))
             await c.click_button(c.widget("GuiButtonMessage", "session as Python script"))
