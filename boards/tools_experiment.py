@@ -496,7 +496,8 @@ class ExperimentTools(SessionHost):
             raise DataError(f"seed must be an integer >= 0, got {seed!r}")
         e = self._experiment(plant, controller_id, excitation, noise)
         hp = e["hidden"]
-        nm = name or _unique(self.data, f"experiment on {hp.name if hp else e['label'].split(' ', 1)[1].strip(chr(39))}")
+        short = hp.name if hp is not None else ("maglev" if plant == "maglev" else self._find_kind(plant, "model", "the plant").name)
+        nm = name or _unique(self.data, f"experiment on {short}")
         try:
             data = run(e["G"], e["noise"], e["K"], e["r"], N, seed=int(seed), Ts=e["Ts"], name=nm)
         except DataError as exc:
