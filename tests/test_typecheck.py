@@ -45,16 +45,16 @@ ANNOTATED = [
     "engines.experiment.run",
     "boards.board", "boards.items", "boards.icons", "boards.demo", "boards.store", "boards.selection",
     "boards.script", "boards.theta", "boards.tools_closid", "boards.tools_freqid", "boards.tools_orttool",
-    "boards.tools_robust",
+    "boards.tools_robust", "boards.tools_experiment",
     "boards.session", "boards.journal", "boards.autosave", "boards.undo",
     "boards.io", "boards.io.export", "boards.io.frequency", "boards.io.lti", "boards.io.sources",
     "boards.io.text", "boards.io.time_data",
     "app", "app.__main__", "app.actions", "app.batch", "app.faults", "app.guide", "app.layout",
     "app.panel_closid", "app.panel_eval", "app.panel_freqid", "app.panel_openloop", "app.panel_orttool",
-    "app.panel_robust", "app.scan_controls", "app.server", "app.sessions", "app.sidebar", "app.tokens",
+    "app.panel_experiment", "app.panel_robust", "app.scan_controls", "app.server", "app.sessions", "app.sidebar", "app.tokens",
     "app.types", "app.words",
     "app.views", "app.views.closid", "app.views.closid_mimo", "app.views.data", "app.views.freqid",
-    "app.views.models", "app.views.orttool", "app.views.robust", "app.views.selection",
+    "app.views.experiment", "app.views.models", "app.views.orttool", "app.views.robust", "app.views.selection",
 ]
 
 #: app modules typed after the viser_compat change (issue 26 item 7 moves their viser / plotly private
