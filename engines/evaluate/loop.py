@@ -31,15 +31,15 @@ import control
 import numpy as np
 from scipy import linalg, signal, stats
 
-from .checks import as_choice, as_float, as_int, as_real_array
-from .data import DataError, FreqData, TimeData
-from .lti import (as_ss, check_lti, dt_of, freqresp, is_discrete, is_stable, is_stable_discrete, loop_ss, lsim, minreal,
+from ..checks import as_choice, as_float, as_int, as_real_array
+from ..data import DataError, FreqData, TimeData
+from ..lti import (as_ss, check_lti, dt_of, freqresp, is_discrete, is_stable, is_stable_discrete, loop_ss, lsim, minreal,
                   q_coeffs, stable_poles, tf_q, unstable_poles)
 # the default grid and the pole / zero numerics live in the core (engines.estimate uses them too)
-from .lti import DECADES, N_OMEGA, default_omega, poles_and_zeros, ss_without_dummy_state as _ss
-from .correlation import xcov
-from .poly import roots
-from .types import ArrayLike, ComplexArray, FloatArray, LTIModel
+from ..lti import DECADES, N_OMEGA, default_omega, poles_and_zeros, ss_without_dummy_state as _ss
+from ..correlation import xcov
+from ..poly import roots
+from ..types import ArrayLike, ComplexArray, FloatArray, LTIModel
 
 __all__ = [
     "four_transfers", "closed_loop_poles", "loop_is_stable", "signal_spectra", "simulate_loop", "correlation_test", "step_responses", "response_length",
@@ -901,7 +901,7 @@ def prediction_error(model: Any, data: TimeData, noise_model: LTIModel | None = 
     -------
     PredictionError
     """
-    from .estimate.structures import nrmse_fit
+    from ..estimate.structures import nrmse_fit
 
     if not isinstance(data, TimeData):
         raise DataError(f"data must be an engines.data.TimeData, got {type(data).__name__}")
@@ -1052,7 +1052,7 @@ def correlation_matrix(plant: LTIModel, controller: LTIModel, data: TimeData, ma
     -------
     CorrelationMatrix
     """
-    from .closid.mimo import MCtrl, MSig
+    from ..closid.mimo import MCtrl, MSig
     plant, controller, N, M, conf = _corr_args(plant, controller, data, maxlag, confidence, siso=False)
     sim = simulate_loop(plant, controller, data)
     p, m = plant.noutputs, plant.ninputs
@@ -1079,9 +1079,9 @@ def correlation_matrix(plant: LTIModel, controller: LTIModel, data: TimeData, ma
 
 # residual analysis, compare and the uncertainty bands live in their own modules (issue 16);
 # re-exported here with the other evaluation views
-from .estimate.uncertainty import (BodeBands, PoleEllipses, StepBands, bode_bands, model_of,  # noqa: E402
+from ..estimate.uncertainty import (BodeBands, PoleEllipses, StepBands, bode_bands, model_of,  # noqa: E402
                           pole_ellipses, step_bands)
-from .estimate.validation import Comparison, ResidualTest, compare, prediction_errors, residual_test  # noqa: E402
+from ..estimate.validation import Comparison, ResidualTest, compare, prediction_errors, residual_test  # noqa: E402
 
 __all__ += ["residual_test", "compare", "prediction_errors", "bode_bands", "step_bands", "pole_ellipses",
             "model_of", "ResidualTest", "Comparison", "BodeBands", "StepBands", "PoleEllipses"]
