@@ -29,7 +29,9 @@ Shared on top of them:
 
 simulate     signal generators and loop simulation
 reduce       model reduction, correct in discrete and continuous time
-evaluate     the CLOSID / FREQID / ORTTOOL evaluation views, as data
+evaluate     the CLOSID / FREQID / ORTTOOL evaluation views, as data: loop (the closed-loop
+             views, ALGORITHMS §2.9), loop_mimo, responses (frequency-domain, impulse and
+             prediction-error views), results (their dataclasses), common
 mimo         element-wise numbers of p x m models for the matrix views
 scenarios    the demo plants and experiments
 """

@@ -453,3 +453,25 @@ def test_rst_responses_are_the_two_degree_of_freedom_loop():
     np.testing.assert_allclose(r.magnitude_ry, np.abs(ry_tf(np.exp(1j * r.omega * 0.005))), rtol=1e-9)
     with pytest.raises(DataError, match="RST controller"):
         ev.rst_responses(G, K.to_lti(0.005))
+
+
+# --------------------------------------------------------------------------------------------
+# the package (issue 26): every view of its modules is re-exported, each from one module
+# --------------------------------------------------------------------------------------------
+def test_package_reexports_every_module_name_once():
+    import importlib
+    mods = ("loop", "loop_mimo", "responses", "results")
+    owners: dict[str, list[str]] = {}
+    for m in mods:
+        mod = importlib.import_module(f"engines.evaluate.{m}")
+        for name in mod.__all__:
+            owners.setdefault(name, []).append(m)
+            assert getattr(ev, name) is getattr(mod, name), name
+    assert {n: o for n, o in owners.items() if len(o) > 1} == {}
+    # the package adds only the re-exports of the core and of engines.estimate
+    extra = set(ev.__all__) - set(owners)
+    assert extra == {"default_omega", "residual_test", "compare", "prediction_errors", "bode_bands", "step_bands",
+                     "pole_ellipses", "model_of", "ResidualTest", "Comparison", "BodeBands", "StepBands",
+                     "PoleEllipses"}
+    assert set(owners) <= set(ev.__all__) and len(ev.__all__) == len(set(ev.__all__))
+    assert ev.MAX_RESPONSE_SAMPLES == 1_000_000   # tests and the fuzz cases read it from the package
