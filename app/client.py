@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import threading
+from typing import TYPE_CHECKING, Any, Callable
 
 from engines.data import DataError
 
@@ -18,9 +19,19 @@ from .desk import Desk
 from .faults import cosmetic, is_refusal, report_fault
 from .viser_compat import guard_uploads, handle_uuid
 
+if TYPE_CHECKING:  # names for the annotations only
+    import viser
+
+    from boards.session import Session
+
+    from .panel_base import ToolPanel
+    from .server import IdentboardApp
+    from .types import Widget
+
 
 class ClientUI:
-    def __init__(self, client, session, autosave_dir=None, session_factory=None, app=None):
+    def __init__(self, client: viser.ClientHandle, session: Session, autosave_dir: str | None = None,
+                 session_factory: Callable[[], Session] | None = None, app: IdentboardApp | None = None) -> None:
         self.client = client
         self.app = app                 # the IdentboardApp (sessions menu), None in tests without a server
         self.actions = Actions(session, session_factory=session_factory, autosave_dir=autosave_dir)
@@ -28,7 +39,7 @@ class ClientUI:
         self.jobs = cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"identboard-client{client.client_id}")
         self.closed = False
         self._refresh_pending = threading.Event()
-        self.panels = {}
+        self.panels: dict[str, ToolPanel] = {}
         self._panel_lock = threading.RLock()
         from .sidebar import Sidebar
 
@@ -40,7 +51,7 @@ class ClientUI:
         self._guard_uploads()
 
     # -- upload limits ------------------------------------------------------------------------------
-    def upload_limit(self, button_uuid):
+    def upload_limit(self, button_uuid: str | None) -> int:
         """Largest upload accepted by an upload button (bytes): a data/model file or a session file."""
         from boards.io import MAX_FILE_BYTES
         from boards.session import MAX_SESSION_BYTES
@@ -48,11 +59,11 @@ class ClientUI:
         load = getattr(self.sidebar, "load", None)
         return MAX_SESSION_BYTES if load is not None and handle_uuid(load) == button_uuid else MAX_FILE_BYTES
 
-    def _guard_uploads(self):
+    def _guard_uploads(self) -> None:
         """Refuse an oversized upload while it arrives, not once it is all in memory
         (:func:`app.viser_compat.guard_uploads`): the user gets a notification, the session is not
         touched."""
-        def refused(filename, size, limit):
+        def refused(filename: str, size: int, limit: int) -> None:
             self.notify("File refused", f"{filename!r} is {size / 2**20:.1f} MB; at most {limit / 2**20:.0f} MB "
                         "are accepted (nothing was imported)", error=True)
 
@@ -60,24 +71,24 @@ class ClientUI:
 
     # -- session plumbing ----------------------------------------------------------------------------
     @property
-    def session(self):
+    def session(self) -> Session:
         return self.actions.session
 
-    def _listen(self, session):
+    def _listen(self, session: Session) -> None:
         if self._on_change not in session.listeners:
             session.listeners.append(self._on_change)
 
-    def _on_change(self, session):
+    def _on_change(self, session: Session) -> None:
         if session is not self.session or self.closed:
             return
         self.refresh()
 
-    def _session_replaced(self, new):
+    def _session_replaced(self, new: Session) -> None:
         self._listen(new)
         self.desk.session = new
         self.refresh()
 
-    def refresh(self):
+    def refresh(self) -> None:
         """Redraw desk and side panel (coalesced: many changes in a row cost one redraw)."""
         if self.closed:
             return
@@ -91,7 +102,7 @@ class ClientUI:
             self.fault(e, "Redraw")
 
     # -- running actions -------------------------------------------------------------------------------
-    def notify(self, title, body, error=False):
+    def notify(self, title: str, body: str, error: bool = False) -> None:
         if self.closed:
             return
         try:
@@ -100,7 +111,8 @@ class ClientUI:
         except Exception:  # the tab went away
             cosmetic("notification")
 
-    def fault(self, exc, title="", unchanged=True, fields=None):
+    def fault(self, exc: BaseException, title: str = "", unchanged: bool | None = True,
+              fields: dict[str, str] | None = None) -> str:
         """Tell the user about an exception (the app's one fault path, :mod:`app.faults`).
 
         A refusal (DataError) shows its message under ``title``; anything else is an internal
@@ -112,13 +124,14 @@ class ClientUI:
         self.notify((title or "Not possible") if refusal else "Internal error", text, error=True)
         return text
 
-    def run(self, fn, *args, title="", progress_bar=None, on_done=None, **kw):
+    def run(self, fn: Callable[..., Any], *args: Any, title: str = "", progress_bar: Widget | None = None,
+            on_done: Callable[[Any], object] | None = None, **kw: Any) -> cf.Future[Any] | None:
         """Run one action on this client's worker; errors become notifications.
 
         ``progress_bar`` (a viser progress bar handle) is shown while the action runs and fed by
         the engines' ``progress(fraction, message)`` callback.
         """
-        def progress(frac, msg=""):
+        def progress(frac: float, msg: str = "") -> None:
             if progress_bar is not None:
                 try:
                     progress_bar.value = float(max(0.0, min(1.0, frac))) * 100.0
@@ -127,14 +140,14 @@ class ClientUI:
             if msg and hasattr(self.sidebar, "set_progress_text"):
                 self.sidebar.set_progress_text(msg)
 
-        def job():
+        def job() -> Any:
             if progress_bar is not None:
                 progress_bar.value = 0.0
                 progress_bar.visible = True
             # the session before the job: an internal error says truly whether it is unchanged
             s0, v0 = self.session, self.session.version
 
-            def unchanged():
+            def unchanged() -> bool:
                 return self.session is s0 and s0.version == v0
             try:
                 if progress_bar is not None:
@@ -161,7 +174,8 @@ class ClientUI:
             return None
         return self.jobs.submit(job)
 
-    def confirm(self, heading, body, ok_label, fn, *args, **kw):
+    def confirm(self, heading: str, body: str, ok_label: str, fn: Callable[..., Any], *args: Any,
+                **kw: Any) -> Widget | None:
         """A viser modal asking to confirm; ``ok_label`` runs ``fn(*args, **kw)`` like :meth:`run`."""
         if self.closed:
             return None
@@ -173,7 +187,7 @@ class ClientUI:
             cancel = gui.add_button("cancel")
 
         @ok.on_click
-        def _(_e):
+        def _(_e: Any) -> None:
             modal.close()
             self.run(fn, *args, **kw)
 
@@ -182,17 +196,17 @@ class ClientUI:
         return modal
 
     # -- desk gestures -------------------------------------------------------------------------------------
-    def _desk_select(self, item_id, add):
+    def _desk_select(self, item_id: str, add: bool) -> None:
         self.run(self._select_and_show, item_id, add)
 
-    def _select_and_show(self, item_id, add):
+    def _select_and_show(self, item_id: str, add: bool) -> None:
         item = self.actions.select(item_id, add)
         self.sidebar.show_info(item)
 
-    def _desk_background(self):
+    def _desk_background(self) -> None:
         self.run(self.actions.clear_selection)
 
-    def _desk_drop(self, item_id, zone):
+    def _desk_drop(self, item_id: str, zone: str) -> None:
         if zone == "bin":  # the icon snaps back; it goes once confirmed (and can be undone)
             try:
                 name = self.session.find(item_id).name
@@ -203,19 +217,20 @@ class ClientUI:
             return
         self.run(self.actions.drop, item_id, zone, title="Drop", on_done=lambda msg: self._after_drop(item_id, zone))
 
-    def _after_drop(self, item_id, zone):
+    def _after_drop(self, item_id: str, zone: str) -> None:
         if zone in ("closid", "freqid", "orttool", "robust"):
             self.open_tool(zone, item_id)
         elif zone == "evaluate":
             self.open_tool("evaluate", item_id)
 
     # -- tool panels ------------------------------------------------------------------------------------------
-    def open_tool(self, name, item_id=None):
+    def open_tool(self, name: str, item_id: str | None = None) -> ToolPanel:
         from . import panel_closid, panel_eval, panel_freqid, panel_openloop, panel_orttool, panel_robust
 
-        classes = {"closid": panel_closid.ClosidPanel, "freqid": panel_freqid.FreqidPanel,
-                   "orttool": panel_orttool.OrttoolPanel, "robust": panel_robust.RobustPanel,
-                   "evaluate": panel_eval.EvaluationPanel, "openloop": panel_openloop.OpenLoopPanel}
+        classes: dict[str, type[ToolPanel]] = {
+            "closid": panel_closid.ClosidPanel, "freqid": panel_freqid.FreqidPanel,
+            "orttool": panel_orttool.OrttoolPanel, "robust": panel_robust.RobustPanel,
+            "evaluate": panel_eval.EvaluationPanel, "openloop": panel_openloop.OpenLoopPanel}
         with self._panel_lock:
             p = self.panels.get(name)
             if p is None:
@@ -227,7 +242,7 @@ class ClientUI:
         self.desk.probe_canvas()  # the panel docks and narrows the canvas
         return p
 
-    def close_tool(self, name):
+    def close_tool(self, name: str) -> None:
         # under the lock: a "close" clicked while open_tool is still building the panel waits for
         # it to be registered instead of finding nothing to close (seen under load)
         with self._panel_lock:
@@ -236,7 +251,7 @@ class ClientUI:
             p.close()
             self.desk.probe_canvas()
 
-    def close(self):
+    def close(self) -> None:
         self.closed = True
         self.desk.closed = True
         try:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import collections
 import threading
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
@@ -19,6 +20,13 @@ from .faults import cosmetic
 from .guide import Guide
 from .viser_compat import request_camera_report
 
+if TYPE_CHECKING:  # names for the annotations only
+    import viser
+
+    from boards.items import Item
+    from boards.session import Session
+    from engines.types import FloatArray
+
 # viser draws images y-down facing -z; rotate 180° about x for a camera looking down -z, +y up
 FACE_UP = (0.0, 1.0, 0.0, 0.0)
 AMBIENT = 2.1
@@ -27,7 +35,7 @@ SELECT_COLOR = (255, 140, 0)
 REFIT_TOL = 0.003    # relative change of the canvas aspect that refits the camera
 
 
-def _rgb(hex_color):
+def _rgb(hex_color: str) -> tuple[int, ...]:
     h = hex_color.lstrip("#")
     return tuple(int(h[i:i + 2], 16) for i in (0, 2, 4))
 
@@ -43,29 +51,31 @@ class Desk:
         worker thread, never on the event loop, so they may run a long session action.
     """
 
-    def __init__(self, client, session, on_select, on_drop, on_background=None):
+    def __init__(self, client: viser.ClientHandle, session: Session, on_select: Callable[[str, bool], object],
+                 on_drop: Callable[[str, str], object], on_background: Callable[[], object] | None = None) -> None:
         self.client = client
         self.scene = client.scene
         self.session = session
         self.on_select = on_select
         self.on_drop = on_drop
         self.on_background = on_background
-        self._nodes = {}        # item id -> dict(frame, image, label, ring, key)
-        self.zone_hints = {}    # zone key -> its hint label (app.guide hides the one it covers)
-        self._positions = {}    # item id -> home position (x, y)
-        self._drag = {}         # item id -> grab offset during a drag
-        self._slot_nodes = {}
+        self._nodes: dict[str, dict[str, Any]] = {}  # item id -> dict(frame, image, label, ring, key)
+        self.zone_hints: dict[str, viser.LabelHandle] = {}  # zone key -> its hint label (app.guide hides it)
+        self._positions: dict[str, tuple[float, float]] = {}  # item id -> home position (x, y)
+        self._drag: dict[str, tuple[float, float]] = {}  # item id -> grab offset during a drag
+        self._slot_nodes: dict[str, dict[str, Any]] = {}  # slot -> dict(key, handles)
         self._lock = threading.RLock()
         self.closed = False
         self._probe_flip = False
-        self._on_canvas_change = []  # one-shot callbacks of after_canvas_change
-        self._fits = collections.deque(maxlen=16)  # camera positions set by refits (see _is_stale)
+        self._on_canvas_change: list[Callable[[], object]] = []  # one-shot callbacks of after_canvas_change
+        # camera positions set by refits (see _is_stale)
+        self._fits: collections.deque[FloatArray] = collections.deque(maxlen=16)
         self._build_static()
         self.refresh()
         self.guide = Guide(self)  # the first-run guide (app/guide.py) draws itself on this desk
 
     # -- static scene: background, areas, zones, titles ---------------------------------------
-    def _build_static(self):
+    def _build_static(self) -> None:
         sc = self.scene
         # flat, unshaded colours: no environment map, no directional lights, one ambient light
         try:
@@ -79,11 +89,11 @@ class Desk:
                         position=(L.DESK_W / 2, L.DESK_H / 2, -0.03), cast_shadow=False, receive_shadow=False)
 
         @bg.on_drag
-        async def _bg_drag(event):  # keeps a missed grab from orbiting the camera
-            return None
+        async def _bg_drag(event: viser.SceneNodeDragEvent[viser.BoxHandle]) -> None:
+            return None  # keeps a missed grab from orbiting the camera
 
         @bg.on_click
-        def _bg_click(event):
+        def _bg_click(event: viser.SceneNodePointerEvent[viser.BoxHandle]) -> None:
             if self.on_background is not None:
                 self.on_background()
 
@@ -91,18 +101,19 @@ class Desk:
             w, h = a.size
             cx, cy = a.center
             z = 0.0 if a.kind == "board" else 0.005
-            edge = tuple(int(c * 0.72) for c in a.color)
+            r, g, b = a.color
+            edge = (int(r * 0.72), int(g * 0.72), int(b * 0.72))
             sc.add_box(f"/desk/edge/{a.key}", color=edge, dimensions=(w + 0.08, h + 0.08, 0.02),
                        position=(cx, cy, z - 0.02), cast_shadow=False, receive_shadow=False)
             box = sc.add_box(f"/desk/area/{a.key}", color=a.color, dimensions=(w, h, 0.02),
                              position=(cx, cy, z - 0.01), cast_shadow=False, receive_shadow=False)
 
             @box.on_drag
-            async def _area_drag(event):
+            async def _area_drag(event: viser.SceneNodeDragEvent[viser.BoxHandle]) -> None:
                 return None
 
             @box.on_click
-            def _area_click(event):
+            def _area_click(event: viser.SceneNodePointerEvent[viser.BoxHandle]) -> None:
                 if self.on_background is not None:
                     self.on_background()
 
@@ -117,7 +128,7 @@ class Desk:
                      position=(L.DESK_W - 0.2, -0.15, 0.02), font_size_mode="scene", font_scene_height=0.24,
                      anchor="top-right")  # right-aligned: viser's axes gizmo sits at the bottom left
 
-    def set_camera(self, aspect=None):
+    def set_camera(self, aspect: float | None = None) -> None:
         """Top-down camera fitting the whole desk into the canvas; refits when the canvas shape
         changes (a tool panel docked on the left narrows the canvas, closing it widens it again)."""
         if not getattr(self, "_camera_hooked", False):
@@ -137,7 +148,7 @@ class Desk:
             cam.position = pos
             cam.look_at = look
 
-    def probe_canvas(self):
+    def probe_canvas(self) -> None:
         """Ask the browser for its canvas size once more, after a layout change (a panel docks or
         closes).
 
@@ -150,14 +161,14 @@ class Desk:
         """
         self._probe_once()
 
-    def after_canvas_change(self, fn):
+    def after_canvas_change(self, fn: Callable[[], object]) -> None:
         """Call ``fn()`` once, on the first camera report that shows the canvas changed shape: the
         browser has laid out the change (e.g. the dock region of a new panel exists). Called from
         viser's thread pool: ``fn`` must be short (an exception it raises is ignored)."""
         with self._lock:
             self._on_canvas_change.append(fn)
 
-    def _probe_once(self):
+    def _probe_once(self) -> None:
         if self.closed:
             return
         self._probe_flip = not self._probe_flip
@@ -167,7 +178,7 @@ class Desk:
         except Exception:  # the client left, or has not reported a camera yet
             pass
 
-    def _is_stale(self, aspect):
+    def _is_stale(self, aspect: float) -> bool:
         """True when the browser reports the camera at a pose the server set before (an earlier fit, or
         the initial camera) instead of the fit for this canvas: seen in browser runs as the desk at
         the scale of the full canvas behind an open panel, with no later change of the canvas to
@@ -182,7 +193,7 @@ class Desk:
         earlier = list(self._fits) + [np.asarray(L.camera_for()[0], float)]
         return any(np.allclose(pos, q, rtol=1e-4, atol=1e-3) for q in earlier)
 
-    def _client_aspect(self):
+    def _client_aspect(self) -> float | None:
         """The canvas aspect (w/h) the browser reported last, or None."""
         try:
             a = float(self.client.camera.aspect)
@@ -190,7 +201,7 @@ class Desk:
             return None
         return a if np.isfinite(a) and a > 0 else None
 
-    def _camera_moved(self, _cam):
+    def _camera_moved(self, _cam: viser.CameraHandle) -> None:
         # Camera callbacks run in viser's thread pool and may run out of order (many arrive while a
         # docked panel eases in): fitting the aspect an event carried could end with a stale one
         # (desk cut off or too small). Under the lock, fit the aspect reported LAST instead.
@@ -214,7 +225,7 @@ class Desk:
             self._probe_once()
 
     # -- items ----------------------------------------------------------------------------------
-    def refresh(self):
+    def refresh(self) -> None:
         """Bring the scene in line with the session: add, move, restyle and remove icons."""
         with self._lock:
             s = self.session
@@ -238,7 +249,7 @@ class Desk:
                     self._positions.pop(iid, None)
             self._refresh_slots()
 
-    def _place(self, item, kind, x, y, scale, selected):
+    def _place(self, item: Item, kind: str, x: float, y: float, scale: float, selected: bool) -> None:
         icon = item.icon_rgb()
         key = (item.name, item.color, id(icon), round(scale, 3))
         node = self._nodes.get(item.id)
@@ -254,7 +265,8 @@ class Desk:
             node["frame"].position = (x, y, 0.02)
         node["ring"].visible = bool(selected)
 
-    def _make_icon(self, item, kind, icon, x, y, scale):
+    def _make_icon(self, item: Item, kind: str, icon: np.ndarray, x: float, y: float,
+                   scale: float) -> dict[str, Any]:
         sc = self.scene
         base = f"/desk/items/{item.id}"
         frame = sc.add_frame(base, show_axes=False, position=(x, y, 0.02))
@@ -270,11 +282,11 @@ class Desk:
         iid = item.id
 
         @img.on_click
-        def _click(event):
+        def _click(event: viser.SceneNodePointerEvent[viser.ImageHandle]) -> None:
             self.on_select(iid, True)
 
         @img.on_drag
-        async def _drag(event):
+        async def _drag(event: viser.SceneNodeDragEvent[viser.ImageHandle]) -> None:
             # async: phases arrive in order on the event loop; the drop itself goes to a thread
             if event.phase == "start":
                 fx, fy, _ = frame.position
@@ -300,7 +312,7 @@ class Desk:
         return {"frame": frame, "image": img, "label": label, "ring": ring, "text": name,
                 "handles": [label, img, ring, frame]}
 
-    def _refresh_slots(self):
+    def _refresh_slots(self) -> None:
         """Show the slotted item's icon and name inside each slot zone."""
         s = self.session
         for slot in ("working_data", "validation_data", "current_controller"):
@@ -331,5 +343,5 @@ class Desk:
             self._slot_nodes[slot] = {"key": key, "handles": [lab, img]}
 
     # -- for tests: where an item is drawn ------------------------------------------------------
-    def icon_position(self, item_id):
+    def icon_position(self, item_id: str) -> tuple[float, float] | None:
         return self._positions.get(item_id)

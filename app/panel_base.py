@@ -2,6 +2,8 @@
 item choosers, a Run button with a progress bar, and plots that keep the user's zoom."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Literal, TypeAlias, overload
+
 import plotly.graph_objects as go
 import viser
 
@@ -9,31 +11,43 @@ from engines.data import DataError
 
 from .faults import cosmetic
 
+if TYPE_CHECKING:  # names for the annotations only
+    from boards.items import Item
+    from boards.session import Session
+
+    from .client import ClientUI
+    from .types import Gui, Widget
+
+#: a chooser: (dropdown, kind, none label or None, default slot(s), takes drops)
+Chooser: TypeAlias = "tuple[Widget, str, str | None, str | tuple[str, ...] | None, bool]"
 
 
-def _choice_label(item):
+def _choice_label(item: Item) -> str:
     return f"{item.name} · {item.id[:4]}"
 
 
 class ToolPanel:
+    #: the panel's name in ``ClientUI.panels`` (each tool sets its own)
+    key: str
     title = "tool"
-    icon = viser.Icon.TOOL
+    icon: viser.IconName = viser.Icon.TOOL
     width = 520
 
-    def __init__(self, ui):
+    def __init__(self, ui: ClientUI) -> None:
         self.ui = ui
-        self.gui = ui.client.gui
-        self.panel = None
-        self.plots = {}
-        self._choosers = []   # (dropdown, kind, none label or None, default slot(s), takes drops)
-        self.input_note = None  # the line at the top that says what a drop set
-        self._slot_seen = {}  # dropdown -> slot value at the last refresh
+        self.gui: Gui = ui.client.gui  # Any: the widgets' `value` is set (app.types)
+        self.panel: viser.PanelHandle | None = None
+        self.plots: dict[str, Widget] = {}
+        self._aspects: dict[str, tuple[float, float | None]] = {}  # plot key -> (aspect, minimum)
+        self._choosers: list[Chooser] = []
+        self.input_note: Widget | None = None  # the line at the top that says what a drop set
+        self._slot_seen: dict[int, str | None] = {}  # id(dropdown) -> slot value at the last refresh
         import threading
 
         self.lock = threading.RLock()  # a close waits for a draw in progress (no removed handles)
 
     # -- life cycle -------------------------------------------------------------------------------
-    def show(self, item_id=None):
+    def show(self, item_id: str | None = None) -> None:
         if self.panel is None:
             self.panel = self.gui.add_panel()
             with self.panel.add_tab(self.title, self.icon):
@@ -50,12 +64,14 @@ class ToolPanel:
         if item_id is not None:
             self.on_item(item_id)
 
-    def place(self):
+    def place(self) -> None:
         """Dock the panel on the right, in the side panel's place: the side panel folds to its rail
         (one click on the rail brings it back), so the desk keeps most of the window (≈ 940 px of
         1500; docs/app.md, "Layout"). A second tool shares the column of the first (tabs of one
         tool area would hide the first tool's run). The desk refits to the canvas that remains."""
         gui = self.gui
+        panel = self.panel
+        assert panel is not None, "place() follows the panel's creation in show()"
         others = [p for p in list(self.ui.panels.values())
                   if p is not self and isinstance(p, ToolPanel) and p.panel is not None]
         try:
@@ -63,24 +79,26 @@ class ToolPanel:
         except Exception:  # viser without placement commands: the panel docks anyway
             cosmetic("side panel minimize")
         if others:
-            self.panel.dock_below(others[-1].panel)  # into the column of the first: it has its width
+            first = others[-1].panel
+            assert first is not None  # `others` are the open ones
+            panel.dock_below(first)  # into the column of the first: it has its width
         else:
-            self.panel.dock_right()
+            panel.dock_right()
             # once more when the browser has made the dock region (the canvas narrows: the desk's
             # next camera report shows it): a region re-created after a removed panel starts at its
             # narrow default otherwise (seen: a 345 px column, the desk at full scale behind it,
             # when the browser was slow)
-            self.ui.desk.after_canvas_change(lambda panel=self.panel: self._width_again(panel))
-        self.panel.set_width(self.width)
+            self.ui.desk.after_canvas_change(lambda: self._width_again(panel))
+        panel.set_width(self.width)
 
-    def _width_again(self, panel):
+    def _width_again(self, panel: viser.PanelHandle) -> None:
         try:
             if self.panel is panel:  # still open (not closed, not re-made)
                 panel.set_width(self.width)
         except Exception:  # the client left
             pass
 
-    def close(self):
+    def close(self) -> None:
         with self.lock:
             if self.panel is not None:
                 self.panel.remove()
@@ -93,10 +111,10 @@ class ToolPanel:
             except Exception:
                 cosmetic("side panel expand")
 
-    def build(self):
+    def build(self) -> None:
         raise NotImplementedError
 
-    def on_item(self, item_id):
+    def on_item(self, item_id: str) -> Widget | None:
         """An item was dropped on this tool's zone: it becomes this tool's input (its chooser at the
         top shows it, and the line above the choosers says so). No slot changes."""
         try:
@@ -114,17 +132,19 @@ class ToolPanel:
         return None
 
     # -- the inputs at the top -------------------------------------------------------------------------
-    def inputs_header(self, text="inputs — drop items on this tool's zone of the desk, or choose them here"):
+    def inputs_header(self, text: str = "inputs — drop items on this tool's zone of the desk, or choose them "
+                      "here") -> Widget:
         """The first line of the panel; :meth:`say_input` writes what a drop chose into it."""
         self.input_note = self.gui.add_markdown(f"_{text}_")
         return self.input_note
 
-    def say_input(self, text):
+    def say_input(self, text: str) -> None:
         if self.input_note is not None:
             self.input_note.content = text
 
     # -- item choosers ---------------------------------------------------------------------------------
-    def chooser(self, label, kind, allow_none=False, slot=None, none_label="(none)", hint=None, drops=True):
+    def chooser(self, label: str, kind: str, allow_none: bool = False, slot: str | tuple[str, ...] | None = None,
+                none_label: str = "(none)", hint: str | None = None, drops: bool = True) -> Widget:
         """A dropdown of the items of one board.
 
         ``slot`` (a slot name or a tuple of them, the first filled one counts) is the default
@@ -139,24 +159,24 @@ class ToolPanel:
         self._sync(dd, kind, none, slot)
         return dd
 
-    def _options(self, kind, none_label):
+    def _options(self, kind: str, none_label: str | None) -> list[str]:
         items = list(self.ui.session.boards[kind].items)
         return ([none_label] if none_label else []) + [_choice_label(i) for i in items] or ["(board is empty)"]
 
     @staticmethod
-    def _slot_value(s, slot):
+    def _slot_value(s: Session, slot: str | tuple[str, ...] | None) -> str | None:
         for k in (slot,) if isinstance(slot, str) else (slot or ()):
             if s.slots.get(k):
                 return s.slots[k]
         return None
 
-    def refresh(self):
+    def refresh(self) -> None:
         if self.panel is None:
             return
         for dd, kind, none_label, slot, _drops in self._choosers:
             self._sync(dd, kind, none_label, slot)
 
-    def _sync(self, dd, kind, none_label, slot):
+    def _sync(self, dd: Widget, kind: str, none_label: str | None, slot: str | tuple[str, ...] | None) -> None:
         """One chooser follows its board (options) and its slot (the default when the slot changes)."""
         s = self.ui.session
         opts = self._options(kind, none_label)
@@ -180,7 +200,12 @@ class ToolPanel:
         else:
             dd.value = default if default in opts else opts[0]
 
-    def chosen(self, dd, required=True, what="item"):
+    @overload
+    def chosen(self, dd: Widget, required: Literal[True] = True, what: str = "item") -> str: ...
+    @overload
+    def chosen(self, dd: Widget, required: bool, what: str = "item") -> str | None: ...
+
+    def chosen(self, dd: Widget, required: bool = True, what: str = "item") -> str | None:
         """The item id chosen in a dropdown (None for "(none)")."""
         v = dd.value
         if v.startswith("("):
@@ -196,7 +221,7 @@ class ToolPanel:
         raise DataError(f"{v!r} is no longer on its board")
 
     # -- plots ---------------------------------------------------------------------------------------------
-    def plot_slot(self, key, aspect=0.75, min_aspect=None):
+    def plot_slot(self, key: str, aspect: float = 0.75, min_aspect: float | None = None) -> Widget:
         """Reserve a place for a plot (hidden until it has a figure). ``aspect`` is height / width
         (viser's), at most 1: no plot is taller than wide. A figure that sets its own height (a
         matrix of subplots) gets the aspect of that height at the panel's width, also at most 1 and
@@ -206,25 +231,24 @@ class ToolPanel:
         aspect = min(float(aspect), MAX_ASPECT)
         h = self.gui.add_plotly(go.Figure(), aspect=aspect, visible=False)
         self.plots[key] = h
-        self._aspects = getattr(self, "_aspects", {})
         self._aspects[key] = (aspect, min_aspect)
         return h
 
-    def show_figure(self, key, fig):
+    def show_figure(self, key: str, fig: go.Figure) -> None:
         from .views.common import figure_aspect
 
         with self.lock:
             if self.panel is None:  # closed while a draw was queued: nothing to show it in
                 return
             h = self.plots[key]
-            default, minimum = getattr(self, "_aspects", {}).get(key, (0.75, None))
+            default, minimum = self._aspects.get(key, (0.75, None))
             aspect = figure_aspect(fig, default, self.width - 30, **({} if minimum is None else {"minimum": minimum}))
             if abs(h.aspect - aspect) > 1e-6:
                 h.aspect = aspect
             h.figure = fig
             h.visible = True
 
-    def run_button(self, label, icon=viser.Icon.PLAYER_PLAY):
+    def run_button(self, label: str, icon: viser.IconName = viser.Icon.PLAYER_PLAY) -> tuple[Widget, Widget]:
         btn = self.gui.add_button(label, icon=icon, color="green")
         bar = self.gui.add_progress_bar(0.0, visible=False, animated=True)
         return btn, bar

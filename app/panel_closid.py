@@ -3,7 +3,7 @@
 3 calculate and copy the plant model to the model board."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Literal, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Literal, Mapping, Sequence, cast
 
 import numpy as np
 import viser
@@ -16,7 +16,7 @@ from .actions import CLOSID_METHODS
 from .panel_base import ToolPanel
 
 if TYPE_CHECKING:  # names for the annotations only
-    from boards.items import ModelItem
+    from boards.items import DataItem, ModelItem
     from engines.estimate.select import Scan
     from engines.types import LTIModel, Progress, Structure
 
@@ -157,7 +157,7 @@ class ClosidPanel(ToolPanel):
         aux = None
         if m in ("coprime", "dual_youla") and not self.quick.value:
             aid = self.chosen(self.aux, required=False)
-            aux = None if aid is None else self.ui.actions.item(aid).model
+            aux = None if aid is None else cast("ModelItem", self.ui.actions.item(aid)).model
         opts = closid_options(m, self.structure.value, {k: h.value for k, h in self.orders.items()},
                               fir_order=self.fir.value, auxiliary=aux,
                               tm=tuple(self.tm[k].value for k in ("nb", "nf", "nk")))
@@ -208,7 +208,7 @@ class ClosidPanel(ToolPanel):
 
     def _chosen_data(self):
         try:
-            return self.ui.actions.item(self.chosen(self.data, what="data set")).data
+            return cast("DataItem", self.ui.actions.item(self.chosen(self.data, what="data set"))).data
         except DataError:  # nothing chosen, or no longer on its board
             return None
 
@@ -223,7 +223,7 @@ class ClosidPanel(ToolPanel):
     def _mimo_visibility(self) -> None:
         self.mimo_object.visible = self._method() == "indirect" and self._is_mimo_data()
 
-    def _mimo_options(self) -> dict[str, str]:
+    def _mimo_options(self) -> dict[str, Any]:
         if self._method() != "indirect" or not self._is_mimo_data():
             return {}
         v = self.mimo_object.value

@@ -10,7 +10,7 @@ the views), nothing else. A controller with R, S, T is evaluated as the 2-DOF RS
 Which views are drawn follows the side panel's check boxes."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import viser
 
@@ -93,11 +93,12 @@ class EvaluationPanel(ToolPanel):
         a = self.ui.actions
         s = self.ui.session
         one = self._chosen_item(self.models_dd)
-        models = [one] if one is not None else [i for i in a.evaluation_items() if i.kind == "model"]
+        models = [one] if one is not None else [cast("ModelItem", i) for i in a.evaluation_items() if i.kind == "model"]
         ctrl = self._chosen_item(self.ctrl_dd)
         data = self._chosen_item(self.data_dd)
-        sel_data = [a.item(i) for i in s.boards["data"].selected] or ([data] if data is not None else [])
-        sel_freq = [a.item(i) for i in s.boards["frequency"].selected]
+        sel_data = ([cast("DataItem", a.item(i)) for i in s.boards["data"].selected]
+                    or ([data] if data is not None else []))
+        sel_freq = [cast("FrequencyItem", a.item(i)) for i in s.boards["frequency"].selected]
         return models, ctrl, data, sel_data, sel_freq
 
     def draw(self, force: bool = False) -> None:

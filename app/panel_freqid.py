@@ -5,7 +5,7 @@ before a model goes on the model board the user sets its name, description and t
 range in which it is evaluated (kept on the model item, used by its icon and the Bode views)."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, cast
 
 import numpy as np
 import viser
@@ -69,7 +69,7 @@ class FreqidPanel(ToolPanel):
         if v != getattr(self, "_domain_for", None):
             self._domain_for = v
             try:
-                fd = self.ui.actions.item(self.chosen(self.data)).data
+                fd = cast("FrequencyItem", self.ui.actions.item(self.chosen(self.data))).data
                 self.domain.value = "discrete" if fd.Ts else "continuous"
                 self._default_interval(fd)
                 self.weight_fd = None   # a weight belongs to its data set
@@ -81,14 +81,16 @@ class FreqidPanel(ToolPanel):
         """One editor operation = one session action (``Session.weight_operation``)."""
         a = self.ui.actions
         fid = self.chosen(self.data, what="frequency data set")
-        fd = a.item(fid).data
+        fd = cast("FrequencyItem", a.item(fid)).data
         if op == "load" or self.weight_fd is None:
             wid = self.chosen(self.wsrc, required=False)
-            self.weight_fd = a.tool("weight_operation", "inverse", fid) if wid is None else a.item(wid).data
+            self.weight_fd = (a.tool("weight_operation", "inverse", fid) if wid is None
+                              else cast("FrequencyItem", a.item(wid)).data)
             if op == "load":
                 return self._draw_weight(fd)
         lo, hi = float(self.wa.value), float(self.wb.value)
-        extra = {"drag": float(self.wdrag.value), "level_db": float(self.wlevel.value)} if op == "shape" else {}
+        extra: dict[str, Any] = ({"drag": float(self.wdrag.value), "level_db": float(self.wlevel.value)}
+                                 if op == "shape" else {})
         self.weight_fd = a.tool("weight_operation", op, self.weight_fd, lo, hi, **extra)
         self.weight.value = "advanced"
         return self._draw_weight(fd)
@@ -129,7 +131,7 @@ class FreqidPanel(ToolPanel):
                 wid = self.chosen(self.wsrc, required=False)
                 if wid is None:
                     raise DataError("advanced weighting: load a weight in the editor first")
-                self.weight_fd = self.ui.actions.item(wid).data
+                self.weight_fd = cast("FrequencyItem", self.ui.actions.item(wid)).data
             opts["weight"] = self.weight_fd
         else:
             opts["weight"] = w
@@ -148,7 +150,7 @@ class FreqidPanel(ToolPanel):
     # -- FREQID's model dialog ([FQ] §3.1) --------------------------------------------------------
     def _model_dialog(self, fid: str, na: int, nb: int, method: str, opts: dict[str, Any]) -> Callable[..., None]:
         """Name, description and evaluation range of the new model, asked before it goes on the board."""
-        fd = self.ui.actions.item(fid).data
+        fd = cast("FrequencyItem", self.ui.actions.item(fid)).data
         w = np.asarray(fd.omega, float)
         lo = float(w[w > 0].min()) if np.any(w > 0) else 1e-3
         hi = float(w.max()) if not fd.Ts else min(float(w.max()), float(np.pi / fd.Ts))
@@ -191,7 +193,7 @@ class FreqidPanel(ToolPanel):
                      else "SK iterations: criterion per iteration")
             self.show_figure("criterion", views.freqid.criterion(hist, title=title))
         try:
-            fd_item = self.ui.actions.item(self.chosen(self.data))
+            fd_item = cast("FrequencyItem", self.ui.actions.item(self.chosen(self.data)))
             if fd_item.data.shape != (1, 1):
                 return self._show_mimo(item, fd_item)
             self.plots["fit_matrix"].visible = False

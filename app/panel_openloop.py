@@ -32,7 +32,7 @@ class OpenLoopPanel(ToolPanel):
             self.split_btn = g.add_button("split into estimation / validation data", icon=viser.Icon.SCISSORS)
         with g.add_folder("scan orders"):
             batch = self.ui.actions.batch_executor
-            g.add_markdown(f"_candidates run on: {batch.describe() if hasattr(batch, 'describe') else 'this process'}_")
+            g.add_markdown(f"_candidates run on: {getattr(batch, 'describe', lambda: 'this process')()}_")
             self.controls = ScanControls(self, self._run_scan, on_kept=self._kept)
         with g.add_folder("residual test of the kept model"):
             self.result = g.add_markdown("")
@@ -52,6 +52,9 @@ class OpenLoopPanel(ToolPanel):
     def _kept(self, item: ModelItem) -> None:
         self.result.content = f"**{item.name}** is on the model board.\n\n" + item.info()
         val_id = self.chosen(self.validation, required=False) or self.chosen(self.data, what="data set")
-        self.ui.run(self.ui.actions.residual_analysis, item.id, data_id=val_id, title="Residual test",
-                    on_done=lambda rt: rt is not None and self.show_figure(
-                        "resid", views.selection.residual_tests([(item.name, item.color, rt)])))
+
+        def show(rt: Any) -> None:
+            if rt is not None:
+                self.show_figure("resid", views.selection.residual_tests([(item.name, item.color, rt)]))
+
+        self.ui.run(self.ui.actions.residual_analysis, item.id, data_id=val_id, title="Residual test", on_done=show)

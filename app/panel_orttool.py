@@ -5,7 +5,7 @@ singular-value plot), Run, ARX initial guess, the validation views and the log."
 from __future__ import annotations
 
 import re
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import viser
@@ -142,7 +142,7 @@ class OrttoolPanel(ToolPanel):
             return None
         if data_id == self._proposed_for:
             return None
-        it = self.ui.actions.item(data_id)
+        it = cast("DataItem", self.ui.actions.item(data_id))
         k = int(self.arx_order.value)
         with self.lock:
             own = self.poles.value.strip() != self._proposed.strip()
@@ -173,7 +173,7 @@ class OrttoolPanel(ToolPanel):
 
     # -- inputs ------------------------------------------------------------------------------------
     def _data(self) -> DataItem:
-        return self.ui.actions.item(self.chosen(self.data, what="data set"))
+        return cast("DataItem", self.ui.actions.item(self.chosen(self.data, what="data set")))
 
     def basis_poles(self) -> ComplexArray:
         """Read the basis frame and ask the session for the poles (``Session.orttool_basis_poles``)."""

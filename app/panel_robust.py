@@ -14,7 +14,7 @@ session log and a script replay them. The procedure's state is on the boards: st
 plant model θ̂ on the model board and steps 5–7 start from the model chosen here."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import viser
 
@@ -24,7 +24,7 @@ from . import views
 from .panel_base import ToolPanel
 
 if TYPE_CHECKING:  # names for the annotations only
-    from boards.items import Item
+    from boards.items import Item, ModelItem
     from engines.types import Progress
 
     from .types import Widget
@@ -165,7 +165,7 @@ class RobustPanel(ToolPanel):
         if r is None or r.design.controller is None:
             raise DataError("run step 7 (robust design) first")
         a = self.ui.actions
-        plant = a.item(r.model_id)
+        plant = cast("ModelItem", a.item(r.model_id))
         name = self.cname.value.strip() or "robust RST"
         origin = (f"robust design from plant model '{plant.name}' ({plant.origin}), ω_min={r.region.omega_min:g}, "
                   f"ζ_min={r.region.zeta_min:g}, R_fix={self.rfix.value}, S_fix={self.sfix.value}")

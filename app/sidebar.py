@@ -17,7 +17,7 @@ if TYPE_CHECKING:  # names for the annotations only
     from boards.items import Item
 
     from .client import ClientUI
-    from .types import Widget
+    from .types import Gui, Widget
 
 PUT_INTO = {"working data": "working_data", "validation data": "validation_data",
             "current controller": "current_controller", "CLOSID identification": "closid",
@@ -33,7 +33,7 @@ Shown: TypeAlias = "tuple[str | None, int, tuple[str, ...]]"
 class Sidebar:
     def __init__(self, ui: ClientUI) -> None:
         self.ui = ui
-        gui = ui.client.gui
+        gui: Gui = ui.client.gui  # Any: the widgets' `value` is set (app.types)
         self._info_id: str | None = None
         self._draw = 0                 # counts redraws of the info: a click remembers which one it saw
         self._shown_selection: tuple[str, ...] = ()     # the selection the panel counted at its last redraw

@@ -62,21 +62,21 @@ def guard_uploads(client: Any, limit_of: Callable[[Optional[str]], int],
             return False
     except Exception:  # not a real viser client
         return False
-    refused = set()
+    refused: set[str] = set()
 
-    def refuse(transfer_uuid, filename, size, limit):
+    def refuse(transfer_uuid: str, filename: str, size: int, limit: int) -> None:
         states.pop(transfer_uuid, None)
         if transfer_uuid in refused:
             return
         refused.add(transfer_uuid)
         on_refused(filename, size, limit)
 
-    def on_start(_client_id, m):
+    def on_start(_client_id: int, m: vm.FileTransferStartUpload) -> None:
         limit = limit_of(m.source_component_uuid)
         if m.size_bytes > limit or m.size_bytes < 0:
             refuse(m.transfer_uuid, m.filename, m.size_bytes, limit)
 
-    def on_part(_client_id, m):
+    def on_part(_client_id: int, m: vm.FileTransferPart) -> None:
         st = states.get(m.transfer_uuid)
         if st is None:
             return
@@ -108,7 +108,7 @@ def request_camera_report(camera: Any, fov: float, nudged: bool) -> None:
 
 
 # -- plotly ----------------------------------------------------------------------------------------
-def layout_keys(fig: Any) -> list:
+def layout_keys(fig: Any) -> list[str]:
     """The layout properties set on a plotly figure (e.g. ``"xaxis"``, ``"yaxis2"``, ``"template"``).
 
     The public routes (``fig.select_xaxes()``, ``fig.layout.to_plotly_json()``) take 3-4 ms on a

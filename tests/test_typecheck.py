@@ -20,8 +20,7 @@ import mypy.api  # the test extra of pyproject.toml installs it
 ROOT = Path(__file__).resolve().parent.parent
 
 #: modules whose public functions and methods are fully annotated: every module of engines/, boards/
-#: and app/ but those in PENDING (test_annotated_lists_every_module_once checks that a new module is
-#: added here)
+#: and app/ (test_annotated_lists_every_module_once checks that a new module is added here)
 ANNOTATED = [
     "engines", "boards", "engines.types", "engines.freqid", "engines.freqid.ls",
     "engines.freqid.vf", "engines.freqid.vf_fit", "engines.freqid.vf_realise",
@@ -49,19 +48,13 @@ ANNOTATED = [
     "boards.session", "boards.journal", "boards.autosave", "boards.undo",
     "boards.io", "boards.io.export", "boards.io.frequency", "boards.io.lti", "boards.io.sources",
     "boards.io.text", "boards.io.time_data",
-    "app", "app.__main__", "app.actions", "app.batch", "app.faults", "app.guide", "app.layout",
-    "app.panel_closid", "app.panel_eval", "app.panel_freqid", "app.panel_openloop", "app.panel_orttool",
-    "app.panel_robust", "app.scan_controls", "app.server", "app.sessions", "app.sidebar", "app.tokens",
-    "app.types", "app.words",
-    "app.views", "app.views.closid", "app.views.closid_mimo", "app.views.data", "app.views.freqid",
-    "app.views.models", "app.views.orttool", "app.views.robust", "app.views.selection",
+    "app", "app.__main__", "app.actions", "app.batch", "app.client", "app.desk", "app.faults", "app.guide",
+    "app.layout", "app.panel_base", "app.panel_closid", "app.panel_eval", "app.panel_freqid",
+    "app.panel_openloop", "app.panel_orttool", "app.panel_robust", "app.scan_controls", "app.server",
+    "app.sessions", "app.sidebar", "app.tokens", "app.types", "app.viser_compat", "app.words",
+    "app.views", "app.views.closid", "app.views.closid_mimo", "app.views.common", "app.views.data",
+    "app.views.freqid", "app.views.models", "app.views.orttool", "app.views.robust", "app.views.selection",
 ]
-
-#: app modules typed after the viser_compat change (issue 26 item 7 moves their viser / plotly private
-#: uses into app/viser_compat.py): not yet annotated, and mypy ignores their errors (the
-#: ``ignore_errors`` override of pyproject.toml, which test_pending_modules_are_the_ignored_ones keeps
-#: equal to this set)
-PENDING = {"app.client", "app.desk", "app.panel_base", "app.views.common", "app.viser_compat"}
 
 
 def _public_functions(modname: str) -> Iterator[tuple[str, Callable[..., Any]]]:
@@ -140,21 +133,21 @@ def test_annotated_lists_every_module_once() -> None:
     for modname in ANNOTATED:
         assert (ROOT / (modname.replace(".", "/") + ".py")).exists() or \
             (ROOT / modname.replace(".", "/") / "__init__.py").exists(), modname
-    # every module of engines/, boards/ and app/ is listed (or pending): a new one cannot be left
-    # unannotated
+    # every module of engines/, boards/ and app/ is listed: a new one cannot be left unannotated
     on_disk = {".".join(p.relative_to(ROOT).with_suffix("").parts[:-1] if p.name == "__init__.py"
                         else p.relative_to(ROOT).with_suffix("").parts)
                for pkg in ("engines", "boards", "app") for p in (ROOT / pkg).rglob("*.py")}
-    assert on_disk - set(ANNOTATED) - PENDING == set(), "modules missing from ANNOTATED"
-    assert PENDING <= on_disk and not PENDING & set(ANNOTATED), "PENDING: modules of app/ not in ANNOTATED"
+    assert on_disk - set(ANNOTATED) == set(), "modules missing from ANNOTATED"
 
 
-def test_pending_modules_are_the_ignored_ones() -> None:
-    # mypy checks engines/, boards/ and app/, and ignores the errors of the PENDING modules only
+def test_no_module_has_its_errors_ignored() -> None:
+    # mypy checks engines/, boards/ and app/, and ignores the errors of no module (the last ones,
+    # app.client, app.desk, app.panel_base, app.views.common and app.viser_compat, were typed after
+    # the viser_compat change)
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mypy"]
     assert {"engines", "boards", "app"} <= set(config["files"])
-    ignored = [set(o["module"]) for o in config.get("overrides", []) if o.get("ignore_errors")]
-    assert ignored == [PENDING], ignored
+    ignored = [o["module"] for o in config.get("overrides", []) if o.get("ignore_errors")]
+    assert ignored == [], ignored
 
 
 def test_mypy_reports_a_type_error_in_app(tmp_path: Path) -> None:

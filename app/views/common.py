@@ -7,6 +7,8 @@ app can pass the selected items directly.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, Sequence
+
 import numpy as np
 import plotly.graph_objects as go
 import plotly.io as pio
@@ -15,20 +17,23 @@ from engines.data import DataError, FreqData
 
 from ..viser_compat import layout_keys, set_template
 
+if TYPE_CHECKING:  # names for the annotations only
+    from engines.types import ArrayLike, ComplexArray, FloatArray
+
+    from ..types import Curve, Curves
+
 PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
 MEASURED = "#7f7f7f"  # measured signals and data are drawn grey, models in their colours
 
 
-def curves(models):
+def curves(models: Curves) -> list[Curve]:
     """Normalise the builders' model argument to a list of ``(label, color, obj)``."""
     if models is None:
         return []
-    if isinstance(models, tuple) and len(models) == 3 and isinstance(models[0], str):
-        models = [models]
-    if not isinstance(models, (list, tuple)):
-        models = [models]
-    out = []
-    for k, m in enumerate(models):
+    one = isinstance(models, tuple) and len(models) == 3 and isinstance(models[0], str)
+    seq: Sequence[Any] = [models] if one or not isinstance(models, (list, tuple)) else models
+    out: list[Curve] = []
+    for k, m in enumerate(seq):
         if isinstance(m, tuple) and len(m) == 3:
             label, color, obj = m
         elif hasattr(m, "name") and (hasattr(m, "model") or hasattr(m, "lti") or hasattr(m, "data")):
@@ -44,11 +49,11 @@ def curves(models):
     return out
 
 
-def is_frd(obj):
+def is_frd(obj: object) -> bool:
     return type(obj).__name__ == "FrequencyResponseData"
 
 
-def frequency_grid(objs, n=200):
+def frequency_grid(objs: Any, n: int = 200) -> FloatArray:
     """Log-spaced grid (rad/s) for the models and data drawn together:
     ``engines.evaluate.frequency_grid`` (the measured data's band joined with the models'
     ``default_omega``, never past the Nyquist frequency of a discrete model)."""
@@ -73,7 +78,8 @@ UNIT_CIRCLE = "unit circle"
 PZ_MIN, PZ_MAX = 1.25, 2.0   # half-width of a pole-zero view with the unit circle: at least, at most
 
 
-def figure_aspect(fig, default=0.75, width=PANEL_PLOT_W, minimum=MIN_ASPECT):
+def figure_aspect(fig: go.Figure, default: float = 0.75, width: float = PANEL_PLOT_W,
+                  minimum: float = MIN_ASPECT) -> float:
     """viser's aspect (height / width) for ``fig`` drawn ``width`` px wide: its own layout height
     when it sets one (matrices of subplots do), else ``default``; always in [minimum, 1]."""
     h = getattr(fig.layout, "height", None)
@@ -81,7 +87,7 @@ def figure_aspect(fig, default=0.75, width=PANEL_PLOT_W, minimum=MIN_ASPECT):
     return float(min(MAX_ASPECT, max(minimum, MIN_ASPECT, a)))
 
 
-def style(fig, title, uirevision=None, height=None):
+def style(fig: go.Figure, title: str, uirevision: str | None = None, height: float | None = None) -> go.Figure:
     """Common layout: white template (:data:`TEMPLATE`), title at the left, plotly's mode
     bar upright in the right margin (it never covers a title), legend below, readable log ticks,
     the unit circle kept in view, and a ``uirevision`` so the user's zoom survives updates.
@@ -104,9 +110,9 @@ def style(fig, title, uirevision=None, height=None):
     return fig
 
 
-def _axes_of(fig):
+def _axes_of(fig: go.Figure) -> dict[str, list[Any]]:
     """Layout axis names ("xaxis", "yaxis2", ...) with the traces drawn on each: {name: [trace, ...]}."""
-    out = {}
+    out: dict[str, list[Any]] = {}
     for tr in fig.data:
         for ax in ("x", "y"):
             ref = getattr(tr, f"{ax}axis", None) or ax
@@ -114,7 +120,7 @@ def _axes_of(fig):
     return out
 
 
-def _positive(values):
+def _positive(values: Any) -> FloatArray:
     try:
         v = np.asarray(values, float).ravel()
     except (TypeError, ValueError):
@@ -122,7 +128,7 @@ def _positive(values):
     return v[np.isfinite(v) & (v > 0)]
 
 
-def _log_ticks(fig):
+def _log_ticks(fig: go.Figure) -> None:
     """Log axes with one labelled tick per decade (or per two) written as powers of ten, instead of
     plotly's crowded 2-5-10 labels; an axis spanning less than a decade and a half keeps 2 and 5."""
     lay = fig.layout
@@ -133,23 +139,23 @@ def _log_ticks(fig):
     for name, trs in _axes_of(fig).items():
         if name not in logs:
             continue
-        vals = [_positive(t[name[0]]) for t in trs]
-        vals = np.concatenate(vals) if vals else np.empty(0)
+        parts = [_positive(t[name[0]]) for t in trs]
+        vals = np.concatenate(parts) if parts else np.empty(0)
         span = float(np.log10(vals.max() / vals.min())) if vals.size else 0.0
         update[name] = dict(dtick=(1 if span <= 7 else 2) if span >= 1.5 else "D2", exponentformat="power",
                             showexponent="all")
     fig.update_layout(update)   # one validated update for all axes (this runs for every figure)
 
 
-def _axis_names(fig):
+def _axis_names(fig: go.Figure) -> list[str]:
     return [k for k in layout_keys(fig) if k[1:5] == "axis" and k[0] in "xy"]
 
 
-def _keep_unit_circle(fig):
+def _keep_unit_circle(fig: go.Figure) -> None:
     """On every subplot with the unit circle: fix the axes to show it with a margin, and draw a
     pole or zero outside that view on its edge (open symbol, the true value in the hover) instead
     of letting plotly's autorange zoom the circle away."""
-    groups = {}
+    groups: dict[tuple[str, str], list[Any]] = {}  # (x axis, y axis) -> traces of poles and zeros
     for tr in fig.data:
         if tr.name == UNIT_CIRCLE:
             groups[(tr.xaxis or "x", tr.yaxis or "y")] = []
@@ -187,7 +193,7 @@ def _keep_unit_circle(fig):
         getattr(fig.layout, f"yaxis{ya[1:]}").update(range=[-L, L], autorange=False)
 
 
-def unit_circle(fig, row=None, col=None, name=UNIT_CIRCLE):
+def unit_circle(fig: go.Figure, row: int | None = None, col: int | None = None, name: str = UNIT_CIRCLE) -> None:
     th = np.linspace(0, 2 * np.pi, 361)
     kw = {} if row is None else dict(row=row, col=col)
     fig.add_trace(go.Scatter(x=np.cos(th), y=np.sin(th), mode="lines", name=name,
@@ -195,7 +201,7 @@ def unit_circle(fig, row=None, col=None, name=UNIT_CIRCLE):
                              showlegend=False), **kw)
 
 
-def siso_response(obj, omega):
+def siso_response(obj: Any, omega: ArrayLike | None) -> tuple[FloatArray, ComplexArray]:
     """Element (1,1) of the frequency response at ``omega`` (or at the object's own grid):
     measured data as they are, models by ``engines.evaluate.frequency_response``.
 
@@ -209,6 +215,6 @@ def siso_response(obj, omega):
     return np.asarray(fr.omega), (H if H.ndim == 1 else H[0, 0])
 
 
-def need(cond, message):
+def need(cond: object, message: str) -> None:
     if not cond:
         raise DataError(message)
