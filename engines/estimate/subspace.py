@@ -188,12 +188,25 @@ class N4SID:
                             "richer experiment")
         if not (np.all(np.isfinite(su)) and np.all(np.isfinite(sy))):
             raise DataError("N4SID: the signals overflow when squared; scale the data")
-        report(0.0, "N4SID: LQ factorisation of the Hankel matrices")
-        L = _lq_hankel(U / su, Y / sy, f)
-        r_f = f * m
-        r_w = r_f + f * (m + p)
-        L32 = L[r_w:, r_f:r_w]
-        Us, s, _ = linalg.svd(L32, full_matrices=False)
+        order = int(min(max(2 * f, 2 * (self.nx if self.nx != "auto" else self.max_order) + 2, 20),
+                        max(N // (10 * (p + m)), 1)))
+        report(0.0, "N4SID: long ARX model (innovations, predictor)")
+        arx = _long_arx(U, Y, max(order, f + 1), E, self.feedthrough)
+        if arx is None:
+            # noise-free data: PO-MOESP is exact (open or closed loop) and the long ARX is singular
+            report(0.1, "N4SID: LQ factorisation of the Hankel matrices")
+            L = _lq_hankel(U / su, Y / sy, f)
+            r_f = f * m
+            r_w = r_f + f * (m + p)
+            Us, s, _ = linalg.svd(L[r_w:, r_f:r_w], full_matrices=False)
+        else:
+            # noisy data: the predictor-based states (PBSID), consistent under feedback as well
+            Xi, ehat = arx
+            report(0.1, "N4SID: predictor states from the long ARX model")
+            Mx = _predictor_state_basis(U, Y, Xi, f, sy)
+            w, V = linalg.eigh(Mx.T @ Mx)
+            s = np.sqrt(np.clip(w[::-1], 0.0, None) / Mx.shape[0])
+            V = V[:, ::-1]
         n_max = (f - 1) * p
         if self.nx == "auto":
             kmax = min(self.max_order, n_max, s.size - 1)
@@ -209,14 +222,23 @@ class N4SID:
         if s[0] == 0 or s[n - 1] <= 1e-13 * s[0]:
             raise DataError(f"N4SID: only {int(np.sum(s > 1e-13 * s[0]))} singular values are nonzero, "
                             f"fewer than nx = {n}; lower nx (the data do not show {n} states)")
-        report(0.3, f"N4SID: order {n}, A and C from the observability matrix")
-        Gam = Us[:, :n] * np.sqrt(s[:n])
-        A = linalg.lstsq(Gam[:-p], Gam[p:])[0]
-        C = sy[:, None] * Gam[:p]
-        B, D, K, x0, eps, how = _input_and_noise(A, C, U, Y, n, f, self.feedthrough, self.kalman, E, report)
+        if arx is None:
+            report(0.3, f"N4SID: order {n}, A and C from the observability matrix")
+            Gam = Us[:, :n] * np.sqrt(s[:n])
+            A = linalg.lstsq(Gam[:-p], Gam[p:])[0]
+            C = sy[:, None] * Gam[:p]
+            ehat = None
+        else:
+            report(0.3, f"N4SID: order {n}, A and C from the predictor states")
+            A, C = _a_c_from_states(Mx @ V[:, :n], U[-Mx.shape[0]:] / su, Y[-Mx.shape[0]:] / sy, self.feedthrough)
+            C = sy[:, None] * C
+        B, D, K, x0, eps, how, Lo = _input_and_noise(A, C, U, Y, n, self.feedthrough,
+                                                     ehat if self.kalman else None, report, sy)
+        if not self.kalman:
+            how = "not estimated (kalman=False)"
         Lam = eps.T @ eps / N
         report(0.8, "N4SID: covariance")
-        theta, cov = _covariance(A, B, C, D, K, U, Y, Lam, self.feedthrough, how == "estimated")
+        theta, cov = _covariance(A, B, C, D, K, U, Y, Lam, self.feedthrough, how == "estimated", Lo)
         model = control.ss(A, B, C, D, Ts)
         noise = control.ss(A, K, C, np.eye(p), Ts)
         fits = None
@@ -274,60 +296,130 @@ def _free_responses(A, C, N):
     return out
 
 
-def _long_arx_innovations(U, Y, n, f, E):
-    """Residuals of a long ARX model (estimate of the innovations) or None for noise-free data."""
+def _long_arx(U, Y, order, E, feedthrough=False):
+    """A long ARX (VARX) model: its predictor Markov parameters and residuals (the innovations), or
+    None for noise-free data (residuals at rounding level, or a singular regression).
+
+    ``Xi[k - 1]`` (p x (m + p)) maps ``[u(t - k); y(t - k)]`` to the prediction of ``y(t)``
+    (``k = 1 .. order``). Without feedthrough the ARX has no ``u(t)`` term: under feedback ``u(t)``
+    depends on ``e(t)`` (a controller with a direct term), and regressing on it would bias the
+    innovations."""
     N, m = U.shape
     p = Y.shape[1]
-    order = int(min(max(2 * f, 2 * n + 2, 20), max(N // (10 * (p + m)), 1)))
+    nk = 0 if feedthrough else 1
     xs = [U[:, j] for j in range(m)]
     Z = Y[:, 0] if p == 1 else Y
     try:
-        theta, _, EE, neq, _ = E._arx_core(Z, xs, order, [order + 1] * m, [0] * m, "N4SID noise model")
+        theta, _, EE, neq, _ = E._arx_core(Z, xs, order, [order + 1 - nk] * m, [nk] * m, "N4SID noise model")
     except DataError:
         return None
     ssr = np.atleast_2d(EE)
     if np.all(np.diag(ssr) < 1e-20 * np.sum(Y ** 2, axis=0)):
         return None
     th = theta.reshape(theta.shape[0], -1)
+    Xi = np.zeros((order, p, m + p))
+    for j in range(p):  # coefficients of -y_j(t - k) in A(q)
+        Xi[:, :, m + j] = -th[j * order:(j + 1) * order, :]
+    o = p * order
+    Dd = np.zeros((p, m))
+    for j in range(m):  # coefficients of u_j(t - k), k = nk .. order
+        b = th[o:o + order + 1 - nk, :]
+        if nk == 0:
+            Dd[:, j] = b[0]
+            b = b[1:]
+        Xi[:, :, j] = b
+        o += order + 1 - nk
     from scipy.signal import lfilter
-    e = Y.copy()
+    e = Y - U @ Dd.T
+    W = np.hstack([U, Y])
     for i in range(p):  # residual of output equation i
-        for j in range(p):
-            e[:, i] += lfilter(np.r_[0.0, th[j * order:(j + 1) * order, i]], [1.0], Y[:, j])
-        o = p * order
-        for j in range(m):
-            e[:, i] -= lfilter(th[o:o + order + 1, i], [1.0], U[:, j])
-            o += order + 1
+        for c in range(m + p):
+            e[:, i] -= lfilter(np.r_[0.0, Xi[:, i, c]], [1.0], W[:, c])
     e[:order] = 0.0  # the first equations see the unknown pre-history
-    return e
+    return Xi, e
 
 
-def _input_and_noise(A, C, U, Y, n, f, feedthrough, kalman, E, report):
-    """B, D, K, x0 by least squares given A, C; returns them, the residuals and how K was found."""
+def _predictor_state_basis(U, Y, Xi, f, sy):
+    """(J, f p): row t holds ``sum_(j >= 1) Xi[i + j] z(t - j)`` for ``i = 0 .. f - 1`` (PBSID's
+    ``Gamma_f K_p z_p(t)``, the predictor states seen through f future outputs), outputs scaled by
+    ``sy``; rows ``t = order .. N - 1`` (a full past)."""
+    order, p, mp = Xi.shape
+    W = np.hstack([U, Y])
+    N = W.shape[0]
+    from scipy.signal import lfilter
+    M = np.zeros((N - order, f * p))
+    for i in range(f):  # future step i sees the Markov parameters i + 1 .. order
+        for c in range(p):
+            acc = np.zeros(N)
+            for ch in range(mp):
+                acc += lfilter(np.r_[0.0, Xi[i:, c, ch]], [1.0], W[:, ch])
+            M[:, i * p + c] = acc[order:] / sy[c]
+    return M
+
+
+def _a_c_from_states(X, U, Y, feedthrough):
+    """A and C (scaled coordinates) by least squares on the estimated states:
+    ``y(t) = C x(t) (+ D u(t)) + e(t)``, then ``x(t + 1) = A x(t) + B u(t) + K e(t)``."""
+    n = X.shape[1]
+    R1 = np.hstack([X, U]) if feedthrough else X
+    th = linalg.lstsq(R1, Y)[0]
+    C = th[:n].T
+    e = Y - R1 @ th
+    R2 = np.hstack([X[:-1], U[:-1], e[:-1]])
+    A = linalg.lstsq(R2, X[1:])[0][:n].T
+    return A, C
+
+
+def _observer_gain(A, C, sy):
+    """A gain ``L`` with ``A - L C`` stable: zero for a stable ``A``, else the steady-state Kalman
+    gain for unit state and output noise (in the unit-RMS output scaling, so it does not depend on
+    the units of y). Simulating an unstable ``A`` over the record overflows; its observer does not."""
+    n, p = A.shape[0], C.shape[0]
+    if is_stable_discrete(np.linalg.eigvals(A)):
+        return np.zeros((n, p))
+    Cs = C / sy[:, None]
+    try:
+        P = linalg.solve_discrete_are(A.T, Cs.T, np.eye(n), np.eye(p))
+        L = A @ P @ Cs.T @ linalg.inv(Cs @ P @ Cs.T + np.eye(p))
+    except (linalg.LinAlgError, ValueError):
+        L = None
+    if L is None or not np.all(np.isfinite(L)) or not is_stable_discrete(np.linalg.eigvals(A - L @ Cs)):
+        raise DataError("N4SID: the estimated A is unstable and (A, C) is not detectable, so no stable "
+                        "predictor exists for B, D and x0; try another order or horizon")
+    return L / sy[None, :]
+
+
+def _input_and_noise(A, C, U, Y, n, feedthrough, ehat, report, sy):
+    """B, D, K, x0 by least squares given A, C; returns them, the residuals, how K was found and the
+    observer gain ``L`` used for the predictor when ``K = 0``.
+
+    The regression is written for the observer ``x(t+1) = (A - L C) x + (B - L D) u + L (y - e)
+    + K e`` (``e`` the long-ARX innovations, zero for noise-free data), which is the innovation form
+    rearranged, so it is linear in ``x0, B, D, K`` for any ``L``; with ``A - L C`` stable no regressor
+    grows over the record even when ``A`` is unstable (a plant under feedback)."""
     N, m = U.shape
     p = Y.shape[1]
-    how = "not estimated (kalman=False)"
-    ehat = None
-    if kalman:
-        report(0.5, "N4SID: innovations from a long ARX model")
-        ehat = _long_arx_innovations(U, Y, n, f, E)
-        how = "estimated" if ehat is not None else "zero (the data are noise-free)"
+    how = "estimated" if ehat is not None else "zero (the data are noise-free)"
     report(0.6, "N4SID: B, D, x0 and K by least squares")
-    cols = [_free_responses(A, C, N)]
-    cols += [_responses(A, C, U[:, j]) for j in range(m)]  # B[:, j]
+    L = _observer_gain(A, C, sy)
+    Ab = A - L @ C
+    ye = Y if ehat is None else Y - ehat
+    target = ye - lsim(control.ss(Ab, L, C, np.zeros((p, p)), 1.0), ye) if np.any(L) else ye
+    Bc = [_responses(Ab, C, U[:, j]) for j in range(m)]  # B[:, j]
+    cols = [_free_responses(Ab, C, N)] + Bc
     if feedthrough:
         Dc = np.zeros((N, p, p * m))
-        for i in range(p):
-            Dc[:, i, i * m:(i + 1) * m] = U
+        for i in range(p):  # D[i, j] enters output i directly and the observer state through -L[:, i]
+            for j in range(m):
+                Dc[:, i, i * m + j] = U[:, j]
+                Dc[:, :, i * m + j] -= Bc[j] @ L[:, i]
         cols.append(Dc)
-    target = Y
     if ehat is not None:
-        cols += [_responses(A, C, ehat[:, j]) for j in range(p)]  # K[:, j]
-        target = Y - ehat
+        cols += [_responses(Ab, C, ehat[:, j]) for j in range(p)]  # K[:, j]
     Phi = np.concatenate(cols, axis=2).reshape(N * p, -1)
     if not np.all(np.isfinite(Phi)) or np.abs(Phi).max() > 1e100:
-        raise DataError("N4SID: the estimated A is unstable and its responses overflow on this record; "
-                        "try another order or horizon")
+        raise DataError("N4SID: the regressors of B, D and x0 overflow on this record (the estimated "
+                        "observer is nearly unstable); try another order or horizon")
     sc = np.linalg.norm(Phi, axis=0)
     sc[sc == 0] = 1.0
     sol, _, rank, sv = linalg.lstsq(Phi / sc, target.reshape(-1))
@@ -348,14 +440,16 @@ def _input_and_noise(A, C, U, Y, n, f, feedthrough, kalman, E, report):
         K = sol[o:o + n * p].reshape(p, n).T
         if not is_stable_discrete(np.linalg.eigvals(A - K @ C)):
             # an unstable predictor is no innovation model: keep B, D, x0 without the noise part
-            B, D, K, x0, eps, _ = _input_and_noise(A, C, U, Y, n, f, feedthrough, False, E, report)
-            return B, D, K, x0, eps, "zero (the estimated predictor A - K C was unstable)"
-    eps = _prediction_errors(A, B, C, D, K, U, Y, x0)
-    return B, D, K, x0, eps, how
+            B, D, K, x0, eps, _, L = _input_and_noise(A, C, U, Y, n, feedthrough, None, report, sy)
+            return B, D, K, x0, eps, "zero (the estimated predictor A - K C was unstable)", L
+    eps = _prediction_errors(A, B, C, D, K if ehat is not None else L, U, Y, x0)
+    return B, D, K, x0, eps, how, L
 
 
 def _prediction_errors(A, B, C, D, K, U, Y, x0=None):
-    """One-step prediction errors of the innovation form (predictor ``A - K C``)."""
+    """One-step prediction errors of the innovation form (predictor ``A - K C``); with ``K = 0`` and
+    an unstable ``A`` pass the observer gain as ``K`` (the residuals are then those of the observer,
+    the simulation of ``A`` alone would diverge)."""
     pred = control.ss(A - K @ C, np.hstack([B - K @ D, K]), C, np.hstack([D, np.zeros((C.shape[0], K.shape[1]))]),
                       1.0)
     W = np.hstack([U, Y])
@@ -406,12 +500,16 @@ def identifiable_basis(A: FloatArray, B: FloatArray, C: FloatArray, K: FloatArra
     return Q[:, T.shape[1]:]
 
 
-def _covariance(A, B, C, D, K, U, Y, Lam, feedthrough, kalman):
-    """Parameters and their Gauss-approximation covariance (similarity directions projected out)."""
+def _covariance(A, B, C, D, K, U, Y, Lam, feedthrough, kalman, observer=None):
+    """Parameters and their Gauss-approximation covariance (similarity directions projected out).
+
+    Without ``K`` (``kalman`` False) the predictor uses the fixed ``observer`` gain (zero for a
+    stable A), as the least squares of B, D did."""
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
     theta = _pack(A, B, C, D, K, feedthrough, kalman)
     N = Y.shape[0]
-    eps0 = _prediction_errors(A, B, C, D, K, U, Y)
+    Lo = np.zeros_like(K) if observer is None else observer
+    eps0 = _prediction_errors(A, B, C, D, K if kalman else Lo, U, Y)
     d = theta.size
     Psi = np.empty((N, p, d))
     for k in range(d):  # one predictor simulation per parameter
@@ -419,7 +517,7 @@ def _covariance(A, B, C, D, K, U, Y, Lam, feedthrough, kalman):
         th = theta.copy()
         th[k] += h
         Ak, Bk, Ck, Dk, Kk = _unpack(th, n, m, p, feedthrough, kalman)
-        Psi[:, :, k] = -(_prediction_errors(Ak, Bk, Ck, Dk, Kk, U, Y) - eps0) / h
+        Psi[:, :, k] = -(_prediction_errors(Ak, Bk, Ck, Dk, Kk if kalman else Lo, U, Y) - eps0) / h
     try:
         Li = linalg.inv(np.atleast_2d(Lam))
     except (linalg.LinAlgError, ValueError):
