@@ -18,11 +18,18 @@ How the numbers are obtained
    outputs as instruments makes this consistent for innovation-form noise and any persistently
    exciting open-loop input. Inputs and outputs are scaled to unit RMS for this step only (the SVD
    is not scale invariant).
+   On noisy data the default (``method="auto"``) takes A and C instead from the predictor
+   states of the long ARX model of step 2 (PBSID, Chiuso 2007): ``Gamma_f K_p z_p(t)`` from its
+   Markov parameters, its SVD gives the states, and least squares on them ``C`` and ``A``. This
+   is consistent under feedback too (PO-MOESP is not: on an unstable plant in closed loop its
+   pole was 0.09 off at every N); noise-free data keep PO-MOESP, which is exact there.
 2. **B, D, x0 and K** by one linear least-squares problem given ``A, C``: the output is linear in
    them, ``y(t) = C A^t x0 + sum_k C A^(t-1-k) (B u(k) + K e(k)) + D u(t) + e(t)``, with the
    innovations ``e`` replaced by the residuals of a long ARX model (as Hannan-Rissanen does for
-   ARMAX). Every regressor column is the response of ``(A, e_l, C)`` to one signal
-   (``lti.lsim``). For noise-free data (long-ARX residuals at rounding level, or a singular long
+   ARMAX). Every regressor column is the response of ``(A - L C, e_l, C)`` to one signal
+   (``lti.lsim``): the equations are written for an observer with a gain ``L`` that makes
+   ``A - L C`` stable (zero for a stable A), so an unstable A (a plant under feedback) is never
+   simulated over the record. For noise-free data (long-ARX residuals at rounding level, or a singular long
    ARX) ``K = 0``; ``K`` is also dropped (``details["kalman"]`` says why) when ``A - K C`` would
    be unstable.
 3. **Covariance**: the Gauss approximation of the prediction-error criterion at the estimate,
@@ -65,6 +72,12 @@ __all__ = ["N4SID"]
 
 #: rows of the transposed Hankel matrix per QR chunk
 _ROWS = 4096
+#: the ways A and C are found (see N4SID's ``method``)
+_METHODS = ("auto", "pbsid", "po-moesp", "pi-moesp")
+#: largest default horizon (and long-ARX order) chosen from the data
+_AIC_MAX = 30
+#: PI-MOESP's past horizon in future horizons (past inputs are its only instruments)
+_PI_PAST = 1
 
 
 def _estimate_helpers():
@@ -83,9 +96,11 @@ class N4SID:
         Number of states; ``"auto"`` picks it from the singular values (largest gap among the
         first ``max_order``).
     horizon : int, optional
-        Number of block rows ``f`` of the past and future Hankel matrices; default
-        ``max(10, ceil(nx / p) + 2)`` for ``p`` outputs (``10`` with ``nx="auto"``). Needs
-        ``(f - 1) p >= nx``.
+        Number of block rows ``f`` of the past and future Hankel matrices. Default: from the
+        data, the order (at most 30) of a long ARX model of ``y`` on past ``u, y`` chosen by AIC,
+        but at least ``max(10, ceil(nx / p) + 2)`` for ``p`` outputs (``10`` with ``nx="auto"``)
+        and at most what N allows; on noise-free data that lower bound. ``settings["horizon"]``
+        holds the one used, ``details["aic_order"]`` the ARX order. Needs ``(f - 1) p >= nx``.
     feedthrough : bool
         Estimate ``D`` (default False: ``D = 0``, a delay of at least one sample, as ``nk = 1``
         in the polynomial structures and SITB ``n4sid``'s default).
@@ -94,6 +109,15 @@ class N4SID:
         output-error model (``K = 0``).
     max_order : int
         Largest order considered by ``nx="auto"``.
+    method : {"auto", "pbsid", "po-moesp", "pi-moesp"}
+        How A and C are found. ``"pbsid"``: from the predictor states of a long ARX model,
+        consistent for innovation-form noise in open *and* closed loop (an unstable plant under
+        feedback). ``"po-moesp"``: past inputs and outputs as instruments, consistent for
+        innovation-form noise in open loop only. ``"pi-moesp"``: past inputs alone as instruments,
+        consistent in open loop for *any* output noise independent of the input (the second stage
+        of the two-stage method, whose noise ``S_o H e`` has the closed-loop poles), biased under
+        feedback. ``"auto"`` (default): ``"po-moesp"`` on noise-free data (exact, the long ARX is
+        singular there), ``"pbsid"`` otherwise. ``details["subspace"]`` names the one used.
 
     Notes
     -----
@@ -122,6 +146,7 @@ class N4SID:
     feedthrough: bool = False
     kalman: bool = True
     max_order: int = 10
+    method: str = "auto"
 
     def __post_init__(self):
         if isinstance(self.nx, str):
@@ -138,6 +163,9 @@ class N4SID:
                 raise DataError(f"{nm} must be True or False, got {v!r}")
             object.__setattr__(self, nm, bool(v))
         object.__setattr__(self, "max_order", as_int("max_order", self.max_order, 1, 200))
+        if not isinstance(self.method, str) or self.method.lower() not in _METHODS:
+            raise DataError(f"method must be one of {', '.join(map(repr, _METHODS))}, got {self.method!r}")
+        object.__setattr__(self, "method", self.method.lower())
 
     def n_parameters(self, m: int, p: int) -> int:
         """Number of identifiable parameters for ``m`` inputs and ``p`` outputs (nx given)."""
@@ -151,7 +179,7 @@ class N4SID:
 
     def settings(self) -> JSONDict:
         return {"structure": "N4SID", "nx": self.nx, "horizon": self.horizon, "feedthrough": self.feedthrough,
-                "kalman": self.kalman, "max_order": self.max_order}
+                "kalman": self.kalman, "max_order": self.max_order, "method": self.method}
 
     def _horizon(self, p):
         if self.horizon is not None:
@@ -188,25 +216,39 @@ class N4SID:
                             "richer experiment")
         if not (np.all(np.isfinite(su)) and np.all(np.isfinite(sy))):
             raise DataError("N4SID: the signals overflow when squared; scale the data")
+        aic_order = None
+        if self.horizon is None:
+            # the data's memory: the AIC order of a long ARX model (slow or nearly cancelling
+            # dynamics need more lags than the fixed default sees), within what N allows
+            aic_order = _arx_order_aic(U / su, Y / sy, _AIC_MAX, self.feedthrough)
+            if aic_order is not None:
+                f_max = max(f, (N + 1) // (2 * (m + p) + 2))
+                f = int(min(max(f, aic_order), _AIC_MAX, f_max))
         order = int(min(max(2 * f, 2 * (self.nx if self.nx != "auto" else self.max_order) + 2, 20),
                         max(N // (10 * (p + m)), 1)))
         report(0.0, "N4SID: long ARX model (innovations, predictor)")
         arx = _long_arx(U, Y, max(order, f + 1), E, self.feedthrough)
-        if arx is None:
+        how_ac = self.method
+        if how_ac == "auto":
             # noise-free data: PO-MOESP is exact (open or closed loop) and the long ARX is singular
-            report(0.1, "N4SID: LQ factorisation of the Hankel matrices")
-            L = _lq_hankel(U / su, Y / sy, f)
-            r_f = f * m
-            r_w = r_f + f * (m + p)
-            Us, s, _ = linalg.svd(L[r_w:, r_f:r_w], full_matrices=False)
-        else:
-            # noisy data: the predictor-based states (PBSID), consistent under feedback as well
-            Xi, ehat = arx
+            how_ac = "po-moesp" if arx is None else "pbsid"
+        if how_ac == "pbsid" and arx is None:
+            raise DataError("N4SID: method 'pbsid' needs noisy data (the long ARX model is singular on "
+                            "noise-free data); use method 'auto' or 'po-moesp'")
+        ehat = None if arx is None else arx[1]
+        if how_ac == "pbsid":
             report(0.1, "N4SID: predictor states from the long ARX model")
-            Mx = _predictor_state_basis(U, Y, Xi, f, sy)
+            Mx = _predictor_state_basis(U, Y, arx[0], f, sy)
             w, V = linalg.eigh(Mx.T @ Mx)
             s = np.sqrt(np.clip(w[::-1], 0.0, None) / Mx.shape[0])
             V = V[:, ::-1]
+        else:
+            report(0.1, "N4SID: LQ factorisation of the Hankel matrices")
+            fp = f if how_ac == "po-moesp" else _PI_PAST * f
+            L = _lq_hankel(U / su, Y / sy, f, with_past_outputs=how_ac == "po-moesp", past=fp)
+            r_f = f * m
+            r_w = r_f + fp * (m + (p if how_ac == "po-moesp" else 0))
+            Us, s, _ = linalg.svd(L[r_w:, r_f:r_w], full_matrices=False)
         n_max = (f - 1) * p
         if self.nx == "auto":
             kmax = min(self.max_order, n_max, s.size - 1)
@@ -222,12 +264,11 @@ class N4SID:
         if s[0] == 0 or s[n - 1] <= 1e-13 * s[0]:
             raise DataError(f"N4SID: only {int(np.sum(s > 1e-13 * s[0]))} singular values are nonzero, "
                             f"fewer than nx = {n}; lower nx (the data do not show {n} states)")
-        if arx is None:
+        if how_ac != "pbsid":
             report(0.3, f"N4SID: order {n}, A and C from the observability matrix")
             Gam = Us[:, :n] * np.sqrt(s[:n])
             A = linalg.lstsq(Gam[:-p], Gam[p:])[0]
             C = sy[:, None] * Gam[:p]
-            ehat = None
         else:
             report(0.3, f"N4SID: order {n}, A and C from the predictor states")
             A, C = _a_c_from_states(Mx @ V[:, :n], U[-Mx.shape[0]:] / su, Y[-Mx.shape[0]:] / sy, self.feedthrough)
@@ -251,28 +292,34 @@ class N4SID:
             model=model, method="N4SID", settings=settings, parameters=theta, covariance=cov,
             loss=float(np.trace(Lam)) / p, fit=None if fits is None else float(np.mean(fits)),
             details={"K": K, "x0": x0, "noise_model": noise, "lambda": Lam if p > 1 else float(Lam[0, 0]),
-                     "singular_values": s, "horizon": f, "kalman": how, "nx_requested": self.nx,
+                     "singular_values": s, "horizon": f, "subspace": how_ac, "aic_order": aic_order, "kalman": how, "nx_requested": self.nx,
                      "fit_per_output": fits},
             data_name=name,
         )
 
 
-def _lq_hankel(U, Y, f):
-    """Lower-triangular L of ``[U_f; U_p; Y_p; Y_f] = L Q^T`` (block rows of f samples each)."""
+def _lq_hankel(U, Y, f, with_past_outputs=True, past=None):
+    """Lower-triangular L of ``[U_f; U_p; Y_p; Y_f] = L Q^T`` (future block rows of f samples, past
+    ones of ``past``, default f); without past outputs (PI-MOESP) of ``[U_f; U_p; Y_f]``."""
     N, m = U.shape
     p = Y.shape[1]
-    J = N - 2 * f + 1
-    wu = sliding_window_view(U, 2 * f, axis=0)  # (J, m, 2f): wu[t, c, k] = U[t + k, c]
-    wy = sliding_window_view(Y, 2 * f, axis=0)
-    ncol = 2 * f * (m + p)
+    fp = f if past is None else past
+    J = N - f - fp + 1
+    wu = sliding_window_view(U, f + fp, axis=0)  # (J, m, f + fp): wu[t, c, k] = U[t + k, c]
+    wy = sliding_window_view(Y, f + fp, axis=0)
+    ncol = (f + fp) * (m + p)
     R = np.zeros((0, ncol))
     for c0 in range(0, J, _ROWS):  # chunks of Hankel columns
         c1 = min(c0 + _ROWS, J)
-        bu = np.swapaxes(wu[c0:c1], 1, 2)  # (rows, 2f, m), time-major inside a block row
+        bu = np.swapaxes(wu[c0:c1], 1, 2)  # (rows, f + fp, m), time-major inside a block row
         by = np.swapaxes(wy[c0:c1], 1, 2)
-        P = np.concatenate([bu[:, f:].reshape(c1 - c0, -1), bu[:, :f].reshape(c1 - c0, -1),
-                            by[:, :f].reshape(c1 - c0, -1), by[:, f:].reshape(c1 - c0, -1)], axis=1)
+        P = np.concatenate([bu[:, fp:].reshape(c1 - c0, -1), bu[:, :fp].reshape(c1 - c0, -1),
+                            by[:, :fp].reshape(c1 - c0, -1), by[:, fp:].reshape(c1 - c0, -1)], axis=1)
         R = linalg.qr(np.vstack([R, P]), mode="r")[0][:ncol]
+    if not with_past_outputs:
+        # P^T P = R^T R, so the R factor of a column subset is that of the same columns of R
+        keep = np.r_[0:(f + fp) * m, (f + fp) * m + fp * p:ncol]
+        R = linalg.qr(R[:, keep], mode="r")[0]
     return R.T
 
 
@@ -294,6 +341,45 @@ def _free_responses(A, C, N):
     for l in range(n):  # loop over states
         out[:, :, l] = lsim(control.ss(A, A[:, [l]], C, C[:, [l]], 1.0), pulse)
     return out
+
+
+def _arx_order_aic(U, Y, qmax, feedthrough):
+    """The number of lags ``q <= qmax`` of the ARX model ``y(t) = sum_k Xi_k [u; y](t - k) (+ D u(t))``
+    minimising AIC ``N log det Sigma_q + 2 q (m + p) p``, or None for noise-free data.
+
+    All orders from one Cholesky factor: with the regressors ordered by lag, the residual
+    covariance of the first q lags is ``Y^T Y - R_qy^T R_qy`` (``R`` the factor of the Gram of
+    ``[Phi, Y]``), so the scan costs one Gram matrix."""
+    N, m = U.shape
+    p = Y.shape[1]
+    qmax = int(min(qmax, max((N // 4) // (m + p) - 1, 1)))
+    W = np.hstack([U, Y])
+    lead = m if feedthrough else 0
+    d = lead + qmax * (m + p)
+    G = np.zeros((d + p, d + p))
+    for c0 in range(qmax, N, _ROWS):  # Gram of [u(t) (if D), z(t-1), .., z(t-qmax), y(t)] in chunks
+        c1 = min(c0 + _ROWS, N)
+        cols = ([U[c0:c1]] if feedthrough else []) + [W[c0 - k:c1 - k] for k in range(1, qmax + 1)] + [Y[c0:c1]]
+        P = np.hstack(cols)
+        G += P.T @ P
+    Ne = N - qmax
+    try:
+        R = linalg.cholesky(G + 1e-13 * np.trace(G) / G.shape[0] * np.eye(G.shape[0]), lower=False)
+    except linalg.LinAlgError:
+        return None
+    Yy = G[d:, d:]
+    best, q_best = np.inf, None
+    for q in range(1, qmax + 1):
+        k = lead + q * (m + p)
+        Rq = R[:k, d:]
+        Sig = (Yy - Rq.T @ Rq) / Ne
+        sign, logdet = np.linalg.slogdet(Sig)
+        if sign <= 0 or np.any(np.diag(Sig) < 1e-10 * np.diag(Yy) / Ne):
+            return None  # residuals at rounding level: noise-free data
+        aic = Ne * logdet + 2 * q * (m + p) * p
+        if aic < best:
+            best, q_best = aic, q
+    return q_best
 
 
 def _long_arx(U, Y, order, E, feedthrough=False):
