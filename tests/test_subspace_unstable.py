@@ -96,6 +96,7 @@ def test_unstable_closed_loop_consistent_with_noise():
         assert 2.0 < rms[4000][i] / rms[40000][i] < 5.0, rms
 
 
+@pytest.mark.slow
 def test_unstable_complex_pair_with_noise():
     """The 3-state plant with innovation noise under feedback: poles within statistical error."""
     errs = {}
