@@ -9,6 +9,19 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+#: test modules of the app (a viser server, websocket clients, app/ views and layout): marked
+#: ``app`` here, so that ``scripts/test.sh --quick`` (engines and boards) can leave them out
+APP_MODULES = {"test_app", "test_app_kernels", "test_app_selection", "test_crash", "test_load", "test_layout",
+               "test_views", "test_views_layout"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        mod = getattr(item, "module", None)
+        name = mod.__name__.rsplit(".", 1)[-1] if mod is not None else ""
+        if name in APP_MODULES or name.startswith("test_browser"):
+            item.add_marker(pytest.mark.app)
+
 
 @pytest.fixture
 def rng():

@@ -1,18 +1,22 @@
 """The guard shared by the fuzz tests: a call may succeed or raise DataError with a message,
-within a time limit and a memory cap; anything else fails the test and shows the inputs."""
+under a memory cap and a generous hang guard; anything else fails the test and shows the inputs.
+How long the calls take is measured by ``bench/fuzz_timing.py``, not asserted here (a loaded
+machine must not fail a test)."""
 from __future__ import annotations
 
 import contextlib
 import resource
-import time
+import signal
+import threading
 
 import numpy as np
 from hypothesis import HealthCheck, Phase
 
 from engines.data import DataError
 
-#: no single call may take longer than this (seconds): "no hang"
-CALL_LIMIT_S = 20.0
+#: hang guard (seconds): a call still running after this is taken to hang. Far above any call's
+#: time on a loaded machine, so it never fails a slow-but-working call (bench/fuzz_timing.py times them)
+CALL_LIMIT_S = 300.0
 #: no single call may allocate more than this (an absurd size must be refused, not tried)
 CALL_MEMORY_BYTES = 2 << 30
 #: hypothesis settings: fixed seed, no database, no shrinking (the guard's message already shows
@@ -57,11 +61,36 @@ def address_space_cap(extra_bytes=1 << 30):
         resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
 
 
-def guard(fn, *args, **kwargs):
-    """Call ``fn``; return its result or the DataError. Anything else fails the test."""
-    t0 = time.perf_counter()
+class Hang(BaseException):
+    """Raised into a call that outlived its hang guard (a BaseException: the code under test may
+    not swallow it with ``except Exception``)."""
+
+
+@contextlib.contextmanager
+def hang_guard(seconds=CALL_LIMIT_S, what="the call"):
+    """Fail with :class:`AssertionError` if the block runs longer than ``seconds`` (SIGALRM; in the
+    main thread only, elsewhere no guard). A hang guard, not a speed assertion."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def alarm(_signum, _frame):
+        raise Hang(f"{what} still running after {seconds:.0f} s (hang guard)")
+    old = signal.signal(signal.SIGALRM, alarm)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
     try:
-        with address_space_cap(CALL_MEMORY_BYTES):
+        yield
+    except Hang as exc:
+        raise AssertionError(str(exc)) from None
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
+def guard(fn, *args, **kwargs):
+    """Call ``fn``; return its result or the DataError. Anything else, or a hang, fails the test."""
+    try:
+        with hang_guard(CALL_LIMIT_S, name_of(fn)), address_space_cap(CALL_MEMORY_BYTES):
             out = fn(*args, **kwargs)
     except DataError as exc:
         assert str(exc).strip(), f"{name_of(fn)} raised DataError without a message"
@@ -69,6 +98,4 @@ def guard(fn, *args, **kwargs):
     except Exception as exc:
         shown = ", ".join([short(a) for a in args] + [f"{k}={short(v)}" for k, v in kwargs.items()])
         raise AssertionError(f"{name_of(fn)}({shown}) raised {type(exc).__name__}: {exc}") from exc
-    dt = time.perf_counter() - t0
-    assert dt < CALL_LIMIT_S, f"{name_of(fn)} took {dt:.1f} s (limit {CALL_LIMIT_S} s)"
     return out

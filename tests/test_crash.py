@@ -12,6 +12,9 @@ import numpy as np
 import pytest
 
 pytest.importorskip("websockets")
+# the module's tests share one server run (module fixture): under pytest-xdist they stay on one
+# worker, so the run happens once
+pytestmark = pytest.mark.xdist_group("crash")
 from bench.load import DATA_NAME, ServerProcess, SimClient, Worker, session_dir, shows  # noqa: E402
 from boards.session import Session  # noqa: E402
 

@@ -3,9 +3,10 @@
 Files: valid CSV / .npz / .mat files of every kind are mutated (truncated, bytes flipped or
 inserted, sections repeated), random bytes and random text tables are tried under random file
 names; each reader (``boards.io``) and ``Session.import_file`` may only succeed or raise
-``DataError`` with a message, within ``CALL_LIMIT_S``. Upload limits: a file over
+``DataError`` with a message (under the hang guard's ``CALL_LIMIT_S``). Upload limits: a file over
 ``MAX_FILE_BYTES`` and arrays whose *header* declares more than ``MAX_ARRAY_BYTES`` are refused
-before they are parsed; pickled content is never loaded. Session actions (``import_lti``,
+before they are parsed (the parsers are replaced by tripwires that fail the test if reached);
+pickled content is never loaded. Session actions (``import_lti``,
 ``drop``, ``identify_closid``, ``from_bytes``) are fuzzed with random arguments, and a refused
 action must leave the session unchanged.
 """
@@ -14,7 +15,6 @@ from __future__ import annotations
 import io
 import os
 import struct
-import time
 import zipfile
 
 import control
@@ -312,22 +312,51 @@ LIMIT_CASES = {
 }
 
 
+@pytest.fixture
+def parsers(monkeypatch):
+    """Tripwires on every parser behind the upload checks (the .npy array reader, scipy's .mat
+    reader, the text-table readers): a call is recorded, then goes through. Returns the list of
+    the parsers reached, so a test can say "refused before parsing" by counting, not timing."""
+    import boards.io.frequency as bio_frequency
+    import boards.io.lti as bio_lti
+    import boards.io.text as bio_text
+    import boards.io.time_data as bio_time_data
+
+    reached = []
+
+    def trip(module, name):
+        real = getattr(module, name)
+
+        def tripped(*args, **kwargs):
+            reached.append(f"{module.__name__}.{name}")
+            return real(*args, **kwargs)
+        monkeypatch.setattr(module, name, tripped)
+    trip(np.lib.format, "read_array")
+    trip(sio, "loadmat")
+    trip(np, "loadtxt")
+    trip(bio_text, "_fast_table")
+    for module in (bio_time_data, bio_frequency):
+        trip(module, "_table")
+    trip(bio_lti, "parse_matrix_text")
+    return reached
+
+
 @pytest.mark.parametrize("case", sorted(LIMIT_CASES))
-def test_array_limits_checked_before_parsing(case):
+def test_array_limits_checked_before_parsing(case, parsers):
     data = LIMIT_CASES[case]()
     ext = "mat" if case.startswith("mat") else "npz"
     for fn in (lambda: bio.load_time_data(data, filename=f"x.{ext}"),
                lambda: bio.read_variables(data, f"x.{ext}", ext),
                lambda: Session().import_file(data, filename=f"x.{ext}")):
-        t0 = time.perf_counter()
+        parsers.clear()
         out = guard(fn)
         if "negative" in case:
             continue        # scipy / numpy may read these from the stored bytes: no crash is enough
         assert isinstance(out, DataError), f"{case}: accepted"
-        assert time.perf_counter() - t0 < 3.0, f"{case}: refusing took too long (parsed first?)"
+        assert not parsers, f"{case}: refused only after parsing ({parsers})"
 
 
-def test_file_size_limit_checked_before_parsing(tmp_path):
+def test_file_size_limit_checked_before_parsing(tmp_path, parsers):
     big = b"u,y\n" + b"1,2\n" * (bio.MAX_FILE_BYTES // 4 + 1)
     assert len(big) > bio.MAX_FILE_BYTES
     p = tmp_path / "big.csv"
@@ -335,12 +364,13 @@ def test_file_size_limit_checked_before_parsing(tmp_path):
     for make in (lambda: big, lambda: p, lambda: io.BytesIO(big)):
         for fn in (bio.load_time_data, bio.load_frequency_data, bio.load_lti):
             src = make()
-            t0 = time.perf_counter()
+            parsers.clear()
             out = guard(fn, src, filename="big.csv")
             assert isinstance(out, DataError) and "bytes" in str(out)
-            assert time.perf_counter() - t0 < 2.0
+            assert not parsers, f"{fn.__name__}: refused only after parsing ({parsers})"
         out = guard(Session().import_file, make(), filename="big.csv")
         assert isinstance(out, DataError)
+        assert not parsers, f"Session.import_file: refused only after parsing ({parsers})"
 
 
 def test_pickle_is_never_loaded(tmp_path):

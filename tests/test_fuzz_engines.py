@@ -4,18 +4,19 @@ Each entry point is called with a valid base call in which hypothesis replaces s
 hostile values: wrong types, random shapes and dtypes, NaN/inf, empty and huge arrays, absurd
 orders, non-monotone frequencies, wrong sampling times, singular / unstable / MIMO /
 continuous-time models. The only allowed failure is ``DataError`` with a message; any other
-exception, or a call that takes longer than ``CALL_LIMIT_S``, fails the test and prints the
-inputs. Hypothesis runs derandomized (fixed seed) with a bounded number of examples.
+exception, or a call still running after the hang guard's ``CALL_LIMIT_S``, fails the test and
+prints the inputs. Hypothesis runs derandomized (fixed seed) with a bounded number of examples.
 
 "Huge" arrays are zero-stride views (``np.broadcast_to``) whose *declared* size exceeds the
-limits of ``engines.checks``; they are refused before any copy is made (checked with a time
-bound and an address-space cap, so that a copy would fail fast instead of filling memory).
+limits of ``engines.checks``; they are refused before any copy is made (checked with an
+address-space cap, so that a copy fails fast with MemoryError instead of filling memory). Work
+bounds are checked by counting the work done (simulations, SVDs), never by wall time; how long
+the refusals take is measured by ``bench/fuzz_timing.py``.
 """
 from __future__ import annotations
 
 import inspect
 import os
-import time
 
 import control
 import numpy as np
@@ -38,7 +39,7 @@ from engines.estimate import subspace as subspace
 from engines.estimate import uncertainty as uncertainty
 from engines.estimate import validation as validation
 from engines.checks import MAX_SAMPLES
-from tests.fuzzing import FUZZ, address_space_cap, guard
+from tests.fuzzing import FUZZ, address_space_cap, guard, hang_guard
 from engines.data import DataError, FreqData, TimeData
 
 
@@ -811,8 +812,7 @@ HUGE_CASES = [
     for c in HUGE_CASES], ids=[c[0] for c in HUGE_CASES])
 def test_huge_input_refused_before_work(case):
     name, call = case
-    t0 = time.perf_counter()
-    with address_space_cap():
+    with hang_guard(what=name), address_space_cap():
         try:
             call()
         except DataError as exc:
@@ -823,7 +823,6 @@ def test_huge_input_refused_before_work(case):
             pytest.fail(f"{name}: {type(exc).__name__}: {exc}")
         else:
             pytest.fail(f"{name}: a huge input was accepted")
-    assert time.perf_counter() - t0 < 2.0, f"{name}: refusing a huge input took too long (work before the check)"
 
 
 # ============================================================================================
@@ -958,19 +957,39 @@ OVER_LIMIT = {
 
 @pytest.mark.parametrize("case", sorted(OVER_LIMIT))
 def test_work_bounds_refused_up_front(case):
-    t0 = time.perf_counter()
-    out = guard(OVER_LIMIT[case])
-    assert time.perf_counter() - t0 < 5.0, f"{case}: refused too late (work before the check)"
+    out = guard(OVER_LIMIT[case])   # a refusal after the work would meet the hang guard (or the bench)
     if case != "indirect huge orders":      # this one may also succeed (cancellation bounded by degree)
         assert isinstance(out, DataError), f"{case}: accepted"
 
 
-def test_largest_allowed_responses_end_in_time():
-    for call in (lambda: evaluate.step_responses(G, C, n=evaluate.MAX_RESPONSE_SAMPLES),
-                 lambda: evaluate.impulse_response(G, n=evaluate.MAX_RESPONSE_SAMPLES),
-                 lambda: closid.cancel_common_factors(np.r_[1.0, np.full(closid.siso.CANCEL_MAX_DEGREE, 0.1)],
-                                                      np.r_[1.0, np.full(closid.siso.CANCEL_MAX_DEGREE, 0.05)])):
-        assert not isinstance(guard(call), DataError)
+def _counting(monkeypatch, module, name):
+    """Replace ``module.name`` by a wrapper that counts its calls; returns the list of counts."""
+    real, calls = getattr(module, name), [0]
+
+    def counted(*args, **kwargs):
+        calls[0] += 1
+        return real(*args, **kwargs)
+    monkeypatch.setattr(module, name, counted)
+    return calls
+
+
+def test_largest_allowed_responses_take_bounded_work(monkeypatch):
+    """The largest allowed responses are computed with a bounded number of simulations (one per
+    input channel, whatever n) and the largest allowed cancellation with at most one SVD per
+    candidate degree: the work is counted, not timed."""
+    sims = _counting(monkeypatch, evaluate, "lsim")
+    out = guard(evaluate.step_responses, G, C, n=evaluate.MAX_RESPONSE_SAMPLES)
+    assert not isinstance(out, DataError) and out.T.shape[0] == evaluate.MAX_RESPONSE_SAMPLES
+    assert sims[0] == 2                     # SISO loop: one simulation per loop input (r, d)
+    sims[0] = 0
+    out = guard(evaluate.impulse_response, G, n=evaluate.MAX_RESPONSE_SAMPLES)
+    assert not isinstance(out, DataError) and out.h.shape[0] == evaluate.MAX_RESPONSE_SAMPLES
+    assert sims[0] == 1
+    svds = _counting(monkeypatch, np.linalg, "svd")
+    deg = closid.siso.CANCEL_MAX_DEGREE
+    out = guard(closid.cancel_common_factors, np.r_[1.0, np.full(deg, 0.1)], np.r_[1.0, np.full(deg, 0.05)])
+    assert not isinstance(out, DataError)
+    assert 1 <= svds[0] <= deg
 
 
 # ============================================================================================

@@ -8,6 +8,9 @@ import re
 import pytest
 
 pytest.importorskip("websockets")
+# the module's tests share one server run (module fixture): under pytest-xdist they stay on one
+# worker, so the run happens once
+pytestmark = pytest.mark.xdist_group("load")
 from bench.load import ServerProcess, close_all, drive, session_dir  # noqa: E402
 from boards.session import Session  # noqa: E402
 

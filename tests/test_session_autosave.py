@@ -86,13 +86,17 @@ def test_writes_are_coalesced_one_in_flight_latest_wins(tmp_path, monkeypatch):
     s.enable_autosave(tmp_path)
     real = bs._state_bytes
     active, peak, calls, lock = [0], [0], [0], threading.Lock()
+    # the writes are held until the burst is over: if a change waited for a write, the burst could
+    # not end while the first write is held, and that write would be let go only by the timeout
+    released, held_too_long = threading.Event(), []
 
     def slow(state):
         with lock:
             active[0] += 1
             calls[0] += 1
             peak[0] = max(peak[0], active[0])
-        time.sleep(0.05)
+        if not released.wait(30):
+            held_too_long.append(calls[0])
         try:
             return real(state)
         finally:
@@ -100,14 +104,15 @@ def test_writes_are_coalesced_one_in_flight_latest_wins(tmp_path, monkeypatch):
                 active[0] -= 1
 
     s._autosaver.serialize = slow
-    t0 = time.perf_counter()
     for k in range(40):
         s.add(_data(f"d{k}", N=50, seed=k))
-    burst = time.perf_counter() - t0
+    during_burst = calls[0]
+    released.set()
     assert s.flush_autosave(60)
-    assert peak[0] == 1                  # never two writes at once
+    assert not held_too_long             # the changes did not wait for the writes
+    assert during_burst <= 1             # while one write is in flight no other starts ...
+    assert peak[0] == 1                  # ... never two writes at once
     assert calls[0] < 40                 # a burst of changes costs far fewer writes
-    assert burst < 40 * 0.05             # the changes did not wait for the writes
     assert Session.load(tmp_path / AUTOSAVE_NAME) == s  # the latest state won
     assert s._autosaver.written == s._autosaver.requested
 

@@ -15,6 +15,11 @@ from pathlib import Path
 from typing import Any, Callable, Iterator
 
 import mypy.api  # the test extra of pyproject.toml installs it
+import pytest
+
+# the mypy runs share one incremental cache (.mypy_cache): under pytest-xdist they stay on one
+# worker (scripts/test.sh runs --dist loadgroup), so no two processes write the cache at once
+pytestmark = pytest.mark.xdist_group("mypy")
 
 ROOT = Path(__file__).resolve().parent.parent
 
