@@ -1,24 +1,39 @@
 """Harness for the real-browser tests: an identboard server on a free port in this process, and
 Debian's headless Chromium driven by Playwright (never ``playwright install``).
 
-Software WebGL renders at about 1–2 frames/s, so every gesture moves in steps with pauses.
+The fixtures (registered for every test module by ``tests/conftest.py``):
+
+- ``chromium``: ONE headless Chromium process per test module (so per pytest-xdist worker too),
+  launched by :func:`launch_chromium` with :data:`CHROMIUM_ARGS`;
+- ``server``: a fresh identboard server for one test (port 0, sessions in the test's tmp_path);
+- ``desk``: that server, a fresh browser context (its own cookies and local storage: a first
+  visit) with one page on the desk, the client's ``ui`` once its top-down camera is set.
+
+So every test sets up what it needs and shares only the browser process with the others; no test
+depends on another's state. Waits are on conditions (:func:`wait_for`, Playwright's auto-waiting,
+:func:`frames_drawn` for the slow software-WebGL canvas), not on fixed sleeps.
 """
 from __future__ import annotations
 
 import contextlib
 import os
 import shutil
-import tempfile
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent  # the repository
 
+#: the flags of shared/DESIGN.md and VISER-NOTES.md (software WebGL with --disable-gpu)
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+#: the default page size (px) of the browser tests
+VIEWPORT = (1600, 1000)
+#: Playwright's default timeout (ms) for every action and wait of a page
+PAGE_TIMEOUT_MS = 120_000
 
 
 def chromium_path():
@@ -28,23 +43,107 @@ def chromium_path():
 def output_dir(name="browser"):
     """Where a browser test module saves its screenshots: ``test-output/<name>`` in the repository;
     with $IDENTBOARD_TEST_OUTPUT set, that directory itself for ``"browser"`` and ``<name>`` under it
-    for any other name. Not created here (the ``env`` fixture creates it)."""
+    for any other name. Created here. Every test writes files of its own names only (a test that
+    reads a screenshot back takes it in its tmp_path), so pytest-xdist workers never share a file."""
     out = os.environ.get("IDENTBOARD_TEST_OUTPUT")
-    if out is None:
-        return ROOT / "test-output" / name
-    return Path(out) if name == "browser" else Path(out) / name
+    path = ROOT / "test-output" / name if out is None else (Path(out) if name == "browser" else Path(out) / name)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+# --------------------------------------------------------------------------------------------
+# the browser fixture factory
+# --------------------------------------------------------------------------------------------
+@contextlib.contextmanager
+def launch_chromium():
+    """One headless Debian Chromium (Playwright ``Browser``) to open contexts in."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=shutil.which("chromium") or chromium_path(), headless=True,
+                              args=CHROMIUM_ARGS)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+@contextlib.contextmanager
+def new_context(chromium, viewport=None):
+    """A fresh browser context (own cookies and local storage, as a new browser profile), closed after."""
+    w, h = viewport or VIEWPORT
+    ctx = chromium.new_context(viewport={"width": w, "height": h}, accept_downloads=True)
+    # Playwright's waits (click, wait_for, expect_download) are hang guards: generous, because a
+    # page on a loaded 2-core machine (two test runs, software WebGL) can take many seconds per frame
+    ctx.set_default_timeout(PAGE_TIMEOUT_MS)
+    try:
+        yield ctx
+    finally:
+        ctx.close()
+
+
+@pytest.fixture(scope="module")
+def chromium():
+    """The module's Chromium process (shared by its tests; each opens its own context)."""
+    pytest.importorskip("playwright.sync_api")
+    if chromium_path() is None:
+        pytest.skip("Debian's chromium is not installed")
+    with launch_chromium() as b:
+        yield b
+
+
+@pytest.fixture
+def server(tmp_path):
+    """A fresh identboard server for one test: ``.url``, ``.app``, ``.sessions`` (its directory)."""
+    sessions = tmp_path / "sessions"
+    with identboard_server(sessions) as (url, app):
+        yield SimpleNamespace(url=url, app=app, sessions=sessions)
+
+
+def open_desk(chromium_or_ctx, server, viewport=None):
+    """Context manager: a page on ``server``'s desk, its ``ui`` once the top-down camera is set.
+    Yields a namespace ``url, app, sessions, ctx, page, ui``."""
+    @contextlib.contextmanager
+    def cm():
+        with new_context(chromium_or_ctx, viewport) as ctx:
+            page = ctx.new_page()
+            page.goto(server.url)
+            ui = ui_of(server.app)
+            wait_camera(ui)
+            desk_drawn(ui, page)
+            yield SimpleNamespace(url=server.url, app=server.app, sessions=server.sessions, ctx=ctx, page=page,
+                                  ui=ui)
+    return cm()
+
+
+@pytest.fixture
+def desk(chromium, server):
+    """A fresh server and a fresh browser context with one page on the desk (``url, app, sessions,
+    ctx, page, ui``)."""
+    with open_desk(chromium, server) as d:
+        yield d
+
+
+def desk_drawn(ui, page, timeout=60):
+    """Wait until the desk fills the canvas (the camera fitted to the canvas's final size), every
+    item of the session has its icon node in the client's scene and the page has drawn frames since
+    (so a gesture finds the icons where the camera shows them)."""
+    wait_desk_fits(ui, page, timeout)
+    wait_for(lambda: set(ui.desk._nodes) >= {it.id for it in ui.session.items()}, timeout, what="all icons on the desk")
+    frames_drawn(page, 3, timeout)
 
 
 def browser_env(out, viewport=None, desk=False, teardown=None):
-    """A module-scoped ``env`` fixture: an identboard server (sessions in a fresh temporary directory)
-    and one Chromium profile for the whole module, whose tests run in order and share the dict.
+    """A module-scoped ``env`` fixture for the modules whose tests walk through one long scenario
+    (tests/test_browser_layout.py, test_browser_sessions.py): an identboard server (sessions in a
+    fresh temporary directory) and one browser context of the module's ``chromium``.
 
     Parameters
     ----------
     out : Path
-        The module's screenshot directory (:func:`output_dir`), created first.
+        The module's screenshot directory (:func:`output_dir`).
     viewport : (int, int), optional
-        The page's size in px (default: the browser's 1600 x 1000).
+        The page's size in px (default :data:`VIEWPORT`).
     desk : bool
         Open the desk in the page and wait for its top-down camera first (adds ``"ui"``).
     teardown : callable, optional
@@ -52,19 +151,16 @@ def browser_env(out, viewport=None, desk=False, teardown=None):
 
     Returns
     -------
-    A pytest fixture yielding ``{"url", "app", "ctx", "page", "sessions", "profile"}`` (and ``"ui"``).
+    A pytest fixture yielding ``{"url", "app", "ctx", "page", "sessions"}`` (and ``"ui"``).
     """
     @pytest.fixture(scope="module")
-    def env(tmp_path_factory):
-        """The module's server, browser and page (tests/browser_util.py: browser_env)."""
+    def env(chromium, tmp_path_factory):
+        """The module's server, browser context and page (tests/browser_util.py: browser_env)."""
         out.mkdir(parents=True, exist_ok=True)
         sessions = tmp_path_factory.mktemp("sessions")
-        profile = str(tmp_path_factory.mktemp("chromium-profile"))
-        with identboard_server(sessions) as (url, app), browser(profile) as ctx:
-            page = ctx.pages[0] if ctx.pages else ctx.new_page()
-            state = {"url": url, "app": app, "ctx": ctx, "page": page, "sessions": sessions, "profile": profile}
-            if viewport is not None:
-                page.set_viewport_size({"width": viewport[0], "height": viewport[1]})
+        with identboard_server(sessions) as (url, app), new_context(chromium, viewport) as ctx:
+            page = ctx.new_page()
+            state = {"url": url, "app": app, "ctx": ctx, "page": page, "sessions": sessions}
             if desk:
                 page.goto(url)
                 state["ui"] = ui_of(app)
@@ -77,25 +173,73 @@ def browser_env(out, viewport=None, desk=False, teardown=None):
     return env
 
 
-def screenshot(page, path, settle=0.8):
+# --------------------------------------------------------------------------------------------
+# waits and screenshots
+# --------------------------------------------------------------------------------------------
+def frames_drawn(page, n=3, timeout=20.0):
+    """Wait until the page has drawn ``n`` more animation frames (software WebGL draws 1-2 frames/s:
+    after this the canvas shows the scene as the server last set it). A condition, not a sleep:
+    it returns as soon as the frames are drawn, and raises if they are not within ``timeout`` s."""
+    done = page.evaluate("""([n, ms]) => new Promise(resolve => {
+        const timer = setTimeout(() => resolve(false), ms);
+        let left = n;
+        const tick = () => { if (--left <= 0) { clearTimeout(timer); resolve(true); } else requestAnimationFrame(tick); };
+        requestAnimationFrame(tick);
+    })""", [int(n), int(timeout * 1000)])
+    if not done:
+        raise TimeoutError(f"the page drew fewer than {n} frames in {timeout:.0f} s (a tab in the background?)")
+
+
+def screenshot(page, path, frames=3):
     """Save a screenshot of the page to ``path`` (returned), the notifications closed first (the
-    "software WebGL" notice covers the data board) and ``settle`` s let pass to draw without them."""
+    "software WebGL" notice covers the data board) and ``frames`` frames drawn without them."""
     close_notifications(page)
-    time.sleep(settle)
+    frames_drawn(page, frames)
     page.screenshot(path=str(path))
     return path
+
+
+def wait_drawn(page, path, check, timeout=60.0, what="the expected drawing"):
+    """Take screenshots to ``path`` until ``check(path)`` is true (the canvas has drawn what the
+    test expects); returns the last ``check`` value. For pixel checks on the slow WebGL canvas."""
+    last = []
+
+    def ok():
+        screenshot(page, path, frames=1)
+        last[:] = [check(path)]
+        return last[0]
+    try:
+        return wait_for(ok, timeout, step=0.0, what=what)
+    except TimeoutError as exc:
+        raise AssertionError(f"{exc}; last check: {last}") from None
 
 
 def close_notifications(page):
     page.evaluate("() => document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())")
 
 
+def clear_notifications(page, timeout=20.0):
+    """Close the notifications and wait until none is left in the page (the "software WebGL" notice
+    lies over the data board: a press on an icon under it would hit the notice)."""
+    def gone():
+        close_notifications(page)
+        return page.locator(".mantine-Notification-closeButton").count() == 0
+    wait_for(gone, timeout, step=0.2, what="the notifications to close")
+
+
+def click_at(page, xy):
+    """Click a point of the canvas (an icon), the notifications cleared and a frame drawn first."""
+    clear_notifications(page)
+    frames_drawn(page, 2)
+    page.mouse.click(*xy)
+
+
 @contextlib.contextmanager
-def identboard_server(sessions_dir, session_file=None):
-    """Start the app on 127.0.0.1, port 0; yields (url, app)."""
+def identboard_server(sessions_dir, session_file=None, port=0):
+    """Start the app on 127.0.0.1, ``port`` (0: a free one); yields (url, app)."""
     from app.server import serve
 
-    server, app = serve(host="127.0.0.1", port=0, session_file=session_file, sessions_dir=str(sessions_dir),
+    server, app = serve(host="127.0.0.1", port=port, session_file=session_file, sessions_dir=str(sessions_dir),
                         block=False)
     try:
         yield f"http://127.0.0.1:{server.get_port()}", app
@@ -103,33 +247,16 @@ def identboard_server(sessions_dir, session_file=None):
         server.stop()
 
 
-@contextlib.contextmanager
-def browser(profile_dir=None):
-    """A Playwright Chromium (persistent context in a fresh user-data dir)."""
-    from playwright.sync_api import sync_playwright
-
-    own = profile_dir is None
-    profile_dir = profile_dir or tempfile.mkdtemp(prefix="identboard-chromium-")
-    with sync_playwright() as p:
-        ctx = p.chromium.launch_persistent_context(
-            profile_dir, executable_path=chromium_path(), headless=True, args=CHROMIUM_ARGS,
-            viewport={"width": 1600, "height": 1000}, accept_downloads=True)
-        try:
-            yield ctx
-        finally:
-            ctx.close()
-            if own:
-                shutil.rmtree(profile_dir, ignore_errors=True)
-
-
 def wait_for(cond, timeout=30.0, step=0.25, what="condition"):
-    t0 = time.time()
-    while time.time() - t0 < timeout:
+    """Poll ``cond()`` every ``step`` s until it is true (returned); TimeoutError after ``timeout`` s."""
+    t_end = time.monotonic() + timeout
+    while True:
         v = cond()
         if v:
             return v
+        if time.monotonic() > t_end:
+            raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
         time.sleep(step)
-    raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
 
 
 def ui_of(app, before=()):
@@ -179,16 +306,20 @@ def pixel(png_path, xy):
 
 
 def drag(page, start, end, steps=14, pause=0.12):
-    """Press at ``start``, move to ``end`` in steps with pauses (slow software WebGL), release."""
+    """Press at ``start``, move to ``end`` in steps, release. The page draws a frame between the
+    phases (software WebGL at 1-2 frames/s, slower on a loaded machine: the press must reach the
+    icon's node, the last move the drop zone); ``pause`` paces the moves above viser's 20 Hz
+    drag-event throttle."""
+    clear_notifications(page)
     page.mouse.move(*start)
-    time.sleep(0.4)
+    frames_drawn(page, 2)
     page.mouse.down()
-    time.sleep(0.4)
+    frames_drawn(page, 2)
     for k in range(1, steps + 1):
         t = k / steps
         page.mouse.move(start[0] + t * (end[0] - start[0]), start[1] + t * (end[1] - start[1]))
         time.sleep(pause)
-    time.sleep(0.8)
+    frames_drawn(page, 3)
     page.mouse.up()
 
 
@@ -207,7 +338,6 @@ def wait_camera(ui, timeout=30):
         want = np.array(L.camera_for(aspect)[0])
         fitted = ui.desk._aspect is not None and abs(ui.desk._aspect - aspect) / aspect < 0.05
         return fitted and np.allclose(at, look, atol=0.3) and np.allclose(pos, want, atol=0.3)
-    time.sleep(0.5)
     return wait_for(ok, timeout, what="the top-down camera")
 
 

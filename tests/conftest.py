@@ -9,6 +9,10 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+# the browser fixture factory (tests/browser_util.py): one Chromium per module, a fresh server and
+# desk per test; imported here so that every test module can ask for them
+from tests.browser_util import chromium, desk, server  # noqa: E402,F401
+
 #: test modules of the app (a viser server, websocket clients, app/ views and layout): marked
 #: ``app`` here, so that ``scripts/test.sh --quick`` (engines and boards) can leave them out
 APP_MODULES = {"test_app", "test_app_kernels", "test_app_selection", "test_crash", "test_load", "test_layout",

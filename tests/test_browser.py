@@ -1,18 +1,19 @@
 """Real browser: Debian's headless Chromium driven by Playwright against identboard on a free port.
 
-One server and one browser for the module; the tests run in order and build on each other
-(desk -> drag & CLOSID -> Bode view -> second tab -> reload -> bad upload -> server restart).
+One Chromium process for the module (``chromium`` of tests/browser_util.py); every test has its
+own server and browser context (the ``desk`` fixture) and sets up what it needs itself (a model
+made through the session's actions where the test is about something else), so the tests are
+independent of each other and of their order (pytest-xdist may run them on different workers).
 Screenshots of the desk and of each panel go to the test's output directory
 (``test-output/browser`` in the repository, or $IDENTBOARD_TEST_OUTPUT).
 """
-import time
 from pathlib import Path
 
 import pytest
 
-from tests.browser_util import (browser_env, canvas_box, chromium_path, drag, icon_xy as _icon_xy, output_dir, pixel,
-                                project, screenshot, ui_of, desk_fit, side_button, wait_camera, wait_desk_fits,
-                                wait_for)
+from tests.browser_util import (canvas_box, chromium_path, click_at, drag, frames_drawn, icon_xy as _icon_xy,
+                                output_dir, pixel, project, screenshot, ui_of, desk_fit, side_button, wait_camera,
+                                wait_desk_fits, wait_drawn, wait_for)
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
@@ -21,56 +22,58 @@ pytest.importorskip("playwright.sync_api")
 OUT = output_dir()
 
 
-def _stop_second_server(state):
-    if "server2" in state:  # test_server_restart_keeps_the_session started it
-        state["server2"].stop()
-
-
-env = browser_env(OUT, teardown=_stop_second_server)
-
-
 def shot(page, name):
     screenshot(page, OUT / f"{name}.png")
 
 
-def shot_desk_fitted(ui, page, name, settle=3):
+def shot_desk_fitted(ui, page, name):
     """Wait for the camera refit, save a screenshot, and check the whole desk is in the canvas and
     fills at least 95 % of its limiting side."""
     wait_desk_fits(ui, page)
-    time.sleep(settle)  # software WebGL draws at 1-2 frames/s
     shot(page, name)
     inside, fill = desk_fit(ui, page)
     assert inside and fill >= 0.95, (name, inside, fill)
 
 
-def test_desk_renders_demo_icons(env):
-    page, app = env["page"], env["app"]
-    page.goto(env["url"])
-    ui = ui_of(app)
-    env["ui"] = ui
-    wait_camera(ui)
+def _closid_model(ui):
+    """The indirect CLOSID model of the demo's maglev loop, made through the session's action (what
+    the CLOSID panel's button calls), for the tests that need a model on the board."""
+    from engines.estimate import ARX
+
+    model = ui.run(ui.actions.closid, "indirect", structure=ARX(3, 3, 1)).result(timeout=120)
+    assert model is not None, list(ui.actions.messages)
+    assert "closid.indirect" in model.origin
+    wait_for(lambda: model.id in ui.desk._nodes, 30, what="the model icon")
+    return model
+
+
+def test_desk_renders_demo_icons(desk, tmp_path):
+    page, ui = desk.page, desk.ui
     s = ui.session
     names = [it.name for it in s.items()]
     assert "maglev experiment" in names
     # every demo item has its icon node in this client's scene
     wait_for(lambda: set(ui.desk._nodes) == {it.id for it in s.items()}, 20, what="all icons")
-    time.sleep(6)  # software WebGL: let the icons and labels render
-    shot(page, "desk")
     # the icon is drawn where the server put it: its light plot background, not the grey board
+    # (screenshots until the software-WebGL canvas has drawn it; a wrong position never passes)
     data = s.boards["data"].items[0]
     xy = _icon_xy(ui, page, data.id)
     from app import layout as L
 
     a = L.AREA["data"]
     board_xy = project(ui, page, (a.x1 - 0.4, a.y0 + 0.4, 0.0))  # an empty corner of the data board
-    icon_px, board_px = pixel(OUT / "desk.png", xy), pixel(OUT / "desk.png", board_xy)
-    assert icon_px.mean() > board_px.mean() + 15, (icon_px, board_px)
+
+    def icon_lighter(path):
+        icon_px, board_px = pixel(path, xy), pixel(path, board_xy)
+        return icon_px.mean() > board_px.mean() + 15
+    wait_drawn(page, tmp_path / "desk.png", icon_lighter, 90, what="the data icon drawn over its board")
+    shot(page, "desk")
     box = canvas_box(page)
     assert box["width"] > 600 and box["height"] > 400
 
 
-def test_drag_maglev_onto_closid_and_run_indirect(env):
-    page, ui = env["page"], env["ui"]
+def test_drag_maglev_onto_closid_and_run_indirect(desk):
+    page, ui = desk.page, desk.ui
     s = ui.session
     maglev = next(it for it in s.boards["data"].items if it.name == "maglev experiment")
     n_models = len(s.boards["model"].items)
@@ -79,31 +82,24 @@ def test_drag_maglev_onto_closid_and_run_indirect(env):
     start = _icon_xy(ui, page, maglev.id)
     cx, cy = L.AREA["closid"].center
     end = project(ui, page, (cx, cy, 0.0))
-    t0 = time.time()
     drag(page, start, end)
-    print(f"drag {time.time() - t0:.1f} s")
     wait_for(lambda: "closid" in ui.panels, 30, what="the CLOSID panel to open after the drop")
-    print(f"panel {time.time() - t0:.1f} s")
     assert ui.session.slots["working_data"] == maglev.id
     panel = ui.panels["closid"]
     assert panel.method.value == "indirect"
-    time.sleep(3)
+    frames_drawn(page)             # the panel has been laid out (the canvas narrowed beside it)
     page.get_by_role("button", name="calculate and copy plant model").click()
     wait_for(lambda: len(ui.session.boards["model"].items) == n_models + 1, 60, what="the model on the model board")
-    print(f"model {time.time() - t0:.1f} s")
     model = ui.session.boards["model"].items[-1]
     assert "closid.indirect" in model.origin
     wait_for(lambda: model.id in ui.desk._nodes, 20, what="the model icon")
-    time.sleep(5)
     shot(page, "panel-closid")
-    page.mouse.move(5, 5)
-    env["model_id"] = model.id
 
 
-def test_bode_view_of_the_model_shows_a_figure(env):
-    page, ui = env["page"], env["ui"]
-    mid = env["model_id"]
-    page.mouse.click(*_icon_xy(ui, page, mid))  # click the model icon: selects it
+def test_bode_view_of_the_model_shows_a_figure(desk):
+    page, ui = desk.page, desk.ui
+    mid = _closid_model(ui).id
+    click_at(page, _icon_xy(ui, page, mid))  # click the model icon: selects it
     wait_for(lambda: mid in ui.session.boards["model"].selected, 20, what="the model to be selected")
     side_button(page, "show views of the selected models").click()
     wait_for(lambda: "evaluate" in ui.panels and ui.panels["evaluate"].plots["bode"].visible, 40,
@@ -113,23 +109,20 @@ def test_bode_view_of_the_model_shows_a_figure(env):
     # the figure is drawn in the browser: plotly made its svg with the curves
     wait_for(lambda: page.locator(".js-plotly-plot .scatterlayer .trace").count() >= 2, 40,
              what="plotly traces in the page")
-    time.sleep(3)
     shot(page, "panel-evaluation")
 
 
 def _open_and_run(page, ui, tool_button, run_button, done, name, timeout=90):
     side_button(page, tool_button).click()
     wait_for(lambda: any(p.title.lower().startswith(name) for p in ui.panels.values()), 30, what=f"the {name} panel")
-    time.sleep(1.5)
+    frames_drawn(page)             # the panel has been laid out (the canvas narrowed beside it)
     page.get_by_role("button", name=run_button).click()
     wait_for(done, timeout, what=f"the {name} result")
 
 
-def test_freqid_orttool_and_robust_panels(env):
-    page, ui = env["page"], env["ui"]
+def test_freqid_orttool_and_robust_panels(desk):
+    page, ui = desk.page, desk.ui
     s = ui.session
-    for k in list(ui.panels):  # one tool at a time on the left
-        ui.close_tool(k)
     n = len(s.boards["model"].items)
     _open_and_run(page, ui, "FREQID frequency-response fit", "fit and put on the model board",
                   lambda: getattr(ui.panels["freqid"], "modal", None) is not None, "freqid")
@@ -141,14 +134,14 @@ def test_freqid_orttool_and_robust_panels(env):
     m = ui.session.boards["model"].items[-1]
     assert "freqid" in m.origin and m.omega_range is not None
     wait_for(lambda: ui.panels["freqid"].plots["fit"].visible, 20, what="the FREQID fit plot")
-    shot_desk_fitted(ui, page, "panel-freqid", settle=3)
+    shot_desk_fitted(ui, page, "panel-freqid")
     ui.close_tool("freqid")
     _open_and_run(page, ui, "ORTTOOL orthonormal bases", "Run (estimate and put on the model board)",
                   lambda: len(ui.session.boards["model"].items) == n + 2, "orttool")
     assert "orttool" in ui.session.boards["model"].items[-1].origin
     assert "proposed from the data" in ui.panels["orttool"].poles_note.content  # data-based basis poles
     wait_for(lambda: ui.panels["orttool"].plots["view1"].visible, 20, what="the ORTTOOL validation view")
-    shot_desk_fitted(ui, page, "panel-orttool", settle=3)
+    shot_desk_fitted(ui, page, "panel-orttool")
     ui.close_tool("orttool")
     _open_and_run(page, ui, "robust RST design (9 steps)", "run steps 2–4",
                   lambda: ui.panels["robust"].plots["poles"].visible, "robust")
@@ -162,20 +155,18 @@ def test_freqid_orttool_and_robust_panels(env):
     assert ui.panels["robust"].state["design"].feasible
     page.get_by_role("button", name="copy the controller to the controller board").click()
     wait_for(lambda: len(ui.session.boards["controller"].items) == nc + 1, 30, what="the new controller")
-    shot_desk_fitted(ui, page, "panel-robust", settle=3)
+    shot_desk_fitted(ui, page, "panel-robust")
     narrow = canvas_box(page)["width"]
     ui.close_tool("robust")
     # the panel closed: the canvas is wider again and the desk grows back to fill it
     wait_for(lambda: canvas_box(page)["width"] > narrow + 100, 20, what="the canvas to widen")
-    shot_desk_fitted(ui, page, "panel-closed", settle=2)
+    shot_desk_fitted(ui, page, "panel-closed")
 
 
-def test_robust_panel_steps_1_to_9(env):
+def test_robust_panel_steps_1_to_9(desk):
     """[HVB] steps 1-9 through the robust panel: design, second experiment (simulated on the
     demo's plant), steps 2-4 on it, and the internal-model controller on the controller board."""
-    page, ui = env["page"], env["ui"]
-    for k in list(ui.panels):
-        ui.close_tool(k)
+    page, ui = desk.page, desk.ui
     _open_and_run(page, ui, "robust RST design (9 steps)", "run steps 2–4",
                   lambda: ui.panels["robust"].plots["poles"].visible, "robust")
     p = ui.panels["robust"]
@@ -198,23 +189,20 @@ def test_robust_panel_steps_1_to_9(env):
     wait_for(lambda: p.plots["eu"].visible, 30, what="the e_u figure")
     q = next(i for i in ui.session.controllers if i.name == "Q-controller")
     assert "STD(e_u)" in q.description and "% lower" in p.t9.content
-    shot_desk_fitted(ui, page, "panel-robust-steps-8-9", settle=3)
+    shot_desk_fitted(ui, page, "panel-robust-steps-8-9")
     ui.close_tool("robust")
 
 
-def test_mimo_demo_through_closid_and_the_mimo_evaluation_views(env):
+def test_mimo_demo_through_closid_and_the_mimo_evaluation_views(desk):
     """Issue 15: the 2 x 2 demo loop dragged onto CLOSID, its controller onto the current-controller
     slot, the object chooser shown, dual-Youla run from the panel's button, and the closed-loop
     views of the MIMO model drawn as matrices in the browser."""
-    page, ui = env["page"], env["ui"]
+    page, ui = desk.page, desk.ui
     from app import layout as L
     from app.panel_base import _choice_label
 
-    for k in list(ui.panels):
-        ui.close_tool(k)
-    page.mouse.move(5, 5)
-    wait_desk_fits(ui, page)       # the canvas widened: icon positions are valid once the camera refits
-    time.sleep(3)
+    wait_desk_fits(ui, page)       # icon positions are valid once the camera has fitted the canvas
+    frames_drawn(page)             # ... and the canvas has drawn the icons there
     s = ui.session
     data = next(it for it in s.boards["data"].items if it.name == "MIMO loop")
     ctrl = next(it for it in s.boards["controller"].items if it.name == "MIMO PI controller")
@@ -235,22 +223,16 @@ def test_mimo_demo_through_closid_and_the_mimo_evaluation_views(env):
              what="the constructed signals, one row per channel")
     panel.method.value = "dual-Youla"
     n = len(s.boards["model"].items)
-    time.sleep(1)
     page.get_by_role("button", name="calculate and copy plant model").click()
     wait_for(lambda: len(ui.session.boards["model"].items) == n + 1, 90, what="the MIMO model on the board")
     model = ui.session.boards["model"].items[-1]
     assert model.model.noutputs == 2 and model.model.ninputs == 2 and model.estimate.details["stabilized"]
     wait_for(lambda: model.id in ui.desk._nodes, 20, what="the MIMO model icon")
-    time.sleep(3)
     shot(page, "panel-closid-mimo")
     ui.close_tool("closid")
     wait_desk_fits(ui, page)
-    time.sleep(3)
-    if any(ui.session.boards[b].selected for b in ui.session.boards):   # the SISO model of the earlier tests
-        side_button(page, "clear selection").click()
-        wait_for(lambda: not any(ui.session.boards[b].selected for b in ui.session.boards), 20,
-                 what="the selection to be cleared")
-    page.mouse.click(*_icon_xy(ui, page, model.id))
+    frames_drawn(page)
+    click_at(page, _icon_xy(ui, page, model.id))
     wait_for(lambda: ui.session.boards["model"].selected == [model.id], 20, what="only the MIMO model selected")
     for k in ("cl_transfers", "cl_poles", "steps", "corr"):
         ui.sidebar.checks[k].value = True
@@ -266,29 +248,14 @@ def test_mimo_demo_through_closid_and_the_mimo_evaluation_views(env):
     assert ev.plots["cl_poles"].visible
     wait_for(lambda: page.locator(".js-plotly-plot .scatterlayer .trace").count() >= 16, 40,
              what="the matrix of curves drawn by plotly in the page")
-    time.sleep(3)
     shot(page, "panel-evaluation-mimo")
-    for k in ("cl_transfers", "steps", "corr"):
-        ui.sidebar.checks[k].value = False
-    ui.sidebar.checks["bode"].value = True
-    ui.close_tool("evaluate")
-    # the later tests work on the maglev loop: put its data and controller back into the slots
-    for slot, name, board in (("working_data", "maglev experiment", "data"), ("current_controller", "maglev C0",
-                                                                             "controller")):
-        it = next(i for i in s.boards[board].items if i.name == name)
-        ui.run(ui.actions.drop, it.id, slot).result(timeout=20)
-    assert ui.session.slots["working_data"] != data.id and ui.session.slots["current_controller"] != ctrl.id
-    side_button(page, "clear selection").click()
-    wait_for(lambda: not ui.session.boards["model"].selected, 20, what="the selection to be cleared")
 
 
-def test_freqid_mimo_matrix_bode_view(env):
+def test_freqid_mimo_matrix_bode_view(desk):
     """FREQID on the demo's 3x3 wafer-stepper response: left and right MFD fits, the 3x3 matrix of
     Bode magnitude plots (data and model) drawn in the browser, fit per element, McMillan degree."""
-    page, ui = env["page"], env["ui"]
+    page, ui = desk.page, desk.ui
     s = ui.session
-    for k in list(ui.panels):
-        ui.close_tool(k)
     wafer = next(it for it in s.boards["frequency"].items if it.name == "wafer stepper 3x3")
     side_button(page, "FREQID frequency-response fit").click()
     wait_for(lambda: "freqid" in ui.panels and ui.panels["freqid"].panel is not None, 30, what="the FREQID panel")
@@ -302,7 +269,6 @@ def test_freqid_mimo_matrix_bode_view(env):
         panel.na.value = 16
         panel.nb.value = 1
         panel.plots["fit_matrix"].visible = False
-        time.sleep(1.5)
         page.get_by_role("button", name="fit and put on the model board").click()
         # FREQID's model dialog (name, description, evaluation range) before the board
         page.get_by_role("button", name="put the new model on the board").wait_for(timeout=90_000)
@@ -322,34 +288,36 @@ def test_freqid_mimo_matrix_bode_view(env):
     wait_for(lambda: page.locator(".js-plotly-plot .scatterlayer .trace").count() >= 18, 40,
              what="data and model traces in the page")
     page.locator(".js-plotly-plot").last.scroll_into_view_if_needed()
-    time.sleep(2)
     shot(page, "panel-freqid-mimo")
-    ui.close_tool("freqid")
 
 
-def test_session_script_download_replays_the_clicks(env, tmp_path):
-    """Issue 12: the session built by the clicks of the tests above (CLOSID by drag and Run, FREQID
-    LS through the model dialog and the 3x3 fits, ORTTOOL Run, the robust steps 1-9, MIMO
-    dual-Youla) downloaded from the side panel as a Python script, run headless, rebuilds the same
-    session item by item."""
+def test_session_script_download_replays_the_session(desk, tmp_path):
+    """Issue 12: a session built by the app's actions (CLOSID indirect, FREQID LS, ORTTOOL: what the
+    panels' buttons call) downloaded from the side panel as a Python script, run headless,
+    rebuilds the same session item by item."""
     import subprocess
     import sys
 
     from boards.session import Session
     from tests.test_script import assert_same_session
 
-    page, ui = env["page"], env["ui"]
+    page, ui = desk.page, desk.ui
+    s = ui.session
+    _closid_model(ui)
+    pi = s.data.by_name("PI loop")
+    assert ui.run(ui.actions.freqid, s.frequency.by_name("flexible FRF").id, 4, 3).result(timeout=120) is not None
+    assert ui.run(ui.actions.orttool, data_id=pi.id, poles=[0.5, 0.7], n=4).result(timeout=120) is not None
     page.get_by_text("File", exact=True).click()           # the side panel's File folder opens
-    time.sleep(1)
     try:
         with page.expect_download(timeout=90_000) as dl:
             side_button(page, "session as Python script").click()
     except Exception as exc:
         raise AssertionError(f"no download: status {list(ui.actions.messages)}") from exc
-    page.get_by_text("File", exact=True).click()           # and closes again, as the later tests expect
     script = tmp_path / dl.value.suggested_filename
     dl.value.save_as(script)
-    assert script.name.endswith(".py") and "s.identify_closid(" in script.read_text()
+    text = script.read_text()
+    assert script.name.endswith(".py")
+    assert all(f"s.{a}(" in text for a in ("identify_closid", "fit_freqid", "fit_orttool")), text[-2000:]
     out = tmp_path / "rebuilt.idb"
     root = str(Path(__file__).resolve().parent.parent)
     r = subprocess.run([sys.executable, str(script), "--save", str(out)], capture_output=True, text=True,
@@ -359,11 +327,12 @@ def test_session_script_download_replays_the_clicks(env, tmp_path):
     assert_same_session(ui.session, Session.load(out), rtol=1e-8)
 
 
-def test_two_tabs_are_isolated(env):
-    page, ui, app, ctx = env["page"], env["ui"], env["app"], env["ctx"]
+def test_two_tabs_are_isolated(desk):
+    page, ui, app, ctx = desk.page, desk.ui, desk.app, desk.ctx
+    _closid_model(ui)                      # work in the first tab
     before = set(app.clients)
     page2 = ctx.new_page()
-    page2.goto(env["url"])
+    page2.goto(desk.url)
     ui2 = ui_of(app, before)
     assert ui2.session is not ui.session
     # the second tab starts from the demo session: no model from the first tab
@@ -377,14 +346,14 @@ def test_two_tabs_are_isolated(env):
     assert all(it.name != "renamed in tab 2" for it in ui.session.items())
     assert ui.session.version == v1
     wait_camera(ui2)
-    time.sleep(4)
     shot(page2, "desk-tab2")
-    env["page2"] = page2
 
 
-def test_reload_restores_the_boards(env):
-    page, app = env["page"], env["app"]
-    old = env["ui"]
+def test_reload_restores_the_boards(desk):
+    page, app, old = desk.page, desk.app, desk.ui
+    d = old.session.boards["data"].items[0]
+    old.run(old.actions.rename, d.id, "renamed before the reload").result(timeout=20)
+    old.session.flush_autosave(30)
     n = {k: [it.id for it in b.items] for k, b in old.session.boards.items()}
     before = set(app.clients)
     page.bring_to_front()  # a tab in the background renders nothing: it tells its token once shown
@@ -392,39 +361,51 @@ def test_reload_restores_the_boards(env):
     ui = ui_of(app, before - {old.client.client_id})
     wait_for(lambda: ui.client.client_id != old.client.client_id, 20, what="a new client after reload")
     assert {k: [it.id for it in b.items] for k, b in ui.session.boards.items()} == n
-    env["ui"] = ui
+    assert ui.session.find(d.id).name == "renamed before the reload"
     wait_camera(ui)
 
 
-def test_bad_upload_shows_an_error_and_changes_nothing(env, tmp_path):
-    page, ui = env["page"], env["ui"]
+def test_bad_upload_shows_an_error_and_changes_nothing(desk, tmp_path):
+    page, ui = desk.page, desk.ui
     bad = tmp_path / "bad.csv"
     bad.write_text("u,y\n1,2\nthree,4\n")
     v0, items0 = ui.session.version, [it.id for it in ui.session.items()]
     page.get_by_text("File", exact=True).click()
-    time.sleep(1)
-    page.locator("input[type=file]").first.set_input_files(str(bad))
+    page.locator("input[type=file]").first.set_input_files(str(bad))   # waits for the input to exist
     wait_for(lambda: page.get_by_text("Import bad.csv").count() > 0, 30, what="the error notification")
     assert ui.session.version == v0
     assert [it.id for it in ui.session.items()] == items0
-    time.sleep(1)
     shot(page, "bad-upload")
 
 
-def test_server_restart_restores_the_tab(env):
+def test_server_restart_restores_the_tab(desk):
+    """The server stops and starts again on the same port and sessions directory: the reloaded
+    tab gets its own session back (its token kept in the browser)."""
+    page, app, ui = desk.page, desk.app, desk.ui
+    d = ui.session.boards["data"].items[0]
+    ui.run(ui.actions.rename, d.id, "kept across the restart").result(timeout=20)
+    ui.session.flush_autosave(30)
+    n = {k: [it.id for it in b.items] for k, b in ui.session.boards.items()}
     from app.server import serve
 
-    page, app = env["page"], env["app"]
-    ui = env["ui"]
-    env["page2"].close()  # tab 2 closed: tab 1 (the most recently active) must get its own session back
-    n = {k: [it.id for it in b.items] for k, b in ui.session.boards.items()}
     port = app.server.get_port()
     app.server.stop()
-    time.sleep(1.0)
-    server2, app2 = serve(host="127.0.0.1", port=port, sessions_dir=str(env["sessions"]), block=False)
-    env["server2"] = server2
-    page.bring_to_front()
-    page.reload()
-    ui2 = ui_of(app2)
-    assert {k: [it.id for it in b.items] for k, b in ui2.session.boards.items()} == n
-    assert "session restored" in list(ui2.actions.messages)
+
+    def restarted():   # on the same port (the tab's URL), once the old server has let it go
+        try:
+            server2, app2 = serve(host="127.0.0.1", port=port, sessions_dir=str(desk.sessions), block=False)
+        except OSError:
+            return None
+        if server2.get_port() != port:   # viser took the next free port instead
+            server2.stop()
+            return None
+        return app2
+    app2 = wait_for(restarted, 30, step=0.2, what=f"port {port} free for the restarted server")
+    try:
+        page.reload()
+        ui2 = ui_of(app2)
+        assert {k: [it.id for it in b.items] for k, b in ui2.session.boards.items()} == n
+        assert ui2.session.find(d.id).name == "kept across the restart"
+        assert "session restored" in list(ui2.actions.messages)
+    finally:
+        app2.server.stop()

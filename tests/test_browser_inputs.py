@@ -1,22 +1,19 @@
 """Real browser (issue 13): the first-run guide on the desk, and re-importing a file after an error.
 
-Own server and browser (a fresh profile: a first visit); the tests run in order.
-Screenshots go to ``test-output/browser`` (or $IDENTBOARD_TEST_OUTPUT).
+Each test has its own server and browser context (the ``desk`` fixture: a fresh profile, so a
+first visit). Screenshots go to ``test-output/browser`` (or $IDENTBOARD_TEST_OUTPUT).
 """
-import time
-
 import numpy as np
 import pytest
 
-from tests.browser_util import (browser_env, chromium_path, click_side, drag, icon_xy as _icon_xy, output_dir,
-                                pixel as _pixel, project, screenshot, ui_of, wait_camera, wait_for)
+from tests.browser_util import (chromium_path, click_side, drag, icon_xy as _icon_xy, output_dir, pixel as _pixel,
+                                project, screenshot, ui_of, wait_camera, wait_drawn, wait_for)
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
 pytest.importorskip("playwright.sync_api")
 
 OUT = output_dir()
-env = browser_env(OUT)
 
 
 def _shot(page, name):
@@ -26,33 +23,36 @@ def _shot(page, name):
 _RECTS = {}  # zone -> the guide panel's rectangle where it was last drawn (kept across reloads)
 
 
-def _guide_on_screen(ui, page, zone, name):
+def _guide_on_screen(ui, page, zone, name, expected=True, timeout=60):
     """Whether the guide's panel is drawn over the zone: a point near the bottom of the panel's
     rectangle (below its text and below the zone's own hint) against the zone's corner (outside the
-    panel), in a screenshot."""
+    panel), in a screenshot. Screenshots are taken until that is ``expected`` (software WebGL draws
+    1-2 frames/s) or ``timeout`` s pass; returns (drawn as expected, the two colours)."""
     from app import layout as L
 
-    time.sleep(4)  # software WebGL: 1-2 frames/s
-    path = _shot(page, name)
     a = L.AREA[zone]
     _RECTS.update(ui.desk.guide.rects)
     x0, y0, x1, _y1 = _RECTS[zone]
-    centre = _pixel(path, project(ui, page, ((x0 + x1) / 2, y0 + 0.06, 0.2)))
-    corner = _pixel(path, project(ui, page, (a.x0 + 0.05, a.y0 + 0.05, 0.0)))
-    diff = float(np.abs(centre - corner).max())
-    return diff > 25, (centre, corner)
+    seen = []
+
+    def as_expected(path):
+        centre = _pixel(path, project(ui, page, ((x0 + x1) / 2, y0 + 0.06, 0.2)))
+        corner = _pixel(path, project(ui, page, (a.x0 + 0.05, a.y0 + 0.05, 0.0)))
+        seen[:] = [centre, corner]
+        return (float(np.abs(centre - corner).max()) > 25) == expected
+    try:
+        wait_drawn(page, OUT / f"{name}.png", as_expected, timeout, what=f"the guide {'on' if expected else 'off'}")
+    except AssertionError:
+        return not expected, tuple(seen)
+    return expected, tuple(seen)
 
 
-def test_first_run_guide_shows_advances_and_stays_dismissed(env):
+def test_first_run_guide_shows_advances_and_stays_dismissed(desk):
     from app import layout as L
 
-    page, app = env["page"], env["app"]
-    page.goto(env["url"])
-    ui = ui_of(app)
-    wait_camera(ui)
+    page, app, ui = desk.page, desk.app, desk.ui
     g = ui.desk.guide
-    time.sleep(2)   # the guide has read the (empty) local storage
-    assert g.visible and g.step == 0
+    wait_for(lambda: g.visible and g.step == 0, 20, what="the guide at step 1 (the local storage is empty)")
     on, px = _guide_on_screen(ui, page, "closid", "guide-step1")
     assert on, px
     # step 1: drag maglev experiment onto CLOSID
@@ -61,7 +61,6 @@ def test_first_run_guide_shows_advances_and_stays_dismissed(env):
     drag(page, _icon_xy(ui, page, maglev.id), project(ui, page, (*L.AREA["closid"].center, 0.0)))
     wait_for(lambda: g.step == 1, 30, what="the guide at step 2")
     wait_for(lambda: "closid" in ui.panels, 30, what="the CLOSID panel")
-    time.sleep(3)
     # step 2: run indirect
     n = len(s.models.items)
     page.get_by_role("button", name="calculate and copy plant model").click()
@@ -71,7 +70,6 @@ def test_first_run_guide_shows_advances_and_stays_dismissed(env):
     assert model.name == "indirect ARX(3,3,1) on maglev experiment"
     ui.close_tool("closid")
     wait_camera(ui)
-    time.sleep(3)
     on, px = _guide_on_screen(ui, page, "evaluate", "guide-step3")
     assert on, px
     # step 3: the model onto the evaluation views
@@ -82,7 +80,7 @@ def test_first_run_guide_shows_advances_and_stays_dismissed(env):
     click_side(page, "hide first-run guide")
     wait_for(lambda: not g.visible, 20, what="the guide hidden")
     wait_camera(ui)
-    on, px = _guide_on_screen(ui, page, "evaluate", "guide-dismissed")
+    on, px = _guide_on_screen(ui, page, "evaluate", "guide-dismissed", expected=False)
     assert not on, px
     # a reload keeps it hidden (remembered in the browser), the button brings it back
     before = set(app.clients)
@@ -91,26 +89,23 @@ def test_first_run_guide_shows_advances_and_stays_dismissed(env):
     wait_for(lambda: ui2.client.client_id != ui.client.client_id, 20, what="a new client")
     wait_camera(ui2)
     wait_for(lambda: not ui2.desk.guide.visible, 20, what="the guide to stay hidden after the reload")
-    on, px = _guide_on_screen(ui2, page, "closid", "guide-after-reload")
+    on, px = _guide_on_screen(ui2, page, "closid", "guide-after-reload", expected=False)
     assert not on, px
     click_side(page, "show first-run guide")
     wait_for(lambda: ui2.desk.guide.visible, 20, what="the guide back")
-    env["ui"] = ui2
 
 
-def test_the_same_file_again_after_an_error_is_imported(env, tmp_path):
-    page, ui = env["page"], env["ui"]
+def test_the_same_file_again_after_an_error_is_imported(desk, tmp_path):
+    page, ui = desk.page, desk.ui
     f = tmp_path / "steps.csv"
     f.write_text("u,y\n" + "\n".join(f"{i % 3},{i % 5}" for i in range(50)) + "\n")
     n = len(ui.session.data.items)
     click_side(page, "File", text=True)
-    time.sleep(1)
     page.locator("input[type=file]").first.set_input_files(str(f))
     wait_for(lambda: page.get_by_text("set the sampling time Ts of the imported data").count() > 0, 30,
              what="the error in the user's words")
     assert len(ui.session.data.items) == n
-    ui.sidebar.import_ts.value = 0.01   # the user sets Ts ...
-    time.sleep(1)
+    ui.sidebar.import_ts.value = 0.01   # the user sets Ts (the upload handler reads it on the server) ...
     page.locator("input[type=file]").first.set_input_files(str(f))   # ... and chooses the same file again
     wait_for(lambda: len(ui.session.data.items) == n + 1, 30, what="the file imported")
     item = ui.session.data.items[-1]

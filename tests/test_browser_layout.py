@@ -49,7 +49,7 @@ env = browser_env(OUT, viewport=(1500, 900), desk=True, teardown=_write_measures
 
 
 def _shot(page, name, docs=False):
-    screenshot(page, OUT / f"layout-{name}.png", settle=1.0)  # software WebGL draws at 1-2 frames/s
+    screenshot(page, OUT / f"layout-{name}.png")  # after 3 frames drawn (software WebGL: 1-2 frames/s)
     if docs and DOCS is not None:
         page.screenshot(path=str(DOCS / f"{name}.png"))
 

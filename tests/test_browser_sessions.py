@@ -8,8 +8,8 @@ import time
 
 import pytest
 
-from tests.browser_util import (browser_env, chromium_path, drag, icon_xy, output_dir, project, screenshot, ui_of,
-                                wait_camera, wait_for)
+from tests.browser_util import (browser_env, chromium_path, drag, frames_drawn, icon_xy, output_dir, project,
+                                screenshot, ui_of, wait_camera, wait_for)
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
@@ -90,7 +90,6 @@ def test_sessions_menu_lists_renames_duplicates_opens_and_deletes(env):
     assert len(infos) == 4, [(i.label, i.n_items) for i in infos]
     assert env["token_c"] in [i.token for i in infos]
     page.get_by_text("Sessions", exact=True).click()
-    time.sleep(1.5)
     shot(page, "sessions-menu")
     # rename this session (journaled, undoable) and a closed one (its file)
     ui.run(app.rename_session, ui, infos[0].token, "maglev study").result(timeout=30)
@@ -138,7 +137,7 @@ def test_undo_button_after_a_drop_on_the_bin(env):
 
     page, ui = env["page"], env["ui"]
     wait_camera(ui)
-    time.sleep(3)
+    frames_drawn(page)                 # the icons drawn where the camera shows them
     s = ui.session
     item = s.boards["data"].items[0]
     before = s.to_bytes()
@@ -152,8 +151,7 @@ def test_undo_button_after_a_drop_on_the_bin(env):
     page.get_by_role("button", name="delete", exact=True).click()
     wait_for(lambda: item.id not in [it.id for it in s.items()], 30, what="the item to go in the bin")
     wait_for(lambda: not ui.sidebar.sessions.undo_btn.disabled, 10, what="the undo button")
-    time.sleep(1.0)
-    page.get_by_role("button", name="undo drop").click()
+    page.get_by_role("button", name="undo drop").click()     # Playwright waits until it is enabled
     wait_for(lambda: item.id in [it.id for it in s.items()], 30, what="the undo")
     assert s.to_bytes() == before
     # Ctrl+Shift+Z redoes (viser's command-palette hotkey), Ctrl+Z undoes again
@@ -164,5 +162,4 @@ def test_undo_button_after_a_drop_on_the_bin(env):
     page.keyboard.press("Control+Z")
     wait_for(lambda: item.id in [it.id for it in s.items()], 30, what="the undo by hotkey")
     assert s.to_bytes() == before
-    time.sleep(2)
     shot(page, "after-undo")
