@@ -135,6 +135,7 @@ def worked():
     return s
 
 
+@pytest.mark.slow   # Monte-Carlo / subprocess runs: in the full run, not in --quick
 def test_the_script_rebuilds_the_session_item_by_item(worked, tmp_path):
     written = worked.to_script(tmp_path / "replay.py")
     assert written[0] == tmp_path / "replay.py"
@@ -153,6 +154,7 @@ def test_the_script_from_a_saved_session_is_the_same(worked, tmp_path):
     assert Session.from_bytes(back.to_bytes()) == back
 
 
+@pytest.mark.slow   # Monte-Carlo / subprocess runs: in the full run, not in --quick
 def test_embedded_script_runs_alone(tmp_path):
     s = Session.demo()
     s.identify_closid("indirect", structure=ARX(3, 3, 1), name="the model")
@@ -180,6 +182,7 @@ def test_failed_and_nested_actions(tmp_path):
     assert [e.op for e in s.journal[n:]] == ["drop"]  # rolled back with the session
 
 
+@pytest.mark.slow   # Monte-Carlo / subprocess runs: in the full run, not in --quick
 def test_cli_export_script(tmp_path, worked):
     src = tmp_path / "worked.idb"
     worked.save(src)

@@ -41,6 +41,7 @@ def test_arx_true_orders_chosen_in_most_seeds(criterion, min_rate):
     assert np.mean(hits) >= min_rate, np.mean(hits)
 
 
+@pytest.mark.slow   # Monte-Carlo / subprocess runs: in the full run, not in --quick
 @pytest.mark.parametrize("criterion, min_rate", [("mdl", 0.9), ("aic", 0.6)])
 def test_oe_true_orders_chosen_in_most_seeds(criterion, min_rate):
     hits = [_orders(scan(oe_data(s), "OE", criterion, nb=range(1, 4), nf=range(1, 4), nk=range(1, 3)).best,

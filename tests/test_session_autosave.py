@@ -261,6 +261,7 @@ def test_kill_in_the_middle_of_a_write(tmp_path):
     assert not list((tmp_path / "auto").glob("*.tmp"))
 
 
+@pytest.mark.slow   # Monte-Carlo / subprocess runs: in the full run, not in --quick
 def test_kill_at_random_moments(tmp_path):
     """SIGKILL at several moments during a stream of autosaves; each time the file loads."""
     count = 0

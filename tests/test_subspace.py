@@ -111,6 +111,7 @@ def _noisy(seed, N, sigma=0.3):
     return A, B, C, K, u, _simulate(A, B, C, np.zeros((2, 2)), u, K, e)
 
 
+@pytest.mark.slow   # Monte-Carlo / subprocess runs: in the full run, not in --quick
 def test_consistent_with_innovation_noise():
     """Monte Carlo: errors of G and of the noise model shrink like 1/sqrt(N), no bias."""
     A, B, C, K = _system_2x2()
@@ -134,6 +135,7 @@ def test_consistent_with_innovation_noise():
     assert err[16000][0] < 0.03 and err[16000][1] < 0.05
 
 
+@pytest.mark.slow   # Monte-Carlo / subprocess runs: in the full run, not in --quick
 def test_covariance_matches_monte_carlo_spread():
     """The Gauss-approximation std of G(e^{iw}) agrees with the spread over noise realisations."""
     N, w = 4000, np.array([0.3, 1.0])

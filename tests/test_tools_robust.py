@@ -42,6 +42,7 @@ def test_steps_5_to_7_from_the_model_equal_design_robust(steps):
     assert len(s.controllers.items) == n + 1 and s.controllers.items[-1].name == "copied"
 
 
+@pytest.mark.slow   # Monte-Carlo / subprocess runs: in the full run, not in --quick
 def test_sample_check_is_the_same_in_process_and_on_a_pool(steps):
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor

@@ -81,6 +81,7 @@ CASES = {
     ("OE", oe_data, lambda d: OE(2, 2, 1).fit(d), 150),
     ("N4SID", oe_data, lambda d: N4SID(2).fit(d), 60),
 ])
+@pytest.mark.slow   # Monte-Carlo / subprocess runs: in the full run, not in --quick
 def test_95_percent_bands_cover_the_truth_in_90_to_99_percent(name, make, fit, runs):
     # measured: ARX 0.94 / 0.95 / 0.93 / 0.95; OE 0.955 / 0.96 / 0.95 / 0.98; N4SID 0.94 / 0.95 / 0.92 / 0.98
     mag, phase, step, pol = _coverage(make, fit, runs)
@@ -89,6 +90,7 @@ def test_95_percent_bands_cover_the_truth_in_90_to_99_percent(name, make, fit, r
     assert 0.90 <= pol <= 0.995, pol
 
 
+@pytest.mark.slow   # Monte-Carlo / subprocess runs: in the full run, not in --quick
 @pytest.mark.parametrize("name, runs", [("indirect", 100), ("two_stage", 80), ("coprime", 80),
                                         ("dual_youla", 100)])
 def test_closid_95_percent_bands_cover_the_truth_in_90_to_99_percent(name, runs):
