@@ -80,12 +80,14 @@ def _mypy(*paths: str) -> tuple[int, list[str], str]:
     return status, [line for line in stdout.splitlines() if ": error:" in line], stderr
 
 
+@pytest.mark.slow   # a mypy run (cold cache: tens of seconds): in the full run, not in --quick
 def test_mypy_finds_no_error() -> None:
     status, errors, stderr = _mypy()
     assert status == 0 and not errors, (f"mypy (exit {status}) found {len(errors)} errors:\n"
                                         + "\n".join(errors) + "\n" + stderr)
 
 
+@pytest.mark.slow   # a mypy run (cold cache: tens of seconds): in the full run, not in --quick
 def test_mypy_reports_a_type_error(tmp_path: Path) -> None:
     # the check is not vacuous: with the same configuration, a wrong call of a typed engine
     # function (a str where a float is expected) is one error naming the argument
@@ -125,6 +127,7 @@ def test_annotated_lists_every_module_once() -> None:
     assert on_disk - set(ANNOTATED) == set(), "modules missing from ANNOTATED"
 
 
+@pytest.mark.slow   # a mypy run (cold cache: tens of seconds): in the full run, not in --quick
 def test_mypy_checks_the_mixins_against_session(tmp_path: Path) -> None:
     # boards.board.SessionHost (the mixins' base for mypy) gives them Session's own bound methods:
     # a mixin calling one with a wrong argument type, an unknown keyword, a return taken as the wrong
