@@ -16,6 +16,11 @@ from pathlib import Path
 from typing import Any, Callable, Iterator
 
 import mypy.api  # the test extra of pyproject.toml installs it
+import pytest
+
+# the mypy runs share one incremental cache (.mypy_cache): under pytest-xdist they stay on one
+# worker (scripts/test.sh runs --dist loadgroup), so no two processes write the cache at once
+pytestmark = pytest.mark.xdist_group("mypy")
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -97,12 +102,14 @@ def _mypy(*paths: str) -> tuple[int, list[str], str]:
     return status, [line for line in stdout.splitlines() if ": error:" in line], stderr
 
 
+@pytest.mark.slow   # a mypy run (cold cache: tens of seconds): in the full run, not in --quick
 def test_mypy_finds_no_error() -> None:
     status, errors, stderr = _mypy()
     assert status == 0 and not errors, (f"mypy (exit {status}) found {len(errors)} errors:\n"
                                         + "\n".join(errors) + "\n" + stderr)
 
 
+@pytest.mark.slow   # a mypy run (cold cache: tens of seconds): in the full run, not in --quick
 def test_mypy_reports_a_type_error(tmp_path: Path) -> None:
     # the check is not vacuous: with the same configuration, a wrong call of a typed engine
     # function (a str where a float is expected) is one error naming the argument
@@ -152,6 +159,7 @@ def test_no_module_has_its_errors_ignored() -> None:
     assert ignored == [], ignored
 
 
+@pytest.mark.slow   # a mypy run (cold cache: tens of seconds): in the full run, not in --quick
 def test_mypy_reports_a_type_error_in_app(tmp_path: Path) -> None:
     # app/ is typed as engines/ are: a wrong call of an app function (a str for the float width of
     # the desk's text fitting) is one error naming the argument
@@ -161,6 +169,7 @@ def test_mypy_reports_a_type_error_in_app(tmp_path: Path) -> None:
     assert status == 1 and len(errors) == 1 and "fit_text" in errors[0] and '"width"' in errors[0], errors
 
 
+@pytest.mark.slow   # a mypy run (cold cache: tens of seconds): in the full run, not in --quick
 def test_mypy_checks_the_mixins_against_session(tmp_path: Path) -> None:
     # boards.board.SessionHost (the mixins' base for mypy) gives them Session's own bound methods:
     # a mixin calling one with a wrong argument type, an unknown keyword, a return taken as the wrong
