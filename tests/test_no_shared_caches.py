@@ -35,9 +35,9 @@ def test_the_scan_finds_a_cache(monkeypatch):
 
 def test_the_caches_are_bounded():
     from engines import optimize
-    from engines.freqid import vf
+    from engines.freqid import vf, vf_realise
 
-    for cached in (optimize._lower_mask, vf._gelsy_lwork, vf._sigma_index, vf._modal_index):
+    for cached in (optimize._lower_mask, vf._gelsy_lwork, vf._sigma_index, vf_realise._modal_index):
         assert isinstance(cached, functools._lru_cache_wrapper) and cached.cache_info().maxsize
     flat, b = vf._sigma_index(1, 1)
     assert not b.flags.writeable   # shared between calls: read-only
