@@ -107,8 +107,7 @@ def _filtered_ls_estimate(d, c, filter_structure, filter_order, parametrization)
     from engines import robust
     filt = robust.data_filter(d.data, c.controller, structure=filter_structure, order=filter_order)
     ls = robust.filtered_ls(d.data, c.controller, filt, parametrization=parametrization)
-    # the LS covariance N/(N-n) V [sum phi phi^T]^-1 ((11) without the chi^2 quantile)
-    cov = ls.V * ls.N / max(ls.N - ls.n, 1) * np.linalg.pinv(np.asarray(ls.information, float))
+    cov = ls.covariance   # the LS covariance ((11) without the chi^2 quantile)
     est = Estimate(model=ls.model(d.data.Ts), method="robust.filtered_ls",
                    settings={"filter_structure": filter_structure, "filter_order": filter_order,
                              "parametrization": parametrization if isinstance(parametrization, (str, tuple))

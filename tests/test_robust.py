@@ -497,8 +497,8 @@ def test_ellipsoid_from_covariance_equals_step5_and_boundary_poles_equal_roots()
     K = info["controller"]
     filt = robust.data_filter(data, K, structure="armax", order=2)
     ls = robust.filtered_ls(data, K, filt)
-    cov = ls.V * ls.N / (ls.N - ls.n) * np.linalg.inv(ls.information)
-    e1, e2 = robust.ellipsoid(ls, 0.95), robust.ellipsoid_from_covariance(ls.theta, cov, 0.95, ls.structure)
+    # the covariance the session stores with the plant model gives step 5's ellipsoid back
+    e1, e2 = robust.ellipsoid(ls, 0.95), robust.ellipsoid_from_covariance(ls.theta, ls.covariance, 0.95, ls.structure)
     np.testing.assert_allclose(e2.P, e1.P, rtol=1e-12)
     np.testing.assert_allclose(e2.center, e1.center)
     bp = robust.boundary_poles(e1, K, n=50)
@@ -508,6 +508,6 @@ def test_ellipsoid_from_covariance_equals_step5_and_boundary_poles_equal_roots()
     with pytest.raises(DataError, match="parameters"):
         robust.ellipsoid_from_covariance([1.0, 2.0, 3.0], np.eye(3), 0.9)
     with pytest.raises(DataError, match="confidence"):
-        robust.ellipsoid_from_covariance(ls.theta, cov, 1.0)
+        robust.ellipsoid_from_covariance(ls.theta, ls.covariance, 1.0)
     with pytest.raises(DataError, match="Ellipsoid"):
-        robust.boundary_poles(cov, K)
+        robust.boundary_poles(ls.covariance, K)

@@ -150,6 +150,13 @@ class FilteredLS:
     def n(self) -> int:
         return self.theta.size
 
+    @property
+    def covariance(self) -> np.ndarray:
+        """The least-squares parameter covariance ``N/(N-n) V [sum phi phi']^-1``: the ellipsoid's
+        matrix of eq. (11) without the chi-square quantile (what :func:`ellipsoid_from_covariance`
+        takes; a pseudo-inverse where the regressors are rank-deficient)."""
+        return self.V * self.N / max(self.N - self.n, 1) * np.linalg.pinv(np.asarray(self.information, float))
+
     def model(self, Ts: float = 1.0) -> LTIModel:
         return self.structure.model(self.theta, Ts)
 
