@@ -191,6 +191,21 @@ def _pick(options, prefix):
     return found[0]
 
 
+def _downloads_complete(inner_frames):
+    """Names of the files whose download (start and every part) is in ``inner_frames`` (the
+    decompressed msgpack of server frames)."""
+    import msgspec
+
+    starts, parts = {}, {}
+    for raw in inner_frames:
+        for m in msgspec.msgpack.decode(raw)["messages"]:
+            if m.get("type") == "FileTransferStartDownload":
+                starts[m["transfer_uuid"]] = m
+            elif m.get("type") == "FileTransferPart":
+                parts.setdefault(m["transfer_uuid"], set()).add(m["part_index"])
+    return {m["filename"] for t, m in starts.items() if len(parts.get(t, ())) == m["part_count"]}
+
+
 def test_no_websocket_message_holds_the_plant(tmp_path, monkeypatch):
     pytest.importorskip("websockets")
     import asyncio
@@ -244,7 +259,10 @@ def test_no_websocket_message_holds_the_plant(tmp_path, monkeypatch):
             k = len(frames)
             await c.click_button(c.widget("GuiButtonMessage", "download session file"))
             await c.click_button(c.widget("GuiButtonMessage", "session as Python script"))
-            await c.wait(lambda: len(frames) > k + 4, 30)
+            # wait for both files, every part (not a frame count: the two downloads may share a
+            # frame, and no other traffic is due after them since the app has no timers)
+            want = {"identboard-session.idb", "identboard-session.py"}
+            await c.wait(lambda: _downloads_complete(frames[k::2]) >= want, 30)
             ui = next(iter(app.clients.values()))
             seen["download"] = ui.actions.session_bytes()
             seen["hidden"] = dict(ui.session.hidden_plants)
