@@ -1032,11 +1032,13 @@ def test_largest_allowed_responses_take_bounded_work(monkeypatch):
     """The largest allowed responses are computed with a bounded number of simulations (one per
     input channel, whatever n) and the largest allowed cancellation with at most one SVD per
     candidate degree: the work is counted, not timed."""
-    sims = _counting(monkeypatch, evaluate, "lsim")
+    from engines.evaluate import loop as ev_loop, responses as ev_responses
+
+    sims = _counting(monkeypatch, ev_loop, "lsim")       # the modules that simulate
     out = guard(evaluate.step_responses, G, C, n=evaluate.MAX_RESPONSE_SAMPLES)
     assert not isinstance(out, DataError) and out.T.shape[0] == evaluate.MAX_RESPONSE_SAMPLES
     assert sims[0] == 2                     # SISO loop: one simulation per loop input (r, d)
-    sims[0] = 0
+    sims = _counting(monkeypatch, ev_responses, "lsim")
     out = guard(evaluate.impulse_response, G, n=evaluate.MAX_RESPONSE_SAMPLES)
     assert not isinstance(out, DataError) and out.h.shape[0] == evaluate.MAX_RESPONSE_SAMPLES
     assert sims[0] == 1
