@@ -23,7 +23,8 @@ python3 -m pip install -q -e '.[test]'
 # tests share one expensive server fixture per module), which stay together on one worker.
 xdist=(-n "${IDENTBOARD_TEST_WORKERS:-2}" --dist loadgroup)
 if [ "$quick" = 1 ]; then
-    python3 -m pytest -q "${xdist[@]}" -m "not browser and not slow and not app" ${args[@]+"${args[@]}"}
+    # the fuzz tests draw a third (engines) or half (boards) of their examples: the full run draws all
+    IDENTBOARD_FUZZ_SCALE="${IDENTBOARD_FUZZ_SCALE:-0.5}" python3 -m pytest -q "${xdist[@]}" -m "not browser and not slow and not app" ${args[@]+"${args[@]}"}
 else
     python3 -m pytest -q "${xdist[@]}" ${args[@]+"${args[@]}"}
 fi

@@ -16,7 +16,7 @@ from tests.browser_util import chromium, desk, server  # noqa: E402,F401
 #: test modules of the app (a viser server, websocket clients, app/ views and layout): marked
 #: ``app`` here, so that ``scripts/test.sh --quick`` (engines and boards) can leave them out
 APP_MODULES = {"test_app", "test_app_kernels", "test_app_selection", "test_crash", "test_load", "test_layout",
-               "test_views", "test_views_layout"}
+               "test_views", "test_views_layout", "test_viser_compat", "test_app_experiment"}
 
 
 def pytest_collection_modifyitems(config, items):

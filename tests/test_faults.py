@@ -175,6 +175,7 @@ def _last_notification(client):
     return call.args[0], call.args[1], call.kwargs["color"]
 
 
+@pytest.mark.app   # through the app (tests/conftest.py: not in --quick)
 def test_an_engine_bug_in_the_app_is_an_internal_error_with_its_traceback_in_the_log(demo_bytes, monkeypatch,
                                                                                     caplog):
     client, ui = _fake_ui(demo_bytes)
@@ -200,6 +201,7 @@ def test_an_engine_bug_in_the_app_is_an_internal_error_with_its_traceback_in_the
         ui.close()
 
 
+@pytest.mark.app   # through the app (tests/conftest.py: not in --quick)
 def test_a_refusal_in_the_app_is_the_message_and_nothing_is_logged(demo_bytes, monkeypatch, caplog):
     client, ui = _fake_ui(demo_bytes)
     try:
@@ -216,6 +218,7 @@ def test_a_refusal_in_the_app_is_the_message_and_nothing_is_logged(demo_bytes, m
         ui.close()
 
 
+@pytest.mark.app   # through the app (tests/conftest.py: not in --quick)
 def test_a_bug_after_the_action_succeeded_does_not_claim_the_session_unchanged(demo_bytes, caplog):
     client, ui = _fake_ui(demo_bytes)
     try:
@@ -234,6 +237,7 @@ def test_a_bug_after_the_action_succeeded_does_not_claim_the_session_unchanged(d
         ui.close()
 
 
+@pytest.mark.app   # through the app (tests/conftest.py: not in --quick)
 def test_a_bug_in_a_view_is_reported_and_the_other_views_are_drawn(demo_bytes, monkeypatch, caplog):
     from app import views
 
@@ -260,6 +264,7 @@ def test_a_bug_in_a_view_is_reported_and_the_other_views_are_drawn(demo_bytes, m
 
 
 # -- over the websocket: a real server, a simulated browser, the same fault ------------------------------------
+@pytest.mark.app   # through the app (tests/conftest.py: not in --quick)
 def test_an_engine_bug_over_the_websocket(tmp_path, monkeypatch, caplog):
     pytest.importorskip("websockets")
     import viser
@@ -351,6 +356,7 @@ def test_twenty_redraws_of_the_analyses_leave_no_trace(evaluated, tmp_path):
     s.disable_autosave()
 
 
+@pytest.mark.app   # through the app (tests/conftest.py: not in --quick)
 def test_twenty_redraws_of_the_evaluation_panel_leave_no_trace(evaluated, monkeypatch):
     from app.views import EVALUATION_VIEWS
 

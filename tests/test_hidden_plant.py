@@ -206,6 +206,7 @@ def _downloads_complete(inner_frames):
     return {m["filename"] for t, m in starts.items() if len(parts.get(t, ())) == m["part_count"]}
 
 
+@pytest.mark.app   # a real server and websocket client (not in --quick)
 def test_no_websocket_message_holds_the_plant(tmp_path, monkeypatch):
     pytest.importorskip("websockets")
     import asyncio
