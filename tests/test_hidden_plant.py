@@ -276,4 +276,6 @@ def test_no_websocket_message_holds_the_plant(tmp_path, monkeypatch):
     assert len(seen["hidden"]) == 1     # the plant was there all along, on the server
     assert not leaks(seen["download"])
     bad = {i: leaks(f) for i, f in enumerate(frames) if f}
-    assert len(frames) > 50 and not {i: v for i, v in bad.items() if v}
+    # the search covered the whole session's traffic: the two downloads (waited for above) and the
+    # panel's prediction text; the number of frames depends on how the server batches messages
+    assert any(b"predicted" in f for f in frames) and not {i: v for i, v in bad.items() if v}
