@@ -134,9 +134,10 @@ def desk_drawn(ui, page, timeout=60):
 
 
 def browser_env(out, viewport=None, desk=False, teardown=None):
-    """A module-scoped ``env`` fixture for the modules whose tests walk through one long scenario
-    (tests/test_browser_layout.py, test_browser_sessions.py): an identboard server (sessions in a
-    fresh temporary directory) and one browser context of the module's ``chromium``.
+    """A module-scoped ``env`` fixture for a module whose test walks through one long scenario
+    (tests/test_browser_experiment.py): an identboard server (sessions in a fresh temporary
+    directory) and one browser context of the module's ``chromium``. Tests that need their own
+    state take the ``server``/``desk`` fixtures instead.
 
     Parameters
     ----------

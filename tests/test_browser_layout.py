@@ -11,17 +11,21 @@ browser's own font metrics: never wider than the layout assumed (so the label bo
 computes, which do not overlap, hold on screen).
 
 Screenshots of every state go to the test output directory; with IDENTBOARD_UPDATE_DOCS=1 the
-1500 x 900 ones also to docs/ (docs/desk.png, docs/panel-<tool>.png; linked from docs/app.md).
+1500 x 900 ones also to docs/ (docs/desk.png, docs/panel-<tool>.png; linked from docs/app.md). The measures go to
+layout-measures.json in the test output directory.
+
+The test has its own server and browser context (the ``desk`` fixture, at 1500 x 900) and makes the
+models it measures with through the session's actions; it waits on conditions (the canvas resized,
+the camera report fitted to it, the figures laid out), never for a fixed time.
 """
 import json
 import os
-import time
 
 import numpy as np
 import pytest
 
-from tests.browser_util import (ROOT, browser_env, canvas_box, chromium_path, output_dir, screenshot, side_button,
-                                wait_desk_fits, wait_for)
+from tests.browser_util import (ROOT, canvas_box, chromium_path, frames_drawn, open_desk, output_dir, screenshot,
+                                side_button, wait_desk_fits, wait_for)
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
@@ -38,14 +42,13 @@ TOOLS = {"closid": "CLOSID closed-loop identification", "freqid": "FREQID freque
          "openloop": "open-loop identification (order scan)", "evaluate": "show views of the selected models"}
 CLOSID_VIEWS = ("cl_transfers", "cl_poles", "io_sim", "corr", "steps", "bode", "pz")
 LABEL_FONT_STACK = '-apple-system, BlinkMacSystemFont, "Segoe UI", "Roboto", "Helvetica Neue", Arial, sans-serif'
-MEASURES = {}
 
 
-def _write_measures(_state):
-    (OUT / "layout-measures.json").write_text(json.dumps(MEASURES, indent=1))
-
-
-env = browser_env(OUT, viewport=(1500, 900), desk=True, teardown=_write_measures)
+@pytest.fixture
+def desk(chromium, server):
+    """A fresh server and browser context with the desk open at 1500 x 900 (browser_util.open_desk)."""
+    with open_desk(chromium, server, viewport=SIZES["1500x900"][0]) as d:
+        yield d
 
 
 def _shot(page, name, docs=False):
@@ -85,16 +88,29 @@ def _desk_measure(ui, page):
     return width, height, box
 
 
+def _reported(ui, page):
+    """Whether the camera the browser last reported is of the canvas the page shows now (its aspect):
+    the server knows the canvas's current size."""
+    box = canvas_box(page)
+    try:
+        aspect = float(ui.client.camera.aspect)
+    except AssertionError:   # no camera report yet
+        return False
+    return bool(box) and box["height"] > 10 and abs(box["width"] / box["height"] - aspect) / aspect < 0.01
+
+
 def _settled_measure(ui, page, timeout=60):
-    """Measure once the desk fits the canvas and two measures 1.5 s apart agree (the camera and the
-    canvas have settled after the panel docked or closed)."""
+    """Measure once the camera report is of the canvas shown, the desk fits the canvas and two
+    measures three drawn frames apart agree (the camera and the canvas have settled after the panel
+    docked or closed)."""
     def ok():
+        wait_for(lambda: _reported(ui, page), timeout, what="the camera report of the resized canvas")
         wait_desk_fits(ui, page)
         m1 = _desk_measure(ui, page)
-        time.sleep(1.5)
+        frames_drawn(page, 3)
         m2 = _desk_measure(ui, page)
         same = abs(m1[0] - m2[0]) < 1 and abs(m1[1] - m2[1]) < 0.2 and m1[2] == m2[2]
-        return m2 if same else None
+        return m2 if same and _reported(ui, page) else None
     return wait_for(ok, timeout, step=0.5, what="the desk to settle")
 
 
@@ -102,6 +118,17 @@ def _plot_boxes(page):
     """Bounding boxes of the plotly figures drawn in the page (the visible ones)."""
     return [b for b in (e.bounding_box() for e in page.query_selector_all(".js-plotly-plot"))
             if b and b["width"] > 5 and b["height"] > 5]
+
+
+def _plots_settled(page, timeout=60):
+    """The plot boxes once two reads two drawn frames apart agree (the figures laid out at their
+    panel's width, not in the middle of a resize)."""
+    def ok():
+        b1 = _plot_boxes(page)
+        frames_drawn(page, 2)
+        b2 = _plot_boxes(page)
+        return (b2,) if b1 == b2 else None
+    return wait_for(ok, timeout, step=0.2, what="the figures laid out")[0]
 
 
 def _prepare(ui):
@@ -126,14 +153,18 @@ def _prepare(ui):
 
 
 def _open(page, ui, key):
+    before = canvas_box(page)["width"]
     side_button(page, TOOLS[key]).click(no_wait_after=True)  # a busy page (software WebGL) stalls the wait
     wait_for(lambda: key in ui.panels and ui.panels[key].panel is not None, 30, what=f"the {key} panel")
-    time.sleep(1.5)   # the panel docks and the side panel folds: the canvas changes
+    # the panel docks in the side panel's place, wider than it (the side panel folds to its rail)
+    wait_for(lambda: canvas_box(page)["width"] < before - 20, 30, what=f"the canvas to narrow beside the {key} panel")
 
 
 def _close(page, ui, key):
+    open_width = canvas_box(page)["width"]
     page.get_by_role("button", name="close panel").first.click(no_wait_after=True)
     wait_for(lambda: key not in ui.panels, 20, what=f"the {key} panel to close")
+    wait_for(lambda: canvas_box(page)["width"] > open_width + 20, 30, what=f"the canvas to widen after the {key} panel")
 
 
 def _evaluation_checks(page, ui, height):
@@ -159,8 +190,10 @@ def _evaluation_checks(page, ui, height):
             _shot(page, "panel-evaluate-frequency", docs=True)
     # every tab's views, from the panel's top, fit in two screens (the longest tab counts)
     assert max(extents.values()) + 250 <= 2 * height, extents
-    page.get_by_role("tab", name="closed loop").click()   # the panel's screenshot shows the first tab
-    time.sleep(2)
+    first = page.get_by_role("tab", name="closed loop")   # the panel's screenshot shows the first tab
+    first.click()
+    wait_for(lambda: first.get_attribute("aria-selected") == "true", 20, what="the first tab shown")
+    _plots_settled(page)
     return extents
 
 
@@ -206,23 +239,32 @@ def _names_fit_the_browser_font(page, ui):
                 assert not (b[0] < c[2] and c[0] < b[2] and b[1] < c[3] and c[1] < b[3]), (kind, b, c)
 
 
-def test_desk_layout_with_each_tool_panel_open(env):
-    page, ui = env["page"], env["ui"]
+def test_desk_layout_with_each_tool_panel_open(desk):
+    page, ui = desk.page, desk.ui
     _prepare(ui)
-    t0 = time.time()
+    measures = {}
+    try:
+        _measure_every_panel(page, ui, measures)
+    finally:   # what was measured, also from a failed run
+        (OUT / "layout-measures.json").write_text(json.dumps(measures, indent=1))
+    print(json.dumps(measures, indent=1))
+
+
+def _measure_every_panel(page, ui, measures):
+    """At each window size: the desk, then each tool panel opened, measured, checked and closed."""
     for size, ((w, h), min_width, min_label) in SIZES.items():
         page.set_viewport_size({"width": w, "height": h})
         dw, lh, box = _settled_measure(ui, page)
-        MEASURES[f"{size} none"] = {"desk_px": round(dw), "label_px": round(lh, 1),
+        measures[f"{size} none"] = {"desk_px": round(dw), "label_px": round(lh, 1),
                                     "canvas": [round(box["width"]), round(box["height"])]}
         if size == "1500x900":
             _names_fit_the_browser_font(page, ui)
         for key in TOOLS:
             _open(page, ui, key)
             dw, lh, box = _settled_measure(ui, page)
-            MEASURES[f"{size} {key}"] = {"desk_px": round(dw), "label_px": round(lh, 1),
+            measures[f"{size} {key}"] = {"desk_px": round(dw), "label_px": round(lh, 1),
                                          "canvas": [round(box["width"]), round(box["height"])]}
-            print(size, key, MEASURES[f"{size} {key}"], f"{time.time() - t0:.0f} s")
+            print(size, key, measures[f"{size} {key}"])
             if min_width is not None:
                 assert dw >= min_width, (size, key, dw)
             # the panel has its width (not viser's narrow default region, with the desk behind it)
@@ -230,15 +272,13 @@ def test_desk_layout_with_each_tool_panel_open(env):
             assert box["width"] <= w - width + 15, (size, key, box)
             assert lh >= min_label, (size, key, lh)
             if key == "evaluate" and size == "1500x900":
-                MEASURES["evaluation tab extents"] = _evaluation_checks(page, ui, h)
-            else:
-                time.sleep(1.5)
-            for b in _plot_boxes(page):   # every figure in the page: at least as wide as tall
+                measures["evaluation tab extents"] = _evaluation_checks(page, ui, h)
+            for b in _plots_settled(page):   # every figure in the page: at least as wide as tall
                 assert b["width"] >= b["height"] - 0.5, (size, key, b)
             _shot(page, f"panel-{key}" if size == "1500x900" else f"panel-{key}-{size}", docs=size == "1500x900")
             _close(page, ui, key)
         # the desk again with every panel closed (its labels have long been rasterised by now)
         dw, lh, box = _settled_measure(ui, page)
-        assert abs(dw - MEASURES[f"{size} none"]["desk_px"]) < 2, (size, dw)   # back to the full canvas
+        assert abs(dw - measures[f"{size} none"]["desk_px"]) < 2, (size, dw)   # back to the full canvas
         _shot(page, "desk" if size == "1500x900" else f"desk-{size}", docs=size == "1500x900")
-    print(json.dumps(MEASURES, indent=1))
+
