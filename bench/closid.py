@@ -28,6 +28,7 @@ import numpy as np
 
 from engines import closid as cl
 from engines import estimate as est
+from engines.correlation import default_lag
 from engines.data import TimeData
 from engines.lti import freqresp, loop_ss, lsim, tf_q
 from bench.timing import best_of
@@ -95,7 +96,7 @@ def main(N=100_000):
     add("coprime ARX(3,3,1)", lambda: cl.coprime(d, C, est.ARX(3, 3, 1)),
         "ARX(3,3,1) x->y (one channel)", lambda: est.ARX(3, 3, 1).fit(ec.details["x"], d.y), plant)
     # spectral
-    add("spectral (Blackman-Tukey)", lambda: cl.spectral(d),
+    add(f"spectral (B-T, M = {default_lag(N)})", lambda: cl.spectral(d),
         "estimate.spectral r->y", lambda: est.spectral(r1, d.y), plant)
 
     print(f"CLOSID methods, N = {N}, maglev loop (and a PI loop), coloured noise; best of 3")
@@ -178,7 +179,7 @@ def mimo(N=100_000):
         zs = e.details["z"] / e.details["scales"]
         cases.append((f"coprime ARX({3 * n},{3 * n + 1},0) rows", lambda: cl.coprime(d, K, s_cp),
                       "ARX x -> (y, u), per row", lambda x=e.details["x"]: fit_rows(s_cp, x, zs, 1.0, "ref")))
-        cases.append(("spectral (Blackman-Tukey)", lambda: cl.spectral(d),
+        cases.append((f"spectral (B-T, M = {default_lag(N)})", lambda: cl.spectral(d),
                       "estimate.spectral r1_1 -> y_1", lambda: est.spectral(d.r1[:, 0], d.y[:, 0])))
         for name, fm, rname, fr in cases:
             tm, tr, e = _interleaved(fm, fr)

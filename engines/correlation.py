@@ -1,5 +1,5 @@
 """Sample cross-covariances: the one helper behind the correlation test, the residual test and the
-spectral methods (Blackman-Tukey lag windows).
+spectral methods (Blackman-Tukey lag windows), and the default lag-window width of those methods.
 
 ``R_ab(tau) = 1/N sum_t a(t + tau) b(t)`` for ``tau = -M..M`` (ALGORITHMS §2.6, §2.9): a few lags by
 one dot product each (cheaper than a transform of length 2N), many by ``scipy.signal.correlate``
@@ -13,7 +13,7 @@ from scipy import signal
 from .checks import as_int, as_real_array
 from .types import ArrayLike, FloatArray
 
-__all__ = ["xcov"]
+__all__ = ["xcov", "default_lag"]
 
 #: up to this many lags (2M + 1) the lags are dot products; beyond, FFTs
 DIRECT_LAGS = 65
@@ -55,3 +55,47 @@ def xcov(a: ArrayLike, b: ArrayLike, maxlag: int, remove_means: bool = False) ->
         return np.array(neg + pos) / N
     full = signal.correlate(a, b, mode="full", method="fft")
     return full[N - 1 - M: N + M] / N
+
+
+def default_lag(N: int) -> int:
+    """Default Blackman-Tukey lag-window width ``M = min(N // 10, round(10 N^(1/5)))``.
+
+    The one default of every Blackman-Tukey estimate (:func:`engines.estimate.spectral`,
+    :func:`engines.closid.spectral`, SISO and MIMO); an explicit ``lag`` bypasses it.
+
+    Why this rule: for a Hamming (or Parzen) lag window of width M the bias of the estimate is
+    proportional to ``1/M^2`` (``pi^2 / (2 M^2)`` times ``G''/2 + G' Phi_u' / Phi_u``) and its variance to
+    ``M / N`` (``0.75 M / N * Phi_v / Phi_u``), Ljung 1999, §6.4 (Table 6.1). The mean-square error
+    ``c1 / M^4 + c2 M / N`` is smallest for ``M ∝ N^(1/5)``; then bias and standard deviation both
+    fall like ``N^(-2/5)``, about 2.5x per ten times more data, so the estimate is consistent. A
+    fixed width (the SITB ``spa`` default ``min(30, N // 10)``) leaves the bias at its value for
+    M = 30: the error levels off as N grows (median relative error on the closed-loop maglev plant,
+    noise-free: 0.076, 0.080, 0.096 at N = 2k, 20k, 200k with M = 30; 0.064, 0.028, 0.0045 with
+    this rule; tests/test_spectral_default.py). The price is a larger variance where the noise
+    dominates at moderate N (up to ~1.4x the error of M = 30 there), which the falling bias
+    repays as N grows.
+
+    The constant 10 makes the rule meet ``N // 10`` at N ≈ 316, where the old default reached 30:
+    below that both rules give ``N // 10`` (at least ten samples per lag), above it the width keeps
+    growing (M = 46, 72, 115, 182 at N = 2,000, 20,000, 200,000, 2,000,000), so results at moderate
+    N stay close to the old ones. The frequency resolution is about ``2 pi / M`` rad/sample: a
+    resonance narrower than that (a pole of radius r with ``1 - r`` below about ``pi / M``) needs
+    a larger explicit ``lag``.
+
+    Parameters
+    ----------
+    N : int
+        Number of samples (>= 0).
+
+    Returns
+    -------
+    int
+        M; 0 for N < 10 (too few samples for a lag window: the callers refuse).
+
+    Examples
+    --------
+    >>> [default_lag(N) for N in (100, 300, 2_000, 20_000, 200_000)]
+    [10, 30, 46, 72, 115]
+    """
+    N = as_int("N", N, 0, 2 ** 62)
+    return min(N // 10, int(round(10.0 * N ** 0.2)))

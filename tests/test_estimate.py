@@ -426,8 +426,8 @@ def test_spectral_noise_free_coherence_is_one(rng):
         # two-sided spectrum per sample of unit white noise is 1 (at Nyquist too)
         np.testing.assert_allclose(est.details["Phi_x"].mean(), 1.0, rtol=0.02)
         assert abs(est.details["Phi_x"][-1] - 1.0) < 0.25
-    est = spectral(u, y)  # SITB default lag min(30, N/10), 128 frequencies
-    assert est.settings["lag"] == 30 and est.details["omega"].size == 128
+    est = spectral(u, y)  # default lag min(N // 10, round(10 N^(1/5))) (engines.correlation), 128 frequencies
+    assert est.settings["lag"] == 100 and est.details["omega"].size == 128
     est = spectral(u, y, lag=100, omega=[0.1, 1.0, np.pi])
     G = freqresp(tf_q([0, 0.5], [1, -0.5]), [0.1, 1.0, np.pi])[0, 0]
     np.testing.assert_allclose(est.model.frdata[0, 0], G, rtol=0.01)

@@ -56,6 +56,7 @@ from scipy import linalg, signal
 
 from ..checks import as_choice, as_int
 from ..data import DataError, TimeData
+from ..correlation import default_lag
 from ..estimate.structures import Estimate
 from ..lti import as_ss, check_lti, minreal, poles, stable_poles
 from ..types import ComplexArray, FloatArray, JSONDict, LTIModel, Structure
@@ -625,10 +626,11 @@ def coprime(sig: MSig, ctrl: MCtrl, structure: Structure, auxiliary: str | LTIMo
 
 
 def lag_window(N: int, lag: int | None, n_freq: int) -> tuple[int, int, FloatArray, FloatArray, ComplexArray]:
-    """Blackman-Tukey grid: lag ``M`` (default ``min(30, N // 10)``), ``K`` frequencies
-    ``pi k / K``, the Hamming lag window and the DFT matrix ``E`` (K x 2M+1)."""
+    """Blackman-Tukey grid: lag ``M`` (default :func:`engines.correlation.default_lag`, growing like
+    ``N^(1/5)``), ``K`` frequencies ``pi k / K``, the Hamming lag window and the DFT matrix ``E``
+    (K x 2M+1)."""
     from ..checks import as_int
-    M = min(30, N // 10) if lag is None else as_int("lag", lag, 1, N - 1)
+    M = default_lag(N) if lag is None else as_int("lag", lag, 1, N - 1)
     if M < 1:
         raise DataError(f"spectral: N = {N} samples are too few for a lag window (need N >= 10)")
     K = as_int("n_freq", n_freq, 1, 100_000)

@@ -31,9 +31,12 @@ def spectral(data: TimeData, controller: LTIModel | None = None, lag: int | None
              period: int | None = None, progress: Progress = None) -> Estimate:
     """Non-parametric method: ``G = Phi_yr / Phi_ur`` from spectral estimates of ``r -> (y, u)``.
 
-    Default Blackman-Tukey estimate with a Hamming lag window of ``lag`` lags (default
-    ``min(30, N // 10)``, the SITB ``spa`` default) at ``n_freq`` frequencies ``pi k / n_freq``
-    (k = 1..n_freq, rad/sample). With ``period=P`` the data are taken as periodic with period P
+    Default Blackman-Tukey estimate with a Hamming lag window of ``lag`` lags at ``n_freq``
+    frequencies ``pi k / n_freq`` (k = 1..n_freq, rad/sample). The default ``lag`` grows with N,
+    ``min(N // 10, round(10 N^(1/5)))`` (:func:`engines.correlation.default_lag`, Ljung 1999 §6.4:
+    bias and variance balanced, so the error keeps falling as N grows; 46, 72, 115 lags at
+    N = 2k, 20k, 200k); the SITB ``spa`` default ``min(30, N // 10)`` stops improving beyond a few
+    thousand samples. An explicit ``lag`` is used as given. With ``period=P`` the data are taken as periodic with period P
     (e.g. a multisine): the last whole periods are averaged in the DFT domain and the quotient is
     formed at the excited DFT lines; on noise-free steady-state data this is exact.
 
@@ -53,6 +56,7 @@ def spectral(data: TimeData, controller: LTIModel | None = None, lag: int | None
     data : TimeData
     controller : control.LTI, optional
     lag : int, optional
+        Lag-window width M (1 .. N - 1); default :func:`engines.correlation.default_lag`.
     n_freq : int
     period : int, optional
     progress : callable, optional

@@ -50,6 +50,7 @@ from scipy import signal
 
 from ..checks import as_choice, as_int, as_real_array
 from ..data import DataError, TimeData
+from ..correlation import default_lag
 from ..types import ArrayLike, JSONDict, Progress, Structure
 from .arx import ARX, FIR, _progress, _signals
 from .lagged import _dots
@@ -94,7 +95,10 @@ def spectral(x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.
         ``omega``. ``"welch"``: ``scipy.signal.csd`` / ``welch`` with a Hann window of ``nperseg``
         samples and 50 % overlap, on the FFT grid (``omega`` is then ignored).
     lag : int, optional
-        Lag-window width M (Blackman-Tukey); default ``min(30, N // 10)`` (SITB).
+        Lag-window width M (Blackman-Tukey); default ``min(N // 10, round(10 N^(1/5)))``
+        (:func:`engines.correlation.default_lag`: grows with N so that bias and variance both
+        vanish, Ljung 1999 §6.4; SITB's fixed ``min(30, N // 10)`` leaves a bias that does not
+        fall with N). An explicit ``lag`` is used as given.
     omega : array_like, optional
         Frequencies in rad/s in ``(0, pi/Ts]``; default ``n_freq`` points ``pi k / (n_freq Ts)``,
         ``k = 1..n_freq`` (up to Nyquist).
@@ -137,7 +141,7 @@ def spectral(x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.
     report(0.0, "spectral: covariances")
     with np.errstate(over="ignore", invalid="ignore"):  # overflow shows as inf, checked below
         if method == "blackman-tukey":
-            M = as_int("lag", min(30, N // 10) if lag is None else lag, 1, min(N - 1, 100_000))
+            M = as_int("lag", default_lag(N) if lag is None else lag, 1, min(N - 1, 100_000))
             if omega is None:
                 n_freq = as_int("n_freq", n_freq, 1, 100_000)
                 w_rad = np.pi * np.arange(1, n_freq + 1) / n_freq
