@@ -15,6 +15,7 @@ from collections import deque
 from typing import TYPE_CHECKING, Any, Callable, Collection, Literal, Sequence, TypeAlias, TypeVar
 
 from boards.io import MAX_FILE_BYTES as MAX_UPLOAD  # also enforced while an upload arrives (app.client)
+from boards.session import TOOL_INPUTS, ZONES
 from engines.data import DataError
 from engines.types import ArrayLike, ExecutorLike, LTIModel, Progress
 
@@ -31,8 +32,6 @@ _T = TypeVar("_T")
 #: a controller argument of the tools: an item id, False for "(none)" (no controller), None for the slot's
 ControllerId: TypeAlias = "str | Literal[False] | None"
 
-ZONES = ("working_data", "validation_data", "current_controller", "closid", "freqid", "orttool", "robust",
-         "evaluate", "bin", "data", "frequency", "controller", "model")
 CLOSID_METHODS = {"two-stage": "two_stage", "indirect": "indirect", "tailor-made": "tailor_made",
                   "coprime factor": "coprime", "dual-Youla": "dual_youla", "spectral": "spectral"}
 
@@ -112,8 +111,6 @@ class Actions:
         """A drag & drop of an item onto a zone (or a board) of the desk."""
         if zone not in ZONES:
             raise DataError(f"zone must be one of {', '.join(ZONES)}, got {zone!r}")
-        from boards.session import TOOL_INPUTS
-
         if zone in TOOL_INPUTS:
             # a tool's own input (its panel chooses the item): no session change, no slot filled
             msg = self._call(self.session.tool_input, item_id, zone)

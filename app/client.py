@@ -218,7 +218,7 @@ class ClientUI:
         self.run(self.actions.drop, item_id, zone, title="Drop", on_done=lambda msg: self._after_drop(item_id, zone))
 
     def _after_drop(self, item_id: str, zone: str) -> None:
-        if zone in ("closid", "freqid", "orttool", "robust"):
+        if zone in ("closid", "freqid", "orttool", "robust", "experiment"):
             self.open_tool(zone, item_id)
         elif zone == "evaluate":
             self.open_tool("evaluate", item_id)

@@ -31,23 +31,38 @@ HIDDEN = "hidden"
 #: (text, zone it is drawn at)
 STEPS = (
     ("drag the icon “maglev experiment” (data board) onto CLOSID", "closid"),
-    ("run the indirect method: press “calculate and copy plant model” in the CLOSID panel", "closid"),
+    ("press “calculate and copy plant model” in the CLOSID panel (the indirect method)", "closid"),
     ("drag the new model (model board) onto “evaluation views”", "evaluate"),
 )
-DONE_TEXT = "first run done ✓ — the side panel's “show first-run guide” brings this back"
-FONT = 0.26
+DONE_TEXT = ("first run done ✓ — next, the lab: drop a model or a controller on “experiment” to design, "
+             "predict and run an experiment; “show first-run guide” (side panel) brings this back")
+CLICK = "(click: hide the guide)"
+FONTS = (0.26, 0.24, 0.22, 0.2, 0.18)   # the largest that fits the zone is used
+LINE = 1.4                              # line height / font height of the guide's text
+PAD = 0.12                              # the text's margin inside the guide's panel
 
 
-def _wrap(text: str, width: int) -> str:
-    words, cur = text.split(), ""
-    lines: list[str] = []
-    for w in words:
-        if cur and len(cur) + 1 + len(w) > width:
-            lines.append(cur)
-            cur = w
-        else:
-            cur = f"{cur} {w}".strip()
-    return "\n".join(lines + [cur])
+def panel_text(head: str, body: str, width: float, height: float) -> tuple[str, float]:
+    """(text, font height) of the guide's panel: the head line, the body wrapped to ``width`` and the
+    "click to hide" line, at the largest of :data:`FONTS` whose lines fit ``height`` (both in desk
+    units, margins included); at the smallest font the body is cut with "…" to fit."""
+    inner = width - 2 * PAD
+    text, font = "", FONTS[-1]
+    for font in FONTS:
+        rows = max(1, int((height - 2 * PAD) / (LINE * font)))
+        wrapped = L.fit_text(body, inner, font, lines=max(1, rows - 2))
+        text = "\n".join([L.fit_text(head, inner, font, lines=1), wrapped, L.fit_text(CLICK, inner, font, lines=1)])
+        if "…" not in text and (text.count("\n") + 1) <= rows:
+            break
+    return text, font
+
+
+def panel_box(zone: str) -> L.Box:
+    """Where the guide's panel is drawn over ``zone``: under its title, in place of its hint."""
+    a = L.AREA[zone]
+    title, th, _x, ty = L.zone_texts(a)[0]
+    top = ty - L.block_height(title, th) - 0.05
+    return (a.x0 + 0.1, a.y0 + 0.1, a.x1 - 0.1, top)
 
 
 class Guide:
@@ -206,29 +221,25 @@ class Guide:
             sc = self.desk.scene
             k = self.step
             if k < len(STEPS):
-                text, zone = STEPS[k]
+                body, zone = STEPS[k]
                 head = f"first run · step {k + 1} of {len(STEPS)}"
-                body = _wrap(text, 34)
             else:
-                zone, head, body = "evaluate", "first run", _wrap(DONE_TEXT, 34)
-            a = L.AREA[zone]
-            (cx, cy), (w, h) = a.center, a.size
+                zone, head, body = "evaluate", "first run", DONE_TEXT
             ticks = " ".join("✓" if d else "○" for d in self.done)
-            text = f"{head}   {ticks}\n{body}\n(click here to hide the guide)"
-            lines = text.count("\n") + 1
             # over the zone itself, under its title, in place of its hint (drops are decided by the
             # pointer position, so it does not block them); above the icons' z, below a dragged
             # icon's lift
-            top = a.y1 - L.TITLE_H
-            bw, bh = w - 0.2, min(top - a.y0 - 0.1, lines * FONT * 1.4 + 0.25)
-            cy = top - bh / 2
-            self.rects[zone] = (cx - bw / 2, cy - bh / 2, cx + bw / 2, cy + bh / 2)
+            x0, y0, x1, top = panel_box(zone)
+            text, font = panel_text(f"{head}   {ticks}", body, x1 - x0, top - y0)
+            bw, bh = x1 - x0, min(top - y0, (text.count("\n") + 1) * LINE * font + 2 * PAD)
+            cx, cy = (x0 + x1) / 2, top - bh / 2
+            self.rects[zone] = (x0, top - bh, x1, top)
             self._show_hint(zone)
             box = sc.add_box("/desk/guide/panel", color=(255, 255, 255), dimensions=(bw, bh, 0.02),
                              position=(cx, cy, 0.2), cast_shadow=False, receive_shadow=False)
             box.on_click(lambda _e: self.dismiss())
-            lab = sc.add_label("/desk/guide/text", text, position=(cx - bw / 2 + 0.12, cy + bh / 2 - 0.12, 0.25),
-                               font_size_mode="scene", font_scene_height=FONT, anchor="top-left", depth_test=False)
+            lab = sc.add_label("/desk/guide/text", text, position=(x0 + PAD, top - PAD, 0.25),
+                               font_size_mode="scene", font_scene_height=font, anchor="top-left", depth_test=False)
             self._handles = [box, lab]
 
     def text(self) -> str:

@@ -57,7 +57,7 @@ class Rect:
 _BOARD = (222, 228, 238)
 _SLOT = (250, 221, 160)
 _TOOL = {"closid": (176, 208, 240), "freqid": (180, 226, 180), "orttool": (214, 190, 232),
-         "robust": (240, 186, 178)}
+         "robust": (240, 186, 178), "experiment": (238, 214, 168)}
 
 #: every area of the desk; boards first (their keys are the board kinds of the contract)
 AREAS = (
@@ -72,11 +72,12 @@ AREAS = (
     Rect("controller", "controller board", 6.4, 2.8, 11.4, 7.5, "board", _BOARD),
     Rect("evaluate", "evaluation views", 11.6, 2.8, 15.6, 7.5, "evaluate", (250, 236, 170)),
     Rect("bin", "bin", 15.8, 2.8, 17.8, 7.5, "bin", (200, 200, 200)),
-    # bottom row: the four tools
-    Rect("closid", "CLOSID identification", 0.2, 0.2, 4.45, 2.6, "tool", _TOOL["closid"]),
-    Rect("freqid", "FREQID curve fit", 4.65, 0.2, 8.9, 2.6, "tool", _TOOL["freqid"]),
-    Rect("orttool", "ORTTOOL basis fit", 9.1, 0.2, 13.35, 2.6, "tool", _TOOL["orttool"]),
-    Rect("robust", "robust design", 13.55, 0.2, 17.8, 2.6, "tool", _TOOL["robust"]),
+    # bottom row: the lab (the experiment comes first), then the four identification tools
+    Rect("experiment", "experiment (the lab)", 0.2, 0.2, 3.56, 2.6, "tool", _TOOL["experiment"]),
+    Rect("closid", "CLOSID closed loop", 3.76, 0.2, 7.12, 2.6, "tool", _TOOL["closid"]),
+    Rect("freqid", "FREQID curve fit", 7.32, 0.2, 10.68, 2.6, "tool", _TOOL["freqid"]),
+    Rect("orttool", "ORTTOOL basis fit", 10.88, 0.2, 14.24, 2.6, "tool", _TOOL["orttool"]),
+    Rect("robust", "robust design", 14.44, 0.2, 17.8, 2.6, "tool", _TOOL["robust"]),
 )
 AREA = {a.key: a for a in AREAS}
 BOARD_KINDS = ("data", "frequency", "controller", "model")
@@ -92,6 +93,7 @@ ZONE_HINTS = {
     "freqid": "drop a frequency response; LS or max-amplitude fit, weight editor",
     "orttool": "drop time data; Laguerre, Kautz or general orthonormal bases",
     "robust": "drop closed-loop data and the controller; 9 steps to a robust RST",
+    "experiment": "drop a model (the true plant) or a controller; design, predict, run",
 }
 
 

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import viser
 
 from engines.data import DataError
 
 from .panel_base import ToolPanel
 from .panel_robust import FIXED
-from .views.experiment import margin_curve, prediction_band
+from .views.experiment import margin_curve, prediction_band, prediction_ellipse
 
 KINDS = ("prbs", "multisine", "rbs", "chirp", "square")
 OPEN_LOOP = "(none: open loop)"
@@ -54,6 +55,7 @@ class ExperimentPanel(ToolPanel):
             self.rfix = g.add_dropdown("R_fix of the new design", list(FIXED), initial_value="1 - q⁻¹ (integral action)")
         self.prediction = g.add_markdown("")
         self.plot_slot("band", aspect=0.6)
+        self.plot_slot("ellipse", aspect=0.8)
         self.lc_btn = g.add_button("least costly length (RST controller)", icon=viser.Icon.SCALE)
         self.lc_bar = g.add_progress_bar(0.0, visible=False, animated=True)
         self.lc_text = g.add_markdown("")
@@ -81,6 +83,17 @@ class ExperimentPanel(ToolPanel):
             current = self.plant.value
             self.plant.options = opts
             self.plant.value = current if current in opts else opts[0]
+
+    def on_item(self, item_id: str) -> Any:
+        """A drop on the lab's zone: a model becomes the plant (the "true" system), a controller the
+        controller in the loop."""
+        plants = self.ui.session.experiment_plants()
+        if item_id not in plants:
+            return super().on_item(item_id)   # a controller: its chooser
+        self.refresh()
+        self.plant.value = plants[item_id]
+        self.say_input(f"dropped: **{plants[item_id].split(': ', 1)[-1]}** is now the plant of the experiment")
+        return self.plant
 
     def excitation(self) -> dict[str, Any]:
         """The excitation settings as :func:`boards.tools_experiment.excitation_signal` takes them."""
@@ -125,6 +138,10 @@ class ExperimentPanel(ToolPanel):
             return
         self.prediction.content = f"**predicted**: {pred.summary()}; r amplitude {pred.amplitude:.4g}"
         self.show_figure("band", prediction_band(pred))
+        if pred.ellipsoid is not None and np.size(pred.ellipsoid.center) >= 2:
+            self.show_figure("ellipse", prediction_ellipse(pred))
+        else:  # a hidden plant (its ellipse would show the model) or a one-parameter model
+            self.plots["ellipse"].visible = False
         self.last_prediction = pred
 
     def least_costly(self) -> Any:

@@ -22,7 +22,7 @@ if TYPE_CHECKING:  # names for the annotations only
 PUT_INTO = {"working data": "working_data", "validation data": "validation_data",
             "current controller": "current_controller", "CLOSID identification": "closid",
             "FREQID curve fit": "freqid", "ORTTOOL basis fit": "orttool", "robust design": "robust",
-            "evaluation views": "evaluate", "bin": "bin", "its own board (copy)": "copy"}
+            "experiment (the lab)": "experiment", "evaluation views": "evaluate", "bin": "bin", "its own board (copy)": "copy"}
 IMPORT_KINDS = {"detect from file": None, "time data": "data", "frequency data": "frequency",
                 "controller": "controller", "model": "model"}
 #: what the side panel showed when a button was clicked: (item id of the info, its draw number,
@@ -256,7 +256,7 @@ class Sidebar:
         """The "put N selected into" button: the N selected items the panel counted when clicked."""
         ui = self.ui
         shown = self.shown()
-        tools = ("closid", "freqid", "orttool", "robust", "evaluate")
+        tools = ("closid", "freqid", "orttool", "robust", "experiment", "evaluate")
         if zone == "bin":
             n = len(shown[2])
             return ui.confirm("Delete the selected items?", f"{n} selected item{'s' * (n != 1)} go in the bin. "

@@ -75,12 +75,13 @@ AUTOSAVE_NAME = "session.idb"
 SLOTS = {"working_data": "data", "validation_data": "data", "current_controller": "controller",
          "working_frequency": "frequency"}
 ZONES = ("working_data", "validation_data", "current_controller", "closid", "freqid", "orttool", "robust",
-         "evaluate", "bin") + KINDS
+         "experiment", "evaluate", "bin") + KINDS
 CLOSID_METHODS = ("two_stage", "indirect", "tailor_made", "coprime", "dual_youla", "spectral")
 #: tool zone -> (its name for the user, the kinds of item it takes as input)
 TOOL_INPUTS = {"closid": ("CLOSID", ("data", "controller")), "orttool": ("ORTTOOL", ("data",)),
                "robust": ("robust design", ("data", "controller", "model")), "freqid": ("FREQID", ("frequency",)),
-               "evaluate": ("the evaluation views", ("model", "controller", "data", "frequency"))}
+               "evaluate": ("the evaluation views", ("model", "controller", "data", "frequency")),
+               "experiment": ("the lab", ("model", "controller"))}
 TOOL_KIND_WORDS = {"data": "data set", "controller": "controller", "model": "model", "frequency": "frequency data"}
 
 
@@ -704,6 +705,11 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
                             f"item{hint}")
         if zone == "evaluate" and it.kind in ("model", "frequency"):
             return f"{tool}: '{it.name}' added (overlaid on the views)"
+        if zone == "experiment" and it.kind == "model":
+            if item_id not in self.experiment_plants():
+                raise DataError(f"the lab runs experiments on a discrete single-input single-output parametric "
+                                f"model; '{it.name}' is not one")
+            return f"{tool}: model '{it.name}' is the plant of the experiment now"
         return f"{tool}: {TOOL_KIND_WORDS[it.kind]} '{it.name}' is its input now"
 
     @action
@@ -711,7 +717,8 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
         """The one entry point for a drag & drop; returns a message for the status line.
 
         Zones: the slots ("working_data", "validation_data", "current_controller"), the tools
-        ("closid", "freqid", "orttool", "robust": put the item into the tool's input slot),
+        ("closid", "freqid", "orttool", "robust", "experiment": put the item into the tool's input slot;
+        the lab takes a model as the true plant and a controller for the loop),
         "evaluate" (add a model/controller to the evaluation selection; data become the validation
         data), "bin" (delete), or a
         board kind (copy onto that board; a model dropped on "frequency" gives its frequency

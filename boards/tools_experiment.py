@@ -100,6 +100,11 @@ class ExperimentPrediction:
         Predicted standard deviations of the parameters (plants that are not hidden).
     amplitude : float
         Amplitude of the reference after the limit on u.
+    ellipsoid : engines.robust.Ellipsoid or None
+        The predicted 99 % uncertainty ellipsoid of the parameters around their limit values, the
+        one the method's own step would draw from the data (plants that are not hidden).
+    names : tuple of str
+        The parameters' names (empty for a hidden plant).
     """
 
     method: str
@@ -113,6 +118,8 @@ class ExperimentPrediction:
     band: Any = None
     std: np.ndarray | None = None
     amplitude: float = 0.0
+    ellipsoid: Any = None
+    names: tuple[str, ...] = ()
 
     def summary(self) -> str:
         """One line: the median relative band in the excited band, and the margin."""
@@ -443,9 +450,12 @@ class ExperimentTools(SessionHost):
             raise (_quiet(exc, e["hidden"].name) if e["hidden"] is not None else exc) from None
         rel = (band.magnitude_high - band.magnitude) / np.maximum(band.magnitude, 1e-300)
         hidden = e["hidden"] is not None
+        if hidden:
+            return ExperimentPrediction(pred.method, label, int(N), np.asarray(band.omega), rel, float(confidence),
+                                        margin, hidden, amplitude=e["amplitude"])
         return ExperimentPrediction(pred.method, label, int(N), np.asarray(band.omega), rel, float(confidence),
-                                    margin, hidden, band=None if hidden else band,
-                                    std=None if hidden else pred.std, amplitude=e["amplitude"])
+                                    margin, hidden, band=band, std=pred.std, amplitude=e["amplitude"],
+                                    ellipsoid=pred.ellipsoid(0.99), names=tuple(pred.names))
 
     @analysis
     def least_costly_experiment(self, plant: str, controller_id: str, region: tuple[float, float],

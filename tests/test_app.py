@@ -40,7 +40,7 @@ def test_every_zone_is_hit_at_its_centre_and_areas_do_not_overlap():
             overlap = a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
             assert not overlap, (a.key, b.key)
     assert L.hit(-5, -5) is None
-    required = {"working_data", "validation_data", "current_controller", "closid", "freqid", "orttool", "robust",
+    required = {"working_data", "validation_data", "current_controller", "closid", "freqid", "orttool", "robust", "experiment",
                 "evaluate", "bin", "data", "frequency", "controller", "model"}
     assert {a.key for a in L.AREAS} == required
 

@@ -79,3 +79,24 @@ def test_the_desk_is_squarish_so_a_tool_panel_costs_little_scale():
     # the label height on screen for a 940 x 900 canvas (1500 x 900 window with a tool open)
     px_per_unit = min(940 / w, 900 / h) / 1.02
     assert L.LABEL_H * px_per_unit >= 11
+
+
+@pytest.mark.parametrize("step", [0, 1, 2, 3])
+def test_the_first_run_guide_fits_its_zone_under_the_title_and_is_whole(step):
+    """Each step's panel (and the last one, which points to the lab) inside its zone, below the
+    zone's title, its text whole (no "…") and no wider or taller than the panel."""
+    from app import guide as G
+
+    body, zone = G.STEPS[step] if step < len(G.STEPS) else (G.DONE_TEXT, "evaluate")
+    x0, y0, x1, top = G.panel_box(zone)
+    a = L.AREA[zone]
+    t, th, tx, ty = L.zone_texts(a)[0]
+    title = L.label_box(tx, ty, t, th, anchor="top-left")
+    assert _inside((x0, y0, x1, top), a) and not _overlap((x0, y0, x1, top), title)
+    text, font = G.panel_text("first run · step 3 of 3   ✓ ✓ ○", body, x1 - x0, top - y0)
+    assert "…" not in text and font >= 0.2, (zone, font, text)
+    assert max(L.text_width(ln, font) for ln in text.split("\n")) <= x1 - x0 - 2 * G.PAD
+    assert (text.count("\n") + 1) * G.LINE * font + 2 * G.PAD <= top - y0 + 1e-9
+    assert text.split("\n")[1].startswith(" ".join(body.split()[:2]))   # the step's own text, whole
+    if step == 3:
+        assert "experiment" in text and "lab" in text

@@ -11,6 +11,7 @@ import numpy as np
 import plotly.graph_objects as go
 
 from .common import need, style
+from .robust import uncertainty_ellipse
 
 
 def prediction_band(pred: Any, title: str = "Predicted band of the plant model") -> go.Figure:
@@ -37,6 +38,30 @@ def prediction_band(pred: Any, title: str = "Predicted band of the plant model")
         fig.update_yaxes(title_text="± % of |G|", type="log")
     fig.update_xaxes(title_text="ω (rad/s)", type="log")
     return style(fig, f"{title} ({pred.method}, N = {pred.N})", "experiment-band", height=300)
+
+
+def prediction_ellipse(pred: Any, axes: tuple[int, int] = (0, 1)) -> go.Figure:
+    """The predicted 99 % uncertainty ellipsoid of the prediction ``pred`` (an
+    :class:`boards.tools_experiment.ExperimentPrediction` of a plant that is not hidden), projected
+    on the parameters ``axes``: the ellipse the method's own step would draw from the data, around
+    the parameters' limit values (for the maglev scenario HVB Fig. 3a's (β, γ), before the experiment)."""
+    from engines.robust import Ellipsoid
+
+    ell = getattr(pred, "ellipsoid", None)
+    need(ell is not None, "the ellipse needs the prediction of a plant that is not hidden")
+    i, j = axes
+    n = np.size(ell.center)
+    need(n >= 2 and 0 <= i < n and 0 <= j < n and i != j, f"the ellipse needs two of the {n} parameters")
+    # the projection of {θ: (θ-c)' P^-1 (θ-c) <= 1} on two coordinates is the ellipse of P's 2x2 block
+    sub = Ellipsoid(center=np.asarray(ell.center, float)[[i, j]], P=np.asarray(ell.P, float)[np.ix_([i, j], [i, j])],
+                    confidence=ell.confidence)
+    names = tuple(pred.names) if len(pred.names) == n else tuple(f"θ{k + 1}" for k in range(n))
+    what = "" if n == 2 else f", projected on ({names[i]}, {names[j]}) of {n} parameters"
+    fig = uncertainty_ellipse(sub, names=(names[i], names[j]),
+                              title=f"Predicted {ell.confidence:.0%} ellipse ({pred.method}, N = {pred.N}{what})")
+    fig.data[1].name = "limit value θ*"
+    fig.layout.uirevision = "experiment-ellipse"   # its own zoom, apart from the robust panel's ellipse
+    return fig
 
 
 def margin_curve(lc: Any, title: str = "Least costly experiment: predicted margin vs N") -> go.Figure:
