@@ -9,14 +9,13 @@ proxies it under the user's prefix: ``/identboard/`` on a plain Jupyter server,
 hub's login); identboard listens on 127.0.0.1 only.
 
 The path prefix: viser's browser client connects its websocket to the page's own URL with the
-query and ONE trailing slash removed (viser 1.1.1, ``client/src/App.tsx``,
-``getDefaultServerFromUrl``). For a page at ``…/identboard/`` that is ``…/identboard``, which
-jupyter-server-proxy answers with a redirect to ``…/identboard/`` (its ``AddSlashHandler``), and a
-websocket does not follow redirects. The page is therefore served as ``…/identboard/index.html``
-(viser serves its client there too), whose websocket URL ``…/identboard/index.html`` is proxied
-to identboard like any other path (viser accepts a websocket on every path). The launcher opens
-that page, and :func:`redirect_root` (the process's ``rewrite_response``) sends a browser that
-opens ``…/identboard/`` there. Everything else is already relative to the page: the client is
+query and ONE trailing slash removed (:func:`app.viser_compat.client_websocket_url`). For a page
+at ``…/identboard/`` that is ``…/identboard``, which jupyter-server-proxy answers with a redirect
+to ``…/identboard/`` (its ``AddSlashHandler``), and a websocket does not follow redirects. The
+page is therefore opened as ``…/identboard/index.html`` (viser serves its client there too), whose
+websocket URL ``…/identboard/index.html`` is proxied to identboard like any other path (viser
+accepts a websocket on every path). The launcher opens that page, and :func:`redirect_root` (the
+process's ``rewrite_response``) sends a browser that opens ``…/identboard/`` there. Everything else is already relative to the page: the client is
 one self-contained HTML page (no asset URLs), uploads and downloads travel over the websocket
 (downloads become blob URLs in the page), and a tab's session lives in the browser's
 localStorage / sessionStorage of the Jupyter server's origin (:mod:`app.tokens`).
@@ -28,10 +27,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from .viser_compat import CLIENT_PAGE
+
 #: the path under the Jupyter server's base URL (also the server process's name)
 NAME = "identboard"
 #: the page the launcher opens, relative to the process's prefix (see the module docstring)
-PAGE = "index.html"
+PAGE = CLIENT_PAGE
 #: seconds jupyter-server-proxy waits for the port to answer: identboard imports numpy, scipy,
 #: python-control and viser first (about 3 s on an idle machine, much more on a loaded hub node)
 START_TIMEOUT = 120.0

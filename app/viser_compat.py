@@ -107,6 +107,30 @@ def request_camera_report(camera: Any, fov: float, nudged: bool) -> None:
     camera.fov = float(fov) + (CAMERA_NUDGE if nudged else 0.0)
 
 
+# -- under a path prefix (a reverse proxy: jupyter-server-proxy, app.jupyter) ---------------------
+#: the client page viser serves besides ``/``: the page to open under a path prefix
+CLIENT_PAGE = "index.html"
+
+
+def client_websocket_url(page_url: str) -> str:
+    """The websocket URL viser's browser client opens for a page at ``page_url``.
+
+    Behind a prefix ``…/P/`` the page ``…/P/`` connects to ``…/P``, outside the prefix (a reverse
+    proxy such as jupyter-server-proxy answers it with a redirect to ``…/P/``, which a websocket
+    does not follow); the page ``…/P/index.html`` (:data:`CLIENT_PAGE`) connects to
+    ``…/P/index.html``, inside it. So :mod:`app.jupyter` opens that page.
+
+    Relies on (viser 1.1.1): the client's ``getDefaultServerFromUrl`` (``client/src/App.tsx``)
+    takes the page's URL, ``http://`` → ``ws://`` (``https://`` → ``wss://``), drops the query,
+    then drops ONE trailing slash; the server (``infra/_infra.py``) accepts a websocket upgrade on
+    every path and serves its page at ``/index.html`` as at ``/``. tests/test_jupyter_proxy.py pins
+    all three.
+    """
+    url = page_url.replace("http://", "ws://", 1).replace("https://", "wss://", 1)  # JS replace: the first only
+    url = url.split("?")[0]
+    return url[:-1] if url.endswith("/") else url
+
+
 # -- plotly ----------------------------------------------------------------------------------------
 def layout_keys(fig: Any) -> list[str]:
     """The layout properties set on a plotly figure (e.g. ``"xaxis"``, ``"yaxis2"``, ``"template"``).

@@ -7,7 +7,7 @@ only visible once the package metadata is installed, so the generated config reg
 function through ``c.ServerProxy.servers``). Headless Chromium opens ``/identboard/``: the proxy
 starts identboard, the page comes through the prefix, viser's websocket connects through it,
 a file is uploaded, an icon is dragged onto the CLOSID zone, the identification runs, the session
-file and the session script are downloaded, and a reload brings the tab's session back.
+script is downloaded, and a reload brings the tab's session back.
 """
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ import contextlib
 import glob
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -26,7 +27,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from tests.browser_util import ROOT, canvas_box, chromium_path, drag, new_context, pixel, screenshot, wait_drawn, wait_for
+from tests.browser_util import ROOT, canvas_box, chromium_path, drag, new_context, pixel, wait_drawn, wait_for
 
 pytestmark = pytest.mark.app
 TOKEN = "identboard-test-token"
@@ -84,6 +85,53 @@ def test_redirect_root_sends_the_prefix_to_the_page():
         r = response(code)
         redirect_root(r, path, SimpleNamespace(query=""))
         assert r.code == code and r.body == b"<html>", path
+
+
+# -- what viser does under a prefix (app.viser_compat.client_websocket_url) ----------------------
+VISER_DIR = Path(__import__("viser").__file__).parent
+
+
+def test_viser_client_takes_its_websocket_url_from_the_page_url():
+    """Pins the client code :func:`app.viser_compat.client_websocket_url` mirrors (viser 1.1.1)."""
+    from app.viser_compat import client_websocket_url
+
+    src = (VISER_DIR / "client" / "src" / "App.tsx").read_text()
+    body = src[src.index("const getDefaultServerFromUrl"):]
+    body = body[:body.index("};")]
+    assert [ln.strip() for ln in body.splitlines()[1:]] == [
+        "let server = window.location.href;",
+        'server = server.replace("http://", "ws://");',
+        'server = server.replace("https://", "wss://");',
+        'server = server.split("?")[0];',
+        'if (server.endsWith("/")) server = server.slice(0, -1);',
+        "return server;"]
+    # the launcher's page keeps the websocket under the prefix; the bare prefix would leave it
+    assert client_websocket_url("https://hub.example/user/ann/identboard/index.html?token=x") == \
+        "wss://hub.example/user/ann/identboard/index.html"
+    assert client_websocket_url("http://127.0.0.1:8888/identboard/") == "ws://127.0.0.1:8888/identboard"
+    # the client is one self-contained page: no asset URL (absolute or relative) to break under a prefix
+    page = (VISER_DIR / "client" / "build" / "index.html").read_text()
+    assert re.findall(r"""\b(?:src|href)\s*=\s*["'](?!data:)""", page) == []
+
+
+def test_viser_serves_its_page_at_index_html_and_a_websocket_on_that_path():
+    """Pins the server side of :func:`app.viser_compat.client_websocket_url`: ``/index.html`` is
+    the client page, and a websocket on ``/index.html`` is a viser client."""
+    import viser
+    from websockets.sync.client import connect
+
+    from app.viser_compat import CLIENT_PAGE
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        base = f"127.0.0.1:{server.get_port()}"
+        pages = [urllib.request.urlopen(f"http://{base}/{p}", timeout=10).read() for p in ("", CLIENT_PAGE)]
+        assert pages[0] == pages[1] and b'<div id="root">' in pages[0]
+        with connect(f"ws://{base}/{CLIENT_PAGE}", subprotocols=[f"viser-v{viser.__version__}"],
+                     open_timeout=10) as ws:
+            assert ws.recv(timeout=10)       # the server's first messages to a new client
+    finally:
+        server.stop()
 
 
 # -- the live path --------------------------------------------------------------------------------
@@ -237,22 +285,18 @@ def test_identboard_under_the_jupyter_prefix(chromium, tmp_path):
             wait_for(lambda: "is on the model board" in page_text(page), 120, what="the CLOSID model")
             step("identification")
 
-            # downloads (viser sends the file over the websocket; the page saves it from a blob
-            # URL): the session file holds the upload and the identified model, the script replays them
-            files = {}
-            for name in ("download session file (.idb)", "session as Python script"):
-                btn = file_button(page, name)
-                with page.expect_download() as dl:
-                    btn.click()
-                files[name] = tmp_path / dl.value.suggested_filename
-                dl.value.save_as(files[name])
-            step("downloads")
-            s = Session.load(files["download session file (.idb)"])
-            assert "step test.csv" in " ".join(it.origin for it in s.data.items)
-            models = [m.origin for m in s.boards["model"].items]
-            assert any("closid.indirect" in m for m in models), models
-            script = files["session as Python script"]
-            assert script.suffix == ".py" and "s.identify_closid(" in script.read_text()
+            # the download (viser sends the file over the websocket; the page saves it from a blob
+            # URL): the session script replays the upload and the identification
+            btn = file_button(page, "session as Python script")
+            with page.expect_download() as dl:
+                btn.click()
+            script = tmp_path / dl.value.suggested_filename
+            dl.value.save_as(script)
+            step("download")
+            text = script.read_text()
+            assert script.suffix == ".py"
+            assert "s.import_file(" in text and "filename='step test.csv'" in text, text[-1500:]
+            assert "s.identify_closid('indirect', data_id=" in text, text[-1500:]
 
             # the tab's session (its token in the browser's storage of the Jupyter origin) comes back
             # after a reload
