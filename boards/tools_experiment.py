@@ -359,6 +359,17 @@ class ExperimentTools(SessionHost):
                 "r": r, "spec": spec, "amplitude": amp}
 
     @staticmethod
+    def _procedure_filter(e: dict[str, Any]) -> np.ndarray:
+        """A_c* of the data filter the Holmberg procedure's step 2 (the robust panel's defaults)
+        would estimate on this loop (:func:`engines.experiment.pilot_filter`), once per experiment:
+        a prediction with the ideal filter would be far too optimistic."""
+        if "filter" not in e:
+            from engines.experiment import pilot_filter
+
+            e["filter"] = pilot_filter(e["G"], e["noise"], e["K"], e["r"])
+        return np.asarray(e["filter"], float)
+
+    @staticmethod
     def _default_structure(e: dict[str, Any], method: str | None) -> tuple[Any, str]:
         from engines.estimate import ARX
         from engines.lti import q_coeffs
@@ -395,7 +406,8 @@ class ExperimentTools(SessionHost):
         elif isinstance(structure, list):
             structure = tuple(structure)
         try:
-            pred = predict(e["G"], e["noise"], e["K"], e["r"], N, structure, method=method)
+            filt = self._procedure_filter(e) if method == "holmberg" else None
+            pred = predict(e["G"], e["noise"], e["K"], e["r"], N, structure, method=method, filter=filt)
         except DataError as exc:
             raise (_quiet(exc, e["hidden"].name) if e["hidden"] is not None else exc) from None
         from .session import structure_label
@@ -461,12 +473,17 @@ class ExperimentTools(SessionHost):
     def least_costly_experiment(self, plant: str, controller_id: str, region: tuple[float, float],
                                 excitation: dict[str, Any] | None = None, noise: Any = None,
                                 structure: Any = None, Rfix: Any = 1.0, target_margin: float = 1.0,
-                                probability: float = 0.8, N_max: int = 20_000) -> LeastCostly:
+                                probability: float = 0.99, N_max: int = 20_000) -> LeastCostly:
         """The shortest experiment whose predicted robust margin reaches ``target_margin``
         (:func:`engines.experiment.shortest`; the Holmberg procedure, an RST controller in the loop).
 
         ``region`` is the D-region ``(omega_min, zeta_min)`` of the new design, ``Rfix`` its fixed
-        factor of R (e.g. ``[1, -1]``: an integrator). Other arguments as :meth:`predict_experiment`.
+        factor of R (e.g. ``[1, -1]``: an integrator). The prediction uses the data filter the
+        procedure's step 2 would estimate (:func:`engines.experiment.pilot_filter`); ``probability`` is that of the
+        prediction's own spread, which leaves out the filter's re-estimation in each experiment:
+        0.99 (the default) is what gave a margin >= 1 in at least 80 % of simulated experiments on
+        the maglev loop (0.8 gave 72 %, 0.95 77 %; tests/test_experiment.py). Other arguments as
+        :meth:`predict_experiment`.
         """
         from engines.experiment import shortest
         from engines.robust import RST, DRegion
@@ -481,7 +498,7 @@ class ExperimentTools(SessionHost):
         try:
             res = shortest(e["G"], e["noise"], e["K"], e["r"], DRegion(*region), structure=structure, Rfix=Rfix,
                            target_margin=target_margin, probability=probability, N_max=N_max,
-                           N_min=min(200, N_max))
+                           N_min=min(200, N_max), filter=self._procedure_filter(e))
         except DataError as exc:
             raise (_quiet(exc, e["hidden"].name) if e["hidden"] is not None else exc) from None
         return LeastCostly(res.N, res.feasible, float(res.margin), float(res.margin_low), res.curve_N,

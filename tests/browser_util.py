@@ -27,11 +27,17 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent  # the repository
 
-#: the flags of shared/DESIGN.md and VISER-NOTES.md (software WebGL with --disable-gpu)
+#: the flags of shared/DESIGN.md and VISER-NOTES.md (software WebGL with --disable-gpu), and no
+#: multisampling of WebGL: software WebGL (SwiftShader) costs ~0.8 CPU-s per frame of the desk at
+#: 1226 x 1000 px with viser's 4x MSAA, ~0.5 without it, and an idle desk still draws a frame a
+#: second (viser's render heartbeat), so on two cores every open page took most of one core from
+#: the other tests. Antialiasing only softens edges; nothing a test checks depends on it.
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-#: the default page size (px) of the browser tests
-VIEWPORT = (1600, 1000)
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                 "--webgl-msaa-sample-count=0"]
+#: the default page size (px) of the browser tests: a laptop's window (the layout test measures
+#: 1500 x 900 and 1280 x 720 itself). Software WebGL's cost per frame grows with the canvas's pixels.
+VIEWPORT = (1280, 800)
 #: Playwright's default timeout (ms) for every action and wait of a page
 PAGE_TIMEOUT_MS = 120_000
 

@@ -39,7 +39,8 @@ SIZES = {"1500x900": ((1500, 900), 900, 11.0), "1280x720": ((1280, 720), None, 1
 #: tool key -> the side panel's button that opens it
 TOOLS = {"closid": "CLOSID closed-loop identification", "freqid": "FREQID frequency-response fit",
          "orttool": "ORTTOOL orthonormal bases", "robust": "robust RST design (9 steps)",
-         "openloop": "open-loop identification (order scan)", "evaluate": "show views of the selected models"}
+         "openloop": "open-loop identification (order scan)", "experiment": "experiment: design, predict, run",
+         "evaluate": "show views of the selected models"}
 CLOSID_VIEWS = ("cl_transfers", "cl_poles", "io_sim", "corr", "steps", "bode", "pz")
 LABEL_FONT_STACK = '-apple-system, BlinkMacSystemFont, "Segoe UI", "Roboto", "Helvetica Neue", Arial, sans-serif'
 

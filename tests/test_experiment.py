@@ -198,11 +198,13 @@ def test_predict_holmberg_filtered_ls_monte_carlo():
 
 @pytest.mark.slow
 def test_least_costly_maglev():
-    plant, K, Ac = _mag_filter()
+    plant, K, _pilot_Ac = _mag_filter()
     region = DRegion(0.2, 0.7)
-    # probability 0.99: every simulated experiment re-estimates its data filter, which the
-    # prediction (conditioned on the pilot's filter) does not model, so the real spread is wider
-    res = shortest(plant, MAG_NOISE, K, MAG_R, region, Rfix=[1, -1], filter=Ac, N_max=4000, probability=0.99)
+    # the defaults: the data filter of a pilot run (experiment.pilot_filter, as the procedure's step 2
+    # will estimate it) and probability 0.99 (every simulated experiment re-estimates its filter,
+    # which the prediction, conditioned on one filter, does not model: the real spread is wider)
+    res = shortest(plant, MAG_NOISE, K, MAG_R, region, Rfix=[1, -1], N_max=4000)
+    assert res.settings["probability"] == 0.99
     assert res.feasible and np.all(np.diff(res.curve_margin) > 0)
     poles = roots(closed_loop_poly(res.prediction.theta, res.controller))
     share = {}

@@ -47,13 +47,14 @@ def prediction_ellipse(pred: Any, axes: tuple[int, int] = (0, 1)) -> go.Figure:
     the parameters' limit values (for the maglev scenario HVB Fig. 3a's (β, γ), before the experiment)."""
     from engines.robust import Ellipsoid
 
-    ell = getattr(pred, "ellipsoid", None)
+    ell: Any = getattr(pred, "ellipsoid", None)
     need(ell is not None, "the ellipse needs the prediction of a plant that is not hidden")
     i, j = axes
     n = np.size(ell.center)
     need(n >= 2 and 0 <= i < n and 0 <= j < n and i != j, f"the ellipse needs two of the {n} parameters")
     # the projection of {θ: (θ-c)' P^-1 (θ-c) <= 1} on two coordinates is the ellipse of P's 2x2 block
-    sub = Ellipsoid(center=np.asarray(ell.center, float)[[i, j]], P=np.asarray(ell.P, float)[np.ix_([i, j], [i, j])],
+    sub = Ellipsoid(center=np.asarray(ell.center, dtype=np.float64)[[i, j]],
+                    P=np.asarray(ell.P, dtype=np.float64)[np.ix_([i, j], [i, j])],
                     confidence=ell.confidence)
     names = tuple(pred.names) if len(pred.names) == n else tuple(f"θ{k + 1}" for k in range(n))
     what = "" if n == 2 else f", projected on ({names[i]}, {names[j]}) of {n} parameters"

@@ -12,14 +12,15 @@ module          what
                 (Ljung 1999 §9.3-9.4), for open-loop ARX/OE, the CLOSID indirect,
                 dual-Youla and two-stage methods and the Holmberg filtered least squares;
                 :class:`Prediction` with ``bode_band``, ``ellipsoid`` and ``margin``
-``design``      :func:`shortest`: the least costly experiment length for a robust margin
+``design``      :func:`shortest`: the least costly experiment length for a robust margin;
+                :func:`pilot_filter`: the data filter the Holmberg procedure would estimate
 ``run``         :func:`run`: simulate the experiment, a ``TimeData`` with r1/r2, u, y
 ==============  ==========================================================================
 """
 from .signals import Spectrum, chirp, crest_factor, multisine, prbs, rbs, spectrum
 from .predict import METHODS, Prediction, predict
 from .run import run
-from .design import Shortest, shortest
+from .design import Shortest, pilot_filter, shortest
 
 __all__ = ["prbs", "rbs", "multisine", "chirp", "crest_factor", "spectrum", "Spectrum",
-           "predict", "Prediction", "METHODS", "run", "shortest", "Shortest"]
+           "predict", "Prediction", "METHODS", "run", "shortest", "Shortest", "pilot_filter"]

@@ -26,11 +26,37 @@ from scipy import stats
 
 from ..checks import MAX_SAMPLES, as_float, as_int
 from ..data import DataError
-from ..robust import RST, DRegion, place, robust_margin
+from ..robust import RST, DRegion, data_filter, place, robust_margin
 from .predict import Prediction, predict
+from .run import run
 from ..types import ArrayLike, FloatArray, LTIModel, StructureSpec
 
-__all__ = ["shortest", "Shortest"]
+__all__ = ["shortest", "Shortest", "pilot_filter"]
+
+#: the pilot run of :func:`pilot_filter`: length, seed
+PILOT_N, PILOT_SEED = 2000, 12345
+
+
+def pilot_filter(plant: LTIModel | tuple[ArrayLike, ArrayLike], noise: float | tuple[float, Any], controller: RST,
+                 excitation: ArrayLike, N: int = PILOT_N, seed: int = PILOT_SEED, structure: str = "armax",
+                 order: int = 2) -> FloatArray:
+    """``A_c*`` of the data filter the Holmberg procedure's step 2 would estimate on this loop.
+
+    One simulated pilot experiment (:func:`run`, ``N`` samples, ``seed``) and
+    :func:`engines.robust.data_filter` with ``structure`` and ``order`` (the robust panel's
+    defaults). A prediction with this filter is what the procedure will see; the ideal filter
+    (the true ``A R + B S``, :func:`predict`'s ``filter=None``) is far more optimistic when the
+    procedure estimates a low-order filter: on the maglev loop the least costly N found with it gave
+    a margin >= 1 in 0 of 100 experiments that estimate their filter.
+
+    Returns
+    -------
+    ndarray
+        ``A_c*`` (the ``filter`` argument of :func:`predict` and :func:`shortest`).
+    """
+    N = as_int("N", N, 100, MAX_SAMPLES)
+    pilot = run(plant, noise, controller, excitation, N, seed=seed)
+    return np.asarray(data_filter(pilot, controller, structure, order).Ac, float)
 
 
 @dataclass
@@ -69,16 +95,19 @@ class Shortest:
 
 def shortest(plant: LTIModel | tuple[ArrayLike, ArrayLike], noise: float | tuple[float, Any], controller: RST,
              excitation: ArrayLike, region: DRegion, structure: StructureSpec = "maglev", Rfix: ArrayLike = 1.0,
-             Sfix: ArrayLike = 1.0, confidence: float = 0.99, target_margin: float = 1.0, probability: float = 0.8,
-             N_min: int = 50, N_max: int = 100_000, filter: ArrayLike | None = None,
+             Sfix: ArrayLike = 1.0, confidence: float = 0.99, target_margin: float = 1.0, probability: float = 0.99,
+             N_min: int = 50, N_max: int = 100_000, filter: ArrayLike | str | None = "pilot",
              design_options: dict[str, Any] | None = None, n_curve: int = 40) -> Shortest:
     """Shortest experiment whose predicted Holmberg robust margin reaches ``target_margin``.
 
     Parameters
     ----------
-    plant, noise, controller, excitation, structure, filter :
+    plant, noise, controller, excitation, structure :
         As :func:`predict` with ``method="holmberg"`` (``controller`` the RST in the loop during
         the experiment, ``excitation`` one period of Holmberg's reference).
+    filter : array_like, (num, den), "pilot" or None
+        The data filter of the prediction: "pilot" (default) the one the procedure's step 2 would
+        estimate (:func:`pilot_filter`), None the ideal one (optimistic), or as :func:`predict`.
     region : DRegion
         Performance region of the new design.
     Rfix, Sfix : array_like
@@ -88,7 +117,11 @@ def shortest(plant: LTIModel | tuple[ArrayLike, ArrayLike], noise: float | tuple
     target_margin : float
         Required margin (> 0; 1 = robust performance).
     probability : float
-        Required probability of reaching it (0.5: the predicted margin itself).
+        Required probability of reaching it under the prediction's spread (0.5: the predicted
+        margin itself). That spread is conditioned on the data filter; an experiment that
+        estimates its own filter (the procedure's step 2) spreads wider, so the share of
+        experiments that reach the target is lower than ``probability``: on the maglev loop
+        0.8 gave 72 %, 0.95 77 %, 0.99 (the default) at least 80 % (tests/test_experiment.py).
     N_min, N_max : int
         Search interval.
     design_options : dict, optional
@@ -108,7 +141,7 @@ def shortest(plant: LTIModel | tuple[ArrayLike, ArrayLike], noise: float | tuple
     target = as_float("target_margin", target_margin, 0.0, strict_min=True)
     prob = as_float("probability", probability, 0.0, 1.0, strict_min=True)
     if prob >= 1.0:
-        raise DataError("probability must be below 1 (e.g. 0.8)")
+        raise DataError("probability must be below 1 (e.g. 0.99)")
     N_min = as_int("N_min", N_min, 20, MAX_SAMPLES)
     N_max = as_int("N_max", N_max, N_min, MAX_SAMPLES)
     n_curve = as_int("n_curve", n_curve, 2, 1000)
@@ -122,6 +155,10 @@ def shortest(plant: LTIModel | tuple[ArrayLike, ArrayLike], noise: float | tuple
         if bad:
             raise DataError(f"design_options: unknown keys {bad}; accepted: {sorted(allowed)}")
         opts.update(design_options)
+    if isinstance(filter, str):
+        if filter != "pilot":
+            raise DataError(f"filter must be 'pilot', None, A_c* or (num, den), got {filter!r}")
+        filter = pilot_filter(plant, noise, controller, excitation)
     pred_ref = predict(plant, noise, controller, excitation, N_max, structure, method="holmberg", filter=filter)
     from ..robust import design
 
