@@ -2,8 +2,13 @@
 
 Plants an experiment can run on (the ``plant`` argument):
 
-* ``"maglev"`` — the scenario library's magnetic levitation plant (:func:`engines.scenarios.maglev_plant`,
-  Ts = 5 ms), the plant of the demo's Holmberg procedure;
+* a key of the scenario library (:func:`engines.scenarios.lab_plants`, :data:`SCENARIO_PLANTS`):
+  ``"maglev"`` (the magnetic levitation plant, :func:`engines.scenarios.maglev_plant`, Ts = 5 ms, the
+  plant of the demo's Holmberg procedure; unstable), ``"astrom"`` (the Åström ARMAX system),
+  ``"flexible"`` (the demo's two-mode servo at 250 Hz), ``"wafer stepper"`` (element (1,1) of the
+  wafer stepper at 2.5 kHz) and ``"mimo"`` (the 2 x 2 loop: experiments run on it, the prediction
+  and the least costly experiment are for SISO plants). ``controller_id="scenario"`` is the
+  scenario's own stabilising controller (maglev's eta_i, the MIMO loop's PI);
 * the id of a model on the model board (a discrete SISO model), taken as the true plant;
 * the id of a **hidden plant** (:meth:`ExperimentTools.add_hidden_plant`): a plant for exercises whose
   model never leaves the server. It is on no board (so no icon, no item info, no export, no THETA
@@ -27,6 +32,7 @@ import control
 import numpy as np
 
 from engines.data import DataError
+from engines.scenarios import LAB_PLANTS, LabPlant, lab_plants
 
 from .board import SessionHost, unique_name as _unique
 from .items import ControllerItem, DataItem, ModelItem, new_id
@@ -37,10 +43,14 @@ if TYPE_CHECKING:  # annotations only
     from engines.types import LTIModel
 
 __all__ = ["ExperimentTools", "HiddenPlant", "ExperimentPrediction", "LeastCostly", "excitation_signal",
-           "SCENARIO_PLANTS", "EXCITATIONS"]
+           "SCENARIO_PLANTS", "SCENARIO_CONTROLLER", "EXCITATIONS"]
 
-#: scenario plants by name: (b, a) in ascending q^-1, Ts, default noise (std of e, noise model (c, d))
-SCENARIO_PLANTS = ("maglev",)
+#: the scenario plants: the keys of :func:`engines.scenarios.lab_plants`
+SCENARIO_PLANTS = LAB_PLANTS
+#: the ``controller_id`` of a scenario's own controller (:attr:`engines.scenarios.LabPlant.controller`)
+SCENARIO_CONTROLLER = "scenario"
+#: excitation kinds that take a band (a scenario's default band applies to them)
+BAND_KINDS = ("rbs", "multisine", "chirp")
 #: excitation kinds of :func:`excitation_signal`
 EXCITATIONS = ("prbs", "rbs", "multisine", "chirp", "square")
 #: at most this many samples per period of an excitation
@@ -214,18 +224,42 @@ def _quiet(exc: DataError, name: str) -> DataError:
     return DataError(f"the experiment on the hidden plant '{name}' is refused: {text}")
 
 
-def _check_loop(G: Any, K: Any) -> None:
-    """DataError unless the loop (or the plant, in open loop) is stable: the experiment would diverge."""
-    from engines.lti import q_coeffs
+def _is_mimo(G: Any) -> bool:
+    """More than one input or output (a ``(b, a)`` pair is SISO)."""
+    return not isinstance(G, tuple) and (G.ninputs != 1 or G.noutputs != 1)
+
+
+def _check_loop(G: Any, K: Any, scenario: LabPlant | None = None) -> None:
+    """DataError unless the loop (or the plant, in open loop) is stable: the experiment would diverge.
+
+    The message names the scenario (and its own controller, when it has one)."""
+    from engines.lti import loop_ss, poles, q_coeffs, unstable_poles
     from engines.poly import is_stable_poly, padd, pmul, roots
     from engines.robust import RST
 
-    b, a = G if isinstance(G, tuple) else q_coeffs(G)
-    nc, dc = (np.zeros(1), np.ones(1)) if K is None else ((K.S, K.R) if isinstance(K, RST) else q_coeffs(K))
-    acl = padd(pmul(np.asarray(a, float), dc), pmul(np.asarray(b, float), nc))
-    if not is_stable_poly(acl):
-        what = "plant is unstable (open loop)" if K is None else "closed loop is unstable"
-        raise DataError(f"the {what}: poles {np.round(roots(acl), 4).tolist()}; the experiment cannot be run")
+    what = "plant is unstable (open loop)" if K is None else "closed loop is unstable"
+    if _is_mimo(G):
+        if K is not None and (isinstance(K, RST) or not isinstance(K, control.LTI)
+                              or (K.ninputs, K.noutputs) != (G.noutputs, G.ninputs)):
+            raise DataError(f"the {G.noutputs}x{G.ninputs} plant needs a {G.ninputs}x{G.noutputs} LTI controller "
+                            f"(or open loop), got {'an RST' if isinstance(K, RST) else 'a SISO or mis-sized'} one")
+        lam = poles(G) if K is None else np.linalg.eigvals(np.asarray(loop_ss(G, K).A, float))
+        bad = unstable_poles(lam)
+        if bad.size == 0:
+            return
+        pl = np.round(lam, 4).tolist()
+    else:
+        b, a = G if isinstance(G, tuple) else q_coeffs(G)
+        nc, dc = (np.zeros(1), np.ones(1)) if K is None else ((K.S, K.R) if isinstance(K, RST) else q_coeffs(K))
+        acl = padd(pmul(np.asarray(a, float), dc), pmul(np.asarray(b, float), nc))
+        if is_stable_poly(acl):
+            return
+        pl = np.round(roots(acl), 4).tolist()
+    where = "" if scenario is None else f"scenario '{scenario.key}': "
+    hint = ("" if scenario is None or scenario.controller is None else
+            f"; choose a stabilising controller (headless: controller_id='{SCENARIO_CONTROLLER}', the "
+            "scenario's own)")
+    raise DataError(f"{where}the {what}: poles {pl}; the experiment cannot be run{hint}")
 
 
 class ExperimentTools(SessionHost):
@@ -291,7 +325,7 @@ class ExperimentTools(SessionHost):
 
     def experiment_plants(self) -> dict[str, str]:
         """What an experiment can run on: key -> label (scenarios, hidden plants, board models)."""
-        out = {"maglev": "scenario: maglev (Holmberg)"}
+        out = {k: f"scenario: {p.name}" for k, p in lab_plants().items()}
         out.update({k: f"hidden: {p.name}" for k, p in self.hidden_plants.items()})
         for it in self.models.items:
             if isinstance(it, ModelItem) and isinstance(it.model, control.TransferFunction | control.StateSpace) \
@@ -303,30 +337,32 @@ class ExperimentTools(SessionHost):
     def _plant_arg(self, plant: str, noise: Any) -> tuple[Any, Any, float, str, HiddenPlant | None]:
         """(plant for the engines, noise, Ts, label, the hidden plant or None)."""
         if not isinstance(plant, str):
-            raise DataError(f"plant must be 'maglev', a hidden plant's id or a model's id, got {type(plant).__name__}")
+            raise DataError(f"plant must be a scenario ({', '.join(map(repr, SCENARIO_PLANTS))}), a hidden plant's id "
+                            f"or a model's id, got {type(plant).__name__}")
         if plant in self.hidden_plants:
             hp = self.hidden_plants[plant]
             if noise is not None:
                 raise DataError(f"the noise of the hidden plant '{hp.name}' is part of the exercise; leave noise unset")
             return hp.model, hp.noise, hp.Ts, f"hidden plant '{hp.name}'", hp
-        if plant == "maglev":
-            from engines.scenarios import MAGLEV_TS, maglev_plant
-
-            if noise is None:  # maglev_experiment's disturbance: STD 0.15, pole 0.5
-                noise = (0.15 * np.sqrt(0.75), ([1.0], [1.0, -0.5]))
-            from engines.lti import tf_q
-
-            # with its sampling period: the predicted band is then in rad/s
-            return tf_q(*maglev_plant(), MAGLEV_TS), noise, MAGLEV_TS, "scenario maglev", None
+        if plant in SCENARIO_PLANTS:
+            lp = lab_plants()[plant]
+            # the plant with its sampling period: the predicted band is then in rad/s
+            return lp.plant, lp.noise if noise is None else noise, lp.Ts, f"scenario {plant}", None
         it = self._find_kind(plant, "model", "the plant")
         m = it.model
         if isinstance(m, control.FrequencyResponseData) or not m.dt:
             raise DataError(f"the plant must be a discrete parametric model; '{it.name}' is not")
         return m, 0.1 if noise is None else noise, float(m.dt), f"model '{it.name}'", None
 
-    def _controller_obj(self, controller_id: str | None) -> tuple[Any, str]:
+    def _controller_obj(self, controller_id: str | None, scenario: LabPlant | None = None) -> tuple[Any, str]:
         if controller_id is None:
             return None, "open loop"
+        if controller_id == SCENARIO_CONTROLLER:
+            if scenario is None or scenario.controller is None:
+                what = "this plant is not a scenario" if scenario is None else f"scenario '{scenario.key}' has none"
+                raise DataError(f"controller_id '{SCENARIO_CONTROLLER}' is a scenario's own controller, but {what}; "
+                                "give a controller's id or None (open loop)")
+            return scenario.controller, f"the scenario's controller ({scenario.name})"
         c = self._find_kind(controller_id, "controller", "the controller")
         assert isinstance(c, ControllerItem)
         return (c.controller if c.is_rst else c.lti), f"controller '{c.name}'"
@@ -336,18 +372,27 @@ class ExperimentTools(SessionHost):
         from engines.experiment import run
 
         G, nz, Ts, label, hp = self._plant_arg(plant, noise)
-        K, clabel = self._controller_obj(controller_id)
+        lp = lab_plants()[plant] if hp is None and plant in SCENARIO_PLANTS else None
+        K, clabel = self._controller_obj(controller_id, lp)
         spec = dict(excitation or {"kind": "prbs"})
+        if lp is not None and lp.band is not None and spec.get("kind", "prbs") in BAND_KINDS and "band" not in spec:
+            spec["band"] = list(lp.band)   # the scenario's band (recorded in the origin)
         try:
-            _check_loop(G, K)
+            _check_loop(G, K, lp)
             r = excitation_signal(spec, Ts)
+            m = 1 if isinstance(G, tuple) else G.ninputs
+            if m > 1:
+                # one column per input: the period circularly shifted by 1/m of it per channel, so
+                # the inputs are not collinear (a PRBS shifted is nearly uncorrelated with itself)
+                P = r.size
+                r = np.column_stack([np.roll(r, k * P // m) for k in range(m)])
             amp = float(np.max(np.abs(r)))
             u_lim = spec.get("u_limit")
             if u_lim is not None:
                 if isinstance(u_lim, bool) or not isinstance(u_lim, (int, float)) or not u_lim > 0:
                     raise DataError(f"excitation u_limit must be a number > 0 (the limit on |u|), got {u_lim!r}")
                 # the excitation's part of u in steady state (second period of a noise-free run)
-                P = r.size
+                P = r.shape[0]
                 d = run(G, 0.0, K, r, 2 * P, seed=0, Ts=Ts)
                 peak = float(np.max(np.abs(d.u[P:])))
                 if peak > u_lim:
@@ -356,7 +401,16 @@ class ExperimentTools(SessionHost):
         except DataError as exc:
             raise (_quiet(exc, hp.name) if hp is not None else exc) from None
         return {"G": G, "noise": nz, "Ts": Ts, "label": label, "hidden": hp, "K": K, "clabel": clabel,
-                "r": r, "spec": spec, "amplitude": amp}
+                "r": r, "spec": spec, "amplitude": amp, "scenario": lp}
+
+    @staticmethod
+    def _siso_only(e: dict[str, Any]) -> None:
+        """DataError for a MIMO plant: the prediction (engines.experiment.predict) is for SISO plants."""
+        G, lp = e["G"], e["scenario"]
+        if _is_mimo(G):
+            what = f"the scenario '{lp.key}'" if lp is not None else "the plant"
+            raise DataError(f"the prediction is for SISO plants; {what} is {G.noutputs}x{G.ninputs}: run the "
+                            "experiment (run_experiment) and identify it from the data")
 
     @staticmethod
     def _procedure_filter(e: dict[str, Any]) -> np.ndarray:
@@ -382,8 +436,9 @@ class ExperimentTools(SessionHost):
         nk = int(np.argmax(b != 0)) if np.any(b) else 1
         nb = max(b.size - nk, 1)
         if isinstance(K, RST) and method in (None, "holmberg"):
-            if e["label"] == "scenario maglev":
-                return "maglev", "holmberg"
+            lp = e.get("scenario")
+            if lp is not None and lp.structure is not None:   # maglev: (14) without the unmodelled lag
+                return lp.structure, "holmberg"
             return (a.size - 1, nb, nk), "holmberg"
         if K is None:
             return ARX(a.size - 1, nb, nk), "open"
@@ -399,6 +454,7 @@ class ExperimentTools(SessionHost):
         from engines.estimate import structure_from_dict
         from engines.experiment import predict
 
+        self._siso_only(e)
         if structure is None:
             structure, method = self._default_structure(e, method)
         elif isinstance(structure, dict) and structure.get("structure") not in (None, "maglev", "general"):
@@ -428,15 +484,20 @@ class ExperimentTools(SessionHost):
         Parameters
         ----------
         plant : str
-            "maglev", a hidden plant's id or a model's id (see the module docstring).
+            A scenario's key (:data:`SCENARIO_PLANTS`: "maglev", "astrom", ...), a hidden plant's id
+            or a model's id (see the module docstring). Not "mimo": the prediction is for SISO plants.
         controller_id : str, optional
-            The controller in the loop during the experiment; None: open loop.
+            The controller in the loop during the experiment (a controller's id, or "scenario": the
+            scenario's own); None: open loop.
         excitation : dict, optional
             See :func:`excitation_signal` (plus ``u_limit``, the limit on |u|: the reference is
-            scaled down until the excitation's part of u stays within it). Default a PRBS.
+            scaled down until the excitation's part of u stays within it). Default a PRBS; a
+            band-limited kind without ``band`` takes the scenario's band. A p x m scenario gets the
+            signal on every input, circularly shifted by 1/m of its period per channel.
         N : int
         noise : float or (float, H), optional
-            The disturbance (default: the scenario's, 0.1 white for a board model; a hidden plant has its own).
+            The disturbance (default: the scenario's (:attr:`engines.scenarios.LabPlant.noise`), 0.1 white
+            for a board model; a hidden plant has its own).
         structure, method :
             As :func:`engines.experiment.predict` (defaults from the plant's order: the indirect
             method for an LTI controller, Holmberg's for an RST, ARX in open loop).
@@ -489,6 +550,7 @@ class ExperimentTools(SessionHost):
         from engines.robust import RST, DRegion
 
         e = self._experiment(plant, controller_id, excitation, noise)
+        self._siso_only(e)
         if not isinstance(e["K"], RST):
             raise DataError("the least costly experiment is for the Holmberg procedure: choose an RST controller")
         if structure is None:
@@ -523,7 +585,8 @@ class ExperimentTools(SessionHost):
             raise DataError(f"seed must be an integer >= 0, got {seed!r}")
         e = self._experiment(plant, controller_id, excitation, noise)
         hp = e["hidden"]
-        short = hp.name if hp is not None else ("maglev" if plant == "maglev" else self._find_kind(plant, "model", "the plant").name)
+        short = hp.name if hp is not None else (plant if e["scenario"] is not None
+                                                else self._find_kind(plant, "model", "the plant").name)
         nm = name or _unique(self.data, f"experiment on {short}")
         try:
             data = run(e["G"], e["noise"], e["K"], e["r"], N, seed=int(seed), Ts=e["Ts"], name=nm)
@@ -536,7 +599,8 @@ class ExperimentTools(SessionHost):
             rel = float(np.median((b.magnitude_high - b.magnitude) / np.maximum(b.magnitude, 1e-300)))
             predicted = f"predicted ({quality.method}): 95 % band of |G| ±{100 * rel:.3g} % (median)"
         except DataError:
-            predicted = "quality not predicted (the default structure does not apply)"
+            predicted = ("quality not predicted (the prediction is for SISO plants)" if _is_mimo(e["G"]) else
+                         "quality not predicted (the default structure does not apply)")
         spec = e["spec"]
         sig = ", ".join(f"{k}={v}" for k, v in spec.items() if k != "kind")
         origin = (f"experiment on the {e['label']}, {e['clabel']}; signal {spec.get('kind', 'prbs')}"

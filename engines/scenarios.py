@@ -9,6 +9,11 @@ reference of amplitude 1.5 (units of 1e-4 m) over 5 s (ALGORITHMS §5.10 item 11
 ``mimo_experiment`` is the multivariable closed-loop experiment of issue 15: a 2 x 2 plant with
 one unstable pole, a diagonal PI controller (integrators: an unstable controller), coloured
 output noise and references on both inputs (r1) and both set-points (r2).
+
+``lab_plants`` is the lab's scenario library (issue 28): the plants an experiment
+(:func:`engines.experiment.run`) can run on, each a :class:`LabPlant` with its noise, sampling
+period, default controller and excitation band — maglev, the Åström system, a flexible two-mode
+servo, an element of the wafer stepper and the 2 x 2 MIMO loop.
 """
 from __future__ import annotations
 
@@ -20,6 +25,7 @@ from .data import DataError, TimeData
 from .lti import tf_q
 from .poly import is_stable_poly, roots
 from .robust.rst import RST, as_rst
+from dataclasses import dataclass
 from typing import Any, TYPE_CHECKING
 from .types import ArrayLike, FloatArray, LTIModel, Seed
 
@@ -303,7 +309,7 @@ def _wafer_mode_data(seed):
     return wk, z, c, b * gain[:, None]
 
 
-def wafer_stepper_modes(seed: Seed = 0) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+def wafer_stepper_modes(seed: Seed = 0) -> LTIModel:
     """The true 3x3 model: eight lightly damped modes shared by all channels (16 states).
 
     ``G(s) = sum_k c_k b_k^T w_k^2 / (s^2 + 2 zeta_k w_k s + w_k^2)`` (force to position, relative
@@ -367,3 +373,189 @@ def wafer_stepper_frf(seed: Seed = 0, K: int = 300, noise: float = 0.01, f_min: 
     floor = noise / 100 * np.abs(H).max()
     H = H + e * (noise * np.abs(H) + floor)
     return FreqData(w, H, name="wafer stepper 3x3")
+
+
+# ============================================================================================
+# the lab's plants (issue 28): one registry of the plants an experiment can run on
+# ============================================================================================
+__all__ += ["LabPlant", "lab_plants", "LAB_PLANTS", "astrom_plant", "flexible_plant", "wafer_stepper_element",
+            "ASTROM_TS", "FLEXIBLE_TS", "WAFER_TS"]
+
+#: the keys of :func:`lab_plants`, in its order (known without building the plants)
+LAB_PLANTS = ("maglev", "astrom", "flexible", "wafer stepper", "mimo")
+#: sampling period of the Åström system (the book's unit step)
+ASTROM_TS = 1.0
+#: 250 Hz: Nyquist 125 Hz, five times the flexible plant's higher mode (23 Hz)
+FLEXIBLE_TS = 1.0 / 250.0
+#: 2.5 kHz: Nyquist 1.25 kHz, above the wafer stepper's highest mode (1.15 kHz). Not faster: the
+#: lab's plants are (b, a) polynomials, and at 5 kHz the 16 poles crowd so close to z = 1 that
+#: the polynomial's response loses all its digits at low frequency (137 % off the state space's
+#: around the 3 Hz mode, against 1e-6 at 2.5 kHz; tests/test_lab_plants.py)
+WAFER_TS = 1.0 / 2500.0
+
+
+@dataclass(frozen=True, eq=False)
+class LabPlant:
+    """A plant of the lab's scenario library (:func:`lab_plants`).
+
+    Attributes
+    ----------
+    key : str
+        Its key in :func:`lab_plants` (what a session's ``plant`` argument names).
+    name : str
+        What a user sees ("scenario: <name>").
+    plant : control.LTI
+        The true plant: discrete, strictly proper, sampling period ``Ts`` (SISO a transfer
+        function; the MIMO loop a p x m state space).
+    noise : float or (float, (c, d))
+        The disturbance at the output: the standard deviation of white ``e`` (``v = e``), or with
+        a stable noise model ``H = c/d`` (ascending q^-1; ``v = H e``, per output channel).
+    Ts : float
+        Sampling period (s).
+    description : str
+        One paragraph: what the plant is and where it comes from.
+    controller : RST, control.LTI or None
+        A controller that stabilises the loop (the experiment's default when the plant needs
+        one); None: a stable plant, open loop by default.
+    band : (float, float) or None
+        Default excitation band (rad/s) for band-limited signals; None: up to Nyquist.
+    structure : str, tuple or None
+        Holmberg plant structure (:class:`engines.robust.PlantStructure` spec) of the procedure on
+        this plant ("maglev": (14) without the unmodelled lag); None: the true orders.
+    """
+
+    key: str
+    name: str
+    plant: LTIModel
+    noise: float | tuple[float, tuple[tuple[float, ...], tuple[float, ...]]]
+    Ts: float
+    description: str
+    controller: RST | LTIModel | None = None
+    band: tuple[float, float] | None = None
+    structure: str | tuple[int, int, int] | None = None
+
+    @property
+    def siso(self) -> bool:
+        """One input and one output (what :func:`engines.experiment.predict` handles)."""
+        return bool(self.plant.ninputs == 1 and self.plant.noutputs == 1)
+
+
+def astrom_plant() -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The Åström system: ``y(t) - 1.5 y(t-1) + 0.7 y(t-2) = u(t-1) + 0.5 u(t-2) + e(t) - e(t-1) + 0.2 e(t-2)``.
+
+    The ARMAX example of Ljung's *System Identification: Theory for the User* and of the System
+    Identification Toolbox's demos (``iddemo1``: ``m0 = idpoly([1 -1.5 0.7], [0 1 0.5],
+    [1 -1 0.2])`` driven by ``e = randn(...)``, unit variance), Ts = 1.
+
+    Returns
+    -------
+    (B, A, C) : ndarray
+        Ascending powers of q^-1: ``A y = B u + C e``.
+    """
+    return np.array([0.0, 1.0, 0.5]), np.array([1.0, -1.5, 0.7]), np.array([1.0, -1.0, 0.2])
+
+
+def _zoh_tf(A: ArrayLike, B: ArrayLike, C: ArrayLike, Ts: float) -> LTIModel:
+    """The zero-order-hold discretisation of a SISO continuous state space, as b/a in q^-1."""
+    from .lti import q_coeffs
+
+    import control
+
+    Ad, Bd, Cd, Dd, _ = signal.cont2discrete((A, B, C, np.zeros((1, 1))), Ts, method="zoh")
+    b, a = q_coeffs(control.ss(Ad, Bd, Cd, Dd, Ts))
+    return tf_q(b, a, Ts)
+
+
+def flexible_plant(Ts: float = FLEXIBLE_TS) -> LTIModel:
+    """The demo's flexible servo (:func:`boards.demo.flexible_frf`), discretised with a zero-order hold.
+
+    ``G(s) = w1^2/(s^2 + 2 z1 w1 s + w1^2) - 0.5 w2^2/(s^2 + 2 z2 w2 s + w2^2)``, modes at 5 Hz
+    (zeta 0.02) and 23 Hz (zeta 0.015), static gain 0.5; default 250 Hz.
+
+    Examples
+    --------
+    >>> G = flexible_plant()
+    >>> G.dt, round(float(G.dcgain()), 9)
+    (0.004, 0.5)
+    """
+    Ts = as_float("Ts", Ts, 0.0, strict_min=True)
+    w1, z1, w2, z2 = 2 * np.pi * 5, 0.02, 2 * np.pi * 23, 0.015
+    A = np.zeros((4, 4))
+    A[0, 1] = A[2, 3] = 1.0
+    A[1, :2] = [-w1 ** 2, -2 * z1 * w1]
+    A[3, 2:] = [-w2 ** 2, -2 * z2 * w2]
+    B = np.array([[0.0], [w1 ** 2], [0.0], [-0.5 * w2 ** 2]])
+    return _zoh_tf(A, B, np.array([[1.0, 0.0, 1.0, 0.0]]), Ts)
+
+
+def wafer_stepper_element(i: int = 0, j: int = 0, Ts: float = WAFER_TS, seed: Seed = 0) -> LTIModel:
+    """Element (i, j) of :func:`wafer_stepper_modes` (all eight modes) with a zero-order hold.
+
+    Default the (1, 1) element at 2.5 kHz (see :data:`WAFER_TS` for why not faster).
+
+    Examples
+    --------
+    >>> G = wafer_stepper_element()
+    >>> len(G.den[0][0]) - 1, G.dt
+    (16, 0.0004)
+    """
+    i, j = as_int("i", i, 0, 2), as_int("j", j, 0, 2)
+    Ts = as_float("Ts", Ts, 0.0, strict_min=True)
+    G = wafer_stepper_modes(seed)
+    A, B, C = (np.asarray(x, float) for x in (G.A, G.B, G.C))
+    return _zoh_tf(A, B[:, j:j + 1], C[i:i + 1], Ts)
+
+
+def _lab_plants() -> dict[str, LabPlant]:
+    B0, A0 = maglev_plant()
+    Ba, Aa, Ca = astrom_plant()
+    c = 0.8  # the MIMO demo's noise pole; STD(v) = 0.05 as in mimo_experiment
+    plants = [
+        LabPlant("maglev", "maglev (Holmberg)", tf_q(B0, A0, MAGLEV_TS),
+                 # maglev_experiment's disturbance: STD 0.15 through the pole 0.5
+                 (float(0.15 * np.sqrt(0.75)), ((1.0,), (1.0, -0.5))), MAGLEV_TS,
+                 "The magnetic suspension of Holmberg, Valentinotti & Bonvin (2000) §6.1 (its estimate (15) "
+                 "times a small unmodelled lag, unstable), Ts = 5 ms, coloured output noise; the paper's "
+                 "controller eta_i stabilises it.", controller=maglev_controller(), structure="maglev"),
+        LabPlant("astrom", "Åström system", tf_q(Ba, Aa, ASTROM_TS),
+                 (1.0, (tuple(Ca.tolist()), tuple(Aa.tolist()))), ASTROM_TS,
+                 "The ARMAX system of Ljung's book and the SITB demos: y(t) - 1.5 y(t-1) + 0.7 y(t-2) = "
+                 "u(t-1) + 0.5 u(t-2) + e(t) - e(t-1) + 0.2 e(t-2), unit noise variance, Ts = 1; stable."),
+        LabPlant("flexible", "flexible (two modes)", flexible_plant(), 0.005, FLEXIBLE_TS,
+                 "The demo's flexible servo: modes at 5 Hz (zeta 0.02) and 23 Hz (zeta 0.015), static gain "
+                 "0.5, zero-order hold at 250 Hz, white output noise 1 % of the static gain; stable.",
+                 band=(2 * np.pi * 0.5, 2 * np.pi * 60.0)),
+        LabPlant("wafer stepper", "wafer stepper (1,1)", wafer_stepper_element(), 1e-3, WAFER_TS,
+                 "Element (1,1) of the wafer-stepper stage (eight lightly damped modes from 3 Hz to 1.15 kHz, "
+                 "16th order), zero-order hold at 2.5 kHz, white output noise 0.1 % of the static gain; stable.",
+                 band=(2 * np.pi * 1.0, 2 * np.pi * 1200.0)),
+        LabPlant("mimo", "MIMO loop 2x2", mimo_plant(), (float(0.05 * np.sqrt(1.0 - c * c)), ((1.0,), (1.0, -c))),
+                 MIMO_TS, "The 2 x 2 plant of the MIMO demo (poles 1.2, unstable, and 0.6; coupled channels), "
+                 "Ts = 0.05 s, coloured output noise per channel; its diagonal PI controller stabilises it. "
+                 "Experiments run on it; the prediction is for SISO plants.", controller=mimo_controller()),
+    ]
+    assert tuple(p.key for p in plants) == LAB_PLANTS
+    return {p.key: p for p in plants}
+
+
+_LAB: dict[str, LabPlant] = {}
+
+
+def lab_plants() -> dict[str, LabPlant]:
+    """The lab's scenario library: key -> :class:`LabPlant`.
+
+    ``"maglev"`` (Holmberg's magnetic suspension, unstable, with its controller eta_i),
+    ``"astrom"`` (the Åström ARMAX system), ``"flexible"`` (the demo's two-mode servo at 250 Hz),
+    ``"wafer stepper"`` (element (1,1) of the wafer stepper at 2.5 kHz) and ``"mimo"`` (the 2 x 2
+    loop with its PI controller; MIMO: run only). Built once; the dict is a fresh copy.
+
+    Examples
+    --------
+    >>> list(lab_plants())
+    ['maglev', 'astrom', 'flexible', 'wafer stepper', 'mimo']
+    >>> lab_plants()["astrom"].noise
+    (1.0, ((1.0, -1.0, 0.2), (1.0, -1.5, 0.7)))
+    """
+    if not _LAB:
+        _LAB.update(_lab_plants())
+    return dict(_LAB)

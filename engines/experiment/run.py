@@ -21,12 +21,12 @@ __all__ = ["run"]
 
 def _as_plant(plant: Any, Ts: float | None) -> LTIModel:
     if isinstance(plant, control.LTI):
-        check_lti("plant", plant, discrete=True, siso=True)
+        check_lti("plant", plant, discrete=True)   # MIMO too: see _run_mimo
         return plant
     if isinstance(plant, (tuple, list)) and len(plant) == 2:
         return tf_q(plant[0], plant[1], 1.0 if Ts is None else Ts)
-    raise DataError("plant must be a discrete SISO python-control model or a (b, a) pair of ascending q^-1 "
-                    f"arrays, got {type(plant).__name__}")
+    raise DataError("plant must be a discrete python-control model (SISO, or p x m with an LTI controller) or a "
+                    f"(b, a) pair of ascending q^-1 arrays, got {type(plant).__name__}")
 
 
 def _noise_args(noise: Any, Ts: float) -> tuple[float, LTIModel | None]:
@@ -52,6 +52,40 @@ def _signal(name: str, x: Any, N: int) -> np.ndarray:
     return np.resize(v, N)  # one period repeated (or a longer record cut) to N samples
 
 
+def _channels(name: str, x: Any, N: int, width: int) -> np.ndarray:
+    """(N, width): one period (P, width) repeated (or a longer record cut) to N samples."""
+    v = as_real_array(name, x, ndim=2, min_len=1)
+    if v.shape[1] != width:
+        raise DataError(f"{name} must have shape (samples, {width}): one column per channel, got {v.shape}")
+    return v[np.arange(N) % v.shape[0]]
+
+
+def _run_mimo(G: LTIModel, std: float, H: LTIModel | None, controller: Any, excitation: Any, N: int,
+              rng: np.random.Generator, name: str) -> TimeData:
+    """A p x m plant: open loop (u = the excitation) or an m x p LTI controller, r1 (N, m) and r2 (N, p)."""
+    p, m = G.noutputs, G.ninputs
+    e = rng.standard_normal((N, p)) * std
+    if controller is None:
+        if isinstance(excitation, dict):
+            raise DataError("open loop: give the input signal as the excitation (not r1/r2)")
+        u = _channels("excitation", excitation, N, m)
+        d = _sim.open_loop(G, u, noise=e, noise_model=H, name=name)
+        return TimeData(d.u, d.y, r1=d.u, Ts=d.Ts, name=name)
+    if isinstance(controller, RST) or not isinstance(controller, control.LTI):
+        raise DataError(f"a {p}x{m} plant needs an {m}x{p} LTI controller (or None: open loop), got "
+                        f"{type(controller).__name__}")
+    check_lti("controller", controller, Ts=float(G.dt), discrete=True)
+    if isinstance(excitation, dict):
+        bad = set(excitation) - {"r1", "r2"}
+        if bad or not any(v is not None for v in excitation.values()):
+            raise DataError(f"excitation dict keys must be 'r1' and/or 'r2', got {sorted(map(str, excitation))}")
+        r1 = None if excitation.get("r1") is None else _channels("excitation['r1']", excitation["r1"], N, m)
+        r2 = None if excitation.get("r2") is None else _channels("excitation['r2']", excitation["r2"], N, p)
+    else:
+        r1, r2 = _channels("excitation", excitation, N, m), None
+    return _sim.closed_loop(G, controller, r1=r1, r2=r2, noise=e, noise_model=H, name=name)
+
+
 def run(plant: LTIModel | tuple[ArrayLike, ArrayLike], noise: float | tuple[float, Any],
         controller: RST | LTIModel | None, excitation: ArrayLike | dict[str, ArrayLike], N: int,
         seed: Seed = 0, Ts: float | None = None, name: str | None = None) -> TimeData:
@@ -60,15 +94,19 @@ def run(plant: LTIModel | tuple[ArrayLike, ArrayLike], noise: float | tuple[floa
     Parameters
     ----------
     plant : control.LTI or (b, a)
-        True plant (discrete SISO; ``(b, a)`` ascending q^-1 with sampling period ``Ts``).
+        True plant (discrete SISO; ``(b, a)`` ascending q^-1 with sampling period ``Ts``). A
+        p x m plant (e.g. :func:`engines.scenarios.mimo_plant`) runs in open loop or with an
+        m x p LTI controller; its excitation has one column per channel.
     noise : float or (float, H)
-        Standard deviation of the white ``e``, optionally with a stable noise model ``H``.
+        Standard deviation of the white ``e``, optionally with a stable noise model ``H`` (SISO;
+        for a p x m plant, independent ``e`` on every output, each through ``H``).
     controller : None, RST or control.LTI
         None: open loop, ``u`` = the excitation (recorded as ``r1`` too). LTI: ``C`` in the loop,
         the excitation is ``r1`` (or a dict ``{"r1": ..., "r2": ...}``). RST: Holmberg's
         reference ``r`` with ``r1 = (T/R) r`` recorded (``r2 = (T/S) r`` if R is unstable).
     excitation : array_like or dict
-        One period (repeated to ``N`` samples) or the whole record.
+        One period (repeated to ``N`` samples) or the whole record; ``(samples, m)`` for r1 / u
+        and ``(samples, p)`` for r2 of a p x m plant.
     N : int
     seed : None, int or numpy.random.Generator
         Seed of the noise.
@@ -86,6 +124,10 @@ def run(plant: LTIModel | tuple[ArrayLike, ArrayLike], noise: float | tuple[floa
     >>> d = run(tf_q([0, 0.5], [1, -0.8]), 0.1, tf_q([0.5], [1.0]), prbs(n_bits=6), 200, seed=1)
     >>> d.N, d.r1.shape, d.r2 is None
     (200, (200,), True)
+    >>> from engines.scenarios import mimo_controller, mimo_plant
+    >>> d = run(mimo_plant(), 0.01, mimo_controller(), np.sign(np.random.default_rng(0).standard_normal((64, 2))), 300)
+    >>> d.u.shape, d.y.shape, d.r1.shape
+    ((300, 2), (300, 2), (300, 2))
     """
     N = as_int("N", N, 2, MAX_SAMPLES)
     if Ts is not None:
@@ -96,6 +138,8 @@ def run(plant: LTIModel | tuple[ArrayLike, ArrayLike], noise: float | tuple[floa
     if name is None:
         name = f"experiment seed {seed}" if isinstance(seed, (int, np.integer)) else "experiment"
     rng = _sim.as_rng(seed)
+    if G.ninputs != 1 or G.noutputs != 1:
+        return _run_mimo(G, std, H, controller, excitation, N, rng, name)
     e = rng.standard_normal(N) * std
     if controller is None:
         if isinstance(excitation, dict):
