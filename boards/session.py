@@ -30,7 +30,9 @@ from typing import TYPE_CHECKING, Any, Literal, Self, TypeVar, overload
 
 import control
 import numpy as np
+from PIL import Image
 
+from engines import display as dsp
 from engines.data import DataError, FreqData
 from engines.estimate import Estimate
 
@@ -999,10 +1001,47 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
     def __repr__(self) -> str:
         return "Session(" + ", ".join(f"{k}: {len(b)}" for k, b in self.boards.items()) + ")"
 
+    def _repr_html_(self) -> str:
+        """The session in Jupyter: each board's items (icon, name, kind, the slots they fill) and
+        the slots. Hidden plants are not shown (they are the exercise's secret)."""
+        slot_of: dict[str, list[str]] = {}
+        for slot, item_id in self.slots.items():
+            if item_id is not None:
+                slot_of.setdefault(item_id, []).append(slot.replace("_", " "))
+        parts: list[Any] = []
+        for kind, board in self.boards.items():
+            rows = [(_thumbnail(it), it.name, _kind_word(it), ", ".join(slot_of.get(it.id, [])))
+                    for it in board.items[:dsp.MAX_ROWS]]
+            parts.append(dsp.HTML(f"<div>{dsp.esc(kind)} board: {len(board)} item{'s' * (len(board) != 1)}</div>"))
+            if rows:
+                parts.append(dsp.table(rows, ("", "name", "kind", "slot"), more=len(board) - len(rows)))
+        names = {it.id: it.name for it in self.items()}
+        parts.append(dsp.details("slots", dsp.kv_table(
+            (slot.replace("_", " "), "—" if i is None else names.get(i, i)) for slot, i in self.slots.items())))
+        return dsp.block(f"Session {self.name}".rstrip(), *parts)
+
 
 # ============================================================================================
 # helpers
 # ============================================================================================
+#: size (pixels) of the icons in a session's rich display (the desk's 128 x 96, scaled by 3/8)
+THUMBNAIL = (48, 36)
+
+
+def _thumbnail(item: Item) -> dsp.HTML:
+    """The item's icon, downscaled to :data:`THUMBNAIL`, as an ``<img>`` (base64 PNG)."""
+    img = Image.fromarray(np.asarray(item.icon_rgb(), dtype=np.uint8), "RGB").resize(THUMBNAIL, Image.Resampling.LANCZOS)
+    buf = io.BytesIO()
+    img.save(buf, format="PNG")
+    return dsp.image(buf.getvalue(), *THUMBNAIL, alt=item.name)
+
+
+def _kind_word(item: Item) -> str:
+    if isinstance(item, FrequencyItem) and item.is_weight:
+        return "weighting"
+    return TOOL_KIND_WORDS.get(item.kind, item.kind)
+
+
 def _state_bytes(state: State) -> bytes:
     """The .idb bytes of a session state ``(doc, arrays)`` (see :meth:`Session.to_state`)."""
     doc, arrays = state

@@ -46,7 +46,7 @@ ANNOTATED = [
     "engines.closid.tailor_made_method", "engines.closid.coprime_method",
     "engines.closid.dual_youla_method", "engines.closid.spectral_method", "engines.robust",
     "engines.robust.design", "engines.robust.estimation", "engines.robust.internal_model",
-    "engines.robust.region", "engines.robust.rst",
+    "engines.robust.region", "engines.robust.rst", "engines.robust.tables", "engines.display",
     "engines.experiment", "engines.experiment.signals", "engines.experiment.predict", "engines.experiment.design",
     "engines.experiment.run",
     "boards.board", "boards.items", "boards.icons", "boards.demo", "boards.store", "boards.selection",

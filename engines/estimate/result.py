@@ -9,12 +9,20 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import control
 import numpy as np
 
+from .. import display as dsp
+from ..lti import is_discrete, poles, stable_poles
 from ..types import ArrayLike, FloatArray
 from .lagged import _sqdist
 
-__all__ = ["Estimate", "nrmse_fit"]
+__all__ = ["Estimate", "nrmse_fit", "settings_label"]
+
+#: the order arguments of a structure's settings, in the order a label names them
+_ORDER_KEYS = ("na", "nb", "nc", "nd", "nf", "nk", "nx")
+#: models with more states are displayed without their poles (an eigenvalue problem per display)
+_MAX_DISPLAY_STATES = 200
 
 
 @dataclass
@@ -82,6 +90,36 @@ class Estimate:
         self._complete()
         return self
 
+    @property
+    def deferred(self) -> bool:
+        """True while part of ``covariance`` / ``details`` waits to be computed (:meth:`defer`)."""
+        pending = self.__dict__.get("_pending")
+        return pending is not None and pending is not _RUNNING
+
+    def _repr_html_(self) -> str:
+        """A compact table for Jupyter: method, structure, data, fit, loss, stability, poles,
+        parameters (± std when the covariance is already there: a deferred one is not computed
+        on display), settings collapsed."""
+        rows: list[tuple[str, Any]] = [("method", self.method), ("structure", settings_label(self.settings)),
+                                       ("data", self.data_name or "—"),
+                                       ("fit", "—" if self.fit is None else f"{dsp.num(self.fit)} %"),
+                                       ("loss", dsp.num(self.loss))]
+        rows += _stability_rows(self.model)
+        parts: list[Any] = [dsp.kv_table(rows)]
+        if self.parameters is not None:
+            parts.append(self._parameter_table(np.ravel(np.asarray(self.parameters))))
+        if self.settings:
+            parts.append(dsp.details("settings", dsp.kv_table((k, _short(v)) for k, v in self.settings.items())))
+        return dsp.block(f"Estimate ({self.method})", *parts)
+
+    def _parameter_table(self, par: np.ndarray) -> dsp.HTML:
+        names = _parameter_names(self.settings, par.size)
+        if self.deferred:   # reading covariance would run the deferred computation: say how instead
+            return dsp.HTML(dsp.parameter_table(names, par)
+                            + dsp.note("± std: call .std / .covariance (computed on first use)"))
+        std = self.std
+        return dsp.parameter_table(names, par, std if std is not None and std.size == par.size else None)
+
     def __getstate__(self) -> dict:
         # pickling and copying see the complete values (a pending function need not pickle)
         self._complete()
@@ -120,6 +158,76 @@ def _deferred_field(name: str) -> property:
 # after the dataclass has made __init__, __eq__ and __repr__, which go through the attributes
 Estimate.covariance = _deferred_field("covariance")  # type: ignore[assignment]
 Estimate.details = _deferred_field("details")  # type: ignore[assignment]
+
+
+def settings_label(settings: dict) -> str:
+    """The structure an estimate's ``settings`` name, as a short label: ``ARX(2,2,1)``,
+    ``OE(2,2,1)`` (a CLOSID method's plant structure), ``na=4, nb=3`` (FREQID's degrees),
+    ``4 basis functions of 2 poles`` (ORTTOOL), or ``"—"``.
+
+    Examples
+    --------
+    >>> settings_label({"structure": "ARX", "na": 2, "nb": 2, "nk": 1})
+    'ARX(2,2,1)'
+    >>> settings_label({"structure": {"structure": "OE", "nb": 2, "nf": 2, "nk": 1}, "tol": 1e-6})
+    'OE(2,2,1)'
+    >>> settings_label({"na": 4, "nb": 3, "structure": False})
+    'na=4, nb=3'
+    """
+    if not isinstance(settings, dict):
+        return "—"
+    st = settings.get("structure")
+    if isinstance(st, dict):
+        return settings_label(st)
+    keys = [k for k in _ORDER_KEYS if k in settings]
+    if isinstance(st, str):
+        return f"{st}({','.join(str(settings[k]) for k in keys)})"
+    if keys:
+        return ", ".join(f"{k}={settings[k]}" for k in keys)
+    if "n" in settings and isinstance(settings.get("poles"), list):   # ORTTOOL's basis
+        return f"{settings['n']} basis functions of {len(settings['poles'])} poles"
+    return "—"
+
+
+def _parameter_names(settings: dict, n: int) -> list[str]:
+    """SITB names ``a1 .. b_nk .. c1 .. d1 .. f1`` of a polynomial structure's parameters, else
+    ``theta1 ..`` (also when the count does not match, e.g. several outputs)."""
+    st = settings.get("structure")
+    if isinstance(st, dict):
+        return _parameter_names(st, n)
+    names: list[str] = []
+    if st in ("ARX", "ARMAX", "OE", "BJ", "FIR"):
+        nk = int(settings.get("nk") or 0)
+        for key, letter, first in (("na", "a", 1), ("nb", "b", nk), ("nc", "c", 1), ("nd", "d", 1), ("nf", "f", 1)):
+            k = settings.get(key)
+            if isinstance(k, int):
+                names += [f"{letter}{first + i}" for i in range(k)]
+    return names if len(names) == n else [f"theta{i + 1}" for i in range(n)]
+
+
+def _stability_rows(model: Any) -> list[tuple[str, Any]]:
+    """``stability`` and ``poles`` rows of a displayed model (none for a frequency response)."""
+    if isinstance(model, control.FrequencyResponseData):
+        return [("model", f"frequency response, {np.size(model.omega)} frequencies")]
+    if not isinstance(model, control.LTI):
+        return []
+    if isinstance(model, control.TransferFunction):
+        order = sum(np.size(d) - 1 for row in model.den for d in row)
+    else:
+        order = int(getattr(model, "nstates", 0) or 0)
+    if order > _MAX_DISPLAY_STATES:
+        return [("poles", f"order {order} (not computed on display)")]
+    p = poles(model)
+    discrete = is_discrete(model)
+    n_unstable = int(np.count_nonzero(~stable_poles(p, discrete)))
+    verdict = "stable" if n_unstable == 0 else f"unstable ({n_unstable} unstable pole{'s' * (n_unstable > 1)})"
+    time = f"discrete, Ts = {dsp.num(model.dt)}" if discrete else "continuous"
+    return [("stability", f"{verdict}; {time}"), ("poles", dsp.nums(np.round(p, 4), 4))]
+
+
+def _short(value: Any, limit: int = 120) -> str:
+    text = str(value)
+    return text if len(text) <= limit else text[:limit - 1] + "…"
 
 
 def nrmse_fit(z: ArrayLike, zhat: ArrayLike) -> float:

@@ -48,11 +48,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import linalg
 
+from .. import display as dsp
 from ..checks import as_callable, as_choice, as_int
 from ..data import DataError, TimeData
 from collections.abc import Callable, Sequence
 from typing import Any
 from ..types import ExecutorLike, Progress, Structure
+from .result import settings_label
 
 __all__ = ["scan", "Scan", "FAMILIES", "CRITERIA", "map_chunks", "dask_client"]
 
@@ -123,6 +125,34 @@ class Scan:
         index = as_int("index", index, 0, len(self.table) - 1)
         return _structure(self.family, {k: self.table[index][k] for k in self.order_names}, self.options)
 
+    def label(self, index: int) -> str:
+        """Row ``index``'s orders as ``"na=2 nb=2 nk=1"``."""
+        return " ".join(f"{k}={self.table[index][k]}" for k in self.order_names)
+
+    def _repr_html_(self) -> str:
+        """The candidates for Jupyter: orders, number of parameters, loss, criterion, fit,
+        stability, the chosen one marked (at most ``MAX_ROWS`` rows: the best by criterion)."""
+        n = len(self.table)
+        ok = [i for i, r in enumerate(self.table) if r["error"] is None]
+        chosen = "—" if self.best_index is None else self.label(self.best_index)
+        if self.best is not None:   # the structure's own label, ARX(2,2,1)
+            chosen = f"{settings_label(getattr(self.best, 'settings', {}))}: {chosen}"
+        head = dsp.kv_table([("family", self.family), ("criterion", self.criterion),
+                             ("candidates", f"{n} ({n - len(ok)} failed)" if len(ok) < n else str(n)),
+                             ("chosen", chosen)] + ([("cancelled", "yes")] if self.cancelled else []))
+        shown = list(range(n))
+        if n > dsp.MAX_ROWS:   # the best rows by criterion (the chosen one among them), failures last
+            shown = sorted(shown, key=lambda i: (self.table[i]["criterion"] is None,
+                                                 self.table[i]["criterion"] or 0.0))[:dsp.MAX_ROWS]
+        rows = [(self.label(i), r["n_parameters"], dsp.num(r["loss"]), dsp.num(r["criterion"]),
+                 dsp.num(r["fit"]), {True: "yes", False: "no", None: "—"}[r["stable"]],
+                 "chosen" if i == self.best_index else (r["error"] or ""))
+                for i, r in ((i, self.table[i]) for i in shown)]
+        marked = shown.index(self.best_index) if self.best_index in shown else None
+        grid = dsp.table(rows, ("orders", "parameters", "loss", self.criterion, "fit %", "stable", ""),
+                         marked=marked, more=n - len(shown))
+        return dsp.block(f"Scan ({self.family}, {self.criterion})", head, grid)
+
     def plot_data(self) -> dict[str, Any]:
         """Arrays for an ``arxstruc``-like plot: criterion and loss vs number of parameters.
 
@@ -138,7 +168,7 @@ class Scan:
         npar = np.array([self.table[i]["n_parameters"] for i in ok], float)
         crit = np.array([self.table[i]["criterion"] for i in ok], float)
         loss = np.array([self.table[i]["loss"] for i in ok], float)
-        labels = [" ".join(f"{k}={self.table[i][k]}" for k in self.order_names) for i in ok]
+        labels = [self.label(i) for i in ok]
         front_n, front_c, front_i = [], [], []
         for n in np.unique(npar):
             sel = np.flatnonzero(npar == n)

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import linalg, signal, stats
 
+from .. import display as dsp
 from ..data import DataError, TimeData
 from typing import Any, TYPE_CHECKING
 from ..types import FloatArray
@@ -157,6 +158,19 @@ class ResidualTest:
     passed: bool
     confidence: float
     N: int
+
+    def _repr_html_(self) -> str:
+        """The two verdicts for Jupyter, each with its statistic and threshold."""
+        M = int(self.lags_auto[-1])
+        rows = [("whiteness", "white" if self.white else "not white"),
+                ("whiteness statistic", f"{dsp.nums(self.whiteness)} (limit {dsp.num(self.whiteness_limit)}, "
+                                        f"chi2({M}) quantile)"),
+                ("independence", "independent of the input" if self.independent else "correlated with the input"),
+                ("independence statistic", f"{dsp.nums(self.independence)} (limit "
+                                           f"{dsp.num(self.independence_limit)}, chi2({M + 1}) quantile)"),
+                ("result", "passed" if self.passed else "failed"),
+                ("confidence", dsp.num(self.confidence)), ("samples N", self.N), ("lags M", M)]
+        return dsp.block("Residual test", dsp.kv_table(rows))
 
 
 def _cross(e, s, M, z):

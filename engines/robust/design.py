@@ -12,6 +12,8 @@ from .rst import DESIGN_MAX_CHECK, DESIGN_MAX_EVALUATIONS, DESIGN_MAX_WORK, RST,
 from .estimation import _as_P
 from .region import _as_region, _margin_core
 from ..types import ArrayLike, FloatArray, Progress, StructureSpec
+from .. import display as dsp
+from .tables import poles_row, rst_rows
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # annotations only
@@ -159,6 +161,16 @@ class Design:
     message: str
     evaluations: int = 0
     settings: dict = field(default_factory=dict)
+
+    def _repr_html_(self) -> str:
+        rows = [("robust margin", dsp.num(self.margin)),
+                ("robust performance", "yes (margin > 1)" if self.feasible else "no (margin <= 1)"),
+                poles_row("nominal closed-loop poles", self.poles), *rst_rows(self.controller),
+                ("evaluations", self.evaluations), ("message", self.message)]
+        parts: list[Any] = [dsp.kv_table(rows)]
+        if self.settings:
+            parts.append(dsp.details("settings", dsp.kv_table((k, v) for k, v in self.settings.items())))
+        return dsp.block("Robust design (step 7)", *parts)
 
 
 def _pole_map(x, npairs, nreal, region):

@@ -5,12 +5,14 @@ from dataclasses import dataclass
 from typing import Any
 import numpy as np
 from scipy import linalg, signal, stats
+from .. import display as dsp
 from ..checks import MAX_ORDER, as_choice, as_float, as_int, as_real_array
 from ..data import DataError
 from ..lti import tf_q
 from ..poly import roots as _roots, trim as _trimb
 from .rst import PlantStructure, RST, SKIP, as_rst, _as_structure, _numbers, _poly, _reference, _siso_data, _stable, closed_loop_poly
 from ..types import ArrayLike, BoolArray, FloatArray, JSONDict, LTIModel, Seed, StructureSpec
+from .tables import poles_row, poly_text, rst_rows
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # annotations only
@@ -51,6 +53,13 @@ class DataFilter:
 
     def model(self, Ts: float = 1.0) -> LTIModel:
         return tf_q(self.num, self.den, Ts)
+
+    def _repr_html_(self) -> str:
+        fit = getattr(self.estimate, "fit", None)
+        rows = [("filter", "F* = (1 - q^-1) / A_c*"), ("estimated by", f"{self.structure} of order {self.order}, r -> y"),
+                ("A_c*", poly_text(self.Ac)), poles_row("poles of A_c*", self.poles),
+                ("fit of r -> y", "—" if fit is None else f"{dsp.num(fit)} %")]
+        return dsp.block("Data filter (step 2)", dsp.kv_table(rows))
 
 
 def data_filter(data: TimeData, controller: RST | LTIModel, structure: str = "armax", order: int = 2,
@@ -160,6 +169,14 @@ class FilteredLS:
     def model(self, Ts: float = 1.0) -> LTIModel:
         return self.structure.model(self.theta, Ts)
 
+    def _repr_html_(self) -> str:
+        std = np.sqrt(np.clip(np.diag(self.covariance), 0, None))
+        rows = [("structure", self.structure.name), ("V (residual mean square)", dsp.num(self.V)),
+                ("samples N", self.N), ("data", self.data_name or "—"),
+                poles_row("closed-loop poles", self.poles)]
+        return dsp.block("Filtered least squares (step 3)", dsp.parameter_table(self.structure.names, self.theta, std),
+                         dsp.kv_table(rows), dsp.details("controller of the experiment", dsp.kv_table(rst_rows(self.controller))))
+
 
 def _filter_polys(filt):
     if isinstance(filt, DataFilter):
@@ -259,6 +276,12 @@ class Validation:
             return f"dominant poles agree (delta = {self.delta:.3g} < {self.tol:g}): continue with step 5"
         return (f"dominant poles differ (delta = {self.delta:.3g} >= {self.tol:g}): repeat step 2 with "
                 "another model structure or order")
+
+    def _repr_html_(self) -> str:
+        pairs = dsp.table([(dsp.num(a), dsp.num(b)) for a, b in self.pairs], ("root of A_c*", "root of A_c(theta-hat)"))
+        rows = [("verdict", "close" if self.close else "not close"), ("delta", dsp.num(self.delta)),
+                ("tolerance", dsp.num(self.tol)), ("next", self.message)]
+        return dsp.block("A-priori validation (step 4)", dsp.kv_table(rows), pairs)
 
 
 def _slog(z):
@@ -375,6 +398,14 @@ class Ellipsoid:
         if not surface:
             g *= rng.random((n, 1)) ** (1.0 / k)
         return self.center + g @ self.sqrtP.T
+
+    def _repr_html_(self) -> str:
+        names = None if self.structure is None else self.structure.names
+        half = np.sqrt(np.clip(np.diag(self.P), 0, None))   # the ellipsoid's extent along each parameter
+        rows = [("confidence", dsp.num(self.confidence)), ("chi2 quantile", dsp.num(self.chi2)),
+                ("structure", "—" if self.structure is None else self.structure.name)]
+        return dsp.block("Uncertainty ellipsoid (step 5)", dsp.kv_table(rows),
+                         dsp.parameter_table(names, self.center, half, ("center", "half-width")))
 
     def to_dict(self) -> JSONDict:
         return {"center": self.center.tolist(), "P": self.P.tolist(), "confidence": self.confidence,

@@ -11,6 +11,8 @@ from ..poly import roots as _roots, trim as _trimb
 from .rst import RST, as_rst, _as_structure, _poly, _reference, _siso_data, _stable, closed_loop_poly, unmodeled_response
 from .design import diophantine
 from ..types import ArrayLike, LTIModel, StructureSpec
+from .. import display as dsp
+from .tables import poles_row, rst_rows
 
 
 # --------------------------------------------------------------------------------------------
@@ -71,6 +73,14 @@ class InternalModel:
     poles_before: np.ndarray | None = None
     poles_after: np.ndarray | None = None
     pole_shift: float = 0.0
+
+    def _repr_html_(self) -> str:
+        names = [f"q{i}" for i in range(np.size(self.theta_Q))]
+        rows = [("STD(e_u) before", dsp.num(self.std_before)), ("STD(e_u) after", dsp.num(self.std_after)),
+                ("particular solution", self.particular), *rst_rows(self.controller)]
+        if self.poles_after is not None:
+            rows.append(poles_row("nominal closed-loop poles", self.poles_after))
+        return dsp.block("Internal model (steps 8-9)", dsp.parameter_table(names, self.theta_Q, self.std), dsp.kv_table(rows))
 
 
 def internal_model(data2: TimeData, controller: RST | LTIModel, theta2: ArrayLike, deg_q: int = 0,
@@ -199,6 +209,11 @@ class UnmodeledComparison:
     std_before: float
     std_after: float
     reduction: float
+
+    def _repr_html_(self) -> str:
+        rows = [("STD(e_u) before", dsp.num(self.std_before)), ("STD(e_u) after", dsp.num(self.std_after)),
+                ("reduction", f"{dsp.num(100 * self.reduction, 3)} %"), ("samples", np.size(self.t))]
+        return dsp.block("Unmodeled response", dsp.kv_table(rows))
 
 
 def unmodeled_comparison(data_before: TimeData, data_after: TimeData, controller_before: RST | LTIModel,

@@ -9,6 +9,7 @@ from ..data import DataError
 from ..poly import roots as _roots
 from .rst import SAMPLE_CHECK_MAX, _affine_ac, as_rst, _as_structure, _numbers
 from .estimation import Ellipsoid, _as_P
+from .. import display as dsp
 from ..types import (ArrayLike, BoolArray, ComplexArray, ExecutorLike, FloatArray, JSONDict, LTIModel, Seed,
                      StructureSpec)
 from typing import TYPE_CHECKING
@@ -272,6 +273,12 @@ class SampleCheck:
     @property
     def all_inside(self) -> bool:
         return self.n_outside == 0
+
+    def _repr_html_(self) -> str:
+        rows = [("samples", self.n), ("outside D", self.n_outside),
+                ("verdict", "every sampled plant inside D" if self.all_inside else "some plants outside D"),
+                ("worst depth", dsp.num(self.worst_depth))]
+        return dsp.block("Sample check", dsp.kv_table(rows))
 
 
 def _batch_roots(C):
