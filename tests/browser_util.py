@@ -38,6 +38,13 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic"
 #: the default page size (px) of the browser tests: a laptop's window (the layout test measures
 #: 1500 x 900 and 1280 x 720 itself). Software WebGL's cost per frame grows with the canvas's pixels.
 VIEWPORT = (1280, 800)
+#: the pages' device pixel ratio: 0.5 draws the WebGL canvas at half resolution (a quarter of the
+#: pixels, half the CPU per frame again), which also makes Playwright's clicks fast (their
+#: "stable" check waits for animation frames). Layout, hit-testing and measures are in CSS
+#: pixels and do not change; screenshots are taken at one pixel per CSS pixel (``scale="css"``),
+#: so pixel checks read the points they project. IDENTBOARD_TEST_DSF sets another ratio;
+#: with IDENTBOARD_UPDATE_DOCS (the docs' screenshots) it is 1.
+DEVICE_SCALE = float(os.environ.get("IDENTBOARD_TEST_DSF") or (1.0 if os.environ.get("IDENTBOARD_UPDATE_DOCS") else 0.5))
 #: Playwright's default timeout (ms) for every action and wait of a page
 PAGE_TIMEOUT_MS = 120_000
 
@@ -78,7 +85,8 @@ def launch_chromium():
 def new_context(chromium, viewport=None):
     """A fresh browser context (own cookies and local storage, as a new browser profile), closed after."""
     w, h = viewport or VIEWPORT
-    ctx = chromium.new_context(viewport={"width": w, "height": h}, accept_downloads=True)
+    ctx = chromium.new_context(viewport={"width": w, "height": h}, accept_downloads=True,
+                               device_scale_factor=DEVICE_SCALE)
     # Playwright's waits (click, wait_for, expect_download) are hang guards: generous, because a
     # page on a loaded 2-core machine (two test runs, software WebGL) can take many seconds per frame
     ctx.set_default_timeout(PAGE_TIMEOUT_MS)
@@ -202,7 +210,7 @@ def screenshot(page, path, frames=3):
     "software WebGL" notice covers the data board) and ``frames`` frames drawn without them."""
     close_notifications(page)
     frames_drawn(page, frames)
-    page.screenshot(path=str(path))
+    page.screenshot(path=str(path), scale="css")
     return path
 
 
