@@ -37,7 +37,7 @@ ANNOTATED = [
     "engines.estimate.result", "engines.estimate.arx", "engines.estimate.pem",
     "engines.estimate.lagged", "engines.estimate.select", "engines.select", "engines.lti",
     "engines.mimo", "engines.orttool", "engines.orttool.gobf", "engines.orttool.bases",
-    "engines.poly", "engines.reduce", "engines.scenarios", "engines.simulate",
+    "engines.poly", "engines.reduce", "engines.scenarios", "engines.simulate", "engines.threads",
     "engines.estimate.subspace", "engines.estimate.validation", "engines.freqid.formats",
     "engines.freqid.weights", "engines.freqid.uncertainty", "engines.estimate.uncertainty",
     "engines.closid.mimo", "engines.closid", "engines.closid.siso", "engines.closid.mimo_algebra",

@@ -61,6 +61,7 @@ from scipy import linalg
 from ..checks import as_int
 from ..data import DataError
 from ..lti import is_stable_discrete, lsim
+from ..threads import blas_limited
 from ..types import ArrayLike, FloatArray, JSONDict, Progress
 from typing import TYPE_CHECKING
 
@@ -186,6 +187,7 @@ class N4SID:
             return self.horizon
         return 10 if self.nx == "auto" else max(10, math.ceil(self.nx / p) + 2)
 
+    @blas_limited()   # small dense products: one BLAS thread (engines.threads)
     def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0,
             progress: Progress = None) -> Estimate:
         """Estimate the state-space model; arguments as :meth:`engines.estimate.ARX.fit` (MIMO).

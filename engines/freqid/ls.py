@@ -89,6 +89,7 @@ from ..checks import as_callable, as_choice, as_float, as_int
 from ..data import DataError, FreqData
 from ..estimate.structures import Estimate
 from ..lti import resolvent_response
+from ..threads import blas_limited
 from ..types import ArrayLike, LTIModel, Progress
 from . import uncertainty as _fq_unc
 from .weights import (inverse_weight, smooth, integrate, differentiate, shape,
@@ -111,6 +112,7 @@ __all__ = [
 # ============================================================================================
 # public API
 # ============================================================================================
+@blas_limited()   # small dense products: one BLAS thread (engines.threads)
 def fit_ls(data: FreqData, na: int, nb: int, weight: Any = "inverse", mfd: str = "left", domain: str | None = None,
            d: int = 0, iterations: int = 100, tol: float = 1e-10, refine: int = 30, stable: bool | str | None = None,
            structure: Any = None, w_out: ArrayLike | None = None, w_in: ArrayLike | None = None,

@@ -17,6 +17,7 @@ from ..checks import as_callable, as_choice, as_float, as_int
 from ..data import DataError, FreqData
 from ..estimate.structures import Estimate
 from ..lti import minreal_abcd, resolvent_response
+from ..threads import blas_limited
 from ..types import Progress
 from . import vf as _vf
 from . import vf_fit as _vf_fit
@@ -358,6 +359,7 @@ def _max_pf(pr, iterations, refine, tol, stable, n_sides, progress, p0, p1):
     return out, spec, dd, hist
 
 
+@blas_limited()   # small dense products: one BLAS thread (engines.threads)
 def fit_max(data: FreqData, na: int, nb: int, weight: Any = "inverse", domain: str | None = None, d: int = 0,
             iterations: int = 30, refine: int = 30, tol: float = 1e-6, stable: bool = False, n_sides: int = 32,
             margin: float = 1e-3, progress: Progress = None, basis: str = "auto") -> Estimate:

@@ -44,6 +44,7 @@ import numpy as np
 from ..data import DataError
 from ..lti import modal_model  # re-exported: the model of modal parameters lives in the core
 from ..poly import factor_products
+from ..threads import blas_limited
 from ..types import ArrayLike, LTIModel
 
 if TYPE_CHECKING:
@@ -304,6 +305,7 @@ def _unit_rows(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return M / r[:, None], r
 
 
+@blas_limited()   # small dense products: one BLAS thread (engines.threads)
 def ls_covariance(pr: Any, model: LTIModel, abcd: tuple[ArrayLike, ArrayLike, ArrayLike, ArrayLike] | None = None
                   ) -> dict[str, Any] | None:
     """Gauss-approximation covariance of a SISO ``fit_ls`` result in modal parameters.

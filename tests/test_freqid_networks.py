@@ -1,0 +1,45 @@
+"""fit_ls on the four public measured networks of shared/data/networks (issue 27 item 7): an
+attenuator, a step attenuator, a PCB stripline, a cable; read with scikit-rf (a test dependency).
+
+Each bound is the relative RMS error ``||G - P|| / ||G||`` measured when the case was added
+(``weight="none"``, ``stable="enforce"``, as bench/freqid.py), times 1.5; a fit of a few poles
+fewer, a misplaced pole pair or a broken relocation is several times above it (the orders
+below are where the error stops falling fast: 4 poles give 0.030 / 0.013 / - / 0.025, the
+stripline at 12 poles 0.58).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import skrf
+
+from bench.freqid import networks_folder
+from engines.data import FreqData
+from engines.freqid.ls import fit_ls
+from engines.lti import freqresp
+
+# (file, element (i, j), frequency points used, poles, relative RMS measured)
+CASES = [
+    ("Mini-circuits_VAT-10+.s2p", (1, 0), slice(None), 8, 0.02801),    # 10 dB attenuator
+    ("attenuator-0643_RI.s2p", (1, 0), slice(None), 8, 0.0006864),     # 6 dB attenuator
+    # the 119 mm stripline is ~60 wavelengths long at 70 GHz (VectorFitting takes 59 poles and a
+    # minute); its first 1,000 points (10 MHz - 10 GHz) at 20 poles keep the test fast
+    ("pcb_stripline_119mm.s2p", (1, 0), slice(0, 1000), 20, 0.009978),
+    ("sucoflex290mm.s1p", (0, 0), slice(None), 8, 0.004994),           # cable, reflection
+]
+
+
+@pytest.mark.parametrize("name, ij, band, n, measured", CASES, ids=[c[0].split(".")[0] for c in CASES])
+def test_fit_ls_on_measured_network(name, ij, band, n, measured):
+    folder = networks_folder()
+    if folder is None:
+        pytest.skip("shared/data/networks is not beside the repository (IDENTBOARD_NETWORKS names it)")
+    net = skrf.Network(str(folder / name))
+    f = net.f[band]
+    G = net.s[band, ij[0], ij[1]]
+    w = 2 * np.pi * f
+    est = fit_ls(FreqData(w, G), n, n, weight="none", stable="enforce")
+    P = freqresp(est.model, w)[0, 0]
+    rel = float(np.linalg.norm(P - G) / np.linalg.norm(G))
+    assert est.details["stability"]["stable"]
+    assert rel <= 1.5 * measured, f"relative RMS {rel:.4g} above 1.5 x {measured:.4g}"
