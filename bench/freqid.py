@@ -32,7 +32,7 @@ further words select the cases whose name contains one of them, e.g.
 ``python -m bench.freqid --threads``: the figure of issue 25, fit_ls on the measured networks
 with one core busy, in three ways interleaved in one process: as installed (the engines' limit
 on), with the limit off (``IDENTBOARD_BLAS_THREADS=off``: BLAS threads as installed everywhere,
-the engines before the limit) and pinned; best of 7.
+the engines before the limit) and pinned; best of 7 (of 2 for cases over a second).
 """
 from __future__ import annotations
 
@@ -240,9 +240,11 @@ def threads(only=None, repeat=7):
                 return fit_ls(data, n, n, weight="none", stable="enforce")
 
             fns = [run, limit_off(run), pinned(run)]
+            t0 = time.perf_counter()
             for g in fns:
                 g()
-            (ti, to, tp), _ = interleaved(fns, repeat)
+            # the slow cases (the 7,000-point stripline: half a minute with the limit off) twice
+            (ti, to, tp), _ = interleaved(fns, repeat if time.perf_counter() - t0 < 3 else 2)
             rows.append((ti / tp, to / tp))
             print(f"| {name} | {sub.f.size} | {n} | {1e3 * ti:.1f} | {1e3 * to:.1f} | {1e3 * tp:.1f} | "
                   f"{ti / tp:.2f} | {to / tp:.2f} |", flush=True)
