@@ -169,7 +169,7 @@ def n4sid():
 
         fns = [run, limit_off(run), pinned(run)]
         est = fns[0]()
-        (ti, to, tp), _ = interleaved(fns, repeat)
+        (ti, to, tp), _ = interleaved(fns, repeat, settle=0.2)
         den = np.real(np.poly(np.linalg.eigvals(est.model.A)))[1:]
         print(f"{N:>8} {1e3 * ti:>15.1f} {1e3 * to:>15.1f} {1e3 * tp:>12.1f} {ti / tp:>13.2f} {to / tp:>11.2f} "
               f"{_err(den, th0):9.2e}", flush=True)

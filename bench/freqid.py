@@ -32,7 +32,8 @@ further words select the cases whose name contains one of them, e.g.
 ``python -m bench.freqid --threads``: the figure of issue 25, fit_ls on the measured networks
 with one core busy, in three ways interleaved in one process: as installed (the engines' limit
 on), with the limit off (``IDENTBOARD_BLAS_THREADS=off``: BLAS threads as installed everywhere,
-the engines before the limit) and pinned; best of 7 (of 2 for cases over a second).
+the engines before the limit) and pinned; best of 7 (of 2 for cases over a second), 0.2 s
+between runs for the BLAS threads of the one before to go idle.
 """
 from __future__ import annotations
 
@@ -244,7 +245,7 @@ def threads(only=None, repeat=7):
             for g in fns:
                 g()
             # the slow cases (the 7,000-point stripline: half a minute with the limit off) twice
-            (ti, to, tp), _ = interleaved(fns, repeat if time.perf_counter() - t0 < 3 else 2)
+            (ti, to, tp), _ = interleaved(fns, repeat if time.perf_counter() - t0 < 3 else 2, settle=0.2)
             rows.append((ti / tp, to / tp))
             print(f"| {name} | {sub.f.size} | {n} | {1e3 * ti:.1f} | {1e3 * to:.1f} | {1e3 * tp:.1f} | "
                   f"{ti / tp:.2f} | {to / tp:.2f} |", flush=True)

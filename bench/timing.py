@@ -46,16 +46,20 @@ def best_of(fn, repeat=3):
     return best, out
 
 
-def interleaved(fns, repeat=3):
+def interleaved(fns, repeat=3, settle=0.0):
     """Run the functions in turn (a, b, a, b, ...) ``repeat`` times; best time and last result of each.
 
     Interleaving exposes every contender to the same machine load, so the ratios of the best
-    times are stable even when the absolute times drift (shared machine).
+    times are stable even when the absolute times drift (shared machine). ``settle`` seconds of
+    (untimed) sleep before each run let the BLAS worker threads of a threaded run go idle: OpenBLAS's
+    spin for a while after a call and would slow the next run down.
     """
     best = [float("inf")] * len(fns)
     out = [None] * len(fns)
     for _ in range(max(1, int(repeat))):
         for k, fn in enumerate(fns):
+            if settle:
+                time.sleep(settle)
             t0 = time.perf_counter()
             out[k] = fn()
             best[k] = min(best[k], time.perf_counter() - t0)
@@ -102,15 +106,15 @@ def limit_off(fn):
     return run
 
 
-def installed_and_pinned(fns, repeat=3):
-    """:func:`interleaved` over each function as installed and :func:`pinned`.
+def installed_and_pinned(fns, repeat=3, settle=0.0):
+    """:func:`interleaved` over each function as installed and :func:`pinned` (``settle``: there).
 
     Returns
     -------
     (t_installed, t_pinned, out)
         Best times (lists, one per function, seconds) and the last result of each run as installed.
     """
-    best, out = interleaved([g for fn in fns for g in (fn, pinned(fn))], repeat)
+    best, out = interleaved([g for fn in fns for g in (fn, pinned(fn))], repeat, settle)
     return best[0::2], best[1::2], out[0::2]
 
 
