@@ -19,10 +19,12 @@ Cases
 
 Per case: RMS error of each (over frequencies, |G - P|), the ratio ours / VF (<= 1: ours as
 accurate or better), best wall time of interleaved runs (VF, ours, VF pinned, ours pinned, ...;
-one untimed run of each first; 15 runs for cases under 0.1 s, one for those over 10 s, else 2-3) **as installed** (BLAS
-with its own threads; fit_ls limits itself to one, engines.threads) and **pinned** (one BLAS
-thread for both, bench.timing.pinned), the ratios ours / VF (<= 1: ours as fast or faster) both
-ways, and whether each model is stable.
+one untimed run of each first; 15 runs for cases under 0.1 s, one for those over 10 s, else 2-3)
+**as installed** (BLAS with its own threads; fit_ls limits itself to one, engines.threads) and
+**pinned** (one BLAS thread for both, bench.timing.pinned), the ratios ours / VF (<= 1: ours as
+fast or faster) both ways, ours as installed / pinned, and whether each model is stable. (Our
+run as installed follows VectorFitting's, whose BLAS threads may still spin: if anything, it
+is timed at a disadvantage.)
 
 Run: ``python -m bench.freqid`` (a few minutes; ``--quick`` for the measured networks and the
 order-20 synthetic cases only; ``--busy`` with one core kept busy by a background process;
