@@ -1,5 +1,7 @@
 """fit_ls on the four public measured networks of shared/data/networks (issue 27 item 7): an
 attenuator, a step attenuator, a PCB stripline, a cable; read with scikit-rf (a test dependency).
+Copies are in tests/data/networks (the stripline's first 1,000 points), so the test runs on any
+clone; bench/freqid.py fits the whole files.
 
 Each bound is the relative RMS error ``||G - P|| / ||G||`` measured when the case was added
 (``weight="none"``, ``stable="enforce"``, as bench/freqid.py), times 1.5; a fit of a few poles
@@ -9,11 +11,12 @@ stripline at 12 poles 0.58).
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import skrf
 
-from bench.freqid import networks_folder
 from engines.data import FreqData
 from engines.freqid.ls import fit_ls
 from engines.lti import freqresp
@@ -24,16 +27,14 @@ CASES = [
     ("attenuator-0643_RI.s2p", (1, 0), slice(None), 8, 0.0006864),     # 6 dB attenuator
     # the 119 mm stripline is ~60 wavelengths long at 70 GHz (VectorFitting takes 59 poles and a
     # minute); its first 1,000 points (10 MHz - 10 GHz) at 20 poles keep the test fast
-    ("pcb_stripline_119mm.s2p", (1, 0), slice(0, 1000), 20, 0.009978),
+    ("pcb_stripline_119mm_first1000.s2p", (1, 0), slice(0, 1000), 20, 0.009978),
     ("sucoflex290mm.s1p", (0, 0), slice(None), 8, 0.004994),           # cable, reflection
 ]
 
 
 @pytest.mark.parametrize("name, ij, band, n, measured", CASES, ids=[c[0].split(".")[0] for c in CASES])
 def test_fit_ls_on_measured_network(name, ij, band, n, measured):
-    folder = networks_folder()
-    if folder is None:
-        pytest.skip("shared/data/networks is not beside the repository (IDENTBOARD_NETWORKS names it)")
+    folder = Path(__file__).resolve().parent / "data" / "networks"
     net = skrf.Network(str(folder / name))
     f = net.f[band]
     G = net.s[band, ij[0], ij[1]]
