@@ -17,6 +17,8 @@ servo, an element of the wafer stepper and the 2 x 2 MIMO loop.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy import signal
 
@@ -506,7 +508,8 @@ def wafer_stepper_element(i: int = 0, j: int = 0, Ts: float = WAFER_TS, seed: Se
     return _zoh_tf(A, B[:, j:j + 1], C[i:i + 1], Ts)
 
 
-def _lab_plants() -> dict[str, LabPlant]:
+@functools.lru_cache(maxsize=1)   # built once (the wafer stepper's ZOH takes some ms); bounded
+def _lab_registry() -> dict[str, LabPlant]:
     B0, A0 = maglev_plant()
     Ba, Aa, Ca = astrom_plant()
     c = 0.8  # the MIMO demo's noise pole; STD(v) = 0.05 as in mimo_experiment
@@ -538,9 +541,6 @@ def _lab_plants() -> dict[str, LabPlant]:
     return {p.key: p for p in plants}
 
 
-_LAB: dict[str, LabPlant] = {}
-
-
 def lab_plants() -> dict[str, LabPlant]:
     """The lab's scenario library: key -> :class:`LabPlant`.
 
@@ -556,6 +556,4 @@ def lab_plants() -> dict[str, LabPlant]:
     >>> lab_plants()["astrom"].noise
     (1.0, ((1.0, -1.0, 0.2), (1.0, -1.5, 0.7)))
     """
-    if not _LAB:
-        _LAB.update(_lab_plants())
-    return dict(_LAB)
+    return dict(_lab_registry())

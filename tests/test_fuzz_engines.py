@@ -479,6 +479,10 @@ ENTRIES = {
                         dict(seed=ORDERS, N=ORDERS + [10**9], noise_std=[-1.0, np.nan, 1e300], noise_pole=[1.0, -1.0, np.nan],
                              Ts=[0.0, -1.0, np.nan]), 25),
     "mimo_plant": (scenarios.mimo_plant, dict(Ts=0.05), dict(Ts=[0.0, -1.0, np.nan, "x"]), 10),
+    "flexible_plant": (scenarios.flexible_plant, dict(Ts=0.004), dict(Ts=[0.0, -1.0, np.nan, "x", 1e300]), 10),
+    "wafer_stepper_element": (scenarios.wafer_stepper_element, dict(i=0, j=0, Ts=0.0004, seed=0),
+                              dict(i=ORDERS, j=ORDERS, Ts=[0.0, -1.0, np.nan, "x"], seed=[-1, "x", 2.5]), 20),
+    "default_lag": (correlation.default_lag, dict(N=1000), dict(N=ORDERS + [10**30, -10**30]), 20),
     "mimo_controller": (scenarios.mimo_controller, dict(Ts=0.05), dict(Ts=[0.0, -1.0, np.nan, "x"]), 10),
     "construct_signals": (closid.construct_signals, dict(data=D22, controller=KI22, method="dual_youla", object=None,
                                                          auxiliary=None),
@@ -544,6 +548,11 @@ ENTRIES = {
                  dict(region=[None, "x"], target_margin=[0.0, -1.0, np.nan], probability=[0.0, 1.0],
                       N_min=ORDERS, N_max=ORDERS, n_curve=ORDERS + [10**9], design_options=[{"nope": 1}, "x"],
                       controller=MODELS), 15),
+    "pilot_filter": (experiment.pilot_filter, dict(plant=scenarios.maglev_plant(), noise=0.1, controller=MAG_K,
+                                                   excitation=simulate.square_wave(200, period=200, amplitude=1.5),
+                                                   N=400, seed=1, structure="armax", order=2),
+                     dict(plant=[None, "x", ([1.0], [0.0, 1.0])], noise=[-1.0, np.nan, "x"], controller=MODELS + [None],
+                          excitation=SIGNALS, N=ORDERS, seed=[-1, "x"], structure=["x", None, 3], order=ORDERS), 20),
     # ---- engines.freqid ------------------------------------------------------------------
     "fit_ls": (freqid.fit_ls, dict(data=FD, na=2, nb=2, weight="inverse", mfd="left", domain=None, d=0,
                                    iterations=5, tol=1e-10, refine=3, stable=None),
@@ -756,6 +765,8 @@ _COVERED_ELSEWHERE = {"N4SID", "ElementFit",  # as "N4SID.fit"
                       "UnmodeledComparison", "LMResult",
                       "N_OMEGA", "DECADES",  # engines.lti constants
                       "Spectrum", "Prediction", "Shortest", "METHODS",  # engines.experiment result types
+                      # the lab's registry (lab_plants, astrom_plant take no arguments: nothing to fuzz)
+                      "LabPlant", "LAB_PLANTS", "ASTROM_TS", "FLEXIBLE_TS", "WAFER_TS", "lab_plants", "astrom_plant",
                       "maglev_controller", "MAGLEV_THETA", "MAGLEV_THETA2", "MAGLEV_ETA_I", "MAGLEV_TS",
                       # array kernels behind lti.minreal / lti.freqresp (fuzzed through those)
                       "minreal_abcd", "resolvent_response"}
