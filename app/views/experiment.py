@@ -32,6 +32,11 @@ def prediction_band(pred: Any, title: str = "Predicted band of the plant model")
         fig.add_trace(go.Scatter(x=w, y=np.asarray(b.magnitude), mode="lines", name="|G| (limit model)",
                                  line=dict(color="#1f77b4")))
         fig.update_yaxes(title_text="|G|", type="log")
+        top = float(np.max(np.asarray(b.magnitude_high)))
+        if top > 0 and np.isfinite(top):
+            # a zero at Nyquist (the maglev plant's q^-1 + q^-2) sends |G| to 1e-12 there: show the
+            # four decades below the peak, where the band is read
+            fig.update_yaxes(range=[np.log10(top) - 4.0, np.log10(top) + 0.3])
     else:
         fig.add_trace(go.Scatter(x=w, y=100 * np.asarray(pred.relative_band, float), mode="lines",
                                  name=f"{level} band half width", line=dict(color="#1f77b4")))
