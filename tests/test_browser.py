@@ -120,7 +120,7 @@ def _open_and_run(page, ui, tool_button, run_button, done, name, timeout=90):
     wait_for(done, timeout, what=f"the {name} result")
 
 
-def test_freqid_orttool_and_robust_panels(desk):
+def test_freqid_and_orttool_panels(desk):
     page, ui = desk.page, desk.ui
     s = ui.session
     n = len(s.boards["model"].items)
@@ -142,23 +142,10 @@ def test_freqid_orttool_and_robust_panels(desk):
     assert "proposed from the data" in ui.panels["orttool"].poles_note.content  # data-based basis poles
     wait_for(lambda: ui.panels["orttool"].plots["view1"].visible, 20, what="the ORTTOOL validation view")
     shot_desk_fitted(ui, page, "panel-orttool")
-    ui.close_tool("orttool")
-    _open_and_run(page, ui, "robust RST design (9 steps)", "run steps 2–4",
-                  lambda: ui.panels["robust"].plots["poles"].visible, "robust")
-    page.get_by_role("button", name="compute ellipse").click()
-    wait_for(lambda: ui.panels["robust"].plots["ellipse"].visible, 30, what="the uncertainty ellipse")
-    th = ui.panels["robust"].state["ls"].theta
-    assert abs(th[0] - 2.0203) < 0.1  # the demo's maglev plant (HVB (15)) is recovered from the data
-    nc = len(ui.session.boards["controller"].items)
-    page.get_by_role("button", name="7 · robust design (search)").click()
-    wait_for(lambda: ui.panels["robust"].plots["dregion"].visible, 60, what="the D-region plot of the design")
-    assert ui.panels["robust"].state["design"].feasible
-    page.get_by_role("button", name="copy the controller to the controller board").click()
-    wait_for(lambda: len(ui.session.boards["controller"].items) == nc + 1, 30, what="the new controller")
-    shot_desk_fitted(ui, page, "panel-robust")
     narrow = canvas_box(page)["width"]
-    ui.close_tool("robust")
-    # the panel closed: the canvas is wider again and the desk grows back to fill it
+    ui.close_tool("orttool")
+    # the panel closed: the canvas is wider again and the desk grows back to fill it (the robust
+    # panel's steps, which this test also ran before, are test_robust_panel_steps_1_to_9's)
     wait_for(lambda: canvas_box(page)["width"] > narrow + 100, 20, what="the canvas to widen")
     shot_desk_fitted(ui, page, "panel-closed")
 
@@ -173,8 +160,10 @@ def test_robust_panel_steps_1_to_9(desk):
     assert p.data.value.startswith("maglev experiment")          # step 1: the demo's experiment
     page.get_by_role("button", name="compute ellipse").click()
     wait_for(lambda: p.plots["ellipse"].visible, 30, what="the uncertainty ellipse")
+    assert abs(p.state["ls"].theta[0] - 2.0203) < 0.1  # the demo's maglev plant (HVB (15)) recovered
     page.get_by_role("button", name="7 · robust design (search)").click()
     wait_for(lambda: p.plots["dregion"].visible, 60, what="the D-region plot of the design")
+    assert p.state["design"].feasible
     nc = len(ui.session.controllers.items)
     page.get_by_role("button", name="copy the controller to the controller board").click()
     wait_for(lambda: len(ui.session.controllers.items) == nc + 1, 30, what="the robust controller")
