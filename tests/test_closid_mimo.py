@@ -590,6 +590,38 @@ def test_methods_with_n4sid_exact(method):
     assert est.model.nstates == 2
 
 
+def _demo_rel_err(G):
+    from engines.scenarios import mimo_plant
+    return rel_err(G, mimo_plant())
+
+
+@pytest.mark.parametrize("noise, tol", [(0.0, 1e-10), (0.01, 1e-2)])
+def test_coprime_n4sid_without_feedthrough_turns_it_on(noise, tol):
+    """Issue 27 item 3: the factor D (x -> u) has a feedthrough by construction, so an N4SID
+    without one used to be refused ("singular feedthrough"); the factors are now fitted with it
+    on. Measured (seeds 0-2, N = 1000/2000): noise-free <= 2.1e-13, noise 0.01 <= 4.1e-3."""
+    from engines.estimate import N4SID
+    from engines.scenarios import mimo_controller, mimo_experiment
+    d, _ = mimo_experiment(seed=1, N=1500, noise_std=noise)
+    # object x -> (y, u): plant 2 + controller 2 + deadbeat auxiliary 2 states
+    est = cl.coprime(d, mimo_controller(), N4SID(6))
+    assert _demo_rel_err(est.model) < tol
+    assert est.settings["structure"]["feedthrough"] is False          # the user's choice, as given
+    assert est.details["object_estimate"].settings["feedthrough"] is True
+    assert est.details["factor_feedthrough"].startswith("turned on")
+    assert est.settings["factor_feedthrough"] == est.details["factor_feedthrough"]
+    if noise == 0.0:
+        assert est.model.nstates == 2
+
+
+@pytest.mark.parametrize("structure, option", [(ARX(4, 4, 1), "nk=0"), (FIR(20, 1), "nk=0")])
+def test_coprime_structure_without_feedthrough_names_the_option(structure, option):
+    from engines.scenarios import mimo_controller, mimo_experiment
+    d, _ = mimo_experiment(seed=0, N=800, noise_std=0.0)
+    with pytest.raises(DataError, match=r"factor D \(x -> u\) needs a direct term: choose " + option):
+        cl.coprime(d, mimo_controller(), structure)
+
+
 def test_two_stage_fir_sensitivity_input_is_the_simulated_one():
     d = loop_data(P, K_DYN, True, True, N=1200)
     est = cl.two_stage(d, ARX(1, 1, 1), sensitivity=FIR(30, 0))

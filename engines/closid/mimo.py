@@ -48,6 +48,8 @@ Numerical choices where the paper is silent:
 """
 from __future__ import annotations
 
+import dataclasses
+
 from typing import Any, Callable
 
 import control
@@ -593,6 +595,42 @@ def dual_youla(sig: MSig, ctrl: MCtrl, structure: Structure, auxiliary: str | LT
                               "plant P = (N_x + D_c R)(D_x - N_c R)^-1")})
 
 
+def _factor_structure(structure: Structure) -> tuple[Structure, str]:
+    """The structure the coprime factors are fitted with, and what was done to it.
+
+    ``D`` (``x -> u``) has a feedthrough by construction (``u`` responds to ``r`` at once through
+    the controller's ``D_c``), so a state-space structure without one cannot represent it and
+    ``N D^-1`` would be improper: an ``N4SID`` without feedthrough is fitted with it on (``N``'s
+    estimated feedthrough is then near zero for a strictly proper plant).
+    """
+    from ..estimate.subspace import N4SID
+    if isinstance(structure, N4SID):
+        if not structure.feedthrough:
+            return (dataclasses.replace(structure, feedthrough=True),
+                    "turned on: the denominator factor D needs it (u responds to r at once)")
+        return structure, "on, as given"
+    if hasattr(structure, "nk"):
+        return structure, f"as the structure's delay gives it (nk={structure.nk!r})"
+    return structure, "as the structure gives it"
+
+
+def _feedthrough_hint(structure: Structure) -> str:
+    """What to choose when the fitted ``D`` factor has a singular feedthrough."""
+    if hasattr(structure, "nk"):
+        nk = np.atleast_1d(np.asarray(structure.nk))
+        if np.any(nk > 0):
+            return (f". The factor D (x -> u) needs a direct term: choose nk=0 for the structure "
+                    f"{type(structure).__name__} (got nk={structure.nk!r})")
+        return (f". The factor D (x -> u) needs a direct term, which this {type(structure).__name__} "
+                "fit did not find: excite more, or try N4SID(nx) (its feedthrough is turned on here)")
+    from ..estimate.subspace import N4SID
+    if isinstance(structure, N4SID):
+        return (". The factor D (x -> u) needs a full-rank feedthrough; N4SID's was estimated "
+                "rank deficient: check nx and the excitation")
+    return (f". The factor D (x -> u) needs a direct term: choose a structure with a feedthrough "
+            f"(N4SID(nx), or ARX/FIR/OE with nk=0), not {type(structure).__name__} without one")
+
+
 def coprime(sig: MSig, ctrl: MCtrl, structure: Structure, auxiliary: str | LTIModel | None, tol: float,
             cb: Callable[[float, str], object], struct_settings: JSONDict) -> Estimate:
     F = _factor_signals(sig, ctrl, auxiliary)
@@ -600,12 +638,16 @@ def coprime(sig: MSig, ctrl: MCtrl, structure: Structure, auxiliary: str | LTIMo
     sc = np.sqrt(np.mean(z ** 2, axis=0))
     if np.any(sc == 0):
         raise DataError("coprime: a channel of y or u is identically zero")
+    structure, feed = _factor_structure(structure)
     cb(0.1, "identify (N, D): x -> (y, u)")
     est, ND = fit_rows(structure, F["x"], z / sc, sig.Ts, "coprime (object x -> (y, u))")
     A, B, C, D = _abcd(ND)
     ND = _mk(A, B, sc[:, None] * C, sc[:, None] * D, sig.Ts)       # undo the channel scaling
     cb(0.9, "plant P = N D^-1")
-    P = _x_over_y(ND, sig.p)
+    try:
+        P = _x_over_y(ND, sig.p)
+    except DataError as exc:
+        raise DataError(f"coprime: {exc}{_feedthrough_hint(structure)}") from None
     G, n0, n1 = minreal(P, tol)
     G = _mk(*_abcd(G), sig.Ts)
     cl = loop_poles(G, ctrl)
@@ -614,8 +656,9 @@ def coprime(sig: MSig, ctrl: MCtrl, structure: Structure, auxiliary: str | LTIMo
     Dh = _mk(A, B, sc[sig.p:, None] * C[sig.p:], sc[sig.p:, None] * D[sig.p:], sig.Ts)
     return _finish(sig, "closid.coprime", G, est,
                    {"structure": struct_settings, "controller": ctrl.settings(), "factors": "normalized",
-                    "tol": tol, "auxiliary": {k: v.tolist() for k, v in zip("ABCD", _abcd(F["Gx"]))}},
-                   {"x": F["x"], "z": z, "object": (Nh, Dh), "N": Nh, "D": Dh, "object_estimate": est,
+                    "tol": tol, "auxiliary": {k: v.tolist() for k, v in zip("ABCD", _abcd(F["Gx"]))},
+                    "factor_feedthrough": feed},
+                   {"x": F["x"], "z": z, "object": (Nh, Dh), "factor_feedthrough": feed, "N": Nh, "D": Dh, "object_estimate": est,
                     "auxiliary": F["Gx"], "Lambda_x": F["Lambda"], "plant_formula": "P = N D^-1",
                     "order_before": n0, "order_after": n1, "stabilized": bool(rad < 1.0),
                     "stabilized_guaranteed": False, "closed_loop_radius": rad,
