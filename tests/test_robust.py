@@ -511,3 +511,20 @@ def test_ellipsoid_from_covariance_equals_step5_and_boundary_poles_equal_roots()
         robust.ellipsoid_from_covariance(ls.theta, ls.covariance, 1.0)
     with pytest.raises(DataError, match="Ellipsoid"):
         robust.boundary_poles(ls.covariance, K)
+
+
+def test_ellipsoid_projection_is_the_block_of_P_and_refuses_one_axis():
+    from engines.robust import Ellipsoid
+
+    rng = np.random.default_rng(3)
+    M = rng.standard_normal((4, 4))
+    e = Ellipsoid(np.arange(4.0), M @ M.T + np.eye(4), confidence=0.99)
+    p = e.project(3, 1)
+    np.testing.assert_allclose(p.P, (M @ M.T + np.eye(4))[np.ix_([3, 1], [3, 1])])
+    np.testing.assert_allclose(p.center, [3.0, 1.0])
+    # the shadow: every sampled point of the ellipsoid lies in its projection
+    assert np.all(p.contains(e.sample(500, seed=1)[:, [3, 1]]))
+    with pytest.raises(DataError, match="two different"):
+        e.project(2, 2)
+    with pytest.raises(DataError):
+        e.project(0, 4)

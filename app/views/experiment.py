@@ -50,17 +50,12 @@ def prediction_ellipse(pred: Any, axes: tuple[int, int] = (0, 1)) -> go.Figure:
     :class:`boards.tools_experiment.ExperimentPrediction` of a plant that is not hidden), projected
     on the parameters ``axes``: the ellipse the method's own step would draw from the data, around
     the parameters' limit values (for the maglev scenario HVB Fig. 3a's (β, γ), before the experiment)."""
-    from engines.robust import Ellipsoid
-
     ell: Any = getattr(pred, "ellipsoid", None)
     need(ell is not None, "the ellipse needs the prediction of a plant that is not hidden")
     i, j = axes
     n = np.size(ell.center)
     need(n >= 2 and 0 <= i < n and 0 <= j < n and i != j, f"the ellipse needs two of the {n} parameters")
-    # the projection of {θ: (θ-c)' P^-1 (θ-c) <= 1} on two coordinates is the ellipse of P's 2x2 block
-    sub = Ellipsoid(center=np.asarray(ell.center, dtype=np.float64)[[i, j]],
-                    P=np.asarray(ell.P, dtype=np.float64)[np.ix_([i, j], [i, j])],
-                    confidence=ell.confidence)
+    sub = ell.project(i, j)
     names = tuple(pred.names) if len(pred.names) == n else tuple(f"θ{k + 1}" for k in range(n))
     what = "" if n == 2 else f", projected on ({names[i]}, {names[j]}) of {n} parameters"
     fig = uncertainty_ellipse(sub, names=(names[i], names[j]),

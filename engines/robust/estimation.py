@@ -386,6 +386,24 @@ class Ellipsoid:
         phi = np.linspace(0, 2 * np.pi, n, endpoint=False)
         return self.center + np.column_stack([np.cos(phi), np.sin(phi)]) @ self.sqrtP.T
 
+    def project(self, i: int = 0, j: int = 1) -> Ellipsoid:
+        """The shadow of the ellipsoid on the parameters ``(i, j)``: the 2-D ellipse whose shape
+        matrix is P's 2 x 2 block (the projection of ``{theta: (theta-c)' P^-1 (theta-c) <= 1}``).
+
+        Examples
+        --------
+        >>> e = Ellipsoid(np.zeros(3), np.diag([1.0, 4.0, 9.0]))
+        >>> e.project(2, 0).P.tolist()
+        [[9.0, 0.0], [0.0, 1.0]]
+        """
+        k = self.center.size
+        i, j = as_int("i", i, 0, k - 1), as_int("j", j, 0, k - 1)
+        if i == j:
+            raise DataError(f"project needs two different parameters, got i = j = {i}")
+        idx = [i, j]
+        return Ellipsoid(center=np.asarray(self.center, float)[idx], P=np.asarray(self.P, float)[np.ix_(idx, idx)],
+                         confidence=self.confidence, chi2=self.chi2)
+
     def sample(self, n: int, seed: Seed = 0, surface: bool = False) -> FloatArray:
         """n parameter vectors uniformly distributed in (or on the surface of) the ellipsoid."""
         from ..checks import as_rng
