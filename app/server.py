@@ -30,8 +30,6 @@ if TYPE_CHECKING:  # names for the annotations only (viser is imported when the 
     from .client import ClientUI
 
 DEFAULT_SESSIONS_DIR = os.path.join("~", ".identboard", "sessions")
-#: seconds during which the tab's answer to the hello is polled every 0.1 s (then ever more slowly)
-FAST_POLL_S = 5.0
 
 
 class IdentboardApp(SessionsMixin):
@@ -131,9 +129,7 @@ class IdentboardApp(SessionsMixin):
                     print(f"identboard: client {client.client_id} has not answered for {HELLO_TIMEOUT:.0f} s "
                           "(a tab in the background?): its session starts once it does", file=sys.stderr)
                 time.sleep(pause)
-                # a page that is loading answers within seconds: poll briskly for the first few (a
-                # connect waits for this answer); a hidden tab may take hours: then ever more slowly
-                pause = 0.1 if waited < FAST_POLL_S else min(2.0, pause * 1.5)
+                pause = min(2.0, pause * 1.5)  # a hidden tab may take hours: poll ever more slowly
         except TimeoutError:
             return None
         finally:
