@@ -226,7 +226,7 @@ class ToolPanel:
         (viser's), at most 1: no plot is taller than wide. A figure that sets its own height (a
         matrix of subplots) gets the aspect of that height at the panel's width, also at most 1 and
         at least ``min_aspect`` (default: the views' minimum)."""
-        from .views.common import MAX_ASPECT
+        from figures.common import MAX_ASPECT
 
         aspect = min(float(aspect), MAX_ASPECT)
         h = self.gui.add_plotly(go.Figure(), aspect=aspect, visible=False)
@@ -235,7 +235,7 @@ class ToolPanel:
         return h
 
     def show_figure(self, key: str, fig: go.Figure) -> None:
-        from .views.common import figure_aspect
+        from figures.common import figure_aspect
 
         with self.lock:
             if self.panel is None:  # closed while a draw was queued: nothing to show it in

@@ -11,7 +11,7 @@ import viser
 from engines.data import DataError
 from engines.estimate import ARMAX, ARX, BJ, FIR, N4SID, OE
 
-from . import views
+import figures
 from .actions import CLOSID_METHODS
 from .panel_base import ToolPanel
 
@@ -142,11 +142,11 @@ class ClosidPanel(ToolPanel):
         sig = self.ui.actions.tool("closid_signals", self._method(), data_id=self.chosen(self.data, what="data set"),
                                    controller_id=self.controller_id(), **self._mimo_options())
         if sig["mimo"]:
-            fig = views.closid_mimo.signals(sig["x"], sig["z"], sig["Ts"], x_name=sig["x_name"], z_name=sig["z_name"],
+            fig = figures.closid_mimo.signals(sig["x"], sig["z"], sig["Ts"], x_name=sig["x_name"], z_name=sig["z_name"],
                                             title=f"Step 1 ({self.method.value}, object {sig['object']}): "
                                                   "constructed signals per channel")
         else:
-            fig = views.closid.signals(sig["x"], sig["z"], sig["Ts"], x_name=sig["x_name"], z_name=sig["z_name"],
+            fig = figures.closid.signals(sig["x"], sig["z"], sig["Ts"], x_name=sig["x_name"], z_name=sig["z_name"],
                                        title=f"Step 1 ({self.method.value}): constructed signals")
         self.show_figure("signals", fig)
         return "signals constructed"
@@ -183,7 +183,7 @@ class ClosidPanel(ToolPanel):
         if "x" in det and "z" in det:
             z = np.asarray(det["z"])
             Ts = float(getattr(item.model, "dt", 1.0) or 1.0)
-            plot = views.closid_mimo.signals if self._is_mimo_model(item.model) else views.closid.signals
+            plot = figures.closid_mimo.signals if self._is_mimo_model(item.model) else figures.closid.signals
             self.show_figure("signals", plot(det["x"], z, Ts, title="Constructed signals x, z"))
         obj = det.get("object")
         curves: list[Curve] = []
@@ -193,7 +193,7 @@ class ClosidPanel(ToolPanel):
             curves = [("identified object", "#1f77b4", obj)]
         curves.append((item.name, item.color, item.model))
         try:
-            self.show_figure("object", views.bode(curves, title="Identified closed-loop object and plant model"))
+            self.show_figure("object", figures.bode(curves, title="Identified closed-loop object and plant model"))
         except DataError:
             pass
 

@@ -16,14 +16,14 @@ import viser
 
 from engines.data import DataError
 
-from . import views
+import figures
 from .panel_base import ToolPanel
 
 if TYPE_CHECKING:  # names for the annotations only
     from boards.items import ControllerItem, DataItem, FrequencyItem, ModelItem
 
 
-#: tabs of the evaluation panel: label -> (icon, view keys); every view of views.EVALUATION_VIEWS once
+#: tabs of the evaluation panel: label -> (icon, view keys); every view of figures.EVALUATION_VIEWS once
 EVALUATION_TABS = {
     "closed loop": (viser.Icon.REPEAT, ("cl_transfers", "cl_poles", "steps")),
     "time": (viser.Icon.CHART_LINE, ("io_sim", "corr")),
@@ -118,23 +118,16 @@ class EvaluationPanel(ToolPanel):
             return None
         self._key = key
         notes: list[str] = []
-        cur = [(m.name, m.color, m.model) for m in models]
-        # FREQID's evaluation range ([FQ] §3.1): a model with one is drawn on its own grid
-        self._omegas = {m.name: m.evaluation_grid() for m in models if getattr(m, "omega_range", None)}
-        C = None if ctrl is None else ctrl.lti
-        rst = ctrl.controller if ctrl is not None and ctrl.is_rst else None
-        for k in views.EVALUATION_VIEWS:
+        for k in figures.EVALUATION_VIEWS:
             h = self.plots[k]
             if not checks.get(k):
                 h.visible = False
                 continue
             try:
-                fig = self._figure_validation(k, models, data, sel_freq)
-                if fig is None:
-                    fig = self._figure(k, cur, C, data, sel_data, sel_freq, self._omegas, rst=rst)
+                fig = self._figure(k, models, ctrl, data, sel_data, sel_freq)
             except Exception as e:  # this view is not drawn (a bug is also notified): the others are
                 text = str(e) if isinstance(e, DataError) else self.ui.fault(e, "Evaluation")
-                notes.append(f"- {views.EVALUATION_VIEWS[k]}: {text}")
+                notes.append(f"- {figures.EVALUATION_VIEWS[k]}: {text}")
                 h.visible = False
                 continue
             self.show_figure(k, fig)
@@ -142,84 +135,25 @@ class EvaluationPanel(ToolPanel):
             self._tab_notes[tab].visible = not any(checks.get(k) for k in keys)
         head = (f"**{len(models)} model(s)**: " + ", ".join(m.name for m in models)) if models else \
             "_Select models on the model board (click their icons) or drop them on **evaluation views**._"
-        ctx = (f"controller: {ctrl.name + (' (RST: S/R feedback and T/R 2-DOF)' if rst is not None else '') if ctrl else '(none)'}"
+        ctx = (f"controller: {ctrl.name + (' (RST: S/R feedback and T/R 2-DOF)' if ctrl.is_rst else '') if ctrl else '(none)'}"
                f" · data: {data.name if data else '(none)'}"
                f" · frequency data: {', '.join(f.name for f in sel_freq) if sel_freq else '(none selected)'}")
         self.msg.content = head + "\n\n" + ctx + ("\n\n" + "\n".join(notes) if notes else "")
         return None
 
-    def _figure_validation(self, k, models, data, sel_freq):
-        """The residual-test view, and Bode / pole-zero with confidence bands (None: the plain view)."""
-        a = self.ui.actions
-        if k == "resid":
-            if not models or data is None:
-                raise DataError("select models and choose a data set in the data field at the top")
-            return views.selection.residual_tests([(m.name, m.color, a.residual_analysis(m.id, data_id=data.id))
-                                                   for m in models])
-        if k == "compare":
-            if not models or data is None:
-                raise DataError("select models and choose a data set in the data field at the top")
-            return views.selection.comparison(a.compare_models([m.id for m in models], data_id=data.id),
-                                              title=f"Compare on '{data.name}': measured and simulated outputs")
-        if k not in ("bode", "pz") or not self.bands.value or not models:
-            return None
-        cur = [(m.name, m.color, m.model) for m in models]
-        unc = {}
-        omega = views.common.frequency_grid([m.model for m in models]) if k == "bode" else None
-        for m in models:
-            try:
-                unc[m.name] = a.model_uncertainty(m.id, omega=omega)
-            except DataError:
-                pass  # a model without covariance is drawn without bands
-        if k == "bode":
-            bounds = {n: (u["bode"].magnitude_low, u["bode"].magnitude_high) for n, u in unc.items()
-                      if u["bode"] is not None and u["bode"].magnitude.ndim == 1}
-            fd = [(f.name, None, f.data) for f in sel_freq]
-            return views.bode(cur, omega=omega, data=fd, bounds=bounds,
-                              title="Bode diagram with 95 % confidence bands")
-        fig = views.pole_zero(cur)
-        return views.selection.add_pole_ellipses(fig, [(m.name, m.color, unc[m.name]["poles"]) for m in models
-                                                       if m.name in unc and unc[m.name]["poles"] is not None])
-
-    @staticmethod
-    def _figure(k, cur, C, data, sel_data, sel_freq, omegas=None, rst=None):
-        def need_models():
-            if not cur:
-                raise DataError("select at least one model")
-
-        def need_loop():
-            need_models()
-            if C is None:
-                raise DataError("choose a controller in the controller field at the top of this panel (it says '(none)')")
-
-        if k == "cl_transfers":
-            need_loop()
-            return views.closed_loop_transfers(cur, C, rst=rst)
-        if k == "cl_poles":
-            need_loop()
-            return views.closed_loop_poles(cur, C)
-        if k in ("io_sim", "corr", "steps"):
-            need_loop()
-            if k == "steps":
-                return views.step_responses(cur, C, rst=rst)
-            if data is None:
-                raise DataError("choose a data set in the data field at the top of this panel (it says '(none)')")
-            return views.io_simulation(cur, C, data.data) if k == "io_sim" else views.correlation_test(cur, C, data.data)
-        if k == "bode":
-            fd = [(f.name, None, f.data) for f in sel_freq]
-            if not cur and not fd:
-                raise DataError("select models (or frequency data)")
-            if views.freqid.is_mimo([c[2] for c in cur] + [f[2] for f in fd]):   # p x m matrix
-                return views.freqid.bode_matrix(cur, data=fd)
-            return views.bode(cur, data=fd, title="Bode diagram (models and frequency data)", omegas=omegas)
-        if k == "pz":
-            need_models()
-            if views.freqid.is_mimo([c[2] for c in cur]):
-                return views.freqid.pole_zero_matrix(cur)
-            return views.pole_zero(cur)
-        if k in ("time", "spectra"):
-            if not sel_data:
-                raise DataError("select a data set on the data board or choose one in the data field at the top")
-            ds = [(d.name, d.color, d.data) for d in sel_data]
-            return views.time_series(ds) if k == "time" else views.spectra(ds)
-        raise DataError(f"unknown view {k}")
+    def _figure(self, k, models, ctrl, data, sel_data, sel_freq):
+        """View ``k`` as ``figures.view`` draws it (the same figure a notebook gets), after the
+        checks that say which field of this panel to set."""
+        closed_loop = k in ("cl_transfers", "cl_poles", "io_sim", "corr", "steps")
+        if k not in ("bode", "time", "spectra") and not models:
+            raise DataError("select at least one model")
+        if k == "bode" and not models and not sel_freq:
+            raise DataError("select models (or frequency data)")
+        if closed_loop and ctrl is None:
+            raise DataError("choose a controller in the controller field at the top of this panel (it says '(none)')")
+        if k in ("io_sim", "corr", "resid", "compare") and data is None:
+            raise DataError("choose a data set in the data field at the top of this panel (it says '(none)')")
+        if k in ("time", "spectra") and not sel_data:
+            raise DataError("select a data set on the data board or choose one in the data field at the top")
+        return figures.view(k, models, controller=ctrl, data=data, data_sets=sel_data, frequency_data=sel_freq,
+                            bands=bool(self.bands.value) and k in ("bode", "pz"))

@@ -15,7 +15,7 @@ from engines.data import DataError
 
 from .panel_base import ToolPanel
 from .panel_robust import FIXED
-from .views.experiment import margin_curve, prediction_band, prediction_ellipse
+from figures.experiment import margin_curve, prediction_band, prediction_ellipse
 
 KINDS = ("prbs", "multisine", "rbs", "chirp", "square")
 OPEN_LOOP = "(none: open loop)"

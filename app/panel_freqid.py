@@ -12,7 +12,7 @@ import viser
 
 from engines.data import DataError
 
-from . import views
+import figures
 from .panel_base import ToolPanel
 
 if TYPE_CHECKING:  # names for the annotations only
@@ -97,7 +97,7 @@ class FreqidPanel(ToolPanel):
 
     def _draw_weight(self, fd: FreqData) -> None:
         assert self.weight_fd is not None  # the caller has just loaded or edited it
-        self.show_figure("weight", views.freqid.weight(self.weight_fd, intervals=[(self.wa.value, self.wb.value)],
+        self.show_figure("weight", figures.freqid.weight(self.weight_fd, intervals=[(self.wa.value, self.wb.value)],
                                                        data=fd))
         return None
 
@@ -191,14 +191,14 @@ class FreqidPanel(ToolPanel):
         if hist is not None and len(hist):
             title = ("max-amplitude iterations: criterion per iteration" if est.method in ("freqid.max", "freqid.fit_max")
                      else "SK iterations: criterion per iteration")
-            self.show_figure("criterion", views.freqid.criterion(hist, title=title))
+            self.show_figure("criterion", figures.freqid.criterion(hist, title=title))
         try:
             fd_item = cast("FrequencyItem", self.ui.actions.item(self.chosen(self.data)))
             if fd_item.data.shape != (1, 1):
                 return self._show_mimo(item, fd_item)
             self.plots["fit_matrix"].visible = False
             grid = item.evaluation_grid()
-            self.show_figure("fit", views.bode([(item.name, item.color, item.model)],
+            self.show_figure("fit", figures.bode([(item.name, item.color, item.model)],
                                                data=[(fd_item.name, None, fd_item.data)],
                                                title="Frequency response: data and model",
                                                omegas=None if grid is None else {item.name: grid}))
@@ -219,6 +219,6 @@ class FreqidPanel(ToolPanel):
                      + "\n".join(f"| {row} |" for row in rows))
             self.result.content += (f"\n\n**McMillan degree {mcm}** · fit per element (%), "
                                     f"rows y1..y{p}:\n\n{table}")
-        self.show_figure("fit_matrix", views.freqid.bode_matrix(
+        self.show_figure("fit_matrix", figures.freqid.bode_matrix(
             [(item.name, item.color, item.model)], data=[(fd_item.name, None, fd_item.data)],
             fits=None if fit is None else {item.name: fit}, mcmillan=None if mcm is None else {item.name: mcm}))

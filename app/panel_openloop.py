@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING, Any
 
 import viser
 
-from . import views
+import figures
 from .panel_base import ToolPanel
 from .scan_controls import ScanControls
 
@@ -55,6 +55,6 @@ class OpenLoopPanel(ToolPanel):
 
         def show(rt: Any) -> None:
             if rt is not None:
-                self.show_figure("resid", views.selection.residual_tests([(item.name, item.color, rt)]))
+                self.show_figure("resid", figures.selection.residual_tests([(item.name, item.color, rt)]))
 
         self.ui.run(self.ui.actions.residual_analysis, item.id, data_id=val_id, title="Residual test", on_done=show)

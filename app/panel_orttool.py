@@ -13,7 +13,7 @@ import viser
 from boards.tools_orttool import REDUCTION_METHODS
 from engines.data import DataError
 
-from . import views
+import figures
 from .panel_base import ToolPanel, _choice_label
 
 if TYPE_CHECKING:  # names for the annotations only
@@ -248,7 +248,7 @@ class OrttoolPanel(ToolPanel):
     def _ic_test(self) -> None:
         t = self.ui.actions.tool("orttool_initial_conditions", self.chosen(self.data, what="data set"),
                                  self.basis_poles(), int(self.n.value))
-        self.show_figure("ic", views.orttool.initial_conditions(t["projection"], t.get("selected")))
+        self.show_figure("ic", figures.orttool.initial_conditions(t["projection"], t.get("selected")))
         self.ic_idx.value = ", ".join(str(int(i) + 1) for i in t.get("selected", []))
         return None
 
@@ -290,7 +290,7 @@ class OrttoolPanel(ToolPanel):
 
     def _hsv(self) -> None:
         hsv = self.ui.actions.tool("hankel_singular_values", self._reduction_model())
-        self.show_figure("hsv", views.orttool.hankel(hsv, order=int(self.red_order.value)))
+        self.show_figure("hsv", figures.orttool.hankel(hsv, order=int(self.red_order.value)))
         return None
 
     def _reduce(self) -> str:
@@ -306,8 +306,8 @@ class OrttoolPanel(ToolPanel):
         v = self.view.value
         data = self._data().data
         if v == "simulation + impulse response":
-            self.show_figure("view1", views.orttool.simulation(cur, data))
-            self.show_figure("view2", views.impulse(cur, n=min(200, data.N)))
+            self.show_figure("view1", figures.orttool.simulation(cur, data))
+            self.show_figure("view2", figures.impulse(cur, n=min(200, data.N)))
         elif v == "Bode":
             from engines.evaluate import frequency_grid
             from engines.orttool import magnitude_bounds
@@ -316,20 +316,20 @@ class OrttoolPanel(ToolPanel):
             try:
                 b = magnitude_bounds(it.estimate, w, level=3.0)
             except DataError as e:   # e.g. a model stored without its covariance: the plain Bode, and why
-                self.show_figure("view1", views.bode(cur, omega=w))
+                self.show_figure("view1", figures.bode(cur, omega=w))
                 self.ui.notify("ORTTOOL", f"Bode without ±3σ bounds for '{it.name}': {e}")
             else:
-                self.show_figure("view1", views.bode(cur, omega=w, bounds={it.name: (b["lower"], b["upper"])},
+                self.show_figure("view1", figures.bode(cur, omega=w, bounds={it.name: (b["lower"], b["upper"])},
                                                      title="Bode with ±3σ"))
             self.plots["view2"].visible = False
         elif v == "prediction error":
-            self.show_figure("view1", views.orttool.prediction_error(cur, data))
+            self.show_figure("view1", figures.orttool.prediction_error(cur, data))
             self.plots["view2"].visible = False
         elif v == "coefficients":
-            self.show_figure("view1", views.orttool.coefficients(it.estimate))
+            self.show_figure("view1", figures.orttool.coefficients(it.estimate))
             self.plots["view2"].visible = False
         else:
             bp = (it.estimate.details or {}).get("basis_poles")
-            self.show_figure("view1", views.pole_zero(cur, basis_poles=bp))
+            self.show_figure("view1", figures.pole_zero(cur, basis_poles=bp))
             self.plots["view2"].visible = False
         return None

@@ -20,7 +20,7 @@ import viser
 
 from engines.data import DataError
 
-from . import views
+import figures
 from .panel_base import ToolPanel
 
 if TYPE_CHECKING:  # names for the annotations only
@@ -115,7 +115,7 @@ class RobustPanel(ToolPanel):
         self.t24.content = (f"θ̂ = ({th}) from {r.ls.N} samples, V = {r.ls.V:.3g}\n\n"
                             f"{'**close**' if r.validation.close else '**not close**'}: {r.validation.message}\n\n"
                             f"model {r.item.name!r} on the model board")
-        self.show_figure("poles", views.robust.pole_comparison(r.ls.poles, r.filter.poles))
+        self.show_figure("poles", figures.robust.pole_comparison(r.ls.poles, r.filter.poles))
         self.refresh()
         self._choose(self.plant, r.item)
         return None
@@ -130,7 +130,7 @@ class RobustPanel(ToolPanel):
         ell = self.ui.actions.tool("robust_ellipsoid", pid, confidence=float(self.conf.value))
         names = tuple(getattr(ell.structure, "names", ("θ1", "θ2")))[:2]
         if ell.center.size == 2:
-            self.show_figure("ellipse", views.robust.uncertainty_ellipse(ell, names=names,
+            self.show_figure("ellipse", figures.robust.uncertainty_ellipse(ell, names=names,
                                                                           title=f"{ell.confidence:.0%} uncertainty ellipse"))
         return None
 
@@ -143,7 +143,7 @@ class RobustPanel(ToolPanel):
         mark = "**robust**" if res.feasible else "**not robust**"
         self.t7.content = f"{mark}: margin μ = {res.margin:.3f}\n\n{res.message}"
         if res.controller is not None:
-            self.show_figure("dregion", views.robust.d_region(
+            self.show_figure("dregion", figures.robust.d_region(
                 r.region, boundary_poles=r.boundary_poles, nominal=res.poles,
                 title="D-region and closed-loop poles for the ellipse boundary"))
         return None
@@ -205,7 +205,7 @@ class RobustPanel(ToolPanel):
         self.t8.content = (f"θ̂2 = ({th}){comp} from {r.ls.N} samples\n\n"
                            f"{'**close**' if r.validation.close else '**not close**'}: {r.validation.message}\n\n"
                            f"model {r.item.name!r} on the model board")
-        self.show_figure("poles2", views.robust.pole_comparison(
+        self.show_figure("poles2", figures.robust.pole_comparison(
             r.ls.poles, r.filter.poles, title="Step 8: closed-loop poles on the second experiment, model vs. filter"))
         self.refresh()
         self._choose(self.plant2, r.item)
@@ -225,6 +225,6 @@ class RobustPanel(ToolPanel):
                            f"(**{100 * cmp.reduction:.1f} % lower**, {r.kind}; the paper: 19 % on its maglev)\n\n"
                            f"nominal closed-loop poles unchanged (max shift {im.pole_shift:.1e}): {poles}\n\n"
                            f"controller {r.item.name!r} on the controller board")
-        self.show_figure("eu", views.robust.unmodeled_responses(cmp, before=self.loop_ctrl.value.rsplit(" · ", 1)[0],
+        self.show_figure("eu", figures.robust.unmodeled_responses(cmp, before=self.loop_ctrl.value.rsplit(" · ", 1)[0],
                                                                 after=r.item.name, kind=r.kind))
         return f"controller {r.item.name!r} on the controller board"

@@ -11,7 +11,7 @@ import viser
 from engines.data import DataError
 from engines.estimate.select import CRITERIA, FAMILIES
 
-from . import views
+import figures
 from .faults import cosmetic
 
 if TYPE_CHECKING:  # names for the annotations only
@@ -122,7 +122,7 @@ class ScanControls:
             return
         self.scan = sc
         try:
-            self.panel.show_figure(self.key, views.selection.scan(sc.plot_data()))
+            self.panel.show_figure(self.key, figures.selection.scan(sc.plot_data()))
         except Exception as e:  # no plot of this scan; its table still shows
             self.panel.ui.fault(e, "Scan")
         self.table.content = self.summary(sc)

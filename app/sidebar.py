@@ -11,7 +11,7 @@ import viser
 from engines.data import DataError
 
 from .faults import cosmetic
-from .views import EVALUATION_VIEWS
+from figures import EVALUATION_VIEWS
 
 if TYPE_CHECKING:  # names for the annotations only
     from boards.items import Item

@@ -9,17 +9,16 @@ figure is written ``go.Figure`` (``Any`` for mypy).
 
 Examples
 --------
->>> from app.types import Curve
->>> curve: Curve = ("measured", None, [1.0, 2.0])
->>> curve[0]
-'measured'
+>>> from app.types import Curves, Widget
+>>> Widget is Curves   # both Any for mypy: a viser handle, and what figures.types names
+False
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Sequence, TypeAlias
+from typing import Any, TypeAlias
 
-if TYPE_CHECKING:  # the aliases below name it in strings only: no import at run time
-    from boards.items import Item
+from figures.types import Curve as _Curve
+from figures.types import Curves as _Curves
 
 __all__ = ["Gui", "Widget", "Curve", "Curves"]
 
@@ -27,10 +26,6 @@ __all__ = ["Gui", "Widget", "Curve", "Curves"]
 Gui: TypeAlias = Any
 #: a viser GUI handle (button, dropdown, number, text, markdown, plot, progress bar, folder ...): Any
 Widget: TypeAlias = Any
-#: what the views overlay: ``(label, colour or None for the palette's next, object)`` where the
-#: object is a python-control model, a ``control.FrequencyResponseData`` or an ``engines.data``
-#: data set (``app.views.common.curves``)
-Curve: TypeAlias = tuple[str, str | None, Any]
-#: the views' model argument: curves or board items (anything with ``name``, ``color`` and
-#: ``model`` / ``lti`` / ``data``), a list of them or one
-Curves: TypeAlias = "Curve | Item | Sequence[Curve | Item] | None"
+#: the figures' curve and model-argument types (figures/types.py)
+Curve: TypeAlias = _Curve
+Curves: TypeAlias = _Curves

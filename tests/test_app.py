@@ -561,7 +561,7 @@ def test_evaluation_panel_draws_every_checked_view(mock_ui):
         cb.value = True
     p = mock_ui.open_tool("evaluate")
     p.draw(True)
-    from app.views import EVALUATION_VIEWS
+    from figures import EVALUATION_VIEWS
     for k in EVALUATION_VIEWS:
         assert _shown(p, k), k
     assert any(t.name == m.name for t in p.plots["bode"].figure.data)

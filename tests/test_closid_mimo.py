@@ -536,8 +536,7 @@ def mimo_ui():
 def test_closid_panel_mimo_object_signals_and_views(mimo_ui):
     import plotly.graph_objects as go
 
-    from app import views
-    from app.panel_eval import EvaluationPanel
+    import figures as views
     from app.panel_base import _choice_label
     s = mimo_ui.session
     d, c = s.data.by_name("MIMO loop"), s.controllers.by_name("MIMO PI controller")
@@ -562,7 +561,7 @@ def test_closid_panel_mimo_object_signals_and_views(mimo_ui):
     dy = mimo_ui.actions.closid("dual_youla", data_id=d.id, controller_id=c.id, structure=ARX(3, 3, 1))
     cur = [(dy.name, dy.color, dy.model)]
     for k, n_traces in (("cl_transfers", 16), ("cl_poles", 2), ("steps", 16), ("corr", 16), ("io_sim", 8)):
-        fig = EvaluationPanel._figure(k, cur, c.lti, d, [d], [])
+        fig = views.view(k, cur, c, d)
         assert len(fig.data) == n_traces, k
     with pytest.raises(DataError):
         views.closed_loop_transfers(cur, s.controllers.by_name("PI controller").lti)   # SISO controller

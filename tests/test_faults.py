@@ -239,7 +239,7 @@ def test_a_bug_after_the_action_succeeded_does_not_claim_the_session_unchanged(d
 
 @pytest.mark.app   # through the app (tests/conftest.py: not in --quick)
 def test_a_bug_in_a_view_is_reported_and_the_other_views_are_drawn(demo_bytes, monkeypatch, caplog):
-    from app import views
+    import figures as views
 
     client, ui = _fake_ui(demo_bytes)
     try:
@@ -252,7 +252,7 @@ def test_a_bug_in_a_view_is_reported_and_the_other_views_are_drawn(demo_bytes, m
 
         def broken(*_a, **_k):
             raise ZeroDivisionError("injected into a view")
-        monkeypatch.setattr(views, "pole_zero", broken)
+        monkeypatch.setattr(views.views, "pole_zero", broken)   # what figures.view draws with
         with caplog.at_level(logging.ERROR, logger="identboard"):
             p.draw(True)
         title, body, _color = _last_notification(client)
@@ -358,7 +358,7 @@ def test_twenty_redraws_of_the_analyses_leave_no_trace(evaluated, tmp_path):
 
 @pytest.mark.app   # through the app (tests/conftest.py: not in --quick)
 def test_twenty_redraws_of_the_evaluation_panel_leave_no_trace(evaluated, monkeypatch):
-    from app.views import EVALUATION_VIEWS
+    from figures import EVALUATION_VIEWS
 
     raw, model_id, _plant = evaluated
     client, ui = _fake_ui(raw)
@@ -381,9 +381,8 @@ def test_twenty_redraws_of_the_evaluation_panel_leave_no_trace(evaluated, monkey
         before = _trace(s)
         for _ in range(20):
             p.draw(True)
-        # at least the 20 redraws (a panel may redraw once more when its width event arrives)
-        n = calls["residual_analysis"]
-        assert n >= 20 and calls["compare_models"] == n and calls["model_uncertainty"] == 2 * n
+        # the views compute from the engines (figures.view, the notebook's path): no session analysis runs
+        assert calls == {name: 0 for name in ANALYSES}
         assert all(p.plots[k].visible for k in EVALUATION_VIEWS)
         assert _trace(s) == before and counts.notified == 0
         assert client.add_notification.call_count == 0   # nothing failed

@@ -77,7 +77,7 @@ def test_range_saved_and_reloaded_and_old_files_read():
 
 
 def test_bode_views_use_the_range():
-    from app import views
+    import figures as views
 
     s, f, m = _session_with_fit()
     other = s.fit_freqid(f.id, 2, 1, name="coarse")

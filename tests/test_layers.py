@@ -56,7 +56,7 @@ def private_imports(paths) -> list[str]:
             if not isinstance(node, ast.ImportFrom):
                 continue
             src = _resolve(module, node)
-            if not src.split(".")[0] in ("engines", "boards", "app"):
+            if not src.split(".")[0] in ("engines", "boards", "figures", "app"):
                 continue   # third-party privates are viser_compat's business (issue 26 item 7)
             # from the importer's own package: a sibling module or the package's __init__
             if _package(src) == _package(module):
@@ -76,7 +76,7 @@ KNOWN = {
 
 
 def test_private_names_stay_in_their_package():
-    files = [p for top in ("engines", "boards", "app") for p in sorted((ROOT / top).rglob("*.py"))]
+    files = [p for top in ("engines", "boards", "figures", "app") for p in sorted((ROOT / top).rglob("*.py"))]
     found = {f"{h.split(':')[0]}: {h.split(' ', 1)[1]}" for h in private_imports(files)}
     assert found - KNOWN == set(), "private names imported from another package"
     assert KNOWN - found == set(), "fixed: remove these from KNOWN"

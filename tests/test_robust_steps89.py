@@ -195,7 +195,7 @@ def test_fuzz_steps_8_9_session_methods(demo):
 
 
 def test_unmodeled_responses_view_draws_the_engine_numbers(demo):
-    from app.views.robust import unmodeled_responses
+    from figures.robust import unmodeled_responses
 
     c = demo[5].comparison
     fig = unmodeled_responses(c, before="robust RST", after="Q-controller")

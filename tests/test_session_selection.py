@@ -93,7 +93,7 @@ def test_freqid_model_gets_bands_on_the_evaluation_view():
     """A FREQID least-squares fit has a covariance now: the evaluation view's Bode figure gets its
     band (headless: the same session action and view builder the panel calls), fit_max none."""
     import control
-    from app import views
+    import figures as views
     from boards.items import FrequencyItem
     from engines.data import FreqData
 

@@ -41,7 +41,7 @@ def _ops(s):
 def test_frequency_grid_joins_the_data_band_and_the_models_and_clips_at_nyquist():
     from engines.evaluate import default_omega, frequency_grid
 
-    from app.views.common import frequency_grid as view_grid
+    from figures.common import frequency_grid as view_grid
 
     Gd = control.tf([0.5], [1, -0.5], 0.1)
     Gc = control.tf([1.0], [1.0, 1.0])

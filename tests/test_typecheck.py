@@ -59,8 +59,9 @@ ANNOTATED = [
     "app.jupyter", "app.layout", "app.panel_base", "app.panel_closid", "app.panel_eval", "app.panel_freqid",
     "app.panel_openloop", "app.panel_orttool", "app.panel_experiment", "app.panel_robust", "app.scan_controls", "app.server",
     "app.sessions", "app.sidebar", "app.tokens", "app.types", "app.viser_compat", "app.words",
-    "app.views", "app.views.closid", "app.views.closid_mimo", "app.views.common", "app.views.data",
-    "app.views.freqid", "app.views.experiment", "app.views.models", "app.views.orttool", "app.views.robust", "app.views.selection",
+    "figures", "figures.closid", "figures.closid_mimo", "figures.common", "figures.data", "figures.freqid",
+    "figures.experiment", "figures.models", "figures.orttool", "figures.plotly_compat", "figures.robust",
+    "figures.selection", "figures.types", "figures.views",
 ]
 
 
@@ -145,16 +146,16 @@ def test_annotated_lists_every_module_once() -> None:
     # every module of engines/, boards/ and app/ is listed: a new one cannot be left unannotated
     on_disk = {".".join(p.relative_to(ROOT).with_suffix("").parts[:-1] if p.name == "__init__.py"
                         else p.relative_to(ROOT).with_suffix("").parts)
-               for pkg in ("engines", "boards", "app") for p in (ROOT / pkg).rglob("*.py")}
+               for pkg in ("engines", "boards", "figures", "app") for p in (ROOT / pkg).rglob("*.py")}
     assert on_disk - set(ANNOTATED) == set(), "modules missing from ANNOTATED"
 
 
 def test_no_module_has_its_errors_ignored() -> None:
     # mypy checks engines/, boards/ and app/, and ignores the errors of no module (the last ones,
-    # app.client, app.desk, app.panel_base, app.views.common and app.viser_compat, were typed after
+    # app.client, app.desk, app.panel_base, figures.common and app.viser_compat, were typed after
     # the viser_compat change)
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mypy"]
-    assert {"engines", "boards", "app"} <= set(config["files"])
+    assert {"engines", "boards", "figures", "app"} <= set(config["files"])
     ignored = [o["module"] for o in config.get("overrides", []) if o.get("ignore_errors")]
     assert ignored == [], ignored
 

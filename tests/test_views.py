@@ -8,9 +8,9 @@ from engines.data import DataError, FreqData, TimeData
 from engines.estimate import Estimate
 from engines.lti import tf_q
 
-from app import views
-from app.views import freqid as vf, orttool as vo, robust as vr
-from app.views.closid import correlation, signals
+import figures as views
+from figures import freqid as vf, orttool as vo, robust as vr
+from figures.closid import correlation, signals
 
 TS = 0.1
 G = tf_q([0, 0.5], [1, -0.9], TS)                # 0.5 q^-1 / (1 - 0.9 q^-1)

@@ -5,8 +5,8 @@ import numpy as np
 import plotly.graph_objects as go
 import pytest
 
-from app import views
-from app.views.common import PZ_MAX, PZ_MIN, figure_aspect
+import figures as views
+from figures.common import PZ_MAX, PZ_MIN, figure_aspect
 
 FAR = control.tf([0.05, -0.6], [1, -0.5, 0.06], 0.005)      # zero at 12, poles 0.2 and 0.3
 NEAR = control.tf([1, -0.5], [1, -1.2, 0.5], 0.005)

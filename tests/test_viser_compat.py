@@ -236,11 +236,11 @@ def test_importing_the_app_and_drawing_leaves_plotlys_default_template_alone():
     code = """
 import plotly.io as pio
 before = pio.templates.default
-import app.server, app.client, app.views
-from app.views import common
+import app.server, app.client, figures
+from figures import common
 from engines.lti import tf_q
 G = tf_q([0, 0.5], [1, -0.9], 0.1)
-figs = [app.views.bode([("G", "#ff0000", G)]), app.views.pole_zero([("G", "#ff0000", G)])]
+figs = [figures.bode([("G", "#ff0000", G)]), figures.pole_zero([("G", "#ff0000", G)])]
 print(pio.templates.default == before, before,
       all(f.layout.template == pio.templates["plotly_white"] for f in figs),
       common.TEMPLATE == pio.templates["plotly_white"])
@@ -311,8 +311,8 @@ def test_the_scan_finds_private_uses():
 def test_no_private_viser_or_plotly_name_outside_viser_compat():
     names = _library_private_names()
     found = []
-    for f in sorted(APP.rglob("*.py")):
-        if f.name == "viser_compat.py":
+    for f in sorted([*APP.rglob("*.py"), *(ROOT / "figures").rglob("*.py")]):
+        if f.name in ("viser_compat.py", "plotly_compat.py"):
             continue
         found += [f"{f.relative_to(ROOT)}:{line}: {text}" for line, text in private_uses(f.read_text(), names)]
     assert found == []

@@ -21,7 +21,7 @@ if TYPE_CHECKING:  # names for the annotations only
     from engines.data import TimeData
     from engines.types import ArrayLike, FloatArray, LTIModel
 
-    from ..types import Curve
+    from .types import Curve
 
 # beyond this many rows/columns the grid becomes unreadable in a panel
 MAX_GRID = 8

@@ -15,12 +15,12 @@ import plotly.io as pio
 
 from engines.data import DataError, FreqData
 
-from ..viser_compat import layout_keys, set_template
+from .plotly_compat import layout_keys, set_template
 
 if TYPE_CHECKING:  # names for the annotations only
     from engines.types import ArrayLike, ComplexArray, FloatArray
 
-    from ..types import Curve, Curves
+    from .types import Curve, Curves
 
 PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
 MEASURED = "#7f7f7f"  # measured signals and data are drawn grey, models in their colours

@@ -17,7 +17,7 @@ if TYPE_CHECKING:  # names for the annotations only
     from engines.estimate import Estimate
     from engines.types import ArrayLike, LTIModel
 
-    from ..types import Curves
+    from .types import Curves
 
 
 def initial_conditions(c: ArrayLike, selected: ArrayLike | None = None, lo: float = 0.05, hi: float = 0.95,

@@ -22,7 +22,7 @@ if TYPE_CHECKING:  # names for the annotations only
     from engines.robust import RST
     from engines.types import ArrayLike, FloatArray, LTIModel
 
-    from ..types import Curve, Curves
+    from .types import Curve, Curves
 
 # the 2 x 2 layout of T(P, C): rows y, u; columns r2, r1 (ALGORITHMS §1.1)
 BLOCKS = (("T: r2 → y", 0, 0), ("G S: r1 → y", 0, 1), ("C S: r2 → u", 1, 0), ("S: r1 → u", 1, 1))

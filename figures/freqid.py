@@ -15,7 +15,7 @@ from .common import MEASURED, need, style
 if TYPE_CHECKING:  # names for the annotations only
     from engines.types import ArrayLike
 
-    from ..types import Curve, Curves
+    from .types import Curve, Curves
 
 
 def weight(w: FreqData, intervals: Sequence[tuple[float, float]] = (), data: FreqData | None = None,

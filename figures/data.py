@@ -13,7 +13,7 @@ from engines.data import TimeData
 from .common import PALETTE, curves, need, style
 
 if TYPE_CHECKING:  # names for the annotations only
-    from ..types import Curve, Curves
+    from .types import Curve, Curves
 
 _ORDER = ("r1", "r2", "u", "y")
 

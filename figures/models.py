@@ -18,7 +18,7 @@ from .common import MEASURED, curves, frequency_grid, is_frd, need, siso_respons
 if TYPE_CHECKING:  # names for the annotations only
     from engines.types import ArrayLike, FloatArray
 
-    from ..types import Curves
+    from .types import Curves
 
 
 def bode(models: Curves = (), omega: ArrayLike | None = None, data: Curves = (),
