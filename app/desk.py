@@ -64,6 +64,11 @@ class Desk:
         self._positions: dict[str, tuple[float, float]] = {}  # item id -> home position (x, y)
         self._drag: dict[str, tuple[float, float]] = {}  # item id -> grab offset during a drag
         self._slot_nodes: dict[str, dict[str, Any]] = {}  # slot -> dict(key, handles)
+        # a full board has pages (layout.board_grid): the page each board shows, its page controls,
+        # and the ids already seen (a new item turns its board to the item's page)
+        self.pages: dict[str, int] = {k: 0 for k in L.BOARD_KINDS}
+        self._pager_nodes: dict[str, dict[str, Any]] = {}
+        self._known: set[str] | None = None
         self._lock = threading.RLock()
         self.closed = False
         self._probe_flip = False
@@ -230,15 +235,29 @@ class Desk:
         with self._lock:
             s = self.session
             seen = set()
+            known = self._known
+            ids = {it.id for it in s.items()}
+            if known is not None and ids and known.isdisjoint(ids):  # another session: its first page
+                known = None
+                self.pages = {k: 0 for k in L.BOARD_KINDS}
             for kind in L.BOARD_KINDS:
                 board = s.boards[kind]
                 items = list(board.items)
+                grid = L.board_grid(kind, len(items))
                 pos, scale = L.grid_positions(kind, len(items))
+                fresh = [k for k, it in enumerate(items) if known is not None and it.id not in known]
+                if fresh:  # follow the work: show the page of the newest item
+                    self.pages[kind] = fresh[-1] // grid.per_page
+                page = min(max(0, self.pages.get(kind, 0)), grid.pages - 1)
+                self.pages[kind] = page
+                shown = items[page * grid.per_page:(page + 1) * grid.per_page]
                 selected = set(board.selected)
-                for item, (x, y) in zip(items, pos):
+                for item, (x, y) in zip(shown, pos):
                     seen.add(item.id)
                     self._positions[item.id] = (float(x), float(y))
                     self._place(item, kind, float(x), float(y), scale, item.id in selected)
+                self._refresh_pager(kind, page, grid.pages)
+            self._known = ids
             for iid in list(self._nodes):
                 if iid not in seen:
                     for h in self._nodes.pop(iid)["handles"]:
@@ -248,6 +267,65 @@ class Desk:
                             cosmetic("desk: remove icon")
                     self._positions.pop(iid, None)
             self._refresh_slots()
+
+    def set_page(self, kind: str, page: int) -> None:
+        """Show page ``page`` (0-based, clipped to the pages there are) of a board."""
+        with self._lock:
+            self.pages[kind] = int(page)
+        self.refresh()
+
+    def show_item(self, item_id: str) -> None:
+        """Turn the item's board to the page that holds it (no-op for an unknown id)."""
+        for kind in L.BOARD_KINDS:
+            items = self.session.boards[kind].items
+            for k, it in enumerate(items):
+                if it.id == item_id:
+                    self.set_page(kind, k // L.board_grid(kind, len(items)).per_page)
+                    return
+
+    def _refresh_pager(self, kind: str, page: int, pages: int) -> None:
+        """The page controls of a board ("‹ 2/3 ›" in its title row), only while it has pages."""
+        key = (page, pages)
+        old = self._pager_nodes.get(kind)
+        if old is not None and old["key"] == key:
+            return
+        if old is not None:
+            for h in old["handles"]:
+                try:
+                    h.remove()
+                except Exception:
+                    cosmetic("desk: remove page controls")
+            self._pager_nodes.pop(kind)
+        if pages <= 1:
+            return
+        sc = self.scene
+        base = f"/desk/pager/{kind}"
+        prev, nxt, (lx, ly) = L.pager_geometry(kind)
+        handles: list[Any] = [sc.add_label(f"{base}/page", f"{page + 1}/{pages}", position=(lx, ly, 0.03),
+                                           font_size_mode="scene", font_scene_height=L.PAGER_H,
+                                           anchor="top-center", depth_test=False)]
+        for name, box, step, glyph in (("prev", prev, -1, "‹"), ("next", nxt, 1, "›")):
+            active = 0 <= page + step < pages
+            btn = sc.add_box(f"{base}/{name}", color=(150, 160, 180) if active else (205, 208, 214),
+                             dimensions=(box[2] - box[0], box[3] - box[1], 0.02),
+                             position=((box[0] + box[2]) / 2, (box[1] + box[3]) / 2, 0.01),
+                             cast_shadow=False, receive_shadow=False)
+            lab = sc.add_label(f"{base}/{name}/glyph", glyph, position=(0, (box[3] - box[1]) / 2, 0.03),
+                               font_size_mode="scene", font_scene_height=box[3] - box[1] - 0.08,
+                               anchor="top-center", depth_test=False)
+            target = page + step
+
+            @btn.on_drag
+            async def _no_orbit(event: viser.SceneNodeDragEvent[viser.BoxHandle]) -> None:
+                return None
+
+            @btn.on_click
+            def _turn(event: viser.SceneNodePointerEvent[viser.BoxHandle], kind: str = kind,
+                      target: int = target) -> None:
+                self.set_page(kind, target)
+
+            handles += [lab, btn]
+        self._pager_nodes[kind] = {"key": key, "handles": handles}
 
     def _place(self, item: Item, kind: str, x: float, y: float, scale: float, selected: bool) -> None:
         icon = item.icon_rgb()

@@ -17,6 +17,9 @@ ICON_W, ICON_H = 1.44, 1.08
 # A squarish desk (view aspect 1.14): with a tool panel open the canvas is about square (≈ 940 x 900
 # at 1500 x 900), and a desk as wide as before (22 x 13.4) only used 60 % of its height there.
 DESK_W, DESK_H = 18.0, 15.4
+#: what the camera must show: the desk's background (0.2 beyond the areas) and the hint line under it
+VIEW_X0, VIEW_X1 = -0.2, DESK_W + 0.2
+VIEW_Y0, VIEW_Y1 = -0.5, DESK_H + 0.2
 TITLE_H = 0.62                        # room for a board's title (one line at 0.32 and its padding)
 LABEL_H = 0.27                        # font height of an icon's name (world units)
 LABEL_LINES = 2                       # an icon's name wraps to at most two lines, then "…"
@@ -68,7 +71,7 @@ AREAS = (
     Rect("validation_data", "validation data", 6.4, 10.27, 9.0, 12.64, "slot", _SLOT),
     Rect("current_controller", "current controller", 6.4, 7.7, 9.0, 10.07, "slot", _SLOT),
     # middle row: frequency data, controllers (two rows of icons each), evaluation, bin
-    Rect("frequency", "frequency board (FRFs, weights)", 0.2, 2.8, 6.2, 7.5, "board", _BOARD),
+    Rect("frequency", "frequency (FRFs, weights)", 0.2, 2.8, 6.2, 7.5, "board", _BOARD),
     Rect("controller", "controller board", 6.4, 2.8, 11.4, 7.5, "board", _BOARD),
     Rect("evaluate", "evaluation views", 11.6, 2.8, 15.6, 7.5, "evaluate", (250, 236, 170)),
     Rect("bin", "bin", 15.8, 2.8, 17.8, 7.5, "bin", (200, 200, 200)),
@@ -152,6 +155,49 @@ def fit_text(text: str, width: float, height: float, lines: int = LABEL_LINES) -
     return "\n".join(out)
 
 
+def _cut(text: str, fitted: str) -> bool:
+    """Whether ``fitted`` (from :func:`fit_text`) lost part of ``text``."""
+    return "".join(fitted.split()) != "".join(str(text).split())
+
+
+def fit_name(text: str, width: float, height: float, lines: int = LABEL_LINES) -> str:
+    """An item's name fitted like :func:`fit_text`, but a name that must be cut keeps its ending:
+    the cut is in the middle ("orttool n=6 on PI… red. BT 4").
+
+    Why the ending: names made by the tools grow at the end ("… 2", "… red. BT 4", "… (copy)"),
+    so the ending is what tells a fit from its reductions and copies. The tail is the name's last
+    words that fit into 0.7 of a line after the "…" (at least the end of the last word); the lines
+    before it are the name's start, wrapped as :func:`fit_text` wraps it.
+    """
+    text = str(text)
+    whole = fit_text(text, width, height, lines)
+    if not _cut(text, whole):
+        return whole
+    budget = 0.7 * width
+    words = text.split()
+    tail = ""
+    for w in reversed(words):
+        trial = f"{w} {tail}" if tail else w
+        if text_width(ELLIPSIS + trial, height) > budget:
+            break
+        tail = trial
+    if not tail:  # the last word alone is too long: its last characters
+        last = words[-1] if words else text
+        k = 1
+        while k < len(last) and text_width(ELLIPSIS + last[-(k + 1):], height) <= budget:
+            k += 1
+        tail = last[-k:]
+    head = text[: len(text.rstrip()) - len(tail)].rstrip()
+    # the head wrapped without a limit of lines: its first lines - 1 lines are kept whole
+    wrapped = fit_text(head, width, height, lines=10_000).split("\n") if head else []
+    out = wrapped[: lines - 1]
+    rest = " ".join(wrapped[lines - 1:])
+    while rest and text_width(rest + ELLIPSIS + tail, height) > width:
+        rest = rest[:-1]
+    out.append(rest.rstrip() + ELLIPSIS + tail)
+    return "\n".join(out)
+
+
 def _pieces(word: str) -> list[tuple[str, bool]]:
     """A word split after its punctuation: [(piece, glued to the previous piece), ...]."""
     parts = re.findall(r"[^._/,-]*[._/,-]+|[^._/,-]+$", word) or [word]
@@ -176,13 +222,15 @@ def label_box(x: float, y: float, text: str, height: float, anchor: str = "top-c
 def icon_label(name: str, scale: float = 1.0) -> tuple[str, float, float]:
     """(text, font height, offset below the icon centre) of an icon's name on a board drawn at ``scale``."""
     h = LABEL_H * scale
-    return fit_text(name, (CELL_W - 0.12) * scale - LABEL_PAD * LINE_H * h, h), h, (ICON_H / 2 + 0.04) * scale
+    return fit_name(name, (CELL_W - 0.12) * scale - LABEL_PAD * LINE_H * h, h), h, (ICON_H / 2 + 0.04) * scale
 
 
 def zone_texts(area: Rect) -> list[tuple[str, float, float, float]]:
     """Title and hint of a zone, fitted to its width: ((text, font height, x, y), ...) with top-left
     anchors; the title takes up to two lines, the hint up to four."""
     w = area.x1 - area.x0 - 0.3
+    if area.kind == "board":  # the title row's right end holds the page controls (pager_geometry)
+        w = pager_geometry(area.key)[0][0] - area.x0 - 0.15
     title_h = TITLE_FONT[area.kind]
     title = fit_text(area.title, w, title_h, lines=2)
     out = [(title, title_h, area.x0 + 0.12, area.y1 - 0.1)]
@@ -211,33 +259,92 @@ def slot_geometry(slot_key: str, name: str) -> tuple[Point, str, Point, float]:
     top = ty - block_height(title, th) - 0.06
     cx = (a.x0 + a.x1) / 2
     cy = top - ICON_H * SLOT_ICON / 2
-    text = fit_text(name, a.x1 - a.x0 - 0.3, SLOT_LABEL_H, lines=2)
+    text = fit_name(name, a.x1 - a.x0 - 0.3, SLOT_LABEL_H, lines=2)
     return (cx, cy), text, (cx, cy - ICON_H * SLOT_ICON / 2 - 0.03), SLOT_LABEL_H
 
 
 HINT_H = 0.2
 
-def grid_positions(board_key: str, n: int) -> tuple[FloatArray, float]:
-    """Centres of ``n`` icons on a board, row by row; returns (positions (n, 2), scale).
+#: the least height (px) of an icon's name on screen, and the smallest desk it must hold on: the
+#: canvas beside a tool panel in a 1280 x 720 window (751 x 720 px measured by
+#: tests/test_browser_layout.py). A board never shrinks its icons below the scale that keeps this;
+#: what does not fit goes to further pages (see :func:`board_grid`).
+MIN_LABEL_PX = 10.0
+SMALL_CANVAS = (751.0, 720.0)
 
-    When the items do not fit, the grid shrinks (scale < 1) rather than overflowing the area.
+
+def px_per_unit(canvas: tuple[float, float], margin: float = 1.02) -> float:
+    """Screen pixels per desk unit for a canvas (w, h) in px, with the camera of :func:`camera_for`."""
+    w, h = VIEW_X1 - VIEW_X0, VIEW_Y1 - VIEW_Y0
+    return min(canvas[0] / w, canvas[1] / h) / margin
+
+
+#: the smallest icon scale: names stay >= MIN_LABEL_PX on SMALL_CANVAS
+MIN_SCALE = min(1.0, MIN_LABEL_PX / (LABEL_H * px_per_unit(SMALL_CANVAS)))
+
+
+@dataclass(frozen=True)
+class Grid:
+    """How a board lays out its items: ``cols`` x ``rows`` icons a page at ``scale``, ``pages`` pages."""
+    cols: int
+    rows: int
+    scale: float
+    pages: int
+
+    @property
+    def per_page(self) -> int:
+        return self.cols * self.rows
+
+
+def board_grid(board_key: str, n: int) -> Grid:
+    """The grid of a board holding ``n`` items.
+
+    The icons shrink (scale < 1) until all fit, but never below :data:`MIN_SCALE`; then the board
+    has pages. Why pages rather than scrolling or grouping: the desk is a 3D scene without clipping
+    (a scrolled icon would be drawn over the neighbouring zones), and grouping hides items whose
+    names tell them apart; a page keeps every icon at a readable size and a drop target simple.
     """
     r = AREA[board_key]
     w, h = r.size
     h -= TITLE_H
     scale = 1.0
     while True:
-        cw, ch = CELL_W * scale, CELL_H * scale
-        cols = max(1, int((w - 0.1) // cw))
-        rows = max(1, int((h - 0.05) // ch))
-        if cols * rows >= n or scale < 0.3:
+        cols = max(1, int((w - 0.1) // (CELL_W * scale)))
+        rows = max(1, int((h - 0.05) // (CELL_H * scale)))
+        if cols * rows >= n or scale * 0.9 < MIN_SCALE - 1e-12:
             break
         scale *= 0.9
-    k = np.arange(n)
-    col, row = k % cols, k // cols
+    return Grid(cols, rows, scale, max(1, -(-n // (cols * rows))))
+
+
+def grid_positions(board_key: str, n: int) -> tuple[FloatArray, float]:
+    """Centres of the icons of one page of a board of ``n`` items, row by row; returns
+    (positions (min(n, per page), 2), scale). Item k is drawn on page k // per page at the place
+    of item k % per page (:func:`board_grid`)."""
+    g = board_grid(board_key, n)
+    r = AREA[board_key]
+    cw, ch = CELL_W * g.scale, CELL_H * g.scale
+    k = np.arange(min(n, g.per_page))
+    col, row = k % g.cols, k // g.cols
     x = r.x0 + 0.1 + cw * (col + 0.5)
-    y = r.y1 - TITLE_H - ch * row - ICON_H * scale / 2 - 0.05
-    return np.column_stack([x, y]), scale
+    y = r.y1 - TITLE_H - ch * row - ICON_H * g.scale / 2 - 0.05
+    return np.column_stack([x, y]), g.scale
+
+
+PAGER_H = 0.26     # font height of a board's page label "2/3"
+PAGER_BTN = 0.36   # side of the page buttons (‹ ›)
+
+
+def pager_geometry(board_key: str) -> tuple[Box, Box, Point]:
+    """Where a board with pages draws its page controls, in its title row at the right:
+    (box of the "previous" button, box of the "next" button, centre of the page label)."""
+    a = AREA[board_key]
+    y1 = a.y1 - 0.1
+    y0 = y1 - PAGER_BTN
+    nxt = (a.x1 - 0.1 - PAGER_BTN, y0, a.x1 - 0.1, y1)
+    label_w = text_width("88/88", PAGER_H) + 0.06
+    prev = (nxt[0] - label_w - PAGER_BTN, y0, nxt[0] - label_w, y1)
+    return prev, nxt, ((prev[2] + nxt[0]) / 2, y1 - 0.04)
 
 
 def hit(x: float, y: float) -> Rect | None:
@@ -257,9 +364,6 @@ def drop_target(item_kind: str, x: float, y: float) -> str | None:
     return a.key
 
 
-#: what the camera must show: the desk's background (0.2 beyond the areas) and the hint line under it
-VIEW_X0, VIEW_X1 = -0.2, DESK_W + 0.2
-VIEW_Y0, VIEW_Y1 = -0.5, DESK_H + 0.2
 
 
 def camera_for(aspect: float = 1.6, fov_deg: float = 30.0,

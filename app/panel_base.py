@@ -157,7 +157,31 @@ class ToolPanel:
         dd = self.gui.add_dropdown(label, self._options(kind, none), hint=hint)
         self._choosers.append((dd, kind, none, slot, drops))
         self._sync(dd, kind, none, slot)
+
+        def _picked(event: viser.GuiEvent) -> None:
+            if event.client is not None:   # the user's pick (an assignment by the server has no client)
+                self.user_chose(dd)
+
+        dd.on_update(_picked)
         return dd
+
+    def choice_key(self, dd: Widget) -> str:
+        """The key of a chooser in ``Session.tool_choices``: "<tool>.<label>"."""
+        return f"{self.key}.{dd.label}"
+
+    def user_chose(self, dd: Widget) -> None:
+        """The user picked ``dd``'s value: the session keeps it (``Session.set_tool_choice``), so the
+        tool offers it again after a reload (issue 30 item 6)."""
+        try:
+            iid = self.chosen(dd, required=False)
+        except DataError:  # removed meanwhile
+            return
+        self.ui.session.set_tool_choice(self.choice_key(dd), iid)
+
+    def preferred(self, dd: Widget, kind: str, default: str | None) -> str | None:
+        """The item id a chooser defaults to, given its slot's item ``default``; a tool overrides it
+        (the evaluation panel prefers items compatible with the models)."""
+        return default
 
     def _options(self, kind: str, none_label: str | None) -> list[str]:
         items = list(self.ui.session.boards[kind].items)
@@ -185,15 +209,22 @@ class ToolPanel:
             dd.options = opts
         # follow the slot when it changes (a drop on "working data" shows up in the panels)
         slot_val = self._slot_value(s, slot)
+        first = id(dd) not in self._slot_seen
         slot_changed = self._slot_seen.get(id(dd), object()) != slot_val
         self._slot_seen[id(dd)] = slot_val
+        # the default: on the panel's first showing the user's last pick in this tool (kept in the
+        # session, so also after a reload), else what the tool prefers given the slot
+        kept = s.tool_choice(self.choice_key(dd)) if first else None
+        pick = kept or self.preferred(dd, kind, slot_val or None)
         default = None
-        if slot_val:
+        if pick:
             try:
-                default = _choice_label(s.find(slot_val))
+                default = _choice_label(s.find(pick))
             except DataError:
                 default = None
-        if slot_changed and default in opts:
+        if first and kept and default in opts:
+            dd.value = default
+        elif slot_changed and default in opts:
             dd.value = default
         elif current in opts:
             dd.value = current

@@ -42,6 +42,7 @@ class EvaluationPanel(ToolPanel):
 
     def build(self) -> None:
         self._key: tuple[Any, ...] | None = None   # what the views were last drawn for
+        self._models_seen: tuple[str, ...] | None = None   # the models the choosers last followed
         self.inputs_header()
         self.models_dd = self.chooser("models", "model", allow_none=True, none_label="(selected or dropped models)",
                                       drops=False)
@@ -103,7 +104,56 @@ class EvaluationPanel(ToolPanel):
 
     def draw(self, force: bool = False) -> None:
         with self.lock:  # close() waits for a draw in progress
+            self.follow_models()
             return self._draw(force)
+
+    # -- choosers that follow the models (issue 30 item 6) -------------------------------------------
+    def _models(self) -> list[ModelItem]:
+        dd = getattr(self, "models_dd", None)
+        one = None if dd is None else self._chosen_item(dd)
+        if one is not None:
+            return [one]
+        return [cast("ModelItem", i) for i in self.ui.actions.evaluation_items() if i.kind == "model"]
+
+    def preferred(self, dd: Any, kind: str, default: str | None) -> str | None:
+        """The controller and data default to ones that fit the (first) model: its sampling period
+        and dimensions (a MIMO model gets the MIMO loop's, not the SISO current controller)."""
+        if kind not in ("controller", "data"):
+            return default
+        models = self._models()
+        if not models:
+            return default
+        m = models[0]
+        s = self.ui.session
+        if default is not None:
+            try:
+                if fits(s.find(default), m):
+                    return default
+            except DataError:
+                pass
+        for it in s.boards[kind].items:
+            if fits(it, m):
+                return it.id
+        return default
+
+    def follow_models(self) -> None:
+        """When the models change, a controller or data set that does not fit them is replaced by
+        one that does (if there is one); one that fits, or "(none)", is left as chosen."""
+        models = self._models()
+        ids = tuple(m.id for m in models)
+        if ids == self._models_seen or not models:
+            self._models_seen = ids
+            return
+        self._models_seen = ids
+        for dd, kind in ((self.ctrl_dd, "controller"), (self.data_dd, "data")):
+            cur = self._chosen_item(dd)
+            if cur is None or fits(cur, models[0]):
+                continue
+            pick = self.preferred(dd, kind, None)
+            if pick is not None:
+                label = f"{self.ui.session.find(pick).name} · {pick[:4]}"
+                if label in dd.options:
+                    dd.value = label
 
     def _draw(self, force: bool = False) -> None:
         if self.panel is None:  # closed before this queued draw ran
@@ -223,3 +273,37 @@ class EvaluationPanel(ToolPanel):
             ds = [(d.name, d.color, d.data) for d in sel_data]
             return views.time_series(ds) if k == "time" else views.spectra(ds)
         raise DataError(f"unknown view {k}")
+
+
+def _dims(item: Any) -> tuple[int, int, float] | None:
+    """(outputs, inputs, Ts) of a model, controller or data item (Ts 0 for continuous time)."""
+    from engines.lti import dt_of
+
+    try:
+        if item.kind == "model":
+            sys = item.estimate.model
+            return int(sys.noutputs), int(sys.ninputs), float(dt_of(sys))
+        if item.kind == "controller":
+            c = item.lti
+            return int(c.noutputs), int(c.ninputs), float(item.Ts)
+        if item.kind == "data":
+            d = item.data
+            return (1 if d.y.ndim == 1 else d.y.shape[1]), (1 if d.u.ndim == 1 else d.u.shape[1]), float(d.Ts)
+    except Exception:  # an object without these: no preference
+        return None
+    return None
+
+
+def fits(item: Any, model: Any) -> bool:
+    """Whether a controller or data set fits a model: the same sampling period (a continuous-time
+    model fits any) and dimensions (data: as many outputs and inputs; a controller: from the
+    model's outputs to its inputs)."""
+    a, b = _dims(item), _dims(model)
+    if a is None or b is None:
+        return True
+    p, m, Ts = b
+    if Ts > 0 and abs(a[2] - Ts) > 1e-9 * Ts:
+        return False
+    if item.kind == "controller":
+        return (a[0], a[1]) == (m, p)
+    return (a[0], a[1]) == (p, m)

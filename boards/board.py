@@ -199,6 +199,7 @@ if TYPE_CHECKING:
         _journal_slots: dict[str, str | None] | None
         _journal_results: list[tuple[int, Any]]
         hidden_plants: dict[str, Any]   # id -> boards.tools_experiment.HiddenPlant
+        tool_choices: dict[str, str]
 
         @property
         def data(self) -> Board: ...

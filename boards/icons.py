@@ -15,7 +15,7 @@ import numpy.typing as npt
 from engines.types import ArrayLike, ComplexArray
 
 __all__ = ["ICON_W", "ICON_H", "draw_curve", "draw_curve_matrix", "draw_model_icon", "draw_envelope", "to_png",
-           "hex_to_rgb"]
+           "hex_to_rgb", "add_badge", "dims_badge"]
 
 ICON_W, ICON_H = 128, 96
 BACKGROUND = (248, 248, 244)
@@ -84,6 +84,7 @@ def draw_curve_matrix(omega: ArrayLike, H: ComplexArray, color: str, max_cells: 
     """
     omega = np.asarray(omega, float).ravel()
     H = np.abs(np.asarray(H))
+    badge = dims_badge(H.shape[0], H.shape[1])
     p, m = min(H.shape[0], max_cells), min(H.shape[1], max_cells)
     img, draw = _canvas()
     ok_w = np.isfinite(omega) & (omega > 0)
@@ -105,7 +106,7 @@ def draw_curve_matrix(omega: ArrayLike, H: ComplexArray, color: str, max_cells: 
             lo, hi = _y_limits(ldb)
             y = _scale(ldb, lo, hi, y0 + ch - 4, y0 + 3)
             draw.line(list(zip(x.tolist(), y.tolist())), fill=rgb, width=1)
-    return np.asarray(img, dtype=np.uint8)
+    return add_badge(np.asarray(img, dtype=np.uint8), badge, color)
 
 
 def draw_model_icon(omega: ArrayLike, H: ComplexArray, color: str) -> npt.NDArray[np.uint8]:
@@ -141,6 +142,40 @@ def draw_envelope(signal: ArrayLike, color: str) -> npt.NDArray[np.uint8]:
             x = _scale(np.arange(s.size, dtype=float), 0, s.size - 1, MARGIN, ICON_W - 1 - MARGIN)
             y = _scale(s, lo, hi, ICON_H - 1 - MARGIN, MARGIN)
             draw.line(list(zip(x.tolist(), y.tolist())), fill=rgb, width=2)
+    return np.asarray(img, dtype=np.uint8)
+
+
+BADGE_FONT = 22      # px in the 128 x 96 icon: about 11 px on the desk at 1500 x 900
+
+
+def dims_badge(p: int, m: int) -> str:
+    """The badge of a p-output, m-input object ("2x3"): what tells it from a SISO one on the desk.
+    A plain "x": Pillow's default font has no "×"."""
+    return f"{int(p)}x{int(m)}"
+
+
+def _badge_font():
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=BADGE_FONT)
+    except (TypeError, OSError):  # a Pillow without FreeType: the small bitmap font
+        return ImageFont.load_default()
+
+
+def add_badge(rgb: npt.NDArray[np.uint8], text: str, color: str) -> npt.NDArray[np.uint8]:
+    """``rgb`` with ``text`` written white (or dark) on a box of ``color`` in its top right corner (a MIMO
+    item's dimensions: at desk scale the cells of the matrix icon alone look like one curve)."""
+    img = Image.fromarray(np.asarray(rgb, dtype=np.uint8), "RGB")
+    draw = ImageDraw.Draw(img)
+    font = _badge_font()
+    x0, y0, x1, y1 = draw.textbbox((0, 0), text, font=font)
+    w, h = x1 - x0 + 8, y1 - y0 + 6
+    bx, by = ICON_W - 2 - w, 2
+    fill = hex_to_rgb(color)
+    light = 0.299 * fill[0] + 0.587 * fill[1] + 0.114 * fill[2] > 150   # dark text on a light colour
+    draw.rectangle([bx, by, bx + w, by + h], fill=fill)
+    draw.text((bx + 4 - x0, by + 3 - y0), text, fill=(30, 30, 30) if light else (255, 255, 255), font=font)
     return np.asarray(img, dtype=np.uint8)
 
 

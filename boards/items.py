@@ -291,8 +291,10 @@ class DataItem(Item):
         return cls(decode_timedata(p, unp.get), scenario=p.get("scenario"), **_common(state))
 
     def _draw_icon(self):
-        y = self.data.y
-        return icons.draw_envelope(y if y.ndim == 1 else y[:, 0], self.color)
+        y, u = self.data.y, self.data.u
+        img = icons.draw_envelope(y if y.ndim == 1 else y[:, 0], self.color)
+        p, m = (1 if y.ndim == 1 else y.shape[1]), (1 if u.ndim == 1 else u.shape[1])
+        return img if p * m == 1 else icons.add_badge(img, icons.dims_badge(p, m), self.color)
 
     def _info_lines(self):
         d = self.data
@@ -340,7 +342,7 @@ class FrequencyItem(Item):
         return cls(decode_freqdata(p, unp.get), is_weight=bool(p.get("is_weight", False)), **_common(state))
 
     def _draw_icon(self):
-        return icons.draw_curve(self.data.omega, self.data.H3[0, 0], self.color)
+        return icons.draw_model_icon(self.data.omega, self.data.H3, self.color)
 
     def _info_lines(self):
         d = self.data

@@ -157,6 +157,9 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
         self._journal_results: list[tuple[int, Any]] = []
         self.name = ""
         self.hidden_plants: dict[str, HiddenPlant] = {}
+        # "tool.chooser" -> item id: the item the user last chose in a tool panel's chooser, so the
+        # tool offers it again after a reload (set_tool_choice); saved with the session
+        self.tool_choices: dict[str, str] = {}
         self._undo_init()
 
     # -- boards -----------------------------------------------------------------------------
@@ -286,10 +289,16 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
     # -- simple edits (also reachable through the boards) -------------------------------------
     @action
     def add(self, item: _I, select: bool = False) -> _I:
-        """Put an item on its board; fills empty slots of its kind (first data -> working data)."""
+        """Put an item on its board; fills empty slots of its kind (first data -> working data).
+
+        A name already on that board is made unique (" 2", " 3", ...: :func:`boards.board.unique_name`).
+        """
         if not isinstance(item, Item):
             raise DataError(f"item must be a boards Item, got {type(item).__name__}")
         with self.transaction("add"):
+            # names tell items apart: a name already on the board gets " 2", " 3", ... (as the
+            # tools' default names do), whichever path the item came by (import, tool, typed name)
+            item.name = _unique(self.boards[item.kind], item.name)
             self.boards[item.kind].add(item)
             for slot in ("working_data", "current_controller", "working_frequency"):
                 if SLOTS[slot] == item.kind and self.slots[slot] is None:
@@ -367,6 +376,38 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
         self.name = _check_session_name(name)
         self._log(f"session named {self.name!r}")
         self._changed()
+
+    def set_tool_choice(self, key: str, item_id: str | None) -> None:
+        """Remember (or with None forget) the item the user chose in a tool's chooser ``key``
+        ("robust.8 · second experiment (data board)"): a tool's default after a reload.
+
+        Not an action (no journal entry, no undo step, no redraw): a view setting, saved with the
+        session and autosaved.
+        """
+        if not isinstance(key, str) or not key or len(key) > 200:
+            raise DataError(f"key must be a non-empty string of at most 200 characters, got {key!r}")
+        if item_id is not None:
+            self.find(item_id)
+        if self.tool_choices.get(key) == item_id:
+            return
+        if item_id is None:
+            self.tool_choices.pop(key, None)
+        else:
+            self.tool_choices[key] = item_id
+        self.version += 1   # a new state for the autosave (its cache is by version)
+        if self._autosaver is not None and not self._batch:
+            self._autosaver.request(self._state_now())
+
+    def tool_choice(self, key: str) -> str | None:
+        """The item id :meth:`set_tool_choice` kept for ``key``, if that item is still on a board."""
+        iid = self.tool_choices.get(key)
+        if iid is None:
+            return None
+        try:
+            self.find(iid)
+        except DataError:
+            return None
+        return iid
 
     def info(self, item_id: str) -> str:
         return self.find(item_id).info()
@@ -793,6 +834,8 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
         }
         if self.name:  # only when named: files of unnamed sessions stay as they were
             doc["name"] = self.name
+        if self.tool_choices:  # likewise only when there are some
+            doc["tool_choices"] = dict(sorted(self.tool_choices.items()))
         if self.hidden_plants:
             hp = Packer(packer.arrays, prefix="h")
             doc["hidden_plants"] = [_encode_hidden(p, hp, public) for p in self.hidden_plants.values()]
@@ -841,6 +884,12 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
                 raise DataError("session file is damaged: the log is not a list of lines")
             s.log = list(log)
             s.name = _check_session_name(doc.get("name", ""), what="session file is damaged: the session name")
+            choices = doc.get("tool_choices", {})
+            if not isinstance(choices, dict) or not all(isinstance(k, str) and isinstance(v, str)
+                                                        for k, v in choices.items()):
+                raise DataError("session file is damaged: tool_choices is not an object of item ids")
+            # a choice of an item deleted since is dropped, not an error
+            s.tool_choices = {k: v for k, v in choices.items() if v in byid}
             decode_journal(doc.get("journal"), unp, s)
             for st in doc.get("hidden_plants", []):
                 p = _decode_hidden(st, unp)

@@ -380,7 +380,8 @@ class RobustTools(SessionHost):
                 raise DataError(f"{what} = {f.tolist()} does not divide {what[0]} of '{c.name}' "
                                 f"({np.round(pol, 6).tolist()}): the controller in the loop must be the particular "
                                 f"solution of (12); choose {what} among its factors (or 1), or redesign step 7 "
-                                f"with {what} = {f.tolist()}")
+                                f"with {what} = {f.tolist()} (step 9 used the second experiment '{d.name}', the "
+                                f"controller '{c.name}' and the plant model '{m.name}': are they the ones meant?)")
         with self.transaction("robust.internal_model"):
             im = robust.internal_model(d.data, rst, theta2, deg_q=deg_q, Rfix=Rfix, Sfix=Sfix, structure=structure,
                                        skip=skip)

@@ -147,6 +147,7 @@ class UndoMixin(SessionHost):
         self.slots = other.slots
         self.log = other.log
         self.name = other.name
+        self.tool_choices = other.tool_choices
         self.hidden_plants = other.hidden_plants
         self.journal = other.journal
         self._journal_base, self._journal_slots = other._journal_base, other._journal_slots

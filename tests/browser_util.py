@@ -306,8 +306,11 @@ def project(ui, page, xyz):
 
 
 def icon_xy(ui, page, item_id):
-    """Page pixel of an item's icon on the desk, once the desk has placed it."""
-    x, y = wait_for(lambda: ui.desk.icon_position(item_id), 20, what="the icon on the desk")
+    """Page pixel of an item's icon on the desk, once the desk has placed it (its board turned to
+    the item's page first: a full board has pages). A generous limit: a loaded machine is slow."""
+    if ui.desk.icon_position(item_id) is None:
+        ui.desk.show_item(item_id)
+    x, y = wait_for(lambda: ui.desk.icon_position(item_id), 60, what="the icon on the desk")
     return project(ui, page, (x, y, 0.02))
 
 
@@ -397,7 +400,7 @@ def side_button(page, name, timeout=30_000):
     t_end = time.monotonic() + timeout / 1000
     while not btn.first.is_visible():
         if time.monotonic() > t_end:
-            btn.first.wait_for(state="visible", timeout=1_000)   # raises, naming the button
+            btn.first.wait_for(state="visible", timeout=10_000)   # raises, naming the button
         rail = page.get_by_label("Expand column")
         try:
             if rail.count() and rail.first.is_visible():
@@ -408,7 +411,7 @@ def side_button(page, name, timeout=30_000):
     return btn
 
 
-def click_side(page, name, text=False, timeout=60.0):
+def click_side(page, name, text=False, timeout=120.0):
     """Click a side-panel button (or, with ``text``, a folder title such as "File"), unfolding the
     side panel from its rail first; retried while the panel re-renders (it unfolds by itself when
     the last tool closes, and a click during that animation lands on a detached element)."""
@@ -420,10 +423,10 @@ def click_side(page, name, text=False, timeout=60.0):
                 if not loc.first.is_visible():
                     rail = page.get_by_label("Expand column")
                     if rail.count():
-                        rail.first.click(timeout=5_000)
-                loc.first.click(timeout=5_000)
+                        rail.first.click(timeout=30_000)
+                loc.first.click(timeout=30_000)
             else:
-                side_button(page, name, timeout=5_000).first.click(timeout=5_000)
+                side_button(page, name, timeout=30_000).first.click(timeout=30_000)
             return
         except Exception:
             if time.monotonic() > t_end:

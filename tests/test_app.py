@@ -54,7 +54,7 @@ def test_icon_grid_stays_inside_its_board(n):
     assert np.all(pos[:, 1] - hh - 0.3 * scale >= a.y0) and np.all(pos[:, 1] + hh <= a.y1)
     # no two icons overlap
     d = np.abs(pos[:, None, :] - pos[None, :, :])
-    off = ~np.eye(n, dtype=bool)
+    off = ~np.eye(len(pos), dtype=bool)   # one page's icons (the board has pages: layout.board_grid)
     assert np.all((d[..., 0] >= 2 * hw) | (d[..., 1] >= 2 * hh) | ~off)
 
 

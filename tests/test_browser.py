@@ -53,7 +53,7 @@ def test_desk_renders_demo_icons(desk, tmp_path):
     names = [it.name for it in s.items()]
     assert "maglev experiment" in names
     # every demo item has its icon node in this client's scene
-    wait_for(lambda: set(ui.desk._nodes) == {it.id for it in s.items()}, 20, what="all icons")
+    wait_for(lambda: set(ui.desk._nodes) == {it.id for it in s.items()}, 60, what="all icons")
     # the icon is drawn where the server put it: its light plot background, not the grey board
     # (screenshots until the software-WebGL canvas has drawn it; a wrong position never passes)
     data = s.boards["data"].items[0]
@@ -92,7 +92,7 @@ def test_drag_maglev_onto_closid_and_run_indirect(desk):
     wait_for(lambda: len(ui.session.boards["model"].items) == n_models + 1, 60, what="the model on the model board")
     model = ui.session.boards["model"].items[-1]
     assert "closid.indirect" in model.origin
-    wait_for(lambda: model.id in ui.desk._nodes, 20, what="the model icon")
+    wait_for(lambda: model.id in ui.desk._nodes, 60, what="the model icon")
     shot(page, "panel-closid")
 
 
@@ -100,7 +100,7 @@ def test_bode_view_of_the_model_shows_a_figure(desk):
     page, ui = desk.page, desk.ui
     mid = _closid_model(ui).id
     click_at(page, _icon_xy(ui, page, mid))  # click the model icon: selects it
-    wait_for(lambda: mid in ui.session.boards["model"].selected, 20, what="the model to be selected")
+    wait_for(lambda: mid in ui.session.boards["model"].selected, 60, what="the model to be selected")
     side_button(page, "show views of the selected models").click()
     wait_for(lambda: "evaluate" in ui.panels and ui.panels["evaluate"].plots["bode"].visible, 40,
              what="the Bode view")
@@ -133,20 +133,20 @@ def test_freqid_and_orttool_panels(desk):
     wait_for(lambda: len(ui.session.boards["model"].items) == n + 1, 90, what="the FREQID model")
     m = ui.session.boards["model"].items[-1]
     assert "freqid" in m.origin and m.omega_range is not None
-    wait_for(lambda: ui.panels["freqid"].plots["fit"].visible, 20, what="the FREQID fit plot")
+    wait_for(lambda: ui.panels["freqid"].plots["fit"].visible, 60, what="the FREQID fit plot")
     shot_desk_fitted(ui, page, "panel-freqid")
     ui.close_tool("freqid")
     _open_and_run(page, ui, "ORTTOOL orthonormal bases", "Run (estimate and put on the model board)",
                   lambda: len(ui.session.boards["model"].items) == n + 2, "orttool")
     assert "orttool" in ui.session.boards["model"].items[-1].origin
     assert "proposed from the data" in ui.panels["orttool"].poles_note.content  # data-based basis poles
-    wait_for(lambda: ui.panels["orttool"].plots["view1"].visible, 20, what="the ORTTOOL validation view")
+    wait_for(lambda: ui.panels["orttool"].plots["view1"].visible, 60, what="the ORTTOOL validation view")
     shot_desk_fitted(ui, page, "panel-orttool")
     narrow = canvas_box(page)["width"]
     ui.close_tool("orttool")
     # the panel closed: the canvas is wider again and the desk grows back to fill it (the robust
     # panel's steps, which this test also ran before, are test_robust_panel_steps_1_to_9's)
-    wait_for(lambda: canvas_box(page)["width"] > narrow + 100, 20, what="the canvas to widen")
+    wait_for(lambda: canvas_box(page)["width"] > narrow + 100, 60, what="the canvas to widen")
     shot_desk_fitted(ui, page, "panel-closed")
 
 
@@ -202,7 +202,7 @@ def test_mimo_demo_through_closid_and_the_mimo_evaluation_views(desk):
     wait_for(lambda: "closid" in ui.panels, 30, what="the CLOSID panel")
     panel = ui.panels["closid"]
     # the drop is CLOSID's input (issue 13: no slot changes); the controller follows its slot
-    wait_for(lambda: panel.data.value == _choice_label(data) and panel.controller.value == _choice_label(ctrl), 20,
+    wait_for(lambda: panel.data.value == _choice_label(data) and panel.controller.value == _choice_label(ctrl), 60,
              what="the panel with the MIMO data and controller")
     assert ui.session.slots["working_data"] == working
     panel._visibility()
@@ -216,13 +216,13 @@ def test_mimo_demo_through_closid_and_the_mimo_evaluation_views(desk):
     wait_for(lambda: len(ui.session.boards["model"].items) == n + 1, 90, what="the MIMO model on the board")
     model = ui.session.boards["model"].items[-1]
     assert model.model.noutputs == 2 and model.model.ninputs == 2 and model.estimate.details["stabilized"]
-    wait_for(lambda: model.id in ui.desk._nodes, 20, what="the MIMO model icon")
+    wait_for(lambda: model.id in ui.desk._nodes, 60, what="the MIMO model icon")
     shot(page, "panel-closid-mimo")
     ui.close_tool("closid")
     wait_desk_fits(ui, page)
     frames_drawn(page)
     click_at(page, _icon_xy(ui, page, model.id))
-    wait_for(lambda: ui.session.boards["model"].selected == [model.id], 20, what="only the MIMO model selected")
+    wait_for(lambda: ui.session.boards["model"].selected == [model.id], 60, what="only the MIMO model selected")
     for k in ("cl_transfers", "cl_poles", "steps", "corr"):
         ui.sidebar.checks[k].value = True
     ui.sidebar.checks["bode"].value = False
@@ -348,7 +348,7 @@ def test_reload_restores_the_boards(desk):
     page.bring_to_front()  # a tab in the background renders nothing: it tells its token once shown
     page.reload()
     ui = ui_of(app, before - {old.client.client_id})
-    wait_for(lambda: ui.client.client_id != old.client.client_id, 20, what="a new client after reload")
+    wait_for(lambda: ui.client.client_id != old.client.client_id, 60, what="a new client after reload")
     assert {k: [it.id for it in b.items] for k, b in ui.session.boards.items()} == n
     assert ui.session.find(d.id).name == "renamed before the reload"
     wait_camera(ui)

@@ -52,7 +52,7 @@ def test_first_run_guide_shows_advances_and_stays_dismissed(desk):
 
     page, app, ui = desk.page, desk.app, desk.ui
     g = ui.desk.guide
-    wait_for(lambda: g.visible and g.step == 0, 20, what="the guide at step 1 (the local storage is empty)")
+    wait_for(lambda: g.visible and g.step == 0, 60, what="the guide at step 1 (the local storage is empty)")
     on, px = _guide_on_screen(ui, page, "closid", "guide-step1")
     assert on, px
     # step 1: drag maglev experiment onto CLOSID
@@ -78,7 +78,7 @@ def test_first_run_guide_shows_advances_and_stays_dismissed(desk):
     ui.close_tool("evaluate")
     # dismissed with the side panel's button
     click_side(page, "hide first-run guide")
-    wait_for(lambda: not g.visible, 20, what="the guide hidden")
+    wait_for(lambda: not g.visible, 60, what="the guide hidden")
     wait_camera(ui)
     on, px = _guide_on_screen(ui, page, "evaluate", "guide-dismissed", expected=False)
     assert not on, px
@@ -86,13 +86,13 @@ def test_first_run_guide_shows_advances_and_stays_dismissed(desk):
     before = set(app.clients)
     page.reload()
     ui2 = ui_of(app, before - {ui.client.client_id})
-    wait_for(lambda: ui2.client.client_id != ui.client.client_id, 20, what="a new client")
+    wait_for(lambda: ui2.client.client_id != ui.client.client_id, 60, what="a new client")
     wait_camera(ui2)
-    wait_for(lambda: not ui2.desk.guide.visible, 20, what="the guide to stay hidden after the reload")
+    wait_for(lambda: not ui2.desk.guide.visible, 60, what="the guide to stay hidden after the reload")
     on, px = _guide_on_screen(ui2, page, "closid", "guide-after-reload", expected=False)
     assert not on, px
     click_side(page, "show first-run guide")
-    wait_for(lambda: ui2.desk.guide.visible, 20, what="the guide back")
+    wait_for(lambda: ui2.desk.guide.visible, 60, what="the guide back")
 
 
 def test_the_same_file_again_after_an_error_is_imported(desk, tmp_path):

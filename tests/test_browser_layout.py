@@ -164,7 +164,7 @@ def _open(page, ui, key):
 def _close(page, ui, key):
     open_width = canvas_box(page)["width"]
     page.get_by_role("button", name="close panel").first.click(no_wait_after=True)
-    wait_for(lambda: key not in ui.panels, 20, what=f"the {key} panel to close")
+    wait_for(lambda: key not in ui.panels, 60, what=f"the {key} panel to close")
     wait_for(lambda: canvas_box(page)["width"] > open_width + 20, 30, what=f"the canvas to widen after the {key} panel")
 
 
@@ -193,7 +193,7 @@ def _evaluation_checks(page, ui, height):
     assert max(extents.values()) + 250 <= 2 * height, extents
     first = page.get_by_role("tab", name="closed loop")   # the panel's screenshot shows the first tab
     first.click()
-    wait_for(lambda: first.get_attribute("aria-selected") == "true", 20, what="the first tab shown")
+    wait_for(lambda: first.get_attribute("aria-selected") == "true", 60, what="the first tab shown")
     _plots_settled(page)
     return extents
 

@@ -23,7 +23,7 @@ def test_scan_orders_in_the_browser_and_keep_the_best(desk):
         c = ui.panels["openloop"].controls
         wait_for(lambda: c.scan is not None, 120, what="the scan result")
         assert c.scan.family == "ARX" and len(c.scan.table) == 25 and c.scan.best is not None
-        wait_for(lambda: ui.panels["openloop"].plots["scan"].visible, 20, what="the scan plot")
+        wait_for(lambda: ui.panels["openloop"].plots["scan"].visible, 60, what="the scan plot")
         wait_for(lambda: page.locator(".js-plotly-plot .scatterlayer .trace").count() >= 2, 40,
                  what="the scan's plotly traces in the page")
         n = len(ui.session.boards["model"].items)

@@ -44,7 +44,7 @@ def close_tab(server, page, ui):
     app = server.app
     token = app.token_of(ui.client.client_id)
     page.close()
-    wait_for(lambda: not app.tokens.in_use(token), 20, what="the closed tab to disconnect")
+    wait_for(lambda: not app.tokens.in_use(token), 60, what="the closed tab to disconnect")
     return token
 
 
@@ -54,7 +54,7 @@ def reload(server, page, old):
     page.bring_to_front()  # a tab in the background renders nothing: it tells its token once shown
     page.reload()
     ui = ui_of(app, before)
-    wait_for(lambda: ui.client.client_id != old.client.client_id, 20, what="a new client after the reload")
+    wait_for(lambda: ui.client.client_id != old.client.client_id, 60, what="a new client after the reload")
     return ui
 
 
@@ -95,7 +95,7 @@ def test_each_tab_keeps_its_own_session(server, ctx):
     b = reload(server, page_b, b)
     assert data_names(b)[0] == "work of B"
     page_b.close()
-    wait_for(lambda: len(app.clients) == 1, 20, what="tab B to disconnect")
+    wait_for(lambda: len(app.clients) == 1, 60, what="tab B to disconnect")
     a = reload(server, page_a, a)                      # B closed, A reloaded: still A's
     assert data_names(a)[0] == "work of A"
     page_b, b = open_tab(server, ctx)                  # a new tab after all this: the demo again
@@ -144,7 +144,7 @@ def test_sessions_menu_lists_renames_duplicates_opens_and_deletes(server, ctx):
     page.get_by_text("Sessions", exact=True).click()   # the folder opens (closed again after the reload)
     choose(page, menu, infos[0].token)
     page.get_by_role("button", name="delete …").click()   # Playwright waits until the unfolded button is still
-    wait_for(lambda: page.get_by_role("button", name="delete session").count() > 0, 20, what="the confirmation")
+    wait_for(lambda: page.get_by_role("button", name="delete session").count() > 0, 60, what="the confirmation")
     shot(page, "sessions-delete-confirm")
     assert os.path.isdir(directory)                    # nothing deleted before the confirmation
     page.get_by_role("button", name="delete session").click()

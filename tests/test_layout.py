@@ -40,7 +40,8 @@ def test_icon_names_never_run_into_each_other_or_out_of_their_board(kind, n):
 
 def test_a_name_that_does_not_fit_is_cut_with_an_ellipsis_and_short_names_are_whole():
     text, _h, _dy = L.icon_label("indirect ARX(3,3,1) on maglev experiment")
-    assert text.endswith("…") and text.count("\n") == 1 and text.startswith("indirect")
+    assert "…" in text and text.count("\n") == 1 and text.startswith("indirect")
+    assert text.endswith("riment")   # the cut is in the middle: the ending is kept
     assert L.icon_label("PI loop")[0] == "PI loop"
     assert L.icon_label("maglev experiment")[0] == "maglev\nexperiment"   # wrapped, not cut
     assert L.fit_text("", 1.0, 0.3) == ""
@@ -100,3 +101,54 @@ def test_the_first_run_guide_fits_its_zone_under_the_title_and_is_whole(step):
     assert text.split("\n")[1].startswith(" ".join(body.split()[:2]))   # the step's own text, whole
     if step == 3:
         assert "experiment" in text and "lab" in text
+
+
+def test_a_cut_name_keeps_the_ending_that_tells_a_fit_from_its_reductions():
+    """Issue 30 item 5: a fit and its reductions read apart on the desk (the cut is in the middle)."""
+    names = ["orttool n=6 on PI loop"] + [f"orttool n=6 on PI loop red. {m} {k}" for m, k in
+                                           (("BT", 4), ("BT", 3), ("SP", 4), ("SP", 2))]
+    texts = [L.icon_label(n)[0] for n in names]
+    assert len(set(texts)) == len(texts), texts
+    for n, t in zip(names[1:], texts[1:]):
+        assert t.startswith("orttool") and "…" in t and t.endswith(n[-4:]), (n, t)
+        assert all(L.text_width(ln, L.LABEL_H) <= L.CELL_W - 0.12 for ln in t.split("\n"))
+    # a long last word keeps its end; a name that fits is not touched
+    t = L.fit_name("averyveryverylongwordwithoutanyspace", 1.8, 0.27)
+    assert t.endswith("space") and "…" in t and t.startswith("avery")
+    assert L.fit_name("PI loop 2", 1.8, 0.27) == "PI loop 2"
+    assert L.slot_geometry("current_controller", "Q-controller on maglev experiment 12")[1].endswith("12")
+
+
+@pytest.mark.parametrize("window,canvas", [("1500x900", (1126, 900)), ("1280x720", (906, 720)),
+                                           ("1280x720 with a tool panel", L.SMALL_CANVAS)])
+@pytest.mark.parametrize("n", [24, 28])
+def test_a_full_model_board_keeps_its_names_at_least_10_px(window, canvas, n):
+    """Issue 30 item 5: 24-28 models shrank the names to 6-7 px; now the board has pages and the
+    icons keep a scale whose names are >= 10 px on screen. The canvases are those measured by
+    tests/test_browser_layout.py (the desk beside the side panel, and beside a tool panel)."""
+    g = L.board_grid("model", n)
+    names = [f"orttool n=6 on PI loop red. BT {k}" for k in range(n)]
+    _pos, scale = L.grid_positions("model", n)
+    px = L.LABEL_H * scale * L.px_per_unit(canvas)
+    assert px >= 10.0, (window, n, px)
+    assert g.pages * g.per_page >= n and g.pages > 1
+    # every page's boxes inside the board, under the title and clear of the page controls
+    area = L.AREA["model"]
+    prev, nxt, _c = L.pager_geometry("model")
+    title = L.zone_texts(area)[0]
+    title_box = L.label_box(title[2], title[3], title[0], title[1], anchor="top-left")
+    assert not _overlap(title_box, prev) and _inside(prev, area) and _inside(nxt, area)
+    for page in range(g.pages):
+        boxes = L.board_boxes("model", names[page * g.per_page:(page + 1) * g.per_page])
+        for icon, _t, _h, lab in boxes:
+            for b in (icon, lab):
+                assert _inside(b, area) and not _overlap(b, prev) and not _overlap(b, nxt)
+
+
+def test_the_pager_fits_beside_every_board_title():
+    for kind in L.BOARD_KINDS:
+        area = L.AREA[kind]
+        t, th, tx, ty = L.zone_texts(area)[0]
+        assert "…" not in t and "\n" not in t, (kind, t)
+        prev, nxt, _c = L.pager_geometry(kind)
+        assert not _overlap(L.label_box(tx, ty, t, th, anchor="top-left"), prev), kind
