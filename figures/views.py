@@ -213,7 +213,7 @@ def bode(models: Curves = (), omega: ArrayLike | None = None, data: Any = (), ba
                 bounds[label] = (b.magnitude_low, b.magnitude_high)
     grids = {**_grids(models), **dict(omegas or {})}
     if title is None:
-        title = f"Bode diagram with {confidence:.0%} confidence bands" if bounds else \
+        title = f"Bode diagram with {100 * confidence:g} % confidence bands" if bounds else \
             ("Bode diagram (models and frequency data)" if fd else "Bode diagram")
     return model_views.bode([c[:3] for c in cs], omega=omega, data=fd, bounds=bounds or None, title=title,
                             omegas=grids or None)
