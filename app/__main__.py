@@ -1,11 +1,12 @@
 """Command line: ``identboard [--host H] [--port P] [--session FILE] [--dask ADDRESS]`` starts the app;
-``identboard export-script SESSION.idb -o FILE.py`` writes a session as a Python script."""
+``identboard export-script SESSION.idb -o FILE.py`` writes a session as a Python script;
+``identboard report SESSION.idb -o FILE.html`` writes a session as an HTML report."""
 from __future__ import annotations
 
 import argparse
 import os
 import sys
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
 # One BLAS thread per computation: the server runs many users' work in parallel threads, and
 # multithreaded BLAS on top of that oversubscribes the cores (measured 20-100x slower under load).
@@ -33,35 +34,59 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def build_export_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="identboard export-script",
-        description="Write a session file as a Python script that replays it: the session's own arrays "
-                    "beside it (FILE.npz) or embedded, then one line per action. "
-                    "`python FILE.py --save OUT.idb` rebuilds the session.")
+def _session_parser(command: str, description: str, output: str, what: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=f"identboard {command}", description=description)
     p.add_argument("session", metavar="SESSION.idb", help="the session file")
-    p.add_argument("-o", "--output", required=True, metavar="FILE.py", help="the script to write")
+    p.add_argument("-o", "--output", required=True, metavar=output, help=f"the {what} to write")
     return p
 
 
-def export_script(argv: Sequence[str]) -> int:
-    args = build_export_parser().parse_args(argv)
+def build_export_parser() -> argparse.ArgumentParser:
+    return _session_parser(
+        "export-script", "Write a session file as a Python script that replays it: the session's own arrays "
+                         "beside it (FILE.npz) or embedded, then one line per action. "
+                         "`python FILE.py --save OUT.idb` rebuilds the session.", "FILE.py", "script")
+
+
+def _write_session(command: str, session_file: str, write: Callable[[Any], list[Any]]) -> int:
+    """Load a session file and write what ``write(session)`` writes; a refusal is one line on stderr."""
     from boards.session import Session
     from engines.data import DataError
 
     try:
-        written = Session.load(args.session).to_script(args.output)
+        written = write(Session.load(session_file))
     except (DataError, OSError) as e:
-        print(f"identboard export-script: {e}", file=sys.stderr)
+        print(f"identboard {command}: {e}", file=sys.stderr)
         return 2
     print("wrote " + ", ".join(str(p) for p in written))
     return 0
+
+
+def export_script(argv: Sequence[str]) -> int:
+    args = build_export_parser().parse_args(argv)
+    return _write_session("export-script", args.session, lambda s: s.to_script(args.output))
+
+
+def build_report_parser() -> argparse.ArgumentParser:
+    p = _session_parser(
+        "report", "Write a session file as one self-contained HTML report (opens offline; print it to PDF "
+                  "from a browser): data sets, models with their bands and closed-loop views, controllers, "
+                  "the robust procedure, and the session's script as an appendix.", "FILE.html", "report")
+    p.add_argument("--title", default=None, help="the report's title (default: identboard report)")
+    return p
+
+
+def report(argv: Sequence[str]) -> int:
+    args = build_report_parser().parse_args(argv)
+    return _write_session("report", args.session, lambda s: s.report(args.output, title=args.title))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["export-script"]:
         return export_script(argv[1:])
+    if argv[:1] == ["report"]:
+        return report(argv[1:])
     args = build_parser().parse_args(argv)
     from .server import serve
 

@@ -185,6 +185,11 @@ class Actions:
         with self.lock:
             return self.session.to_script().encode()
 
+    def session_report(self) -> bytes:
+        """The session as one self-contained HTML report (``Session.report``; the script's arrays embedded)."""
+        with self.lock:
+            return self.session.report().encode()
+
     def session_bytes(self) -> bytes:
         """The session file (.idb) as bytes, for the download button (hidden plants' models withheld)."""
         with self.lock:

@@ -94,6 +94,7 @@ class Sidebar:
             self.lti_btn = gui.add_button("import LTI", icon=viser.Icon.MATH_FUNCTION)
             self.save_btn = gui.add_button("download session file (.idb)", icon=viser.Icon.DEVICE_FLOPPY)
             self.script_btn = gui.add_button("session as Python script", icon=viser.Icon.CODE)
+            self.report_btn = gui.add_button("session report (HTML)", icon=viser.Icon.FILE_REPORT)
             self.load = gui.add_upload_button("load session file", icon=viser.Icon.FOLDER_OPEN, mime_type="*/*")
             self.reset_btn = gui.add_button("reset to demo session", icon=viser.Icon.REFRESH, color="red")
 
@@ -145,6 +146,12 @@ class Sidebar:
             ui.run(lambda: ui.client.send_file_download("identboard-session.py", ui.actions.session_script(),
                                                         save_immediately=True),
                    title="Session script")
+
+        @self.report_btn.on_click
+        def _(_):
+            ui.run(lambda: ui.client.send_file_download("identboard-report.html", ui.actions.session_report(),
+                                                        save_immediately=True),
+                   title="Session report")
 
         @self.load.on_upload
         def _(_):

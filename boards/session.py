@@ -1037,6 +1037,30 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
             return to_script(self)[0]
         return write_script(self, path)
 
+    @overload
+    def report(self, path: None = None, title: str | None = None) -> str: ...
+    @overload
+    def report(self, path: str | Path, title: str | None = None) -> list[Path]: ...
+
+    def report(self, path: str | Path | None = None, title: str | None = None) -> str | list[Path]:
+        """The session as one self-contained HTML report (see :mod:`boards.report`).
+
+        Without ``path`` the HTML text is returned (the script's arrays embedded in its appendix);
+        with ``path`` it is written there (and the arrays, when large, to ``path`` with suffix
+        ``.npz``); the list of written paths is returned. It changes nothing in the session.
+
+        Examples
+        --------
+        >>> s = Session.demo()
+        >>> "Table of contents" in s.report()
+        True
+        """
+        from .report import report_html, write_report
+
+        if path is None:
+            return report_html(self, title=title)[0]
+        return write_report(self, path, title=title)
+
     # -- comparison --------------------------------------------------------------------------
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Session):
