@@ -212,8 +212,8 @@ def admissible_objects(m: int, p: int, r1: bool = True, r2: bool = False,
 # object fit and reconstruction
 # ============================================================================================
 def fit_object(structure: Structure, x: FloatArray, z: FloatArray, Ts: float, what: str,
-               realise: bool = True) -> tuple[Estimate, LTIModel | None]:
-    """``structure.fit(x, z, Ts)`` with the model as a state space of the right shape
+               realise: bool = True, **fit_kw: Any) -> tuple[Estimate, LTIModel | None]:
+    """``structure.fit(x, z, Ts, **fit_kw)`` with the model as a state space of the right shape
     (``realise=False``: the Estimate alone, model as the structure returned it)."""
     if not hasattr(structure, "fit"):
         raise DataError(f"structure must be an estimator structure with .fit(x, z, Ts) (e.g. "
@@ -221,7 +221,7 @@ def fit_object(structure: Structure, x: FloatArray, z: FloatArray, Ts: float, wh
     xx = x[:, 0] if x.shape[1] == 1 else x
     zz = z[:, 0] if z.shape[1] == 1 else z
     try:
-        est = structure.fit(xx, zz, Ts=Ts)
+        est = structure.fit(xx, zz, Ts=Ts, **fit_kw)
     except DataError as exc:
         raise DataError(f"{what}: {exc}") from None
     model = est.model
@@ -441,7 +441,8 @@ def two_stage(sig: MSig, structure: Structure, sensitivity: Structure, cb: Calla
     else:
         x = simulate(S, xr)
     cb(0.5, "stage 2: plant x -> y")
-    est, P = fit_object(structure, x, sig.y, sig.Ts, "stage 2 (plant)")
+    kw, stage2 = _stage2_options(structure, xr)
+    est, P = fit_object(structure, x, sig.y, sig.Ts, "stage 2 (plant)", **kw)
     G, n0, n1 = minreal(P, 1e-9)
     G = _mk(*_abcd(G), sig.Ts)
     extra = {}
@@ -452,10 +453,26 @@ def two_stage(sig: MSig, structure: Structure, sensitivity: Structure, cb: Calla
     return _finish(sig, "closid.two_stage", G, est,
                    {"structure": struct_settings, "sensitivity": sens_settings, "controller": None},
                    {"x": x, "z": sig.y, "r": xr, "references": names, "prefilter": np.ones(1),
-                    "sensitivity": S_est, "object": G, "object_estimate": est, "order_before": n0,
+                    "stage2": stage2, "sensitivity": S_est, "object": G, "object_estimate": est, "order_before": n0,
                     "order_after": n1, **extra, "plant_formula": "G = G(theta)  (x = S_hat r, z = y)",
                     "steps": ("stage 1: identify S: r -> u; construct x = S_hat r, z = y",
                               "identify G: x -> z", "plant G = G(theta_hat)")})
+
+
+def _stage2_options(structure: Structure, xr: FloatArray) -> tuple[dict[str, Any], str]:
+    """Extra fit arguments of stage 2 and what they do.
+
+    Stage 2's noise ``S_o H e`` has the closed-loop poles, so no innovation form of the plant's
+    order describes it: N4SID's default (PBSID) levelled off there (issue 27 item 2: relative
+    error 0.057, 0.022, 0.034 at N = 2k, 20k, 200k on an unstable 2x2 plant). An ``N4SID`` with
+    method "auto" therefore gets the references as instruments (PI-MOESP, consistent for any
+    noise independent of r); an explicit method is kept."""
+    from ..estimate.subspace import N4SID
+    if isinstance(structure, N4SID) and structure.method == "auto":
+        return ({"instruments": xr},
+                "N4SID: PI-MOESP with the references as instruments, no noise model (the noise "
+                "S_o H e has the closed-loop poles)")
+    return {}, "as the structure gives it"
 
 
 def _check_sensitivity_stable(S, structure):

@@ -34,7 +34,11 @@ def two_stage(data: TimeData, structure: Structure, sensitivity: Structure = FIR
     Multivariable data (p x m): stage 1 fits the map from all present references, side by side,
     to ``u`` (the m x m sensitivity for r1, ``(I + C P)^-1 C`` for r2, both blocks for both), so
     no controller is needed and ``r2`` is never run through ``C``; the plant is a minimal p x m
-    state space. Structures: ARX (left MFD), FIR or any MIMO state-space structure.
+    state space. Structures: ARX (left MFD), FIR or any MIMO state-space structure. An
+    ``N4SID`` with method "auto" is fitted in stage 2 with the references as instruments
+    (PI-MOESP, no noise model: the stage-2 noise has the closed-loop poles, which an innovation
+    form of the plant's order cannot describe); it is consistent on an unstable plant (issue 27
+    item 2), ``details["stage2"]`` says so.
 
     Parameters
     ----------

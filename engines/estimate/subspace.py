@@ -118,7 +118,8 @@ class N4SID:
         consistent in open loop for *any* output noise independent of the input (the second stage
         of the two-stage method, whose noise ``S_o H e`` has the closed-loop poles), biased under
         feedback. ``"auto"`` (default): ``"po-moesp"`` on noise-free data (exact, the long ARX is
-        singular there), ``"pbsid"`` otherwise. ``details["subspace"]`` names the one used.
+        singular there), ``"pbsid"`` otherwise; with ``fit(..., instruments=r)`` "auto" is
+        ``"pi-moesp"`` with the past instruments added. ``details["subspace"]`` names the one used.
 
     Notes
     -----
@@ -182,6 +183,20 @@ class N4SID:
         return {"structure": "N4SID", "nx": self.nx, "horizon": self.horizon, "feedthrough": self.feedthrough,
                 "kalman": self.kalman, "max_order": self.max_order, "method": self.method}
 
+    @staticmethod
+    def _instruments(instruments, N):
+        """The instruments as an (N, q) array scaled to unit RMS per channel."""
+        Z = np.asarray(instruments, dtype=float)
+        if Z.ndim not in (1, 2) or Z.shape[0] != N:
+            raise DataError(f"instruments must be an array of N = {N} rows (one column per signal), got "
+                            f"shape {Z.shape}")
+        Z = Z.reshape(N, -1)
+        sz = np.sqrt(np.mean(Z ** 2, axis=0))
+        if not np.all(np.isfinite(sz)) or np.any(sz == 0):
+            raise DataError("instruments: a channel is identically zero or not finite; give signals that "
+                            "excite the loop (e.g. the reference)")
+        return Z / sz
+
     def _horizon(self, p):
         if self.horizon is not None:
             return self.horizon
@@ -189,8 +204,21 @@ class N4SID:
 
     @blas_limited()   # small dense products: one BLAS thread (engines.threads)
     def fit(self, x: ArrayLike | TimeData, z: ArrayLike | None = None, Ts: float = 1.0,
-            progress: Progress = None) -> Estimate:
+            progress: Progress = None, instruments: ArrayLike | None = None) -> Estimate:
         """Estimate the state-space model; arguments as :meth:`engines.estimate.ARX.fit` (MIMO).
+
+        Parameters
+        ----------
+        instruments : array (N,) or (N, q), optional
+            Signals independent of the noise that drive the input (the reference of a closed
+            loop whose noise-free input is ``x``, as in the two-stage method's stage 2). A and C
+            then come from PI-MOESP with the past inputs *and* past instruments as instruments,
+            consistent for any output noise independent of them; ``B, D, x0`` by least squares
+            without a noise model (``K = 0``: an ``nx``-state innovation form cannot describe
+            such noise). Past inputs alone see an unstable plant mode badly when the input
+            ``x = S r`` has a zero at that pole (it does under feedback): its singular value
+            sank into the noise below N = 200,000 on issue 27's 2x2 loop, with past
+            references it stands 5x clear at N = 2,000. Needs ``method`` "auto" or "pi-moesp".
 
         Returns
         -------
@@ -207,7 +235,8 @@ class N4SID:
         p = Y.shape[1]
         f = self._horizon(p)
         J = N - 2 * f + 1
-        rows = 2 * f * (m + p)
+        Zi = None if instruments is None else self._instruments(instruments, N)
+        rows = 2 * f * (m + p) + (0 if Zi is None else f * Zi.shape[1])
         if J < rows:
             raise DataError(f"N4SID with horizon {f} and {m} input(s), {p} output(s) needs at least "
                             f"{rows + 2 * f - 1} samples, got N = {N}; give more data or a smaller horizon")
@@ -219,26 +248,32 @@ class N4SID:
         if not (np.all(np.isfinite(su)) and np.all(np.isfinite(sy))):
             raise DataError("N4SID: the signals overflow when squared; scale the data")
         aic_order = None
-        if self.horizon is None:
+        if self.horizon is None and Zi is None:
             # the data's memory: the AIC order of a long ARX model (slow or nearly cancelling
             # dynamics need more lags than the fixed default sees), within what N allows
             aic_order = _arx_order_aic(U / su, Y / sy, _AIC_MAX, self.feedthrough)
             if aic_order is not None:
-                f_max = max(f, (N + 1) // (2 * (m + p) + 2))
+                f_max = max(f, (N + 1) // (2 * (m + p) + (0 if Zi is None else Zi.shape[1]) + 2))
                 f = int(min(max(f, aic_order), _AIC_MAX, f_max))
         order = int(min(max(2 * f, 2 * (self.nx if self.nx != "auto" else self.max_order) + 2, 20),
                         max(N // (10 * (p + m)), 1)))
         report(0.0, "N4SID: long ARX model (innovations, predictor)")
-        arx = _long_arx(U, Y, max(order, f + 1), E, self.feedthrough)
+        # with instruments the noise is not modelled: the long ARX (innovations) is not needed
+        arx = None if Zi is not None else _long_arx(U, Y, max(order, f + 1), E, self.feedthrough)
         how_ac = self.method
-        if how_ac == "auto":
+        if Zi is not None:
+            if how_ac not in ("auto", "pi-moesp"):
+                raise DataError(f"N4SID: instruments need method 'auto' or 'pi-moesp' (past inputs and "
+                                f"instruments as instruments), got method {self.method!r}")
+            how_ac = "pi-moesp"
+        elif how_ac == "auto":
             # noise-free data: PO-MOESP is exact (open or closed loop) and the long ARX is singular
             how_ac = "po-moesp" if arx is None else "pbsid"
         if how_ac == "pbsid" and arx is None:
             raise DataError("N4SID: method 'pbsid' needs noisy data (the long ARX model is singular on "
                             "noise-free data); use method 'auto' or 'po-moesp'")
         ehat = None if arx is None else arx[1]
-        if how_ac == "pbsid":
+        if how_ac == "pbsid" and arx is not None:
             report(0.1, "N4SID: predictor states from the long ARX model")
             Mx = _predictor_state_basis(U, Y, arx[0], f, sy)
             w, V = linalg.eigh(Mx.T @ Mx)
@@ -247,9 +282,10 @@ class N4SID:
         else:
             report(0.1, "N4SID: LQ factorisation of the Hankel matrices")
             fp = f if how_ac == "po-moesp" else _PI_PAST * f
-            L = _lq_hankel(U / su, Y / sy, f, with_past_outputs=how_ac == "po-moesp", past=fp)
+            L = _lq_hankel(U / su, Y / sy, f, with_past_outputs=how_ac == "po-moesp", past=fp, inst=Zi)
             r_f = f * m
-            r_w = r_f + fp * (m + (p if how_ac == "po-moesp" else 0))
+            q = 0 if Zi is None else Zi.shape[1]
+            r_w = r_f + fp * (m + q + (p if how_ac == "po-moesp" else 0))
             Us, s, _ = linalg.svd(L[r_w:, r_f:r_w], full_matrices=False)
         n_max = (f - 1) * p
         if self.nx == "auto":
@@ -275,10 +311,13 @@ class N4SID:
             report(0.3, f"N4SID: order {n}, A and C from the predictor states")
             A, C = _a_c_from_states(Mx @ V[:, :n], U[-Mx.shape[0]:] / su, Y[-Mx.shape[0]:] / sy, self.feedthrough)
             C = sy[:, None] * C
+        use_k = self.kalman and Zi is None
         B, D, K, x0, eps, how, Lo = _input_and_noise(A, C, U, Y, n, self.feedthrough,
-                                                     ehat if self.kalman else None, report, sy)
+                                                     ehat if use_k else None, report, sy)
         if not self.kalman:
             how = "not estimated (kalman=False)"
+        elif Zi is not None:
+            how = "not estimated (instruments: the noise is not modelled)"
         Lam = eps.T @ eps / N
         report(0.8, "N4SID: covariance")
         theta, cov = _covariance(A, B, C, D, K, U, Y, Lam, self.feedthrough, how == "estimated", Lo)
@@ -294,33 +333,39 @@ class N4SID:
             model=model, method="N4SID", settings=settings, parameters=theta, covariance=cov,
             loss=float(np.trace(Lam)) / p, fit=None if fits is None else float(np.mean(fits)),
             details={"K": K, "x0": x0, "noise_model": noise, "lambda": Lam if p > 1 else float(Lam[0, 0]),
-                     "singular_values": s, "horizon": f, "subspace": how_ac, "aic_order": aic_order, "kalman": how, "nx_requested": self.nx,
+                     "singular_values": s, "horizon": f,
+                     "subspace": how_ac + ("" if Zi is None else " (with instruments)"), "aic_order": aic_order, "kalman": how, "nx_requested": self.nx,
                      "fit_per_output": fits},
             data_name=name,
         )
 
 
-def _lq_hankel(U, Y, f, with_past_outputs=True, past=None):
-    """Lower-triangular L of ``[U_f; U_p; Y_p; Y_f] = L Q^T`` (future block rows of f samples, past
-    ones of ``past``, default f); without past outputs (PI-MOESP) of ``[U_f; U_p; Y_f]``."""
+def _lq_hankel(U, Y, f, with_past_outputs=True, past=None, inst=None):
+    """Lower-triangular L of ``[U_f; U_p; Z_p; Y_p; Y_f] = L Q^T`` (future block rows of f samples,
+    past ones of ``past``, default f; ``Z_p`` past instruments ``inst``, absent for None); without
+    past outputs (PI-MOESP) of ``[U_f; U_p; Z_p; Y_f]``."""
     N, m = U.shape
     p = Y.shape[1]
     fp = f if past is None else past
     J = N - f - fp + 1
     wu = sliding_window_view(U, f + fp, axis=0)  # (J, m, f + fp): wu[t, c, k] = U[t + k, c]
     wy = sliding_window_view(Y, f + fp, axis=0)
-    ncol = (f + fp) * (m + p)
+    q = 0 if inst is None else inst.shape[1]
+    wz = None if inst is None else sliding_window_view(inst, f + fp, axis=0)
+    ncol = (f + fp) * (m + p) + fp * q
     R = np.zeros((0, ncol))
     for c0 in range(0, J, _ROWS):  # chunks of Hankel columns
         c1 = min(c0 + _ROWS, J)
         bu = np.swapaxes(wu[c0:c1], 1, 2)  # (rows, f + fp, m), time-major inside a block row
         by = np.swapaxes(wy[c0:c1], 1, 2)
-        P = np.concatenate([bu[:, fp:].reshape(c1 - c0, -1), bu[:, :fp].reshape(c1 - c0, -1),
+        bz = [] if wz is None else [np.swapaxes(wz[c0:c1], 1, 2)[:, :fp].reshape(c1 - c0, -1)]
+        P = np.concatenate([bu[:, fp:].reshape(c1 - c0, -1), bu[:, :fp].reshape(c1 - c0, -1), *bz,
                             by[:, :fp].reshape(c1 - c0, -1), by[:, fp:].reshape(c1 - c0, -1)], axis=1)
         R = linalg.qr(np.vstack([R, P]), mode="r")[0][:ncol]
     if not with_past_outputs:
         # P^T P = R^T R, so the R factor of a column subset is that of the same columns of R
-        keep = np.r_[0:(f + fp) * m, (f + fp) * m + fp * p:ncol]
+        o = (f + fp) * m + fp * q
+        keep = np.r_[0:o, o + fp * p:ncol]
         R = linalg.qr(R[:, keep], mode="r")[0]
     return R.T
 

@@ -1,0 +1,68 @@
+"""Multivariable closed-loop methods on an unstable plant with noise (issue 27 items 2 and 3).
+
+The loop is issue 27's: a 2x2 plant with poles 1.1 and 0.7 +- 0.3i, innovation-form noise, under a
+stable 2-state controller (tests/test_subspace_unstable.py builds it by a plain recursion).
+"""
+import control
+import numpy as np
+import pytest
+
+from engines import closid
+from engines.data import DataError
+from engines.estimate import N4SID
+from engines.lti import freqresp, is_stable_discrete
+
+from .test_subspace_unstable import _A, _AC, _B, _C, _CC, _DC, _mimo_loop
+
+W = np.linspace(0.05, 3.0, 30)
+G0 = freqresp(control.ss(_A, _B, _C, np.zeros((2, 2)), 1.0), W)
+
+
+def _rel_err(G):
+    return float(np.linalg.norm(freqresp(G, W) - G0) / np.linalg.norm(G0))
+
+
+def test_the_loop_is_stable_and_the_plant_is_not():
+    Acl = np.block([[_A - _B @ _DC @ _C, _B @ _CC], [-_C, _AC]])
+    assert is_stable_discrete(np.linalg.eigvals(Acl))
+    assert not is_stable_discrete(np.linalg.eigvals(_A))
+
+
+@pytest.mark.slow
+def test_two_stage_n4sid_unstable_plant_consistent():
+    """Stage 2 with the references as instruments: error falls ~3x per 10x N (6 seeds).
+
+    Before (PBSID stage 2, innovation form of the plant's order): 0.090 at N = 2,000 and 0.041
+    at 20,000 (3 seeds), 0.034 at 200,000: it levelled off; ARX was ~1.2 at every N."""
+    err = {}
+    for N in (2000, 20000):
+        e = []
+        for seed in range(6):
+            est = closid.two_stage(_mimo_loop(N, seed, sigma=0.5), N4SID(3))
+            assert est.details["object_estimate"].details["subspace"] == "pi-moesp (with instruments)"
+            e.append(_rel_err(est.model))
+        err[N] = float(np.mean(e))
+    assert err[20000] < 0.05, err
+    assert 2.5 < err[2000] / err[20000] < 4.5, err
+
+
+def test_two_stage_stage2_options():
+    d = _mimo_loop(2000, 0, sigma=0.5)
+    est = closid.two_stage(d, N4SID(3))
+    assert "instruments" in est.details["stage2"]
+    assert est.details["object_estimate"].details["kalman"].startswith("not estimated (instruments")
+    # an explicit method is the user's: kept, without instruments
+    est = closid.two_stage(d, N4SID(3, method="pbsid"))
+    assert est.details["object_estimate"].details["subspace"] == "pbsid"
+    assert est.details["stage2"] == "as the structure gives it"
+
+
+def test_n4sid_instruments_checked():
+    d = _mimo_loop(600, 0, sigma=0.5)
+    u, y, r = (np.asarray(a).reshape(600, -1) for a in (d.u, d.y, d.r1))
+    with pytest.raises(DataError, match="instruments must be an array of N = 600 rows"):
+        N4SID(3).fit(u, y, instruments=r[:-1])
+    with pytest.raises(DataError, match="instruments: a channel is identically zero"):
+        N4SID(3).fit(u, y, instruments=np.c_[r[:, 0], 0 * r[:, 1]])
+    with pytest.raises(DataError, match="instruments need method 'auto' or 'pi-moesp'"):
+        N4SID(3, method="pbsid").fit(u, y, instruments=r)
