@@ -416,9 +416,10 @@ def lsim(sys: LTIModel, U: ArrayLike, x0: ArrayLike | None = None) -> FloatArray
     if n <= 12 and x0 is None:
         # exact transfer-function filtering per input-output pair
         for j in range(S.ninputs):
+            # one ss2tf per input: its rows are those of the per-pair calls (same arithmetic)
+            num, den = signal.ss2tf(A, B[:, j:j + 1], C, np.zeros((S.noutputs, 1)))
             for i in range(S.noutputs):
-                num, den = signal.ss2tf(A, B[:, j:j + 1], C[i:i + 1], np.zeros((1, 1)))
-                Y[:, i] += signal.lfilter(np.atleast_1d(num[0]), den, U2[:, j])
+                Y[:, i] += signal.lfilter(np.atleast_1d(num[i]), den, U2[:, j])
         return Y
     lam, V = np.linalg.eig(A)
     if np.linalg.cond(V) < 1e8:

@@ -66,3 +66,22 @@ def test_n4sid_instruments_checked():
         N4SID(3).fit(u, y, instruments=np.c_[r[:, 0], 0 * r[:, 1]])
     with pytest.raises(DataError, match="instruments need method 'auto' or 'pi-moesp'"):
         N4SID(3, method="pbsid").fit(u, y, instruments=r)
+
+
+@pytest.mark.slow
+def test_coprime_n4sid_factors_default_pi_moesp_consistent():
+    """Issue 27 item 3: the factors' N4SID "auto" took PO-MOESP (the (y, u) noise has rank p, so
+    the long ARX is singular) and was biased. Demo loop, noise 0.5, 3 seeds, N = 1k -> 10k:
+    PO-MOESP 0.128 -> 0.090, PI-MOESP (now the default) 0.149 -> 0.027 (the test: 1k -> 8k)."""
+    from engines.scenarios import mimo_controller, mimo_experiment, mimo_plant
+    G = freqresp(mimo_plant(), W)
+    err = {}
+    for N in (1000, 8000):
+        e = []
+        for seed in range(3):
+            d, _ = mimo_experiment(seed=seed, N=N, noise_std=0.5)
+            est = closid.coprime(d, mimo_controller(), N4SID(6))
+            assert est.settings["factor_subspace"] == "pi-moesp"
+            e.append(np.linalg.norm(freqresp(est.model, W) - G) / np.linalg.norm(G))
+        err[N] = float(np.mean(e))
+    assert err[8000] < 0.05 and err[1000] / err[8000] > 2.5, err

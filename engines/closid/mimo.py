@@ -613,15 +613,26 @@ def dual_youla(sig: MSig, ctrl: MCtrl, structure: Structure, auxiliary: str | LT
 
 
 def _factor_structure(structure: Structure) -> tuple[Structure, str]:
-    """The structure the coprime factors are fitted with, and what was done to it.
+    """The structure the coprime factors are fitted with, and what was done to its feedthrough.
 
     ``D`` (``x -> u``) has a feedthrough by construction (``u`` responds to ``r`` at once through
     the controller's ``D_c``), so a state-space structure without one cannot represent it and
     ``N D^-1`` would be improper: an ``N4SID`` without feedthrough is fitted with it on (``N``'s
     estimated feedthrough is then near zero for a strictly proper plant).
+
+    An ``N4SID`` with method "auto" is fitted with "pi-moesp" (past inputs ``x`` as instruments,
+    consistent for any noise independent of ``r``; ``settings["factor_subspace"]`` and the object
+    estimate's ``details["subspace"]`` say so): the noise of ``(y, u)`` has rank p (``u`` is
+    ``r`` plus the controller's response to ``y``), so "auto" found the long ARX singular and
+    took PO-MOESP, whose past outputs carry that coloured noise. Measured on the demo loop
+    (``mimo_experiment``, noise 0.1, 3 seeds): "auto" 0.0190 -> 0.0078 at N = 2k -> 20k (and
+    levelling off near 0.0054 in a seed sweep), "pi-moesp" 0.0138 -> 0.0038. An explicit method
+    is kept.
     """
     from ..estimate.subspace import N4SID
     if isinstance(structure, N4SID):
+        if structure.method == "auto":
+            structure = dataclasses.replace(structure, method="pi-moesp")
         if not structure.feedthrough:
             return (dataclasses.replace(structure, feedthrough=True),
                     "turned on: the denominator factor D needs it (u responds to r at once)")
@@ -674,7 +685,8 @@ def coprime(sig: MSig, ctrl: MCtrl, structure: Structure, auxiliary: str | LTIMo
     return _finish(sig, "closid.coprime", G, est,
                    {"structure": struct_settings, "controller": ctrl.settings(), "factors": "normalized",
                     "tol": tol, "auxiliary": {k: v.tolist() for k, v in zip("ABCD", _abcd(F["Gx"]))},
-                    "factor_feedthrough": feed},
+                    "factor_feedthrough": feed,
+                    "factor_subspace": est.details.get("subspace") if isinstance(est.details, dict) else None},
                    {"x": F["x"], "z": z, "object": (Nh, Dh), "factor_feedthrough": feed, "N": Nh, "D": Dh, "object_estimate": est,
                     "auxiliary": F["Gx"], "Lambda_x": F["Lambda"], "plant_formula": "P = N D^-1",
                     "order_before": n0, "order_after": n1, "stabilized": bool(rad < 1.0),
