@@ -197,6 +197,12 @@ def model_of(estimate: Estimate, theta: ArrayLike) -> LTIModel:
     if m == "freqid.ls":
         from ..lti import modal_model
 
+        sc = estimate.details.get("ss_covariance")
+        if sc is not None:   # a multivariable fit: entries of its state space
+            from .subspace import _unpack
+
+            A, B, C, D, _ = _unpack(theta, sc["n"], sc["m"], sc["p"], sc["feedthrough"], False)
+            return control.ss(A, B, C, D, sc["dt"] or 0)
         return modal_model(estimate.details["modal"], theta)
     if m in ("ARX", "FIR", "ARMAX", "OE", "BJ"):
         if np.ndim(estimate.details.get("A", 0)) == 3:  # a MIMO ARX keeps its (p, p, na+1) A
@@ -258,6 +264,8 @@ def model_of(estimate: Estimate, theta: ArrayLike) -> LTIModel:
 def _band_parameters(estimate):
     """``(theta, covariance)`` the bands use: the estimate's, or a FREQID fit's modal ones."""
     modal = estimate.details.get("modal") if estimate.method == "freqid.ls" else None
+    if modal is None and estimate.method == "freqid.ls":
+        modal = estimate.details.get("ss_covariance")
     if modal is not None:
         return modal["theta"], modal["covariance"]
     return estimate.parameters, estimate.covariance

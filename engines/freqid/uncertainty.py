@@ -30,7 +30,15 @@ GHz: coefficients ~1e200).
 
 Only ``fit_ls`` gets a covariance: ``fit_max`` minimises the maximum weighted amplitude (a
 Chebyshev fit, whose optimum is set by a few worst frequencies, not a sum of squares), for which
-the Gauss approximation says nothing. Multivariable fits get none either (not done yet).
+the Gauss approximation says nothing.
+
+Multivariable fits (:func:`mimo_ls_covariance`): the same Gauss approximation in the entries of
+the fitted model's real state space ``(A, B, C, D)`` (``D`` only when it is not zero), with the
+``n^2`` similarity directions projected out as for N4SID (the identifiable complement has
+``n (m + p) (+ p m)`` parameters, those of the order-n systems around the fit); the response
+Jacobian is analytic (``dP/dA_ij = C R e_i e_j^T R B``, ``R = (xi I - A)^-1``).
+``details["ss_covariance"]`` holds it and the bands use it; ``est.covariance`` (of the MFD
+coefficients) stays None.
 """
 from __future__ import annotations
 
@@ -404,6 +412,79 @@ def ls_covariance(pr: Any, model: LTIModel, abcd: tuple[ArrayLike, ArrayLike, Ar
     return spec
 
 
+def _similarity_complement(A: np.ndarray, B: np.ndarray, C: np.ndarray, feed: bool) -> np.ndarray:
+    """Orthonormal basis of the parameter directions (entries of A, B, C, (D) row by row) that
+    are not changes of state coordinates ``T = I + E`` (``dA = E A - A E``, ``dB = E B``,
+    ``dC = -C E``)."""
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    I = np.eye(n)
+    # row-major vec: vec(E A) = (I kron A^T) vec(E), vec(A E) = (A kron I) vec(E), ...
+    T = np.vstack([np.kron(I, A.T) - np.kron(A, I), np.kron(I, B.T), -np.kron(C, I)]
+                  + ([np.zeros((p * m, n * n))] if feed else []))
+    Qf, _ = np.linalg.qr(T, mode="complete")
+    rank = np.linalg.matrix_rank(T)
+    return Qf[:, rank:]
+
+
+@blas_limited()
+def mimo_ls_covariance(pr: Any, abcd: tuple[ArrayLike, ArrayLike, ArrayLike, ArrayLike], dt: Any
+                       ) -> dict[str, Any] | None:
+    """Gauss-approximation covariance of a multivariable ``fit_ls`` result in its state space.
+
+    Parameters
+    ----------
+    pr : engines.freqid._Problem
+        The fit's problem (data, weights).
+    abcd : tuple of array_like
+        The fitted model's real state space ``(A, B, C, D)`` (in s, or z with sampling ``dt``).
+    dt : float or None
+        The model's sampling time (0 or None: continuous time).
+
+    Returns
+    -------
+    dict or None
+        ``theta`` (entries of A, B, C, (D) row by row), ``covariance`` (rank ``n_free``: the
+        similarity directions have zero variance), ``sigma2``, ``n_free``, ``n``, ``m``, ``p``,
+        ``feedthrough``, ``dt``; None without residual degrees of freedom or for a static model.
+    """
+    A, B, C, D = (np.atleast_2d(np.asarray(x, float)) for x in abcd)
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    if n == 0:
+        return None
+    feed = bool(getattr(pr, "d", 0) == 0 and np.any(D != 0))   # d >= 1: no direct term by construction
+    w = pr.data.omega
+    xi = np.exp(1j * w * dt) if dt else 1j * w
+    R = np.linalg.inv(xi[:, None, None] * np.eye(n) - A)          # (K, n, n) resolvents
+    CR, RB = C @ R, R @ B                                           # (K, p, n), (K, n, m)
+    P = CR @ B + D
+    E = pr.werr(P).ravel()
+    cols = [np.einsum("kpi,kjm->kpmij", CR, RB).reshape(pr.K, p, m, n * n),        # A
+            np.einsum("kpi,jm->kpmij", CR, np.eye(m)).reshape(pr.K, p, m, n * m),   # B
+            np.einsum("pi,kjm->kpmij", np.eye(p), RB).reshape(pr.K, p, m, p * n)]   # C
+    if feed:
+        cols.append(np.broadcast_to(np.eye(p * m).reshape(p, m, p * m), (pr.K, p, m, p * m)))
+    dP = np.concatenate(cols, axis=3)
+    d = dP.shape[3]
+    JE = np.stack([pr.werr(dP[..., k], minus=False).ravel() for k in range(d)], axis=1)
+    Jr = np.vstack([JE.real, JE.imag])
+    Q = _similarity_complement(A, B, C, feed)
+    Jq = Jr @ Q
+    sc = np.linalg.norm(Jq, axis=0)
+    sc = np.where(sc > 0, sc, 1.0)
+    M = (Jq / sc).T @ (Jq / sc)
+    ev, V = np.linalg.eigh(M)
+    keep = ev > 1e-12 * max(ev[-1], 1e-300)
+    n_free = int(np.sum(keep))
+    dof = 2 * E.size - n_free
+    if dof <= 0 or n_free == 0:
+        return None
+    sigma2 = float(np.vdot(E, E).real) / dof
+    W = Q @ ((V[:, keep] * np.sqrt(sigma2 / ev[keep])) / sc[:, None])
+    theta = np.concatenate([A.ravel(), B.ravel(), C.ravel()] + ([D.ravel()] if feed else []))
+    return {"theta": theta, "covariance": W @ W.T,
+            "sigma2": sigma2, "n_free": n_free, "n": n, "m": m, "p": p, "feedthrough": feed, "dt": dt}
+
+
 def attach(est: Estimate, pr: Any) -> Estimate:
     """Give a SISO ``fit_ls`` estimate its covariance (in place; returns ``est``).
 
@@ -427,6 +508,16 @@ def defer(est: Estimate, pr: Any) -> Estimate:
 
 
 def _complete(est, pr, model, details):
+    if not pr.siso:
+        abcd = details.get("ss")
+        if not (isinstance(abcd, tuple) and len(abcd) == 4):
+            from ..lti import as_ss
+            S = as_ss(model)
+            abcd = (S.A, S.B, S.C, S.D)
+        spec = mimo_ls_covariance(pr, abcd, model.dt)
+        if spec is not None:
+            est.details["ss_covariance"] = spec
+        return est
     abcd = details.get("ss")
     if not (isinstance(abcd, tuple) and len(abcd) == 4 and np.shape(abcd[0]) == (details.get("order"),) * 2):
         abcd = None
