@@ -13,7 +13,7 @@ from scipy import signal
 from .checks import as_int, as_real_array
 from .types import ArrayLike, FloatArray
 
-__all__ = ["xcov", "default_lag"]
+__all__ = ["xcov", "default_lag", "sandwich_covariance"]
 
 #: up to this many lags (2M + 1) the lags are dot products; beyond, FFTs
 DIRECT_LAGS = 65
@@ -99,3 +99,76 @@ def default_lag(N: int) -> int:
     """
     N = as_int("N", N, 0, 2 ** 62)
     return min(N // 10, int(round(10.0 * N ** 0.2)))
+
+
+def _parzen(M):
+    """Parzen lag window ``w(0..M)``: its transform is non-negative, so the estimate stays PSD."""
+    x = np.arange(M + 1) / (M + 1)
+    return np.where(x <= 0.5, 1 - 6 * x ** 2 + 6 * x ** 3, 2 * (1 - x) ** 3)
+
+
+def sandwich_covariance(psi: ArrayLike, v: ArrayLike, maxlag: int | None = None,
+                        R: ArrayLike | None = None) -> FloatArray:
+    """Parameter covariance ``R^-1 Q R^-1`` of a prediction-error estimate whose errors are coloured.
+
+    For ``sum_t sum_i psi_i(t) v_i(t) = R (theta_hat - theta)`` (the linearised normal equations
+    with gradients ``psi_i`` independent of the errors ``v_i``, as for output-error fits of
+    open-loop or closed-loop objects driven by a reference), the covariance of the score is
+    ``N Q`` with ``Q = sum_tau sum_ij R_psi_i psi_j(tau) R_v_i v_j(tau)`` (Ljung 1999, Thm 9.1 and
+    eq. 9.42: ``P = R^-1 Q R^-1``); the error covariances are estimated from the residuals and
+    weighted by a Parzen lag window of length ``maxlag`` (non-negative spectral window, so ``Q``
+    is positive semi-definite). With white errors this is ``lambda R^-1``, the usual formula.
+
+    Parameters
+    ----------
+    psi : array_like, shape (N, d) or (N, k, d)
+        Gradients of the predictions (one row per sample; ``k`` error channels).
+    v : array_like, shape (N,) or (N, k)
+        Errors (residuals) of the channels.
+    maxlag : int, optional
+        Lag window length; default ``min(N // 10, 60)``.
+    R : array_like, shape (d, d), optional
+        ``sum_t sum_i psi_i psi_i^T`` unless given (e.g. a two-stage fit passes its stage-2 matrix).
+
+    Returns
+    -------
+    ndarray, shape (d, d)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> x, e = rng.standard_normal(4000), rng.standard_normal(4000)
+    >>> P = sandwich_covariance(x[:, None], e, 20)          # white errors: lambda / sum x^2
+    >>> bool(abs(P[0, 0] * (x @ x) - 1) < 0.1)
+    True
+    """
+    from .data import DataError
+
+    psi = as_real_array("psi", psi)
+    if psi.ndim == 2:
+        psi = psi[:, None, :]
+    if psi.ndim != 3 or psi.shape[0] < 2 or psi.shape[2] < 1:
+        raise DataError(f"psi must have shape (N, d) or (N, k, d) with N >= 2, got {psi.shape}")
+    N, k, d = psi.shape
+    v = as_real_array("v", v)
+    if v.size != N * k:
+        raise DataError(f"v must have shape (N,) or (N, k) = ({N}, {k}) like psi, got {v.shape}")
+    v = v.reshape(N, k)
+    M = min(N // 10, 60) if maxlag is None else as_int("maxlag", maxlag, 0, N - 1)
+    if R is None:
+        R = np.einsum("tid,tie->de", psi, psi)
+    R = as_real_array("R", R, ndim=2)
+    if R.shape != (d, d):
+        raise DataError(f"R must be ({d}, {d}), got {R.shape}")
+    w = _parzen(M)
+    Q = np.zeros((d, d))
+    flat = psi.reshape(N, k * d)
+    for tau in range(M + 1):  # a loop over lags, not samples
+        Gp = (flat[tau:].T @ flat[:N - tau]).reshape(k, d, k, d) / N
+        Gv = (v[tau:].T @ v[:N - tau]) / N
+        T = np.einsum("idje,ij->de", Gp, Gv)
+        Q += w[tau] * (T if tau == 0 else T + T.T)
+    Ri = np.linalg.pinv((R + R.T) / 2, rcond=1e-13, hermitian=True)
+    P = Ri @ (N * Q) @ Ri
+    return (P + P.T) / 2

@@ -47,3 +47,27 @@ def test_mimo_fit_ls_band_coverage():
         hits.append((Ht >= b.magnitude_low) & (Ht <= b.magnitude_high))
     cover = float(np.mean(hits))
     assert 0.90 <= cover <= 0.99, cover
+
+
+@pytest.mark.slow
+def test_mimo_n4sid_output_error_band_coverage():
+    """Issue 27 item 6: N4SID without a noise model on coloured noise (2x2, 3 states). The Gauss
+    formula assumed white output errors: 0.84 coverage at 95 % (0.65 in one element, 40 runs,
+    N = 2000); the sandwich covariance 0.958. Here 30 runs at N = 1000."""
+    from engines.estimate import N4SID
+    from engines.lti import lsim
+    A = np.array([[0.8, 0.2, 0], [-0.2, 0.8, 0], [0, 0, 0.5]])
+    B = np.array([[1.0, 0.0], [0.5, 1.0], [0.3, -0.7]])
+    C = np.array([[1.0, 0.5, 0.2], [0.0, 1.0, 1.0]])
+    K = np.array([[0.3, 0.1], [0.0, 0.2], [0.1, 0.1]])
+    G, Hn = control.ss(A, B, C, np.zeros((2, 2)), 1.0), control.ss(A, K, C, np.eye(2), 1.0)
+    wt = np.array([0.1, 0.5, 1.0, 2.0])
+    Ht = np.abs(freqresp(G, wt))
+    hits = []
+    for run in range(30):
+        rng = np.random.default_rng(run)
+        u, e = rng.standard_normal((1000, 2)), 0.3 * rng.standard_normal((1000, 2))
+        b = bode_bands(N4SID(3, kalman=False).fit(u, lsim(G, u) + lsim(Hn, e)), wt)
+        hits.append((Ht >= b.magnitude_low) & (Ht <= b.magnitude_high))
+    cover = float(np.mean(hits))
+    assert 0.90 <= cover <= 0.99, cover

@@ -41,7 +41,10 @@ How the numbers are obtained
    the inverse on the identifiable complement (rank ``n_params``) and the covariance of every
    similarity-invariant quantity (frequency response, poles) is exact to first order. This is the
    covariance the PEM estimate would have; the subspace estimate is not efficient in general, so
-   for it this is an approximation (good for white inputs and moderate noise).
+   for it this is an approximation (good for white inputs and moderate noise). Without ``K``
+   (``kalman=False``, or with instruments) the errors are coloured and the covariance is the
+   sandwich ``R^-1 Q R^-1`` of :func:`engines.correlation.sandwich_covariance` with the
+   same gradients (95 % band coverage 0.84 -> 0.96 on a 2x2 system with coloured noise).
 
 Order selection: with ``nx="auto"`` the order is the largest gap ``s_k / s_(k+1)`` among the
 first ``max_order`` singular values of ``L_32`` (``details["singular_values"]`` holds them all, for
@@ -60,6 +63,7 @@ from scipy import linalg
 
 from ..checks import as_int
 from ..data import DataError
+from ..correlation import sandwich_covariance
 from ..lti import is_stable_discrete, lsim
 from ..threads import blas_limited
 from ..types import ArrayLike, FloatArray, JSONDict, Progress
@@ -664,6 +668,14 @@ def _covariance(A, B, C, D, K, U, Y, Lam, feedthrough, kalman, observer=None):
     Hq = Q.T @ H @ Q
     sq = np.sqrt(np.abs(np.diag(Hq)))
     sq[sq == 0] = 1.0
+    if not kalman:
+        # no noise model: the output (or observer) errors are coloured, so the Gauss formula
+        # (white errors) is too narrow (band coverage 0.84 at 95 % on a 2x2 system, 0.65 in one
+        # element): the sandwich R^-1 Q R^-1 (Ljung 1999 eq. 9.42) with the same gradients
+        Pq = Pw.reshape(N, p, d) @ (Q / sq)
+        P = sandwich_covariance(Pq, eps0 @ Lc)
+        cov = Q @ (P / np.outer(sq, sq)) @ Q.T
+        return theta, (cov + cov.T) / 2
     Hs = Hq / np.outer(sq, sq)
     try:
         w = linalg.eigvalsh(Hs)
