@@ -42,11 +42,21 @@ def guard_uploads(client: Any, limit_of: Callable[[Optional[str]], int],
     later parts and never calls ``on_upload``) and ``on_refused(filename, size, limit)`` is
     called once per transfer.
 
+    The browser's "Uploading X" notification is closed here too, once the transfer is in or
+    refused: viser's page finishes it from the upload button's own component when the last part's
+    acknowledgement arrives, but the import button is made anew after every upload
+    (``app.sidebar``), so that component is gone before it can, and a refused transfer gets no
+    acknowledgement at all; either way the spinner stayed forever (issue 30 item 1). What the
+    upload led to is said by the import's own notification or icon.
+
     Relies on (viser 1.1.1): ``client._websock_connection.register_handler`` runs handlers in the
-    order registered; the messages ``viser._messages.FileTransferStartUpload`` (``size_bytes``,
-    ``transfer_uuid``, ``filename``, ``source_component_uuid``) and ``FileTransferPart``;
-    ``client.gui._current_file_upload_states``, a dict transfer uuid -> state with
-    ``"transferred_bytes"`` and ``"filename"``, from which a popped transfer is ignored.
+    order registered (after viser's own, which acknowledges a part and, at the last one, pops the
+    transfer's state); the messages ``viser._messages.FileTransferStartUpload`` (``size_bytes``,
+    ``transfer_uuid``, ``filename``, ``source_component_uuid``, ``part_count``) and
+    ``FileTransferPart``; ``client.gui._current_file_upload_states``, a dict transfer uuid -> state
+    with ``"transferred_bytes"`` and ``"filename"``, from which a popped transfer is ignored; the
+    page's notification id ``"upload-" + transfer_uuid`` (``client/src/components/UploadButton.tsx``)
+    and ``RemoveNotificationMessage(uuid)``, which hides a notification by id.
 
     Returns
     -------
@@ -63,22 +73,33 @@ def guard_uploads(client: Any, limit_of: Callable[[Optional[str]], int],
     except Exception:  # not a real viser client
         return False
     refused: set[str] = set()
+    arriving: set[str] = set()   # transfers whose "Uploading" notification is still up
+
+    def finish_notification(transfer_uuid: str) -> None:
+        if transfer_uuid in arriving:
+            arriving.discard(transfer_uuid)
+            conn.queue_message(vm.RemoveNotificationMessage(uuid="upload-" + transfer_uuid))
 
     def refuse(transfer_uuid: str, filename: str, size: int, limit: int) -> None:
         states.pop(transfer_uuid, None)
+        finish_notification(transfer_uuid)
         if transfer_uuid in refused:
             return
         refused.add(transfer_uuid)
         on_refused(filename, size, limit)
 
     def on_start(_client_id: int, m: vm.FileTransferStartUpload) -> None:
+        arriving.add(m.transfer_uuid)
         limit = limit_of(m.source_component_uuid)
         if m.size_bytes > limit or m.size_bytes < 0:
             refuse(m.transfer_uuid, m.filename, m.size_bytes, limit)
+        elif m.transfer_uuid not in states:   # an empty file: viser finished it already
+            finish_notification(m.transfer_uuid)
 
     def on_part(_client_id: int, m: vm.FileTransferPart) -> None:
         st = states.get(m.transfer_uuid)
-        if st is None:
+        if st is None:   # the last part came in (viser popped the state), or a refused transfer
+            finish_notification(m.transfer_uuid)
             return
         limit = limit_of(m.source_component_uuid)
         if st["transferred_bytes"] > limit:  # a client that sends more than it declared

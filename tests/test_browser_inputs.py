@@ -112,3 +112,33 @@ def test_the_same_file_again_after_an_error_is_imported(desk, tmp_path):
     assert item.data.Ts == 0.01 and item.data.N == 50
     wait_for(lambda: ui.sidebar.import_ts.value == 0.0, 10, what="Ts back to 0 (next import only)")
     _shot(page, "reimport")
+
+
+def test_upload_notifications_finish_and_the_error_closes(desk, tmp_path):
+    """Issue 30 item 1: viser's "Uploading X" notification finishes for a good and a bad file (the
+    import button is made anew after each upload, so its own finish never reached the page), and
+    the bad file's error notification can be closed."""
+    from app.viser_compat import handle_uuid
+
+    page, ui = desk.page, desk.ui
+    good, bad = tmp_path / "good.csv", tmp_path / "bad.csv"
+    good.write_text("u,y\n" + "\n".join(f"{i % 3},{i % 5}" for i in range(50)) + "\n")
+    bad.write_text("u,y\n1,2\nthree,4\n")
+    n = len(ui.session.data.items)
+    click_side(page, "File", text=True)
+    ui.sidebar.import_ts.value = 0.01
+    def import_input():  # the import button's file input (the button is made anew after each upload)
+        return page.locator(f"#file_upload_{handle_uuid(ui.sidebar.upload)}")
+    import_input().set_input_files(str(good))
+    wait_for(lambda: len(ui.session.data.items) == n + 1, 30, what="the good file imported")
+    wait_for(lambda: import_input().count() == 1, 30, what="the new import button")
+    import_input().set_input_files(str(bad))
+    wait_for(lambda: page.get_by_text("Import bad.csv").count() > 0, 30, what="the error notification")
+    # no notification keeps a spinner: both uploads' "Uploading ..." notifications are finished
+    wait_for(lambda: page.locator(".mantine-Notification-root[data-loading]").count() == 0
+             and page.get_by_text("Uploading").count() == 0, 30,
+             what="no upload notification with a spinner left")
+    err = page.locator(".mantine-Notification-root", has_text="Import bad.csv")
+    err.locator(".mantine-Notification-closeButton").click()
+    wait_for(lambda: page.get_by_text("Import bad.csv").count() == 0, 20, what="the error notification closed")
+    _shot(page, "uploads-finished")
