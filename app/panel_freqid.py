@@ -72,7 +72,11 @@ class FreqidPanel(ToolPanel):
                 fd = cast("FrequencyItem", self.ui.actions.item(self.chosen(self.data))).data
                 self.domain.value = "discrete" if fd.Ts else "continuous"
                 self._default_interval(fd)
-                self.weight_fd = None   # a weight belongs to its data set
+                # a weight belongs to its data set: an "advanced" weight made for the previous
+                # data is dropped and the weighting goes back to the default (issue 30 item 8)
+                self.weight_fd = None
+                if self.weight.value == "advanced":
+                    self.weight.value = "inverse"
             except DataError:
                 pass
 
@@ -102,7 +106,8 @@ class FreqidPanel(ToolPanel):
         return None
 
     def _default_interval(self, fd: FreqData) -> None:
-        """The editor's interval inside the data: the middle decade of its band (log scale)."""
+        """The editor's interval inside the data: the middle decade of its band (log scale), and
+        "shape at ω" at the interval's middle (log scale), so that *shape* works at once."""
         w = np.asarray(fd.omega, float)
         w = w[w > 0]
         if w.size < 2:
@@ -111,6 +116,7 @@ class FreqidPanel(ToolPanel):
         mid = 0.5 * (lo + hi)
         half = min(0.5, 0.25 * (hi - lo))
         self.wa.value, self.wb.value = float(f"{10 ** (mid - half):.4g}"), float(f"{10 ** (mid + half):.4g}")
+        self.wdrag.value = float(f"{10 ** mid:.4g}")
 
     def _save_weight(self) -> str:
         if self.weight_fd is None:
@@ -120,7 +126,9 @@ class FreqidPanel(ToolPanel):
         return f"weight {item.name!r} on the frequency board"
 
     # -- fit ----------------------------------------------------------------------------------------
-    def options(self) -> dict[str, Any]:
+    def options(self, fid: str | None = None) -> dict[str, Any]:
+        """The fit's keyword options; ``fid``: the data they are for (an advanced weight is checked
+        against its frequencies here, before the model dialog, not by the fit after it)."""
         opts: dict[str, Any] = {"domain": self.domain.value, "iterations": int(self.iters.value),
                                 "tol": 10.0 ** float(self.tol.value)}
         if self.method.value == "least squares":
@@ -132,15 +140,27 @@ class FreqidPanel(ToolPanel):
                 if wid is None:
                     raise DataError("advanced weighting: load a weight in the editor first")
                 self.weight_fd = cast("FrequencyItem", self.ui.actions.item(wid)).data
+            if fid is not None:
+                self._check_weight(self.weight_fd, cast("FrequencyItem", self.ui.actions.item(fid)))
             opts["weight"] = self.weight_fd
         else:
             opts["weight"] = w
         return opts
 
+    @staticmethod
+    def _check_weight(w: FreqData, fd_item: FrequencyItem) -> None:
+        """Refuse an advanced weight that is not on the data's frequency grid."""
+        fd = fd_item.data
+        if w.K != fd.K or not np.allclose(w.omega, fd.omega, rtol=1e-12, atol=0):
+            raise DataError(f"advanced weighting: the weight has {w.K} frequencies from {w.omega.min():.4g} to "
+                            f"{w.omega.max():.4g} rad/s, not those of {fd_item.name!r} ({fd.K} from "
+                            f"{fd.omega.min():.4g} to {fd.omega.max():.4g}); load a weight made for this data "
+                            "in the editor, or choose the weighting 'inverse' or 'none'")
+
     def _run(self) -> None:
         try:
             fid = self.chosen(self.data, what="frequency data set")
-            opts = self.options()
+            opts = self.options(fid)
         except Exception as e:  # a refusal of the inputs (or a bug): nothing runs
             self.ui.fault(e, "FREQID")
             return
@@ -158,7 +178,8 @@ class FreqidPanel(ToolPanel):
         self.modal = m = self.gui.add_modal("FREQID: the new model")
         with m:
             self.name = self.gui.add_text("name", last.get("name", ""))
-            self.desc = self.gui.add_text("description", last.get("description", ""))
+            # the description is this model's own: not the previous model's (issue 30 item 8)
+            self.desc = self.gui.add_text("description", "")
             self.w_from = self.gui.add_number("evaluate from ω (rad/s)", lo, min=0.0, step=lo / 10)
             self.w_to = self.gui.add_number("evaluate to ω (rad/s)", hi, min=0.0, step=hi / 100)
             ok = self.gui.add_button("put the new model on the board", icon=viser.Icon.CHECK, color="green")

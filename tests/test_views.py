@@ -183,10 +183,12 @@ def test_freqid_weight_and_criterion():
     W = FreqData(w, 1 / np.abs(_H([0, 0.5], [1, -0.9], w)), Ts=TS)
     fig = vf.weight(W, intervals=[(0.2, 0.5)])
     assert len(fig.data) == 1 and len(fig.layout.shapes) == 3  # band + 2 markers
-    # issue 13 defect: on the log axis the band sits at log10 of the interval (not at raw rad/s)
+    # on a log axis plotly places shapes in data units (issue 30 item 2: log10 drew them a decade
+    # off) and annotations in log10 units
     band = fig.layout.shapes[0]
-    assert (band.x0, band.x1) == pytest.approx((np.log10(0.2), np.log10(0.5)))
-    assert [s.x0 for s in fig.layout.shapes[1:]] == pytest.approx([np.log10(0.2), np.log10(0.5)])
+    assert (band.x0, band.x1) == pytest.approx((0.2, 0.5))
+    assert [s.x0 for s in fig.layout.shapes[1:]] == pytest.approx([0.2, 0.5])
+    assert fig.layout.annotations[0].x == pytest.approx(np.log10(0.2))
     c = vf.criterion([1.0, 0.1, 0.05])
     np.testing.assert_allclose(c.data[0].y, [1, 0.1, 0.05])
     assert c.layout.yaxis.type == "log"

@@ -40,11 +40,13 @@ def weight(w: FreqData, intervals: Sequence[tuple[float, float]] = (), data: Fre
                              line=dict(color="#d62728"), marker=dict(size=3)))
     for k, (lo, hi) in enumerate(intervals):
         need(float(lo) > 0 and float(hi) > 0, "the editor's interval must lie at positive frequencies")
-        # shapes on a log axis are placed in log10 units (raw rad/s put them decades off)
-        fig.add_vrect(x0=np.log10(float(lo)), x1=np.log10(float(hi)), fillcolor="#ff7f0e", opacity=0.15,
-                      line_width=0, annotation_text=f"interval {k + 1}", annotation_position="top left")
+        # plotly's rule on a log axis: a shape's x0/x1 are data (ω; plotly.js maps them with d2r),
+        # an annotation's x is log10(ω) (issue 30 item 2: log10 shapes drew the band a decade off)
+        fig.add_vrect(x0=float(lo), x1=float(hi), fillcolor="#ff7f0e", opacity=0.15, line_width=0)
+        fig.add_annotation(x=float(np.log10(float(lo))), xref="x", y=1.0, yref="paper", yanchor="top",
+                           xanchor="left", text=f"interval {k + 1}", showarrow=False)
         for x in (lo, hi):
-            fig.add_vline(x=np.log10(float(x)), line=dict(color="#ff7f0e", width=1, dash="dash"))
+            fig.add_vline(x=float(x), line=dict(color="#ff7f0e", width=1, dash="dash"))
     fig.update_xaxes(type="log", title_text="ω (rad/s)")
     fig.update_yaxes(type="log")
     return style(fig, title, "weight", height=340)
