@@ -535,7 +535,7 @@ class ModelItem(Item):
             lines.append(f"evaluated from {self.omega_range[0]:.4g} to {self.omega_range[1]:.4g} rad/s")
         lines.append(f"method: {e.method}")
         if e.settings:
-            lines.append("settings: " + ", ".join(f"{k} = {v}" for k, v in e.settings.items()))
+            lines.append("settings: " + ", ".join(_setting_text(e.method, k, v) for k, v in e.settings.items()))
         if e.data_name:
             lines.append(f"data: {e.data_name}")
         lines.append(f"fit: {_fmt(e.fit)} %" if e.fit is not None else "fit: —")
@@ -554,6 +554,14 @@ class ModelItem(Item):
         if dropped:
             lines.append(f"not stored in session files: {', '.join(dropped)}")
         return lines
+
+
+def _setting_text(method, key, value):
+    """One setting as the model information shows it."""
+    if str(method).startswith("orttool") and key == "initial_conditions" and isinstance(value, (list, tuple)):
+        # the engine counts initial conditions from 0; the user reads them from 1 (ORTTOOL's field and plot)
+        return f"initial conditions (numbered from 1) = {[int(i) + 1 for i in value]}"
+    return f"{key} = {value}"
 
 
 def _check_range(omega_range, model):

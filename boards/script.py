@@ -253,6 +253,10 @@ def _script(session, data_line, created_kinds):
             lines.append(f"# s.{e.op}(...) could not be recorded ({e.unstorable}); the replay differs from here on")
             continue
         call = _call(w, Session, e)
+        if e.op == "fit_orttool" and isinstance(e.kwargs.get("initial_conditions"), (list, tuple)):
+            shown = ", ".join(str(int(i) + 1) for i in e.kwargs["initial_conditions"])
+            lines.append(f"# initial_conditions: the engine's indices, from 0 (ORTTOOL's panel and plot number "
+                         f"them from 1: {shown})")
         names = [_name_for(w, session, i, counts, kind=created_kinds.get(i)) for i in e.created]
         if len(names) == 1 and e.returns_created:
             lines.append(f"{names[0]} = {call}")

@@ -91,3 +91,27 @@ def test_advanced_weight_on_other_frequencies_is_refused_before_the_dialog(mock_
     mock_ui.fault = lambda e, title="", **k: errors.append(str(e))
     p._run()
     assert not dialogs and errors and "load a weight made for this data" in errors[0]
+
+
+# -- item 7: initial-condition indices read from 1 ----------------------------------------------------
+def test_initial_conditions_are_numbered_from_1_where_the_user_reads_them(mock_ui):
+    p = mock_ui.open_tool("orttool")
+    p.src.value = "Laguerre"
+    p.n.value = 4
+    p._ic_test()
+    # the plot numbers the conditions from 1 (its bars' x) ...
+    assert list(p.plots["ic"].figure.data[0].x)[0] == 1
+    p.ic.value, p.ic_idx.value = "chosen", "1, 3, 4"
+    assert p.ic_option() == [0, 2, 3]   # the engine's indices
+    item = mock_ui.actions.orttool(data_id=p.chosen(p.data), poles=p.basis_poles(), n=4,
+                                   initial_conditions=p.ic_option())
+    # ... the model information as the field ...
+    info = item.info()
+    assert "initial conditions (numbered from 1) = [1, 3, 4]" in info
+    assert "initial_conditions = [0, 2, 3]" not in info
+    # ... and the script keeps the engine's indices, saying so
+    script = mock_ui.session.to_script()
+    lines = script.splitlines()
+    k = next(i for i, line in enumerate(lines) if "fit_orttool(" in line)
+    assert "initial_conditions=[0, 2, 3]" in lines[k]
+    assert lines[k - 1].startswith("# initial_conditions: the engine's indices, from 0") and "1, 3, 4" in lines[k - 1]
