@@ -493,3 +493,23 @@ def test_garbage_never_crashes(ext):
                 fn()
             except DataError:
                 pass
+
+
+@pytest.mark.parametrize("bad, words", [
+    ("three,4", ["data row 21", "'u'", "'three'"]),        # text in a number
+    ("3,4,5", ["data row 21", "3 fields"]),               # a row too long
+    ("3,nan", ["data row 21", "'y'"]),                    # NaN
+])
+def test_csv_error_rows_are_counted_as_the_user_counts_data_rows(bad, words):
+    """Issue 30 item 8: the 21st data row is "data row 21" (numpy's messages said "row 20")."""
+    text = "u,y\n" + "".join(f"{i},{i % 3}\n" for i in range(20)) + bad + "\n"
+    with pytest.raises(DataError) as ei:
+        bio.load_time_data(text.encode(), filename="x.csv", Ts=1.0)
+    for w in words:
+        assert w in str(ei.value)
+    assert "row 20" not in str(ei.value)
+
+
+def test_csv_quoted_numbers_are_read():
+    d = bio.load_time_data(b'u,y\n"1","2"\n"3","4"\n', filename="q.csv", Ts=1.0)
+    np.testing.assert_array_equal(d.y, [2.0, 4.0])

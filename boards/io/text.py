@@ -1,7 +1,6 @@
 """CSV and text tables: ``# key = value`` metadata lines, header, numbers; typed matrices."""
 from __future__ import annotations
 
-import io
 import re
 import warnings
 
@@ -56,7 +55,7 @@ def _table(data, name):
         raise DataError(f"file {name!r} has no data rows")
     first = lines[0]
     delim = "," if "," in first else (";" if ";" in first else ("\t" if "\t" in first else None))
-    fields = [f.strip().strip('"').strip("'") for f in (first.split(delim) if delim else first.split())]
+    fields = _fields(first, delim)
     header = None
     if any(_not_number(f) for f in fields):
         header = fields
@@ -67,13 +66,12 @@ def _table(data, name):
         raise DataError(f"file {name!r} has a header row but no data rows")
     ncol = len(fields)
     arr = _fast_table(body, delim, ncol)
-    try:
-        if arr is None:  # not a clean numeric table: numpy's parser names the bad row and column
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                arr = np.loadtxt(io.StringIO("\n".join(body)), delimiter=delim, ndmin=2, dtype=float)
-    except ValueError as exc:
-        raise DataError(f"file {name!r}: {exc} (rows counted from the first data row)") from None
+    if arr is None:  # not a clean numeric table: name its first bad row as the user counts them
+        bad = _bad_row(body, delim, ncol, header)
+        if bad:
+            raise DataError(f"file {name!r}: {bad}")
+        # every field is a number (some quoted): read them one by one
+        arr = np.array([[float(f) for f in _fields(ln, delim)] for ln in body], dtype=float).reshape(len(body), ncol)
     if arr.shape[1] != ncol:
         raise DataError(f"file {name!r}: the header has {ncol} columns but the rows have {arr.shape[1]}")
     if not np.all(np.isfinite(arr)):
@@ -81,6 +79,27 @@ def _table(data, name):
         col = header[c] if header else f"column {c + 1}"
         raise DataError(f"file {name!r}: {col!r} contains NaN or inf at data row {r + 1}; only finite numbers are accepted")
     return header, arr, meta
+
+
+def _fields(line, delim):
+    """The fields of one row, stripped of blanks and quotes."""
+    return [f.strip().strip('"').strip("'") for f in (line.split(delim) if delim else line.split())]
+
+
+def _bad_row(body, delim, ncol, header):
+    """The first data row with a wrong number of fields or a field that is not a number, said with
+    the row counted from 1 at the first data row (numpy's own messages count from 0), or None."""
+    for r, ln in enumerate(body, start=1):
+        fields = _fields(ln, delim)
+        if len(fields) != ncol:
+            return (f"data row {r} (counted from 1 after the header) has {len(fields)} field{'' if len(fields) == 1 else 's'}, the "
+                    f"{'header' if header else 'first row'} has {ncol}; every row needs one number per column")
+        for c, f in enumerate(fields):
+            if _not_number(f):
+                col = repr(header[c]) if header else f"column {c + 1}"
+                return (f"data row {r} (counted from 1 after the header), {col}: {f[:40]!r} is not a number; "
+                        "only numbers are accepted below the header")
+    return None
 
 
 def _fast_table(body, delim, ncol):
