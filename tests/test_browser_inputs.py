@@ -114,27 +114,44 @@ def test_the_same_file_again_after_an_error_is_imported(desk, tmp_path):
     _shot(page, "reimport")
 
 
+
 def test_upload_notifications_finish_and_the_error_closes(desk, tmp_path):
-    """Issue 30 item 1: viser's "Uploading X" notification finishes for a good and a bad file (the
-    import button is made anew after each upload, so its own finish never reached the page), and
-    the bad file's error notification can be closed."""
+    """Issue 30 items 1 and 8: viser's "Uploading X" notification finishes for every upload (the
+    import button is made anew after each upload, so its own finish never reached the page), the
+    bad file's error notification can be closed, and "Ts of imported data" (for the next time-data
+    file) is left as typed by a frequency import and used by the next time-data import."""
     from app.viser_compat import handle_uuid
 
     page, ui = desk.page, desk.ui
-    good, bad = tmp_path / "good.csv", tmp_path / "bad.csv"
+    good, bad, frf = tmp_path / "good.csv", tmp_path / "bad.csv", tmp_path / "frf.csv"
     good.write_text("u,y\n" + "\n".join(f"{i % 3},{i % 5}" for i in range(50)) + "\n")
     bad.write_text("u,y\n1,2\nthree,4\n")
-    n = len(ui.session.data.items)
+    w = np.logspace(-1, 1, 30)
+    H = 1 / (1j * w + 1)
+    frf.write_text("omega,real,imag\n" + "".join(f"{a},{b.real},{b.imag}\n" for a, b in zip(w, H)))
+    n, nf = len(ui.session.data.items), len(ui.session.frequency.items)
     click_side(page, "File", text=True)
-    ui.sidebar.import_ts.value = 0.01
+
     def import_input():  # the import button's file input (the button is made anew after each upload)
         return page.locator(f"#file_upload_{handle_uuid(ui.sidebar.upload)}")
-    import_input().set_input_files(str(good))
+
+    def upload(path):
+        wait_for(lambda: import_input().count() == 1, 30, what="the import button")
+        import_input().set_input_files(str(path))
+
+    field = page.get_by_label("Ts of imported data (s; 0 = from the file)")
+    field.fill("0.02")
+    field.press("Enter")
+    wait_for(lambda: ui.sidebar.import_ts.value == 0.02, 30, what="the typed Ts on the server")
+    upload(frf)
+    wait_for(lambda: len(ui.session.frequency.items) == nf + 1, 30, what="the frequency file imported")
+    assert ui.sidebar.import_ts.value == 0.02 and field.input_value() == "0.02"
+    upload(good)
     wait_for(lambda: len(ui.session.data.items) == n + 1, 30, what="the good file imported")
-    wait_for(lambda: import_input().count() == 1, 30, what="the new import button")
-    import_input().set_input_files(str(bad))
+    assert ui.session.data.items[-1].data.Ts == 0.02
+    upload(bad)
     wait_for(lambda: page.get_by_text("Import bad.csv").count() > 0, 30, what="the error notification")
-    # no notification keeps a spinner: both uploads' "Uploading ..." notifications are finished
+    # no notification keeps a spinner: every upload's "Uploading ..." notification is finished
     wait_for(lambda: page.locator(".mantine-Notification-root[data-loading]").count() == 0
              and page.get_by_text("Uploading").count() == 0, 30,
              what="no upload notification with a spinner left")
