@@ -679,3 +679,13 @@ def test_siso_indirect_reports_the_cor_4_2_guarantee():
         yu = lsim(loop_ss(G, C), np.column_stack([0 * r1, r1]))
         est = cl.indirect(TimeData(yu[:, 1], yu[:, 0], r1=r1), C, ARX(3, 3, 1))
         assert est.details["stabilized"] and est.details["stabilized_guaranteed"] is expected
+
+
+def test_object_S_with_a_delay_hints_nk_0():
+    """Issue 30 item 8: the object S (r1 -> u) responds to r1 at once; fitted with the default nk = 1
+    its feedthrough is singular and the message says to choose nk = 0."""
+    K, n = CONTROLLERS["static"]
+    d = loop_data(P, K, True, False)
+    with pytest.raises(DataError, match=r"singular direct feedthrough.*The object S \(r -> u\) needs a direct "
+                                        r"term: choose nk=0 for the structure ARX \(got nk=1\)"):
+        cl.indirect(d, K, ARX(n, n), object="S")

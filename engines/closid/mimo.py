@@ -409,7 +409,13 @@ def indirect(sig: MSig, ctrl: MCtrl, structure: Structure, obj: str | None, tol:
     cb(0.9, "plant from the object ([DY] Prop. 3.1)")
     formula = {"GS": "P = G (I - C G)^-1", "S": "P = C^+ (S^-1 - I)", "T": "P = T (I - T)^-1 C^+",
                "CS": "P = Q^-1 - C^-1  (= C^-1 [(Q C^-1)^-1 - I])"}[obj]
-    G, n0, n1 = reconstruct(obj, R, ctrl, tol)
+    try:
+        G, n0, n1 = reconstruct(obj, R, ctrl, tol)
+    except DataError as exc:
+        if obj not in ("S", "CS"):
+            raise
+        # S (r1 -> u) and CS (r2 -> u) are inverted, and u responds to r at once: say what to change
+        raise DataError(f"indirect: {exc}{_feedthrough_hint(structure, f'The object {obj} (r -> u)')}") from None
     g, why, stab, rad = stability_report(obj, R, G, ctrl)
     return _finish(sig, "closid.indirect", G, est,
                    {"structure": struct_settings, "controller": ctrl.settings(), "tol": tol, "object": obj},
@@ -614,20 +620,23 @@ def _factor_structure(structure: Structure) -> tuple[Structure, str]:
     return structure, "as the structure gives it"
 
 
-def _feedthrough_hint(structure: Structure) -> str:
-    """What to choose when the fitted ``D`` factor has a singular feedthrough."""
+def _feedthrough_hint(structure: Structure, what: str = "The factor D (x -> u)") -> str:
+    """What to choose when a fitted transfer that needs a direct term (the coprime factor ``D``,
+    the indirect objects S and CS, each ``u`` responding to ``r`` at once) has a singular one."""
     if hasattr(structure, "nk"):
         nk = np.atleast_1d(np.asarray(structure.nk))
         if np.any(nk > 0):
-            return (f". The factor D (x -> u) needs a direct term: choose nk=0 for the structure "
+            return (f". {what} needs a direct term: choose nk=0 for the structure "
                     f"{type(structure).__name__} (got nk={structure.nk!r})")
-        return (f". The factor D (x -> u) needs a direct term, which this {type(structure).__name__} "
-                "fit did not find: excite more, or try N4SID(nx) (its feedthrough is turned on here)")
+        return (f". {what} needs a direct term, which this {type(structure).__name__} "
+                "fit did not find: excite more, or try N4SID(nx) with its feedthrough on")
     from ..estimate.subspace import N4SID
     if isinstance(structure, N4SID):
-        return (". The factor D (x -> u) needs a full-rank feedthrough; N4SID's was estimated "
+        if not structure.feedthrough:
+            return f". {what} needs a direct term: choose N4SID(nx, feedthrough=True)"
+        return (f". {what} needs a full-rank feedthrough; N4SID's was estimated "
                 "rank deficient: check nx and the excitation")
-    return (f". The factor D (x -> u) needs a direct term: choose a structure with a feedthrough "
+    return (f". {what} needs a direct term: choose a structure with a feedthrough "
             f"(N4SID(nx), or ARX/FIR/OE with nk=0), not {type(structure).__name__} without one")
 
 
