@@ -19,6 +19,12 @@ def build_parser() -> argparse.ArgumentParser:
         prog="identboard",
         description="identboard: a browser workbench for identification for control "
                     "(CLOSID, FREQID, ORTTOOL, robust RST design). Open the printed address in a browser.",
+        # the subcommand is dispatched by main() before this parser runs: say it here, or --help hides it
+        epilog="other commands:\n"
+               "  identboard export-script SESSION.idb -o FILE.py\n"
+               "                        write a session file as a Python script that replays it\n"
+               "                        (identboard export-script --help for more)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--host", default="127.0.0.1",
                    help="address to bind (default 127.0.0.1, loopback only; 0.0.0.0 for a LAN classroom)")

@@ -115,3 +115,31 @@ def test_initial_conditions_are_numbered_from_1_where_the_user_reads_them(mock_u
     k = next(i for i, line in enumerate(lines) if "fit_orttool(" in line)
     assert "initial_conditions=[0, 2, 3]" in lines[k]
     assert lines[k - 1].startswith("# initial_conditions: the engine's indices, from 0") and "1, 3, 4" in lines[k - 1]
+
+
+# -- item 8: the command line's help names export-script -------------------------------------------------
+def test_help_lists_export_script(capsys):
+    from app.__main__ import main
+
+    with pytest.raises(SystemExit) as ei:
+        main(["--help"])
+    assert ei.value.code == 0
+    out = capsys.readouterr().out
+    assert "identboard export-script SESSION.idb -o FILE.py" in out
+
+
+def test_readme_says_how_to_open_a_session_file_headless(tmp_path):
+    import pathlib
+    import re
+
+    from boards import Session
+
+    text = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
+    said = re.search(r'`s = Session\.load\("my-session\.idb"\)`', text)
+    assert said, "the README names Session.load for an .idb file"
+    # what it says works: a saved session opens headless with its boards
+    path = tmp_path / "my-session.idb"
+    Session.demo().save(path)
+    s = Session.load(path)
+    assert {"data", "frequency", "controller", "model"} <= set(s.boards)
+    assert s.boards["data"].items[0].data.N > 0 and s.boards["controller"].items[0].lti is not None
