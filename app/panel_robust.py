@@ -221,10 +221,13 @@ class RobustPanel(ToolPanel):
         im, cmp = r.result, r.comparison
         th = ", ".join(f"{q:.4g} ± {sd:.2g}" for q, sd in zip(im.theta_Q, im.std))
         poles = ", ".join(f"{z:.4f}" for z in im.poles_after)
-        self.t9.content = (f"θ̂_Q = ({th})\n\nSTD(e_u): {cmp.std_before:.4g} → {cmp.std_after:.4g} "
+        warn = f"**{r.caveat}**\n\n" if r.caveat else ""
+        self.t9.content = (f"{warn}θ̂_Q = ({th})\n\nSTD(e_u): {cmp.std_before:.4g} → {cmp.std_after:.4g} "
                            f"(**{100 * cmp.reduction:.1f} % lower**, {r.kind}; the paper: 19 % on its maglev)\n\n"
                            f"nominal closed-loop poles unchanged (max shift {im.pole_shift:.1e}): {poles}\n\n"
                            f"controller {r.item.name!r} on the controller board")
         self.show_figure("eu", views.robust.unmodeled_responses(cmp, before=self.loop_ctrl.value.rsplit(" · ", 1)[0],
                                                                 after=r.item.name, kind=r.kind))
-        return f"controller {r.item.name!r} on the controller board"
+        if r.caveat:   # said where the user looks now, not only in the step's text
+            self.ui.notify("Step 9", r.caveat, error=True)
+        return f"controller {r.item.name!r} on the controller board" + (f" ({r.caveat})" if r.caveat else "")

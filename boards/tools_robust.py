@@ -80,6 +80,21 @@ class RobustInternalModel:
     comparison: Any
     kind: str
     data_item: Any = None
+    #: "" or why the result is to be read with care (θ̂2 failed step 8's check of steps 2-4)
+    caveat: str = ""
+
+
+def _reestimate_caveat(model):
+    """What step 9 must say when its plant model θ̂2 failed the step-4 check in step 8 (the paper
+    then repeats step 2 with another structure or order; step 9 runs, but says so)."""
+    det = (model.estimate.details or {}) if model.estimate is not None else {}
+    if det.get("validation_close") is not False:
+        return ""
+    delta = det.get("validation_delta")
+    at = f" (delta = {delta:.3g})" if isinstance(delta, (int, float)) else ""
+    return (f"caution: the plant model '{model.name}' failed step 8's pole comparison{at}: its dominant closed-loop "
+            "poles differ from the data filter's, and step 8 says to repeat step 2 with another model structure "
+            "or order; step 9 ran on it as asked, so θ̂_Q and the STD(e_u) figures rest on that model")
 
 
 def _maglev(**kw):
@@ -373,6 +388,7 @@ class RobustTools(SessionHost):
         if theta2 is None:
             raise DataError(f"model '{m.name}' has no parameters; re-estimate the plant from the second experiment "
                             "(steps 2-4) first")
+        caveat = _reestimate_caveat(m)
         rst = robust.as_rst("controller", c.controller, d.data.Ts)
         for what, fixed, pol in (("R_fix", Rfix, rst.R), ("S_fix", Sfix, rst.S)):
             f = np.atleast_1d(np.asarray(fixed, float))
@@ -408,7 +424,7 @@ class RobustTools(SessionHost):
             desc = (f"internal-model controller (12), deg Q = {deg_q}, R_fix = {np.atleast_1d(Rfix).tolist()}, "
                     f"S_fix = {np.atleast_1d(Sfix).tolist()}; θ̂_Q = ({th}); STD(e_u) {cmp.std_before:.4g} -> "
                     f"{cmp.std_after:.4g} ({100 * cmp.reduction:.1f} % lower, {kind}); nominal closed-loop poles "
-                    f"unchanged (max shift {im.pole_shift:.1e})")
+                    f"unchanged (max shift {im.pole_shift:.1e})" + (f". {caveat}" if caveat else ""))
             item = ControllerItem(new_rst, Ts=d.data.Ts, name=nm, description=desc,
                                   origin=f"internal-model step 9 from data '{d.name}', controller '{c.name}', "
                                          f"model '{m.name}'")
@@ -422,6 +438,8 @@ class RobustTools(SessionHost):
                 self.add(data_item)
             self._log(f"robust_internal_model data='{d.name}' controller='{c.name}' model='{m.name}' deg_q={deg_q} "
                       f"Rfix={np.atleast_1d(Rfix).tolist()} Sfix={np.atleast_1d(Sfix).tolist()} -> '{item.name}' "
-                      f"({item.id}), STD(e_u) {cmp.std_before:.4g} -> {cmp.std_after:.4g} ({kind})")
-        return RobustInternalModel(item=item, result=im, comparison=cmp, kind=kind, data_item=data_item)
+                      f"({item.id}), STD(e_u) {cmp.std_before:.4g} -> {cmp.std_after:.4g} ({kind})"
+                      + (f"; {caveat}" if caveat else ""))
+        return RobustInternalModel(item=item, result=im, comparison=cmp, kind=kind, data_item=data_item,
+                                   caveat=caveat)
 

@@ -551,6 +551,8 @@ def test_robust_panel_steps_reach_a_robust_controller(mock_ui):
     p.step9()
     q = [i for i in mock_ui.session.controllers if i.name == "Q-controller"]
     assert len(q) == 1 and _shown(p, "eu") and "% lower" in p.t9.content
+    # issue 30 item 8: step 9 on a θ̂2 that failed step 8's check says so
+    assert ("failed step 8's pole comparison" in p.t9.content) == (not p.state["r8"].validation.close)
 
 
 def test_evaluation_panel_draws_every_checked_view(mock_ui):

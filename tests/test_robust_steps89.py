@@ -204,3 +204,19 @@ def test_unmodeled_responses_view_draws_the_engine_numbers(demo):
     np.testing.assert_array_equal(fig.data[0].y, c.e_before)
     np.testing.assert_array_equal(fig.data[1].x, c.t)
     assert f"{100 * c.reduction:.1f} % lower" in fig.layout.title.text
+
+
+def test_step9_says_when_theta2_failed_the_step8_check(demo):
+    """Issue 30 item 8: step 8 said "not close ... repeat step 2"; step 9 on that model runs (the
+    user asked for it) and says so: in its result, the controller's description and the log."""
+    s, d, k, d2, r8, r9 = demo
+    assert not r8.validation.close   # the demo's θ̂2 (seed 2) fails the comparison: the issue's case
+    assert "failed step 8's pole comparison" in r9.caveat and "repeat step 2" in r9.caveat
+    assert r9.caveat in r9.item.description
+    assert any("failed step 8" in line for line in s.log)
+    # a θ̂2 that passed its check: no caveat
+    s = Session.from_bytes(s.to_bytes())
+    m = s.find(r8.item.id)
+    m.estimate.details["validation_close"] = True
+    r = s.robust_internal_model(d2.id, k.id, m.id, deg_q=1, name="Q on a checked model")
+    assert r.caveat == "" and "caution" not in r.item.description
