@@ -133,7 +133,10 @@ class ScanControls:
     def summary(sc: Scan, top: int = 8) -> str:
         ok = sorted((i for i, r in enumerate(sc.table) if r["error"] is None), key=lambda i: sc.table[i]["criterion"])
         failed = sum(r["error"] not in (None, "cancelled") for r in sc.table)
-        head = f"**{sc.family} scan, {len(sc.table)} candidates**" + (" — **cancelled**" if sc.cancelled else "")
+        head = f"**{sc.family} scan, {len(sc.table)} candidates**"
+        if sc.cancelled:
+            ran = sum(r["error"] != "cancelled" for r in sc.table)
+            head += f" — **cancelled** after {ran} of {len(sc.table)} candidates"
         if failed:
             head += f" · {failed} failed (see their rows)"
         lines = [head, "", "| row | orders | d | " + sc.criterion + " | fit % |", "|---|---|---|---|---|"]

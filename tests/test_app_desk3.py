@@ -143,3 +143,16 @@ def test_readme_says_how_to_open_a_session_file_headless(tmp_path):
     s = Session.load(path)
     assert {"data", "frequency", "controller", "model"} <= set(s.boards)
     assert s.boards["data"].items[0].data.N > 0 and s.boards["controller"].items[0].lti is not None
+
+
+# -- item 8: a cancelled scan's table says how many candidates ran ------------------------------------
+def test_cancelled_scan_table_says_how_many_candidates_ran():
+    from app.scan_controls import ScanControls
+    from engines.estimate.select import scan
+    from tests.test_select import oe_data
+
+    sc = scan(oe_data(3, 300), "OE", nb=range(1, 4), nf=range(1, 4), nk=1, progress=lambda f, m: False)
+    ran = sum(r["error"] != "cancelled" for r in sc.table)
+    assert sc.cancelled and 1 <= ran < 9
+    head = ScanControls.summary(sc).splitlines()[0]
+    assert f"**cancelled** after {ran} of 9 candidates" in head

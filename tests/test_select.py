@@ -284,3 +284,52 @@ def test_data_travel_once_per_worker(monkeypatch):
         s = scan(oe_data(2, 300), "OE", nb=range(1, 4), nf=range(1, 4), nk=1, executor=ex)
     assert len(s.table) == 9 and all(r["error"] is None for r in s.table)
     assert _Counted.n == 2  # two workers, nine candidates: the data were sent twice
+
+
+def _counts(seen, total):
+    return [int(m.split(": ")[1].split(" of ")[0]) for _f, m in seen if f" of {total} " in m]
+
+
+def test_progress_per_candidate_on_a_thread_pool(monkeypatch):
+    """Issue 30 item 8: on a pool of two workers the progress went 0 -> 50 % -> done (one report
+    per worker's chunk); now it counts the candidates as the workers finish them."""
+    import time
+
+    run = select._run_candidates
+
+    def slow(*a):   # candidates that take longer than the scan's 0.2 s look at the counts
+        time.sleep(0.25)
+        return run(*a)
+    monkeypatch.setattr(select, "_run_candidates", slow)
+    seen = []
+    with ThreadPoolExecutor(2) as ex:
+        s = scan(oe_data(4, 300), "OE", nb=range(1, 4), nf=range(1, 4), nk=1, executor=ex,
+                 progress=lambda f, m: seen.append((f, m)))
+    counts = _counts(seen, 9)
+    assert not s.cancelled and counts[-1] == 9 and counts == sorted(counts)
+    assert len(set(counts)) >= 4, counts   # the two chunks' ends alone gave two
+
+
+def test_progress_counts_on_a_process_pool():
+    """The same counts from worker processes (shared memory): every candidate counted, in order."""
+    seen = []
+    with ProcessPoolExecutor(2) as ex:
+        s = scan(oe_data(4, 300), "OE", nb=range(1, 4), nf=range(1, 4), nk=1, executor=ex,
+                 progress=lambda f, m: seen.append((f, m)))
+    counts = _counts(seen, 9)
+    assert not s.cancelled and counts and counts[-1] == 9 and counts == sorted(counts)
+    assert all(r["error"] is None for r in s.table)
+
+
+def test_cancel_on_a_pool_stops_the_workers_and_keeps_finished_rows():
+    calls = []
+
+    def progress(frac, msg):
+        calls.append(frac)
+        return False   # stop at the first report
+
+    with ThreadPoolExecutor(2) as ex:
+        s = scan(oe_data(3, 300), "OE", nb=range(1, 5), nf=range(1, 5), nk=1, executor=ex, progress=progress)
+    assert s.cancelled and len(calls) == 1
+    assert all(r["error"] in (None, "cancelled") for r in s.table)
+    assert sum(r["error"] == "cancelled" for r in s.table) >= 1

@@ -445,12 +445,130 @@ def _execute(fn, args_of, cands, executor, report, total, cheap=False):
         chunks = [cands[i:i + size] for i in range(0, len(cands), size)]
         yield from _collect([executor.submit(fn, *shared, ch, pure=False) for ch in chunks], as_completed, report)
         return
+    from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
     from concurrent.futures import as_completed  # type: ignore[assignment]  # dask's in the branch above
 
     k = max(1, min(_n_workers(executor), len(cands)))
     chunks = [cands[i::k] for i in range(k)]  # interleaved: every worker gets small and large orders
     shared = args_of(None)
-    yield from _collect([executor.submit(fn, *shared, ch) for ch in chunks], as_completed, report)
+    # one chunk per worker (the data travel once to each), but progress per candidate: the workers
+    # count into a tally the scan reads while it waits (a chunk's end alone made it 0 -> 50 % -> done)
+    tally: _LocalTally | _SharedTally | None = (
+        _LocalTally(k) if isinstance(executor, ThreadPoolExecutor)
+        else _SharedTally(k) if isinstance(executor, ProcessPoolExecutor) else None)
+    if tally is None:   # another executor: progress at each chunk's end
+        yield from _collect([executor.submit(fn, *shared, ch) for ch in chunks], as_completed, report)
+        return
+    futs = [executor.submit(_run_counted, fn, tally, j + 1, *shared, ch) for j, ch in enumerate(chunks)]
+    yield from _collect_counted(futs, tally, report)
+
+
+class _LocalTally:
+    """Per-chunk candidate counters (slots 1..k) and a stop flag (slot 0), for threads."""
+
+    def __init__(self, k: int) -> None:
+        self.counts = np.zeros(k + 1, np.int64)
+
+    def attach(self) -> np.ndarray | None:
+        return self.counts
+
+    def detach(self) -> None:
+        pass
+
+    def total(self) -> int:
+        return int(self.counts[1:].sum())
+
+    def stop(self) -> None:
+        self.counts[0] = 1
+
+    def close(self) -> None:
+        pass
+
+
+class _SharedTally(_LocalTally):
+    """The same counters in shared memory, for the worker processes of a local process pool
+    (pickled by name; a worker attaches, counts, detaches)."""
+
+    def __init__(self, k: int) -> None:
+        from multiprocessing import shared_memory
+
+        self.k, self._owner = k, True
+        self._shm: Any = shared_memory.SharedMemory(create=True, size=8 * (k + 1))
+        self.name = self._shm.name
+        self.counts = np.ndarray((k + 1,), np.int64, buffer=self._shm.buf)
+        self.counts[:] = 0
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"name": self.name, "k": self.k}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.name, self.k, self._owner, self._shm = state["name"], state["k"], False, None
+
+    def attach(self) -> np.ndarray | None:
+        from multiprocessing import shared_memory
+
+        try:   # (python < 3.13 registers the block with the parent's resource tracker again: a no-op)
+            self._shm = shared_memory.SharedMemory(name=self.name)
+        except FileNotFoundError:   # the scan is over (cancelled) before this chunk started
+            return None
+        return np.ndarray((self.k + 1,), np.int64, buffer=self._shm.buf)
+
+    def detach(self) -> None:
+        if self._shm is not None:
+            self._shm.close()
+            self._shm = None
+
+    def close(self) -> None:
+        if self._owner and self._shm is not None:
+            del self.counts   # the view must go before the block closes
+            self._shm.close()
+            self._shm.unlink()
+            self._shm = None
+
+
+def _run_counted(fn, tally, slot, *args):
+    """``fn(*shared, chunk)`` one candidate at a time, counting each in ``tally[slot]``; stops at
+    the next candidate once the scan set the stop flag (cancelled). Runs in a worker."""
+    *shared, chunk = args
+    counts = tally.attach()
+    if counts is None:
+        return []
+    out = []
+    try:
+        for c in chunk:
+            if counts[0]:
+                break
+            out.extend(fn(*shared, [c]))
+            counts[slot] += 1
+    finally:
+        del counts
+        tally.detach()
+    return out
+
+
+def _collect_counted(futs, tally, report, poll=0.2):
+    """Results of counted chunks as they finish, with ``report`` called per candidate counted in
+    ``tally`` meanwhile; on cancel the workers stop at their next candidate."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    reported, pending = 0, set(futs)
+    try:
+        while pending:
+            done, pending = wait(pending, timeout=poll, return_when=FIRST_COMPLETED)
+            for f in done:
+                yield f.result()
+            n = tally.total()
+            if n > reported:
+                k, reported = n - reported, n
+                if report(k) is False:
+                    tally.stop()
+                    return
+    finally:
+        for f in futs:
+            f.cancel()
+        if pending:
+            tally.stop()
+        tally.close()
 
 
 def _collect(futs, as_completed, report):
