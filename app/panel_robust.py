@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any, cast
 import viser
 
 from engines.data import DataError
+from engines.robust import paper_reduction_text
 
 import figures
 from .panel_base import ToolPanel
@@ -223,7 +224,8 @@ class RobustPanel(ToolPanel):
         poles = ", ".join(f"{z:.4f}" for z in im.poles_after)
         warn = f"**{r.caveat}**\n\n" if r.caveat else ""
         self.t9.content = (f"{warn}θ̂_Q = ({th})\n\nSTD(e_u): {cmp.std_before:.4g} → {cmp.std_after:.4g} "
-                           f"(**{100 * cmp.reduction:.1f} % lower**, {r.kind}; the paper: 19 % on its maglev)\n\n"
+                           f"(**{100 * cmp.reduction:.1f} % lower** at deg Q = {int(self.degq.value)}, {r.kind}; "
+                           f"{paper_reduction_text(int(self.degq.value))})\n\n"
                            f"nominal closed-loop poles unchanged (max shift {im.pole_shift:.1e}): {poles}\n\n"
                            f"controller {r.item.name!r} on the controller board")
         self.show_figure("eu", figures.robust.unmodeled_responses(cmp, before=self.loop_ctrl.value.rsplit(" · ", 1)[0],

@@ -361,7 +361,7 @@ class RobustTools(SessionHost):
         ``data_id`` is the second experiment, ``controller_id`` the controller in its loop (the
         particular solution: R_fix must divide its R and S_fix its S), ``model_id`` the plant
         re-estimated from it (:meth:`robust_reestimate`). Defaults: the paper's ``R_fix = 1``,
-        ``S_fix = 1 + q^-1``, ``deg Q = 1`` (``dim theta_Q = 2``, its 19 % case).
+        ``S_fix = 1 + q^-1``, ``deg Q = 1`` (``dim theta_Q = 2``, its 18.66 % case on the real process).
 
         STD(e_u) before/after: when the second experiment is simulated (it has a scenario), the
         experiment is repeated with the new controller on the same reference and noise and both

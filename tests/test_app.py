@@ -553,6 +553,8 @@ def test_robust_panel_steps_reach_a_robust_controller(mock_ui):
     assert len(q) == 1 and _shown(p, "eu") and "% lower" in p.t9.content
     # issue 30 item 8: step 9 on a θ̂2 that failed step 8's check says so
     assert ("failed step 8's pole comparison" in p.t9.content) == (not p.state["r8"].validation.close)
+    # issue 30 item 9: the paper's figure for this deg Q (dim θ_Q = 2: 18.66 %), not "19 %"
+    assert "18.66 % at deg Q = 1 (dim θ_Q = 2)" in p.t9.content and "19 % on its maglev" not in p.t9.content
 
 
 def test_evaluation_panel_draws_every_checked_view(mock_ui):

@@ -220,3 +220,16 @@ def test_step9_says_when_theta2_failed_the_step8_check(demo):
     m.estimate.details["validation_close"] = True
     r = s.robust_internal_model(d2.id, k.id, m.id, deg_q=1, name="Q on a checked model")
     assert r.caveat == "" and "caution" not in r.item.description
+
+
+def test_the_papers_eu_reductions_are_stated_per_deg_q():
+    # [HVB] §6.5: dim θ_Q = deg Q + 1; 1.7 % at dim 1, 18.66 % at dim 2 (issue 30 item 9)
+    from pathlib import Path
+
+    from engines.robust import HVB_EU_REDUCTION, paper_reduction_text
+
+    assert HVB_EU_REDUCTION == {0: 1.7, 1: 18.66}
+    assert "1.7 % at deg Q = 0 (dim θ_Q = 1)" in paper_reduction_text(0)
+    assert "no deg Q = 3" in paper_reduction_text(3)
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "app.md").read_text(encoding="utf-8")
+    assert "19 % on its maglev with dim θ_Q = 2" not in doc and "18.66 % with dim θ_Q = 2" in doc

@@ -38,7 +38,8 @@ from .rst import closed_loop_poly, PlantStructure, RST, SKIP, unmodeled_response
 from .estimation import compare_poles, data_filter, DataFilter, Ellipsoid, ellipsoid, ellipsoid_from_covariance, filtered_ls, FilteredLS, validate, Validation
 from .region import boundary_poles, DRegion, margin_profile, robust_margin, sample_check, SampleCheck
 from .design import Design, design, diophantine, place
-from .internal_model import internal_model, InternalModel, unmodeled_comparison, UnmodeledComparison
+from .internal_model import (HVB_EU_REDUCTION, internal_model, InternalModel, paper_reduction_text,
+                             unmodeled_comparison, UnmodeledComparison)
 
 __all__ = [
     "RST",
@@ -67,7 +68,7 @@ __all__ = [
     "Design",
     "design",
     "InternalModel",
-    "internal_model",
+    "internal_model", "HVB_EU_REDUCTION", "paper_reduction_text",
     "UnmodeledComparison",
     "unmodeled_comparison",
     "as_rst",

@@ -15,6 +15,29 @@ from .. import display as dsp
 from .tables import poles_row, rst_rows
 
 
+#: [HVB] §6.5's reductions of STD(e_u) by the internal-model controller, measured on the real
+#: magnetic suspension, per deg Q (theta_Q = (q0 .. q_degQ): dim theta_Q = deg Q + 1): 1.7 % with
+#: dim theta_Q = 1 (deg Q = 0), 18.66 % with dim theta_Q = 2 (deg Q = 1), both with R_fix = 1,
+#: S_fix = 1 + q^-1, each against step 7's 0.1704e-4 m
+HVB_EU_REDUCTION = {0: 1.7, 1: 18.66}
+
+
+def paper_reduction_text(deg_q: int) -> str:
+    """How [HVB] §6.5's STD(e_u) reduction compares, for a Q of degree ``deg_q``.
+
+    Examples
+    --------
+    >>> paper_reduction_text(1)
+    'the paper, on the real process: 18.66 % at deg Q = 1 (dim θ_Q = 2)'
+    >>> paper_reduction_text(2)
+    'the paper, on the real process: 1.7 % at deg Q = 0, 18.66 % at deg Q = 1; it reports no deg Q = 2'
+    """
+    if deg_q in HVB_EU_REDUCTION:
+        return f"the paper, on the real process: {HVB_EU_REDUCTION[deg_q]:g} % at deg Q = {deg_q} (dim θ_Q = {deg_q + 1})"
+    return ("the paper, on the real process: " + ", ".join(f"{v:g} % at deg Q = {k}" for k, v in HVB_EU_REDUCTION.items())
+            + f"; it reports no deg Q = {deg_q}")
+
+
 # --------------------------------------------------------------------------------------------
 # steps 8-9: internal model
 # --------------------------------------------------------------------------------------------
