@@ -1,4 +1,4 @@
-"""Command line: ``identboard [--host H] [--port P] [--session FILE] [--dask ADDRESS]`` starts the app;
+"""Command line: ``identboard [--host H] [--port P] [--session FILE] [--workers N] [--dask ADDRESS]`` starts the app;
 ``identboard export-script SESSION.idb -o FILE.py`` writes a session as a Python script."""
 from __future__ import annotations
 
@@ -27,9 +27,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="session file (.idb) to preload for every new browser instead of the demo session")
     p.add_argument("--sessions-dir", default=None, metavar="DIR",
                    help="where per-browser sessions are autosaved (default ~/.identboard/sessions)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="processes that run the tabs' engine work (identifications, fits, scans, ...); "
+                        "default: one per core; 0: everything in the server process")
     p.add_argument("--dask", default=None, metavar="ADDRESS",
-                   help="send order scans to this Dask scheduler (e.g. tcp://10.0.0.5:8786; needs "
-                        "pip install 'identboard[dask]'); default: a local pool of two processes")
+                   help="send every tab's engine work and the order scans to this Dask scheduler (e.g. "
+                        "tcp://10.0.0.5:8786; needs pip install 'identboard[dask]'); default: the local pool")
     return p
 
 
@@ -63,10 +66,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if argv[:1] == ["export-script"]:
         return export_script(argv[1:])
     args = build_parser().parse_args(argv)
+    from boards.compute import default_workers
+
     from .server import serve
 
     return serve(host=args.host, port=args.port, session_file=args.session, sessions_dir=args.sessions_dir,
-                 dask=args.dask)
+                 dask=args.dask, workers=default_workers() if args.workers is None else args.workers)
 
 
 if __name__ == "__main__":

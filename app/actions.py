@@ -68,6 +68,7 @@ class Actions:
         self.on_replace: list[Callable[[Session], object]] = []   # callables(session) after load / reset
         self.lock = threading.RLock()           # one action at a time per session
         self.evaluate_ids: list[str] = []       # items dropped on "evaluation views"
+        self._compute_generation = session.compute.generation   # notices of boards.compute already shown
 
     # -- helpers --------------------------------------------------------------------------------
     def _status(self, msg: str) -> str:
@@ -79,7 +80,18 @@ class Actions:
         if progress is not None and _accepts(fn, "progress"):
             kw["progress"] = progress
         with self.lock:
-            return fn(*args, **kw)
+            try:
+                return fn(*args, **kw)
+            finally:
+                self._compute_notice()
+
+    def _compute_notice(self) -> None:
+        """Say on the status line, once per tab, that the work moved (a Dask cluster went away)."""
+        comp = self.session.compute
+        if comp.generation != self._compute_generation:
+            self._compute_generation = comp.generation
+            if comp.notice:
+                self._status(comp.notice)
 
     def tool(self, step: str, *args: Any, progress: Progress = None, **kw: Any) -> Any:
         """One step of a tool panel: the session method ``step`` (e.g. ``"orttool_iterate"``)."""
@@ -231,6 +243,7 @@ class Actions:
                 self.session.disable_autosave()
                 if new.autosave_dir != os.path.abspath(self.autosave_dir):
                     new.enable_autosave(self.autosave_dir)
+            new.compute = self.session.compute   # the server's pool (boards.compute), not saved in files
             self.session = new
             self.evaluate_ids = []
         for cb in list(self.on_replace):

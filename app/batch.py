@@ -1,48 +1,51 @@
-"""Where the app's batch work (order scans) runs: the Dask scheduler given by ``identboard --dask
-ADDRESS``, otherwise a local process pool of two workers, started at the first scan."""
+"""Where the app's engine work runs: one :class:`boards.compute.Compute` per server, shared by the tabs.
+
+Every tab's session actions (identifications, fits, iterations, reductions, the robust steps,
+bands, experiments; :mod:`boards.compute`) and the order scans' candidates run there: the Dask
+scheduler given by ``identboard --dask ADDRESS``, otherwise a local pool of ``--workers N``
+processes (default one per core, started at the first action; 0 runs everything in the server
+process). A Dask cluster that goes away leaves the work to the local pool; the tabs' status line
+says so (:attr:`Batch.notice`).
+"""
 from __future__ import annotations
 
-import multiprocessing
-import threading
-from concurrent.futures import ProcessPoolExecutor
-
+from boards.compute import Compute, default_workers
 from engines.types import ExecutorLike
 
-#: workers of the local process pool
-LOCAL_WORKERS = 2
+#: workers of the local process pool when not given (one per core)
+LOCAL_WORKERS = default_workers()
 
 
 class Batch:
-    """Callable returning the executor for ``engines.select.scan`` (one per server, shared by the tabs).
+    """Callable returning the executor for ``engines.select.scan`` and holding the sessions' :class:`Compute`.
 
     Parameters
     ----------
     dask : str, optional
         Address of a Dask scheduler; connected at once (DataError if nobody answers there), so that a
         wrong address stops the server at start-up instead of failing in every tab.
+    workers : int, optional
+        Processes of the local pool for the sessions' actions and the scans (0: everything in the
+        server process). None (a program embedding the app, the tests): the actions run in the
+        server process and the scans on a pool of one process per core started at the first scan;
+        the ``identboard`` command passes one per core.
     """
 
-    def __init__(self, dask: str | None = None) -> None:
+    def __init__(self, dask: str | None = None, workers: int | None = None) -> None:
         self.address = dask
-        self._ex: ExecutorLike = None
-        self._lock = threading.Lock()
-        if dask is not None:
-            from engines.estimate.select import dask_client
-
-            self._ex = dask_client(dask)
+        self.compute = Compute(LOCAL_WORKERS if workers is None else workers, dask=dask,
+                               actions=workers is not None or dask is not None)
 
     def __call__(self) -> ExecutorLike:
-        with self._lock:
-            if self._ex is None:
-                # spawn, not fork: the server process runs threads (viser, the tabs' workers)
-                self._ex = ProcessPoolExecutor(LOCAL_WORKERS, mp_context=multiprocessing.get_context("spawn"))
-            return self._ex
+        return self.compute.executor()
+
+    @property
+    def notice(self) -> str | None:
+        """The last change of where the work runs (the Dask fallback), or None."""
+        return self.compute.notice
 
     def describe(self) -> str:
-        return f"Dask scheduler {self.address}" if self.address else f"local process pool ({LOCAL_WORKERS} workers)"
+        return self.compute.describe()
 
     def shutdown(self) -> None:
-        with self._lock:
-            ex, self._ex = self._ex, None
-        if ex is not None:
-            (ex.close if hasattr(ex, "scatter") else lambda: ex.shutdown(wait=False, cancel_futures=True))()
+        self.compute.shutdown()

@@ -45,12 +45,14 @@ class IdentboardApp(SessionsMixin):
     """
 
     def __init__(self, server: viser.ViserServer, session_file: str | None = None, sessions_dir: str | None = None,
-                 dask: str | None = None) -> None:
+                 dask: str | None = None, workers: int | None = None) -> None:
         from boards.session import Session
 
         from .batch import Batch
 
-        self.batch = Batch(dask)       # where order scans run (--dask ADDRESS, else a local pool)
+        # where the tabs' engine work and order scans run (--dask ADDRESS, else a pool of --workers N)
+        self.batch = Batch(dask, workers=workers)
+        self.batch.compute.start()   # the workers import the engines while the first tab connects
         self.server = server
         self.session_file = session_file
         if session_file is not None:
@@ -206,6 +208,7 @@ class IdentboardApp(SessionsMixin):
                 print(f"identboard: client {client.client_id} did not confirm its token: a reload of it "
                       "may start a new session", file=sys.stderr)
             session, restored, directory = self.session_for(token)
+            session.compute = self.batch.compute   # the tab's engine calls go to the server's pool
             ui = ClientUI(client, session, autosave_dir=directory, session_factory=self.new_session, app=self)
             ui.actions.batch_executor = self.batch
             with self._lock:
@@ -254,24 +257,29 @@ class IdentboardApp(SessionsMixin):
 
 @overload
 def serve(host: str = ..., port: int = ..., session_file: str | None = ..., sessions_dir: str | None = ...,
-          block: Literal[True] = ..., dask: str | None = ...) -> int: ...
+          block: Literal[True] = ..., dask: str | None = ..., workers: int | None = ...) -> int: ...
 @overload
 def serve(host: str = ..., port: int = ..., session_file: str | None = ..., sessions_dir: str | None = ...,
-          *, block: Literal[False], dask: str | None = ...) -> int | tuple[viser.ViserServer, IdentboardApp]: ...
+          *, block: Literal[False], dask: str | None = ...,
+          workers: int | None = ...) -> int | tuple[viser.ViserServer, IdentboardApp]: ...
 
 
 def serve(host: str = "127.0.0.1", port: int = 8080, session_file: str | None = None, sessions_dir: str | None = None,
-          block: bool = True, dask: str | None = None) -> int | tuple[viser.ViserServer, IdentboardApp]:
+          block: bool = True, dask: str | None = None,
+          workers: int | None = None) -> int | tuple[viser.ViserServer, IdentboardApp]:
     """Start identboard; with ``block=False`` return the running ``(server, app)``.
 
-    ``dask``: address of a Dask scheduler for the order scans (default: a local process pool).
+    ``dask``: address of a Dask scheduler for every tab's engine work and the order scans;
+    ``workers``: processes of the local pool otherwise (0: all in the server process; None, for
+    a program embedding the app: actions in this process, scans on a pool; the ``identboard``
+    command passes one per core). :mod:`app.batch`.
     """
     import viser
 
     configure_server_log()  # internal errors (app.faults) go to stderr with their id and traceback
     server = viser.ViserServer(host=host, port=port, verbose=False)
     try:
-        app = IdentboardApp(server, session_file=session_file, sessions_dir=sessions_dir, dask=dask)
+        app = IdentboardApp(server, session_file=session_file, sessions_dir=sessions_dir, dask=dask, workers=workers)
     except DataError as e:
         server.stop()
         print(f"identboard: {e}", file=sys.stderr)

@@ -209,6 +209,7 @@ if TYPE_CHECKING:
 
         def __init__(self) -> None:
             self.transaction = _session.transaction
+            self._engine = _session._engine
             self._log = _session._log
             self._changed = _session._changed
             self.to_state = _session.to_state

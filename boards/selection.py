@@ -151,10 +151,10 @@ class SelectionActions(SessionHost):
             fn = getattr(closid, method)
             probe = ARX(1, 1, 1)
             if method == "two_stage":
-                est = fn(d.data, probe, controller=None if c is None else c.lti, **options)
+                est = self._engine(fn, d.data, probe, controller=None if c is None else c.lti, **options)
             else:
                 assert c is not None  # required for these methods
-                est = fn(d.data, c.lti, probe, **options)
+                est = self._engine(fn, d.data, c.lti, probe, **options)
             x, z = est.details["x"], np.asarray(est.details["z"])
             sig = TimeData(x, z, Ts=d.data.Ts, name=f"{d.name}: object signals of closid.{method}")
             sc = scan(sig, family, criterion=criterion, executor=executor, progress=progress, **orders)
@@ -190,7 +190,7 @@ class SelectionActions(SessionHost):
         for key, fn, kw in (("bode", bode_bands, {"omega": omega}), ("step", step_bands, {"n": n_step}),
                             ("poles", pole_ellipses, {})):
             try:
-                out[key] = fn(est, confidence=confidence, **kw)
+                out[key] = self._engine(fn, est, confidence=confidence, **kw)
             except DataError as exc:  # this band is not available for this estimate: the others may be
                 out[key], errs[key] = None, str(exc)
         if all(v is None for v in out.values()):
@@ -208,7 +208,7 @@ class SelectionActions(SessionHost):
         if data_id is None and self.slots["validation_data"] is not None:
             data_id = self.slots["validation_data"]
         d = self._data_arg(data_id)
-        return residual_test(est, d.data, lags=lags, confidence=confidence)
+        return self._engine(residual_test, est, d.data, lags=lags, confidence=confidence)
 
     @analysis
     def compare_models(self, model_ids: Sequence[str], data_id: str | None = None) -> Comparison:
@@ -225,4 +225,4 @@ class SelectionActions(SessionHost):
                   for it in items}
         if len(models) != len(items):
             raise DataError("the models to compare must have different names")
-        return compare(models, d.data)
+        return self._engine(compare, models, d.data)

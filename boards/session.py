@@ -39,6 +39,7 @@ from engines.estimate import Estimate
 from . import io as bio
 from . import theta as btheta
 from .autosave import Autosaver, atomic_write as _atomic_write
+from .compute import INLINE, Compute
 from .journal import action, decode_journal, encode_journal
 from .tools_closid import ClosidTools
 from .tools_experiment import ExperimentTools, HiddenPlant
@@ -59,6 +60,7 @@ if TYPE_CHECKING:  # annotations only
     from .journal import Entry, ItemArg
 
 _I = TypeVar("_I", bound=Item)
+_R = TypeVar("_R")
 #: (doc, arrays) of Session.to_state()
 State = tuple[dict[str, Any], dict[str, np.ndarray]]
 
@@ -157,6 +159,8 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
         self._journal_results: list[tuple[int, Any]] = []
         self.name = ""
         self.hidden_plants: dict[str, HiddenPlant] = {}
+        # where the actions' engine calls run (boards.compute; the app sets its pool); not saved
+        self.compute: Compute = INLINE
         self._undo_init()
 
     # -- boards -----------------------------------------------------------------------------
@@ -259,6 +263,14 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
         self.slots = slots
         self.log = log
         self.version = version
+
+    def _engine(self, fn: Callable[..., _R], *args: Any, **kw: Any) -> _R:
+        """``fn(*args, **kw)``, an action's engine call, where :attr:`compute` runs it (:mod:`boards.compute`).
+
+        Only pure engine calls go through here (arguments and result picklable): the session's
+        state, the checks and the items stay in this process. Inline by default.
+        """
+        return self.compute.run(fn, *args, **kw)
 
     @contextlib.contextmanager
     def transaction(self, what: str = "action") -> Iterator[None]:
@@ -564,10 +576,10 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
         with self.transaction(f"closid.{method}"):
             if method in ("two_stage", "spectral"):
                 # two-stage needs the controller only when both r1 and r2 are present
-                est = fn(d.data, controller=None if c is None else c.lti, **opts)
+                est = self._engine(fn, d.data, controller=None if c is None else c.lti, **opts)
             else:
                 assert c is not None  # required for these methods
-                est = fn(d.data, c.lti, **opts)
+                est = self._engine(fn, d.data, c.lti, **opts)
             with_c = f" with controller '{c.name}'" if c is not None else ""
             origin = f"estimated by closid.{method} from data '{d.name}'{with_c}"
             label = method.replace("_", "-") + (f" {structure_label(opts['structure'])}" if "structure" in opts else "")
@@ -591,7 +603,7 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
         if not hasattr(structure, "fit"):
             raise DataError(f"structure must be an estimator structure such as ARX(2, 2, 1), got {structure!r}")
         with self.transaction("identify_open_loop"):
-            est = structure.fit(d.data)
+            est = self._engine(structure.fit, d.data)
             origin = f"estimated by {est.method} (open loop) from data '{d.name}'"
             item = self._add_estimate(est, name, origin, require_stable, est.method,
                                       default_name=f"{structure_label(structure)} on {d.name}")
@@ -626,12 +638,7 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
             w = options.pop("weight_id", None)
             if w is not None:
                 options["weight"] = self._find_kind(w, "frequency", "the weighting").data
-            est = fn(f.data, na, nb, **options).complete()   # the covariance in the action, not later
-            if f.data.shape != (1, 1):   # multivariable: the fit per element and the McMillan degree
-                from engines.mimo import element_fit
-
-                r = element_fit(f.data, est.model)
-                est.details = dict(est.details or {}, element_fit=r.fit, mcmillan=int(r.mcmillan))
+            est = self._engine(_freqid_fit, fn, f.data, na, nb, **options)
             origin = f"estimated by freqid.fit_{method} from frequency data '{f.name}'"
             item = self._add_estimate(est, name, origin, require_stable, f"freqid.fit_{method}",
                                       default_name=f"freqid {'LS' if method == 'ls' else 'max'} {na}/{nb} on {f.name}")
@@ -654,7 +661,7 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
         from engines import orttool
         _engine_options(orttool.fit, options, "orttool.fit", passed=("data", "poles", "n"))
         with self.transaction("orttool.fit"):
-            est = orttool.fit(d.data, poles, n, **options)
+            est = self._engine(orttool.fit, d.data, poles, n, **options)
             origin = f"estimated by orttool.fit from data '{d.name}'"
             item = self._add_estimate(est, name, origin, require_stable, "orttool.fit",
                                       default_name=f"orttool n={n} on {d.name}")
@@ -1026,6 +1033,17 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
 # ============================================================================================
 #: size (pixels) of the icons in a session's rich display (the desk's 128 x 96, scaled by 3/8)
 THUMBNAIL = (48, 36)
+
+
+def _freqid_fit(fn: Callable[..., Estimate], data: FreqData, na: int, nb: int, **options: Any) -> Estimate:
+    """The engine part of :meth:`Session.fit_freqid` (one call, so that a worker runs all of it)."""
+    est = fn(data, na, nb, **options).complete()   # the covariance in the action, not on a later view
+    if data.shape != (1, 1):   # multivariable: the fit per element and the McMillan degree
+        from engines.mimo import element_fit
+
+        r = element_fit(data, est.model)
+        est.details = dict(est.details or {}, element_fit=r.fit, mcmillan=int(r.mcmillan))
+    return est
 
 
 def _thumbnail(item: Item) -> dsp.HTML:

@@ -412,15 +412,14 @@ class ExperimentTools(SessionHost):
             raise DataError(f"the prediction is for SISO plants; {what} is {G.noutputs}x{G.ninputs}: run the "
                             "experiment (run_experiment) and identify it from the data")
 
-    @staticmethod
-    def _procedure_filter(e: dict[str, Any]) -> np.ndarray:
+    def _procedure_filter(self, e: dict[str, Any]) -> np.ndarray:
         """A_c* of the data filter the Holmberg procedure's step 2 (the robust panel's defaults)
         would estimate on this loop (:func:`engines.experiment.pilot_filter`), once per experiment:
         a prediction with the ideal filter would be far too optimistic."""
         if "filter" not in e:
             from engines.experiment import pilot_filter
 
-            e["filter"] = pilot_filter(e["G"], e["noise"], e["K"], e["r"])
+            e["filter"] = self._engine(pilot_filter, e["G"], e["noise"], e["K"], e["r"])
         return np.asarray(e["filter"], float)
 
     @staticmethod
@@ -558,7 +557,8 @@ class ExperimentTools(SessionHost):
         elif isinstance(structure, list):
             structure = tuple(structure)
         try:
-            res = shortest(e["G"], e["noise"], e["K"], e["r"], DRegion(*region), structure=structure, Rfix=Rfix,
+            res = self._engine(shortest, e["G"], e["noise"], e["K"], e["r"], DRegion(*region), structure=structure,
+                               Rfix=Rfix,
                            target_margin=target_margin, probability=probability, N_max=N_max,
                            N_min=min(200, N_max), filter=self._procedure_filter(e))
         except DataError as exc:
@@ -589,7 +589,7 @@ class ExperimentTools(SessionHost):
                                                 else self._find_kind(plant, "model", "the plant").name)
         nm = name or _unique(self.data, f"experiment on {short}")
         try:
-            data = run(e["G"], e["noise"], e["K"], e["r"], N, seed=int(seed), Ts=e["Ts"], name=nm)
+            data = self._engine(run, e["G"], e["noise"], e["K"], e["r"], N, seed=int(seed), Ts=e["Ts"], name=nm)
         except DataError as exc:
             raise (_quiet(exc, hp.name) if hp is not None else exc) from None
         try:

@@ -136,7 +136,7 @@ class OrttoolTools(SessionHost):
 
         d = self._data_arg(data_id)
         with self.transaction("orttool initial conditions"):
-            t = initial_condition_test(d.data, poles, n)  # type: ignore[arg-type]  # n None: DataError there
+            t = self._engine(initial_condition_test, d.data, poles, n)  # n None: DataError there
             self._log(f"orttool_initial_conditions '{d.name}' poles={short_repr(poles, 80)} n={n} "
                       f"-> selected {list(map(int, t['selected']))}")
             self._pending = True
@@ -156,8 +156,8 @@ class OrttoolTools(SessionHost):
         d = self._data_arg(data_id)
         with self.transaction("orttool iterate"):
             # n None: DataError in iterate, naming n
-            steps = iterate(d.data, poles, n, iterations, reduce_to, method=method,  # type: ignore[arg-type]
-                            progress=progress)
+            steps = self._engine(iterate, d.data, poles, n, iterations, reduce_to,
+                                 method=method, progress=progress)
             last = steps[-1]
             last.details = dict(last.details or {}, steps=len(steps))
             item = self._add_estimate(last, name or self._unique_model_name(f"orttool iter. {iterations}x n={n}"),
@@ -187,7 +187,7 @@ class OrttoolTools(SessionHost):
             raise DataError(f"the reduction method must be one of {', '.join(map(repr, REDUCTION_METHODS))}, "
                             f"got {method!r}")
         with self.transaction("reduce"):
-            red = reduce(m.model, int(order), method=method, **options)
+            red = self._engine(reduce, m.model, int(order), method=method, **options)
             est = Estimate(model=red, method=f"reduce.{method}", settings={"order": int(order), "method": method},
                            data_name=getattr(m.estimate, "data_name", ""))
             nm = name or self._unique_model_name(f"{m.name} red. {REDUCTION_SHORT[method]} {int(order)}")

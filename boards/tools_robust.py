@@ -101,22 +101,56 @@ def _scenario_of(item):
 
 
 
-def _filtered_ls_estimate(d, c, filter_structure, filter_order, parametrization):
-    """Steps 2-3 on data item ``d`` with controller item ``c``: the data filter, the filtered least
+def _filtered_ls_estimate(data, controller, filter_structure, filter_order, parametrization):
+    """Steps 2-3 on ``data`` with ``controller`` in the loop: the data filter, the filtered least
     squares, and the plant model as an Estimate with the LS covariance (what steps 5-7 start from)."""
     from engines import robust
-    filt = robust.data_filter(d.data, c.controller, structure=filter_structure, order=filter_order)
-    ls = robust.filtered_ls(d.data, c.controller, filt, parametrization=parametrization)
+    filt = robust.data_filter(data, controller, structure=filter_structure, order=filter_order)
+    ls = robust.filtered_ls(data, controller, filt, parametrization=parametrization)
     cov = ls.covariance   # the LS covariance ((11) without the chi^2 quantile)
-    est = Estimate(model=ls.model(d.data.Ts), method="robust.filtered_ls",
+    est = Estimate(model=ls.model(data.Ts), method="robust.filtered_ls",
                    settings={"filter_structure": filter_structure, "filter_order": filter_order,
                              "parametrization": parametrization if isinstance(parametrization, (str, tuple))
                              else repr(parametrization)},
                    parameters=np.asarray(ls.theta, float), covariance=cov, loss=float(ls.V),
-                   data_name=d.data.name,
+                   data_name=data.name,
                    details={"filter_poles": np.asarray(filt.poles), "closed_loop_poles": np.asarray(ls.poles),
                             "N": int(ls.N)})
     return filt, ls, est
+
+
+# The engine parts of the actions below, one function each so that a worker runs all of an
+# action's engine work in one call (boards.compute); module-level so that they pickle by name.
+def _design_chain(data, controller, filter_structure, filter_order, parametrization, confidence, omega_min,
+                  zeta_min, Rfix, Sfix, options, progress=None):
+    """Steps 2, 3, 5, 6, 7: (filter, LS, estimate, ellipsoid, region, design)."""
+    from engines import robust
+    filt, ls, est = _filtered_ls_estimate(data, controller, filter_structure, filter_order, parametrization)
+    ell = robust.ellipsoid_from_covariance(ls.theta, est.covariance, confidence, ls.structure)
+    region = robust.DRegion(omega_min, zeta_min)
+    if progress is not None:
+        options = dict(options, progress=progress)
+    res = robust.design(ls.theta, ell, region, Rfix=Rfix, Sfix=Sfix, structure=ls.structure, **options)
+    return filt, ls, est, ell, region, res
+
+
+def _estimate_validate(data, controller, filter_structure, filter_order, parametrization):
+    """Steps 2-4: (filter, LS, estimate, validation)."""
+    from engines import robust
+    filt, ls, est = _filtered_ls_estimate(data, controller, filter_structure, filter_order, parametrization)
+    return filt, ls, est, robust.validate(ls, filt)
+
+
+def _design_step(theta, cov, confidence, structure, omega_min, zeta_min, Rfix, Sfix, progress=None, **options):
+    """Steps 5-7: (ellipsoid, region, design, boundary poles)."""
+    from engines import robust
+    ell = robust.ellipsoid_from_covariance(theta, cov, confidence, structure)
+    region = robust.DRegion(omega_min, zeta_min)
+    res = robust.design(theta, ell, region, Rfix=Rfix, Sfix=Sfix, structure=ell.structure or structure,
+                        progress=progress, **options)
+    bp = (robust.boundary_poles(ell, res.controller, n=120)
+          if res.controller is not None and theta.size == 2 else np.zeros((0, 0), complex))
+    return ell, region, res, bp
 
 
 class RobustTools(SessionHost):
@@ -151,12 +185,11 @@ class RobustTools(SessionHost):
         """
         d = self._data_arg(data_id)
         c = self._controller_arg(controller_id)
-        from engines import robust
         with self.transaction("robust.design"):
-            filt, ls, est = _filtered_ls_estimate(d, c, filter_structure, filter_order, parametrization)
-            ell = robust.ellipsoid_from_covariance(ls.theta, est.covariance, confidence, ls.structure)
-            region = robust.DRegion(omega_min, zeta_min)
-            res = robust.design(ls.theta, ell, region, Rfix=Rfix, Sfix=Sfix, structure=ls.structure, **options)
+            filt, ls, est, ell, region, res = self._engine(
+                _design_chain, d.data, c.controller, filter_structure, filter_order, parametrization, confidence,
+                omega_min, zeta_min, Rfix, Sfix, {k: v for k, v in options.items() if k != "progress"},
+                progress=options.get("progress"))
             if res.controller is None:
                 raise DataError(f"robust.design found no controller: {res.message}")
             if require_feasible and not res.feasible:
@@ -201,7 +234,7 @@ class RobustTools(SessionHost):
         kw.pop("controller", None)
         kw["seed"] = int(kw.get("seed", 0)) + 1 if seed is None else seed
         with self.transaction("robust.second_experiment"):
-            data, info = _SCENARIOS[sc["function"]](controller=c.controller, **kw)
+            data, info = self._engine(_SCENARIOS[sc["function"]], controller=c.controller, **kw)
             nm = name or _unique(self.data, f"second experiment ({c.name})")
             data = data.replace(name=nm)
             item = DataItem(data, name=nm, scenario={"function": sc["function"], "settings": info["settings"]},
@@ -218,10 +251,9 @@ class RobustTools(SessionHost):
                    default_name, note):
         d = self._data_arg(data_id)
         c = self._controller_arg(controller_id)
-        from engines import robust
         with self.transaction("robust steps 2-4"):
-            filt, ls, est = _filtered_ls_estimate(d, c, filter_structure, filter_order, parametrization)
-            val = robust.validate(ls, filt)
+            filt, ls, est, val = self._engine(_estimate_validate, d.data, c.controller, filter_structure,
+                                              filter_order, parametrization)
             est.details.update({"validation_delta": float(val.delta), "validation_close": bool(val.close),
                                 "controller": c.name})
             item = ModelItem(est, name=name or _unique(self.models, f"{default_name} on {d.name}"),
@@ -286,15 +318,10 @@ class RobustTools(SessionHost):
         The controller is not put on the board (that is :meth:`add_controller`, the panel's copy);
         ``**options`` go to ``engines.robust.design``.
         """
-        from engines import robust
         m, theta, cov, structure = self._plant_model(model_id)
         with self.transaction("robust steps 5-7"):
-            ell = robust.ellipsoid_from_covariance(theta, cov, confidence, structure)
-            region = robust.DRegion(omega_min, zeta_min)
-            res = robust.design(theta, ell, region, Rfix=Rfix, Sfix=Sfix, structure=ell.structure or structure,
-                                progress=progress, **options)
-            bp = (robust.boundary_poles(ell, res.controller, n=120)
-                  if res.controller is not None and theta.size == 2 else np.zeros((0, 0), complex))
+            ell, region, res, bp = self._engine(_design_step, theta, cov, confidence, structure, omega_min,
+                                                zeta_min, Rfix, Sfix, progress=progress, **options)
             self._log(f"robust_design_step model='{m.name}' ({m.id}) confidence={confidence} omega_min={omega_min} "
                       f"zeta_min={zeta_min} Rfix={np.atleast_1d(Rfix).tolist()} Sfix={np.atleast_1d(Sfix).tolist()} "
                       f"options={_short(options)} -> margin {res.margin:.4g} "
@@ -382,8 +409,8 @@ class RobustTools(SessionHost):
                                 f"solution of (12); choose {what} among its factors (or 1), or redesign step 7 "
                                 f"with {what} = {f.tolist()}")
         with self.transaction("robust.internal_model"):
-            im = robust.internal_model(d.data, rst, theta2, deg_q=deg_q, Rfix=Rfix, Sfix=Sfix, structure=structure,
-                                       skip=skip)
+            im = self._engine(robust.internal_model, d.data, rst, theta2, deg_q=deg_q, Rfix=Rfix, Sfix=Sfix,
+                              structure=structure, skip=skip)
             if not im.pole_shift <= 1e-9:
                 raise DataError(f"the nominal closed-loop poles moved by {im.pole_shift:.3g} (> 1e-9): numerical "
                                 "trouble in the Q-parametrisation")
@@ -393,8 +420,9 @@ class RobustTools(SessionHost):
                 sc = d.scenario
                 kw = dict(sc["settings"])
                 kw.pop("controller", None)
-                data3, info3 = _SCENARIOS[sc["function"]](controller=new_rst, **kw)
-                cmp = robust.unmodeled_comparison(d.data, data3, rst, new_rst, theta2, structure=structure, skip=skip)
+                data3, info3 = self._engine(_SCENARIOS[sc["function"]], controller=new_rst, **kw)
+                cmp = self._engine(robust.unmodeled_comparison, d.data, data3, rst, new_rst, theta2,
+                                   structure=structure, skip=skip)
                 kind = "simulated"
             else:
                 data3 = None

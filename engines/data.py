@@ -97,6 +97,15 @@ class TimeData:
     def __setattr__(self, key, value):
         raise AttributeError("TimeData is immutable; use replace() to make a changed copy")
 
+    # pickling (a process pool's worker gets the data of an action): the slots, set as __init__ sets
+    # them (__setattr__ refuses), arrays read-only again
+    def __getstate__(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__slots__}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        for k, v in state.items():
+            object.__setattr__(self, k, _readonly(v) if isinstance(v, np.ndarray) else v)
+
     # -- shape facts --------------------------------------------------------------------------
     @property
     def N(self) -> int:
@@ -247,6 +256,15 @@ class FreqData:
 
     def __setattr__(self, key, value):
         raise AttributeError("FreqData is immutable; use replace() to make a changed copy")
+
+    # pickling (a process pool's worker gets the data of an action): the slots, set as __init__ sets
+    # them (__setattr__ refuses), arrays read-only again
+    def __getstate__(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__slots__}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        for k, v in state.items():
+            object.__setattr__(self, k, _readonly(v) if isinstance(v, np.ndarray) else v)
 
     @property
     def K(self) -> int:

@@ -7,6 +7,7 @@ to equal length, so the same arrays read as descending powers of z and ascending
 """
 from __future__ import annotations
 
+import copyreg
 import functools
 
 import control
@@ -27,6 +28,35 @@ __all__ = [
 
 #: default relative tolerance for cancelling pole-zero pairs in reconstructed models
 MINREAL_TOL = 1e-6
+
+
+# -- pickling of StateSpace ------------------------------------------------------------------------
+# python-control 0.10's StateSpace keeps two lambdas (its update and output functions) among its
+# attributes, so it does not pickle: a process pool could not take a state-space model as an
+# argument or return one. Registered here (every engine that makes LTI objects imports this
+# module): every attribute travels as it is, the two functions are made again on arrival.
+def _ss_update(sys: Any, t: Any, x: Any, u: Any, params: Any) -> Any:
+    return sys.A @ np.atleast_1d(x) + sys.B @ np.atleast_1d(u)
+
+
+def _ss_output(sys: Any, t: Any, x: Any, u: Any, params: Any) -> Any:
+    return sys.C @ np.atleast_1d(x) + sys.D @ np.atleast_1d(u)
+
+
+def _rebuild_statespace(cls: Any, state: dict[str, Any]) -> Any:
+    obj = cls.__new__(cls)
+    obj.__dict__.update(state)
+    obj.updfcn = functools.partial(_ss_update, obj)
+    obj.outfcn = functools.partial(_ss_output, obj)
+    return obj
+
+
+def _reduce_statespace(sys: Any) -> tuple[Any, ...]:
+    state = {k: v for k, v in vars(sys).items() if k not in ("updfcn", "outfcn")}
+    return _rebuild_statespace, (type(sys), state)
+
+
+copyreg.pickle(control.StateSpace, _reduce_statespace)
 
 
 def tf_q(b: ArrayLike, a: ArrayLike, Ts: float = 1.0) -> LTIModel:

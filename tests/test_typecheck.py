@@ -52,7 +52,7 @@ ANNOTATED = [
     "boards.board", "boards.items", "boards.icons", "boards.demo", "boards.store", "boards.selection",
     "boards.script", "boards.theta", "boards.tools_closid", "boards.tools_freqid", "boards.tools_orttool",
     "boards.tools_robust", "boards.tools_experiment",
-    "boards.session", "boards.journal", "boards.autosave", "boards.undo",
+    "boards.session", "boards.journal", "boards.autosave", "boards.undo", "boards.compute",
     "boards.io", "boards.io.export", "boards.io.frequency", "boards.io.lti", "boards.io.sources",
     "boards.io.text", "boards.io.time_data",
     "app", "app.__main__", "app.actions", "app.batch", "app.client", "app.desk", "app.faults", "app.guide",

@@ -55,6 +55,10 @@ class DRegion:
     def __setattr__(self, k, v):
         raise AttributeError("DRegion is immutable")
 
+    def __reduce__(self):
+        # pickling (a process pool's worker): __init__ refuses nothing it made
+        return (type(self), (self.omega_min, self.zeta_min))
+
     def __repr__(self):
         return f"DRegion(omega_min={self.omega_min:g}, zeta_min={self.zeta_min:g})"
 

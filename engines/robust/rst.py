@@ -104,6 +104,10 @@ class RST:
     def __setattr__(self, k, v):
         raise AttributeError("RST is immutable")
 
+    def __reduce__(self):
+        # pickling (a process pool's worker): __init__ again; R is monic already, so R, S, T come back equal
+        return (type(self), (self.R, self.S, self.T))
+
     def __repr__(self):
         f = lambda a: "[" + ", ".join(f"{x:.6g}" for x in a) + "]"  # noqa: E731
         return f"RST(R={f(self.R)}, S={f(self.S)}, T={f(self.T)})"
