@@ -61,7 +61,7 @@ except Exception:  # pragma: no cover - layout import failed; the drop will simp
 class ServerProcess:
     """``python -m app`` on 127.0.0.1, port 0, with its own sessions directory."""
 
-    def __init__(self, sessions_dir, extra_env=None, log_path=None):
+    def __init__(self, sessions_dir, extra_env=None, log_path=None, args=()):
         self.sessions_dir = sessions_dir
         env = dict(os.environ)
         env.update({"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
@@ -70,7 +70,8 @@ class ServerProcess:
         self.log_path = log_path or os.path.join(sessions_dir, "..", f"server-{os.getpid()}-{time.time_ns()}.log")
         self._log = open(self.log_path, "wb")
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "app", "--host", "127.0.0.1", "--port", "0", "--sessions-dir", sessions_dir],
+            [sys.executable, "-m", "app", "--host", "127.0.0.1", "--port", "0", "--sessions-dir", sessions_dir,
+             *args],
             cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=self._log)
         self.port = None
         deadline = time.monotonic() + 60
@@ -101,6 +102,29 @@ class ServerProcess:
         except OSError:
             pass
         return float("nan")
+
+    def cpu_ms(self):
+        """(server, workers): CPU milliseconds (user + system) used so far by the server process itself
+        and by its live child processes (the worker pool, its manager), from /proc (Linux)."""
+        tick = os.sysconf("SC_CLK_TCK")
+
+        def own(pid):
+            try:
+                with open(f"/proc/{pid}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+                return (int(fields[11]) + int(fields[12])) * 1e3 / tick   # utime, stime
+            except (OSError, IndexError, ValueError):
+                return 0.0
+        children = 0.0
+        for stat in glob.glob("/proc/[0-9]*/stat"):
+            try:
+                with open(stat) as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            if ppid == self.proc.pid:
+                children += own(stat.split("/")[2])
+        return own(self.proc.pid), children
 
     def log(self):
         try:
@@ -583,6 +607,36 @@ async def close_all(workers):
     await asyncio.gather(*(w.c.close() for w in workers), return_exceptions=True)
 
 
+async def close_all_clients(clients):
+    await asyncio.gather(*(c.close() for c in clients), return_exceptions=True)
+
+
+def settle(server, quiet_ms=30.0, limit_s=60.0):
+    """Wait until the server and its workers are idle (their CPU grows by < quiet_ms in 0.5 s)."""
+    deadline = time.monotonic() + limit_s
+    last = sum(server.cpu_ms())
+    while time.monotonic() < deadline:
+        time.sleep(0.5)
+        now = sum(server.cpu_ms())
+        if now - last < quiet_ms:
+            return
+        last = now
+
+
+def cpu_table(cpu, n_clients, counts):
+    """The server's CPU per connect and per action (the web process; the pool's workers apart), from
+    the process's own CPU times before and after each phase: independent of the machine's load."""
+    (s0, w0), (s1, w1), (s2, w2) = cpu
+    per_connect = (s1 - s0) / max(n_clients, 1)
+    n_actions = max(sum(counts), 1)
+    # the drive's clients connect too: their connects are taken off at the measured rate
+    per_action = max(s2 - s1 - per_connect * n_clients, 0.0) / n_actions
+    workers_action = (w2 - w1) / n_actions
+    return (f"server CPU: per connect {per_connect:.0f} ms (web process; workers {(w1 - w0) / max(n_clients, 1):.0f} ms), "
+            f"per action {per_action:.0f} ms (web process; workers {workers_action:.0f} ms; "
+            f"{n_actions} actions of select/drop/identify/rename/view)")
+
+
 def crash_rounds(n_rounds, n_clients=4, seed=7, log=print):
     """SIGKILL the server while clients work, restart it, check every tab comes back; n times.
 
@@ -657,6 +711,8 @@ def main(argv=None):
     p.add_argument("--rounds", type=int, default=1, help="run the clients this many times (memory after each)")
     p.add_argument("--think", type=float, default=0.0,
                    help="mean pause before each action, s (0: every client clicks as fast as the server answers)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="the server's --workers (default: its own, one per core; 0: engine work in the server)")
     p.add_argument("--crash", type=int, default=0, metavar="N",
                    help="instead: kill (SIGKILL) and restart the server N times while --clients work")
     args = p.parse_args(argv)
@@ -670,12 +726,30 @@ def main(argv=None):
 
     with tempfile.TemporaryDirectory(prefix="identboard-load-") as tmp:
         sdir = os.path.join(tmp, "sessions")
-        server = ServerProcess(sdir, log_path=os.path.join(tmp, "server.log"))
+        extra = () if args.workers is None else ("--workers", str(args.workers))
+        server = ServerProcess(sdir, log_path=os.path.join(tmp, "server.log"), args=extra)
         rounds = []
         try:
-            time.sleep(1.0)
+            settle(server)    # the pool's workers import the engines at start: not counted below
+
+            async def warm_up():   # the first tab's one-time costs (imports, shared assets) are not counted
+                c = SimClient(server.url, name="warm-up")
+                await c.connect(args.timeout)
+                await c.close()
+            asyncio.run(warm_up())
+            settle(server)
             rss0 = server.rss_mb()
             for _ in range(args.rounds):
+                # CPU per connect: the clients connect and leave, nothing else (then per action: the rest)
+                cpu0 = server.cpu_ms()
+
+                async def connect_only():
+                    ws = [SimClient(server.url, name=f"probe{k}") for k in range(args.clients)]
+                    await asyncio.gather(*(w.connect(args.timeout) for w in ws))
+                    await close_all_clients(ws)
+                asyncio.run(connect_only())
+                time.sleep(1.0)
+                cpu1 = server.cpu_ms()
                 t0 = time.perf_counter()
 
                 async def go():
@@ -686,11 +760,12 @@ def main(argv=None):
                 workers, rss1 = asyncio.run(go())
                 wall = time.perf_counter() - t0
                 time.sleep(2.0)
-                rounds.append((workers, wall, rss1, server.rss_mb()))
+                cpu2 = server.cpu_ms()
+                rounds.append((workers, wall, rss1, server.rss_mb(), (cpu0, cpu1, cpu2)))
         finally:
             log = server.log()
             server.stop()
-        for r, (workers, wall, rss1, rss2) in enumerate(rounds):
+        for r, (workers, wall, rss1, rss2, cpu) in enumerate(rounds):
             errors = [e for w in workers for e in w.errors]
             print(f"identboard load, round {r + 1}: {args.clients} clients x {args.actions} iterations, "
                   f"think {args.think:g} s, wall {wall:.1f} s")
@@ -705,6 +780,8 @@ def main(argv=None):
                 print("  ", e)
             print(f"server RSS: at start {rss0:.0f} MB, with clients {rss1:.0f} MB, after they left {rss2:.0f} MB; "
                   f"per client {(rss1 - rss0) / max(args.clients, 1):.1f} MB")
+            print(cpu_table(cpu, args.clients, [len(w.latency[k]) for w in workers
+                                                for k in ("select", "drop", "identify", "rename", "view")]))
         print(f"server tracebacks in log: {log.count('Traceback')}")
         return 0 if not any(w.errors for ws, *_ in rounds for w in ws) else 1
 
