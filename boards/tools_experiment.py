@@ -39,7 +39,6 @@ from .items import ControllerItem, DataItem, ModelItem, new_id
 from .journal import action, analysis
 
 if TYPE_CHECKING:  # annotations only
-    from engines.experiment import Prediction
     from engines.types import LTIModel
 
 __all__ = ["ExperimentTools", "HiddenPlant", "ExperimentPrediction", "LeastCostly", "excitation_signal",
@@ -216,6 +215,24 @@ def excitation_signal(spec: dict[str, Any], Ts: float = 1.0) -> np.ndarray:
 
 
 _NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+
+
+def _prediction(G: Any, noise: Any, K: Any, r: np.ndarray, N: int, structure: Any, method: str | None,
+                filt: np.ndarray | None, omega: Any, confidence: float, region: tuple[float, float] | None,
+                details: bool) -> dict[str, Any]:
+    """The engine part of a prediction, in one call that returns picklable numbers (a ``Prediction``
+    holds local functions): method, Bode band, robust margin (Holmberg with a region) and, with
+    ``details``, the parameters' std, the 99 % ellipsoid and the names."""
+    from engines.experiment import predict
+    from engines.robust import DRegion
+
+    pred = predict(G, noise, K, r, N, structure, method=method, filter=filt)
+    out: dict[str, Any] = {"method": pred.method, "band": pred.bode_band(omega, confidence), "margin": None}
+    if region is not None and pred.method == "holmberg":
+        out["margin"] = float(pred.margin(DRegion(*region), controller=K, confidence=0.99))
+    if details:
+        out.update(std=pred.std, ellipsoid=pred.ellipsoid(0.99), names=tuple(pred.names))
+    return out
 
 
 def _quiet(exc: DataError, name: str) -> DataError:
@@ -449,9 +466,11 @@ class ExperimentTools(SessionHost):
             return ARX(acl.size - 1, max(num.size - nk, 1), nk), m
         return ARX(a.size - 1, nb, nk), m
 
-    def _predict(self, e: dict[str, Any], N: int, structure: Any, method: str | None) -> tuple[Prediction, str]:
+    def _predict(self, e: dict[str, Any], N: int, structure: Any, method: str | None, omega: Any,
+                 confidence: float, region: tuple[float, float] | None = None,
+                 details: bool = False) -> tuple[dict[str, Any], str]:
+        """The prediction's numbers (:func:`_prediction`, one engine call) and the structure's label."""
         from engines.estimate import structure_from_dict
-        from engines.experiment import predict
 
         self._siso_only(e)
         if structure is None:
@@ -462,7 +481,8 @@ class ExperimentTools(SessionHost):
             structure = tuple(structure)
         try:
             filt = self._procedure_filter(e) if method == "holmberg" else None
-            pred = predict(e["G"], e["noise"], e["K"], e["r"], N, structure, method=method, filter=filt)
+            pred = self._engine(_prediction, e["G"], e["noise"], e["K"], e["r"], N, structure, method, filt, omega,
+                                confidence, region, details)
         except DataError as exc:
             raise (_quiet(exc, e["hidden"].name) if e["hidden"] is not None else exc) from None
         from .session import structure_label
@@ -507,27 +527,19 @@ class ExperimentTools(SessionHost):
         omega : array_like, optional
             Frequencies of the band (rad/s; default 100 up to Nyquist).
         """
-        from engines.robust import DRegion
-
         e = self._experiment(plant, controller_id, excitation, noise)
-        pred, label = self._predict(e, N, structure, method)
         Ts = e["Ts"]
         w = np.logspace(np.log10(np.pi / Ts) - 3, np.log10(np.pi / Ts), 100) if omega is None else omega
-        try:
-            band = pred.bode_band(w, confidence)
-            margin = None
-            if region is not None and pred.method == "holmberg":
-                margin = float(pred.margin(DRegion(*region), controller=e["K"], confidence=0.99))
-        except DataError as exc:
-            raise (_quiet(exc, e["hidden"].name) if e["hidden"] is not None else exc) from None
-        rel = (band.magnitude_high - band.magnitude) / np.maximum(band.magnitude, 1e-300)
         hidden = e["hidden"] is not None
+        pred, label = self._predict(e, N, structure, method, w, confidence, region, details=not hidden)
+        band, margin = pred["band"], pred["margin"]
+        rel = (band.magnitude_high - band.magnitude) / np.maximum(band.magnitude, 1e-300)
         if hidden:
-            return ExperimentPrediction(pred.method, label, int(N), np.asarray(band.omega), rel, float(confidence),
-                                        margin, hidden, amplitude=e["amplitude"])
-        return ExperimentPrediction(pred.method, label, int(N), np.asarray(band.omega), rel, float(confidence),
-                                    margin, hidden, band=band, std=pred.std, amplitude=e["amplitude"],
-                                    ellipsoid=pred.ellipsoid(0.99), names=tuple(pred.names))
+            return ExperimentPrediction(pred["method"], label, int(N), np.asarray(band.omega), rel,
+                                        float(confidence), margin, hidden, amplitude=e["amplitude"])
+        return ExperimentPrediction(pred["method"], label, int(N), np.asarray(band.omega), rel, float(confidence),
+                                    margin, hidden, band=band, std=pred["std"], amplitude=e["amplitude"],
+                                    ellipsoid=pred["ellipsoid"], names=pred["names"])
 
     @analysis
     def least_costly_experiment(self, plant: str, controller_id: str, region: tuple[float, float],
@@ -593,11 +605,11 @@ class ExperimentTools(SessionHost):
         except DataError as exc:
             raise (_quiet(exc, hp.name) if hp is not None else exc) from None
         try:
-            quality = self._predict(e, N, structure, method)[0]
             w = np.logspace(np.log10(np.pi / e["Ts"]) - 3, np.log10(np.pi / e["Ts"]), 100)
-            b = quality.bode_band(w, 0.95)
+            quality = self._predict(e, N, structure, method, w, 0.95)[0]
+            b = quality["band"]
             rel = float(np.median((b.magnitude_high - b.magnitude) / np.maximum(b.magnitude, 1e-300)))
-            predicted = f"predicted ({quality.method}): 95 % band of |G| ±{100 * rel:.3g} % (median)"
+            predicted = f"predicted ({quality['method']}): 95 % band of |G| ±{100 * rel:.3g} % (median)"
         except DataError:
             predicted = ("quality not predicted (the prediction is for SISO plants)" if _is_mimo(e["G"]) else
                          "quality not predicted (the default structure does not apply)")

@@ -214,3 +214,19 @@ def test_dask_gives_the_local_pools_results_and_a_closed_cluster_falls_back(pool
         assert any("went away" in m for m in acts.messages)
     finally:
         comp.shutdown()
+
+
+def test_bands_and_experiment_pooled_equal_inline(pool, demo_bytes):
+    out = []
+    for comp in (INLINE, pool):
+        s = _session(demo_bytes, comp)
+        m = s.identify_open_loop(ARX(2, 2, 1))
+        bands = s.model_uncertainty(m.id)
+        pred = s.predict_experiment("maglev", "scenario", N=500)
+        data = s.run_experiment("maglev", "scenario", N=300, seed=1).data
+        out.append((bands["bode"], pred, data))
+    (b1, p1, d1), (b2, p2, d2) = out
+    for attr in ("magnitude", "magnitude_low", "magnitude_high"):
+        assert np.array_equal(getattr(b1, attr), getattr(b2, attr)), attr
+    assert np.array_equal(p1.relative_band, p2.relative_band) and np.array_equal(p1.std, p2.std)
+    assert np.array_equal(d1.u, d2.u) and np.array_equal(d1.y, d2.y)
