@@ -36,6 +36,7 @@ import os
 import pickle
 import queue as _queue
 import threading
+import time
 import uuid
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -63,8 +64,24 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _worker_init() -> None:
-    """Start of a local pool's worker: importing this module registered StateSpace pickling."""
+def _worker_init(parent: int | None = None) -> None:
+    """Start of a local pool's worker (importing this module registered StateSpace pickling): a
+    watch that ends the worker when the server process is gone (a kill -9 of the server leaves no
+    worker waiting forever on its queue). ``parent``: the server's pid, given by the server (the
+    imports before this call may outlast a killed server)."""
+    global _watching
+    if _watching or parent is None:
+        return
+    _watching = True
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(0)
+    threading.Thread(target=watch, name="identboard-parent-watch", daemon=True).start()
+
+
+_watching = False
 
 
 def _call_pickled(blob: bytes) -> Any:
@@ -237,7 +254,7 @@ class Compute:
             if self._pool is None:
                 # spawn, not fork: the server process runs threads (viser, the tabs' workers)
                 self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
-                                                 initializer=_worker_init)
+                                                 initializer=_worker_init, initargs=(os.getpid(),))
             return self._pool
 
     def start(self) -> None:
