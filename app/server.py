@@ -52,7 +52,6 @@ class IdentboardApp(SessionsMixin):
 
         # where the tabs' engine work and order scans run (--dask ADDRESS, else a pool of --workers N)
         self.batch = Batch(dask, workers=workers)
-        self.batch.compute.start()   # the workers import the engines while the first tab connects
         self.server = server
         self.session_file = session_file
         if session_file is not None:
