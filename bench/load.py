@@ -732,10 +732,12 @@ def main(argv=None):
         try:
             settle(server)    # the pool's workers import the engines at start: not counted below
 
-            async def warm_up():   # the first tab's one-time costs (imports, shared assets) are not counted
-                c = SimClient(server.url, name="warm-up")
-                await c.connect(args.timeout)
-                await c.close()
+            async def warm_up():
+                # one tab's iteration first: the one-time costs (imports, shared assets, the worker
+                # pool's start at the first action) are not counted in the CPU or latency figures
+                w = Worker(server.url, 10_000, 1, timeout=max(args.timeout, 120.0))
+                await w.run()
+                await w.c.close()
             asyncio.run(warm_up())
             settle(server)
             rss0 = server.rss_mb()

@@ -52,10 +52,6 @@ __all__ = ["Compute", "INLINE", "WorkerStopped", "default_workers", "engine_pid"
 _T = TypeVar("_T")
 log = logging.getLogger("identboard")
 
-#: niceness added to the local pool's workers: the web process (every tab's clicks and views) comes
-#: first, the engine work takes the CPU it leaves (and the workers' start-up imports do not slow
-#: the first tabs' connects)
-WORKER_NICE = 5
 #: seconds a worker waits for the answer of a progress call before it goes on (the caller is gone)
 PROGRESS_REPLY_TIMEOUT = 120.0
 
@@ -77,6 +73,8 @@ def _worker_init(parent: int | None = None) -> None:
     if _watching or parent is None:
         return
     _watching = True
+    # the toolboxes now, once per worker, not in the first action each worker happens to take
+    import engines.closid, engines.estimate, engines.freqid, engines.orttool, engines.robust  # noqa: F401, E401
 
     def watch() -> None:
         while os.getppid() == parent:
@@ -236,7 +234,6 @@ class Compute:
         self._pool: ProcessPoolExecutor | None = None
         self._dask: Any = None
         self._manager: Any = None
-        self._reniced: set[int] = set()
         if dask is not None:
             from engines.estimate.select import dask_client
 
@@ -274,17 +271,6 @@ class Compute:
         self.notice = text
         self.generation += 1
         log.warning("%s", text)
-
-    def _renice(self, pool: Any) -> None:
-        """Lower the priority of the pool's processes started since the last look (they start on demand)."""
-        for pid in list(getattr(pool, "_processes", None) or {}):
-            if pid in self._reniced:
-                continue
-            self._reniced.add(pid)
-            try:
-                os.setpriority(os.PRIO_PROCESS, pid, min(19, os.getpriority(os.PRIO_PROCESS, pid) + WORKER_NICE))
-            except (OSError, AttributeError):  # gone already, or no such call here: priority is a nicety
-                pass
 
     def _pool_broken(self, pool: Any) -> None:
         """Forget a broken local pool (the next call starts a new one)."""
@@ -361,7 +347,6 @@ class Compute:
                 fut = ex.submit(fn, *args, pure=False, **kw)
             else:
                 fut = ex.submit(_call_pickled, pickle.dumps((fn, args, kw), protocol=pickle.HIGHEST_PROTOCOL))
-                self._renice(ex)
             return fut.result()
         except _ProgressRaised:
             if relay is not None and relay.raised is not None:
