@@ -192,8 +192,15 @@ def _button_name(name):
 
 
 def shows(label, name):
-    """True if the desk label ``label`` (unwrapped) shows the item name ``name`` (whole or cut with "…")."""
-    return label == name or (label.endswith("…") and name.startswith(label[:-1].rstrip()))
+    """True if the desk label ``label`` (unwrapped) shows the item name ``name``: whole, or cut with
+    "…" in the middle (the desk keeps the distinguishing end: ``app.layout.fit_name``) or at the end."""
+    if label == name:
+        return True
+    if "…" not in label:
+        return False
+    head, tail = label.split("…", 1)
+    head, tail = head.rstrip(), tail.lstrip()
+    return name.startswith(head) and name.endswith(tail) and len(head) + len(tail) < len(name)
 
 class SimClient:
     """A browser tab as the server sees it: its GUI widgets, scene nodes, local storage."""
