@@ -215,6 +215,27 @@ def siso_response(obj: Any, omega: ArrayLike | None) -> tuple[FloatArray, Comple
     return np.asarray(fr.omega), (H if H.ndim == 1 else H[0, 0])
 
 
+#: the branch rule of every phase curve: unwrapped along frequency, then shifted by a multiple of
+#: 360° so that its phase at the lowest frequency lies in (PHASE_LOW, PHASE_LOW + 360]. The cut sits
+#: at -225° / +135°, away from the usual low-frequency asymptotes 0°, ±90° and ±180°: a cut at ±180°
+#: would split models of an unstable or sign-inverting plant (the maglev's start at ≈ -180°) onto
+#: branches 360° apart.
+PHASE_LOW = -225.0
+
+
+def phase_deg(H: ArrayLike) -> FloatArray:
+    """Phase in degrees of a frequency response on an ascending grid, by :data:`PHASE_LOW`'s rule.
+
+    Every phase trace of the views goes through here, so equal models overlay whatever their
+    grids or the branch ``numpy.angle`` happened to return at the first point."""
+    ph = np.degrees(np.unwrap(np.angle(np.asarray(H, complex))))
+    ok = np.isfinite(ph)
+    if not ok.any():
+        return ph
+    first = ph[np.argmax(ok)]
+    return ph - 360.0 * np.ceil((first - PHASE_LOW) / 360.0 - 1.0)
+
+
 def need(cond: object, message: str) -> None:
     if not cond:
         raise DataError(message)

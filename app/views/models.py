@@ -13,7 +13,7 @@ from engines import evaluate
 from engines.data import FreqData
 from engines.lti import is_discrete
 
-from .common import MEASURED, curves, frequency_grid, is_frd, need, siso_response, style, unit_circle
+from .common import MEASURED, curves, frequency_grid, is_frd, need, phase_deg, siso_response, style, unit_circle
 
 if TYPE_CHECKING:  # names for the annotations only
     from engines.types import ArrayLike, FloatArray
@@ -49,7 +49,7 @@ def bode(models: Curves = (), omega: ArrayLike | None = None, data: Curves = (),
                         subplot_titles=("magnitude", "phase (deg)"))
     for label, color, fd in ds:
         w, H = siso_response(fd, omega)
-        for row, y in ((1, np.abs(H)), (2, np.degrees(np.unwrap(np.angle(H))))):
+        for row, y in ((1, np.abs(H)), (2, phase_deg(H))):
             fig.add_trace(go.Scatter(x=w, y=y, mode="markers", name=label, legendgroup=label,
                                      showlegend=row == 1, marker=dict(size=4, color=color or MEASURED)),
                           row=row, col=1)
@@ -63,7 +63,7 @@ def bode(models: Curves = (), omega: ArrayLike | None = None, data: Curves = (),
             fig.add_trace(go.Scatter(x=np.concatenate([w, w[::-1]]), y=np.concatenate([hi, lo[::-1]]),
                                      fill="toself", fillcolor=color, opacity=0.2, line=dict(width=0),
                                      name=f"{label} bounds", legendgroup=label, showlegend=False), row=1, col=1)
-        for row, y in ((1, np.abs(H)), (2, np.degrees(np.unwrap(np.angle(H))))):
+        for row, y in ((1, np.abs(H)), (2, phase_deg(H))):
             fig.add_trace(go.Scatter(x=w, y=y, mode=mode, name=label, legendgroup=label, showlegend=row == 1,
                                      line=dict(color=color, dash=dash), marker=dict(size=3)), row=row, col=1)
     fig.update_xaxes(type="log")

@@ -81,15 +81,32 @@ def add_pole_ellipses(fig: go.Figure, ellipses: Sequence[tuple[str, str | None, 
 
 
 def comparison(cmp: Comparison, title: str = "Compare: measured and simulated outputs") -> go.Figure:
-    """Measured output and each model's simulation (output 1), fits in the legend."""
+    """Measured output and each model's simulation (output 1), fits in the legend.
+
+    A model whose simulation diverges (unstable) is drawn with its one-step prediction
+    (``Comparison.predicted``, what SITB's ``compare`` offers), said in its legend entry; a model
+    with neither keeps a legend entry naming why, and a note under the title."""
     fig = go.Figure()
     y = np.asarray(cmp.y).reshape(len(cmp.t), -1)[:, 0]
     fig.add_trace(go.Scatter(x=cmp.t, y=y, mode="lines", name="measured", line=dict(color="#444")))
+    missing = []
     for name, ys in cmp.simulated.items():
-        if ys is None:
+        yp = cmp.predicted.get(name)
+        if ys is not None:
+            curve, label = ys, f"{name}: fit {cmp.fit_simulated[name]:.1f} %"
+        elif yp is not None:
+            curve, label = yp, f"{name} (1-step prediction: unstable model): fit {cmp.fit_predicted[name]:.1f} %"
+        else:
+            missing.append(name)
+            # an entry without points: the legend still names the model and why it has no curve
+            fig.add_trace(go.Scatter(x=[None], y=[None], mode="lines", line=dict(dash="dot"),
+                                     name=f"{name}: not shown ({cmp.errors.get(name, 'no output')})"))
             continue
-        ys1 = np.asarray(ys).reshape(len(cmp.t), -1)[:, 0]
-        fig.add_trace(go.Scatter(x=cmp.t, y=ys1, mode="lines",
-                                 name=f"{name}: fit {cmp.fit_simulated[name]:.1f} %"))
+        fig.add_trace(go.Scatter(x=cmp.t, y=np.asarray(curve).reshape(len(cmp.t), -1)[:, 0], mode="lines",
+                                 name=label, line=dict(dash=None if ys is not None else "dash")))
     fig.update_xaxes(title_text="t (s)")
-    return style(fig, title, "compare", height=340)
+    fig = style(fig, title, "compare", height=340)
+    if missing:
+        fig.add_annotation(text="not drawn: " + ", ".join(missing), xref="paper", yref="paper", x=0, y=1.0,
+                           xanchor="left", yanchor="bottom", showarrow=False, font=dict(size=10, color="#d62728"))
+    return fig

@@ -17,7 +17,7 @@ from ..types import FloatArray
 if TYPE_CHECKING:  # annotations only
     from .structures import Estimate
 
-__all__ = ["prediction_errors", "residual_test", "compare", "ResidualTest", "Comparison"]
+__all__ = ["prediction_errors", "unstable_prediction", "residual_test", "compare", "ResidualTest", "Comparison"]
 
 #: open-loop polynomial structures whose details hold A, B, C, D, F
 _POLY = ("ARX", "ARMAX", "OE", "BJ", "FIR")
@@ -101,6 +101,79 @@ def prediction_errors(estimate: Estimate, data: TimeData) -> FloatArray:
     if not np.all(np.isfinite(E)):
         raise DataError("the predictor of this estimate diverges on these data (unstable predictor)")
     return E[:, 0] if Y.shape[1] == 1 else E
+
+
+def _own_predictor_bounded(estimate: Estimate) -> bool:
+    """True if :func:`prediction_errors` filters the data with a stable predictor of the estimate's
+    own noise model (ARX / FIR equation errors, N4SID with a stable ``A - K C``, a polynomial
+    model whose ``C`` and ``F`` are stable); False when it would fall back to the simulation."""
+    from ..lti import is_stable_discrete
+
+    det = estimate.details or {}
+    if estimate.method in ("ARX", "FIR") and "A" in det:
+        return True
+    if estimate.method == "N4SID" and "K" in det:
+        m = estimate.model
+        K = np.asarray(det["K"], float)
+        return is_stable_discrete(np.linalg.eigvals(np.asarray(m.A, float) - K @ np.asarray(m.C, float)))
+    if estimate.method in _POLY and np.ndim(det.get("A", 0)) == 1:
+        return all(is_stable_discrete(np.roots(np.atleast_1d(np.asarray(det[k], float)))) for k in "CF")
+    return False
+
+
+def unstable_prediction(model: Any, U: FloatArray, Y: FloatArray) -> FloatArray:
+    """One-step-ahead prediction ``y_hat(t | t-1)`` of a model whose simulation diverges.
+
+    A model without a noise model has its simulation as predictor, which diverges when the model
+    is unstable. The prediction here gives it a noise model whose predictor is stable, the one
+    SITB's ``compare`` relies on for unstable models: SISO, the equation-error (ARX) form of
+    ``G = B/A``, ``y_hat = (1 - A) y + B u`` (A monic in q^-1: a finite filter of past data, the
+    dead-beat observer); MIMO, the innovations form ``x+ = A x + B u + K (y - C x - D u)`` with ``K``
+    the steady-state Kalman gain for unit state and output noise (``A - K C`` stable whenever
+    ``(A, C)`` is detectable).
+
+    Parameters
+    ----------
+    model : control.LTI
+        Discrete time, the data's dimensions.
+    U, Y : ndarray
+        (N, m) inputs and (N, p) outputs.
+
+    Returns
+    -------
+    ndarray
+        (N, p), zero initial conditions.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.signal import lfilter
+    >>> from engines.lti import tf_q
+    >>> u = np.random.default_rng(0).standard_normal((300, 1))
+    >>> y = lfilter([0, 0.5], [1, -1.2], u[:, 0])[:, None]     # unstable: pole 1.2
+    >>> yp = unstable_prediction(tf_q([0, 0.5], [1, -1.2], 1.0), u, y)
+    >>> bool(np.allclose(yp, y))
+    True
+    """
+    import control
+
+    from ..lti import as_ss, lsim, q_coeffs
+
+    U2, Y2 = np.asarray(U, float), np.asarray(Y, float)
+    if model.ninputs == 1 and model.noutputs == 1:
+        b, a = q_coeffs(model)
+        return (Y2[:, 0] - signal.lfilter(a, [1.0], Y2[:, 0]) + signal.lfilter(b, [1.0], U2[:, 0]))[:, None]
+    S = as_ss(model)
+    A, B, C, D = (np.asarray(v, float) for v in (S.A, S.B, S.C, S.D))
+    try:
+        P = linalg.solve_discrete_are(A.T, C.T, np.eye(A.shape[0]), np.eye(C.shape[0]))
+    except (linalg.LinAlgError, ValueError) as exc:
+        raise DataError("no stable one-step predictor for this unstable model (its unstable modes are "
+                        f"not observable from the outputs: {exc})") from None
+    K = A @ P @ C.T @ np.linalg.inv(C @ P @ C.T + np.eye(C.shape[0]))
+    pred = control.ss(A - K @ C, np.hstack([B - K @ D, K]), C, np.hstack([D, np.zeros((C.shape[0],) * 2)]),
+                      S.dt)
+    return lsim(pred, np.hstack([U2, Y2]))
 
 
 @dataclass
@@ -357,6 +430,17 @@ def compare(models: Any, data: TimeData) -> Comparison:
         else:
             sim[name] = fs[name] = None
             errs[name] = "the simulation diverges (unstable model)"
+            if not (est is not None and _own_predictor_bounded(est)):
+                # the estimate's predictor is its simulation (no noise model): SITB's compare shows
+                # an unstable model's one-step prediction instead, with a bounded predictor
+                try:
+                    Yp = unstable_prediction(G, U, Y)
+                    pred[name], fp[name] = Yp.reshape(data.y.shape), fit(Yp)
+                    errs[name] += ": its one-step prediction is shown"
+                except DataError as exc:
+                    pred[name] = fp[name] = None
+                    errs[name] += f"; {exc}"
+                continue
         if est is not None:
             try:
                 Yp = Y - prediction_errors(est, data).reshape(N, -1)
