@@ -273,7 +273,7 @@ def test_bode_matrix_values_and_fit_titles():
         np.testing.assert_allclose(t.y, np.abs(H[i, j]), rtol=1e-12, atol=1e-300)
     titles = [a.text for a in fig.layout.annotations]
     assert titles[0].startswith("G11 · fit 100.0 %") and len(titles) == 6
-    assert "McMillan degree G: 2" in fig.layout.title.text
+    assert "McMillan degree G: 2" in fig.layout.title.text.replace("<br>", " ")   # wrapped, not cut
     assert vf.is_mimo([Gm]) and vf.is_mimo([fd]) and not vf.is_mimo([G])
     with pytest.raises(DataError, match="one size"):
         vf.bode_matrix([("G", "#ff0000", Gm)], data=[("x", None, FreqData(w, H[0, 0]))])

@@ -28,7 +28,7 @@ if TYPE_CHECKING:  # names for the annotations only
 BLOCKS = (("T: r2 → y", 0, 0), ("G S: r1 → y", 0, 1), ("C S: r2 → u", 1, 0), ("S: r1 → u", 1, 1))
 # an RST controller R u = T r - S y: the four blocks are those of its feedback part S/R, and a third
 # row shows the reference transfers of the 2-DOF loop
-RST_BLOCKS = ("r → y (T/R 2-DOF): B T/(A R + B S)", "r → u (T/R 2-DOF): A T/(A R + B S)")
+RST_BLOCKS = ("r → y (T/R 2-DOF):<br>B T/(A R + B S)", "r → u (T/R 2-DOF):<br>A T/(A R + B S)")  # two lines: a column is ≈ 190 px
 
 
 def _titles(rst: RST | None) -> list[str]:
@@ -59,7 +59,7 @@ def closed_loop_transfers(models: Curves, controller: LTIModel, omega: ArrayLike
         return _mimo.closed_loop_transfers(cs, controller, omega)
     omega = frequency_grid([c[2] for c in cs]) if omega is None else np.asarray(omega, float)
     rows = 2 if rst is None else 3
-    fig = make_subplots(rows=rows, cols=2, subplot_titles=_titles(rst), shared_xaxes=True)
+    fig = make_subplots(rows=rows, cols=2, subplot_titles=_titles(rst), shared_xaxes=True, vertical_spacing=0.1)
     for label, color, sys in cs:
         lm = evaluate.loop_magnitudes(sys, controller, omega)   # rows y, u; columns r2, r1
         for k, (title, i, j) in enumerate(BLOCKS):
@@ -74,7 +74,7 @@ def closed_loop_transfers(models: Curves, controller: LTIModel, omega: ArrayLike
     fig.update_yaxes(type="log")
     fig.update_xaxes(title_text="ω (rad/s)", row=rows)
     title = "Closed-loop transfer functions |T(P̂, C)|" + ("" if rst is None else " — RST: S/R feedback and T/R 2-DOF")
-    return style(fig, title, "cl-transfers", height=400 if rst is None else 500)
+    return style(fig, title, "cl-transfers", height=400 if rst is None else 560)
 
 
 def closed_loop_poles(models: Curves, controller: LTIModel) -> go.Figure:
@@ -115,7 +115,8 @@ def io_simulation(models: Curves, controller: LTIModel, data: TimeData) -> go.Fi
     if _any_mimo(cs):
         return _mimo.io_simulation(cs, controller, data)
     t = data.t if isinstance(data, TimeData) else None
-    fig = make_subplots(rows=2, cols=1, shared_xaxes=True, subplot_titles=("output y", "input u"))
+    fig = make_subplots(rows=2, cols=1, shared_xaxes=True, subplot_titles=("output y", "input u"),
+                        vertical_spacing=0.1)
     _refs(data)
     fig.add_trace(go.Scatter(x=t, y=np.ravel(data.y), name="measured", legendgroup="m",
                              line=dict(color=MEASURED, width=1)), row=1, col=1)
@@ -145,7 +146,7 @@ def correlation_test(models: Curves, controller: LTIModel, data: TimeData, maxla
     cs = _lti_only(curves(models), "the correlation test")
     if _any_mimo(cs):
         return _mimo.correlation_test(cs, controller, data, maxlag, confidence)
-    fig = make_subplots(rows=2, cols=1, shared_xaxes=True,
+    fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.1,
                         subplot_titles=("R(ε_y, r)(τ)", "R(ε_u, r)(τ)"))
     for label, color, sys in cs:
         res = correlation(sys, controller, data, maxlag, confidence)
@@ -173,7 +174,7 @@ def step_responses(models: Curves, controller: LTIModel, n: int | None = None, r
     if _any_mimo(cs):
         return _mimo.step_responses(cs, controller, n)
     rows = 2 if rst is None else 3
-    fig = make_subplots(rows=rows, cols=2, subplot_titles=_titles(rst), shared_xaxes=True)
+    fig = make_subplots(rows=rows, cols=2, subplot_titles=_titles(rst), shared_xaxes=True, vertical_spacing=0.1)
     for label, color, sys in cs:
         if rst is None:
             res = evaluate.step_responses(sys, controller, n=n, allow_unstable=True)
@@ -191,7 +192,7 @@ def step_responses(models: Curves, controller: LTIModel, n: int | None = None, r
                                      line=dict(color=color, shape="hv")), row=i + 1, col=j + 1)
     fig.update_xaxes(title_text="t (s)", row=rows)
     title = "Closed-loop step responses" + ("" if rst is None else " — RST: S/R feedback and T/R 2-DOF")
-    return style(fig, title, "cl-steps", height=360 if rst is None else 500)
+    return style(fig, title, "cl-steps", height=380 if rst is None else 560)
 
 
 def signals(x: ArrayLike, z: ArrayLike, Ts: float = 1.0, x_name: str = "x", z_name: str = "z",
@@ -203,7 +204,8 @@ def signals(x: ArrayLike, z: ArrayLike, Ts: float = 1.0, x_name: str = "x", z_na
     x2 = x.reshape(x.shape[0], -1)
     z2 = z.reshape(z.shape[0], -1)
     t = np.arange(x.shape[0]) * Ts
-    fig = make_subplots(rows=2, cols=1, shared_xaxes=True, subplot_titles=(f"input {x_name}", f"output {z_name}"))
+    fig = make_subplots(rows=2, cols=1, shared_xaxes=True, subplot_titles=(f"input {x_name}", f"output {z_name}"),
+                        vertical_spacing=0.1)
     for k in range(x2.shape[1]):
         fig.add_trace(go.Scatter(x=t, y=x2[:, k], name=f"{x_name}{k + 1 if x2.shape[1] > 1 else ''}",
                                  line=dict(width=1)), row=1, col=1)

@@ -55,7 +55,9 @@ def criterion(values: ArrayLike, title: str = "SK iterations: criterion per iter
     v = np.asarray(values, float).ravel()
     fig = go.Figure(go.Scatter(x=np.arange(1, v.size + 1), y=v, mode="lines+markers", name="J",
                                line=dict(color="#1f77b4")))
-    fig.update_xaxes(title_text="iteration", dtick=1)
+    # at most about ten labelled iterations: one per iteration overprints beyond ≈ 15
+    step = 1 if v.size <= 12 else int(next(f * 10 ** k for k in range(6) for f in (1, 2, 5) if v.size / (f * 10 ** k) <= 10))
+    fig.update_xaxes(title_text="iteration", dtick=step, tick0=0 if step > 1 else 1)
     fig.update_yaxes(type="log" if v.size and np.all(v > 0) else "linear", title_text="J")
     return style(fig, title, "sk", height=300)
 
@@ -63,11 +65,12 @@ def criterion(values: ArrayLike, title: str = "SK iterations: criterion per iter
 # --------------------------------------------------------------------------------------------
 # MIMO: matrix of Bode magnitude plots ([MFD] §5, the wafer stepper's 3 x 3 fit)
 # --------------------------------------------------------------------------------------------
-def _grid(p: int, m: int, titles: Sequence[str], vertical: float = 0.06, horizontal: float = 0.04) -> go.Figure:
+def _grid(p: int, m: int, titles: Sequence[str], vertical: float = 0.06, horizontal: float = 0.1) -> go.Figure:
     from plotly.subplots import make_subplots
 
     return make_subplots(rows=p, cols=m, shared_xaxes=True, subplot_titles=titles,
                          vertical_spacing=min(vertical, 0.3 / max(p, 1)),
+                         # room for the next column's y tick labels (10⁻⁴ is ≈ 30 px wide)
                          horizontal_spacing=min(horizontal, 0.3 / max(m, 1)))
 
 
