@@ -260,3 +260,21 @@ def test_2dof_subplot_titles_fit_their_columns():
             assert a.font.size <= 11
             # 11 px font: at most ≈ 5.5 px per character
             assert max(len(ln) for ln in a.text.split("<br>")) * 5.5 <= col_px, (a.text, col_px)
+
+
+def test_mimo_matrix_views_keep_their_plot_area():
+    from boards import Session
+
+    s = Session.demo()
+    d, c = s.data.by_name("MIMO loop"), s.controllers.by_name("MIMO PI controller")
+    ms = [s.identify_closid("dual_youla", data_id=d.id, controller_id=c.id, structure=ARX(3, 3, 1)),
+          s.identify_closid("two_stage", data_id=d.id, controller_id=c.id, structure=ARX(2, 2, 1))]
+    cur = [(m.name, m.color, m.model) for m in ms]
+    for fig in (views.closed_loop_transfers(cur, c.lti), views.freqid.bode_matrix(cur),
+                views.freqid.pole_zero_matrix(cur)):
+        _, rows, _ = _plot_rows_px(fig)
+        assert min(rows) >= MIN_ROW_PX, (fig.layout.title.text, rows)
+        # the columns leave room for the y tick labels of the next one ("10⁻⁴" at 11 px: ≈ 25 px)
+        xs = sorted({tuple(fig.layout[k].domain) for k in fig.layout if k.startswith("xaxis")})
+        gaps = [(b0 - a1) * (490 - 93) for (a0, a1), (b0, b1) in zip(xs, xs[1:])]
+        assert min(gaps) >= 28, gaps

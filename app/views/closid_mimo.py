@@ -36,7 +36,8 @@ def _grid(rows: int, cols: int, titles: Sequence[str], shared_x: bool = True) ->
     need(rows <= MAX_GRID and cols <= MAX_GRID, f"the loop has {rows} x {cols} channels; the matrix view "
                                                 f"draws at most {MAX_GRID} x {MAX_GRID}")
     return make_subplots(rows=rows, cols=cols, subplot_titles=titles, shared_xaxes=shared_x,
-                         horizontal_spacing=0.04, vertical_spacing=0.06)
+                         # room for the next column's log tick labels (10⁻⁴ is ≈ 30 px wide)
+                         horizontal_spacing=min(0.1, 0.3 / max(cols, 1)), vertical_spacing=0.06)
 
 
 def _titles(rows: Sequence[str], cols: Sequence[str]) -> list[str]:
@@ -60,7 +61,7 @@ def closed_loop_transfers(cs: Sequence[Curve], controller: LTIModel, omega: Arra
     fig.update_xaxes(type="log")
     fig.update_yaxes(type="log")
     return style(fig, f"Closed-loop transfers |T(P̂, C)| ({lm0.p} outputs, {lm0.m} inputs; blocks T, GS / CS, S)",
-                 "cl-transfers-mimo", height=140 * n + 80)
+                 "cl-transfers-mimo", height=150 * n + 110)   # >= 120 px per row
 
 
 def step_responses(cs: Sequence[Curve], controller: LTIModel, n: int | None = None) -> go.Figure:
@@ -81,7 +82,7 @@ def step_responses(cs: Sequence[Curve], controller: LTIModel, n: int | None = No
                 fig.add_trace(go.Scatter(x=st.t, y=Y[:, i, j], name=label, legendgroup=label,
                                          showlegend=i == 0 and j == 0, line=dict(color=color, shape="hv", width=1.5)),
                               row=i + 1, col=j + 1)
-    return style(fig, "Closed-loop step responses per channel", "cl-steps-mimo", height=140 * (p + m) + 80)
+    return style(fig, "Closed-loop step responses per channel", "cl-steps-mimo", height=150 * (p + m) + 110)
 
 
 def correlation_test(cs: Sequence[Curve], controller: LTIModel, data: TimeData, maxlag: int = 25,
@@ -105,7 +106,7 @@ def correlation_test(cs: Sequence[Curve], controller: LTIModel, data: TimeData, 
                               row=i + 1, col=k + 1)
     ref = "d_u r (unstable C)" if c0.reference == "Du r" else "r = r1 + C r2"
     return style(fig, f"Correlation test per pair ({int(round(confidence * 100))} % band; reference {ref})",
-                 "corr-mimo", height=120 * nrow + 80)
+                 "corr-mimo", height=150 * nrow + 110)
 
 
 def signals(x: FloatArray | Sequence[Any], z: FloatArray | Sequence[Any], Ts: float = 1.0, x_name: str = "x",
@@ -146,4 +147,4 @@ def io_simulation(cs: Sequence[Curve], controller: LTIModel, data: TimeData) -> 
             fig.add_trace(go.Scatter(x=data.t, y=Yh[:, k], name=label, legendgroup=label, showlegend=k == 0,
                                      line=dict(color=color, width=1)), row=k + 1, col=1)
     fig.update_xaxes(title_text="t (s)", row=n)
-    return style(fig, f"Input/output simulation over {data.name or 'data'}", "io-sim-mimo", height=100 * n + 80)
+    return style(fig, f"Input/output simulation over {data.name or 'data'}", "io-sim-mimo", height=135 * n + 110)
