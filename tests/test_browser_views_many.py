@@ -1,5 +1,5 @@
 """Real browser: the evaluation views with five models drawn by plotly.js in Chromium at the panel's
-plot width (issue 30 item 4). What plotly really lays out must be what app.views.common planned:
+plot width (issue 30 item 4). What plotly really lays out must be what figures.common planned:
 no margin pushed by the legend or an axis (the plot area keeps the height the layout computes,
 at least 120 px per subplot row), the legend below the x axis' title, the title inside the figure.
 Screenshots of the views go to test-output/views_many/."""
@@ -20,7 +20,7 @@ PLOTLY_JS = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
 
 
 def test_five_model_views_are_laid_out_as_planned(chromium, maglev):
-    from app.views.common import PANEL_PLOT_W
+    from figures.common import PANEL_PLOT_W
     from tests.test_views_many import MIN_ROW_PX, _evaluation_views
 
     s, ms = maglev

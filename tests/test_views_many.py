@@ -6,7 +6,7 @@ import pytest
 
 from engines.estimate import ARX, OE
 
-from app import views
+import figures as views
 
 
 @pytest.fixture(scope="module")
@@ -92,7 +92,7 @@ def _phases(fig):
 
 
 def test_phase_branch_rule_at_the_lowest_frequency():
-    from app.views.common import PHASE_LOW, phase_deg
+    from figures.common import PHASE_LOW, phase_deg
 
     for deg in (-224.0, -180.5, -179.5, 0.0, 90.0, 134.0, 179.5, 180.0, 300.0):
         ph = phase_deg(np.exp(1j * np.radians([deg, deg - 30.0, deg - 60.0])))
@@ -166,7 +166,7 @@ def _evaluation_views(s, ms, n):
 
 def _plot_rows_px(fig):
     """px of each subplot row's plot area: the layout's height less its margins, times the y domains."""
-    from app.views.common import figure_aspect
+    from figures.common import figure_aspect
 
     H = fig.layout.height
     # what viser gives the figure in the evaluation panel (aspect at least 0.7, the width 530 px)
@@ -179,7 +179,7 @@ def _plot_rows_px(fig):
 
 @pytest.mark.parametrize("n", [1, 5, 10])
 def test_every_evaluation_view_keeps_its_plot_area_with_n_models(maglev, n):
-    from app.views.common import LEGEND_ROW, MARGIN
+    from figures.common import LEGEND_ROW, MARGIN
 
     s, ms = maglev
     for key, fig in _evaluation_views(s, ms, n).items():
@@ -236,7 +236,7 @@ def test_narrow_log_axes_have_full_tick_labels():
 
 
 def test_long_titles_wrap_instead_of_being_cut():
-    from app.views.common import MARGIN, TITLE_CHARS, TITLE_LINE
+    from figures.common import MARGIN, TITLE_CHARS, TITLE_LINE
 
     G = control.ss([[0.5, 0], [0, 0.3]], np.eye(2), np.eye(2), np.zeros((2, 2)), 0.1)
     fig = views.freqid.bode_matrix([("freqid LS 6/6 on wafer stepper 3x3", None, G)],
