@@ -198,6 +198,10 @@ class Desk:
         earlier = list(self._fits) + [np.asarray(L.camera_for()[0], float)]
         return any(np.allclose(pos, q, rtol=1e-4, atol=1e-3) for q in earlier)
 
+    def canvas_aspect(self) -> float | None:
+        """The canvas aspect (width / height) the browser reported last, or None."""
+        return self._client_aspect()
+
     def _client_aspect(self) -> float | None:
         """The canvas aspect (w/h) the browser reported last, or None."""
         try:

@@ -20,6 +20,11 @@ if TYPE_CHECKING:  # names for the annotations only
 
 #: a chooser: (dropdown, kind, none label or None, default slot(s), takes drops)
 Chooser: TypeAlias = "tuple[Widget, str, str | None, str | tuple[str, ...] | None, bool]"
+#: the least aspect (height / width) of a plot limited in height (:attr:`ToolPanel.plot_max_height`):
+#: a view in a window wider than tall stays readable
+LEAST_ASPECT = 0.35
+#: px a plot is narrower than its panel (the panel's padding, its scroll bar)
+PLOT_INSET_PX = 30
 
 
 def _choice_label(item: Item) -> str:
@@ -39,6 +44,10 @@ class ToolPanel:
         self.panel: viser.PanelHandle | None = None
         self.plots: dict[str, Widget] = {}
         self._aspects: dict[str, tuple[float, float | None]] = {}  # plot key -> (aspect, minimum)
+        # the px a plot is drawn wide and at most tall: the panel's width (less its padding) and no
+        # limit, unless the panel is set wider (the evaluation panel's large views)
+        self.plot_width: float = self.width - PLOT_INSET_PX
+        self.plot_max_height: float | None = None
         self._choosers: list[Chooser] = []
         self.input_note: Widget | None = None  # the line at the top that says what a drop set
         self._slot_seen: dict[int, str | None] = {}  # id(dropdown) -> slot value at the last refresh
@@ -256,7 +265,9 @@ class ToolPanel:
         """Reserve a place for a plot (hidden until it has a figure). ``aspect`` is height / width
         (viser's), at most 1: no plot is taller than wide. A figure that sets its own height (a
         matrix of subplots) gets the aspect of that height at the panel's width, also at most 1 and
-        at least ``min_aspect`` (default: the views' minimum)."""
+        at least ``min_aspect`` (default: the views' minimum). The width is the panel's current one
+        (:attr:`plot_width`); with :attr:`plot_max_height` set, a plot is at most that tall (down
+        to :data:`LEAST_ASPECT`), so a wide panel shows a whole view in the window."""
         from figures.common import MAX_ASPECT
 
         aspect = min(float(aspect), MAX_ASPECT)
@@ -273,7 +284,10 @@ class ToolPanel:
                 return
             h = self.plots[key]
             default, minimum = self._aspects.get(key, (0.75, None))
-            aspect = figure_aspect(fig, default, self.width - 30, **({} if minimum is None else {"minimum": minimum}))
+            width = max(float(self.plot_width), 1.0)
+            aspect = figure_aspect(fig, default, width, **({} if minimum is None else {"minimum": minimum}))
+            if self.plot_max_height is not None:
+                aspect = max(min(aspect, self.plot_max_height / width), LEAST_ASPECT)
             if abs(h.aspect - aspect) > 1e-6:
                 h.aspect = aspect
             h.figure = fig

@@ -17,7 +17,8 @@ import viser
 from engines.data import DataError
 
 import figures
-from .panel_base import ToolPanel
+from .panel_base import PLOT_INSET_PX, ToolPanel
+from .viser_compat import DOCK_MIN_CANVAS_PX, fill_window, window_size
 
 if TYPE_CHECKING:  # names for the annotations only
     from boards.items import ControllerItem, DataItem, FrequencyItem, ModelItem
@@ -32,6 +33,17 @@ EVALUATION_TABS = {
     "data": (viser.Icon.DATABASE, ("time", "spectra")),
 }
 EVALUATION_ASPECT = 0.7   # least height / width of a view: ≥ 340 px tall at the tab's ≈ 500 px
+#: the large views' button: (label, icon) to enter the mode and to leave it
+LARGE_BUTTON = {False: ("large views (the desk folds to a strip)", viser.Icon.ARROWS_MAXIMIZE),
+                True: ("back to the desk (normal views)", viser.Icon.ARROWS_MINIMIZE)}
+#: px the docked region takes beyond the width set (its gaps), and px a view is narrower than the
+#: width set (the side panel's rail in the same region, the panel's padding): measured in
+#: Chromium with viser 1.1.1 (1500 px window: canvas 931 px, views 510 px beside the panel at 560)
+DOCK_EXTRA_PX = 9
+VIEW_INSET_PX = 50
+#: px of the window's height that a large view leaves free (the tab strip above it, a margin), so
+#: that one view is seen whole
+LARGE_HEADROOM_PX = 90
 
 
 class EvaluationPanel(ToolPanel):
@@ -53,6 +65,14 @@ class EvaluationPanel(ToolPanel):
         self.msg = self.gui.add_markdown("")
         self.update_btn = self.gui.add_button("update views", icon=viser.Icon.REFRESH)
         self.update_btn.on_click(lambda _e: self.ui.run(self.draw, True, title="Evaluation"))
+        # large views (issue 30 item 12): the panel takes the desk's place, one click there and back
+        self.large = False
+        self.plot_width, self.plot_max_height = self.width - PLOT_INSET_PX, None
+        self._normal_aspect: float | None = None   # the canvas aspect beside the panel at its width
+        label, icon = LARGE_BUTTON[False]
+        self.large_btn = self.gui.add_button(label, icon=icon, hint="the views at the window's width (the desk "
+                                             "stays a strip at the left); click again for the desk")
+        self.large_btn.on_click(lambda _e: self.ui.run(self.set_large, not self.large, title="Evaluation"))
         self.bands = self.gui.add_checkbox("95 % confidence bands (Bode, pole-zero)", False)
         self.bands.on_update(lambda _e: self.ui.run(self.draw, True, title="Evaluation"))
         # the views in tabs (each view at the tab's full width, ≈ 500 x 350-380 px): a tab holds at
@@ -78,6 +98,46 @@ class EvaluationPanel(ToolPanel):
             self.draw(False)
         except Exception as e:  # a redraw changes no session
             self.ui.fault(e, "Evaluation")
+
+    # -- large views ---------------------------------------------------------------------------------
+    def set_large(self, on: bool) -> None:
+        """Large views on: the panel docked as wide as the window (``viser_compat.fill_window``;
+        the desk's canvas a strip at the left) and the views redrawn at that width, each at most
+        as tall as the window; off: the panel at its width and the views as before.
+
+        The server learns the window's size from the desk's canvas reports (their aspect, the
+        only size in CSS terms): the one before, with the panel at its width, and the first after
+        the canvas narrowed (:meth:`_laid_out_large`). Until then the views keep their aspect."""
+        if self.panel is None or bool(on) == self.large:
+            return
+        desk = self.ui.desk
+        self.large = bool(on)
+        label, icon = LARGE_BUTTON[self.large]
+        self.large_btn.label = label
+        self.large_btn.icon = icon
+        if self.large:
+            self._normal_aspect = desk.canvas_aspect()
+            desk.after_canvas_change(self._laid_out_large)
+            fill_window(self.panel)
+        else:
+            self.panel.set_width(self.width)
+            self.plot_width, self.plot_max_height = self.width - PLOT_INSET_PX, None
+            self.draw(True)
+        desk.probe_canvas()
+
+    def _laid_out_large(self) -> None:
+        """The browser has narrowed the canvas for the large views: size the views to the window
+        and redraw them (queued: this runs in viser's thread pool)."""
+        if not self.large or self.panel is None:
+            return
+        filled = self.ui.desk.canvas_aspect()
+        if not filled or not self._normal_aspect:
+            return
+        w, h = window_size(self._normal_aspect, filled, self.width + DOCK_EXTRA_PX)
+        # the region is drawn the window's width less the canvas strip (its gaps and the rail inside)
+        self.plot_width = max(w - DOCK_MIN_CANVAS_PX - DOCK_EXTRA_PX - VIEW_INSET_PX, self.width - PLOT_INSET_PX)
+        self.plot_max_height = max(h - LARGE_HEADROOM_PX, 1.0)
+        self.ui.run(self.draw, True, title="Evaluation")
 
     # -- drawing -------------------------------------------------------------------------------------
     def _chosen_item(self, dd):

@@ -135,3 +135,39 @@ def client_websocket_url(page_url: str) -> str:
     url = url.split("?")[0]
     return url[:-1] if url.endswith("/") else url
 
+
+
+# -- a docked panel as wide as the window ----------------------------------------------------------
+#: px of canvas viser's client keeps beside the docked regions however wide they are set: when
+#: their widths add up to more than the window less this, it draws them scaled down to fit
+#: (``MIN_CANVAS_PX`` of ``client/src/dock/types.ts``, used by ``squeezeRendered`` in
+#: ``client/src/dock/DockManager.tsx``)
+DOCK_MIN_CANVAS_PX = 120
+#: px: a dock width wider than any window (see :func:`fill_window`)
+DOCK_FILL_PX = 100_000
+
+
+def fill_window(panel: Any) -> None:
+    """Dock ``panel`` as wide as the window allows: the desk's canvas becomes a strip of
+    :data:`DOCK_MIN_CANVAS_PX` at the left, the panel takes the rest, also after the user resizes
+    the window (the client refits it; the server never knows the window's width).
+
+    Relies on (viser 1.1.1): ``PanelHandle.set_width`` accepts any positive width and the client
+    has no upper bound on a docked region's width (``client/src/dock/widthReconciliation.ts``);
+    its render-time guard draws the regions at the window's width less :data:`DOCK_MIN_CANVAS_PX`
+    and keeps the width set, so a later ``set_width`` restores the normal width.
+    """
+    panel.set_width(DOCK_FILL_PX)
+
+
+def window_size(normal_aspect: float, filled_aspect: float, normal_dock_px: float) -> tuple[float, float]:
+    """The browser window's (width, height) in CSS px from two canvas reports: the canvas aspect
+    (width / height) with the docked regions ``normal_dock_px`` wide, and the aspect with a panel
+    filling the window (:func:`fill_window`, the canvas then :data:`DOCK_MIN_CANVAS_PX` wide).
+
+    viser reports the canvas in drawing-buffer pixels, which its client scales with the device
+    pixel ratio and with its adaptive resolution (seen: 1126 for a 1155 px canvas): only the
+    aspect is in CSS terms. The canvas takes the window's full height.
+    """
+    h = DOCK_MIN_CANVAS_PX / float(filled_aspect)
+    return float(normal_aspect) * h + float(normal_dock_px), h

@@ -196,6 +196,33 @@ def test_the_fov_nudge_is_sent_and_the_browser_answers_a_fov_message_with_its_ca
     assert "image_width: canvas.width" in sender and "image_height: canvas.height" in sender
 
 
+def test_a_dock_wider_than_the_window_leaves_the_canvas_strip():
+    """fill_window / window_size (the large views): set_width takes any positive width and sends
+    it; viser's client has no upper bound on a docked region and draws the regions at the window's
+    width less MIN_CANVAS_PX (pinned in the client source shipped with viser; the browser side in
+    tests/test_browser_large_views.py)."""
+    sent = []
+
+    class Panel:
+        set_width = sent.append
+
+    vc.fill_window(Panel())
+    assert sent == [vc.DOCK_FILL_PX] and vc.DOCK_FILL_PX > 10_000
+    from viser._gui_handles import _check_dimension   # what PanelHandle.set_width checks
+
+    _check_dimension(vc.DOCK_FILL_PX, "width", allow_none=False)   # no upper bound on the server either
+    types = (VISER_DIR / "client" / "src" / "dock" / "types.ts").read_text()
+    assert re.search(rf"export const MIN_CANVAS_PX = {vc.DOCK_MIN_CANVAS_PX};", types)
+    manager = (VISER_DIR / "client" / "src" / "dock" / "DockManager.tsx").read_text()
+    squeeze = manager.split("function squeezeRendered", 1)[1].split("\n}\n", 1)[0]
+    assert "const available = containerWidth - MIN_CANVAS_PX;" in squeeze
+    assert "const scale = Math.max(0, available) / total;" in squeeze
+    recon = (VISER_DIR / "client" / "src" / "dock" / "widthReconciliation.ts").read_text()
+    assert "There is no upper bound on" in recon
+    w, h = vc.window_size(931 / 900, vc.DOCK_MIN_CANVAS_PX / 900, 569)
+    assert (w, h) == pytest.approx((1500, 900))
+
+
 # ================================================================================================
 # plotly
 # ================================================================================================
