@@ -125,6 +125,16 @@ class EvaluationPanel(ToolPanel):
             self.draw(True)
         desk.probe_canvas()
 
+    def close(self) -> None:
+        # the region keeps the width set last: a tool that shared the column would fill the window
+        if self.large and self.panel is not None:
+            try:
+                self.panel.set_width(self.width)
+            except Exception:  # the client left
+                pass
+        self.large = False
+        super().close()
+
     def _laid_out_large(self) -> None:
         """The browser has narrowed the canvas for the large views: size the views to the window
         and redraw them (queued: this runs in viser's thread pool)."""

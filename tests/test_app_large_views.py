@@ -3,11 +3,10 @@ panel as wide as the window, sizes the views to the window the desk's canvas rep
 gives everything back on the second click. The browser side: tests/test_browser_large_views.py."""
 import pytest
 
-from app.panel_closid import closid_options
 from app.viser_compat import DOCK_FILL_PX, DOCK_MIN_CANVAS_PX
 from tests.test_app import demo_bytes, mock_ui  # noqa: F401  (the fixtures: a ClientUI on a stand-in client)
 
-VIEWS = ("cl_transfers", "cl_poles", "steps", "bode", "pz")
+VIEWS = ("cl_transfers", "steps", "bode")   # a matrix of subplots (its own height) and two plain views
 
 
 def _flush(ui):
@@ -19,8 +18,9 @@ def test_large_views_toggle_widens_the_panel_and_the_views_and_back(mock_ui):
     from app.panel_eval import DOCK_EXTRA_PX, LARGE_BUTTON, LARGE_HEADROOM_PX, VIEW_INSET_PX
 
     ui = mock_ui
-    m = ui.actions.closid("indirect", **closid_options("indirect", "ARX", {"na": 3, "nb": 3, "nk": 1}))
-    ui.actions.select(m.id, add=False)
+    Ts = float(ui.session.boards["data"].items[0].data.Ts)
+    ui.actions.import_lti("[0 0.05 -0.6; 1 -0.5 0.06]", form="numden", Ts=Ts, kind="model", name="plant")
+    ui.actions.select(ui.session.boards["model"].items[-1].id, add=False)
     for k, cb in ui.sidebar.checks.items():
         cb.value = k in VIEWS
     W, H = 1500, 900
@@ -67,7 +67,10 @@ def test_large_views_reset_when_the_panel_is_opened_again(mock_ui):
     p = ui.open_tool("evaluate")
     ui.run(p.set_large, True).result(30)
     p.plot_width, p.plot_max_height = 1300.0, 800.0
+    widths = []
+    p.panel.set_width = widths.append
     ui.close_tool("evaluate")
+    assert widths == [p.width]   # the region's width back first (a tool sharing the column keeps it)
     p = ui.open_tool("evaluate")
     assert not p.large and p.plot_width == p.width - 30 and p.plot_max_height is None
     assert p.large_btn.label.startswith("large views")
