@@ -13,7 +13,7 @@ import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
 from engines import evaluate
-from engines.data import TimeData
+from engines.data import DataError, TimeData
 
 from . import closid_mimo as _mimo
 from .common import MEASURED, curves, frequency_grid, need, style, unit_circle
@@ -103,10 +103,33 @@ def _refs(data: TimeData) -> tuple[FloatArray, FloatArray]:
 
 def simulate(plant: LTIModel, controller: LTIModel, data: TimeData) -> tuple[FloatArray, FloatArray]:
     """Noise-free loop simulation driven by the recorded r1, r2 (``engines.evaluate.simulate_loop``):
-    returns (ŷ, û)."""
+    returns (ŷ, û). A model whose loop with ``controller`` is unstable is refused (DataError naming
+    the poles): its simulation only diverges, and the view says so instead of drawing it."""
     _refs(data)
-    sim = evaluate.simulate_loop(plant, controller, data, allow_unstable=True)
+    sim = evaluate.simulate_loop(plant, controller, data)
     return np.ravel(sim.y_hat), np.ravel(sim.u_hat)
+
+
+def _each_model(cs: Sequence[Curve], compute: Any, what: str) -> tuple[list[tuple[Curve, Any]], list[tuple[Curve, str]]]:
+    """``compute(model)`` for each curve: the results, and the models it refused with the reason
+    (an unstable loop, a diverging simulation). One such model does not take the view from the
+    others; if every model is refused, the view is (DataError naming each)."""
+    done, refused = [], []
+    for c in cs:
+        try:
+            done.append((c, compute(c[2])))
+        except DataError as e:
+            refused.append((c, str(e).split(" (pass ")[0]))
+    if not done:
+        raise DataError(f"{what}: " + "; ".join(f"'{c[0]}': {why}" for c, why in refused))
+    return done, refused
+
+
+def _mark_refused(fig: go.Figure, refused: Sequence[tuple[Curve, str]]) -> None:
+    """A legend entry for each model a view could not draw, saying why (no silent drop)."""
+    for (label, color, _), why in refused:
+        fig.add_trace(go.Scatter(x=[None], y=[None], mode="lines", name=f"{label} (not drawn: {why[:70]})",
+                                 line=dict(color=color, dash="dot")), row=1, col=1)
 
 
 def io_simulation(models: Curves, controller: LTIModel, data: TimeData) -> go.Figure:
@@ -122,11 +145,12 @@ def io_simulation(models: Curves, controller: LTIModel, data: TimeData) -> go.Fi
                              line=dict(color=MEASURED, width=1)), row=1, col=1)
     fig.add_trace(go.Scatter(x=t, y=np.ravel(data.u), name="measured", legendgroup="m", showlegend=False,
                              line=dict(color=MEASURED, width=1)), row=2, col=1)
-    for label, color, sys in cs:
-        yh, uh = simulate(sys, controller, data)
+    done, refused = _each_model(cs, lambda sys: simulate(sys, controller, data), "the i/o simulation")
+    for (label, color, _sys), (yh, uh) in done:
         fig.add_trace(go.Scatter(x=t, y=yh, name=label, legendgroup=label, line=dict(color=color)), row=1, col=1)
         fig.add_trace(go.Scatter(x=t, y=uh, name=label, legendgroup=label, showlegend=False,
                                  line=dict(color=color)), row=2, col=1)
+    _mark_refused(fig, refused)
     fig.update_xaxes(title_text="t (s)", row=2)
     return style(fig, f"Input/output simulation over {data.name or 'data'}", "io-sim", height=380)
 
@@ -148,8 +172,9 @@ def correlation_test(models: Curves, controller: LTIModel, data: TimeData, maxla
         return _mimo.correlation_test(cs, controller, data, maxlag, confidence)
     fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.1,
                         subplot_titles=("R(ε_y, r)(τ)", "R(ε_u, r)(τ)"))
-    for label, color, sys in cs:
-        res = correlation(sys, controller, data, maxlag, confidence)
+    done, refused = _each_model(cs, lambda sys: correlation(sys, controller, data, maxlag, confidence),
+                                "the correlation test")
+    for (label, color, _sys), res in done:
         lags = np.asarray(res["lags"])
         for row, key in ((1, "y"), (2, "u")):
             fig.add_trace(go.Scatter(x=lags, y=res["R" + key], mode="lines+markers", name=label,
@@ -161,6 +186,7 @@ def correlation_test(models: Curves, controller: LTIModel, data: TimeData, maxla
                                          name=f"{int(confidence * 100)} % band", legendgroup=label + "band",
                                          showlegend=False, line=dict(color=color, dash="dash", width=1)),
                               row=row, col=1)
+    _mark_refused(fig, refused)
     fig.update_xaxes(title_text="lag τ (samples)", row=2)
     return style(fig, f"Correlation test ({int(round(confidence * 100))} % band)", "corr", height=380)
 

@@ -133,3 +133,19 @@ def test_scan_hankel_coefficients_and_data_views(fitted):
         figures.time_series(object())
     with pytest.raises(DataError, match="key"):
         figures.view("nope", [])
+
+
+def test_a_model_whose_loop_is_unstable_keeps_the_view_for_the_others(fitted):
+    # the i/o simulation and the correlation test with five models: one unstable loop used to take
+    # the whole view away ("the loop simulation diverged"); now it is a legend entry saying why
+    from engines.simulate import closed_loop
+
+    C = tf_q([0.4], [1.0], 1.0)                          # a gain: stable with G0, unstable with 20 G0
+    d = closed_loop(G0, C, r1=prbs(300, seed=5), noise=0.01, seed=6)
+    bad = tf_q([0, 10.0, 4.0], [1, -1.2, 0.5], 1.0)
+    for view in (figures.io_simulation, figures.correlation_test):
+        fig = view([("good", None, G0), ("bad", None, bad)], C, d)
+        names = [t.name for t in fig.data]
+        assert "good" in names and any(n.startswith("bad (not drawn: ") for n in names), names
+        with pytest.raises(DataError, match="'bad'"):
+            view([("bad", None, bad)], C, d)
