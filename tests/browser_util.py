@@ -140,11 +140,25 @@ def desk(chromium, server):
 
 def desk_drawn(ui, page, timeout=60):
     """Wait until the desk fills the canvas (the camera fitted to the canvas's final size), every
-    item of the session has its icon node in the client's scene and the page has drawn frames since
-    (so a gesture finds the icons where the camera shows them)."""
+    item the desk shows (:func:`shown_ids`) has its icon node in the client's scene and the page
+    has drawn frames since (so a gesture finds the icons where the camera shows them)."""
     wait_desk_fits(ui, page, timeout)
-    wait_for(lambda: set(ui.desk._nodes) >= {it.id for it in ui.session.items()}, timeout, what="all icons on the desk")
+    wait_for(lambda: set(ui.desk._nodes) >= shown_ids(ui), timeout, what="all icons on the desk")
     frames_drawn(page, 3, timeout)
+
+
+def shown_ids(ui):
+    """Ids of the items whose icons the desk shows: every item, but of a board with pages
+    (layout.board_grid) only the items of the page it shows."""
+    from app import layout as L
+
+    out = set()
+    for kind in L.BOARD_KINDS:
+        items = ui.session.boards[kind].items
+        per = L.board_grid(kind, len(items)).per_page
+        page = ui.desk.pages.get(kind, 0)
+        out |= {it.id for it in items[page * per:(page + 1) * per]}
+    return out
 
 
 def browser_env(out, viewport=None, desk=False, teardown=None):
