@@ -47,6 +47,12 @@ VIEWPORT = (1280, 800)
 DEVICE_SCALE = float(os.environ.get("IDENTBOARD_TEST_DSF") or (1.0 if os.environ.get("IDENTBOARD_UPDATE_DOCS") else 0.5))
 #: Playwright's default timeout (ms) for every action and wait of a page
 PAGE_TIMEOUT_MS = 120_000
+#: every limit of :func:`wait_for`, :func:`frames_drawn` and :func:`side_button` is multiplied by
+#: this: the limits written in the tests are what an idle machine needs, and a loaded one (issue 30
+#: item 10: a second test run, load 13 on 2 cores) is several times slower. The limits are hang
+#: guards, not measures: a wait returns as soon as its condition holds, so a larger factor only
+#: makes a failing test take longer to fail. $IDENTBOARD_TEST_WAIT_FACTOR sets another factor.
+WAIT_FACTOR = float(os.environ.get("IDENTBOARD_TEST_WAIT_FACTOR") or 3.0)
 
 
 def chromium_path():
@@ -209,6 +215,7 @@ def frames_drawn(page, n=3, timeout=20.0):
     """Wait until the page has drawn ``n`` more animation frames (software WebGL draws 1-2 frames/s:
     after this the canvas shows the scene as the server last set it). A condition, not a sleep:
     it returns as soon as the frames are drawn, and raises if they are not within ``timeout`` s."""
+    timeout *= WAIT_FACTOR
     done = page.evaluate("""([n, ms]) => new Promise(resolve => {
         const timer = setTimeout(() => resolve(false), ms);
         let left = n;
@@ -277,7 +284,9 @@ def identboard_server(sessions_dir, session_file=None, port=0):
 
 
 def wait_for(cond, timeout=30.0, step=0.25, what="condition"):
-    """Poll ``cond()`` every ``step`` s until it is true (returned); TimeoutError after ``timeout`` s."""
+    """Poll ``cond()`` every ``step`` s until it is true (returned); TimeoutError after ``timeout``
+    s times :data:`WAIT_FACTOR`."""
+    timeout *= WAIT_FACTOR
     t_end = time.monotonic() + timeout
     while True:
         v = cond()
@@ -411,7 +420,7 @@ def side_button(page, name, timeout=30_000):
     itself when the last tool closes, so the rail may vanish under the click: retried until the
     button shows (``timeout`` in ms)."""
     btn = page.get_by_role("button", name=name)
-    t_end = time.monotonic() + timeout / 1000
+    t_end = time.monotonic() + WAIT_FACTOR * timeout / 1000
     while not btn.first.is_visible():
         if time.monotonic() > t_end:
             btn.first.wait_for(state="visible", timeout=10_000)   # raises, naming the button
@@ -429,7 +438,7 @@ def click_side(page, name, text=False, timeout=120.0):
     """Click a side-panel button (or, with ``text``, a folder title such as "File"), unfolding the
     side panel from its rail first; retried while the panel re-renders (it unfolds by itself when
     the last tool closes, and a click during that animation lands on a detached element)."""
-    t_end = time.monotonic() + timeout
+    t_end = time.monotonic() + WAIT_FACTOR * timeout
     while True:
         try:
             if text:

@@ -127,7 +127,7 @@ def test_freqid_and_orttool_panels(desk):
     _open_and_run(page, ui, "FREQID frequency-response fit", "fit and put on the model board",
                   lambda: getattr(ui.panels["freqid"], "modal", None) is not None, "freqid")
     # FREQID's model dialog ([FQ] §3.1): name, description, evaluation range, then the board
-    page.get_by_role("button", name="put the new model on the board").wait_for(timeout=20_000)
+    page.get_by_role("button", name="put the new model on the board").wait_for(timeout=120_000)
     shot(page, "freqid-model-dialog")
     page.get_by_role("button", name="put the new model on the board").click()
     wait_for(lambda: len(ui.session.boards["model"].items) == n + 1, 90, what="the FREQID model")
