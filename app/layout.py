@@ -166,7 +166,8 @@ def fit_name(text: str, width: float, height: float, lines: int = LABEL_LINES) -
 
     Why the ending: names made by the tools grow at the end ("… 2", "… red. BT 4", "… (copy)"),
     so the ending is what tells a fit from its reductions and copies. The tail is the name's last
-    words that fit into 0.7 of a line after the "…" (at least the end of the last word); the lines
+    words that fit into 0.7 of a line after the "…" (a name whose last word alone does not fit is
+    cut at its end, as :func:`fit_text` cuts it; one long word keeps its last characters); the lines
     before it are the name's start, wrapped as :func:`fit_text` wraps it.
     """
     text = str(text)
@@ -181,7 +182,11 @@ def fit_name(text: str, width: float, height: float, lines: int = LABEL_LINES) -
         if text_width(ELLIPSIS + trial, height) > budget:
             break
         tail = trial
-    if not tail:  # the last word alone is too long: its last characters
+    if not tail and len(words) > 1:
+        # the last word alone is too long: a fragment of it ("…riment" of "experiment") tells
+        # nothing, so the name is cut at its end instead (its start is what differs: "ARX(2,2,1) on…")
+        return whole
+    if not tail:  # one long word: its last characters
         last = words[-1] if words else text
         k = 1
         while k < len(last) and text_width(ELLIPSIS + last[-(k + 1):], height) <= budget:

@@ -41,7 +41,8 @@ def test_icon_names_never_run_into_each_other_or_out_of_their_board(kind, n):
 def test_a_name_that_does_not_fit_is_cut_with_an_ellipsis_and_short_names_are_whole():
     text, _h, _dy = L.icon_label("indirect ARX(3,3,1) on maglev experiment")
     assert "…" in text and text.count("\n") == 1 and text.startswith("indirect")
-    assert text.endswith("riment")   # the cut is in the middle: the ending is kept
+    # its last word does not fit after a middle cut: the cut is at the end (no "…riment" fragment)
+    assert text.endswith("…")
     assert L.icon_label("PI loop")[0] == "PI loop"
     assert L.icon_label("maglev experiment")[0] == "maglev\nexperiment"   # wrapped, not cut
     assert L.fit_text("", 1.0, 0.3) == ""
@@ -116,6 +117,11 @@ def test_a_cut_name_keeps_the_ending_that_tells_a_fit_from_its_reductions():
     t = L.fit_name("averyveryverylongwordwithoutanyspace", 1.8, 0.27)
     assert t.endswith("space") and "…" in t and t.startswith("avery")
     assert L.fit_name("PI loop 2", 1.8, 0.27) == "PI loop 2"
+    # no fragment of a word after the cut: "ARX(1,1,1) on…riment" told nothing (issue 30 item 5)
+    for n in ("ARX(1,1,1) on maglev experiment", "two-stage OE(2,3,1) on maglev experiment"):
+        t = L.icon_label(n)[0].replace("\n", " ")
+        tail = t.split("…", 1)[1] if "…" in t else ""
+        assert tail == "" or n.endswith(" " + tail.strip()), (n, t)
     assert L.slot_geometry("current_controller", "Q-controller on maglev experiment 12")[1].endswith("12")
 
 
