@@ -184,7 +184,10 @@ def _evaluation_checks(page, ui, height):
                          what=f"the views of the {tab} tab drawn")
         for b in boxes:
             assert b["width"] >= 480 and b["height"] >= 320, (tab, b)
-            assert b["width"] >= b["height"], (tab, b)
+            # a one-row view is at most as tall as wide; a view of several subplot rows grows with its
+            # rows, legend and titles so that each row keeps its plot area (issue 30 item 4), but it
+            # stays within the window
+            assert b["height"] <= max(b["width"], 0.0) * 1.25 and b["height"] <= height, (tab, b)
         extents[tab] = max(b["y"] + b["height"] for b in boxes) - min(b["y"] for b in boxes)
         if tab == "frequency":
             _pole_zero_checks(page)

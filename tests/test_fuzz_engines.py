@@ -283,6 +283,11 @@ ENTRIES = {
     "residual_test": (evaluate.residual_test, dict(estimate=EST_ARX, data=D_OPEN, lags=25, confidence=0.99),
                       dict(estimate=ESTIMATES, data=TIMEDATA, lags=ORDERS + [N, 10**9],
                            confidence=[0.0, 1.0, -1.0, np.nan, 0.5]), 40),
+    "unstable_prediction": (validation.unstable_prediction,
+                            dict(model=UNSTABLE, U=R1[:, None], Y=R1[:, None]),
+                            dict(model=MODELS + [None, "x"], U=[R1, R1[:2, None], np.c_[R1, R1], None, "x",
+                                                               np.full((N, 1), np.nan)],
+                                 Y=[R1, R1[:3, None], None, np.full((N, 1), np.inf)]), 30),
     "compare": (evaluate.compare, dict(models=[EST_ARX, G], data=D_OPEN),
                 dict(models=[[], {}, [EST_OE, EST_OE], {"a": G}, [UNSTABLE], [CONT], [G22], ESTIMATES, "x", None]
                      + MODELS, data=TIMEDATA), 40),
@@ -752,7 +757,9 @@ ENTRIES = {
 
 # every public function of every engine module must be in the table (or be a plain dataclass)
 _COVERED_ELSEWHERE = {"N4SID", "ElementFit",  # as "N4SID.fit"
-                      "FAMILIES", "CRITERIA",  # constants
+                      "FAMILIES", "CRITERIA", "HVB_EU_REDUCTION",  # constants
+                      # the paper's figures as a sentence (an int in, a str out): tests/test_robust_steps89.py
+                      "paper_reduction_text",
                       "Scan",  # result of scan; its method as "Scan.structure"
                       # need a pool / cluster / scheduler timeouts: their bad input in tests/test_select.py
                       "map_chunks", "dask_client",

@@ -157,9 +157,15 @@ def unstable_prediction(model: Any, U: FloatArray, Y: FloatArray) -> FloatArray:
     """
     import control
 
-    from ..lti import as_ss, lsim, q_coeffs
+    from ..checks import as_real_array
+    from ..lti import as_ss, check_lti, lsim, q_coeffs
 
-    U2, Y2 = np.asarray(U, float), np.asarray(Y, float)
+    model = check_lti("model", model, discrete=True)
+    U2 = as_real_array("U", U, ndim=2, min_len=1)
+    Y2 = as_real_array("Y", Y, ndim=2, min_len=1)
+    if U2.shape != (Y2.shape[0], model.ninputs) or Y2.shape[1] != model.noutputs:
+        raise DataError(f"U and Y must be (N, {model.ninputs}) inputs and (N, {model.noutputs}) outputs of the "
+                        f"model, got {U2.shape} and {Y2.shape}")
     if model.ninputs == 1 and model.noutputs == 1:
         b, a = q_coeffs(model)
         return (Y2[:, 0] - signal.lfilter(a, [1.0], Y2[:, 0]) + signal.lfilter(b, [1.0], U2[:, 0]))[:, None]
