@@ -130,6 +130,25 @@ def loop(controller: Any, Ts: float | None = None) -> tuple[Any, Any]:
 
     Accepts a python-control model, an :class:`engines.robust.RST` (``Ts`` from the models), or a
     controller item (``boards.items.ControllerItem``); None gives ``(None, None)``.
+
+    Parameters
+    ----------
+    controller : LTI, RST, controller item or None
+    Ts : float, optional
+        Sampling period of ``S/R`` for an RST controller (default 1).
+
+    Returns
+    -------
+    (LTI or None, RST or None)
+        Not a figure: the loop the closed-loop views draw.
+
+    Examples
+    --------
+    >>> import figures
+    >>> from engines.scenarios import maglev_controller
+    >>> C, rst = figures.loop(maglev_controller(), Ts=0.005)
+    >>> C.dt, rst.T.tolist()                   # C = S/R at Ts = 5 ms, the RST kept for the 2-DOF views
+    (0.005, [0.0499])
     """
     if controller is None:
         return None, None
@@ -278,7 +297,31 @@ def closed_loop_transfers(models: Curves, controller: Any, omega: ArrayLike | No
 
 
 def closed_loop_poles(models: Curves, controller: Any) -> go.Figure:
-    """Poles of the closed loop of each model with ``controller``, with the unit circle."""
+    """Poles of the closed loop of each model with ``controller``, with the unit circle.
+
+    Parameters
+    ----------
+    models : Estimate, LTI, board item or (label, colour, object), or a list of them
+    controller : LTI, RST or controller item
+        The feedback controller (see :func:`loop`).
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+        One marker trace per model, named with its label and whether the loop is stable.
+
+    Examples
+    --------
+    >>> import figures
+    >>> from engines import evaluate
+    >>> from engines.lti import tf_q
+    >>> G, C = tf_q([0, 0.5, 0.2], [1, -1.2, 0.5]), tf_q([0.4], [1.0])
+    >>> fig = figures.closed_loop_poles(("G", None, G), C)
+    >>> [t.name for t in fig.data]
+    ['unit circle', 'G (stable)']
+    >>> np.allclose(sorted(fig.data[1].x), sorted(evaluate.closed_loop_poles(G, C).real))
+    True
+    """
     cs = _curves(models)
     C, _ = loop(controller, _model_Ts(cs))
     _need_loop(cs, C)
@@ -287,7 +330,31 @@ def closed_loop_poles(models: Curves, controller: Any) -> go.Figure:
 
 def io_simulation(models: Curves, controller: Any, data: Any) -> go.Figure:
     """The measured closed-loop u and y against those simulated with each model in the loop of
-    ``controller``, driven by the data's excitation (CLOSID view 3)."""
+    ``controller``, driven by the data's excitation (CLOSID view 3).
+
+    Parameters
+    ----------
+    models : Estimate, LTI, board item or (label, colour, object), or a list of them
+    controller : LTI, RST or controller item
+    data : TimeData or data item
+        Closed-loop data with its reference r1 and/or r2.
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+        Output y (top) and input u (bottom); a model whose loop is unstable gets a legend entry
+        saying why it is not drawn.
+
+    Examples
+    --------
+    >>> import figures
+    >>> from engines.lti import tf_q
+    >>> from engines.simulate import closed_loop, prbs
+    >>> G, C = tf_q([0, 0.5, 0.2], [1, -1.2, 0.5]), tf_q([0.4], [1.0])
+    >>> d = closed_loop(G, C, r1=prbs(300, seed=5), noise=0.01, seed=6)
+    >>> [t.name for t in figures.io_simulation(("G", None, G), C, d).data]
+    ['measured', 'measured', 'G', 'G']
+    """
     cs = _curves(models)
     C, _ = loop(controller, _model_Ts(cs))
     _need_loop(cs, C)
@@ -296,7 +363,33 @@ def io_simulation(models: Curves, controller: Any, data: Any) -> go.Figure:
 
 def correlation_test(models: Curves, controller: Any, data: Any, maxlag: int = 25) -> go.Figure:
     """Cross-correlation of the excitation with the closed-loop simulation error of each model
-    (CLOSID view 4), with its confidence band."""
+    (CLOSID view 4), with its confidence band.
+
+    Parameters
+    ----------
+    models : Estimate, LTI, board item or (label, colour, object), or a list of them
+    controller : LTI, RST or controller item
+    data : TimeData or data item
+        Closed-loop data with its reference r1 and/or r2.
+    maxlag : int
+        Largest lag drawn (samples).
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+        R(ε_y, r) (top) and R(ε_u, r) (bottom) of each model, with the 99 % band.
+
+    Examples
+    --------
+    >>> import figures
+    >>> from engines.lti import tf_q
+    >>> from engines.simulate import closed_loop, prbs
+    >>> G, C = tf_q([0, 0.5, 0.2], [1, -1.2, 0.5]), tf_q([0.4], [1.0])
+    >>> d = closed_loop(G, C, r1=prbs(300, seed=5), noise=0.01, seed=6)
+    >>> fig = figures.correlation_test(("G", None, G), C, d, maxlag=10)
+    >>> [t.name for t in fig.data][:2], list(fig.data[0].x) == list(range(-10, 11))
+    (['G', '99 % band'], True)
+    """
     cs = _curves(models)
     C, _ = loop(controller, _model_Ts(cs))
     _need_loop(cs, C)
@@ -305,7 +398,34 @@ def correlation_test(models: Curves, controller: Any, data: Any, maxlag: int = 2
 
 def step_responses(models: Curves, controller: Any, n: int | None = None, rst: Any = None) -> go.Figure:
     """Closed-loop step responses of each model with ``controller`` (RST: the 2-DOF responses r → y,
-    r → u; ``rst`` as in :func:`closed_loop_transfers`)."""
+    r → u; ``rst`` as in :func:`closed_loop_transfers`).
+
+    Parameters
+    ----------
+    models : Estimate, LTI, board item or (label, colour, object), or a list of them
+    controller : LTI, RST or controller item
+    n : int, optional
+        Number of samples (default: the engine's, from the slowest pole).
+    rst : RST, optional
+        The RST controller of a ``controller`` given as its ``S/R``.
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+        The four blocks of the gang of four (2 x 2; a third row for an RST controller), each trace's
+        ``meta`` naming its block.
+
+    Examples
+    --------
+    >>> import figures
+    >>> from engines.lti import tf_q
+    >>> G, C = tf_q([0, 0.5, 0.2], [1, -1.2, 0.5]), tf_q([0.4], [1.0])
+    >>> fig = figures.step_responses(("G", None, G), C, n=40)
+    >>> [t.meta for t in fig.data]
+    ['T: r2 → y', 'G S: r1 → y', 'C S: r2 → u', 'S: r1 → u']
+    >>> len(fig.data[0].x)
+    40
+    """
     cs = _curves(models)
     C, rst0 = loop(controller, _model_Ts(cs))
     _need_loop(cs, C)
@@ -343,7 +463,35 @@ def residual_test(models: Curves, data: Any, lags: int = 25, confidence: float =
 
 def compare(models: Curves, data: Any, title: str | None = None) -> go.Figure:
     """SITB's ``compare``: the measured output and each model's simulated output on ``data``,
-    with the fits in the legend (``engines.estimate.validation.compare``)."""
+    with the fits in the legend (``engines.estimate.validation.compare``).
+
+    Parameters
+    ----------
+    models : Estimate, LTI, board item or (label, colour, object), or a list of them
+        Their labels must differ.
+    data : TimeData or data item
+    title : str, optional
+        Default: names the data set.
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+
+    Examples
+    --------
+    >>> import figures
+    >>> from engines.estimate import ARX
+    >>> from engines.estimate.validation import compare as cmp
+    >>> from engines.lti import tf_q
+    >>> from engines.simulate import open_loop, prbs
+    >>> d = open_loop(tf_q([0, 0.5, 0.2], [1, -1.2, 0.5]), prbs(300, seed=1), noise=0.05, seed=2)
+    >>> est = ARX(2, 2, 1).fit(d)
+    >>> fig = figures.compare(est, d)
+    >>> [t.name for t in fig.data]
+    ['measured', 'ARX: fit 95.7 %']
+    >>> np.allclose(fig.data[1].y, np.ravel(cmp({"ARX": est}, d).simulated["ARX"]))
+    True
+    """
     from engines.estimate.validation import compare as cmp
 
     cs = _entries(models)
@@ -360,30 +508,151 @@ def compare(models: Curves, data: Any, title: str | None = None) -> go.Figure:
 
 
 def time_series(data: Any, max_points: int = 20000) -> go.Figure:
-    """The signals of one or more time-data sets (TimeData or data items), one subplot per signal."""
+    """The signals of one or more time-data sets (TimeData or data items), one subplot per signal.
+
+    Parameters
+    ----------
+    data : TimeData, data item or (label, colour, TimeData), or a list of them
+    max_points : int
+        Longer signals are decimated to about this many points.
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+        One trace per set and signal, named by the set.
+
+    Examples
+    --------
+    >>> import figures
+    >>> from engines.lti import tf_q
+    >>> from engines.simulate import open_loop, prbs
+    >>> d = open_loop(tf_q([0, 0.5, 0.2], [1, -1.2, 0.5]), prbs(300, seed=1), noise=0.05, seed=2, name="run 1")
+    >>> fig = figures.time_series(d)
+    >>> [t.name for t in fig.data], np.allclose(fig.data[1].y, np.ravel(d.y))       # u, then y
+    (['run 1', 'run 1'], True)
+    """
     return data_views.time_series(_data_curves(data), max_points=max_points)
 
 
 def spectra(data: Any, nperseg: int = 256) -> go.Figure:
-    """Welch power spectra of the signals of one or more time-data sets."""
+    """Welch power spectra of the signals of one or more time-data sets.
+
+    Parameters
+    ----------
+    data : TimeData, data item or (label, colour, TimeData), or a list of them
+    nperseg : int
+        Welch segment length.
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+        One subplot per signal, the sets overlaid.
+
+    Examples
+    --------
+    >>> import figures
+    >>> from engines.lti import tf_q
+    >>> from engines.simulate import open_loop, prbs
+    >>> d = open_loop(tf_q([0, 0.5, 0.2], [1, -1.2, 0.5]), prbs(300, seed=1), noise=0.05, seed=2)
+    >>> fig = figures.spectra([("a", None, d), ("b", None, d)], nperseg=64)
+    >>> from engines import evaluate
+    >>> w, P = evaluate.signal_spectra(d, nperseg=64)["u"]
+    >>> [t.name for t in fig.data], np.allclose(fig.data[0].y, P[:, 0])      # u and y of each set
+    (['a', 'a', 'b', 'b'], True)
+    """
     return data_views.spectra(_data_curves(data), nperseg=nperseg)
 
 
 def freqid_fit(models: Curves, data: Any, title: str = "FREQID fit: models and frequency data") -> go.Figure:
     """FREQID's fit window: each model against the measured frequency response (per element for
-    multivariable data); board items use their evaluation range."""
+    multivariable data); board items use their evaluation range.
+
+    Parameters
+    ----------
+    models : Estimate, LTI, board item or (label, colour, object), or a list of them
+    data : FreqData or frequency item, or a list of them
+    title : str
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+        :func:`bode` with ``data``: the data as markers, the models as lines.
+
+    Examples
+    --------
+    >>> import figures
+    >>> from engines.data import FreqData
+    >>> from engines.lti import tf_q
+    >>> G = tf_q([0, 0.5, 0.2], [1, -1.2, 0.5])
+    >>> w = np.linspace(0.05, 3.0, 30)
+    >>> fd = FreqData(w, G(np.exp(1j * w)), Ts=1.0, name="measured")
+    >>> fig = figures.freqid_fit(("G", None, G), fd)
+    >>> [t.name for t in fig.data]
+    ['measured', 'measured', 'G', 'G']
+    >>> np.allclose(fig.data[0].y, np.abs(fd.H3[0, 0]))
+    True
+    """
     return bode(models, data=data, title=title)
 
 
 def scan(result: Any, title: str | None = None) -> go.Figure:
     """The order scan's criterion vs number of parameters (SITB ``arxstruc`` / ``selstruc``) of an
-    ``engines.estimate.select.Scan`` (or its ``plot_data()``)."""
+    ``engines.estimate.select.Scan`` (or its ``plot_data()``).
+
+    Parameters
+    ----------
+    result : Scan or dict
+        A scan or its ``plot_data()``.
+    title : str, optional
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+        The candidates, the best per number of parameters and the chosen structure.
+
+    Examples
+    --------
+    >>> import figures
+    >>> from engines.estimate.select import scan
+    >>> from engines.lti import tf_q
+    >>> from engines.simulate import open_loop, prbs
+    >>> d = open_loop(tf_q([0, 0.5, 0.2], [1, -1.2, 0.5]), prbs(300, seed=1), noise=0.05, seed=2)
+    >>> fig = figures.scan(scan(d, "arx", na=[1, 2], nb=[1, 2], nk=[1]))
+    >>> [t.name for t in fig.data]
+    ['candidates', 'best per number of parameters', 'chosen: row 3 (na=2 nb=2 nk=1)']
+    >>> len(fig.data[0].x)                  # 2 x 2 candidates
+    4
+    """
     pd = result.plot_data() if hasattr(result, "plot_data") else result
     return selection.scan(pd, title=title)
 
 
 def coefficients(estimate: Any, n_sigma: float = 2.0) -> go.Figure:
-    """ORTTOOL's coefficients α_k of an orthonormal-basis estimate with their ±``n_sigma`` bars."""
+    """ORTTOOL's coefficients α_k of an orthonormal-basis estimate with their ±``n_sigma`` bars.
+
+    Parameters
+    ----------
+    estimate : Estimate or model item
+        An estimate of ``engines.orttool.fit``.
+    n_sigma : float
+        Half length of the error bars in standard deviations.
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+
+    Examples
+    --------
+    >>> import figures
+    >>> from engines import orttool
+    >>> from engines.lti import tf_q
+    >>> from engines.simulate import open_loop, prbs
+    >>> d = open_loop(tf_q([0, 0.5, 0.2], [1, -1.2, 0.5]), prbs(300, seed=1), noise=0.05, seed=2)
+    >>> est = orttool.fit(d, poles=[0.7], n=4)
+    >>> bars = figures.coefficients(est, n_sigma=3).data[0]
+    >>> np.allclose(bars.y, est.parameters), np.allclose(bars.error_y.array, 3 * est.std)
+    (True, True)
+    """
     est = _estimate_of(estimate)
     if est is None:
         raise DataError(f"estimate must be an engines Estimate (of orttool.fit) or a model item holding one, "
@@ -393,7 +662,32 @@ def coefficients(estimate: Any, n_sigma: float = 2.0) -> go.Figure:
 
 def hankel(model_or_hsv: Any, order: int | None = None) -> go.Figure:
     """Hankel singular values of a model (``engines.reduce.hankel_singular_values``), or given
-    directly, with the chosen reduction ``order`` marked."""
+    directly, with the chosen reduction ``order`` marked.
+
+    Parameters
+    ----------
+    model_or_hsv : LTI, Estimate, model item or array_like
+        A model (its singular values are computed) or the singular values themselves.
+    order : int, optional
+        The reduction order, marked by a line.
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+
+    Examples
+    --------
+    >>> import figures
+    >>> from engines import orttool
+    >>> from engines.lti import tf_q
+    >>> from engines.reduce import hankel_singular_values
+    >>> from engines.simulate import open_loop, prbs
+    >>> d = open_loop(tf_q([0, 0.5, 0.2], [1, -1.2, 0.5]), prbs(300, seed=1), noise=0.05, seed=2)
+    >>> est = orttool.fit(d, poles=[0.7], n=4)
+    >>> fig = figures.hankel(est, order=2)
+    >>> np.allclose(fig.data[0].y, hankel_singular_values(est.model)), fig.layout.annotations[0].text
+    (True, 'order 2')
+    """
     obj = getattr(model_or_hsv, "model", model_or_hsv)
     if hasattr(obj, "dt") or hasattr(obj, "A"):
         from engines.reduce import hankel_singular_values
