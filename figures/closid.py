@@ -223,7 +223,31 @@ def step_responses(models: Curves, controller: LTIModel, n: int | None = None, r
 
 def signals(x: ArrayLike, z: ArrayLike, Ts: float = 1.0, x_name: str = "x", z_name: str = "z",
             title: str = "Constructed signals") -> go.Figure:
-    """The CLOSID step-1 plot: the constructed input x and output z of the object to identify."""
+    """The CLOSID step-1 plot: the constructed input x and output z of the object to identify.
+
+    Parameters
+    ----------
+    x, z : array_like, shape (N,) or (N, k)
+        The constructed input and output (one trace per column), of equal length.
+    Ts : float
+        Sampling period of the time axis (s).
+    x_name, z_name : str
+        Names of the signals (subplot titles and trace names).
+    title : str
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+        The input (top) and the output (bottom).
+
+    Examples
+    --------
+    >>> import figures
+    >>> x = np.sin(np.arange(50) / 5)
+    >>> fig = figures.signals(x, np.column_stack([x, 2 * x]), Ts=0.1)
+    >>> [t.name for t in fig.data], round(float(fig.data[0].x[-1]), 6)
+    (['x', 'z1', 'z2'], 4.9)
+    """
     x = np.asarray(x, float)
     z = np.asarray(z, float)
     need(x.shape[0] == z.shape[0], "x and z must have equal length")

@@ -16,7 +16,30 @@ from .robust import uncertainty_ellipse
 
 def prediction_band(pred: Any, title: str = "Predicted band of the plant model") -> go.Figure:
     """``|G|`` with its predicted confidence band, or (hidden plant) the band's relative half width
-    in percent; ``pred`` is a :class:`boards.tools_experiment.ExperimentPrediction`."""
+    in percent; ``pred`` is a :class:`boards.tools_experiment.ExperimentPrediction`.
+
+    Parameters
+    ----------
+    pred : ExperimentPrediction
+        What ``Session.predict_experiment`` returned.
+    title : str
+        The method and N are appended.
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+
+    Examples
+    --------
+    >>> import figures
+    >>> from boards import Session
+    >>> pred = Session().predict_experiment("maglev", controller_id="scenario", N=400)
+    >>> fig = figures.prediction_band(pred)
+    >>> [t.name for t in fig.data]
+    ['95% band', '95% band (low)', '|G| (limit model)']
+    >>> np.allclose(fig.data[0].y, pred.band.magnitude_high)
+    True
+    """
     need(hasattr(pred, "relative_band") and hasattr(pred, "omega"),
          "the band plot needs a prediction of Session.predict_experiment")
     fig = go.Figure()
@@ -49,7 +72,31 @@ def prediction_ellipse(pred: Any, axes: tuple[int, int] = (0, 1)) -> go.Figure:
     """The predicted 99 % uncertainty ellipsoid of the prediction ``pred`` (an
     :class:`boards.tools_experiment.ExperimentPrediction` of a plant that is not hidden), projected
     on the parameters ``axes``: the ellipse the method's own step would draw from the data, around
-    the parameters' limit values (for the maglev scenario HVB Fig. 3a's (β, γ), before the experiment)."""
+    the parameters' limit values (for the maglev scenario HVB Fig. 3a's (β, γ), before the experiment).
+
+    Parameters
+    ----------
+    pred : ExperimentPrediction
+        What ``Session.predict_experiment`` returned for a plant that is not hidden.
+    axes : (int, int)
+        The two parameters the ellipsoid is projected on.
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+        :func:`figures.robust.uncertainty_ellipse` of the projection, its centre named "limit value θ*".
+
+    Examples
+    --------
+    >>> import figures
+    >>> from boards import Session
+    >>> pred = Session().predict_experiment("maglev", controller_id="scenario", N=400)
+    >>> fig = figures.prediction_ellipse(pred)
+    >>> [t.name for t in fig.data], pred.names
+    (['ellipse', 'limit value θ*'], ('beta', 'gamma'))
+    >>> np.allclose([fig.data[1].x[0], fig.data[1].y[0]], pred.ellipsoid.center)
+    True
+    """
     ell: Any = getattr(pred, "ellipsoid", None)
     need(ell is not None, "the ellipse needs the prediction of a plant that is not hidden")
     i, j = axes
@@ -67,7 +114,31 @@ def prediction_ellipse(pred: Any, axes: tuple[int, int] = (0, 1)) -> go.Figure:
 
 def margin_curve(lc: Any, title: str = "Least costly experiment: predicted margin vs N") -> go.Figure:
     """The predicted robust margin (and its lower quantile) against the length N, the target and
-    the shortest N found; ``lc`` is a :class:`boards.tools_experiment.LeastCostly`."""
+    the shortest N found; ``lc`` is a :class:`boards.tools_experiment.LeastCostly`.
+
+    Parameters
+    ----------
+    lc : LeastCostly
+        What ``Session.least_costly_experiment`` returned.
+    title : str
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+
+    Examples
+    --------
+    >>> import figures
+    >>> from boards.tools_experiment import LeastCostly
+    >>> lc = LeastCostly(N=200, feasible=True, margin=1.1, margin_low=1.02, curve_N=np.array([50, 100, 200, 400]),
+    ...                  curve_margin=np.array([0.6, 0.9, 1.1, 1.3]), curve_low=np.array([0.5, 0.8, 1.02, 1.2]),
+    ...                  target_margin=1.0)
+    >>> fig = figures.margin_curve(lc)
+    >>> [t.name for t in fig.data]
+    ['predicted margin', 'lower quantile', 'target', 'N = 200']
+    >>> list(fig.data[3].x), list(fig.data[3].y)
+    ([200], [1.1])
+    """
     need(hasattr(lc, "curve_N") and hasattr(lc, "curve_margin"), "the margin curve needs a least-costly result")
     fig = go.Figure()
     n = np.asarray(lc.curve_N, float)

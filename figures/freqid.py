@@ -30,6 +30,22 @@ def weight(w: FreqData, intervals: Sequence[tuple[float, float]] = (), data: Fre
         Frequency intervals selected in the editor (drawn as shaded bands).
     data : FreqData, optional
         The measured response the weight belongs to, drawn faintly for orientation.
+    title : str
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+
+    Examples
+    --------
+    >>> import figures
+    >>> w = np.logspace(-2, 0, 20)
+    >>> W = FreqData(w, 1 / (1 + 1j * w / 0.1))
+    >>> fig = figures.weight(W, intervals=[(0.05, 0.2)])
+    >>> [t.name for t in fig.data], np.allclose(fig.data[0].y, np.abs(W.H3[0, 0]))
+    (['|weight|'], True)
+    >>> len(fig.layout.shapes)                  # the interval's band and its two edges
+    3
     """
     need(isinstance(w, FreqData), "the weight editor needs a frequency-data weight (FreqData)")
     fig = go.Figure()
@@ -53,7 +69,25 @@ def weight(w: FreqData, intervals: Sequence[tuple[float, float]] = (), data: Fre
 
 
 def criterion(values: ArrayLike, title: str = "SK iterations: criterion per iteration") -> go.Figure:
-    """The criterion J after each Sanathanan–Koerner / max-amplitude iteration (log scale)."""
+    """The criterion J after each Sanathanan–Koerner / max-amplitude iteration (log scale).
+
+    Parameters
+    ----------
+    values : array_like
+        J after iterations 1, 2, ...
+    title : str
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+
+    Examples
+    --------
+    >>> import figures
+    >>> fig = figures.criterion([3.0, 1.2, 1.01, 1.0])
+    >>> [int(k) for k in fig.data[0].x], fig.layout.yaxis.type
+    ([1, 2, 3, 4], 'log')
+    """
     v = np.asarray(values, float).ravel()
     fig = go.Figure(go.Scatter(x=np.arange(1, v.size + 1), y=v, mode="lines+markers", name="J",
                                line=dict(color="#1f77b4")))
@@ -103,6 +137,22 @@ def bode_matrix(models: Curves = (), data: Curves = (), omega: ArrayLike | None 
         (for the first model that has them).
     mcmillan : dict label -> int, optional
         McMillan degrees, shown in the title.
+    title : str
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+        One subplot per element G_ij.
+
+    Examples
+    --------
+    >>> import figures
+    >>> from engines.scenarios import mimo_plant
+    >>> fig = figures.bode_matrix([("P", None, mimo_plant())], mcmillan={"P": 2})
+    >>> [a.text for a in fig.layout.annotations], len(fig.data)
+    (['G11', 'G12', 'G21', 'G22'], 4)
+    >>> fig.layout.title.text.replace("<br>", " ").endswith("McMillan degree P: 2")     # a long title wraps
+    True
     """
     from engines.mimo import element_response
 
@@ -150,7 +200,26 @@ def bode_matrix(models: Curves = (), data: Curves = (), omega: ArrayLike | None 
 
 
 def pole_zero_matrix(models: Curves, title: str = "Poles (×) and zeros (○) per element G_ij") -> go.Figure:
-    """p x m matrix of pole-zero maps of the elements' minimal realisations."""
+    """p x m matrix of pole-zero maps of the elements' minimal realisations.
+
+    Parameters
+    ----------
+    models : list of (label, color, LTI)
+    title : str
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+        One subplot per element: unit circle (discrete time), poles, zeros.
+
+    Examples
+    --------
+    >>> import figures
+    >>> from engines.scenarios import mimo_plant
+    >>> fig = figures.pole_zero_matrix([("P", None, mimo_plant())])
+    >>> len(fig.data), [t.name for t in fig.data][:3]              # 4 elements x 3 traces
+    (12, ['unit circle', 'P poles', 'P zeros'])
+    """
     from engines.lti import is_discrete
     from engines.mimo import element_poles_zeros
 

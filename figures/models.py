@@ -100,7 +100,28 @@ def pole_zero(models: Curves, title: str = "Poles (×) and zeros (○)",
 
 
 def impulse(models: Curves, n: int = 100, title: str = "Impulse response") -> go.Figure:
-    """Impulse responses g(0..n-1) of discrete-time models (ORTTOOL's simulation + impulse view)."""
+    """Impulse responses g(0..n-1) of discrete-time models (ORTTOOL's simulation + impulse view).
+
+    Parameters
+    ----------
+    models : list of (label, color, LTI)
+        Discrete-time parametric models (element (1,1) of a multivariable one).
+    n : int
+        Number of samples.
+    title : str
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+
+    Examples
+    --------
+    >>> import figures
+    >>> from engines.lti import tf_q
+    >>> fig = figures.impulse(("G", None, tf_q([0, 0.5, 0.2], [1, -1.2, 0.5])), n=10)
+    >>> len(fig.data[0].y), [round(float(g), 6) for g in fig.data[0].y[:3]]     # g = 0, 0.5, 0.2 + 1.2 * 0.5
+    (10, [0.0, 0.5, 0.8])
+    """
     cs = [c for c in curves(models) if not is_frd(c[2]) and not isinstance(c[2], FreqData)]
     need(cs, "the impulse-response view needs at least one parametric model")
     fig = go.Figure()

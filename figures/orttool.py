@@ -23,7 +23,31 @@ if TYPE_CHECKING:  # names for the annotations only
 def initial_conditions(c: ArrayLike, selected: ArrayLike | None = None, lo: float = 0.05, hi: float = 0.95,
                        title: str = "Initial conditions: projection onto R_u") -> go.Figure:
     """Bars of the projection measure c_j of each initial-condition column, the companion
-    sqrt(1 - c_j²), and the default selection band (ALGORITHMS §4.5)."""
+    sqrt(1 - c_j²), and the default selection band (ALGORITHMS §4.5).
+
+    Parameters
+    ----------
+    c : array_like
+        The projections c_j (``engines.orttool.initial_condition_test``'s ``projection``).
+    selected : array_like of int, optional
+        Indices (from 0) of the selected initial conditions, drawn green.
+    lo, hi : float
+        The selection band drawn shaded.
+    title : str
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+
+    Examples
+    --------
+    >>> import figures
+    >>> fig = figures.initial_conditions([0.02, 0.5, 0.99], selected=[1])
+    >>> fig.data[0].marker.color                        # the selected one green
+    ('#1f77b4', '#2ca02c', '#1f77b4')
+    >>> np.allclose(fig.data[1].y, np.sqrt(1 - np.array([0.02, 0.5, 0.99]) ** 2))
+    True
+    """
     c = np.asarray(c, float).ravel()
     idx = np.arange(1, c.size + 1)
     sel = np.zeros(c.size, bool) if selected is None else np.isin(idx - 1, np.asarray(selected, int))
@@ -72,7 +96,33 @@ def _estimate(obj: Estimate | LTIModel) -> Estimate:
 
 def simulation(models: Curves, data: TimeData, title: str = "Simulation ŷ = H(q) u") -> go.Figure:
     """Open-loop simulation of each model on the data's input, over the measured output, with fit
-    (``engines.evaluate.prediction_error`` without a noise model: the simulation)."""
+    (``engines.evaluate.prediction_error`` without a noise model: the simulation).
+
+    Parameters
+    ----------
+    models : list of (label, color, LTI or Estimate)
+    data : TimeData
+        SISO data; the models are driven by its input.
+    title : str
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+        The measured output and each model's simulation, its fit in the legend.
+
+    Examples
+    --------
+    >>> import figures
+    >>> from engines.lti import tf_q
+    >>> from engines.simulate import open_loop, prbs
+    >>> G = tf_q([0, 0.5, 0.2], [1, -1.2, 0.5])
+    >>> d = open_loop(G, prbs(300, seed=1), noise=0.05, seed=2)
+    >>> fig = figures.simulation(("G", None, G), d)
+    >>> [t.name for t in fig.data]
+    ['measured y', 'G (fit 96.2 %)']
+    >>> np.allclose(fig.data[1].y, np.ravel(evaluate.prediction_error(G, d).y_hat))
+    True
+    """
     need(isinstance(data, TimeData) and data.is_siso, "the simulation view needs SISO time data")
     cs = curves(models)
     need(cs, "select at least one model")
@@ -88,7 +138,35 @@ def simulation(models: Curves, data: TimeData, title: str = "Simulation ŷ = H(q
 def prediction_error(models: Curves, data: TimeData, maxlag: int = 25, confidence: float = 0.99,
                      title: str = "Prediction error and residual tests") -> go.Figure:
     """Simulation error e = y − H u, its auto-correlation and its cross-correlation with u, with the
-    bands (``engines.evaluate.residual_test``)."""
+    bands (``engines.evaluate.residual_test``).
+
+    Parameters
+    ----------
+    models : list of (label, color, LTI or Estimate)
+    data : TimeData
+        SISO data.
+    maxlag : int
+        Largest lag of the correlations.
+    confidence : float
+        Level of the bands.
+    title : str
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+        e(t), its auto-correlation and its cross-correlation with u (three rows).
+
+    Examples
+    --------
+    >>> import figures
+    >>> from engines.lti import tf_q
+    >>> from engines.simulate import open_loop, prbs
+    >>> G = tf_q([0, 0.5, 0.2], [1, -1.2, 0.5])
+    >>> d = open_loop(G, prbs(300, seed=1), noise=0.05, seed=2)
+    >>> fig = figures.prediction_error(("G", None, G), d)
+    >>> [t.name for t in fig.data], len(fig.layout.shapes)          # ± band of both correlations
+    (['G', 'G', 'G'], 4)
+    """
     need(isinstance(data, TimeData) and data.is_siso, "the prediction-error view needs SISO time data")
     cs = curves(models)
     need(cs, "select at least one model")

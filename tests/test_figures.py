@@ -2,6 +2,8 @@
 engine's numbers; the desk's evaluation panel (figures.view) gives the same figure."""
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 import pytest
 
@@ -149,3 +151,12 @@ def test_a_model_whose_loop_is_unstable_keeps_the_view_for_the_others(fitted):
         assert "good" in names and any(n.startswith("bad (not drawn: ") for n in names), names
         with pytest.raises(DataError, match="'bad'"):
             view([("bad", None, bad)], C, d)
+
+
+def test_every_public_figure_function_has_an_examples_section():
+    # issue 29: the public API is documented by running examples (collected by --doctest-modules)
+    funcs = {name: getattr(figures, name) for name in figures.__all__ if inspect.isfunction(getattr(figures, name))}
+    assert len(funcs) > 30          # the check must see the functions, not an empty list
+    missing = [name for name, f in funcs.items() if "Examples\n" not in inspect.cleandoc(f.__doc__ or "")
+               or ">>> " not in (f.__doc__ or "")]
+    assert not missing, f"no Examples section with a doctest in the docstring of: {', '.join(missing)}"
