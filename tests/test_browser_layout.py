@@ -192,8 +192,12 @@ def _evaluation_checks(page, ui, height):
         if tab == "frequency":
             _pole_zero_checks(page)
             _shot(page, "panel-evaluate-frequency", docs=True)
-    # every tab's views, from the panel's top, fit in two screens (the longest tab counts)
-    assert max(extents.values()) + 250 <= 2 * height, extents
+    # every tab's views, from the panel's top, fit in two screens (the longest tab counts) and one
+    # subplot row: the 2-DOF closed-loop transfers have a third row, and since issue 30 item 4 each
+    # row keeps its plot area (>= 120 px) with the legend below it instead of over it
+    from figures.common import ROW_CAP
+
+    assert max(extents.values()) + 250 <= 2 * height + ROW_CAP, extents
     first = page.get_by_role("tab", name="closed loop")   # the panel's screenshot shows the first tab
     first.click()
     wait_for(lambda: first.get_attribute("aria-selected") == "true", 60, what="the first tab shown")
@@ -277,8 +281,9 @@ def _measure_every_panel(page, ui, measures):
             assert lh >= min_label, (size, key, lh)
             if key == "evaluate" and size == "1500x900":
                 measures["evaluation tab extents"] = _evaluation_checks(page, ui, h)
-            for b in _plots_settled(page):   # every figure in the page: at least as wide as tall
-                assert b["width"] >= b["height"] - 0.5, (size, key, b)
+            for b in _plots_settled(page):   # every figure: a row no taller than wide (views of several
+                # subplot rows grow by their rows and legend, issue 30 item 4), within the window
+                assert b["height"] <= 1.25 * b["width"] + 0.5 and b["height"] <= h, (size, key, b)
             _shot(page, f"panel-{key}" if size == "1500x900" else f"panel-{key}-{size}", docs=size == "1500x900")
             _close(page, ui, key)
         # the desk again with every panel closed (its labels have long been rasterised by now)
