@@ -179,13 +179,15 @@ def _model_section(session: Session, m: ModelItem, fig: _Figures) -> str:
 
 
 def _controller_section(session: Session, c: ControllerItem, fig: _Figures) -> str:
+    """The controller as its item describes it on the desk (RST polynomials or the transfer, order,
+    stability, poles and zeros: ``Item._info_lines``)."""
     rows: list[tuple[str, Any]] = [("origin", c.origin or "—"), ("Ts", f"{c.Ts:g} s")]
-    if c.is_rst:
-        K = c.controller
-        rows += [("R", np.round(K.R, 6).tolist()), ("S", np.round(K.S, 6).tolist()), ("T", np.round(K.T, 6).tolist())]
-    else:
+    if c.description:
+        rows.insert(0, ("description", c.description))
+    if not c.is_rst:
         rows.append(("C", _lti_text(c.lti)))
-    return "\n".join([f"<h3 id='{_anchor(c)}'>{_esc(c.name)}</h3>", _kv(rows)])
+    details = "<ul>" + "".join(f"<li>{_esc(line)}</li>" for line in c._info_lines()) + "</ul>"
+    return "\n".join([f"<h3 id='{_anchor(c)}'>{_esc(c.name)}</h3>", _kv(rows), details])
 
 
 def _q_poly(a: Any) -> str:
@@ -219,12 +221,10 @@ def _robust_section(session: Session, m: ModelItem, fig: _Figures) -> str:
     from engines import robust
 
     est = m.estimate
-    structure = (est.settings or {}).get("parametrization", "maglev")
     confidence = float((est.settings or {}).get("confidence", 0.99))
     theta = np.asarray(est.parameters, float)
     try:
-        ell = robust.ellipsoid_from_covariance(theta, np.asarray(est.covariance, float), confidence,
-                                               tuple(structure) if isinstance(structure, list) else structure)
+        ell = session.robust_ellipsoid(m.id, confidence)   # step 5, as the robust panel draws it
     except DataError as e:
         return f"<h3>{_esc(m.name)}</h3><p class='note'>no ellipsoid ({_esc(e)})</p>"
     std = np.sqrt(np.diag(np.asarray(est.covariance, float)))
@@ -233,15 +233,16 @@ def _robust_section(session: Session, m: ModelItem, fig: _Figures) -> str:
                 ("ellipsoid", f"{100 * confidence:g} % confidence")])]
     if theta.size == 2:
         out.append(fig(lambda: figures.uncertainty_ellipse(ell), "uncertainty ellipse (HVB Fig. 3a)"))
-    data_name = re.search(r"from data '([^']+)'", m.origin or "")
+    data = _named(session, "data", m.origin, "data")
     for c in cast("list[ControllerItem]", session.boards["controller"].items):
-        designed = c.origin.startswith("designed by robust") and data_name is not None and \
-            f"from data '{data_name.group(1)}'" in c.origin
+        designed = c.origin.startswith("designed by robust") and data is not None and \
+            _named(session, "data", c.origin, "data") is data
         if not designed or not c.is_rst:
             continue
         K = c.controller
         region = robust.DRegion(*_region_of(m, c))
-        nominal = np.roots(robust.closed_loop_poly(theta, K, ell.structure or structure))
+        assert ell.structure is not None   # ellipsoid_from_covariance always gives its parametrisation
+        nominal = np.roots(robust.closed_loop_poly(theta, K, ell.structure))
 
         def make(K: Any = K, region: Any = region, nominal: Any = nominal, name: str = c.name) -> Any:
             bp = robust.boundary_poles(ell, K, n=120) if theta.size == 2 else ()
