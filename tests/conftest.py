@@ -30,3 +30,61 @@ def pytest_collection_modifyitems(config, items):
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+
+class _TreeCPU:
+    """CPU seconds used by this process and its descendants (the browser, server subprocesses):
+    a test's cost independent of how loaded the machine is. A thread samples the descendants every
+    0.2 s and keeps each one's last figure, so a process that exits during a test still counts."""
+
+    def __init__(self):
+        import threading
+
+        import psutil
+
+        self._me, self._seen, self._lock = psutil.Process(), {}, threading.Lock()
+        threading.Thread(target=self._sample_forever, daemon=True).start()
+
+    def _sample(self):
+        import psutil
+
+        seen = {}
+        for proc in [self._me, *self._me.children(recursive=True)]:
+            try:
+                t = proc.cpu_times()
+                seen[(proc.pid, proc.create_time())] = t.user + t.system
+            except psutil.Error:   # gone meanwhile
+                pass
+        with self._lock:
+            self._seen.update(seen)
+            return dict(self._seen)
+
+    def _sample_forever(self):
+        import time
+
+        while True:
+            time.sleep(0.2)
+            self._sample()
+
+    def since(self, before):
+        now = self._sample()
+        return sum(v - before.get(k, 0.0) for k, v in now.items())
+
+    def now(self):
+        return self._sample()
+
+
+if os.environ.get("IDENTBOARD_TEST_CPU"):
+    # IDENTBOARD_TEST_CPU=FILE: one line per test, "<cpu s> <wall s> <node id>" (issue 26: which
+    # tests cost the suite's time, measured while other work loads the machine)
+    import time as _time
+
+    _CPU = _TreeCPU()
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_protocol(item, nextitem):
+        c0, w0 = _CPU.now(), _time.perf_counter()
+        yield
+        with open(os.environ["IDENTBOARD_TEST_CPU"], "a") as f:
+            f.write(f"{_CPU.since(c0):.2f} {_time.perf_counter() - w0:.2f} {item.nodeid}\n")

@@ -880,14 +880,14 @@ def _max_err_of_model(data, est):
 
 
 @pytest.mark.slow
-def test_fit_max_order40_partial_fraction_beats_polynomial():
+def test_fit_max_order40_partial_fraction_is_a_stable_minimax_fit():
+    # the polynomial basis at this order (47 s of HiGHS LPs, max error 0.069 against 0.011) is in
+    # bench/fit_max_basis.py; the bases are compared at order 24 below
     data, _ = _noisy_modal(40, 160, 0.01, 41)
     pf = fit_max(data, 40, 40, weight="none")
     assert pf.settings["basis"] == "partial_fraction"
-    poly = fit_max(data, 40, 40, weight="none", basis="polynomial")
     ls = fit_ls(data, 40, 40, weight="none")
-    e_pf, e_poly = _max_err_of_model(data, pf), _max_err_of_model(data, poly)
-    assert e_pf <= e_poly * (1 + 1e-9)
+    e_pf = _max_err_of_model(data, pf)
     assert e_pf < 0.97 * criterion(data, ls.model, weight="none", kind="max")   # minimax, not LS
     assert pf.details["stability"]["stable"] and np.all(control.poles(pf.model).real < 0)
     A = np.asarray(control.ss(pf.model).A)
@@ -895,6 +895,15 @@ def test_fit_max_order40_partial_fraction_beats_polynomial():
     assert pf.loss == pytest.approx(e_pf, rel=1e-9)            # est.model is the fit
     h = pf.details["history"]
     assert pf.loss <= h[0] * (1 + 1e-9) and min(h) == pytest.approx(pf.loss, rel=1e-6)
+
+
+@pytest.mark.slow
+def test_fit_max_partial_fraction_at_least_as_good_as_polynomial_at_order24():
+    data, _ = _noisy_modal(24, 100, 0.01, 41)
+    pf = fit_max(data, 24, 24, weight="none")
+    poly = fit_max(data, 24, 24, weight="none", basis="polynomial")
+    assert poly.settings["basis"] == "polynomial"
+    assert _max_err_of_model(data, pf) <= _max_err_of_model(data, poly) * (1 + 1e-9)
 
 
 def test_fit_max_order100_noise_free():
