@@ -208,15 +208,16 @@ def test_least_costly_maglev():
     assert res.feasible and np.all(np.diff(res.curve_margin) > 0)
     poles = roots(closed_loop_poly(res.prediction.theta, res.controller))
     share = {}
+    runs = 40   # measured at 100 runs: 100 % at N, 0 % at N/4; 40 runs tell 0.8 from 0.5 apart
     for n in (res.N, res.N // 4):
         ok = 0
-        for i in range(100):
+        for i in range(runs):
             d = run(plant, MAG_NOISE, K, MAG_R, n, seed=i, Ts=0.005)
             ls = filtered_ls(d, K, data_filter(d, K, "armax", 2))
             # the designed controller (its nominal poles) placed for this experiment's estimate
             Ki = place(ls.theta, poles, Rfix=[1, -1])
             ok += robust_margin(Ki, ls.theta, ellipsoid(ls, 0.99), region) >= 1.0
-        share[n] = ok / 100
+        share[n] = ok / runs
     print(f"least costly maglev: N = {res.N}, predicted margin {res.margin:.3f}; share with margin >= 1: "
           f"{share[res.N]:.2f} at N, {share[res.N // 4]:.2f} at N/4")
     assert share[res.N] >= 0.8

@@ -357,7 +357,9 @@ def test_twenty_redraws_of_the_analyses_leave_no_trace(evaluated, tmp_path):
 
 
 @pytest.mark.app   # through the app (tests/conftest.py: not in --quick)
-def test_twenty_redraws_of_the_evaluation_panel_leave_no_trace(evaluated, monkeypatch):
+def test_redraws_of_the_evaluation_panel_leave_no_trace(evaluated, monkeypatch):
+    # three redraws of every view (the twenty of the issue are the headless test's above: the
+    # panel calls no session analysis at all, which one redraw shows and three repeat)
     from figures import EVALUATION_VIEWS
 
     raw, model_id, _plant = evaluated
@@ -379,7 +381,7 @@ def test_twenty_redraws_of_the_evaluation_panel_leave_no_trace(evaluated, monkey
             monkeypatch.setattr(s, name, counted)
         counts = Counts(s)
         before = _trace(s)
-        for _ in range(20):
+        for _ in range(3):
             p.draw(True)
         # the views compute from the engines (figures.view, the notebook's path): no session analysis runs
         assert calls == {name: 0 for name in ANALYSES}
