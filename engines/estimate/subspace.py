@@ -64,7 +64,7 @@ from scipy import linalg
 from ..checks import as_int
 from ..data import DataError
 from ..correlation import sandwich_covariance
-from ..lti import is_stable_discrete, lsim
+from ..lti import is_stable_discrete, lsim, stable_poles
 from ..threads import blas_limited
 from ..types import ArrayLike, FloatArray, JSONDict, Progress
 from typing import TYPE_CHECKING
@@ -81,6 +81,10 @@ _ROWS = 4096
 _METHODS = ("auto", "pbsid", "po-moesp", "pi-moesp")
 #: largest default horizon (and long-ARX order) chosen from the data
 _AIC_MAX = 30
+#: a default horizon spans the pilot estimate's slowest mode until it has decayed to this fraction
+_MEMORY_DECAY = 0.1
+#: at most this many refits at a longer default horizon
+_MEMORY_FITS = 3
 #: PI-MOESP's past horizon in future horizons (past inputs are its only instruments)
 _PI_PAST = 1
 
@@ -104,8 +108,13 @@ class N4SID:
         Number of block rows ``f`` of the past and future Hankel matrices. Default: from the
         data, the order (at most 30) of a long ARX model of ``y`` on past ``u, y`` chosen by AIC,
         but at least ``max(10, ceil(nx / p) + 2)`` for ``p`` outputs (``10`` with ``nx="auto"``)
-        and at most what N allows; on noise-free data that lower bound. ``settings["horizon"]``
-        holds the one used, ``details["aic_order"]`` the ARX order. Needs ``(f - 1) p >= nx``.
+        and at most what N allows; then, while the estimate's slowest stable mode of ``A`` or of
+        the predictor ``A - K C`` (modulus ``rho``) needs more (``rho^f > 0.1``), refitted at that
+        longer horizon (at most 3 times, at most 30): a slow weakly excited mode, e.g. controller
+        poles near closed-loop poles in an indirect ``r -> y`` object, is cut off by the AIC order
+        and pulled towards the fast poles by a short horizon. On noise-free data the lower bound.
+        ``settings["horizon"]`` holds the one used, ``details["aic_order"]`` the ARX order and
+        ``details["memory_horizon"]`` the last estimate's ``f``. Needs ``(f - 1) p >= nx``.
     feedthrough : bool
         Estimate ``D`` (default False: ``D = 0``, a delay of at least one sample, as ``nk = 1``
         in the polynomial structures and SITB ``n4sid``'s default).
@@ -251,7 +260,7 @@ class N4SID:
                             "richer experiment")
         if not (np.all(np.isfinite(su)) and np.all(np.isfinite(sy))):
             raise DataError("N4SID: the signals overflow when squared; scale the data")
-        aic_order = None
+        aic_order, f_max = None, f
         if self.horizon is None and Zi is None:
             # the data's memory: the AIC order of a long ARX model (slow or nearly cancelling
             # dynamics need more lags than the fixed default sees), within what N allows
@@ -259,6 +268,32 @@ class N4SID:
             if aic_order is not None:
                 f_max = max(f, (N + 1) // (2 * (m + p) + (0 if Zi is None else Zi.shape[1]) + 2))
                 f = int(min(max(f, aic_order), _AIC_MAX, f_max))
+        est, cov_at = self._fit_at(U, Y, f, Zi, su, sy, Ts, name, report, E)
+        f_mem = None
+        if aic_order is not None:
+            # the pilot's memory: a slow mode (or a slow predictor, e.g. controller poles near
+            # closed-loop poles in an r -> y object) whose weak part the AIC order cuts off; a short
+            # horizon pulls such a mode towards the fast ones, so the horizon grows in steps
+            for _ in range(_MEMORY_FITS):
+                f_mem = _memory_horizon(est, f_max)
+                if f_mem <= f:
+                    break
+                try:
+                    est, cov_at = self._fit_at(U, Y, f_mem, Zi, su, sy, Ts, name, report, E)
+                except DataError:
+                    break   # e.g. no stable predictor at the longer horizon: keep the pilot
+                f = f_mem
+        est.details.update(aic_order=aic_order, memory_horizon=f_mem)
+        report(0.8, "N4SID: covariance")
+        A, B, C, D, K, Lam, kalman, Lo = cov_at
+        est.parameters, est.covariance = _covariance(A, B, C, D, K, U, Y, Lam, self.feedthrough, kalman, Lo)
+        report(1.0, "N4SID: done")
+        return est
+
+    def _fit_at(self, U, Y, f, Zi, su, sy, Ts, name, report, E):
+        """The fit at horizon ``f`` (steps 1-3 of the module docstring)."""
+        N, m = U.shape
+        p = Y.shape[1]
         order = int(min(max(2 * f, 2 * (self.nx if self.nx != "auto" else self.max_order) + 2, 20),
                         max(N // (10 * (p + m)), 1)))
         report(0.0, "N4SID: long ARX model (innovations, predictor)")
@@ -323,8 +358,6 @@ class N4SID:
         elif Zi is not None:
             how = "not estimated (instruments: the noise is not modelled)"
         Lam = eps.T @ eps / N
-        report(0.8, "N4SID: covariance")
-        theta, cov = _covariance(A, B, C, D, K, U, Y, Lam, self.feedthrough, how == "estimated", Lo)
         model = control.ss(A, B, C, D, Ts)
         noise = control.ss(A, K, C, np.eye(p), Ts)
         fits = None
@@ -332,16 +365,15 @@ class N4SID:
             Ys = lsim(model, U)
             fits = [E.nrmse_fit(Y[:, i], Ys[:, i]) for i in range(p)]
         settings = {**self.settings(), "nx": n, "horizon": f}
-        report(1.0, "N4SID: done")
         return E.Estimate(
-            model=model, method="N4SID", settings=settings, parameters=theta, covariance=cov,
+            model=model, method="N4SID", settings=settings, parameters=None, covariance=None,
             loss=float(np.trace(Lam)) / p, fit=None if fits is None else float(np.mean(fits)),
             details={"K": K, "x0": x0, "noise_model": noise, "lambda": Lam if p > 1 else float(Lam[0, 0]),
                      "singular_values": s, "horizon": f,
-                     "subspace": how_ac + ("" if Zi is None else " (with instruments)"), "aic_order": aic_order, "kalman": how, "nx_requested": self.nx,
+                     "subspace": how_ac + ("" if Zi is None else " (with instruments)"), "kalman": how, "nx_requested": self.nx,
                      "fit_per_output": fits},
             data_name=name,
-        )
+        ), (A, B, C, D, K, Lam, how == "estimated", Lo)
 
 
 def _lq_hankel(U, Y, f, with_past_outputs=True, past=None, inst=None):
@@ -392,6 +424,18 @@ def _free_responses(A, C, N):
     for l in range(n):  # loop over states
         out[:, :, l] = lsim(control.ss(A, A[:, [l]], C, C[:, [l]], 1.0), pulse)
     return out
+
+
+def _memory_horizon(est, f_max):
+    """The horizon that spans the memory of a pilot estimate: ``f`` with ``rho^f <= _MEMORY_DECAY``
+    for ``rho`` the slowest stable eigenvalue of ``A`` and of the predictor ``A - K C``, within
+    ``_AIC_MAX`` and ``f_max``."""
+    A = np.asarray(est.model.A)
+    eig = np.r_[np.linalg.eigvals(A), np.linalg.eigvals(A - est.details["K"] @ np.asarray(est.model.C))]
+    eig = eig[stable_poles(eig, discrete=True)]
+    rho = float(np.max(np.abs(eig), initial=0.0))
+    f = 1 if rho == 0 else math.ceil(math.log(_MEMORY_DECAY) / math.log(rho))
+    return int(min(f, _AIC_MAX, f_max))
 
 
 def _arx_order_aic(U, Y, qmax, feedthrough):
