@@ -12,8 +12,12 @@ Cases
    a PCB stripline of 7,000 points, a cable; ``IDENTBOARD_NETWORKS`` names another folder; issue
    27 item 7): elements S11 and S21 (S11 for one-ports), each fitted at the order that
    ``VectorFitting.auto_fit()`` picks for it (chosen once, untimed); VectorFitting then runs with
-   that number of real and complex poles;
-2. synthetic responses: orders 20, 40, 60, 100 x 1,000 and 10,000 frequencies x a GHz band
+   that number of real and complex poles; likewise the further public networks of
+   ``bench/networks_extra`` (the 190 GHz transmitter's S21 of scikit-rf's documentation; its
+   README names the source);
+2. a synthetic narrow-passband filter (:func:`bandpass`, 1,001 points, 21 poles: the stand-in for
+   issue 27's surface-acoustic-wave filter) and synthetic responses: orders 20, 40, 60, 100 x
+   1,000 and 10,000 frequencies x a GHz band
    (0.1-20 GHz, linear grid) and a mechanical band (1-1000 Hz, log grid); lightly damped pairs
    (damping 0.5-5 %) log-spread over the band, random residues, 1 % complex noise.
 
@@ -69,12 +73,17 @@ def networks_folder():
 
 
 def measured_networks(skrf):
-    """(name, path) of every measured network of the bench: scikit-rf's, then the shared ones."""
+    """(name, path) of every measured network of the bench: scikit-rf's, the shared ones, then
+    those of ``bench/networks_extra``."""
     folder = os.path.join(os.path.dirname(skrf.__file__), "data")
     out = [(fn, os.path.join(folder, fn)) for fn in sorted(os.listdir(folder))]
     shared = networks_folder()
     if shared is not None:
         out += [(fn, str(shared / fn)) for fn in sorted(os.listdir(shared))]
+    # the repository's own further public networks (bench/networks_extra/README.md)
+    extra = Path(__file__).resolve().parent / "networks_extra"
+    if extra.is_dir():
+        out += [(fn, str(extra / fn)) for fn in sorted(os.listdir(extra))]
     return [(fn, p) for fn, p in out
             if len(os.path.splitext(fn)[1]) == 4 and os.path.splitext(fn)[1][1] == "s"
             and os.path.splitext(fn)[1][3] == "p"]
@@ -183,6 +192,25 @@ def synthetic(n, K, band, rng, noise=0.01):
     return f, H0 + noise * _rms(H0) * e
 
 
+def bandpass(K=1001, order=6, fraction=0.05, span=0.1, noise=0.01, seed=27):
+    """A coupled-resonator band-pass (Chebyshev, 0.5 dB ripple, ``order`` resonators: twice as
+    many poles) centred at 1 GHz, passband ``fraction`` of the centre, ``K`` points over
+    ``1 GHz (1 +- span)``, 1 % complex noise: the stand-in for the surface-acoustic-wave filter's
+    narrow-passband S21 of issue 27 item 7 (fitted, as that one, at 21 poles: the poles beyond
+    the filter's 12 fit noise, where stable="enforce" cost RMS against VectorFitting)."""
+    from scipy import signal
+
+    w0 = 2 * np.pi * 1e9
+    z, p, k = signal.cheby1(order, 0.5, [w0 * (1 - fraction / 2), w0 * (1 + fraction / 2)],
+                            btype="bandpass", analog=True, output="zpk")
+    f = np.linspace(1e9 * (1 - span), 1e9 * (1 + span), K)
+    s = 2j * np.pi * f
+    H0 = k * np.prod(s[:, None] - z, axis=1) / np.prod(s[:, None] - p, axis=1)
+    rng = np.random.default_rng(seed)
+    e = (rng.standard_normal(K) + 1j * rng.standard_normal(K)) / np.sqrt(2)
+    return f, H0 + noise * _rms(H0) * e
+
+
 def main(quick=False, only=None, busy=False):
     import skrf
 
@@ -200,6 +228,9 @@ def main(quick=False, only=None, busy=False):
                       f"{type(order).__name__}: {order} | | | | | | | |", flush=True)
                 continue
             rows.append(compare(skrf, name, sub.f, sub.s[:, 0, 0], *order, 3))
+        if not only or any(o in "synthetic band-pass" for o in only):
+            f, H = bandpass()
+            rows.append(compare(skrf, "synthetic band-pass, 1 % noise", f, H, 1, 10, 3))
         for n in (20, 40, 60, 100):
             for K in (1000, 10_000):
                 for band in ("GHz", "mech. Hz"):

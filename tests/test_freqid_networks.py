@@ -44,3 +44,18 @@ def test_fit_ls_on_measured_network(name, ij, band, n, measured):
     rel = float(np.linalg.norm(P - G) / np.linalg.norm(G))
     assert est.details["stability"]["stable"]
     assert rel <= 1.5 * measured, f"relative RMS {rel:.4g} above 1.5 x {measured:.4g}"
+
+
+def test_fit_ls_on_the_190ghz_transmitter_stops_a_drift_away_from_the_best():
+    """The 190 GHz transmitter's S21 of bench/networks_extra (scikit-rf's VectorFitting example,
+    801 points) at VectorFitting's 15 poles (issue 27 item 7: 2.2 times its time): the relocation
+    of the winning start drifted 70 steps at 1.11-1.13 times its best J (114 relocations in
+    all, the same fit as after 43). Bound on the relative RMS: measured 0.004898, times 1.5."""
+    path = Path(__file__).resolve().parents[1] / "bench" / "networks_extra" / "190ghz_tx_measured_S21.s1p"
+    net = skrf.Network(str(path))
+    w, G = 2 * np.pi * net.f, net.s[:, 0, 0]
+    est = fit_ls(FreqData(w, G), 15, 15, weight="none", stable="enforce")
+    rel = float(np.linalg.norm(freqresp(est.model, w)[0, 0] - G) / np.linalg.norm(G))
+    assert est.details["stability"]["stable"]
+    assert rel <= 1.5 * 0.004898, f"relative RMS {rel:.4g}"
+    assert len(est.details["history"]) <= 60   # relocations (114 before the drift rule)

@@ -48,7 +48,8 @@ poles instead, which stays conditioned at order 100 as long as the poles stay di
   residual, added): the last digits of the least-squares solve.
 
 Stopping the relocation (``_run``): a fixed point, patience with the best J (steps that move a
-pole by more than 1 % count a quarter, a steady drift nothing, while J fluctuates on noisy data),
+pole by more than 1 % count a quarter, a steady drift within 1 % of the best J nothing, while J
+fluctuates on noisy data),
 smooth convergence on data without visible noise, linear convergence (pole steps and decreases
 of J shrinking at one rate, the predicted rest of the descent below a tenth of the tolerance: LM
 finishes faster), the rounding level (where a gain below 10 % is no progress). A further start

@@ -54,6 +54,12 @@ _ROUNDING, _LM_ROUNDING_STEPS = 1e-16, 2
 _ROUNDING_TOL = 0.1
 # steady pole drift keeps the relocation going (see _drifting)
 _DRIFT_WINDOW, _DRIFT_STEP, _DRIFT_RATIO = 5, 1e-4, 0.7
+# ... while J stays within this factor of the run's best: a pair carried across a plateau of J
+# keeps J at the best (synthetic orders 40-100, 1 % noise: within 1e-3 of it at every drifting
+# step); a drift that carries J away from the best and back is no crossing (the 190 GHz
+# transmitter's S21 of bench/networks_extra, 15 poles: 70 relocations 12 % above the best J, and
+# no better basin at their end)
+_DRIFT_NEAR = 1.01
 # J below this fraction of the noise-floor estimate: data without visible noise (see _run)
 _QUIET = 1e-2
 # linear convergence of the relocation: pole steps that shrink by at most this factor (see
@@ -129,7 +135,8 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None, lea
         # a step without progress counts fully while the poles stand still or cycle (J
         # repeats), a quarter while they still move (a misplaced pair is being relocated: J
         # stays flat while it jumps between real and complex, then drops), nothing while they
-        # drift steadily; at the rounding level fully (the poles only wander there)
+        # drift steadily with J near the best (_DRIFT_NEAR); at the rounding level fully (the
+        # poles only wander there)
         noisy = J > _ROUNDING * J0
         cycling = any(abs(J - Jr) <= 1e-9 * J for Jr in own[-8:])
         own.append(J)
@@ -153,7 +160,7 @@ def _run(spec, poles, iterations, tol, enforce, hist, pool=None, state=None, lea
         # at the rounding level a gain below a tenth is a gain on the data's last digits
         if J < best_J * (1 - (tq if noisy else _ROUNDING_TOL)) and not geometric:
             stale = 0
-        elif not (drifting and noisy and not cycling and not contracting):
+        elif not (drifting and noisy and not cycling and not contracting and J <= _DRIFT_NEAR * best_J):
             stale += 1 if contracting else (_MOVING_STALE if moving else 1)
         # a new best by less than _VF_TOL_QUIET on data without visible noise (J far below the
         # noise-floor estimate): the relocation converges linearly there and LM on J finishes
