@@ -68,16 +68,19 @@ class _TreeCPU:
             self._sample()
 
     def since(self, before):
-        now = self._sample()
-        return sum(v - before.get(k, 0.0) for k, v in now.items())
+        """(CPU seconds of this process, of its descendants) since the sample ``before``."""
+        now, me = self._sample(), self._me.pid
+        own = sum(v - before.get(k, 0.0) for k, v in now.items() if k[0] == me)
+        return own, sum(v - before.get(k, 0.0) for k, v in now.items() if k[0] != me)
 
     def now(self):
         return self._sample()
 
 
 if os.environ.get("IDENTBOARD_TEST_CPU"):
-    # IDENTBOARD_TEST_CPU=FILE: one line per test, "<cpu s> <wall s> <node id>" (issue 26: which
-    # tests cost the suite's time, measured while other work loads the machine)
+    # IDENTBOARD_TEST_CPU=FILE: one line per test, "<cpu s> <wall s> <node id> <cpu s of pytest's
+    # process> <of its descendants (the browser, subprocesses)>" (issue 26: which tests cost the
+    # suite's time, measured while other work loads the machine)
     import time as _time
 
     _CPU = _TreeCPU()
@@ -86,5 +89,6 @@ if os.environ.get("IDENTBOARD_TEST_CPU"):
     def pytest_runtest_protocol(item, nextitem):
         c0, w0 = _CPU.now(), _time.perf_counter()
         yield
+        own, sub = _CPU.since(c0)
         with open(os.environ["IDENTBOARD_TEST_CPU"], "a") as f:
-            f.write(f"{_CPU.since(c0):.2f} {_time.perf_counter() - w0:.2f} {item.nodeid}\n")
+            f.write(f"{own + sub:.2f} {_time.perf_counter() - w0:.2f} {item.nodeid} {own:.2f} {sub:.2f}\n")
