@@ -39,6 +39,9 @@ class ClientUI:
         self.jobs = cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"identboard-client{client.client_id}")
         self.closed = False
         self._refresh_pending = threading.Event()
+        # set on the worker thread while a job runs: the session's change notifications only mark a
+        # redraw as due (one redraw at the job's end instead of one per change, plus the job's own)
+        self._in_job = threading.local()
         self.panels: dict[str, ToolPanel] = {}
         self._panel_lock = threading.RLock()
         from .sidebar import Sidebar
@@ -81,6 +84,9 @@ class ClientUI:
     def _on_change(self, session: Session) -> None:
         if session is not self.session or self.closed:
             return
+        if getattr(self._in_job, "active", False):  # the job redraws once when it ends
+            self._refresh_pending.set()
+            return
         self.refresh()
 
     def _session_replaced(self, new: Session) -> None:
@@ -89,15 +95,19 @@ class ClientUI:
         self.refresh()
 
     def refresh(self) -> None:
-        """Redraw desk and side panel (coalesced: many changes in a row cost one redraw)."""
+        """Redraw desk and side panel (coalesced: the changes made by one job cost one redraw, at
+        its end). The redraw's messages go to the browser as one batch (``client.atomic()``: one
+        wake-up of the event loop instead of one per message)."""
         if self.closed:
             return
+        self._refresh_pending.clear()
         try:
-            self.desk.refresh()
-            self.sidebar.refresh()
-            for p in list(self.panels.values()):
-                if hasattr(p, "refresh"):
-                    p.refresh()
+            with self.client.atomic():
+                self.desk.refresh()
+                self.sidebar.refresh()
+                for p in list(self.panels.values()):
+                    if hasattr(p, "refresh"):
+                        p.refresh()
         except Exception as e:  # a redraw must never kill the worker; it changes no session
             self.fault(e, "Redraw")
 
@@ -149,15 +159,21 @@ class ClientUI:
 
             def unchanged() -> bool:
                 return self.session is s0 and s0.version == v0
+            self._in_job.active = True
             try:
                 if progress_bar is not None:
                     kw["progress"] = progress
                 result = fn(*args, **kw)
             except Exception as e:  # a refusal, or a bug: tell the user, keep the server alive
+                self._in_job.active = False
                 self.fault(e, title, unchanged=unchanged())
-                self.sidebar.refresh()
+                if self._refresh_pending.is_set():  # changed before it failed: redraw it all
+                    self.refresh()
+                else:
+                    self.sidebar.refresh()
                 return None
             finally:
+                self._in_job.active = False
                 if progress_bar is not None:
                     progress_bar.value = 100.0
             if isinstance(result, str) and result:
@@ -165,7 +181,8 @@ class ClientUI:
             self.refresh()
             if on_done is not None:
                 try:
-                    on_done(result)
+                    with self.client.atomic():  # e.g. a tool panel built: its widgets in one batch
+                        on_done(result)
                 except Exception as e:
                     self.fault(e, title, unchanged=unchanged())
             return result

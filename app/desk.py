@@ -335,6 +335,13 @@ class Desk:
         icon = item.icon_rgb()
         key = (item.name, item.color, id(icon), round(scale, 3))
         node = self._nodes.get(item.id)
+        if node is not None and node["key"] != key and node["key"][1:] == key[1:]:
+            # renamed, nothing else: the label's text changes, the icon stays (one message, not 4
+            # removals and 4 new nodes with their callbacks)
+            name, _fh, _dy = L.icon_label(item.name, scale)
+            node["label"].text = name
+            node["text"] = name
+            node["key"] = key
         if node is not None and node["key"] != key:
             for h in node["handles"]:
                 h.remove()
@@ -342,10 +349,16 @@ class Desk:
         if node is None:
             node = self._make_icon(item, kind, icon, x, y, scale)
             node["key"] = key
+            node["at"] = (x, y)
             self._nodes[item.id] = node
-        elif item.id not in self._drag:
+        elif item.id not in self._drag and node.get("at") != (x, y):
+            # set only when it moved: viser compares every assignment with np.allclose (measured:
+            # a tenth of a redraw's cost for a desk of 50 unmoved icons)
             node["frame"].position = (x, y, 0.02)
-        node["ring"].visible = bool(selected)
+            node["at"] = (x, y)
+        if node.get("ring_on") != bool(selected):
+            node["ring"].visible = bool(selected)
+            node["ring_on"] = bool(selected)
 
     def _make_icon(self, item: Item, kind: str, icon: np.ndarray, x: float, y: float,
                    scale: float) -> dict[str, Any]:

@@ -19,6 +19,7 @@ from engines.data import DataError
 from . import layout as L
 from .faults import configure_server_log, cosmetic, report_fault
 from .sessions import SessionsMixin
+from .viser_compat import share_image_encodings
 from .tokens import (ACK_PREFIX, HELLO_PREFIX, HELLO_TIMEOUT, SESSION_PREFIX, TokenRegistry, hello_html, new_token,
                      parse_hello, tab_html)
 
@@ -63,6 +64,7 @@ class IdentboardApp(SessionsMixin):
         self._connecting: set[int] = set()         # client ids waiting for their tab's hello
         self._lock = threading.Lock()
         server.gui.configure_theme(show_share_button=False)
+        share_image_encodings()   # the tabs' icons are encoded once per content, not once per tab
         pos, look, fov = L.camera_for()
         cam = server.initial_camera
         cam.position, cam.look_at, cam.up = pos, look, (0.0, 1.0, 0.0)
@@ -208,7 +210,11 @@ class IdentboardApp(SessionsMixin):
                       "may start a new session", file=sys.stderr)
             session, restored, directory = self.session_for(token)
             session.compute = self.batch.compute   # the tab's engine calls go to the server's pool
-            ui = ClientUI(client, session, autosave_dir=directory, session_factory=self.new_session, app=self)
+            # the tab's desk and side panel (a few hundred messages) go to the browser as one batch:
+            # one wake-up of the event loop instead of one per message (measured: the largest
+            # single cost of a connect)
+            with client.atomic():
+                ui = ClientUI(client, session, autosave_dir=directory, session_factory=self.new_session, app=self)
             ui.actions.batch_executor = self.batch
             with self._lock:
                 gone = client.client_id not in self._tokens_of

@@ -25,6 +25,67 @@ VISER_VERSION = "1.1.1"
 CAMERA_NUDGE = 2e-5
 
 
+# -- scene images: one encoding per icon content, shared by the tabs ----------------------------------
+#: encoded icons kept (an icon is ≈ 5 kB as JPEG): the items of a few hundred sessions
+IMAGE_CACHE_SIZE = 1024
+
+
+class _SharedEncodings:
+    """A bounded cache (least recently used out) of ``viser._scene_api._encode_image_binary``'s
+    results, keyed by the image's content: every tab shows the demo session's icons, and each tab's
+    desk encoded each of them again (about 50 JPEG encodings per connect, measured ≈ 1 ms each)."""
+
+    def __init__(self, encode: Callable[..., Any], size: int = IMAGE_CACHE_SIZE) -> None:
+        import collections
+        import threading
+
+        self.encode = encode
+        self.size = size
+        self.hits = 0
+        self._done: collections.OrderedDict[tuple[Any, ...], Any] = collections.OrderedDict()
+        self._lock = threading.Lock()
+
+    def __call__(self, image: Any, format: Any, jpeg_quality: Any = None) -> Any:
+        import hashlib
+
+        import numpy as np
+
+        if not (isinstance(image, np.ndarray) and image.dtype == np.uint8):
+            return self.encode(image, format, jpeg_quality)
+        key = (hashlib.blake2b(np.ascontiguousarray(image).data, digest_size=16).digest(), image.shape,
+               format, jpeg_quality)
+        with self._lock:
+            found = self._done.get(key)
+            if found is not None:
+                self._done.move_to_end(key)
+                self.hits += 1
+                return found
+        found = self.encode(image, format, jpeg_quality)   # (format, bytes): immutable, shared as they are
+        with self._lock:
+            self._done[key] = found
+            while len(self._done) > self.size:
+                self._done.popitem(last=False)
+        return found
+
+
+def share_image_encodings() -> _SharedEncodings:
+    """Make viser encode each scene image content once per process (:class:`_SharedEncodings`);
+    idempotent. Returns the cache (tests count its hits).
+
+    Relies on (viser 1.1.1): ``SceneApi.add_image`` encodes its array with the module-level
+    function ``viser._scene_api._encode_image_binary(image, format, jpeg_quality)``, which returns
+    ``(format, bytes)`` and depends on nothing but its arguments.
+    """
+    from viser import _scene_api
+
+    current = _scene_api._encode_image_binary
+    if isinstance(current, _SharedEncodings):
+        return current
+    shared = _SharedEncodings(current)
+    _scene_api._encode_image_binary = shared
+    return shared
+
+
 # -- GUI handles ---------------------------------------------------------------------------------
 def handle_uuid(handle: Any) -> Optional[str]:
     """The uuid viser gives a GUI handle, the one its messages carry (e.g. an upload's

@@ -22,6 +22,11 @@ result. Run::
     python -m bench.load --clients 40 --actions 3
 
 and it prints p50/p90/p99 latency per action, errors, and the server's RSS before/after.
+``--profile DIR`` samples the server process with py-spy (``pip install py-spy``; it must be on
+PATH) during the connect phase and the action phase, writes each phase's collapsed stacks to DIR
+and prints the functions with the most CPU per connect and per action (only samples of the thread
+holding the GIL count, ``py-spy record --gil``: the web process's Python work; native code that
+released the GIL is not seen).
 Not part of the test run (tests/test_load.py runs a small version and asserts on it).
 """
 from __future__ import annotations
@@ -630,6 +635,82 @@ def settle(server, quiet_ms=30.0, limit_s=60.0):
         last = now
 
 
+class Sampler:
+    """``py-spy record`` of one process for one phase of the bench (stopped by :meth:`stop`).
+
+    Writes py-spy's "raw" format (collapsed stacks, one ``frame;frame;... count`` line each)."""
+
+    RATE = 200   # samples per second: one sample is 5 ms of the GIL held
+
+    def __init__(self, pid, path):
+        import shutil
+
+        exe = shutil.which("py-spy")
+        if exe is None:
+            raise RuntimeError("--profile needs py-spy on PATH (pip install py-spy)")
+        self.path = path
+        self.proc = subprocess.Popen([exe, "record", "--pid", str(pid), "--format", "raw", "--rate", str(self.RATE),
+                                      "--nonblocking", "--gil", "-o", path],
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(0.5)   # attached before the phase starts
+
+    def stop(self):
+        self.proc.send_signal(signal.SIGINT)   # py-spy writes its file on SIGINT
+        try:
+            self.proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        return self.path
+
+
+def _frame_name(frame):
+    """``function (path/to/file.py:LINE)`` -> ``file.py:function`` (lines merged: per function)."""
+    m = re.match(r"(.*) \((.*?):\d+\)$", frame.strip())
+    if not m:
+        return frame.strip()
+    fn, path = m.groups()
+    parts = path.replace("\\", "/").split("/")
+    tail = "/".join(parts[-2:]) if parts[-2:-1] and parts[-2] in ("app", "boards", "figures", "engines", "viser",
+                                                                     "plotly", "_gui_api", "_scene_api") else parts[-1]
+    return f"{tail}:{fn}"
+
+
+def profile_table(path, per, rate=Sampler.RATE, top=25):
+    """Top functions of a py-spy raw file by inclusive CPU (each stack counts a function once),
+    in ms per ``per`` (a connect or an action); also each function's own (self) time."""
+    from collections import Counter
+
+    incl, own = Counter(), Counter()
+    total = 0
+    try:
+        lines = open(path).read().splitlines()
+    except OSError:
+        return f"(no profile at {path})"
+    for line in lines:
+        stack, _, n = line.rpartition(" ")
+        if not stack or not n.isdigit():
+            continue
+        frames = [_frame_name(f) for f in stack.split(";") if not f.startswith("thread (")
+                  and not f.startswith("process ")]
+        if not frames:
+            continue
+        count = int(n)
+        total += count
+        for f in set(frames):
+            incl[f] += count
+        own[frames[-1]] += count
+    ms = 1e3 / rate / max(per, 1)
+    out = [f"total {total * ms:.0f} ms per unit ({total} samples at {rate}/s, {per} units)",
+           f"{'inclusive ms':>12} {'self ms':>8}  function"]
+    for f, c in incl.most_common(top):
+        out.append(f"{c * ms:>12.1f} {own[f] * ms:>8.1f}  {f}")
+    out.append("top self:")
+    for f, c in own.most_common(top // 2):
+        out.append(f"{incl[f] * ms:>12.1f} {c * ms:>8.1f}  {f}")
+    return "\n".join(out)
+
+
 def cpu_table(cpu, n_clients, counts):
     """The server's CPU per connect and per action (the web process; the pool's workers apart), from
     the process's own CPU times before and after each phase: independent of the machine's load."""
@@ -720,6 +801,9 @@ def main(argv=None):
                    help="mean pause before each action, s (0: every client clicks as fast as the server answers)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="the server's --workers (default: its own, one per core; 0: engine work in the server)")
+    p.add_argument("--profile", default=None, metavar="DIR",
+                   help="sample the server with py-spy in the connect and action phases (first round); "
+                        "collapsed stacks to DIR, top functions printed")
     p.add_argument("--crash", type=int, default=0, metavar="N",
                    help="instead: kill (SIGKILL) and restart the server N times while --clients work")
     args = p.parse_args(argv)
@@ -750,6 +834,10 @@ def main(argv=None):
             rss0 = server.rss_mb()
             for _ in range(args.rounds):
                 # CPU per connect: the clients connect and leave, nothing else (then per action: the rest)
+                profiling = args.profile is not None and not rounds
+                if profiling:
+                    os.makedirs(args.profile, exist_ok=True)
+                    sampler = Sampler(server.proc.pid, os.path.join(args.profile, "connect.txt"))
                 cpu0 = server.cpu_ms()
 
                 async def connect_only():
@@ -759,6 +847,9 @@ def main(argv=None):
                 asyncio.run(connect_only())
                 time.sleep(1.0)
                 cpu1 = server.cpu_ms()
+                if profiling:
+                    sampler.stop()
+                    sampler = Sampler(server.proc.pid, os.path.join(args.profile, "actions.txt"))
                 t0 = time.perf_counter()
 
                 async def go():
@@ -770,6 +861,8 @@ def main(argv=None):
                 wall = time.perf_counter() - t0
                 time.sleep(2.0)
                 cpu2 = server.cpu_ms()
+                if profiling:
+                    sampler.stop()
                 rounds.append((workers, wall, rss1, server.rss_mb(), (cpu0, cpu1, cpu2)))
         finally:
             log = server.log()
@@ -791,6 +884,13 @@ def main(argv=None):
                   f"per client {(rss1 - rss0) / max(args.clients, 1):.1f} MB")
             print(cpu_table(cpu, args.clients, [len(w.latency[k]) for w in workers
                                                 for k in ("select", "drop", "identify", "rename", "view")]))
+        if args.profile is not None and rounds:
+            workers = rounds[0][0]
+            n_act = sum(len(w.latency[k]) for w in workers for k in ("select", "drop", "identify", "rename", "view"))
+            print(f"profile per connect (web process, py-spy):")
+            print(profile_table(os.path.join(args.profile, "connect.txt"), args.clients))
+            print(f"profile per action (web process, py-spy; the drive's {args.clients} connects included):")
+            print(profile_table(os.path.join(args.profile, "actions.txt"), n_act))
         print(f"server tracebacks in log: {log.count('Traceback')}")
         return 0 if not any(w.errors for ws, *_ in rounds for w in ws) else 1
 

@@ -193,6 +193,14 @@ def style(fig: go.Figure, title: str, uirevision: str | None = None, height: flo
     # MARGIN["t"] holds a title line and a line of the first row's subplot titles
     t = MARGIN["t"] + TITLE_LINE * (len(lines) - 1) + SUBTITLE_LINE * max(0, sub_lines - 1)
     b = MARGIN["b"] + legend_height(fig)
+    extra = (t - MARGIN["t"]) + (b - MARGIN["b"])
+    sized: dict[str, Any] = {}
+    if height or extra:
+        base = float(height) if height else 0.75 * PANEL_PLOT_W
+        cap = max(MAX_ASPECT * PANEL_PLOT_W, subplot_rows(fig) * ROW_CAP)
+        sized["height"] = min(base, cap) + extra
+    # one validated update for the style, the height and the log axes (each update costs several
+    # ms of plotly's property lookups; this runs for every figure): the same layout as three
     fig.update_layout(
         title=dict(text="<br>".join(lines), x=0.01, xanchor="left", xref="container", y=1.0, yref="container",
                    yanchor="top", pad=dict(t=6 + TITLE_LINE * (len(lines) - 1)),   # plotly anchors the first line
@@ -204,13 +212,9 @@ def style(fig: go.Figure, title: str, uirevision: str | None = None, height: flo
         modebar=dict(orientation="v", remove=["lasso2d", "select2d"]),
         uirevision=uirevision or title,
         font=dict(size=11),
+        **sized,
+        **_log_ticks(fig),
     )
-    extra = (t - MARGIN["t"]) + (b - MARGIN["b"])
-    if height or extra:
-        base = float(height) if height else 0.75 * PANEL_PLOT_W
-        cap = max(MAX_ASPECT * PANEL_PLOT_W, subplot_rows(fig) * ROW_CAP)
-        fig.update_layout(height=min(base, cap) + extra)
-    _log_ticks(fig)
     _keep_unit_circle(fig)
     return fig
 
@@ -233,15 +237,16 @@ def _positive(values: Any) -> FloatArray:
     return v[np.isfinite(v) & (v > 0)]
 
 
-def _log_ticks(fig: go.Figure) -> None:
+def _log_ticks(fig: go.Figure) -> dict[str, Any]:
     """Log axes with one labelled tick per decade (or per two) written as powers of ten, instead of
-    plotly's crowded 2-5-10 labels; an axis spanning less than a decade and a half gets explicit
+    plotly's crowded 2-5-10 labels (returned as a layout update: {axis name: properties}, which
+    :func:`style` applies with the rest of its layout); an axis spanning less than a decade and a half gets explicit
     ticks (:func:`log_tick_values`) labelled in full, never plotly's bare digits ("5, 2, 1, 5") nor
     no label at all (a narrow range holding no 2 or 5)."""
     lay = fig.layout
     logs = [n for n in _axis_names(fig) if lay[n].type == "log"]
     if not logs:
-        return
+        return {}
     update: dict[str, Any] = {}
     for name, trs in _axes_of(fig).items():
         if name not in logs:
@@ -254,7 +259,7 @@ def _log_ticks(fig: go.Figure) -> None:
             update[name] = dict(tickmode="array", tickvals=tv, ticktext=tt)
         else:
             update[name] = dict(dtick=1 if span <= 7 else 2, exponentformat="power", showexponent="all")
-    fig.update_layout(update)   # one validated update for all axes (this runs for every figure)
+    return update
 
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")

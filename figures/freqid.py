@@ -102,7 +102,7 @@ def criterion(values: ArrayLike, title: str = "SK iterations: criterion per iter
 # MIMO: matrix of Bode magnitude plots ([MFD] §5, the wafer stepper's 3 x 3 fit)
 # --------------------------------------------------------------------------------------------
 def _grid(p: int, m: int, titles: Sequence[str], vertical: float = 0.06, horizontal: float = 0.1) -> go.Figure:
-    from plotly.subplots import make_subplots
+    from .plotly_compat import make_subplots
 
     return make_subplots(rows=p, cols=m, shared_xaxes=True, subplot_titles=titles,
                          vertical_spacing=min(vertical, 0.3 / max(p, 1)),

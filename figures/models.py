@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
 import plotly.graph_objects as go
-from plotly.subplots import make_subplots
+from .plotly_compat import make_subplots
 
 from engines import evaluate
 from engines.data import FreqData

@@ -6,6 +6,7 @@ fails on a private plotly name used anywhere else in ``figures/`` or ``app/``.
 """
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 
@@ -39,3 +40,50 @@ def set_template(fig: Any, template: Any) -> Any:
     finally:
         lay._validate = before
     return fig
+
+
+def make_subplots(**kw: Any) -> Any:
+    """``plotly.subplots.make_subplots(**kw)``, about 2.5× faster for arguments seen before: the
+    same figure (same JSON string, same ``row=``/``col=`` placement of traces) built from the
+    layout that plotly made the first time.
+
+    ``make_subplots`` lays out its axes with one validated update each (for two rows, measured
+    50 ms vs 20 ms on this loaded 2-core machine: the largest single cost of drawing a view); a new
+    figure gets the finished layout in one validated update. The layouts are kept in a bounded
+    cache (:func:`_subplot_layout`) keyed by the arguments (as JSON); arguments that are not JSON
+    go to plotly.
+
+    Relies on (plotly 7.3): ``fig._grid_ref`` and ``fig._grid_str`` are all that ``make_subplots``
+    adds to a figure besides its layout; a new ``go.Figure()`` has plotly's default template first
+    in its layout, as ``make_subplots``' own figure has.
+    """
+    import copy
+    import json
+
+    import plotly.graph_objects as go
+
+    try:
+        key = json.dumps(kw, sort_keys=True)
+    except TypeError:  # not JSON (e.g. numpy values): plotly's own route
+        from plotly.subplots import make_subplots as plotly_make_subplots
+
+        return plotly_make_subplots(**kw)
+    layout, grid_ref, grid_str = _subplot_layout(key)
+    fig = go.Figure()
+    fig.update_layout(copy.deepcopy(layout))   # in plotly's order, after the template: the same JSON
+    fig._grid_ref = copy.deepcopy(grid_ref)
+    fig._grid_str = grid_str
+    return fig
+
+
+@functools.lru_cache(maxsize=128)
+def _subplot_layout(key: str) -> tuple[dict[str, Any], Any, Any]:
+    """(layout without its template, grid reference, grid string) of ``make_subplots(**json(key))``."""
+    import json
+
+    from plotly.subplots import make_subplots as plotly_make_subplots
+
+    fig = plotly_make_subplots(**json.loads(key))
+    layout = fig.layout.to_plotly_json()
+    layout.pop("template", None)
+    return layout, fig._grid_ref, fig._grid_str
