@@ -9,6 +9,7 @@ are not delayed.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import threading
 from typing import TYPE_CHECKING, Any, Callable
 
@@ -39,9 +40,9 @@ class ClientUI:
         self.jobs = cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"identboard-client{client.client_id}")
         self.closed = False
         self._refresh_pending = threading.Event()
-        # set on the worker thread while a job runs: the session's change notifications only mark a
-        # redraw as due (one redraw at the job's end instead of one per change, plus the job's own)
-        self._in_job = threading.local()
+        # what the last redraw showed (see _stamp): a job's closing redraw is skipped when its
+        # session change was drawn already (it was drawn twice: on the change, and at the end)
+        self._drawn: tuple[Any, ...] | None = None
         self.panels: dict[str, ToolPanel] = {}
         self._panel_lock = threading.RLock()
         from .sidebar import Sidebar
@@ -84,9 +85,6 @@ class ClientUI:
     def _on_change(self, session: Session) -> None:
         if session is not self.session or self.closed:
             return
-        if getattr(self._in_job, "active", False):  # the job redraws once when it ends
-            self._refresh_pending.set()
-            return
         self.refresh()
 
     def _session_replaced(self, new: Session) -> None:
@@ -94,20 +92,32 @@ class ClientUI:
         self.desk.session = new
         self.refresh()
 
-    def refresh(self) -> None:
-        """Redraw desk and side panel (coalesced: the changes made by one job cost one redraw, at
-        its end). The redraw's messages go to the browser as one batch (``client.atomic()``: one
+    def _stamp(self) -> tuple[Any, ...]:
+        """What a redraw depends on besides the widgets' own state: the session and its version,
+        and the status line's messages."""
+        return (id(self.session), self.session.version, tuple(self.actions.messages)[-4:])
+
+    def refresh(self, unless_drawn: bool = False) -> None:
+        """Redraw desk and side panel; with ``unless_drawn``, only if the session or the status
+        changed since the last redraw (a job's closing redraw after a change that was drawn as it
+        happened). The redraw's messages go to the browser as one batch (``client.atomic()``: one
         wake-up of the event loop instead of one per message)."""
         if self.closed:
             return
-        self._refresh_pending.clear()
+        stamp = self._stamp()
+        if unless_drawn and stamp == self._drawn:
+            return
+        self._drawn = stamp
         try:
             with self.client.atomic():
                 self.desk.refresh()
                 self.sidebar.refresh()
                 for p in list(self.panels.values()):
                     if hasattr(p, "refresh"):
-                        p.refresh()
+                        # under the panel's lock: a close clicked meanwhile (on viser's thread) waits
+                        # for this refresh instead of removing the widgets it writes to
+                        with getattr(p, "lock", None) or contextlib.nullcontext():
+                            p.refresh()
         except Exception as e:  # a redraw must never kill the worker; it changes no session
             self.fault(e, "Redraw")
 
@@ -159,26 +169,20 @@ class ClientUI:
 
             def unchanged() -> bool:
                 return self.session is s0 and s0.version == v0
-            self._in_job.active = True
             try:
                 if progress_bar is not None:
                     kw["progress"] = progress
                 result = fn(*args, **kw)
             except Exception as e:  # a refusal, or a bug: tell the user, keep the server alive
-                self._in_job.active = False
                 self.fault(e, title, unchanged=unchanged())
-                if self._refresh_pending.is_set():  # changed before it failed: redraw it all
-                    self.refresh()
-                else:
-                    self.sidebar.refresh()
+                self.sidebar.refresh()
                 return None
             finally:
-                self._in_job.active = False
                 if progress_bar is not None:
                     progress_bar.value = 100.0
             if isinstance(result, str) and result:
                 self.notify(title or "Done", result)
-            self.refresh()
+            self.refresh(unless_drawn=True)
             if on_done is not None:
                 try:
                     with self.client.atomic():  # e.g. a tool panel built: its widgets in one batch

@@ -204,10 +204,13 @@ class ToolPanel:
         return None
 
     def refresh(self) -> None:
-        if self.panel is None:
-            return
-        for dd, kind, none_label, slot, _drops in self._choosers:
-            self._sync(dd, kind, none_label, slot)
+        # under the lock: a "close panel" clicked meanwhile (viser's thread) waits for the sync
+        # instead of removing the choosers it is writing to (seen under load: an internal error)
+        with self.lock:
+            if self.panel is None:
+                return
+            for dd, kind, none_label, slot, _drops in self._choosers:
+                self._sync(dd, kind, none_label, slot)
 
     def _sync(self, dd: Widget, kind: str, none_label: str | None, slot: str | tuple[str, ...] | None) -> None:
         """One chooser follows its board (options) and its slot (the default when the slot changes)."""

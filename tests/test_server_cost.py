@@ -1,0 +1,126 @@
+"""The server's work per action and per tab (issue 25 "Less work per action and per tab"): counted,
+not timed. One redraw per job, in one batch of messages; nothing rebuilt that did not change; the
+shared caches (subplot layouts, icon encodings) give what the uncached route gives."""
+from __future__ import annotations
+
+import json
+from unittest.mock import MagicMock
+
+import numpy as np
+import plotly.graph_objects as go
+import pytest
+from plotly.subplots import make_subplots as plotly_make_subplots
+
+from boards.session import Session
+from figures.plotly_compat import _subplot_layout, make_subplots
+from tests.test_app import FakeGui
+
+
+@pytest.fixture
+def ui():
+    from app.client import ClientUI
+
+    u = ClientUI(MagicMock(client_id=21, gui=FakeGui()), Session.demo())
+    yield u
+    u.close()
+
+
+def _count(obj, name):
+    calls = []
+    real = getattr(obj, name)
+
+    def counted(*a, **kw):
+        calls.append(1)
+        return real(*a, **kw)
+    setattr(obj, name, counted)
+    return calls
+
+
+def test_a_job_redraws_once_per_change_in_one_batch(ui):
+    data = [it.id for it in ui.session.items() if it.kind == "data"]
+    redraws = _count(ui.desk, "refresh")
+    batches = ui.client.atomic.call_count
+    ui.run(ui.actions.select, data[0], True).result(timeout=60)
+    # drawn when the session changed; the job's closing redraw (it used to draw it all again) is skipped
+    assert len(redraws) == 1
+    assert ui.client.atomic.call_count == batches + 1
+    ui.run(lambda: (ui.actions.select(data[1], True), ui.actions.clear_selection())).result(timeout=60)
+    assert len(redraws) == 3                       # one per change
+    # a job that changes no item but says something in the status line is drawn at its end
+    ui.run(ui.actions._status, "a message").result(timeout=60)
+    assert len(redraws) == 4
+    ui.run(lambda: None).result(timeout=60)        # nothing changed: nothing drawn
+    assert len(redraws) == 4
+
+
+def test_a_failing_job_that_changed_the_session_redraws_the_desk(ui):
+    data = [it.id for it in ui.session.items() if it.kind == "data"][0]
+    redraws = _count(ui.desk, "refresh")
+
+    def change_then_fail():
+        ui.actions.select(data, True)
+        raise RuntimeError("boom")
+    ui.run(change_then_fail, title="test").result(timeout=60)
+    assert len(redraws) == 1
+    assert ui.session.boards["data"].selected == [data]
+
+
+def test_a_rename_changes_the_label_and_keeps_the_icon(ui):
+    slotted = set(ui.session.slots.values())   # (a slot's copy of the icon is drawn anew)
+    item = next(it for it in ui.session.items() if it.kind == "data" and it.id not in slotted)
+    node = ui.desk._nodes[item.id]
+    adds = ui.client.scene.add_image.call_count
+    ui.run(ui.actions.rename, item.id, "renamed").result(timeout=60)
+    assert ui.desk._nodes[item.id] is node and node["text"] == "renamed"
+    assert node["label"].text == "renamed"
+    assert ui.client.scene.add_image.call_count == adds          # no new icon
+    assert not node["image"].remove.called
+
+
+def test_an_unmoved_icon_is_not_repositioned(ui):
+    item = next(it for it in ui.session.items() if it.kind == "data")
+    frame = ui.desk._nodes[item.id]["frame"]
+    frame.position = "sentinel"
+    ui.desk.refresh()
+    assert frame.position == "sentinel"      # the desk did not assign it again
+
+
+@pytest.mark.parametrize("kw", [
+    dict(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.08, subplot_titles=("magnitude", "phase (deg)")),
+    dict(rows=3, cols=2, shared_xaxes=True, subplot_titles=list("abcdef"), vertical_spacing=0.1),
+    dict(rows=2, cols=1, vertical_spacing=0.14, row_heights=[0.7, 0.3]),
+])
+def test_cached_subplots_give_plotlys_figure(kw):
+    hits = _subplot_layout.cache_info().hits
+    for _ in range(2):   # the first call fills the cache, the second uses it
+        ours, theirs = make_subplots(**kw), plotly_make_subplots(**kw)
+        for fig in (ours, theirs):
+            fig.add_trace(go.Scatter(x=[1, 2], y=[3, 4]), row=kw["rows"], col=kw["cols"])
+            fig.update_xaxes(type="log")
+            fig.update_yaxes(title_text="q", row=1, col=1)
+        assert ours.to_json() == theirs.to_json()
+    assert _subplot_layout.cache_info().hits > hits
+    assert _subplot_layout.cache_info().maxsize
+    # a figure changed after it was made leaves the cached layout alone
+    again = make_subplots(**kw)
+    assert json.loads(again.to_json())["layout"].get("xaxis", {}).get("type") != "log"
+
+
+def test_icons_are_encoded_once_per_content():
+    from viser import _scene_api
+
+    from app.viser_compat import share_image_encodings
+
+    shared = share_image_encodings()
+    assert share_image_encodings() is shared and _scene_api._encode_image_binary is shared
+    rng = np.random.default_rng(3)
+    a = rng.integers(0, 255, (96, 128, 3), dtype=np.uint8)
+    hits = shared.hits
+    first = _scene_api._encode_image_binary(a, "auto", None)
+    assert first == shared.encode(a.copy(), "auto", None)             # what viser itself makes
+    assert _scene_api._encode_image_binary(a.copy(), "auto", None) is first   # same content: shared
+    assert shared.hits == hits + 1
+    b = a.copy()
+    b[0, 0, 0] ^= 1
+    assert _scene_api._encode_image_binary(b, "auto", None) is not first
+    assert shared.hits == hits + 1
