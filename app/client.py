@@ -9,6 +9,7 @@ are not delayed.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import threading
 from typing import TYPE_CHECKING, Any, Callable
 
@@ -39,6 +40,9 @@ class ClientUI:
         self.jobs = cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"identboard-client{client.client_id}")
         self.closed = False
         self._refresh_pending = threading.Event()
+        # what the last redraw showed (see _stamp): a job's closing redraw is skipped when its
+        # session change was drawn already (it was drawn twice: on the change, and at the end)
+        self._drawn: tuple[Any, ...] | None = None
         self.panels: dict[str, ToolPanel] = {}
         self._panel_lock = threading.RLock()
         from .sidebar import Sidebar
@@ -88,16 +92,32 @@ class ClientUI:
         self.desk.session = new
         self.refresh()
 
-    def refresh(self) -> None:
-        """Redraw desk and side panel (coalesced: many changes in a row cost one redraw)."""
+    def _stamp(self) -> tuple[Any, ...]:
+        """What a redraw depends on besides the widgets' own state: the session and its version,
+        and the status line's messages."""
+        return (id(self.session), self.session.version, tuple(self.actions.messages)[-4:])
+
+    def refresh(self, unless_drawn: bool = False) -> None:
+        """Redraw desk and side panel; with ``unless_drawn``, only if the session or the status
+        changed since the last redraw (a job's closing redraw after a change that was drawn as it
+        happened). The redraw's messages go to the browser as one batch (``client.atomic()``: one
+        wake-up of the event loop instead of one per message)."""
         if self.closed:
             return
+        stamp = self._stamp()
+        if unless_drawn and stamp == self._drawn:
+            return
+        self._drawn = stamp
         try:
-            self.desk.refresh()
-            self.sidebar.refresh()
-            for p in list(self.panels.values()):
-                if hasattr(p, "refresh"):
-                    p.refresh()
+            with self.client.atomic():
+                self.desk.refresh()
+                self.sidebar.refresh()
+                for p in list(self.panels.values()):
+                    if hasattr(p, "refresh"):
+                        # under the panel's lock: a close clicked meanwhile (on viser's thread) waits
+                        # for this refresh instead of removing the widgets it writes to
+                        with getattr(p, "lock", None) or contextlib.nullcontext():
+                            p.refresh()
         except Exception as e:  # a redraw must never kill the worker; it changes no session
             self.fault(e, "Redraw")
 
@@ -162,10 +182,11 @@ class ClientUI:
                     progress_bar.value = 100.0
             if isinstance(result, str) and result:
                 self.notify(title or "Done", result)
-            self.refresh()
+            self.refresh(unless_drawn=True)
             if on_done is not None:
                 try:
-                    on_done(result)
+                    with self.client.atomic():  # e.g. a tool panel built: its widgets in one batch
+                        on_done(result)
                 except Exception as e:
                     self.fault(e, title, unchanged=unchanged())
             return result
