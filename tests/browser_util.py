@@ -38,13 +38,17 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic"
 #: the default page size (px) of the browser tests: a laptop's window (the layout test measures
 #: 1500 x 900 and 1280 x 720 itself). Software WebGL's cost per frame grows with the canvas's pixels.
 VIEWPORT = (1280, 800)
-#: the pages' device pixel ratio: 0.5 draws the WebGL canvas at half resolution (a quarter of the
-#: pixels, half the CPU per frame again), which also makes Playwright's clicks fast (their
-#: "stable" check waits for animation frames). Layout, hit-testing and measures are in CSS
-#: pixels and do not change; screenshots are taken at one pixel per CSS pixel (``scale="css"``),
-#: so pixel checks read the points they project. IDENTBOARD_TEST_DSF sets another ratio;
-#: with IDENTBOARD_UPDATE_DOCS (the docs' screenshots) it is 1.
-DEVICE_SCALE = float(os.environ.get("IDENTBOARD_TEST_DSF") or (1.0 if os.environ.get("IDENTBOARD_UPDATE_DOCS") else 0.5))
+#: the pages' device pixel ratio: 0.25 draws the WebGL canvas at a quarter of the resolution (a
+#: sixteenth of the pixels). Chromium's GPU process (software WebGL and compositing, SwiftShader)
+#: is most of a browser test's CPU, and its cost per frame follows the pixels: per browser test,
+#: CPU 34 % lower at 0.25 than at 0.5 (the 17 tests of test_browser.py and test_browser_inputs.py:
+#: 496 -> 328 CPU-s; an open tool panel: 0.17 -> 0.04 CPU-s per frame), which also makes
+#: Playwright's clicks fast (their "stable" check waits for animation frames). Layout,
+#: hit-testing and measures are in CSS pixels and do not change; screenshots are taken at one
+#: pixel per CSS pixel (``scale="css"``), so pixel checks read the points they project (the canvas
+#: is blurred there: names are not legible in the test's screenshots). IDENTBOARD_TEST_DSF sets
+#: another ratio; with IDENTBOARD_UPDATE_DOCS (the docs' screenshots) it is 1.
+DEVICE_SCALE = float(os.environ.get("IDENTBOARD_TEST_DSF") or (1.0 if os.environ.get("IDENTBOARD_UPDATE_DOCS") else 0.25))
 #: Playwright's default timeout (ms) for every action and wait of a page
 PAGE_TIMEOUT_MS = 120_000
 #: every limit of :func:`wait_for`, :func:`frames_drawn` and :func:`side_button` is multiplied by

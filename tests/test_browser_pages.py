@@ -108,6 +108,8 @@ def test_a_full_model_board_turns_its_pages_and_keeps_names_readable(chromium, t
                 frames_drawn(page, 2)
                 screenshot(page, shot2, frames=1)
                 after = _board_crop(ui, page, shot2)
-                return after.shape == before.shape and (np.abs(after - before) > 40).mean() > 0.005   # names and curves
+                # names and curves: 0.24 % of the board's pixels change by more than 20 grey levels with the
+                # canvas at a quarter resolution (browser_util.DEVICE_SCALE), none without a redraw
+                return after.shape == before.shape and (np.abs(after - before) > 20).mean() > 0.001
             wait_for(redrawn, 60, step=0.5, what="the second page drawn in the canvas")
             print(tag, "names px page 1:", round(min(heights.values()), 1), "page 2:", round(min(heights2.values()), 1))
