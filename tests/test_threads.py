@@ -76,7 +76,8 @@ def test_n4sid_runs_limited(two_threads, monkeypatch):
     u = rng.standard_normal(600)
     y = np.convolve(u, 0.8 ** np.arange(30))[:600] + 0.1 * rng.standard_normal(600)
     N4SID(1).fit(u, y)
-    assert seen == [{1}]
+    # one long ARX per fit at a horizon (the default horizon may refit: engines.estimate.subspace)
+    assert seen and all(s == {1} for s in seen), seen
     assert _blas_threads() == {2}
 
 
