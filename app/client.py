@@ -2,7 +2,7 @@
 
 Everything here is per client (``client.gui`` / ``client.scene``); nothing lives in
 ``server.gui``. Callbacks stay thin: they hand one :class:`app.actions.Actions` call to this
-client's own worker thread, so long work (PEM, SK iterations, robust search) never blocks the
+client's own job queue (:class:`app.jobs.TabJobs`, on a pool of threads shared by the tabs), so long work (PEM, SK iterations, robust search) never blocks the
 event loop or viser's shared thread pool, actions of one user run in order, and other users
 are not delayed.
 """
@@ -18,6 +18,7 @@ from engines.data import DataError
 from .actions import Actions
 from .desk import Desk
 from .faults import cosmetic, is_refusal, report_fault
+from .jobs import TabJobs
 from .viser_compat import guard_uploads, handle_uuid
 
 if TYPE_CHECKING:  # names for the annotations only
@@ -37,7 +38,9 @@ class ClientUI:
         self.app = app                 # the IdentboardApp (sessions menu), None in tests without a server
         self.actions = Actions(session, session_factory=session_factory, autosave_dir=autosave_dir)
         self.actions.on_replace.append(self._session_replaced)
-        self.jobs = cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"identboard-client{client.client_id}")
+        # this tab's actions, in order, on the threads shared by the tabs (a thread per tab cost
+        # a malloc arena per tab: app.jobs)
+        self.jobs = TabJobs()
         self.closed = False
         self._refresh_pending = threading.Event()
         # what the last redraw showed (see _stamp): a job's closing redraw is skipped when its

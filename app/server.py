@@ -19,6 +19,7 @@ from engines.data import DataError
 from . import layout as L
 from .faults import configure_server_log, cosmetic, report_fault
 from .sessions import SessionsMixin
+from .jobs import limit_malloc_arenas, trim_memory
 from .viser_compat import share_image_encodings
 from .tokens import (ACK_PREFIX, HELLO_PREFIX, HELLO_TIMEOUT, SESSION_PREFIX, TokenRegistry, hello_html, new_token,
                      parse_hello, tab_html)
@@ -251,6 +252,10 @@ class IdentboardApp(SessionsMixin):
             ui.session.flush_autosave(timeout=60)
         if token is not None:
             self.tokens.release(token)
+        if ui is not None:
+            # the tab's pages (its widgets' messages, its redraws' garbage) go back to the system;
+            # without it the server's RSS stays at its peak after a class leaves
+            trim_memory()
 
     def flush(self, timeout: float = 60) -> None:
         """Write every tab's pending autosave (on shutdown)."""
@@ -281,6 +286,10 @@ def serve(host: str = "127.0.0.1", port: int = 8080, session_file: str | None = 
     """
     import viser
 
+    if block:
+        # the identboard command owns its process: few malloc arenas for its many threads (measured:
+        # an arena per thread was about half of a tab's memory; app.jobs). Before viser's threads start.
+        limit_malloc_arenas()
     configure_server_log()  # internal errors (app.faults) go to stderr with their id and traceback
     server = viser.ViserServer(host=host, port=port, verbose=False)
     try:

@@ -7,6 +7,11 @@ of the items stay in the calling process; only the pure engine call travels (its
 its result are the picklable objects the engines take and return).
 
 * :data:`INLINE` (the default of every session): the call runs here, as a plain call.
+* A small call runs here even with a pool (:func:`call_work`, :data:`INLINE_WORK`): a direct
+  (one least-squares solve, not iterative) engine call whose data size N x parameters is at most
+  ``Compute.inline_work``. Measured on the demo: CLOSID indirect ARX(2,2,1) on the maglev data
+  (N = 1000, work 4 000) costs 5 ms of CPU, orttool.fit n = 10 at N = 5000 (work 50 000) 10 ms,
+  while the trip to a worker and back is about 50 ms of latency. ``inline_work=0`` forces the pool.
 * ``Compute(workers=N)``: a spawn ``ProcessPoolExecutor`` of N processes, started at the first
   call (spawn, not fork: the server process runs threads).
 * ``Compute(dask=ADDRESS)``: the Dask scheduler there (connected at once, DataError if nobody
@@ -47,13 +52,72 @@ import engines.lti  # noqa: F401  (registers the pickling of StateSpace models, 
 from engines.data import DataError
 from engines.types import ExecutorLike
 
-__all__ = ["Compute", "INLINE", "WorkerStopped", "default_workers", "engine_pid"]
+__all__ = ["Compute", "INLINE", "INLINE_WORK", "WorkerStopped", "call_work", "default_workers", "engine_pid"]
 
 _T = TypeVar("_T")
 log = logging.getLogger("identboard")
 
 #: seconds a worker waits for the answer of a progress call before it goes on (the caller is gone)
 PROGRESS_REPLY_TIMEOUT = 120.0
+
+
+#: largest N x parameters of a direct engine call that runs in the web process even with a pool
+#: (measured: 10 ms of CPU or less for every direct call at this size, see the module's docstring)
+INLINE_WORK = 50_000
+#: CLOSID methods that are one solve with a direct structure (two_stage makes two fits and a
+#: simulation: 37 ms on the demo; tailor_made and spectral iterate or scan frequencies)
+_DIRECT_CLOSID = ("indirect", "coprime", "dual_youla")
+
+
+def _samples(data: Any) -> int | None:
+    """N x outputs of time-domain data (engines' IdData), None for anything else."""
+    try:
+        return int(data.N) * max(1, int(data.ny))
+    except (AttributeError, TypeError, ValueError):
+        return None
+
+
+def _direct_params(structure: Any) -> int | None:
+    """Parameters of an ARX or FIR structure (their fit is one linear least-squares solve; the
+    other structures iterate: PEM, subspace), None for any other."""
+    from engines.estimate import ARX, FIR
+
+    if not isinstance(structure, (ARX, FIR)):
+        return None
+    try:
+        return int(structure.n_params)
+    except (AttributeError, TypeError, ValueError):
+        return None
+
+
+def call_work(fn: Callable[..., Any], args: tuple[Any, ...], kw: dict[str, Any]) -> int | None:
+    """The work of a direct engine call: N (samples x outputs) times its number of parameters.
+
+    None for a call that is not known to be direct (iterative fits, scans, robust steps, frequency
+    fits...): those always go to the pool. Known direct calls: an ARX or FIR structure's ``fit``
+    (open loop), CLOSID indirect / coprime / dual-Youla with an ARX or FIR structure, and
+    ``orttool.fit`` (n basis functions per input).
+    """
+    if not args:
+        return None
+    n = _samples(args[0])
+    if n is None:
+        return None
+    owner = getattr(fn, "__self__", None)
+    if owner is not None and getattr(fn, "__name__", "") == "fit":
+        p = _direct_params(owner)
+        return None if p is None else n * p
+    module, name = getattr(fn, "__module__", "") or "", getattr(fn, "__name__", "")
+    if module.startswith("engines.closid.") and name in _DIRECT_CLOSID:
+        p = _direct_params(kw.get("structure"))
+        return None if p is None else n * p
+    if module.startswith("engines.orttool.") and name == "fit":
+        basis = args[2] if len(args) > 2 else kw.get("n")
+        try:
+            return n * int(basis) * max(1, int(args[0].nu))
+        except (AttributeError, TypeError, ValueError):
+            return None
+    return None
 
 
 def default_workers() -> int:
@@ -213,6 +277,9 @@ class Compute:
         False: :meth:`run` calls in this process even with a pool, which then serves only
         :meth:`executor` (the order scans' candidates); what a program embedding the app gets
         unless it asks for workers.
+    inline_work : int
+        A direct call whose work (:func:`call_work`, N x parameters) is at most this runs in this
+        process even with a pool or a cluster; 0 sends every call to the pool.
 
     Attributes
     ----------
@@ -222,9 +289,13 @@ class Compute:
         Incremented with every notice (a tab shows a notice once).
     """
 
-    def __init__(self, workers: int = 0, dask: str | None = None, actions: bool = True) -> None:
+    def __init__(self, workers: int = 0, dask: str | None = None, actions: bool = True,
+                 inline_work: int = INLINE_WORK) -> None:
         if not isinstance(workers, int) or isinstance(workers, bool) or workers < 0:
             raise DataError(f"workers must be a whole number >= 0 (0: in this process), got {workers!r}")
+        if not isinstance(inline_work, int) or isinstance(inline_work, bool) or inline_work < 0:
+            raise DataError(f"inline_work must be a whole number >= 0 (0: every call on the pool), got {inline_work!r}")
+        self.inline_work = inline_work
         self.workers = workers
         self.actions = bool(actions)
         self.address = dask
@@ -310,7 +381,9 @@ class Compute:
         what ``fn`` raises (a DataError refusal, a bug's exception), the exception the progress
         callback raised, or :class:`WorkerStopped` when the worker died.
         """
-        ex = self.executor() if self.actions else None
+        if not self.actions or self.small(fn, args, kw):
+            return fn(*args, **kw)
+        ex = self.executor()
         if ex is None:
             return fn(*args, **kw)
         if _is_dask(ex) and getattr(ex, "status", "running") != "running":
@@ -326,6 +399,14 @@ class Compute:
                 self._dask_gone(ex)
                 return self.run(fn, *args, **kw)  # the call is pure: run it again on the local pool
             raise
+
+    def small(self, fn: Callable[..., Any], args: tuple[Any, ...], kw: dict[str, Any]) -> bool:
+        """True when the call runs here although there is a pool: a direct call whose work is at
+        most :attr:`inline_work` (the round trip would cost more than the call)."""
+        if self.inline_work <= 0:
+            return False
+        work = call_work(fn, args, kw)
+        return work is not None and work <= self.inline_work
 
     def _submit(self, ex: Any, fn: Callable[..., _T], args: tuple[Any, ...], kw: dict[str, Any]) -> _T:
         progress = kw.get("progress")

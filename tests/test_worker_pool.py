@@ -10,7 +10,7 @@ import os
 import numpy as np
 import pytest
 
-from boards.compute import INLINE, Compute, WorkerStopped
+from boards.compute import INLINE, INLINE_WORK, Compute, WorkerStopped, call_work
 from boards.session import Session
 from engines.data import DataError
 from engines.estimate import ARX, Estimate
@@ -37,9 +37,20 @@ class Stop(Exception):
     """The user's cancel, raised by the progress callback."""
 
 
+class PidARX(ARX):
+    """An ARX structure (a direct call: small ones run inline) whose fit says which process ran it."""
+
+    def fit(self, data):
+        est = super().fit(data)
+        est.method = f"pid {os.getpid()}"
+        return est
+
+
 @pytest.fixture(scope="module")
 def pool():
-    comp = Compute(workers=1)   # one spawn pool for the module (its start costs about a second)
+    # one spawn pool for the module (its start costs about a second); inline_work=0: every call
+    # goes to the pool, small ones too (what these tests compare with the inline call)
+    comp = Compute(workers=1, inline_work=0)
     yield comp
     comp.shutdown()
 
@@ -131,6 +142,47 @@ def test_the_engine_call_runs_in_a_worker_process(pool, demo_bytes):
     assert pid != os.getpid()
     # inline, the same action runs here (what makes the test above able to fail)
     assert _session(demo_bytes).identify_open_loop(PidStructure()).estimate.method == f"pid {os.getpid()}"
+
+
+def _pid(item):
+    return int(item.estimate.method.split()[1])
+
+
+def test_a_small_direct_call_runs_here_and_a_large_one_in_a_worker(pool, demo_bytes):
+    comp = Compute(workers=1)     # the default rule: small direct calls inline
+    try:
+        s = _session(demo_bytes, comp)
+        small = s.identify_open_loop(PidARX(2, 2, 1))      # N = 1000 x 4 parameters
+        assert call_work(PidARX(2, 2, 1).fit, (_data(s),), {}) == 4000
+        assert _pid(small) == os.getpid()
+        big = s.run_experiment("maglev", "scenario", N=INLINE_WORK // 4 + 1, seed=1)
+        large = s.identify_open_loop(PidARX(2, 2, 1), data_id=big.id)   # just over INLINE_WORK
+        assert _pid(large) != os.getpid()
+    finally:
+        comp.shutdown()
+    # the forced pool (inline_work=0) sends the small call to a worker too
+    assert _pid(_session(demo_bytes, pool).identify_open_loop(PidARX(2, 2, 1))) != os.getpid()
+
+
+def test_only_direct_calls_have_a_work():
+    from engines import closid, orttool
+    from engines.estimate import OE
+
+    s = Session.demo()
+    d = _data(s)
+    assert call_work(ARX(2, 2, 1).fit, (d,), {}) == d.N * 4
+    assert call_work(closid.indirect, (d, None), {"structure": ARX(2, 2, 1)}) == d.N * 4
+    assert call_work(orttool.fit, (d, [0.8], 5), {}) == d.N * 5
+    assert call_work(OE(2, 2, 1).fit, (d,), {}) is None                     # iterative (PEM)
+    assert call_work(closid.indirect, (d, None), {"structure": OE(2, 2, 1)}) is None
+    assert call_work(closid.two_stage, (d,), {"structure": ARX(2, 2, 1)}) is None
+    assert call_work(PidStructure().fit, (d,), {}) is None
+    with pytest.raises(DataError, match="inline_work must be a whole number >= 0"):
+        Compute(workers=1, inline_work=-1)
+
+
+def _data(s):
+    return next(it for it in s.items() if it.name == "maglev experiment").data
 
 
 def test_progress_arrives_from_a_pooled_call(pool, demo_bytes):
