@@ -112,7 +112,7 @@ def call_work(fn: Callable[..., Any], args: tuple[Any, ...], kw: dict[str, Any])
         p = _direct_params(kw.get("structure"))
         return None if p is None else n * p
     if module.startswith("engines.orttool.") and name == "fit":
-        basis = args[2] if len(args) > 2 else kw.get("n")
+        basis: Any = args[2] if len(args) > 2 else kw.get("n")
         try:
             return n * int(basis) * max(1, int(args[0].nu))
         except (AttributeError, TypeError, ValueError):

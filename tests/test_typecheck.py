@@ -56,7 +56,7 @@ ANNOTATED = [
     "boards.io", "boards.io.export", "boards.io.frequency", "boards.io.lti", "boards.io.sources",
     "boards.io.text", "boards.io.time_data",
     "app", "app.__main__", "app.actions", "app.batch", "app.client", "app.desk", "app.faults", "app.guide",
-    "app.jupyter", "app.layout", "app.panel_base", "app.panel_closid", "app.panel_eval", "app.panel_freqid",
+    "app.jobs", "app.jupyter", "app.layout", "app.panel_base", "app.panel_closid", "app.panel_eval", "app.panel_freqid",
     "app.panel_openloop", "app.panel_orttool", "app.panel_experiment", "app.panel_robust", "app.scan_controls", "app.server",
     "app.sessions", "app.sidebar", "app.tokens", "app.types", "app.viser_compat", "app.words",
     "figures", "figures.closid", "figures.closid_mimo", "figures.common", "figures.data", "figures.freqid",
