@@ -21,9 +21,10 @@ from typing import Any, Callable
 
 __all__ = ["TabJobs", "limit_malloc_arenas", "shared_pool", "trim_memory", "POOL_THREADS", "MALLOC_ARENAS"]
 
-#: threads of the shared pool: a tab's job mostly waits (on the engine's worker process, on the
-#: event loop); the GIL makes more threads useless for the Python work of the redraws
-POOL_THREADS = 16
+#: threads of the shared pool. A tab's job may wait long on a worker process (a PEM fit, a robust
+#: search): that many tabs can wait so before a quick click of another tab queues behind them. With
+#: the arenas capped an idle thread costs little memory; the GIL bounds the Python work anyway
+POOL_THREADS = 64
 #: malloc arenas of the server process (glibc's default is 8 per core)
 MALLOC_ARENAS = 2
 #: allocations from this size (bytes) get their own mapping, unmapped when freed. glibc's default
@@ -133,8 +134,9 @@ def _libc() -> Any:
 def limit_malloc_arenas(n: int = MALLOC_ARENAS, mmap_threshold: int = MMAP_THRESHOLD) -> bool:
     """Cap glibc's malloc arenas of this process at ``n`` and fix its mmap threshold (each unless
     ``MALLOC_ARENA_MAX`` / ``MALLOC_MMAP_THRESHOLD_`` is set: the user's choice wins). Arenas made
-    before the call stay; call it before threads start. True when a setting was made (False on
-    another C library, or when the user set both)."""
+    before the call stay; call it before threads start. ``mmap_threshold=0`` keeps glibc's dynamic
+    threshold. True when a setting was made (False on another C library, or when the user set
+    both)."""
     try:
         libc = _libc()
         if libc is None or not hasattr(libc, "mallopt"):
@@ -142,7 +144,7 @@ def limit_malloc_arenas(n: int = MALLOC_ARENAS, mmap_threshold: int = MMAP_THRES
         done = False
         if not os.environ.get("MALLOC_ARENA_MAX"):
             done = libc.mallopt(_M_ARENA_MAX, int(n)) == 1
-        if not os.environ.get("MALLOC_MMAP_THRESHOLD_"):
+        if mmap_threshold and not os.environ.get("MALLOC_MMAP_THRESHOLD_"):   # 0: glibc's own
             done = (libc.mallopt(_M_MMAP_THRESHOLD, int(mmap_threshold)) == 1) or done
         return done
     except OSError:

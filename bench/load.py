@@ -98,15 +98,23 @@ class ServerProcess:
     def url(self):
         return f"ws://127.0.0.1:{self.port}"
 
-    def rss_mb(self):
+    def _status(self, key):
         try:
             with open(f"/proc/{self.proc.pid}/status") as f:
                 for line in f:
-                    if line.startswith("VmRSS:"):
-                        return int(line.split()[1]) / 1024.0
+                    if line.startswith(key + ":"):
+                        return int(line.split()[1])
         except OSError:
             pass
-        return float("nan")
+        return None
+
+    def rss_mb(self):
+        kb = self._status("VmRSS")
+        return float("nan") if kb is None else kb / 1024.0
+
+    def threads(self):
+        """Threads of the server process now (each may hold a malloc arena: app.jobs)."""
+        return self._status("Threads")
 
     def cpu_ms(self):
         """(server, workers): CPU milliseconds (user + system) used so far by the server process itself
@@ -831,7 +839,7 @@ def main(argv=None):
                 await w.c.close()
             asyncio.run(warm_up())
             settle(server)
-            rss0 = server.rss_mb()
+            rss0, threads0 = server.rss_mb(), server.threads()
             for _ in range(args.rounds):
                 # CPU per connect: the clients connect and leave, nothing else (then per action: the rest)
                 profiling = args.profile is not None and not rounds
@@ -854,20 +862,20 @@ def main(argv=None):
 
                 async def go():
                     ws = await drive(server.url, args.clients, args.actions, timeout=args.timeout, think=args.think)
-                    rss_peak = server.rss_mb()
+                    rss_peak = server.rss_mb(), server.threads()
                     await close_all(ws)
                     return ws, rss_peak
-                workers, rss1 = asyncio.run(go())
+                workers, (rss1, threads1) = asyncio.run(go())
                 wall = time.perf_counter() - t0
                 time.sleep(2.0)
                 cpu2 = server.cpu_ms()
                 if profiling:
                     sampler.stop()
-                rounds.append((workers, wall, rss1, server.rss_mb(), (cpu0, cpu1, cpu2)))
+                rounds.append((workers, wall, rss1, server.rss_mb(), (cpu0, cpu1, cpu2), threads1))
         finally:
             log = server.log()
             server.stop()
-        for r, (workers, wall, rss1, rss2, cpu) in enumerate(rounds):
+        for r, (workers, wall, rss1, rss2, cpu, threads1) in enumerate(rounds):
             errors = [e for w in workers for e in w.errors]
             print(f"identboard load, round {r + 1}: {args.clients} clients x {args.actions} iterations, "
                   f"think {args.think:g} s, wall {wall:.1f} s")
@@ -881,7 +889,8 @@ def main(argv=None):
             for e in errors[:10]:
                 print("  ", e)
             print(f"server RSS: at start {rss0:.0f} MB, with clients {rss1:.0f} MB, after they left {rss2:.0f} MB; "
-                  f"per client {(rss1 - rss0) / max(args.clients, 1):.1f} MB")
+                  f"per client {(rss1 - rss0) / max(args.clients, 1):.1f} MB; threads {threads0} at start, "
+                  f"{threads1} with clients")
             print(cpu_table(cpu, args.clients, [len(w.latency[k]) for w in workers
                                                 for k in ("select", "drop", "identify", "rename", "view")]))
         if args.profile is not None and rounds:
