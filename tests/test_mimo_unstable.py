@@ -96,7 +96,8 @@ def test_coprime_n4sid_unstable_plant_consistent():
     band 2.5-4.5 on the ratio needs ~25 seeds per N to hold (bootstrap: 46% of 3+3-seed sets,
     63% of 6+6, 92% of 25+25), too slow for the suite; 8 seeds at 2k and 2 at 20k (~13 s) hold
     ratio > 1.5 in 98% of bootstrap sets (disjoint sets gave 2.0, 3.4, 6.9) and RMS at 20k
-    < 0.06 in 99% (asserted: < 0.07). A floor would show as a ratio near 1 (two-stage's old PBSID: 1.2)."""
+    < 0.06 in 99% (asserted: < 0.07). A floor would show as a ratio near 1 (two-stage's old
+    PBSID: 1.2)."""
     Kc = control.ss(_AC, np.eye(2), _CC, _DC, 1.0)
     err = {}
     for N, seeds in ((2000, 8), (20000, 2)):
