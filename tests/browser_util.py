@@ -92,11 +92,11 @@ def launch_chromium():
 
 
 @contextlib.contextmanager
-def new_context(chromium, viewport=None):
+def new_context(chromium, viewport=None, scale=None):
     """A fresh browser context (own cookies and local storage, as a new browser profile), closed after."""
     w, h = viewport or VIEWPORT
     ctx = chromium.new_context(viewport={"width": w, "height": h}, accept_downloads=True,
-                               device_scale_factor=DEVICE_SCALE)
+                               device_scale_factor=DEVICE_SCALE if scale is None else scale)
     # Playwright's waits (click, wait_for, expect_download) are hang guards: generous, because a
     # page on a loaded 2-core machine (two test runs, software WebGL) can take many seconds per frame
     ctx.set_default_timeout(PAGE_TIMEOUT_MS)
@@ -124,12 +124,12 @@ def server(tmp_path):
         yield SimpleNamespace(url=url, app=app, sessions=sessions)
 
 
-def open_desk(chromium_or_ctx, server, viewport=None):
+def open_desk(chromium_or_ctx, server, viewport=None, scale=None):
     """Context manager: a page on ``server``'s desk, its ``ui`` once the top-down camera is set.
     Yields a namespace ``url, app, sessions, ctx, page, ui``."""
     @contextlib.contextmanager
     def cm():
-        with new_context(chromium_or_ctx, viewport) as ctx:
+        with new_context(chromium_or_ctx, viewport, scale) as ctx:
             page = ctx.new_page()
             page.goto(server.url)
             ui = ui_of(server.app)

@@ -6,8 +6,8 @@ first visit). Screenshots go to ``test-output/browser`` (or $IDENTBOARD_TEST_OUT
 import numpy as np
 import pytest
 
-from tests.browser_util import (chromium_path, click_side, drag, icon_xy as _icon_xy, output_dir, pixel as _pixel,
-                                project, screenshot, ui_of, wait_camera, wait_drawn, wait_for)
+from tests.browser_util import (DEVICE_SCALE, chromium_path, click_side, drag, icon_xy as _icon_xy, open_desk, output_dir,
+                                pixel as _pixel, project, screenshot, ui_of, wait_camera, wait_drawn, wait_for)
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(chromium_path() is None, reason="Debian's chromium is not installed")]
@@ -47,7 +47,17 @@ def _guide_on_screen(ui, page, zone, name, expected=True, timeout=60):
     return expected, tuple(seen)
 
 
-def test_first_run_guide_shows_advances_and_stays_dismissed(desk):
+@pytest.fixture
+def sharp_desk(chromium, server):
+    """The desk at a device pixel ratio of at least 0.5: the guide's pixel check compares a point
+    0.05 desk units inside its zone's corner, which a quarter-resolution canvas blends with the
+    zone's border (a failed run at 0.25: 29 grey levels apart with the guide hidden)."""
+    with open_desk(chromium, server, scale=max(DEVICE_SCALE, 0.5)) as d:
+        yield d
+
+
+def test_first_run_guide_shows_advances_and_stays_dismissed(sharp_desk):
+    desk = sharp_desk
     from app import layout as L
 
     page, app, ui = desk.page, desk.app, desk.ui
