@@ -23,39 +23,20 @@ pin_threads()
 
 import time  # noqa: E402
 
-import numpy as np  # noqa: E402
 
-from engines.data import FreqData  # noqa: E402
 from engines.freqid import criterion, fit_ls, fit_max  # noqa: E402
-from engines.lti import freqresp  # noqa: E402
-
-
-def noisy_modal(n, K, noise, seed):
-    """``n`` lightly damped poles (pairs) log-spread over 1-1000 Hz, ``K`` log-spaced frequencies;
-    the construction of ``tests/test_freqid.py``'s ``_noisy_modal``."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-    from test_freqid import _noisy_modal  # the test's own data: the study and the test agree
-
-    data, _ = _noisy_modal(n, K, noise, seed)
-    return data
-
-
-def max_error(data, model):
-    return float(np.abs(freqresp(model, data.omega).ravel() - data.H3.ravel()).max())
+from tests.test_freqid import _noisy_modal  # noqa: E402  (the test's own data: the study and the test agree)
 
 
 def main():
     print(f"{'order':>5} {'K':>4} | {'basis':<16} {'max error':>10} {'iter':>5} {'time s':>7}")
     for n, K in [(24, 100), (30, 120), (40, 160)]:
-        data = noisy_modal(n, K, 0.01, 41)
+        data, _ = _noisy_modal(n, K, 0.01, 41)
         for basis in ("partial_fraction", "polynomial"):
             t = time.perf_counter()
             est = fit_max(data, n, n, weight="none", basis=basis)
             dt = time.perf_counter() - t
-            print(f"{n:>5} {K:>4} | {basis:<16} {max_error(data, est.model):>10.6f} "
+            print(f"{n:>5} {K:>4} | {basis:<16} {criterion(data, est.model, weight='none', kind='max'):>10.6f} "
                   f"{len(est.details['history']):>5} {dt:>7.1f}")
         ls = fit_ls(data, n, n, weight="none")
         print(f"{n:>5} {K:>4} | {'fit_ls':<16} {criterion(data, ls.model, weight='none', kind='max'):>10.6f}")
