@@ -401,14 +401,31 @@ def desk_fit(ui, page):
     return inside, fill
 
 
+def _desk_view(ui, page):
+    """The canvas box and the camera as the server knows them: equal twice, the layout has settled."""
+    cam = ui.client.camera
+    box = canvas_box(page) or {}
+    return (tuple(round(box.get(k, 0.0), 1) for k in ("x", "y", "width", "height")),
+            tuple(np.round(cam.position, 4)), round(float(cam.fov), 5))
+
+
 def wait_desk_fits(ui, page, timeout=30):
-    """Wait until the whole desk is in the canvas and fills its limiting side (≥ 95 %)."""
-    def ok():
+    """Wait until the whole desk is in the canvas, fills its limiting side (≥ 95 %), and the canvas
+    and camera stay as they are across two drawn frames: a tool panel that just closed unfolds the
+    side panel a moment later, and a click placed before the refit misses its icon."""
+    def fits():
         try:
             inside, fill = desk_fit(ui, page)
         except AssertionError:
             return False
         return inside and fill >= 0.95
+
+    def ok():
+        if not fits():
+            return False
+        before = _desk_view(ui, page)
+        frames_drawn(page, 2)
+        return fits() and _desk_view(ui, page) == before
     try:
         return wait_for(ok, timeout, what="the desk fitted into the visible canvas")
     except TimeoutError as exc:  # say how it sat, for the log of a failed run

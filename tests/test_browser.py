@@ -218,7 +218,10 @@ def test_mimo_demo_through_closid_and_the_mimo_evaluation_views(desk):
     assert model.model.noutputs == 2 and model.model.ninputs == 2 and model.estimate.details["stabilized"]
     wait_for(lambda: model.id in ui.desk._nodes, 60, what="the MIMO model icon")
     shot(page, "panel-closid-mimo")
+    narrow = canvas_box(page)["width"]
     ui.close_tool("closid")
+    # the desk fitted the narrow canvas too: wait for the wider one before placing the click
+    wait_for(lambda: canvas_box(page)["width"] > narrow + 100, 60, what="the canvas to widen")
     wait_desk_fits(ui, page)
     frames_drawn(page)
     click_at(page, _icon_xy(ui, page, model.id))
