@@ -11,7 +11,9 @@ references to the (never modified) arrays — and serialised and written on one 
 * :meth:`Autosaver.flush` waits until everything requested so far is on disk: once it returns
   (or once :attr:`Autosaver.written` has reached a change's sequence number), a SIGKILL loses
   nothing of that change;
-* pending writes are flushed at interpreter exit.
+* pending writes are flushed at interpreter exit;
+* the writer thread ends after :data:`IDLE_EXIT` s without a request and the next request starts
+  another: a classroom server with 200 open tabs holds no thread per idle session.
 
 Selection is not a session change (the app calls no autosave for it), so a click on an icon of a
 100 MB session writes nothing; see ``bench/autosave.py`` for the click latency before and after.
@@ -27,7 +29,10 @@ import weakref
 from pathlib import Path
 from typing import Any, Callable
 
-__all__ = ["Autosaver", "atomic_write"]
+__all__ = ["Autosaver", "atomic_write", "IDLE_EXIT"]
+
+#: seconds an idle writer thread waits for the next request before it ends
+IDLE_EXIT = 5.0
 
 
 def atomic_write(path: str | os.PathLike[str], data: bytes) -> None:
@@ -135,8 +140,8 @@ class Autosaver:
     def _run(self) -> None:
         while True:
             with self._cv:
-                self._cv.wait_for(lambda: self._has_state or self._stopped)
-                if not self._has_state:  # stopped and nothing pending
+                self._cv.wait_for(lambda: self._has_state or self._stopped, IDLE_EXIT)
+                if not self._has_state:  # stopped, or idle: request() starts a new writer
                     self._thread = None
                     return
                 state, seq = self._state, self.requested

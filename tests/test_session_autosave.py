@@ -117,6 +117,29 @@ def test_writes_are_coalesced_one_in_flight_latest_wins(tmp_path, monkeypatch):
     assert s._autosaver.written == s._autosaver.requested
 
 
+def test_an_idle_writer_thread_ends_and_the_next_change_starts_one(tmp_path, monkeypatch):
+    """Issue 25: a tab left open holds no writer thread; a change after the pause is still saved."""
+    import threading
+
+    import boards.autosave as ba
+
+    monkeypatch.setattr(ba, "IDLE_EXIT", 0.2)
+    s = Session()
+    s.enable_autosave(tmp_path)
+    s.add(_data("first"))
+    assert s.flush_autosave(30)
+    name = s._autosaver._thread.name if s._autosaver._thread is not None else None
+    deadline = time.monotonic() + 30
+    while s._autosaver._thread is not None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert s._autosaver._thread is None
+    assert name is None or name not in {t.name for t in threading.enumerate()}
+    s.add(_data("after the pause"))
+    assert s.flush_autosave(30)
+    assert [it.name for it in Session.load(tmp_path / AUTOSAVE_NAME).boards["data"].items][-2:] == [
+        "first", "after the pause"]
+
+
 def test_a_replaced_session_never_overwrites_its_successor(tmp_path):
     old = Session()
     old.enable_autosave(tmp_path)
