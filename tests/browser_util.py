@@ -49,6 +49,13 @@ VIEWPORT = (1280, 800)
 #: is blurred there: names are not legible in the test's screenshots). IDENTBOARD_TEST_DSF sets
 #: another ratio; with IDENTBOARD_UPDATE_DOCS (the docs' screenshots) it is 1.
 DEVICE_SCALE = float(os.environ.get("IDENTBOARD_TEST_DSF") or (1.0 if os.environ.get("IDENTBOARD_UPDATE_DOCS") else 0.25))
+#: Viser's canvas follows the device pixel ratio only until its first resize: then react-three-fiber
+#: clamps its ratio to at least 1 (its default range [1, 2]) and a page at 0.25 draws a canvas with
+#: sixteen times the pixels (measured: 711 x 800 instead of 177 x 200 beside the evaluation panel;
+#: Chromium's GPU process 2.5 instead of 0.7 CPU-s per 10 s of an idle page with that panel open,
+#: 6.1 instead of 2.1 for opening it). Viser's ``?fixedDpr=`` keeps the page's ratio:
+#: :func:`goto_desk` opens every test page with it.
+FIXED_DPR_PARAM = "fixedDpr"
 #: Playwright's default timeout (ms) for every action and wait of a page
 PAGE_TIMEOUT_MS = 120_000
 #: every limit of :func:`wait_for`, :func:`frames_drawn` and :func:`side_button` is multiplied by
@@ -124,6 +131,20 @@ def server(tmp_path):
         yield SimpleNamespace(url=url, app=app, sessions=sessions)
 
 
+def desk_url(url, dpr):
+    """``url`` with viser's ``fixedDpr`` query parameter set to ``dpr`` (see :data:`FIXED_DPR_PARAM`)."""
+    from urllib.parse import parse_qsl, urlencode, urlsplit, urlunsplit
+
+    parts = urlsplit(url)
+    query = [(k, v) for k, v in parse_qsl(parts.query) if k != FIXED_DPR_PARAM] + [(FIXED_DPR_PARAM, f"{dpr:g}")]
+    return urlunsplit(parts._replace(path=parts.path or "/", query=urlencode(query)))
+
+
+def goto_desk(page, url, **kwargs):
+    """``goto_desk(page, url)`` with the canvas held at the page's device pixel ratio (:func:`desk_url`)."""
+    return page.goto(desk_url(url, float(page.evaluate("devicePixelRatio"))), **kwargs)
+
+
 def open_desk(chromium_or_ctx, server, viewport=None, scale=None):
     """Context manager: a page on ``server``'s desk, its ``ui`` once the top-down camera is set.
     Yields a namespace ``url, app, sessions, ctx, page, ui``."""
@@ -131,7 +152,7 @@ def open_desk(chromium_or_ctx, server, viewport=None, scale=None):
     def cm():
         with new_context(chromium_or_ctx, viewport, scale) as ctx:
             page = ctx.new_page()
-            page.goto(server.url)
+            goto_desk(page, server.url)
             ui = ui_of(server.app)
             wait_camera(ui)
             desk_drawn(ui, page)
@@ -201,7 +222,7 @@ def browser_env(out, viewport=None, desk=False, teardown=None):
             page = ctx.new_page()
             state = {"url": url, "app": app, "ctx": ctx, "page": page, "sessions": sessions}
             if desk:
-                page.goto(url)
+                goto_desk(page, url)
                 state["ui"] = ui_of(app)
                 wait_camera(state["ui"])
             try:

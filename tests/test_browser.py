@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.browser_util import (canvas_box, chromium_path, click_at, drag, frames_drawn, icon_xy as _icon_xy,
+from tests.browser_util import (canvas_box, chromium_path, click_at, drag, frames_drawn, goto_desk, icon_xy as _icon_xy,
                                 output_dir, pixel, project, screenshot, ui_of, desk_fit, side_button, wait_camera,
                                 wait_desk_fits, wait_drawn, wait_for)
 
@@ -324,7 +324,7 @@ def test_two_tabs_are_isolated(desk):
     _closid_model(ui)                      # work in the first tab
     before = set(app.clients)
     page2 = ctx.new_page()
-    page2.goto(desk.url)
+    goto_desk(page2, desk.url)
     ui2 = ui_of(app, before)
     assert ui2.session is not ui.session
     # the second tab starts from the demo session: no model from the first tab

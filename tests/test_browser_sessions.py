@@ -9,7 +9,7 @@ import os
 
 import pytest
 
-from tests.browser_util import (chromium_path, drag, icon_xy, new_context, output_dir, project, screenshot, ui_of,
+from tests.browser_util import (chromium_path, drag, goto_desk, icon_xy, new_context, output_dir, project, screenshot, ui_of,
                                 wait_for)
 
 pytestmark = [pytest.mark.browser,
@@ -35,7 +35,7 @@ def open_tab(server, ctx, page=None):
     app = server.app
     before = set(app.clients)
     page = page or ctx.new_page()
-    page.goto(server.url)
+    goto_desk(page, server.url)
     return page, ui_of(app, before)
 
 

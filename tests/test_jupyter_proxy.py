@@ -27,7 +27,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from tests.browser_util import ROOT, canvas_box, chromium_path, drag, new_context, pixel, wait_drawn, wait_for
+from tests.browser_util import (DEVICE_SCALE, ROOT, canvas_box, chromium_path, desk_url, drag, goto_desk, new_context, pixel,
+                                wait_drawn, wait_for)
 
 pytestmark = pytest.mark.app
 TOKEN = "identboard-test-token"
@@ -254,8 +255,8 @@ def test_identboard_under_the_jupyter_prefix(chromium, tmp_path):
         with jupyter_server(tmp_path) as base, new_context(chromium, VIEWPORT) as ctx:
             step("Jupyter server up")
             page = ctx.new_page()
-            page.goto(f"{base}/identboard/?token={TOKEN}")   # the proxy starts identboard on this first request
-            assert page.url == f"{base}/identboard/index.html?token={TOKEN}"   # redirect_root
+            goto_desk(page, f"{base}/identboard/?token={TOKEN}")   # the proxy starts identboard on this first request
+            assert page.url == desk_url(f"{base}/identboard/index.html?token={TOKEN}", DEVICE_SCALE)   # redirect_root
             step("page through the proxy")
             wait_for(lambda: "new session (demo)" in page_text(page), 90, what="the tab's session")
             step("websocket and the tab's session")
