@@ -308,14 +308,26 @@ def identboard_server(sessions_dir, session_file=None, port=0):
         server.stop()
 
 
+def log_slow(seconds, what, least=5.0):
+    """With $IDENTBOARD_TEST_WAITS set to a file: append "seconds what test" for a wait of at least
+    ``least`` s (a click retried after its time-out, a condition slow to hold), so that a run's
+    lost minutes can be found by name."""
+    path = os.environ.get("IDENTBOARD_TEST_WAITS")
+    if path and seconds >= least:
+        with open(path, "a") as fh:
+            fh.write(f"{seconds:7.1f} {what} | {os.environ.get('PYTEST_CURRENT_TEST', '?')}\n")
+
+
 def wait_for(cond, timeout=30.0, step=0.25, what="condition"):
     """Poll ``cond()`` every ``step`` s until it is true (returned); TimeoutError after ``timeout``
     s times :data:`WAIT_FACTOR`."""
     timeout *= WAIT_FACTOR
-    t_end = time.monotonic() + timeout
+    t0 = time.monotonic()
+    t_end = t0 + timeout
     while True:
         v = cond()
         if v:
+            log_slow(time.monotonic() - t0, what)
             return v
         if time.monotonic() > t_end:
             raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
@@ -480,7 +492,8 @@ def click_side(page, name, text=False, timeout=120.0):
     """Click a side-panel button (or, with ``text``, a folder title such as "File"), unfolding the
     side panel from its rail first; retried while the panel re-renders (it unfolds by itself when
     the last tool closes, and a click during that animation lands on a detached element)."""
-    t_end = time.monotonic() + WAIT_FACTOR * timeout
+    t0 = time.monotonic()
+    t_end = t0 + WAIT_FACTOR * timeout
     while True:
         try:
             if text:
@@ -492,8 +505,10 @@ def click_side(page, name, text=False, timeout=120.0):
                 loc.first.click(timeout=30_000)
             else:
                 side_button(page, name, timeout=30_000).first.click(timeout=30_000)
+            log_slow(time.monotonic() - t0, f"click {name!r}")
             return
         except Exception:
+            log_slow(time.monotonic() - t0, f"click {name!r} failed, retried", least=0.0)
             if time.monotonic() > t_end:
                 raise
             time.sleep(0.5)

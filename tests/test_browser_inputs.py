@@ -85,6 +85,9 @@ def test_first_run_guide_shows_advances_and_stays_dismissed(sharp_desk):
     # step 3: the model onto the evaluation views
     drag(page, _icon_xy(ui, page, model.id), project(ui, page, (*L.AREA["evaluate"].center, 0.0)))
     wait_for(lambda: g.step == 3, 30, what="the guide done")
+    # the drop opens the panel after the guide's step: a close before it is registered closes
+    # nothing, and the panel then folds the side panel to its rail (a 30 s click time-out)
+    wait_for(lambda: "evaluate" in ui.panels, 30, what="the evaluation panel")
     ui.close_tool("evaluate")
     # dismissed with the side panel's button
     click_side(page, "hide first-run guide")
