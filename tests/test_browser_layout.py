@@ -12,9 +12,9 @@ computes, which do not overlap, hold on screen).
 
 Screenshots of every state go to the test output directory; with IDENTBOARD_UPDATE_DOCS=1 the
 1500 x 900 ones also to docs/ (docs/desk.png, docs/panel-<tool>.png; linked from docs/app.md). The measures go to
-layout-measures.json in the test output directory.
+layout-measures-<size>.json in the test output directory.
 
-The test has its own server and browser context (the ``desk`` fixture, at 1500 x 900) and makes the
+Each size is a test with its own server and browser context (the ``desk`` fixture, at that size) and makes the
 models it measures with through the session's actions; it waits on conditions (the canvas resized,
 the camera report fitted to it, the figures laid out), never for a fixed time.
 """
@@ -46,9 +46,10 @@ LABEL_FONT_STACK = '-apple-system, BlinkMacSystemFont, "Segoe UI", "Roboto", "He
 
 
 @pytest.fixture
-def desk(chromium, server):
-    """A fresh server and browser context with the desk open at 1500 x 900 (browser_util.open_desk)."""
-    with open_desk(chromium, server, viewport=SIZES["1500x900"][0]) as d:
+def desk(chromium, server, size):
+    """A fresh server and browser context with the desk open at the test's window ``size``
+    (browser_util.open_desk)."""
+    with open_desk(chromium, server, viewport=SIZES[size][0]) as d:
         yield d
 
 
@@ -247,47 +248,49 @@ def _names_fit_the_browser_font(page, ui):
                 assert not (b[0] < c[2] and c[0] < b[2] and b[1] < c[3] and c[1] < b[3]), (kind, b, c)
 
 
-def test_desk_layout_with_each_tool_panel_open(desk):
+@pytest.mark.parametrize("size", list(SIZES))
+def test_desk_layout_with_each_tool_panel_open(desk, size):
+    """One window size per test: the two run on both workers (one test was the suite's longest)."""
     page, ui = desk.page, desk.ui
     _prepare(ui)
     measures = {}
     try:
-        _measure_every_panel(page, ui, measures)
+        _measure_every_panel(page, ui, measures, size)
     finally:   # what was measured, also from a failed run
-        (OUT / "layout-measures.json").write_text(json.dumps(measures, indent=1))
+        (OUT / f"layout-measures-{size}.json").write_text(json.dumps(measures, indent=1))
     print(json.dumps(measures, indent=1))
 
 
-def _measure_every_panel(page, ui, measures):
-    """At each window size: the desk, then each tool panel opened, measured, checked and closed."""
-    for size, ((w, h), min_width, min_label) in SIZES.items():
-        page.set_viewport_size({"width": w, "height": h})
+def _measure_every_panel(page, ui, measures, size):
+    """At the window ``size``: the desk, then each tool panel opened, measured, checked and closed."""
+    (w, h), min_width, min_label = SIZES[size]
+    page.set_viewport_size({"width": w, "height": h})
+    dw, lh, box = _settled_measure(ui, page)
+    measures[f"{size} none"] = {"desk_px": round(dw), "label_px": round(lh, 1),
+                                "canvas": [round(box["width"]), round(box["height"])]}
+    if size == "1500x900":
+        _names_fit_the_browser_font(page, ui)
+    for key in TOOLS:
+        _open(page, ui, key)
         dw, lh, box = _settled_measure(ui, page)
-        measures[f"{size} none"] = {"desk_px": round(dw), "label_px": round(lh, 1),
-                                    "canvas": [round(box["width"]), round(box["height"])]}
-        if size == "1500x900":
-            _names_fit_the_browser_font(page, ui)
-        for key in TOOLS:
-            _open(page, ui, key)
-            dw, lh, box = _settled_measure(ui, page)
-            measures[f"{size} {key}"] = {"desk_px": round(dw), "label_px": round(lh, 1),
-                                         "canvas": [round(box["width"]), round(box["height"])]}
-            print(size, key, measures[f"{size} {key}"])
-            if min_width is not None:
-                assert dw >= min_width, (size, key, dw)
-            # the panel has its width (not viser's narrow default region, with the desk behind it)
-            width = 560 if key == "evaluate" else 520
-            assert box["width"] <= w - width + 15, (size, key, box)
-            assert lh >= min_label, (size, key, lh)
-            if key == "evaluate" and size == "1500x900":
-                measures["evaluation tab extents"] = _evaluation_checks(page, ui, h)
-            for b in _plots_settled(page):   # every figure: a row no taller than wide (views of several
-                # subplot rows grow by their rows and legend, issue 30 item 4), within the window
-                assert b["height"] <= 1.25 * b["width"] + 0.5 and b["height"] <= h, (size, key, b)
-            _shot(page, f"panel-{key}" if size == "1500x900" else f"panel-{key}-{size}", docs=size == "1500x900")
-            _close(page, ui, key)
-        # the desk again with every panel closed (its labels have long been rasterised by now)
-        dw, lh, box = _settled_measure(ui, page)
-        assert abs(dw - measures[f"{size} none"]["desk_px"]) < 2, (size, dw)   # back to the full canvas
-        _shot(page, "desk" if size == "1500x900" else f"desk-{size}", docs=size == "1500x900")
+        measures[f"{size} {key}"] = {"desk_px": round(dw), "label_px": round(lh, 1),
+                                     "canvas": [round(box["width"]), round(box["height"])]}
+        print(size, key, measures[f"{size} {key}"])
+        if min_width is not None:
+            assert dw >= min_width, (size, key, dw)
+        # the panel has its width (not viser's narrow default region, with the desk behind it)
+        width = 560 if key == "evaluate" else 520
+        assert box["width"] <= w - width + 15, (size, key, box)
+        assert lh >= min_label, (size, key, lh)
+        if key == "evaluate" and size == "1500x900":
+            measures["evaluation tab extents"] = _evaluation_checks(page, ui, h)
+        for b in _plots_settled(page):   # every figure: a row no taller than wide (views of several
+            # subplot rows grow by their rows and legend, issue 30 item 4), within the window
+            assert b["height"] <= 1.25 * b["width"] + 0.5 and b["height"] <= h, (size, key, b)
+        _shot(page, f"panel-{key}" if size == "1500x900" else f"panel-{key}-{size}", docs=size == "1500x900")
+        _close(page, ui, key)
+    # the desk again with every panel closed (its labels have long been rasterised by now)
+    dw, lh, box = _settled_measure(ui, page)
+    assert abs(dw - measures[f"{size} none"]["desk_px"]) < 2, (size, dw)   # back to the full canvas
+    _shot(page, "desk" if size == "1500x900" else f"desk-{size}", docs=size == "1500x900")
 
