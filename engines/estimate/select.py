@@ -446,7 +446,7 @@ def _execute(fn, args_of, cands, executor, report, total, cheap=False):
         yield from _collect([executor.submit(fn, *shared, ch, pure=False) for ch in chunks], as_completed, report)
         return
     from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
-    from concurrent.futures import as_completed  # type: ignore[assignment]  # dask's in the branch above
+    from concurrent.futures import as_completed
 
     k = max(1, min(_n_workers(executor), len(cands)))
     chunks = [cands[i::k] for i in range(k)]  # interleaved: every worker gets small and large orders
