@@ -20,7 +20,7 @@ from . import layout as L
 from .faults import configure_server_log, cosmetic, report_fault
 from .sessions import SessionsMixin
 from .jobs import limit_malloc_arenas, trim_memory
-from .viser_compat import share_image_encodings
+from .viser_compat import share_image_encodings, share_prop_hints
 from .tokens import (ACK_PREFIX, HELLO_PREFIX, HELLO_TIMEOUT, SESSION_PREFIX, TokenRegistry, hello_html, new_token,
                      parse_hello, tab_html)
 
@@ -66,6 +66,7 @@ class IdentboardApp(SessionsMixin):
         self._lock = threading.Lock()
         server.gui.configure_theme(show_share_button=False)
         share_image_encodings()   # the tabs' icons are encoded once per content, not once per tab
+        share_prop_hints()        # and viser's handles evaluate their type hints once per class
         pos, look, fov = L.camera_for()
         cam = server.initial_camera
         cam.position, cam.look_at, cam.up = pos, look, (0.0, 1.0, 0.0)

@@ -86,6 +86,48 @@ def share_image_encodings() -> _SharedEncodings:
     return shared
 
 
+# -- handles' property hints: computed once per props class --------------------------------------
+def share_prop_hints() -> dict[type, dict[str, Any]]:
+    """Make viser compute each props class's type hints once per process, not once per handle;
+    idempotent. Returns the cache (one entry per props class: bounded by viser's ~60 classes).
+
+    Every scene node and GUI element viser makes evaluates ``typing.get_type_hints`` of its props
+    class on its first property write (forward references resolved anew each time): 27 % of the
+    web process's CPU for a tab's connect (py-spy, ``bench.load --profile``; ~30 widgets and ~150
+    scene nodes per desk). The hints of a class never change, and viser only reads them.
+
+    Relies on (viser 1.1.1): ``AssignablePropsBase._prop_hints`` is a ``functools.cached_property``
+    returning ``get_type_hints(type(self._impl.props))``.
+    """
+    import functools
+    import threading
+    from typing import get_type_hints
+
+    from viser import _assignable_props_api as api
+
+    current = api.AssignablePropsBase.__dict__.get("_prop_hints")
+    if isinstance(current, property) and hasattr(current.fget, "shared"):
+        return current.fget.shared  # type: ignore[union-attr, no-any-return]
+    if not isinstance(current, functools.cached_property):
+        raise RuntimeError(f"viser {VISER_VERSION}'s AssignablePropsBase._prop_hints is not a cached_property "
+                           f"(found {type(current).__name__}): app/viser_compat.share_prop_hints needs review")
+    shared: dict[type, dict[str, Any]] = {}
+    lock = threading.Lock()
+
+    def prop_hints(self: Any) -> dict[str, Any]:
+        cls = type(self._impl.props)
+        hints = shared.get(cls)
+        if hints is None:
+            hints = get_type_hints(cls)
+            with lock:
+                hints = shared.setdefault(cls, hints)
+        return hints
+
+    prop_hints.shared = shared  # type: ignore[attr-defined]
+    api.AssignablePropsBase._prop_hints = property(prop_hints)  # type: ignore[assignment, method-assign]
+    return shared
+
+
 # -- GUI handles ---------------------------------------------------------------------------------
 def handle_uuid(handle: Any) -> Optional[str]:
     """The uuid viser gives a GUI handle, the one its messages carry (e.g. an upload's

@@ -124,3 +124,32 @@ def test_icons_are_encoded_once_per_content():
     b[0, 0, 0] ^= 1
     assert _scene_api._encode_image_binary(b, "auto", None) is not first
     assert shared.hits == hits + 1
+
+
+def test_handles_share_their_props_type_hints():
+    """viser evaluated typing.get_type_hints for every handle it made (27 % of a connect's CPU);
+    after share_prop_hints, once per props class, with the same hints."""
+    import functools
+    from typing import get_type_hints
+
+    import viser
+    from viser import _assignable_props_api as api
+
+    from app.viser_compat import share_prop_hints
+
+    shared = share_prop_hints()
+    assert share_prop_hints() is shared
+    assert not isinstance(api.AssignablePropsBase.__dict__["_prop_hints"], functools.cached_property)
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        a = server.scene.add_box("/a", color=(1, 0, 0), dimensions=(1, 1, 1))
+        b = server.scene.add_box("/b", color=(0, 1, 0), dimensions=(1, 1, 1), position=(1, 2, 3))
+        assert a._prop_hints is b._prop_hints                          # one evaluation for the class
+        assert a._prop_hints == get_type_hints(type(a._impl.props))    # what viser computed itself
+        b.position = (4.0, 5.0, 6.0)                                   # the hints still cast what is set
+        assert b.position.dtype == np.float64 and tuple(b.position) == (4.0, 5.0, 6.0)
+        button = server.gui.add_button("press")
+        button.label = "pressed"
+        assert button.label == "pressed" and type(button._impl.props) in shared
+    finally:
+        server.stop()
