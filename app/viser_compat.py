@@ -107,7 +107,7 @@ def share_prop_hints() -> dict[type, dict[str, Any]]:
 
     current = api.AssignablePropsBase.__dict__.get("_prop_hints")
     if isinstance(current, property) and hasattr(current.fget, "shared"):
-        return current.fget.shared  # type: ignore[union-attr, no-any-return]
+        return current.fget.shared  # type: ignore[union-attr]
     if not isinstance(current, functools.cached_property):
         raise RuntimeError(f"viser {VISER_VERSION}'s AssignablePropsBase._prop_hints is not a cached_property "
                            f"(found {type(current).__name__}): app/viser_compat.share_prop_hints needs review")

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import functools
 import io
 import json
 import zipfile
@@ -1000,10 +1001,17 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
 
     @classmethod
     def demo(cls) -> Session:
-        """The demo session: ``assets/demo.idb`` if present, else built (see boards.demo)."""
+        """The demo session: ``assets/demo.idb`` if present, else built (see boards.demo).
+
+        Every new tab of the app starts from it: the file is decoded once (while it is unchanged)
+        and each session gets its own copy of the document and the arrays (reading the arrays was
+        5 of the 7 ms a demo session took, ~8 % of the web process's CPU for a tab's connect).
+        """
         p = Path(__file__).resolve().parent.parent / "assets" / "demo.idb"
         if p.is_file():
-            return cls.load(p)
+            st = p.stat()
+            doc, arrays = _decoded_session_file(str(p), st.st_mtime_ns, st.st_size)
+            return cls.from_state(json.loads(doc), {k: v.copy() for k, v in arrays.items()})
         from .demo import build_demo
 
         return build_demo()
@@ -1131,6 +1139,19 @@ def _kind_word(item: Item) -> str:
     if isinstance(item, FrequencyItem) and item.is_weight:
         return "weighting"
     return TOOL_KIND_WORDS.get(item.kind, item.kind)
+
+
+
+@functools.lru_cache(maxsize=2)
+def _decoded_session_file(path: str, mtime_ns: int, size: int) -> tuple[bytes, dict[str, np.ndarray]]:
+    """(session.json's bytes, the arrays read-only) of a session file, decoded once per version of
+    the file (``mtime_ns`` and ``size`` are in the key): :meth:`Session.demo`'s shared template."""
+    with zipfile.ZipFile(io.BytesIO(Path(path).read_bytes())) as zf:
+        doc, araw = zf.read("session.json"), zf.read("arrays.npz")
+    arrays = read_npz(araw, what=f"session file {Path(path).name!r} (arrays.npz)")
+    for a in arrays.values():
+        a.flags.writeable = False
+    return doc, arrays
 
 
 def _state_bytes(state: State) -> bytes:

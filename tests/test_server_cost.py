@@ -4,6 +4,7 @@ shared caches (subplot layouts, icon encodings) give what the uncached route giv
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from unittest.mock import MagicMock
 
 import numpy as np
@@ -14,6 +15,8 @@ from plotly.subplots import make_subplots as plotly_make_subplots
 from boards.session import Session
 from figures.plotly_compat import _subplot_layout, make_subplots
 from tests.test_app import FakeGui
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture
@@ -153,3 +156,26 @@ def test_handles_share_their_props_type_hints():
         assert button.label == "pressed" and type(button._impl.props) in shared
     finally:
         server.stop()
+
+
+def test_the_demo_file_is_decoded_once_and_each_session_has_its_own_arrays(tmp_path):
+    """Every new tab starts from the demo: decoded once per version of the file, equal to a plain
+    load, no array shared between two sessions."""
+    from boards import Session
+    from boards.session import _decoded_session_file
+
+    demo = Session.demo()
+    hits = _decoded_session_file.cache_info().hits
+    again = Session.demo()
+    assert _decoded_session_file.cache_info().hits == hits + 1
+    assert again == demo == Session.load(demo_path := (ROOT / "assets" / "demo.idb"))
+    for a, b in zip(demo.boards["data"].items, again.boards["data"].items):
+        assert not np.shares_memory(np.asarray(a.data.u), np.asarray(b.data.u))
+    # another version of a file is decoded anew (its time and size are in the key)
+    f = tmp_path / "s.idb"
+    f.write_bytes(demo_path.read_bytes())
+    st = f.stat()
+    first = _decoded_session_file(str(f), st.st_mtime_ns, st.st_size)
+    Session().save(f)
+    st2 = f.stat()
+    assert _decoded_session_file(str(f), st2.st_mtime_ns, st2.st_size) != first
