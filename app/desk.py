@@ -59,7 +59,7 @@ class Desk:
         self.on_select = on_select
         self.on_drop = on_drop
         self.on_background = on_background
-        self._nodes: dict[str, dict[str, Any]] = {}  # item id -> dict(frame, image, label, ring, key)
+        self._nodes: dict[str, dict[str, Any]] = {}  # item id -> dict(frame, image, label, ring or None, key)
         self.zone_hints: dict[str, viser.LabelHandle] = {}  # zone key -> its hint label (app.guide hides it)
         self._positions: dict[str, tuple[float, float]] = {}  # item id -> home position (x, y)
         self._drag: dict[str, tuple[float, float]] = {}  # item id -> grab offset during a drag
@@ -357,17 +357,24 @@ class Desk:
             node["frame"].position = (x, y, 0.02)
             node["at"] = (x, y)
         if node.get("ring_on") != bool(selected):
-            node["ring"].visible = bool(selected)
+            if node["ring"] is not None:
+                node["ring"].visible = bool(selected)
+            elif selected:   # made at the icon's first selection: most icons are never selected
+                node["ring"] = self._make_ring(node["base"], scale)
+                node["handles"].insert(len(node["handles"]) - 1, node["ring"])   # removed before its frame
             node["ring_on"] = bool(selected)
+
+    def _make_ring(self, base: str, scale: float) -> Any:
+        """The selection ring under an icon (a box a little larger than the icon)."""
+        return self.scene.add_box(f"{base}/ring", color=SELECT_COLOR,
+                                  dimensions=((L.ICON_W + 0.16) * scale, (L.ICON_H + 0.16) * scale, 0.01),
+                                  position=(0, 0, -0.005), cast_shadow=False, receive_shadow=False)
 
     def _make_icon(self, item: Item, kind: str, icon: np.ndarray, x: float, y: float,
                    scale: float) -> dict[str, Any]:
         sc = self.scene
         base = f"/desk/items/{item.id}"
         frame = sc.add_frame(base, show_axes=False, position=(x, y, 0.02))
-        ring = sc.add_box(f"{base}/ring", color=SELECT_COLOR,
-                          dimensions=((L.ICON_W + 0.16) * scale, (L.ICON_H + 0.16) * scale, 0.01),
-                          position=(0, 0, -0.005), visible=False, cast_shadow=False, receive_shadow=False)
         img = sc.add_image(f"{base}/icon", icon, L.ICON_W * scale, L.ICON_H * scale, wxyz=FACE_UP,
                            position=(0, 0, 0.01), cast_shadow=False, receive_shadow=False)
         # the name fitted to the cell (two lines, then "…"; the full name is in the side panel's info)
@@ -404,8 +411,8 @@ class Desk:
                     loop = asyncio.get_running_loop()
                     loop.run_in_executor(None, self.on_drop, iid, zone)
 
-        return {"frame": frame, "image": img, "label": label, "ring": ring, "text": name,
-                "handles": [label, img, ring, frame]}
+        return {"frame": frame, "image": img, "label": label, "ring": None, "text": name, "base": base,
+                "handles": [label, img, frame]}
 
     def _refresh_slots(self) -> None:
         """Show the slotted item's icon and name inside each slot zone."""
