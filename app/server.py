@@ -15,6 +15,7 @@ import time
 from typing import TYPE_CHECKING, Literal, overload
 
 from engines.data import DataError
+from figures.plotly_compat import share_key_paths
 
 from . import layout as L
 from .faults import configure_server_log, cosmetic, report_fault
@@ -67,6 +68,7 @@ class IdentboardApp(SessionsMixin):
         server.gui.configure_theme(show_share_button=False)
         share_image_encodings()   # the tabs' icons are encoded once per content, not once per tab
         share_prop_hints()        # and viser's handles evaluate their type hints once per class
+        share_key_paths()         # plotly parses each property path once
         pos, look, fov = L.camera_for()
         cam = server.initial_camera
         cam.position, cam.look_at, cam.up = pos, look, (0.0, 1.0, 0.0)

@@ -87,3 +87,40 @@ def _subplot_layout(key: str) -> tuple[dict[str, Any], Any, Any]:
     layout = fig.layout.to_plotly_json()
     layout.pop("template", None)
     return layout, fig._grid_ref, fig._grid_str
+
+
+#: key paths memoised by :func:`share_key_paths` (a figure's style uses ~100 distinct ones)
+KEY_PATH_CACHE_SIZE = 4096
+
+
+def share_key_paths() -> Any:
+    """Make plotly parse each property path string ("xaxis.title.text", "xaxis_type") once per
+    process instead of at every assignment; idempotent. Returns the memoised function (tests read
+    its ``cache_info()``).
+
+    Every ``update_layout``/``update_traces`` walks its nested keys through
+    ``_str_to_dict_path_full`` (regular expressions and string splits): in the app's profile it and
+    its helpers were ~15 % of the web process's CPU per action. The result depends on the string
+    only and is a pair of tuples, so a bounded cache returns the same values.
+
+    Relies on (plotly 7.3): ``plotly.basedatatypes._str_to_dict_path_full(key_path_str)`` is a pure
+    function returning ``(tuple, tuple)``, looked up as a module global by its callers.
+    """
+    from plotly import basedatatypes as bd
+
+    current = bd._str_to_dict_path_full
+    if hasattr(current, "cache_info"):
+        return current
+    cached = functools.lru_cache(maxsize=KEY_PATH_CACHE_SIZE)(current)
+
+    @functools.wraps(current)
+    def parse(key_path_str: Any) -> Any:
+        try:
+            return cached(key_path_str)
+        except TypeError:   # an unhashable path: plotly's own parse
+            return current(key_path_str)
+
+    parse.cache_info = cached.cache_info  # type: ignore[attr-defined]
+    parse.__wrapped__ = current
+    bd._str_to_dict_path_full = parse
+    return parse

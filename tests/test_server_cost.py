@@ -179,3 +179,24 @@ def test_the_demo_file_is_decoded_once_and_each_session_has_its_own_arrays(tmp_p
     Session().save(f)
     st2 = f.stat()
     assert _decoded_session_file(str(f), st2.st_mtime_ns, st2.st_size) != first
+
+
+def test_plotly_parses_each_property_path_once():
+    """plotly's key-path parse, memoised by share_key_paths: the same tuples, figures identical."""
+    from plotly import basedatatypes as bd
+
+    from figures.plotly_compat import share_key_paths
+
+    parse = share_key_paths()
+    assert share_key_paths() is parse and bd._str_to_dict_path_full is parse
+    for path in ("xaxis.title.text", "xaxis_type", "annotations[2].font.size", "legend_font_size"):
+        assert parse(path) == parse.__wrapped__(path)
+    hits = parse.cache_info().hits
+
+    def fig():
+        f = go.Figure(go.Scatter(x=[1, 2], y=[3, 4]))
+        f.update_layout(xaxis_type="log", xaxis_title_text="f", legend=dict(font=dict(size=9)))
+        return f.to_json()
+
+    first = fig()
+    assert fig() == first and parse.cache_info().hits > hits
