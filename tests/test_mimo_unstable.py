@@ -16,6 +16,10 @@ from .test_subspace_unstable import _A, _AC, _B, _C, _CC, _DC, _mimo_loop
 
 W = np.linspace(0.05, 3.0, 30)
 G0 = freqresp(control.ss(_A, _B, _C, np.zeros((2, 2)), 1.0), W)
+KC = control.ss(_AC, np.eye(2), _CC, _DC, 1.0)    # u = r - KC y
+# the coprime object (N, D) = (P S, S): KC is stable, so the auxiliary model is zero and x = r
+_S0 = np.linalg.inv(np.eye(2) + np.einsum("ijk,jlk->kil", freqresp(KC, W), G0))
+OBJ0 = np.moveaxis(np.concatenate([np.einsum("ijk,kjl->kil", G0, _S0), _S0], axis=1), 0, 2)
 
 
 def _rel_err(G):
@@ -89,20 +93,33 @@ def test_coprime_n4sid_factors_default_pi_moesp_consistent():
 
 @pytest.mark.slow
 def test_coprime_n4sid_unstable_plant_consistent():
-    """Coprime factors by N4SID on this loop: the error falls with N (variance, no floor).
+    """Coprime factors by N4SID on this loop: the factors' error falls ~sqrt(10) per 10x N (the
+    issue's band 2.5-4.5), the plant's falls too (no floor).
 
-    The error is heavy-tailed over seeds (the 5th singular value is weak at N = 2,000): RMS over
-    30 seeds 0.114 at N = 2,000 and 0.037 at 20,000, ratio 3.1 (sqrt(10) = 3.16). The issue's
-    band 2.5-4.5 on the ratio needs ~25 seeds per N to hold (bootstrap: 46% of 3+3-seed sets,
-    63% of 6+6, 92% of 25+25), too slow for the suite; 8 seeds at 2k and 2 at 20k (~13 s) hold
-    ratio > 1.5 in 98% of bootstrap sets (disjoint sets gave 2.0, 3.4, 6.9) and RMS at 20k
-    < 0.06 in 99% (asserted: < 0.07). A floor would show as a ratio near 1 (two-stage's old
-    PBSID: 1.2)."""
-    Kc = control.ss(_AC, np.eye(2), _CC, _DC, 1.0)
-    err = {}
-    for N, seeds in ((2000, 8), (20000, 2)):
-        e = [_rel_err(closid.coprime(_mimo_loop(N, s, sigma=0.5), Kc, N4SID(5)).model)
-             for s in range(seeds)]
-        err[N] = float(np.sqrt(np.mean(np.square(e))))
+    The plant error is heavy-tailed over seeds, the factors' is not: the plant's is nearly one
+    scalar, the error of its unstable pole 1.1 (at distance 0.11 from the grid's e^{0.05i};
+    correlation 0.91 with |p_hat - 1.1| over 30 seeds at N = 2,000; pole std 0.016, no bias),
+    which enters through 1 / (e^{iw} - p_hat). Figures (``python -m bench.coprime_consistency
+    --seeds 60 --seeds-long 40 --test-seeds 12 2``): plant RMS 0.111 at N = 2,000 (median 0.075,
+    max 0.25) and 0.035 at 20,000, ratio 3.15 (median ratio 2.35, outside the band); factors RMS
+    0.0290 (max 0.045) and 0.0086, ratio 3.36. Bootstrap of 12 + 2 seeds (this test, ~13 s):
+    factor ratio in 2.5-4.5 in 98.9% of the sets (5-95 %: 2.79-4.07), plant ratio > 1.5 in
+    99.6%, all three assertions 98.5%; the plant's RMS ratio is in the band in only 52% of the
+    sets (~93% for 25 + 25 seeds, ~97% for 40 + 40), its median ratio in 39%. These seeds:
+    factor ratio 2.64 (seed 0 at 20k is the pool's worst), plant ratio 2.82, plant RMS 0.036 at
+    20k. The 4th/5th singular values of the factor fit are weak (0.34, 0.11 of the first; the
+    6th 0.06), but neither the horizon (8, 20, 30 for the default 12-15) nor a longer PI-MOESP
+    past changes the tail: the factors are consistent, the map N D^-1 near the unstable pole is
+    not linear at this N. A floor shows as a ratio near 1 (two-stage's old PBSID: 1.2)."""
+    err, fac = {}, {}
+    for N, seeds in ((2000, 12), (20000, 2)):
+        e, f = [], []
+        for s in range(seeds):
+            est = closid.coprime(_mimo_loop(N, s, sigma=0.5), KC, N4SID(5))
+            e.append(_rel_err(est.model))
+            ND = np.concatenate([freqresp(M, W) for M in est.details["object"]], axis=0)
+            f.append(np.linalg.norm(ND - OBJ0) / np.linalg.norm(OBJ0))
+        err[N], fac[N] = (float(np.sqrt(np.mean(np.square(v)))) for v in (e, f))
+    assert 2.5 < fac[2000] / fac[20000] < 4.5, fac
     assert err[20000] < 0.07, err
     assert err[2000] / err[20000] > 1.5, err
