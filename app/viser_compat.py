@@ -10,10 +10,13 @@ this module.
 """
 from __future__ import annotations
 
+import json
+
 from typing import Any, Callable, Optional
 
 # plotly's internals are used by the figures and listed there (figures/plotly_compat.py); named
 # here too so that this module and that one are the whole list an upgrade must check
+from figures.plotly_compat import figure_json as figure_json
 from figures.plotly_compat import layout_keys as layout_keys
 from figures.plotly_compat import set_template as set_template
 
@@ -126,6 +129,28 @@ def share_prop_hints() -> dict[type, dict[str, Any]]:
     prop_hints.shared = shared  # type: ignore[attr-defined]
     api.AssignablePropsBase._prop_hints = property(prop_hints)  # type: ignore[assignment, method-assign]
     return shared
+
+
+# -- plotly figures ------------------------------------------------------------------------------
+def set_plotly_figure(handle: Any, figure: Any, json_str: str) -> None:
+    """``handle.figure = figure`` with the figure's JSON given (``figures.plotly_compat.figure_json``,
+    the same string as ``figure.to_json()`` without its deep copy).
+
+    Relies on (viser 1.1.1): the ``GuiPlotlyHandle.figure`` setter stores the figure in ``_figure``,
+    merges ``_config`` (when not None) into the JSON's "config", and assigns the string to the
+    ``_plotly_json_str`` prop, which sends it.
+    """
+    from viser import GuiPlotlyHandle
+
+    if not isinstance(handle, GuiPlotlyHandle):   # the tests' stand-in GUI: the public setter
+        handle.figure = figure
+        return
+    if handle._config is not None:
+        plot = json.loads(json_str)
+        plot["config"] = {**plot.get("config", {}), **handle._config}
+        json_str = json.dumps(plot)
+    handle._figure = figure
+    handle._plotly_json_str = json_str
 
 
 # -- GUI handles ---------------------------------------------------------------------------------

@@ -124,3 +124,38 @@ def share_key_paths() -> Any:
     parse.__wrapped__ = current
     bd._str_to_dict_path_full = parse
     return parse
+
+
+def _copy_containers(obj: Any) -> Any:
+    """``obj`` with its dicts and lists copied, the leaves (arrays, strings, numbers) shared."""
+    if isinstance(obj, dict):
+        return {k: _copy_containers(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_copy_containers(v) for v in obj]
+    return obj
+
+
+def figure_json(fig: Any) -> str:
+    """``fig.to_json()``'s string (same JSON) without its deep copy of every array.
+
+    plotly's ``to_json`` deep-copies the figure's data and layout (``BaseFigure.to_dict``) so that
+    the base64 step can replace arrays in the copy: 8 % of the web process's CPU per action in the
+    app's profile. That step replaces values inside dicts and never changes an array, so copying
+    the dicts and lists is enough to leave the figure untouched.
+
+    Relies on (plotly 7.3): ``fig._data`` (list of trace dicts), ``fig._layout`` (dict) and
+    ``fig._frame_objs`` are what ``BaseFigure.to_dict`` copies; ``convert_to_base64`` and
+    ``plotly.io._json.to_json_plotly`` are what ``to_dict`` and ``plotly.io.to_json`` then call
+    (with ``remove_uids``: the traces' "uid" dropped).
+    """
+    from _plotly_utils.utils import convert_to_base64
+    from plotly.io._json import to_json_plotly
+
+    res: dict[str, Any] = {"data": _copy_containers(fig._data), "layout": _copy_containers(fig._layout)}
+    frames = [_copy_containers(f._props) for f in fig._frame_objs]
+    if frames:
+        res["frames"] = frames
+    convert_to_base64(res)
+    for trace in res["data"]:
+        trace.pop("uid", None)
+    return str(to_json_plotly(res))

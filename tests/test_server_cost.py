@@ -200,3 +200,32 @@ def test_plotly_parses_each_property_path_once():
 
     first = fig()
     assert fig() == first and parse.cache_info().hits > hits
+
+
+def test_figure_json_is_plotlys_and_leaves_the_figure_alone():
+    """figures.plotly_compat.figure_json: the string plotly's to_json makes, for the app's own
+    figures (subplots, numpy arrays, annotations) and one with frames; the figure is unchanged."""
+    import viser
+
+    from app.viser_compat import set_plotly_figure
+    from figures.plotly_compat import figure_json
+
+    rng = np.random.default_rng(0)
+    fig = make_subplots(rows=2, cols=1, subplot_titles=("a", "b"))
+    fig.add_trace(go.Scatter(x=np.logspace(-2, 1, 50), y=rng.standard_normal(50), name="m"), row=1, col=1)
+    fig.add_trace(go.Scatter(x=np.arange(5), y=np.arange(5, dtype=np.int64) * 3), row=2, col=1)
+    fig.update_xaxes(type="log", row=1, col=1)
+    framed = go.Figure(go.Scatter(x=[0, 1], y=[1, 0]), frames=[go.Frame(data=[go.Scatter(x=[1, 2], y=[2, 1])])])
+    for f in (fig, framed, go.Figure()):
+        before = f.to_dict()
+        assert figure_json(f) == f.to_json()
+        assert json.dumps(f.to_dict(), default=str) == json.dumps(before, default=str)   # untouched
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        for config in (None, {"displaylogo": False}):
+            mine, theirs = (server.gui.add_plotly(go.Figure(), config=config) for _ in range(2))
+            set_plotly_figure(mine, fig, figure_json(fig))
+            theirs.figure = fig
+            assert mine.figure is fig and mine._plotly_json_str == theirs._plotly_json_str
+    finally:
+        server.stop()
