@@ -17,7 +17,11 @@ if [ "$quick" = 0 ] && ! command -v chromium >/dev/null 2>&1; then
     if [ "$(id -u)" = 0 ]; then apt-get update -q && apt-get install -y -q chromium; \
     else sudo apt-get update -q && sudo apt-get install -y -q chromium; fi
 fi
-python3 -m pip install -q -e '.[test]'
+# pip's resolve of an install that is already complete takes ~11 s: skipped when this checkout is
+# installed editable with every requirement of the test extra met (scripts/deps_ok.py)
+if ! python3 -I scripts/deps_ok.py test 2>/dev/null; then
+    python3 -m pip install -q -e '.[test]'
+fi
 # -n 2: this machine has two cores. --dist loadgroup: tests spread one by one over the workers,
 # except those marked xdist_group (the mypy runs share one incremental cache; the crash and load
 # tests share one expensive server fixture per module), which stay together on one worker.
