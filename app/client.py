@@ -42,7 +42,6 @@ class ClientUI:
         # a malloc arena per tab: app.jobs)
         self.jobs = TabJobs()
         self.closed = False
-        self._refresh_pending = threading.Event()
         # what the last redraw showed (see _stamp): a job's closing redraw is skipped when its
         # session change was drawn already (it was drawn twice: on the change, and at the end)
         self._drawn: tuple[Any, ...] | None = None

@@ -10,7 +10,7 @@ import viser
 from engines.data import DataError
 
 from .faults import cosmetic
-from .viser_compat import figure_json, set_plotly_figure
+from .viser_compat import set_plotly_figure
 
 if TYPE_CHECKING:  # names for the annotations only
     from boards.items import Item
@@ -294,7 +294,7 @@ class ToolPanel:
                 aspect = max(min(aspect, self.plot_max_height / width), LEAST_ASPECT)
             if abs(h.aspect - aspect) > 1e-6:
                 h.aspect = aspect
-            set_plotly_figure(h, fig, figure_json(fig))
+            set_plotly_figure(h, fig)
             h.visible = True
 
     def run_button(self, label: str, icon: viser.IconName = viser.Icon.PLAYER_PLAY) -> tuple[Widget, Widget]:

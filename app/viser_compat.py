@@ -132,9 +132,9 @@ def share_prop_hints() -> dict[type, dict[str, Any]]:
 
 
 # -- plotly figures ------------------------------------------------------------------------------
-def set_plotly_figure(handle: Any, figure: Any, json_str: str) -> None:
-    """``handle.figure = figure`` with the figure's JSON given (``figures.plotly_compat.figure_json``,
-    the same string as ``figure.to_json()`` without its deep copy).
+def set_plotly_figure(handle: Any, figure: Any) -> None:
+    """``handle.figure = figure`` with the figure's JSON from ``figures.plotly_compat.figure_json``
+    (the same string as the setter's ``figure.to_json()``, without its deep copy).
 
     Relies on (viser 1.1.1): the ``GuiPlotlyHandle.figure`` setter stores the figure in ``_figure``,
     merges ``_config`` (when not None) into the JSON's "config", and assigns the string to the
@@ -145,6 +145,7 @@ def set_plotly_figure(handle: Any, figure: Any, json_str: str) -> None:
     if not isinstance(handle, GuiPlotlyHandle):   # the tests' stand-in GUI: the public setter
         handle.figure = figure
         return
+    json_str = figure_json(figure)
     if handle._config is not None:
         plot = json.loads(json_str)
         plot["config"] = {**plot.get("config", {}), **handle._config}

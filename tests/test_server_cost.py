@@ -224,7 +224,7 @@ def test_figure_json_is_plotlys_and_leaves_the_figure_alone():
     try:
         for config in (None, {"displaylogo": False}):
             mine, theirs = (server.gui.add_plotly(go.Figure(), config=config) for _ in range(2))
-            set_plotly_figure(mine, fig, figure_json(fig))
+            set_plotly_figure(mine, fig)
             theirs.figure = fig
             assert mine.figure is fig and mine._plotly_json_str == theirs._plotly_json_str
     finally:
