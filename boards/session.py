@@ -19,6 +19,7 @@ entries are dropped and listed in the model's info ("not stored in session files
 from __future__ import annotations
 
 import contextlib
+import copy
 import datetime as _dt
 import functools
 import io
@@ -919,32 +920,7 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
 
     @classmethod
     def from_bytes(cls, data: bytes, name: str = "session file") -> Self:
-        if len(data) > MAX_SESSION_BYTES:
-            raise DataError(f"{name} has {len(data)} bytes; session files over {MAX_SESSION_BYTES} bytes are refused")
-        try:
-            zf = zipfile.ZipFile(io.BytesIO(data))
-        except (zipfile.BadZipFile, ValueError) as exc:
-            raise DataError(f"{name} is not an identboard session (not a zip archive: {exc})") from None
-        with zf:
-            names = set(zf.namelist())
-            if "session.json" not in names or "arrays.npz" not in names:
-                raise DataError(f"{name} is not an identboard session (session.json or arrays.npz is missing)")
-            ij, ia = zf.getinfo("session.json"), zf.getinfo("arrays.npz")
-            if ij.file_size > MAX_JSON_BYTES:
-                raise DataError(f"{name}: session.json has {ij.file_size} bytes; at most {MAX_JSON_BYTES} are accepted")
-            if ia.file_size > MAX_SESSION_BYTES:
-                raise DataError(f"{name}: arrays.npz has {ia.file_size} bytes; at most {MAX_SESSION_BYTES} are accepted")
-            try:
-                doc = json.loads(zf.read("session.json").decode("utf-8"))
-                araw = zf.read("arrays.npz")
-            except (zipfile.BadZipFile, UnicodeDecodeError, json.JSONDecodeError, OSError, EOFError,
-                    zlib.error, RecursionError, ValueError) as exc:
-                raise DataError(f"{name} is damaged ({type(exc).__name__}: {exc})") from None
-        if isinstance(doc, dict) and doc.get("format") == FORMAT_NAME and isinstance(doc.get("version"), int) \
-                and not OLDEST_READABLE <= doc["version"] <= FORMAT_VERSION:
-            return cls.from_state(doc, {})  # raises the version message before reading arrays
-        arrays = read_npz(araw, what=f"{name} (arrays.npz)")
-        return cls.from_state(doc, arrays)
+        return cls.from_state(*_decode_idb(data, name))
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Save the session to ``path`` (an .idb file), atomically.
@@ -1011,7 +987,7 @@ class Session(ClosidTools, FreqidTools, OrttoolTools, RobustTools, ExperimentToo
         if p.is_file():
             st = p.stat()
             doc, arrays = _decoded_session_file(str(p), st.st_mtime_ns, st.st_size)
-            return cls.from_state(json.loads(doc), {k: v.copy() for k, v in arrays.items()})
+            return cls.from_state(copy.deepcopy(doc), {k: v.copy() for k, v in arrays.items()})
         from .demo import build_demo
 
         return build_demo()
@@ -1142,13 +1118,43 @@ def _kind_word(item: Item) -> str:
 
 
 
+def _decode_idb(data: bytes, name: str) -> tuple[Any, dict[str, np.ndarray]]:
+    """(session.json's document, the arrays) of a session file's bytes, checked: sizes, the
+    archive's members, damage (DataError naming ``name``). A document of an unreadable format
+    version comes with no arrays: :meth:`Session.from_state` refuses it before they are read."""
+    if len(data) > MAX_SESSION_BYTES:
+        raise DataError(f"{name} has {len(data)} bytes; session files over {MAX_SESSION_BYTES} bytes are refused")
+    try:
+        zf = zipfile.ZipFile(io.BytesIO(data))
+    except (zipfile.BadZipFile, ValueError) as exc:
+        raise DataError(f"{name} is not an identboard session (not a zip archive: {exc})") from None
+    with zf:
+        names = set(zf.namelist())
+        if "session.json" not in names or "arrays.npz" not in names:
+            raise DataError(f"{name} is not an identboard session (session.json or arrays.npz is missing)")
+        ij, ia = zf.getinfo("session.json"), zf.getinfo("arrays.npz")
+        if ij.file_size > MAX_JSON_BYTES:
+            raise DataError(f"{name}: session.json has {ij.file_size} bytes; at most {MAX_JSON_BYTES} are accepted")
+        if ia.file_size > MAX_SESSION_BYTES:
+            raise DataError(f"{name}: arrays.npz has {ia.file_size} bytes; at most {MAX_SESSION_BYTES} are accepted")
+        try:
+            doc = json.loads(zf.read("session.json").decode("utf-8"))
+            araw = zf.read("arrays.npz")
+        except (zipfile.BadZipFile, UnicodeDecodeError, json.JSONDecodeError, OSError, EOFError,
+                zlib.error, RecursionError, ValueError) as exc:
+            raise DataError(f"{name} is damaged ({type(exc).__name__}: {exc})") from None
+    if isinstance(doc, dict) and doc.get("format") == FORMAT_NAME and isinstance(doc.get("version"), int) \
+            and not OLDEST_READABLE <= doc["version"] <= FORMAT_VERSION:
+        return doc, {}  # from_state raises the version message before reading arrays
+    return doc, read_npz(araw, what=f"{name} (arrays.npz)")
+
+
 @functools.lru_cache(maxsize=2)
-def _decoded_session_file(path: str, mtime_ns: int, size: int) -> tuple[bytes, dict[str, np.ndarray]]:
-    """(session.json's bytes, the arrays read-only) of a session file, decoded once per version of
-    the file (``mtime_ns`` and ``size`` are in the key): :meth:`Session.demo`'s shared template."""
-    with zipfile.ZipFile(io.BytesIO(Path(path).read_bytes())) as zf:
-        doc, araw = zf.read("session.json"), zf.read("arrays.npz")
-    arrays = read_npz(araw, what=f"session file {Path(path).name!r} (arrays.npz)")
+def _decoded_session_file(path: str, mtime_ns: int, size: int) -> tuple[Any, dict[str, np.ndarray]]:
+    """:func:`_decode_idb` of a session file, once per version of the file (``mtime_ns`` and
+    ``size`` are in the key), the arrays read-only: :meth:`Session.demo`'s shared template (each
+    session gets copies)."""
+    doc, arrays = _decode_idb(Path(path).read_bytes(), name=f"session file {Path(path).name!r}")
     for a in arrays.values():
         a.flags.writeable = False
     return doc, arrays
