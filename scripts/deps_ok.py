@@ -33,11 +33,8 @@ def _satisfied(spec: str, extra_of: str | None = None) -> bool:
         return False
     if not req.specifier.contains(version, prereleases=True):
         return False
-    for extra in req.extras:   # e.g. dask[distributed]: its own requirements for that extra
-        for sub in md.requires(req.name) or []:
-            if f'extra == "{extra}"' in sub.replace("'", '"') and not _satisfied(sub, extra):
-                return False
-    return True
+    # e.g. dask[distributed]: its requirements for that extra (the marker decides which apply)
+    return all(_satisfied(sub, extra) for extra in req.extras for sub in md.requires(req.name) or [])
 
 
 def installed_here(extra: str) -> bool:
