@@ -141,7 +141,7 @@ def desk_url(url, dpr):
 
 
 def goto_desk(page, url, **kwargs):
-    """``goto_desk(page, url)`` with the canvas held at the page's device pixel ratio (:func:`desk_url`)."""
+    """``page.goto(url)`` with the canvas held at the page's device pixel ratio (:func:`desk_url`)."""
     return page.goto(desk_url(url, float(page.evaluate("devicePixelRatio"))), **kwargs)
 
 
@@ -466,6 +466,16 @@ def wait_desk_fits(ui, page, timeout=30):
         raise TimeoutError(f"{exc}: fit {desk_fit(ui, page)}, canvas {canvas_box(page)}, browser aspect "
                            f"{cam.aspect:.4f}, desk fitted for {ui.desk._aspect}, camera at "
                            f"{np.round(cam.position, 3).tolist()} fov {cam.fov:.5f}") from None
+
+
+def close_tool(ui, page, name, timeout=60):
+    """Close the tool panel ``name`` (``ui.close_tool``), docked beside a narrowed canvas, and wait
+    until the canvas has widened: the side panel unfolds a moment after the close, and the desk fits
+    the narrow canvas too, so a click or a pixel read placed before then lands where an icon was."""
+    wait_for(lambda: name in ui.panels, 30, what=f"the {name} panel")
+    narrow = canvas_box(page)["width"]
+    ui.close_tool(name)
+    wait_for(lambda: canvas_box(page)["width"] > narrow + 100, timeout, what="the canvas to widen")
 
 
 def side_button(page, name, timeout=30_000):

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.browser_util import (canvas_box, chromium_path, click_at, drag, frames_drawn, goto_desk, icon_xy as _icon_xy,
+from tests.browser_util import (canvas_box, chromium_path, click_at, close_tool, drag, frames_drawn, goto_desk, icon_xy as _icon_xy,
                                 output_dir, pixel, project, screenshot, ui_of, desk_fit, side_button, wait_camera,
                                 wait_desk_fits, wait_drawn, wait_for)
 
@@ -142,11 +142,9 @@ def test_freqid_and_orttool_panels(desk):
     assert "proposed from the data" in ui.panels["orttool"].poles_note.content  # data-based basis poles
     wait_for(lambda: ui.panels["orttool"].plots["view1"].visible, 60, what="the ORTTOOL validation view")
     shot_desk_fitted(ui, page, "panel-orttool")
-    narrow = canvas_box(page)["width"]
-    ui.close_tool("orttool")
     # the panel closed: the canvas is wider again and the desk grows back to fill it (the robust
     # panel's steps, which this test also ran before, are test_robust_panel_steps_1_to_9's)
-    wait_for(lambda: canvas_box(page)["width"] > narrow + 100, 60, what="the canvas to widen")
+    close_tool(ui, page, "orttool")
     shot_desk_fitted(ui, page, "panel-closed")
 
 
@@ -218,10 +216,7 @@ def test_mimo_demo_through_closid_and_the_mimo_evaluation_views(desk):
     assert model.model.noutputs == 2 and model.model.ninputs == 2 and model.estimate.details["stabilized"]
     wait_for(lambda: model.id in ui.desk._nodes, 60, what="the MIMO model icon")
     shot(page, "panel-closid-mimo")
-    narrow = canvas_box(page)["width"]
-    ui.close_tool("closid")
-    # the desk fitted the narrow canvas too: wait for the wider one before placing the click
-    wait_for(lambda: canvas_box(page)["width"] > narrow + 100, 60, what="the canvas to widen")
+    close_tool(ui, page, "closid")   # the wider canvas before the click is placed
     wait_desk_fits(ui, page)
     frames_drawn(page)
     click_at(page, _icon_xy(ui, page, model.id))

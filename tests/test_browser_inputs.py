@@ -6,7 +6,7 @@ first visit). Screenshots go to ``test-output/browser`` (or $IDENTBOARD_TEST_OUT
 import numpy as np
 import pytest
 
-from tests.browser_util import (DEVICE_SCALE, chromium_path, click_side, drag, icon_xy as _icon_xy, open_desk, output_dir,
+from tests.browser_util import (DEVICE_SCALE, chromium_path, click_side, close_tool, drag, icon_xy as _icon_xy, open_desk, output_dir,
                                 pixel as _pixel, project, screenshot, ui_of, wait_camera, wait_drawn, wait_for)
 
 pytestmark = [pytest.mark.browser,
@@ -78,7 +78,7 @@ def test_first_run_guide_shows_advances_and_stays_dismissed(sharp_desk):
     wait_for(lambda: g.step == 2, 30, what="the guide at step 3")
     model = s.models.items[-1]
     assert model.name == "indirect ARX(3,3,1) on maglev experiment"
-    ui.close_tool("closid")
+    close_tool(ui, page, "closid")
     wait_camera(ui)
     on, px = _guide_on_screen(ui, page, "evaluate", "guide-step3")
     assert on, px
@@ -86,7 +86,8 @@ def test_first_run_guide_shows_advances_and_stays_dismissed(sharp_desk):
     drag(page, _icon_xy(ui, page, model.id), project(ui, page, (*L.AREA["evaluate"].center, 0.0)))
     wait_for(lambda: g.step == 3, 30, what="the guide done")
     # the drop opens the panel after the guide's step: a close before it is registered closes
-    # nothing, and the panel then folds the side panel to its rail (a 30 s click time-out)
+    # nothing, and the panel then folds the side panel to its rail (a 30 s click time-out). Not
+    # close_tool: the panel may not have docked yet, so the canvas need not widen after the close
     wait_for(lambda: "evaluate" in ui.panels, 30, what="the evaluation panel")
     ui.close_tool("evaluate")
     # dismissed with the side panel's button
